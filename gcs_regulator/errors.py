@@ -1,0 +1,60 @@
+"""One error hierarchy for the package.
+
+Every error a user can cause derives from :class:`GcsRegulatorError` *and* the matching
+builtin, so library callers can catch ``ValueError``/``TimeoutError`` as usual while the
+CLI turns any :class:`GcsRegulatorError` into one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+
+class GcsRegulatorError(Exception):
+    """Base class of every error raised on purpose by gcs_regulator."""
+
+
+class InputError(GcsRegulatorError, ValueError):
+    """Bad user input: a file, a key or a value that cannot be used (exit code 2)."""
+
+
+class DesignError(GcsRegulatorError, ValueError):
+    """A regulator design that cannot be built or would not be stable."""
+
+
+class LinkError(GcsRegulatorError, RuntimeError):
+    """The MAVLink peer refused or misbehaved (mode switch refused, wrong parameter, ...)."""
+
+
+class LinkTimeout(GcsRegulatorError, TimeoutError):
+    """A MAVLink step did not complete within its timeout."""
+
+
+class LogError(GcsRegulatorError, ValueError):
+    """A file that is not a readable MCAP flight log."""
+
+
+def check_finite_vector(value, length: int, name: str) -> "list[float]":
+    """Validate a user-given vector and return it as floats.
+
+    Parameters
+    ----------
+    value : object
+        What the user gave (list, tuple, array).
+    length : int
+        The required number of entries.
+    name : str
+        How the value is named in the error message (file and key).
+    """
+    import math
+
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise InputError(f"{name}: expected a list of {length} numbers, got {value!r}")
+    if len(value) != length:
+        raise InputError(f"{name}: expected {length} numbers, got {len(value)}")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise InputError(f"{name}: expected numbers, got {v!r}")
+        if not math.isfinite(v):
+            raise InputError(f"{name}: values must be finite, got {v!r}")
+        out.append(float(v))
+    return out

@@ -1,0 +1,119 @@
+"""Vehicle parameters: the one owner of every physical constant of the quadrotor.
+
+Defaults are the paper's quadrotor (section 2.1) plus the onboard attitude controller that
+the ``attitude`` plant models (what an autopilot's inner loop does with a
+SET_ATTITUDE_TARGET).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Quadrotor parameters, SI units in the names (paper, section 2.1).
+
+    The attitude-controller gains are those of the ``attitude`` plant: angle error →
+    body-rate setpoint (``attitude_p_*``), rate error → angular acceleration
+    (``rate_p_*``).  With the defaults the roll/pitch inner loop has natural frequency
+    ``sqrt(6*16) = 9.8 rad/s`` and damping 0.82.
+    """
+
+    thrust_coefficient_n_s2: float = 54.2e-6  # b
+    drag_coefficient_n_m_s2: float = 1.1e-6  # d
+    arm_length_m: float = 0.24  # l
+    mass_kg: float = 1.0  # m
+    gravity_m_s2: float = 9.81  # g
+    rotor_inertia_kg_m2: float = 104e-6  # J_tp
+    inertia_xx_kg_m2: float = 8.1e-3
+    inertia_yy_kg_m2: float = 8.1e-3
+    inertia_zz_kg_m2: float = 14.2e-3
+    rotor_limit_rad_s: float = 1100.0
+    attitude_p_roll_pitch_1_s: float = 6.0
+    rate_p_roll_pitch_1_s: float = 16.0
+    attitude_p_yaw_1_s: float = 3.0
+    rate_p_yaw_1_s: float = 8.0
+    tilt_limit_rad: float = math.radians(45.0)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"vehicle.{f.name}: must be a finite number, got {v!r}")
+            if v <= 0:
+                raise InputError(f"vehicle.{f.name}: must be > 0, got {v!r}")
+        if self.tilt_limit_rad >= math.pi / 2:
+            raise InputError(f"vehicle.tilt_limit_rad: must be < pi/2, got {self.tilt_limit_rad!r}")
+        if self.max_thrust_n <= self.weight_n:
+            raise InputError(
+                "vehicle: the rotors cannot lift the vehicle "
+                f"(max thrust {self.max_thrust_n:.3g} N <= weight {self.weight_n:.3g} N)"
+            )
+
+    @property
+    def weight_n(self) -> float:
+        return self.mass_kg * self.gravity_m_s2
+
+    @property
+    def hover_rotor_speed_rad_s(self) -> float:
+        """Hover trim u0 = sqrt(m g / 4 b) (eq. (8): 212.7183 rad/s for the paper)."""
+        return math.sqrt(self.weight_n / (4.0 * self.thrust_coefficient_n_s2))
+
+    @property
+    def max_thrust_n(self) -> float:
+        """Collective thrust with every rotor at its limit, 4 b ω_max²."""
+        return 4.0 * self.thrust_coefficient_n_s2 * self.rotor_limit_rad_s**2
+
+    @property
+    def hover_thrust_fraction(self) -> float:
+        """Hover thrust as a fraction of :attr:`max_thrust_n` (MAVLink's normalised thrust)."""
+        return self.weight_n / self.max_thrust_n
+
+    def as_array(self) -> np.ndarray:
+        """The parameters as a float64 vector in field order (for compiled kernels)."""
+        return np.array([getattr(self, f.name) for f in fields(self)], dtype=np.float64)
+
+    def replace(self, **changes: float) -> "Vehicle":
+        return dataclasses.replace(self, **changes)
+
+
+FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Vehicle))
+PARAM_INDEX: dict[str, int] = {name: i for i, name in enumerate(FIELD_NAMES)}
+
+
+def vehicle_from_table(table: object, where: str = "[vehicle]") -> Vehicle:
+    """Build a :class:`Vehicle` from a TOML table, naming any bad key in the error."""
+    if table is None:
+        return Vehicle()
+    if not isinstance(table, dict):
+        raise InputError(f"{where}: expected a table of vehicle parameters")
+    for key in table:
+        if key not in PARAM_INDEX:
+            raise InputError(f"{where}: unknown key {key!r} (known: {', '.join(FIELD_NAMES)})")
+    for key, v in table.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise InputError(f"{where}.{key}: must be a number, got {v!r}")
+    try:
+        return Vehicle(**{k: float(v) for k, v in table.items()})
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
+
+
+def load_vehicle_file(path: str) -> Vehicle:
+    """Read a vehicle TOML file with a ``[vehicle]`` table."""
+    from .mission_file import read_toml
+
+    data = read_toml(path)
+    unknown = set(data) - {"vehicle"}
+    if unknown:
+        raise InputError(f"{path}: unknown table {sorted(unknown)[0]!r} (a vehicle file has [vehicle])")
+    if "vehicle" not in data:
+        raise InputError(f"{path}: no [vehicle] table")
+    return vehicle_from_table(data["vehicle"], where=f"{path}: [vehicle]")
