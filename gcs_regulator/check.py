@@ -1,0 +1,218 @@
+"""The pre-flight check (sections 3.2–3.4): per-jump dwell times from the start state.
+
+For jump j (segment j starting at t_j) the state error just after the jump is
+ε0_j = x(t_j) − Π w0_j (eq. (36)); x(t_1) is the start state and x(t_j), j ≥ 2, is where
+the *linear* closed loop is at t_j, propagated exactly by the matrix exponential of the
+augmented system [[A − BK, BL], [0, S]] (eq. (14)).  Within the segment
+ε(t) = C e^{(A−BK)(t−t_j)} ε0_j (eq. (35)); :mod:`gcs_regulator.dwell` turns that into the
+paper / bound / exact dwell times.  Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from .design import Design
+from .dwell import Modes, dwell_times, max_initial_error, paper_dwell_time
+from .exosystem import flow
+from .mission import Mission
+from .planner import Segment
+
+
+@dataclass(frozen=True)
+class SegmentCheck:
+    index: int
+    t_start_s: float
+    t_end_s: float
+    control_points_m: np.ndarray
+    w0: np.ndarray
+    initial_error_norm: float  # ‖C ε0‖ (m)
+    initial_state_error_norm: float  # ‖ε0‖
+    dwell_time_paper_s: float  # eq. (37), α of the design
+    dwell_time_paper_alpha1_s: float  # eq. (37), α = 1 (the paper's Table 1)
+    dwell_time_bound_s: float
+    dwell_time_exact_s: float
+    available_s: float
+    peak_error_m: float
+    peak_tilt_rad: float
+    peak_input: float  # max rotor speed (rad/s, rotor plant) or thrust (N, attitude plant)
+    min_input: float
+    warnings: tuple[str, ...]
+
+    @property
+    def feasible(self) -> bool:
+        return self.dwell_time_exact_s <= self.available_s
+
+    @property
+    def bound_feasible(self) -> bool:
+        return self.dwell_time_bound_s <= self.available_s
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    mission: Mission = field(repr=False)
+    design: Design = field(repr=False)
+    start_state: np.ndarray
+    segments: tuple[SegmentCheck, ...]
+    max_initial_error_paper_m: float
+    max_initial_error_exact_m: float
+    t_grid_s: np.ndarray = field(repr=False)  # dense predicted response, for plots
+    error_grid_m: np.ndarray = field(repr=False)
+    x_grid: np.ndarray = field(repr=False)
+
+    @property
+    def feasible(self) -> bool:
+        return all(s.feasible for s in self.segments)
+
+    @property
+    def alpha(self) -> float:
+        return self.design.alpha
+
+    def to_json(self) -> dict:
+        """The ``check --json`` object (keys fixed by the check issue)."""
+        return {
+            "mission": self.mission.name,
+            "feasible": self.feasible,
+            "alpha": self.alpha,
+            "design": {"plant": self.design.plant.name, "gain": self.design.gain},
+            "permissible_error_m": self.mission.permissible_error_m,
+            "start_state": [float(v) for v in self.start_state],
+            "segments": [
+                {
+                    "index": s.index,
+                    "t_start_s": s.t_start_s,
+                    "t_end_s": s.t_end_s,
+                    "control_points_m": s.control_points_m.tolist(),
+                    "w0": s.w0.tolist(),
+                    "initial_error_norm": s.initial_error_norm,
+                    "initial_state_error_norm": s.initial_state_error_norm,
+                    "dwell_time_paper_s": s.dwell_time_paper_s,
+                    "dwell_time_paper_alpha1_s": s.dwell_time_paper_alpha1_s,
+                    "dwell_time_bound_s": s.dwell_time_bound_s,
+                    "dwell_time_exact_s": s.dwell_time_exact_s,
+                    "available_s": s.available_s,
+                    "feasible": s.feasible,
+                    "bound_feasible": s.bound_feasible,
+                    "peak_error_m": s.peak_error_m,
+                    "peak_tilt_rad": s.peak_tilt_rad,
+                    "peak_input": s.peak_input,
+                    "warnings": list(s.warnings),
+                }
+                for s in self.segments
+            ],
+            "max_initial_error_m": {"paper": self.max_initial_error_paper_m, "exact": self.max_initial_error_exact_m},
+        }
+
+
+def augmented_matrix(design: Design) -> np.ndarray:
+    """[[A − BK, BL], [0, S]] (eq. (14)), acting on [x; w]."""
+    n, r = design.A1.shape[0], design.S.shape[0]
+    top = np.hstack([design.A1, design.plant.B @ design.L])
+    bottom = np.hstack([np.zeros((r, n)), design.S])
+    return np.vstack([top, bottom])
+
+
+def propagate_linear(design: Design, x0: np.ndarray, w0: np.ndarray, duration_s: float) -> np.ndarray:
+    """State of the linear closed loop after ``duration_s`` within one segment (exact, expm)."""
+    z = sla.expm(augmented_matrix(design) * duration_s) @ np.concatenate([x0, w0])
+    return z[: x0.shape[0]]
+
+
+def linear_response(design: Design, modes: Modes, eps0: np.ndarray, w0: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """x(t_j + dt) = e^{A1 dt} ε0 + Π e^{S dt} w0 (eq. (33)), shape (T, n)."""
+    c = modes.W @ eps0
+    e = np.exp(np.multiply.outer(dt, modes.lam)) * c  # (T, n)
+    V = np.linalg.inv(modes.W)
+    return (e @ V.T).real + flow(np.broadcast_to(w0, (dt.size, w0.size)), dt) @ design.Pi.T
+
+
+def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple[float, float, float, list[str]]:
+    """Peak tilt, peak/min input along a predicted response, and warnings against the limits."""
+    from .model import tilt_angle
+
+    v = design.plant.vehicle
+    u = design.control(x, w)
+    tilt = float(np.max(tilt_angle(x.T))) if len(x) else 0.0
+    warn = []
+    if tilt > v.tilt_limit_rad:
+        warn.append(f"peak tilt {np.degrees(tilt):.1f} deg exceeds the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (linear region left)")
+    if design.plant.name == "rotor":
+        hi, lo = float(np.max(u)), float(np.min(u))
+        if hi > v.rotor_limit_rad_s:
+            warn.append(f"rotor speed {hi:.0f} rad/s exceeds the limit {v.rotor_limit_rad_s:.0f} rad/s")
+        if lo < 0:
+            warn.append(f"rotor speed command {lo:.0f} rad/s is negative")
+    else:
+        hi, lo = float(np.max(u[:, 0])), float(np.min(u[:, 0]))
+        if hi > v.max_thrust_n:
+            warn.append(f"thrust {hi:.1f} N exceeds the maximum {v.max_thrust_n:.1f} N")
+        if lo < 0:
+            warn.append(f"thrust command {lo:.1f} N is negative")
+        sp_tilt = float(np.max(np.hypot(u[:, 1], u[:, 2])))
+        if sp_tilt > v.tilt_limit_rad:
+            warn.append(f"attitude setpoint {np.degrees(sp_tilt):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (will be clipped)")
+    return tilt, hi, lo, warn
+
+
+def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: float = 0.02) -> CheckReport:
+    """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame)."""
+    x = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
+    eps_s = mission.permissible_error_m
+    segments: list[Segment] = mission.segments()
+    exo = mission.exosystem()
+    modes = Modes.of(design.A1, design.plant.C)
+    C = design.plant.C
+    x_start = x.copy()
+    out, eps_list = [], []
+    tg, eg, xg = [], [], []
+    first_eps0 = None
+    for j, seg in enumerate(segments):
+        w0 = exo.w0[j]
+        eps0 = x - design.Pi @ w0
+        if first_eps0 is None:
+            first_eps0 = eps0
+        eps_list.append(eps0)
+        T = seg.duration_s
+        dt = np.linspace(0.0, T, max(int(np.ceil(T / grid_step_s)), 1) + 1)
+        xs = linear_response(design, modes, eps0, w0, dt)
+        ws = flow(np.broadcast_to(w0, (dt.size, w0.size)), dt)  # within the segment, before the next jump
+        tilt, hi, lo, warn = input_limits_warnings(design, xs, ws)
+        tg.append(seg.t_start_s + dt)
+        eg.append(np.linalg.norm((xs @ C.T) - ws @ design.Q.T, axis=1))
+        xg.append(xs)
+        out.append(dict(seg=seg, w0=w0, tilt=tilt, hi=hi, lo=lo, warn=warn))
+        x = propagate_linear(design, x, w0, T)
+    res = dwell_times(modes, C, np.array(eps_list), eps_s, alpha_paper=design.alpha)
+    paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
+    checks = []
+    for j, o in enumerate(out):
+        seg = o["seg"]
+        warn = list(o["warn"])
+        if res.bound_s[j] > seg.duration_s >= res.exact_s[j]:
+            warn.append("feasible by the exact response, but the rigorous bound exceeds the segment time")
+        checks.append(
+            SegmentCheck(
+                index=seg.index,
+                t_start_s=seg.t_start_s,
+                t_end_s=seg.t_end_s,
+                control_points_m=seg.control_points_m,
+                w0=o["w0"],
+                initial_error_norm=float(res.output_error_norm[j]),
+                initial_state_error_norm=float(res.state_error_norm[j]),
+                dwell_time_paper_s=float(res.paper_s[j]),
+                dwell_time_paper_alpha1_s=float(paper1[j]),
+                dwell_time_bound_s=float(res.bound_s[j]),
+                dwell_time_exact_s=float(res.exact_s[j]),
+                available_s=seg.duration_s,
+                peak_error_m=float(res.peak_error_m[j]),
+                peak_tilt_rad=o["tilt"],
+                peak_input=o["hi"],
+                min_input=o["lo"],
+                warnings=tuple(warn),
+            )
+        )
+    mp, me = max_initial_error(modes, C, first_eps0, eps_s, segments[0].duration_s, design.alpha) if np.linalg.norm(C @ first_eps0) > 0 else (float("inf"), float("inf"))
+    return CheckReport(mission, design, x_start, tuple(checks), mp, me, np.concatenate(tg), np.concatenate(eg), np.concatenate(xg))

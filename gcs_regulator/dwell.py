@@ -1,0 +1,186 @@
+"""Dwell time of a jump (section 3.2.1): how long until ‖C e^{A1 t} ε0‖ stays ≤ ε_s.
+
+Three answers, never confused:
+
+* ``paper`` — eq. (37) in the form that reproduces Table 1, τ = ln(‖C ε0‖/ε_s)/α + 1.  It
+  rests on ‖e^{A1 t}‖ ≤ e^{−αt}, false for non-normal A1: a heuristic, not a guarantee.
+* ``bound`` — the modal triangle-inequality bound.  With A1 = V Λ V⁻¹ (A1 diagonalisable,
+  v_i the columns of V, w_iᵀ the rows of V⁻¹),
+  ``C e^{A1 t} ε0 = Σ_i C v_i (w_iᵀ ε0) e^{λ_i t}``, so
+  ``‖ε(t)‖ ≤ b(t) = Σ_i ‖C v_i‖ |w_iᵀ ε0| e^{Re λ_i t}``.  b is strictly decreasing (every
+  Re λ_i < 0), so its ε_s-crossing is unique and after it the true error can never return
+  above ε_s: a rigorous upper bound on the dwell time.
+* ``exact`` — the last t at which ‖ε(t)‖ ≥ ε_s, found on a dense grid over [0, bound]
+  (the answer cannot lie later) and refined with Brent's method.
+
+All functions are vectorised over many initial errors (rows of ``eps0``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from .errors import DesignError
+
+
+@dataclass(frozen=True)
+class Modes:
+    """Modal form of the closed loop: ε(t) = Σ_i cv[:, i] (W ε0)_i e^{λ_i t}."""
+
+    lam: np.ndarray  # (n,) eigenvalues of A1
+    cv: np.ndarray  # (p, n) C v_i
+    W: np.ndarray  # (n, n) left eigenvectors (rows), V⁻¹
+    cv_norm: np.ndarray  # (n,) ‖C v_i‖
+
+    @classmethod
+    def of(cls, A1: np.ndarray, C: np.ndarray) -> "Modes":
+        lam, V = np.linalg.eig(A1)
+        if np.linalg.cond(V) > 1e12:
+            raise DesignError("A - B K is not diagonalisable (defective eigenvalues); the modal bound needs distinct modes")
+        W = np.linalg.inv(V)
+        cv = C @ V
+        return cls(lam, cv, W, np.linalg.norm(cv, axis=0))
+
+    @property
+    def alpha(self) -> float:
+        return float(-np.max(self.lam.real))
+
+    def error(self, t, eps0) -> np.ndarray:
+        """‖C e^{A1 t} ε0‖ for times ``t`` (T,) and errors ``eps0`` (..., n) → (..., T)."""
+        c = np.asarray(eps0) @ self.W.T  # (..., n)
+        e = np.exp(np.multiply.outer(np.asarray(t, float), self.lam))  # (T, n)
+        y = np.einsum("pn,...n,tn->...tp", self.cv, c, e)
+        return np.linalg.norm(y.real, axis=-1)
+
+    def response(self, t) -> np.ndarray:
+        """C e^{A1 t} for times ``t`` (T,) as a real array (T, p, n)."""
+        e = np.exp(np.multiply.outer(np.asarray(t, float), self.lam))  # (T, n)
+        return np.einsum("pn,tn,nk->tpk", self.cv, e, self.W).real
+
+    def error_at(self, t, eps0) -> np.ndarray:
+        """‖C e^{A1 t_i} ε0_i‖ for paired times (N,) and errors (N, n)."""
+        c = np.asarray(eps0) @ self.W.T  # (N, n)
+        e = np.exp(np.multiply.outer(np.asarray(t, float), self.lam))  # (N, n)
+        y = (c * e) @ self.cv.T
+        return np.linalg.norm(y.real, axis=-1)
+
+    def error_and_rate(self, t, eps0) -> tuple[np.ndarray, np.ndarray]:
+        """‖ε‖ and d‖ε‖/dt at paired times (N,) and errors (N, n)."""
+        c = np.asarray(eps0) @ self.W.T
+        e = c * np.exp(np.multiply.outer(np.asarray(t, float), self.lam))
+        y = (e @ self.cv.T).real
+        yd = ((e * self.lam) @ self.cv.T).real
+        nrm = np.linalg.norm(y, axis=-1)
+        return nrm, np.sum(y * yd, axis=-1) / np.maximum(nrm, 1e-300)
+
+    def bound(self, t, eps0) -> np.ndarray:
+        """The modal bound b(t) ≥ ‖ε(t)‖, shape (..., T)."""
+        a = np.abs(np.asarray(eps0) @ self.W.T) * self.cv_norm  # (..., n)
+        e = np.exp(np.multiply.outer(np.asarray(t, float), self.lam.real))  # (T, n)
+        return a @ e.T
+
+
+def paper_dwell_time(error_norm, eps_s: float, alpha: float = 1.0):
+    """τ_D = ln(‖C ε0‖/ε_s)/α + 1 (eq. (37) as Table 1 uses it); 0 when already within ε_s."""
+    error_norm = np.asarray(error_norm, float)
+    with np.errstate(divide="ignore"):
+        tau = np.log(error_norm / eps_s) / alpha + 1.0
+    return np.where(error_norm <= eps_s, 0.0, tau)
+
+
+def bound_dwell_time(modes: Modes, eps0, eps_s: float, iterations: int = 30) -> np.ndarray:
+    """Unique crossing of the modal bound with ε_s; 0 where b(0) ≤ ε_s.
+
+    log b(t) is convex (a log-sum-exp of affine functions of t) and decreasing, so Newton's
+    method on log b(t) − log ε_s started at t = 0 climbs monotonically to the root.
+    """
+    eps0 = np.atleast_2d(np.asarray(eps0, float))
+    a = np.abs(eps0 @ modes.W.T) * modes.cv_norm  # (N, n)
+    sig = modes.lam.real
+    t = np.zeros(len(eps0))
+    total = np.sum(a, axis=1)
+    active = total > eps_s
+    for _ in range(iterations):
+        terms = a * np.exp(t[:, None] * sig)
+        b = np.sum(terms, axis=1)
+        g = np.log(np.maximum(b, 1e-300) / eps_s)
+        dg = np.sum(terms * sig, axis=1) / np.maximum(b, 1e-300)
+        step = np.where(active, g / dg, 0.0)
+        t = t - step
+        if np.all(np.abs(step) <= 1e-13 * np.maximum(1.0, t)):
+            break
+    return np.where(active, t, 0.0)
+
+
+@dataclass(frozen=True)
+class DwellResult:
+    """Dwell times (s) of one or many jumps; arrays over the rows of ε0."""
+
+    output_error_norm: np.ndarray  # ‖C ε0‖
+    state_error_norm: np.ndarray  # ‖ε0‖
+    paper_s: np.ndarray  # eq. (37) with the given α
+    bound_s: np.ndarray  # modal bound
+    exact_s: np.ndarray  # last time ‖ε‖ ≥ ε_s
+    peak_error_m: np.ndarray  # max ‖ε(t)‖ over t ≥ 0
+
+
+def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: float | None = None, grid_step_s: float = 0.02) -> DwellResult:
+    """Paper, bound and exact dwell times for each row of ``eps0`` (state errors, n).
+
+    The exact time is bracketed on a grid over [0, bound] (step ≤ 0.5/|λ|max, so a mode
+    cannot rise and fall between two points unseen) and refined by bisection to 1e-12 s.
+    """
+    eps0 = np.atleast_2d(np.asarray(eps0, float))
+    alpha = modes.alpha if alpha_paper is None else alpha_paper
+    out_norm = np.linalg.norm(eps0 @ C.T, axis=1)
+    tb = bound_dwell_time(modes, eps0, eps_s)
+    t_end = float(np.max(tb)) if len(tb) else 0.0
+    step = min(grid_step_s, 0.5 / max(float(np.max(np.abs(modes.lam))), 1e-9))
+    grid = np.linspace(0.0, t_end, max(int(np.ceil(t_end / step)) + 1, 2))
+    G = modes.response(grid)  # (T, p, n)
+    T, p, n = G.shape
+    exact = np.zeros(len(eps0))
+    peak = np.zeros(len(eps0))
+    for lo in range(0, len(eps0), 2048):
+        blk = eps0[lo : lo + 2048]
+        y = (G.reshape(T * p, n) @ blk.T).reshape(T, p, -1)
+        err = np.sqrt(np.einsum("tpb,tpb->bt", y, y))  # (b, T)
+        peak[lo : lo + 2048] = np.max(err, axis=1)
+        above = err >= eps_s
+        has = above.any(axis=1)
+        k = np.where(has, T - 1 - np.argmax(above[:, ::-1], axis=1), 0)
+        a = grid[k]
+        b = grid[np.minimum(k + 1, T - 1)]
+        tbb = tb[lo : lo + 2048]
+        # start at the linear interpolation of the bracket, then safeguarded Newton steps
+        ea, eb = err[np.arange(len(blk)), k], err[np.arange(len(blk)), np.minimum(k + 1, T - 1)]
+        t = np.where(ea > eb, a + (ea - eps_s) / np.maximum(ea - eb, 1e-300) * (b - a), a)
+        for _ in range(8):
+            e, de = modes.error_and_rate(t, blk)
+            up = e >= eps_s
+            a = np.where(up, t, a)
+            b = np.where(up, b, t)
+            newton = t - (e - eps_s) / np.where(de == 0.0, -1e-300, de)
+            t = np.where((newton > a) & (newton < b), newton, 0.5 * (a + b))
+        a = t
+        res = np.where(k == T - 1, tbb, a)
+        exact[lo : lo + 2048] = np.where(has & (tbb > 0), res, 0.0)
+    return DwellResult(out_norm, np.linalg.norm(eps0, axis=1), paper_dwell_time(out_norm, eps_s, alpha), tb, exact, peak)
+
+
+def max_initial_error(modes: Modes, C: np.ndarray, direction, eps_s: float, available_s: float, alpha_paper: float) -> tuple[float, float]:
+    """Largest ‖C ε0‖ along ``direction`` for which the dwell time still fits ``available_s``.
+
+    Paper: τ = ln(s/ε_s)/α + 1 ≤ T  ⇔  s ≤ ε_s e^{α (T − 1)}.
+    Exact: ε scales linearly with s, so with d = ε0/‖C ε0‖ the exact dwell ≤ T iff
+    ``s · sup_{t ≥ T} ‖C e^{A1 t} d‖ ≤ ε_s``; the sup lies before the bound time of d.
+    """
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(C @ d)
+    paper = eps_s * float(np.exp(alpha_paper * (available_s - 1.0)))
+    # beyond t_far the bound of d is below 1e-12 of its start; sup over [T, t_far] densely
+    t_far = available_s + float(bound_dwell_time(modes, d, 1e-12 * max(1.0, float(modes.bound(np.array([0.0]), d)[0])))[0]) + 1.0
+    grid = np.linspace(available_s, t_far, 4000)
+    sup = float(np.max(modes.error(grid, d)))
+    return paper, (eps_s / sup if sup > 0 else float("inf"))

@@ -1,0 +1,74 @@
+"""A mission as data (pure): waypoints with times, continuity, tolerance, design choice."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .exosystem import HybridExosystem
+from .planner import Segment, build_segments, exosystem_for
+from .vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class DesignChoice:
+    """What the mission (or the CLI) asks of the regulator design."""
+
+    plant: str = "attitude"
+    gain: str = "lqr"
+    poles: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A mission in the model frame (north-west-up, metres from home).
+
+    ``construction`` holds the user's construction points per segment (``p1_m``/``p2_m``,
+    c1 only), already converted to the model frame.
+    """
+
+    name: str
+    waypoints_m: np.ndarray  # (N+1, 3)
+    times_s: np.ndarray  # (N+1,)
+    closed: bool = False
+    continuity: str = "c1"
+    permissible_error_m: float = 0.01
+    yaw_rad: float = 0.0
+    start_state: np.ndarray | None = None  # (12,) model frame
+    construction: tuple[dict, ...] = ()
+    design: DesignChoice = field(default_factory=DesignChoice)
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    source: str = "<memory>"
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.times_s) - 1
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.times_s[-1] - self.times_s[0])
+
+    def segments(self) -> list[Segment]:
+        return build_segments(self.waypoints_m, self.times_s, closed=self.closed, continuity=self.continuity, given=list(self.construction))
+
+    def exosystem(self) -> HybridExosystem:
+        return exosystem_for(self.segments(), self.yaw_rad)
+
+    def start_or_first_waypoint(self) -> np.ndarray:
+        """The mission's start state, or hovering at the first waypoint when it has none."""
+        if self.start_state is not None:
+            return np.asarray(self.start_state, float)
+        x = np.zeros(12)
+        x[[0, 2, 4]] = self.waypoints_m[0]
+        x[10] = self.yaw_rad
+        return x
+
+
+def start_state_from(position_m, yaw_rad: float = 0.0, velocity_m_s=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """A 12-state (model frame) at rest attitude with the given position, velocity and yaw."""
+    x = np.zeros(12)
+    x[[0, 2, 4]] = position_m
+    x[[1, 3, 5]] = velocity_m_s
+    x[10] = yaw_rad
+    return x

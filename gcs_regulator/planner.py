@@ -1,0 +1,141 @@
+"""Mission → Bézier segments (section 3.1, 3.3) → exosystem initial conditions (eq. (22)).
+
+Pure: takes waypoints and times, returns frozen dataclasses and arrays.  Two ways to get
+the construction points:
+
+* ``c1`` — the paper's rule (DESIGN.md, reverse-engineered from the example and exact to
+  every printed digit): segment 1 takes both points as given; a later segment's missing
+  first point comes from *time-scaled C1 continuity*
+  P1_j = P3_{j−1} + (T_j/T_{j−1})(P3_{j−1} − P2_{j−1}); intermediate segments take their
+  second point as given; a closed path's last second point comes from C1 closure with
+  segment 1, P2_N = P0_1 − (T_N/T_1)(P1_1 − P0_1); an open path's last second point is the
+  end waypoint (zero end velocity) unless given.
+* ``c2`` — the C2 cubic spline through the waypoints at their times (periodic when closed,
+  clamped with zero end velocities when open), from scipy, converted to Bézier form:
+  P1 = P0 + T/3 B′(t_j), P2 = P3 − T/3 B′(t_{j+1}).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+from .exosystem import HybridExosystem
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One cubic Bézier segment on [t_start_s, t_end_s] (model frame, metres)."""
+
+    index: int  # from 1, as in the paper
+    t_start_s: float
+    t_end_s: float
+    control_points_m: np.ndarray  # (4, 3): P0 (waypoint), P1, P2 (construction), P3 (next waypoint)
+
+    @property
+    def duration_s(self) -> float:
+        return self.t_end_s - self.t_start_s
+
+    def derivatives_at_start(self) -> np.ndarray:
+        """[B, B′, B″, B‴] at t_start per axis, shape (4, 3) — the exosystem's w0 (eq. (22))."""
+        p0, p1, p2, p3 = self.control_points_m
+        T = self.duration_s
+        return np.array([
+            p0,
+            3.0 * (p1 - p0) / T,
+            6.0 * (p0 - 2.0 * p1 + p2) / T**2,
+            6.0 * (-p0 + 3.0 * p1 - 3.0 * p2 + p3) / T**3,
+        ])
+
+    def position(self, t) -> np.ndarray:
+        """B(t) by the Bernstein form (independent of the exosystem's Taylor form)."""
+        s = (np.asarray(t, float) - self.t_start_s) / self.duration_s
+        p0, p1, p2, p3 = self.control_points_m
+        s = s[..., None]
+        return (1 - s) ** 3 * p0 + 3 * s * (1 - s) ** 2 * p1 + 3 * s**2 * (1 - s) * p2 + s**3 * p3
+
+
+def c1_control_points(waypoints_m, times_s, closed: bool, given: list[dict]) -> list[np.ndarray]:
+    """Construction points by the paper's rule; ``given[j]`` may hold ``p1_m`` / ``p2_m``.
+
+    Raises :class:`InputError` naming the segment when a required point is missing.
+    """
+    P = np.asarray(waypoints_m, float)
+    t = np.asarray(times_s, float)
+    n = len(P) - 1
+    T = np.diff(t)
+    given = list(given) + [{}] * (n - len(given))
+    out = []
+    for j in range(n):
+        g = given[j]
+        if j == 0:
+            if "p1_m" not in g or "p2_m" not in g:
+                raise InputError("segments[1]: c1 mode needs both p1_m and p2_m for the first segment")
+            p1 = np.asarray(g["p1_m"], float)
+        elif "p1_m" in g:
+            p1 = np.asarray(g["p1_m"], float)
+        else:
+            prev = out[-1]
+            p1 = prev[3] + (T[j] / T[j - 1]) * (prev[3] - prev[2])
+        last = j == n - 1
+        if "p2_m" in g:
+            p2 = np.asarray(g["p2_m"], float)
+        elif last and closed and n > 1:
+            first = out[0]
+            p2 = first[0] - (T[j] / T[0]) * (first[1] - first[0])
+        elif last:
+            p2 = P[j + 1].copy()
+        else:
+            raise InputError(f"segments[{j + 1}]: c1 mode needs p2_m for an intermediate segment")
+        out.append(np.array([P[j], p1, p2, P[j + 1]]))
+    return out
+
+
+def c2_control_points(waypoints_m, times_s, closed: bool) -> list[np.ndarray]:
+    """Construction points of the C2 cubic spline through the waypoints (scipy CubicSpline)."""
+    from scipy.interpolate import CubicSpline
+
+    P = np.asarray(waypoints_m, float)
+    t = np.asarray(times_s, float)
+    if closed:
+        cs = CubicSpline(t, P, bc_type="periodic", axis=0)
+    else:
+        cs = CubicSpline(t, P, bc_type="clamped", axis=0)
+    v = cs(t, 1)
+    out = []
+    for j in range(len(P) - 1):
+        T = t[j + 1] - t[j]
+        out.append(np.array([P[j], P[j] + T / 3.0 * v[j], P[j + 1] - T / 3.0 * v[j + 1], P[j + 1]]))
+    return out
+
+
+def build_segments(waypoints_m, times_s, *, closed: bool, continuity: str, given: list[dict] | None = None) -> list[Segment]:
+    """The mission's Bézier segments (model frame)."""
+    t = np.asarray(times_s, float)
+    if continuity == "c1":
+        cps = c1_control_points(waypoints_m, t, closed, given or [])
+    elif continuity == "c2":
+        if given:
+            raise InputError("segments: construction points are not allowed in c2 mode (they come from the spline)")
+        cps = c2_control_points(waypoints_m, t, closed)
+    else:
+        raise InputError(f"continuity: unknown mode {continuity!r} (choose c1 or c2)")
+    return [Segment(j + 1, float(t[j]), float(t[j + 1]), cp) for j, cp in enumerate(cps)]
+
+
+def exosystem_for(segments: list[Segment], yaw_rad: float = 0.0) -> HybridExosystem:
+    """Hybrid exosystem (eq. (25)–(29)) of the segments: w0_j per segment, yaw chain held.
+
+    w is ordered as Q expects: [x, x′, x″, x‴, y, …, z, …, ψ, ψ′, ψ″, ψ‴].
+    """
+    w0 = []
+    for seg in segments:
+        d = seg.derivatives_at_start()  # (4 derivs, 3 axes)
+        w0.append(np.concatenate([d[:, 0], d[:, 1], d[:, 2], [yaw_rad, 0.0, 0.0, 0.0]]))
+    end = segments[-1].control_points_m[3]
+    hold = np.zeros(16)
+    hold[[0, 4, 8, 12]] = [end[0], end[1], end[2], yaw_rad]
+    t = np.array([s.t_start_s for s in segments] + [segments[-1].t_end_s])
+    return HybridExosystem(t, np.array(w0), hold)
