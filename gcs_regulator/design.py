@@ -162,8 +162,6 @@ def paper_gain() -> np.ndarray:
 
 
 def _lqr_gain(plant: Plant, q=None, r=None, alpha: float | None = None) -> np.ndarray:
-    import control
-
     defaults = DEFAULT_LQR[plant.name]
     qd = np.diag(np.asarray(q if q is not None else defaults["q"], float))
     rd = np.diag(np.asarray(r if r is not None else defaults["r"], float))
@@ -173,8 +171,10 @@ def _lqr_gain(plant: Plant, q=None, r=None, alpha: float | None = None) -> np.nd
         raise InputError(f"lqr weights: need {n} state weights and {plant.B.shape[1]} input weights")
     # LQR with prescribed degree of stability (Anderson & Moore): solving for A + αI puts
     # every eigenvalue of A − BK left of −α.
-    k, _, _ = control.lqr(plant.A + a * np.eye(n), plant.B, qd, rd)
-    return np.asarray(k, float)
+    # This is the Riccati solve python-control's ``lqr`` performs (tests compare the two);
+    # called directly because importing python-control costs ~0.8 s of CLI start-up.
+    P = sla.solve_continuous_are(plant.A + a * np.eye(n), plant.B, qd, rd)
+    return np.linalg.solve(rd, plant.B.T @ P)
 
 
 def stabilising_gain(plant: Plant, gain: str = "lqr", poles=None, K=None, q=None, r=None, alpha=None) -> np.ndarray:

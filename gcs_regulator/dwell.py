@@ -155,7 +155,9 @@ def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: fl
         tbb = tb[lo : lo + 2048]
         # start at the linear interpolation of the bracket, then safeguarded Newton steps
         ea, eb = err[np.arange(len(blk)), k], err[np.arange(len(blk)), np.minimum(k + 1, T - 1)]
-        t = np.where(ea > eb, a + (ea - eps_s) / np.maximum(ea - eb, 1e-300) * (b - a), a)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            t = np.clip(a + (ea - eps_s) / (ea - eb) * (b - a), a, b)
+        t = np.where(np.isfinite(t), t, 0.5 * (a + b))
         for _ in range(8):
             e, de = modes.error_and_rate(t, blk)
             up = e >= eps_s

@@ -1,0 +1,223 @@
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from numpy.testing import assert_allclose
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicSpline
+
+from conftest import PAPER_MISSION, X01
+from gcs_regulator.check import run_check
+from gcs_regulator.cli import main
+from gcs_regulator.design import design
+from gcs_regulator.dwell import Modes, dwell_times, paper_dwell_time
+from gcs_regulator.mission_file import mission_from_dict
+from gcs_regulator.planner import build_segments
+from gcs_regulator.plants import attitude_plant, rotor_plant
+
+F = lambda a, b: a / b  # noqa: E731
+
+PRINTED_W0 = {
+    # DESIGN.md: y(0), z(0) start with 3 and 1 (printed 5); z(0)'s last entry is 3/2000.
+    1: [5, -3 / 5, 3 / 50, 0, 3, -3 / 20, 3 / 40, -9 / 1000, 1, 3 / 20, 0, 3 / 2000],
+    2: [5, 3 / 5, -7 / 150, -1 / 2250, 3, -9 / 20, -2 / 75, 1 / 360, 6, 9 / 20, -1 / 30, -1 / 1000],
+    3: [0, -1, 49 / 400, -147 / 32000, -10, 0, 21 / 400, -35 / 12043, 0, -1, 89 / 800, -33 / 8000],
+}
+
+
+def test_paper_w0_equal_printed(paper_mission):
+    w0 = paper_mission.exosystem().w0
+    for j, printed in PRINTED_W0.items():
+        # -35/12043 is the paper's rounding of -93/32000 (equal to 6 significant digits)
+        assert_allclose(w0[j - 1][:12], printed, rtol=2e-6, atol=1e-15)
+        assert_allclose(w0[j - 1][12:], 0.0)
+
+
+def test_initial_error_and_table1(paper_mission, paper_design):
+    r = run_check(paper_mission, paper_design, X01)
+    assert r.segments[0].initial_error_norm == pytest.approx(6.083, abs=5e-4)
+    table1 = {6.083: 7.4107, 10.1: 7.92, 17.41: 8.4622, 86.27: 10.0627, 913.5: 12.4225}
+    for norm, tau in table1.items():
+        assert round(float(paper_dwell_time(norm, 0.01, 1.0)), 4) == pytest.approx(tau, abs=1.1e-4 if tau != 7.92 else 3e-3)
+    assert r.segments[0].dwell_time_exact_s == pytest.approx(8.842, abs=1e-3)
+    assert r.segments[0].dwell_time_bound_s == pytest.approx(9.004, abs=1e-3)
+    peaks = [s.peak_error_m for s in r.segments[1:]]
+    assert_allclose(peaks, [0.016, 0.022, 0.019], atol=1e-3)  # DESIGN.md: C1 joins climb back above eps_s
+
+
+def test_bound_is_an_upper_bound_and_exact_is_last_crossing(paper_design):
+    modes = Modes.of(paper_design.A1, paper_design.plant.C)
+    rng = np.random.default_rng(5)
+    eps0 = rng.normal(size=(20, 12))
+    res = dwell_times(modes, paper_design.plant.C, eps0, 0.01)
+    t = np.linspace(0, 15, 3001)
+    err = modes.error(t, eps0)
+    assert np.all(modes.bound(t, eps0) >= err - 1e-12)
+    for i in range(20):
+        after = t > res.exact_s[i] + 1e-6
+        assert np.all(err[i, after] < 0.01)
+        assert res.exact_s[i] <= res.bound_s[i] + 1e-9
+
+
+def _brute_force_exact(d, eps0, eps_s):
+    A1, C = d.A1, d.plant.C
+    sol = solve_ivp(lambda t, x: A1 @ x, (0, 30), eps0, method="DOP853", rtol=1e-12, atol=1e-14, dense_output=True)
+    t = np.arange(0, 30, 1e-4)
+    e = np.linalg.norm(C @ sol.sol(t), axis=0)
+    idx = np.nonzero(e >= eps_s)[0]
+    return 0.0 if idx.size == 0 else t[idx[-1]]
+
+
+def test_exact_dwell_matches_brute_force_paper_mission(paper_mission, paper_design):
+    r = run_check(paper_mission, paper_design, X01)
+    eps0 = X01 - paper_design.Pi @ paper_mission.exosystem().w0[0]
+    assert abs(_brute_force_exact(paper_design, eps0, 0.01) - r.segments[0].dwell_time_exact_s) < 1e-3
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 10_000))
+def test_exact_dwell_matches_brute_force_random_missions(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 4))
+    wp = rng.uniform(-10, 10, size=(n + 1, 3))
+    times = np.cumsum(np.r_[0, rng.uniform(8, 25, size=n)])
+    doc = {"mission": {"continuity": "c2", "permissible_error_m": 0.01,
+                       "start_state": list(np.r_[wp[0] + rng.normal(scale=3, size=3), 0, 0, 0][[0, 3, 1, 4, 2, 5]]) + [0] * 6},
+           "waypoints": [{"position_m": list(p), "time_s": float(t)} for p, t in zip(wp, times)]}
+    doc["mission"]["start_state"] = [float(v) for v in doc["mission"]["start_state"]]
+    m = mission_from_dict(doc)
+    d = design(attitude_plant())
+    r = run_check(m, d)
+    eps0 = m.start_state - d.Pi @ m.exosystem().w0[0]
+    assert abs(_brute_force_exact(d, eps0, 0.01) - r.segments[0].dwell_time_exact_s) < 1e-3
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_c2_agrees_with_cubic_spline(closed):
+    rng = np.random.default_rng(3)
+    wp = rng.uniform(-5, 5, size=(5, 3))
+    if closed:
+        wp[-1] = wp[0]
+    t = np.array([0.0, 7.0, 15.0, 26.0, 33.0])
+    segs = build_segments(wp, t, closed=closed, continuity="c2")
+    cs = CubicSpline(t, wp, bc_type="periodic" if closed else "clamped", axis=0)
+    for s in segs:
+        d = s.derivatives_at_start()  # value and three derivatives at the join
+        for k in range(4):
+            assert_allclose(d[k], cs(s.t_start_s + 1e-300 * 0, k) if k < 3 else cs(s.t_start_s, 3), atol=1e-9)
+        mid = 0.5 * (s.t_start_s + s.t_end_s)
+        assert_allclose(s.position(np.array([mid]))[0], cs(mid), atol=1e-9)
+
+
+def test_exosystem_reproduces_bezier(paper_mission):
+    exo = paper_mission.exosystem()
+    for s in paper_mission.segments():
+        t = np.linspace(s.t_start_s, s.t_end_s - 1e-9, 50)
+        w = exo(t)
+        assert_allclose(w[:, [0, 4, 8]], s.position(t), atol=1e-9)
+    assert_allclose(exo(np.array([500.0]))[0][[0, 4, 8]], [5, 3, 1])
+    assert exo.timer(np.array([10.0]))[0] == pytest.approx(0.5)
+
+
+def test_check_cli_json(capsys):
+    rc = main(["check", PAPER_MISSION, "--json", "--plant", "rotor", "--gain", "paper"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0 and out["feasible"] is True
+    seg = out["segments"][0]
+    for key in ("index", "t_start_s", "t_end_s", "control_points_m", "w0", "initial_error_norm", "initial_state_error_norm",
+                "dwell_time_paper_s", "dwell_time_bound_s", "dwell_time_exact_s", "available_s", "feasible", "peak_tilt_rad"):
+        assert key in seg
+    assert seg["index"] == 1 and len(seg["w0"]) == 16 and np.array(seg["control_points_m"]).shape == (4, 3)
+    assert set(out["max_initial_error_m"]) == {"paper", "exact"}
+    assert out["design"] == {"plant": "rotor", "gain": "paper"}
+
+
+def test_check_infeasible_mission_exit_1(capsys):
+    from conftest import ROOT
+
+    rc = main(["check", str(ROOT / "missions" / "tight_sprint.toml")])
+    assert rc == 1
+    assert "INFEASIBLE" in capsys.readouterr().out
+
+
+def test_check_start_override_and_plot(tmp_path, capsys):
+    png = tmp_path / "c.png"
+    rc = main(["check", PAPER_MISSION, "--start", "5,3,1", "--plot", str(png)])
+    assert rc == 0 and png.stat().st_size > 10_000
+    assert "FEASIBLE" in capsys.readouterr().out
+
+
+GOOD = """
+[mission]
+name = "t"
+continuity = "c1"
+[[waypoints]]
+position_m = [0, 0, 1]
+time_s = 0
+[[waypoints]]
+position_m = [5, 0, 1]
+time_s = 10
+[[segments]]
+p1_m = [1, 0, 1]
+p2_m = [4, 0, 1]
+"""
+
+BAD = [
+    (GOOD.replace("time_s = 10", "time_s = 0"), "strictly increasing"),
+    (GOOD.split("[[waypoints]]\nposition_m = [5")[0], "at least 2 waypoints"),
+    (GOOD.replace("[0, 0, 1]", "[0, 0]"), "waypoints[1].position_m: expected 3 numbers"),
+    (GOOD.replace("[0, 0, 1]", "[0, nan, 1]"), "finite"),
+    (GOOD.replace('name = "t"', 'name = "t"\ncolour = 1'), "unknown key 'colour'"),
+    (GOOD.replace('continuity = "c1"', 'continuity = "c2"'), "not allowed"),
+    (GOOD.replace('continuity = "c1"', 'continuity = "c3"'), "continuity"),
+    (GOOD.replace("p1_m = [1, 0, 1]\n", ""), "needs p1_m and p2_m"),
+    (GOOD.replace('name = "t"', 'name = "t"\nclosed = true'), "closed mission must end"),
+    (GOOD.replace('name = "t"', 'name = "t"\npermissible_error_m = -1'), "permissible_error_m"),
+    (GOOD.replace('name = "t"', 'name = "t"\nstart_state = [1, 2]'), "start_state"),
+    (GOOD + "[[segments]]\np2_m = [1, 1, 1]\n", "only 1 segments"),
+    (GOOD + "[design]\nplant = 'wing'\n", "plant"),
+    (GOOD.replace("time_s = 10", 'time_s = "ten"'), "time_s"),
+    ("[mission\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("content,msg", BAD)
+def test_bad_mission_one_line_exit_2(tmp_path, capsys, content, msg):
+    f = tmp_path / "m.toml"
+    f.write_text(content)
+    assert main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert msg in err, err
+    assert str(f) in err and err.count("\n") == 1
+
+
+def test_missing_file_and_bad_start(tmp_path, capsys):
+    assert main(["check", str(tmp_path / "none.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["check", PAPER_MISSION, "--start", "1,2"]) == 2
+    assert "--start" in capsys.readouterr().err
+
+
+def test_good_mission_passes(tmp_path, capsys):
+    f = tmp_path / "m.toml"
+    f.write_text(GOOD)
+    assert main(["check", str(f)]) == 0
+
+
+def test_ned_frame_converts(tmp_path):
+    f = tmp_path / "m.toml"
+    f.write_text(GOOD.replace('name = "t"', 'name = "t"\nframe = "ned"'))
+    from gcs_regulator.mission_file import load_mission
+
+    m = load_mission(str(f))
+    assert_allclose(m.waypoints_m[0], [0, 0, -1])
+
+
+def test_other_missions_load():
+    from conftest import ROOT
+    from gcs_regulator.mission_file import load_mission
+
+    for p in (ROOT / "missions").glob("*.toml"):
+        load_mission(str(p))
