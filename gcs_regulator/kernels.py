@@ -1,0 +1,184 @@
+"""Compiled closed-loop kernels: the model's own source, compiled by numba.
+
+The functions of :mod:`gcs_regulator.model` are recompiled here from their *code objects*
+with globals that point at the compiled siblings, so there is exactly one source of the
+dynamics (the plain-numpy functions stay importable without numba, for linearisation,
+complex steps and batches).  If numba is missing the same code runs interpreted.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numpy as np
+
+from . import model
+
+_LOCAL = ("flow_into", "control_into", "linear_into", "closed_loop")
+_ORDER = ("mix", "unmix", "rigid_body", "wrap_angle", "attitude_torques", "rotor_rhs", "attitude_rhs")
+
+
+def flow_into(w, w0, dt):
+    """w = e^{S dt} w0 for stacked chains of 4 (eq. (21)), written into ``w``."""
+    for c in range(w0.shape[0] // 4):
+        a0 = w0[4 * c]
+        a1 = w0[4 * c + 1]
+        a2 = w0[4 * c + 2]
+        a3 = w0[4 * c + 3]
+        w[4 * c] = a0 + a1 * dt + a2 * dt * dt / 2.0 + a3 * dt * dt * dt / 6.0
+        w[4 * c + 1] = a1 + a2 * dt + a3 * dt * dt / 2.0
+        w[4 * c + 2] = a2 + a3 * dt
+        w[4 * c + 3] = a3
+
+
+def control_into(uraw, u, u_trim, K, L, x, w, u_lo, u_hi):
+    """uraw = u_trim − K x + L w; u = uraw limited to [u_lo, u_hi]."""
+    for i in range(u.shape[0]):
+        acc = u_trim[i]
+        for k in range(x.shape[0]):
+            acc -= K[i, k] * x[k]
+        for k in range(w.shape[0]):
+            acc += L[i, k] * w[k]
+        uraw[i] = acc
+        u[i] = min(max(acc, u_lo[i]), u_hi[i])
+
+
+def linear_into(out, A, B, x, u, u_trim):
+    """out = A x + B (u − u_trim)."""
+    for i in range(x.shape[0]):
+        acc = 0.0
+        for k in range(x.shape[0]):
+            acc += A[i, k] * x[k]
+        for k in range(u.shape[0]):
+            acc += B[i, k] * (u[k] - u_trim[k])
+        out[i] = acc
+
+
+def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps,
+                wind, record_every, out_t, out_x, out_u, out_uraw, out_sat, out_j):
+    """Fixed-step RK4 of the hybrid closed loop (eq. (26)–(29)); jumps land on step boundaries.
+
+    ``kind`` 0 = rotor plant, 1 = attitude plant.  ``linear`` integrates ẋ = A x + B (u − u_trim)
+    instead of the nonlinear model.  ``hold_every`` = 0: continuous control evaluated at every
+    RK4 stage; k > 0: sample-and-hold, u computed every k steps from the state
+    ``delay_steps`` steps old.  Segment j spans ``steps[j]`` steps of (seg_t[j+1]−seg_t[j])/steps[j].
+    Writes every ``record_every``-th step into the ``out_*`` arrays; returns the count written.
+    """
+    n = x0.shape[0]
+    x = x0.copy()
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    xs = np.empty(n)
+    u = u_trim.copy()
+    uraw = u_trim.copy()
+    w = np.empty(w0s.shape[1])
+    nh = delay_steps + 1
+    hist = np.empty((nh, n))
+    for i in range(nh):
+        hist[i] = x0
+    mass = p[_M]
+    n_seg = steps.shape[0]
+    k = 0
+    rec = 0
+    for j in range(n_seg):
+        t0 = seg_t[j]
+        h = (seg_t[j + 1] - t0) / steps[j]
+        w0 = w0s[j]
+        for s in range(steps[j] + (1 if j == n_seg - 1 else 0)):
+            t = t0 + s * h
+            dt = s * h
+            flow_into(w, w0, dt)
+            xm = hist[(k + 1) % nh] if delay_steps > 0 else x
+            if hold_every == 0 or k % hold_every == 0:
+                control_into(uraw, u, u_trim, K, L, xm, w, u_lo, u_hi)
+            if k % record_every == 0:
+                out_t[rec] = t
+                out_x[rec] = x
+                out_u[rec] = u
+                out_uraw[rec] = uraw
+                out_j[rec] = j
+                if kind == 1:
+                    th, tx, ty, tz = attitude_torques(x, u, p)
+                    _, sat = unmix(th, tx, ty, tz, p)
+                    out_sat[rec] = sat
+                else:
+                    out_sat[rec] = 0
+                    for i in range(u.shape[0]):
+                        if u[i] != uraw[i]:
+                            out_sat[rec] += 1
+                rec += 1
+            if s == steps[j]:
+                break
+            # RK4 stages; continuous control re-evaluates u at each stage
+            for stage in range(4):
+                if stage == 0:
+                    kk = k1
+                    for i in range(n):
+                        xs[i] = x[i]
+                    ts = 0.0
+                elif stage == 1:
+                    kk = k2
+                    for i in range(n):
+                        xs[i] = x[i] + 0.5 * h * k1[i]
+                    ts = 0.5 * h
+                elif stage == 2:
+                    kk = k3
+                    for i in range(n):
+                        xs[i] = x[i] + 0.5 * h * k2[i]
+                    ts = 0.5 * h
+                else:
+                    kk = k4
+                    for i in range(n):
+                        xs[i] = x[i] + h * k3[i]
+                    ts = h
+                if hold_every == 0:
+                    flow_into(w, w0, dt + ts)
+                    control_into(uraw, u, u_trim, K, L, xs, w, u_lo, u_hi)
+                if linear:
+                    linear_into(kk, A, B, xs, u, u_trim)
+                elif kind == 0:
+                    rotor_rhs(xs, u, p, kk)
+                else:
+                    attitude_rhs(xs, u, p, kk)
+                kk[1] += wind[0] / mass
+                kk[3] += wind[1] / mass
+                kk[5] += wind[2] / mass
+            for i in range(n):
+                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            k += 1
+            if delay_steps > 0:
+                hist[k % nh] = x
+            if not np.isfinite(x[0]) or abs(x[0]) + abs(x[2]) + abs(x[4]) > 1e7:
+                return rec
+    return rec
+
+
+def _build():
+    g = dict(vars(model))
+    g.update(np=np, math=math)
+    funcs = {}
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency; stay usable without it
+        numba = None
+    here = globals()
+    for name in _ORDER + _LOCAL:
+        f = getattr(model, name) if name in _ORDER else here[name]
+        nf = types.FunctionType(f.__code__, g, name, f.__defaults__, f.__closure__)
+        g[name] = numba.njit(nogil=True, cache=True)(nf) if numba is not None else nf
+        funcs[name] = g[name]
+    return funcs
+
+
+_COMPILED: dict | None = None
+
+
+def compiled() -> dict:
+    """The compiled kernels (built on first use; numba compiles on the first call)."""
+    global _COMPILED
+    if _COMPILED is None:
+        _COMPILED = _build()
+    return _COMPILED
