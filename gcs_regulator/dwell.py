@@ -125,7 +125,7 @@ class DwellResult:
     peak_error_m: np.ndarray  # max ‖ε(t)‖ over t ≥ 0
 
 
-def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: float | None = None, grid_step_s: float = 0.02) -> DwellResult:
+def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: float | None = None, grid_step_s: float = 0.05) -> DwellResult:
     """Paper, bound and exact dwell times for each row of ``eps0`` (state errors, n).
 
     The exact time is bracketed on a grid over [0, bound] (step ≤ 0.5/|λ|max, so a mode

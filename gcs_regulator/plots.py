@@ -60,3 +60,56 @@ def check_figure(report, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def reproduction_figures(mission, report, lin, non, prefix: str) -> None:
+    """Fig. 3–8 of the paper for one design: ``{prefix}_fig*.png``."""
+    plt = _plt()
+    segs = mission.segments()
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    path_axes(ax, segs, flown=non.x[:, [0, 2, 4]])
+    ax.set_title(f"Fig. 3: path ({report.design.plant.name}/{report.design.gain})")
+    fig.tight_layout()
+    fig.savefig(f"{prefix}_fig3_path.png", dpi=100)
+    plt.close(fig)
+
+    fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for ax, (i, name) in zip(axs, [(0, "x north"), (2, "y west"), (4, "z up")]):
+        ax.plot(non.t_s, non.w[:, [0, 4, 8][i // 2]], "k--", lw=1, label="exosystem Qw")
+        ax.plot(non.t_s, non.x[:, i], lw=1, label="quadrotor (nonlinear)")
+        for t in non.jump_times_s:
+            ax.axvline(t, color="gray", lw=0.5)
+        ax.set_ylabel(f"{name} (m)")
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=8)
+    axs[-1].set_xlabel("t (s)")
+    axs[0].set_title("Fig. 4–6: tracking per axis")
+    fig.tight_layout()
+    fig.savefig(f"{prefix}_fig4_6_tracking.png", dpi=100)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.semilogy(lin.t_s, np.maximum(lin.error_norm, 1e-12), lw=1, label="linear")
+    ax.semilogy(non.t_s, np.maximum(non.error_norm, 1e-12), lw=1, label="nonlinear")
+    ax.axhline(mission.permissible_error_m, color="tab:red", ls="--", lw=1, label="eps_s")
+    for t in non.jump_times_s:
+        ax.axvline(t, color="gray", lw=0.5)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("||e|| (m)")
+    ax.set_title("Fig. 7: tracking error, linear vs nonlinear")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(f"{prefix}_fig7_error.png", dpi=100)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(9, 3))
+    ax.plot(non.t_s, non.tau, lw=1)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("tau")
+    ax.set_title("Fig. 8: timer tau (eq. (26), (28))")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(f"{prefix}_fig8_timer.png", dpi=100)
+    plt.close(fig)

@@ -1,0 +1,159 @@
+"""``gcs-regulator reproduce``: regenerate the paper's results section (section 3.3–3.4).
+
+:func:`reproduce_numbers` is pure (numbers only); :func:`write_report` draws the figures and
+writes ``report.md`` beside them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .check import run_check
+from .design import Design, design
+from .mission import Mission
+from .plants import make_plant
+from .simulate import SimResult, simulate
+
+X01 = np.array([9, 0, 7, 0, -1, 0, 0, 0, 0, 0, 1, 0], dtype=float)
+TABLE1_NORMS = (6.083, 10.1, 17.41, 86.27, 913.5)
+#: The paper's Table 1: τ_D, arrival (linear), final error linear, final error nonlinear.
+TABLE1_PAPER = {
+    6.083: (7.4107, 7.4105, 0.01028, "0.02244 m"),
+    10.1: (7.92, 7.92, 0.0117, "fail"),
+    17.41: (8.4622, 8.4602, 0.01042, "fail"),
+    86.27: (10.0627, 10.0621, 0.01039, "fail"),
+    913.5: (12.4225, 12.42, 0.0112, "fail"),
+}
+PAPER_DWELL_J = {2: 32.9361, 3: 58.3482, 4: 95.9947}
+
+
+@dataclass(frozen=True)
+class Table1Row:
+    norm_m: float
+    tau_paper_alpha1_s: float
+    tau_paper_alpha_s: float
+    tau_exact_s: float
+    arrival_linear_s: float
+    arrival_nonlinear_s: float
+    error_at_tau_linear_m: float
+    error_at_tau_nonlinear_m: float
+    final_error_linear_m: float
+    final_error_nonlinear_m: float
+    verdict: str  # "tracked" or "fail: <reasons>"
+
+
+def nonlinear_verdict(r: SimResult, eps_s: float, plant_name: str) -> str:
+    """What counts as failure on the nonlinear model: error not below ε_s by the segment's
+    end, actuator saturation (rotor plant: a rotor at 0 or its limit; attitude plant: the
+    commanded thrust clipped to [0, max]), tilt beyond 90°, or divergence."""
+    reasons = []
+    if r.diverged or not np.all(np.isfinite(r.x)):
+        reasons.append("diverged")
+    else:
+        if r.error_norm[-1] >= eps_s:
+            reasons.append(f"error {r.error_norm[-1]:.3g} m >= eps_s at segment end")
+        if r.peak_tilt_rad > math.pi / 2:
+            reasons.append(f"tilt {math.degrees(r.peak_tilt_rad):.0f} deg > 90 deg")
+    if plant_name == "rotor":
+        saturated = bool(np.any(r.saturated > 0))
+    else:  # the autopilot's own rotor clipping is its business; the commanded thrust clip is ours
+        saturated = bool(np.any(r.u[:, 0] != r.u_unclipped[:, 0]))
+    if saturated:
+        reasons.append("rotor saturation" if plant_name == "rotor" else "thrust saturation")
+        if len(reasons) == 1:
+            reasons[-1] += " (the error still reached eps_s)"
+    return "tracked" if not reasons else "fail: " + ", ".join(reasons)
+
+
+def _error_at(r: SimResult, t: float) -> float:
+    k = min(int(np.searchsorted(r.t_s, t)), len(r.t_s) - 1)
+    return float(r.error_norm[k])
+
+
+def table1(mission: Mission, d: Design, dt: float = 1e-3) -> list[Table1Row]:
+    """Table 1: start states along the x01 error direction scaled to the five norms."""
+    eps_s = mission.permissible_error_m
+    w01 = mission.exosystem().w0[0]
+    e01 = X01 - d.Pi @ w01
+    direction = e01 / np.linalg.norm(d.plant.C @ e01)
+    rows = []
+    for norm in TABLE1_NORMS:
+        x0 = d.Pi @ w01 + norm * direction
+        chk = run_check(mission, d, x0)
+        s = chk.segments[0]
+        lin = simulate(mission, d, x0, model="linear", dt=dt, n_segments=1, record_every=1)
+        non = simulate(mission, d, x0, model="nonlinear", dt=dt, n_segments=1, record_every=1)
+        verdict = nonlinear_verdict(non, eps_s, d.plant.name)
+        arr_non = non.arrival_time(eps_s) if verdict == "tracked" else float("nan")
+        rows.append(Table1Row(norm, s.dwell_time_paper_alpha1_s, s.dwell_time_paper_s, s.dwell_time_exact_s,
+                              lin.arrival_time(eps_s), arr_non,
+                              _error_at(lin, s.dwell_time_paper_alpha1_s), _error_at(non, s.dwell_time_paper_alpha1_s) if not non.diverged else float("nan"),
+                              float(lin.error_norm[-1]), float(non.error_norm[-1]) if not non.diverged else float("nan"), verdict))
+    return rows
+
+
+def _fmt(v, spec=".4f") -> str:
+    return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def write_report(mission: Mission, out_dir: str, dt: float = 1e-3, progress=print) -> str:
+    """Run everything for the paper's K and the default design; write figures and report.md."""
+    from . import plots
+
+    os.makedirs(out_dir, exist_ok=True)
+    designs = [("paper", design(make_plant("rotor", mission.vehicle), "paper")),
+               ("default", design(make_plant(mission.design.plant, mission.vehicle), mission.design.gain))]
+    md = ["# Reproduction of the paper's results (section 3.3–3.4)", "",
+          f"Mission `{mission.source}` ({mission.name}), start state x01 = {X01.tolist()}, eps_s = {mission.permissible_error_m} m, "
+          f"RK4 dt = {dt * 1e3:g} ms with every jump on a step boundary.", "",
+          "Misprints of the paper corrected as in DESIGN.md (A(4,7) = -g, B sign pattern, C(2,3), Pi(2,2), Pi(12,14), y(0), z(0), "
+          "z(0)'s last entry 3/2000, the copied j=4 vectors).", ""]
+    for tag, d in designs:
+        label = f"{d.plant.name}/{d.gain}"
+        progress(f"reproduce: {tag} design ({label}) ...")
+        chk = run_check(mission, d, X01)
+        lin = simulate(mission, d, X01, model="linear", dt=dt, hold_s=10.0)
+        non = simulate(mission, d, X01, model="nonlinear", dt=dt, hold_s=10.0)
+        rows = table1(mission, d, dt)
+        prefix = os.path.join(out_dir, tag)
+        plots.reproduction_figures(mission, chk, lin, non, prefix)
+        md += [f"## {'The paper K' if tag == 'paper' else 'The default design'}: plant `{d.plant.name}`, gain `{d.gain}`", "",
+               f"alpha = {d.alpha:.4f} (slowest eigenvalue of A - B K; the paper claims -1"
+               f"{', but its own K gives -0.786' if tag == 'paper' else ''}).", "",
+               "### Table 1 (first jump, start states along the x01 error direction)", "",
+               "| ‖Cε0‖ (m) | τ_D α=1 (ours / paper) | τ_D α design | exact dwell | arrival linear sim (ours / paper) | ‖ε‖ at τ_D linear (ours / paper) | ‖ε‖ at τ_D nonlinear | ‖ε‖ at t=20 s linear | ‖ε‖ at t=20 s nonlinear (paper) | nonlinear |",
+               "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            p = TABLE1_PAPER[r.norm_m]
+            md.append(f"| {r.norm_m:g} | {r.tau_paper_alpha1_s:.4f} / {p[0]} | {r.tau_paper_alpha_s:.4f} | {r.tau_exact_s:.4f} | "
+                      f"{r.arrival_linear_s:.4f} / {p[1]} | {_fmt(r.error_at_tau_linear_m, '.4g')} / {p[2]} | {_fmt(r.error_at_tau_nonlinear_m, '.4g')} | "
+                      f"{r.final_error_linear_m:.3g} | {_fmt(r.final_error_nonlinear_m, '.3g')} ({p[3]}) | {r.verdict} |")
+        md += ["", "Failure on the nonlinear model means: error not below eps_s at the end of segment 1, actuator saturation (rotor plant: a rotor at 0 or 1100 rad/s; attitude plant: commanded thrust clipped), tilt beyond 90 deg, or divergence.",
+               "τ_D with α = 1 reproduces the paper's column; the linear arrival time is the exact dwell time (the paper's 'arrival' column equals its own τ_D "
+               "only because its α = 1 bound happens to be close for this start direction). The paper's 'final error' column is ~eps_s, i.e. the error at τ_D.", ""]
+        md += ["### Dwell time of every jump (from x01)", "",
+               "| j | t_j | ‖ε0‖ state | τ paper (α design) | bound | exact | available | peak ‖ε‖ after jump | paper |", "|---|---|---|---|---|---|---|---|---|"]
+        for s in chk.segments:
+            md.append(f"| {s.index} | {s.t_start_s:g} | {s.initial_state_error_norm:.4g} | {s.dwell_time_paper_s:.4f} | {s.dwell_time_bound_s:.3f} | "
+                      f"{s.dwell_time_exact_s:.3f} | {s.available_s:g} | {s.peak_error_m:.4g} | {PAPER_DWELL_J.get(s.index, 7.4107 if s.index == 1 else '—')} |")
+        md += ["", "The paper's τ_D for j = 2..4 (32.94, 58.35, 95.99 s) cannot be reproduced from its text. Here the dwell time of jump j is measured "
+               "from t_j with ε0_j = x(t_j) − Π w0_j: C1 joins keep the position continuous but jump in B'' and B''', so the attitude/rate error jumps "
+               "and the output error climbs back (peaks above): the paper's claim that later segments stay within 0.01 m does not hold for C1 joins.", "",
+               f"Nonlinear flight of the whole mission: waypoint errors {np.array2string(non.waypoint_errors(), precision=5)} m, "
+               f"peak tilt {math.degrees(non.peak_tilt_rad):.1f} deg, max input {np.max(non.u, axis=0).round(2).tolist()}, "
+               f"final error linear {lin.error_norm[-1]:.3g} m / nonlinear {non.error_norm[-1]:.3g} m (paper: 0.02244 m for the 6.083 m case).", ""]
+        for fig, cap in (("fig3_path", "Fig. 3 — 3-D path, waypoints, construction points, nonlinear flight"),
+                         ("fig4_6_tracking", "Fig. 4–6 — x, y, z tracking against the exosystem (nonlinear model)"),
+                         ("fig7_error", "Fig. 7 — error norm, linear vs nonlinear, eps_s and jumps marked"),
+                         ("fig8_timer", "Fig. 8 — timer τ")):
+            md.append(f"![{cap}]({tag}_{fig}.png)")
+            md.append(f"*{cap}*")
+            md.append("")
+    path = os.path.join(out_dir, "report.md")
+    with open(path, "w") as fh:
+        fh.write("\n".join(md) + "\n")
+    return path

@@ -1,0 +1,69 @@
+"""Benchmarks of the math (run: ``python -m pytest tests/benchmarks --benchmark-enable -m 'not slow or slow'``).
+
+Targets (issues): design ≤ 2 ms; check ≤ 50 ms; dwell for 10 000 starts ≤ 100 ms;
+nonlinear 120 s mission at dt = 1 ms ≥ 100× real time; 1 000 nonlinear 20 s runs ≤ 30 s.
+The tests only measure; they never assert a wall-clock time.
+"""
+
+import numpy as np
+import pytest
+
+from conftest import PAPER_MISSION, X01
+from gcs_regulator.check import run_check
+from gcs_regulator.design import design
+from gcs_regulator.dwell import Modes, dwell_times
+from gcs_regulator.mission_file import load_mission
+from gcs_regulator.plants import make_plant, rotor_plant
+from gcs_regulator.simulate import monte_carlo, simulate
+
+
+def test_bench_full_design_rotor(benchmark):
+    d = benchmark(lambda: design(rotor_plant(), "lqr"))
+    assert d.alpha >= 1
+
+
+def test_bench_francis_only(benchmark):
+    from gcs_regulator.design import solve_francis
+    from gcs_regulator.exosystem import chain_exosystem
+
+    p = rotor_plant()
+    S, Q = chain_exosystem()
+    sol = benchmark(lambda: solve_francis(p.A, p.B, p.C, S, Q))
+    assert sol.residual_sylvester < 1e-9
+
+
+def test_bench_check_paper(benchmark):
+    m = load_mission(PAPER_MISSION)
+    d = design(make_plant("attitude"))
+    r = benchmark(lambda: run_check(m, d, X01))
+    assert r.feasible
+
+
+def test_bench_dwell_10000(benchmark):
+    d = design(rotor_plant(), "paper")
+    m = load_mission(PAPER_MISSION)
+    modes = Modes.of(d.A1, d.plant.C)
+    e0 = X01 - d.Pi @ m.exosystem().w0[0]
+    E = e0[None, :] * np.random.default_rng(0).uniform(0.5, 2.0, (10_000, 1))
+    r = benchmark(lambda: dwell_times(modes, d.plant.C, E, 0.01))
+    assert r.exact_s.shape == (10_000,)
+
+
+def test_bench_nonlinear_120s(benchmark):
+    m = load_mission(PAPER_MISSION)
+    d = design(make_plant("attitude"))
+    simulate(m, d, X01, n_segments=1, dt=0.01)  # compile
+    r = benchmark.pedantic(lambda: simulate(m, d, X01, dt=1e-3), rounds=5, iterations=1)
+    benchmark.extra_info["sim_seconds_per_wall_second"] = 120.0 / benchmark.stats.stats.mean if benchmark.stats else None
+    assert not r.diverged
+
+
+@pytest.mark.slow
+def test_bench_monte_carlo_1000(benchmark):
+    m = load_mission(PAPER_MISSION)
+    d = design(make_plant("attitude"))
+    rng = np.random.default_rng(1)
+    starts = np.zeros((1000, 12))
+    starts[:, [0, 2, 4]] = [5, 3, 1] + rng.normal(scale=3, size=(1000, 3))
+    r = benchmark.pedantic(lambda: monte_carlo(m, d, starts, progress=False), rounds=1, iterations=1)
+    assert r.tracked.mean() > 0.9

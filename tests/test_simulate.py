@@ -1,0 +1,105 @@
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from conftest import PAPER_MISSION, X01
+from gcs_regulator.check import run_check
+from gcs_regulator.cli import main
+from gcs_regulator.design import design
+from gcs_regulator.dwell import Modes
+from gcs_regulator.plants import make_plant
+from gcs_regulator.simulate import monte_carlo, simulate
+
+
+@pytest.fixture(scope="module")
+def default_designs(paper_mission):
+    return {p: design(make_plant(p)) for p in ("rotor", "attitude")}
+
+
+def test_linear_sim_matches_exact_response(paper_mission, paper_design):
+    r = simulate(paper_mission, paper_design, X01, model="linear", dt=1e-3)
+    modes = Modes.of(paper_design.A1, paper_design.plant.C)
+    eps0 = X01 - paper_design.Pi @ paper_mission.exosystem().w0[0]
+    sel = r.t_s < 20.0
+    exact = modes.error(r.t_s[sel], eps0)
+    assert np.max(np.abs(r.error_norm[sel] - exact)) < 1e-6
+    chk = run_check(paper_mission, paper_design, X01)
+    assert abs(r.arrival_time(0.01) - chk.segments[0].dwell_time_exact_s) < 1e-3
+    for j in range(1, 4):  # later jumps too: the check's propagated state is the simulated one
+        assert abs(r.arrival_time(0.01, j) - chk.segments[j].dwell_time_exact_s) < 1e-3
+
+
+@pytest.mark.parametrize("plant", ["rotor", "attitude"])
+def test_rk4_matches_solve_ivp_nonlinear(paper_mission, default_designs, plant):
+    d = default_designs[plant]
+    a = simulate(paper_mission, d, X01, dt=1e-3, n_segments=2, record_every=10)
+    b = simulate(paper_mission, d, X01, dt=1e-3, n_segments=2, record_every=10, method="solve_ivp")
+    assert a.t_s.shape == b.t_s.shape
+    assert_allclose(a.t_s, b.t_s, atol=1e-9)
+    assert np.max(np.abs(a.x[:, [0, 2, 4]] - b.x[:, [0, 2, 4]])) < 1e-5
+
+
+@pytest.mark.parametrize("plant", ["rotor", "attitude"])
+def test_default_design_flies_paper_mission_nonlinear(paper_mission, default_designs, plant):
+    d = default_designs[plant]
+    r = simulate(paper_mission, d, X01, dt=1e-3, record_every=5)
+    assert not r.diverged
+    assert np.all(r.waypoint_errors() < 0.01)
+    assert r.peak_tilt_rad < d.plant.vehicle.tilt_limit_rad
+    if plant == "rotor":
+        assert np.max(r.u) <= 1100.0 and not np.any(r.saturated)
+
+
+def test_paper_gain_nonlinear_arrival(paper_mission, paper_design):
+    """DESIGN.md: the paper's K on the nonlinear rotor model arrives at 8.16 s, tilt 33°, ≤ 356 rad/s."""
+    r = simulate(paper_mission, paper_design, X01, dt=1e-3, n_segments=1)
+    assert r.arrival_time(0.01) == pytest.approx(8.16, abs=0.01)
+    assert np.degrees(r.peak_tilt_rad) == pytest.approx(33.7, abs=0.5)
+    assert np.max(r.u) == pytest.approx(356, abs=1)
+
+
+def test_jump_lands_on_step_boundary(paper_mission, default_designs):
+    r = simulate(paper_mission, default_designs["attitude"], X01, dt=0.0007)  # 20/0.0007 is not an integer
+    for tj in paper_mission.times_s[1:-1]:
+        assert np.any(np.abs(r.t_s - tj) < 1e-12)
+        k = int(np.argmin(np.abs(r.t_s - tj)))
+        assert r.segment[k] == r.segment[k - 1] + 1
+
+
+def test_sample_and_hold_with_delay_still_tracks(paper_mission, default_designs):
+    r = simulate(paper_mission, default_designs["attitude"], X01, dt=1e-3, control_rate_hz=50, delay_s=0.02)
+    assert not r.diverged
+    assert np.all(r.waypoint_errors() < 0.05)
+    # held: the applied input changes only every 20 steps
+    changes = np.nonzero(np.any(np.diff(r.u, axis=0) != 0, axis=1))[0] + 1
+    assert np.all(changes % 20 == 0)
+
+
+def test_wind_and_mass_perturbation_change_the_flight(paper_mission, default_designs):
+    d = default_designs["attitude"]
+    base = simulate(paper_mission, d, X01, n_segments=1, record_every=10)
+    windy = simulate(paper_mission, d, X01, n_segments=1, record_every=10, wind_force_n=(0.5, 0, 0))
+    # a constant force F on a proportional loop leaves a steady offset; x error grows with F
+    assert windy.error[-1, 0] > base.error[-1, 0] + 1e-3
+
+
+def test_monte_carlo_equals_single_runs(paper_mission, default_designs):
+    d = default_designs["attitude"]
+    rng = np.random.default_rng(7)
+    starts = np.zeros((6, 12))
+    starts[:, [0, 2, 4]] = [5, 3, 1] + rng.normal(scale=2, size=(6, 3))
+    mc = monte_carlo(paper_mission, d, starts, progress=False)
+    for i in (0, 5):
+        r = simulate(paper_mission, d, starts[i], n_segments=1, record_every=10)
+        assert mc.final_error_m[i] == pytest.approx(r.error_norm[-1], rel=1e-9)
+        assert mc.arrival_s[i] == pytest.approx(r.arrival_time(0.01), rel=1e-9)
+    assert mc.tracked.all()
+
+
+def test_reproduce_cli(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "--dt", "0.002"]) == 0
+    text = (tmp_path / "report.md").read_text()
+    assert "7.4107 / 7.4107" in text and "12.4225 / 12.4225" in text
+    for tag in ("paper", "default"):
+        for fig in ("fig3_path", "fig4_6_tracking", "fig7_error", "fig8_timer"):
+            assert (tmp_path / f"{tag}_{fig}.png").stat().st_size > 10_000
