@@ -15,8 +15,8 @@ import numpy as np
 
 from . import model
 
-_LOCAL = ("flow_into", "control_into", "linear_into", "closed_loop")
-_ORDER = ("mix", "unmix", "rigid_body", "wrap_angle", "attitude_torques", "rotor_rhs", "attitude_rhs")
+_LOCAL = ("flow_into", "control_into", "linear_into", "closed_loop", "advance")
+_ORDER = ("mix", "unmix", "rigid_body", "wrap_angle", "attitude_torques_ff", "attitude_torques", "rotor_rhs", "attitude_rhs_ff", "attitude_rhs")
 
 
 def flow_into(w, w0, dt):
@@ -154,6 +154,73 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
             if not np.isfinite(x[0]) or abs(x[0]) + abs(x[2]) + abs(x[4]) > 1e7:
                 return rec
     return rec
+
+
+def advance(x, v, ff, attitude_on, armed, p, h, n_steps, ground_z, wind):
+    """The built-in vehicle's physics: ``n_steps`` RK4 steps of the attitude plant, in place.
+
+    ``v = [thrust_n, roll_sp, pitch_sp, yaw_sp]`` (FLU) and body-rate feed-forward ``ff``
+    held over the steps.  Disarmed, the motors are off (zero rotor speeds: it falls).
+    Ground contact at ``z = ground_z``: the vehicle cannot go below it and rests there (velocity,
+    tilt and rates zero) while the thrust does not lift it.  ``wind`` is a constant world
+    force (N).  Returns the number of saturated rotors at the last step.
+    """
+    n = x.shape[0]
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    xs = np.empty(n)
+    u0 = np.zeros(4)
+    mass = p[_M]
+    sat = 0
+    for _ in range(n_steps):
+        for stage in range(4):
+            if stage == 0:
+                kk = k1
+                for i in range(n):
+                    xs[i] = x[i]
+            elif stage == 1:
+                kk = k2
+                for i in range(n):
+                    xs[i] = x[i] + 0.5 * h * k1[i]
+            elif stage == 2:
+                kk = k3
+                for i in range(n):
+                    xs[i] = x[i] + 0.5 * h * k2[i]
+            else:
+                kk = k4
+                for i in range(n):
+                    xs[i] = x[i] + h * k3[i]
+            if armed:
+                attitude_rhs_ff(xs, v, ff[0], ff[1], ff[2], attitude_on, p, kk)
+            else:
+                rotor_rhs(xs, u0, p, kk)
+            kk[1] += wind[0] / mass
+            kk[3] += wind[1] / mass
+            kk[5] += wind[2] / mass
+        for i in range(n):
+            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        if x[4] <= ground_z and x[5] <= 0.0:
+            thrust_up = 0.0
+            if armed:
+                th, tx, ty, tz = attitude_torques_ff(x, v, ff[0], ff[1], ff[2], attitude_on, p)
+                uu, sat = unmix(th, tx, ty, tz, p)
+                thrust_up, _, _, _, _ = mix(uu, p)
+            x[4] = ground_z
+            x[1] = 0.0
+            x[3] = 0.0
+            x[5] = 0.0
+            if thrust_up * math.cos(x[6]) * math.cos(x[8]) <= p[_M] * p[_G]:
+                x[6] = 0.0
+                x[7] = 0.0
+                x[8] = 0.0
+                x[9] = 0.0
+                x[11] = 0.0
+    if armed:
+        th, tx, ty, tz = attitude_torques_ff(x, v, ff[0], ff[1], ff[2], attitude_on, p)
+        _, sat = unmix(th, tx, ty, tz, p)
+    return sat
 
 
 def _build():

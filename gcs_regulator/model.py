@@ -148,15 +148,22 @@ def attitude_torques(x, v, p):
     ANGLE_MAX, PX4's MPC_TILTMAX_AIR); angle error × attitude P → body-rate setpoint;
     rate error × rate P × inertia → torque.
     """
+    return attitude_torques_ff(x, v, 0.0, 0.0, 0.0, 1.0, p)
+
+
+def attitude_torques_ff(x, v, ff_p, ff_q, ff_r, attitude_on, p):
+    """:func:`attitude_torques` with body-rate feed-forward (rad/s, FLU) added to the rate
+    setpoint; ``attitude_on = 0`` drops the angle loop (a pure body-rate command, as
+    SET_ATTITUDE_TARGET with ATTITUDE_IGNORE asks)."""
     phi_sp = v[1]
     th_sp = v[2]
     tilt = np.sqrt(phi_sp.real * phi_sp.real + th_sp.real * th_sp.real)
     scale = np.minimum(1.0, p[_TILT] / np.maximum(tilt, 1e-12))
     phi_sp = phi_sp * scale
     th_sp = th_sp * scale
-    p_sp = p[_KA_RP] * (phi_sp - x[6])
-    q_sp = p[_KA_RP] * (th_sp - x[8])
-    r_sp = p[_KA_Y] * wrap_angle(v[3] - x[10])
+    p_sp = attitude_on * p[_KA_RP] * (phi_sp - x[6]) + ff_p
+    q_sp = attitude_on * p[_KA_RP] * (th_sp - x[8]) + ff_q
+    r_sp = attitude_on * p[_KA_Y] * wrap_angle(v[3] - x[10]) + ff_r
     tau_x = p[_IXX] * p[_KR_RP] * (p_sp - x[7])
     tau_y = p[_IYY] * p[_KR_RP] * (q_sp - x[9])
     tau_z = p[_IZZ] * p[_KR_Y] * (r_sp - x[11])
@@ -168,7 +175,12 @@ def attitude_rhs(x, v, p, out):
 
     This is the code the built-in vehicle runs; its linearisation is the design model.
     """
-    thrust, tau_x, tau_y, tau_z = attitude_torques(x, v, p)
+    return attitude_rhs_ff(x, v, 0.0, 0.0, 0.0, 1.0, p, out)
+
+
+def attitude_rhs_ff(x, v, ff_p, ff_q, ff_r, attitude_on, p, out):
+    """:func:`attitude_rhs` with body-rate feed-forward (see :func:`attitude_torques_ff`)."""
+    thrust, tau_x, tau_y, tau_z = attitude_torques_ff(x, v, ff_p, ff_q, ff_r, attitude_on, p)
     u, _ = unmix(thrust, tau_x, tau_y, tau_z, p)
     thrust, tau_x, tau_y, tau_z, omega = mix(u, p)
     return rigid_body(x, thrust, tau_x, tau_y, tau_z, omega, p, out)

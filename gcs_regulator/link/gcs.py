@@ -1,0 +1,162 @@
+"""The ground side of a MAVLink link: heartbeat, commands with acks, parameters, telemetry.
+
+Every message received or sent passes through :attr:`on_message` (the flight log).  The
+receive path always *drains* the socket and keeps only the freshest sample of each
+telemetry type, so control never acts on a stale queued message.  Timeouts raise
+:class:`~gcs_regulator.errors.LinkTimeout` (never a silent ``None``).
+"""
+
+from __future__ import annotations
+
+import select
+import time
+from typing import Callable
+
+from ..errors import LinkError, LinkTimeout
+from .mavlink import connect, mavlink
+
+RESULT_NAMES = {v: k[len("MAV_RESULT_"):] for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int) and not k.endswith("ENUM_END")}
+
+
+class GroundLink:
+    """A ground station's view of one vehicle (system/component learned from its heartbeat)."""
+
+    def __init__(self, url: str, source_system: int = 255, source_component: int = 190, signing_key: bytes | None = None,
+                 on_message: Callable | None = None) -> None:
+        self.url = url
+        self.conn = connect(url, source_system, source_component)
+        if signing_key is not None:
+            self.conn.setup_signing(signing_key, sign_outgoing=True)
+        self.on_message = on_message
+        self.target_system = 0
+        self.target_component = 0
+        self.heartbeat = None
+        self.latest: dict[str, object] = {}
+        self.latest_wall: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+        self.statustexts: list[str] = []
+        self._acks: list = []
+        self._params: dict[str, float] = {}
+        self.sent = 0
+
+    # -- low level ---------------------------------------------------------------------
+    def fileno_socket(self):
+        return getattr(self.conn, "port", None)
+
+    def send(self, msg) -> None:
+        self.conn.mav.send(msg)
+        self.sent += 1
+        if self.on_message is not None:
+            self.on_message("out", msg)
+
+    def poll(self, timeout: float = 0.0) -> list:
+        """Wait up to ``timeout`` s for data, then drain everything available."""
+        sock = self.fileno_socket()
+        if timeout > 0 and sock is not None:
+            select.select([sock], [], [], timeout)
+        elif timeout > 0:
+            time.sleep(timeout)
+        got = []
+        while True:
+            msg = self.conn.recv_msg()
+            if msg is None:
+                break
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
+                self.counts["BAD_DATA"] = self.counts.get("BAD_DATA", 0) + 1
+                continue
+            if self.target_system and msg.get_srcSystem() != self.target_system:
+                continue
+            now = time.monotonic()
+            self.counts[kind] = self.counts.get(kind, 0) + 1
+            self.latest[kind] = msg
+            self.latest_wall[kind] = now
+            if kind == "HEARTBEAT" and msg.get_srcComponent() == (self.target_component or msg.get_srcComponent()):
+                self.heartbeat = msg
+            elif kind == "COMMAND_ACK":
+                self._acks.append(msg)
+            elif kind == "PARAM_VALUE":
+                pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+                self._params[pid.rstrip("\x00")] = msg.param_value
+            elif kind == "STATUSTEXT":
+                self.statustexts.append(msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace"))
+            if self.on_message is not None:
+                self.on_message("in", msg)
+            got.append(msg)
+        return got
+
+    # -- steps -------------------------------------------------------------------------
+    def wait_heartbeat(self, timeout: float = 10.0):
+        """Wait for an autopilot's HEARTBEAT (not a GCS's) and remember its ids."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            # a udpin link cannot send before it has heard the peer; a udpout one should say hello
+            if not getattr(self.conn, "udp_server", False):
+                self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+            for msg in self.poll(0.2):
+                if msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID and msg.type != mavlink.MAV_TYPE_GCS:
+                    self.target_system = msg.get_srcSystem()
+                    self.target_component = msg.get_srcComponent()
+                    self.heartbeat = msg
+                    return msg
+        raise LinkTimeout(f"no vehicle heartbeat on {self.url} within {timeout:g} s")
+
+    def command(self, command: int, *params: float, timeout: float = 3.0, retries: int = 3) -> int:
+        """COMMAND_LONG and wait for its COMMAND_ACK; returns the MAV_RESULT."""
+        p = list(params) + [0.0] * (7 - len(params))
+        for attempt in range(retries):
+            self._acks = [a for a in self._acks if a.command != command]
+            self.send(self.conn.mav.command_long_encode(self.target_system, self.target_component, command, attempt, *p))
+            deadline = time.monotonic() + timeout / retries
+            while time.monotonic() < deadline:
+                self.poll(0.02)
+                for a in self._acks:
+                    if a.command == command:
+                        self._acks.remove(a)
+                        return int(a.result)
+        raise LinkTimeout(f"no COMMAND_ACK for command {command} within {timeout:g} s")
+
+    def command_ok(self, command: int, *params: float, what: str, timeout: float = 3.0) -> None:
+        res = self.command(command, *params, timeout=timeout)
+        if res != mavlink.MAV_RESULT_ACCEPTED:
+            last = f" (vehicle says: {self.statustexts[-1]})" if self.statustexts else ""
+            raise LinkError(f"{what} refused: {RESULT_NAMES.get(res, res)}{last}")
+
+    def set_message_interval(self, msg_id: int, rate_hz: float) -> None:
+        self.command_ok(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz, what=f"message interval for id {msg_id}")
+
+    def wait_for(self, kinds: tuple[str, ...], timeout: float) -> None:
+        """Wait until every message type in ``kinds`` has been received since now."""
+        start = {k: self.counts.get(k, 0) for k in kinds}
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.poll(0.05)
+            if all(self.counts.get(k, 0) > start[k] for k in kinds):
+                return
+        missing = [k for k in kinds if self.counts.get(k, 0) <= start[k]]
+        raise LinkTimeout(f"telemetry {', '.join(missing)} did not arrive within {timeout:g} s")
+
+    def param_get(self, name: str, timeout: float = 3.0) -> float:
+        self._params.pop(name, None)
+        for _ in range(3):
+            self.send(self.conn.mav.param_request_read_encode(self.target_system, self.target_component, name.encode(), -1))
+            deadline = time.monotonic() + timeout / 3
+            while time.monotonic() < deadline:
+                self.poll(0.02)
+                if name in self._params:
+                    return self._params[name]
+        raise LinkTimeout(f"parameter {name} not received within {timeout:g} s")
+
+    def param_set(self, name: str, value: float, timeout: float = 3.0) -> float:
+        self._params.pop(name, None)
+        for _ in range(3):
+            self.send(self.conn.mav.param_set_encode(self.target_system, self.target_component, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32))
+            deadline = time.monotonic() + timeout / 3
+            while time.monotonic() < deadline:
+                self.poll(0.02)
+                if name in self._params:
+                    return self._params[name]
+        raise LinkTimeout(f"parameter {name} not confirmed within {timeout:g} s")
+
+    def close(self) -> None:
+        self.conn.close()

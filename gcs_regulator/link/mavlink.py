@@ -1,0 +1,61 @@
+"""pymavlink at the edge: the one place that imports it (MAVLink 2 forced).
+
+pymavlink chooses MAVLink 1 or 2 when ``pymavlink.mavutil`` is first imported, from the
+``MAVLINK20`` environment variable; signing needs MAVLink 2, so this module sets it before
+that import.  Everything else imports ``mavutil``/``mavlink`` from here.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil  # noqa: E402
+
+mavlink = mavutil.mavlink
+
+if mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # pragma: no cover - imported elsewhere first with MAVLINK20 unset
+    mavutil.set_dialect("ardupilotmega")
+    mavlink = mavutil.mavlink
+
+
+def connect(url: str, source_system: int, source_component: int):
+    """Open a pymavlink connection (``udpin:H:P``, ``udpout:H:P``, ``tcp:H:P``, serial).
+
+    Auto-switching to MAVLink 1 on a first MAVLink-1 byte is disabled: signing needs v2.
+    """
+    from ..errors import InputError
+
+    try:
+        conn = mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component, autoreconnect=False)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"connection {url!r}: {exc}") from None
+    conn.first_byte = False
+    conn.mav.robust_parsing = True
+    return conn
+
+
+def local_port(conn) -> int:
+    """The bound local UDP port of a pymavlink udp connection (for ``udpin:127.0.0.1:0``)."""
+    return conn.port.getsockname()[1]
+
+
+def load_signing_key(path: str) -> bytes:
+    """A MAVLink 2 signing key: a file with 32 raw bytes or 64 hex digits."""
+    from ..errors import InputError
+
+    try:
+        data = open(path, "rb").read()
+    except OSError as exc:
+        raise InputError(f"--signing-key {path}: {exc.strerror}") from None
+    text = data.strip()
+    if len(data) == 32:
+        return data
+    try:
+        key = bytes.fromhex(text.decode("ascii"))
+    except (ValueError, UnicodeDecodeError):
+        key = b""
+    if len(key) != 32:
+        raise InputError(f"--signing-key {path}: expected 32 raw bytes or 64 hex digits")
+    return key

@@ -1,0 +1,40 @@
+"""The built-in vehicle's own outer loops: position hold and landing (pure functions).
+
+They produce attitude-plant setpoints ``[thrust_n, roll_sp, pitch_sp, yaw_sp]`` (FLU) that
+the onboard attitude loop of :mod:`gcs_regulator.model` then follows.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: PD gains of the hold loop (1/s², 1/s) and its tilt clip (rad); gentle, well damped.
+KP_POS, KD_POS, KP_Z, KD_Z, HOLD_TILT_RAD = 1.0, 1.8, 2.0, 2.5, math.radians(20)
+LAND_SPEED_M_S = 0.7
+
+
+def hold_setpoint(x: np.ndarray, target_pos_m: np.ndarray, yaw_rad: float, vehicle, climb_rate_m_s: float | None = None) -> np.ndarray:
+    """Level, brake and hold ``target_pos_m`` (NWU); with ``climb_rate_m_s`` the vertical
+    channel follows that climb rate instead of the target altitude (landing)."""
+    ax = KP_POS * (target_pos_m[0] - x[0]) - KD_POS * x[1]
+    ay = KP_POS * (target_pos_m[1] - x[2]) - KD_POS * x[3]
+    if climb_rate_m_s is None:
+        az = KP_Z * (target_pos_m[2] - x[4]) - KD_Z * x[5]
+    else:
+        az = KD_Z * (climb_rate_m_s - x[5])
+    g = vehicle.gravity_m_s2
+    # body-yaw-aligned tilt from world accelerations (ẍ = g θ, ÿ = −g φ at ψ = 0)
+    c, s = math.cos(x[10]), math.sin(x[10])
+    axb = c * ax + s * ay
+    ayb = -s * ax + c * ay
+    theta = float(np.clip(axb / g, -HOLD_TILT_RAD, HOLD_TILT_RAD))
+    phi = float(np.clip(-ayb / g, -HOLD_TILT_RAD, HOLD_TILT_RAD))
+    thrust = vehicle.mass_kg * (g + az) / max(math.cos(phi) * math.cos(theta), 0.5)
+    return np.array([min(max(thrust, 0.0), vehicle.max_thrust_n), phi, theta, yaw_rad])
+
+
+def climb_rate_thrust(climb_rate_m_s: float, vz_m_s: float, vehicle) -> float:
+    """Collective thrust (N) that makes the vertical speed follow a climb-rate demand."""
+    return min(max(vehicle.mass_kg * (vehicle.gravity_m_s2 + KD_Z * (climb_rate_m_s - vz_m_s)), 0.0), vehicle.max_thrust_n)

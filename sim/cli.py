@@ -1,0 +1,94 @@
+"""``gcs-regulator sim`` / ``python -m sim``: run the built-in vehicle."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--connect", metavar="URL", help="send to a ground station, e.g. udpout:127.0.0.1:14550 (the default)")
+    g.add_argument("--listen", metavar="URL", help="bind and answer whoever speaks, e.g. udpin:0.0.0.0:14560")
+    p.add_argument("--speed", type=float, default=1.0, help="times faster than real time (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise and fault injection")
+    p.add_argument("--start", default="0,0,0,0", help="start x,y,z[,yaw] in the model frame (NWU m, rad); z < 0 lowers the ground")
+    p.add_argument("--ground-z", type=float, help="ground plane height (model frame z, m); default min(0, start z); a start above it stands on a pad")
+    p.add_argument("--signing-key", metavar="FILE", help="require MAVLink 2 signing with this 32-byte key")
+    p.add_argument("--loss", type=float, default=0.0, help="packet drop probability, both ways")
+    p.add_argument("--delay-ms", type=float, default=0.0, help="one-way delay (ms), both ways")
+    p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), default="builtin", help="which stack's face to show")
+    p.add_argument("--wind", default="0,0,0", help="constant wind force x,y,z in N (model frame)")
+    p.add_argument("--noise", type=float, default=0.0, help="position noise std (m); attitude noise is noise/10 rad")
+    p.add_argument("--vehicle", help="vehicle TOML file with a [vehicle] table")
+    p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    p.add_argument("--quiet", action="store_true")
+
+
+def config_from_args(args):
+    from gcs_regulator.cli import _floats
+    from gcs_regulator.errors import InputError
+    from gcs_regulator.link.mavlink import load_signing_key
+    from gcs_regulator.vehicle import Vehicle, load_vehicle_file
+
+    from .vehicle import SimConfig
+
+    url = args.connect or args.listen or "udpout:127.0.0.1:14550"
+    if not url.startswith(("udpin:", "udpout:", "udp:")):
+        raise InputError(f"--connect/--listen: the built-in vehicle speaks UDP (udpin:H:P or udpout:H:P), got {url!r}")
+    if not (args.speed > 0):
+        raise InputError(f"--speed: must be > 0, got {args.speed}")
+    if not (0.0 <= args.loss < 1.0):
+        raise InputError(f"--loss: must be in [0, 1), got {args.loss}")
+    if not (args.delay_ms >= 0):
+        raise InputError(f"--delay-ms: must be >= 0, got {args.delay_ms}")
+    start = _floats(args.start, "--start", (3, 4))
+    wind = _floats(args.wind, "--wind", (3,))
+    return SimConfig(
+        url=url,
+        speed=args.speed,
+        seed=args.seed,
+        start_nwu=tuple(start + [0.0] * (4 - len(start))),
+        ground_z_m=args.ground_z,
+        signing_key=load_signing_key(args.signing_key) if args.signing_key else None,
+        loss=args.loss,
+        delay_ms=args.delay_ms,
+        autopilot=args.autopilot,
+        wind_force_n=tuple(wind),
+        position_noise_m=args.noise,
+        attitude_noise_rad=args.noise / 10.0,
+        vehicle=load_vehicle_file(args.vehicle) if args.vehicle else Vehicle(),
+    )
+
+
+def run(args) -> int:
+    from .vehicle import SimVehicle
+
+    cfg = config_from_args(args)
+    veh = SimVehicle(cfg)
+    signal.signal(signal.SIGTERM, lambda *_: veh.stop())
+    if not args.quiet:
+        print(f"sim: {cfg.autopilot} quadrotor, system {cfg.system_id}, on {cfg.url}, speed {cfg.speed:g}x"
+              f"{', signing required' if cfg.signing_key else ''}", file=sys.stderr, flush=True)
+    try:
+        veh.run(duration_s=args.duration)
+    except KeyboardInterrupt:
+        pass
+    if not args.quiet:
+        c = veh.counters
+        print(f"sim: stopped at t = {veh.t:.2f} s; received {c['received']}, sent {c['sent']}, bad {c['bad_data']}", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from gcs_regulator.errors import GcsRegulatorError
+
+    p = argparse.ArgumentParser(prog="python -m sim", description="The built-in MAVLink quadrotor.")
+    add_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        return run(args)
+    except GcsRegulatorError as exc:
+        print(f"sim: error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,129 @@
+"""The face a vehicle shows on the wire: autopilot id, modes, parameters, rules.
+
+One class per autopilot stack behind one interface (:class:`Personality`); the vehicle
+core (:mod:`sim.vehicle`) asks it and never tests which stack it is.  The physics are the
+same for every personality.
+
+Behaviours the core implements: ``manual`` (motors idle/level, sits on the ground),
+``offboard`` (follows SET_ATTITUDE_TARGET), ``hold`` (level, brake and hold position and
+altitude), ``land`` (descend, disarm on touchdown).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from gcs_regulator.link.mavlink import mavlink
+
+
+@dataclass
+class Param:
+    value: float
+    readonly: bool = False
+    type: int = mavlink.MAV_PARAM_TYPE_REAL32
+
+
+class Personality:
+    """The builtin personality (MAV_AUTOPILOT_GENERIC, its own small mode table).
+
+    Subclasses override the class attributes and the hooks below.
+    """
+
+    name = "builtin"
+    autopilot = mavlink.MAV_AUTOPILOT_GENERIC
+    #: mode name → (custom_mode, behaviour)
+    modes = {"MANUAL": (0, "manual"), "OFFBOARD": (1, "offboard"), "HOLD": (2, "hold"), "LAND": (3, "land")}
+    boot_mode = "MANUAL"
+    failsafe_mode = "HOLD"
+    land_mode = "LAND"
+    offboard_mode = "OFFBOARD"
+
+    def __init__(self, vehicle) -> None:
+        v = vehicle
+        self.params: dict[str, Param] = {
+            "ATT_P_RP": Param(v.attitude_p_roll_pitch_1_s),
+            "RATE_P_RP": Param(v.rate_p_roll_pitch_1_s),
+            "ATT_P_Y": Param(v.attitude_p_yaw_1_s),
+            "RATE_P_Y": Param(v.rate_p_yaw_1_s),
+            "TILT_MAX_DEG": Param(math.degrees(v.tilt_limit_rad)),
+            "SP_TIMEOUT": Param(0.5),
+            "HOVER_THR": Param(v.hover_thrust_fraction, readonly=True),
+        }
+
+    # -- parameters that feed the physics -------------------------------------------------
+    #: parameter name → Vehicle field (and a scale from parameter to field units)
+    physics_params = {
+        "ATT_P_RP": ("attitude_p_roll_pitch_1_s", 1.0),
+        "RATE_P_RP": ("rate_p_roll_pitch_1_s", 1.0),
+        "ATT_P_Y": ("attitude_p_yaw_1_s", 1.0),
+        "RATE_P_Y": ("rate_p_yaw_1_s", 1.0),
+        "TILT_MAX_DEG": ("tilt_limit_rad", math.pi / 180.0),
+    }
+
+    def setpoint_timeout_s(self) -> float:
+        return self.params["SP_TIMEOUT"].value
+
+    # -- modes -----------------------------------------------------------------------------
+    def behaviour(self, mode: str) -> str:
+        return self.modes[mode][1]
+
+    def heartbeat_modes(self, mode: str, armed: bool) -> tuple[int, int]:
+        """(base_mode, custom_mode) for HEARTBEAT."""
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.behaviour(mode) == "offboard":
+            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        return base, self.modes[mode][0]
+
+    def mode_from_custom(self, custom_mode: int, sub_mode: int = 0) -> str | None:
+        """Mode name from MAV_CMD_DO_SET_MODE param2 (and param3) or SET_MODE custom_mode."""
+        for name, (num, _) in self.modes.items():
+            if num == int(custom_mode):
+                return name
+        return None
+
+    def can_enter(self, mode: str, core) -> tuple[bool, str]:
+        """May the vehicle switch to ``mode`` now?  (False, reason) refuses."""
+        if self.behaviour(mode) in ("offboard", "hold") and not core.armed:
+            return False, f"{mode} needs the vehicle armed"
+        return True, ""
+
+    # -- setpoints -------------------------------------------------------------------------
+    def accepts_target(self, msg, core) -> tuple[bool, str]:
+        """Is this SET_ATTITUDE_TARGET followed?  (False, reason) drops it."""
+        return True, ""
+
+    def thrust_newton(self, thrust: float, core) -> float:
+        """MAVLink normalised thrust (0..1) → collective thrust (N): thrust × maximum thrust."""
+        return min(max(thrust, 0.0), 1.0) * core.vehicle.max_thrust_n
+
+    def position_available(self, core) -> bool:
+        return True
+
+    def target_ok(self, target_system: int, target_component: int, core) -> bool:
+        """Messages addressed to us: our ids or 0 (broadcast)."""
+        return target_system in (0, core.system_id) and target_component in (0, core.component_id)
+
+    def version(self) -> tuple[int, int]:
+        """(flight_sw_version, capabilities) for AUTOPILOT_VERSION."""
+        caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
+        return (0 << 24) | (1 << 16) | (0 << 8) | 255, caps
+
+
+def make_personality(name: str, vehicle) -> Personality:
+    from gcs_regulator.errors import InputError
+
+    if name == "builtin":
+        return Personality(vehicle)
+    if name == "px4":
+        from .px4 import PX4
+
+        return PX4(vehicle)
+    if name == "ardupilot":
+        from .ardupilot import ArduCopter
+
+        return ArduCopter(vehicle)
+    raise InputError(f"--autopilot: unknown autopilot {name!r} (choose builtin, ardupilot or px4)")
