@@ -299,6 +299,7 @@ class SimVehicle:
             self.counters["not_for_us"] += 1
             return
         self.counters["commands"] += 1
+        self.counters[f"cmd_{msg.command}"] += 1
         c = msg.command
         R = mavlink
         if c == R.MAV_CMD_COMPONENT_ARM_DISARM:

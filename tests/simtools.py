@@ -1,0 +1,63 @@
+"""Helpers for tests that talk to the built-in vehicle over loopback (ephemeral ports)."""
+
+from __future__ import annotations
+
+import contextlib
+import subprocess
+import sys
+import threading
+import time
+
+from gcs_regulator.link.gcs import GroundLink
+from gcs_regulator.link.mavlink import local_port, mavlink
+from sim.vehicle import SimConfig, SimVehicle
+
+
+@contextlib.contextmanager
+def vehicle_in_thread(signing_key_gcs=None, **cfg):
+    """A GroundLink on udpin:127.0.0.1:<ephemeral> and a SimVehicle thread sending to it."""
+    link = GroundLink("udpin:127.0.0.1:0", signing_key=signing_key_gcs)
+    port = local_port(link.conn)
+    veh = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", **cfg))
+    th = threading.Thread(target=veh.run, daemon=True)
+    th.start()
+    try:
+        link.wait_heartbeat(10.0)
+        yield link, veh
+    finally:
+        veh.stop()
+        th.join(5.0)
+        link.close()
+        assert not th.is_alive()
+
+
+@contextlib.contextmanager
+def vehicle_process(*args):
+    """``python -m sim`` as a subprocess sending to our ephemeral udpin port; stopped by pid."""
+    link = GroundLink("udpin:127.0.0.1:0")
+    port = local_port(link.conn)
+    proc = subprocess.Popen([sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", *args],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        yield link, proc
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+        link.close()
+
+
+def stream_attitude(link, seconds_wall: float, q, thrust: float, rate_hz: float = 50.0, mask: int = 0b111) -> None:
+    end = time.monotonic() + seconds_wall
+    while time.monotonic() < end:
+        link.send(link.conn.mav.set_attitude_target_encode(0, link.target_system, link.target_component, mask, list(q), 0, 0, 0, thrust))
+        link.poll(1.0 / rate_hz)
+
+
+def arm_offboard(link, q=(1, 0, 0, 0), thrust=0.0):
+    link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+    stream_attitude(link, 0.05, q, thrust)
+    link.command_ok(mavlink.MAV_CMD_DO_SET_MODE, 1, 1, 0, what="offboard")

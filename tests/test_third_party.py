@@ -1,0 +1,89 @@
+"""Real third-party ground software against the built-in vehicle (loopback, ephemeral ports).
+
+MAVSDK-Python 4.x ships its C library in the wheel; MAVProxy is installed with
+``pip install --no-deps mavproxy`` plus pexpect and pyserial (``.ci/run`` does both).
+"""
+
+import socket
+import sys
+import threading
+import time
+
+import pytest
+
+from sim.vehicle import SimConfig, SimVehicle
+
+pytestmark = pytest.mark.network
+
+
+def _free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _vehicle(port, **kw):
+    v = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", **kw))
+    th = threading.Thread(target=v.run, daemon=True)
+    th.start()
+    return v, th
+
+
+def test_mavsdk_connects_reads_telemetry_and_arms():
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port = _free_udp_port()
+    m = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
+    v, th = _vehicle(port, start_nwu=(1.0, -2.0, 0.0, 0.0))
+    try:
+        assert m.add_any_connection(f"udpin://127.0.0.1:{port}") == mavsdk.ConnectionResult.SUCCESS
+        system = m.first_autopilot(10.0)
+        assert system is not None and system.is_connected()
+        tel = Telemetry(system)
+        deadline = time.monotonic() + 5
+        pv = None
+        while time.monotonic() < deadline:
+            pv = tel.position_velocity_ned()
+            if abs(pv.position.north_m - 1.0) < 1e-3:  # NaN until the first LOCAL_POSITION_NED
+                break
+            time.sleep(0.1)
+        assert pv.position.north_m == pytest.approx(1.0, abs=1e-3)
+        assert pv.position.east_m == pytest.approx(2.0, abs=1e-3)  # model y = -2 (west) is +2 east
+        assert not tel.armed()
+        Action(system).arm()
+        deadline = time.monotonic() + 5
+        while not tel.armed() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert tel.armed() and v.armed
+    finally:
+        v.stop()
+        th.join(5)
+        m.destroy()
+
+
+def test_mavproxy_connects_sees_params_and_arms(tmp_path):
+    pexpect = pytest.importorskip("pexpect")
+    pytest.importorskip("MAVProxy")
+    port = _free_udp_port()
+    v, th = _vehicle(port)
+    child = pexpect.spawn(sys.executable, ["-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}", "--nowait",
+                                           f"--state-basedir={tmp_path}"], encoding="utf-8", timeout=30)
+    try:
+        child.expect("online system 1", timeout=30)
+        child.expect(r"Received (\d+) parameters", timeout=30)
+        assert int(child.match.group(1)) == len(v.personality.params)
+        child.sendline("arm throttle")
+        child.expect("COMPONENT_ARM_DISARM: ACCEPTED", timeout=15)
+        deadline = time.monotonic() + 5
+        while not v.armed and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert v.armed
+    finally:
+        child.sendline("exit")
+        child.close(force=True)
+        v.stop()
+        th.join(5)
