@@ -259,6 +259,8 @@ class Flight:
         last_progress = time.monotonic()
         tau1 = self.check.segments[0].dwell_time_exact_s if self.check else 0.0
         mode_cmd_sent = None
+        mode_cmd_first = 0.0
+        tries = 0
         hb_at_ack = 1 << 60
         while True:
             link.poll(0.05)
@@ -308,10 +310,14 @@ class Flight:
             tick += 1
             # ---- phase machine
             if phase == "prestream" and (ms - phase_t0_ms) / 1000.0 >= prof.pre_stream_s:
-                p1, p2, p3 = prof.offboard
-                link.send(link.conn.mav.command_long_encode(link.target_system, link.target_component, mavlink.MAV_CMD_DO_SET_MODE, 0, p1, p2, p3, 0, 0, 0, 0))
-                mode_cmd_sent = now
                 phase = "switching"
+                mode_cmd_first = now
+            if phase == "switching" and (mode_cmd_sent is None or now - mode_cmd_sent > 0.5):
+                # (re)send the mode switch while streaming; a lost command or ack is retried
+                p1, p2, p3 = prof.offboard
+                tries = 0 if mode_cmd_sent is None else tries + 1
+                link.send(link.conn.mav.command_long_encode(link.target_system, link.target_component, mavlink.MAV_CMD_DO_SET_MODE, tries, p1, p2, p3, 0, 0, 0, 0))
+                mode_cmd_sent = now
             elif phase == "switching":
                 for a in list(link._acks):
                     if a.command == mavlink.MAV_CMD_DO_SET_MODE:
@@ -325,8 +331,8 @@ class Flight:
                         t0_ms = ms
                         phase = "mission"
                         self.event("offboard", f"offboard mode accepted; mission clock starts at vehicle time {ms / 1000:.3f} s", 0.0)
-                if phase == "switching" and now - mode_cmd_sent > 3.0:
-                    raise LinkTimeout("no COMMAND_ACK for the offboard mode switch within 3 s")
+                if phase == "switching" and now - mode_cmd_first > 3.0:
+                    raise LinkTimeout(f"no COMMAND_ACK for the offboard mode switch within 3 s ({tries + 1} tries)")
             elif phase == "mission":
                 if t_m > tau1 + 1.0 and rec["position_error_m"] > opts.max_error_m:
                     self._ground_failsafe(f"tracking error {rec['position_error_m']:.2f} m beyond the limit {opts.max_error_m:g} m", t_m)

@@ -161,8 +161,9 @@ def advance(x, v, ff, attitude_on, armed, p, h, n_steps, ground_z, wind):
 
     ``v = [thrust_n, roll_sp, pitch_sp, yaw_sp]`` (FLU) and body-rate feed-forward ``ff``
     held over the steps.  Disarmed, the motors are off (zero rotor speeds: it falls).
-    Ground contact at ``z = ground_z``: the vehicle cannot go below it and rests there (velocity,
-    tilt and rates zero) while the thrust does not lift it.  ``wind`` is a constant world
+    Ground contact at ``z = ground_z``: the vehicle cannot go below it; while the thrust is
+    below 0.9 of its weight it rests there (velocity, tilt and rates zero), above that it is
+    light on its skids and may tilt and slide off.  ``wind`` is a constant world
     force (N).  Returns the number of saturated rotors at the last step.
     """
     n = x.shape[0]
@@ -208,10 +209,11 @@ def advance(x, v, ff, attitude_on, armed, p, h, n_steps, ground_z, wind):
                 uu, sat = unmix(th, tx, ty, tz, p)
                 thrust_up, _, _, _, _ = mix(uu, p)
             x[4] = ground_z
-            x[1] = 0.0
-            x[3] = 0.0
             x[5] = 0.0
-            if thrust_up * math.cos(x[6]) * math.cos(x[8]) <= p[_M] * p[_G]:
+            if thrust_up < 0.9 * p[_M] * p[_G]:
+                # resting on the ground: friction stops it and it sits level
+                x[1] = 0.0
+                x[3] = 0.0
                 x[6] = 0.0
                 x[7] = 0.0
                 x[8] = 0.0

@@ -17,7 +17,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ground-z", type=float, help="ground plane height (model frame z, m); default min(0, start z); a start above it stands on a pad")
     p.add_argument("--signing-key", metavar="FILE", help="require MAVLink 2 signing with this 32-byte key")
     p.add_argument("--loss", type=float, default=0.0, help="packet drop probability, both ways")
-    p.add_argument("--delay-ms", type=float, default=0.0, help="one-way delay (ms), both ways")
+    p.add_argument("--delay-ms", type=float, default=0.0, help="one-way delay (ms of vehicle time), both ways")
     p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), default="builtin", help="which stack's face to show")
     p.add_argument("--wind", default="0,0,0", help="constant wind force x,y,z in N (model frame)")
     p.add_argument("--noise", type=float, default=0.0, help="position noise std (m); attitude noise is noise/10 rad")

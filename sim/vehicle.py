@@ -50,7 +50,7 @@ class SimConfig:
     ground_z_m: float | None = None  # ground plane (model frame z); default min(0, start z)
     signing_key: bytes | None = None
     loss: float = 0.0
-    delay_ms: float = 0.0
+    delay_ms: float = 0.0  # one-way, in the vehicle's (simulated) time: wall delay = delay_ms / speed
     autopilot: str = "builtin"
     physics_hz: float = 500.0
     wind_force_n: tuple = (0.0, 0.0, 0.0)
@@ -114,7 +114,7 @@ class SimVehicle:
             self.counters["dropped_out"] += 1
             return
         if self.config.delay_ms > 0:
-            self._out.append((time.monotonic() + self.config.delay_ms / 1e3, buf))
+            self._out.append((time.monotonic() + self.config.delay_ms / 1e3 / self.config.speed, buf))
         else:
             self.conn.write(buf)
 
@@ -265,7 +265,7 @@ class SimVehicle:
                 self.counters["dropped_in"] += 1
                 continue
             if self.config.delay_ms > 0:
-                self._in.append((time.monotonic() + self.config.delay_ms / 1e3, msg))
+                self._in.append((time.monotonic() + self.config.delay_ms / 1e3 / self.config.speed, msg))
             else:
                 self.handle(msg)
         now = time.monotonic()

@@ -1,0 +1,228 @@
+"""End-to-end flights against the built-in vehicle on loopback."""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from conftest import PAPER_MISSION, ROOT
+from gcs_regulator.design import design
+from gcs_regulator.fly import FlyOptions, fly
+from gcs_regulator.log.reader import ReadStatus, read_messages
+from gcs_regulator.mission_file import load_mission
+from gcs_regulator.plants import make_plant
+from gcs_regulator.simulate import simulate
+
+pytestmark = pytest.mark.network
+
+
+def _ticks(path):
+    return [m for topic, _, m in read_messages(path, topics={"/regulator/tick"}) if m["phase"] in ("mission", "hover")]
+
+
+def _assert_tracks(summary, path, mission, bound_m=0.05):
+    assert summary.completed, summary.reason
+    assert len(summary.waypoint_errors_m) == mission.n_segments
+    assert max(summary.waypoint_errors_m) < bound_m
+    ticks = _ticks(path)
+    tau = summary.dwell_exact_s[0]
+    after = [t["position_error_m"] for t in ticks if t["t_mission_s"] > tau + 1.0 and t["t_mission_s"] <= mission.times_s[-1]]
+    assert max(after) < bound_m
+    return ticks
+
+
+def _compare_with_simulation(ticks, mission, rate_hz):
+    """The flight's error trace against the in-process nonlinear simulation of the same design and rate."""
+    d = design(make_plant("attitude", mission.vehicle))
+    x0 = np.array(ticks[0]["x"])
+    r = simulate(mission, d, x0, dt=1e-3, control_rate_hz=rate_hz)
+    t = np.array([k["t_mission_s"] for k in ticks])
+    flown = np.array([k["position_error_m"] for k in ticks])
+    sel = t <= mission.times_s[-1]
+    simulated = np.interp(t[sel], r.t_s, r.position_error_norm)
+    return float(np.sqrt(np.mean((flown[sel] - simulated) ** 2)))
+
+
+@pytest.fixture(scope="module")
+def paper_flight(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("fly") / "paper.mcap")
+    mission = load_mission(PAPER_MISSION)
+    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True))
+    return mission, s, path
+
+
+def test_paper_mission_from_x01_at_speed_4(paper_flight):
+    mission, s, path = paper_flight
+    ticks = _assert_tracks(s, path, mission)
+    assert s.loop_rate_hz == pytest.approx(50.0, rel=0.02)
+    assert np.allclose(ticks[0]["x"][0:5:2], [9, 7, -1], atol=0.05)  # flown from x01
+    rms = _compare_with_simulation(ticks, mission, 50.0)
+    assert rms < 0.02, rms
+
+
+def test_flight_log_is_complete_mcap(paper_flight):
+    from mcap.reader import make_reader
+
+    mission, s, path = paper_flight
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary is not None
+        for ch in summary.channels.values():
+            assert ch.schema_id in summary.schemas and summary.schemas[ch.schema_id].encoding == "jsonschema"
+        topics = {ch.topic for ch in summary.channels.values()}
+        assert {"/regulator/tick", "/vehicle/pose", "/mission/path", "/mavlink/raw/in", "/mavlink/raw/out", "/mavlink/out/SET_ATTITUDE_TARGET",
+                "/mavlink/in/LOCAL_POSITION_NED", "/events", "/flight/summary"} <= topics
+        assert summary.schemas[[c for c in summary.channels.values() if c.topic == "/vehicle/pose"][0].schema_id].name == "foxglove.PoseInFrame"
+        names = {a.name for a in reader.iter_attachments()}
+        assert {"mission.toml", "check.json"} <= names
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert np.array(json.loads(meta["design"]["K"])).shape == (4, 12)
+    st = ReadStatus(path, 0)
+    n_out = sum(1 for _ in read_messages(path, st, topics={"/mavlink/out/SET_ATTITUDE_TARGET"}))
+    assert st.complete and n_out == s.ticks + sum(1 for _ in read_messages(path, topics={"/regulator/tick"}) if _[2]["phase"] not in ("mission", "hover"))
+
+
+def test_loss_and_delay_still_completes(tmp_path, capsys):
+    path = str(tmp_path / "lossy.mcap")
+    mission = load_mission(PAPER_MISSION)
+    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, sim_loss=0.10, sim_delay_ms=20.0, log_path=path, quiet=True))
+    assert s.completed, s.reason
+    with capsys.disabled():
+        print(f"\n[loss 10 %, delay 20 ms] waypoint errors {np.round(s.waypoint_errors_m, 4).tolist()} m, "
+              f"max after dwell {s.max_error_after_dwell_m:.4f} m, rms {s.rms_error_after_dwell_m:.4f} m, misses {s.deadline_misses}")
+    assert max(s.waypoint_errors_m) < 0.05
+
+
+def _free_port():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def _sim_process(port, *args):
+    return subprocess.Popen([sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", *args],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _stop(proc):
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
+    port = _free_port()
+    mission = load_mission(str(ROOT / "missions" / "survey_open.toml"))
+    proc = _sim_process(port, "--speed", "4", "--start", "0,0,8,0", "--ground-z", "0")
+    path = str(tmp_path / "cut.mcap")
+    result = {}
+
+    def run():
+        result["s"] = fly(mission, FlyOptions(connect=f"udpin:127.0.0.1:{port}", sim_speed=4.0, log_path=path, quiet=True))
+
+    th = threading.Thread(target=run)
+    th.start()
+    try:
+        # stop the vehicle (SIGSTOP: telemetry stops dead) 10 s of mission time in
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and th.is_alive():
+            time.sleep(0.2)
+            if os.path.exists(path) and os.path.getsize(path) > 200_000:
+                break
+        time.sleep(2.0)
+        os.kill(proc.pid, signal.SIGSTOP)
+        stopped = time.monotonic()
+        th.join(30)
+        detect_s = time.monotonic() - stopped
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
+        _stop(proc)
+    s = result["s"]
+    assert not s.completed and s.reason == "telemetry lost"
+    events = [m for topic, _, m in read_messages(path, topics={"/events"})]
+    fs = [e for e in events if e["kind"] == "failsafe"]
+    assert fs and "telemetry lost" in fs[0]["text"] and "hold" in fs[0]["text"]
+    ticks = _ticks(path)
+    # detected within the limit: the last tick's telemetry was fresh, and the failsafe came
+    # 0.3 s of vehicle time (0.075 s wall at 4x) after it, plus the hold command's timeout
+    assert detect_s < 5.0
+    assert ticks[-1]["telemetry_age_ms"] < 300
+
+
+def test_infeasible_mission_refused_before_arming(tmp_path):
+    from simtools import vehicle_in_thread
+
+    mission = load_mission(str(ROOT / "missions" / "tight_sprint.toml"))
+    from gcs_regulator.link.gcs import GroundLink  # noqa: F401
+
+    port = _free_port()
+    from sim.vehicle import SimConfig, SimVehicle
+
+    veh = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", speed=2.0, start_nwu=(-30, 0, 0, 0)))
+    th = threading.Thread(target=veh.run, daemon=True)
+    th.start()
+    try:
+        s = fly(mission, FlyOptions(connect=f"udpin:127.0.0.1:{port}", log_path=str(tmp_path / "r.mcap"), quiet=True))
+    finally:
+        veh.stop()
+        th.join(5)
+    assert s.refused and not s.completed
+    assert veh.counters["cmd_400"] == 0 and not veh.armed
+    assert veh.counters["commands"] > 0  # it did talk to the vehicle (message intervals)
+
+
+def test_cli_fly_json_and_sigkill_leaves_readable_log(tmp_path):
+    """SIGKILL the flying process: the log opens, missing at most about the last second."""
+    path = str(tmp_path / "killed.mcap")
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_regulator.cli", "fly", PAPER_MISSION, "--sim", "--sim-speed", "4", "--log", path, "--quiet"],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (not os.path.exists(path) or os.path.getsize(path) < 300_000):
+            time.sleep(0.1)
+        time.sleep(1.3)
+        killed_ns = time.time_ns()
+        os.killpg(proc.pid, signal.SIGKILL)  # the flight and the vehicle it started
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+    st = ReadStatus(path, 0)
+    last = 0
+    n = 0
+    for _, t_ns, _ in read_messages(path, st, decode=False):
+        last = max(last, t_ns)
+        n += 1
+    assert not st.complete and n > 1000
+    assert (killed_ns - last) / 1e9 < 1.6  # flushed every second (plus the writer's wake-up)
+
+
+def test_cli_fly_refuses_without_connection(capsys):
+    from gcs_regulator.cli import main
+
+    assert main(["fly", PAPER_MISSION]) == 2
+    assert "--connect" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_paper_mission_real_time(tmp_path):
+    path = str(tmp_path / "rt.mcap")
+    mission = load_mission(PAPER_MISSION)
+    s = fly(mission, FlyOptions(sim=True, sim_speed=1.0, log_path=path, quiet=True))
+    ticks = _assert_tracks(s, path, mission)
+    assert _compare_with_simulation(ticks, mission, 50.0) < 0.02
