@@ -6,6 +6,12 @@ from __future__ import annotations
 import sys
 
 
+def _design_args(p) -> None:
+    p.add_argument("--plant", choices=("rotor", "attitude"), help="plant for --reanalyse")
+    p.add_argument("--gain", choices=("lqr", "place", "paper"), help="gain for --reanalyse")
+    p.add_argument("--poles", help="12 comma-separated poles for --gain place")
+
+
 def cmd_reproduce(args) -> int:
     import time
 
@@ -69,6 +75,59 @@ def format_summary(s) -> str:
     ])
 
 
+def cmd_replay(args) -> int:
+    import json
+
+    from . import replay
+    from .errors import InputError
+
+    if args.speed <= 0:
+        raise InputError(f"--speed: must be > 0, got {args.speed:g}")
+    log = replay.load(args.log)
+    warn = log.status.warning()
+    if warn:
+        print(f"gcs-regulator replay: warning: {warn}", file=sys.stderr)
+    if log.status.messages == 0 and not log.status.complete:
+        from .errors import LogError
+
+        raise LogError(f"{args.log}: no readable MCAP records ({log.status.error})")
+    report = replay.analyse(log)
+    if args.json:
+        print(json.dumps(report, default=str))
+    else:
+        print(replay.format_summary(report))
+    re = None
+    if args.reanalyse:
+        if not report.get("ours"):
+            raise InputError(f"{args.log}: --reanalyse needs a gcs_regulator flight log (mission and ticks)")
+        poles = None
+        if args.poles:
+            from .cli import _floats
+
+            poles = _floats(args.poles, "--poles", (12,))
+        re = replay.reanalyse(log, args.plant, args.gain, poles)
+        print(replay.format_reanalysis(re))
+    if args.plot:
+        if not report.get("ours"):
+            raise InputError(f"{args.log}: --plot needs a gcs_regulator flight log")
+        from .plots import replay_figures
+
+        files = replay_figures(log.mission(), log.ticks, args.plot, log.mission().permissible_error_m, re)
+        print(f"plots: {', '.join(files)}")
+    if args.export:
+        kind, out = args.export
+        if kind == "csv":
+            files = replay.export_csv(args.log, out)
+            print(f"csv: {len(files)} files in {out}")
+        elif kind == "tlog":
+            print(f"tlog: {replay.export_tlog(args.log, out)}")
+        else:
+            raise InputError(f"--export: unknown format {kind!r} (csv or tlog)")
+    if args.stream:
+        replay.stream(args.log, args.stream, args.speed, say=lambda s: print(s, file=sys.stderr))
+    return 0
+
+
 def add_subcommands(sub) -> None:
     from pathlib import Path
 
@@ -99,6 +158,17 @@ def add_subcommands(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_fly)
+
+    p = sub.add_parser("replay", help="summarise, plot, re-analyse, export or re-stream an MCAP flight log")
+    p.add_argument("log", help="MCAP file")
+    p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument("--reanalyse", action="store_true", help="re-run check and simulation from the log's start state with another design")
+    _design_args(p)
+    p.add_argument("--stream", metavar="URL", help="re-send the vehicle's recorded packets to URL (e.g. udpout:127.0.0.1:14550)")
+    p.add_argument("--speed", type=float, default=1.0, help="with --stream: replay speed factor")
+    p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
+    p.add_argument("--json", action="store_true", help="the summary as one JSON object")
+    p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("reproduce", help="regenerate the paper's results: Table 1, Fig. 3-8, dwell times -> DIR/report.md")
     p.add_argument("--out", default="reproduction", help="output directory (default: reproduction)")

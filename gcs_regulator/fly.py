@@ -51,6 +51,9 @@ class FlyOptions:
 
 @dataclass
 class FlightSummary:
+    """What ``fly`` prints at the end (``--json``: these keys); the metrics are
+    :class:`~gcs_regulator.metrics.FlightMetrics`, shared with ``replay``."""
+
     completed: bool
     reason: str
     waypoint_errors_m: list
@@ -62,11 +65,11 @@ class FlightSummary:
     latency_p50_ms: float
     latency_p99_ms: float
     jitter_ms: float
+    arrival_s: float
     log: str
     autopilot: str
     check_feasible: bool
     dwell_exact_s: list = field(default_factory=list)
-    arrival_s: float = float("nan")
     refused: bool = False
 
     def to_json(self) -> dict:
@@ -352,10 +355,10 @@ class Flight:
                     print(line, file=sys.stderr, flush=True)
 
     def _rate(self) -> float:
-        if len(self.ticks) < 2:
-            return float("nan")
-        span = (self.ticks[-1]["time_boot_ms"] - self.ticks[0]["time_boot_ms"]) / 1000.0
-        return (len(self.ticks) - 1) / span if span > 0 else float("nan")
+        """Loop rate so far (vehicle time), over the last 100 ticks."""
+        recent = self.ticks[-100:]
+        span = (recent[-1]["time_boot_ms"] - recent[0]["time_boot_ms"]) / 1000.0 if len(recent) > 1 else 0.0
+        return (len(recent) - 1) / span if span > 0 else float("nan")
 
     def _ground_failsafe(self, why: str, t_m: float = float("nan"), command_hold: bool = True) -> None:
         self.event("failsafe", why + ("; commanding the vehicle's hold mode" if command_hold else ""), t_m)
@@ -388,33 +391,17 @@ class Flight:
 
     # ------------------------------------------------------------------ summary
     def summary(self, reason: str, refused: bool = False) -> FlightSummary:
-        ticks = self.ticks
-        mis = [r for r in ticks if r["phase"] == "mission"]
-        t = np.array([r["t_mission_s"] for r in mis]) if mis else np.zeros(0)
-        pe = np.array([r["position_error_m"] for r in mis]) if mis else np.zeros(0)
-        wp = []
-        for tj in self.exo.t_jumps_s[1:]:
-            if t.size and t[-1] >= tj - 1.5 / self.opts.rate_hz:
-                k = int(np.argmin(np.abs(t - tj)))
-                wp.append(float(pe[k]))
+        from dataclasses import asdict
+
+        from .metrics import TickArrays, flight_metrics
+
         tau1 = self.check.segments[0].dwell_time_exact_s if self.check else 0.0
-        after = pe[t >= tau1] if t.size else pe
-        lat = np.array([r["latency_ms"] for r in ticks]) if ticks else np.zeros(1)
-        per = np.array([r["period_ms"] for r in ticks[1:]]) if len(ticks) > 1 else np.zeros(1)
-        arrival = float("nan")
-        if t.size:
-            seg1 = (t < self.exo.t_jumps_s[1])
-            above = np.nonzero(pe[seg1] >= self.mission.permissible_error_m)[0]
-            arrival = float(t[seg1][above[-1]]) if above.size else 0.0
+        m = flight_metrics(TickArrays.from_ticks(self.ticks), self.exo.t_jumps_s, tau1, self.mission.permissible_error_m, self.opts.rate_hz)
         return FlightSummary(
-            completed=reason == "completed", reason=reason, waypoint_errors_m=wp,
-            max_error_after_dwell_m=float(np.max(after)) if after.size else float("nan"),
-            rms_error_after_dwell_m=float(np.sqrt(np.mean(after**2))) if after.size else float("nan"),
-            loop_rate_hz=self._rate(), deadline_misses=int(sum(r["deadline_miss"] for r in ticks)), ticks=len(ticks),
-            latency_p50_ms=float(np.percentile(lat, 50)), latency_p99_ms=float(np.percentile(lat, 99)), jitter_ms=float(np.std(per)),
+            completed=reason == "completed", reason=reason, **asdict(m),
             log=self.log.path if self.log else "", autopilot=self.profile.name if self.profile else "?",
             check_feasible=bool(self.check.feasible) if self.check else False,
-            dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], arrival_s=arrival, refused=refused)
+            dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused)
 
     def close(self, summary: FlightSummary | None = None) -> None:
         if self.log is not None:

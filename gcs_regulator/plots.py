@@ -113,3 +113,94 @@ def reproduction_figures(mission, report, lin, non, prefix: str) -> None:
     fig.tight_layout()
     fig.savefig(f"{prefix}_fig8_timer.png", dpi=100)
     plt.close(fig)
+
+
+def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) -> list[str]:
+    """``replay --plot``: path, per-axis tracking, error norm, τ, setpoints, loop timing."""
+    import os
+
+    plt = _plt()
+    os.makedirs(out_dir, exist_ok=True)
+    mt = [k for k in ticks if k.get("phase") in ("mission", "hover")]
+    t = np.array([k["t_mission_s"] for k in mt])
+    x = np.array([k["x"] for k in mt])
+    w = np.array([k["w"] for k in mt])
+    err = np.array([k["position_error_m"] for k in mt])
+    u = np.array([k["u"] for k in mt])
+    lat = np.array([k["latency_ms"] for k in mt])
+    per = np.array([k["period_ms"] for k in mt])
+    tj = mission.exosystem().t_jumps_s
+    files = []
+
+    def save(fig, name):
+        p = os.path.join(out_dir, name)
+        fig.tight_layout()
+        fig.savefig(p, dpi=100)
+        plt.close(fig)
+        files.append(p)
+
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    path_axes(ax, mission.segments(), flown=x[:, [0, 2, 4]])
+    ax.set_title(f"{mission.name}: flown vs planned")
+    save(fig, "path3d.png")
+
+    fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for ax, (i, wi, name) in zip(axs, [(0, 0, "x north"), (2, 4, "y west"), (4, 8, "z up")]):
+        ax.plot(t, w[:, wi], "k--", lw=1, label="exosystem Qw")
+        ax.plot(t, x[:, i], lw=1, label="flown")
+        for tt in tj:
+            ax.axvline(tt, color="gray", lw=0.5)
+        ax.set_ylabel(f"{name} (m)")
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=8)
+    axs[-1].set_xlabel("mission time (s)")
+    axs[0].set_title("per-axis tracking (as the paper's Fig. 4-6)")
+    save(fig, "tracking.png")
+
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.semilogy(t, np.maximum(err, 1e-6), lw=1, label="flown ||position error||")
+    if reanalysis is not None:
+        ax.semilogy(reanalysis["t"], np.maximum(reanalysis["simulated"], 1e-6), lw=1, label=f"simulated ({reanalysis['design']['plant']}/{reanalysis['design']['gain']})")
+    ax.axhline(eps_s, color="tab:red", ls="--", lw=1, label="eps_s")
+    for tt in tj:
+        ax.axvline(tt, color="gray", lw=0.5)
+    ax.set_xlabel("mission time (s)")
+    ax.set_ylabel("m")
+    ax.set_title("tracking error (as Fig. 7); jumps marked")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    save(fig, "error.png")
+
+    fig, ax = plt.subplots(figsize=(9, 3))
+    ax.plot(t, [k["tau"] for k in mt], lw=1)
+    ax.set_xlabel("mission time (s)")
+    ax.set_ylabel("tau")
+    ax.set_title("timer tau (as Fig. 8)")
+    ax.grid(alpha=0.3)
+    save(fig, "timer.png")
+
+    fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    axs[0].plot(t, u[:, 0], lw=1)
+    axs[0].set_ylabel("thrust (N)")
+    axs[1].plot(t, np.degrees(u[:, 1]), lw=1, label="roll sp")
+    axs[1].plot(t, np.degrees(u[:, 2]), lw=1, label="pitch sp")
+    axs[1].plot(t, np.degrees(u[:, 3]), lw=1, label="yaw sp")
+    axs[1].set_ylabel("deg (FLU)")
+    axs[1].legend(fontsize=8)
+    axs[1].set_xlabel("mission time (s)")
+    axs[0].set_title("setpoints sent")
+    for a in axs:
+        a.grid(alpha=0.3)
+    save(fig, "setpoints.png")
+
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.5))
+    axs[0].hist(lat, bins=60)
+    axs[0].set_xlabel("tick latency telemetry -> setpoint (ms)")
+    axs[0].set_title(f"p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms")
+    axs[1].plot(t, per, lw=0.5)
+    axs[1].set_xlabel("mission time (s)")
+    axs[1].set_ylabel("tick period (ms, vehicle time)")
+    axs[1].set_title("loop timing")
+    save(fig, "timing.png")
+    return files

@@ -7,8 +7,9 @@ how much it recovered.  Memory stays flat: nothing is kept but the current recor
 
 from __future__ import annotations
 
-import json
 import os
+
+import orjson
 from dataclasses import dataclass, field
 from typing import Iterator
 
@@ -42,6 +43,16 @@ class ReadStatus:
         pct = 100.0 * self.bytes_recovered / max(self.size_bytes, 1)
         return (f"{self.path}: the log is cut short ({self.error}); recovered {self.messages} messages "
                 f"from the first {self.bytes_recovered} of {self.size_bytes} bytes ({pct:.1f} %)")
+
+
+def loads(data: bytes):
+    """JSON → Python (orjson; the stdlib for NaN/Infinity literals other writers use)."""
+    try:
+        return orjson.loads(data)
+    except orjson.JSONDecodeError:
+        import json
+
+        return json.loads(data)
 
 
 class _Counting:
@@ -100,7 +111,7 @@ def read_messages(path: str, status: ReadStatus | None = None, decode: bool = Tr
                     continue
                 data = rec.data
                 if decode and rec.channel_id in json_ch:
-                    data = json.loads(data)
+                    data = loads(data)
                 yield topic, rec.log_time, data
             elif isinstance(rec, Channel):
                 topic_of[rec.id] = rec.topic

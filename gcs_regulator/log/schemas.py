@@ -7,7 +7,6 @@ Foxglove 3-D panel draws the vehicle and the mission path.
 
 from __future__ import annotations
 
-import json
 
 _TIME = {"type": "object", "title": "time", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
 _VEC3 = {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}}
@@ -89,7 +88,10 @@ def mavlink_schema(msg) -> dict:
 
 
 def encode(obj) -> bytes:
-    return json.dumps(obj, separators=(",", ":"), default=_default).encode()
+    """JSON bytes (orjson: numpy arrays and scalars serialise natively)."""
+    import orjson
+
+    return orjson.dumps(obj, default=_default, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 def _default(o):

@@ -1,0 +1,76 @@
+"""Flight metrics from loop ticks (pure): the one definition ``fly`` prints and ``replay`` re-reads.
+
+A tick is the per-loop record of the flight log (``/regulator/tick``); only ticks of the
+``mission`` phase count for tracking, ``mission`` and ``hover`` for loop timing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TickArrays:
+    """The columns of the ticks the metrics need (vehicle time in ms, errors in m)."""
+
+    t_mission_s: np.ndarray
+    time_boot_ms: np.ndarray
+    position_error_m: np.ndarray
+    latency_ms: np.ndarray
+    period_ms: np.ndarray
+    deadline_miss: np.ndarray
+    mission: np.ndarray  # bool: phase == "mission"
+
+    @classmethod
+    def from_ticks(cls, ticks) -> "TickArrays":
+        ticks = [t for t in ticks if t.get("phase") in ("mission", "hover")]
+        col = lambda k, dt=float: np.array([t[k] for t in ticks], dtype=dt)  # noqa: E731
+        return cls(col("t_mission_s"), col("time_boot_ms", np.int64), col("position_error_m"), col("latency_ms"), col("period_ms"),
+                   col("deadline_miss", bool), np.array([t["phase"] == "mission" for t in ticks], bool))
+
+
+@dataclass(frozen=True)
+class FlightMetrics:
+    waypoint_errors_m: list
+    max_error_after_dwell_m: float
+    rms_error_after_dwell_m: float
+    loop_rate_hz: float
+    deadline_misses: int
+    ticks: int
+    latency_p50_ms: float
+    latency_p99_ms: float
+    jitter_ms: float
+    arrival_s: float  # last time in segment 1 the position error was >= eps_s
+
+
+def flight_metrics(a: TickArrays, t_jumps_s, first_dwell_s: float, eps_s: float, rate_hz: float) -> FlightMetrics:
+    """Per-waypoint error (the tick nearest each waypoint time after the start), max/RMS
+    position error after the first (predicted exact) dwell time, loop rate, misses, latency."""
+    m = a.mission
+    t, pe = a.t_mission_s[m], a.position_error_m[m]
+    wp = []
+    for tj in np.asarray(t_jumps_s)[1:]:
+        if t.size and t[-1] >= tj - 1.5 / rate_hz:
+            wp.append(float(pe[int(np.argmin(np.abs(t - tj)))]))
+    after = pe[t >= first_dwell_s]
+    n = a.time_boot_ms.size
+    span = (a.time_boot_ms[-1] - a.time_boot_ms[0]) / 1000.0 if n > 1 else 0.0
+    arrival = float("nan")
+    if t.size:
+        seg1 = t < np.asarray(t_jumps_s)[1]
+        above = np.nonzero(pe[seg1] >= eps_s)[0]
+        arrival = float(t[seg1][above[-1]]) if above.size else 0.0
+    return FlightMetrics(
+        waypoint_errors_m=wp,
+        max_error_after_dwell_m=float(np.max(after)) if after.size else float("nan"),
+        rms_error_after_dwell_m=float(np.sqrt(np.mean(after**2))) if after.size else float("nan"),
+        loop_rate_hz=(n - 1) / span if span > 0 else float("nan"),
+        deadline_misses=int(np.sum(a.deadline_miss)),
+        ticks=int(n),
+        latency_p50_ms=float(np.percentile(a.latency_ms, 50)) if n else float("nan"),
+        latency_p99_ms=float(np.percentile(a.latency_ms, 99)) if n else float("nan"),
+        jitter_ms=float(np.std(a.period_ms[1:])) if n > 1 else float("nan"),
+        arrival_s=arrival,
+    )

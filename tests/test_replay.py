@@ -1,0 +1,176 @@
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from gcs_regulator import replay
+from gcs_regulator.cli import main
+from gcs_regulator.fly import FlyOptions, fly
+from gcs_regulator.log.reader import ReadStatus, read_messages
+from gcs_regulator.mission_file import load_mission
+
+pytestmark = pytest.mark.network
+HOP = str(ROOT / "missions" / "short_hop.toml")
+
+
+@pytest.fixture(scope="module")
+def hop_flight(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("replay") / "hop.mcap")
+    s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=2.0))
+    assert s.completed
+    return s, path
+
+
+def test_replay_summary_equals_fly_summary(hop_flight, capsys):
+    s, path = hop_flight
+    assert main(["replay", path, "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    m = r["metrics"]
+    for key in ("waypoint_errors_m", "max_error_after_dwell_m", "rms_error_after_dwell_m", "loop_rate_hz", "deadline_misses", "ticks",
+                "latency_p50_ms", "latency_p99_ms", "jitter_ms", "arrival_s"):
+        assert m[key] == pytest.approx(getattr(s, key), rel=1e-12, abs=1e-12), key
+    assert r["fly_summary"]["waypoint_errors_m"] == pytest.approx(s.waypoint_errors_m)
+    assert r["complete"] and r["mission"] == "short-hop"
+    assert main(["replay", path]) == 0
+    out = capsys.readouterr().out
+    assert "the flight agrees with the check" in out and "/regulator/tick" in out
+
+
+def test_export_tlog_counts_match(hop_flight, tmp_path):
+    from gcs_regulator.link.mavlink import mavutil
+
+    s, path = hop_flight
+    assert main(["replay", path, "--export", "tlog", str(tmp_path)]) == 0
+    tlog = next(tmp_path.glob("*.tlog"))
+    conn = mavutil.mavlink_connection(str(tlog))
+    got = Counter()
+    while True:
+        m = conn.recv_match()
+        if m is None:
+            break
+        if m.get_type() != "BAD_DATA":
+            got[m.get_type()] += 1
+    want = Counter()
+    for topic, _, _ in read_messages(path, decode=False):
+        if topic.startswith("/mavlink/in/"):
+            want[topic.split("/")[-1]] += 1
+    assert got == want and sum(got.values()) > 500
+
+
+def test_export_csv(hop_flight, tmp_path):
+    import csv
+
+    s, path = hop_flight
+    files = replay.export_csv(path, str(tmp_path))
+    tick_csv = [f for f in files if f.endswith("regulator__tick.csv")][0]
+    rows = list(csv.DictReader(open(tick_csv)))
+    assert len(rows) > s.ticks and "x_0" in rows[0] and "error_norm_m" in rows[0]
+
+
+def test_stream_delivers_in_order_with_timing(hop_flight):
+    """``replay --stream`` (its own process, as a user runs it) to a pymavlink parser on a
+    socket with kernel receive timestamps (SO_TIMESTAMPNS: the listener's own scheduling
+    delay is not part of the measurement)."""
+    import struct
+
+    from gcs_regulator.link.mavlink import mavlink
+
+    s, path = hop_flight
+    packets = list(replay.raw_vehicle_packets(path))
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    so_timestampns = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux's value; Python does not export it
+    sock.setsockopt(socket.SOL_SOCKET, so_timestampns, 1)
+    sock.settimeout(0.5)
+    port = sock.getsockname()[1]
+    parser = mavlink.MAVLink(None)
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_regulator.cli", "replay", path, "--stream", f"udpout:127.0.0.1:{port}", "--speed", "1"],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    recv = []
+    try:
+        span = (packets[-1][0] - packets[0][0]) / 1e9
+        deadline = time.monotonic() + span + 20
+        while len(recv) < len(packets) and time.monotonic() < deadline:
+            try:
+                data, anc, _, _ = sock.recvmsg(4096, socket.CMSG_SPACE(16))
+            except socket.timeout:
+                continue
+            stamp = next(struct.unpack("qq", d[:16]) for lvl, typ, d in anc if typ == so_timestampns)
+            msg = parser.parse_char(data)
+            assert msg is not None and msg.get_type() != "BAD_DATA"
+            recv.append((stamp[0] + stamp[1] * 1e-9, bytes(msg.get_msgbuf())))
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        sock.close()
+    assert [b for _, b in recv] == [b for _, b in packets]
+    t_rec = np.array([t for t, _ in packets]) / 1e9
+    t_got = np.array([t for t, _ in recv])
+    err = np.abs(np.diff(t_got) - np.diff(t_rec))
+    assert np.max(err) < 0.005, np.sort(err)[-5:]
+
+
+def test_truncated_logs_recovered_with_warning(hop_flight, tmp_path, capsys):
+    s, path = hop_flight
+    data = open(path, "rb").read()
+    full = sum(1 for _ in read_messages(path, decode=False))
+    rng = np.random.default_rng(11)
+    for cut in sorted(rng.integers(len(data) // 10, len(data) - 100, 4)):
+        p = tmp_path / f"cut{cut}.mcap"
+        p.write_bytes(data[:cut])
+        st = ReadStatus(str(p), 0)
+        n = sum(1 for _ in read_messages(str(p), st, decode=False))
+        assert not st.complete and 0 < n < full
+        assert main(["replay", str(p)]) == 0
+        err = capsys.readouterr().err
+        assert "cut short" in err and "recovered" in err
+
+
+@pytest.mark.parametrize("content", [b"", os.urandom(5000), b"\x89MCAP0\r\n" + os.urandom(300)])
+def test_garbage_files_exit_2(tmp_path, capsys, content):
+    p = tmp_path / "bad.mcap"
+    p.write_bytes(content)
+    assert main(["replay", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert str(p) in err and err.count("\n") <= 2
+    assert "not an MCAP" in err or "empty" in err or "no readable" in err
+
+
+def test_foreign_mcap_generic_summary(tmp_path, capsys):
+    from mcap.writer import Writer
+
+    p = tmp_path / "foreign.mcap"
+    with open(p, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="other")
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        cid = w.register_channel("/other/topic", "json", sid)
+        for i in range(10):
+            w.add_message(cid, log_time=i * 1000, publish_time=i * 1000, data=json.dumps({"v": i}).encode())
+        w.finish()
+    assert main(["replay", str(p)]) == 0
+    out = capsys.readouterr().out
+    assert "/other/topic" in out and "generic summary" in out
+    assert main(["replay", str(p), "--export", "csv", str(tmp_path / "csv")]) == 0
+    assert (tmp_path / "csv" / "other__topic.csv").exists()
+    assert main(["replay", str(p), "--reanalyse"]) == 2
+
+
+def test_plots_and_reanalysis(hop_flight, tmp_path, capsys):
+    s, path = hop_flight
+    assert main(["replay", path, "--plot", str(tmp_path), "--reanalyse", "--plant", "attitude", "--gain", "lqr"]) == 0
+    out = capsys.readouterr().out
+    assert "re-analysis with design attitude/lqr" in out
+    rms = float(out.split("RMS difference flown vs simulated position error: ")[1].split()[0])
+    assert rms < 0.02
+    for f in ("path3d", "tracking", "error", "timer", "setpoints", "timing"):
+        assert (tmp_path / f"{f}.png").stat().st_size > 10_000
