@@ -272,9 +272,18 @@ def stream(path: str, url: str, speed: float = 1.0, say=print) -> int:
         finally:
             q.put(done)
 
+    import gc
+
     old = sys.getswitchinterval()
     sys.setswitchinterval(0.0005)
-    threading.Thread(target=read, daemon=True, name="replay-reader").start()
+    reader = threading.Thread(target=read, daemon=True, name="replay-reader")
+    reader.start()
+    # let the reader get ahead (a full queue, or the whole log) before the clock starts
+    deadline = time.monotonic() + 2.0
+    while reader.is_alive() and not q.full() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    gc_was = gc.isenabled()
+    gc.disable()  # a collection pass mid-stream would delay sends by milliseconds
     n = 0
     t0_log = None
     t0 = time.monotonic()
@@ -293,6 +302,8 @@ def stream(path: str, url: str, speed: float = 1.0, say=print) -> int:
             n += 1
     finally:
         sys.setswitchinterval(old)
+        if gc_was:
+            gc.enable()
         conn.close()
     say(f"replay: streamed {n} vehicle packets to {url} at {speed:g}x")
     return n
