@@ -83,7 +83,7 @@ def cmd_replay(args) -> int:
 
     if args.speed <= 0:
         raise InputError(f"--speed: must be > 0, got {args.speed:g}")
-    log = replay.load(args.log)
+    log = replay.load(args.log, keep_ticks=bool(args.plot or args.reanalyse))
     warn = log.status.warning()
     if warn:
         print(f"gcs-regulator replay: warning: {warn}", file=sys.stderr)

@@ -16,6 +16,7 @@ from .errors import LogError
 from .log.reader import ReadStatus, read_messages
 
 DECODED = {"/regulator/tick", "/events", "/flight/summary"}
+_COLUMNS = ("t_mission_s", "time_boot_ms", "position_error_m", "latency_ms", "period_ms", "deadline_miss", "phase")
 
 
 @dataclass
@@ -26,13 +27,28 @@ class FlightLog:
     counts: dict = field(default_factory=dict)  # topic -> messages
     first_ns: dict = field(default_factory=dict)
     last_ns: dict = field(default_factory=dict)
-    ticks: list = field(default_factory=list)
+    ticks: list = field(default_factory=list)  # full tick records, only with keep_ticks
+    columns: dict = field(default_factory=lambda: {k: [] for k in _COLUMNS})
     events: list = field(default_factory=list)
     summary: dict | None = None
 
     @property
     def ours(self) -> bool:
         return any(t == "/regulator/tick" for t in self.counts) or self.status.profile == "gcs_regulator"
+
+    def tick_arrays(self):
+        """The tick columns the metrics need (kept compact, whatever the log's length)."""
+        from .metrics import TickArrays
+
+        c = self.columns
+        keep = np.array([p in ("mission", "hover") for p in c["phase"]], bool)
+        arr = lambda k, dt=float: np.array(c[k], dtype=dt)[keep]  # noqa: E731
+        return TickArrays(arr("t_mission_s"), arr("time_boot_ms", np.int64), arr("position_error_m"), arr("latency_ms"), arr("period_ms"),
+                          arr("deadline_miss", bool), np.array([p == "mission" for p in c["phase"]], bool)[keep])
+
+    @property
+    def has_ticks(self) -> bool:
+        return bool(self.columns["phase"])
 
     @property
     def duration_s(self) -> float:
@@ -57,11 +73,16 @@ class FlightLog:
         return json.loads(raw) if raw else None
 
 
-def load(path: str, decode_topics: set = DECODED) -> FlightLog:
+def load(path: str, keep_ticks: bool = False) -> FlightLog:
+    """One pass: counts and times per channel, tick columns, events, the fly summary.
+
+    Memory grows only by the compact tick columns (and the full ticks with ``keep_ticks``,
+    which plots and re-analysis need)."""
     st = ReadStatus(path, 0)
     log = FlightLog(st)
     counts, first, last = log.counts, log.first_ns, log.last_ns
-    for topic, t_ns, msg in _iter(path, st, decode_topics):
+    cols = [log.columns[k] for k in _COLUMNS]
+    for topic, t_ns, msg in _iter(path, st, DECODED):
         c = counts.get(topic)
         if c is None:
             counts[topic] = 1
@@ -71,7 +92,10 @@ def load(path: str, decode_topics: set = DECODED) -> FlightLog:
         last[topic] = t_ns
         if msg is not None:
             if topic == "/regulator/tick":
-                log.ticks.append(msg)
+                for col, k in zip(cols, _COLUMNS):
+                    col.append(msg.get(k))
+                if keep_ticks:
+                    log.ticks.append(msg)
             elif topic == "/events":
                 log.events.append(msg)
             elif topic == "/flight/summary":
@@ -90,20 +114,20 @@ def _iter(path, st, decode_topics):
 # ---------------------------------------------------------------------------- summary
 def analyse(log: FlightLog) -> dict:
     """The replay summary as a dict (printed by :func:`format_summary`)."""
-    from .metrics import TickArrays, flight_metrics
+    from .metrics import flight_metrics
 
     out: dict = {"log": log.status.path, "complete": log.status.complete, "duration_s": log.duration_s,
                  "channels": {t: {"messages": n, "rate_hz": (n - 1) / ((log.last_ns[t] - log.first_ns[t]) / 1e9) if n > 1 and log.last_ns[t] > log.first_ns[t] else 0.0}
                               for t, n in sorted(log.counts.items())},
                  "metadata": log.status.metadata, "ours": log.ours}
-    if not log.ours or not log.ticks:
+    if not log.ours or not log.has_ticks:
         return out
     mission = log.mission()
     check = log.check_report()
     dwell = [s["dwell_time_exact_s"] for s in check["segments"]] if check else [0.0] * mission.n_segments
     bound = [s["dwell_time_bound_s"] for s in check["segments"]] if check else [math.nan] * mission.n_segments
     design = log.status.metadata.get("design", {})
-    a = TickArrays.from_ticks(log.ticks)
+    a = log.tick_arrays()
     rate = float(log.summary.get("loop_rate_hz") or 50.0) if log.summary else 50.0
     nominal = _nominal_rate(a)
     m = flight_metrics(a, mission.exosystem().t_jumps_s, dwell[0], mission.permissible_error_m, nominal or rate)

@@ -174,3 +174,13 @@ def test_plots_and_reanalysis(hop_flight, tmp_path, capsys):
     assert rms < 0.02
     for f in ("path3d", "tracking", "error", "timer", "setpoints", "timing"):
         assert (tmp_path / f"{f}.png").stat().st_size > 10_000
+
+
+def test_fast_reader_equals_mcap_reader(hop_flight):
+    from mcap.reader import make_reader
+
+    s, path = hop_flight
+    ours = [(t, ts, bytes(m)) for t, ts, m in read_messages(path, decode=False)]
+    with open(path, "rb") as fh:
+        theirs = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(fh).iter_messages(log_time_order=False)]
+    assert ours == theirs and len(ours) > 1000
