@@ -47,7 +47,7 @@ def cmd_fly(args) -> int:
     opts = FlyOptions(connect=args.connect, sim=args.sim, autopilot=args.autopilot, rate_hz=args.rate, log_path=args.log, force=args.force,
                       land=args.land, signing_key=load_signing_key(args.signing_key) if args.signing_key else None, signing_key_path=args.signing_key,
                       set_params=args.set_params, hover_s=args.hover, telemetry_timeout_s=args.telemetry_timeout, max_error_m=args.max_error,
-                      sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan)
+                      sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)
@@ -128,6 +128,75 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def run_plan(mission, design, start, lead_in: bool, margin: float, rate_hz: float = 50.0):
+    from .retime import retime
+
+    return retime(mission, design, start, margin=margin, lead_in=lead_in, rate_hz=rate_hz)
+
+
+def format_plan(r, source: str) -> str:
+    import math
+
+    if not r.feasible:
+        return f"plan: INFEASIBLE — {r.reason}"
+    old = list(r.durations_old_s)
+    new = list(r.durations_new_s)
+    lines = [f"plan for {source}: total {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s "
+             f"({'saves' if r.total_new_s < r.total_old_s else 'costs'} {abs(r.total_old_s - r.total_new_s):.2f} s)"]
+    if r.lead_in_s is not None:
+        lines.append(f"  lead-in from the start state: {r.lead_in_s:.2f} s (first dwell {r.dwell_exact_s[0]:.3f} s)")
+        old = [float("nan")] + old
+    lines.append(f"{'seg':>4} {'old (s)':>8} {'new (s)':>8} {'exact dwell':>11} {'peak tilt':>9} {'nonlinear wp err':>16}")
+    for j, (o, n_) in enumerate(zip(old, new)):
+        lab = "lead" if (r.lead_in_s is not None and j == 0) else str(j + (0 if r.lead_in_s is not None else 1))
+        wp = r.waypoint_errors_m[j] if j < len(r.waypoint_errors_m) else float("nan")
+        lines.append(f"{lab:>4} {o:>8.2f} {n_:>8.2f} {r.dwell_exact_s[j]:>11.3f} {math.degrees(r.peak_tilt_rad[j]):>8.1f}° {wp:>16.4f}")
+    lines.append(f"  ({r.checks} linear checks, {r.simulations} nonlinear simulations; uniform scale {r.uniform_scale:.4f})")
+    for n in r.notes:
+        lines.append(f"  note: {n}")
+    return "\n".join(lines)
+
+
+def plan_comments(r, source: str, margin: float) -> list[str]:
+    c = [f"Retimed by `gcs-regulator plan` from {source}: the fastest timing of the same mandatory waypoints",
+         f"that passes the dwell-time check with a {margin:.0%} margin, the tilt and thrust limits, and the nonlinear simulation.",
+         f"Segment durations (s): {', '.join(f'{t:.3f}' for t in r.durations_old_s)} -> {', '.join(f'{t:.3f}' for t in r.durations_new_s)}",
+         f"Total {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s."]
+    if r.lead_in_s is not None:
+        c.append(f"A {r.lead_in_s:.2f} s lead-in segment from the start state was prepended; all construction points are explicit (c1).")
+    return c
+
+
+def cmd_plan(args) -> int:
+    import json
+
+    from .cli import mission_design, parse_start
+    from .errors import InputError
+    from .mission_file import load_mission, mission_to_toml
+
+    mission = load_mission(args.mission)
+    if not (0.0 <= args.margin < 10.0):
+        raise InputError(f"--margin: must be in [0, 10), got {args.margin:g}")
+    start = parse_start(args.start) if args.start else mission.start_or_first_waypoint()
+    d = mission_design(mission, args)
+    r = run_plan(mission, d, start, args.lead_in, args.margin)
+    if r.feasible and args.output:
+        import dataclasses
+
+        m = dataclasses.replace(r.mission, start_state=start)
+        with open(args.output, "w") as fh:
+            fh.write(mission_to_toml(m, plan_comments(r, args.mission, args.margin)))
+    if args.json:
+        out = r.to_json()
+        out["output"] = args.output if r.feasible else None
+        print(json.dumps(out))
+    else:
+        print(format_plan(r, args.mission))
+        if r.feasible and args.output:
+            print(f"written: {args.output}")
+    return 0 if r.feasible else 1
+
+
 def add_subcommands(sub) -> None:
     from pathlib import Path
 
@@ -149,6 +218,7 @@ def add_subcommands(sub) -> None:
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes or 64 hex digits)")
     p.add_argument("--set-params", action="store_true", help="allow setting the parameters the profile needs (ArduPilot GUID_OPTIONS)")
     p.add_argument("--plan", action="store_true", help="retime the mission from the live start state before arming (see `plan`)")
+    p.add_argument("--lead-in", action="store_true", help="with --plan: prepend a lead-in segment from the live start state")
     p.add_argument("--hover", type=float, default=5.0, help="seconds to hover at the final waypoint (default 5)")
     p.add_argument("--telemetry-timeout", type=float, default=0.3, help="ground failsafe: telemetry older than this (s, vehicle time)")
     p.add_argument("--max-error", type=float, default=3.0, help="ground failsafe: position error limit (m) after the first dwell time")
@@ -169,6 +239,18 @@ def add_subcommands(sub) -> None:
     p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
     p.add_argument("--json", action="store_true", help="the summary as one JSON object")
     p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("plan", help="retime a mission to the fastest feasible timing (optionally with a lead-in from the start state)")
+    p.add_argument("mission", help="mission TOML file")
+    p.add_argument("--start", help="start state x,y,z[,yaw] (model frame) or 12 states; default: the mission's")
+    p.add_argument("--lead-in", action="store_true", help="prepend a segment from the start state to the first waypoint")
+    p.add_argument("--margin", type=float, default=0.10, help="dwell-time margin (default 0.10 = 10 %%)")
+    p.add_argument("-o", "--output", metavar="OUT.toml", help="write the retimed mission file")
+    p.add_argument("--plant", choices=("rotor", "attitude"))
+    p.add_argument("--gain", choices=("lqr", "place", "paper"))
+    p.add_argument("--poles")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("reproduce", help="regenerate the paper's results: Table 1, Fig. 3-8, dwell times -> DIR/report.md")
     p.add_argument("--out", default="reproduction", help="output directory (default: reproduction)")

@@ -47,6 +47,7 @@ class FlyOptions:
     heartbeat_timeout_s: float = 15.0
     quiet: bool = False
     plan: bool = False
+    lead_in: bool = False
 
 
 @dataclass
@@ -206,6 +207,8 @@ class Flight:
         x0 = self.state()
         self.start_state = x0
         self.say(f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall")
+        if self.opts.plan and not self._replan(x0):
+            return False
         self.check = run_check(self.mission, self.design, x0)
         from .cli import format_check
 
@@ -219,6 +222,29 @@ class Flight:
                 self.event("refused", "the pre-flight check says this mission is infeasible from here; not arming (use --force to fly anyway)")
                 return False
             self.event("forced", "infeasible mission flown because of --force")
+        return True
+
+    def _replan(self, x0) -> bool:
+        """``--plan``: retime the mission from the live start state and fly the result."""
+        import dataclasses
+
+        from .cli_more import format_plan, plan_comments
+        from .mission_file import mission_to_toml
+        from .retime import retime
+
+        self.say("fly: planning the fastest feasible timing from the live start state ...")
+        r = retime(self.mission, self.design, x0, lead_in=self.opts.lead_in, rate_hz=self.opts.rate_hz)
+        if not self.opts.quiet:
+            print(format_plan(r, self.mission.source), file=sys.stderr)
+        if not r.feasible:
+            self.event("refused", f"no feasible timing from here: {r.reason}")
+            return False
+        src = self.mission.source
+        self.mission = dataclasses.replace(r.mission, start_state=x0, source=src)
+        self.exo = self.mission.exosystem()
+        self.log.attachment("plan.toml", "application/toml", mission_to_toml(self.mission, plan_comments(r, src, 0.10)).encode())
+        self.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(self.mission).encode())
+        self.event("planned", f"flying the retimed mission: {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s")
         return True
 
     def _measure_speed(self) -> float:
@@ -424,8 +450,6 @@ def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
         if not f.connect_and_check():
             summary = f.summary("refused: infeasible", refused=True)
             return summary
-        if opts.plan:
-            f.replan()
         f.arm()
         try:
             reason = f.loop()

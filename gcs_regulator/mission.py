@@ -36,6 +36,7 @@ class Mission:
     permissible_error_m: float = 0.01
     yaw_rad: float = 0.0
     start_state: np.ndarray | None = None  # (12,) model frame
+    start_yaw_rad: float | None = None  # the first segment turns from this yaw to yaw_rad (lead-ins)
     construction: tuple[dict, ...] = ()
     design: DesignChoice = field(default_factory=DesignChoice)
     vehicle: Vehicle = field(default_factory=Vehicle)
@@ -53,7 +54,7 @@ class Mission:
         return build_segments(self.waypoints_m, self.times_s, closed=self.closed, continuity=self.continuity, given=list(self.construction))
 
     def exosystem(self) -> HybridExosystem:
-        return exosystem_for(self.segments(), self.yaw_rad)
+        return exosystem_for(self.segments(), self.yaw_rad, self.start_yaw_rad)
 
     def start_or_first_waypoint(self) -> np.ndarray:
         """The mission's start state, or hovering at the first waypoint when it has none."""

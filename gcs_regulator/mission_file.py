@@ -16,7 +16,7 @@ from .frames import ned_to_nwu
 from .mission import DesignChoice, Mission
 from .vehicle import vehicle_from_table
 
-_MISSION_KEYS = {"name", "frame", "closed", "continuity", "permissible_error_m", "yaw_rad", "start_state"}
+_MISSION_KEYS = {"name", "frame", "closed", "continuity", "permissible_error_m", "yaw_rad", "start_state", "start_yaw_rad"}
 _DESIGN_KEYS = {"plant", "gain", "poles"}
 _TOP = {"mission", "design", "vehicle", "waypoints", "segments"}
 
@@ -70,6 +70,9 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
         raise InputError(f"{source}: [mission] continuity: must be 'c1' or 'c2', got {continuity!r}")
     eps = _number(m.get("permissible_error_m", 0.01), f"{source}: [mission] permissible_error_m", positive=True)
     yaw = _number(m.get("yaw_rad", 0.0), f"{source}: [mission] yaw_rad")
+    start_yaw = None
+    if "start_yaw_rad" in m:
+        start_yaw = _number(m["start_yaw_rad"], f"{source}: [mission] start_yaw_rad")
     start = None
     if "start_state" in m:
         start = np.array(check_finite_vector(m["start_state"], 12, f"{source}: [mission] start_state"))
@@ -153,6 +156,7 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
         permissible_error_m=eps,
         yaw_rad=yaw,
         start_state=start,
+        start_yaw_rad=start_yaw,
         construction=tuple(construction),
         design=DesignChoice(plant, gain, poles),
         vehicle=vehicle,
@@ -196,6 +200,8 @@ def mission_to_toml(mission: Mission, comments: list[str] = (), explicit_constru
               f"yaw_rad = {_fmt(mission.yaw_rad)}"]
     if mission.start_state is not None:
         lines.append(f"start_state = {_fmt(list(map(float, mission.start_state)))}")
+    if mission.start_yaw_rad is not None:
+        lines.append(f"start_yaw_rad = {_fmt(float(mission.start_yaw_rad))}  # segment 1 turns from this yaw to yaw_rad")
     lines += ["", "[design]", f"plant = {_fmt(mission.design.plant)}", f"gain = {_fmt(mission.design.gain)}"]
     if mission.design.poles is not None:
         lines.append(f"poles = {_fmt(list(mission.design.poles))}")

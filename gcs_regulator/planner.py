@@ -125,15 +125,22 @@ def build_segments(waypoints_m, times_s, *, closed: bool, continuity: str, given
     return [Segment(j + 1, float(t[j]), float(t[j + 1]), cp) for j, cp in enumerate(cps)]
 
 
-def exosystem_for(segments: list[Segment], yaw_rad: float = 0.0) -> HybridExosystem:
+def exosystem_for(segments: list[Segment], yaw_rad: float = 0.0, start_yaw_rad: float | None = None) -> HybridExosystem:
     """Hybrid exosystem (eq. (25)–(29)) of the segments: w0_j per segment, yaw chain held.
 
-    w is ordered as Q expects: [x, x′, x″, x‴, y, …, z, …, ψ, ψ′, ψ″, ψ‴].
+    w is ordered as Q expects: [x, x′, x″, x‴, y, …, z, …, ψ, ψ′, ψ″, ψ‴].  With
+    ``start_yaw_rad`` the first segment turns from it to ``yaw_rad`` along the cubic
+    ψ(τ) = ψ_s + Δ(3τ² − 2τ³) (zero yaw rate at both ends; Δ wrapped to [−π, π)).
     """
     w0 = []
     for seg in segments:
         d = seg.derivatives_at_start()  # (4 derivs, 3 axes)
-        w0.append(np.concatenate([d[:, 0], d[:, 1], d[:, 2], [yaw_rad, 0.0, 0.0, 0.0]]))
+        yaw = [yaw_rad, 0.0, 0.0, 0.0]
+        if start_yaw_rad is not None and seg is segments[0]:
+            delta = (yaw_rad - start_yaw_rad + np.pi) % (2 * np.pi) - np.pi
+            T = seg.duration_s
+            yaw = [start_yaw_rad, 0.0, 6.0 * delta / T**2, -12.0 * delta / T**3]
+        w0.append(np.concatenate([d[:, 0], d[:, 1], d[:, 2], yaw]))
     end = segments[-1].control_points_m[3]
     hold = np.zeros(16)
     hold[[0, 4, 8, 12]] = [end[0], end[1], end[2], yaw_rad]

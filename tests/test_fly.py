@@ -226,3 +226,17 @@ def test_paper_mission_real_time(tmp_path):
     s = fly(mission, FlyOptions(sim=True, sim_speed=1.0, log_path=path, quiet=True))
     ticks = _assert_tracks(s, path, mission)
     assert _compare_with_simulation(ticks, mission, 50.0) < 0.02
+
+
+def test_fly_plan_flies_the_retimed_mission(tmp_path):
+    path = str(tmp_path / "planned.mcap")
+    mission = load_mission(str(ROOT / "missions" / "short_hop.toml"))
+    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, plan=True, hover_s=1.0))
+    assert s.completed and max(s.waypoint_errors_m) < 0.05
+    from gcs_regulator import replay
+
+    log = replay.load(path)
+    assert "plan.toml" in log.status.attachments
+    planned = log.mission()
+    assert planned.duration_s < mission.duration_s
+    assert any(e["kind"] == "planned" for e in log.events)
