@@ -33,6 +33,7 @@ def cmd_sim(args) -> int:
 
 def cmd_fly(args) -> int:
     import json
+    import shlex
 
     from .errors import InputError, LinkError, LinkTimeout
     from .fly import FlyOptions, fly
@@ -47,7 +48,8 @@ def cmd_fly(args) -> int:
     opts = FlyOptions(connect=args.connect, sim=args.sim, autopilot=args.autopilot, rate_hz=args.rate, log_path=args.log, force=args.force,
                       land=args.land, signing_key=load_signing_key(args.signing_key) if args.signing_key else None, signing_key_path=args.signing_key,
                       set_params=args.set_params, hover_s=args.hover, telemetry_timeout_s=args.telemetry_timeout, max_error_m=args.max_error,
-                      sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in)
+                      sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
+                      sim_extra=tuple(shlex.split(args.sim_args)))
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)
@@ -224,7 +226,8 @@ def add_subcommands(sub) -> None:
     p.add_argument("--max-error", type=float, default=3.0, help="ground failsafe: position error limit (m) after the first dwell time")
     p.add_argument("--sim-speed", type=float, default=1.0, help="with --sim: the vehicle's speed factor")
     p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
-    p.add_argument("--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms)")
+    p.add_argument("--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms of vehicle time)")
+    p.add_argument("--sim-args", default="", help="with --sim: extra arguments for the built-in vehicle, e.g. \"--wind 0.5,0,0\"")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_fly)

@@ -202,7 +202,10 @@ class Flight:
         self.profile.prepare(link, self.mission.vehicle, self.opts.set_params, self.say)
         for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             link.set_message_interval(mid, self.opts.rate_hz)
-        link.wait_for(("LOCAL_POSITION_NED", "ATTITUDE"), timeout=10.0)
+        link.wait_for(("ATTITUDE",), timeout=10.0)
+        if "LOCAL_POSITION_NED" not in link.latest:
+            self.say(f"fly: waiting for a position (LOCAL_POSITION_NED; the {self.profile.name} EKF needs an origin) ...")
+        link.wait_for(("LOCAL_POSITION_NED",), timeout=self.profile.position_timeout_s)
         self.speed = self._measure_speed()
         x0 = self.state()
         self.start_state = x0

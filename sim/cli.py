@@ -18,6 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signing-key", metavar="FILE", help="require MAVLink 2 signing with this 32-byte key")
     p.add_argument("--loss", type=float, default=0.0, help="packet drop probability, both ways")
     p.add_argument("--delay-ms", type=float, default=0.0, help="one-way delay (ms of vehicle time), both ways")
+    p.add_argument("--cut-uplink-at", type=float, metavar="T", help="fault injection: ignore everything received after T s of vehicle time")
     p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), default="builtin", help="which stack's face to show")
     p.add_argument("--wind", default="0,0,0", help="constant wind force x,y,z in N (model frame)")
     p.add_argument("--noise", type=float, default=0.0, help="position noise std (m); attitude noise is noise/10 rad")
@@ -51,6 +52,7 @@ def config_from_args(args):
         seed=args.seed,
         start_nwu=tuple(start + [0.0] * (4 - len(start))),
         ground_z_m=args.ground_z,
+        uplink_cut_s=args.cut_uplink_at,
         signing_key=load_signing_key(args.signing_key) if args.signing_key else None,
         loss=args.loss,
         delay_ms=args.delay_ms,

@@ -84,11 +84,30 @@ class Personality:
                 return name
         return None
 
-    def can_enter(self, mode: str, core) -> tuple[bool, str]:
-        """May the vehicle switch to ``mode`` now?  (False, reason) refuses."""
-        if self.behaviour(mode) in ("offboard", "hold") and not core.armed:
-            return False, f"{mode} needs the vehicle armed"
+    def mode_from_set_mode(self, custom_mode: int) -> str | None:
+        """Mode name from a SET_MODE message's custom_mode."""
+        return self.mode_from_custom(custom_mode)
+
+    def can_arm(self, core) -> tuple[bool, str]:
         return True, ""
+
+    def on_setpoint_loss(self, core) -> None:
+        """Offboard setpoints stopped for :meth:`setpoint_timeout_s`: the default is the
+        failsafe mode (level, brake, hold), reported, returning only when asked."""
+        core.set_mode(self.failsafe_mode, f"setpoint lost {self.setpoint_timeout_s():g}s: {self.failsafe_mode}")
+
+    def rate_mask(self, type_mask: int) -> tuple[bool, bool, bool]:
+        """Which body-rate fields of SET_ATTITUDE_TARGET are used (each by its own bit)."""
+        return (not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE,
+                not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
+                not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
+
+    def can_enter(self, mode: str, core) -> tuple[int, str]:
+        """May the vehicle switch to ``mode`` now?  (MAV_RESULT, reason); a refusal's reason
+        goes out in a STATUSTEXT (50 characters)."""
+        if self.behaviour(mode) in ("offboard", "hold") and not core.armed:
+            return mavlink.MAV_RESULT_DENIED, "not armed"
+        return mavlink.MAV_RESULT_ACCEPTED, ""
 
     # -- setpoints -------------------------------------------------------------------------
     def accepts_target(self, msg, core) -> tuple[bool, str]:

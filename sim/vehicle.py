@@ -54,6 +54,7 @@ class SimConfig:
     autopilot: str = "builtin"
     physics_hz: float = 500.0
     wind_force_n: tuple = (0.0, 0.0, 0.0)
+    uplink_cut_s: float | None = None  # fault injection: drop everything received after this vehicle time
     position_noise_m: float = 0.0
     attitude_noise_rad: float = 0.0
     system_id: int = 1
@@ -86,6 +87,7 @@ class SimVehicle:
         self.ff = np.zeros(3)
         self.attitude_on = 1.0
         self.last_target_t = -math.inf
+        self.setpoint_lost = False
         self.target_times: collections.deque = collections.deque(maxlen=64)
         self.hold_pos = self.x[[0, 2, 4]].copy()
         self.hold_yaw = syaw
@@ -180,6 +182,7 @@ class SimVehicle:
         if mode == self.mode:
             return
         self.mode = mode
+        self.setpoint_lost = False
         beh = self.personality.behaviour(mode)
         if beh in ("hold", "land"):
             self.hold_pos = self.x[[0, 2, 4]].copy()
@@ -209,6 +212,8 @@ class SimVehicle:
     # ------------------------------------------------------------------ physics
     def _current_setpoint(self) -> np.ndarray:
         beh = self.personality.behaviour(self.mode)
+        if beh == "offboard" and self.setpoint_lost:
+            beh = "hold"  # a stack that stays in its guided mode levels and holds
         if not self.armed:
             return self.setpoint
         if beh == "offboard":
@@ -238,9 +243,12 @@ class SimVehicle:
 
     def _timers(self) -> None:
         beh = self.personality.behaviour(self.mode)
-        if beh == "offboard" and self.t - self.last_target_t > self.personality.setpoint_timeout_s():
+        if beh == "offboard" and not self.setpoint_lost and self.t - self.last_target_t > self.personality.setpoint_timeout_s():
             self.counters["failsafe"] += 1
-            self.set_mode(self.personality.failsafe_mode, f"setpoint lost {self.personality.setpoint_timeout_s():g}s: {self.personality.failsafe_mode}")
+            self.setpoint_lost = True
+            self.hold_pos = self.x[[0, 2, 4]].copy()
+            self.hold_yaw = float(self.x[10])
+            self.personality.on_setpoint_loss(self)
         if beh == "land" and self.armed:
             if self.on_ground():
                 self.landed_since = self.t if self.landed_since is None else self.landed_since
@@ -261,6 +269,9 @@ class SimVehicle:
             if msg is None:
                 break
             self.counters["received"] += 1
+            if self.config.uplink_cut_s is not None and self.t >= self.config.uplink_cut_s:
+                self.counters["dropped_uplink_cut"] += 1
+                continue
             if self.config.loss > 0 and self.rng.random() < self.config.loss:
                 self.counters["dropped_in"] += 1
                 continue
@@ -304,7 +315,7 @@ class SimVehicle:
         R = mavlink
         if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 >= 0.5:
-                ok, why = self.personality.can_arm(self) if hasattr(self.personality, "can_arm") else (True, "")
+                ok, why = self.personality.can_arm(self)
                 if not ok:
                     self.statustext(f"Arming denied: {why}")
                     return self.ack(msg, R.MAV_RESULT_DENIED)
@@ -360,10 +371,10 @@ class SimVehicle:
     def _request_mode(self, mode: str | None) -> int:
         if mode is None:
             return mavlink.MAV_RESULT_DENIED
-        ok, why = self.personality.can_enter(mode, self)
-        if not ok:
-            self.statustext(f"mode change to {mode} refused: {why}")
-            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED if "stream" in why or "position" in why else mavlink.MAV_RESULT_DENIED
+        res, why = self.personality.can_enter(mode, self)
+        if res != mavlink.MAV_RESULT_ACCEPTED:
+            self.statustext(f"{mode} refused: {why}")
+            return res
         if self.personality.behaviour(mode) == "offboard":
             self.last_target_t = max(self.last_target_t, self.t)  # the timeout counts from entry
         self.set_mode(mode)
@@ -373,8 +384,7 @@ class SimVehicle:
         if msg.target_system not in (0, self.system_id):
             return
         if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self._request_mode(self.personality.mode_from_custom(msg.custom_mode & 0xFFFF if self.personality.name != "px4" else (msg.custom_mode >> 16) & 0xFF,
-                                                                  (msg.custom_mode >> 24) & 0xFF))
+            self._request_mode(self.personality.mode_from_set_mode(msg.custom_mode))
 
     def on_SET_ATTITUDE_TARGET(self, msg) -> None:
         if not self.personality.target_ok(msg.target_system, msg.target_component, self):
@@ -393,6 +403,7 @@ class SimVehicle:
             return
         self.counters["targets"] += 1
         self.last_target_t = self.t
+        self.setpoint_lost = False
         mask = msg.type_mask
         q = np.array(msg.q, float)
         if not mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
@@ -403,9 +414,8 @@ class SimVehicle:
         else:
             self.attitude_on = 0.0
         rates = frames.frd_euler_to_flu(msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate)
-        for i, bit in enumerate((mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE, mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
-                                 mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)):
-            self.ff[i] = 0.0 if mask & bit else rates[i]
+        for i, used in enumerate(self.personality.rate_mask(mask)):
+            self.ff[i] = rates[i] if used else 0.0
         if not mask & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
             self.setpoint[0] = self.personality.thrust_newton(float(msg.thrust), self)
 

@@ -18,6 +18,7 @@ class Profile:
     offboard = (1, 1, 0)  # DO_SET_MODE param1 (custom mode enabled), param2, param3
     hold = (1, 2, 0)
     pre_stream_s = 0.2
+    position_timeout_s = 10.0  # wall seconds to wait for LOCAL_POSITION_NED
 
     def __init__(self) -> None:
         self.hover_thrust = None
@@ -70,6 +71,7 @@ class ArduCopter(Profile):
     is set, then normalised thrust with hover MOT_THST_HOVER; GUIDED needs a position."""
 
     name = "ardupilot"
+    position_timeout_s = 90.0  # the EKF needs an origin first (~40 s on a real SITL with simulated GPS)
     offboard = (1, 4, 0)
     hold = (1, 5, 0)  # LOITER
     pre_stream_s = 0.2

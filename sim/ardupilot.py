@@ -1,0 +1,111 @@
+"""ArduCopter's face: MAV_AUTOPILOT_ARDUPILOTMEGA, Copter custom modes, GUIDED rules.
+
+Facts (DESIGN.md, from ArduPilot's sources and a real ArduCopter SITL): SET_ATTITUDE_TARGET
+is followed only in GUIDED (4) or GUIDED_NOGPS (20), else dropped; ``thrust`` is a climb
+rate (0.5 = hold) unless GUID_OPTIONS bit 3 (8) is set, then normalised thrust with hover at
+MOT_THST_HOVER; THROTTLE_IGNORE makes it reject the message; body rates are used only when
+all three rate-ignore bits are clear; the quaternion must be unit within 1e-3; GUID_TIMEOUT
+(3 s) after the last target it levels and holds, staying in GUIDED; LOCAL_POSITION_NED only
+once the EKF has an origin, and GUIDED needs it (GUIDED_NOGPS does not).
+"""
+
+from __future__ import annotations
+
+import math
+
+from gcs_regulator.link.mavlink import mavlink
+
+from . import autopilot
+from .personality import Param, Personality
+
+
+class ArduCopter(Personality):
+    name = "ardupilot"
+    autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    modes = {
+        "STABILIZE": (0, "manual"),
+        "ALT_HOLD": (2, "hold"),
+        "GUIDED": (4, "offboard"),
+        "LOITER": (5, "hold"),
+        "LAND": (9, "land"),
+        "POSHOLD": (16, "hold"),
+        "BRAKE": (17, "hold"),
+        "GUIDED_NOGPS": (20, "offboard"),
+    }
+    boot_mode = "STABILIZE"
+    failsafe_mode = "GUIDED"  # GUID_TIMEOUT levels and holds without leaving GUIDED
+    land_mode = "LAND"
+    offboard_mode = "GUIDED"
+    _GUIDED_FLAG_MODES = {"GUIDED", "LOITER", "POSHOLD", "BRAKE"}
+
+    def __init__(self, vehicle) -> None:
+        self.params = {
+            "GUID_OPTIONS": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),
+            "GUID_TIMEOUT": Param(3.0),
+            "MOT_THST_HOVER": Param(vehicle.hover_thrust_fraction),
+            "ANGLE_MAX": Param(round(math.degrees(vehicle.tilt_limit_rad) * 100.0), type=mavlink.MAV_PARAM_TYPE_INT16),
+            "PILOT_SPEED_UP": Param(250.0),
+            "ATC_ANG_RLL_P": Param(vehicle.attitude_p_roll_pitch_1_s),
+            "ATC_ANG_PIT_P": Param(vehicle.attitude_p_roll_pitch_1_s),
+            "ATC_ANG_YAW_P": Param(vehicle.attitude_p_yaw_1_s),
+            # the model's rate loop: rate-error gain in 1/s (ArduPilot's ATC_RAT_*_P are normalised)
+            "ATC_RAT_RLL_P": Param(vehicle.rate_p_roll_pitch_1_s),
+            "ATC_RAT_PIT_P": Param(vehicle.rate_p_roll_pitch_1_s),
+            "ATC_RAT_YAW_P": Param(vehicle.rate_p_yaw_1_s),
+            "SIM_EKF_ORIGIN_S": Param(10.0),
+        }
+
+    physics_params = {
+        "ANGLE_MAX": ("tilt_limit_rad", math.pi / 18000.0),
+        "ATC_ANG_RLL_P": ("attitude_p_roll_pitch_1_s", 1.0),
+        "ATC_ANG_YAW_P": ("attitude_p_yaw_1_s", 1.0),
+        "ATC_RAT_RLL_P": ("rate_p_roll_pitch_1_s", 1.0),
+        "ATC_RAT_YAW_P": ("rate_p_yaw_1_s", 1.0),
+    }
+
+    def setpoint_timeout_s(self) -> float:
+        return self.params["GUID_TIMEOUT"].value
+
+    def on_setpoint_loss(self, core) -> None:
+        core.statustext(f"GUIDED: no attitude target for {self.setpoint_timeout_s():g}s, levelling and holding")
+
+    def heartbeat_modes(self, mode: str, armed: bool) -> tuple[int, int]:
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        if mode in self._GUIDED_FLAG_MODES:
+            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        return base, self.modes[mode][0]
+
+    def position_available(self, core) -> bool:
+        return core.t >= self.params["SIM_EKF_ORIGIN_S"].value
+
+    def can_enter(self, mode: str, core) -> tuple[int, str]:
+        if mode in ("GUIDED", "LOITER", "POSHOLD", "BRAKE") and not self.position_available(core):
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "EKF has no origin (no position)"
+        return mavlink.MAV_RESULT_ACCEPTED, ""
+
+    def accepts_target(self, msg, core) -> tuple[bool, str]:
+        if msg.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
+            return False, "THROTTLE_IGNORE is not supported"
+        if not msg.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+            n = math.sqrt(sum(float(c) * float(c) for c in msg.q))
+            if abs(n - 1.0) > 1e-3:
+                return False, "attitude quaternion is not unit"
+        return True, ""
+
+    def rate_mask(self, type_mask: int) -> tuple[bool, bool, bool]:
+        all_clear = not type_mask & 0b111
+        return (all_clear, all_clear, all_clear)
+
+    def thrust_newton(self, thrust: float, core) -> float:
+        v = core.vehicle
+        t = min(max(thrust, 0.0), 1.0)
+        if int(self.params["GUID_OPTIONS"].value) & 8:
+            return t / self.params["MOT_THST_HOVER"].value * v.weight_n
+        climb = (t - 0.5) * 2.0 * self.params["PILOT_SPEED_UP"].value / 100.0  # climb rate, 0.5 holds
+        return autopilot.climb_rate_thrust(climb, float(core.x[5]), v)
+
+    def version(self) -> tuple[int, int]:
+        _, caps = super().version()
+        return (4 << 24) | (6 << 16) | (0 << 8) | 255, caps  # 4.6.0 official

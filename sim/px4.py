@@ -1,0 +1,106 @@
+"""PX4's face: MAV_AUTOPILOT_PX4, custom_mode = main_mode<<16 | sub_mode<<24, OFFBOARD rules.
+
+Facts (DESIGN.md, from PX4's sources): OFFBOARD is main mode 6; the switch is accepted only
+when setpoints have streamed at > 2 Hz for about a second; COM_OF_LOSS_T (1 s) after they
+stop it leaves offboard (to hold); ``thrust`` is raw normalised collective thrust, hover at
+MPC_THR_HOVER; messages are taken only when target ids match or are 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+from gcs_regulator.link.mavlink import mavlink
+
+from .personality import Param, Personality
+
+MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED = 1, 2, 3, 4, 5, 6, 7
+AUTO_LOITER, AUTO_LAND = 3, 6
+
+
+def custom(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+class PX4(Personality):
+    name = "px4"
+    autopilot = mavlink.MAV_AUTOPILOT_PX4
+    modes = {
+        "MANUAL": (custom(MANUAL), "manual"),
+        "STABILIZED": (custom(STABILIZED), "manual"),
+        "ALTCTL": (custom(ALTCTL), "hold"),
+        "POSCTL": (custom(POSCTL), "hold"),
+        "AUTO.LOITER": (custom(AUTO, AUTO_LOITER), "hold"),
+        "AUTO.LAND": (custom(AUTO, AUTO_LAND), "land"),
+        "OFFBOARD": (custom(OFFBOARD), "offboard"),
+    }
+    boot_mode = "MANUAL"
+    failsafe_mode = "AUTO.LOITER"
+    land_mode = "AUTO.LAND"
+    offboard_mode = "OFFBOARD"
+    #: the stream needed before OFFBOARD: this many setpoints within the last second
+    STREAM_MIN_COUNT = 3
+
+    def __init__(self, vehicle) -> None:
+        self.params = {
+            "MPC_THR_HOVER": Param(vehicle.hover_thrust_fraction),
+            "COM_OF_LOSS_T": Param(1.0),
+            "MPC_TILTMAX_AIR": Param(math.degrees(vehicle.tilt_limit_rad)),
+            "MC_ROLL_P": Param(vehicle.attitude_p_roll_pitch_1_s),
+            "MC_PITCH_P": Param(vehicle.attitude_p_roll_pitch_1_s),
+            "MC_YAW_P": Param(vehicle.attitude_p_yaw_1_s),
+            # the rate loop of the model is a rate-error gain in 1/s (PX4's MC_*RATE_P are normalised)
+            "MC_ROLLRATE_P": Param(vehicle.rate_p_roll_pitch_1_s),
+            "MC_PITCHRATE_P": Param(vehicle.rate_p_roll_pitch_1_s),
+            "MC_YAWRATE_P": Param(vehicle.rate_p_yaw_1_s),
+        }
+
+    physics_params = {
+        "MPC_TILTMAX_AIR": ("tilt_limit_rad", math.pi / 180.0),
+        "MC_ROLL_P": ("attitude_p_roll_pitch_1_s", 1.0),
+        "MC_YAW_P": ("attitude_p_yaw_1_s", 1.0),
+        "MC_ROLLRATE_P": ("rate_p_roll_pitch_1_s", 1.0),
+        "MC_YAWRATE_P": ("rate_p_yaw_1_s", 1.0),
+    }
+
+    def setpoint_timeout_s(self) -> float:
+        return self.params["COM_OF_LOSS_T"].value
+
+    def heartbeat_modes(self, mode: str, armed: bool) -> tuple[int, int]:
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        if mode in ("POSCTL", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD"):
+            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if mode.startswith("AUTO"):
+            base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+        if armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        return base, self.modes[mode][0]
+
+    def mode_from_custom(self, custom_mode: int, sub_mode: int = 0) -> str | None:
+        """MAV_CMD_DO_SET_MODE: param2 = main mode, param3 = sub mode."""
+        want = custom(int(custom_mode), int(sub_mode))
+        for name, (num, _) in self.modes.items():
+            if num == want or (int(sub_mode) == 0 and num == custom(int(custom_mode), 3) and int(custom_mode) == AUTO):
+                return name
+        return None
+
+    def mode_from_set_mode(self, custom_mode: int) -> str | None:
+        return self.mode_from_custom((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
+
+    def can_enter(self, mode: str, core) -> tuple[int, str]:
+        res, why = super().can_enter(mode, core)
+        if res != mavlink.MAV_RESULT_ACCEPTED or self.behaviour(mode) != "offboard":
+            return res, why
+        recent = [t for t in core.target_times if core.t - t <= 1.0]
+        if len(recent) < self.STREAM_MIN_COUNT or core.t - recent[-1] > 0.5:
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "no setpoint stream (>2 Hz for 1 s)"
+        return mavlink.MAV_RESULT_ACCEPTED, ""
+
+    def thrust_newton(self, thrust: float, core) -> float:
+        """Raw normalised collective thrust, linear through MPC_THR_HOVER ↦ weight."""
+        v = core.vehicle
+        return min(max(thrust, 0.0), 1.0) / self.params["MPC_THR_HOVER"].value * v.weight_n
+
+    def version(self) -> tuple[int, int]:
+        _, caps = super().version()
+        return (1 << 24) | (14 << 16) | (0 << 8) | 255, caps  # v1.14.0 release

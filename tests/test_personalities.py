@@ -1,0 +1,185 @@
+"""The built-in vehicle's ArduPilot and PX4 faces, and ``fly`` against both."""
+
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from conftest import PAPER_MISSION, ROOT
+from gcs_regulator.errors import LinkError
+from gcs_regulator.fly import FlyOptions, fly
+from gcs_regulator.link.mavlink import mavlink
+from gcs_regulator.log.reader import read_messages
+from gcs_regulator.mission_file import load_mission
+from gcs_regulator.vehicle import Vehicle
+from simtools import stream_attitude, vehicle_in_thread
+
+pytestmark = pytest.mark.network
+HOP = str(ROOT / "missions" / "short_hop.toml")
+HOVER = Vehicle().hover_thrust_fraction
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_short_hop_flown_with_each_profile_autodetected(autopilot, tmp_path):
+    path = str(tmp_path / f"{autopilot}.mcap")
+    opts = FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=1.0, set_params=True, sim_extra=("--autopilot", autopilot))
+    s = fly(load_mission(HOP), opts)
+    assert s.completed, s.reason
+    assert s.autopilot == autopilot  # picked from the HEARTBEAT's autopilot field
+    assert max(s.waypoint_errors_m) < 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_paper_mission_with_each_profile(autopilot, tmp_path):
+    s = fly(load_mission(PAPER_MISSION), FlyOptions(sim=True, sim_speed=4.0, log_path=str(tmp_path / "p.mcap"), quiet=True,
+                                                     autopilot=autopilot, set_params=True))
+    assert s.completed and max(s.waypoint_errors_m) < 0.05
+
+
+def _fly_in_thread_against(veh_kwargs, opts_kwargs, tmp_path):
+    import socket
+
+    from sim.vehicle import SimConfig, SimVehicle
+
+    sk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sk.bind(("127.0.0.1", 0))
+    port = sk.getsockname()[1]
+    sk.close()
+    veh = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", **veh_kwargs))
+    th = threading.Thread(target=veh.run, daemon=True)
+    th.start()
+    try:
+        err = None
+        try:
+            s = fly(load_mission(HOP), FlyOptions(connect=f"udpin:127.0.0.1:{port}", log_path=str(tmp_path / "n.mcap"), quiet=True, **opts_kwargs))
+        except LinkError as exc:
+            s, err = None, exc
+    finally:
+        veh.stop()
+        th.join(5)
+    return veh, s, err
+
+
+def test_ardupilot_guid_options_clear_refused_nothing_armed(tmp_path):
+    veh, s, err = _fly_in_thread_against({"autopilot": "ardupilot", "speed": 4.0}, {}, tmp_path)
+    assert err is not None and "GUID_OPTIONS" in str(err) and "bit 3" in str(err) and "--set-params" in str(err)
+    assert veh.counters["cmd_400"] == 0 and not veh.armed and veh.counters["targets"] == 0
+
+
+def test_ardupilot_guided_refused_before_ekf_origin():
+    with vehicle_in_thread(autopilot="ardupilot", speed=5.0) as (link, veh):
+        link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+        assert "LOCAL_POSITION_NED" not in link.latest
+        res = link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, timeout=2.0)
+        assert res == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        link.poll(0.1)
+        assert any("EKF has no origin" in t for t in link.statustexts)
+        assert link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 20, timeout=2.0) == mavlink.MAV_RESULT_ACCEPTED  # GUIDED_NOGPS: no position needed
+        link.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10)
+        link.wait_for(("LOCAL_POSITION_NED",), timeout=10.0)
+        assert veh.t >= 10.0
+        assert link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, timeout=2.0) == mavlink.MAV_RESULT_ACCEPTED
+        deadline = time.monotonic() + 3
+        while link.heartbeat.custom_mode != 4 and time.monotonic() < deadline:
+            link.poll(0.05)
+        assert link.heartbeat.custom_mode == 4 and link.heartbeat.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+
+
+def test_ardupilot_thrust_and_type_mask_rules():
+    with vehicle_in_thread(autopilot="ardupilot", speed=5.0, start_nwu=(0, 0, 5, 0), ground_z_m=0.0) as (link, veh):
+        while veh.t < 10.5:
+            link.poll(0.05)
+        link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+        link.command_ok(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, what="guided")
+        link.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50)
+        # GUID_OPTIONS bit 3 clear: thrust 0.5 holds altitude (a climb rate), 0.7 climbs at ~1 m/s
+        stream_attitude(link, 0.6, (1, 0, 0, 0), 0.5)
+        assert abs(link.latest["LOCAL_POSITION_NED"].vz) < 0.05
+        stream_attitude(link, 0.6, (1, 0, 0, 0), 0.7)
+        assert link.latest["LOCAL_POSITION_NED"].vz == pytest.approx(-1.0, abs=0.1)
+        # THROTTLE_IGNORE rejected, a non-unit quaternion rejected
+        n0 = veh.counters["targets_rejected"]
+        stream_attitude(link, 0.1, (1, 0, 0, 0), 0.5, mask=0b111 | 64)
+        stream_attitude(link, 0.1, (1.01, 0, 0, 0), 0.5)
+        assert veh.counters["targets_rejected"] > n0 + 2
+        # with bit 3 set the thrust is normalised thrust, hover at MOT_THST_HOVER
+        link.param_set("GUID_OPTIONS", 8)
+        hover = link.param_get("MOT_THST_HOVER")
+        stream_attitude(link, 0.1, (1, 0, 0, 0), hover)
+        vz0 = link.latest["LOCAL_POSITION_NED"].vz
+        stream_attitude(link, 0.6, (1, 0, 0, 0), hover)  # hover thrust: no vertical acceleration
+        assert abs(link.latest["LOCAL_POSITION_NED"].vz - vz0) < 0.05 and abs(vz0) > 0.5
+
+
+def test_px4_offboard_needs_streaming_first():
+    with vehicle_in_thread(autopilot="px4", speed=2.0, start_nwu=(0, 0, 5, 0), ground_z_m=0.0) as (link, veh):
+        assert link.heartbeat.autopilot == mavlink.MAV_AUTOPILOT_PX4
+        link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+        assert link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, timeout=2.0) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        stream_attitude(link, 0.6, (1, 0, 0, 0), HOVER, rate_hz=20)  # 1.2 s of vehicle time at 20 Hz
+        assert link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, timeout=2.0) == mavlink.MAV_RESULT_ACCEPTED
+        deadline = time.monotonic() + 3
+        while (link.heartbeat.custom_mode >> 16) & 0xFF != 6 and time.monotonic() < deadline:
+            stream_attitude(link, 0.05, (1, 0, 0, 0), HOVER)
+        assert link.heartbeat.custom_mode == 6 << 16
+        # COM_OF_LOSS_T = 1 s after the stream stops it leaves offboard for AUTO.LOITER
+        t0 = veh.t
+        while veh.mode == "OFFBOARD" and time.monotonic() < deadline + 5:
+            link.poll(0.05)
+        assert veh.mode == "AUTO.LOITER" and 0.9 < veh.t - t0 < 1.5
+        # messages addressed to another system are ignored
+        n = veh.counters["not_for_us"]
+        link.send(link.conn.mav.command_long_encode(42, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0))
+        link.poll(0.2)
+        assert veh.counters["not_for_us"] == n + 1 and veh.armed
+
+
+@pytest.mark.parametrize("autopilot,expect", [("px4", "vehicle left offboard"), ("ardupilot", "tracking error")])
+def test_setpoint_stream_stops_vehicle_failsafe_in_log(autopilot, expect, tmp_path):
+    path = str(tmp_path / "cut.mcap")
+    opts = FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, set_params=True, max_error_m=0.5,
+                      sim_extra=("--autopilot", autopilot, "--cut-uplink-at", "16"))
+    s = fly(load_mission(HOP), opts)
+    assert not s.completed and s.reason == expect
+    texts = [m["text"] for topic, _, m in read_messages(path, topics={"/mavlink/in/STATUSTEXT"})]
+    assert any(("setpoint lost" in t) or ("no attitude target" in t) for t in texts), texts
+    events = [m for _, _, m in read_messages(path, topics={"/events"})]
+    assert any(e["kind"] == "failsafe" for e in events)
+
+
+def test_mavproxy_shows_ardupilot_modes_switches_and_arms(tmp_path):
+    pexpect = pytest.importorskip("pexpect")
+    pytest.importorskip("MAVProxy")
+    import socket
+
+    from sim.vehicle import SimConfig, SimVehicle
+
+    sk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sk.bind(("127.0.0.1", 0))
+    port = sk.getsockname()[1]
+    sk.close()
+    veh = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", autopilot="ardupilot", speed=5.0))
+    th = threading.Thread(target=veh.run, daemon=True)
+    th.start()
+    child = pexpect.spawn(sys.executable, ["-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}", "--nowait", f"--state-basedir={tmp_path}"],
+                          encoding="utf-8", timeout=30)
+    try:
+        child.expect("STABILIZE>", timeout=30)
+        while veh.t < 10.5:  # the EKF origin (GUIDED needs it)
+            time.sleep(0.1)
+        child.sendline("arm throttle")
+        child.expect("COMPONENT_ARM_DISARM: ACCEPTED", timeout=15)
+        child.sendline("mode GUIDED")
+        child.expect("GUIDED>", timeout=15)
+        assert veh.mode == "GUIDED" and veh.armed
+        child.sendline("mode LAND")
+        child.expect("LAND>", timeout=15)
+        assert veh.mode == "LAND"
+    finally:
+        child.sendline("exit")
+        child.close(force=True)
+        veh.stop()
+        th.join(5)
