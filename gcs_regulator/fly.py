@@ -130,7 +130,10 @@ class Flight:
         self.log = None
         self.link = None
         self.profile = None
-        self.ticks: list[dict] = []
+        from .metrics import new_columns
+
+        self.cols = new_columns()  # the mission/hover ticks, as columns (metrics.COLUMNS)
+        self.last_tick: dict | None = None
         self.events: list[str] = []
         self.check = None
 
@@ -277,7 +280,13 @@ class Flight:
     # ------------------------------------------------------------------ the loop
     def loop(self) -> str:
         """Run the regulator until the mission and the hover are done; returns the end reason."""
+        import gc
+
         from .link.mavlink import mavlink
+        from .metrics import append_tick
+
+        gc.collect()
+        gc.freeze()  # what start-up built is permanent: collections mid-flight stay short
 
         link, opts, d, prof = self.link, self.opts, self.design, self.profile
         veh = self.mission.vehicle
@@ -337,7 +346,8 @@ class Flight:
             self.log.tick(rec)
             self.log.pose(x)
             if phase in ("mission", "hover"):
-                self.ticks.append(rec)
+                append_tick(self.cols, rec)
+                self.last_tick = rec
             last_ms = ms
             tick += 1
             # ---- phase machine
@@ -385,8 +395,8 @@ class Flight:
 
     def _rate(self) -> float:
         """Loop rate so far (vehicle time), over the last 100 ticks."""
-        recent = self.ticks[-100:]
-        span = (recent[-1]["time_boot_ms"] - recent[0]["time_boot_ms"]) / 1000.0 if len(recent) > 1 else 0.0
+        recent = self.cols["time_boot_ms"][-100:]
+        span = (recent[-1] - recent[0]) / 1000.0 if len(recent) > 1 else 0.0
         return (len(recent) - 1) / span if span > 0 else float("nan")
 
     def _ground_failsafe(self, why: str, t_m: float = float("nan"), command_hold: bool = True) -> None:
@@ -425,7 +435,7 @@ class Flight:
         from .metrics import TickArrays, flight_metrics
 
         tau1 = self.check.segments[0].dwell_time_exact_s if self.check else 0.0
-        m = flight_metrics(TickArrays.from_ticks(self.ticks), self.exo.t_jumps_s, tau1, self.mission.permissible_error_m, self.opts.rate_hz)
+        m = flight_metrics(TickArrays.from_columns(self.cols), self.exo.t_jumps_s, tau1, self.mission.permissible_error_m, self.opts.rate_hz)
         return FlightSummary(
             completed=reason == "completed", reason=reason, **asdict(m),
             log=self.log.path if self.log else "", autopilot=self.profile.name if self.profile else "?",
@@ -467,7 +477,7 @@ def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
         summary = f.summary(reason)
         return summary
     finally:
-        if summary is None and f.profile is not None and f.link is not None and f.ticks:
+        if summary is None and f.profile is not None and f.link is not None and f.last_tick is not None:
             try:
                 f.hold()
             except Exception:  # noqa: BLE001 - best effort while already failing

@@ -15,6 +15,9 @@ import numpy as np
 
 from . import model
 
+# The kernels below call these by name; _build() rebinds the names to the compiled versions.
+from .model import _G, _M, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, mix, rotor_rhs, unmix  # noqa: F401
+
 _LOCAL = ("flow_into", "control_into", "linear_into", "closed_loop", "advance")
 _ORDER = ("mix", "unmix", "rigid_body", "wrap_angle", "attitude_torques_ff", "attitude_torques", "rotor_rhs", "attitude_rhs_ff", "attitude_rhs")
 

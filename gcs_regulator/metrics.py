@@ -1,5 +1,8 @@
 """Flight metrics from loop ticks (pure): the one definition ``fly`` prints and ``replay`` re-reads.
 
+The ticks are kept as columns (:data:`COLUMNS`), not as records: a long flight then costs a
+few float lists, and the garbage collector has almost nothing to traverse mid-flight.
+
 A tick is the per-loop record of the flight log (``/regulator/tick``); only ticks of the
 ``mission`` phase count for tracking, ``mission`` and ``hover`` for loop timing.
 """
@@ -9,6 +12,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+
+COLUMNS = ("t_mission_s", "time_boot_ms", "position_error_m", "latency_ms", "period_ms", "deadline_miss", "phase")
+
+
+def new_columns() -> dict:
+    return {k: [] for k in COLUMNS}
+
+
+def append_tick(cols: dict, rec: dict) -> None:
+    for k in COLUMNS:
+        cols[k].append(rec[k])
 
 
 @dataclass(frozen=True)
@@ -22,6 +37,14 @@ class TickArrays:
     period_ms: np.ndarray
     deadline_miss: np.ndarray
     mission: np.ndarray  # bool: phase == "mission"
+
+    @classmethod
+    def from_columns(cls, c: dict) -> "TickArrays":
+        """From column lists keyed like the tick records (``phase`` included)."""
+        keep = np.array([p in ("mission", "hover") for p in c["phase"]], bool)
+        arr = lambda k, dt=float: np.array(c[k], dtype=dt)[keep]  # noqa: E731
+        return cls(arr("t_mission_s"), arr("time_boot_ms", np.int64), arr("position_error_m"), arr("latency_ms"), arr("period_ms"),
+                   arr("deadline_miss", bool), np.array([p == "mission" for p in c["phase"]], bool)[keep])
 
     @classmethod
     def from_ticks(cls, ticks) -> "TickArrays":

@@ -14,9 +14,9 @@ import numpy as np
 
 from .errors import LogError
 from .log.reader import ReadStatus, read_messages
+from .metrics import COLUMNS, TickArrays
 
 DECODED = {"/regulator/tick", "/events", "/flight/summary"}
-_COLUMNS = ("t_mission_s", "time_boot_ms", "position_error_m", "latency_ms", "period_ms", "deadline_miss", "phase")
 
 
 @dataclass
@@ -28,7 +28,7 @@ class FlightLog:
     first_ns: dict = field(default_factory=dict)
     last_ns: dict = field(default_factory=dict)
     ticks: list = field(default_factory=list)  # full tick records, only with keep_ticks
-    columns: dict = field(default_factory=lambda: {k: [] for k in _COLUMNS})
+    columns: dict = field(default_factory=lambda: {k: [] for k in COLUMNS})
     events: list = field(default_factory=list)
     summary: dict | None = None
 
@@ -36,15 +36,9 @@ class FlightLog:
     def ours(self) -> bool:
         return any(t == "/regulator/tick" for t in self.counts) or self.status.profile == "gcs_regulator"
 
-    def tick_arrays(self):
+    def tick_arrays(self) -> TickArrays:
         """The tick columns the metrics need (kept compact, whatever the log's length)."""
-        from .metrics import TickArrays
-
-        c = self.columns
-        keep = np.array([p in ("mission", "hover") for p in c["phase"]], bool)
-        arr = lambda k, dt=float: np.array(c[k], dtype=dt)[keep]  # noqa: E731
-        return TickArrays(arr("t_mission_s"), arr("time_boot_ms", np.int64), arr("position_error_m"), arr("latency_ms"), arr("period_ms"),
-                          arr("deadline_miss", bool), np.array([p == "mission" for p in c["phase"]], bool)[keep])
+        return TickArrays.from_columns(self.columns)
 
     @property
     def has_ticks(self) -> bool:
@@ -81,7 +75,7 @@ def load(path: str, keep_ticks: bool = False) -> FlightLog:
     st = ReadStatus(path, 0)
     log = FlightLog(st)
     counts, first, last = log.counts, log.first_ns, log.last_ns
-    cols = [log.columns[k] for k in _COLUMNS]
+    cols = [log.columns[k] for k in COLUMNS]
     for topic, t_ns, msg in _iter(path, st, DECODED):
         c = counts.get(topic)
         if c is None:
@@ -92,7 +86,7 @@ def load(path: str, keep_ticks: bool = False) -> FlightLog:
         last[topic] = t_ns
         if msg is not None:
             if topic == "/regulator/tick":
-                for col, k in zip(cols, _COLUMNS):
+                for col, k in zip(cols, COLUMNS):
                     col.append(msg.get(k))
                 if keep_ticks:
                     log.ticks.append(msg)
@@ -338,7 +332,6 @@ def reanalyse(log: FlightLog, plant: str | None, gain: str | None, poles) -> dic
     """Check and simulate the log's mission from its own start state with another design."""
     from .check import run_check
     from .design import design
-    from .metrics import TickArrays
     from .plants import make_plant
     from .simulate import simulate
 

@@ -9,7 +9,6 @@ in, arrays out.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np

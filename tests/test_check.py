@@ -1,5 +1,4 @@
 import json
-import math
 
 import numpy as np
 import pytest
@@ -15,7 +14,7 @@ from gcs_regulator.design import design
 from gcs_regulator.dwell import Modes, dwell_times, paper_dwell_time
 from gcs_regulator.mission_file import mission_from_dict
 from gcs_regulator.planner import build_segments
-from gcs_regulator.plants import attitude_plant, rotor_plant
+from gcs_regulator.plants import attitude_plant
 
 F = lambda a, b: a / b  # noqa: E731
 

@@ -9,7 +9,7 @@ from gcs_regulator.cli import main
 from gcs_regulator.design import design, paper_gain, solve_francis
 from gcs_regulator.errors import DesignError
 from gcs_regulator.exosystem import chain_exosystem
-from gcs_regulator.plants import Plant, attitude_plant, make_plant, rotor_plant
+from gcs_regulator.plants import attitude_plant, make_plant, rotor_plant
 from gcs_regulator.vehicle import Vehicle
 
 

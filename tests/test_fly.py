@@ -164,7 +164,6 @@ def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
 
 
 def test_infeasible_mission_refused_before_arming(tmp_path):
-    from simtools import vehicle_in_thread
 
     mission = load_mission(str(ROOT / "missions" / "tight_sprint.toml"))
     from gcs_regulator.link.gcs import GroundLink  # noqa: F401

@@ -4,7 +4,6 @@ import sys
 import threading
 import time
 
-import numpy as np
 import pytest
 
 from conftest import PAPER_MISSION, ROOT

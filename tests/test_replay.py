@@ -1,10 +1,8 @@
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
-import threading
 import time
 from collections import Counter
 

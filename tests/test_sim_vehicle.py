@@ -7,7 +7,7 @@ import pytest
 
 from gcs_regulator.frames import euler_to_quaternion
 from gcs_regulator.link.gcs import GroundLink
-from gcs_regulator.link.mavlink import local_port, mavlink
+from gcs_regulator.link.mavlink import mavlink
 from gcs_regulator.vehicle import Vehicle
 from simtools import arm_offboard, stream_attitude, vehicle_in_thread, vehicle_process
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from conftest import PAPER_MISSION, X01
+from conftest import X01
 from gcs_regulator.check import run_check
 from gcs_regulator.cli import main
 from gcs_regulator.design import design
