@@ -72,7 +72,7 @@ def format_summary(s) -> str:
         f"  waypoint position errors (m): [{wp}]",
         f"  after the first dwell time: max {s.max_error_after_dwell_m:.4f} m, RMS {s.rms_error_after_dwell_m:.4f} m; arrival at eps_s {s.arrival_s:.2f} s "
         f"(check predicted {s.dwell_exact_s[0] if s.dwell_exact_s else float('nan'):.2f} s)",
-        f"  loop {s.loop_rate_hz:.1f} Hz (vehicle time), {s.ticks} ticks, {s.deadline_misses} deadline misses, latency p50 {s.latency_p50_ms:.2f} ms p99 {s.latency_p99_ms:.2f} ms, jitter {s.jitter_ms:.2f} ms",
+        f"  loop {s.loop_rate_hz:.1f} Hz (vehicle time), {s.ticks} ticks, {s.deadline_misses} deadline misses, {s.telemetry_gaps} telemetry gaps, latency p50 {s.latency_p50_ms:.2f} ms p99 {s.latency_p99_ms:.2f} ms, jitter {s.jitter_ms:.2f} ms",
         f"  log: {s.log}",
     ])
 

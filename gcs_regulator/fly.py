@@ -62,6 +62,7 @@ class FlightSummary:
     rms_error_after_dwell_m: float
     loop_rate_hz: float
     deadline_misses: int
+    telemetry_gaps: int
     ticks: int
     latency_p50_ms: float
     latency_p99_ms: float
@@ -338,11 +339,17 @@ class Flight:
             sent = time.monotonic()
             err = d.plant.C @ x - d.Q @ w
             period = (ms - last_ms) if last_ms is not None else period_ms
-            miss = phase in ("mission", "hover") and period > 1.5 * period_ms
+            flying = phase in ("mission", "hover")
+            latency_ms = (sent - pos_wall) * 1e3
+            # a deadline miss: the loop took longer than a period (wall time at the vehicle's
+            # clock rate) to answer a sample; a telemetry gap: a sample lost or superseded
+            # (vehicle-time interval above 1.5 periods: the link, not the loop)
+            miss = flying and latency_ms * self.speed > period_ms
+            gap = flying and period > 1.5 * period_ms
             rec = {"tick": tick, "time_boot_ms": ms, "t_mission_s": t_m, "segment": j, "tau": tau, "x": x.tolist(), "w": w.tolist(),
                    "error": err.tolist(), "error_norm_m": float(np.linalg.norm(err)), "position_error_m": float(np.linalg.norm(err[:3])),
-                   "u": u.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": (sent - pos_wall) * 1e3,
-                   "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_age_ms": age_s * 1e3, "phase": phase}
+                   "u": u.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": latency_ms,
+                   "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3, "phase": phase}
             self.log.tick(rec)
             self.log.pose(x)
             if phase in ("mission", "hover"):

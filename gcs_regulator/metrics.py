@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-COLUMNS = ("t_mission_s", "time_boot_ms", "position_error_m", "latency_ms", "period_ms", "deadline_miss", "phase")
+COLUMNS = ("t_mission_s", "time_boot_ms", "position_error_m", "latency_ms", "period_ms", "deadline_miss", "telemetry_gap", "phase")
 
 
 def new_columns() -> dict:
@@ -36,6 +36,7 @@ class TickArrays:
     latency_ms: np.ndarray
     period_ms: np.ndarray
     deadline_miss: np.ndarray
+    telemetry_gap: np.ndarray
     mission: np.ndarray  # bool: phase == "mission"
 
     @classmethod
@@ -43,15 +44,15 @@ class TickArrays:
         """From column lists keyed like the tick records (``phase`` included)."""
         keep = np.array([p in ("mission", "hover") for p in c["phase"]], bool)
         arr = lambda k, dt=float: np.array(c[k], dtype=dt)[keep]  # noqa: E731
+        gap = np.array([bool(g) for g in c.get("telemetry_gap", [False] * len(c["phase"]))], bool)[keep]
         return cls(arr("t_mission_s"), arr("time_boot_ms", np.int64), arr("position_error_m"), arr("latency_ms"), arr("period_ms"),
-                   arr("deadline_miss", bool), np.array([p == "mission" for p in c["phase"]], bool)[keep])
+                   arr("deadline_miss", bool), gap, np.array([p == "mission" for p in c["phase"]], bool)[keep])
 
     @classmethod
     def from_ticks(cls, ticks) -> "TickArrays":
         ticks = [t for t in ticks if t.get("phase") in ("mission", "hover")]
         col = lambda k, dt=float: np.array([t[k] for t in ticks], dtype=dt)  # noqa: E731
-        return cls(col("t_mission_s"), col("time_boot_ms", np.int64), col("position_error_m"), col("latency_ms"), col("period_ms"),
-                   col("deadline_miss", bool), np.array([t["phase"] == "mission" for t in ticks], bool))
+        return cls.from_columns({k: [t.get(k, False) for t in ticks] for k in COLUMNS})
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,8 @@ class FlightMetrics:
     max_error_after_dwell_m: float
     rms_error_after_dwell_m: float
     loop_rate_hz: float
-    deadline_misses: int
+    deadline_misses: int  # the loop answered a sample later than one period
+    telemetry_gaps: int  # samples lost or superseded on the link (vehicle-time interval > 1.5 periods)
     ticks: int
     latency_p50_ms: float
     latency_p99_ms: float
@@ -91,6 +93,7 @@ def flight_metrics(a: TickArrays, t_jumps_s, first_dwell_s: float, eps_s: float,
         rms_error_after_dwell_m=float(np.sqrt(np.mean(after**2))) if after.size else float("nan"),
         loop_rate_hz=(n - 1) / span if span > 0 else float("nan"),
         deadline_misses=int(np.sum(a.deadline_miss)),
+        telemetry_gaps=int(np.sum(a.telemetry_gap)),
         ticks=int(n),
         latency_p50_ms=float(np.percentile(a.latency_ms, 50)) if n else float("nan"),
         latency_p99_ms=float(np.percentile(a.latency_ms, 99)) if n else float("nan"),

@@ -173,7 +173,7 @@ def format_summary(r: dict) -> str:
         lines.append(f"  {t:45s} {c['messages']:8d}  {c['rate_hz']:8.1f} Hz")
     m = r.get("metrics")
     if m:
-        lines.append(f"loop: {m['loop_rate_hz']:.1f} Hz (vehicle time), {m['ticks']} ticks, {m['deadline_misses']} deadline misses, "
+        lines.append(f"loop: {m['loop_rate_hz']:.1f} Hz (vehicle time), {m['ticks']} ticks, {m['deadline_misses']} deadline misses, {m['telemetry_gaps']} telemetry gaps, "
                      f"latency p50 {m['latency_p50_ms']:.2f} ms p99 {m['latency_p99_ms']:.2f} ms, jitter {m['jitter_ms']:.2f} ms")
         lines.append(f"tracking: waypoint errors [{', '.join(f'{e:.4f}' for e in m['waypoint_errors_m'])}] m; after the first dwell time "
                      f"max {m['max_error_after_dwell_m']:.4f} m, RMS {m['rms_error_after_dwell_m']:.4f} m")

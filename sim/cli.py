@@ -79,7 +79,8 @@ def run(args) -> int:
         pass
     if not args.quiet:
         c = veh.counters
-        print(f"sim: stopped at t = {veh.t:.2f} s; received {c['received']}, sent {c['sent']}, bad {c['bad_data']}", file=sys.stderr)
+        print(f"sim: stopped at t = {veh.t:.2f} s; received {c['received']}, sent {c['sent']}, bad {c['bad_data']}; "
+              f"longest loop gap {c['max_loop_gap_ms']} ms ({c['loop_gaps_over_20ms']} over 20 ms)", file=sys.stderr)
     return 0
 
 

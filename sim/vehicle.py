@@ -476,8 +476,16 @@ class SimVehicle:
         speed = self.config.speed
         h = 1.0 / self.config.physics_hz
         self._telemetry()
+        last_iter = time.monotonic()
         while not self.stop_event.is_set():
-            target = t0 + (time.monotonic() - wall0) * speed
+            now = time.monotonic()
+            gap_ms = (now - last_iter) * 1e3
+            last_iter = now
+            if gap_ms > self.counters["max_loop_gap_ms"]:
+                self.counters["max_loop_gap_ms"] = int(gap_ms)
+            if gap_ms > 20:
+                self.counters["loop_gaps_over_20ms"] += 1
+            target = t0 + (now - wall0) * speed
             if duration_s is not None:
                 target = min(target, duration_s)
             self.step_to(target)

@@ -33,7 +33,7 @@ def test_replay_summary_equals_fly_summary(hop_flight, capsys):
     assert main(["replay", path, "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     m = r["metrics"]
-    for key in ("waypoint_errors_m", "max_error_after_dwell_m", "rms_error_after_dwell_m", "loop_rate_hz", "deadline_misses", "ticks",
+    for key in ("waypoint_errors_m", "max_error_after_dwell_m", "rms_error_after_dwell_m", "loop_rate_hz", "deadline_misses", "telemetry_gaps", "ticks",
                 "latency_p50_ms", "latency_p99_ms", "jitter_ms", "arrival_s"):
         assert m[key] == pytest.approx(getattr(s, key), rel=1e-12, abs=1e-12), key
     assert r["fly_summary"]["waypoint_errors_m"] == pytest.approx(s.waypoint_errors_m)

@@ -49,7 +49,8 @@ TICK = {
         "thrust": {"type": "number", "description": "normalised thrust as sent"},
         "latency_ms": {"type": "number", "description": "telemetry received -> setpoint sent (wall)"},
         "period_ms": {"type": "number", "description": "vehicle-time interval since the previous tick"},
-        "deadline_miss": {"type": "boolean"},
+        "deadline_miss": {"type": "boolean", "description": "the loop answered this sample later than one period"},
+        "telemetry_gap": {"type": "boolean", "description": "vehicle-time interval since the previous tick above 1.5 periods"},
         "telemetry_age_ms": {"type": "number"},
     },
 }

@@ -42,7 +42,7 @@ def main() -> int:
         "rate_hz_requested": a.rate, "speed": a.speed, "completed": s.completed, "ticks": len(ticks),
         "duration_vehicle_s": (ticks[-1]["time_boot_ms"] - ticks[0]["time_boot_ms"]) / 1000.0,
         "loop_rate_hz_vehicle": s.loop_rate_hz, "loop_rate_hz_wall": s.loop_rate_hz * a.speed,
-        "deadline_misses": s.deadline_misses, "latency_p50_ms": float(np.percentile(lat, 50)), "latency_p99_ms": float(np.percentile(lat, 99)),
+        "deadline_misses": s.deadline_misses, "telemetry_gaps": s.telemetry_gaps, "latency_p50_ms": float(np.percentile(lat, 50)), "latency_p99_ms": float(np.percentile(lat, 99)),
         "latency_max_ms": float(lat.max()), "period_jitter_ms": float(np.std(per)), "period_max_ms": float(per.max()),
         "waypoint_errors_m": s.waypoint_errors_m, "wall_s": wall, "log_bytes": os.path.getsize(path),
     }

@@ -57,7 +57,7 @@ def generate(path: str, n_ticks: int) -> int:
             log.mavlink("out", m, tn)
             log.tick({"tick": k, "time_boot_ms": ms, "t_mission_s": t_m, "segment": 0, "tau": 0.0, "x": x, "w": w, "error": [0.0] * 4,
                       "error_norm_m": 0.001, "position_error_m": 0.001, "u": [9.81, 0, 0, 0], "q_wxyz_ned_frd": [1, 0, 0, 0], "thrust": 0.04,
-                      "latency_ms": 0.4, "period_ms": 5.0, "deadline_miss": False, "telemetry_age_ms": 1.0, "phase": "mission"}, tn)
+                      "latency_ms": 0.4, "period_ms": 5.0, "deadline_miss": False, "telemetry_gap": False, "telemetry_age_ms": 1.0, "phase": "mission"}, tn)
             log.pose(x, tn)
             if k % 20000 == 0:
                 print(f"generated {k}/{n_ticks} ticks", file=sys.stderr)

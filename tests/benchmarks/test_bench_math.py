@@ -67,3 +67,13 @@ def test_bench_monte_carlo_1000(benchmark):
     starts[:, [0, 2, 4]] = [5, 3, 1] + rng.normal(scale=3, size=(1000, 3))
     r = benchmark.pedantic(lambda: monte_carlo(m, d, starts, progress=False), rounds=1, iterations=1)
     assert r.tracked.mean() > 0.9
+
+
+def test_bench_plan_paper(benchmark):
+    """``plan`` on the paper mission from x01, nonlinear verification included (target < 2 s)."""
+    from gcs_regulator.retime import retime
+
+    m = load_mission(PAPER_MISSION)
+    d = design(make_plant("attitude"))
+    r = benchmark.pedantic(lambda: retime(m, d, X01), rounds=2, iterations=1)
+    assert r.feasible and r.total_new_s < 120.0
