@@ -70,7 +70,8 @@ def cmd_design(args) -> int:
     poles = _floats(args.poles, "--poles", (12,)) if args.poles else None
     d = build_design(args.plant, args.gain, poles, vehicle)
     if args.json:
-        out = {k: getattr(d, k).tolist() if k != "A" and k != "B" and k != "C" else getattr(d.plant, k).tolist() for k in ("A", "B", "C", "K", "S", "Q", "Pi", "Gamma", "L")}
+        out = {k: getattr(d.plant, k).tolist() for k in ("A", "B", "C")}
+        out.update({k: getattr(d, k).tolist() for k in ("K", "S", "Q", "Pi", "Gamma", "L")})
         out["eigenvalues"] = [[float(z.real), float(z.imag)] for z in d.eigenvalues]
         out["alpha"] = d.alpha
         out["residuals"] = d.residuals

@@ -257,10 +257,7 @@ def add_subcommands(sub) -> None:
 
     p = sub.add_parser("reproduce", help="regenerate the paper's results: Table 1, Fig. 3-8, dwell times -> DIR/report.md")
     p.add_argument("--out", default="reproduction", help="output directory (default: reproduction)")
-    p.add_argument("--mission", default=str(Path(__file__).resolve().parent.parent / "missions" / "paper_example.toml"), help=argparse_help())
+    p.add_argument("--mission", default=str(Path(__file__).resolve().parent.parent / "missions" / "paper_example.toml"),
+                   help="mission file (default: the paper's example)")
     p.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1 ms)")
     p.set_defaults(func=cmd_reproduce)
-
-
-def argparse_help() -> str:
-    return "mission file (default: the paper's example)"

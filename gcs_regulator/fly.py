@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import gc
+
 from . import frames
 from .errors import LinkError, LinkTimeout
 
@@ -281,13 +283,19 @@ class Flight:
     # ------------------------------------------------------------------ the loop
     def loop(self) -> str:
         """Run the regulator until the mission and the hover are done; returns the end reason."""
-        import gc
-
         from .link.mavlink import mavlink
         from .metrics import append_tick
 
         gc.collect()
-        gc.freeze()  # what start-up built is permanent: collections mid-flight stay short
+        gc.freeze()  # what start-up built is permanent
+        gc.disable()  # no automatic collection mid-tick; the young generation is collected
+        last_gc = time.monotonic()  # by hand right after a setpoint went out (see below)
+        try:
+            return self._loop(mavlink, append_tick, last_gc)
+        finally:
+            gc.enable()
+
+    def _loop(self, mavlink, append_tick, last_gc) -> str:
 
         link, opts, d, prof = self.link, self.opts, self.design, self.profile
         veh = self.mission.vehicle
@@ -357,6 +365,9 @@ class Flight:
                 self.last_tick = rec
             last_ms = ms
             tick += 1
+            if sent - last_gc > 0.5:  # the young generation only (~0.1 ms), in the slack after a send
+                gc.collect(0)
+                last_gc = time.monotonic()
             # ---- phase machine
             if phase == "prestream" and (ms - phase_t0_ms) / 1000.0 >= prof.pre_stream_s:
                 phase = "switching"

@@ -18,7 +18,7 @@ from . import model
 # The kernels below call these by name; _build() rebinds the names to the compiled versions.
 from .model import _G, _M, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, mix, rotor_rhs, unmix  # noqa: F401
 
-_LOCAL = ("flow_into", "control_into", "linear_into", "closed_loop", "advance")
+_LOCAL = ("flow_into", "control_into", "linear_into", "rk4_stage", "add_wind", "rk4_finish", "closed_loop", "advance")
 _ORDER = ("mix", "unmix", "rigid_body", "wrap_angle", "attitude_torques_ff", "attitude_torques", "rotor_rhs", "attitude_rhs_ff", "attitude_rhs")
 
 
@@ -56,6 +56,36 @@ def linear_into(out, A, B, x, u, u_trim):
         for k in range(u.shape[0]):
             acc += B[i, k] * (u[k] - u_trim[k])
         out[i] = acc
+
+
+def rk4_stage(stage, xs, x, k1, k2, k3, h):
+    """Write the RK4 stage state into ``xs``; return its time offset within the step."""
+    n = x.shape[0]
+    if stage == 0:
+        for i in range(n):
+            xs[i] = x[i]
+        return 0.0
+    if stage == 3:
+        for i in range(n):
+            xs[i] = x[i] + h * k3[i]
+        return h
+    kprev = k1 if stage == 1 else k2
+    for i in range(n):
+        xs[i] = x[i] + 0.5 * h * kprev[i]
+    return 0.5 * h
+
+
+def add_wind(kk, wind, mass):
+    """A constant world force (N) on the stage derivative's accelerations."""
+    kk[1] += wind[0] / mass
+    kk[3] += wind[1] / mass
+    kk[5] += wind[2] / mass
+
+
+def rk4_finish(x, k1, k2, k3, k4, h):
+    """x ← x + h/6 (k1 + 2 k2 + 2 k3 + k4)."""
+    for i in range(x.shape[0]):
+        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps,
@@ -117,26 +147,8 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
                 break
             # RK4 stages; continuous control re-evaluates u at each stage
             for stage in range(4):
-                if stage == 0:
-                    kk = k1
-                    for i in range(n):
-                        xs[i] = x[i]
-                    ts = 0.0
-                elif stage == 1:
-                    kk = k2
-                    for i in range(n):
-                        xs[i] = x[i] + 0.5 * h * k1[i]
-                    ts = 0.5 * h
-                elif stage == 2:
-                    kk = k3
-                    for i in range(n):
-                        xs[i] = x[i] + 0.5 * h * k2[i]
-                    ts = 0.5 * h
-                else:
-                    kk = k4
-                    for i in range(n):
-                        xs[i] = x[i] + h * k3[i]
-                    ts = h
+                ts = rk4_stage(stage, xs, x, k1, k2, k3, h)
+                kk = k1 if stage == 0 else (k2 if stage == 1 else (k3 if stage == 2 else k4))
                 if hold_every == 0:
                     flow_into(w, w0, dt + ts)
                     control_into(uraw, u, u_trim, K, L, xs, w, u_lo, u_hi)
@@ -146,11 +158,8 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
                     rotor_rhs(xs, u, p, kk)
                 else:
                     attitude_rhs(xs, u, p, kk)
-                kk[1] += wind[0] / mass
-                kk[3] += wind[1] / mass
-                kk[5] += wind[2] / mass
-            for i in range(n):
-                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+                add_wind(kk, wind, mass)
+            rk4_finish(x, k1, k2, k3, k4, h)
             k += 1
             if delay_steps > 0:
                 hist[k % nh] = x
@@ -180,31 +189,14 @@ def advance(x, v, ff, attitude_on, armed, p, h, n_steps, ground_z, wind):
     sat = 0
     for _ in range(n_steps):
         for stage in range(4):
-            if stage == 0:
-                kk = k1
-                for i in range(n):
-                    xs[i] = x[i]
-            elif stage == 1:
-                kk = k2
-                for i in range(n):
-                    xs[i] = x[i] + 0.5 * h * k1[i]
-            elif stage == 2:
-                kk = k3
-                for i in range(n):
-                    xs[i] = x[i] + 0.5 * h * k2[i]
-            else:
-                kk = k4
-                for i in range(n):
-                    xs[i] = x[i] + h * k3[i]
+            rk4_stage(stage, xs, x, k1, k2, k3, h)
+            kk = k1 if stage == 0 else (k2 if stage == 1 else (k3 if stage == 2 else k4))
             if armed:
                 attitude_rhs_ff(xs, v, ff[0], ff[1], ff[2], attitude_on, p, kk)
             else:
                 rotor_rhs(xs, u0, p, kk)
-            kk[1] += wind[0] / mass
-            kk[3] += wind[1] / mass
-            kk[5] += wind[2] / mass
-        for i in range(n):
-            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            add_wind(kk, wind, mass)
+        rk4_finish(x, k1, k2, k3, k4, h)
         if x[4] <= ground_z and x[5] <= 0.0:
             thrust_up = 0.0
             if armed:

@@ -50,8 +50,7 @@ class TickArrays:
 
     @classmethod
     def from_ticks(cls, ticks) -> "TickArrays":
-        ticks = [t for t in ticks if t.get("phase") in ("mission", "hover")]
-        col = lambda k, dt=float: np.array([t[k] for t in ticks], dtype=dt)  # noqa: E731
+        """From tick records (dicts as logged)."""
         return cls.from_columns({k: [t.get(k, False) for t in ticks] for k in COLUMNS})
 
 

@@ -35,6 +35,43 @@ def path_axes(ax, segments, flown=None, planned_label="planned path"):
     ax.legend(fontsize=7, loc="upper left")
 
 
+def tracking_figure(t, x, w, jump_times, title: str, label: str):
+    """Per-axis tracking (the paper's Fig. 4-6): x, y, z against the exosystem output Qw."""
+    plt = _plt()
+    fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for ax, (i, wi, name) in zip(axs, [(0, 0, "x north"), (2, 4, "y west"), (4, 8, "z up")]):
+        ax.plot(t, w[:, wi], "k--", lw=1, label="exosystem Qw")
+        ax.plot(t, x[:, i], lw=1, label=label)
+        for tt in jump_times:
+            ax.axvline(tt, color="gray", lw=0.5)
+        ax.set_ylabel(f"{name} (m)")
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=8)
+    axs[-1].set_xlabel("t (s)")
+    axs[0].set_title(title)
+    return fig
+
+
+def timer_figure(t, tau, title: str):
+    """The timer τ of eq. (26), (28) (the paper's Fig. 8)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 3))
+    ax.plot(t, tau, lw=1)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("tau")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _save(fig, path: str) -> str:
+    plt = _plt()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def check_figure(report, path: str) -> None:
     """``check --plot``: the 3-D path and the predicted error norm per segment with ε_s."""
     plt = _plt()
@@ -74,20 +111,7 @@ def reproduction_figures(mission, report, lin, non, prefix: str) -> None:
     fig.savefig(f"{prefix}_fig3_path.png", dpi=100)
     plt.close(fig)
 
-    fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    for ax, (i, name) in zip(axs, [(0, "x north"), (2, "y west"), (4, "z up")]):
-        ax.plot(non.t_s, non.w[:, [0, 4, 8][i // 2]], "k--", lw=1, label="exosystem Qw")
-        ax.plot(non.t_s, non.x[:, i], lw=1, label="quadrotor (nonlinear)")
-        for t in non.jump_times_s:
-            ax.axvline(t, color="gray", lw=0.5)
-        ax.set_ylabel(f"{name} (m)")
-        ax.grid(alpha=0.3)
-    axs[0].legend(fontsize=8)
-    axs[-1].set_xlabel("t (s)")
-    axs[0].set_title("Fig. 4–6: tracking per axis")
-    fig.tight_layout()
-    fig.savefig(f"{prefix}_fig4_6_tracking.png", dpi=100)
-    plt.close(fig)
+    _save(tracking_figure(non.t_s, non.x, non.w, non.jump_times_s, "Fig. 4–6: tracking per axis", "quadrotor (nonlinear)"), f"{prefix}_fig4_6_tracking.png")
 
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.semilogy(lin.t_s, np.maximum(lin.error_norm, 1e-12), lw=1, label="linear")
@@ -104,15 +128,7 @@ def reproduction_figures(mission, report, lin, non, prefix: str) -> None:
     fig.savefig(f"{prefix}_fig7_error.png", dpi=100)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(9, 3))
-    ax.plot(non.t_s, non.tau, lw=1)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("tau")
-    ax.set_title("Fig. 8: timer tau (eq. (26), (28))")
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(f"{prefix}_fig8_timer.png", dpi=100)
-    plt.close(fig)
+    _save(timer_figure(non.t_s, non.tau, "Fig. 8: timer tau (eq. (26), (28))"), f"{prefix}_fig8_timer.png")
 
 
 def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) -> list[str]:
@@ -133,11 +149,7 @@ def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) 
     files = []
 
     def save(fig, name):
-        p = os.path.join(out_dir, name)
-        fig.tight_layout()
-        fig.savefig(p, dpi=100)
-        plt.close(fig)
-        files.append(p)
+        files.append(_save(fig, os.path.join(out_dir, name)))
 
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
@@ -145,18 +157,7 @@ def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) 
     ax.set_title(f"{mission.name}: flown vs planned")
     save(fig, "path3d.png")
 
-    fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    for ax, (i, wi, name) in zip(axs, [(0, 0, "x north"), (2, 4, "y west"), (4, 8, "z up")]):
-        ax.plot(t, w[:, wi], "k--", lw=1, label="exosystem Qw")
-        ax.plot(t, x[:, i], lw=1, label="flown")
-        for tt in tj:
-            ax.axvline(tt, color="gray", lw=0.5)
-        ax.set_ylabel(f"{name} (m)")
-        ax.grid(alpha=0.3)
-    axs[0].legend(fontsize=8)
-    axs[-1].set_xlabel("mission time (s)")
-    axs[0].set_title("per-axis tracking (as the paper's Fig. 4-6)")
-    save(fig, "tracking.png")
+    files.append(_save(tracking_figure(t, x, w, tj, "per-axis tracking (as the paper's Fig. 4-6)", "flown"), os.path.join(out_dir, "tracking.png")))
 
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.semilogy(t, np.maximum(err, 1e-6), lw=1, label="flown ||position error||")
@@ -172,13 +173,7 @@ def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) 
     ax.grid(alpha=0.3, which="both")
     save(fig, "error.png")
 
-    fig, ax = plt.subplots(figsize=(9, 3))
-    ax.plot(t, [k["tau"] for k in mt], lw=1)
-    ax.set_xlabel("mission time (s)")
-    ax.set_ylabel("tau")
-    ax.set_title("timer tau (as Fig. 8)")
-    ax.grid(alpha=0.3)
-    save(fig, "timer.png")
+    files.append(_save(timer_figure(t, [k["tau"] for k in mt], "timer tau (as Fig. 8)"), os.path.join(out_dir, "timer.png")))
 
     fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     axs[0].plot(t, u[:, 0], lw=1)

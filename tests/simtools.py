@@ -8,6 +8,7 @@ import sys
 import threading
 import time
 
+from gcs_regulator.fly import stop_process
 from gcs_regulator.link.gcs import GroundLink
 from gcs_regulator.link.mavlink import local_port, mavlink
 from sim.vehicle import SimConfig, SimVehicle
@@ -41,12 +42,7 @@ def vehicle_process(*args):
     try:
         yield link, proc
     finally:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+        stop_process(proc)
         link.close()
 
 

@@ -14,7 +14,7 @@ import pytest
 
 from conftest import PAPER_MISSION, ROOT
 from gcs_regulator.design import design
-from gcs_regulator.fly import FlyOptions, fly
+from gcs_regulator.fly import FlyOptions, fly, stop_process
 from gcs_regulator.log.reader import ReadStatus, read_messages
 from gcs_regulator.mission_file import load_mission
 from gcs_regulator.plants import make_plant
@@ -114,16 +114,6 @@ def _sim_process(port, *args):
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-def _stop(proc):
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-
-
 def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
     port = _free_port()
     mission = load_mission(str(ROOT / "missions" / "survey_open.toml"))
@@ -150,7 +140,7 @@ def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
         detect_s = time.monotonic() - stopped
     finally:
         os.kill(proc.pid, signal.SIGCONT)
-        _stop(proc)
+        stop_process(proc)
     s = result["s"]
     assert not s.completed and s.reason == "telemetry lost"
     events = [m for topic, _, m in read_messages(path, topics={"/events"})]

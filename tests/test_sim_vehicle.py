@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from gcs_regulator.frames import euler_to_quaternion
-from gcs_regulator.link.gcs import GroundLink
 from gcs_regulator.link.mavlink import mavlink
 from gcs_regulator.vehicle import Vehicle
 from simtools import arm_offboard, stream_attitude, vehicle_in_thread, vehicle_process
@@ -94,6 +93,9 @@ def test_setpoint_loss_failsafe():
         _settle(link, 0.6)  # 1.2 s of vehicle time > 0.5 s timeout
         assert veh.mode == "HOLD" and veh.counters["failsafe"] == 1
         assert any("setpoint lost" in s for s in link.statustexts)
+        deadline = time.monotonic() + 2.0  # the next 1 Hz heartbeat shows the new mode
+        while link.heartbeat.custom_mode != 2 and time.monotonic() < deadline:
+            link.poll(0.05)
         assert link.heartbeat.custom_mode == 2
         z = link.latest["LOCAL_POSITION_NED"].z
         _settle(link, 0.5)
@@ -123,14 +125,13 @@ def test_signing_required():
 def test_setpoints_only_from_the_arming_system():
     with vehicle_in_thread(speed=2.0, start_nwu=(0, 0, 5, 0), ground_z_m=0.0) as (link, veh):
         arm_offboard(link, thrust=HOVER)
-        other = GroundLink("udpout:127.0.0.1:1", source_system=77)  # a second GCS on the same socket path
-        other.conn = link.conn  # same transport, other system id
-        msg = link.conn.mav.set_attitude_target_encode(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 1.0)
-        msg.pack(link.conn.mav)
-        save = link.conn.mav.srcSystem
-        link.conn.mav.srcSystem = 77
-        link.conn.mav.send(link.conn.mav.set_attitude_target_encode(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 1.0))
-        link.conn.mav.srcSystem = save
+        mav = link.conn.mav
+        own = mav.srcSystem
+        mav.srcSystem = 77  # another ground station on the same path
+        try:
+            mav.send(mav.set_attitude_target_encode(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 1.0))
+        finally:
+            mav.srcSystem = own
         _settle(link, 0.1)
         assert veh.counters["targets_foreign"] == 1
 

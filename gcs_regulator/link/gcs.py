@@ -136,27 +136,25 @@ class GroundLink:
         missing = [k for k in kinds if self.counts.get(k, 0) <= start[k]]
         raise LinkTimeout(f"telemetry {', '.join(missing)} did not arrive within {timeout:g} s")
 
-    def param_get(self, name: str, timeout: float = 3.0) -> float:
+    def _param_exchange(self, name: str, request, timeout: float, what: str) -> float:
+        """Send ``request`` (up to 3 times) until a PARAM_VALUE for ``name`` comes back."""
         self._params.pop(name, None)
         for _ in range(3):
-            self.send(self.conn.mav.param_request_read_encode(self.target_system, self.target_component, name.encode(), -1))
+            self.send(request)
             deadline = time.monotonic() + timeout / 3
             while time.monotonic() < deadline:
                 self.poll(0.02)
                 if name in self._params:
                     return self._params[name]
-        raise LinkTimeout(f"parameter {name} not received within {timeout:g} s")
+        raise LinkTimeout(f"parameter {name} {what} within {timeout:g} s")
+
+    def param_get(self, name: str, timeout: float = 3.0) -> float:
+        req = self.conn.mav.param_request_read_encode(self.target_system, self.target_component, name.encode(), -1)
+        return self._param_exchange(name, req, timeout, "not received")
 
     def param_set(self, name: str, value: float, timeout: float = 3.0) -> float:
-        self._params.pop(name, None)
-        for _ in range(3):
-            self.send(self.conn.mav.param_set_encode(self.target_system, self.target_component, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32))
-            deadline = time.monotonic() + timeout / 3
-            while time.monotonic() < deadline:
-                self.poll(0.02)
-                if name in self._params:
-                    return self._params[name]
-        raise LinkTimeout(f"parameter {name} not confirmed within {timeout:g} s")
+        req = self.conn.mav.param_set_encode(self.target_system, self.target_component, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32)
+        return self._param_exchange(name, req, timeout, "not confirmed")
 
     def close(self) -> None:
         self.conn.close()
