@@ -80,6 +80,7 @@ class SimVehicle:
         self.ground_z = min(0.0, sz) if config.ground_z_m is None else min(float(config.ground_z_m), sz)
         self.pad = np.array([sx, sy, sz]) if sz > self.ground_z + 1e-9 else None
         self.t = 0.0  # simulated time (s)
+        self.steps = 0  # physics steps taken
         self.armed = False
         self.armed_by: int | None = None
         self.mode = self.personality.boot_mode
@@ -130,7 +131,7 @@ class SimVehicle:
 
     @property
     def time_boot_ms(self) -> int:
-        return int(self.t * 1000.0) & 0xFFFFFFFF
+        return int(round(self.t * 1000.0)) & 0xFFFFFFFF  # rounded: t accumulates float steps
 
     def heartbeat(self) -> None:
         base, custom = self.personality.heartbeat_modes(self.mode, self.armed)
@@ -237,7 +238,8 @@ class SimVehicle:
             n = int(max(1, min(10, math.floor((nxt - self.t) / h + 1e-9))))
             v = self._current_setpoint()
             self.saturated = self._advance(self.x, np.asarray(v, float), self.ff, self.attitude_on, self.armed, self.p, h, n, self.support_z(), wind)
-            self.t += n * h
+            self.steps += n
+            self.t = self.steps * h  # from an integer count: no drift
             self._timers()
             self._telemetry()
 
