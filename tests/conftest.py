@@ -21,3 +21,18 @@ def paper_design():
     from gcs_regulator.plants import rotor_plant
 
     return design(rotor_plant(), "paper")
+
+
+# CI runs the property tests on hypothesis's derandomised examples (the same on every
+# machine, so a red CI run is reproducible locally with CI=true); locally they explore.
+def _hypothesis_profiles():
+    import os
+
+    from hypothesis import settings
+
+    settings.register_profile("ci", derandomize=True, print_blob=True)
+    if os.environ.get("CI"):
+        settings.load_profile("ci")
+
+
+_hypothesis_profiles()
