@@ -6,12 +6,6 @@ from __future__ import annotations
 import sys
 
 
-def _design_args(p) -> None:
-    p.add_argument("--plant", choices=("rotor", "attitude"), help="plant for --reanalyse")
-    p.add_argument("--gain", choices=("lqr", "place", "paper"), help="gain for --reanalyse")
-    p.add_argument("--poles", help="12 comma-separated poles for --gain place")
-
-
 def cmd_reproduce(args) -> int:
     import time
 
@@ -202,6 +196,8 @@ def cmd_plan(args) -> int:
 def add_subcommands(sub) -> None:
     from pathlib import Path
 
+    from .cli import _design_args
+
     from sim.cli import add_arguments
 
     p = sub.add_parser("sim", help="run the built-in MAVLink quadrotor (a SITL stand-in)")
@@ -236,7 +232,7 @@ def add_subcommands(sub) -> None:
     p.add_argument("log", help="MCAP file")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
     p.add_argument("--reanalyse", action="store_true", help="re-run check and simulation from the log's start state with another design")
-    _design_args(p)
+    _design_args(p, defaults=False)
     p.add_argument("--stream", metavar="URL", help="re-send the vehicle's recorded packets to URL (e.g. udpout:127.0.0.1:14550)")
     p.add_argument("--speed", type=float, default=1.0, help="with --stream: replay speed factor")
     p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
@@ -249,9 +245,7 @@ def add_subcommands(sub) -> None:
     p.add_argument("--lead-in", action="store_true", help="prepend a segment from the start state to the first waypoint")
     p.add_argument("--margin", type=float, default=0.10, help="dwell-time margin (default 0.10 = 10 %%)")
     p.add_argument("-o", "--output", metavar="OUT.toml", help="write the retimed mission file")
-    p.add_argument("--plant", choices=("rotor", "attitude"))
-    p.add_argument("--gain", choices=("lqr", "place", "paper"))
-    p.add_argument("--poles")
+    _design_args(p, defaults=False)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_plan)
 

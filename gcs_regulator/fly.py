@@ -282,21 +282,26 @@ class Flight:
 
     # ------------------------------------------------------------------ the loop
     def loop(self) -> str:
-        """Run the regulator until the mission and the hover are done; returns the end reason."""
+        """Run the regulator until the mission and the hover are done; returns the end reason.
+
+        The garbage collector is kept out of the ticks: start-up objects are frozen, automatic
+        collection is off, and the young generation is collected by hand right after a
+        setpoint went out (a full pass mid-flight measured 25–45 ms).
+        """
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        try:
+            return self._loop()
+        finally:
+            gc.enable()
+            gc.unfreeze()
+
+    def _loop(self) -> str:
         from .link.mavlink import mavlink
         from .metrics import append_tick
 
-        gc.collect()
-        gc.freeze()  # what start-up built is permanent
-        gc.disable()  # no automatic collection mid-tick; the young generation is collected
-        last_gc = time.monotonic()  # by hand right after a setpoint went out (see below)
-        try:
-            return self._loop(mavlink, append_tick, last_gc)
-        finally:
-            gc.enable()
-
-    def _loop(self, mavlink, append_tick, last_gc) -> str:
-
+        last_gc = time.monotonic()
         link, opts, d, prof = self.link, self.opts, self.design, self.profile
         veh = self.mission.vehicle
         period_ms = 1000.0 / opts.rate_hz
@@ -365,7 +370,7 @@ class Flight:
                 self.last_tick = rec
             last_ms = ms
             tick += 1
-            if sent - last_gc > 0.5:  # the young generation only (~0.1 ms), in the slack after a send
+            if sent - last_gc > 0.5:  # the young generation only, in the slack after a send
                 gc.collect(0)
                 last_gc = time.monotonic()
             # ---- phase machine

@@ -52,6 +52,24 @@ def tracking_figure(t, x, w, jump_times, title: str, label: str):
     return fig
 
 
+def error_figure(series, eps_s: float, jump_times, title: str, xlabel: str = "t (s)"):
+    """Error norms on a log scale with ε_s and the jump times (the paper's Fig. 7);
+    ``series`` is a list of (t, error, label)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for t, e, label in series:
+        ax.semilogy(t, np.maximum(e, 1e-12), lw=1, label=label)
+    ax.axhline(eps_s, color="tab:red", ls="--", lw=1, label="eps_s")
+    for tt in jump_times:
+        ax.axvline(tt, color="gray", lw=0.5)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("||e|| (m)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    return fig
+
+
 def timer_figure(t, tau, title: str):
     """The timer τ of eq. (26), (28) (the paper's Fig. 8)."""
     plt = _plt()
@@ -113,21 +131,8 @@ def reproduction_figures(mission, report, lin, non, prefix: str) -> None:
 
     _save(tracking_figure(non.t_s, non.x, non.w, non.jump_times_s, "Fig. 4–6: tracking per axis", "quadrotor (nonlinear)"), f"{prefix}_fig4_6_tracking.png")
 
-    fig, ax = plt.subplots(figsize=(9, 4))
-    ax.semilogy(lin.t_s, np.maximum(lin.error_norm, 1e-12), lw=1, label="linear")
-    ax.semilogy(non.t_s, np.maximum(non.error_norm, 1e-12), lw=1, label="nonlinear")
-    ax.axhline(mission.permissible_error_m, color="tab:red", ls="--", lw=1, label="eps_s")
-    for t in non.jump_times_s:
-        ax.axvline(t, color="gray", lw=0.5)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("||e|| (m)")
-    ax.set_title("Fig. 7: tracking error, linear vs nonlinear")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    fig.savefig(f"{prefix}_fig7_error.png", dpi=100)
-    plt.close(fig)
-
+    _save(error_figure([(lin.t_s, lin.error_norm, "linear"), (non.t_s, non.error_norm, "nonlinear")], mission.permissible_error_m,
+                       non.jump_times_s, "Fig. 7: tracking error, linear vs nonlinear"), f"{prefix}_fig7_error.png")
     _save(timer_figure(non.t_s, non.tau, "Fig. 8: timer tau (eq. (26), (28))"), f"{prefix}_fig8_timer.png")
 
 
@@ -159,19 +164,10 @@ def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) 
 
     files.append(_save(tracking_figure(t, x, w, tj, "per-axis tracking (as the paper's Fig. 4-6)", "flown"), os.path.join(out_dir, "tracking.png")))
 
-    fig, ax = plt.subplots(figsize=(9, 4))
-    ax.semilogy(t, np.maximum(err, 1e-6), lw=1, label="flown ||position error||")
+    series = [(t, err, "flown ||position error||")]
     if reanalysis is not None:
-        ax.semilogy(reanalysis["t"], np.maximum(reanalysis["simulated"], 1e-6), lw=1, label=f"simulated ({reanalysis['design']['plant']}/{reanalysis['design']['gain']})")
-    ax.axhline(eps_s, color="tab:red", ls="--", lw=1, label="eps_s")
-    for tt in tj:
-        ax.axvline(tt, color="gray", lw=0.5)
-    ax.set_xlabel("mission time (s)")
-    ax.set_ylabel("m")
-    ax.set_title("tracking error (as Fig. 7); jumps marked")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, which="both")
-    save(fig, "error.png")
+        series.append((reanalysis["t"], reanalysis["simulated"], f"simulated ({reanalysis['design']['plant']}/{reanalysis['design']['gain']})"))
+    files.append(_save(error_figure(series, eps_s, tj, "tracking error (as Fig. 7); jumps marked", "mission time (s)"), os.path.join(out_dir, "error.png")))
 
     files.append(_save(timer_figure(t, [k["tau"] for k in mt], "timer tau (as Fig. 8)"), os.path.join(out_dir, "timer.png")))
 
