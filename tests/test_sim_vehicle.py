@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from gcs_regulator.frames import euler_to_quaternion
+from gcs_regulator.link.gcs import GroundLink
 from gcs_regulator.link.mavlink import mavlink
 from gcs_regulator.vehicle import Vehicle
 from simtools import arm_offboard, stream_attitude, vehicle_in_thread, vehicle_process
@@ -213,3 +214,26 @@ def test_fault_injection_loss_and_delay():
         got = link.counts.get("ATTITUDE", 0)
         sent = veh.counters["sent_ATTITUDE"]
         assert 0.5 * sent < got < 0.9 * sent
+
+
+def test_listen_mode_answers_whoever_speaks():
+    """``sim --listen udpin:H:P``: binds and answers a ground station that speaks first."""
+    import subprocess
+    import sys
+
+    from gcs_regulator.fly import stop_process
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_regulator.cli", "sim", "--listen", f"udpin:127.0.0.1:{port}", "--quiet"],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        link = GroundLink(f"udpout:127.0.0.1:{port}")  # speaks first (heartbeats) while waiting
+        hb = link.wait_heartbeat(15.0)
+        assert hb.type == mavlink.MAV_TYPE_QUADROTOR
+        assert link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
+        link.close()
+    finally:
+        stop_process(proc)
