@@ -4,7 +4,8 @@ waypoints that the vehicle can fly from where it is, optionally with a lead-in s
 What is optimised: the total mission time Σ T_j over the segment durations T_j (waypoints
 and their order fixed; construction points given in absolute coordinates stay, c1-derived
 ones follow the new durations).  Subject to, on the predicted linear response of the
-check: every jump's exact dwell time × (1 + margin) ≤ T_j, peak tilt ≤ the tilt limit,
+check: every jump's exact dwell time × (1 + margin) ≤ T_j (with a lead-in, also its own
+dwell ≤ ``lead_in_dwell_s``, 1 s: the lead-in exists to collapse it), peak tilt ≤ the tilt limit,
 thrust (attitude plant) or rotor speeds (rotor plant) within their limits; and the
 nonlinear simulation (sample-and-hold at the fly loop's rate) meets ε_s at every waypoint.
 
@@ -78,8 +79,10 @@ def lead_in_mission(mission: Mission, start_state, lead_s: float, durations) -> 
                                construction=tuple(cons), start_state=x, start_yaw_rad=float(x[10]))
 
 
-def _limits_ok(report, design: Design, margin: float) -> tuple[bool, str]:
+def _limits_ok(report, design: Design, margin: float, lead_in_dwell_s: float | None = None) -> tuple[bool, str]:
     v = design.plant.vehicle
+    if lead_in_dwell_s is not None and report.segments[0].dwell_time_exact_s > lead_in_dwell_s:
+        return False, f"lead-in: first dwell {report.segments[0].dwell_time_exact_s:.2f} s above {lead_in_dwell_s:g} s"
     for s in report.segments:
         if s.dwell_time_exact_s * (1.0 + margin) > s.available_s:
             return False, f"segment {s.index}: exact dwell {s.dwell_time_exact_s:.2f} s (+{margin:.0%}) exceeds its {s.available_s:.2f} s"
@@ -94,8 +97,9 @@ def _limits_ok(report, design: Design, margin: float) -> tuple[bool, str]:
 
 
 class _Oracle:
-    def __init__(self, mission, design, start, margin, lead_in, rate_hz):
+    def __init__(self, mission, design, start, margin, lead_in, rate_hz, lead_in_dwell_s):
         self.mission, self.design, self.start, self.margin, self.lead_in, self.rate_hz = mission, design, start, margin, lead_in, rate_hz
+        self.lead_in_dwell_s = lead_in_dwell_s if lead_in else None
         self.checks = 0
         self.sims = 0
 
@@ -110,7 +114,7 @@ class _Oracle:
         m = self.build(T)
         self.checks += 1
         rep = run_check(m, self.design, self.start, grid_step_s=0.1)
-        ok, why = _limits_ok(rep, self.design, self.margin)
+        ok, why = _limits_ok(rep, self.design, self.margin, self.lead_in_dwell_s)
         return ok, why, rep
 
     def nonlinear(self, T) -> tuple[bool, str, np.ndarray]:
@@ -127,11 +131,12 @@ class _Oracle:
 
 
 def retime(mission: Mission, design: Design, start_state=None, *, margin: float = 0.10, lead_in: bool = False,
-           rate_hz: float = 50.0, max_scale: float = 16.0, rel_tol: float = 0.01, rounds: int = 1) -> PlanResult:
+           rate_hz: float = 50.0, max_scale: float = 16.0, rel_tol: float = 0.01, rounds: int = 1,
+           lead_in_dwell_s: float = 1.0) -> PlanResult:
     """The fastest feasible timing of ``mission`` from ``start_state`` (see the module doc)."""
     start = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
     T_old = np.diff(mission.times_s)
-    orc = _Oracle(mission, design, start, margin, lead_in, rate_hz)
+    orc = _Oracle(mission, design, start, margin, lead_in, rate_hz, lead_in_dwell_s)
     T0 = T_old.copy()
     fixed = np.zeros(len(T_old))  # the part of each duration the uniform scale does not touch
     if lead_in:
@@ -139,6 +144,12 @@ def retime(mission: Mission, design: Design, start_state=None, *, margin: float 
         dist = float(np.linalg.norm(start[[0, 2, 4]] - mission.waypoints_m[0]))
         T0 = np.concatenate([[0.0], T_old])
         fixed = np.concatenate([[max(4.0, 2.0 * dist)], np.zeros(len(T_old))])
+        # the lead-in must collapse the first dwell (≤ lead_in_dwell_s): lengthen it until it does
+        while fixed[0] < 120.0:
+            rep_ok, why_l, _ = orc.linear(fixed + np.concatenate([[0.0], T_old]))
+            if rep_ok or not why_l.startswith("lead-in"):
+                break
+            fixed[0] *= 1.5
     notes = []
 
     def result(feasible, reason, T=None, wp=(), s=float("nan")):

@@ -92,3 +92,15 @@ def test_property_random_missions(seed):
     assert r.total_new_s <= uniform_total + 1e-9
     # and the uniform scaling it compares with does pass the check
     assert run_check(with_durations(m, np.diff(m.times_s) * r.uniform_scale), d, start).feasible
+
+
+def test_lead_in_with_the_papers_gain(capsys):
+    """With the paper's K the first dwell is 8.85 s from x01; the lead-in brings it below 1 s."""
+    d = design(make_plant("rotor"), "paper")
+    m = load_mission(PAPER_MISSION)
+    assert run_check(m, d, X01).segments[0].dwell_time_exact_s > 8.8
+    r = retime(m, d, X01, lead_in=True)
+    assert r.feasible and r.dwell_exact_s[0] < 1.0 and r.total_new_s < 120.0
+    _passes_everything(r.mission, d, X01)
+    with capsys.disabled():
+        print(f"\n[plan --lead-in, paper K] first dwell {r.dwell_exact_s[0]:.3f} s, lead-in {r.lead_in_s:.2f} s, total {r.total_new_s:.2f} s")
