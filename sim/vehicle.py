@@ -39,6 +39,12 @@ PAD_RADIUS_M = 0.5
 UNSIGNED_OK = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_RADIO_STATUS, 246, 247}
 
 
+def _param_name(msg) -> str:
+    """A PARAM_* message's param_id as text (pymavlink gives str or bytes, NUL-padded)."""
+    pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+    return pid.rstrip("\x00")
+
+
 @dataclass
 class SimConfig:
     """How the built-in vehicle runs (CLI flags of ``gcs-regulator sim``)."""
@@ -435,8 +441,7 @@ class SimVehicle:
 
     def on_PARAM_REQUEST_READ(self, msg) -> None:
         names = list(self.personality.params)
-        pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
-        pid = pid.rstrip("\x00")
+        pid = _param_name(msg)
         if msg.param_index >= 0 and msg.param_index < len(names):
             pid = names[msg.param_index]
         if pid in self.personality.params:
@@ -445,8 +450,7 @@ class SimVehicle:
     def on_PARAM_SET(self, msg) -> None:
         if msg.target_system not in (0, self.system_id):
             return
-        pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
-        pid = pid.rstrip("\x00")
+        pid = _param_name(msg)
         names = list(self.personality.params)
         if pid not in self.personality.params:
             self.statustext(f"unknown parameter {pid}")

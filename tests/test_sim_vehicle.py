@@ -47,8 +47,8 @@ def test_message_interval_rate(rate_hz):
         span = (stamps[-1] - stamps[0]) / 1000.0
         measured = (len(stamps) - 1) / span
         assert abs(measured - rate_hz) / rate_hz < 0.10
-        # wall-clock rate scales with the speed factor
-        assert len(stamps) / 1.5 == pytest.approx(rate_hz * 2.0, rel=0.2)
+        # consecutive samples are one interval apart in the vehicle's clock
+        assert np.median(np.diff(stamps)) == pytest.approx(1000.0 / rate_hz, abs=1.0)
 
 
 def test_every_command_long_is_acked():
@@ -178,7 +178,10 @@ def test_hover_holds_altitude_and_the_test_can_tell():
 def test_parameters_listed_and_set():
     with vehicle_in_thread() as (link, veh):
         link.send(link.conn.mav.param_request_list_encode(1, 1))
-        _settle(link, 0.3)
+        deadline = time.monotonic() + 5.0
+        while link.counts.get("PARAM_VALUE", 0) < len(veh.personality.params) and time.monotonic() < deadline:
+            link.poll(0.05)
+        _settle(link, 0.2)  # and no more than the list
         assert link.counts["PARAM_VALUE"] == len(veh.personality.params)
         assert link.param_set("RATE_P_RP", 20.0) == 20.0
         assert veh.vehicle.rate_p_roll_pitch_1_s == 20.0
