@@ -229,3 +229,15 @@ def test_fly_plan_flies_the_retimed_mission(tmp_path):
     planned = log.mission()
     assert planned.duration_s < mission.duration_s
     assert any(e["kind"] == "planned" for e in log.events)
+
+
+def test_fly_land_lands_and_disarms(tmp_path):
+    path = str(tmp_path / "land.mcap")
+    s = fly(load_mission(str(ROOT / "missions" / "short_hop.toml")), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=1.0, land=True))
+    assert s.completed
+    events = [m["kind"] for _, _, m in read_messages(path, topics={"/events"})]
+    assert "land" in events and "disarmed" in events
+    hb = [m for _, _, m in read_messages(path, topics={"/mavlink/in/HEARTBEAT"})][-1]
+    from gcs_regulator.link.mavlink import mavlink
+
+    assert not hb["base_mode"] & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
