@@ -133,8 +133,10 @@ def write_report(mission: Mission, out_dir: str, dt: float = 1e-3, progress=prin
                       f"{r.arrival_linear_s:.4f} / {p[1]} | {_fmt(r.error_at_tau_linear_m, '.4g')} / {p[2]} | {_fmt(r.error_at_tau_nonlinear_m, '.4g')} | "
                       f"{r.final_error_linear_m:.3g} | {_fmt(r.final_error_nonlinear_m, '.3g')} ({p[3]}) | {r.verdict} |")
         md += ["", "Failure on the nonlinear model means: error not below eps_s at the end of segment 1, actuator saturation (rotor plant: a rotor at 0 or 1100 rad/s; attitude plant: commanded thrust clipped), tilt beyond 90 deg, or divergence.",
-               "τ_D with α = 1 reproduces the paper's column; the linear arrival time is the exact dwell time (the paper's 'arrival' column equals its own τ_D "
-               "only because its α = 1 bound happens to be close for this start direction). The paper's 'final error' column is ~eps_s, i.e. the error at τ_D.", ""]
+               "τ_D with α = 1 reproduces the paper's column to 4 decimals. Our linear arrival time is the exact dwell time of the check. The paper's "
+               "arrival column sits within 2 ms of its own τ_D; with its printed K the linear system arrives at 8.84 s for 6.083 m (the slowest "
+               "eigenvalue is −0.786, not −1), so that column cannot be reproduced from the printed gain. The paper's 'final error' column is ≈ eps_s, "
+               "i.e. the error at τ_D, which is what the ‖ε‖-at-τ_D columns show.", ""]
         md += ["### Dwell time of every jump (from x01)", "",
                "| j | t_j | ‖ε0‖ state | τ paper (α design) | bound | exact | available | peak ‖ε‖ after jump | paper |", "|---|---|---|---|---|---|---|---|---|"]
         for s in chk.segments:
