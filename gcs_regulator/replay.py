@@ -312,10 +312,10 @@ def stream(path: str, url: str, speed: float = 1.0, say=print) -> int:
                 t0_log = t_ns
             due = t0 + (t_ns - t0_log) / 1e9 / speed
             delay = due - time.monotonic()
-            if delay > 0.002:
-                time.sleep(delay - 0.0015)  # sleep most of the way, then spin: sleep overshoots by ~1 ms
-            while time.monotonic() < due:
-                pass
+            if delay > 0:
+                # a plain sleep (no spinning): a process that sleeps is woken promptly by the
+                # scheduler, while one that spins gets preempted for many milliseconds
+                time.sleep(delay)
             conn.write(buf)
             n += 1
     finally:
