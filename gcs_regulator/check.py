@@ -125,8 +125,7 @@ def linear_response(design: Design, modes: Modes, eps0: np.ndarray, w0: np.ndarr
     """x(t_j + dt) = e^{A1 dt} ε0 + Π e^{S dt} w0 (eq. (33)), shape (T, n)."""
     c = modes.W @ eps0
     e = np.exp(np.multiply.outer(dt, modes.lam)) * c  # (T, n)
-    V = np.linalg.inv(modes.W)
-    return (e @ V.T).real + flow(np.broadcast_to(w0, (dt.size, w0.size)), dt) @ design.Pi.T
+    return (e @ modes.V.T).real + flow(np.broadcast_to(w0, (dt.size, w0.size)), dt) @ design.Pi.T
 
 
 def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple[float, float, float, list[str]]:
@@ -162,18 +161,15 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
     x = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
     eps_s = mission.permissible_error_m
     segments: list[Segment] = mission.segments()
-    exo = mission.exosystem()
+    exo = mission.exosystem(segments)
     modes = Modes.of(design.A1, design.plant.C)
     C = design.plant.C
     x_start = x.copy()
     out, eps_list = [], []
     tg, eg, xg = [], [], []
-    first_eps0 = None
     for j, seg in enumerate(segments):
         w0 = exo.w0[j]
         eps0 = x - design.Pi @ w0
-        if first_eps0 is None:
-            first_eps0 = eps0
         eps_list.append(eps0)
         T = seg.duration_s
         dt = np.linspace(0.0, T, max(int(np.ceil(T / grid_step_s)), 1) + 1)
@@ -214,5 +210,6 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
                 warnings=tuple(warn),
             )
         )
-    mp, me = max_initial_error(modes, C, first_eps0, eps_s, segments[0].duration_s, design.alpha) if np.linalg.norm(C @ first_eps0) > 0 else (float("inf"), float("inf"))
+    first = eps_list[0]
+    mp, me = max_initial_error(modes, C, first, eps_s, segments[0].duration_s, design.alpha) if np.linalg.norm(C @ first) > 0 else (float("inf"), float("inf"))
     return CheckReport(mission, design, x_start, tuple(checks), mp, me, np.concatenate(tg), np.concatenate(eg), np.concatenate(xg))

@@ -32,6 +32,7 @@ class Modes:
     cv: np.ndarray  # (p, n) C v_i
     W: np.ndarray  # (n, n) left eigenvectors (rows), V⁻¹
     cv_norm: np.ndarray  # (n,) ‖C v_i‖
+    V: np.ndarray  # (n, n) right eigenvectors (columns)
 
     @classmethod
     def of(cls, A1: np.ndarray, C: np.ndarray) -> "Modes":
@@ -40,7 +41,7 @@ class Modes:
             raise DesignError("A - B K is not diagonalisable (defective eigenvalues); the modal bound needs distinct modes")
         W = np.linalg.inv(V)
         cv = C @ V
-        return cls(lam, cv, W, np.linalg.norm(cv, axis=0))
+        return cls(lam, cv, W, np.linalg.norm(cv, axis=0), V)
 
     @property
     def alpha(self) -> float:

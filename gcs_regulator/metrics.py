@@ -54,6 +54,13 @@ class TickArrays:
         return cls.from_columns({k: [t.get(k, False) for t in ticks] for k in COLUMNS})
 
 
+def last_above(t: np.ndarray, err: np.ndarray, eps_s: float, t_from: float = -np.inf, t_to: float = np.inf) -> float | None:
+    """The last sample time in [t_from, t_to) at which ``err`` ≥ ε_s, or None if there is none."""
+    sel = (t >= t_from) & (t < t_to)
+    above = np.nonzero(err[sel] >= eps_s)[0]
+    return float(t[sel][above[-1]]) if above.size else None
+
+
 @dataclass(frozen=True)
 class FlightMetrics:
     waypoint_errors_m: list
@@ -83,9 +90,8 @@ def flight_metrics(a: TickArrays, t_jumps_s, first_dwell_s: float, eps_s: float,
     span = (a.time_boot_ms[-1] - a.time_boot_ms[0]) / 1000.0 if n > 1 else 0.0
     arrival = float("nan")
     if t.size:
-        seg1 = t < np.asarray(t_jumps_s)[1]
-        above = np.nonzero(pe[seg1] >= eps_s)[0]
-        arrival = float(t[seg1][above[-1]]) if above.size else 0.0
+        last = last_above(t, pe, eps_s, t_to=float(np.asarray(t_jumps_s)[1]))
+        arrival = 0.0 if last is None else last
     return FlightMetrics(
         waypoint_errors_m=wp,
         max_error_after_dwell_m=float(np.max(after)) if after.size else float("nan"),

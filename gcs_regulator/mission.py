@@ -53,8 +53,9 @@ class Mission:
     def segments(self) -> list[Segment]:
         return build_segments(self.waypoints_m, self.times_s, closed=self.closed, continuity=self.continuity, given=list(self.construction))
 
-    def exosystem(self) -> HybridExosystem:
-        return exosystem_for(self.segments(), self.yaw_rad, self.start_yaw_rad)
+    def exosystem(self, segments: list[Segment] | None = None) -> HybridExosystem:
+        """The hybrid exosystem (of ``segments`` when the caller already built them)."""
+        return exosystem_for(self.segments() if segments is None else segments, self.yaw_rad, self.start_yaw_rad)
 
     def start_or_first_waypoint(self) -> np.ndarray:
         """The mission's start state, or hovering at the first waypoint when it has none."""

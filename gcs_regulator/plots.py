@@ -150,7 +150,7 @@ def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) 
     u = np.array([k["u"] for k in mt])
     lat = np.array([k["latency_ms"] for k in mt])
     per = np.array([k["period_ms"] for k in mt])
-    tj = mission.exosystem().t_jumps_s
+    tj = mission.times_s
     files = []
 
     def save(fig, name):

@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import LogError
 from .log.reader import ReadStatus, read_messages
-from .metrics import COLUMNS, TickArrays
+from .metrics import COLUMNS, TickArrays, last_above
 
 DECODED = {"/regulator/tick", "/events", "/flight/summary"}
 
@@ -124,21 +124,21 @@ def analyse(log: FlightLog) -> dict:
     a = log.tick_arrays()
     rate = float(log.summary.get("loop_rate_hz") or 50.0) if log.summary else 50.0
     nominal = _nominal_rate(a)
-    m = flight_metrics(a, mission.exosystem().t_jumps_s, dwell[0], mission.permissible_error_m, nominal or rate)
+    tj = mission.times_s  # the jump times of the hybrid exosystem
+    m = flight_metrics(a, tj, dwell[0], mission.permissible_error_m, nominal or rate)
     from dataclasses import asdict
 
     out["metrics"] = asdict(m)
     eps = mission.permissible_error_m
     segs, flags = [], []
     t, pe = a.t_mission_s[a.mission], a.position_error_m[a.mission]
-    tj = mission.exosystem().t_jumps_s
     for j in range(mission.n_segments):
         sel = (t >= tj[j]) & (t < tj[j + 1])
         if not np.any(sel):
             continue
-        tt, ee = t[sel] - tj[j], pe[sel]
-        above = np.nonzero(ee >= eps)[0]
-        arrival = float(tt[above[-1]]) if above.size else 0.0
+        ee = pe[sel]
+        last = last_above(t, pe, eps, tj[j], tj[j + 1])
+        arrival = 0.0 if last is None else last - tj[j]
         seg = {"index": j + 1, "arrival_s": arrival, "predicted_exact_s": dwell[j], "predicted_bound_s": bound[j],
                "max_error_m": float(np.max(ee)), "rms_error_m": float(np.sqrt(np.mean(ee**2))),
                "waypoint_error_m": m.waypoint_errors_m[j] if j < len(m.waypoint_errors_m) else None}
@@ -355,12 +355,11 @@ def format_reanalysis(r: dict) -> str:
     lines = [f"re-analysis with design {r['design']['plant']}/{r['design']['gain']} (alpha {r['design']['alpha']:.4f}) from the flight's start state:",
              f"{'seg':>4} {'exact dwell':>11} {'bound':>8} {'sim arrival':>11} {'flown arrival':>13} {'sim wp err':>10}"]
     t, fl = r["t"], r["flown"]
-    tj = r["mission"].exosystem().t_jumps_s
+    tj = r["mission"].times_s
     wps = sim.waypoint_errors()
     for j, s in enumerate(chk.segments):
-        sel = (t >= tj[j]) & (t < tj[j + 1])
-        above = np.nonzero(fl[sel] >= r["mission"].permissible_error_m)[0]
-        fa = float(t[sel][above[-1]] - tj[j]) if above.size else 0.0
+        last = last_above(t, fl, r["mission"].permissible_error_m, tj[j], tj[j + 1])
+        fa = 0.0 if last is None else last - tj[j]
         lines.append(f"{s.index:>4} {s.dwell_time_exact_s:>11.3f} {s.dwell_time_bound_s:>8.3f} {sim.arrival_time(r['mission'].permissible_error_m, j):>11.3f} {fa:>13.3f} {wps[j]:>10.4f}")
     rms = float(np.sqrt(np.mean((r["flown"] - r["simulated"]) ** 2)))
     lines.append(f"feasible by the check: {chk.feasible}; RMS difference flown vs simulated position error: {rms:.4f} m")
