@@ -179,17 +179,12 @@ def retime(mission: Mission, design: Design, start_state=None, *, margin: float 
             else:
                 lo = mid
     s = hi
-    for _ in range(30):
+    for _ in range(30):  # lengthen 5 % at a time until the nonlinear simulation meets eps_s
         ok, why, wp = orc.nonlinear(fixed + T0 * s)
         if ok:
             break
         s *= 1.05
-        ok_lin = orc.linear(fixed + T0 * s)[0]
-        if not ok_lin:
-            continue
     else:
-        return result(False, f"the nonlinear simulation never meets eps_s (last: {why})")
-    if not ok:
         return result(False, f"the nonlinear simulation never meets eps_s (last: {why})")
     uniform = fixed + T0 * s
     uniform_wp = wp

@@ -225,14 +225,11 @@ class SimVehicle:
             return self.setpoint
         if beh == "offboard":
             return self.setpoint
-        if beh == "hold":
+        if beh in ("hold", "land"):
             self.ff[:] = 0.0
             self.attitude_on = 1.0
-            return autopilot.hold_setpoint(self.x, self.hold_pos, self.hold_yaw, self.vehicle)
-        if beh == "land":
-            self.ff[:] = 0.0
-            self.attitude_on = 1.0
-            return autopilot.hold_setpoint(self.x, self.hold_pos, self.hold_yaw, self.vehicle, climb_rate_m_s=-autopilot.LAND_SPEED_M_S)
+            climb = -autopilot.LAND_SPEED_M_S if beh == "land" else None
+            return autopilot.hold_setpoint(self.x, self.hold_pos, self.hold_yaw, self.vehicle, climb_rate_m_s=climb)
         return np.array([0.0, 0.0, 0.0, float(self.x[10])])  # manual: motors idle
 
     def step_to(self, t_target: float) -> None:
