@@ -19,7 +19,7 @@ from .design import Design
 from .dwell import Modes, dwell_times, max_initial_error, paper_dwell_time
 from .exosystem import flow
 from .mission import Mission
-from .planner import Segment
+from .bezier import Segment
 
 
 @dataclass(frozen=True)

@@ -31,30 +31,3 @@ class LinkTimeout(GcsRegulatorError, TimeoutError):
 class LogError(GcsRegulatorError, ValueError):
     """A file that is not a readable MCAP flight log."""
 
-
-def check_finite_vector(value, length: int, name: str) -> "list[float]":
-    """Validate a user-given vector and return it as floats.
-
-    Parameters
-    ----------
-    value : object
-        What the user gave (list, tuple, array).
-    length : int
-        The required number of entries.
-    name : str
-        How the value is named in the error message (file and key).
-    """
-    import math
-
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
-        raise InputError(f"{name}: expected a list of {length} numbers, got {value!r}")
-    if len(value) != length:
-        raise InputError(f"{name}: expected {length} numbers, got {len(value)}")
-    out = []
-    for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise InputError(f"{name}: expected numbers, got {v!r}")
-        if not math.isfinite(v):
-            raise InputError(f"{name}: values must be finite, got {v!r}")
-        out.append(float(v))
-    return out

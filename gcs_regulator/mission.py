@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .exosystem import HybridExosystem
-from .planner import Segment, build_segments, exosystem_for
+from .bezier import Segment, build_segments, exosystem_for
 from .vehicle import Vehicle
 
 

@@ -1,4 +1,4 @@
-"""Mission files (TOML) ⇄ :class:`~gcs_regulator.mission.Mission` — the I/O shell.
+"""Mission and vehicle files (TOML) ⇄ :class:`~gcs_regulator.mission.Mission` and :class:`~gcs_regulator.vehicle.Vehicle` — the file shell.
 
 Every problem is reported as one :class:`InputError` naming the file, the key and what is
 wrong.  The format is the contract of the check issue (see README, "Mission file").
@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import fields
 
 import numpy as np
 
-from .errors import InputError, check_finite_vector
+from .errors import InputError
 from .frames import ned_to_nwu
 from .mission import DesignChoice, Mission
-from .vehicle import vehicle_from_table
+from .validate import finite_vector
+from .vehicle import Vehicle, vehicle_from_table
 
 _MISSION_KEYS = {"name", "frame", "closed", "continuity", "permissible_error_m", "yaw_rad", "start_state", "start_yaw_rad"}
 _DESIGN_KEYS = {"plant", "gain", "poles"}
@@ -75,7 +77,7 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
         start_yaw = _number(m["start_yaw_rad"], f"{source}: [mission] start_yaw_rad")
     start = None
     if "start_state" in m:
-        start = np.array(check_finite_vector(m["start_state"], 12, f"{source}: [mission] start_state"))
+        start = np.array(finite_vector(m["start_state"], 12, f"{source}: [mission] start_state"))
 
     wps = data.get("waypoints")
     if not isinstance(wps, list) or len(wps) < 2:
@@ -90,7 +92,7 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
             raise InputError(f"{where}: missing position_m")
         if "time_s" not in wp:
             raise InputError(f"{where}: missing time_s")
-        p = check_finite_vector(wp["position_m"], 3, f"{where}.position_m")
+        p = finite_vector(wp["position_m"], 3, f"{where}.position_m")
         pos.append(ned_to_nwu(p) if frame == "ned" else np.array(p))
         times.append(_number(wp["time_s"], f"{where}.time_s"))
     for i in range(1, len(times)):
@@ -117,7 +119,7 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
         c = {}
         for key in ("p1_m", "p2_m"):
             if key in sg:
-                v = check_finite_vector(sg[key], 3, f"{where}.{key}")
+                v = finite_vector(sg[key], 3, f"{where}.{key}")
                 c[key] = ned_to_nwu(v) if frame == "ned" else np.array(v)
         construction.append(c)
     if continuity == "c1":
@@ -145,7 +147,7 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
     if "poles" in d:
         if not isinstance(d["poles"], list):
             raise InputError(f"{source}: [design] poles: must be a list of 12 numbers")
-        poles = tuple(check_finite_vector(d["poles"], 12, f"{source}: [design] poles"))
+        poles = tuple(finite_vector(d["poles"], 12, f"{source}: [design] poles"))
     vehicle = vehicle_from_table(data.get("vehicle", {}), where=f"{source}: [vehicle]")
     return Mission(
         name=name,
@@ -205,10 +207,6 @@ def mission_to_toml(mission: Mission, comments: list[str] = (), explicit_constru
     lines += ["", "[design]", f"plant = {_fmt(mission.design.plant)}", f"gain = {_fmt(mission.design.gain)}"]
     if mission.design.poles is not None:
         lines.append(f"poles = {_fmt(list(mission.design.poles))}")
-    from dataclasses import fields
-
-    from .vehicle import Vehicle
-
     default = Vehicle()
     changed = [(f.name, getattr(mission.vehicle, f.name)) for f in fields(Vehicle) if getattr(mission.vehicle, f.name) != getattr(default, f.name)]
     if changed:
@@ -230,3 +228,14 @@ def mission_to_toml(mission: Mission, comments: list[str] = (), explicit_constru
                 if key in c:
                     lines.append(f"{key} = {_fmt(list(map(float, c[key])))}")
     return "\n".join(lines) + "\n"
+
+
+def load_vehicle_file(path: str) -> Vehicle:
+    """Read a vehicle TOML file with a ``[vehicle]`` table."""
+    data = read_toml(path)
+    unknown = set(data) - {"vehicle"}
+    if unknown:
+        raise InputError(f"{path}: unknown table {sorted(unknown)[0]!r} (a vehicle file has [vehicle])")
+    if "vehicle" not in data:
+        raise InputError(f"{path}: no [vehicle] table")
+    return vehicle_from_table(data["vehicle"], where=f"{path}: [vehicle]")

@@ -105,15 +105,3 @@ def vehicle_from_table(table: object, where: str = "[vehicle]") -> Vehicle:
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
 
-
-def load_vehicle_file(path: str) -> Vehicle:
-    """Read a vehicle TOML file with a ``[vehicle]`` table."""
-    from .mission_file import read_toml
-
-    data = read_toml(path)
-    unknown = set(data) - {"vehicle"}
-    if unknown:
-        raise InputError(f"{path}: unknown table {sorted(unknown)[0]!r} (a vehicle file has [vehicle])")
-    if "vehicle" not in data:
-        raise InputError(f"{path}: no [vehicle] table")
-    return vehicle_from_table(data["vehicle"], where=f"{path}: [vehicle]")

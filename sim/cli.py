@@ -6,6 +6,15 @@ import argparse
 import signal
 import sys
 
+from gcs_regulator.errors import GcsRegulatorError, InputError
+from gcs_regulator.link.mavlink import load_signing_key
+from gcs_regulator.mission_file import load_vehicle_file
+from gcs_regulator.validate import parse_floats
+from gcs_regulator.vehicle import Vehicle
+
+from .config import SimConfig
+from .vehicle import SimVehicle
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
@@ -28,12 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args):
-    from gcs_regulator.cli import _floats
-    from gcs_regulator.errors import InputError
-    from gcs_regulator.link.mavlink import load_signing_key
-    from gcs_regulator.vehicle import Vehicle, load_vehicle_file
 
-    from .vehicle import SimConfig
 
     url = args.connect or args.listen or "udpout:127.0.0.1:14550"
     if not url.startswith(("udpin:", "udpout:", "udp:")):
@@ -44,8 +48,8 @@ def config_from_args(args):
         raise InputError(f"--loss: must be in [0, 1), got {args.loss}")
     if not (args.delay_ms >= 0):
         raise InputError(f"--delay-ms: must be >= 0, got {args.delay_ms}")
-    start = _floats(args.start, "--start", (3, 4))
-    wind = _floats(args.wind, "--wind", (3,))
+    start = parse_floats(args.start, "--start", (3, 4))
+    wind = parse_floats(args.wind, "--wind", (3,))
     return SimConfig(
         url=url,
         speed=args.speed,
@@ -65,7 +69,6 @@ def config_from_args(args):
 
 
 def run(args) -> int:
-    from .vehicle import SimVehicle
 
     cfg = config_from_args(args)
     veh = SimVehicle(cfg)
@@ -85,7 +88,6 @@ def run(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from gcs_regulator.errors import GcsRegulatorError
 
     p = argparse.ArgumentParser(prog="python -m sim", description="The built-in MAVLink quadrotor.")
     add_arguments(p)

@@ -131,18 +131,3 @@ class Personality:
                 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
         return (0 << 24) | (1 << 16) | (0 << 8) | 255, caps
 
-
-def make_personality(name: str, vehicle) -> Personality:
-    from gcs_regulator.errors import InputError
-
-    if name == "builtin":
-        return Personality(vehicle)
-    if name == "px4":
-        from .px4 import PX4
-
-        return PX4(vehicle)
-    if name == "ardupilot":
-        from .ardupilot import ArduCopter
-
-        return ArduCopter(vehicle)
-    raise InputError(f"--autopilot: unknown autopilot {name!r} (choose builtin, ardupilot or px4)")

@@ -5,6 +5,10 @@ telemetry at rates set by MAV_CMD_SET_MESSAGE_INTERVAL, COMMAND_ACK for every co
 arm/disarm, modes (from its :class:`~sim.personality.Personality`), SET_ATTITUDE_TARGET
 in the offboard mode, a setpoint-loss failsafe, parameters, TIMESYNC, signing, and fault
 injection.  Every timestamp it sends is *simulated* time, so it runs at any ``speed``.
+
+This module composes :class:`~sim.physics.Physics` (the body in vehicle time) and
+:class:`~sim.wire.Wire` (MAVLink in and out) and owns what is between them: modes, arming,
+the setpoint in force, the failsafe timers, and the main loop.
 """
 
 from __future__ import annotations
@@ -14,58 +18,27 @@ import math
 import select
 import threading
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from gcs_regulator import frames
-from gcs_regulator.kernels import compiled
-from gcs_regulator.link.mavlink import connect, mavlink
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.link.mavlink import mavlink
 
 from . import autopilot
-from .personality import make_personality
+from .config import SimConfig
+from .personalities import make_personality
+from .physics import Physics
+from .wire import Wire, finite_fields, param_name
 
-#: Streams the vehicle can send periodically: message id → (name, default interval s).
-STREAMS = {
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: ("ATTITUDE", 0.1),
-    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: ("ATTITUDE_QUATERNION", 0.1),
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: ("LOCAL_POSITION_NED", 0.1),
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: ("SYS_STATUS", 1.0),
+__all__ = ["SimConfig", "SimVehicle"]
+
+#: the COMMAND_LONG parameters each command reads (the others may be NaN: "unset" in MAVLink)
+USED_PARAMS = {
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: (1,),
+    mavlink.MAV_CMD_DO_SET_MODE: (1, 2, 3),
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: (1, 2),
+    mavlink.MAV_CMD_REQUEST_MESSAGE: (1,),
 }
-HEARTBEAT_PERIOD_S = 1.0
-PAD_RADIUS_M = 0.5
-#: Messages PX4 lets through unsigned when signing is required.
-UNSIGNED_OK = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_RADIO_STATUS, 246, 247}
-
-
-def _param_name(msg) -> str:
-    """A PARAM_* message's param_id as text (pymavlink gives str or bytes, NUL-padded)."""
-    pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
-    return pid.rstrip("\x00")
-
-
-@dataclass
-class SimConfig:
-    """How the built-in vehicle runs (CLI flags of ``gcs-regulator sim``)."""
-
-    url: str = "udpout:127.0.0.1:14550"
-    speed: float = 1.0
-    seed: int = 0
-    start_nwu: tuple = (0.0, 0.0, 0.0, 0.0)  # x, y, z (m, model frame), yaw (rad)
-    ground_z_m: float | None = None  # ground plane (model frame z); default min(0, start z)
-    signing_key: bytes | None = None
-    loss: float = 0.0
-    delay_ms: float = 0.0  # one-way, in the vehicle's (simulated) time: wall delay = delay_ms / speed
-    autopilot: str = "builtin"
-    physics_hz: float = 500.0
-    wind_force_n: tuple = (0.0, 0.0, 0.0)
-    uplink_cut_s: float | None = None  # fault injection: drop everything received after this vehicle time
-    position_noise_m: float = 0.0
-    attitude_noise_rad: float = 0.0
-    system_id: int = 1
-    component_id: int = 1
-    vehicle: Vehicle = field(default_factory=Vehicle)
 
 
 class SimVehicle:
@@ -73,20 +46,15 @@ class SimVehicle:
 
     def __init__(self, config: SimConfig) -> None:
         self.config = config
-        self.vehicle = config.vehicle
         self.system_id = config.system_id
         self.component_id = config.component_id
-        self.personality = make_personality(config.autopilot, self.vehicle)
-        self.p = self.vehicle.as_array()
+        self.personality = make_personality(config.autopilot, config.vehicle)
         self.rng = np.random.default_rng(config.seed)
-        self.x = np.zeros(12)
-        sx, sy, sz, syaw = (list(config.start_nwu) + [0.0] * 4)[:4]
-        self.x[[0, 2, 4, 10]] = [sx, sy, sz, syaw]
-        # The ground plane; a start above it stands on a launch pad (radius PAD_RADIUS_M) there.
-        self.ground_z = min(0.0, sz) if config.ground_z_m is None else min(float(config.ground_z_m), sz)
-        self.pad = np.array([sx, sy, sz]) if sz > self.ground_z + 1e-9 else None
-        self.t = 0.0  # simulated time (s)
-        self.steps = 0  # physics steps taken
+        self.counters = collections.Counter()
+        self.physics = Physics(config.vehicle, config.start_nwu, config.ground_z_m, config.physics_hz, config.wind_force_n)
+        self.wire = Wire(config, self.counters, self.rng)
+        self.conn = self.wire.conn
+        syaw = float(self.physics.x[10])
         self.armed = False
         self.armed_by: int | None = None
         self.mode = self.personality.boot_mode
@@ -96,93 +64,59 @@ class SimVehicle:
         self.last_target_t = -math.inf
         self.setpoint_lost = False
         self.target_times: collections.deque = collections.deque(maxlen=64)
-        self.hold_pos = self.x[[0, 2, 4]].copy()
+        self.hold_pos = self.physics.x[[0, 2, 4]].copy()
         self.hold_yaw = syaw
         self.landed_since: float | None = None
-        self.streams = {mid: [period, 0.0] for mid, (_, period) in STREAMS.items()}
-        self.next_heartbeat = 0.0
-        self.counters = collections.Counter()
-        self.saturated = 0
         self.stop_event = threading.Event()
-        self._out: collections.deque = collections.deque()
-        self._in: collections.deque = collections.deque()
-        self.conn = connect(config.url, self.system_id, self.component_id)
-        if config.signing_key is not None:
-            self.conn.setup_signing(config.signing_key, sign_outgoing=True,
-                                    allow_unsigned_callback=lambda mav, msg_id: msg_id in UNSIGNED_OK)
-        self._advance = compiled()["advance"]
+        self._after_ack = None  # what a command sends after its COMMAND_ACK
 
-    # ------------------------------------------------------------------ sending
-    def send(self, msg) -> None:
-        """Pack (and sign) a message, then drop/delay it as the fault injection says."""
-        buf = msg.pack(self.conn.mav)
-        self.conn.mav.seq = (self.conn.mav.seq + 1) % 256
-        self.counters["sent"] += 1
-        self.counters["sent_" + msg.get_type()] += 1
-        if self.config.loss > 0 and self.rng.random() < self.config.loss:
-            self.counters["dropped_out"] += 1
-            return
-        if self.config.delay_ms > 0:
-            self._out.append((time.monotonic() + self.config.delay_ms / 1e3 / self.config.speed, buf))
-        else:
-            self.conn.write(buf)
+    # ------------------------------------------------------------------ the state, for the personalities
+    @property
+    def x(self) -> np.ndarray:
+        return self.physics.x
 
-    def _flush(self) -> None:
-        now = time.monotonic()
-        while self._out and self._out[0][0] <= now:
-            self.conn.write(self._out.popleft()[1])
+    @property
+    def t(self) -> float:
+        return self.physics.t
 
-    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
-        self.send(self.conn.mav.statustext_encode(severity, text.encode()[:50]))
+    @property
+    def vehicle(self):
+        return self.physics.vehicle
 
     @property
     def time_boot_ms(self) -> int:
         return int(round(self.t * 1000.0)) & 0xFFFFFFFF  # rounded: t accumulates float steps
 
+    def on_ground(self) -> bool:
+        return self.physics.on_ground()
+
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
+        self.wire.statustext(text, severity)
+
+    def send(self, msg) -> None:
+        self.wire.send(msg)
+
+    # ------------------------------------------------------------------ telemetry
     def heartbeat(self) -> None:
         base, custom = self.personality.heartbeat_modes(self.mode, self.armed)
         state = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
         self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, self.personality.autopilot, base, custom, state))
 
     def send_stream(self, msg_id: int) -> None:
-        m = self.conn.mav
-        x = self.x.copy()
-        if self.config.position_noise_m > 0:
-            x[[0, 2, 4]] += self.rng.normal(scale=self.config.position_noise_m, size=3)
-        if self.config.attitude_noise_rad > 0:
-            x[[6, 8, 10]] += self.rng.normal(scale=self.config.attitude_noise_rad, size=3)
-        pos, vel, eul, rates = frames.mavlink_from_state(x)
-        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
-            self.send(m.attitude_encode(self.time_boot_ms, *eul, *rates))
-        elif msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-            q = frames.euler_to_quaternion(*eul)
-            self.send(m.attitude_quaternion_encode(self.time_boot_ms, *q, *rates))
-        elif msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            if self.personality.position_available(self):
-                self.send(m.local_position_ned_encode(self.time_boot_ms, *pos, *vel))
-        elif msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            sensors = mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-            drop = int(self.counters["dropped_in"] * 10000 / max(1, self.counters["received"]))
-            self.send(m.sys_status_encode(sensors, sensors, sensors, 100, 12600, -1, -1, min(drop, 10000), self.counters["bad_data"] & 0xFFFF, 0, 0, 0, 0))
-        elif msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat()
+        if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             sw, caps = self.personality.version()
-            self.send(m.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x1234))
-        elif msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            self.heartbeat()
+            return self.send(self.conn.mav.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x1234))
+        msg = self.wire.encode_stream(msg_id, self.x, self.time_boot_ms, self.personality.position_available(self))
+        if msg is not None:
+            self.send(msg)
 
     def _telemetry(self) -> None:
-        if self.t + 1e-9 >= self.next_heartbeat:
+        if self.wire.heartbeat_due(self.t):
             self.heartbeat()
-            self.next_heartbeat += HEARTBEAT_PERIOD_S
-        for mid, s in self.streams.items():
-            period, due = s
-            if period > 0 and self.t + 1e-9 >= due:
-                self.send_stream(mid)
-                s[1] = due + period if due + period > self.t else self.t + period
-
-    def next_event_t(self) -> float:
-        due = [self.next_heartbeat] + [s[1] for s in self.streams.values() if s[0] > 0]
-        return min(due)
+        for mid in self.wire.due_streams(self.t):
+            self.send_stream(mid)
 
     # ------------------------------------------------------------------ modes and arming
     def set_mode(self, mode: str, reason: str = "") -> None:
@@ -190,8 +124,7 @@ class SimVehicle:
             return
         self.mode = mode
         self.setpoint_lost = False
-        beh = self.personality.behaviour(mode)
-        if beh in ("hold", "land"):
+        if self.personality.behaviour(mode) in ("hold", "land"):
             self.hold_pos = self.x[[0, 2, 4]].copy()
             self.hold_yaw = float(self.x[10])
         self.counters["mode_changes"] += 1
@@ -207,23 +140,12 @@ class SimVehicle:
         else:
             self.set_mode(self.personality.boot_mode)
 
-    def support_z(self) -> float:
-        """Height of what is under the vehicle: its launch pad, or the ground plane."""
-        if self.pad is not None and math.hypot(self.x[0] - self.pad[0], self.x[2] - self.pad[1]) <= PAD_RADIUS_M and self.x[4] >= self.pad[2] - 0.05:
-            return float(self.pad[2])
-        return self.ground_z
-
-    def on_ground(self) -> bool:
-        return self.x[4] <= self.support_z() + 1e-6 and abs(self.x[5]) < 1e-6
-
     # ------------------------------------------------------------------ physics
     def _current_setpoint(self) -> np.ndarray:
         beh = self.personality.behaviour(self.mode)
         if beh == "offboard" and self.setpoint_lost:
             beh = "hold"  # a stack that stays in its guided mode levels and holds
-        if not self.armed:
-            return self.setpoint
-        if beh == "offboard":
+        if not self.armed or beh == "offboard":
             return self.setpoint
         if beh in ("hold", "land"):
             self.ff[:] = 0.0
@@ -234,15 +156,10 @@ class SimVehicle:
 
     def step_to(self, t_target: float) -> None:
         """Advance physics to ``t_target`` (sim s), emitting telemetry at its due times."""
-        h = 1.0 / self.config.physics_hz
-        wind = np.asarray(self.config.wind_force_n, float)
-        while self.t + h <= t_target + 1e-12:
-            nxt = min(self.next_event_t(), t_target)
-            n = int(max(1, min(10, math.floor((nxt - self.t) / h + 1e-9))))
-            v = self._current_setpoint()
-            self.saturated = self._advance(self.x, np.asarray(v, float), self.ff, self.attitude_on, self.armed, self.p, h, n, self.support_z(), wind)
-            self.steps += n
-            self.t = self.steps * h  # from an integer count: no drift
+        ph = self.physics
+        while ph.t + ph.h <= t_target + 1e-12:
+            n = ph.steps_until(min(self.wire.next_event_t(), t_target))
+            ph.advance(n, self._current_setpoint(), self.ff, self.attitude_on, self.armed)
             self._timers()
             self._telemetry()
 
@@ -264,31 +181,13 @@ class SimVehicle:
                 self.landed_since = None
 
     # ------------------------------------------------------------------ receiving
-    def _receive(self) -> None:
-        while True:
-            try:
-                msg = self.conn.recv_msg()
-            except Exception:  # noqa: BLE001 - a malformed packet must never stop the vehicle
-                self.counters["bad_data"] += 1
-                continue
-            if msg is None:
-                break
-            self.counters["received"] += 1
-            if self.config.uplink_cut_s is not None and self.t >= self.config.uplink_cut_s:
-                self.counters["dropped_uplink_cut"] += 1
-                continue
-            if self.config.loss > 0 and self.rng.random() < self.config.loss:
-                self.counters["dropped_in"] += 1
-                continue
-            if self.config.delay_ms > 0:
-                self._in.append((time.monotonic() + self.config.delay_ms / 1e3 / self.config.speed, msg))
-            else:
-                self.handle(msg)
-        now = time.monotonic()
-        while self._in and self._in[0][0] <= now:
-            self.handle(self._in.popleft()[1])
-
     def handle(self, msg) -> None:
+        """Dispatch one received message to its ``on_<TYPE>`` handler.
+
+        Garbage is counted (``bad_data``), a message with a NaN or infinite field is dropped
+        and counted (``rejected_nonfinite``; a command is DENIED when a parameter it uses is
+        not finite), a message type without a handler is counted (``ignored``).  A handler's own exception is a bug and propagates.
+        """
         kind = msg.get_type()
         if kind == "BAD_DATA":
             self.counters["bad_data"] += 1
@@ -298,10 +197,11 @@ class SimVehicle:
         if h is None:
             self.counters["ignored"] += 1
             return
-        try:
-            h(msg)
-        except Exception:  # noqa: BLE001 - a message with absurd fields is dropped, counted
-            self.counters["bad_data"] += 1
+        if kind not in ("COMMAND_LONG", "COMMAND_INT") and not finite_fields(msg):
+            # (a command's unused params may be NaN by the MAVLink convention: _command checks the ones it uses)
+            self.counters["rejected_nonfinite"] += 1
+            return
+        h(msg)
 
     def ack(self, msg, result: int) -> None:
         self.counters[f"ack_{result}"] += 1
@@ -316,62 +216,58 @@ class SimVehicle:
             return
         self.counters["commands"] += 1
         self.counters[f"cmd_{msg.command}"] += 1
-        c = msg.command
-        R = mavlink
+        self._after_ack = None
+        self.ack(msg, self._command(msg))
+        if self._after_ack is not None:  # the answer to a request follows its ack
+            self._after_ack()
+
+    def _command(self, msg) -> int:
+        """Carry out one command; its MAV_RESULT (answers to requests are sent after the ack)."""
+        c, R = msg.command, mavlink
+        used = USED_PARAMS.get(c, ())
+        if not all(math.isfinite(getattr(msg, f"param{i}")) for i in used):
+            self.counters["rejected_nonfinite"] += 1
+            return R.MAV_RESULT_DENIED
         if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 >= 0.5:
                 ok, why = self.personality.can_arm(self)
                 if not ok:
                     self.statustext(f"Arming denied: {why}")
-                    return self.ack(msg, R.MAV_RESULT_DENIED)
+                    return R.MAV_RESULT_DENIED
                 self.arm(True, msg.get_srcSystem())
-                return self.ack(msg, R.MAV_RESULT_ACCEPTED)
-            if not self.on_ground() and int(msg.param2) != 21196:
+                return R.MAV_RESULT_ACCEPTED
+            if not self.on_ground() and not (math.isfinite(msg.param2) and int(msg.param2) == 21196):
                 self.statustext("Disarm denied: in the air (force with 21196)")
-                return self.ack(msg, R.MAV_RESULT_DENIED)
+                return R.MAV_RESULT_DENIED
             self.arm(False, msg.get_srcSystem())
-            return self.ack(msg, R.MAV_RESULT_ACCEPTED)
+            return R.MAV_RESULT_ACCEPTED
         if c == R.MAV_CMD_DO_SET_MODE:
             if not int(msg.param1) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                return self.ack(msg, R.MAV_RESULT_DENIED)
-            return self.ack(msg, self._request_mode(self.personality.mode_from_custom(msg.param2, msg.param3)))
+                return R.MAV_RESULT_DENIED
+            return self._request_mode(self.personality.mode_from_custom(msg.param2, msg.param3))
         if c == R.MAV_CMD_NAV_LAND:
             if not self.armed:
-                return self.ack(msg, R.MAV_RESULT_DENIED)
+                return R.MAV_RESULT_DENIED
             self.set_mode(self.personality.land_mode)
-            return self.ack(msg, R.MAV_RESULT_ACCEPTED)
+            return R.MAV_RESULT_ACCEPTED
         if c == R.MAV_CMD_SET_MESSAGE_INTERVAL:
-            mid, interval = int(msg.param1), msg.param2
-            if mid not in self.streams:
-                return self.ack(msg, R.MAV_RESULT_DENIED)
-            if interval < 0:
-                self.streams[mid][0] = 0.0
-            else:
-                period = STREAMS[mid][1] if interval == 0 else interval / 1e6
-                self.streams[mid][0] = period
-                self.streams[mid][1] = self.t
-            return self.ack(msg, R.MAV_RESULT_ACCEPTED)
+            return R.MAV_RESULT_ACCEPTED if self.wire.set_interval(int(msg.param1), msg.param2, self.t) else R.MAV_RESULT_DENIED
         if c == R.MAV_CMD_REQUEST_MESSAGE:
             mid = int(msg.param1)
-            if mid in self.streams or mid in (R.MAVLINK_MSG_ID_AUTOPILOT_VERSION, R.MAVLINK_MSG_ID_HEARTBEAT):
-                self.ack(msg, R.MAV_RESULT_ACCEPTED)
-                return self.send_stream(mid)
+            if mid in self.wire.streams or mid in (R.MAVLINK_MSG_ID_AUTOPILOT_VERSION, R.MAVLINK_MSG_ID_HEARTBEAT):
+                self._after_ack = lambda: self.send_stream(mid)
+                return R.MAV_RESULT_ACCEPTED
             if mid == 300:
-                self.ack(msg, R.MAV_RESULT_ACCEPTED)
-                return self.send_protocol_version()
-            return self.ack(msg, R.MAV_RESULT_UNSUPPORTED)
+                self._after_ack = self.wire.protocol_version
+                return R.MAV_RESULT_ACCEPTED
+            return R.MAV_RESULT_UNSUPPORTED
         if c == R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            self.ack(msg, R.MAV_RESULT_ACCEPTED)
-            return self.send_stream(R.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            self._after_ack = lambda: self.send_stream(R.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            return R.MAV_RESULT_ACCEPTED
         if c == R.MAV_CMD_REQUEST_PROTOCOL_VERSION:
-            self.ack(msg, R.MAV_RESULT_ACCEPTED)
-            return self.send_protocol_version()
-        return self.ack(msg, R.MAV_RESULT_UNSUPPORTED)
-
-    def send_protocol_version(self) -> None:
-        from .protocol_version import protocol_version_message
-
-        self.send(protocol_version_message())
+            self._after_ack = self.wire.protocol_version
+            return R.MAV_RESULT_ACCEPTED
+        return R.MAV_RESULT_UNSUPPORTED
 
     def _request_mode(self, mode: str | None) -> int:
         if mode is None:
@@ -413,8 +309,7 @@ class SimVehicle:
         q = np.array(msg.q, float)
         if not mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
             roll, pitch, yaw = frames.quaternion_to_euler(q / max(np.linalg.norm(q), 1e-9))
-            phi, th, psi = frames.frd_euler_to_flu(roll, pitch, yaw)
-            self.setpoint[1:] = [phi, th, psi]
+            self.setpoint[1:] = frames.frd_euler_to_flu(roll, pitch, yaw)
             self.attitude_on = 1.0
         else:
             self.attitude_on = 0.0
@@ -428,56 +323,46 @@ class SimVehicle:
         if msg.tc1 == 0:
             self.send(self.conn.mav.timesync_encode(int(self.t * 1e9), msg.ts1))
 
-    def _param_value(self, name: str, index: int) -> None:
-        prm = self.personality.params[name]
-        self.send(self.conn.mav.param_value_encode(name.encode(), float(prm.value), prm.type, len(self.personality.params), index))
-
     def on_PARAM_REQUEST_LIST(self, msg) -> None:
-        for i, name in enumerate(self.personality.params):
-            self._param_value(name, i)
+        self.wire.param_list(self.personality.params)
 
     def on_PARAM_REQUEST_READ(self, msg) -> None:
-        names = list(self.personality.params)
-        pid = _param_name(msg)
-        if msg.param_index >= 0 and msg.param_index < len(names):
-            pid = names[msg.param_index]
-        if pid in self.personality.params:
-            self._param_value(pid, names.index(pid))
+        self.wire.param_read(self.personality.params, msg)
 
     def on_PARAM_SET(self, msg) -> None:
         if msg.target_system not in (0, self.system_id):
             return
-        pid = _param_name(msg)
-        names = list(self.personality.params)
-        if pid not in self.personality.params:
+        params = self.personality.params
+        pid = param_name(msg)
+        if pid not in params:
             self.statustext(f"unknown parameter {pid}")
             return
-        prm = self.personality.params[pid]
-        if not prm.readonly and math.isfinite(msg.param_value):
+        prm = params[pid]
+        if not prm.readonly:
             prm.value = float(msg.param_value)
             self._apply_params()
-        self._param_value(pid, names.index(pid))
+        self.wire.param_value(params, pid)
 
     def _apply_params(self) -> None:
-        changes = {}
-        for name, (fld, scale) in self.personality.physics_params.items():
-            if name in self.personality.params:
-                changes[fld] = self.personality.params[name].value * scale
+        changes = {fld: self.personality.params[name].value * scale
+                   for name, (fld, scale) in self.personality.physics_params.items() if name in self.personality.params}
         try:
-            self.vehicle = self.vehicle.replace(**changes)
+            self.physics.set_vehicle(self.vehicle.replace(**changes))
         except ValueError:
             self.counters["bad_params"] += 1
-            return
-        self.p = self.vehicle.as_array()
 
     # ------------------------------------------------------------------ main loop
+    def _receive(self) -> None:
+        for msg in self.wire.receive(self.t):
+            self.handle(msg)
+
     def run(self, duration_s: float | None = None) -> None:
         """Run until :meth:`stop` (or ``duration_s`` of simulated time)."""
-        sock = getattr(self.conn, "port", None)
+        sock = self.wire.fileno()
         wall0 = time.monotonic()
         t0 = self.t
         speed = self.config.speed
-        h = 1.0 / self.config.physics_hz
+        h = self.physics.h
         self._telemetry()
         last_iter = time.monotonic()
         while not self.stop_event.is_set():
@@ -493,22 +378,16 @@ class SimVehicle:
                 target = min(target, duration_s)
             self.step_to(target)
             self._receive()
-            self._flush()
+            self.wire.flush()
             if duration_s is not None and self.t + h > duration_s:
                 break
-            wait = max(0.0, (self.t + h - target) / speed)
-            wait = min(wait, 0.002)
-            if self._out:
-                wait = min(wait, max(0.0, self._out[0][0] - time.monotonic()))
-            if self._in:
-                wait = min(wait, max(0.0, self._in[0][0] - time.monotonic()))
+            wait = self.wire.next_wakeup_s(min(max(0.0, (self.t + h - target) / speed), 0.002))
             if sock is not None and wait > 0:
                 select.select([sock], [], [], wait)
-        self.conn.close()
+        self.wire.close()
 
     def stop(self) -> None:
         self.stop_event.set()
 
     def signing_rejects(self) -> int:
-        s = getattr(self.conn.mav, "signing", None)
-        return int(getattr(s, "reject_count", 0) or 0)
+        return self.wire.signing_rejects()

@@ -13,7 +13,7 @@ from gcs_regulator.cli import main
 from gcs_regulator.design import design
 from gcs_regulator.dwell import Modes, dwell_times, paper_dwell_time
 from gcs_regulator.mission_file import mission_from_dict
-from gcs_regulator.planner import build_segments
+from gcs_regulator.bezier import build_segments
 from gcs_regulator.plants import attitude_plant
 
 F = lambda a, b: a / b  # noqa: E731

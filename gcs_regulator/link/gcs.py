@@ -106,20 +106,36 @@ class GroundLink:
         p = list(params) + [0.0] * (7 - len(params))
         for attempt in range(retries):
             self._acks = [a for a in self._acks if a.command != command]
-            self.send(self.conn.mav.command_long_encode(self.target_system, self.target_component, command, attempt, *p))
+            self.send_command(command, *p, confirmation=attempt)
             deadline = time.monotonic() + timeout / retries
             while time.monotonic() < deadline:
                 self.poll(0.02)
-                for a in self._acks:
-                    if a.command == command:
-                        self._acks.remove(a)
-                        return int(a.result)
+                a = self.take_ack(command)
+                if a is not None:
+                    return int(a.result)
         raise LinkTimeout(f"no COMMAND_ACK for command {command} within {timeout:g} s")
+
+    def take_ack(self, command: int):
+        """The oldest COMMAND_ACK received for ``command`` (removed from the queue), or None."""
+        for a in self._acks:
+            if a.command == command:
+                self._acks.remove(a)
+                return a
+        return None
+
+    def send_command(self, command: int, *params: float, confirmation: int = 0) -> None:
+        """COMMAND_LONG without waiting: the caller collects the ack with :meth:`take_ack`."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.send(self.conn.mav.command_long_encode(self.target_system, self.target_component, command, confirmation, *p))
+
+    def last_statustext(self) -> str | None:
+        """The vehicle's latest STATUSTEXT (its reason for a refusal), or None."""
+        return self.statustexts[-1] if self.statustexts else None
 
     def command_ok(self, command: int, *params: float, what: str, timeout: float = 3.0) -> None:
         res = self.command(command, *params, timeout=timeout)
         if res != mavlink.MAV_RESULT_ACCEPTED:
-            last = f" (vehicle says: {self.statustexts[-1]})" if self.statustexts else ""
+            last = f" (vehicle says: {self.last_statustext()})" if self.statustexts else ""
             raise LinkError(f"{what} refused: {RESULT_NAMES.get(res, res)}{last}")
 
     def set_message_interval(self, msg_id: int, rate_hz: float) -> None:

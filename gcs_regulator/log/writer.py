@@ -23,6 +23,9 @@ PROFILE = "gcs_regulator"
 
 
 class FlightLogWriter:
+    """The flight log: a background thread writes every record to one MCAP file (zstd chunks
+    closed about every ``flush_period_s``, so a killed process loses at most that much)."""
+
     def __init__(self, path: str, flush_period_s: float = 1.0) -> None:
         self.path = path
         self.flush_period_s = flush_period_s
@@ -74,9 +77,19 @@ class FlightLogWriter:
         self._q.put(None)
         self._thread.join()
         try:
-            self._w.finish()
+            if self.error is None:
+                self._w.finish()
+        except (OSError, ValueError) as exc:
+            self.error = exc
         finally:
             self._fh.close()
+
+    @property
+    def log_error(self) -> str | None:
+        """Why the log is incomplete (the first failed write), or None when it is whole."""
+        if self.error is None:
+            return None
+        return f"writing {self.path} failed: {type(self.error).__name__}: {self.error}"
 
     def __enter__(self) -> "FlightLogWriter":
         return self
@@ -107,13 +120,17 @@ class FlightLogWriter:
                 item = ()
             if item is None:
                 return
+            if self.error is not None:
+                continue  # the file is broken: drain the queue, write nothing more
             try:
                 if item:
                     self._handle(item)
                 if time.monotonic() - last_flush >= self.flush_period_s:
                     self._w.flush()
                     last_flush = time.monotonic()
-            except Exception as exc:  # noqa: BLE001 - recorded and re-raised by the flight
+            except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
+                # a failed write (disk full, unencodable record): kept for :attr:`log_error`,
+                # which the flight summary reports; what was flushed before stays readable
                 self.error = exc
 
     def _handle(self, item) -> None:

@@ -1,0 +1,36 @@
+"""``gcs-regulator check``: the pre-flight dwell-time check (exit 0 feasible, 1 infeasible)."""
+
+from __future__ import annotations
+
+import json
+
+from ..check import run_check
+from ..mission_file import load_mission
+from ..plots import check_figure
+from ..report import format_check
+from .common import add_design_args, mission_design, parse_start
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("check", help="pre-flight dwell-time check of a mission (exit 0 feasible, 1 infeasible, 2 bad input)")
+    p.add_argument("mission", help="mission TOML file")
+    p.add_argument("--start", help="start state x,y,z[,yaw] in the model frame (NWU, m, rad), or all 12 states")
+    add_design_args(p, defaults=False)
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--plot", metavar="PNG", help="write the path and the predicted error norm to a PNG")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    mission = load_mission(args.mission)
+    start = parse_start(args.start) if args.start else None
+    report = run_check(mission, mission_design(mission, args), start)
+    if args.plot:
+        check_figure(report, args.plot)
+    if args.json:
+        print(json.dumps(report.to_json()))
+    else:
+        print(format_check(report))
+        if args.plot:
+            print(f"plot: {args.plot}")
+    return 0 if report.feasible else 1

@@ -1,0 +1,43 @@
+"""What several subcommands share: the design flags, the start state, the mission's design."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from ..design import design
+from ..mission import start_state_from
+from ..plants import make_plant
+from ..validate import parse_floats
+
+
+def parse_start(text: str) -> np.ndarray:
+    """``--start x,y,z[,yaw]`` (model frame) or all 12 states."""
+    v = parse_floats(text, "--start", (3, 4, 12))
+    if len(v) == 12:
+        return np.array(v)
+    return start_state_from(v[:3], v[3] if len(v) == 4 else 0.0)
+
+
+def add_design_args(p: argparse.ArgumentParser, defaults: bool) -> None:
+    """``--plant``, ``--gain``, ``--poles`` (with defaults for ``design``, overrides elsewhere)."""
+    p.add_argument("--plant", choices=("rotor", "attitude"), default="attitude" if defaults else None, help="plant the regulator is designed for")
+    p.add_argument("--gain", choices=("lqr", "place", "paper"), default="lqr" if defaults else None, help="how K is obtained")
+    p.add_argument("--poles", help="12 comma-separated closed-loop poles for --gain place")
+
+
+def poles_arg(args):
+    return parse_floats(args.poles, "--poles", (12,)) if args.poles else None
+
+
+def build_design(plant_name: str, gain: str, poles, vehicle):
+    return design(make_plant(plant_name, vehicle), gain, poles=poles)
+
+
+def mission_design(mission, args):
+    """The design a mission asks for, with CLI overrides (--plant/--gain/--poles)."""
+    plant = args.plant or mission.design.plant
+    gain = args.gain or mission.design.gain
+    poles = poles_arg(args) or mission.design.poles
+    return build_design(plant, gain, poles, mission.vehicle)

@@ -1,0 +1,76 @@
+"""``gcs-regulator fly``: fly a mission over MAVLink under the regulator, logged to MCAP.
+
+Exit codes: 0 completed, 1 refused by the check, 2 bad input, 3 not completed (link error,
+failsafe), 4 completed but the flight log is incomplete.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+
+from ..errors import InputError, LinkError, LinkTimeout
+from ..fly import FlyOptions, fly
+from ..link.mavlink import load_signing_key
+from ..mission_file import load_mission
+from ..report import format_flight
+
+EXIT_LOG_INCOMPLETE = 4
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("fly", help="fly a mission over MAVLink under the regulator, logging everything to MCAP",
+                       epilog="exit codes: 0 completed, 1 refused by the check, 2 bad input, 3 not completed, 4 completed but the log is incomplete")
+    p.add_argument("mission", help="mission TOML file")
+    p.add_argument("--connect", metavar="URL", help="pymavlink connection string, e.g. udpin:0.0.0.0:14550 (SITL sends there)")
+    p.add_argument("--sim", action="store_true", help="start the built-in vehicle on a free loopback port and fly it")
+    p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), help="autopilot profile (default: from the heartbeat)")
+    p.add_argument("--rate", type=float, default=50.0, help="loop rate in Hz of vehicle time (default 50)")
+    p.add_argument("--log", metavar="FILE.mcap", help="flight log (default flights/<UTC>_<mission>.mcap)")
+    p.add_argument("--force", action="store_true", help="fly even if the pre-flight check says infeasible")
+    p.add_argument("--land", action="store_true", help="land and disarm after the final hover")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes or 64 hex digits)")
+    p.add_argument("--set-params", action="store_true", help="allow setting the parameters the profile needs (ArduPilot GUID_OPTIONS)")
+    p.add_argument("--plan", action="store_true", help="retime the mission from the live start state before arming (see `plan`)")
+    p.add_argument("--lead-in", action="store_true", help="with --plan: prepend a lead-in segment from the live start state")
+    p.add_argument("--hover", type=float, default=5.0, help="seconds to hover at the final waypoint (default 5)")
+    p.add_argument("--telemetry-timeout", type=float, default=0.3, help="ground failsafe: telemetry older than this (s, vehicle time)")
+    p.add_argument("--max-error", type=float, default=3.0, help="ground failsafe: position error limit (m) after the first dwell time")
+    p.add_argument("--sim-speed", type=float, default=1.0, help="with --sim: the vehicle's speed factor")
+    p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
+    p.add_argument("--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms of vehicle time)")
+    p.add_argument("--sim-args", default="", help="with --sim: extra arguments for the built-in vehicle, e.g. \"--wind 0.5,0,0\"")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    mission = load_mission(args.mission)
+    if not args.sim and not args.connect:
+        raise InputError("fly: say where the vehicle is: --connect URL (e.g. udpin:0.0.0.0:14550) or --sim")
+    if not (1.0 <= args.rate <= 1000.0):
+        raise InputError(f"--rate: must be within 1..1000 Hz, got {args.rate:g}")
+    opts = FlyOptions(connect=args.connect, sim=args.sim, autopilot=args.autopilot, rate_hz=args.rate, log_path=args.log, force=args.force,
+                      land=args.land, signing_key=load_signing_key(args.signing_key) if args.signing_key else None, signing_key_path=args.signing_key,
+                      set_params=args.set_params, hover_s=args.hover, telemetry_timeout_s=args.telemetry_timeout, max_error_m=args.max_error,
+                      sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
+                      sim_extra=tuple(shlex.split(args.sim_args)))
+    say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    try:
+        summary = fly(mission, opts, say)
+    except (LinkError, LinkTimeout) as exc:
+        print(f"gcs-regulator fly: error: {exc}", file=sys.stderr)
+        return 3
+    if args.json:
+        print(json.dumps(summary.to_json()))
+    else:
+        print(format_flight(summary))
+    if summary.log_error:
+        print(f"gcs-regulator fly: warning: the flight log is incomplete: {summary.log_error}", file=sys.stderr)
+    if summary.refused:
+        return 1
+    if not summary.completed:
+        return 3
+    return EXIT_LOG_INCOMPLETE if summary.log_error else 0

@@ -1,0 +1,65 @@
+"""``gcs-regulator replay``: summarise, plot, re-analyse, export or re-stream an MCAP flight log."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from .. import replay
+from ..errors import InputError, LogError
+from ..plots import replay_figures
+from ..report import format_reanalysis, format_replay
+from .common import add_design_args, poles_arg
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("replay", help="summarise, plot, re-analyse, export or re-stream an MCAP flight log")
+    p.add_argument("log", help="MCAP file")
+    p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument("--reanalyse", action="store_true", help="re-run check and simulation from the log's start state with another design")
+    add_design_args(p, defaults=False)
+    p.add_argument("--stream", metavar="URL", help="re-send the vehicle's recorded packets to URL (e.g. udpout:127.0.0.1:14550)")
+    p.add_argument("--speed", type=float, default=1.0, help="with --stream: replay speed factor")
+    p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
+    p.add_argument("--json", action="store_true", help="the summary as one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    if args.speed <= 0:
+        raise InputError(f"--speed: must be > 0, got {args.speed:g}")
+    if args.export and args.export[0] not in ("csv", "tlog"):
+        raise InputError(f"--export: unknown format {args.export[0]!r} (csv or tlog)")
+    poles = poles_arg(args)
+    log = replay.load(args.log, keep_ticks=bool(args.plot or args.reanalyse))
+    warn = log.status.warning()
+    if warn:
+        print(f"gcs-regulator replay: warning: {warn}", file=sys.stderr)
+    if log.status.messages == 0 and not log.status.complete:
+        raise LogError(f"{args.log}: no readable MCAP records ({log.status.error})")
+    report = replay.analyse(log)
+    if args.json:
+        print(json.dumps(report, default=str))
+    else:
+        print(format_replay(report))
+    re = None
+    if args.reanalyse:
+        if not report.get("ours"):
+            raise InputError(f"{args.log}: --reanalyse needs a gcs_regulator flight log (mission and ticks)")
+        re = replay.reanalyse(log, args.plant, args.gain, poles)
+        print(format_reanalysis(re))
+    if args.plot:
+        if not report.get("ours"):
+            raise InputError(f"{args.log}: --plot needs a gcs_regulator flight log")
+        files = replay_figures(log.mission(), log.ticks, args.plot, log.mission().permissible_error_m, re)
+        print(f"plots: {', '.join(files)}")
+    if args.export:
+        kind, out = args.export
+        if kind == "csv":
+            files = replay.export_csv(args.log, out)
+            print(f"csv: {len(files)} files in {out}")
+        else:
+            print(f"tlog: {replay.export_tlog(args.log, out)}")
+    if args.stream:
+        replay.stream(args.log, args.stream, args.speed, say=lambda s: print(s, file=sys.stderr))
+    return 0

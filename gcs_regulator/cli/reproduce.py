@@ -1,0 +1,28 @@
+"""``gcs-regulator reproduce``: regenerate the paper's results (Table 1, Fig. 3-8) into DIR/report.md."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from ..mission_file import load_mission
+from ..reproduce import write_report
+
+PAPER_MISSION = Path(__file__).resolve().parents[2] / "missions" / "paper_example.toml"
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("reproduce", help="regenerate the paper's results: Table 1, Fig. 3-8, dwell times -> DIR/report.md")
+    p.add_argument("--out", default="reproduction", help="output directory (default: reproduction)")
+    p.add_argument("--mission", default=str(PAPER_MISSION), help="mission file (default: the paper's example)")
+    p.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1 ms)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    t0 = time.monotonic()
+    mission = load_mission(args.mission)
+    path = write_report(mission, args.out, dt=args.dt, progress=lambda s: print(s, file=sys.stderr))
+    print(f"report: {path} ({time.monotonic() - t0:.1f} s)")
+    return 0

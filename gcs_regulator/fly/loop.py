@@ -1,0 +1,127 @@
+"""The regulator loop: one tick per fresh LOCAL_POSITION_NED — drain, estimate, control, send, log.
+
+Each tick: the state x in the model frame (:mod:`gcs_regulator.frames`), the exosystem's
+w(t) in closed form, u = u0 − K x + L w (eq. (16)–(18) with L = Γ + K Π), the attitude
+setpoint and thrust in the stack's meaning, one SET_ATTITUDE_TARGET out.  Nothing re-sends a
+stale setpoint.  The phases (:mod:`.phases`) decide when the mission clock runs and ends.
+"""
+
+from __future__ import annotations
+
+import gc
+import sys
+import time
+
+import numpy as np
+
+from .. import frames
+from ..metrics import append_tick
+from .phases import PhaseLimits, Phases
+
+#: the young generation is collected by hand this often (s of wall time), after a send
+GC_PERIOD_S = 0.5
+
+
+def vehicle_state(link) -> np.ndarray:
+    """The 12-state x (model frame) from the freshest LOCAL_POSITION_NED and ATTITUDE."""
+    pos = link.latest["LOCAL_POSITION_NED"]
+    att = link.latest["ATTITUDE"]
+    return frames.state_from_mavlink((pos.x, pos.y, pos.z), (pos.vx, pos.vy, pos.vz), (att.roll, att.pitch, att.yaw),
+                                     (att.rollspeed, att.pitchspeed, att.yawspeed))
+
+
+def run_loop(flight) -> str:
+    """Run the regulator until the mission and the hover are done; returns the end reason.
+
+    The garbage collector is kept out of the ticks: start-up objects are frozen, automatic
+    collection is off, and the young generation is collected by hand right after a
+    setpoint went out (a full pass mid-flight measured 25–45 ms).
+    """
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        return _loop(flight)
+    finally:
+        gc.enable()
+        gc.unfreeze()
+
+
+def _loop(flight) -> str:
+    link, opts, d, prof, exo = flight.link, flight.opts, flight.design, flight.profile, flight.exo
+    veh = flight.mission.vehicle
+    n_seg = flight.mission.n_segments
+    period_ms = 1000.0 / opts.rate_hz
+    tau1 = flight.check.segments[0].dwell_time_exact_s if flight.check else 0.0
+    phases = Phases(link, prof, PhaseLimits(float(exo.t_jumps_s[-1]), opts.hover_s, tau1, opts.max_error_m), flight.event)
+    flight.phases = phases
+    last_gc = time.monotonic()
+    last_progress = time.monotonic()
+    last_ms = None
+    tick = 0
+    while True:
+        link.poll(0.05)
+        pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
+        pos = link.latest.get("LOCAL_POSITION_NED")
+        now = time.monotonic()
+        age_s = (now - pos_wall) * flight.speed
+        phases.drop_late_acks()
+        if phases.phase == "mission" and age_s > opts.telemetry_timeout_s:
+            flight.ground_failsafe(f"telemetry lost: position is {age_s:.2f} s old (limit {opts.telemetry_timeout_s:g} s)")
+            return "telemetry lost"
+        if phases.left_offboard(link.heartbeat):
+            flight.ground_failsafe(f"the vehicle left offboard (mode {prof.mode_name(link.heartbeat)}: its own failsafe?)", command_hold=False)
+            return "vehicle left offboard"
+        if pos is None or pos.time_boot_ms == last_ms:
+            continue
+        # ---- one tick
+        ms = pos.time_boot_ms
+        x = vehicle_state(link)
+        phase = phases.phase
+        t_m = phases.mission_time(ms)
+        tt = np.array([t_m])
+        w = exo(tt)[0]
+        j = int(exo.segment_index(tt)[0])
+        tau = float(exo.timer(tt)[0])
+        u = d.control(x, w)
+        thrust = prof.thrust(float(u[0]), veh)
+        q = frames.attitude_setpoint_to_mavlink(float(u[1]), float(u[2]), float(u[3]))
+        link.send(link.conn.mav.set_attitude_target_encode(ms, link.target_system, link.target_component, 0b00000111, q.tolist(), 0.0, 0.0, 0.0, thrust))
+        sent = time.monotonic()
+        err = d.plant.C @ x - d.Q @ w
+        period = (ms - last_ms) if last_ms is not None else period_ms
+        flying = phases.flying
+        latency_ms = (sent - pos_wall) * 1e3
+        # a deadline miss: the loop took longer than a period (wall time at the vehicle's
+        # clock rate) to answer a sample; a telemetry gap: a sample lost or superseded
+        # (vehicle-time interval above 1.5 periods: the link, not the loop)
+        miss = flying and latency_ms * flight.speed > period_ms
+        gap = flying and period > 1.5 * period_ms
+        rec = {"tick": tick, "time_boot_ms": ms, "t_mission_s": t_m, "segment": j, "tau": tau, "x": x.tolist(), "w": w.tolist(),
+               "error": err.tolist(), "error_norm_m": float(np.linalg.norm(err)), "position_error_m": float(np.linalg.norm(err[:3])),
+               "u": u.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": latency_ms,
+               "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3, "phase": phase}
+        flight.log.tick(rec)
+        flight.log.pose(x)
+        if flying:
+            append_tick(flight.cols, rec)
+            flight.last_tick = rec
+        last_ms = ms
+        tick += 1
+        if sent - last_gc > GC_PERIOD_S:  # the young generation only, in the slack after a send
+            gc.collect(0)
+            last_gc = time.monotonic()
+        reason = phases.step(ms, now, t_m, rec["position_error_m"])
+        if reason == "tracking error":
+            flight.ground_failsafe(f"tracking error {rec['position_error_m']:.2f} m beyond the limit {opts.max_error_m:g} m", t_m)
+            return reason
+        if reason is not None:
+            return reason
+        if not opts.quiet and now - last_progress >= 1.0:
+            last_progress = now
+            line = (f"fly: {phases.phase:9s} seg {min(j + 1, n_seg)}/{n_seg} t={t_m:7.2f} s |e|={rec['position_error_m']:.4f} m "
+                    f"rate {flight.recent_rate_hz():5.1f} Hz")
+            if sys.stderr.isatty():
+                print("\r" + line, end="", file=sys.stderr, flush=True)
+            else:
+                print(line, file=sys.stderr, flush=True)

@@ -1,0 +1,112 @@
+"""The phase machine of a flight: prestream → switching → mission → hover → done.
+
+* ``prestream``: setpoints stream for the profile's ``pre_stream_s`` (PX4 refuses OFFBOARD
+  without them); the mission clock stands at t = 0.
+* ``switching``: the offboard/guided mode command is (re)sent every 0.5 s until its
+  COMMAND_ACK arrives (refused → :class:`LinkError`; none within 3 s → :class:`LinkTimeout`).
+  The first accepting ack starts the mission clock; a second ack for the same switch
+  (PX4 sends two) is ignored.
+* ``mission``: the hybrid exosystem plays; the tracking-error failsafe watches after the
+  first dwell time (+1 s); at the last jump time → ``hover``.
+* ``hover``: ``hover_s`` at the final waypoint, then the flight is ``completed``.
+
+It reads the clock only through the times it is given, so it is driven by the vehicle's
+``time_boot_ms`` and the wall clock of the loop alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import LinkError, LinkTimeout
+from ..link.gcs import RESULT_NAMES
+from ..link.mavlink import mavlink
+
+MODE_RETRY_S = 0.5
+MODE_TIMEOUT_S = 3.0
+
+
+@dataclass
+class PhaseLimits:
+    """What ends or aborts the phases (s of mission time, m)."""
+
+    t_end_s: float  # the last jump time: end of the mission
+    hover_s: float  # hover at the final waypoint
+    first_dwell_s: float  # the check's exact dwell time of segment 1
+    max_error_m: float  # tracking-error failsafe after first_dwell_s + 1 s
+
+
+class Phases:
+    """One flight's phase; :meth:`step` is called once per tick."""
+
+    def __init__(self, link, profile, limits: PhaseLimits, event) -> None:
+        self.link = link
+        self.profile = profile
+        self.limits = limits
+        self.event = event  # event(kind, text, t_mission_s)
+        self.phase = "prestream"
+        self.t0_ms: int | None = None  # vehicle time of mission t = 0
+        self.first_ms: int | None = None
+        self.mode_sent_wall: float | None = None
+        self.mode_first_wall = 0.0
+        self.tries = 0
+        self.heartbeats_at_offboard = 1 << 60
+
+    @property
+    def flying(self) -> bool:
+        return self.phase in ("mission", "hover")
+
+    def mission_time(self, ms: int) -> float:
+        """Mission time (s) of vehicle time ``ms``: 0 until the mission clock starts."""
+        if self.first_ms is None:
+            self.first_ms = ms
+        return 0.0 if self.t0_ms is None else (ms - self.t0_ms) / 1000.0
+
+    def step(self, ms: int, wall: float, t_m: float, position_error_m: float) -> str | None:
+        """Advance after a tick at vehicle time ``ms`` (wall time ``wall``, s); an end reason or None."""
+        lim = self.limits
+        if self.phase == "prestream" and (ms - self.first_ms) / 1000.0 >= self.profile.pre_stream_s:
+            self.phase = "switching"
+            self.mode_first_wall = wall
+        if self.phase == "switching":
+            self._switch(ms, wall)
+        elif self.phase == "mission":
+            if t_m > lim.first_dwell_s + 1.0 and position_error_m > lim.max_error_m:
+                return "tracking error"
+            if t_m >= lim.t_end_s:
+                self.phase = "hover"
+                self.event("hover", f"mission complete at t = {t_m:.2f} s; hovering at the final waypoint for {lim.hover_s:g} s", t_m)
+        elif self.phase == "hover" and t_m >= lim.t_end_s + lim.hover_s:
+            return "completed"
+        return None
+
+    def _switch(self, ms: int, wall: float) -> None:
+        link = self.link
+        ack = link.take_ack(mavlink.MAV_CMD_DO_SET_MODE)
+        if ack is not None:
+            if ack.result != mavlink.MAV_RESULT_ACCEPTED:
+                why = f" ({link.last_statustext()})" if link.last_statustext() else ""
+                raise LinkError(f"switch to {self.profile.name} offboard mode refused: {RESULT_NAMES.get(ack.result, ack.result)}{why}")
+            self.heartbeats_at_offboard = link.counts.get("HEARTBEAT", 0)
+            self.t0_ms = ms
+            self.phase = "mission"
+            self.event("offboard", f"offboard mode accepted; mission clock starts at vehicle time {ms / 1000:.3f} s", 0.0)
+            return
+        if wall - self.mode_first_wall > MODE_TIMEOUT_S:
+            raise LinkTimeout(f"no COMMAND_ACK for the offboard mode switch within {MODE_TIMEOUT_S:g} s ({self.tries} tries)")
+        if self.mode_sent_wall is None or wall - self.mode_sent_wall > MODE_RETRY_S:
+            # (re)send the mode switch while streaming; a lost command or ack is retried
+            p1, p2, p3 = self.profile.offboard
+            link.send_command(mavlink.MAV_CMD_DO_SET_MODE, p1, p2, p3, confirmation=self.tries)
+            self.tries += 1
+            self.mode_sent_wall = wall
+
+    def left_offboard(self, heartbeat) -> bool:
+        """True when a heartbeat after the switch shows the vehicle out of its offboard mode."""
+        return (self.flying and self.link.counts.get("HEARTBEAT", 0) > self.heartbeats_at_offboard
+                and not self.profile.is_offboard(heartbeat))
+
+    def drop_late_acks(self) -> None:
+        """Once flying, a further ack of the switch (PX4 sends two) is not a second switch."""
+        if self.flying:
+            self.link.take_ack(mavlink.MAV_CMD_DO_SET_MODE)

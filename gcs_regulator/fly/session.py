@@ -1,0 +1,322 @@
+"""One flight from connect to close: link, log, profile, check gate, arm, loop, hold/land, summary.
+
+Sequence (each step with a timeout and a clear message): heartbeat → profile → telemetry
+at the loop rate → start state → pre-flight check (refuse unless ``--force``) → arm →
+the loop (:mod:`.loop`, phases in :mod:`.phases`) on the *vehicle's* clock → hold or land.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..check import run_check
+from ..design import design
+from ..errors import LinkError, LinkTimeout
+from ..link import profiles
+from ..link.gcs import GroundLink
+from ..link.mavlink import local_port, mavlink
+from ..log import schemas
+from ..log.writer import FlightLogWriter
+from ..metrics import TickArrays, flight_metrics, new_columns
+from ..mission_file import mission_to_toml
+from ..plants import make_plant
+from ..report import format_check, format_plan, plan_comments
+from ..retime import retime
+from .loop import run_loop, vehicle_state
+from .simproc import start_sim, stop_process
+
+
+@dataclass
+class FlyOptions:
+    """How to fly (the flags of ``gcs-regulator fly``); times in s of vehicle time unless named."""
+
+    connect: str | None = None
+    sim: bool = False
+    autopilot: str | None = None
+    rate_hz: float = 50.0
+    log_path: str | None = None
+    force: bool = False
+    land: bool = False
+    signing_key: bytes | None = None
+    signing_key_path: str | None = None
+    set_params: bool = False
+    hover_s: float = 5.0
+    telemetry_timeout_s: float = 0.3
+    max_error_m: float = 3.0
+    sim_speed: float = 1.0
+    sim_loss: float = 0.0
+    sim_delay_ms: float = 0.0
+    sim_extra: tuple = ()
+    heartbeat_timeout_s: float = 15.0
+    quiet: bool = False
+    plan: bool = False
+    lead_in: bool = False
+
+
+@dataclass
+class FlightSummary:
+    """What ``fly`` prints at the end (``--json``: these keys); the metrics are
+    :class:`~gcs_regulator.metrics.FlightMetrics`, shared with ``replay``."""
+
+    completed: bool
+    reason: str
+    waypoint_errors_m: list
+    max_error_after_dwell_m: float
+    rms_error_after_dwell_m: float
+    loop_rate_hz: float
+    deadline_misses: int
+    telemetry_gaps: int
+    ticks: int
+    latency_p50_ms: float
+    latency_p99_ms: float
+    jitter_ms: float
+    arrival_s: float
+    log: str
+    autopilot: str
+    check_feasible: bool
+    dwell_exact_s: list = field(default_factory=list)
+    refused: bool = False
+    log_error: str | None = None  # why the flight log is incomplete; None when whole
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        for k, v in d.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None
+        return d
+
+
+def default_log_path(mission_name: str) -> str:
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in mission_name)
+    os.makedirs("flights", exist_ok=True)
+    return os.path.join("flights", f"{stamp}_{safe}.mcap")
+
+
+class Flight:
+    """One flight: owns the link, the log and (with ``--sim``) the vehicle process."""
+
+    def __init__(self, mission, opts: FlyOptions, say=None) -> None:
+        self.mission = mission
+        self.opts = opts
+        self.say = say or (lambda s: print(s, file=sys.stderr, flush=True))
+        self.design = design(make_plant("attitude", mission.vehicle), mission.design.gain if mission.design.gain != "paper" else "lqr",
+                             poles=mission.design.poles if mission.design.gain == "place" else None)
+        if mission.design.plant != "attitude" or mission.design.gain == "paper":
+            self.say(f"fly: designing for the attitude plant (what SET_ATTITUDE_TARGET commands), not {mission.design.plant}/{mission.design.gain}")
+        self.exo = mission.exosystem()
+        self.proc = None
+        self.log = None
+        self.link = None
+        self.profile = None
+        self.phases = None
+        self.speed = 1.0
+        self.cols = new_columns()  # the mission/hover ticks, as columns (metrics.COLUMNS)
+        self.last_tick: dict | None = None
+        self.events: list[str] = []
+        self.check = None
+
+    # ------------------------------------------------------------------ setup
+    def open(self) -> None:
+        """Open the log and the link; with ``--sim`` start the built-in vehicle."""
+        path = self.opts.log_path or default_log_path(self.mission.name)
+        self.log = FlightLogWriter(path)
+        url = "udpin:127.0.0.1:0" if self.opts.sim else self.opts.connect
+        self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
+        if self.opts.sim:
+            s = self.mission.start_or_first_waypoint() if self.mission.start_state is not None else np.zeros(12)
+            # the ground goes below both the start and the lowest point of the path
+            low = min(min(float(np.min(seg.position(np.linspace(seg.t_start_s, seg.t_end_s, 200))[:, 2])) for seg in self.mission.segments()), s[4], 0.0)
+            o = self.opts
+            self.proc = start_sim(local_port(self.link.conn), (s[0], s[2], s[4], s[10]), speed=o.sim_speed, loss=o.sim_loss, delay_ms=o.sim_delay_ms,
+                                  autopilot=o.autopilot or "builtin", ground_z_m=low - 1.0, signing_key_path=o.signing_key_path, extra=o.sim_extra)
+            self.say(f"fly: started the built-in vehicle (pid {self.proc.pid}) at speed {o.sim_speed:g}x")
+        self._log_static()
+
+    def _log_static(self) -> None:
+        d = self.design
+        self.log.metadata("mission", {"name": self.mission.name, "source": self.mission.source, "n_segments": self.mission.n_segments,
+                                      "permissible_error_m": self.mission.permissible_error_m})
+        self.log.metadata("design", {"plant": d.plant.name, "gain": d.gain, "alpha": d.alpha, "K": json.dumps(d.K.tolist()), "Pi": json.dumps(d.Pi.tolist()),
+                                     "Gamma": json.dumps(d.Gamma.tolist()), "L": json.dumps(d.L.tolist())})
+        self.log.metadata("vehicle", {k: repr(v) for k, v in asdict(self.mission.vehicle).items()})
+        try:
+            with open(self.mission.source, "rb") as fh:
+                text = fh.read()
+        except OSError:
+            text = mission_to_toml(self.mission).encode()
+        self.log.attachment("mission.toml", "application/toml", text)
+        self.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(self.mission, explicit_construction=False).encode())
+        pts = np.vstack([s.position(np.linspace(s.t_start_s, s.t_end_s, 60)) for s in self.mission.segments()])
+        self.log.path_poses(pts)
+
+    def event(self, kind: str, text: str, t_m: float = float("nan")) -> None:
+        self.events.append(f"{kind}: {text}")
+        self.log.event(kind, text, t_m)
+        self.say(f"fly: {text}")
+
+    # ------------------------------------------------------------------ steps
+    def connect_and_check(self) -> bool:
+        """Heartbeat, profile, telemetry, start state, check; False when the check refuses."""
+        link = self.link
+        self.say(f"fly: waiting for a vehicle heartbeat on {self.opts.connect or 'the built-in vehicle'} ...")
+        hb = link.wait_heartbeat(self.opts.heartbeat_timeout_s)
+        if self.opts.autopilot:
+            self.profile = profiles.PROFILES[self.opts.autopilot]()
+        else:
+            self.profile = profiles.detect(hb)
+            self.say(f"fly: heartbeat from system {link.target_system}: autopilot id {hb.autopilot} -> profile '{self.profile.name}'")
+        self.event("connected", f"vehicle system {link.target_system}/{link.target_component}, autopilot {hb.autopilot}, profile {self.profile.name}")
+        self.profile.prepare(link, self.mission.vehicle, self.opts.set_params, self.say)
+        for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
+            link.set_message_interval(mid, self.opts.rate_hz)
+        link.wait_for(("ATTITUDE",), timeout=10.0)
+        if "LOCAL_POSITION_NED" not in link.latest:
+            self.say(f"fly: waiting for a position (LOCAL_POSITION_NED; the {self.profile.name} EKF needs an origin) ...")
+        link.wait_for(("LOCAL_POSITION_NED",), timeout=self.profile.position_timeout_s)
+        self.speed = self._measure_speed()
+        x0 = vehicle_state(link)
+        self.start_state = x0
+        self.say(f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall")
+        if self.opts.plan and not self._replan(x0):
+            return False
+        self.check = run_check(self.mission, self.design, x0)
+        if not self.opts.quiet:
+            print(format_check(self.check), file=sys.stderr)
+        self.log.attachment("check.json", "application/json", json.dumps(self.check.to_json()).encode())
+        if not self.check.feasible:
+            if not self.opts.force:
+                self.event("refused", "the pre-flight check says this mission is infeasible from here; not arming (use --force to fly anyway)")
+                return False
+            self.event("forced", "infeasible mission flown because of --force")
+        return True
+
+    def _replan(self, x0) -> bool:
+        """``--plan``: retime the mission from the live start state and fly the result."""
+        self.say("fly: planning the fastest feasible timing from the live start state ...")
+        r = retime(self.mission, self.design, x0, lead_in=self.opts.lead_in, rate_hz=self.opts.rate_hz)
+        if not self.opts.quiet:
+            print(format_plan(r, self.mission.source), file=sys.stderr)
+        if not r.feasible:
+            self.event("refused", f"no feasible timing from here: {r.reason}")
+            return False
+        src = self.mission.source
+        self.mission = dataclasses.replace(r.mission, start_state=x0, source=src)
+        self.exo = self.mission.exosystem()
+        self.log.attachment("plan.toml", "application/toml", mission_to_toml(self.mission, plan_comments(r, src, 0.10)).encode())
+        self.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(self.mission).encode())
+        self.event("planned", f"flying the retimed mission: {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s")
+        return True
+
+    def _measure_speed(self) -> float:
+        """The vehicle clock's rate against the wall clock (1 for a real vehicle)."""
+        pos = self.link.latest["LOCAL_POSITION_NED"]
+        w0, b0 = self.link.latest_wall["LOCAL_POSITION_NED"], pos.time_boot_ms
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            self.link.poll(0.05)
+            p = self.link.latest["LOCAL_POSITION_NED"]
+            dw = self.link.latest_wall["LOCAL_POSITION_NED"] - w0
+            if dw > 0.25 and p.time_boot_ms > b0:
+                return (p.time_boot_ms - b0) / 1000.0 / dw
+        return 1.0
+
+    def arm(self) -> None:
+        self.link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arming")
+        self.event("armed", "vehicle armed")
+
+    def recent_rate_hz(self) -> float:
+        """Loop rate so far (vehicle time), over the last 100 flying ticks."""
+        recent = self.cols["time_boot_ms"][-100:]
+        span = (recent[-1] - recent[0]) / 1000.0 if len(recent) > 1 else 0.0
+        return (len(recent) - 1) / span if span > 0 else float("nan")
+
+    def ground_failsafe(self, why: str, t_m: float = float("nan"), command_hold: bool = True) -> None:
+        self.event("failsafe", why + ("; commanding the vehicle's hold mode" if command_hold else ""), t_m)
+        if command_hold:
+            self.hold()
+
+    def hold(self) -> None:
+        p1, p2, p3 = self.profile.hold
+        try:
+            res = self.link.command(mavlink.MAV_CMD_DO_SET_MODE, p1, p2, p3, timeout=2.0)
+            self.event("hold", f"hold mode command: result {res}")
+        except LinkTimeout as exc:
+            self.event("hold", f"hold mode command not acknowledged: {exc}")
+
+    def land(self) -> None:
+        self.link.command_ok(mavlink.MAV_CMD_NAV_LAND, what="landing")
+        self.event("land", "landing")
+        deadline = time.monotonic() + 60.0 / max(self.speed, 0.1)
+        while time.monotonic() < deadline:
+            self.link.poll(0.1)
+            hb = self.link.heartbeat
+            if hb is not None and not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+                self.event("disarmed", "landed and disarmed")
+                return
+        self.event("land", "not disarmed within 60 s of landing")
+
+    # ------------------------------------------------------------------ summary
+    def summary(self, reason: str, refused: bool = False) -> FlightSummary:
+        tau1 = self.check.segments[0].dwell_time_exact_s if self.check else 0.0
+        m = flight_metrics(TickArrays.from_columns(self.cols), self.exo.t_jumps_s, tau1, self.mission.permissible_error_m, self.opts.rate_hz)
+        return FlightSummary(
+            completed=reason == "completed", reason=reason, **asdict(m),
+            log=self.log.path if self.log else "", autopilot=self.profile.name if self.profile else "?",
+            check_feasible=bool(self.check.feasible) if self.check else False,
+            dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused)
+
+    def close(self, summary: FlightSummary | None = None) -> None:
+        """Write the summary into the log, close log and link, stop the built-in vehicle.
+
+        The log's own failure (a write that failed mid-flight) lands in ``summary.log_error``."""
+        try:
+            if self.log is not None:
+                if summary is not None:
+                    self.log.json("/flight/summary", schemas.SUMMARY, summary.to_json())
+                self.log.close()
+                if summary is not None:
+                    summary.log_error = self.log.log_error
+        finally:
+            if self.link is not None:
+                self.link.close()
+            stop_process(self.proc)
+
+
+def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
+    """Fly ``mission``; the summary says whether it completed.  Link errors propagate."""
+    f = Flight(mission, opts, say)
+    summary = None
+    try:
+        f.open()
+        if not f.connect_and_check():
+            summary = f.summary("refused: infeasible", refused=True)
+            return summary
+        f.arm()
+        try:
+            reason = run_loop(f)
+        except KeyboardInterrupt:
+            f.ground_failsafe("interrupted (Ctrl-C)")
+            reason = "interrupted"
+        if reason == "completed":
+            if opts.land:
+                f.land()
+            else:
+                f.hold()
+        summary = f.summary(reason)
+        return summary
+    finally:
+        if summary is None and f.profile is not None and f.link is not None and f.last_tick is not None:
+            try:
+                f.hold()  # best effort while already failing: the link itself may be what failed
+            except (LinkError, LinkTimeout, OSError) as exc:
+                f.say(f"fly: could not command hold while failing: {exc}")
+        f.close(summary)

@@ -1,0 +1,7 @@
+"""``gcs-regulator replay``: flight logs back into answers (summary, re-analysis, export, re-streaming)."""
+
+from .analyse import FlightLog, analyse, load, reanalyse
+from .export import export_csv, export_tlog, raw_vehicle_packets
+from .stream import stream
+
+__all__ = ["FlightLog", "analyse", "load", "reanalyse", "export_csv", "export_tlog", "raw_vehicle_packets", "stream"]

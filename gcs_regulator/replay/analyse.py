@@ -1,0 +1,183 @@
+"""Flight logs back into answers: one streaming pass over an MCAP file (:func:`load`), the
+summary compared with the pre-flight check (:func:`analyse`), and a re-analysis of the flight
+with another design (:func:`reanalyse`).  Only the channels a question needs are decoded,
+the rest are counted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..check import run_check
+from ..design import design
+from ..errors import LogError
+from ..log.reader import ReadStatus, loads, read_messages
+from ..metrics import COLUMNS, TickArrays, flight_metrics, last_above
+from ..mission_file import mission_from_dict
+from ..plants import make_plant
+from ..simulate import simulate
+
+DECODED = {"/regulator/tick", "/events", "/flight/summary"}
+
+
+@dataclass
+class FlightLog:
+    """What one pass over a log gathered."""
+
+    status: ReadStatus
+    counts: dict = field(default_factory=dict)  # topic -> messages
+    first_ns: dict = field(default_factory=dict)
+    last_ns: dict = field(default_factory=dict)
+    ticks: list = field(default_factory=list)  # full tick records, only with keep_ticks
+    columns: dict = field(default_factory=lambda: {k: [] for k in COLUMNS})
+    events: list = field(default_factory=list)
+    summary: dict | None = None
+
+    @property
+    def ours(self) -> bool:
+        return any(t == "/regulator/tick" for t in self.counts) or self.status.profile == "gcs_regulator"
+
+    def tick_arrays(self) -> TickArrays:
+        """The tick columns the metrics need (kept compact, whatever the log's length)."""
+        return TickArrays.from_columns(self.columns)
+
+    @property
+    def has_ticks(self) -> bool:
+        return bool(self.columns["phase"])
+
+    @property
+    def duration_s(self) -> float:
+        if not self.first_ns:
+            return 0.0
+        return (max(self.last_ns.values()) - min(self.first_ns.values())) / 1e9
+
+    def mission(self):
+        """The flown mission, from the log's attachment (model frame)."""
+        for name in ("mission_model_frame.toml", "mission.toml"):
+            if name in self.status.attachments:
+                data = tomllib.loads(self.status.attachments[name].decode())
+                return mission_from_dict(data, source=f"{self.status.path}:{name}")
+        raise LogError(f"{self.status.path}: no mission attachment (not a gcs_regulator flight log)")
+
+    def check_report(self) -> dict | None:
+        raw = self.status.attachments.get("check.json")
+        return json.loads(raw) if raw else None
+
+
+def load(path: str, keep_ticks: bool = False) -> FlightLog:
+    """One pass: counts and times per channel, tick columns, events, the fly summary.
+
+    Memory grows only by the compact tick columns (and the full ticks with ``keep_ticks``,
+    which plots and re-analysis need)."""
+    st = ReadStatus(path, 0)
+    log = FlightLog(st)
+    counts, first, last = log.counts, log.first_ns, log.last_ns
+    cols = [log.columns[k] for k in COLUMNS]
+    for topic, t_ns, msg in _iter(path, st, DECODED):
+        c = counts.get(topic)
+        if c is None:
+            counts[topic] = 1
+            first[topic] = t_ns
+        else:
+            counts[topic] = c + 1
+        last[topic] = t_ns
+        if msg is not None:
+            if topic == "/regulator/tick":
+                for col, k in zip(cols, COLUMNS):
+                    col.append(msg.get(k))
+                if keep_ticks:
+                    log.ticks.append(msg)
+            elif topic == "/events":
+                log.events.append(msg)
+            elif topic == "/flight/summary":
+                log.summary = msg
+    return log
+
+
+def _iter(path, st, decode_topics):
+    """Messages with only ``decode_topics`` decoded (others yield ``None``)."""
+    for topic, t_ns, data in read_messages(path, st, decode=False):
+        yield topic, t_ns, (loads(data) if topic in decode_topics else None)
+
+
+# ---------------------------------------------------------------------------- summary
+def analyse(log: FlightLog) -> dict:
+    """The replay summary as a dict (rendered by :func:`gcs_regulator.report.format_replay`)."""
+    out: dict = {"log": log.status.path, "complete": log.status.complete, "duration_s": log.duration_s,
+                 "channels": {t: {"messages": n, "rate_hz": (n - 1) / ((log.last_ns[t] - log.first_ns[t]) / 1e9) if n > 1 and log.last_ns[t] > log.first_ns[t] else 0.0}
+                              for t, n in sorted(log.counts.items())},
+                 "metadata": log.status.metadata, "ours": log.ours}
+    if not log.ours or not log.has_ticks:
+        return out
+    mission = log.mission()
+    check = log.check_report()
+    dwell = [s["dwell_time_exact_s"] for s in check["segments"]] if check else [0.0] * mission.n_segments
+    bound = [s["dwell_time_bound_s"] for s in check["segments"]] if check else [math.nan] * mission.n_segments
+    design = log.status.metadata.get("design", {})
+    a = log.tick_arrays()
+    rate = float(log.summary.get("loop_rate_hz") or 50.0) if log.summary else 50.0
+    nominal = _nominal_rate(a)
+    tj = mission.times_s  # the jump times of the hybrid exosystem
+    m = flight_metrics(a, tj, dwell[0], mission.permissible_error_m, nominal or rate)
+    out["metrics"] = asdict(m)
+    eps = mission.permissible_error_m
+    segs, flags = [], []
+    t, pe = a.t_mission_s[a.mission], a.position_error_m[a.mission]
+    for j in range(mission.n_segments):
+        sel = (t >= tj[j]) & (t < tj[j + 1])
+        if not np.any(sel):
+            continue
+        ee = pe[sel]
+        last = last_above(t, pe, eps, tj[j], tj[j + 1])
+        arrival = 0.0 if last is None else last - tj[j]
+        seg = {"index": j + 1, "arrival_s": arrival, "predicted_exact_s": dwell[j], "predicted_bound_s": bound[j],
+               "max_error_m": float(np.max(ee)), "rms_error_m": float(np.sqrt(np.mean(ee**2))),
+               "waypoint_error_m": m.waypoint_errors_m[j] if j < len(m.waypoint_errors_m) else None}
+        segs.append(seg)
+        if math.isfinite(bound[j]) and arrival > bound[j] + 0.1:
+            flags.append(f"segment {j + 1}: arrival at eps_s after {arrival:.2f} s, later than the rigorous bound {bound[j]:.2f} s the check predicted")
+        if arrival > tj[j + 1] - tj[j]:
+            flags.append(f"segment {j + 1}: never settled within eps_s = {eps:g} m in its {tj[j + 1] - tj[j]:g} s")
+        if seg["waypoint_error_m"] is not None and seg["waypoint_error_m"] > eps:
+            flags.append(f"waypoint {j + 2}: position error {seg['waypoint_error_m']:.4f} m exceeds eps_s = {eps:g} m")
+    out.update(mission=mission.name, design={k: design.get(k) for k in ("plant", "gain", "alpha")}, segments=segs, flags=flags,
+               events=[e for e in log.events], fly_summary=log.summary,
+               vehicle={k: v for k, v in log.status.metadata.get("vehicle", {}).items() if k in ("mass_kg", "tilt_limit_rad", "rotor_limit_rad_s")})
+    return out
+
+
+def _nominal_rate(a) -> float | None:
+    if a.period_ms.size < 3:
+        return None
+    return 1000.0 / float(np.median(a.period_ms[1:]))
+
+
+# ---------------------------------------------------------------------------- re-analysis
+def reanalyse(log: FlightLog, plant: str | None, gain: str | None, poles) -> dict:
+    """Check and simulate the log's mission from its own start state with another design."""
+    mission = log.mission()
+    mt = [t for t in log.ticks if t.get("phase") == "mission"]
+    if not mt:
+        raise LogError(f"{log.status.path}: no mission ticks to re-analyse")
+    x0 = np.array(mt[0]["x"])
+    d = design(make_plant(plant or "attitude", mission.vehicle), gain or "lqr", poles=poles)
+    chk = run_check(mission, d, x0)
+    rate = _nominal_rate(TickArrays.from_ticks(log.ticks)) or 50.0
+    sim = simulate(mission, d, x0, dt=1e-3, control_rate_hz=rate)
+    t = np.array([k["t_mission_s"] for k in mt])
+    flown = np.array([k["position_error_m"] for k in mt])
+    simulated = np.interp(t, sim.t_s, sim.position_error_norm)
+    tj, eps = mission.times_s, mission.permissible_error_m
+    wps = sim.waypoint_errors()
+    rows = []
+    for j in range(mission.n_segments):
+        last = last_above(t, flown, eps, tj[j], tj[j + 1])
+        rows.append({"index": j + 1, "sim_arrival_s": sim.arrival_time(eps, j), "flown_arrival_s": 0.0 if last is None else last - tj[j],
+                     "sim_waypoint_error_m": float(wps[j])})
+    return {"design": {"plant": d.plant.name, "gain": d.gain, "alpha": d.alpha}, "check": chk, "sim": sim, "t": t, "flown": flown,
+            "simulated": simulated, "mission": mission, "segments": rows, "rms_difference_m": float(np.sqrt(np.mean((flown - simulated) ** 2)))}

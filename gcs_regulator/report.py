@@ -1,0 +1,148 @@
+"""Every human-readable rendering: design, check table, plan table, flight and replay summaries.
+
+Jobs return data (dataclasses and dicts); the CLI and ``fly`` print what this module renders.
+Nothing here computes a number of its own: a value that is not in the data is not shown
+(``not reached`` instead of ``nan``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _num(v, fmt: str, missing: str = "not reached") -> str:
+    """``v`` formatted, or ``missing`` for None/NaN/inf."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return missing
+    return format(v, fmt)
+
+
+# ---------------------------------------------------------------- design
+def format_design(d) -> str:
+    """The design: plant, gain, α, eigenvalues of A − BK, the nonzero Π and Γ entries."""
+    rows = [f"design: plant {d.plant.name} (inputs {', '.join(d.plant.input_names)}), gain {d.gain}",
+            f"alpha = {d.alpha:.6f}  (slowest closed-loop eigenvalue {-d.alpha:.6f})", "eigenvalues of A - B K:"]
+    rows += [f"  {z.real:12.6f} {z.imag:+12.6f}j" for z in d.eigenvalues]
+    for name, M in (("Pi", d.Pi), ("Gamma", d.Gamma)):
+        rows.append(f"nonzero entries of {name} (1-based):")
+        rows += [f"  {name}({i + 1},{j + 1}) = {M[i, j]: .6g}" for i, j in np.argwhere(np.abs(M) > 1e-12)]
+    rows.append(f"residuals: ||A Pi + B Gamma - Pi S|| = {d.residuals['sylvester']:.3g}, ||C Pi - Q|| = {d.residuals['output']:.3g}")
+    return "\n".join(rows)
+
+
+# ---------------------------------------------------------------- check
+def format_check(report) -> str:
+    """The pre-flight check as a table, one row per segment, and the verdict."""
+    rows = [f"mission {report.mission.name}: {report.mission.n_segments} segments, eps_s = {report.mission.permissible_error_m:g} m; "
+            f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.4f}"]
+    hdr = f"{'seg':>3} {'t_j':>7} {'|C e0|':>9} {'|e0|':>9} {'tau paper':>9} {'bound':>8} {'exact':>8} {'avail':>7} {'peak err':>9} {'tilt':>6}  verdict"
+    rows += [hdr, "-" * len(hdr)]
+    for s in report.segments:
+        rows.append(
+            f"{s.index:>3} {s.t_start_s:>7.2f} {s.initial_error_norm:>9.4g} {s.initial_state_error_norm:>9.4g} {s.dwell_time_paper_s:>9.4f} "
+            f"{s.dwell_time_bound_s:>8.3f} {s.dwell_time_exact_s:>8.3f} {s.available_s:>7.2f} {s.peak_error_m:>9.4g} {math.degrees(s.peak_tilt_rad):>5.1f}°  "
+            f"{'PASS' if s.feasible else 'FAIL'}{'' if s.bound_feasible else ' (bound exceeds)'}"
+        )
+        rows += [f"      warning: {w}" for w in s.warnings]
+    rows.append(f"largest first-segment initial error along this start direction: paper formula {_num(report.max_initial_error_paper_m, '.4g', 'unbounded')} m, "
+                f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m")
+    rows.append("tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s")
+    bad = [s.index for s in report.segments if not s.feasible]
+    rows.append("verdict: FEASIBLE — every segment reaches eps_s within its time" if not bad
+                else f"verdict: INFEASIBLE — segment(s) {', '.join(map(str, bad))} cannot reach eps_s in the time allowed")
+    return "\n".join(rows)
+
+
+# ---------------------------------------------------------------- plan
+def format_plan(r, source: str) -> str:
+    """The retimed mission: old and new durations, dwell times, tilt, nonlinear waypoint errors."""
+    if not r.feasible:
+        return f"plan: INFEASIBLE — {r.reason}"
+    old = list(r.durations_old_s)
+    new = list(r.durations_new_s)
+    lines = [f"plan for {source}: total {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s "
+             f"({'saves' if r.total_new_s < r.total_old_s else 'costs'} {abs(r.total_old_s - r.total_new_s):.2f} s)"]
+    if r.lead_in_s is not None:
+        lines.append(f"  lead-in from the start state: {r.lead_in_s:.2f} s (first dwell {r.dwell_exact_s[0]:.3f} s)")
+        old = [None] + old
+    lines.append(f"{'seg':>4} {'old (s)':>8} {'new (s)':>8} {'exact dwell':>11} {'peak tilt':>9} {'nonlinear wp err':>16}")
+    for j, (o, n_) in enumerate(zip(old, new)):
+        lab = "lead" if (r.lead_in_s is not None and j == 0) else str(j + (0 if r.lead_in_s is not None else 1))
+        wp = r.waypoint_errors_m[j] if j < len(r.waypoint_errors_m) else None
+        lines.append(f"{lab:>4} {_num(o, '8.2f', '-'):>8} {n_:>8.2f} {r.dwell_exact_s[j]:>11.3f} {math.degrees(r.peak_tilt_rad[j]):>8.1f}° {_num(wp, '16.4f', '-'):>16}")
+    lines.append(f"  ({r.checks} linear checks, {r.simulations} nonlinear simulations; uniform scale {r.uniform_scale:.4f})")
+    lines += [f"  note: {n}" for n in r.notes]
+    return "\n".join(lines)
+
+
+def plan_comments(r, source: str, margin: float) -> list[str]:
+    """The comment block on top of a retimed mission file."""
+    c = [f"Retimed by `gcs-regulator plan` from {source}: the fastest timing of the same mandatory waypoints",
+         f"that passes the dwell-time check with a {margin:.0%} margin, the tilt and thrust limits, and the nonlinear simulation.",
+         f"Segment durations (s): {', '.join(f'{t:.3f}' for t in r.durations_old_s)} -> {', '.join(f'{t:.3f}' for t in r.durations_new_s)}",
+         f"Total {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s."]
+    if r.lead_in_s is not None:
+        c.append(f"A {r.lead_in_s:.2f} s lead-in segment from the start state was prepended; all construction points are explicit (c1).")
+    return c
+
+
+# ---------------------------------------------------------------- fly
+def format_flight(s) -> str:
+    """The summary ``fly`` prints at the end of a flight (a :class:`~gcs_regulator.fly.session.FlightSummary`)."""
+    wp = ", ".join(f"{e:.4f}" for e in s.waypoint_errors_m)
+    predicted = _num(s.dwell_exact_s[0] if s.dwell_exact_s else None, ".2f", "none")
+    lines = [
+        f"flight: {'COMPLETED' if s.completed else 'NOT COMPLETED'} ({s.reason}); autopilot profile {s.autopilot}",
+        f"  waypoint position errors (m): [{wp}]",
+        f"  after the first dwell time: max {_num(s.max_error_after_dwell_m, '.4f')} m, RMS {_num(s.rms_error_after_dwell_m, '.4f')} m; "
+        f"arrival at eps_s {_num(s.arrival_s, '.2f')} s (check predicted {predicted} s)",
+        f"  loop {_num(s.loop_rate_hz, '.1f')} Hz (vehicle time), {s.ticks} ticks, {s.deadline_misses} deadline misses, {s.telemetry_gaps} telemetry gaps, "
+        f"latency p50 {_num(s.latency_p50_ms, '.2f')} ms p99 {_num(s.latency_p99_ms, '.2f')} ms, jitter {_num(s.jitter_ms, '.2f')} ms",
+        f"  log: {s.log}",
+    ]
+    if s.log_error:
+        lines.append(f"  LOG INCOMPLETE: {s.log_error}")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- replay
+def format_replay(r: dict) -> str:
+    """The replay summary (the dict of :func:`gcs_regulator.replay.analyse.analyse`)."""
+    lines = [f"log {r['log']}: {'complete' if r['complete'] else 'RECOVERED (cut short)'}, {r['duration_s']:.1f} s, {sum(c['messages'] for c in r['channels'].values())} messages"]
+    if "mission" in r:
+        d = r["design"]
+        lines.append(f"mission {r['mission']}; design {d.get('plant')}/{d.get('gain')}, alpha {float(d['alpha']):.4f}" if d.get("alpha") else f"mission {r['mission']}")
+        if r.get("vehicle"):
+            lines.append("vehicle " + ", ".join(f"{k} {v}" for k, v in r["vehicle"].items()))
+    lines.append("channels:")
+    lines += [f"  {t:45s} {c['messages']:8d}  {c['rate_hz']:8.1f} Hz" for t, c in r["channels"].items()]
+    m = r.get("metrics")
+    if m:
+        lines.append(f"loop: {_num(m['loop_rate_hz'], '.1f')} Hz (vehicle time), {m['ticks']} ticks, {m['deadline_misses']} deadline misses, {m['telemetry_gaps']} telemetry gaps, "
+                     f"latency p50 {_num(m['latency_p50_ms'], '.2f')} ms p99 {_num(m['latency_p99_ms'], '.2f')} ms, jitter {_num(m['jitter_ms'], '.2f')} ms")
+        lines.append(f"tracking: waypoint errors [{', '.join(f'{e:.4f}' for e in m['waypoint_errors_m'])}] m; after the first dwell time "
+                     f"max {_num(m['max_error_after_dwell_m'], '.4f')} m, RMS {_num(m['rms_error_after_dwell_m'], '.4f')} m")
+        lines.append(f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}")
+        for s in r["segments"]:
+            lines.append(f"{s['index']:>4} {s['arrival_s']:>8.3f} {s['predicted_exact_s']:>8.3f} {_num(s['predicted_bound_s'], '8.3f', '-'):>8} {s['max_error_m']:>9.4f} "
+                         f"{s['rms_error_m']:>9.4f} {_num(s['waypoint_error_m'], '9.4f', '-'):>9}")
+        lines += [f"event {e['kind']}: {e['text']}" for e in r["events"] if e["kind"] in ("failsafe", "refused", "forced", "hold", "land", "disarmed")]
+        lines += [f"DISAGREES WITH THE CHECK: {f}" for f in r["flags"]]
+        if not r["flags"]:
+            lines.append("the flight agrees with the check")
+    elif not r.get("ours"):
+        lines.append("(not a gcs_regulator flight log: generic summary only)")
+    return "\n".join(lines)
+
+
+def format_reanalysis(r: dict) -> str:
+    """The re-analysis of a flight with another design (:func:`gcs_regulator.replay.analyse.reanalyse`)."""
+    chk = r["check"]
+    lines = [f"re-analysis with design {r['design']['plant']}/{r['design']['gain']} (alpha {r['design']['alpha']:.4f}) from the flight's start state:",
+             f"{'seg':>4} {'exact dwell':>11} {'bound':>8} {'sim arrival':>11} {'flown arrival':>13} {'sim wp err':>10}"]
+    for s, row in zip(chk.segments, r["segments"]):
+        lines.append(f"{s.index:>4} {s.dwell_time_exact_s:>11.3f} {s.dwell_time_bound_s:>8.3f} {row['sim_arrival_s']:>11.3f} {row['flown_arrival_s']:>13.3f} {row['sim_waypoint_error_m']:>10.4f}")
+    lines.append(f"feasible by the check: {chk.feasible}; RMS difference flown vs simulated position error: {r['rms_difference_m']:.4f} m")
+    return "\n".join(lines)

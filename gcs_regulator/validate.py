@@ -1,0 +1,60 @@
+"""Input validation at the boundary: one helper per kind of value, each naming the input.
+
+Every failure raises :class:`~gcs_regulator.errors.InputError` with the file, key or flag
+in its message, which the CLI turns into one line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .errors import InputError
+
+
+def finite_vector(value, length: int, name: str) -> list[float]:
+    """Validate a user-given vector (from a file) and return it as floats.
+
+    Parameters
+    ----------
+    value : object
+        What the user gave (list, tuple, array).
+    length : int
+        The required number of entries.
+    name : str
+        How the value is named in the error message (file and key).
+    """
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise InputError(f"{name}: expected a list of {length} numbers, got {value!r}")
+    if len(value) != length:
+        raise InputError(f"{name}: expected {length} numbers, got {len(value)}")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise InputError(f"{name}: expected numbers, got {v!r}")
+        if not math.isfinite(v):
+            raise InputError(f"{name}: values must be finite, got {v!r}")
+        out.append(float(v))
+    return out
+
+
+def parse_floats(text: str, name: str, n: tuple[int, ...] | None = None) -> list[float]:
+    """Comma-separated numbers from a command-line flag (``--start 1,2,3``).
+
+    Parameters
+    ----------
+    text : str
+        The flag's value.
+    name : str
+        The flag, for the error message.
+    n : tuple of int, optional
+        The accepted counts of numbers.
+    """
+    try:
+        vals = [float(v) for v in text.replace(" ", "").split(",") if v != ""]
+    except ValueError:
+        raise InputError(f"{name}: expected comma-separated numbers, got {text!r}") from None
+    if any(not math.isfinite(v) for v in vals):
+        raise InputError(f"{name}: values must be finite, got {text!r}")
+    if n is not None and len(vals) not in n:
+        raise InputError(f"{name}: expected {' or '.join(map(str, n))} numbers, got {len(vals)}")
+    return vals

@@ -1,0 +1,30 @@
+"""How the built-in vehicle runs: the flags of ``gcs-regulator sim`` as one frozen record."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from gcs_regulator.vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How the built-in vehicle runs (CLI flags of ``gcs-regulator sim``)."""
+
+    url: str = "udpout:127.0.0.1:14550"
+    speed: float = 1.0
+    seed: int = 0
+    start_nwu: tuple = (0.0, 0.0, 0.0, 0.0)  # x, y, z (m, model frame), yaw (rad)
+    ground_z_m: float | None = None  # ground plane (model frame z); default min(0, start z)
+    signing_key: bytes | None = None
+    loss: float = 0.0
+    delay_ms: float = 0.0  # one-way, in the vehicle's (simulated) time: wall delay = delay_ms / speed
+    autopilot: str = "builtin"
+    physics_hz: float = 500.0
+    wind_force_n: tuple = (0.0, 0.0, 0.0)
+    uplink_cut_s: float | None = None  # fault injection: drop everything received after this vehicle time
+    position_noise_m: float = 0.0
+    attitude_noise_rad: float = 0.0
+    system_id: int = 1
+    component_id: int = 1
+    vehicle: Vehicle = field(default_factory=Vehicle)

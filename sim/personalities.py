@@ -1,0 +1,19 @@
+"""The registry of the built-in vehicle's faces: the one module that imports every personality."""
+
+from __future__ import annotations
+
+from gcs_regulator.errors import InputError
+
+from .ardupilot import ArduCopter
+from .personality import Personality
+from .px4 import PX4
+
+PERSONALITIES = {"builtin": Personality, "ardupilot": ArduCopter, "px4": PX4}
+
+
+def make_personality(name: str, vehicle) -> Personality:
+    """The face ``name`` (builtin, ardupilot, px4) of a vehicle with parameters ``vehicle``."""
+    cls = PERSONALITIES.get(name)
+    if cls is None:
+        raise InputError(f"--autopilot: unknown autopilot {name!r} (choose {', '.join(PERSONALITIES)})")
+    return cls(vehicle)

@@ -1,0 +1,205 @@
+"""The built-in vehicle's side of the wire: MAVLink 2 over UDP with signing, fault injection
+(loss, delay, an uplink cut — all in vehicle time), telemetry streams and their encoding,
+and the parameter protocol.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import time
+
+import numpy as np
+
+from gcs_regulator import frames
+from gcs_regulator.link.mavlink import connect, mavlink
+
+from .protocol_version import protocol_version_message
+
+#: Streams the vehicle can send periodically: message id → (name, default interval s).
+STREAMS = {
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: ("ATTITUDE", 0.1),
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: ("ATTITUDE_QUATERNION", 0.1),
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: ("LOCAL_POSITION_NED", 0.1),
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: ("SYS_STATUS", 1.0),
+}
+HEARTBEAT_PERIOD_S = 1.0
+#: Messages PX4 lets through unsigned when signing is required.
+UNSIGNED_OK = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_RADIO_STATUS, 246, 247}
+
+
+def param_name(msg) -> str:
+    """A PARAM_* message's param_id as text (pymavlink gives str or bytes, NUL-padded)."""
+    pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+    return pid.rstrip("\x00")
+
+
+def finite_fields(msg) -> bool:
+    """True when every float field of ``msg`` is finite (a NaN or inf field is rejected whole)."""
+    for name in msg.get_fieldnames():
+        v = getattr(msg, name)
+        if isinstance(v, float) and not math.isfinite(v):
+            return False
+        if isinstance(v, list) and any(isinstance(e, float) and not math.isfinite(e) for e in v):
+            return False
+    return True
+
+
+class Wire:
+    """One UDP MAVLink endpoint with fault injection; counts everything in ``counters``."""
+
+    def __init__(self, config, counters: collections.Counter, rng: np.random.Generator) -> None:
+        self.config = config
+        self.counters = counters
+        self.rng = rng
+        self.conn = connect(config.url, config.system_id, config.component_id)
+        if config.signing_key is not None:
+            self.conn.setup_signing(config.signing_key, sign_outgoing=True,
+                                    allow_unsigned_callback=lambda mav, msg_id: msg_id in UNSIGNED_OK)
+        self.mav = self.conn.mav
+        self._out: collections.deque = collections.deque()
+        self._in: collections.deque = collections.deque()
+        self.streams = {mid: [period, 0.0] for mid, (_, period) in STREAMS.items()}
+        self.next_heartbeat = 0.0
+
+    # ------------------------------------------------------------------ out
+    def send(self, msg) -> None:
+        """Pack (and sign) a message, then drop/delay it as the fault injection says."""
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.counters["sent"] += 1
+        self.counters["sent_" + msg.get_type()] += 1
+        if self.config.loss > 0 and self.rng.random() < self.config.loss:
+            self.counters["dropped_out"] += 1
+            return
+        if self.config.delay_ms > 0:
+            self._out.append((time.monotonic() + self.config.delay_ms / 1e3 / self.config.speed, buf))
+        else:
+            self.conn.write(buf)
+
+    def flush(self) -> None:
+        """Send the delayed packets that are due."""
+        now = time.monotonic()
+        while self._out and self._out[0][0] <= now:
+            self.conn.write(self._out.popleft()[1])
+
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
+        self.send(self.mav.statustext_encode(severity, text.encode()[:50]))
+
+    def protocol_version(self) -> None:
+        self.send(protocol_version_message())
+
+    # ------------------------------------------------------------------ in
+    def receive(self, t: float) -> list:
+        """Everything due now: the socket drained (with loss, the uplink cut, the delay queue)."""
+        due = []
+        while True:
+            try:
+                msg = self.conn.recv_msg()
+            except OSError:  # e.g. ICMP port unreachable surfacing on a udpout socket
+                self.counters["recv_errors"] += 1
+                break
+            if msg is None:
+                break
+            self.counters["received"] += 1
+            if self.config.uplink_cut_s is not None and t >= self.config.uplink_cut_s:
+                self.counters["dropped_uplink_cut"] += 1
+                continue
+            if self.config.loss > 0 and self.rng.random() < self.config.loss:
+                self.counters["dropped_in"] += 1
+                continue
+            if self.config.delay_ms > 0:
+                self._in.append((time.monotonic() + self.config.delay_ms / 1e3 / self.config.speed, msg))
+            else:
+                due.append(msg)
+        now = time.monotonic()
+        while self._in and self._in[0][0] <= now:
+            due.append(self._in.popleft()[1])
+        return due
+
+    def next_wakeup_s(self, wait: float) -> float:
+        """``wait`` shortened to the next delayed packet in either direction (s of wall time)."""
+        for q in (self._out, self._in):
+            if q:
+                wait = min(wait, max(0.0, q[0][0] - time.monotonic()))
+        return wait
+
+    # ------------------------------------------------------------------ telemetry
+    def encode_stream(self, msg_id: int, x: np.ndarray, time_boot_ms: int, position_ok: bool):
+        """The telemetry message ``msg_id`` for state ``x`` (model frame), with the sensor noise."""
+        m = self.mav
+        x = x.copy()
+        if self.config.position_noise_m > 0:
+            x[[0, 2, 4]] += self.rng.normal(scale=self.config.position_noise_m, size=3)
+        if self.config.attitude_noise_rad > 0:
+            x[[6, 8, 10]] += self.rng.normal(scale=self.config.attitude_noise_rad, size=3)
+        pos, vel, eul, rates = frames.mavlink_from_state(x)
+        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
+            return m.attitude_encode(time_boot_ms, *eul, *rates)
+        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            return m.attitude_quaternion_encode(time_boot_ms, *frames.euler_to_quaternion(*eul), *rates)
+        if msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            return m.local_position_ned_encode(time_boot_ms, *pos, *vel) if position_ok else None
+        if msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            sensors = mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+            drop = int(self.counters["dropped_in"] * 10000 / max(1, self.counters["received"]))
+            return m.sys_status_encode(sensors, sensors, sensors, 100, 12600, -1, -1, min(drop, 10000), self.counters["bad_data"] & 0xFFFF, 0, 0, 0, 0)
+        raise ValueError(f"message id {msg_id} is not a telemetry stream")
+
+    def due_streams(self, t: float) -> list[int]:
+        """The stream ids due at vehicle time ``t`` (their next due time advanced)."""
+        out = []
+        for mid, s in self.streams.items():
+            period, due = s
+            if period > 0 and t + 1e-9 >= due:
+                out.append(mid)
+                s[1] = due + period if due + period > t else t + period
+        return out
+
+    def heartbeat_due(self, t: float) -> bool:
+        if t + 1e-9 >= self.next_heartbeat:
+            self.next_heartbeat += HEARTBEAT_PERIOD_S
+            return True
+        return False
+
+    def next_event_t(self) -> float:
+        """The next time a heartbeat or a stream is due (s of vehicle time)."""
+        return min([self.next_heartbeat] + [s[1] for s in self.streams.values() if s[0] > 0])
+
+    def set_interval(self, msg_id: int, interval_us: float, t: float) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: < 0 stops, 0 is the default rate; False for an unknown stream."""
+        if msg_id not in self.streams:
+            return False
+        if interval_us < 0:
+            self.streams[msg_id][0] = 0.0
+        else:
+            self.streams[msg_id][0] = STREAMS[msg_id][1] if interval_us == 0 else interval_us / 1e6
+            self.streams[msg_id][1] = t
+        return True
+
+    # ------------------------------------------------------------------ parameters
+    def param_value(self, params: dict, name: str) -> None:
+        prm = params[name]
+        self.send(self.mav.param_value_encode(name.encode(), float(prm.value), prm.type, len(params), list(params).index(name)))
+
+    def param_list(self, params: dict) -> None:
+        for name in params:
+            self.param_value(params, name)
+
+    def param_read(self, params: dict, msg) -> None:
+        names = list(params)
+        pid = param_name(msg)
+        if 0 <= msg.param_index < len(names):
+            pid = names[msg.param_index]
+        if pid in params:
+            self.param_value(params, pid)
+
+    def signing_rejects(self) -> int:
+        s = getattr(self.mav, "signing", None)
+        return int(getattr(s, "reject_count", 0) or 0)
+
+    def fileno(self):
+        return getattr(self.conn, "port", None)
+
+    def close(self) -> None:
+        self.conn.close()
