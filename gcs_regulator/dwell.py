@@ -11,7 +11,7 @@ Three answers, never confused:
   Re λ_i < 0), so its ε_s-crossing is unique and after it the true error can never return
   above ε_s: a rigorous upper bound on the dwell time.
 * ``exact`` — the last t at which ‖ε(t)‖ ≥ ε_s, found on a dense grid over [0, bound]
-  (the answer cannot lie later) and refined with Brent's method.
+  (the answer cannot lie later) and refined with safeguarded Newton steps on that bracket.
 
 All functions are vectorised over many initial errors (rows of ``eps0``).
 """
@@ -130,7 +130,8 @@ def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: fl
     """Paper, bound and exact dwell times for each row of ``eps0`` (state errors, n).
 
     The exact time is bracketed on a grid over [0, bound] (step ≤ 0.5/|λ|max, so a mode
-    cannot rise and fall between two points unseen) and refined by bisection to 1e-12 s.
+    cannot rise and fall between two points unseen) and refined by safeguarded Newton steps
+    (:func:`_refine_crossing`) to about 1e-12 s.
     """
     eps0 = np.atleast_2d(np.asarray(eps0, float))
     alpha = modes.alpha if alpha_paper is None else alpha_paper
@@ -159,17 +160,37 @@ def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: fl
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t = np.clip(a + (ea - eps_s) / (ea - eb) * (b - a), a, b)
         t = np.where(np.isfinite(t), t, 0.5 * (a + b))
-        for _ in range(8):
-            e, de = modes.error_and_rate(t, blk)
-            up = e >= eps_s
-            a = np.where(up, t, a)
-            b = np.where(up, b, t)
-            newton = t - (e - eps_s) / np.where(de == 0.0, -1e-300, de)
-            t = np.where((newton > a) & (newton < b), newton, 0.5 * (a + b))
-        a = t
-        res = np.where(k == T - 1, tbb, a)
+        t = _refine_crossing(modes, blk, eps_s, t, a, b)
+        res = np.where(k == T - 1, tbb, t)
         exact[lo : lo + 2048] = np.where(has & (tbb > 0), res, 0.0)
     return DwellResult(out_norm, np.linalg.norm(eps0, axis=1), paper_dwell_time(out_norm, eps_s, alpha), tb, exact, peak)
+
+
+def _refine_crossing(modes: Modes, eps0: np.ndarray, eps_s: float, t: np.ndarray, a: np.ndarray, b: np.ndarray,
+                     tol_s: float = 1e-13, max_iter: int = 60) -> np.ndarray:
+    """The crossing ‖ε(t)‖ = ε_s inside brackets [a, b] with ‖ε(a)‖ ≥ ε_s > ‖ε(b)‖.
+
+    Safeguarded Newton: a Newton step is taken when it stays inside the bracket (the ends
+    included: at the root the step is zero and lands on ``a``), a bisection otherwise; the
+    bracket shrinks on every evaluation.  Quadratic convergence near the root; it stops when
+    every step (or bracket) is below ``tol_s`` (relative to max(1, t)).
+    """
+    for _ in range(max_iter):
+        e, de = modes.error_and_rate(t, eps0)
+        up = e >= eps_s
+        a = np.where(up, t, a)
+        b = np.where(up, b, t)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            newton = t - (e - eps_s) / de
+        scale = np.maximum(1.0, np.abs(t))
+        converged = np.abs(newton - t) <= tol_s * scale  # at the root, even a hair outside [a, b]
+        inside = np.isfinite(newton) & (((newton >= a) & (newton <= b)) | converged)
+        t_new = np.where(inside, newton, 0.5 * (a + b))
+        done = converged | (b - a <= tol_s * scale)
+        t = t_new
+        if np.all(done):
+            break
+    return t
 
 
 def max_initial_error(modes: Modes, C: np.ndarray, direction, eps_s: float, available_s: float, alpha_paper: float) -> tuple[float, float]:

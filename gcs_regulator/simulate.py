@@ -218,16 +218,15 @@ class MonteCarloResult:
 
 
 def monte_carlo(mission: Mission, design: Design, start_states, *, n_segments: int | None = 1, dt: float = 1e-3,
-                mass_scale=None, inertia_scale=None, wind_force_n=None, workers: int = 2, progress: bool = True,
+                mass_scale=None, inertia_scale=None, wind_force_n=None, workers: int = 2, progress=None,
                 record_every: int = 10) -> MonteCarloResult:
     """Many nonlinear runs (start states, optional mass/inertia scales and constant wind).
 
     Runs go to a thread pool: the compiled kernel releases the GIL, so two workers use both
-    cores.  A progress bar appears when the batch takes longer than a second.
+    cores.  ``progress(done, total)``, when given, is called after every run (the CLI draws
+    its progress line from it).
     """
     from concurrent.futures import ThreadPoolExecutor
-
-    from tqdm import tqdm
 
     starts = np.atleast_2d(np.asarray(start_states, float))
     n = len(starts)
@@ -250,6 +249,10 @@ def monte_carlo(mission: Mission, design: Design, start_states, *, n_segments: i
                 bool(np.any(r.saturated > 0)), r.diverged or not np.all(np.isfinite(e)))
 
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        rows = list(tqdm(pool.map(one, range(n)), total=n, delay=1.0, disable=not progress, desc="monte-carlo", unit="run"))
+        rows = []
+        for row in pool.map(one, range(n)):
+            rows.append(row)
+            if progress:
+                progress(len(rows), n)
     a = np.array(rows, dtype=object)
     return MonteCarloResult(starts, a[:, 0].astype(float), a[:, 1].astype(float), a[:, 2].astype(float), a[:, 3].astype(bool), a[:, 4].astype(bool))
