@@ -18,6 +18,9 @@ from . import model
 # The kernels below call these by name; _build() rebinds the names to the compiled versions.
 from .model import _G, _M, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, mix, rotor_rhs, unmix  # noqa: F401
 
+#: a state component beyond this (m, m/s, rad, rad/s) means the closed loop diverged
+DIVERGED_ABS = 1e7
+
 _LOCAL = ("flow_into", "control_into", "linear_into", "rk4_stage", "add_wind", "rk4_finish", "closed_loop", "advance")
 _ORDER = ("mix", "unmix", "rigid_body", "wrap_angle", "attitude_torques_ff", "attitude_torques", "rotor_rhs", "attitude_rhs_ff", "attitude_rhs")
 
@@ -96,7 +99,8 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
     instead of the nonlinear model.  ``hold_every`` = 0: continuous control evaluated at every
     RK4 stage; k > 0: sample-and-hold, u computed every k steps from the state
     ``delay_steps`` steps old.  Segment j spans ``steps[j]`` steps of (seg_t[j+1]−seg_t[j])/steps[j].
-    Writes every ``record_every``-th step into the ``out_*`` arrays; returns the count written.
+    Writes every ``record_every``-th step into the ``out_*`` arrays; returns the count written
+    and whether the run diverged (a state not finite or beyond ``DIVERGED_ABS``: it stops there).
     """
     n = x0.shape[0]
     x = x0.copy()
@@ -163,9 +167,10 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
             k += 1
             if delay_steps > 0:
                 hist[k % nh] = x
-            if not np.isfinite(x[0]) or abs(x[0]) + abs(x[2]) + abs(x[4]) > 1e7:
-                return rec
-    return rec
+            for i in range(n):  # the whole state: angles and rates diverge too
+                if not np.isfinite(x[i]) or abs(x[i]) > DIVERGED_ABS:
+                    return rec, True
+    return rec, False
 
 
 def advance(x, v, ff, attitude_on, armed, p, h, n_steps, ground_z, wind):
@@ -222,7 +227,7 @@ def advance(x, v, ff, attitude_on, armed, p, h, n_steps, ground_z, wind):
 
 def _build():
     g = dict(vars(model))
-    g.update(np=np, math=math)
+    g.update(np=np, math=math, DIVERGED_ABS=DIVERGED_ABS)
     funcs = {}
     try:
         import numba

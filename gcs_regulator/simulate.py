@@ -130,6 +130,7 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         t, x, u = _solve_ivp(plant, p, model, design, seg_t, w0s, x0, u_lo, u_hi, wind, dt * record_every, rtol, atol)
         uraw, sat, j = u, np.zeros(len(t), np.int64), np.clip(np.searchsorted(seg_t, t, side="right") - 1, 0, len(w0s) - 1)
         n = len(t)
+        blew_up = bool(n and t[-1] < seg_t[-1] - 1e-6)  # solve_ivp stopped early
     else:
         steps = _schedule(seg_t, dt)
         hold_every = 0
@@ -146,7 +147,7 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         j = np.empty(n_rec, np.int64)
         from .kernels import compiled
 
-        n = compiled()["closed_loop"](x0, p, kind, model == "linear", *(np.ascontiguousarray(a) for a in (plant.A, plant.B, design.K, design.L, plant.u_trim)),
+        n, blew_up = compiled()["closed_loop"](x0, p, kind, model == "linear", *(np.ascontiguousarray(a) for a in (plant.A, plant.B, design.K, design.L, plant.u_trim)),
                                       u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps, wind, record_every,
                                       t, x, u, uraw, sat, j)
     t, x, u, uraw, sat, j = t[:n], x[:n], u[:n], uraw[:n], sat[:n], j[:n]
@@ -160,7 +161,7 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
     tau = np.clip(dtau / dur, 0.0, 1.0)
     seg_idx = j.copy()
     err = x @ plant.C.T - w @ design.Q.T
-    diverged = n < len(t) or not np.all(np.isfinite(x)) or bool(n and abs(t[-1] - seg_t[-1]) > 1e-6)
+    diverged = bool(blew_up) or not np.all(np.isfinite(x))
     return SimResult(t, x, w, seg_idx, tau, u, uraw, sat, err, t_j, model, diverged)
 
 

@@ -103,3 +103,41 @@ def test_reproduce_cli(tmp_path, capsys):
     for tag in ("paper", "default"):
         for fig in ("fig3_path", "fig4_6_tracking", "fig7_error", "fig8_timer"):
             assert (tmp_path / f"{tag}_{fig}.png").stat().st_size > 10_000
+
+
+def test_diverged_is_false_when_record_every_does_not_divide_the_steps(paper_mission, paper_design):
+    """A stable run whose last recorded sample is not the segment's end has not diverged."""
+    r = simulate(paper_mission, paper_design, X01, dt=1e-3, n_segments=1, record_every=7)
+    assert 20000 % 7 != 0 and r.t_s[-1] < 20.0
+    assert not r.diverged
+
+
+def test_diverged_watches_the_whole_state(paper_mission, paper_design):
+    """A yaw loop made unstable blows up in ψ, ψ̇ long before any position does: flagged
+    as diverged, and the run stops at the first state component beyond the limit."""
+    import dataclasses
+
+    from gcs_regulator.kernels import DIVERGED_ABS
+
+    K = paper_design.K.copy()
+    K[:, 10:] *= -1.0
+    r = simulate(paper_mission, dataclasses.replace(paper_design, K=K), X01, model="linear", dt=1e-3, n_segments=1)
+    assert r.diverged
+    assert r.t_s[-1] < 19.0
+    assert np.max(np.abs(r.x[:, [0, 2, 4]])) < DIVERGED_ABS  # positions alone would not have told
+
+
+def test_table1_verdict_is_the_tracking_outcome(paper_mission, paper_design):
+    """A short actuator clip is reported beside the verdict, not as a failure: every row whose
+    nonlinear error is below eps_s at the end of segment 1 (no tumble) is 'tracked' and
+    has a nonlinear arrival time; the clip duration is the count of clipped samples × dt."""
+    from gcs_regulator.reproduce import table1
+
+    eps = paper_mission.permissible_error_m
+    rows = table1(paper_mission, paper_design, dt=1e-3)
+    for r in rows:
+        tracked = np.isfinite(r.final_error_nonlinear_m) and r.final_error_nonlinear_m < eps
+        assert (r.verdict == "tracked") == tracked, r
+        assert np.isfinite(r.arrival_nonlinear_s) == tracked
+        assert r.clip_s >= 0.0
+    assert any(r.verdict == "tracked" and r.clip_s > 0 for r in rows)  # the clipped-but-tracking case exists
