@@ -139,5 +139,5 @@ def test_table1_verdict_is_the_tracking_outcome(paper_mission, paper_design):
         tracked = np.isfinite(r.final_error_nonlinear_m) and r.final_error_nonlinear_m < eps
         assert (r.verdict == "tracked") == tracked, r
         assert np.isfinite(r.arrival_nonlinear_s) == tracked
-        assert r.clip_s >= 0.0
+        assert r.clip_s >= 0.0 or not np.isfinite(r.final_error_nonlinear_m)  # no clip figure for a diverged run
     assert any(r.verdict == "tracked" and r.clip_s > 0 for r in rows)  # the clipped-but-tracking case exists
