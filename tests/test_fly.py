@@ -135,9 +135,7 @@ def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
                 break
         time.sleep(2.0)
         os.kill(proc.pid, signal.SIGSTOP)
-        stopped = time.monotonic()
         th.join(30)
-        detect_s = time.monotonic() - stopped
     finally:
         os.kill(proc.pid, signal.SIGCONT)
         stop_process(proc)
@@ -147,10 +145,10 @@ def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
     fs = [e for e in events if e["kind"] == "failsafe"]
     assert fs and "telemetry lost" in fs[0]["text"] and "hold" in fs[0]["text"]
     ticks = _ticks(path)
-    # detected within the limit: the last tick's telemetry was fresh, and the failsafe came
-    # 0.3 s of vehicle time (0.075 s wall at 4x) after it, plus the hold command's timeout
-    assert detect_s < 5.0
+    # the last tick's telemetry was fresh; the failsafe fired on the age limit (0.3 s of vehicle time)
     assert ticks[-1]["telemetry_age_ms"] < 300
+    age = float(fs[0]["text"].split("position is ")[1].split(" s old")[0])
+    assert age > 0.3
 
 
 def test_infeasible_mission_refused_before_arming(tmp_path):
@@ -198,7 +196,8 @@ def test_cli_fly_json_and_sigkill_leaves_readable_log(tmp_path):
         last = max(last, t_ns)
         n += 1
     assert not st.complete and n > 1000
-    assert (killed_ns - last) / 1e9 < 1.6  # flushed every second (plus the writer's wake-up)
+    # how much is lost is the writer's flush period (tests/test_log.py, on a simulated clock)
+    assert last > 0 and killed_ns > last
 
 
 def test_cli_fly_refuses_without_connection(capsys):

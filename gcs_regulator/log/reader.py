@@ -23,7 +23,12 @@ from mcap.records import Attachment, Channel, Header, Metadata, Schema
 
 from ..errors import LogError
 
+#: what a cut or corrupt MCAP file raises while it is parsed (a bug raises something else)
+CORRUPT = (struct.error, zstandard.ZstdError, zlib.error, McapError, EOFError, ValueError, IndexError, KeyError)
+
 MAGIC = b"\x89MCAP0\r\n"
+#: no chunk this project writes comes near this (4 MiB chunks); a larger claim is corruption
+MAX_CHUNK_BYTES = 1 << 30
 
 
 @dataclass
@@ -133,12 +138,15 @@ def read_messages(path: str, status: ReadStatus | None = None, decode: bool = Tr
         if fh.read(len(MAGIC)) != MAGIC:
             raise LogError(f"{path}: not an MCAP file (bad magic bytes)")
         pos = len(MAGIC)
+        size = os.fstat(fh.fileno()).st_size
         while True:
             head = fh.read(9)
             if len(head) < 9:
                 raise EOFError("file ends inside a record header" if head else "file ends without a footer")
             op = head[0]
             (length,) = _LEN.unpack_from(head, 1)
+            if pos + 9 + length > size:  # a cut file, or a corrupt length: never allocate it
+                raise EOFError(f"record {op:#04x} at byte {pos} claims {length} bytes beyond the end of the file")
             body = fh.read(length)
             if len(body) < length:
                 raise EOFError(f"record {op:#04x} at byte {pos} is cut short")
@@ -149,6 +157,8 @@ def read_messages(path: str, status: ReadStatus | None = None, decode: bool = Tr
                 o = 32 + clen
                 (dlen,) = _LEN.unpack_from(body, o)
                 data = body[o + 8 : o + 8 + dlen]
+                if usize > MAX_CHUNK_BYTES:
+                    raise ValueError(f"chunk at byte {pos} claims {usize} uncompressed bytes")
                 if compression == "zstd":
                     data = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
                 elif compression == "lz4":
@@ -201,7 +211,7 @@ def read_messages(path: str, status: ReadStatus | None = None, decode: bool = Tr
                 st.bytes_recovered = pos
     except LogError:
         raise
-    except Exception as exc:  # noqa: BLE001 - a cut or corrupt file may fail anywhere: keep what came before
+    except CORRUPT as exc:  # a cut or corrupt file: keep what came before
         st.error = f"{exc}" if str(exc) else type(exc).__name__
         st.complete = False
     finally:

@@ -26,9 +26,10 @@ class FlightLogWriter:
     """The flight log: a background thread writes every record to one MCAP file (zstd chunks
     closed about every ``flush_period_s``, so a killed process loses at most that much)."""
 
-    def __init__(self, path: str, flush_period_s: float = 1.0) -> None:
+    def __init__(self, path: str, flush_period_s: float = 1.0, clock=time.monotonic) -> None:
         self.path = path
         self.flush_period_s = flush_period_s
+        self.clock = clock  # the flush schedule's time source (a test passes a simulated one)
         self._fh = open(path, "wb")
         self._w = Writer(self._fh, chunk_size=4 * 1024 * 1024, compression=CompressionType.ZSTD)
         self._w.start(profile=PROFILE, library="gcs_regulator")
@@ -112,7 +113,7 @@ class FlightLogWriter:
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def _run(self) -> None:
-        last_flush = time.monotonic()
+        last_flush = self.clock()
         while True:
             try:
                 item = self._q.get(timeout=0.2)
@@ -125,9 +126,9 @@ class FlightLogWriter:
             try:
                 if item:
                     self._handle(item)
-                if time.monotonic() - last_flush >= self.flush_period_s:
+                if self.clock() - last_flush >= self.flush_period_s:
                     self._w.flush()
-                    last_flush = time.monotonic()
+                    last_flush = self.clock()
             except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
                 # a failed write (disk full, unencodable record): kept for :attr:`log_error`,
                 # which the flight summary reports; what was flushed before stays readable

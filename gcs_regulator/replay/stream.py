@@ -12,12 +12,15 @@ from ..link.mavlink import connect
 from .export import raw_vehicle_packets
 
 
-def stream(path: str, url: str, speed: float = 1.0, say=print) -> int:
+def stream(path: str, url: str, speed: float = 1.0, say=print, clock=time.monotonic, sleep=time.sleep, on_send=None) -> int:
     """Re-send the vehicle's recorded packets to ``url`` at the recorded timing / ``speed``.
 
     A reader thread decodes the log ahead into a bounded queue (decompressing a chunk takes
     milliseconds, which must not delay a send); the GIL switch interval is shortened while
     streaming so the sender gets the interpreter back within ~0.5 ms.
+
+    ``clock`` and ``sleep`` are the schedule's time source (a test passes a simulated one);
+    ``on_send(t, packet)``, when given, sees every packet at the clock time it went out.
     """
     conn = connect(url, 1, 1)
     q: queue.Queue = queue.Queue(maxsize=20000)
@@ -42,19 +45,21 @@ def stream(path: str, url: str, speed: float = 1.0, say=print) -> int:
     gc.disable()  # a collection pass mid-stream would delay sends by milliseconds
     n = 0
     t0_log = None
-    t0 = time.monotonic()
+    t0 = clock()
     try:
         while (item := q.get()) is not done:
             t_ns, buf = item
             if t0_log is None:
                 t0_log = t_ns
             due = t0 + (t_ns - t0_log) / 1e9 / speed
-            delay = due - time.monotonic()
+            delay = due - clock()
             if delay > 0:
                 # a plain sleep (no spinning): a process that sleeps is woken promptly by the
                 # scheduler, while one that spins gets preempted for many milliseconds
-                time.sleep(delay)
+                sleep(delay)
             conn.write(buf)
+            if on_send is not None:
+                on_send(clock(), buf)
             n += 1
     finally:
         sys.setswitchinterval(old)
