@@ -3,7 +3,7 @@
 Pure: takes waypoints and times, returns frozen dataclasses and arrays.  Two ways to get
 the construction points:
 
-* ``c1`` — the paper's rule (DESIGN.md, reverse-engineered from the example and exact to
+* ``c1`` — the paper's rule (docs/theory.md §3, reverse-engineered from the example and exact to
   every printed digit): segment 1 takes both points as given; a later segment's missing
   first point comes from *time-scaled C1 continuity*
   P1_j = P3_{j−1} + (T_j/T_{j−1})(P3_{j−1} − P2_{j−1}); intermediate segments take their

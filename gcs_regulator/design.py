@@ -1,6 +1,6 @@
 """Regulator design: the stabilising gain K and the Francis equations (16)–(17).
 
-Standard form (DESIGN.md): **A Π + B Γ = Π S, C Π = Q**; control u = u0 − K x + L w with
+Standard form (docs/theory.md §4): **A Π + B Γ = Π S, C Π = Q**; control u = u0 − K x + L w with
 **L = Γ + K Π**.  The paper writes (16) with u = Kx + Lw; both are the same equations.
 """
 
@@ -20,7 +20,7 @@ from .plants import Plant
 GAIN_NAMES = ("lqr", "place", "paper")
 
 #: Default closed-loop poles for ``gain="place"``: the paper's "simple pole location" kind
-#: of design (slowest −1).  On the nonlinear model these diverge from x01 (DESIGN.md); the
+#: of design (slowest −1).  On the nonlinear model these diverge from x01 (measured, README "Design choices"); the
 #: default design is the LQR below.
 DEFAULT_POLES = {
     "rotor": tuple(np.r_[np.linspace(-1.0, -1.65, 8), np.linspace(-8.0, -9.5, 4)]),
@@ -50,7 +50,7 @@ class FrancisSolution:
 
 @dataclass(frozen=True)
 class Design:
-    """A complete regulator: u = u_trim − K x + L w (eq. (11) with the sign of DESIGN.md)."""
+    """A complete regulator: u = u_trim − K x + L w (eq. (11) with the sign of docs/theory.md §4)."""
 
     plant: Plant = field(repr=False)
     gain: str

@@ -1,4 +1,4 @@
-"""The one owner of frame conversions (DESIGN.md, "Frames and MAVLink").
+"""The one owner of frame conversions (docs/theory.md §8).
 
 Model frame: world north-west-up (NWU), body front-left-up (FLU), ZYX Euler angles.
 MAVLink: world north-east-down (NED), body front-right-down (FRD).

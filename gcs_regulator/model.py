@@ -42,7 +42,7 @@ def mix(u, p):
     """Rotor speeds → (β1, l β2, l β3, β4, Ω), eq. (5).
 
     Returns the collective thrust β1 (N), the body torques about x, y, z (N m: the arm
-    length multiplies β2, β3; the yaw torque is β4 itself, see DESIGN.md) and the net
+    length multiplies β2, β3; the yaw torque is β4 itself, docs/theory.md §9) and the net
     rotor speed Ω = u1 − u2 + u3 − u4 (rad/s) of the gyroscopic terms.
     """
     b = p[_B]
@@ -200,22 +200,23 @@ def _state_first(a, n: int, name: str) -> np.ndarray:
     return np.moveaxis(a, -1, 0)
 
 
-def rotor_dynamics(x, u, vehicle: Vehicle) -> np.ndarray:
-    """ẋ = f(x, u) of eq. (4)–(5); ``x`` (..., 12), ``u`` rotor speeds (..., 4) rad/s."""
+def _batched(rhs, x, u, vehicle: Vehicle) -> np.ndarray:
+    """``rhs`` on states ``x`` (..., 12) and inputs ``u`` (..., 4), broadcast, → ẋ (..., 12)."""
     xs = _state_first(x, 12, "x")
     us = _state_first(u, 4, "u")
     out = np.empty(np.broadcast_shapes(xs.shape, (12,) + us.shape[1:]), dtype=np.result_type(xs, us, float))
-    rotor_rhs(xs, us, vehicle.as_array(), out)
+    rhs(xs, us, vehicle.as_array(), out)
     return np.moveaxis(out, 0, -1)
+
+
+def rotor_dynamics(x, u, vehicle: Vehicle) -> np.ndarray:
+    """ẋ = f(x, u) of eq. (4)–(5); ``x`` (..., 12), ``u`` rotor speeds (..., 4) rad/s."""
+    return _batched(rotor_rhs, x, u, vehicle)
 
 
 def attitude_dynamics(x, v, vehicle: Vehicle) -> np.ndarray:
     """ẋ of the attitude plant; ``v = [thrust_n, roll_sp, pitch_sp, yaw_sp]`` (..., 4)."""
-    xs = _state_first(x, 12, "x")
-    vs = _state_first(v, 4, "v")
-    out = np.empty(np.broadcast_shapes(xs.shape, (12,) + vs.shape[1:]), dtype=np.result_type(xs, vs, float))
-    attitude_rhs(xs, vs, vehicle.as_array(), out)
-    return np.moveaxis(out, 0, -1)
+    return _batched(attitude_rhs, x, v, vehicle)
 
 
 def rotor_speeds_for(thrust_n, torques_n_m, vehicle: Vehicle):

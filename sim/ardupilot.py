@@ -1,6 +1,6 @@
 """ArduCopter's face: MAV_AUTOPILOT_ARDUPILOTMEGA, Copter custom modes, GUIDED rules.
 
-Facts (DESIGN.md, from ArduPilot's sources and a real ArduCopter SITL): SET_ATTITUDE_TARGET
+Facts (docs/autopilots.md, from ArduPilot's sources and a real ArduCopter SITL): SET_ATTITUDE_TARGET
 is followed only in GUIDED (4) or GUIDED_NOGPS (20), else dropped; ``thrust`` is a climb
 rate (0.5 = hold) unless GUID_OPTIONS bit 3 (8) is set, then normalised thrust with hover at
 MOT_THST_HOVER; THROTTLE_IGNORE makes it reject the message; body rates are used only when
@@ -16,7 +16,7 @@ import math
 from gcs_regulator.link.mavlink import mavlink
 
 from . import autopilot
-from .personality import Param, Personality
+from .personality import Param, Personality, physics_param_table
 
 
 class ArduCopter(Personality):
@@ -55,13 +55,7 @@ class ArduCopter(Personality):
             "SIM_EKF_ORIGIN_S": Param(10.0),
         }
 
-    physics_params = {
-        "ANGLE_MAX": ("tilt_limit_rad", math.pi / 18000.0),
-        "ATC_ANG_RLL_P": ("attitude_p_roll_pitch_1_s", 1.0),
-        "ATC_ANG_YAW_P": ("attitude_p_yaw_1_s", 1.0),
-        "ATC_RAT_RLL_P": ("rate_p_roll_pitch_1_s", 1.0),
-        "ATC_RAT_YAW_P": ("rate_p_yaw_1_s", 1.0),
-    }
+    physics_params = physics_param_table(("ANGLE_MAX", "ATC_ANG_RLL_P", "ATC_ANG_YAW_P", "ATC_RAT_RLL_P", "ATC_RAT_YAW_P"), math.pi / 18000.0)
 
     def setpoint_timeout_s(self) -> float:
         return self.params["GUID_TIMEOUT"].value

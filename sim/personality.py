@@ -17,6 +17,15 @@ from dataclasses import dataclass
 from gcs_regulator.link.mavlink import mavlink
 
 
+#: the vehicle fields a stack's parameters set (tilt limit, angle P roll/pitch and yaw, rate P roll/pitch and yaw)
+INNER_LOOP_FIELDS = ("tilt_limit_rad", "attitude_p_roll_pitch_1_s", "attitude_p_yaw_1_s", "rate_p_roll_pitch_1_s", "rate_p_yaw_1_s")
+
+
+def physics_param_table(names: tuple[str, ...], tilt_scale: float) -> dict[str, tuple[str, float]]:
+    """A stack's parameter names for :data:`INNER_LOOP_FIELDS` → (vehicle field, scale to SI)."""
+    return dict(zip(names, zip(INNER_LOOP_FIELDS, (tilt_scale, 1.0, 1.0, 1.0, 1.0))))
+
+
 @dataclass
 class Param:
     value: float

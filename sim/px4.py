@@ -1,6 +1,6 @@
 """PX4's face: MAV_AUTOPILOT_PX4, custom_mode = main_mode<<16 | sub_mode<<24, OFFBOARD rules.
 
-Facts (DESIGN.md, from PX4's sources): OFFBOARD is main mode 6; the switch is accepted only
+Facts (docs/autopilots.md, from PX4's sources): OFFBOARD is main mode 6; the switch is accepted only
 when setpoints have streamed at > 2 Hz for about a second; COM_OF_LOSS_T (1 s) after they
 stop it leaves offboard (to hold); ``thrust`` is raw normalised collective thrust, hover at
 MPC_THR_HOVER; messages are taken only when target ids match or are 0.
@@ -12,7 +12,7 @@ import math
 
 from gcs_regulator.link.mavlink import mavlink
 
-from .personality import Param, Personality
+from .personality import Param, Personality, physics_param_table
 
 MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED = 1, 2, 3, 4, 5, 6, 7
 AUTO_LOITER, AUTO_LAND = 3, 6
@@ -55,13 +55,7 @@ class PX4(Personality):
             "MC_YAWRATE_P": Param(vehicle.rate_p_yaw_1_s),
         }
 
-    physics_params = {
-        "MPC_TILTMAX_AIR": ("tilt_limit_rad", math.pi / 180.0),
-        "MC_ROLL_P": ("attitude_p_roll_pitch_1_s", 1.0),
-        "MC_YAW_P": ("attitude_p_yaw_1_s", 1.0),
-        "MC_ROLLRATE_P": ("rate_p_roll_pitch_1_s", 1.0),
-        "MC_YAWRATE_P": ("rate_p_yaw_1_s", 1.0),
-    }
+    physics_params = physics_param_table(("MPC_TILTMAX_AIR", "MC_ROLL_P", "MC_YAW_P", "MC_ROLLRATE_P", "MC_YAWRATE_P"), math.pi / 180.0)
 
     def setpoint_timeout_s(self) -> float:
         return self.params["COM_OF_LOSS_T"].value

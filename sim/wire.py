@@ -69,13 +69,19 @@ class Wire:
         self.mav.seq = (self.mav.seq + 1) % 256
         self.counters["sent"] += 1
         self.counters["sent_" + msg.get_type()] += 1
-        if self.config.loss > 0 and self.rng.random() < self.config.loss:
-            self.counters["dropped_out"] += 1
-            return
-        if self.config.delay_ms > 0:
-            self._out.append((time.monotonic() + self.config.delay_ms / 1e3 / self.config.speed, buf))
-        else:
+        if self._inject(buf, self._out, "dropped_out"):
             self.conn.write(buf)
+
+    def _inject(self, item, delayed: collections.deque, drop_counter: str) -> bool:
+        """Fault injection on one packet: False when it is dropped or queued for its delay
+        (``delay_ms`` of vehicle time), True when it passes now."""
+        if self.config.loss > 0 and self.rng.random() < self.config.loss:
+            self.counters[drop_counter] += 1
+            return False
+        if self.config.delay_ms > 0:
+            delayed.append((time.monotonic() + self.config.delay_ms / 1e3 / self.config.speed, item))
+            return False
+        return True
 
     def flush(self) -> None:
         """Send the delayed packets that are due."""
@@ -105,12 +111,7 @@ class Wire:
             if self.config.uplink_cut_s is not None and t >= self.config.uplink_cut_s:
                 self.counters["dropped_uplink_cut"] += 1
                 continue
-            if self.config.loss > 0 and self.rng.random() < self.config.loss:
-                self.counters["dropped_in"] += 1
-                continue
-            if self.config.delay_ms > 0:
-                self._in.append((time.monotonic() + self.config.delay_ms / 1e3 / self.config.speed, msg))
-            else:
+            if self._inject(msg, self._in, "dropped_in"):
                 due.append(msg)
         now = time.monotonic()
         while self._in and self._in[0][0] <= now:

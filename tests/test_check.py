@@ -19,7 +19,7 @@ from gcs_regulator.plants import attitude_plant
 F = lambda a, b: a / b  # noqa: E731
 
 PRINTED_W0 = {
-    # DESIGN.md: y(0), z(0) start with 3 and 1 (printed 5); z(0)'s last entry is 3/2000.
+    # docs/theory.md §9: y(0), z(0) start with 3 and 1 (printed 5); z(0)'s last entry is 3/2000.
     1: [5, -3 / 5, 3 / 50, 0, 3, -3 / 20, 3 / 40, -9 / 1000, 1, 3 / 20, 0, 3 / 2000],
     2: [5, 3 / 5, -7 / 150, -1 / 2250, 3, -9 / 20, -2 / 75, 1 / 360, 6, 9 / 20, -1 / 30, -1 / 1000],
     3: [0, -1, 49 / 400, -147 / 32000, -10, 0, 21 / 400, -35 / 12043, 0, -1, 89 / 800, -33 / 8000],
@@ -43,7 +43,7 @@ def test_initial_error_and_table1(paper_mission, paper_design):
     assert r.segments[0].dwell_time_exact_s == pytest.approx(8.842, abs=1e-3)
     assert r.segments[0].dwell_time_bound_s == pytest.approx(9.004, abs=1e-3)
     peaks = [s.peak_error_m for s in r.segments[1:]]
-    assert_allclose(peaks, [0.016, 0.022, 0.019], atol=1e-3)  # DESIGN.md: C1 joins climb back above eps_s
+    assert_allclose(peaks, [0.016, 0.022, 0.019], atol=1e-3)  # docs/theory.md §6: C1 joins climb back above eps_s
 
 
 def test_bound_is_an_upper_bound_and_exact_is_last_crossing(paper_design):

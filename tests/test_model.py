@@ -16,7 +16,7 @@ def test_hover_trim_is_computed():
 
 
 def test_rotor_linearisation_entry_by_entry():
-    """A, B at hover equal DESIGN.md's corrected matrices, every entry."""
+    """A, B at hover equal the corrected matrices of docs/theory.md §2, every entry."""
     p = rotor_plant()
     A = np.zeros((12, 12))
     for i in (0, 2, 4, 6, 8, 10):

@@ -51,7 +51,7 @@ def test_default_design_flies_paper_mission_nonlinear(paper_mission, default_des
 
 
 def test_paper_gain_nonlinear_arrival(paper_mission, paper_design):
-    """DESIGN.md: the paper's K on the nonlinear rotor model arrives at 8.16 s, tilt 33°, ≤ 356 rad/s."""
+    """Measured (docs/theory.md §6): the paper's K on the nonlinear rotor model arrives at 8.16 s, tilt 33°, ≤ 356 rad/s."""
     r = simulate(paper_mission, paper_design, X01, dt=1e-3, n_segments=1)
     assert r.arrival_time(0.01) == pytest.approx(8.16, abs=0.01)
     assert np.degrees(r.peak_tilt_rad) == pytest.approx(33.7, abs=0.5)

@@ -1,4 +1,4 @@
-"""What each autopilot stack needs from the ground side (DESIGN.md, "Autopilot profiles").
+"""What each autopilot stack needs from the ground side (docs/autopilots.md).
 
 One class per stack behind :class:`Profile`: mode numbers, how normalised thrust is read,
 which parameters must hold, how long to stream before switching.  :func:`detect` picks
