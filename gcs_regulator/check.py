@@ -16,6 +16,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from .design import Design
+from .disturbance import DisturbanceModel, box_vertices, disturbance_model, error_system, steady_offset
+from .errors import DesignError
 from .dwell import Modes, dwell_times, max_initial_error, paper_dwell_time
 from .exosystem import flow
 from .mission import Mission
@@ -35,6 +37,7 @@ class SegmentCheck:
     dwell_time_paper_alpha1_s: float  # eq. (37), α = 1 (the paper's Table 1)
     dwell_time_bound_s: float
     dwell_time_exact_s: float
+    dwell_time_robust_s: float  # the largest exact dwell time over the disturbance box's vertices
     available_s: float
     peak_error_m: float
     peak_tilt_rad: float
@@ -44,7 +47,8 @@ class SegmentCheck:
 
     @property
     def feasible(self) -> bool:
-        return self.dwell_time_exact_s <= self.available_s
+        """The verdict: the robust dwell time (= exact for a zero box) fits the segment."""
+        return self.dwell_time_robust_s <= self.available_s
 
     @property
     def bound_feasible(self) -> bool:
@@ -59,6 +63,8 @@ class CheckReport:
     segments: tuple[SegmentCheck, ...]
     max_initial_error_paper_m: float
     max_initial_error_exact_m: float
+    disturbance_m_s2: tuple  # the box the robust dwell times hold for
+    disturbance_model: bool  # whether the regulator has the internal model of constant disturbances
     t_grid_s: np.ndarray = field(repr=False)  # dense predicted response, for plots
     error_grid_m: np.ndarray = field(repr=False)
     x_grid: np.ndarray = field(repr=False)
@@ -93,6 +99,7 @@ class CheckReport:
                     "dwell_time_paper_alpha1_s": s.dwell_time_paper_alpha1_s,
                     "dwell_time_bound_s": s.dwell_time_bound_s,
                     "dwell_time_exact_s": s.dwell_time_exact_s,
+                    "dwell_time_robust_s": _finite_or_none(s.dwell_time_robust_s),
                     "available_s": s.available_s,
                     "feasible": s.feasible,
                     "bound_feasible": s.bound_feasible,
@@ -103,8 +110,15 @@ class CheckReport:
                 }
                 for s in self.segments
             ],
-            "max_initial_error_m": {"paper": self.max_initial_error_paper_m, "exact": self.max_initial_error_exact_m},
+            "max_initial_error_m": {"paper": _finite_or_none(self.max_initial_error_paper_m), "exact": _finite_or_none(self.max_initial_error_exact_m)},
+            "disturbance_m_s2": [float(v) for v in self.disturbance_m_s2],
+            "disturbance_model": self.disturbance_model,
         }
+
+
+def _finite_or_none(v: float) -> float | None:
+    """JSON has no infinity: a dwell time that never ends (or an unbounded error) is null."""
+    return float(v) if np.isfinite(v) else None
 
 
 def augmented_matrix(design: Design) -> np.ndarray:
@@ -156,8 +170,49 @@ def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple
     return tilt, hi, lo, warn
 
 
-def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: float = 0.02) -> CheckReport:
-    """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame)."""
+def robust_dwell_times(design: Design, dm: DisturbanceModel | None, eps0s: list, durations_s: list, box_m_s2, eps_s: float) -> np.ndarray:
+    """The robust dwell time of every segment: the largest exact dwell time over the box's vertices.
+
+    The error is affine in d and its norm convex, so the supremum over the box is attained at
+    a vertex for every t (docs/theory.md §7): the result is exact, not a bound.  ``eps0s``
+    are the nominal (d = 0) state errors after each jump (the jump of Π w between segments
+    does not depend on d, so only the d-part is propagated).  With the internal model the
+    augmented error ξ = [x̃; d̃] starts at [ε0; 0] + [−Π_d; I] d and decays; without it x̃
+    carries a steady offset −C A1⁻¹ E d (∞ when that alone reaches ε_s).
+    """
+    verts = box_vertices(box_m_s2)
+    Aa, Ca, Ma = error_system(design, dm)
+    modes = Modes.of(Aa, Ca)
+    out = np.zeros(len(eps0s))
+    if dm is not None:
+        M = Ma  # ξ(0) = ξ_nominal + M d
+        for j, eps0 in enumerate(eps0s):
+            xi = np.concatenate([eps0, np.zeros(3)])
+            out[j] = float(np.max(dwell_times(modes, Ca, xi + verts @ M.T, eps_s).exact_s))
+            M = sla.expm(Aa * durations_s[j]) @ M
+        return out
+    # the plain regulator: x̃(t) = e^{A1 t}(x̃0 + A1⁻¹ E d) − A1⁻¹ E d
+    E = Ma
+    A1inv_E = np.linalg.solve(design.A1, E)
+    offset = steady_offset(design, verts)
+    N = np.zeros_like(E)  # x̃0 = ε0 + N d
+    for j, eps0 in enumerate(eps0s):
+        rows = eps0 + verts @ (N + A1inv_E).T
+        out[j] = float(np.max(dwell_times(modes, Ca, rows, eps_s, offset=offset).exact_s))
+        N = sla.expm(design.A1 * durations_s[j]) @ (N + A1inv_E) - A1inv_E
+    return out
+
+
+def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: float = 0.02, *,
+              disturbance_m_s2=None, disturbance_model: DisturbanceModel | None | bool = True) -> CheckReport:
+    """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame).
+
+    ``disturbance_m_s2`` is the box of constant disturbance accelerations the verdict must hold
+    for (default: the mission's ``[design] disturbance_m_s2``; zeros: the nominal check).
+    ``disturbance_model``: True (the default) builds the internal model with the mission's
+    estimator bandwidth, a :class:`DisturbanceModel` is used as given, False/None analyses the
+    paper's plain regulator u = u0 − K x + L w.
+    """
     x = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
     eps_s = mission.permissible_error_m
     segments: list[Segment] = mission.segments()
@@ -182,6 +237,15 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
         out.append(dict(seg=seg, w0=w0, tilt=tilt, hi=hi, lo=lo, warn=warn))
         x = propagate_linear(design, x, w0, T)
     res = dwell_times(modes, C, np.array(eps_list), eps_s, alpha_paper=design.alpha)
+    box = tuple(float(v) for v in (mission.design.disturbance_m_s2 if disturbance_m_s2 is None else disturbance_m_s2))
+    if disturbance_model is True:
+        dm = _disturbance_model(design, mission.design.estimator_bandwidth_rad_s)
+    else:
+        dm = disturbance_model or None
+    if any(box):
+        robust = robust_dwell_times(design, dm, eps_list, [seg.duration_s for seg in segments], box, eps_s)
+    else:
+        robust = res.exact_s
     paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
     checks = []
     for j, o in enumerate(out):
@@ -189,6 +253,11 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
         warn = list(o["warn"])
         if res.bound_s[j] > seg.duration_s >= res.exact_s[j]:
             warn.append("feasible by the exact response, but the rigorous bound exceeds the segment time")
+        if robust[j] > seg.duration_s >= res.exact_s[j]:
+            warn.append(f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² can keep the error above eps_s "
+                        f"for {robust[j]:.2f} s" if np.isfinite(robust[j]) else
+                        f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² keeps the error above eps_s for ever "
+                        "(the regulator has no internal model of it)")
         checks.append(
             SegmentCheck(
                 index=seg.index,
@@ -202,6 +271,7 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
                 dwell_time_paper_alpha1_s=float(paper1[j]),
                 dwell_time_bound_s=float(res.bound_s[j]),
                 dwell_time_exact_s=float(res.exact_s[j]),
+                dwell_time_robust_s=float(robust[j]),
                 available_s=seg.duration_s,
                 peak_error_m=float(res.peak_error_m[j]),
                 peak_tilt_rad=o["tilt"],
@@ -212,4 +282,12 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
         )
     first = eps_list[0]
     mp, me = max_initial_error(modes, C, first, eps_s, segments[0].duration_s, design.alpha) if np.linalg.norm(C @ first) > 0 else (float("inf"), float("inf"))
-    return CheckReport(mission, design, x_start, tuple(checks), mp, me, np.concatenate(tg), np.concatenate(eg), np.concatenate(xg))
+    return CheckReport(mission, design, x_start, tuple(checks), mp, me, box, dm is not None, np.concatenate(tg), np.concatenate(eg), np.concatenate(xg))
+
+
+def _disturbance_model(design: Design, bandwidth_rad_s) -> DisturbanceModel | None:
+    """The internal model, or None where the design has a transmission zero at 0 (no steady state against d)."""
+    try:
+        return disturbance_model(design, bandwidth_rad_s)
+    except DesignError:
+        return None

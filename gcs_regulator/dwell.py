@@ -66,11 +66,13 @@ class Modes:
         y = (c * e) @ self.cv.T
         return np.linalg.norm(y.real, axis=-1)
 
-    def error_and_rate(self, t, eps0) -> tuple[np.ndarray, np.ndarray]:
-        """‖ε‖ and d‖ε‖/dt at paired times (N,) and errors (N, n)."""
+    def error_and_rate(self, t, eps0, offset=None) -> tuple[np.ndarray, np.ndarray]:
+        """‖ε‖ and d‖ε‖/dt at paired times (N,) and errors (N, n); ε = C e^{A1 t} ε0 + offset."""
         c = np.asarray(eps0) @ self.W.T
         e = c * np.exp(np.multiply.outer(np.asarray(t, float), self.lam))
         y = (e @ self.cv.T).real
+        if offset is not None:
+            y = y + offset
         yd = ((e * self.lam) @ self.cv.T).real
         nrm = np.linalg.norm(y, axis=-1)
         return nrm, np.sum(y * yd, axis=-1) / np.maximum(nrm, 1e-300)
@@ -90,8 +92,8 @@ def paper_dwell_time(error_norm, eps_s: float, alpha: float = 1.0):
     return np.where(error_norm <= eps_s, 0.0, tau)
 
 
-def bound_dwell_time(modes: Modes, eps0, eps_s: float, iterations: int = 30) -> np.ndarray:
-    """Unique crossing of the modal bound with ε_s; 0 where b(0) ≤ ε_s.
+def bound_dwell_time(modes: Modes, eps0, eps_s, iterations: int = 30) -> np.ndarray:
+    """Unique crossing of the modal bound with ε_s (a scalar or one per row); 0 where b(0) ≤ ε_s.
 
     log b(t) is convex (a log-sum-exp of affine functions of t) and decreasing, so Newton's
     method on log b(t) − log ε_s started at t = 0 climbs monotonically to the root.
@@ -100,6 +102,7 @@ def bound_dwell_time(modes: Modes, eps0, eps_s: float, iterations: int = 30) -> 
     a = np.abs(eps0 @ modes.W.T) * modes.cv_norm  # (N, n)
     sig = modes.lam.real
     t = np.zeros(len(eps0))
+    eps_s = np.broadcast_to(np.asarray(eps_s, float), t.shape)
     total = np.sum(a, axis=1)
     active = total > eps_s
     for _ in range(iterations):
@@ -126,17 +129,31 @@ class DwellResult:
     peak_error_m: np.ndarray  # max ‖ε(t)‖ over t ≥ 0
 
 
-def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: float | None = None, grid_step_s: float = 0.05) -> DwellResult:
+def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: float | None = None, grid_step_s: float = 0.05,
+                offset=None) -> DwellResult:
     """Paper, bound and exact dwell times for each row of ``eps0`` (state errors, n).
 
     The exact time is bracketed on a grid over [0, bound] (step ≤ 0.5/|λ|max, so a mode
     cannot rise and fall between two points unseen) and refined by safeguarded Newton steps
     (:func:`_refine_crossing`) to about 1e-12 s.
+
+    ``offset`` (rows, p), when given, is a constant added to the output error,
+    ε(t) = C e^{A1 t} ε0 + c (the steady error of a regulator without an internal model of
+    a constant disturbance).  ‖ε‖ ≤ b(t) + ‖c‖, so the bound is the crossing of b with
+    ε_s − ‖c‖; a row with ‖c‖ ≥ ε_s never settles: its bound and exact times are ∞.
     """
     eps0 = np.atleast_2d(np.asarray(eps0, float))
     alpha = modes.alpha if alpha_paper is None else alpha_paper
     out_norm = np.linalg.norm(eps0 @ C.T, axis=1)
-    tb = bound_dwell_time(modes, eps0, eps_s)
+    if offset is not None:
+        offset = np.broadcast_to(np.asarray(offset, float), (len(eps0), C.shape[0]))
+        c_norm = np.linalg.norm(offset, axis=1)
+        never = c_norm >= eps_s
+        tb = bound_dwell_time(modes, eps0, np.where(never, eps_s, eps_s - c_norm))
+        tb = np.where(never, 0.0, tb)
+    else:
+        never = np.zeros(len(eps0), bool)
+        tb = bound_dwell_time(modes, eps0, eps_s)
     t_end = float(np.max(tb)) if len(tb) else 0.0
     step = min(grid_step_s, 0.5 / max(float(np.max(np.abs(modes.lam))), 1e-9))
     grid = np.linspace(0.0, t_end, max(int(np.ceil(t_end / step)) + 1, 2))
@@ -146,7 +163,10 @@ def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: fl
     peak = np.zeros(len(eps0))
     for lo in range(0, len(eps0), 2048):
         blk = eps0[lo : lo + 2048]
+        off = None if offset is None else offset[lo : lo + 2048]
         y = (G.reshape(T * p, n) @ blk.T).reshape(T, p, -1)
+        if off is not None:
+            y = y + off.T[None, :, :]
         err = np.sqrt(np.einsum("tpb,tpb->bt", y, y))  # (b, T)
         peak[lo : lo + 2048] = np.max(err, axis=1)
         above = err >= eps_s
@@ -160,14 +180,16 @@ def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: fl
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t = np.clip(a + (ea - eps_s) / (ea - eb) * (b - a), a, b)
         t = np.where(np.isfinite(t), t, 0.5 * (a + b))
-        t = _refine_crossing(modes, blk, eps_s, t, a, b)
+        t = _refine_crossing(modes, blk, eps_s, t, a, b, offset=off)
         res = np.where(k == T - 1, tbb, t)
         exact[lo : lo + 2048] = np.where(has & (tbb > 0), res, 0.0)
+    exact = np.where(never, np.inf, exact)
+    tb = np.where(never, np.inf, tb)
     return DwellResult(out_norm, np.linalg.norm(eps0, axis=1), paper_dwell_time(out_norm, eps_s, alpha), tb, exact, peak)
 
 
 def _refine_crossing(modes: Modes, eps0: np.ndarray, eps_s: float, t: np.ndarray, a: np.ndarray, b: np.ndarray,
-                     tol_s: float = 1e-13, max_iter: int = 60) -> np.ndarray:
+                     tol_s: float = 1e-13, max_iter: int = 60, offset=None) -> np.ndarray:
     """The crossing ‖ε(t)‖ = ε_s inside brackets [a, b] with ‖ε(a)‖ ≥ ε_s > ‖ε(b)‖.
 
     Safeguarded Newton: a Newton step is taken when it stays inside the bracket (the ends
@@ -176,7 +198,7 @@ def _refine_crossing(modes: Modes, eps0: np.ndarray, eps_s: float, t: np.ndarray
     every step (or bracket) is below ``tol_s`` (relative to max(1, t)).
     """
     for _ in range(max_iter):
-        e, de = modes.error_and_rate(t, eps0)
+        e, de = modes.error_and_rate(t, eps0, offset)
         up = e >= eps_s
         a = np.where(up, t, a)
         b = np.where(up, b, t)

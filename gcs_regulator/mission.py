@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .disturbance import DEFAULT_BANDWIDTH_RAD_S, DEFAULT_BOX_M_S2
 from .exosystem import HybridExosystem
 from .bezier import Segment, build_segments, exosystem_for
 from .vehicle import Vehicle
@@ -18,6 +19,10 @@ class DesignChoice:
     plant: str = "attitude"
     gain: str = "lqr"
     poles: tuple[float, ...] | None = None
+    #: bounds |d_i| of the constant disturbance accelerations the check must hold against (m/s²)
+    disturbance_m_s2: tuple[float, float, float] = DEFAULT_BOX_M_S2
+    #: the disturbance observer's bandwidth Λ per axis (rad/s)
+    estimator_bandwidth_rad_s: tuple[float, float, float] = DEFAULT_BANDWIDTH_RAD_S
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from dataclasses import fields
 
 import numpy as np
 
+from .disturbance import DEFAULT_BANDWIDTH_RAD_S, DEFAULT_BOX_M_S2
 from .errors import InputError
 from .frames import ned_to_nwu
 from .mission import DesignChoice, Mission
@@ -19,7 +20,7 @@ from .validate import finite_vector
 from .vehicle import Vehicle, vehicle_from_table
 
 _MISSION_KEYS = {"name", "frame", "closed", "continuity", "permissible_error_m", "yaw_rad", "start_state", "start_yaw_rad"}
-_DESIGN_KEYS = {"plant", "gain", "poles"}
+_DESIGN_KEYS = {"plant", "gain", "poles", "disturbance_m_s2", "estimator_bandwidth_rad_s"}
 _TOP = {"mission", "design", "vehicle", "waypoints", "segments"}
 
 
@@ -148,6 +149,16 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
         if not isinstance(d["poles"], list):
             raise InputError(f"{source}: [design] poles: must be a list of 12 numbers")
         poles = tuple(finite_vector(d["poles"], 12, f"{source}: [design] poles"))
+    box = DEFAULT_BOX_M_S2
+    if "disturbance_m_s2" in d:
+        box = tuple(finite_vector(d["disturbance_m_s2"], 3, f"{source}: [design] disturbance_m_s2"))
+        if any(v < 0 for v in box):
+            raise InputError(f"{source}: [design] disturbance_m_s2: bounds must be >= 0, got {list(box)}")
+    bandwidth = DEFAULT_BANDWIDTH_RAD_S
+    if "estimator_bandwidth_rad_s" in d:
+        bandwidth = tuple(finite_vector(d["estimator_bandwidth_rad_s"], 3, f"{source}: [design] estimator_bandwidth_rad_s"))
+        if any(v <= 0 for v in bandwidth):
+            raise InputError(f"{source}: [design] estimator_bandwidth_rad_s: must be > 0, got {list(bandwidth)}")
     vehicle = vehicle_from_table(data.get("vehicle", {}), where=f"{source}: [vehicle]")
     return Mission(
         name=name,
@@ -160,7 +171,7 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
         start_state=start,
         start_yaw_rad=start_yaw,
         construction=tuple(construction),
-        design=DesignChoice(plant, gain, poles),
+        design=DesignChoice(plant, gain, poles, box, bandwidth),
         vehicle=vehicle,
         source=source,
     )
@@ -207,6 +218,8 @@ def mission_to_toml(mission: Mission, comments: list[str] = (), explicit_constru
     lines += ["", "[design]", f"plant = {_fmt(mission.design.plant)}", f"gain = {_fmt(mission.design.gain)}"]
     if mission.design.poles is not None:
         lines.append(f"poles = {_fmt(list(mission.design.poles))}")
+    lines.append(f"disturbance_m_s2 = {_fmt(list(mission.design.disturbance_m_s2))}")
+    lines.append(f"estimator_bandwidth_rad_s = {_fmt(list(mission.design.estimator_bandwidth_rad_s))}")
     default = Vehicle()
     changed = [(f.name, getattr(mission.vehicle, f.name)) for f in fields(Vehicle) if getattr(mission.vehicle, f.name) != getattr(default, f.name)]
     if changed:

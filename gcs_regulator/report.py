@@ -102,6 +102,10 @@ def format_flight(s) -> str:
         f"latency p50 {_num(s.latency_p50_ms, '.2f')} ms p99 {_num(s.latency_p99_ms, '.2f')} ms, jitter {_num(s.jitter_ms, '.2f')} ms",
         f"  log: {s.log}",
     ]
+    if s.disturbance_model and s.d_hat_final_m_s2:
+        lines.insert(-1, f"  disturbance estimate at the end: [{', '.join(f'{v:+.3f}' for v in s.d_hat_final_m_s2)}] m/s² (NWU; internal model on)")
+    elif not s.disturbance_model:
+        lines.insert(-1, "  plain regulator (--no-disturbance-model): no internal model of constant disturbances")
     if s.log_error:
         lines.append(f"  LOG INCOMPLETE: {s.log_error}")
     return "\n".join(lines)

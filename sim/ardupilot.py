@@ -38,11 +38,12 @@ class ArduCopter(Personality):
     offboard_mode = "GUIDED"
     _GUIDED_FLAG_MODES = {"GUIDED", "LOITER", "POSHOLD", "BRAKE"}
 
-    def __init__(self, vehicle) -> None:
+    def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:
+        super().__init__(vehicle, hover_param_error)
         self.params = {
             "GUID_OPTIONS": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),
             "GUID_TIMEOUT": Param(3.0),
-            "MOT_THST_HOVER": Param(vehicle.hover_thrust_fraction),
+            "MOT_THST_HOVER": Param(self.reported_hover_thrust),
             "ANGLE_MAX": Param(round(math.degrees(vehicle.tilt_limit_rad) * 100.0), type=mavlink.MAV_PARAM_TYPE_INT16),
             "PILOT_SPEED_UP": Param(250.0),
             "ATC_ANG_RLL_P": Param(vehicle.attitude_p_roll_pitch_1_s),
@@ -96,7 +97,8 @@ class ArduCopter(Personality):
         v = core.vehicle
         t = min(max(thrust, 0.0), 1.0)
         if int(self.params["GUID_OPTIONS"].value) & 8:
-            return t / self.params["MOT_THST_HOVER"].value * v.weight_n
+            # the throttle drives the motors; MOT_THST_HOVER is only ArduCopter's belief of where hover is
+            return t / self.true_hover_thrust * v.weight_n
         climb = (t - 0.5) * 2.0 * self.params["PILOT_SPEED_UP"].value / 100.0  # climb rate, 0.5 holds
         return autopilot.climb_rate_thrust(climb, float(core.x[5]), v)
 

@@ -30,6 +30,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cut-uplink-at", type=float, metavar="T", help="fault injection: ignore everything received after T s of vehicle time")
     p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), default="builtin", help="which stack's face to show")
     p.add_argument("--wind", default="0,0,0", help="constant wind force x,y,z in N (model frame)")
+    p.add_argument("--hover-param-error", type=float, default=0.0, metavar="F",
+                   help="the hover-thrust parameter (MOT_THST_HOVER, MPC_THR_HOVER, HOVER_THR) reports (1+F) x the truth (default 0)")
     p.add_argument("--noise", type=float, default=0.0, help="position noise std (m); attitude noise is noise/10 rad")
     p.add_argument("--vehicle", help="vehicle TOML file with a [vehicle] table")
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
@@ -48,6 +50,8 @@ def config_from_args(args):
         raise InputError(f"--loss: must be in [0, 1), got {args.loss}")
     if not (args.delay_ms >= 0):
         raise InputError(f"--delay-ms: must be >= 0, got {args.delay_ms}")
+    if not (-0.5 < args.hover_param_error < 0.5):
+        raise InputError(f"--hover-param-error: must be within (-0.5, 0.5), got {args.hover_param_error:g}")
     start = parse_floats(args.start, "--start", (3, 4))
     wind = parse_floats(args.wind, "--wind", (3,))
     return SimConfig(
@@ -62,6 +66,7 @@ def config_from_args(args):
         delay_ms=args.delay_ms,
         autopilot=args.autopilot,
         wind_force_n=tuple(wind),
+        hover_param_error=args.hover_param_error,
         position_noise_m=args.noise,
         attitude_noise_rad=args.noise / 10.0,
         vehicle=load_vehicle_file(args.vehicle) if args.vehicle else Vehicle(),

@@ -22,6 +22,7 @@ class SimConfig:
     autopilot: str = "builtin"
     physics_hz: float = 500.0
     wind_force_n: tuple = (0.0, 0.0, 0.0)
+    hover_param_error: float = 0.0  # the hover-thrust parameter reports (1 + this) × the truth
     uplink_cut_s: float | None = None  # fault injection: drop everything received after this vehicle time
     position_noise_m: float = 0.0
     attitude_noise_rad: float = 0.0

@@ -11,9 +11,10 @@ from .px4 import PX4
 PERSONALITIES = {"builtin": Personality, "ardupilot": ArduCopter, "px4": PX4}
 
 
-def make_personality(name: str, vehicle) -> Personality:
-    """The face ``name`` (builtin, ardupilot, px4) of a vehicle with parameters ``vehicle``."""
+def make_personality(name: str, vehicle, hover_param_error: float = 0.0) -> Personality:
+    """The face ``name`` (builtin, ardupilot, px4) of a vehicle with parameters ``vehicle``;
+    its hover-thrust parameter reads (1 + ``hover_param_error``) × the truth."""
     cls = PERSONALITIES.get(name)
     if cls is None:
         raise InputError(f"--autopilot: unknown autopilot {name!r} (choose {', '.join(PERSONALITIES)})")
-    return cls(vehicle)
+    return cls(vehicle, hover_param_error)

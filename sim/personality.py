@@ -48,8 +48,12 @@ class Personality:
     land_mode = "LAND"
     offboard_mode = "OFFBOARD"
 
-    def __init__(self, vehicle) -> None:
+    def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:
         v = vehicle
+        #: the thrust that truly balances gravity (normalised); the physics use this one
+        self.true_hover_thrust = v.hover_thrust_fraction
+        #: what the hover-thrust parameter reports: (1 + error) × the truth (a mistuned vehicle)
+        self.reported_hover_thrust = (1.0 + hover_param_error) * v.hover_thrust_fraction
         self.params: dict[str, Param] = {
             "ATT_P_RP": Param(v.attitude_p_roll_pitch_1_s),
             "RATE_P_RP": Param(v.rate_p_roll_pitch_1_s),
@@ -57,7 +61,7 @@ class Personality:
             "RATE_P_Y": Param(v.rate_p_yaw_1_s),
             "TILT_MAX_DEG": Param(math.degrees(v.tilt_limit_rad)),
             "SP_TIMEOUT": Param(0.5),
-            "HOVER_THR": Param(v.hover_thrust_fraction, readonly=True),
+            "HOVER_THR": Param(self.reported_hover_thrust, readonly=True),
         }
 
     # -- parameters that feed the physics -------------------------------------------------

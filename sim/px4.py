@@ -41,9 +41,10 @@ class PX4(Personality):
     #: the stream needed before OFFBOARD: this many setpoints within the last second
     STREAM_MIN_COUNT = 3
 
-    def __init__(self, vehicle) -> None:
+    def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:
+        super().__init__(vehicle, hover_param_error)
         self.params = {
-            "MPC_THR_HOVER": Param(vehicle.hover_thrust_fraction),
+            "MPC_THR_HOVER": Param(self.reported_hover_thrust),
             "COM_OF_LOSS_T": Param(1.0),
             "MPC_TILTMAX_AIR": Param(math.degrees(vehicle.tilt_limit_rad)),
             "MC_ROLL_P": Param(vehicle.attitude_p_roll_pitch_1_s),
@@ -91,9 +92,10 @@ class PX4(Personality):
         return mavlink.MAV_RESULT_ACCEPTED, ""
 
     def thrust_newton(self, thrust: float, core) -> float:
-        """Raw normalised collective thrust, linear through MPC_THR_HOVER ↦ weight."""
+        """Raw normalised collective thrust, linear through the true hover thrust ↦ weight
+        (MPC_THR_HOVER is only PX4's belief of it, used by its own position control)."""
         v = core.vehicle
-        return min(max(thrust, 0.0), 1.0) / self.params["MPC_THR_HOVER"].value * v.weight_n
+        return min(max(thrust, 0.0), 1.0) / self.true_hover_thrust * v.weight_n
 
     def version(self) -> tuple[int, int]:
         _, caps = super().version()

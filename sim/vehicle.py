@@ -48,7 +48,7 @@ class SimVehicle:
         self.config = config
         self.system_id = config.system_id
         self.component_id = config.component_id
-        self.personality = make_personality(config.autopilot, config.vehicle)
+        self.personality = make_personality(config.autopilot, config.vehicle, config.hover_param_error)
         self.rng = np.random.default_rng(config.seed)
         self.counters = collections.Counter()
         self.physics = Physics(config.vehicle, config.start_nwu, config.ground_z_m, config.physics_hz, config.wind_force_n)

@@ -1,8 +1,10 @@
 """The regulator loop: one tick per fresh LOCAL_POSITION_NED — drain, estimate, control, send, log.
 
 Each tick: the state x in the model frame (:mod:`gcs_regulator.frames`), the exosystem's
-w(t) in closed form, u = u0 − K x + L w (eq. (16)–(18) with L = Γ + K Π), the attitude
-setpoint and thrust in the stack's meaning, one SET_ATTITUDE_TARGET out.  Nothing re-sends a
+w(t) in closed form, the disturbance estimate d̂ (:class:`~gcs_regulator.disturbance.DisturbanceObserver`,
+held while not flying or at an input limit), u = u0 − K x + L w + L_d d̂ (eq. (16)–(18) with
+L = Γ + K Π; docs/theory.md §7), the attitude setpoint and thrust in the stack's meaning,
+one SET_ATTITUDE_TARGET out.  Nothing re-sends a
 stale setpoint.  The phases (:mod:`.phases`) decide when the mission clock runs and ends.
 """
 
@@ -15,6 +17,7 @@ import time
 import numpy as np
 
 from .. import frames
+from ..disturbance import DisturbanceObserver, control, linear_acceleration
 from ..metrics import append_tick
 from .phases import PhaseLimits, Phases
 
@@ -28,6 +31,11 @@ def vehicle_state(link) -> np.ndarray:
     att = link.latest["ATTITUDE"]
     return frames.state_from_mavlink((pos.x, pos.y, pos.z), (pos.vx, pos.vy, pos.vz), (att.roll, att.pitch, att.yaw),
                                      (att.rollspeed, att.pitchspeed, att.yawspeed))
+
+
+def saturated(u, thrust_normalised: float, vehicle) -> bool:
+    """An input at its limit: the thrust clipped to [0, 1], or the attitude setpoint beyond the tilt limit."""
+    return not (0.0 < thrust_normalised < 1.0) or float(np.hypot(u[1], u[2])) > vehicle.tilt_limit_rad
 
 
 def run_loop(flight) -> str:
@@ -55,6 +63,11 @@ def _loop(flight) -> str:
     tau1 = flight.check.segments[0].dwell_time_exact_s if flight.check else 0.0
     phases = Phases(link, prof, PhaseLimits(float(exo.t_jumps_s[-1]), opts.hover_s, tau1, opts.max_error_m), flight.event)
     flight.phases = phases
+    # the observer predicts with the design's own linear model: then a constant residual is
+    # exactly what L_d cancels (the internal model principle), nonlinear effects included
+    observer = DisturbanceObserver(flight.dm, linear_acceleration(d)) if flight.dm is not None else None
+    d_hat = np.zeros(3)
+    was_saturated = False
     last_gc = time.monotonic()
     last_progress = time.monotonic()
     last_ms = None
@@ -83,8 +96,14 @@ def _loop(flight) -> str:
         w = exo(tt)[0]
         j = int(exo.segment_index(tt)[0])
         tau = float(exo.timer(tt)[0])
-        u = d.control(x, w)
+        frozen = not phases.flying or was_saturated  # no windup on the ground, before the mission, or at a limit
+        if observer is not None:
+            d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
+        u = control(d, flight.dm, x, w, d_hat)
         thrust = prof.thrust(float(u[0]), veh)
+        was_saturated = saturated(u, thrust, veh)
+        if observer is not None:
+            observer.applied(ms / 1000.0, x, u)
         q = frames.attitude_setpoint_to_mavlink(float(u[1]), float(u[2]), float(u[3]))
         link.send(link.conn.mav.set_attitude_target_encode(ms, link.target_system, link.target_component, 0b00000111, q.tolist(), 0.0, 0.0, 0.0, thrust))
         sent = time.monotonic()
@@ -100,12 +119,14 @@ def _loop(flight) -> str:
         rec = {"tick": tick, "time_boot_ms": ms, "t_mission_s": t_m, "segment": j, "tau": tau, "x": x.tolist(), "w": w.tolist(),
                "error": err.tolist(), "error_norm_m": float(np.linalg.norm(err)), "position_error_m": float(np.linalg.norm(err[:3])),
                "u": u.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": latency_ms,
-               "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3, "phase": phase}
+               "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3, "phase": phase,
+               "d_hat_m_s2": d_hat.tolist(), "estimator_frozen": bool(frozen)}
         flight.log.tick(rec)
         flight.log.pose(x)
         if flying:
             append_tick(flight.cols, rec)
             flight.last_tick = rec
+            flight.d_hat = d_hat
         last_ms = ms
         tick += 1
         if sent - last_gc > GC_PERIOD_S:  # the young generation only, in the slack after a send

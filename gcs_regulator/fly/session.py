@@ -19,6 +19,7 @@ import numpy as np
 
 from ..check import run_check
 from ..design import design
+from ..disturbance import disturbance_model
 from ..errors import LinkError, LinkTimeout
 from ..link import profiles
 from ..link.gcs import GroundLink
@@ -59,6 +60,7 @@ class FlyOptions:
     quiet: bool = False
     plan: bool = False
     lead_in: bool = False
+    disturbance_model: bool = True  # u = u0 − K x + L w + L_d d̂ with the online estimate (docs/theory.md §7)
 
 
 @dataclass
@@ -85,6 +87,8 @@ class FlightSummary:
     dwell_exact_s: list = field(default_factory=list)
     refused: bool = False
     log_error: str | None = None  # why the flight log is incomplete; None when whole
+    disturbance_model: bool = True
+    d_hat_final_m_s2: list = field(default_factory=list)  # the disturbance estimate at the end (NWU, m/s²)
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -112,6 +116,8 @@ class Flight:
                              poles=mission.design.poles if mission.design.gain == "place" else None)
         if mission.design.plant != "attitude" or mission.design.gain == "paper":
             self.say(f"fly: designing for the attitude plant (what SET_ATTITUDE_TARGET commands), not {mission.design.plant}/{mission.design.gain}")
+        self.dm = disturbance_model(self.design, mission.design.estimator_bandwidth_rad_s) if opts.disturbance_model else None
+        self.d_hat = np.zeros(3)
         self.exo = mission.exosystem()
         self.proc = None
         self.log = None
@@ -145,8 +151,11 @@ class Flight:
         d = self.design
         self.log.metadata("mission", {"name": self.mission.name, "source": self.mission.source, "n_segments": self.mission.n_segments,
                                       "permissible_error_m": self.mission.permissible_error_m})
-        self.log.metadata("design", {"plant": d.plant.name, "gain": d.gain, "alpha": d.alpha, "K": json.dumps(d.K.tolist()), "Pi": json.dumps(d.Pi.tolist()),
-                                     "Gamma": json.dumps(d.Gamma.tolist()), "L": json.dumps(d.L.tolist())})
+        meta = {"plant": d.plant.name, "gain": d.gain, "alpha": d.alpha, "K": json.dumps(d.K.tolist()), "Pi": json.dumps(d.Pi.tolist()),
+                "Gamma": json.dumps(d.Gamma.tolist()), "L": json.dumps(d.L.tolist()), "disturbance_model": self.dm is not None}
+        if self.dm is not None:
+            meta.update(L_d=json.dumps(self.dm.L_d.tolist()), estimator_bandwidth_rad_s=json.dumps(self.dm.bandwidth_rad_s.tolist()))
+        self.log.metadata("design", meta)
         self.log.metadata("vehicle", {k: repr(v) for k, v in asdict(self.mission.vehicle).items()})
         try:
             with open(self.mission.source, "rb") as fh:
@@ -188,7 +197,7 @@ class Flight:
         self.say(f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall")
         if self.opts.plan and not self._replan(x0):
             return False
-        self.check = run_check(self.mission, self.design, x0)
+        self.check = run_check(self.mission, self.design, x0, disturbance_model=self.dm or False)
         if not self.opts.quiet:
             print(format_check(self.check), file=sys.stderr)
         self.log.attachment("check.json", "application/json", json.dumps(self.check.to_json()).encode())
@@ -272,7 +281,8 @@ class Flight:
             completed=reason == "completed", reason=reason, **asdict(m),
             log=self.log.path if self.log else "", autopilot=self.profile.name if self.profile else "?",
             check_feasible=bool(self.check.feasible) if self.check else False,
-            dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused)
+            dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused,
+            disturbance_model=self.dm is not None, d_hat_final_m_s2=[float(v) for v in self.d_hat])
 
     def close(self, summary: FlightSummary | None = None) -> None:
         """Write the summary into the log, close log and link, stop the built-in vehicle.

@@ -25,7 +25,10 @@ class Profile:
 
     def prepare(self, link, vehicle, set_params: bool, say) -> None:
         """Read (and possibly set) the parameters the flight depends on; raise LinkError if wrong."""
-        self.hover_thrust = vehicle.hover_thrust_fraction
+        self.hover_thrust = link.param_get("HOVER_THR")
+        if not 0.0 < self.hover_thrust < 1.0:
+            raise LinkError(f"builtin parameter HOVER_THR = {self.hover_thrust:g} is not a hover thrust in (0, 1)")
+        say(f"builtin: HOVER_THR = {self.hover_thrust:.4f}")
 
     def is_offboard(self, hb) -> bool:
         return hb is not None and hb.custom_mode == self.offboard[1]

@@ -1,0 +1,156 @@
+"""Constant disturbances: the internal model the paper lacks (docs/theory.md §7).
+
+A constant acceleration d ∈ R³ (m/s²) on the velocity states, ẋ = A x + B (u − u0) + E d,
+ḋ = 0, is rejected exactly by the augmented Francis solution
+
+    A Π_d + B Γ_d + E = 0,   C Π_d = 0,   L_d = Γ_d + K Π_d,   u = u0 − K x + L w + L_d d̂,
+
+with d̂ from a reduced-order disturbance observer of bandwidth Λ (d̂′ = Λ (d − d̂)).  In error
+coordinates x̃ = x − Π w − Π_d d, d̃ = d − d̂ the closed loop is linear and autonomous:
+
+    x̃′ = A1 x̃ − B L_d d̃,   d̃′ = −Λ d̃,
+
+which the robust dwell time analyses over the 8 vertices of a disturbance box.  Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .design import Design, check_non_resonance
+from .errors import DesignError
+
+#: the velocity states ẋ, ẏ, ż (x2, x4, x6) where a constant acceleration enters
+VELOCITY_STATES = (1, 3, 5)
+#: default estimator bandwidth (rad/s, per axis): faster than the regulators' slowest modes
+#: (α 1.27–1.8), slow enough to keep 2 cm/s of velocity noise below 0.2 m/s² of estimate noise
+DEFAULT_BANDWIDTH_RAD_S = (2.0, 2.0, 2.0)
+#: default box of constant disturbance accelerations (m/s²): ~6 % hover-thrust error, a few m/s of wind
+DEFAULT_BOX_M_S2 = (0.5, 0.5, 0.6)
+
+
+def disturbance_input(n: int) -> np.ndarray:
+    """E (n × 3): the columns of the velocity states."""
+    E = np.zeros((n, 3))
+    E[list(VELOCITY_STATES), [0, 1, 2]] = 1.0
+    return E
+
+
+@dataclass(frozen=True)
+class DisturbanceModel:
+    """The internal model of constant disturbances for one design."""
+
+    E: np.ndarray = field(repr=False)  # (n, 3)
+    Pi_d: np.ndarray = field(repr=False)  # (n, 3)
+    Gamma_d: np.ndarray = field(repr=False)  # (m, 3)
+    L_d: np.ndarray = field(repr=False)  # (m, 3) = Γ_d + K Π_d
+    bandwidth_rad_s: np.ndarray  # Λ, (3,)
+    residual: float  # ‖A Π_d + B Γ_d + E‖ + ‖C Π_d‖
+
+    @property
+    def estimator_poles(self) -> np.ndarray:
+        """The observer's poles −Λ (1/s)."""
+        return -self.bandwidth_rad_s
+
+
+def disturbance_model(design: Design, bandwidth_rad_s=DEFAULT_BANDWIDTH_RAD_S) -> DisturbanceModel:
+    """Solve A Π_d + B Γ_d = −E, C Π_d = 0 for ``design`` (non-resonance at λ = 0 checked)."""
+    A, B, C = design.plant.A, design.plant.B, design.plant.C
+    n, m = B.shape
+    p = C.shape[0]
+    lam = np.asarray(bandwidth_rad_s, float).reshape(-1)
+    if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam <= 0):
+        raise DesignError(f"estimator bandwidth: need 3 positive numbers (rad/s), got {bandwidth_rad_s!r}")
+    check_non_resonance(A, B, C, np.zeros((1, 1)))
+    E = disturbance_input(n)
+    M = np.block([[A, B], [C, np.zeros((p, m))]])
+    rhs = np.vstack([-E, np.zeros((p, 3))])
+    sol = np.linalg.solve(M, rhs) if m == p else np.linalg.lstsq(M, rhs, rcond=None)[0]
+    Pi_d, Gamma_d = sol[:n], sol[n:]
+    res = float(np.linalg.norm(A @ Pi_d + B @ Gamma_d + E) + np.linalg.norm(C @ Pi_d))
+    return DisturbanceModel(E, Pi_d, Gamma_d, Gamma_d + design.K @ Pi_d, lam, res)
+
+
+def error_system(design: Design, dm: DisturbanceModel | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The closed loop's error system ξ′ = A_a ξ, e = C_a ξ + c, and the matrix that maps d to ξ(0).
+
+    With the internal model, ξ = [x̃; d̃] (x̃ = x − Π w − Π_d d, d̃ = d − d̂), A_a = [[A1, −B L_d],
+    [0, −Λ]], and ξ(0) = [ε0; 0] + [−Π_d; I] d for d̂(0) = 0.  Without it (the paper's
+    regulator) x̃ = x − Π w obeys x̃′ = A1 x̃ + E d: that case is returned as (A1, C, E) and
+    handled with a steady offset (see :func:`vertex_errors`).
+    """
+    n = design.A1.shape[0]
+    if dm is None:
+        return design.A1, design.plant.C, disturbance_input(n)
+    B = design.plant.B
+    Aa = np.block([[design.A1, -B @ dm.L_d], [np.zeros((3, n)), -np.diag(dm.bandwidth_rad_s)]])
+    Ca = np.hstack([design.plant.C, np.zeros((design.plant.C.shape[0], 3))])
+    Ma = np.vstack([-dm.Pi_d, np.eye(3)])
+    return Aa, Ca, Ma
+
+
+def box_vertices(box_m_s2) -> np.ndarray:
+    """The 8 vertices (±a_x, ±a_y, ±a_z) of a box of constant accelerations (fewer when an a_i is 0)."""
+    a = np.asarray(box_m_s2, float)
+    corners = {tuple(s * a) for s in itertools.product((-1.0, 1.0), repeat=3)}
+    return np.array(sorted(corners))
+
+
+def steady_offset(design: Design, d: np.ndarray) -> np.ndarray:
+    """The plain regulator's steady output error under constant d: c = −C A1⁻¹ E d (rows of d)."""
+    E = disturbance_input(design.A1.shape[0])
+    return -(design.plant.C @ np.linalg.solve(design.A1, E @ np.atleast_2d(d).T)).T
+
+
+def control(design: Design, dm: DisturbanceModel | None, x, w, d_hat) -> np.ndarray:
+    """u = u0 − K x + L w + L_d d̂ (the plain regulator when ``dm`` is None)."""
+    u = design.control(x, w)
+    return u if dm is None else u + dm.L_d @ np.asarray(d_hat, float)
+
+
+def linear_acceleration(design: Design):
+    """The model's translational acceleration E⁺ (A x + B (u − u0)) — the observer's prediction."""
+    A, B, u0 = design.plant.A, design.plant.B, design.plant.u_trim
+    rows = list(VELOCITY_STATES)
+
+    def accel(x, u):
+        return A[rows] @ x + B[rows] @ (np.asarray(u, float) - u0)
+
+    return accel
+
+
+class DisturbanceObserver:
+    """The reduced-order disturbance observer of docs/theory.md §7, sampled.
+
+    Between two samples (interval h) the measured velocity change, less what the model
+    predicts from the state and the input held over the interval (trapezoid of the two
+    ends), is the residual acceleration r; the estimate follows d̂′ = Λ (r − d̂) exactly
+    over h: d̂ ← d̂ + (1 − e^{−Λ h}) (r − d̂).  For a constant d on the model, r = d and
+    d̂ → d with the time constants 1/Λ, no velocity derivative taken.  :meth:`update` with
+    ``frozen=True`` (on the ground, disarmed, saturated) holds d̂: no windup.
+    """
+
+    def __init__(self, dm: DisturbanceModel, accel) -> None:
+        self.bandwidth = np.asarray(dm.bandwidth_rad_s, float)
+        self.accel = accel  # accel(x, u) → (3,) m/s², the model's translational acceleration
+        self.d_hat = np.zeros(3)
+        self._last: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, x, u applied from t)
+
+    def update(self, t_s: float, x, frozen: bool = False) -> np.ndarray:
+        """The estimate at time ``t_s`` (s) from the state ``x`` measured then."""
+        x = np.asarray(x, float)
+        if self._last is not None and not frozen:
+            t0, x0, u0 = self._last
+            h = t_s - t0
+            if h > 0:
+                predicted = 0.5 * (self.accel(x0, u0) + self.accel(x, u0))
+                r = (x[list(VELOCITY_STATES)] - x0[list(VELOCITY_STATES)]) / h - predicted
+                self.d_hat = self.d_hat + (1.0 - np.exp(-self.bandwidth * h)) * (r - self.d_hat)
+        return self.d_hat
+
+    def applied(self, t_s: float, x, u) -> None:
+        """The input ``u`` sent at ``t_s`` (held until the next sample) with the state it answered."""
+        self._last = (t_s, np.array(x, float), np.array(u, float))

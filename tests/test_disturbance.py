@@ -1,0 +1,139 @@
+"""The internal model of constant disturbances (docs/theory.md §7): Francis, rejection,
+the observer, and the robust dwell time over a box."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from numpy.testing import assert_allclose
+
+from conftest import X01
+from gcs_regulator.check import run_check
+from gcs_regulator.design import design
+from gcs_regulator.disturbance import (DisturbanceObserver, box_vertices, control, disturbance_input, disturbance_model, error_system,
+                                       linear_acceleration)
+from gcs_regulator.dwell import Modes, dwell_times
+from gcs_regulator.plants import make_plant
+from gcs_regulator.vehicle import Vehicle
+
+OTHER = Vehicle(mass_kg=1.7, inertia_xx_kg_m2=0.02, inertia_zz_kg_m2=0.03, arm_length_m=0.3)
+
+
+@pytest.mark.parametrize("plant", ["rotor", "attitude"])
+@pytest.mark.parametrize("vehicle", [Vehicle(), OTHER])
+def test_augmented_francis_residuals(plant, vehicle):
+    d = design(make_plant(plant, vehicle))
+    dm = disturbance_model(d)
+    A, B, C = d.plant.A, d.plant.B, d.plant.C
+    assert np.linalg.norm(A @ dm.Pi_d + B @ dm.Gamma_d + dm.E) < 1e-9
+    assert np.linalg.norm(C @ dm.Pi_d) < 1e-9
+    assert_allclose(dm.L_d, dm.Gamma_d + d.K @ dm.Pi_d, atol=0)
+
+
+@pytest.mark.parametrize("plant,gain", [("rotor", "lqr"), ("attitude", "lqr"), ("rotor", "paper")])
+def test_exact_estimate_rejects_any_constant_disturbance(plant, gain):
+    """With d̂ = d the linear closed loop (hover target, w = 0) settles with zero output error:
+    simulated by the matrix exponential over 60 s, from rest at the origin."""
+    d = design(make_plant(plant), gain)
+    dm = disturbance_model(d)
+    A1, B, C, E = d.A1, d.plant.B, d.plant.C, dm.E
+    rng = np.random.default_rng(7)
+    for dist in rng.uniform(-1, 1, size=(5, 3)):
+        forcing = E @ dist + B @ dm.L_d @ dist  # u − u0 = −K x + L_d d
+        Z = sla.expm(np.block([[A1, forcing[:, None]], [np.zeros((1, 13))]]) * 60.0)
+        x = Z[:12, 12]  # x(60) from x(0) = 0
+        assert np.linalg.norm(C @ x) < 1e-9
+        # without the internal model it settles off the path: −C A1⁻¹ E d
+        assert np.linalg.norm(C @ np.linalg.solve(A1, E @ dist)) > 1e-3
+
+
+def test_observer_converges_on_the_linear_plant():
+    """50 Hz samples of the linear plant under a constant d, the regulator holding hover:
+    the sampled observer's estimate reaches d within 1e-6 m/s² once the loop has settled (10 s)."""
+    d = design(make_plant("attitude"))
+    dm = disturbance_model(d, (2.0, 3.0, 4.0))
+    obs = DisturbanceObserver(dm, linear_acceleration(d))
+    dist = np.array([0.3, -0.2, 0.5])
+    A, B, E, u0 = d.plant.A, d.plant.B, dm.E, d.plant.u_trim
+    h = 0.02
+    x = np.zeros(12)
+    w = np.zeros(16)
+    Ad = sla.expm(np.block([[A, B, E], [np.zeros((7, 19))]]) * h)
+    for k in range(int(10.0 / h)):
+        dh = obs.update(k * h, x)
+        u = control(d, dm, x, w, dh)
+        obs.applied(k * h, x, u)
+        z = Ad @ np.concatenate([x, u - u0, dist])  # exact zero-order hold over h
+        x = z[:12]
+    assert_allclose(obs.update(10.0, x), dist, atol=1e-6)
+    assert np.linalg.norm(d.plant.C @ x) < 1e-4  # and the error goes with it
+
+
+def test_observer_frozen_holds_the_estimate():
+    d = design(make_plant("attitude"))
+    dm = disturbance_model(d)
+    obs = DisturbanceObserver(dm, linear_acceleration(d))
+    x = np.zeros(12)
+    obs.update(0.0, x)
+    obs.applied(0.0, x, d.plant.u_trim + np.array([1.0, 0, 0, 0]))  # 1 N more thrust, but on the ground: no climb
+    assert_allclose(obs.update(0.02, x, frozen=True), 0.0)
+    assert obs.update(0.04, x)[2] != 0.0  # not frozen: the missing climb reads as a disturbance
+
+
+@pytest.fixture(scope="module")
+def attitude_design():
+    return design(make_plant("attitude"))
+
+
+def test_robust_dwell_is_the_max_over_vertices_and_no_interior_d_exceeds_it(paper_mission, attitude_design):
+    d = attitude_design
+    box = (0.5, 0.5, 0.6)
+    r = run_check(paper_mission, d, X01, disturbance_m_s2=box)
+    dm = disturbance_model(d, paper_mission.design.estimator_bandwidth_rad_s)
+    Aa, Ca, M = error_system(d, dm)
+    modes = Modes.of(Aa, Ca)
+    eps_s = paper_mission.permissible_error_m
+    eps0 = X01 - d.Pi @ paper_mission.exosystem().w0[0]
+    xi = np.concatenate([eps0, np.zeros(3)])
+    vertex = dwell_times(modes, Ca, xi + box_vertices(box) @ M.T, eps_s).exact_s
+    assert r.segments[0].dwell_time_robust_s == pytest.approx(float(np.max(vertex)), abs=1e-12)
+    grid = np.array(list(itertools.product(*(np.linspace(-a, a, 7) for a in box))))
+    inner = dwell_times(modes, Ca, xi + grid @ M.T, eps_s).exact_s
+    assert np.max(inner) <= r.segments[0].dwell_time_robust_s + 1e-9
+    assert r.segments[0].dwell_time_robust_s > r.segments[0].dwell_time_exact_s
+
+
+def test_robust_at_least_exact_and_equal_for_a_zero_box(paper_mission, attitude_design):
+    r = run_check(paper_mission, attitude_design, X01)
+    z = run_check(paper_mission, attitude_design, X01, disturbance_m_s2=(0, 0, 0))
+    for s, s0 in zip(r.segments, z.segments):
+        assert s.dwell_time_robust_s >= s.dwell_time_exact_s - 1e-12
+        assert s0.dwell_time_robust_s == s0.dwell_time_exact_s
+        assert s0.dwell_time_exact_s == s.dwell_time_exact_s
+
+
+def test_plain_regulator_robust_dwell_is_infinite_when_its_steady_error_reaches_eps(paper_mission, attitude_design):
+    """Without the internal model a 0.6 m/s² box holds the error off the path for ever (the
+    verdict says so); a box small enough to stay under eps_s gets a finite, exact answer."""
+    d = attitude_design
+    r = run_check(paper_mission, d, X01, disturbance_model=False)
+    assert not r.feasible and all(np.isinf(s.dwell_time_robust_s) for s in r.segments)
+    tiny = (1e-4, 1e-4, 1e-4)
+    r2 = run_check(paper_mission, d, X01, disturbance_m_s2=tiny, disturbance_model=False)
+    s = r2.segments[0]
+    assert np.isfinite(s.dwell_time_robust_s) and s.dwell_time_robust_s >= s.dwell_time_exact_s
+    # independent: dense time grid of the exact affine response at the vertices, last crossing
+    E = disturbance_input(12)
+    A1, C = d.A1, d.plant.C
+    eps0 = X01 - d.Pi @ paper_mission.exosystem().w0[0]
+    t = np.arange(0.0, 20.0, 1e-3)
+    worst = 0.0
+    for v in box_vertices(tiny):
+        f = np.linalg.solve(A1, E @ v)
+        y = np.array([C @ (sla.expm(A1 * tk) @ (eps0 + f) - f) for tk in t[::20]])
+        above = np.nonzero(np.linalg.norm(y, axis=1) >= paper_mission.permissible_error_m)[0]
+        worst = max(worst, t[::20][above[-1]] if len(above) else 0.0)
+    assert abs(s.dwell_time_robust_s - worst) < 0.02 + 1e-9  # the 20 ms grid of the reference
