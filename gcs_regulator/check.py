@@ -38,6 +38,7 @@ class SegmentCheck:
     dwell_time_bound_s: float
     dwell_time_exact_s: float
     dwell_time_robust_s: float  # the largest exact dwell time over the disturbance box's vertices
+    dwell_time_robust_bound_s: float  # the largest modal bound over the vertices: rigorous for the whole box
     available_s: float
     peak_error_m: float
     peak_tilt_rad: float
@@ -100,6 +101,7 @@ class CheckReport:
                     "dwell_time_bound_s": s.dwell_time_bound_s,
                     "dwell_time_exact_s": s.dwell_time_exact_s,
                     "dwell_time_robust_s": _finite_or_none(s.dwell_time_robust_s),
+                    "dwell_time_robust_bound_s": _finite_or_none(s.dwell_time_robust_bound_s),
                     "available_s": s.available_s,
                     "feasible": s.feasible,
                     "bound_feasible": s.bound_feasible,
@@ -170,8 +172,10 @@ def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple
     return tilt, hi, lo, warn
 
 
-def robust_dwell_times(design: Design, dm: DisturbanceModel | None, eps0s: list, durations_s: list, box_m_s2, eps_s: float) -> np.ndarray:
-    """The robust dwell time of every segment: the largest exact dwell time over the box's vertices.
+def robust_dwell_times(design: Design, dm: DisturbanceModel | None, eps0s: list, durations_s: list, box_m_s2,
+                       eps_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The robust dwell time of every segment: the largest exact dwell time over the box's vertices,
+    and the largest modal bound over them (the bound is convex in d too: rigorous for the box).
 
     The error is affine in d and its norm convex, so the supremum over the box is attained at
     a vertex for every t (docs/theory.md §7): the result is exact, not a bound.  ``eps0s``
@@ -184,13 +188,15 @@ def robust_dwell_times(design: Design, dm: DisturbanceModel | None, eps0s: list,
     Aa, Ca, Ma = error_system(design, dm)
     modes = Modes.of(Aa, Ca)
     out = np.zeros(len(eps0s))
+    bound = np.zeros(len(eps0s))
     if dm is not None:
         M = Ma  # ξ(0) = ξ_nominal + M d
         for j, eps0 in enumerate(eps0s):
             xi = np.concatenate([eps0, np.zeros(3)])
-            out[j] = float(np.max(dwell_times(modes, Ca, xi + verts @ M.T, eps_s).exact_s))
+            r = dwell_times(modes, Ca, xi + verts @ M.T, eps_s)
+            out[j], bound[j] = float(np.max(r.exact_s)), float(np.max(r.bound_s))
             M = sla.expm(Aa * durations_s[j]) @ M
-        return out
+        return out, bound
     # the plain regulator: x̃(t) = e^{A1 t}(x̃0 + A1⁻¹ E d) − A1⁻¹ E d
     E = Ma
     A1inv_E = np.linalg.solve(design.A1, E)
@@ -198,9 +204,10 @@ def robust_dwell_times(design: Design, dm: DisturbanceModel | None, eps0s: list,
     N = np.zeros_like(E)  # x̃0 = ε0 + N d
     for j, eps0 in enumerate(eps0s):
         rows = eps0 + verts @ (N + A1inv_E).T
-        out[j] = float(np.max(dwell_times(modes, Ca, rows, eps_s, offset=offset).exact_s))
+        r = dwell_times(modes, Ca, rows, eps_s, offset=offset)
+        out[j], bound[j] = float(np.max(r.exact_s)), float(np.max(r.bound_s))
         N = sla.expm(design.A1 * durations_s[j]) @ (N + A1inv_E) - A1inv_E
-    return out
+    return out, bound
 
 
 def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: float = 0.02, *,
@@ -243,9 +250,9 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
     else:
         dm = disturbance_model or None
     if any(box):
-        robust = robust_dwell_times(design, dm, eps_list, [seg.duration_s for seg in segments], box, eps_s)
+        robust, robust_bound = robust_dwell_times(design, dm, eps_list, [seg.duration_s for seg in segments], box, eps_s)
     else:
-        robust = res.exact_s
+        robust, robust_bound = res.exact_s, res.bound_s
     paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
     checks = []
     for j, o in enumerate(out):
@@ -272,6 +279,7 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
                 dwell_time_bound_s=float(res.bound_s[j]),
                 dwell_time_exact_s=float(res.exact_s[j]),
                 dwell_time_robust_s=float(robust[j]),
+                dwell_time_robust_bound_s=float(robust_bound[j]),
                 available_s=seg.duration_s,
                 peak_error_m=float(res.peak_error_m[j]),
                 peak_tilt_rad=o["tilt"],

@@ -20,8 +20,8 @@ def _num(v, fmt: str, missing: str = "not reached") -> str:
 
 
 # ---------------------------------------------------------------- design
-def format_design(d) -> str:
-    """The design: plant, gain, α, eigenvalues of A − BK, the nonzero Π and Γ entries."""
+def format_design(d, dm=None) -> str:
+    """The design: plant, gain, α, eigenvalues of A − BK, the nonzero Π and Γ entries (and L_d)."""
     rows = [f"design: plant {d.plant.name} (inputs {', '.join(d.plant.input_names)}), gain {d.gain}",
             f"alpha = {d.alpha:.6f}  (slowest closed-loop eigenvalue {-d.alpha:.6f})", "eigenvalues of A - B K:"]
     rows += [f"  {z.real:12.6f} {z.imag:+12.6f}j" for z in d.eigenvalues]
@@ -29,26 +29,35 @@ def format_design(d) -> str:
         rows.append(f"nonzero entries of {name} (1-based):")
         rows += [f"  {name}({i + 1},{j + 1}) = {M[i, j]: .6g}" for i, j in np.argwhere(np.abs(M) > 1e-12)]
     rows.append(f"residuals: ||A Pi + B Gamma - Pi S|| = {d.residuals['sylvester']:.3g}, ||C Pi - Q|| = {d.residuals['output']:.3g}")
+    if dm is not None:
+        rows.append("disturbance model (u += L_d d_hat; d = constant accelerations on x', y', z'), nonzero entries of L_d (1-based):")
+        rows += [f"  L_d({i + 1},{j + 1}) = {dm.L_d[i, j]: .6g}" for i, j in np.argwhere(np.abs(dm.L_d) > 1e-12)]
+        rows.append(f"estimator poles {', '.join(f'{p:g}' for p in dm.estimator_poles)} 1/s; residual ||A Pi_d + B Gamma_d + E|| + ||C Pi_d|| = {dm.residual:.3g}")
     return "\n".join(rows)
 
 
 # ---------------------------------------------------------------- check
 def format_check(report) -> str:
     """The pre-flight check as a table, one row per segment, and the verdict."""
+    box = ", ".join(f"{v:g}" for v in report.disturbance_m_s2)
+    model = "with the internal model of constant disturbances" if report.disturbance_model else "plain regulator (no disturbance model)"
     rows = [f"mission {report.mission.name}: {report.mission.n_segments} segments, eps_s = {report.mission.permissible_error_m:g} m; "
-            f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.4f}"]
-    hdr = f"{'seg':>3} {'t_j':>7} {'|C e0|':>9} {'|e0|':>9} {'tau paper':>9} {'bound':>8} {'exact':>8} {'avail':>7} {'peak err':>9} {'tilt':>6}  verdict"
+            f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.4f}; {model}, disturbance box ±[{box}] m/s²"]
+    hdr = (f"{'seg':>3} {'t_j':>7} {'|C e0|':>9} {'|e0|':>9} {'tau paper':>9} {'bound':>8} {'exact':>8} {'robust':>8} {'avail':>7} "
+           f"{'peak err':>9} {'tilt':>6}  verdict")
     rows += [hdr, "-" * len(hdr)]
     for s in report.segments:
         rows.append(
             f"{s.index:>3} {s.t_start_s:>7.2f} {s.initial_error_norm:>9.4g} {s.initial_state_error_norm:>9.4g} {s.dwell_time_paper_s:>9.4f} "
-            f"{s.dwell_time_bound_s:>8.3f} {s.dwell_time_exact_s:>8.3f} {s.available_s:>7.2f} {s.peak_error_m:>9.4g} {math.degrees(s.peak_tilt_rad):>5.1f}°  "
+            f"{s.dwell_time_bound_s:>8.3f} {s.dwell_time_exact_s:>8.3f} {_num(s.dwell_time_robust_s, '8.3f', 'never'):>8} {s.available_s:>7.2f} "
+            f"{s.peak_error_m:>9.4g} {math.degrees(s.peak_tilt_rad):>5.1f}°  "
             f"{'PASS' if s.feasible else 'FAIL'}{'' if s.bound_feasible else ' (bound exceeds)'}"
         )
         rows += [f"      warning: {w}" for w in s.warnings]
     rows.append(f"largest first-segment initial error along this start direction: paper formula {_num(report.max_initial_error_paper_m, '.4g', 'unbounded')} m, "
                 f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m")
-    rows.append("tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s")
+    rows.append("tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s; "
+                "robust: the exact time for the worst constant disturbance in the box (the verdict)")
     bad = [s.index for s in report.segments if not s.feasible]
     rows.append("verdict: FEASIBLE — every segment reaches eps_s within its time" if not bad
                 else f"verdict: INFEASIBLE — segment(s) {', '.join(map(str, bad))} cannot reach eps_s in the time allowed")
@@ -128,9 +137,10 @@ def format_replay(r: dict) -> str:
                      f"latency p50 {_num(m['latency_p50_ms'], '.2f')} ms p99 {_num(m['latency_p99_ms'], '.2f')} ms, jitter {_num(m['jitter_ms'], '.2f')} ms")
         lines.append(f"tracking: waypoint errors [{', '.join(f'{e:.4f}' for e in m['waypoint_errors_m'])}] m; after the first dwell time "
                      f"max {_num(m['max_error_after_dwell_m'], '.4f')} m, RMS {_num(m['rms_error_after_dwell_m'], '.4f')} m")
-        lines.append(f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}")
+        lines.append(f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'robust':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}")
         for s in r["segments"]:
-            lines.append(f"{s['index']:>4} {s['arrival_s']:>8.3f} {s['predicted_exact_s']:>8.3f} {_num(s['predicted_bound_s'], '8.3f', '-'):>8} {s['max_error_m']:>9.4f} "
+            lines.append(f"{s['index']:>4} {s['arrival_s']:>8.3f} {s['predicted_exact_s']:>8.3f} {_num(s['predicted_bound_s'], '8.3f', '-'):>8} "
+                         f"{_num(s.get('predicted_robust_s'), '8.3f', 'never'):>8} {s['max_error_m']:>9.4f} "
                          f"{s['rms_error_m']:>9.4f} {_num(s['waypoint_error_m'], '9.4f', '-'):>9}")
         lines += [f"event {e['kind']}: {e['text']}" for e in r["events"] if e["kind"] in ("failsafe", "refused", "forced", "hold", "land", "disarmed")]
         lines += [f"DISAGREES WITH THE CHECK: {f}" for f in r["flags"]]

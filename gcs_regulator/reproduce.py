@@ -15,6 +15,7 @@ import numpy as np
 
 from .check import run_check
 from .design import Design, design
+from .disturbance import disturbance_input, disturbance_model
 from .mission import Mission
 from .plants import make_plant
 from .simulate import SimResult, simulate
@@ -93,7 +94,7 @@ def table1(mission: Mission, d: Design, dt: float = 1e-3) -> list[Table1Row]:
     rows = []
     for norm in TABLE1_NORMS:
         x0 = d.Pi @ w01 + norm * direction
-        chk = run_check(mission, d, x0)
+        chk = run_check(mission, d, x0, disturbance_m_s2=(0.0, 0.0, 0.0), disturbance_model=False)
         s = chk.segments[0]
         lin = simulate(mission, d, x0, model="linear", dt=dt, n_segments=1, record_every=1)
         non = simulate(mission, d, x0, model="nonlinear", dt=dt, n_segments=1, record_every=1)
@@ -119,15 +120,18 @@ def _display_path(path: str) -> str:
         return Path(path).name
 
 
-def steady_error_m(d: Design, hover_thrust_error: float = 0.06) -> float:
-    """The plain regulator's steady output error (m) under a hover-thrust error (linear model).
+def steady_error_m(d: Design, hover_thrust_error: float = 0.06, with_disturbance_model: bool = False) -> float:
+    """The steady output error (m) under a hover-thrust error, linear closed loop.
 
-    A thrust-scale error F is a constant vertical acceleration F·g on ż; the closed loop
-    settles where A1 x̃ = −E d, so the steady output error is ‖C A1⁻¹ E d‖."""
-    n = d.plant.A.shape[0]
-    e = np.zeros(n)
-    e[5] = hover_thrust_error * d.plant.vehicle.gravity_m_s2  # the acceleration enters ż (x6)
-    return float(np.linalg.norm(d.plant.C @ np.linalg.solve(d.plant.A - d.plant.B @ d.K, -e)))
+    A thrust-scale error F is a constant vertical acceleration F·g on ż.  The plain regulator
+    settles where A1 x = −E d; with the internal model the estimate converges to d
+    (d̃′ = −Λ d̃) and the loop settles where A1 x = −(E + B L_d) d (docs/theory.md §7)."""
+    e = np.zeros(3)
+    e[2] = hover_thrust_error * d.plant.vehicle.gravity_m_s2
+    forcing = disturbance_input(d.A1.shape[0]) @ e
+    if with_disturbance_model:
+        forcing = forcing + d.plant.B @ disturbance_model(d).L_d @ e
+    return float(np.linalg.norm(d.plant.C @ np.linalg.solve(d.A1, -forcing)))
 
 
 def write_report(mission: Mission, out_dir: str, dt: float = 1e-3, progress=print) -> str:
@@ -148,7 +152,7 @@ def write_report(mission: Mission, out_dir: str, dt: float = 1e-3, progress=prin
     for tag, d in designs:
         label = f"{d.plant.name}/{d.gain}"
         progress(f"reproduce: {tag} design ({label}) ...")
-        chk = run_check(mission, d, X01)
+        chk = run_check(mission, d, X01, disturbance_m_s2=(0.0, 0.0, 0.0), disturbance_model=False)  # the paper's regulator
         lin = simulate(mission, d, X01, model="linear", dt=dt, hold_s=10.0)
         non = simulate(mission, d, X01, model="nonlinear", dt=dt, hold_s=10.0)
         rows = table1(mission, d, dt)
@@ -179,8 +183,9 @@ def write_report(mission: Mission, out_dir: str, dt: float = 1e-3, progress=prin
             md.append(f"The paper's arrival column sits within 2 ms of its own τ_D; with its printed K the linear system arrives at {first.arrival_linear_s:.2f} s "
                       f"for {first.norm_m:g} m (the slowest eigenvalue is {-d.alpha:.4f}, not -1), so that column cannot be reproduced from the printed gain.")
         md += ["The paper's 'final error' column is ≈ eps_s, i.e. the error at τ_D, which is what the ‖ε‖-at-τ_D columns show.", "",
-               f"Under a 6 % hover-thrust error (a constant {0.06 * d.plant.vehicle.gravity_m_s2:.3f} m/s² on ż) this regulator settles "
-               f"{steady_error_m(d):.4f} m off the path (linear model): the paper's regulator has no internal model of constant disturbances.", ""]
+               f"Steady error under a 6 % hover-thrust error (a constant {0.06 * d.plant.vehicle.gravity_m_s2:.3f} m/s² on ż), linear model: "
+               f"plain regulator {steady_error_m(d):.4f} m, with the disturbance model {steady_error_m(d, with_disturbance_model=True):.2g} m "
+               "(docs/theory.md §7; the tables above use the paper's plain regulator).", ""]
         md += ["### Dwell time of every jump (from x01)", "",
                "| j | t_j | ‖ε0‖ state | τ paper (α design) | bound | exact | available | peak ‖ε‖ after jump | paper |", "|---|---|---|---|---|---|---|---|---|"]
         for s in chk.segments:

@@ -84,8 +84,8 @@ def _limits_ok(report, design: Design, margin: float, lead_in_dwell_s: float | N
     if lead_in_dwell_s is not None and report.segments[0].dwell_time_exact_s > lead_in_dwell_s:
         return False, f"lead-in: first dwell {report.segments[0].dwell_time_exact_s:.2f} s above {lead_in_dwell_s:g} s"
     for s in report.segments:
-        if s.dwell_time_exact_s * (1.0 + margin) > s.available_s:
-            return False, f"segment {s.index}: exact dwell {s.dwell_time_exact_s:.2f} s (+{margin:.0%}) exceeds its {s.available_s:.2f} s"
+        if s.dwell_time_robust_s * (1.0 + margin) > s.available_s:  # the check's verdict: robust over the disturbance box
+            return False, f"segment {s.index}: robust dwell {s.dwell_time_robust_s:.2f} s (+{margin:.0%}) exceeds its {s.available_s:.2f} s"
         if s.peak_tilt_rad > v.tilt_limit_rad:
             return False, f"segment {s.index}: peak tilt {np.degrees(s.peak_tilt_rad):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg"
         if design.plant.name == "rotor":

@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 
 from ..check import run_check
+from ..errors import InputError
 from ..mission_file import load_mission
 from ..plots import check_figure
 from ..report import format_check
+from ..validate import parse_floats
 from .common import add_design_args, mission_design, parse_start
 
 
@@ -16,6 +18,11 @@ def add_parser(sub) -> None:
     p.add_argument("mission", help="mission TOML file")
     p.add_argument("--start", help="start state x,y,z[,yaw] in the model frame (NWU, m, rad), or all 12 states")
     add_design_args(p, defaults=False)
+    p.add_argument("--disturbance", metavar="AX,AY,AZ",
+                   help="box of constant disturbance accelerations |d_i| <= a_i (m/s^2, model frame) the verdict must hold for "
+                        "(default: the mission's [design] disturbance_m_s2, else 0.5,0.5,0.6; 0,0,0 = the nominal check)")
+    p.add_argument("--no-disturbance-model", action="store_true",
+                   help="check the paper's plain regulator (no internal model of constant disturbances)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="PNG", help="write the path and the predicted error norm to a PNG")
     p.set_defaults(func=run)
@@ -24,7 +31,12 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     mission = load_mission(args.mission)
     start = parse_start(args.start) if args.start else None
-    report = run_check(mission, mission_design(mission, args), start)
+    box = None
+    if args.disturbance:
+        box = parse_floats(args.disturbance, "--disturbance", (3,))
+        if any(v < 0 for v in box):
+            raise InputError(f"--disturbance: bounds must be >= 0, got {args.disturbance!r}")
+    report = run_check(mission, mission_design(mission, args), start, disturbance_m_s2=box, disturbance_model=not args.no_disturbance_model)
     if args.plot:
         check_figure(report, args.plot)
     if args.json:

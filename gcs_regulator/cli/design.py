@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from ..disturbance import disturbance_model
 from ..mission_file import load_vehicle_file
 from ..report import format_design
 from ..vehicle import Vehicle
@@ -30,7 +31,10 @@ def run(args) -> int:
         out["plant"] = d.plant.name
         out["gain"] = d.gain
         out["inputs"] = list(d.plant.input_names)
+        dm = disturbance_model(d)
+        out.update(Pi_d=dm.Pi_d.tolist(), Gamma_d=dm.Gamma_d.tolist(), L_d=dm.L_d.tolist(), estimator_poles=dm.estimator_poles.tolist())
+        out["residuals"] = {**d.residuals, "disturbance": dm.residual}
         print(json.dumps(out))
     else:
-        print(format_design(d))
+        print(format_design(d, disturbance_model(d)))
     return 0

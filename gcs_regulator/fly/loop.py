@@ -19,6 +19,7 @@ import numpy as np
 from .. import frames
 from ..disturbance import DisturbanceObserver, control, linear_acceleration
 from ..metrics import append_tick
+from ..model import tilt_angle
 from .phases import PhaseLimits, Phases
 
 #: the young generation is collected by hand this often (s of wall time), after a send
@@ -31,6 +32,11 @@ def vehicle_state(link) -> np.ndarray:
     att = link.latest["ATTITUDE"]
     return frames.state_from_mavlink((pos.x, pos.y, pos.z), (pos.vx, pos.vy, pos.vz), (att.roll, att.pitch, att.yaw),
                                      (att.rollspeed, att.pitchspeed, att.yawspeed))
+
+
+#: beyond this tilt (rad) the linear model the observer predicts with is off by more than
+#: the disturbances it should see (1 − cos 15° = 3.4 % of the thrust): the estimate is held
+LINEAR_TILT_RAD = float(np.radians(15.0))
 
 
 def saturated(u, thrust_normalised: float, vehicle) -> bool:
@@ -96,7 +102,8 @@ def _loop(flight) -> str:
         w = exo(tt)[0]
         j = int(exo.segment_index(tt)[0])
         tau = float(exo.timer(tt)[0])
-        frozen = not phases.flying or was_saturated  # no windup on the ground, before the mission, or at a limit
+        # no windup before the mission, at an input limit, or outside the linear model's region
+        frozen = not phases.flying or was_saturated or float(tilt_angle(x)) > LINEAR_TILT_RAD
         if observer is not None:
             d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
         u = control(d, flight.dm, x, w, d_hat)

@@ -118,6 +118,10 @@ def analyse(log: FlightLog) -> dict:
     check = log.check_report()
     dwell = [s["dwell_time_exact_s"] for s in check["segments"]] if check else [0.0] * mission.n_segments
     bound = [s["dwell_time_bound_s"] for s in check["segments"]] if check else [math.nan] * mission.n_segments
+    # a check with a disturbance box predicts for every constant disturbance in it: the flight
+    # is compared with those (robust) times; a null robust time (never settles) is infinite
+    robust = [_or_inf(s.get("dwell_time_robust_s", s["dwell_time_exact_s"])) for s in check["segments"]] if check else dwell
+    robust_bound = [_or_inf(s.get("dwell_time_robust_bound_s", s["dwell_time_bound_s"])) for s in check["segments"]] if check else bound
     design = log.status.metadata.get("design", {})
     a = log.tick_arrays()
     rate = float(log.summary.get("loop_rate_hz") or 50.0) if log.summary else 50.0
@@ -136,11 +140,14 @@ def analyse(log: FlightLog) -> dict:
         last = last_above(t, pe, eps, tj[j], tj[j + 1])
         arrival = 0.0 if last is None else last - tj[j]
         seg = {"index": j + 1, "arrival_s": arrival, "predicted_exact_s": dwell[j], "predicted_bound_s": bound[j],
+               "predicted_robust_s": _finite_or_none(robust[j]), "predicted_robust_bound_s": _finite_or_none(robust_bound[j]),
                "max_error_m": float(np.max(ee)), "rms_error_m": float(np.sqrt(np.mean(ee**2))),
                "waypoint_error_m": m.waypoint_errors_m[j] if j < len(m.waypoint_errors_m) else None}
         segs.append(seg)
-        if math.isfinite(bound[j]) and arrival > bound[j] + 0.1:
-            flags.append(f"segment {j + 1}: arrival at eps_s after {arrival:.2f} s, later than the rigorous bound {bound[j]:.2f} s the check predicted")
+        limit = max(bound[j], robust_bound[j]) if math.isfinite(bound[j]) else robust_bound[j]
+        if math.isfinite(limit) and arrival > limit + 0.1:
+            flags.append(f"segment {j + 1}: arrival at eps_s after {arrival:.2f} s, later than the rigorous bound {limit:.2f} s the check predicted"
+                         f"{' for its disturbance box' if limit > bound[j] else ''}")
         if arrival > tj[j + 1] - tj[j]:
             flags.append(f"segment {j + 1}: never settled within eps_s = {eps:g} m in its {tj[j + 1] - tj[j]:g} s")
         if seg["waypoint_error_m"] is not None and seg["waypoint_error_m"] > eps:
@@ -149,6 +156,14 @@ def analyse(log: FlightLog) -> dict:
                events=[e for e in log.events], fly_summary=log.summary,
                vehicle={k: v for k, v in log.status.metadata.get("vehicle", {}).items() if k in ("mass_kg", "tilt_limit_rad", "rotor_limit_rad_s")})
     return out
+
+
+def _or_inf(v) -> float:
+    return math.inf if v is None else float(v)
+
+
+def _finite_or_none(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
 
 
 def _nominal_rate(a) -> float | None:
