@@ -154,3 +154,35 @@ class DisturbanceObserver:
     def applied(self, t_s: float, x, u) -> None:
         """The input ``u`` sent at ``t_s`` (held until the next sample) with the state it answered."""
         self._last = (t_s, np.array(x, float), np.array(u, float))
+
+
+#: default bandwidth (rad/s) of the velocity-bias estimate: slower than the loop, so that the
+#: velocity the regulator feeds back is made consistent with the position over seconds
+DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S = 0.5
+
+
+class VelocityBiasEstimator:
+    """A constant bias of the measured velocity (an estimator's, not the vehicle's): the
+    measured velocity less the position's rate over each sample interval (trapezoid),
+    low-passed with bandwidth λ_b.  Fed back raw, a bias b_v holds the vehicle off its path by
+    about K_v b_v / K_p (measured on a real ArduCopter SITL: 2 cm/s → 4 cm); the regulator
+    gets x with v − b̂_v instead (docs/theory.md §7)."""
+
+    def __init__(self, bandwidth_rad_s: float = DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S) -> None:
+        self.bandwidth = float(bandwidth_rad_s)
+        self.bias = np.zeros(3)
+        self._last: tuple[float, np.ndarray] | None = None
+
+    def correct(self, t_s: float, x) -> np.ndarray:
+        """``x`` with its velocities corrected by the bias estimated up to time ``t_s`` (s)."""
+        x = np.array(x, float)
+        vel, pos = list(VELOCITY_STATES), [0, 2, 4]
+        if self._last is not None:
+            t0, x0 = self._last
+            h = t_s - t0
+            if h > 0:
+                r = 0.5 * (x[vel] + x0[vel]) - (x[pos] - x0[pos]) / h
+                self.bias = self.bias + (1.0 - np.exp(-self.bandwidth * h)) * (r - self.bias)
+        self._last = (t_s, x.copy())
+        x[vel] = x[vel] - self.bias
+        return x

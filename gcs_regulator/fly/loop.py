@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from .. import frames
-from ..disturbance import DisturbanceObserver, control, linear_acceleration
+from ..disturbance import DisturbanceObserver, VelocityBiasEstimator, control, linear_acceleration
 from ..metrics import append_tick
 from ..model import tilt_angle
 from .phases import PhaseLimits, Phases
@@ -37,6 +37,15 @@ def vehicle_state(link) -> np.ndarray:
 #: beyond this tilt (rad) the linear model the observer predicts with is off by more than
 #: the disturbances it should see (1 − cos 15° = 3.4 % of the thrust): the estimate is held
 LINEAR_TILT_RAD = float(np.radians(15.0))
+#: the vehicle has left the ground (or pad) it started on once it is this far (m) from its
+#: start height or moves vertically this fast (m/s): until then the estimate is held
+LIFTOFF_M = 0.1
+LIFTOFF_M_S = 0.1
+
+
+def started_on_ground(x0) -> bool:
+    """At rest at home height (within 0.2 m of the local origin, still, level): a ground start."""
+    return abs(float(x0[4])) < 0.2 and float(np.linalg.norm(np.asarray(x0)[[1, 3, 5]])) < 0.1 and float(tilt_angle(x0)) < np.radians(5.0)
 
 
 def saturated(u, thrust_normalised: float, vehicle) -> bool:
@@ -67,13 +76,17 @@ def _loop(flight) -> str:
     n_seg = flight.mission.n_segments
     period_ms = 1000.0 / opts.rate_hz
     tau1 = flight.check.segments[0].dwell_time_exact_s if flight.check else 0.0
-    phases = Phases(link, prof, PhaseLimits(float(exo.t_jumps_s[-1]), opts.hover_s, tau1, opts.max_error_m), flight.event)
+    phases = Phases(link, prof, PhaseLimits(float(exo.t_jumps_s[-1]), opts.hover_s, tau1, opts.max_error_m), flight.event,
+                    on_ground=started_on_ground(flight.start_state))
     flight.phases = phases
     # the observer predicts with the design's own linear model: then a constant residual is
     # exactly what L_d cancels (the internal model principle), nonlinear effects included
     observer = DisturbanceObserver(flight.dm, linear_acceleration(d)) if flight.dm is not None else None
     d_hat = np.zeros(3)
     was_saturated = False
+    velocity_bias = VelocityBiasEstimator() if flight.dm is not None else None
+    airborne = False  # latched once the vehicle has left the height it started at
+    z_start = float(flight.start_state[4])
     last_gc = time.monotonic()
     last_progress = time.monotonic()
     last_ms = None
@@ -95,15 +108,19 @@ def _loop(flight) -> str:
             continue
         # ---- one tick
         ms = pos.time_boot_ms
-        x = vehicle_state(link)
+        x_measured = vehicle_state(link)
+        x = velocity_bias.correct(ms / 1000.0, x_measured) if velocity_bias is not None else x_measured
         phase = phases.phase
         t_m = phases.mission_time(ms)
         tt = np.array([t_m])
         w = exo(tt)[0]
         j = int(exo.segment_index(tt)[0])
         tau = float(exo.timer(tt)[0])
-        # no windup before the mission, at an input limit, or outside the linear model's region
-        frozen = not phases.flying or was_saturated or float(tilt_angle(x)) > LINEAR_TILT_RAD
+        # no windup before the mission, while still on the ground (or pad) it started from, at an
+        # input limit, or outside the linear model's region
+        if not airborne and phases.offboard:
+            airborne = abs(x[4] - z_start) > LIFTOFF_M or abs(x[5]) > LIFTOFF_M_S
+        frozen = not phases.flying or not airborne or was_saturated or float(tilt_angle(x)) > LINEAR_TILT_RAD
         if observer is not None:
             d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
         u = control(d, flight.dm, x, w, d_hat)
@@ -127,7 +144,8 @@ def _loop(flight) -> str:
                "error": err.tolist(), "error_norm_m": float(np.linalg.norm(err)), "position_error_m": float(np.linalg.norm(err[:3])),
                "u": u.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": latency_ms,
                "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3, "phase": phase,
-               "d_hat_m_s2": d_hat.tolist(), "estimator_frozen": bool(frozen)}
+               "d_hat_m_s2": d_hat.tolist(), "estimator_frozen": bool(frozen),
+               "velocity_bias_m_s": (velocity_bias.bias.tolist() if velocity_bias is not None else [0.0, 0.0, 0.0])}
         flight.log.tick(rec)
         flight.log.pose(x)
         if flying:
@@ -139,7 +157,7 @@ def _loop(flight) -> str:
         if sent - last_gc > GC_PERIOD_S:  # the young generation only, in the slack after a send
             gc.collect(0)
             last_gc = time.monotonic()
-        reason = phases.step(ms, now, t_m, rec["position_error_m"])
+        reason = phases.step(ms, now, t_m, rec["position_error_m"], airborne)
         if reason == "tracking error":
             flight.ground_failsafe(f"tracking error {rec['position_error_m']:.2f} m beyond the limit {opts.max_error_m:g} m", t_m)
             return reason

@@ -6,6 +6,10 @@
   COMMAND_ACK arrives (refused → :class:`LinkError`; none within 3 s → :class:`LinkTimeout`).
   The first accepting ack starts the mission clock; a second ack for the same switch
   (PX4 sends two) is ignored.
+* ``takeoff`` (only for a vehicle that starts on the ground, at home height): the mission
+  clock stands at t = 0 — the target is the first waypoint, not a path running away while
+  the motors spool up (ArduCopter: 2 s arming delay + spool time) — until the vehicle has
+  left the ground; then the clock starts (no lurch from a regulator wound up on the ground).
 * ``mission``: the hybrid exosystem plays; the tracking-error failsafe watches after the
   first dwell time (+1 s); at the last jump time → ``hover``.
 * ``hover``: ``hover_s`` at the final waypoint, then the flight is ``completed``.
@@ -34,12 +38,15 @@ class PhaseLimits:
     hover_s: float  # hover at the final waypoint
     first_dwell_s: float  # the check's exact dwell time of segment 1
     max_error_m: float  # tracking-error failsafe after first_dwell_s + 1 s
+    takeoff_timeout_s: float = 15.0  # vehicle time from the switch to lift-off
 
 
 class Phases:
     """One flight's phase; :meth:`step` is called once per tick."""
 
-    def __init__(self, link, profile, limits: PhaseLimits, event) -> None:
+    def __init__(self, link, profile, limits: PhaseLimits, event, on_ground: bool = False) -> None:
+        self.on_ground = on_ground  # the vehicle starts on the ground: take off before the mission clock
+        self.switched_ms: int | None = None
         self.link = link
         self.profile = profile
         self.limits = limits
@@ -51,10 +58,16 @@ class Phases:
         self.mode_first_wall = 0.0
         self.tries = 0
         self.heartbeats_at_offboard = 1 << 60
+        self.takeoff_s: float | None = None  # switch → lift-off (s of vehicle time); None for an air start
 
     @property
     def flying(self) -> bool:
+        """The mission clock runs (the ticks that count for tracking and timing)."""
         return self.phase in ("mission", "hover")
+
+    @property
+    def offboard(self) -> bool:
+        return self.phase in ("takeoff", "mission", "hover")
 
     def mission_time(self, ms: int) -> float:
         """Mission time (s) of vehicle time ``ms``: 0 until the mission clock starts."""
@@ -62,9 +75,18 @@ class Phases:
             self.first_ms = ms
         return 0.0 if self.t0_ms is None else (ms - self.t0_ms) / 1000.0
 
-    def step(self, ms: int, wall: float, t_m: float, position_error_m: float) -> str | None:
+    def step(self, ms: int, wall: float, t_m: float, position_error_m: float, airborne: bool = True) -> str | None:
         """Advance after a tick at vehicle time ``ms`` (wall time ``wall``, s); an end reason or None."""
         lim = self.limits
+        if self.phase == "takeoff":
+            if airborne:
+                self.t0_ms = ms
+                self.phase = "mission"
+                self.takeoff_s = (ms - self.switched_ms) / 1000.0
+                self.event("liftoff", f"lift-off {self.takeoff_s:.2f} s after the switch; mission clock starts at vehicle time {ms / 1000:.3f} s", 0.0)
+            elif (ms - self.switched_ms) / 1000.0 > lim.takeoff_timeout_s:
+                raise LinkTimeout(f"the vehicle did not lift off within {lim.takeoff_timeout_s:g} s of the switch to offboard")
+            return None
         if self.phase == "prestream" and (ms - self.first_ms) / 1000.0 >= self.profile.pre_stream_s:
             self.phase = "switching"
             self.mode_first_wall = wall
@@ -88,8 +110,14 @@ class Phases:
                 why = f" ({link.last_statustext()})" if link.last_statustext() else ""
                 raise LinkError(f"switch to {self.profile.name} offboard mode refused: {RESULT_NAMES.get(ack.result, ack.result)}{why}")
             self.heartbeats_at_offboard = link.counts.get("HEARTBEAT", 0)
+            self.switched_ms = ms
+            if self.on_ground:
+                self.phase = "takeoff"
+                self.event("offboard", f"offboard mode accepted at vehicle time {ms / 1000:.3f} s; on the ground: the mission clock waits for lift-off", 0.0)
+                return
             self.t0_ms = ms
             self.phase = "mission"
+            self.takeoff_s = None
             self.event("offboard", f"offboard mode accepted; mission clock starts at vehicle time {ms / 1000:.3f} s", 0.0)
             return
         if wall - self.mode_first_wall > MODE_TIMEOUT_S:
@@ -103,10 +131,10 @@ class Phases:
 
     def left_offboard(self, heartbeat) -> bool:
         """True when a heartbeat after the switch shows the vehicle out of its offboard mode."""
-        return (self.flying and self.link.counts.get("HEARTBEAT", 0) > self.heartbeats_at_offboard
+        return (self.offboard and self.link.counts.get("HEARTBEAT", 0) > self.heartbeats_at_offboard
                 and not self.profile.is_offboard(heartbeat))
 
     def drop_late_acks(self) -> None:
-        """Once flying, a further ack of the switch (PX4 sends two) is not a second switch."""
-        if self.flying:
+        """Once switched, a further ack of the switch (PX4 sends two) is not a second switch."""
+        if self.offboard:
             self.link.take_ack(mavlink.MAV_CMD_DO_SET_MODE)
