@@ -76,3 +76,9 @@ def quaternion_to_euler(q_wxyz) -> tuple[float, float, float]:
 def attitude_setpoint_to_mavlink(roll_flu, pitch_flu, yaw_flu) -> np.ndarray:
     """Model-frame attitude setpoint → SET_ATTITUDE_TARGET quaternion ``q_wxyz_ned_frd``."""
     return euler_to_quaternion(*flu_euler_to_frd(roll_flu, pitch_flu, yaw_flu))
+
+
+def position_target_to_mavlink(pos_nwu_m, vel_nwu_m_s, acc_nwu_m_s2, yaw_nwu_rad) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """A model-frame reference → SET_POSITION_TARGET_LOCAL_NED fields (NED position, velocity,
+    acceleration; yaw about down, rad)."""
+    return nwu_to_ned(pos_nwu_m), nwu_to_ned(vel_nwu_m_s), nwu_to_ned(acc_nwu_m_s2), -float(yaw_nwu_rad)

@@ -113,6 +113,8 @@ def format_flight(s) -> str:
     ]
     if s.disturbance_model and s.d_hat_final_m_s2:
         lines.insert(-1, f"  disturbance estimate at the end: [{', '.join(f'{v:+.3f}' for v in s.d_hat_final_m_s2)}] m/s² (NWU; internal model on)")
+    elif s.setpoints == "position":
+        lines.insert(-1, "  setpoints: position (the autopilot's own position controller fed the exosystem's p, v, a: the baseline)")
     elif not s.disturbance_model:
         lines.insert(-1, "  plain regulator (--no-disturbance-model): no internal model of constant disturbances")
     if s.log_error:

@@ -38,3 +38,35 @@ def hold_setpoint(x: np.ndarray, target_pos_m: np.ndarray, yaw_rad: float, vehic
 def climb_rate_thrust(climb_rate_m_s: float, vz_m_s: float, vehicle) -> float:
     """Collective thrust (N) that makes the vertical speed follow a climb-rate demand."""
     return min(max(vehicle.mass_kg * (vehicle.gravity_m_s2 + KD_Z * (climb_rate_m_s - vz_m_s)), 0.0), vehicle.max_thrust_n)
+
+
+#: the position controller that takes SET_POSITION_TARGET_LOCAL_NED, in ArduCopter's shape
+#: (AC_PosControl): position P → velocity P (+ I) with velocity and acceleration feed-forward
+#: → tilt and thrust.  Gains as ArduCopter's defaults: PSC_POSXY_P 1, PSC_VELXY_P 2,
+#: PSC_VELXY_I 1, PSC_POSZ_P 1, PSC_VELZ_P 5 (1/s); the integrator is clipped at 1 m/s².
+POS_P_XY, VEL_P_XY, VEL_I_XY, POS_P_Z, VEL_P_Z, VEL_I_Z, INTEGRATOR_LIMIT_M_S2 = 1.0, 2.0, 1.0, 1.0, 5.0, 2.0, 1.0
+
+
+def track_setpoint(x: np.ndarray, pos_m, vel_m_s, acc_m_s2, yaw_rad: float, vehicle, integrator: np.ndarray, dt_s: float) -> np.ndarray:
+    """Attitude-plant setpoints that track a position/velocity/acceleration target (NWU).
+
+    ``integrator`` (3,) is the velocity loop's integral (m/s²), updated in place over ``dt_s``."""
+    p = x[[0, 2, 4]]
+    v = x[[1, 3, 5]]
+    kp = np.array([POS_P_XY, POS_P_XY, POS_P_Z])
+    kv = np.array([VEL_P_XY, VEL_P_XY, VEL_P_Z])
+    ki = np.array([VEL_I_XY, VEL_I_XY, VEL_I_Z])
+    v_des = np.asarray(vel_m_s, float) + kp * (np.asarray(pos_m, float) - p)
+    err = v_des - v
+    integrator += ki * err * dt_s
+    np.clip(integrator, -INTEGRATOR_LIMIT_M_S2, INTEGRATOR_LIMIT_M_S2, out=integrator)
+    a = np.asarray(acc_m_s2, float) + kv * err + integrator
+    g = vehicle.gravity_m_s2
+    c, s = math.cos(x[10]), math.sin(x[10])
+    axb = c * a[0] + s * a[1]
+    ayb = -s * a[0] + c * a[1]
+    lim = vehicle.tilt_limit_rad
+    theta = float(np.clip(math.atan2(axb, g + a[2]), -lim, lim))
+    phi = float(np.clip(math.atan2(-ayb * math.cos(theta), g + a[2]), -lim, lim))
+    thrust = vehicle.mass_kg * (g + a[2]) / max(math.cos(phi) * math.cos(theta), 0.5)
+    return np.array([min(max(thrust, 0.0), vehicle.max_thrust_n), phi, theta, yaw_rad])

@@ -25,6 +25,7 @@ from gcs_regulator import frames
 from gcs_regulator.link.mavlink import mavlink
 
 from . import autopilot
+from .commands import carry_out
 from .config import SimConfig
 from .personalities import make_personality
 from .physics import Physics
@@ -32,13 +33,6 @@ from .wire import Wire, finite_fields, param_name
 
 __all__ = ["SimConfig", "SimVehicle"]
 
-#: the COMMAND_LONG parameters each command reads (the others may be NaN: "unset" in MAVLink)
-USED_PARAMS = {
-    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: (1,),
-    mavlink.MAV_CMD_DO_SET_MODE: (1, 2, 3),
-    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: (1, 2),
-    mavlink.MAV_CMD_REQUEST_MESSAGE: (1,),
-}
 
 
 class SimVehicle:
@@ -67,8 +61,11 @@ class SimVehicle:
         self.hold_pos = self.physics.x[[0, 2, 4]].copy()
         self.hold_yaw = syaw
         self.landed_since: float | None = None
+        self.position_target: tuple | None = None  # (p, v, a, yaw) NWU from SET_POSITION_TARGET_LOCAL_NED
+        self.position_integrator = np.zeros(3)
+        self._steps_per_call = 1
         self.stop_event = threading.Event()
-        self._after_ack = None  # what a command sends after its COMMAND_ACK
+        self.after_ack = None  # what a command sends after its COMMAND_ACK
 
     # ------------------------------------------------------------------ the state, for the personalities
     @property
@@ -124,6 +121,7 @@ class SimVehicle:
             return
         self.mode = mode
         self.setpoint_lost = False
+        self.position_target = None
         if self.personality.behaviour(mode) in ("hold", "land"):
             self.hold_pos = self.x[[0, 2, 4]].copy()
             self.hold_yaw = float(self.x[10])
@@ -145,8 +143,15 @@ class SimVehicle:
         beh = self.personality.behaviour(self.mode)
         if beh == "offboard" and self.setpoint_lost:
             beh = "hold"  # a stack that stays in its guided mode levels and holds
-        if not self.armed or beh == "offboard":
+        if not self.armed:
             return self.setpoint
+        if beh == "offboard":
+            if self.position_target is None:
+                return self.setpoint
+            self.ff[:] = 0.0
+            self.attitude_on = 1.0
+            p, v, a, yaw = self.position_target
+            return autopilot.track_setpoint(self.x, p, v, a, yaw, self.vehicle, self.position_integrator, self.physics.h * self._steps_per_call)
         if beh in ("hold", "land"):
             self.ff[:] = 0.0
             self.attitude_on = 1.0
@@ -159,6 +164,7 @@ class SimVehicle:
         ph = self.physics
         while ph.t + ph.h <= t_target + 1e-12:
             n = ph.steps_until(min(self.wire.next_event_t(), t_target))
+            self._steps_per_call = n
             ph.advance(n, self._current_setpoint(), self.ff, self.attitude_on, self.armed)
             self._timers()
             self._telemetry()
@@ -216,60 +222,12 @@ class SimVehicle:
             return
         self.counters["commands"] += 1
         self.counters[f"cmd_{msg.command}"] += 1
-        self._after_ack = None
-        self.ack(msg, self._command(msg))
-        if self._after_ack is not None:  # the answer to a request follows its ack
-            self._after_ack()
+        self.after_ack = None
+        self.ack(msg, carry_out(self, msg))
+        if self.after_ack is not None:  # the answer to a request follows its ack
+            self.after_ack()
 
-    def _command(self, msg) -> int:
-        """Carry out one command; its MAV_RESULT (answers to requests are sent after the ack)."""
-        c, R = msg.command, mavlink
-        used = USED_PARAMS.get(c, ())
-        if not all(math.isfinite(getattr(msg, f"param{i}")) for i in used):
-            self.counters["rejected_nonfinite"] += 1
-            return R.MAV_RESULT_DENIED
-        if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
-            if msg.param1 >= 0.5:
-                ok, why = self.personality.can_arm(self)
-                if not ok:
-                    self.statustext(f"Arming denied: {why}")
-                    return R.MAV_RESULT_DENIED
-                self.arm(True, msg.get_srcSystem())
-                return R.MAV_RESULT_ACCEPTED
-            if not self.on_ground() and not (math.isfinite(msg.param2) and int(msg.param2) == 21196):
-                self.statustext("Disarm denied: in the air (force with 21196)")
-                return R.MAV_RESULT_DENIED
-            self.arm(False, msg.get_srcSystem())
-            return R.MAV_RESULT_ACCEPTED
-        if c == R.MAV_CMD_DO_SET_MODE:
-            if not int(msg.param1) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                return R.MAV_RESULT_DENIED
-            return self._request_mode(self.personality.mode_from_custom(msg.param2, msg.param3))
-        if c == R.MAV_CMD_NAV_LAND:
-            if not self.armed:
-                return R.MAV_RESULT_DENIED
-            self.set_mode(self.personality.land_mode)
-            return R.MAV_RESULT_ACCEPTED
-        if c == R.MAV_CMD_SET_MESSAGE_INTERVAL:
-            return R.MAV_RESULT_ACCEPTED if self.wire.set_interval(int(msg.param1), msg.param2, self.t) else R.MAV_RESULT_DENIED
-        if c == R.MAV_CMD_REQUEST_MESSAGE:
-            mid = int(msg.param1)
-            if mid in self.wire.streams or mid in (R.MAVLINK_MSG_ID_AUTOPILOT_VERSION, R.MAVLINK_MSG_ID_HEARTBEAT):
-                self._after_ack = lambda: self.send_stream(mid)
-                return R.MAV_RESULT_ACCEPTED
-            if mid == 300:
-                self._after_ack = self.wire.protocol_version
-                return R.MAV_RESULT_ACCEPTED
-            return R.MAV_RESULT_UNSUPPORTED
-        if c == R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            self._after_ack = lambda: self.send_stream(R.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            return R.MAV_RESULT_ACCEPTED
-        if c == R.MAV_CMD_REQUEST_PROTOCOL_VERSION:
-            self._after_ack = self.wire.protocol_version
-            return R.MAV_RESULT_ACCEPTED
-        return R.MAV_RESULT_UNSUPPORTED
-
-    def _request_mode(self, mode: str | None) -> int:
+    def request_mode(self, mode: str | None) -> int:
         if mode is None:
             return mavlink.MAV_RESULT_DENIED
         res, why = self.personality.can_enter(mode, self)
@@ -285,7 +243,7 @@ class SimVehicle:
         if msg.target_system not in (0, self.system_id):
             return
         if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self._request_mode(self.personality.mode_from_set_mode(msg.custom_mode))
+            self.request_mode(self.personality.mode_from_set_mode(msg.custom_mode))
 
     def on_SET_ATTITUDE_TARGET(self, msg) -> None:
         if not self.personality.target_ok(msg.target_system, msg.target_component, self):
@@ -305,6 +263,7 @@ class SimVehicle:
         self.counters["targets"] += 1
         self.last_target_t = self.t
         self.setpoint_lost = False
+        self.position_target = None
         mask = msg.type_mask
         q = np.array(msg.q, float)
         if not mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
@@ -318,6 +277,35 @@ class SimVehicle:
             self.ff[i] = rates[i] if used else 0.0
         if not mask & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
             self.setpoint[0] = self.personality.thrust_newton(float(msg.thrust), self)
+
+    def on_SET_POSITION_TARGET_LOCAL_NED(self, msg) -> None:
+        """Position + velocity + acceleration (+ yaw) targets in MAV_FRAME_LOCAL_NED, followed
+        in the offboard mode by the face's position controller (:func:`autopilot.track_setpoint`)."""
+        if not self.personality.target_ok(msg.target_system, msg.target_component, self):
+            self.counters["not_for_us"] += 1
+            return
+        if self.armed_by is not None and msg.get_srcSystem() != self.armed_by:
+            self.counters["targets_foreign"] += 1
+            return
+        self.target_times.append(self.t)
+        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED or msg.type_mask & 0b111 or msg.type_mask & 512:
+            self.counters["position_targets_rejected"] += 1  # only full position targets, no force
+            return
+        if self.personality.behaviour(self.mode) != "offboard":
+            self.counters["targets_not_offboard"] += 1
+            return
+        self.counters["position_targets"] += 1
+        self.last_target_t = self.t
+        self.setpoint_lost = False
+        mask = msg.type_mask
+        zero = np.zeros(3)
+        p = frames.ned_to_nwu((msg.x, msg.y, msg.z))
+        v = zero if mask & 0b111000 else frames.ned_to_nwu((msg.vx, msg.vy, msg.vz))
+        a = zero if mask & 0b111000000 else frames.ned_to_nwu((msg.afx, msg.afy, msg.afz))
+        yaw = float(self.x[10]) if mask & 1024 else -float(msg.yaw)
+        if self.position_target is None:
+            self.position_integrator[:] = 0.0
+        self.position_target = (p, v, a, yaw)
 
     def on_TIMESYNC(self, msg) -> None:
         if msg.tc1 == 0:

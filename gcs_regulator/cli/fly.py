@@ -41,6 +41,9 @@ def add_parser(sub) -> None:
     p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
     p.add_argument("--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms of vehicle time)")
     p.add_argument("--sim-args", default="", help="with --sim: extra arguments for the built-in vehicle, e.g. \"--wind 0.5,0,0\"")
+    p.add_argument("--setpoints", choices=("attitude", "position"), default="attitude",
+                   help="attitude: the regulator's SET_ATTITUDE_TARGET (default); position: the baseline, the autopilot's own position "
+                        "controller fed the exosystem's p, v, a as SET_POSITION_TARGET_LOCAL_NED")
     p.add_argument("--no-disturbance-model", action="store_true",
                    help="fly the paper's plain regulator u = u0 - K x + L w (default: with the internal model of constant disturbances and its estimator)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
@@ -58,7 +61,8 @@ def run(args) -> int:
                       land=args.land, signing_key=load_signing_key(args.signing_key) if args.signing_key else None, signing_key_path=args.signing_key,
                       set_params=args.set_params, hover_s=args.hover, telemetry_timeout_s=args.telemetry_timeout, max_error_m=args.max_error,
                       sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
-                      sim_extra=tuple(shlex.split(args.sim_args)), disturbance_model=not args.no_disturbance_model)
+                      sim_extra=tuple(shlex.split(args.sim_args)), disturbance_model=not args.no_disturbance_model,
+                      setpoints=args.setpoints)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)

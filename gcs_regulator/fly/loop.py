@@ -18,12 +18,15 @@ import numpy as np
 
 from .. import frames
 from ..disturbance import DisturbanceObserver, VelocityBiasEstimator, control, linear_acceleration
+from ..link.mavlink import mavlink
 from ..metrics import append_tick
 from ..model import tilt_angle
 from .phases import PhaseLimits, Phases
 
 #: the young generation is collected by hand this often (s of wall time), after a send
 GC_PERIOD_S = 0.5
+#: SET_POSITION_TARGET_LOCAL_NED: position, velocity, acceleration and yaw used; yaw rate ignored
+POSITION_TYPE_MASK = 2048
 
 
 def vehicle_state(link) -> np.ndarray:
@@ -76,15 +79,18 @@ def _loop(flight) -> str:
     n_seg = flight.mission.n_segments
     period_ms = 1000.0 / opts.rate_hz
     tau1 = flight.check.segments[0].dwell_time_exact_s if flight.check else 0.0
+    position_mode = opts.setpoints == "position"
+    first_height_m = float(exo(np.array([0.0]))[0][8])
     phases = Phases(link, prof, PhaseLimits(float(exo.t_jumps_s[-1]), opts.hover_s, tau1, opts.max_error_m), flight.event,
-                    on_ground=started_on_ground(flight.start_state))
+                    on_ground=started_on_ground(flight.start_state),
+                    takeoff_altitude_m=first_height_m - float(flight.start_state[4]) if position_mode and prof.name == "ardupilot" else None)
     flight.phases = phases
     # the observer predicts with the design's own linear model: then a constant residual is
     # exactly what L_d cancels (the internal model principle), nonlinear effects included
-    observer = DisturbanceObserver(flight.dm, linear_acceleration(d)) if flight.dm is not None else None
+    observer = DisturbanceObserver(flight.dm, linear_acceleration(d)) if flight.dm is not None and opts.setpoints != "position" else None
     d_hat = np.zeros(3)
     was_saturated = False
-    velocity_bias = VelocityBiasEstimator() if flight.dm is not None else None
+    velocity_bias = VelocityBiasEstimator() if flight.dm is not None and not position_mode else None
     airborne = False  # latched once the vehicle has left the height it started at
     z_start = float(flight.start_state[4])
     last_gc = time.monotonic()
@@ -129,7 +135,14 @@ def _loop(flight) -> str:
         if observer is not None:
             observer.applied(ms / 1000.0, x, u)
         q = frames.attitude_setpoint_to_mavlink(float(u[1]), float(u[2]), float(u[3]))
-        link.send(link.conn.mav.set_attitude_target_encode(ms, link.target_system, link.target_component, 0b00000111, q.tolist(), 0.0, 0.0, 0.0, thrust))
+        if position_mode and phases.phase == "takeoff" and phases.takeoff_altitude_m is not None:
+            pass  # the stack's own take-off runs: a position target now would cancel it (ArduCopter, landed)
+        elif position_mode:  # the baseline: the autopilot's own position controller fed p, v, a of the exosystem
+            p_ned, v_ned, a_ned, yaw_ned = frames.position_target_to_mavlink(w[[0, 4, 8]], w[[1, 5, 9]], w[[2, 6, 10]], w[12])
+            link.send(link.conn.mav.set_position_target_local_ned_encode(ms, link.target_system, link.target_component, mavlink.MAV_FRAME_LOCAL_NED,
+                                                                         POSITION_TYPE_MASK, *p_ned, *v_ned, *a_ned, yaw_ned, 0.0))
+        else:
+            link.send(link.conn.mav.set_attitude_target_encode(ms, link.target_system, link.target_component, 0b00000111, q.tolist(), 0.0, 0.0, 0.0, thrust))
         sent = time.monotonic()
         err = d.plant.C @ x - d.Q @ w
         period = (ms - last_ms) if last_ms is not None else period_ms
@@ -145,6 +158,7 @@ def _loop(flight) -> str:
                "u": u.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": latency_ms,
                "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3, "phase": phase,
                "d_hat_m_s2": d_hat.tolist(), "estimator_frozen": bool(frozen),
+               "setpoints": opts.setpoints,
                "velocity_bias_m_s": (velocity_bias.bias.tolist() if velocity_bias is not None else [0.0, 0.0, 0.0])}
         flight.log.tick(rec)
         flight.log.pose(x)

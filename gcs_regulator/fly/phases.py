@@ -44,8 +44,11 @@ class PhaseLimits:
 class Phases:
     """One flight's phase; :meth:`step` is called once per tick."""
 
-    def __init__(self, link, profile, limits: PhaseLimits, event, on_ground: bool = False) -> None:
+    def __init__(self, link, profile, limits: PhaseLimits, event, on_ground: bool = False, takeoff_altitude_m: float | None = None) -> None:
         self.on_ground = on_ground  # the vehicle starts on the ground: take off before the mission clock
+        #: with position setpoints the stack takes off by itself (ArduCopter ignores position
+        #: targets while landed): MAV_CMD_NAV_TAKEOFF to this height above home (m)
+        self.takeoff_altitude_m = takeoff_altitude_m
         self.switched_ms: int | None = None
         self.link = link
         self.profile = profile
@@ -114,6 +117,9 @@ class Phases:
             if self.on_ground:
                 self.phase = "takeoff"
                 self.event("offboard", f"offboard mode accepted at vehicle time {ms / 1000:.3f} s; on the ground: the mission clock waits for lift-off", 0.0)
+                if self.takeoff_altitude_m is not None:
+                    link.send_command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, self.takeoff_altitude_m)
+                    self.event("takeoff", f"MAV_CMD_NAV_TAKEOFF to {self.takeoff_altitude_m:.2f} m (the stack's own take-off)", 0.0)
                 return
             self.t0_ms = ms
             self.phase = "mission"

@@ -61,6 +61,7 @@ class FlyOptions:
     plan: bool = False
     lead_in: bool = False
     disturbance_model: bool = True  # u = u0 − K x + L w + L_d d̂ with the online estimate (docs/theory.md §7)
+    setpoints: str = "attitude"  # "attitude": the regulator; "position": the autopilot's own position control fed p, v, a (the baseline)
 
 
 @dataclass
@@ -89,6 +90,7 @@ class FlightSummary:
     log_error: str | None = None  # why the flight log is incomplete; None when whole
     disturbance_model: bool = True
     d_hat_final_m_s2: list = field(default_factory=list)  # the disturbance estimate at the end (NWU, m/s²)
+    setpoints: str = "attitude"
     started_on_ground: bool = False
     takeoff_s: float | None = None  # offboard switch → lift-off (s of vehicle time); None for an air start
 
@@ -284,7 +286,7 @@ class Flight:
             log=self.log.path if self.log else "", autopilot=self.profile.name if self.profile else "?",
             check_feasible=bool(self.check.feasible) if self.check else False,
             dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused,
-            disturbance_model=self.dm is not None, d_hat_final_m_s2=[float(v) for v in self.d_hat],
+            setpoints=self.opts.setpoints, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
             started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None)
 
     def close(self, summary: FlightSummary | None = None) -> None:

@@ -1,0 +1,68 @@
+"""The built-in vehicle's COMMAND_LONG / COMMAND_INT: what each command does and its MAV_RESULT.
+
+Answers to requests (AUTOPILOT_VERSION, a stream sample, PROTOCOL_VERSION) are queued in
+``core.after_ack`` and sent after the COMMAND_ACK, as the stacks do.
+"""
+
+from __future__ import annotations
+
+import math
+
+from gcs_regulator.link.mavlink import mavlink
+
+#: the COMMAND_LONG parameters each command reads (the others may be NaN: "unset" in MAVLink)
+USED_PARAMS = {
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: (1,),
+    mavlink.MAV_CMD_DO_SET_MODE: (1, 2, 3),
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: (1, 2),
+    mavlink.MAV_CMD_REQUEST_MESSAGE: (1,),
+}
+
+
+def carry_out(core, msg) -> int:
+    """Carry out one command; its MAV_RESULT (answers to requests are sent after the ack)."""
+    c, R = msg.command, mavlink
+    used = USED_PARAMS.get(c, ())
+    if not all(math.isfinite(getattr(msg, f"param{i}")) for i in used):
+        core.counters["rejected_nonfinite"] += 1
+        return R.MAV_RESULT_DENIED
+    if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
+        if msg.param1 >= 0.5:
+            ok, why = core.personality.can_arm(core)
+            if not ok:
+                core.statustext(f"Arming denied: {why}")
+                return R.MAV_RESULT_DENIED
+            core.arm(True, msg.get_srcSystem())
+            return R.MAV_RESULT_ACCEPTED
+        if not core.on_ground() and not (math.isfinite(msg.param2) and int(msg.param2) == 21196):
+            core.statustext("Disarm denied: in the air (force with 21196)")
+            return R.MAV_RESULT_DENIED
+        core.arm(False, msg.get_srcSystem())
+        return R.MAV_RESULT_ACCEPTED
+    if c == R.MAV_CMD_DO_SET_MODE:
+        if not int(msg.param1) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return R.MAV_RESULT_DENIED
+        return core.request_mode(core.personality.mode_from_custom(msg.param2, msg.param3))
+    if c == R.MAV_CMD_NAV_LAND:
+        if not core.armed:
+            return R.MAV_RESULT_DENIED
+        core.set_mode(core.personality.land_mode)
+        return R.MAV_RESULT_ACCEPTED
+    if c == R.MAV_CMD_SET_MESSAGE_INTERVAL:
+        return R.MAV_RESULT_ACCEPTED if core.wire.set_interval(int(msg.param1), msg.param2, core.t) else R.MAV_RESULT_DENIED
+    if c == R.MAV_CMD_REQUEST_MESSAGE:
+        mid = int(msg.param1)
+        if mid in core.wire.streams or mid in (R.MAVLINK_MSG_ID_AUTOPILOT_VERSION, R.MAVLINK_MSG_ID_HEARTBEAT):
+            core.after_ack = lambda: core.send_stream(mid)
+            return R.MAV_RESULT_ACCEPTED
+        if mid == 300:
+            core.after_ack = core.wire.protocol_version
+            return R.MAV_RESULT_ACCEPTED
+        return R.MAV_RESULT_UNSUPPORTED
+    if c == R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+        core.after_ack = lambda: core.send_stream(R.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        return R.MAV_RESULT_ACCEPTED
+    if c == R.MAV_CMD_REQUEST_PROTOCOL_VERSION:
+        core.after_ack = core.wire.protocol_version
+        return R.MAV_RESULT_ACCEPTED
+    return R.MAV_RESULT_UNSUPPORTED
