@@ -102,11 +102,12 @@ def format_flight(s) -> str:
     """The summary ``fly`` prints at the end of a flight (a :class:`~gcs_regulator.fly.session.FlightSummary`)."""
     wp = ", ".join(f"{e:.4f}" for e in s.waypoint_errors_m)
     predicted = _num(s.dwell_exact_s[0] if s.dwell_exact_s else None, ".2f", "none")
+    robust = _num(s.dwell_robust_s[0] if s.dwell_robust_s else None, ".2f", "never")
     lines = [
         f"flight: {'COMPLETED' if s.completed else 'NOT COMPLETED'} ({s.reason}); autopilot profile {s.autopilot}",
         f"  waypoint position errors (m): [{wp}]",
         f"  after the first dwell time: max {_num(s.max_error_after_dwell_m, '.4f')} m, RMS {_num(s.rms_error_after_dwell_m, '.4f')} m; "
-        f"arrival at eps_s {_num(s.arrival_s, '.2f')} s (check predicted {predicted} s)",
+        f"arrival at eps_s {_num(s.arrival_s, '.2f')} s (check predicted {predicted} s, {robust} s for its disturbance box)",
         f"  loop {_num(s.loop_rate_hz, '.1f')} Hz (vehicle time), {s.ticks} ticks, {s.deadline_misses} deadline misses, {s.telemetry_gaps} telemetry gaps, "
         f"latency p50 {_num(s.latency_p50_ms, '.2f')} ms p99 {_num(s.latency_p99_ms, '.2f')} ms, jitter {_num(s.jitter_ms, '.2f')} ms",
         f"  log: {s.log}",

@@ -137,3 +137,65 @@ def test_plain_regulator_robust_dwell_is_infinite_when_its_steady_error_reaches_
         above = np.nonzero(np.linalg.norm(y, axis=1) >= paper_mission.permissible_error_m)[0]
         worst = max(worst, t[::20][above[-1]] if len(above) else 0.0)
     assert abs(s.dwell_time_robust_s - worst) < 0.02 + 1e-9  # the 20 ms grid of the reference
+
+
+def _fly_mismatched(mission_path: str, path: str, hover_error: float):
+    from gcs_regulator.fly import FlyOptions, fly
+    from gcs_regulator.mission_file import load_mission
+
+    m = load_mission(mission_path)
+    s = fly(m, FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=2.0,
+                          sim_extra=("--hover-param-error", repr(hover_error), "--wind", "0.3,-0.2,0")))
+    return m, s
+
+
+@pytest.mark.network
+def test_mismatched_vehicle_tracks_with_the_internal_model(tmp_path):
+    """The built-in vehicle with its hover-thrust parameter 6 % off and a steady wind: every
+    waypoint within eps_s, the estimate equals the wind (1 kg: N = m/s²), replay agrees."""
+    from gcs_regulator import replay
+
+    from conftest import ROOT
+
+    path = str(tmp_path / "mismatch.mcap")
+    m, s = _fly_mismatched(str(ROOT / "missions" / "short_hop.toml"), path, 0.06)
+    assert s.completed and s.disturbance_model
+    assert max(s.waypoint_errors_m) < m.permissible_error_m, s.waypoint_errors_m
+    assert_allclose(s.d_hat_final_m_s2[:2], [0.3, -0.2], atol=0.01)
+    # thrust sent is 6 % high: an upward acceleration of 0.06 × the commanded thrust per kg
+    assert 0.5 < s.d_hat_final_m_s2[2] < 0.6
+    r = replay.analyse(replay.load(path))
+    assert r["flags"] == [], r["flags"]
+
+
+@pytest.mark.network
+def test_plain_regulator_misses_on_the_same_vehicle(tmp_path):
+    """The paper's regulator (--no-disturbance-model) on the same mismatched vehicle is refused
+    by the robust check, and flown with --force it settles off the path by far more than eps_s."""
+    from gcs_regulator.fly import FlyOptions, fly
+    from gcs_regulator.mission_file import load_mission
+
+    from conftest import ROOT
+
+    m = load_mission(str(ROOT / "missions" / "short_hop.toml"))
+    opts = dict(sim=True, sim_speed=4.0, quiet=True, hover_s=2.0, disturbance_model=False,
+                sim_extra=("--hover-param-error", "0.06", "--wind", "0.3,-0.2,0"))
+    refused = fly(m, FlyOptions(log_path=str(tmp_path / "r.mcap"), **opts))
+    assert refused.refused and not refused.completed
+    forced = fly(m, FlyOptions(log_path=str(tmp_path / "f.mcap"), force=True, **opts))
+    assert forced.completed and max(forced.waypoint_errors_m) > 5 * m.permissible_error_m
+
+
+@pytest.mark.slow
+@pytest.mark.network
+@pytest.mark.parametrize("hover_error", [0.06, -0.06])
+def test_paper_mission_on_a_mismatched_vehicle(tmp_path, hover_error):
+    from gcs_regulator import replay
+
+    from conftest import PAPER_MISSION
+
+    path = str(tmp_path / "paper.mcap")
+    m, s = _fly_mismatched(PAPER_MISSION, path, hover_error)
+    assert s.completed
+    assert max(s.waypoint_errors_m) < m.permissible_error_m, s.waypoint_errors_m
+    assert replay.analyse(replay.load(path))["flags"] == []

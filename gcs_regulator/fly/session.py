@@ -86,6 +86,7 @@ class FlightSummary:
     autopilot: str
     check_feasible: bool
     dwell_exact_s: list = field(default_factory=list)
+    dwell_robust_s: list = field(default_factory=list)  # the check's verdict times (null: never settles)
     refused: bool = False
     log_error: str | None = None  # why the flight log is incomplete; None when whole
     disturbance_model: bool = True
@@ -286,6 +287,7 @@ class Flight:
             log=self.log.path if self.log else "", autopilot=self.profile.name if self.profile else "?",
             check_feasible=bool(self.check.feasible) if self.check else False,
             dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused,
+            dwell_robust_s=[s.dwell_time_robust_s if math.isfinite(s.dwell_time_robust_s) else None for s in self.check.segments] if self.check else [],
             setpoints=self.opts.setpoints, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
             started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None)
 

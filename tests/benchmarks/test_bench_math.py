@@ -1,6 +1,7 @@
 """Benchmarks of the math (run: ``python -m pytest tests/benchmarks --benchmark-enable -m 'not slow or slow'``).
 
-Targets (issues): design ≤ 2 ms; check ≤ 50 ms; dwell for 10 000 starts ≤ 100 ms;
+Targets (issues): design ≤ 2 ms (with the disturbance model too); check ≤ 50 ms (nominal),
+≤ 100 ms with the robust dwell time over the disturbance box; dwell for 10 000 starts ≤ 100 ms;
 nonlinear 120 s mission at dt = 1 ms ≥ 100× real time; 1 000 nonlinear 20 s runs ≤ 30 s.
 The tests only measure; they never assert a wall-clock time.
 """
@@ -22,6 +23,17 @@ def test_bench_full_design_rotor(benchmark):
     assert d.alpha >= 1
 
 
+def test_bench_full_design_with_disturbance_model(benchmark):
+    from gcs_regulator.disturbance import disturbance_model
+
+    def both():
+        d = design(make_plant("attitude"), "lqr")
+        return d, disturbance_model(d)
+
+    d, dm = benchmark(both)
+    assert dm.residual < 1e-9
+
+
 def test_bench_francis_only(benchmark):
     from gcs_regulator.design import solve_francis
     from gcs_regulator.exosystem import chain_exosystem
@@ -35,8 +47,15 @@ def test_bench_francis_only(benchmark):
 def test_bench_check_paper(benchmark):
     m = load_mission(PAPER_MISSION)
     d = design(make_plant("attitude"))
-    r = benchmark(lambda: run_check(m, d, X01))
+    r = benchmark(lambda: run_check(m, d, X01, disturbance_m_s2=(0.0, 0.0, 0.0)))
     assert r.feasible
+
+
+def test_bench_check_paper_robust(benchmark):
+    m = load_mission(PAPER_MISSION)
+    d = design(make_plant("attitude"))
+    r = benchmark(lambda: run_check(m, d, X01))  # the mission's default box, 8 vertices per segment
+    assert r.feasible and r.segments[0].dwell_time_robust_s > r.segments[0].dwell_time_exact_s
 
 
 def test_bench_dwell_10000(benchmark):

@@ -1,0 +1,54 @@
+"""Opt-in flights against a real ArduCopter SITL (``pytest -m sitl``), skipped unless
+``ARDUCOPTER_SITL`` names the binary.  The SITL opens its sockets on every interface, so it
+runs only inside a new network namespace with nothing but loopback (``unshare -n``, root).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+pytestmark = [pytest.mark.sitl, pytest.mark.network]
+SITL = os.environ.get("ARDUCOPTER_SITL")
+
+
+def _fly_in_namespace(binary: str, fly_args: list[str], tmp_path: Path, timeout_s: float = 400.0) -> dict:
+    parm = Path(binary).resolve().parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
+    fly = " ".join(shlex.quote(a) for a in [sys.executable, "-m", "gcs_regulator.cli", "fly", *fly_args, "--connect", "tcp:127.0.0.1:5760", "--json", "--quiet"])
+    script = f"""
+ip link set lo up
+cd {shlex.quote(str(tmp_path))}
+{shlex.quote(binary)} --model + --speedup 1 --defaults {shlex.quote(str(parm))} -I0 -w > sitl.log 2>&1 &
+SP=$!
+for i in $(seq 50); do (exec 3<>/dev/tcp/127.0.0.1/5760) 2>/dev/null && break; sleep 0.2; done
+{fly} > fly.json 2> fly.err
+RC=$?
+kill $SP; wait $SP 2>/dev/null
+exit $RC
+"""
+    proc = subprocess.run(["unshare", "-n", "bash", "-c", script], timeout=timeout_s, capture_output=True, text=True)
+    out = (tmp_path / "fly.json").read_text()
+    assert out, (tmp_path / "fly.err").read_text()[-2000:] + proc.stderr
+    return json.loads(out)
+
+
+@pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (see docs/autopilots.md)")
+def test_short_hop_on_a_real_arducopter_sitl(tmp_path):
+    """From the ground, with the disturbance model: completed, every waypoint within 5 cm
+    (the plain regulator misses by 0.22–0.28 m on this vehicle: its hover throttle is not
+    MOT_THST_HOVER), and the largest error after the first dwell below 0.1 m."""
+    s = _fly_in_namespace(SITL, [str(ROOT / "missions" / "short_hop.toml"), "--autopilot", "ardupilot", "--set-params",
+                                 "--log", str(tmp_path / "hop.mcap")], tmp_path)
+    assert s["completed"], s
+    assert s["started_on_ground"] and s["takeoff_s"] is not None
+    assert max(s["waypoint_errors_m"]) < 0.05, s["waypoint_errors_m"]
+    assert s["max_error_after_dwell_m"] < 0.1
+    assert s["d_hat_final_m_s2"][2] > 0.2  # it flies with a hover-throttle error: 0.39 believed, ~0.37 true
