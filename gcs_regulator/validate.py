@@ -7,6 +7,7 @@ in its message, which the CLI turns into one line and exit code 2.
 from __future__ import annotations
 
 import math
+import os
 
 from .errors import InputError
 
@@ -58,3 +59,12 @@ def parse_floats(text: str, name: str, n: tuple[int, ...] | None = None) -> list
     if n is not None and len(vals) not in n:
         raise InputError(f"{name}: expected {' or '.join(map(str, n))} numbers, got {len(vals)}")
     return vals
+
+
+def check_output_file(path: str, name: str) -> None:
+    """A file the command will write: its folder must exist and it must not be a folder."""
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise InputError(f"{name}: {path} is a folder, not a file")
+    if not os.path.isdir(folder):
+        raise InputError(f"{name}: the folder {os.path.dirname(path) or '.'} does not exist (for {path})")

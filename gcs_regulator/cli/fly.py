@@ -15,6 +15,7 @@ from ..fly import FlyOptions, fly
 from ..link.mavlink import load_signing_key
 from ..mission_file import load_mission
 from ..report import format_flight
+from ..validate import check_output_file
 
 EXIT_LOG_INCOMPLETE = 4
 
@@ -53,6 +54,8 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     mission = load_mission(args.mission)
+    if args.log:
+        check_output_file(args.log, "--log")
     if not args.sim and not args.connect:
         raise InputError("fly: say where the vehicle is: --connect URL (e.g. udpin:0.0.0.0:14550) or --sim")
     if not (1.0 <= args.rate <= 1000.0):

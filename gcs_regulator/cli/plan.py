@@ -9,6 +9,7 @@ from ..errors import InputError
 from ..mission_file import load_mission, mission_to_toml
 from ..report import format_plan, plan_comments
 from ..retime import retime
+from ..validate import check_output_file
 from .common import add_design_args, mission_design, parse_start
 
 
@@ -26,6 +27,8 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     mission = load_mission(args.mission)
+    if args.output:
+        check_output_file(args.output, "--output")  # before the seconds of work, not after
     if not (0.0 <= args.margin < 10.0):
         raise InputError(f"--margin: must be in [0, 10), got {args.margin:g}")
     start = parse_start(args.start) if args.start else mission.start_or_first_waypoint()

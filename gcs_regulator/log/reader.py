@@ -106,8 +106,8 @@ def read_messages(path: str, status: ReadStatus | None = None, decode: bool = Tr
     classes.  (mcap's ``StreamReader`` parses ~160 000 messages/s here; this ~5× more.)
     """
     st = status if status is not None else ReadStatus(path, 0)
-    st.size_bytes = os.path.getsize(path)
-    fh = open_log(path)
+    fh = open_log(path)  # a missing file or a folder: one LogError naming it
+    st.size_bytes = os.fstat(fh.fileno()).st_size
     schemas: dict[int, str] = {}
     topic_of: dict[int, str] = {}
     json_ch: set[int] = set()
