@@ -245,24 +245,36 @@ class SimVehicle:
         if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             self.request_mode(self.personality.mode_from_set_mode(msg.custom_mode))
 
-    def on_SET_ATTITUDE_TARGET(self, msg) -> None:
+    def _target_admitted(self, msg) -> bool:
+        """A setpoint message for us from the ground station that armed us (counted otherwise)."""
         if not self.personality.target_ok(msg.target_system, msg.target_component, self):
             self.counters["not_for_us"] += 1
-            return
+            return False
         if self.armed_by is not None and msg.get_srcSystem() != self.armed_by:
             self.counters["targets_foreign"] += 1
-            return
+            return False
         self.target_times.append(self.t)
-        ok, why = self.personality.accepts_target(msg, self)
-        if not ok:
-            self.counters["targets_rejected"] += 1
-            return
+        return True
+
+    def _follow(self, acceptable: bool, rejected: str, accepted: str) -> bool:
+        """Take an admitted setpoint when it is acceptable and the vehicle is in its offboard mode."""
+        if not acceptable:
+            self.counters[rejected] += 1
+            return False
         if self.personality.behaviour(self.mode) != "offboard":
             self.counters["targets_not_offboard"] += 1
-            return
-        self.counters["targets"] += 1
+            return False
+        self.counters[accepted] += 1
         self.last_target_t = self.t
         self.setpoint_lost = False
+        return True
+
+    def on_SET_ATTITUDE_TARGET(self, msg) -> None:
+        if not self._target_admitted(msg):
+            return
+        ok, _ = self.personality.accepts_target(msg, self)
+        if not self._follow(ok, "targets_rejected", "targets"):
+            return
         self.position_target = None
         mask = msg.type_mask
         q = np.array(msg.q, float)
@@ -281,22 +293,11 @@ class SimVehicle:
     def on_SET_POSITION_TARGET_LOCAL_NED(self, msg) -> None:
         """Position + velocity + acceleration (+ yaw) targets in MAV_FRAME_LOCAL_NED, followed
         in the offboard mode by the face's position controller (:func:`autopilot.track_setpoint`)."""
-        if not self.personality.target_ok(msg.target_system, msg.target_component, self):
-            self.counters["not_for_us"] += 1
+        if not self._target_admitted(msg):
             return
-        if self.armed_by is not None and msg.get_srcSystem() != self.armed_by:
-            self.counters["targets_foreign"] += 1
+        full = msg.coordinate_frame == mavlink.MAV_FRAME_LOCAL_NED and not msg.type_mask & 0b111 and not msg.type_mask & 512
+        if not self._follow(full, "position_targets_rejected", "position_targets"):  # only full position targets, no force
             return
-        self.target_times.append(self.t)
-        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED or msg.type_mask & 0b111 or msg.type_mask & 512:
-            self.counters["position_targets_rejected"] += 1  # only full position targets, no force
-            return
-        if self.personality.behaviour(self.mode) != "offboard":
-            self.counters["targets_not_offboard"] += 1
-            return
-        self.counters["position_targets"] += 1
-        self.last_target_t = self.t
-        self.setpoint_lost = False
         mask = msg.type_mask
         zero = np.zeros(3)
         p = frames.ned_to_nwu((msg.x, msg.y, msg.z))

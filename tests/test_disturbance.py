@@ -168,6 +168,7 @@ def test_mismatched_vehicle_tracks_with_the_internal_model(tmp_path):
     assert r["flags"] == [], r["flags"]
 
 
+@pytest.mark.slow
 @pytest.mark.network
 def test_plain_regulator_misses_on_the_same_vehicle(tmp_path):
     """The paper's regulator (--no-disturbance-model) on the same mismatched vehicle is refused

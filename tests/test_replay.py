@@ -1,9 +1,6 @@
 import json
 import os
 import socket
-import subprocess
-import sys
-import time
 from collections import Counter
 
 import numpy as np

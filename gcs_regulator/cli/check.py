@@ -10,7 +10,7 @@ from ..mission_file import load_mission
 from ..plots import check_figure
 from ..report import format_check
 from ..validate import parse_floats
-from .common import add_design_args, mission_design, parse_start
+from .common import add_design_args, add_disturbance_args, mission_design, parse_start
 
 
 def add_parser(sub) -> None:
@@ -18,11 +18,7 @@ def add_parser(sub) -> None:
     p.add_argument("mission", help="mission TOML file")
     p.add_argument("--start", help="start state x,y,z[,yaw] in the model frame (NWU, m, rad), or all 12 states")
     add_design_args(p, defaults=False)
-    p.add_argument("--disturbance", metavar="AX,AY,AZ",
-                   help="box of constant disturbance accelerations |d_i| <= a_i (m/s^2, model frame) the verdict must hold for "
-                        "(default: the mission's [design] disturbance_m_s2, else 0.5,0.5,0.6; 0,0,0 = the nominal check)")
-    p.add_argument("--no-disturbance-model", action="store_true",
-                   help="check the paper's plain regulator (no internal model of constant disturbances)")
+    add_disturbance_args(p, "check", box=True)
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="PNG", help="write the path and the predicted error norm to a PNG")
     p.set_defaults(func=run)

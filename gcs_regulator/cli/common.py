@@ -41,3 +41,15 @@ def mission_design(mission, args):
     gain = args.gain or mission.design.gain
     poles = poles_arg(args) or mission.design.poles
     return build_design(plant, gain, poles, mission.vehicle)
+
+
+def add_disturbance_args(p: argparse.ArgumentParser, what: str, box: bool) -> None:
+    """``--no-disturbance-model`` (the paper's plain regulator instead) and, with ``box``,
+    ``--disturbance`` (the box of constant disturbances the check's verdict holds for)."""
+    if box:
+        p.add_argument("--disturbance", metavar="AX,AY,AZ",
+                       help="box of constant disturbance accelerations |d_i| <= a_i (m/s^2, model frame) the verdict must hold for "
+                            "(default: the mission's [design] disturbance_m_s2, else 0.5,0.5,0.6; 0,0,0 = the nominal check)")
+    p.add_argument("--no-disturbance-model", action="store_true",
+                   help=f"{what} the paper's plain regulator u = u0 - K x + L w (default: with the internal model of constant "
+                        "disturbances and its estimator, docs/theory.md section 7)")

@@ -16,6 +16,7 @@ from ..link.mavlink import load_signing_key
 from ..mission_file import load_mission
 from ..report import format_flight
 from ..validate import check_output_file
+from .common import add_disturbance_args
 
 EXIT_LOG_INCOMPLETE = 4
 
@@ -42,13 +43,12 @@ def add_parser(sub) -> None:
     p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
     p.add_argument("--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms of vehicle time)")
     p.add_argument("--sim-args", default="", help="with --sim: extra arguments for the built-in vehicle, e.g. \"--wind 0.5,0,0\"")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--setpoints", choices=("attitude", "position"), default="attitude",
                    help="attitude: the regulator's SET_ATTITUDE_TARGET (default); position: the baseline, the autopilot's own position "
                         "controller fed the exosystem's p, v, a as SET_POSITION_TARGET_LOCAL_NED")
-    p.add_argument("--no-disturbance-model", action="store_true",
-                   help="fly the paper's plain regulator u = u0 - K x + L w (default: with the internal model of constant disturbances and its estimator)")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    add_disturbance_args(p, "fly", box=False)
     p.set_defaults(func=run)
 
 

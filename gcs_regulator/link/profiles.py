@@ -25,10 +25,14 @@ class Profile:
 
     def prepare(self, link, vehicle, set_params: bool, say) -> None:
         """Read (and possibly set) the parameters the flight depends on; raise LinkError if wrong."""
-        self.hover_thrust = link.param_get("HOVER_THR")
+        self.read_hover_thrust(link, "HOVER_THR", say)
+
+    def read_hover_thrust(self, link, param: str, say) -> None:
+        """The stack's hover-thrust parameter: the normalised thrust mapped to the weight."""
+        self.hover_thrust = link.param_get(param)
         if not 0.0 < self.hover_thrust < 1.0:
-            raise LinkError(f"builtin parameter HOVER_THR = {self.hover_thrust:g} is not a hover thrust in (0, 1)")
-        say(f"builtin: HOVER_THR = {self.hover_thrust:.4f}")
+            raise LinkError(f"{self.name} parameter {param} = {self.hover_thrust:g} is not a hover thrust in (0, 1)")
+        say(f"{self.name}: {param} = {self.hover_thrust:.4f}")
 
     def is_offboard(self, hb) -> bool:
         return hb is not None and hb.custom_mode == self.offboard[1]
@@ -54,10 +58,7 @@ class PX4(Profile):
     pre_stream_s = 1.2
 
     def prepare(self, link, vehicle, set_params: bool, say) -> None:
-        self.hover_thrust = link.param_get("MPC_THR_HOVER")
-        if not 0.0 < self.hover_thrust < 1.0:
-            raise LinkError(f"PX4 parameter MPC_THR_HOVER = {self.hover_thrust:g} is not a hover thrust in (0, 1)")
-        say(f"px4: MPC_THR_HOVER = {self.hover_thrust:.4f}")
+        self.read_hover_thrust(link, "MPC_THR_HOVER", say)
 
     def is_offboard(self, hb) -> bool:
         return hb is not None and (hb.custom_mode >> 16) & 0xFF == 6
@@ -90,10 +91,7 @@ class ArduCopter(Profile):
             if not new & 8:
                 raise LinkError(f"ArduPilot refused GUID_OPTIONS = {opts | 8} (still {new})")
             say(f"ardupilot: set GUID_OPTIONS {opts} -> {new} (thrust is normalised thrust)")
-        self.hover_thrust = link.param_get("MOT_THST_HOVER")
-        if not 0.0 < self.hover_thrust < 1.0:
-            raise LinkError(f"ArduPilot parameter MOT_THST_HOVER = {self.hover_thrust:g} is not a hover thrust in (0, 1)")
-        say(f"ardupilot: MOT_THST_HOVER = {self.hover_thrust:.4f}")
+        self.read_hover_thrust(link, "MOT_THST_HOVER", say)
 
     def mode_name(self, hb) -> str:
         return self.MODES.get(hb.custom_mode, str(hb.custom_mode)) if hb else "?"
