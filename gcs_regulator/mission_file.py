@@ -52,7 +52,7 @@ def _number(v, where: str, positive: bool = False) -> float:
     return float(v)
 
 
-def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
+def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | None = None) -> Mission:
     """Validate a parsed mission document and build the :class:`Mission`."""
     _unknown(data, _TOP, source)
     m = data.get("mission", {})
@@ -159,7 +159,7 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
         bandwidth = tuple(finite_vector(d["estimator_bandwidth_rad_s"], 3, f"{source}: [design] estimator_bandwidth_rad_s"))
         if any(v <= 0 for v in bandwidth):
             raise InputError(f"{source}: [design] estimator_bandwidth_rad_s: must be > 0, got {list(bandwidth)}")
-    vehicle = vehicle_from_table(data.get("vehicle", {}), where=f"{source}: [vehicle]")
+    vehicle = vehicle_from_table(data.get("vehicle", {}), where=f"{source}: [vehicle]", base=vehicle)  # the mission's keys win
     return Mission(
         name=name,
         waypoints_m=pos,
@@ -177,9 +177,12 @@ def mission_from_dict(data: dict, source: str = "<memory>") -> Mission:
     )
 
 
-def load_mission(path: str) -> Mission:
-    """Read and validate a mission file; construction points are checked by building segments."""
-    mission = mission_from_dict(read_toml(path), source=path)
+def load_mission(path: str, vehicle: Vehicle | None = None) -> Mission:
+    """Read and validate a mission file; construction points are checked by building segments.
+
+    ``vehicle`` (from ``--vehicle FILE``) is the vehicle the mission's own ``[vehicle]`` keys
+    override; default the paper's."""
+    mission = mission_from_dict(read_toml(path), source=path, vehicle=vehicle)
     try:
         mission.segments()
     except InputError as exc:

@@ -27,6 +27,9 @@ _IXX = PARAM_INDEX["inertia_xx_kg_m2"]
 _IYY = PARAM_INDEX["inertia_yy_kg_m2"]
 _IZZ = PARAM_INDEX["inertia_zz_kg_m2"]
 _ULIM = PARAM_INDEX["rotor_limit_rad_s"]
+_DX = PARAM_INDEX["drag_x_n_s_m"]
+_DY = PARAM_INDEX["drag_y_n_s_m"]
+_DZ = PARAM_INDEX["drag_z_n_s_m"]
 _KA_RP = PARAM_INDEX["attitude_p_roll_pitch_1_s"]
 _KR_RP = PARAM_INDEX["rate_p_roll_pitch_1_s"]
 _KA_Y = PARAM_INDEX["attitude_p_yaw_1_s"]
@@ -100,6 +103,7 @@ def rigid_body(x, thrust, tau_x, tau_y, tau_z, omega, p, out):
 
     Writes ẋ into ``out`` (same shape as ``x``) and returns it.  The roll/pitch equations
     are the paper's, gyroscopic sign included; the yaw torque enters without arm length.
+    A linear drag −(k_i/m) v_i on each world velocity (default k = 0: the paper's model).
     """
     m = p[_M]
     g = p[_G]
@@ -115,11 +119,11 @@ def rigid_body(x, thrust, tau_x, tau_y, tau_z, omega, p, out):
     cpsi = np.cos(x[10])
     a = thrust / m
     out[0] = x[1]
-    out[1] = (spsi * sphi + cpsi * sth * cphi) * a
+    out[1] = (spsi * sphi + cpsi * sth * cphi) * a - p[_DX] / m * x[1]
     out[2] = x[3]
-    out[3] = (-cpsi * sphi + spsi * sth * cphi) * a
+    out[3] = (-cpsi * sphi + spsi * sth * cphi) * a - p[_DY] / m * x[3]
     out[4] = x[5]
-    out[5] = -g + cth * cphi * a
+    out[5] = -g + cth * cphi * a - p[_DZ] / m * x[5]
     out[6] = x[7]
     out[7] = x[9] * x[11] * (iyy - izz) / ixx - jtp / ixx * x[9] * omega + tau_x / ixx
     out[8] = x[9]

@@ -16,6 +16,9 @@ import numpy as np
 from .errors import InputError
 
 
+DRAG_FIELDS = ("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m")
+
+
 @dataclass(frozen=True)
 class Vehicle:
     """Quadrotor parameters, SI units in the names (paper, section 2.1).
@@ -41,13 +44,21 @@ class Vehicle:
     attitude_p_yaw_1_s: float = 3.0
     rate_p_yaw_1_s: float = 8.0
     tilt_limit_rad: float = math.radians(45.0)
+    #: linear drag force per world velocity component (N per m/s); 0 is the paper's model.
+    #: PX4's SIH flies with SIH_KDV = 1 N/(m/s) on its 1 kg vehicle.
+    drag_x_n_s_m: float = 0.0
+    drag_y_n_s_m: float = 0.0
+    drag_z_n_s_m: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise InputError(f"vehicle.{f.name}: must be a finite number, got {v!r}")
-            if v <= 0:
+            if f.name in DRAG_FIELDS:
+                if v < 0:
+                    raise InputError(f"vehicle.{f.name}: must be >= 0, got {v!r}")
+            elif v <= 0:
                 raise InputError(f"vehicle.{f.name}: must be > 0, got {v!r}")
         if self.tilt_limit_rad >= math.pi / 2:
             raise InputError(f"vehicle.tilt_limit_rad: must be < pi/2, got {self.tilt_limit_rad!r}")
@@ -88,10 +99,12 @@ FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Vehicle))
 PARAM_INDEX: dict[str, int] = {name: i for i, name in enumerate(FIELD_NAMES)}
 
 
-def vehicle_from_table(table: object, where: str = "[vehicle]") -> Vehicle:
-    """Build a :class:`Vehicle` from a TOML table, naming any bad key in the error."""
+def vehicle_from_table(table: object, where: str = "[vehicle]", base: Vehicle | None = None) -> Vehicle:
+    """Build a :class:`Vehicle` from a TOML table (over ``base``, default the paper's vehicle),
+    naming any bad key in the error."""
+    base = base or Vehicle()
     if table is None:
-        return Vehicle()
+        return base
     if not isinstance(table, dict):
         raise InputError(f"{where}: expected a table of vehicle parameters")
     for key in table:
@@ -101,7 +114,7 @@ def vehicle_from_table(table: object, where: str = "[vehicle]") -> Vehicle:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise InputError(f"{where}.{key}: must be a number, got {v!r}")
     try:
-        return Vehicle(**{k: float(v) for k, v in table.items()})
+        return base.replace(**{k: float(v) for k, v in table.items()})
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
 

@@ -125,3 +125,20 @@ def test_tilt_limit_clips_attitude_setpoint():
 def test_vehicle_table_errors_name_the_key(table, msg):
     with pytest.raises(InputError, match=msg):
         vehicle_from_table(table)
+
+
+@pytest.mark.parametrize("plant", ["rotor", "attitude"])
+def test_linear_drag_enters_the_velocity_rows(plant):
+    """ẍ = … − (k/m) ẋ per axis: A(2,2), A(4,4), A(6,6) = −k_i/m, nothing else changes;
+    k = 0 (the default) is the paper's model."""
+    from gcs_regulator.plants import make_plant
+
+    v = Vehicle(mass_kg=1.7, drag_x_n_s_m=0.5, drag_y_n_s_m=1.0, drag_z_n_s_m=2.0)
+    A = make_plant(plant, v).A
+    A0 = make_plant(plant, v.replace(drag_x_n_s_m=0.0, drag_y_n_s_m=0.0, drag_z_n_s_m=0.0)).A
+    D = A - A0
+    expected = np.zeros((12, 12))
+    expected[1, 1], expected[3, 3], expected[5, 5] = -0.5 / 1.7, -1.0 / 1.7, -2.0 / 1.7
+    assert_allclose(D, expected, atol=1e-12)
+    with pytest.raises(ValueError, match="drag_x_n_s_m: must be >= 0"):
+        Vehicle(drag_x_n_s_m=-1.0)

@@ -6,16 +6,23 @@ import json
 
 from ..check import run_check
 from ..errors import InputError
-from ..mission_file import load_mission
 from ..plots import check_figure
 from ..report import format_check
 from ..validate import parse_floats
-from .common import add_design_args, add_disturbance_args, mission_design, parse_start
+from .common import (
+    add_design_args,
+    add_disturbance_args,
+    add_vehicle_arg,
+    load_mission_args,
+    mission_design,
+    parse_start,
+)
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("check", help="pre-flight dwell-time check of a mission (exit 0 feasible, 1 infeasible, 2 bad input)")
     p.add_argument("mission", help="mission TOML file")
+    add_vehicle_arg(p)
     p.add_argument("--start", help="start state x,y,z[,yaw] in the model frame (NWU, m, rad), or all 12 states")
     add_design_args(p, defaults=False)
     add_disturbance_args(p, "check", box=True)
@@ -25,7 +32,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    mission = load_mission(args.mission)
+    mission = load_mission_args(args)
     start = parse_start(args.start) if args.start else None
     box = None
     if args.disturbance:

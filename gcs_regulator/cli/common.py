@@ -8,6 +8,7 @@ import numpy as np
 
 from ..design import design
 from ..mission import start_state_from
+from ..mission_file import load_mission, load_vehicle_file
 from ..plants import make_plant
 from ..validate import parse_floats
 
@@ -53,3 +54,13 @@ def add_disturbance_args(p: argparse.ArgumentParser, what: str, box: bool) -> No
     p.add_argument("--no-disturbance-model", action="store_true",
                    help=f"{what} the paper's plain regulator u = u0 - K x + L w (default: with the internal model of constant "
                         "disturbances and its estimator, docs/theory.md section 7)")
+
+
+def add_vehicle_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file with a [vehicle] table (a mission's own [vehicle] keys still override it)")
+
+
+def load_mission_args(args):
+    """The mission of ``args.mission`` over the vehicle of ``--vehicle`` (when given)."""
+    base = load_vehicle_file(args.vehicle) if getattr(args, "vehicle", None) else None
+    return load_mission(args.mission, base)

@@ -13,10 +13,9 @@ import sys
 from ..errors import InputError, LinkError, LinkTimeout
 from ..fly import FlyOptions, fly
 from ..link.mavlink import load_signing_key
-from ..mission_file import load_mission
 from ..report import format_flight
 from ..validate import check_output_file
-from .common import add_disturbance_args
+from .common import add_disturbance_args, add_vehicle_arg, load_mission_args
 
 EXIT_LOG_INCOMPLETE = 4
 
@@ -25,6 +24,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("fly", help="fly a mission over MAVLink under the regulator, logging everything to MCAP",
                        epilog="exit codes: 0 completed, 1 refused by the check, 2 bad input, 3 not completed, 4 completed but the log is incomplete")
     p.add_argument("mission", help="mission TOML file")
+    add_vehicle_arg(p)
     p.add_argument("--connect", metavar="URL", help="pymavlink connection string, e.g. udpin:0.0.0.0:14550 (SITL sends there)")
     p.add_argument("--sim", action="store_true", help="start the built-in vehicle on a free loopback port and fly it")
     p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), help="autopilot profile (default: from the heartbeat)")
@@ -53,7 +53,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    mission = load_mission(args.mission)
+    mission = load_mission_args(args)
     if args.log:
         check_output_file(args.log, "--log")
     if not args.sim and not args.connect:
