@@ -49,6 +49,20 @@ class Segment:
             6.0 * (-p0 + 3.0 * p1 - 3.0 * p2 + p3) / T**3,
         ])
 
+    def lowest_point(self) -> tuple[float, float]:
+        """(t, z) of the segment's lowest point, exactly: z(s) is a cubic in s ∈ [0, 1]; its
+        minimum lies at an end or at a root of the quadratic z′(s) (Bernstein derivative)."""
+        z0, z1, z2, z3 = self.control_points_m[:, 2]
+        a, b, c = z1 - z0, z2 - z1, z3 - z2  # z′(s)/3 = a (1−s)² + 2 b (1−s) s + c s²
+        cand = [0.0, 1.0]
+        for r in np.roots([a - 2.0 * b + c, 2.0 * (b - a), a]) if abs(a - 2.0 * b + c) + abs(b - a) > 0 else []:
+            if abs(r.imag) < 1e-12 and 0.0 < r.real < 1.0:
+                cand.append(float(r.real))
+        s = np.array(cand)
+        z = (1 - s) ** 3 * z0 + 3 * (1 - s) ** 2 * s * z1 + 3 * (1 - s) * s**2 * z2 + s**3 * z3
+        k = int(np.argmin(z))
+        return self.t_start_s + float(s[k]) * self.duration_s, float(z[k])
+
     def position(self, t) -> np.ndarray:
         """B(t) by the Bernstein form (independent of the exosystem's Taylor form)."""
         s = (np.asarray(t, float) - self.t_start_s) / self.duration_s

@@ -45,11 +45,21 @@ class SegmentCheck:
     peak_input: float  # max rotor speed (rad/s, rotor plant) or thrust (N, attitude plant)
     min_input: float
     warnings: tuple[str, ...]
+    min_height_m: float = float("inf")  # the planned path's lowest height above the ground (exact, Bézier minimum)
+    min_height_t_s: float = 0.0
+    min_height_flown_m: float = float("inf")  # the predicted flown path's (linear closed loop from the start state)
+    min_height_flown_t_s: float = 0.0
+    min_clearance_m: float = 0.0
+
+    @property
+    def clear_of_ground(self) -> bool:
+        return min(self.min_height_m, self.min_height_flown_m) >= self.min_clearance_m
 
     @property
     def feasible(self) -> bool:
-        """The verdict: the robust dwell time (= exact for a zero box) fits the segment."""
-        return self.dwell_time_robust_s <= self.available_s
+        """The verdict: the robust dwell time (= exact for a zero box) fits the segment, and
+        neither the planned nor the predicted path comes nearer the ground than the clearance."""
+        return self.dwell_time_robust_s <= self.available_s and self.clear_of_ground
 
     @property
     def bound_feasible(self) -> bool:
@@ -109,11 +119,14 @@ class CheckReport:
                     "peak_tilt_rad": s.peak_tilt_rad,
                     "peak_input": s.peak_input,
                     "warnings": list(s.warnings),
+                    "min_height_m": s.min_height_m,
+                    "min_height_flown_m": s.min_height_flown_m,
                 }
                 for s in self.segments
             ],
             "max_initial_error_m": {"paper": _finite_or_none(self.max_initial_error_paper_m), "exact": _finite_or_none(self.max_initial_error_exact_m)},
             "disturbance_m_s2": [float(v) for v in self.disturbance_m_s2],
+            "min_clearance_m": self.mission.min_clearance_m,
             "disturbance_model": self.disturbance_model,
         }
 
@@ -172,6 +185,10 @@ def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple
     return tilt, hi, lo, warn
 
 
+#: a start this far below the ground's height (m) still counts as standing on it
+GROUND_TOLERANCE_M = 0.05
+
+
 def robust_dwell_times(design: Design, dm: DisturbanceModel | None, eps0s: list, durations_s: list, box_m_s2,
                        eps_s: float) -> tuple[np.ndarray, np.ndarray]:
     """The robust dwell time of every segment: the largest exact dwell time over the box's vertices,
@@ -227,6 +244,7 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
     modes = Modes.of(design.A1, design.plant.C)
     C = design.plant.C
     x_start = x.copy()
+    ground = mission.ground_z_m  # home's height in the mission frame
     out, eps_list = [], []
     tg, eg, xg = [], [], []
     for j, seg in enumerate(segments):
@@ -241,7 +259,17 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
         tg.append(seg.t_start_s + dt)
         eg.append(np.linalg.norm((xs @ C.T) - ws @ design.Q.T, axis=1))
         xg.append(xs)
-        out.append(dict(seg=seg, w0=w0, tilt=tilt, hi=hi, lo=lo, warn=warn))
+        t_low, z_low = seg.lowest_point()
+        heights = xs[:, 4] - ground
+        if j == 0 and heights[0] >= -GROUND_TOLERANCE_M:
+            # a start on (or just above) the ground climbs out first: the clearance holds from
+            # the moment the predicted path has risen to it (a start below the ground is refused)
+            above = np.nonzero(heights >= mission.min_clearance_m)[0]
+            if len(above):
+                heights = np.where(np.arange(len(heights)) >= above[0], heights, np.inf)
+        k_low = int(np.argmin(heights))
+        out.append(dict(seg=seg, w0=w0, tilt=tilt, hi=hi, lo=lo, warn=warn, low=(z_low - ground, t_low),
+                        low_flown=(float(heights[k_low]), seg.t_start_s + float(dt[k_low]))))
         x = propagate_linear(design, x, w0, T)
     res = dwell_times(modes, C, np.array(eps_list), eps_s, alpha_paper=design.alpha)
     box = tuple(float(v) for v in (mission.design.disturbance_m_s2 if disturbance_m_s2 is None else disturbance_m_s2))
@@ -260,6 +288,12 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
         warn = list(o["warn"])
         if res.bound_s[j] > seg.duration_s >= res.exact_s[j]:
             warn.append("feasible by the exact response, but the rigorous bound exceeds the segment time")
+        clear = mission.min_clearance_m
+        for what, (h, t) in (("planned path", o["low"]), ("predicted flown path", o["low_flown"])):
+            if h < clear:
+                warn.append(f"the {what} comes to {h:.2f} m above the ground at t = {t:.1f} s "
+                            + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {clear:g} m)")
+                            + ("; set [mission] origin_m to raise the mission" if mission.origin_m is None else ""))
         if robust[j] > seg.duration_s >= res.exact_s[j]:
             warn.append(f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² can keep the error above eps_s "
                         f"for {robust[j]:.2f} s" if np.isfinite(robust[j]) else
@@ -286,6 +320,11 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
                 peak_input=o["hi"],
                 min_input=o["lo"],
                 warnings=tuple(warn),
+                min_height_m=o["low"][0],
+                min_height_t_s=o["low"][1],
+                min_height_flown_m=o["low_flown"][0],
+                min_height_flown_t_s=o["low_flown"][1],
+                min_clearance_m=mission.min_clearance_m,
             )
         )
     first = eps_list[0]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,6 +47,11 @@ class Mission:
     design: DesignChoice = field(default_factory=DesignChoice)
     vehicle: Vehicle = field(default_factory=Vehicle)
     source: str = "<memory>"
+    #: the mission frame's origin in the vehicle's local frame (model frame NWU, m from home);
+    #: None: the mission is written from home.  The ground is home's height, z = 0.
+    origin_m: np.ndarray | None = None
+    #: the lowest height above the ground the planned and the predicted flown path may reach (m)
+    min_clearance_m: float = 1.0
 
     @property
     def n_segments(self) -> int:
@@ -61,6 +67,23 @@ class Mission:
     def exosystem(self, segments: list[Segment] | None = None) -> HybridExosystem:
         """The hybrid exosystem (of ``segments`` when the caller already built them)."""
         return exosystem_for(self.segments() if segments is None else segments, self.yaw_rad, self.start_yaw_rad)
+
+    @property
+    def ground_z_m(self) -> float:
+        """The ground's height in the mission frame (z of home = −origin z)."""
+        return -float(self.origin_m[2]) if self.origin_m is not None else 0.0
+
+    def in_vehicle_frame(self) -> "Mission":
+        """The same mission written in the vehicle's local frame (shifted by ``origin_m``)."""
+        if self.origin_m is None:
+            return self
+        o = np.asarray(self.origin_m, float)
+        start = None
+        if self.start_state is not None:
+            start = np.array(self.start_state, float)
+            start[[0, 2, 4]] += o
+        cons = tuple({k: np.asarray(v, float) + o for k, v in c.items()} for c in self.construction)
+        return dataclasses.replace(self, waypoints_m=np.asarray(self.waypoints_m, float) + o, start_state=start, construction=cons, origin_m=None)
 
     def start_or_first_waypoint(self) -> np.ndarray:
         """The mission's start state, or hovering at the first waypoint when it has none."""

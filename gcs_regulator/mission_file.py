@@ -19,7 +19,8 @@ from .mission import DesignChoice, Mission
 from .validate import finite_vector
 from .vehicle import Vehicle, vehicle_from_table
 
-_MISSION_KEYS = {"name", "frame", "closed", "continuity", "permissible_error_m", "yaw_rad", "start_state", "start_yaw_rad"}
+_MISSION_KEYS = {"name", "frame", "closed", "continuity", "permissible_error_m", "yaw_rad", "start_state", "start_yaw_rad", "origin_m",
+                 "min_clearance_m"}
 _DESIGN_KEYS = {"plant", "gain", "poles", "disturbance_m_s2", "estimator_bandwidth_rad_s"}
 _TOP = {"mission", "design", "vehicle", "waypoints", "segments"}
 
@@ -79,6 +80,13 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
     start = None
     if "start_state" in m:
         start = np.array(finite_vector(m["start_state"], 12, f"{source}: [mission] start_state"))
+    origin = None
+    if "origin_m" in m:
+        o = finite_vector(m["origin_m"], 3, f"{source}: [mission] origin_m")
+        origin = ned_to_nwu(o) if frame == "ned" else np.array(o)
+    clearance = _number(m.get("min_clearance_m", 1.0), f"{source}: [mission] min_clearance_m")
+    if clearance < 0:
+        raise InputError(f"{source}: [mission] min_clearance_m: must be >= 0, got {clearance!r}")
 
     wps = data.get("waypoints")
     if not isinstance(wps, list) or len(wps) < 2:
@@ -169,6 +177,8 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         permissible_error_m=eps,
         yaw_rad=yaw,
         start_state=start,
+        origin_m=origin,
+        min_clearance_m=clearance,
         start_yaw_rad=start_yaw,
         construction=tuple(construction),
         design=DesignChoice(plant, gain, poles, box, bandwidth),
@@ -216,6 +226,9 @@ def mission_to_toml(mission: Mission, comments: list[str] = (), explicit_constru
               f"yaw_rad = {_fmt(mission.yaw_rad)}"]
     if mission.start_state is not None:
         lines.append(f"start_state = {_fmt(list(map(float, mission.start_state)))}")
+    if mission.origin_m is not None:
+        lines.append(f"origin_m = {_fmt(list(map(float, mission.origin_m)))}  # the mission frame's origin in the vehicle's local frame")
+    lines.append(f"min_clearance_m = {_fmt(float(mission.min_clearance_m))}")
     if mission.start_yaw_rad is not None:
         lines.append(f"start_yaw_rad = {_fmt(float(mission.start_yaw_rad))}  # segment 1 turns from this yaw to yaw_rad")
     lines += ["", "[design]", f"plant = {_fmt(mission.design.plant)}", f"gain = {_fmt(mission.design.gain)}"]

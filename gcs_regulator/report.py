@@ -58,9 +58,19 @@ def format_check(report) -> str:
                 f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m")
     rows.append("tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s; "
                 "robust: the exact time for the worst constant disturbance in the box (the verdict)")
-    bad = [s.index for s in report.segments if not s.feasible]
-    rows.append("verdict: FEASIBLE — every segment reaches eps_s within its time" if not bad
-                else f"verdict: INFEASIBLE — segment(s) {', '.join(map(str, bad))} cannot reach eps_s in the time allowed")
+    late = [s.index for s in report.segments if s.dwell_time_robust_s > s.available_s]
+    low = [s for s in report.segments if not s.clear_of_ground]
+    if not late and not low:
+        rows.append(f"verdict: FEASIBLE — every segment reaches eps_s within its time, at least {report.mission.min_clearance_m:g} m above the ground")
+    else:
+        why = []
+        if late:
+            why.append(f"segment(s) {', '.join(map(str, late))} cannot reach eps_s in the time allowed")
+        for s in low:
+            h, t = min((s.min_height_m, s.min_height_t_s), (s.min_height_flown_m, s.min_height_flown_t_s))
+            why.append(f"segment {s.index} comes to {h:.2f} m above the ground at t = {t:.1f} s "
+                       + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {s.min_clearance_m:g} m)"))
+        rows.append("verdict: INFEASIBLE — " + "; ".join(why))
     return "\n".join(rows)
 
 

@@ -152,6 +152,7 @@ GOOD = """
 [mission]
 name = "t"
 continuity = "c1"
+min_clearance_m = 0.5
 [[waypoints]]
 position_m = [0, 0, 1]
 time_s = 0
@@ -220,3 +221,35 @@ def test_other_missions_load():
 
     for p in (ROOT / "missions").glob("*.toml"):
         load_mission(str(p))
+
+
+def test_lowest_point_is_the_exact_minimum_of_each_segment(paper_mission):
+    """The Bézier minimum (ends and roots of z′) against a dense sampling of the Bernstein form."""
+    for seg in paper_mission.segments():
+        t, z = seg.lowest_point()
+        tt = np.linspace(seg.t_start_s, seg.t_end_s, 200_001)
+        zz = seg.position(tt)[:, 2]
+        assert z <= zz.min() + 1e-12 and z == pytest.approx(zz.min(), abs=1e-9)
+        assert seg.position(np.array([t]))[0, 2] == pytest.approx(z, abs=1e-12)
+
+
+def test_paper_mission_flies_into_the_ground_without_its_origin(tmp_path, capsys):
+    """Home is z = 0: in the paper's own coordinates segment 3 dips 5.19 m below it at t = 61.4 s
+    (and the start x01 is 1 m below it) — INFEASIBLE, naming where; the shipped origin_m
+    (7 m up) makes it FEASIBLE with every segment at least min_clearance_m above the ground."""
+    text = open(PAPER_MISSION).read()
+    assert "origin_m = [0, 0, 7]" in text
+    bare = tmp_path / "paper_bare.toml"
+    bare.write_text(text.replace("origin_m = [0, 0, 7]\n", ""))
+    assert main(["check", str(bare), "--json"]) == 1
+    r = json.loads(capsys.readouterr().out)
+    s3 = r["segments"][2]
+    assert s3["min_height_m"] == pytest.approx(-5.19, abs=0.01) and not s3["feasible"]
+    assert main(["check", str(bare)]) == 1
+    out = capsys.readouterr().out
+    assert "segment 3 comes to -5.19 m above the ground at t = 61.4 s (5.19 m below it)" in out
+    assert main(["check", PAPER_MISSION, "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["min_clearance_m"] == 1.0
+    assert min(min(s["min_height_m"], s["min_height_flown_m"]) for s in r["segments"]) >= 1.0
+    assert r["segments"][2]["min_height_m"] == pytest.approx(7 - 5.19, abs=0.01)

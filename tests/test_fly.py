@@ -62,7 +62,7 @@ def test_paper_mission_from_x01_at_speed_4(paper_flight):
     mission, s, path = paper_flight
     ticks = _assert_tracks(s, path, mission)
     assert s.loop_rate_hz == pytest.approx(50.0, rel=0.02)
-    assert np.allclose(ticks[0]["x"][0:5:2], [9, 7, -1], atol=0.05)  # flown from x01
+    assert np.allclose(ticks[0]["x"][0:5:2], [9, 7, -1 + 7], atol=0.05)  # flown from x01, 7 m up (origin_m)
     rms = _compare_with_simulation(ticks, mission, 50.0)
     assert rms < 0.02, rms
 

@@ -114,7 +114,7 @@ class Flight:
     """One flight: owns the link, the log and (with ``--sim``) the vehicle process."""
 
     def __init__(self, mission, opts: FlyOptions, say=None) -> None:
-        self.mission = mission
+        self.mission = mission.in_vehicle_frame()  # flown in the vehicle's local frame: [mission] origin_m applied
         self.opts = opts
         self.say = say or (lambda s: print(s, file=sys.stderr, flush=True))
         self.design = design(make_plant("attitude", mission.vehicle), mission.design.gain if mission.design.gain != "paper" else "lqr",
@@ -123,7 +123,7 @@ class Flight:
             self.say(f"fly: designing for the attitude plant (what SET_ATTITUDE_TARGET commands), not {mission.design.plant}/{mission.design.gain}")
         self.dm = disturbance_model(self.design, mission.design.estimator_bandwidth_rad_s) if opts.disturbance_model else None
         self.d_hat = np.zeros(3)
-        self.exo = mission.exosystem()
+        self.exo = self.mission.exosystem()
         self.proc = None
         self.log = None
         self.link = None
@@ -144,11 +144,13 @@ class Flight:
         self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
         if self.opts.sim:
             s = self.mission.start_or_first_waypoint() if self.mission.start_state is not None else np.zeros(12)
-            # the ground goes below both the start and the lowest point of the path
-            low = min(min(float(np.min(seg.position(np.linspace(seg.t_start_s, seg.t_end_s, 200))[:, 2])) for seg in self.mission.segments()), s[4], 0.0)
+            # the ground is at home (z = 0), as for a real flight; only a path or start below it
+            # (flown with --force) moves the built-in vehicle's ground below them
+            low = min(min(seg.lowest_point()[1] for seg in self.mission.segments()), s[4])
+            ground = 0.0 if low >= 0.0 else low - 1.0
             o = self.opts
             self.proc = start_sim(local_port(self.link.conn), (s[0], s[2], s[4], s[10]), speed=o.sim_speed, loss=o.sim_loss, delay_ms=o.sim_delay_ms,
-                                  autopilot=o.autopilot or "builtin", ground_z_m=low - 1.0, signing_key_path=o.signing_key_path, extra=o.sim_extra)
+                                  autopilot=o.autopilot or "builtin", ground_z_m=ground, signing_key_path=o.signing_key_path, extra=o.sim_extra)
             self.say(f"fly: started the built-in vehicle (pid {self.proc.pid}) at speed {o.sim_speed:g}x")
         self._log_static()
 
