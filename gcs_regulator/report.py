@@ -122,6 +122,8 @@ def format_flight(s) -> str:
         f"latency p50 {_num(s.latency_p50_ms, '.2f')} ms p99 {_num(s.latency_p99_ms, '.2f')} ms, jitter {_num(s.jitter_ms, '.2f')} ms",
         f"  log: {s.log}",
     ]
+    if s.clipped_ticks:
+        lines.insert(-1, f"  {s.clipped_ticks} ticks with a setpoint clipped to the tilt limit or the thrust range")
     if s.disturbance_model and s.d_hat_final_m_s2:
         lines.insert(-1, f"  disturbance estimate at the end: [{', '.join(f'{v:+.3f}' for v in s.d_hat_final_m_s2)}] m/s² (NWU; internal model on)")
     elif s.setpoints == "position":

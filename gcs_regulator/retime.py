@@ -84,6 +84,9 @@ def _limits_ok(report, design: Design, margin: float, lead_in_dwell_s: float | N
     if lead_in_dwell_s is not None and report.segments[0].dwell_time_exact_s > lead_in_dwell_s:
         return False, f"lead-in: first dwell {report.segments[0].dwell_time_exact_s:.2f} s above {lead_in_dwell_s:g} s"
     for s in report.segments:
+        if not s.clear_of_ground:  # no timing lifts a path off the ground
+            h = min(s.min_height_m, s.min_height_flown_m)
+            return False, f"segment {s.index}: comes to {h:.2f} m above the ground (clearance {s.min_clearance_m:g} m; raise it with [mission] origin_m)"
         if s.dwell_time_robust_s * (1.0 + margin) > s.available_s:  # the check's verdict: robust over the disturbance box
             return False, f"segment {s.index}: robust dwell {s.dwell_time_robust_s:.2f} s (+{margin:.0%}) exceeds its {s.available_s:.2f} s"
         if s.peak_tilt_rad > v.tilt_limit_rad:

@@ -41,6 +41,7 @@ def _assert_tracks(summary, path, mission, bound_m=0.05):
 def _compare_with_simulation(ticks, mission, rate_hz):
     """The flight's error trace against the in-process nonlinear simulation of the same design and rate."""
     d = design(make_plant("attitude", mission.vehicle))
+    mission = mission.in_vehicle_frame()  # the ticks are in the vehicle's local frame
     x0 = np.array(ticks[0]["x"])
     r = simulate(mission, d, x0, dt=1e-3, control_rate_hz=rate_hz)
     t = np.array([k["t_mission_s"] for k in ticks])
@@ -65,6 +66,14 @@ def test_paper_mission_from_x01_at_speed_4(paper_flight):
     assert np.allclose(ticks[0]["x"][0:5:2], [9, 7, -1 + 7], atol=0.05)  # flown from x01, 7 m up (origin_m)
     rms = _compare_with_simulation(ticks, mission, 50.0)
     assert rms < 0.02, rms
+    # nothing beyond the tilt limit is sent: the first ticks of this start ask for 66° and are clipped
+    from gcs_regulator.frames import quaternion_to_euler
+
+    limit = mission.vehicle.tilt_limit_rad
+    sent = np.array([quaternion_to_euler(t["q_wxyz_ned_frd"])[:2] for t in ticks])
+    assert np.max(np.arccos(np.cos(sent[:, 0]) * np.cos(sent[:, 1]))) <= limit + 1e-3
+    assert max(np.hypot(*t["u_unclipped"][1:3]) for t in ticks) > limit
+    assert s.clipped_ticks > 0
 
 
 def test_flight_log_is_complete_mcap(paper_flight):

@@ -77,7 +77,7 @@ def test_property_random_missions(seed):
     n = int(rng.integers(2, 4))
     wp = np.cumsum(rng.uniform(-6, 6, size=(n + 1, 3)), axis=0)
     times = np.cumsum(np.r_[0, rng.uniform(10, 20, size=n)])
-    doc = {"mission": {"continuity": "c2", "permissible_error_m": 0.02},
+    doc = {"mission": {"continuity": "c2", "permissible_error_m": 0.02, "origin_m": [0.0, 0.0, 30.0]},  # clear of the ground
            "waypoints": [{"position_m": [float(v) for v in p], "time_s": float(t)} for p, t in zip(wp, times)]}
     m = mission_from_dict(doc)
     d = design(make_plant("attitude"))

@@ -46,6 +46,16 @@ LIFTOFF_M = 0.1
 LIFTOFF_M_S = 0.1
 
 
+def clip_tilt(u, tilt_limit_rad: float) -> np.ndarray:
+    """The attitude setpoint with its tilt (roll and pitch together) scaled back to the limit."""
+    tilt = float(np.hypot(u[1], u[2]))
+    if tilt <= tilt_limit_rad:
+        return u
+    out = np.array(u, float)
+    out[1:3] *= tilt_limit_rad / tilt
+    return out
+
+
 def started_on_ground(x0) -> bool:
     """At rest at home height (within 0.2 m of the local origin, still, level): a ground start."""
     return abs(float(x0[4])) < 0.2 and float(np.linalg.norm(np.asarray(x0)[[1, 3, 5]])) < 0.1 and float(tilt_angle(x0)) < np.radians(5.0)
@@ -129,9 +139,12 @@ def _loop(flight) -> str:
         frozen = not phases.flying or not airborne or was_saturated or float(tilt_angle(x)) > LINEAR_TILT_RAD
         if observer is not None:
             d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
-        u = control(d, flight.dm, x, w, d_hat)
-        thrust = prof.thrust(float(u[0]), veh)
-        was_saturated = saturated(u, thrust, veh)
+        u_raw = control(d, flight.dm, x, w, d_hat)
+        thrust = prof.thrust(float(u_raw[0]), veh)  # clipped to [0, 1] in the stack's meaning
+        was_saturated = saturated(u_raw, thrust, veh)
+        u = clip_tilt(u_raw, veh.tilt_limit_rad)  # nothing beyond the tilt limit leaves the ground station
+        if was_saturated and phases.flying:
+            flight.clipped_ticks += 1
         if observer is not None:
             observer.applied(ms / 1000.0, x, u)
         q = frames.attitude_setpoint_to_mavlink(float(u[1]), float(u[2]), float(u[3]))
@@ -155,7 +168,7 @@ def _loop(flight) -> str:
         gap = flying and period > 1.5 * period_ms
         rec = {"tick": tick, "time_boot_ms": ms, "t_mission_s": t_m, "segment": j, "tau": tau, "x": x.tolist(), "w": w.tolist(),
                "error": err.tolist(), "error_norm_m": float(np.linalg.norm(err)), "position_error_m": float(np.linalg.norm(err[:3])),
-               "u": u.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": latency_ms,
+               "u": u.tolist(), "u_unclipped": u_raw.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": latency_ms,
                "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3, "phase": phase,
                "d_hat_m_s2": d_hat.tolist(), "estimator_frozen": bool(frozen),
                "setpoints": opts.setpoints,

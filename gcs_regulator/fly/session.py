@@ -92,6 +92,7 @@ class FlightSummary:
     disturbance_model: bool = True
     d_hat_final_m_s2: list = field(default_factory=list)  # the disturbance estimate at the end (NWU, m/s²)
     setpoints: str = "attitude"
+    clipped_ticks: int = 0  # ticks whose setpoint was clipped to the tilt limit or the thrust range
     started_on_ground: bool = False
     takeoff_s: float | None = None  # offboard switch → lift-off (s of vehicle time); None for an air start
 
@@ -132,6 +133,7 @@ class Flight:
         self.speed = 1.0
         self.cols = new_columns()  # the mission/hover ticks, as columns (metrics.COLUMNS)
         self.last_tick: dict | None = None
+        self.clipped_ticks = 0  # mission/hover ticks with a setpoint clipped to the tilt limit or the thrust range
         self.events: list[str] = []
         self.check = None
 
@@ -290,7 +292,7 @@ class Flight:
             check_feasible=bool(self.check.feasible) if self.check else False,
             dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused,
             dwell_robust_s=[s.dwell_time_robust_s if math.isfinite(s.dwell_time_robust_s) else None for s in self.check.segments] if self.check else [],
-            setpoints=self.opts.setpoints, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
+            setpoints=self.opts.setpoints, clipped_ticks=self.clipped_ticks, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
             started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None)
 
     def close(self, summary: FlightSummary | None = None) -> None:
