@@ -64,3 +64,10 @@ def load_mission_args(args):
     """The mission of ``args.mission`` over the vehicle of ``--vehicle`` (when given)."""
     base = load_vehicle_file(args.vehicle) if getattr(args, "vehicle", None) else None
     return load_mission(args.mission, base)
+
+
+def add_mission_args(p: argparse.ArgumentParser, start_help: str) -> None:
+    """The mission file, ``--vehicle`` and ``--start`` of the commands that analyse a mission."""
+    p.add_argument("mission", help="mission TOML file")
+    add_vehicle_arg(p)
+    p.add_argument("--start", help=start_help)

@@ -10,20 +10,12 @@ from ..mission_file import mission_to_toml
 from ..report import format_plan, plan_comments
 from ..retime import retime
 from ..validate import check_output_file
-from .common import (
-    add_design_args,
-    add_vehicle_arg,
-    load_mission_args,
-    mission_design,
-    parse_start,
-)
+from .common import add_design_args, add_mission_args, load_mission_args, mission_design, parse_start
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("plan", help="retime a mission to the fastest feasible timing (optionally with a lead-in from the start state)")
-    p.add_argument("mission", help="mission TOML file")
-    add_vehicle_arg(p)
-    p.add_argument("--start", help="start state x,y,z[,yaw] (model frame) or 12 states; default: the mission's")
+    add_mission_args(p, "start state x,y,z[,yaw] (model frame) or 12 states; default: the mission's")
     p.add_argument("--lead-in", action="store_true", help="prepend a segment from the start state to the first waypoint")
     p.add_argument("--margin", type=float, default=0.10, help="dwell-time margin (default 0.10 = 10 %%)")
     p.add_argument("-o", "--output", metavar="OUT.toml", help="write the retimed mission file")
