@@ -108,8 +108,9 @@ def solve_francis(A, B, C, S, Q) -> FrancisSolution:
 
     Sylvester-structured: with S = U T Uᴴ (Schur; skipped when S is already upper
     triangular, as the chain exosystem is) column k of Π' = Π U solves
-    ``[A − T_kk I, B; C, 0] [π_k; γ_k] = [Σ_{i<k} π_i T_ik; q_k]`` — one LU factorisation
-    per distinct eigenvalue of S, instead of one (n+m)·r Kronecker system.
+    ``[A − T_kk I, B; C, 0] [π_k; γ_k] = [Σ_{i<k} π_i T_ik; q_k]`` — one inverse (least
+    squares when the matrix is not square) per distinct eigenvalue of S, instead of one
+    (n+m)·r Kronecker system.
     """
     A = np.asarray(A, float)
     n = A.shape[0]
@@ -136,10 +137,13 @@ def solve_francis(A, B, C, S, Q) -> FrancisSolution:
         key = complex(np.round(lam, 12))
         if key not in factors:
             M = np.block([[A - lam * np.eye(n), B], [C, np.zeros((p, m))]]).astype(dtype)
-            factors[key] = sla.lu_factor(M) if m == p else M
+            # square (m = p): one inverse per eigenvalue, then a matrix product per column
+            # (scipy's lu_solve costs ~25 µs of call overhead per column, the product ~1 µs);
+            # the residuals below verify the solution either way
+            factors[key] = np.linalg.inv(M) if m == p else M
         rhs = np.concatenate([Pi_p[:, :k] @ T[:k, k], Qp[:, k]])
         fac = factors[key]
-        sol = sla.lu_solve(fac, rhs) if m == p else np.linalg.lstsq(fac, rhs, rcond=None)[0]
+        sol = fac @ rhs if m == p else np.linalg.lstsq(fac, rhs, rcond=None)[0]
         Pi_p[:, k] = sol[:n]
         Gam_p[:, k] = sol[n:]
     if U is not None:
