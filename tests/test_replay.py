@@ -177,3 +177,18 @@ def test_fast_reader_equals_mcap_reader(hop_flight):
     with open(path, "rb") as fh:
         theirs = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(fh).iter_messages(log_time_order=False)]
     assert ours == theirs and len(ours) > 1000
+
+
+def test_ground_station_heartbeat_at_1_hz(hop_flight):
+    """The flight's own HEARTBEAT (type GCS) goes out once a second of wall time while the loop runs."""
+    from gcs_regulator.link.mavlink import mavlink
+
+    s, path = hop_flight
+    beats = [(t, m) for topic, t, m in read_messages(path, topics={"/mavlink/out/HEARTBEAT"})]
+    assert beats and all(m["type"] == mavlink.MAV_TYPE_GCS and m["autopilot"] == mavlink.MAV_AUTOPILOT_INVALID for _, m in beats)
+    ticks = [t for topic, t, _ in read_messages(path, decode=False, topics={"/regulator/tick"})]
+    span_s = (ticks[-1] - ticks[0]) / 1e9
+    in_loop = [t for t, _ in beats if ticks[0] <= t <= ticks[-1]]
+    assert len(in_loop) >= int(span_s) - 1
+    gaps = np.diff(np.array(in_loop)) / 1e9
+    assert np.all(gaps > 0.5)  # not more often than about once a second

@@ -25,6 +25,8 @@ from .phases import PhaseLimits, Phases
 
 #: the young generation is collected by hand this often (s of wall time), after a send
 GC_PERIOD_S = 0.5
+#: the ground station's HEARTBEAT period (s of wall time)
+GCS_HEARTBEAT_PERIOD_S = 1.0
 #: SET_POSITION_TARGET_LOCAL_NED: position, velocity, acceleration and yaw used; yaw rate ignored
 POSITION_TYPE_MASK = 2048
 
@@ -105,10 +107,14 @@ def _loop(flight) -> str:
     z_start = float(flight.start_state[4])
     last_gc = time.monotonic()
     last_progress = time.monotonic()
+    last_heartbeat = 0.0
     last_ms = None
     tick = 0
     while True:
         link.poll(0.05)
+        if time.monotonic() - last_heartbeat >= GCS_HEARTBEAT_PERIOD_S:  # 1 Hz, between ticks
+            link.gcs_heartbeat()
+            last_heartbeat = time.monotonic()
         pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
         pos = link.latest.get("LOCAL_POSITION_NED")
         now = time.monotonic()

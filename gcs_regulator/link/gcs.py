@@ -92,7 +92,7 @@ class GroundLink:
         while time.monotonic() < deadline:
             # a udpin link cannot send before it has heard the peer; a udpout one should say hello
             if not getattr(self.conn, "udp_server", False):
-                self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+                self.gcs_heartbeat()
             for msg in self.poll(0.2):
                 if msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID and msg.type != mavlink.MAV_TYPE_GCS:
                     self.target_system = msg.get_srcSystem()
@@ -114,6 +114,11 @@ class GroundLink:
                 if a is not None:
                     return int(a.result)
         raise LinkTimeout(f"no COMMAND_ACK for command {command} within {timeout:g} s")
+
+    def gcs_heartbeat(self) -> None:
+        """The ground station's own HEARTBEAT (type GCS, autopilot INVALID): MAVLink expects
+        1 Hz, and the stacks' GCS-loss failsafes (FS_GCS_ENABLE, NAV_DLL_ACT) act on it."""
+        self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
     def take_ack(self, command: int):
         """The oldest COMMAND_ACK received for ``command`` (removed from the queue), or None."""
