@@ -99,10 +99,15 @@ def box_vertices(box_m_s2) -> np.ndarray:
     return np.array(sorted(corners))
 
 
-def steady_offset(design: Design, d: np.ndarray) -> np.ndarray:
-    """The plain regulator's steady output error under constant d: c = −C A1⁻¹ E d (rows of d)."""
-    E = disturbance_input(design.A1.shape[0])
-    return -(design.plant.C @ np.linalg.solve(design.A1, E @ np.atleast_2d(d).T)).T
+def steady_offset(design: Design, d: np.ndarray, dm: DisturbanceModel | None = None) -> np.ndarray:
+    """The steady output error under constant d (rows of d), linear closed loop.
+
+    The plain regulator (``dm`` None) settles where A1 x̃ = −E d: c = −C A1⁻¹ E d.  With the
+    internal model d̂ → d and it settles where A1 x = −(E + B L_d) d (0 up to rounding)."""
+    forcing = disturbance_input(design.A1.shape[0])
+    if dm is not None:
+        forcing = forcing + design.plant.B @ dm.L_d
+    return -(design.plant.C @ np.linalg.solve(design.A1, forcing @ np.atleast_2d(d).T)).T
 
 
 def control(design: Design, dm: DisturbanceModel | None, x, w, d_hat) -> np.ndarray:

@@ -15,7 +15,7 @@ import numpy as np
 
 from .check import run_check
 from .design import Design, design
-from .disturbance import disturbance_input, disturbance_model
+from .disturbance import disturbance_model, steady_offset
 from .mission import Mission
 from .plants import make_plant
 from .simulate import SimResult, simulate
@@ -123,15 +123,11 @@ def _display_path(path: str) -> str:
 def steady_error_m(d: Design, hover_thrust_error: float = 0.06, with_disturbance_model: bool = False) -> float:
     """The steady output error (m) under a hover-thrust error, linear closed loop.
 
-    A thrust-scale error F is a constant vertical acceleration F·g on ż.  The plain regulator
-    settles where A1 x = −E d; with the internal model the estimate converges to d
-    (d̃′ = −Λ d̃) and the loop settles where A1 x = −(E + B L_d) d (docs/theory.md §7)."""
-    e = np.zeros(3)
-    e[2] = hover_thrust_error * d.plant.vehicle.gravity_m_s2
-    forcing = disturbance_input(d.A1.shape[0]) @ e
-    if with_disturbance_model:
-        forcing = forcing + d.plant.B @ disturbance_model(d).L_d @ e
-    return float(np.linalg.norm(d.plant.C @ np.linalg.solve(d.A1, -forcing)))
+    A thrust-scale error F is a constant vertical acceleration F·g on ż
+    (:func:`gcs_regulator.disturbance.steady_offset`, docs/theory.md §7)."""
+    dist = np.array([0.0, 0.0, hover_thrust_error * d.plant.vehicle.gravity_m_s2])
+    dm = disturbance_model(d) if with_disturbance_model else None
+    return float(np.linalg.norm(steady_offset(d, dist, dm)))
 
 
 def write_report(mission: Mission, out_dir: str, dt: float = 1e-3, progress=print) -> str:
