@@ -110,8 +110,8 @@ class CheckReport:
                     "dwell_time_paper_alpha1_s": s.dwell_time_paper_alpha1_s,
                     "dwell_time_bound_s": s.dwell_time_bound_s,
                     "dwell_time_exact_s": s.dwell_time_exact_s,
-                    "dwell_time_robust_s": _finite_or_none(s.dwell_time_robust_s),
-                    "dwell_time_robust_bound_s": _finite_or_none(s.dwell_time_robust_bound_s),
+                    "dwell_time_robust_s": finite_or_none(s.dwell_time_robust_s),
+                    "dwell_time_robust_bound_s": finite_or_none(s.dwell_time_robust_bound_s),
                     "available_s": s.available_s,
                     "feasible": s.feasible,
                     "bound_feasible": s.bound_feasible,
@@ -124,14 +124,14 @@ class CheckReport:
                 }
                 for s in self.segments
             ],
-            "max_initial_error_m": {"paper": _finite_or_none(self.max_initial_error_paper_m), "exact": _finite_or_none(self.max_initial_error_exact_m)},
+            "max_initial_error_m": {"paper": finite_or_none(self.max_initial_error_paper_m), "exact": finite_or_none(self.max_initial_error_exact_m)},
             "disturbance_m_s2": [float(v) for v in self.disturbance_m_s2],
             "min_clearance_m": self.mission.min_clearance_m,
             "disturbance_model": self.disturbance_model,
         }
 
 
-def _finite_or_none(v: float) -> float | None:
+def finite_or_none(v: float) -> float | None:
     """JSON has no infinity: a dwell time that never ends (or an unbounded error) is null."""
     return float(v) if np.isfinite(v) else None
 

@@ -25,6 +25,8 @@ from .errors import DesignError
 
 #: the velocity states ẋ, ẏ, ż (x2, x4, x6) where a constant acceleration enters
 VELOCITY_STATES = (1, 3, 5)
+_VEL = np.array(VELOCITY_STATES)
+_POS = np.array([0, 2, 4])
 #: default estimator bandwidth (rad/s, per axis): faster than the regulators' slowest modes
 #: (α 1.27–1.8), slow enough to keep 2 cm/s of velocity noise below 0.2 m/s² of estimate noise
 DEFAULT_BANDWIDTH_RAD_S = (2.0, 2.0, 2.0)
@@ -35,7 +37,7 @@ DEFAULT_BOX_M_S2 = (0.5, 0.5, 0.6)
 def disturbance_input(n: int) -> np.ndarray:
     """E (n × 3): the columns of the velocity states."""
     E = np.zeros((n, 3))
-    E[list(VELOCITY_STATES), [0, 1, 2]] = 1.0
+    E[_VEL, [0, 1, 2]] = 1.0
     return E
 
 
@@ -119,10 +121,10 @@ def control(design: Design, dm: DisturbanceModel | None, x, w, d_hat) -> np.ndar
 def linear_acceleration(design: Design):
     """The model's translational acceleration E⁺ (A x + B (u − u0)) — the observer's prediction."""
     A, B, u0 = design.plant.A, design.plant.B, design.plant.u_trim
-    rows = list(VELOCITY_STATES)
+    A_v, B_v = A[_VEL], B[_VEL]  # sliced once, not every tick
 
     def accel(x, u):
-        return A[rows] @ x + B[rows] @ (np.asarray(u, float) - u0)
+        return A_v @ x + B_v @ (np.asarray(u, float) - u0)
 
     return accel
 
@@ -152,7 +154,7 @@ class DisturbanceObserver:
             h = t_s - t0
             if h > 0:
                 predicted = 0.5 * (self.accel(x0, u0) + self.accel(x, u0))
-                r = (x[list(VELOCITY_STATES)] - x0[list(VELOCITY_STATES)]) / h - predicted
+                r = (x[_VEL] - x0[_VEL]) / h - predicted
                 self.d_hat = self.d_hat + (1.0 - np.exp(-self.bandwidth * h)) * (r - self.d_hat)
         return self.d_hat
 
@@ -181,7 +183,7 @@ class VelocityBiasEstimator:
     def correct(self, t_s: float, x) -> np.ndarray:
         """``x`` with its velocities corrected by the bias estimated up to time ``t_s`` (s)."""
         x = np.array(x, float)
-        vel, pos = list(VELOCITY_STATES), [0, 2, 4]
+        vel, pos = _VEL, _POS
         if self._last is not None:
             t0, x0 = self._last
             h = t_s - t0

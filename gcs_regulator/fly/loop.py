@@ -48,24 +48,20 @@ LIFTOFF_M = 0.1
 LIFTOFF_M_S = 0.1
 
 
-def clip_tilt(u, tilt_limit_rad: float) -> np.ndarray:
-    """The attitude setpoint with its tilt (roll and pitch together) scaled back to the limit."""
+def clip_tilt(u, tilt_limit_rad: float) -> tuple[np.ndarray, bool]:
+    """The attitude setpoint with its tilt (roll and pitch together) scaled back to the limit,
+    and whether it had to be."""
     tilt = float(np.hypot(u[1], u[2]))
     if tilt <= tilt_limit_rad:
-        return u
+        return u, False
     out = np.array(u, float)
     out[1:3] *= tilt_limit_rad / tilt
-    return out
+    return out, True
 
 
 def started_on_ground(x0) -> bool:
     """At rest at home height (within 0.2 m of the local origin, still, level): a ground start."""
     return abs(float(x0[4])) < 0.2 and float(np.linalg.norm(np.asarray(x0)[[1, 3, 5]])) < 0.1 and float(tilt_angle(x0)) < np.radians(5.0)
-
-
-def saturated(u, thrust_normalised: float, vehicle) -> bool:
-    """An input at its limit: the thrust clipped to [0, 1], or the attitude setpoint beyond the tilt limit."""
-    return not (0.0 < thrust_normalised < 1.0) or float(np.hypot(u[1], u[2])) > vehicle.tilt_limit_rad
 
 
 def run_loop(flight) -> str:
@@ -99,10 +95,11 @@ def _loop(flight) -> str:
     flight.phases = phases
     # the observer predicts with the design's own linear model: then a constant residual is
     # exactly what L_d cancels (the internal model principle), nonlinear effects included
-    observer = DisturbanceObserver(flight.dm, linear_acceleration(d)) if flight.dm is not None and opts.setpoints != "position" else None
+    estimating = flight.dm is not None and not position_mode  # the autopilot's own control needs neither
+    observer = DisturbanceObserver(flight.dm, linear_acceleration(d)) if estimating else None
+    velocity_bias = VelocityBiasEstimator() if estimating else None
     d_hat = np.zeros(3)
     was_saturated = False
-    velocity_bias = VelocityBiasEstimator() if flight.dm is not None and not position_mode else None
     airborne = False  # latched once the vehicle has left the height it started at
     z_start = float(flight.start_state[4])
     last_gc = time.monotonic()
@@ -147,8 +144,8 @@ def _loop(flight) -> str:
             d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
         u_raw = control(d, flight.dm, x, w, d_hat)
         thrust = prof.thrust(float(u_raw[0]), veh)  # clipped to [0, 1] in the stack's meaning
-        was_saturated = saturated(u_raw, thrust, veh)
-        u = clip_tilt(u_raw, veh.tilt_limit_rad)  # nothing beyond the tilt limit leaves the ground station
+        u, tilt_clipped = clip_tilt(u_raw, veh.tilt_limit_rad)  # nothing beyond the tilt limit leaves the ground station
+        was_saturated = tilt_clipped or not (0.0 < thrust < 1.0)  # an input at its limit
         if was_saturated and phases.flying:
             flight.clipped_ticks += 1
         if observer is not None:

@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..check import run_check
+from ..check import finite_or_none, run_check
 from ..design import design
 from ..disturbance import disturbance_model
 from ..errors import LinkError, LinkTimeout
@@ -291,7 +291,7 @@ class Flight:
             log=self.log.path if self.log else "", autopilot=self.profile.name if self.profile else "?",
             check_feasible=bool(self.check.feasible) if self.check else False,
             dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused,
-            dwell_robust_s=[s.dwell_time_robust_s if math.isfinite(s.dwell_time_robust_s) else None for s in self.check.segments] if self.check else [],
+            dwell_robust_s=[finite_or_none(s.dwell_time_robust_s) for s in self.check.segments] if self.check else [],
             setpoints=self.opts.setpoints, clipped_ticks=self.clipped_ticks, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
             started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None)
 

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..check import run_check
+from ..check import finite_or_none, run_check
 from ..design import design
 from ..errors import LogError
 from ..log.reader import ReadStatus, loads, read_messages
@@ -140,7 +140,7 @@ def analyse(log: FlightLog) -> dict:
         last = last_above(t, pe, eps, tj[j], tj[j + 1])
         arrival = 0.0 if last is None else last - tj[j]
         seg = {"index": j + 1, "arrival_s": arrival, "predicted_exact_s": dwell[j], "predicted_bound_s": bound[j],
-               "predicted_robust_s": _finite_or_none(robust[j]), "predicted_robust_bound_s": _finite_or_none(robust_bound[j]),
+               "predicted_robust_s": finite_or_none(robust[j]), "predicted_robust_bound_s": finite_or_none(robust_bound[j]),
                "max_error_m": float(np.max(ee)), "rms_error_m": float(np.sqrt(np.mean(ee**2))),
                "waypoint_error_m": m.waypoint_errors_m[j] if j < len(m.waypoint_errors_m) else None}
         segs.append(seg)
@@ -160,10 +160,6 @@ def analyse(log: FlightLog) -> dict:
 
 def _or_inf(v) -> float:
     return math.inf if v is None else float(v)
-
-
-def _finite_or_none(v: float) -> float | None:
-    return float(v) if math.isfinite(v) else None
 
 
 def _nominal_rate(a) -> float | None:
