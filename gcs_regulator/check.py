@@ -50,16 +50,28 @@ class SegmentCheck:
     min_height_flown_m: float = float("inf")  # the predicted flown path's (linear closed loop from the start state)
     min_height_flown_t_s: float = 0.0
     min_clearance_m: float = 0.0
+    #: the predicted response beyond the vehicle's limits (tilt, thrust or rotor speeds): there
+    #: the linear prediction no longer holds, so the segment is INFEASIBLE by the linear check
+    limit_violations: tuple[str, ...] = ()
 
     @property
     def clear_of_ground(self) -> bool:
         return min(self.min_height_m, self.min_height_flown_m) >= self.min_clearance_m
 
     @property
-    def feasible(self) -> bool:
-        """The verdict: the robust dwell time (= exact for a zero box) fits the segment, and
-        neither the planned nor the predicted path comes nearer the ground than the clearance."""
+    def within_limits(self) -> bool:
+        return not self.limit_violations
+
+    @property
+    def timing_ok(self) -> bool:
+        """The robust dwell time (= exact for a zero box) fits the segment, clear of the ground."""
         return self.dwell_time_robust_s <= self.available_s and self.clear_of_ground
+
+    @property
+    def feasible(self) -> bool:
+        """The linear verdict: the timing holds, neither the planned nor the predicted path
+        comes nearer the ground than the clearance, and the prediction stays within the limits."""
+        return self.timing_ok and self.within_limits
 
     @property
     def bound_feasible(self) -> bool:
@@ -79,10 +91,21 @@ class CheckReport:
     t_grid_s: np.ndarray = field(repr=False)  # dense predicted response, for plots
     error_grid_m: np.ndarray = field(repr=False)
     x_grid: np.ndarray = field(repr=False)
+    #: ``check --nonlinear``: the nonlinear simulation with the limits applied
+    #: ({"tracked", "waypoint_errors_m", "peak_tilt_rad", "diverged"}); None when not run
+    nonlinear: dict | None = None
+
+    @property
+    def within_limits(self) -> bool:
+        return all(s.within_limits for s in self.segments)
 
     @property
     def feasible(self) -> bool:
-        return all(s.feasible for s in self.segments)
+        """Every segment's timing and clearance hold, and its prediction stays within the
+        limits — or, where it leaves them, the nonlinear simulation with the limits tracks."""
+        if not all(s.timing_ok for s in self.segments):
+            return False
+        return self.within_limits or bool(self.nonlinear and self.nonlinear["tracked"])
 
     @property
     def alpha(self) -> float:
@@ -121,6 +144,8 @@ class CheckReport:
                     "warnings": list(s.warnings),
                     "min_height_m": s.min_height_m,
                     "min_height_flown_m": s.min_height_flown_m,
+                    "within_limits": s.within_limits,
+                    "limit_violations": list(s.limit_violations),
                 }
                 for s in self.segments
             ],
@@ -128,6 +153,8 @@ class CheckReport:
             "disturbance_m_s2": [float(v) for v in self.disturbance_m_s2],
             "min_clearance_m": self.mission.min_clearance_m,
             "disturbance_model": self.disturbance_model,
+            "within_limits": self.within_limits,
+            "nonlinear": self.nonlinear,
         }
 
 
@@ -158,7 +185,7 @@ def linear_response(design: Design, modes: Modes, eps0: np.ndarray, w0: np.ndarr
 
 
 def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple[float, float, float, list[str]]:
-    """Peak tilt, peak/min input along a predicted response, and warnings against the limits."""
+    """Peak tilt, peak/min input along a predicted response, and its violations of the limits."""
     from .model import tilt_angle
 
     v = design.plant.vehicle
@@ -181,7 +208,7 @@ def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple
             warn.append(f"thrust command {lo:.1f} N is negative")
         sp_tilt = float(np.max(np.hypot(u[:, 1], u[:, 2])))
         if sp_tilt > v.tilt_limit_rad:
-            warn.append(f"attitude setpoint {np.degrees(sp_tilt):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (will be clipped)")
+            warn.append(f"attitude setpoint {np.degrees(sp_tilt):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (fly clips it)")
     return tilt, hi, lo, warn
 
 
@@ -255,7 +282,7 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
         dt = np.linspace(0.0, T, max(int(np.ceil(T / grid_step_s)), 1) + 1)
         xs = linear_response(design, modes, eps0, w0, dt)
         ws = flow(np.broadcast_to(w0, (dt.size, w0.size)), dt)  # within the segment, before the next jump
-        tilt, hi, lo, warn = input_limits_warnings(design, xs, ws)
+        tilt, hi, lo, violations = input_limits_warnings(design, xs, ws)
         tg.append(seg.t_start_s + dt)
         eg.append(np.linalg.norm((xs @ C.T) - ws @ design.Q.T, axis=1))
         xg.append(xs)
@@ -268,7 +295,7 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
             if len(above):
                 heights = np.where(np.arange(len(heights)) >= above[0], heights, np.inf)
         k_low = int(np.argmin(heights))
-        out.append(dict(seg=seg, w0=w0, tilt=tilt, hi=hi, lo=lo, warn=warn, low=(z_low - ground, t_low),
+        out.append(dict(seg=seg, w0=w0, tilt=tilt, hi=hi, lo=lo, violations=violations, low=(z_low - ground, t_low),
                         low_flown=(float(heights[k_low]), seg.t_start_s + float(dt[k_low]))))
         x = propagate_linear(design, x, w0, T)
     res = dwell_times(modes, C, np.array(eps_list), eps_s, alpha_paper=design.alpha)
@@ -285,7 +312,7 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
     checks = []
     for j, o in enumerate(out):
         seg = o["seg"]
-        warn = list(o["warn"])
+        warn = []
         if res.bound_s[j] > seg.duration_s >= res.exact_s[j]:
             warn.append("feasible by the exact response, but the rigorous bound exceeds the segment time")
         clear = mission.min_clearance_m
@@ -325,6 +352,7 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
                 min_height_flown_m=o["low_flown"][0],
                 min_height_flown_t_s=o["low_flown"][1],
                 min_clearance_m=mission.min_clearance_m,
+                limit_violations=tuple(o["violations"]),
             )
         )
     first = eps_list[0]

@@ -53,6 +53,7 @@ def format_check(report) -> str:
             f"{s.peak_error_m:>9.4g} {math.degrees(s.peak_tilt_rad):>5.1f}°  "
             f"{'PASS' if s.feasible else 'FAIL'}{'' if s.bound_feasible else ' (bound exceeds)'}"
         )
+        rows += [f"      limit: {w}" for w in s.limit_violations]
         rows += [f"      warning: {w}" for w in s.warnings]
     rows.append(f"largest first-segment initial error along this start direction: paper formula {_num(report.max_initial_error_paper_m, '.4g', 'unbounded')} m, "
                 f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m")
@@ -60,8 +61,16 @@ def format_check(report) -> str:
                 "robust: the exact time for the worst constant disturbance in the box (the verdict)")
     late = [s.index for s in report.segments if s.dwell_time_robust_s > s.available_s]
     low = [s for s in report.segments if not s.clear_of_ground]
-    if not late and not low:
-        rows.append(f"verdict: FEASIBLE — every segment reaches eps_s within its time, at least {report.mission.min_clearance_m:g} m above the ground")
+    beyond = [s.index for s in report.segments if not s.within_limits]
+    nl = report.nonlinear
+    if nl is not None:
+        wp = ", ".join(f"{e:.4g}" for e in nl["waypoint_errors_m"])
+        rows.append(f"nonlinear simulation with the limits: {'tracks' if nl['tracked'] else 'does NOT track'} — waypoint errors [{wp}] m, "
+                    f"peak tilt {math.degrees(nl['peak_tilt_rad']):.1f}°" + (", diverged" if nl["diverged"] else ""))
+    limits_ok = not beyond or bool(nl and nl["tracked"])
+    if not late and not low and limits_ok:
+        how = " (beyond the linear limits in segment(s) " + ", ".join(map(str, beyond)) + ", confirmed by the nonlinear simulation)" if beyond else ""
+        rows.append(f"verdict: FEASIBLE — every segment reaches eps_s within its time, at least {report.mission.min_clearance_m:g} m above the ground{how}")
     else:
         why = []
         if late:
@@ -70,6 +79,9 @@ def format_check(report) -> str:
             h, t = min((s.min_height_m, s.min_height_t_s), (s.min_height_flown_m, s.min_height_flown_t_s))
             why.append(f"segment {s.index} comes to {h:.2f} m above the ground at t = {t:.1f} s "
                        + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {s.min_clearance_m:g} m)"))
+        if not limits_ok:
+            why.append(f"segment(s) {', '.join(map(str, beyond))} leave the vehicle's limits"
+                       + (" and the nonlinear simulation does not track" if nl else " (check --nonlinear simulates them with the limits)"))
         rows.append("verdict: INFEASIBLE — " + "; ".join(why))
     return "\n".join(rows)
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .check import run_check
+from .check import finite_or_none, run_check
 from .design import Design
 from .mission import Mission
 from .simulate import simulate
@@ -51,9 +51,10 @@ class PlanResult:
     notes: tuple = field(default_factory=tuple)
 
     def to_json(self) -> dict:
+        """The ``plan --json`` object; JSON has no NaN or infinity: those are null."""
         d = dataclasses.asdict(self)
         d.pop("mission")
-        return d
+        return {k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in d.items()}
 
 
 def with_durations(mission: Mission, durations) -> Mission:
@@ -89,6 +90,8 @@ def _limits_ok(report, design: Design, margin: float, lead_in_dwell_s: float | N
             return False, f"segment {s.index}: comes to {h:.2f} m above the ground (clearance {s.min_clearance_m:g} m; raise it with [mission] origin_m)"
         if s.dwell_time_robust_s * (1.0 + margin) > s.available_s:  # the check's verdict: robust over the disturbance box
             return False, f"segment {s.index}: robust dwell {s.dwell_time_robust_s:.2f} s (+{margin:.0%}) exceeds its {s.available_s:.2f} s"
+        # the predicted response's limits that a timing can change (the attitude setpoint's tilt
+        # from a large initial error cannot: fly clips it, the nonlinear verification judges it)
         if s.peak_tilt_rad > v.tilt_limit_rad:
             return False, f"segment {s.index}: peak tilt {np.degrees(s.peak_tilt_rad):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg"
         if design.plant.name == "rotor":
@@ -97,6 +100,44 @@ def _limits_ok(report, design: Design, margin: float, lead_in_dwell_s: float | N
         elif s.peak_input > v.max_thrust_n or s.min_input < 0:
             return False, f"segment {s.index}: thrust outside [0, {v.max_thrust_n:.1f}] N"
     return True, ""
+
+
+def confirm_nonlinear(report, rate_hz: float = 50.0):
+    """``check --nonlinear``: the report with the nonlinear simulation of its mission from its
+    start state — the design plant with its limits (thrust range, tilt and rotor clipping),
+    sample-and-hold at ``rate_hz`` — the same one ``plan`` verifies with.  It *tracks* when it
+    does not diverge and meets ε_s at every waypoint."""
+    m = report.mission
+    r = simulate(m, report.design, report.start_state, dt=2e-3, control_rate_hz=rate_hz)
+    wp = r.waypoint_errors()
+    tracked = not r.diverged and bool(np.all(wp < m.permissible_error_m))
+    return dataclasses.replace(report, nonlinear={"tracked": tracked, "waypoint_errors_m": [float(e) for e in wp],
+                                                  "peak_tilt_rad": float(r.peak_tilt_rad) if not r.diverged else None, "diverged": bool(r.diverged)})
+
+
+#: lead-in durations tried (s) as multiples of the distance at this average speed (m/s), and their bounds
+LEAD_IN_SPEED_M_S = 1.0
+LEAD_IN_MIN_S = 2.0
+LEAD_IN_MAX_S = 60.0
+
+
+def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=True):
+    """The shortest lead-in (from a geometric ladder) that makes ``mission`` — its own segment
+    durations kept — feasible from ``start_state``: a C1 Bézier segment from the start
+    position and velocity to the first waypoint, entering it with the first segment's velocity
+    (:func:`lead_in_mission`).  Returns (mission with the lead-in, lead-in duration s, its
+    check report); the report of the longest try when none passes (``feasible`` False)."""
+    x0 = np.asarray(start_state, float)
+    first = mission.segments()[0].control_points_m[0]
+    dist = float(np.linalg.norm(first - x0[[0, 2, 4]]))
+    durations = np.diff(mission.times_s) if not mission.closed else np.array([s.duration_s for s in mission.segments()])
+    lead_s = max(LEAD_IN_MIN_S, dist / LEAD_IN_SPEED_M_S)
+    while True:
+        m = lead_in_mission(mission, x0, lead_s, durations)
+        rep = run_check(m, design, x0, disturbance_model=disturbance_model)
+        if rep.feasible or lead_s >= LEAD_IN_MAX_S:
+            return m, lead_s, rep
+        lead_s = min(lead_s * 1.5, LEAD_IN_MAX_S)
 
 
 class _Oracle:

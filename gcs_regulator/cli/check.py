@@ -8,6 +8,7 @@ from ..check import run_check
 from ..errors import InputError
 from ..plots import check_figure
 from ..report import format_check
+from ..retime import confirm_nonlinear
 from ..validate import parse_floats
 from .common import (
     add_design_args,
@@ -24,6 +25,9 @@ def add_parser(sub) -> None:
     add_mission_args(p, "start state x,y,z[,yaw] in the model frame (NWU, m, rad), or all 12 states")
     add_design_args(p, defaults=False)
     add_disturbance_args(p, "check", box=True)
+    p.add_argument("--nonlinear", action="store_true",
+                   help="where the linear prediction leaves the vehicle's limits (tilt, thrust, rotor speeds), confirm with the nonlinear "
+                        "simulation with the limits applied (sample-and-hold at 50 Hz, as fly): FEASIBLE only if it tracks")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="PNG", help="write the path and the predicted error norm to a PNG")
     p.set_defaults(func=run)
@@ -38,6 +42,8 @@ def run(args) -> int:
         if any(v < 0 for v in box):
             raise InputError(f"--disturbance: bounds must be >= 0, got {args.disturbance!r}")
     report = run_check(mission, mission_design(mission, args), start, disturbance_m_s2=box, disturbance_model=not args.no_disturbance_model)
+    if args.nonlinear:
+        report = confirm_nonlinear(report)
     if args.plot:
         check_figure(report, args.plot)
     if args.json:
