@@ -110,7 +110,7 @@ def bound_dwell_time(modes: Modes, eps0, eps_s, iterations: int = 30) -> np.ndar
         b = np.sum(terms, axis=1)
         g = np.log(np.maximum(b, 1e-300) / eps_s)
         dg = np.sum(terms * sig, axis=1) / np.maximum(b, 1e-300)
-        step = np.where(active, g / dg, 0.0)
+        step = np.where(active, g / np.where(active, dg, -1.0), 0.0)  # (an inactive row may have dg = 0)
         t = t - step
         if np.all(np.abs(step) <= 1e-13 * np.maximum(1.0, t)):
             break

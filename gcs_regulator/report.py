@@ -55,8 +55,11 @@ def format_check(report) -> str:
         )
         rows += [f"      limit: {w}" for w in s.limit_violations]
         rows += [f"      warning: {w}" for w in s.warnings]
-    rows.append(f"largest first-segment initial error along this start direction: paper formula {_num(report.max_initial_error_paper_m, '.4g', 'unbounded')} m, "
-                f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m")
+    if report.segments and report.segments[0].initial_error_norm == 0.0:
+        rows.append("the start position is on the path: no initial output error (the largest admissible one has no direction to be measured along)")
+    else:
+        rows.append(f"largest first-segment initial error along this start direction: paper formula {_num(report.max_initial_error_paper_m, '.4g', 'unbounded')} m, "
+                    f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m")
     rows.append("tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s; "
                 "robust: the exact time for the worst constant disturbance in the box (the verdict)")
     late = [s.index for s in report.segments if s.dwell_time_robust_s > s.available_s]

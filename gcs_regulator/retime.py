@@ -102,6 +102,37 @@ def _limits_ok(report, design: Design, margin: float, lead_in_dwell_s: float | N
     return True, ""
 
 
+#: the regulator's own take-off: average climb speed (m/s) and the shortest climb (s)
+TAKEOFF_CLIMB_M_S = 0.6
+TAKEOFF_MIN_S = 4.0
+
+
+def takeoff_height_m(mission: Mission) -> float:
+    """The height the take-off climbs to (vehicle frame, m above home): the first waypoint's,
+    and at least the mission's clearance above the ground."""
+    return max(float(mission.waypoints_m[0][2]), mission.ground_z_m + mission.min_clearance_m)
+
+
+def takeoff_mission(mission: Mission, ground_state) -> Mission:
+    """A vertical rest-to-rest climb from where the vehicle stands to :func:`takeoff_height_m`
+    (one C2 Bézier segment, zero end velocities), turning to the mission's yaw — the exosystem
+    the regulator tracks from the ground.  Same design, vehicle and ε_s as ``mission``."""
+    x = np.asarray(ground_state, float)
+    top = np.array([x[0], x[2], takeoff_height_m(mission)])
+    climb = top[2] - x[4]
+    T = max(TAKEOFF_MIN_S, climb / TAKEOFF_CLIMB_M_S)
+    return dataclasses.replace(mission, name=mission.name + "-takeoff", waypoints_m=np.vstack([x[[0, 2, 4]], top]), times_s=np.array([0.0, T]),
+                               closed=False, continuity="c2", construction=(), start_state=x, start_yaw_rad=float(x[10]), origin_m=None)
+
+
+def hover_state(mission: Mission) -> np.ndarray:
+    """The state at the end of ``mission``: at rest, level, at its last waypoint and yaw."""
+    x = np.zeros(12)
+    x[[0, 2, 4]] = mission.waypoints_m[-1]
+    x[10] = mission.yaw_rad
+    return x
+
+
 def confirm_nonlinear(report, rate_hz: float = 50.0):
     """``check --nonlinear``: the report with the nonlinear simulation of its mission from its
     start state — the design plant with its limits (thrust range, tilt and rotor clipping),

@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from gcs_regulator.link.mavlink import mavlink
+from gcs_regulator.model import tilt_angle
 
 from . import autopilot
 from .personality import Param, Personality, physics_param_table
@@ -54,6 +57,8 @@ class ArduCopter(Personality):
             "ATC_RAT_PIT_P": Param(vehicle.rate_p_roll_pitch_1_s),
             "ATC_RAT_YAW_P": Param(vehicle.rate_p_yaw_1_s),
             "SIM_EKF_ORIGIN_S": Param(10.0),
+            "ATC_ANGLE_BOOST": Param(1.0, type=mavlink.MAV_PARAM_TYPE_INT8),
+            "MOT_SPOOL_TIME": Param(0.5),
         }
 
     physics_params = physics_param_table(("ANGLE_MAX", "ATC_ANG_RLL_P", "ATC_ANG_YAW_P", "ATC_RAT_RLL_P", "ATC_RAT_YAW_P"), math.pi / 18000.0)
@@ -101,6 +106,25 @@ class ArduCopter(Personality):
             return t / self.true_hover_thrust * v.weight_n
         climb = (t - 0.5) * 2.0 * self.params["PILOT_SPEED_UP"].value / 100.0  # climb rate, 0.5 holds
         return autopilot.climb_rate_thrust(climb, float(core.x[5]), v)
+
+    #: ArduCopter's ARMING_DELAY_SEC (compiled in): the motors stay stopped this long after arming
+    ARMING_DELAY_S = 2.0
+
+    def spool_factor(self, since_arming_s: float) -> float:
+        """Stopped for the arming delay, then a linear spool-up over MOT_SPOOL_TIME."""
+        spool = max(self.params["MOT_SPOOL_TIME"].value, 0.05)
+        return min(max((since_arming_s - self.ARMING_DELAY_S) / spool, 0.0), 1.0)
+
+    def attitude_target_thrust(self, setpoint, core):
+        """GUIDED attitude targets go through ``set_throttle_out(thrust, apply_angle_boost=true)``:
+        with ATC_ANGLE_BOOST on the throttle is divided by cos(current lean), clamped at 0.1,
+        and faded out beyond 84° (AC_AttitudeControl_Multi::get_throttle_boosted)."""
+        if not int(self.params["ATC_ANGLE_BOOST"].value):
+            return setpoint
+        cos_tilt = math.cos(float(tilt_angle(core.x)))
+        out = np.array(setpoint, float)
+        out[0] = min(out[0] * min(max(10.0 * cos_tilt, 0.0), 1.0) / min(max(cos_tilt, 0.1), 1.0), core.vehicle.max_thrust_n)
+        return out
 
     def version(self) -> tuple[int, int]:
         _, caps = super().version()

@@ -134,6 +134,14 @@ class Personality:
     def position_available(self, core) -> bool:
         return True
 
+    def spool_factor(self, since_arming_s: float) -> float:
+        """The fraction of the commanded thrust the motors deliver this long after arming."""
+        return 1.0
+
+    def attitude_target_thrust(self, setpoint, core):
+        """The attitude target's setpoint as the stack applies it (ArduCopter: its angle boost)."""
+        return setpoint
+
     def target_ok(self, target_system: int, target_component: int, core) -> bool:
         """Messages addressed to us: our ids or 0 (broadcast)."""
         return target_system in (0, core.system_id) and target_component in (0, core.component_id)

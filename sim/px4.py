@@ -54,6 +54,7 @@ class PX4(Personality):
             "MC_ROLLRATE_P": Param(vehicle.rate_p_roll_pitch_1_s),
             "MC_PITCHRATE_P": Param(vehicle.rate_p_roll_pitch_1_s),
             "MC_YAWRATE_P": Param(vehicle.rate_p_yaw_1_s),
+            "COM_SPOOLUP_TIME": Param(1.0),
         }
 
     physics_params = physics_param_table(("MPC_TILTMAX_AIR", "MC_ROLL_P", "MC_YAW_P", "MC_ROLLRATE_P", "MC_YAWRATE_P"), math.pi / 180.0)
@@ -96,6 +97,10 @@ class PX4(Personality):
         (MPC_THR_HOVER is only PX4's belief of it, used by its own position control)."""
         v = core.vehicle
         return min(max(thrust, 0.0), 1.0) / self.true_hover_thrust * v.weight_n
+
+    def spool_factor(self, since_arming_s: float) -> float:
+        """PX4 holds the motors at idle for COM_SPOOLUP_TIME after arming (then the setpoint)."""
+        return 1.0 if since_arming_s >= self.params["COM_SPOOLUP_TIME"].value else 0.0
 
     def version(self) -> tuple[int, int]:
         _, caps = super().version()

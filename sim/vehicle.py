@@ -50,6 +50,7 @@ class SimVehicle:
         self.conn = self.wire.conn
         syaw = float(self.physics.x[10])
         self.armed = False
+        self.armed_t = 0.0  # vehicle time of the last arming (the face's spool-up counts from it)
         self.armed_by: int | None = None
         self.mode = self.personality.boot_mode
         self.setpoint = np.array([0.0, 0.0, 0.0, syaw])
@@ -87,6 +88,14 @@ class SimVehicle:
     def on_ground(self) -> bool:
         return self.physics.on_ground()
 
+    def landed_state(self) -> int:
+        """MAV_LANDED_STATE: on the ground, in the air, or descending in the land mode."""
+        if self.on_ground():
+            return mavlink.MAV_LANDED_STATE_ON_GROUND
+        if self.personality.behaviour(self.mode) == "land":
+            return mavlink.MAV_LANDED_STATE_LANDING
+        return mavlink.MAV_LANDED_STATE_IN_AIR
+
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
         self.wire.statustext(text, severity)
 
@@ -105,7 +114,7 @@ class SimVehicle:
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             sw, caps = self.personality.version()
             return self.send(self.conn.mav.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x1234))
-        msg = self.wire.encode_stream(msg_id, self.x, self.time_boot_ms, self.personality.position_available(self))
+        msg = self.wire.encode_stream(msg_id, self.x, self.time_boot_ms, self.personality.position_available(self), self.landed_state())
         if msg is not None:
             self.send(msg)
 
@@ -133,6 +142,7 @@ class SimVehicle:
         self.armed = armed
         self.armed_by = by if armed else None
         if armed:
+            self.armed_t = self.t
             self.setpoint = np.array([0.0, 0.0, 0.0, float(self.x[10])])
             self.counters["armed"] += 1
         else:
@@ -140,6 +150,15 @@ class SimVehicle:
 
     # ------------------------------------------------------------------ physics
     def _current_setpoint(self) -> np.ndarray:
+        """The attitude-plant setpoint now, the thrust as the face's motors deliver it (spool-up)."""
+        sp = self._mode_setpoint()
+        f = self.personality.spool_factor(self.t - self.armed_t) if self.armed else 1.0
+        if f < 1.0:
+            sp = sp.copy()
+            sp[0] *= f
+        return sp
+
+    def _mode_setpoint(self) -> np.ndarray:
         beh = self.personality.behaviour(self.mode)
         if beh == "offboard" and self.setpoint_lost:
             beh = "hold"  # a stack that stays in its guided mode levels and holds
@@ -147,7 +166,7 @@ class SimVehicle:
             return self.setpoint
         if beh == "offboard":
             if self.position_target is None:
-                return self.setpoint
+                return self.personality.attitude_target_thrust(self.setpoint, self)
             self.ff[:] = 0.0
             self.attitude_on = 1.0
             p, v, a, yaw = self.position_target

@@ -22,6 +22,7 @@ STREAMS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: ("ATTITUDE_QUATERNION", 0.1),
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: ("LOCAL_POSITION_NED", 0.1),
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: ("SYS_STATUS", 1.0),
+    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: ("EXTENDED_SYS_STATE", 1.0),
 }
 HEARTBEAT_PERIOD_S = 1.0
 #: Messages PX4 lets through unsigned when signing is required.
@@ -126,9 +127,12 @@ class Wire:
         return wait
 
     # ------------------------------------------------------------------ telemetry
-    def encode_stream(self, msg_id: int, x: np.ndarray, time_boot_ms: int, position_ok: bool):
-        """The telemetry message ``msg_id`` for state ``x`` (model frame), with the sensor noise."""
+    def encode_stream(self, msg_id: int, x: np.ndarray, time_boot_ms: int, position_ok: bool, landed_state: int = 0):
+        """The telemetry message ``msg_id`` for state ``x`` (model frame), with the sensor noise;
+        ``landed_state`` is MAV_LANDED_STATE for EXTENDED_SYS_STATE."""
         m = self.mav
+        if msg_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return m.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed_state)
         x = x.copy()
         if self.config.position_noise_m > 0:
             x[[0, 2, 4]] += self.rng.normal(scale=self.config.position_noise_m, size=3)

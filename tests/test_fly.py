@@ -55,7 +55,7 @@ def _compare_with_simulation(ticks, mission, rate_hz):
 def paper_flight(tmp_path_factory):
     path = str(tmp_path_factory.mktemp("fly") / "paper.mcap")
     mission = load_mission(PAPER_MISSION)
-    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True))
+    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, sim_start="air"))
     return mission, s, path
 
 
@@ -102,7 +102,7 @@ def test_flight_log_is_complete_mcap(paper_flight):
 def test_loss_and_delay_still_completes(tmp_path, capsys):
     path = str(tmp_path / "lossy.mcap")
     mission = load_mission(PAPER_MISSION)
-    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, sim_loss=0.10, sim_delay_ms=20.0, log_path=path, quiet=True))
+    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, sim_loss=0.10, sim_delay_ms=20.0, log_path=path, quiet=True, sim_start="air"))
     assert s.completed, s.reason
     with capsys.disabled():
         print(f"\n[loss 10 %, delay 20 ms] waypoint errors {np.round(s.waypoint_errors_m, 4).tolist()} m, "
@@ -220,7 +220,7 @@ def test_cli_fly_refuses_without_connection(capsys):
 def test_paper_mission_real_time(tmp_path):
     path = str(tmp_path / "rt.mcap")
     mission = load_mission(PAPER_MISSION)
-    s = fly(mission, FlyOptions(sim=True, sim_speed=1.0, log_path=path, quiet=True))
+    s = fly(mission, FlyOptions(sim=True, sim_speed=1.0, log_path=path, quiet=True, sim_start="air"))
     ticks = _assert_tracks(s, path, mission)
     assert _compare_with_simulation(ticks, mission, 50.0) < 0.02
 
@@ -228,7 +228,7 @@ def test_paper_mission_real_time(tmp_path):
 def test_fly_plan_flies_the_retimed_mission(tmp_path):
     path = str(tmp_path / "planned.mcap")
     mission = load_mission(str(ROOT / "missions" / "short_hop.toml"))
-    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, plan=True, hover_s=1.0))
+    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, plan=True, hover_s=1.0, sim_start="air"))
     assert s.completed and max(s.waypoint_errors_m) < 0.05
     from gcs_regulator import replay
 

@@ -4,6 +4,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from conftest import PAPER_MISSION, ROOT
@@ -20,22 +21,79 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
 HOVER = Vehicle().hover_thrust_fraction
 
 
+#: the faces' arming-to-motion time: ArduCopter's 2 s arming delay (+ MOT_SPOOL_TIME 0.5 s ramp), PX4's COM_SPOOLUP_TIME
+MOTION_AFTER_S = {"ardupilot": 2.0, "px4": 1.0}
+
+
+def _assert_flown_from_the_ground(s, path, mission, autopilot):
+    """Take-off as phases (spool-up → take-off → mission → hover), no motion before the face's
+    motors run, no ground contact after take-off, nothing beyond the tilt limit sent, and the
+    error after the first dwell below 5 cm."""
+    from gcs_regulator.frames import quaternion_to_euler
+
+    assert s.completed, s.reason
+    assert s.started_on_ground and s.takeoff_s is not None and s.lead_in_s is not None
+    ticks = [m for _, _, m in read_messages(path, topics={"/regulator/tick"})]
+    phases = [t["phase"] for t in ticks]
+    order = [p for i, p in enumerate(phases) if i == 0 or phases[i - 1] != p]
+    # (PX4's 1 s spool-up is over within the 1.2 s of setpoints it needs before OFFBOARD)
+    want = (["spool-up"] if autopilot == "ardupilot" else []) + ["takeoff", "mission", "hover"]
+    assert [p for p in order if p in ("spool-up", "takeoff", "mission", "hover")] == want, order
+    first_ms = ticks[0]["time_boot_ms"]  # the stream starts right after the arming ack
+    lift = next(t for t in ticks if t["x"][4] > 0.05)
+    assert (lift["time_boot_ms"] - first_ms) / 1000.0 >= MOTION_AFTER_S[autopilot] - 0.1
+    assert all(t["x"][4] < 0.02 for t in ticks if t["phase"] == "spool-up")  # the motors are not running yet
+    flown = [t for t in ticks if t["phase"] in ("mission", "hover")]
+    assert min(t["x"][4] for t in flown) > mission.min_clearance_m - 0.05  # never back to the ground
+    sent = [quaternion_to_euler(t["q_wxyz_ned_frd"])[:2] for t in ticks]
+    assert max(float(np.arccos(np.cos(r) * np.cos(p))) for r, p in sent) <= mission.vehicle.tilt_limit_rad + 1e-3
+    assert s.max_error_after_dwell_m < 0.05 and max(s.waypoint_errors_m) < 0.05
+
+
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_short_hop_flown_with_each_profile_autodetected(autopilot, tmp_path):
     path = str(tmp_path / f"{autopilot}.mcap")
     opts = FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=1.0, set_params=True, sim_extra=("--autopilot", autopilot))
     s = fly(load_mission(HOP), opts)
-    assert s.completed, s.reason
     assert s.autopilot == autopilot  # picked from the HEARTBEAT's autopilot field
-    assert max(s.waypoint_errors_m) < 0.05
+    _assert_flown_from_the_ground(s, path, load_mission(HOP), autopilot)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_paper_mission_with_each_profile(autopilot, tmp_path):
-    s = fly(load_mission(PAPER_MISSION), FlyOptions(sim=True, sim_speed=4.0, log_path=str(tmp_path / "p.mcap"), quiet=True,
-                                                     autopilot=autopilot, set_params=True))
-    assert s.completed and max(s.waypoint_errors_m) < 0.05
+    """The paper mission raised by its origin_m, from the ground at home: take-off to 8 m, the
+    lead-in to its first waypoint, the four segments, the hover."""
+    path = str(tmp_path / "p.mcap")
+    s = fly(load_mission(PAPER_MISSION), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, autopilot=autopilot, set_params=True))
+    _assert_flown_from_the_ground(s, path, load_mission(PAPER_MISSION).in_vehicle_frame(), autopilot)
+
+
+def test_the_ardupilot_angle_boost_is_multiplied_out():
+    """ArduCopter divides a GUIDED attitude target's throttle by cos(lean) (ATC_ANGLE_BOOST);
+    with the boost left on, fly multiplies the thrust by the same cosine: the face then
+    delivers exactly the regulator's collective thrust."""
+    from gcs_regulator.link.profiles import ArduCopter
+    from sim.ardupilot import ArduCopter as Face
+
+    class Core:
+        vehicle = Vehicle()
+        x = np.zeros(12)
+
+    core = Core()
+    core.x[6], core.x[8] = 0.3, -0.2  # roll, pitch (rad)
+    tilt = float(np.arccos(np.cos(0.3) * np.cos(-0.2)))
+    face = Face(core.vehicle)
+    face.params["GUID_OPTIONS"].value = 8
+    prof = ArduCopter()
+    prof.hover_thrust, prof.angle_boost = face.reported_hover_thrust, True
+    want_n = 1.2 * core.vehicle.weight_n
+    thrust = prof.thrust(want_n, core.vehicle, tilt)
+    assert thrust == pytest.approx(want_n / core.vehicle.weight_n * prof.hover_thrust * np.cos(tilt))
+    delivered = face.attitude_target_thrust(np.array([face.thrust_newton(thrust, core), 0.3, -0.2, 0.0]), core)[0]
+    assert delivered == pytest.approx(want_n, rel=1e-9)
+    face.params["ATC_ANGLE_BOOST"].value = 0
+    assert face.attitude_target_thrust(np.array([want_n, 0, 0, 0]), core)[0] == want_n
 
 
 def _fly_in_thread_against(veh_kwargs, opts_kwargs, tmp_path):

@@ -42,6 +42,9 @@ def add_parser(sub) -> None:
     p.add_argument("--sim-speed", type=float, default=1.0, help="with --sim: the vehicle's speed factor")
     p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
     p.add_argument("--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms of vehicle time)")
+    p.add_argument("--sim-start", choices=("ground", "air"), default="ground",
+                   help="with --sim: start on the ground at home like a real flight (default: take-off, lead-in, mission, hold), "
+                        "or in the air at the mission's start state (reproduction runs)")
     p.add_argument("--sim-args", default="", help="with --sim: extra arguments for the built-in vehicle, e.g. \"--wind 0.5,0,0\"")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -65,7 +68,7 @@ def run(args) -> int:
                       set_params=args.set_params, hover_s=args.hover, telemetry_timeout_s=args.telemetry_timeout, max_error_m=args.max_error,
                       sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
                       sim_extra=tuple(shlex.split(args.sim_args)), disturbance_model=not args.no_disturbance_model,
-                      setpoints=args.setpoints)
+                      setpoints=args.setpoints, sim_start=args.sim_start)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)

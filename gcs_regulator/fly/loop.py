@@ -81,17 +81,24 @@ def run_loop(flight) -> str:
         gc.unfreeze()
 
 
+#: the regulator's take-off hover is steady once the position error is below this (m) and the
+#: speed below STEADY_M_S (m/s), for half a second
+STEADY_M = 0.05
+STEADY_M_S = 0.1
+
+
 def _loop(flight) -> str:
-    link, opts, d, prof, exo = flight.link, flight.opts, flight.design, flight.profile, flight.exo
+    link, opts, d, prof = flight.link, flight.opts, flight.design, flight.profile
     veh = flight.mission.vehicle
-    n_seg = flight.mission.n_segments
     period_ms = 1000.0 / opts.rate_hz
-    tau1 = flight.check.segments[0].dwell_time_exact_s if flight.check else 0.0
     position_mode = opts.setpoints == "position"
-    first_height_m = float(exo(np.array([0.0]))[0][8])
-    phases = Phases(link, prof, PhaseLimits(float(exo.t_jumps_s[-1]), opts.hover_s, tau1, opts.max_error_m), flight.event,
+    exo = flight.exo  # the take-off's exosystem first when the regulator takes off; the mission's after flight.begin_mission
+    first_height_m = float(flight.mission.exosystem()(np.array([0.0]))[0][8])
+    regulator_takeoff = flight.takeoff is not None
+    phases = Phases(link, prof, flight.phase_limits(), flight.event,
                     on_ground=started_on_ground(flight.start_state),
-                    takeoff_altitude_m=first_height_m - float(flight.start_state[4]) if position_mode and prof.name == "ardupilot" else None)
+                    takeoff_altitude_m=first_height_m - float(flight.start_state[4]) if position_mode and prof.name == "ardupilot" else None,
+                    armed_ms=flight.armed_ms, on_hover=flight.begin_mission if regulator_takeoff else None)
     flight.phases = phases
     # the observer predicts with the design's own linear model: then a constant residual is
     # exactly what L_d cancels (the internal model principle), nonlinear effects included
@@ -129,7 +136,8 @@ def _loop(flight) -> str:
         ms = pos.time_boot_ms
         x_measured = vehicle_state(link)
         x = velocity_bias.correct(ms / 1000.0, x_measured) if velocity_bias is not None else x_measured
-        phase = phases.phase
+        phase = phases.label(ms)
+        exo = flight.exo
         t_m = phases.mission_time(ms)
         tt = np.array([t_m])
         w = exo(tt)[0]
@@ -139,14 +147,15 @@ def _loop(flight) -> str:
         # input limit, or outside the linear model's region
         if not airborne and phases.offboard:
             airborne = abs(x[4] - z_start) > LIFTOFF_M or abs(x[5]) > LIFTOFF_M_S
-        frozen = not phases.flying or not airborne or was_saturated or float(tilt_angle(x)) > LINEAR_TILT_RAD
+        tilt = float(tilt_angle(x))
+        frozen = not phases.offboard or not airborne or was_saturated or tilt > LINEAR_TILT_RAD
         if observer is not None:
             d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
         u_raw = control(d, flight.dm, x, w, d_hat)
-        thrust = prof.thrust(float(u_raw[0]), veh)  # clipped to [0, 1] in the stack's meaning
+        thrust = prof.thrust(float(u_raw[0]), veh, tilt)  # clipped to the vehicle's range, in the stack's meaning
         u, tilt_clipped = clip_tilt(u_raw, veh.tilt_limit_rad)  # nothing beyond the tilt limit leaves the ground station
-        was_saturated = tilt_clipped or not (0.0 < thrust < 1.0)  # an input at its limit
-        if was_saturated and phases.flying:
+        was_saturated = tilt_clipped or not (0.0 < thrust < 1.0) or not (0.0 < u_raw[0] < veh.max_thrust_n)  # an input at its limit
+        if was_saturated and phases.offboard:
             flight.clipped_ticks += 1
         if observer is not None:
             observer.applied(ms / 1000.0, x, u)
@@ -187,6 +196,8 @@ def _loop(flight) -> str:
         if sent - last_gc > GC_PERIOD_S:  # the young generation only, in the slack after a send
             gc.collect(0)
             last_gc = time.monotonic()
+        if regulator_takeoff:
+            phases.steady(ms, airborne and rec["position_error_m"] < STEADY_M and float(np.linalg.norm(x[[1, 3, 5]])) < STEADY_M_S)
         reason = phases.step(ms, now, t_m, rec["position_error_m"], airborne)
         if reason == "tracking error":
             flight.ground_failsafe(f"tracking error {rec['position_error_m']:.2f} m beyond the limit {opts.max_error_m:g} m", t_m)
@@ -195,6 +206,7 @@ def _loop(flight) -> str:
             return reason
         if not opts.quiet and now - last_progress >= 1.0:
             last_progress = now
+            n_seg = flight.mission.n_segments
             line = (f"fly: {phases.phase:9s} seg {min(j + 1, n_seg)}/{n_seg} t={t_m:7.2f} s |e|={rec['position_error_m']:.4f} m "
                     f"rate {flight.recent_rate_hz():5.1f} Hz")
             if sys.stderr.isatty():

@@ -6,10 +6,16 @@
   COMMAND_ACK arrives (refused → :class:`LinkError`; none within 3 s → :class:`LinkTimeout`).
   The first accepting ack starts the mission clock; a second ack for the same switch
   (PX4 sends two) is ignored.
-* ``takeoff`` (only for a vehicle that starts on the ground, at home height): the mission
-  clock stands at t = 0 — the target is the first waypoint, not a path running away while
-  the motors spool up (ArduCopter: 2 s arming delay + spool time) — until the vehicle has
-  left the ground; then the clock starts (no lurch from a regulator wound up on the ground).
+* ``takeoff`` (only for a vehicle that starts on the ground, at home height), two ways:
+  - the regulator's own (attitude setpoints): it tracks a vertical climb (``retime.takeoff_mission``)
+    whose clock starts once the stack's spool-up is over (ArduCopter: 2 s arming delay +
+    MOT_SPOOL_TIME; PX4: COM_SPOOLUP_TIME) — until then the target is where the vehicle
+    stands, so nothing winds up on the ground.  At the top, once the hover is steady (or
+    ``settle_timeout_s`` after the climb's end), ``on_hover(ms)`` measures the start state in
+    the air, builds the lead-in to the mission's first waypoint and checks it: accepted → the
+    mission clock starts; refused → the flight ends "refused in the air".
+  - the stack's own (position setpoints, ArduCopter): MAV_CMD_NAV_TAKEOFF; the mission clock
+    stands at t = 0 until the vehicle has left the ground.
 * ``mission``: the hybrid exosystem plays; the tracking-error failsafe watches after the
   first dwell time (+1 s); at the last jump time → ``hover``.
 * ``hover``: ``hover_s`` at the final waypoint, then the flight is ``completed``.
@@ -38,14 +44,21 @@ class PhaseLimits:
     hover_s: float  # hover at the final waypoint
     first_dwell_s: float  # the check's exact dwell time of segment 1
     max_error_m: float  # tracking-error failsafe after first_dwell_s + 1 s
-    takeoff_timeout_s: float = 15.0  # vehicle time from the switch to lift-off
+    takeoff_timeout_s: float = 15.0  # vehicle time from the switch to lift-off (the stack's take-off)
+    takeoff_climb_s: float = 0.0  # the regulator's take-off: duration of the climb (s)
+    settle_timeout_s: float = 10.0  # ... and how long after it the hover may take to steady
 
 
 class Phases:
     """One flight's phase; :meth:`step` is called once per tick."""
 
-    def __init__(self, link, profile, limits: PhaseLimits, event, on_ground: bool = False, takeoff_altitude_m: float | None = None) -> None:
+    def __init__(self, link, profile, limits: PhaseLimits, event, on_ground: bool = False, takeoff_altitude_m: float | None = None,
+                 armed_ms: int | None = None, on_hover=None) -> None:
         self.on_ground = on_ground  # the vehicle starts on the ground: take off before the mission clock
+        self.armed_ms = armed_ms  # vehicle time of the arming (the spool-up counts from it)
+        #: the regulator's take-off: called at the steady hover with the vehicle time; True starts the mission
+        self.on_hover = on_hover
+        self.steady_since_ms: int | None = None
         #: with position setpoints the stack takes off by itself (ArduCopter ignores position
         #: targets while landed): MAV_CMD_NAV_TAKEOFF to this height above home (m)
         self.takeoff_altitude_m = takeoff_altitude_m
@@ -68,19 +81,29 @@ class Phases:
         """The mission clock runs (the ticks that count for tracking and timing)."""
         return self.phase in ("mission", "hover")
 
+    def label(self, ms: int) -> str:
+        """The phase as logged: ``spool-up`` while the regulator's take-off waits out the stack's
+        arming delay and spool-up, else the phase."""
+        if self.phase == "takeoff" and self.on_hover is not None and self.t0_ms is not None and ms < self.t0_ms:
+            return "spool-up"
+        return self.phase
+
     @property
     def offboard(self) -> bool:
         return self.phase in ("takeoff", "mission", "hover")
 
     def mission_time(self, ms: int) -> float:
-        """Mission time (s) of vehicle time ``ms``: 0 until the mission clock starts."""
+        """Mission time (s) of vehicle time ``ms``: 0 until the mission clock starts (during the
+        regulator's take-off: the climb's clock, 0 until the spool-up is over)."""
         if self.first_ms is None:
             self.first_ms = ms
-        return 0.0 if self.t0_ms is None else (ms - self.t0_ms) / 1000.0
+        return 0.0 if self.t0_ms is None else max((ms - self.t0_ms) / 1000.0, 0.0)
 
     def step(self, ms: int, wall: float, t_m: float, position_error_m: float, airborne: bool = True) -> str | None:
         """Advance after a tick at vehicle time ``ms`` (wall time ``wall``, s); an end reason or None."""
         lim = self.limits
+        if self.phase == "takeoff" and self.on_hover is not None:
+            return self._regulator_takeoff(ms, t_m, airborne)
         if self.phase == "takeoff":
             if airborne:
                 self.t0_ms = ms
@@ -105,6 +128,29 @@ class Phases:
             return "completed"
         return None
 
+    def steady(self, ms: int, steady: bool) -> None:
+        """Feed whether the hover is steady at this tick (error and speed small)."""
+        self.steady_since_ms = (self.steady_since_ms if self.steady_since_ms is not None else ms) if steady else None
+
+    def _regulator_takeoff(self, ms: int, t_m: float, airborne: bool) -> str | None:
+        lim = self.limits
+        if not airborne and t_m > lim.takeoff_climb_s + lim.takeoff_timeout_s:
+            raise LinkTimeout(f"the vehicle did not lift off within {lim.takeoff_climb_s + lim.takeoff_timeout_s:g} s of the take-off's start")
+        if t_m < lim.takeoff_climb_s:
+            return None
+        settled = self.steady_since_ms is not None and ms - self.steady_since_ms >= 500
+        if not settled and t_m < lim.takeoff_climb_s + lim.settle_timeout_s:
+            return None
+        if not settled:
+            self.event("takeoff", f"hover not steady {lim.settle_timeout_s:g} s after the climb; starting from where the vehicle is", t_m)
+        self.takeoff_s = (ms - self.armed_ms) / 1000.0 if self.armed_ms is not None else (ms - self.switched_ms) / 1000.0
+        if not self.on_hover(ms):
+            return "refused in the air"
+        self.t0_ms = ms
+        self.phase = "mission"
+        self.event("mission", f"airborne and steady {self.takeoff_s:.2f} s after arming; mission clock starts at vehicle time {ms / 1000:.3f} s", 0.0)
+        return None
+
     def _switch(self, ms: int, wall: float) -> None:
         link = self.link
         ack = link.take_ack(mavlink.MAV_CMD_DO_SET_MODE)
@@ -114,6 +160,13 @@ class Phases:
                 raise LinkError(f"switch to {self.profile.name} offboard mode refused: {RESULT_NAMES.get(ack.result, ack.result)}{why}")
             self.heartbeats_at_offboard = link.counts.get("HEARTBEAT", 0)
             self.switched_ms = ms
+            if self.on_ground and self.on_hover is not None:
+                self.phase = "takeoff"
+                spool_ms = int(round(self.profile.spool_s * 1000.0))
+                self.t0_ms = max(ms, (self.armed_ms if self.armed_ms is not None else ms) + spool_ms)
+                self.event("offboard", f"offboard mode accepted at vehicle time {ms / 1000:.3f} s; on the ground: the climb starts at "
+                                       f"{self.t0_ms / 1000:.3f} s, after the stack's spool-up ({self.profile.spool_s:g} s from arming)", 0.0)
+                return
             if self.on_ground:
                 self.phase = "takeoff"
                 self.event("offboard", f"offboard mode accepted at vehicle time {ms / 1000:.3f} s; on the ground: the mission clock waits for lift-off", 0.0)

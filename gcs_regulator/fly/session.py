@@ -30,8 +30,9 @@ from ..metrics import TickArrays, flight_metrics, new_columns
 from ..mission_file import mission_to_toml
 from ..plants import make_plant
 from ..report import format_check, format_plan, plan_comments
-from ..retime import retime
-from .loop import run_loop, vehicle_state
+from ..retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
+from .loop import run_loop, started_on_ground, vehicle_state
+from .phases import PhaseLimits
 from .simproc import start_sim, stop_process
 
 
@@ -62,6 +63,7 @@ class FlyOptions:
     lead_in: bool = False
     disturbance_model: bool = True  # u = u0 − K x + L w + L_d d̂ with the online estimate (docs/theory.md §7)
     setpoints: str = "attitude"  # "attitude": the regulator; "position": the autopilot's own position control fed p, v, a (the baseline)
+    sim_start: str = "ground"  # with --sim: "ground" (at home, as a real flight) or "air" (the mission's start state: reproduction runs)
 
 
 @dataclass
@@ -94,7 +96,8 @@ class FlightSummary:
     setpoints: str = "attitude"
     clipped_ticks: int = 0  # ticks whose setpoint was clipped to the tilt limit or the thrust range
     started_on_ground: bool = False
-    takeoff_s: float | None = None  # offboard switch → lift-off (s of vehicle time); None for an air start
+    takeoff_s: float | None = None  # arming → a steady hover (s of vehicle time); None for an air start
+    lead_in_s: float | None = None  # the lead-in from the measured hover to the first waypoint (s); None without one
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -136,6 +139,9 @@ class Flight:
         self.clipped_ticks = 0  # mission/hover ticks with a setpoint clipped to the tilt limit or the thrust range
         self.events: list[str] = []
         self.check = None
+        self.takeoff = None  # the regulator's take-off climb (a Mission) for a ground start
+        self.armed_ms: int | None = None
+        self.lead_in_s: float | None = None
 
     # ------------------------------------------------------------------ setup
     def open(self) -> None:
@@ -145,7 +151,10 @@ class Flight:
         url = "udpin:127.0.0.1:0" if self.opts.sim else self.opts.connect
         self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
         if self.opts.sim:
-            s = self.mission.start_or_first_waypoint() if self.mission.start_state is not None else np.zeros(12)
+            # on the ground at home, as a real flight; --sim-start air: the mission's start state
+            s = self.mission.start_or_first_waypoint() if self.opts.sim_start == "air" else np.zeros(12)
+            if self.opts.sim_start != "air" and self.mission.start_state is not None:
+                s[10] = self.mission.start_state[10]
             # the ground is at home (z = 0), as for a real flight; only a path or start below it
             # (flown with --force) moves the built-in vehicle's ground below them
             low = min(min(seg.lowest_point()[1] for seg in self.mission.segments()), s[4])
@@ -206,15 +215,64 @@ class Flight:
         self.say(f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall")
         if self.opts.plan and not self._replan(x0):
             return False
-        self.check = run_check(self.mission, self.design, x0, disturbance_model=self.dm or False)
+        if started_on_ground(x0) and self.opts.setpoints == "attitude":
+            # the regulator takes off: a vertical climb, then a lead-in from the hover it reaches;
+            # checked now from the predicted hover, and again from the measured one before the mission
+            self.takeoff = takeoff_mission(self.mission, x0)
+            self.exo = self.takeoff.exosystem()
+            hover = hover_state(self.takeoff)
+            self.say(f"fly: on the ground: take-off to {hover[4]:.2f} m ({self.takeoff.duration_s:.1f} s climb after the stack's spool-up), "
+                     "then a lead-in to the first waypoint")
+            _, lead_s, self.check = self._gate_check(lead_in(self.mission, self.design, hover, disturbance_model=self.dm or False))
+            self.say(f"fly: pre-flight check from the predicted hover with a {lead_s:.2f} s lead-in:")
+            attachment = "check_preflight.json"
+        else:
+            self.check = self._gate_check((self.mission, None, run_check(self.mission, self.design, x0, disturbance_model=self.dm or False)))[2]
+            attachment = "check.json"
         if not self.opts.quiet:
             print(format_check(self.check), file=sys.stderr)
-        self.log.attachment("check.json", "application/json", json.dumps(self.check.to_json()).encode())
+        self.log.attachment(attachment, "application/json", json.dumps(self.check.to_json()).encode())
         if not self.check.feasible:
             if not self.opts.force:
                 self.event("refused", "the pre-flight check says this mission is infeasible from here; not arming (use --force to fly anyway)")
                 return False
             self.event("forced", "infeasible mission flown because of --force")
+        return True
+
+    def _gate_check(self, planned):
+        """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear
+        simulation with the limits (fly clips the setpoints it sends)."""
+        m, lead_s, rep = planned
+        if not rep.feasible and not rep.within_limits and all(s.timing_ok for s in rep.segments):
+            rep = confirm_nonlinear(rep, self.opts.rate_hz)
+        return m, lead_s, rep
+
+    def phase_limits(self) -> PhaseLimits:
+        """The phases' limits for the exosystem flown now (the mission's: its end and first dwell)."""
+        tau1 = self.check.segments[0].dwell_time_exact_s if self.check else 0.0
+        climb = self.takeoff.duration_s if self.takeoff is not None else 0.0
+        return PhaseLimits(float(self.mission.exosystem().t_jumps_s[-1]), self.opts.hover_s, tau1, self.opts.max_error_m, takeoff_climb_s=climb)
+
+    def begin_mission(self, ms: int) -> bool:
+        """At the take-off's steady hover: the start state measured in the air, the lead-in from
+        it to the first waypoint, the check of both (logged as check.json); True to fly it."""
+        x0 = vehicle_state(self.link)
+        self.start_state_air = x0
+        m, lead_s, rep = self._gate_check(lead_in(self.mission, self.design, x0, disturbance_model=self.dm or False))
+        self.event("hover", f"hovering at x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} m; lead-in {lead_s:.2f} s to the first waypoint; "
+                            f"check from here: {'FEASIBLE' if rep.feasible else 'INFEASIBLE'}")
+        if not self.opts.quiet:
+            print(format_check(rep), file=sys.stderr)
+        self.log.attachment("check.json", "application/json", json.dumps(rep.to_json()).encode())
+        if not rep.feasible and not self.opts.force:
+            self.event("refused", "the check from the hover says the mission is infeasible; holding")
+            self.check = rep
+            self.hold()
+            return False
+        self.mission, self.check, self.lead_in_s = m, rep, lead_s
+        self.exo = m.exosystem()
+        self.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(m).encode())
+        self.phases.limits = self.phase_limits()
         return True
 
     def _replan(self, x0) -> bool:
@@ -249,6 +307,8 @@ class Flight:
 
     def arm(self) -> None:
         self.link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arming")
+        pos = self.link.latest.get("LOCAL_POSITION_NED")
+        self.armed_ms = pos.time_boot_ms if pos is not None else None
         self.event("armed", "vehicle armed")
 
     def recent_rate_hz(self) -> float:
@@ -293,7 +353,8 @@ class Flight:
             dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused,
             dwell_robust_s=[finite_or_none(s.dwell_time_robust_s) for s in self.check.segments] if self.check else [],
             setpoints=self.opts.setpoints, clipped_ticks=self.clipped_ticks, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
-            started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None)
+            started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None,
+            lead_in_s=self.lead_in_s)
 
     def close(self, summary: FlightSummary | None = None) -> None:
         """Write the summary into the log, close log and link, stop the built-in vehicle.

@@ -7,7 +7,9 @@ one from the HEARTBEAT's autopilot field.
 
 from __future__ import annotations
 
-from ..errors import LinkError
+import math
+
+from ..errors import LinkError, LinkTimeout
 from .mavlink import mavlink
 
 
@@ -22,10 +24,22 @@ class Profile:
 
     def __init__(self) -> None:
         self.hover_thrust = None
+        #: arming → the motors deliver the commanded thrust (s): the regulator's take-off waits it out
+        self.spool_s = 0.0
+        #: the stack divides the thrust by cos(tilt) (ArduCopter ATC_ANGLE_BOOST): pre-multiplied out
+        self.angle_boost = False
 
     def prepare(self, link, vehicle, set_params: bool, say) -> None:
         """Read (and possibly set) the parameters the flight depends on; raise LinkError if wrong."""
         self.read_hover_thrust(link, "HOVER_THR", say)
+
+    def read_optional(self, link, param: str, default: float, say) -> float:
+        """A parameter the flight can do without (older stacks lack some): its default then."""
+        try:
+            return link.param_get(param)
+        except (LinkError, LinkTimeout):
+            say(f"{self.name}: no {param} from the vehicle; assuming {default:g}")
+            return default
 
     def read_hover_thrust(self, link, param: str, say) -> None:
         """The stack's hover-thrust parameter: the normalised thrust mapped to the weight."""
@@ -40,9 +54,14 @@ class Profile:
     def mode_name(self, hb) -> str:
         return {0: "MANUAL", 1: "OFFBOARD", 2: "HOLD", 3: "LAND"}.get(hb.custom_mode, str(hb.custom_mode)) if hb else "?"
 
-    def thrust(self, thrust_n: float, vehicle) -> float:
-        """Collective thrust (N) → MAVLink normalised thrust: linear, hover ↦ the hover thrust."""
-        return min(max(thrust_n / vehicle.weight_n * self.hover_thrust, 0.0), 1.0)
+    def thrust(self, thrust_n: float, vehicle, tilt_rad: float = 0.0) -> float:
+        """Collective thrust (N, clipped to the vehicle's range) → MAVLink normalised thrust in
+        [0, 1]: linear, hover ↦ the hover thrust; with the stack's angle boost on, multiplied by
+        the cosine of the current tilt (clamped at 0.1, as ArduCopter) that the stack divides by."""
+        t = min(max(thrust_n, 0.0), vehicle.max_thrust_n) / vehicle.weight_n * self.hover_thrust
+        if self.angle_boost:
+            t *= max(math.cos(tilt_rad), 0.1)
+        return min(max(t, 0.0), 1.0)
 
     def position_ready(self, link) -> bool:
         return "LOCAL_POSITION_NED" in link.latest
@@ -59,6 +78,7 @@ class PX4(Profile):
 
     def prepare(self, link, vehicle, set_params: bool, say) -> None:
         self.read_hover_thrust(link, "MPC_THR_HOVER", say)
+        self.spool_s = self.read_optional(link, "COM_SPOOLUP_TIME", 1.0, say)
 
     def is_offboard(self, hb) -> bool:
         return hb is not None and (hb.custom_mode >> 16) & 0xFF == 6
@@ -79,6 +99,7 @@ class ArduCopter(Profile):
     offboard = (1, 4, 0)
     hold = (1, 5, 0)  # LOITER
     pre_stream_s = 0.2
+    ARMING_DELAY_S = 2.0
     MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND", 16: "POSHOLD", 17: "BRAKE", 20: "GUIDED_NOGPS"}
 
     def prepare(self, link, vehicle, set_params: bool, say) -> None:
@@ -92,6 +113,15 @@ class ArduCopter(Profile):
                 raise LinkError(f"ArduPilot refused GUID_OPTIONS = {opts | 8} (still {new})")
             say(f"ardupilot: set GUID_OPTIONS {opts} -> {new} (thrust is normalised thrust)")
         self.read_hover_thrust(link, "MOT_THST_HOVER", say)
+        # motors stopped for ARMING_DELAY_SEC (2 s, compiled in) after arming, then MOT_SPOOL_TIME to full
+        self.spool_s = self.ARMING_DELAY_S + self.read_optional(link, "MOT_SPOOL_TIME", 0.5, say)
+        boost = int(self.read_optional(link, "ATC_ANGLE_BOOST", 1.0, say))
+        if boost and set_params:
+            boost = int(link.param_set("ATC_ANGLE_BOOST", 0))
+            say(f"ardupilot: set ATC_ANGLE_BOOST 1 -> {boost} (the regulator's thrust is already along the body axis)")
+        self.angle_boost = bool(boost)
+        if self.angle_boost:
+            say("ardupilot: ATC_ANGLE_BOOST = 1: ArduCopter divides the thrust by cos(tilt); fly multiplies it back out")
 
     def mode_name(self, hb) -> str:
         return self.MODES.get(hb.custom_mode, str(hb.custom_mode)) if hb else "?"

@@ -54,7 +54,7 @@ TICK = {
         "telemetry_age_ms": {"type": "number"},
         "d_hat_m_s2": {**_NUM_ARRAY, "description": "estimated constant disturbance acceleration (model frame NWU, m/s^2); zeros without the disturbance model"},
         "estimator_frozen": {"type": "boolean", "description": "the disturbance estimate was held this tick (not flying, or an input saturated)"},
-        "phase": {"type": "string", "description": "prestream | switching | takeoff | mission | hover"},
+        "phase": {"type": "string", "description": "prestream | switching | spool-up | takeoff | mission | hover"},
         "u_unclipped": {**_NUM_ARRAY, "description": "the regulator's input before the tilt clip (u is what was sent)"},
         "setpoints": {"type": "string", "description": "attitude (the regulator) or position (the autopilot's position control, the baseline)"},
         "velocity_bias_m_s": {**_NUM_ARRAY, "description": "estimated bias of the measured velocity (NWU, m/s), removed from x before control"},
