@@ -147,7 +147,7 @@ def confirm_nonlinear(report, rate_hz: float = 50.0):
 
 
 #: lead-in durations tried (s) as multiples of the distance at this average speed (m/s), and their bounds
-LEAD_IN_SPEED_M_S = 1.0
+LEAD_IN_SPEED_M_S = 0.5
 LEAD_IN_MIN_S = 2.0
 LEAD_IN_MAX_S = 60.0
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 
 from .errors import InputError
 
@@ -68,3 +69,31 @@ def check_output_file(path: str, name: str) -> None:
         raise InputError(f"{name}: {path} is a folder, not a file")
     if not os.path.isdir(folder):
         raise InputError(f"{name}: the folder {os.path.dirname(path) or '.'} does not exist (for {path})")
+
+
+#: a flag's value that is a negative number or list (``--start -30,0,0``): argparse would read it as an option
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``--flag -1,2`` → ``--flag=-1,2``, so that a negative value reaches its flag."""
+    out: list[str] = []
+    for a in argv:
+        if out and _NEGATIVE_VALUE.match(a) and out[-1].startswith("--") and "=" not in out[-1]:
+            out[-1] = f"{out[-1]}={a}"
+        else:
+            out.append(a)
+    return out
+
+
+def check_url(url: str, name: str) -> None:
+    """A network connection string (``udpin:H:P``, ``udpout:H:P``, ``udp:``, ``tcp:``, ``tcpin:``):
+    its port must be a number in 0..65535 (serial devices and files pass unchecked)."""
+    kind, _, rest = url.partition(":")
+    if kind not in ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin"):
+        return
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host:
+        raise InputError(f"{name}: expected {kind}:HOST:PORT, got {url!r}")
+    if not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise InputError(f"{name}: port {port!r} in {url!r} is not a number in 0..65535")

@@ -59,12 +59,20 @@ class ArduCopter(Personality):
             "SIM_EKF_ORIGIN_S": Param(10.0),
             "ATC_ANGLE_BOOST": Param(1.0, type=mavlink.MAV_PARAM_TYPE_INT8),
             "MOT_SPOOL_TIME": Param(0.5),
+            "FS_GCS_ENABLE": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT8),  # 0 off; 5: LAND (the one action the face has)
+            "FS_GCS_TIMEOUT": Param(5.0),
         }
 
     physics_params = physics_param_table(("ANGLE_MAX", "ATC_ANG_RLL_P", "ATC_ANG_YAW_P", "ATC_RAT_RLL_P", "ATC_RAT_YAW_P"), math.pi / 18000.0)
 
     def setpoint_timeout_s(self) -> float:
         return self.params["GUID_TIMEOUT"].value
+
+    def gcs_loss(self):
+        return (self.params["FS_GCS_TIMEOUT"].value, "LAND") if int(self.params["FS_GCS_ENABLE"].value) else None
+
+    def enable_gcs_failsafe(self, timeout_s: float) -> None:
+        self.params["FS_GCS_ENABLE"].value, self.params["FS_GCS_TIMEOUT"].value = 5.0, timeout_s
 
     def on_setpoint_loss(self, core) -> None:
         core.statustext(f"GUIDED: no attitude target for {self.setpoint_timeout_s():g}s, levelling and holding")

@@ -9,7 +9,7 @@ import sys
 from gcs_regulator.errors import GcsRegulatorError, InputError
 from gcs_regulator.link.mavlink import load_signing_key
 from gcs_regulator.mission_file import load_vehicle_file
-from gcs_regulator.validate import parse_floats
+from gcs_regulator.validate import check_url, join_negative_values, parse_floats
 from gcs_regulator.vehicle import Vehicle
 
 from .config import SimConfig
@@ -34,16 +34,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the hover-thrust parameter (MOT_THST_HOVER, MPC_THR_HOVER, HOVER_THR) reports (1+F) x the truth (default 0)")
     p.add_argument("--noise", type=float, default=0.0, help="position noise std (m); attitude noise is noise/10 rad")
     p.add_argument("--vehicle", help="vehicle TOML file with a [vehicle] table")
+    p.add_argument("--gcs-timeout", type=float, metavar="S",
+                   help="GCS-loss failsafe: after S s without a ground-station HEARTBEAT while armed, the stack's failsafe mode "
+                        "(sets FS_GCS_ENABLE/FS_GCS_TIMEOUT, NAV_DLL_ACT/COM_DL_LOSS_T or GCS_TIMEOUT; default off, as the stacks)")
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     p.add_argument("--quiet", action="store_true")
 
 
 def config_from_args(args):
-
-
     url = args.connect or args.listen or "udpout:127.0.0.1:14550"
     if not url.startswith(("udpin:", "udpout:", "udp:")):
         raise InputError(f"--connect/--listen: the built-in vehicle speaks UDP (udpin:H:P or udpout:H:P), got {url!r}")
+    check_url(url, "--connect/--listen")
     if not (args.speed > 0):
         raise InputError(f"--speed: must be > 0, got {args.speed}")
     if not (0.0 <= args.loss < 1.0):
@@ -52,6 +54,8 @@ def config_from_args(args):
         raise InputError(f"--delay-ms: must be >= 0, got {args.delay_ms}")
     if not (-0.5 < args.hover_param_error < 0.5):
         raise InputError(f"--hover-param-error: must be within (-0.5, 0.5), got {args.hover_param_error:g}")
+    if args.gcs_timeout is not None and not (args.gcs_timeout > 0):
+        raise InputError(f"--gcs-timeout: must be > 0 s, got {args.gcs_timeout:g}")
     start = parse_floats(args.start, "--start", (3, 4))
     wind = parse_floats(args.wind, "--wind", (3,))
     return SimConfig(
@@ -70,11 +74,11 @@ def config_from_args(args):
         position_noise_m=args.noise,
         attitude_noise_rad=args.noise / 10.0,
         vehicle=load_vehicle_file(args.vehicle) if args.vehicle else Vehicle(),
+        gcs_timeout_s=args.gcs_timeout,
     )
 
 
 def run(args) -> int:
-
     cfg = config_from_args(args)
     veh = SimVehicle(cfg)
     signal.signal(signal.SIGTERM, lambda *_: veh.stop())
@@ -93,10 +97,9 @@ def run(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-
     p = argparse.ArgumentParser(prog="python -m sim", description="The built-in MAVLink quadrotor.")
     add_arguments(p)
-    args = p.parse_args(argv)
+    args = p.parse_args(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     try:
         return run(args)
     except GcsRegulatorError as exc:

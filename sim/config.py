@@ -26,6 +26,7 @@ class SimConfig:
     uplink_cut_s: float | None = None  # fault injection: drop everything received after this vehicle time
     position_noise_m: float = 0.0
     attitude_noise_rad: float = 0.0
+    gcs_timeout_s: float | None = None  # GCS-loss failsafe after this long without a GCS HEARTBEAT (None: off, as the stacks' default)
     system_id: int = 1
     component_id: int = 1
     vehicle: Vehicle = field(default_factory=Vehicle)

@@ -62,6 +62,7 @@ class Personality:
             "TILT_MAX_DEG": Param(math.degrees(v.tilt_limit_rad)),
             "SP_TIMEOUT": Param(0.5),
             "HOVER_THR": Param(self.reported_hover_thrust, readonly=True),
+            "GCS_TIMEOUT": Param(0.0),
         }
 
     # -- parameters that feed the physics -------------------------------------------------
@@ -76,6 +77,16 @@ class Personality:
 
     def setpoint_timeout_s(self) -> float:
         return self.params["SP_TIMEOUT"].value
+
+    # -- the GCS-loss failsafe (off by default, like the stacks) ---------------------------
+    def gcs_loss(self) -> tuple[float, str] | None:
+        """(timeout s, the mode it switches to) when the GCS-loss failsafe is on, else None."""
+        t = self.params["GCS_TIMEOUT"].value
+        return (t, self.failsafe_mode) if t > 0 else None
+
+    def enable_gcs_failsafe(self, timeout_s: float) -> None:
+        """Turn the GCS-loss failsafe on through the stack's own parameters."""
+        self.params["GCS_TIMEOUT"].value = timeout_s
 
     # -- modes -----------------------------------------------------------------------------
     def behaviour(self, mode: str) -> str:

@@ -55,6 +55,8 @@ class PX4(Personality):
             "MC_PITCHRATE_P": Param(vehicle.rate_p_roll_pitch_1_s),
             "MC_YAWRATE_P": Param(vehicle.rate_p_yaw_1_s),
             "COM_SPOOLUP_TIME": Param(1.0),
+            "NAV_DLL_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),  # 0 off, 1 hold, 3 land
+            "COM_DL_LOSS_T": Param(10.0),
         }
 
     physics_params = physics_param_table(("MPC_TILTMAX_AIR", "MC_ROLL_P", "MC_YAW_P", "MC_ROLLRATE_P", "MC_YAWRATE_P"), math.pi / 180.0)
@@ -97,6 +99,13 @@ class PX4(Personality):
         (MPC_THR_HOVER is only PX4's belief of it, used by its own position control)."""
         v = core.vehicle
         return min(max(thrust, 0.0), 1.0) / self.true_hover_thrust * v.weight_n
+
+    def gcs_loss(self):
+        act = int(self.params["NAV_DLL_ACT"].value)
+        return (self.params["COM_DL_LOSS_T"].value, "AUTO.LAND" if act == 3 else "AUTO.LOITER") if act else None
+
+    def enable_gcs_failsafe(self, timeout_s: float) -> None:
+        self.params["NAV_DLL_ACT"].value, self.params["COM_DL_LOSS_T"].value = 1.0, timeout_s
 
     def spool_factor(self, since_arming_s: float) -> float:
         """PX4 holds the motors at idle for COM_SPOOLUP_TIME after arming (then the setpoint)."""

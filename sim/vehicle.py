@@ -66,6 +66,10 @@ class SimVehicle:
         self.position_integrator = np.zeros(3)
         self._steps_per_call = 1
         self.stop_event = threading.Event()
+        self.last_gcs_heartbeat_t: float | None = None  # vehicle time of the last GCS HEARTBEAT
+        self.gcs_lost = False
+        if config.gcs_timeout_s:
+            self.personality.enable_gcs_failsafe(config.gcs_timeout_s)
         self.after_ack = None  # what a command sends after its COMMAND_ACK
 
     # ------------------------------------------------------------------ the state, for the personalities
@@ -189,6 +193,7 @@ class SimVehicle:
             self._telemetry()
 
     def _timers(self) -> None:
+        self._gcs_loss_timer()
         beh = self.personality.behaviour(self.mode)
         if beh == "offboard" and not self.setpoint_lost and self.t - self.last_target_t > self.personality.setpoint_timeout_s():
             self.counters["failsafe"] += 1
@@ -205,7 +210,24 @@ class SimVehicle:
             else:
                 self.landed_since = None
 
+    def _gcs_loss_timer(self) -> None:
+        """The GCS-loss failsafe: armed, and no GCS HEARTBEAT for the stack's timeout (counted
+        from arming when none came yet) → its failsafe mode, once per loss."""
+        fs = self.personality.gcs_loss()
+        if fs is None or not self.armed or self.gcs_lost:
+            return
+        timeout, mode = fs
+        since = max(self.last_gcs_heartbeat_t if self.last_gcs_heartbeat_t is not None else -math.inf, self.armed_t)
+        if self.t - since > timeout:
+            self.gcs_lost = True
+            self.counters["gcs_failsafe"] += 1
+            self.set_mode(mode, f"GCS heartbeat lost {timeout:g}s: {mode}")
+
     # ------------------------------------------------------------------ receiving
+    def on_HEARTBEAT(self, msg) -> None:
+        if msg.type == mavlink.MAV_TYPE_GCS:
+            self.last_gcs_heartbeat_t = self.t
+            self.gcs_lost = False
     def handle(self, msg) -> None:
         """Dispatch one received message to its ``on_<TYPE>`` handler.
 

@@ -34,7 +34,7 @@ def test_replay_summary_equals_fly_summary(hop_flight, capsys):
                 "latency_p50_ms", "latency_p99_ms", "jitter_ms", "arrival_s"):
         assert m[key] == pytest.approx(getattr(s, key), rel=1e-12, abs=1e-12), key
     assert r["fly_summary"]["waypoint_errors_m"] == pytest.approx(s.waypoint_errors_m)
-    assert r["complete"] and r["mission"] == "short-hop"
+    assert r["complete"] and r["mission"] == "short-hop-lead-in"  # from the ground: the lead-in from the measured hover is what was flown
     assert main(["replay", path]) == 0
     out = capsys.readouterr().out
     assert "the flight agrees with the check" in out and "/regulator/tick" in out
@@ -180,7 +180,8 @@ def test_fast_reader_equals_mcap_reader(hop_flight):
 
 
 def test_ground_station_heartbeat_at_1_hz(hop_flight):
-    """The flight's own HEARTBEAT (type GCS) goes out once a second of wall time while the loop runs."""
+    """The flight's own HEARTBEAT (type GCS) goes out once a second of wall time from connect to
+    close: before arming, through the loop, after it."""
     from gcs_regulator.link.mavlink import mavlink
 
     s, path = hop_flight
@@ -192,3 +193,9 @@ def test_ground_station_heartbeat_at_1_hz(hop_flight):
     assert len(in_loop) >= int(span_s) - 1
     gaps = np.diff(np.array(in_loop)) / 1e9
     assert np.all(gaps > 0.5)  # not more often than about once a second
+    every = np.array([t for t, _ in beats])
+    out = [t for topic, t, _ in read_messages(path, decode=False, topics={"/mavlink/raw/out"})]
+    arm = next(t for topic, t, m in read_messages(path, topics={"/mavlink/out/COMMAND_LONG"}) if m["command"] == mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert every[0] < arm and every[0] - out[0] < 0.1e9  # the first packet the ground station sends is a heartbeat, long before arming
+    assert every[-1] > ticks[-1] - 1.1e9  # ... and they go on to the end
+    assert np.max(np.diff(every)) / 1e9 < 1.5 and len(every) >= int((out[-1] - out[0]) / 1e9) - 1

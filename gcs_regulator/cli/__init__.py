@@ -10,23 +10,58 @@ import argparse
 import sys
 
 from ..errors import GcsRegulatorError
+from ..validate import join_negative_values
 from . import check, design, fly, plan, replay, reproduce, sim
 
 SUBCOMMANDS = (design, check, sim, fly, replay, plan, reproduce)
+#: each subcommand's exit codes, shown in its --help
+EXIT_CODES = {
+    "design": "0 printed, 2 bad input",
+    "check": "0 feasible, 1 infeasible, 2 bad input",
+    "sim": "0 stopped (Ctrl-C or --duration), 2 bad input",
+    "fly": "0 completed, 1 refused by the check, 2 bad input, 3 not completed (link error, failsafe), 4 completed but the log is incomplete",
+    "replay": "0 done, 2 bad input (no such log, not MCAP, a bad flag)",
+    "plan": "0 a feasible timing was written, 1 none exists, 2 bad input",
+    "reproduce": "0 written, 2 bad input",
+}
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Every option's default in its help line (unless the help already states it)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if "default" in h or action.default in (None, False, argparse.SUPPRESS) or not action.option_strings:
+            return h
+        return h + " (default: %(default)s)"
+
+
+class Parser(argparse.ArgumentParser):
+    """An argparse parser whose every error is one line on stderr and exit code 2."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message):
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gcs-regulator", description="Output linear regulation with a hybrid Bezier exosystem, over MAVLink.",
-                                     epilog="every subcommand: exit code 2 on bad input (one line on stderr naming what is wrong)")
+    parser = Parser(prog="gcs-regulator", description="Output linear regulation with a hybrid Bezier exosystem, over MAVLink.",
+                    epilog="every subcommand: exit code 2 on bad input (one line on stderr naming what is wrong)")
     sub = parser.add_subparsers(dest="command", required=True)
     for cmd in SUBCOMMANDS:
         cmd.add_parser(sub)
+    for name, p in sub.choices.items():
+        p.epilog = ((p.epilog + "; ") if p.epilog and "exit codes" not in p.epilog else "") + f"exit codes: {EXIT_CODES[name]}"
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     try:
         return int(args.func(args))
     except GcsRegulatorError as exc:

@@ -7,6 +7,7 @@ failsafe), 4 completed but the flight log is incomplete.
 from __future__ import annotations
 
 import json
+import math
 import shlex
 import sys
 
@@ -14,7 +15,7 @@ from ..errors import InputError, LinkError, LinkTimeout
 from ..fly import FlyOptions, fly
 from ..link.mavlink import load_signing_key
 from ..report import format_flight
-from ..validate import check_output_file
+from ..validate import check_output_file, check_url, join_negative_values
 from .common import add_disturbance_args, add_vehicle_arg, load_mission_args
 
 EXIT_LOG_INCOMPLETE = 4
@@ -37,6 +38,7 @@ def add_parser(sub) -> None:
     p.add_argument("--plan", action="store_true", help="retime the mission from the live start state before arming (see `plan`)")
     p.add_argument("--lead-in", action="store_true", help="with --plan: prepend a lead-in segment from the live start state")
     p.add_argument("--hover", type=float, default=5.0, help="seconds to hover at the final waypoint (default 5)")
+    p.add_argument("--heartbeat-timeout", type=float, default=15.0, metavar="S", help="wait this long (wall s) for the vehicle's first HEARTBEAT")
     p.add_argument("--telemetry-timeout", type=float, default=0.3, help="ground failsafe: telemetry older than this (s, vehicle time)")
     p.add_argument("--max-error", type=float, default=3.0, help="ground failsafe: position error limit (m) after the first dwell time")
     p.add_argument("--sim-speed", type=float, default=1.0, help="with --sim: the vehicle's speed factor")
@@ -55,20 +57,54 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def check_sim_args(extra: list[str]) -> None:
+    """``--sim-args``: parsed and validated by the built-in vehicle's own parser before anything starts."""
+    import argparse
+
+    from sim.cli import add_arguments, config_from_args
+
+    class Refuse(argparse.ArgumentParser):
+        def error(self, message):
+            raise InputError(f"--sim-args: {message}")
+
+    p = Refuse(prog="--sim-args", add_help=False)
+    add_arguments(p)
+    ns = p.parse_args(join_negative_values(extra))
+    try:
+        config_from_args(ns)
+    except InputError as exc:
+        raise InputError(f"--sim-args: {exc}") from None
+
+
 def run(args) -> int:
     mission = load_mission_args(args)
     if args.log:
         check_output_file(args.log, "--log")
     if not args.sim and not args.connect:
         raise InputError("fly: say where the vehicle is: --connect URL (e.g. udpin:0.0.0.0:14550) or --sim")
+    if args.sim and args.connect:
+        raise InputError("fly: --sim starts its own vehicle on a free loopback port; --connect names another one: give one of them")
+    if args.connect:
+        check_url(args.connect, "--connect")
     if not (1.0 <= args.rate <= 1000.0):
         raise InputError(f"--rate: must be within 1..1000 Hz, got {args.rate:g}")
+    for flag, value, ok, want in (("--telemetry-timeout", args.telemetry_timeout, args.telemetry_timeout > 0, "> 0 s"),
+                                  ("--max-error", args.max_error, args.max_error > 0, "> 0 m"),
+                                  ("--hover", args.hover, args.hover >= 0, ">= 0 s"),
+                                  ("--heartbeat-timeout", args.heartbeat_timeout, args.heartbeat_timeout > 0, "> 0 s"),
+                                  ("--sim-speed", args.sim_speed, 0 < args.sim_speed <= 50, "within (0, 50]"),
+                                  ("--sim-loss", args.sim_loss, 0 <= args.sim_loss < 1, "within [0, 1)"),
+                                  ("--sim-delay-ms", args.sim_delay_ms, args.sim_delay_ms >= 0, ">= 0 ms")):
+        if not (ok and math.isfinite(value)):
+            raise InputError(f"{flag}: must be {want}, got {value:g}")
+    if args.sim_args:
+        check_sim_args(shlex.split(args.sim_args))
     opts = FlyOptions(connect=args.connect, sim=args.sim, autopilot=args.autopilot, rate_hz=args.rate, log_path=args.log, force=args.force,
                       land=args.land, signing_key=load_signing_key(args.signing_key) if args.signing_key else None, signing_key_path=args.signing_key,
                       set_params=args.set_params, hover_s=args.hover, telemetry_timeout_s=args.telemetry_timeout, max_error_m=args.max_error,
                       sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
                       sim_extra=tuple(shlex.split(args.sim_args)), disturbance_model=not args.no_disturbance_model,
-                      setpoints=args.setpoints, sim_start=args.sim_start)
+                      setpoints=args.setpoints, sim_start=args.sim_start, heartbeat_timeout_s=args.heartbeat_timeout)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)

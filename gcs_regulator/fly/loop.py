@@ -25,8 +25,6 @@ from .phases import PhaseLimits, Phases
 
 #: the young generation is collected by hand this often (s of wall time), after a send
 GC_PERIOD_S = 0.5
-#: the ground station's HEARTBEAT period (s of wall time)
-GCS_HEARTBEAT_PERIOD_S = 1.0
 #: SET_POSITION_TARGET_LOCAL_NED: position, velocity, acceleration and yaw used; yaw rate ignored
 POSITION_TYPE_MASK = 2048
 
@@ -111,14 +109,10 @@ def _loop(flight) -> str:
     z_start = float(flight.start_state[4])
     last_gc = time.monotonic()
     last_progress = time.monotonic()
-    last_heartbeat = 0.0
     last_ms = None
     tick = 0
     while True:
-        link.poll(0.05)
-        if time.monotonic() - last_heartbeat >= GCS_HEARTBEAT_PERIOD_S:  # 1 Hz, between ticks
-            link.gcs_heartbeat()
-            last_heartbeat = time.monotonic()
+        link.poll(0.05)  # (it sends the ground station's 1 Hz HEARTBEAT, between ticks)
         pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
         pos = link.latest.get("LOCAL_POSITION_NED")
         now = time.monotonic()
@@ -207,8 +201,9 @@ def _loop(flight) -> str:
         if not opts.quiet and now - last_progress >= 1.0:
             last_progress = now
             n_seg = flight.mission.n_segments
-            line = (f"fly: {phases.phase:9s} seg {min(j + 1, n_seg)}/{n_seg} t={t_m:7.2f} s |e|={rec['position_error_m']:.4f} m "
-                    f"rate {flight.recent_rate_hz():5.1f} Hz")
+            rate = flight.recent_rate_hz()
+            line = (f"fly: {phase:9s} seg {min(j + 1, n_seg)}/{n_seg} t={t_m:7.2f} s |e|={rec['position_error_m']:.4f} m"
+                    + (f" rate {rate:5.1f} Hz" if rate == rate else ""))
             if sys.stderr.isatty():
                 print("\r" + line, end="", file=sys.stderr, flush=True)
             else:

@@ -56,7 +56,8 @@ class Phases:
                  armed_ms: int | None = None, on_hover=None) -> None:
         self.on_ground = on_ground  # the vehicle starts on the ground: take off before the mission clock
         self.armed_ms = armed_ms  # vehicle time of the arming (the spool-up counts from it)
-        #: the regulator's take-off: called at the steady hover with the vehicle time; True starts the mission
+        #: the regulator's take-off: called at the steady hover with the vehicle time, every tick until
+        #: it decides: None (still checking), True (start the mission), False (refused)
         self.on_hover = on_hover
         self.steady_since_ms: int | None = None
         #: with position setpoints the stack takes off by itself (ArduCopter ignores position
@@ -141,10 +142,14 @@ class Phases:
         settled = self.steady_since_ms is not None and ms - self.steady_since_ms >= 500
         if not settled and t_m < lim.takeoff_climb_s + lim.settle_timeout_s:
             return None
-        if not settled:
+        if not settled and self.takeoff_s is None:
             self.event("takeoff", f"hover not steady {lim.settle_timeout_s:g} s after the climb; starting from where the vehicle is", t_m)
-        self.takeoff_s = (ms - self.armed_ms) / 1000.0 if self.armed_ms is not None else (ms - self.switched_ms) / 1000.0
-        if not self.on_hover(ms):
+        if self.takeoff_s is None:
+            self.takeoff_s = (ms - self.armed_ms) / 1000.0 if self.armed_ms is not None else (ms - self.switched_ms) / 1000.0
+        go = self.on_hover(ms)
+        if go is None:  # the lead-in's check is still computing: hold the hover
+            return None
+        if not go:
             return "refused in the air"
         self.t0_ms = ms
         self.phase = "mission"

@@ -12,6 +12,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -33,7 +34,7 @@ from ..report import format_check, format_plan, plan_comments
 from ..retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
 from .loop import run_loop, started_on_ground, vehicle_state
 from .phases import PhaseLimits
-from .simproc import start_sim, stop_process
+from .simproc import child_failure, start_sim, stop_process
 
 
 @dataclass
@@ -142,6 +143,7 @@ class Flight:
         self.takeoff = None  # the regulator's take-off climb (a Mission) for a ground start
         self.armed_ms: int | None = None
         self.lead_in_s: float | None = None
+        self._takeoff_plan = None  # (measured hover state, worker thread, its result) while the lead-in is checked
 
     # ------------------------------------------------------------------ setup
     def open(self) -> None:
@@ -195,7 +197,7 @@ class Flight:
         """Heartbeat, profile, telemetry, start state, check; False when the check refuses."""
         link = self.link
         self.say(f"fly: waiting for a vehicle heartbeat on {self.opts.connect or 'the built-in vehicle'} ...")
-        hb = link.wait_heartbeat(self.opts.heartbeat_timeout_s)
+        hb = self._wait_heartbeat()
         if self.opts.autopilot:
             self.profile = profiles.PROFILES[self.opts.autopilot]()
         else:
@@ -253,13 +255,29 @@ class Flight:
         climb = self.takeoff.duration_s if self.takeoff is not None else 0.0
         return PhaseLimits(float(self.mission.exosystem().t_jumps_s[-1]), self.opts.hover_s, tau1, self.opts.max_error_m, takeoff_climb_s=climb)
 
-    def begin_mission(self, ms: int) -> bool:
+    def begin_mission(self, ms: int) -> bool | None:
         """At the take-off's steady hover: the start state measured in the air, the lead-in from
-        it to the first waypoint, the check of both (logged as check.json); True to fly it."""
-        x0 = vehicle_state(self.link)
-        self.start_state_air = x0
-        m, lead_s, rep = self._gate_check(lead_in(self.mission, self.design, x0, disturbance_model=self.dm or False))
-        self.event("hover", f"hovering at x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} m; lead-in {lead_s:.2f} s to the first waypoint; "
+        it to the first waypoint and the check of both (logged as check.json) — computed in a
+        worker thread while the loop goes on holding the hover (a stalled loop would trip the
+        stack's setpoint timeout).  None while it is computing; then True to fly it."""
+        if self._takeoff_plan is None:
+            x0 = vehicle_state(self.link)
+            box: dict = {}
+
+            def work() -> None:
+                box["result"] = self._gate_check(lead_in(self.mission, self.design, x0, disturbance_model=self.dm or False))
+
+            th = threading.Thread(target=work, name="lead-in check", daemon=True)
+            self._takeoff_plan = (x0, th, box)
+            th.start()
+            return None
+        x0, th, box = self._takeoff_plan
+        if th.is_alive():
+            return None
+        if "result" not in box:
+            raise LinkError("the check from the hover failed (see the traceback above)")
+        m, lead_s, rep = box["result"]
+        self.event("airborne", f"hovering at x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} m; lead-in {lead_s:.2f} s to the first waypoint; "
                             f"check from here: {'FEASIBLE' if rep.feasible else 'INFEASIBLE'}")
         if not self.opts.quiet:
             print(format_check(rep), file=sys.stderr)
@@ -274,6 +292,21 @@ class Flight:
         self.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(m).encode())
         self.phases.limits = self.phase_limits()
         return True
+
+    def _wait_heartbeat(self):
+        """The vehicle's first HEARTBEAT; with ``--sim`` the child is watched meanwhile, so its
+        own error (a bad ``--sim-args``) is reported at once, not after the timeout."""
+        deadline = time.monotonic() + self.opts.heartbeat_timeout_s
+        while True:
+            why = child_failure(self.proc)
+            if why is not None:
+                raise LinkError(why)
+            try:
+                return self.link.wait_heartbeat(min(0.5, max(deadline - time.monotonic(), 0.01)))
+            except LinkTimeout:
+                if time.monotonic() >= deadline:
+                    raise LinkTimeout(f"no vehicle heartbeat on {self.opts.connect or 'the built-in vehicle'} within "
+                                      f"{self.opts.heartbeat_timeout_s:g} s (--heartbeat-timeout)") from None
 
     def _replan(self, x0) -> bool:
         """``--plan``: retime the mission from the live start state and fly the result."""

@@ -8,6 +8,7 @@ telemetry type, so control never acts on a stale queued message.  Timeouts raise
 
 from __future__ import annotations
 
+import math
 import select
 import time
 from typing import Callable
@@ -38,6 +39,9 @@ class GroundLink:
         self._acks: list = []
         self._params: dict[str, float] = {}
         self.sent = 0
+        #: the ground station's HEARTBEAT goes out this often (wall s) from every poll, connect to close
+        self.heartbeat_period_s = 1.0
+        self._last_gcs_heartbeat = -math.inf
 
     # -- low level ---------------------------------------------------------------------
     def fileno_socket(self):
@@ -50,7 +54,10 @@ class GroundLink:
             self.on_message("out", msg)
 
     def poll(self, timeout: float = 0.0) -> list:
-        """Wait up to ``timeout`` s for data, then drain everything available."""
+        """Send the ground station's HEARTBEAT when due, wait up to ``timeout`` s for data, then
+        drain everything available."""
+        if time.monotonic() - self._last_gcs_heartbeat >= self.heartbeat_period_s:
+            self.gcs_heartbeat()
         sock = self.fileno_socket()
         if timeout > 0 and sock is not None:
             select.select([sock], [], [], timeout)
@@ -90,10 +97,7 @@ class GroundLink:
         """Wait for an autopilot's HEARTBEAT (not a GCS's) and remember its ids."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            # a udpin link cannot send before it has heard the peer; a udpout one should say hello
-            if not getattr(self.conn, "udp_server", False):
-                self.gcs_heartbeat()
-            for msg in self.poll(0.2):
+            for msg in self.poll(0.2):  # (a udpin link cannot send before it has heard the peer: poll's heartbeats then go nowhere)
                 if msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID and msg.type != mavlink.MAV_TYPE_GCS:
                     self.target_system = msg.get_srcSystem()
                     self.target_component = msg.get_srcComponent()
@@ -119,6 +123,7 @@ class GroundLink:
         """The ground station's own HEARTBEAT (type GCS, autopilot INVALID): MAVLink expects
         1 Hz, and the stacks' GCS-loss failsafes (FS_GCS_ENABLE, NAV_DLL_ACT) act on it."""
         self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        self._last_gcs_heartbeat = time.monotonic()
 
     def take_ack(self, command: int):
         """The oldest COMMAND_ACK received for ``command`` (removed from the queue), or None."""

@@ -26,10 +26,12 @@ def connect(url: str, source_system: int, source_component: int):
     Auto-switching to MAVLink 1 on a first MAVLink-1 byte is disabled: signing needs v2.
     """
     from ..errors import InputError
+    from ..validate import check_url
 
+    check_url(url, "connection")
     try:
         conn = mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component, autoreconnect=False)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, OverflowError) as exc:
         raise InputError(f"connection {url!r}: {exc}") from None
     conn.first_byte = False
     conn.mav.robust_parsing = True
