@@ -39,6 +39,7 @@ class ArduCopter(Personality):
     failsafe_mode = "GUIDED"  # GUID_TIMEOUT levels and holds without leaving GUIDED
     land_mode = "LAND"
     offboard_mode = "GUIDED"
+    keeps_mode_when_disarmed = True  # after LAND it stays in LAND, disarmed
     _GUIDED_FLAG_MODES = {"GUIDED", "LOITER", "POSHOLD", "BRAKE"}
 
     def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:

@@ -47,6 +47,8 @@ class Personality:
     failsafe_mode = "HOLD"
     land_mode = "LAND"
     offboard_mode = "OFFBOARD"
+    #: disarming (a landing's end) leaves the mode as it is (ArduCopter stays in LAND) or returns to boot_mode
+    keeps_mode_when_disarmed = False
 
     def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:
         v = vehicle

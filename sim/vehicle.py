@@ -149,7 +149,7 @@ class SimVehicle:
             self.armed_t = self.t
             self.setpoint = np.array([0.0, 0.0, 0.0, float(self.x[10])])
             self.counters["armed"] += 1
-        else:
+        elif not self.personality.keeps_mode_when_disarmed:
             self.set_mode(self.personality.boot_mode)
 
     # ------------------------------------------------------------------ physics

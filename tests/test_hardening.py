@@ -1,0 +1,174 @@
+"""Hardened on the wire and at the prompt: one test per failure found by trying the tool as a
+new user would (loopback only, bounded loops, every process stopped by its id)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import PAPER_MISSION, ROOT
+from gcs_regulator.cli import main
+from gcs_regulator.link.mavlink import mavlink
+from simtools import arm_offboard, stream_attitude, vehicle_in_thread
+
+HOP = str(ROOT / "missions" / "short_hop.toml")
+
+
+# ---------------------------------------------------------------- bad input: one line, exit 2
+@pytest.mark.parametrize("argv, names", [
+    (["replay", "nonexistent.mcap"], "nonexistent.mcap"),
+    (["fly", HOP, "--connect", "udpin:127.0.0.1:70000"], "70000"),
+    (["fly", HOP, "--connect", "udpout:127.0.0.1:-5"], "-5"),
+    (["replay", "x.mcap", "--stream", "udpout:127.0.0.1:99999"], None),
+    (["sim", "--listen", "udpin:127.0.0.1:65536"], "65536"),
+    (["fly", HOP, "--sim", "--log", "no/such/folder/x.mcap"], "no/such/folder"),
+    (["fly", HOP, "--sim", "--log", "."], "is a folder"),
+    (["plan", HOP, "-o", "no/such/folder/p.toml"], "no/such/folder"),
+    (["fly", HOP, "--sim", "--sim-loss", "2"], "--sim-loss"),
+    (["fly", HOP, "--sim", "--sim-speed", "-1"], "--sim-speed"),
+    (["fly", HOP, "--sim", "--sim-args", "--wind abc"], "--wind"),
+    (["fly", HOP, "--sim", "--telemetry-timeout", "-1"], "--telemetry-timeout"),
+    (["fly", HOP, "--sim", "--max-error", "0"], "--max-error"),
+    (["fly", HOP, "--sim", "--hover", "-5"], "--hover"),
+    (["fly", HOP, "--sim", "--heartbeat-timeout", "0"], "--heartbeat-timeout"),
+    (["fly", HOP, "--sim", "--connect", "udpin:127.0.0.1:14550"], "--connect"),
+    (["check", HOP, "--start", "1,2"], "--start"),
+    (["check"], "mission"),
+    (["check", HOP, "--bogus"], "--bogus"),
+])
+def test_bad_input_is_one_line_and_exit_2(argv, names, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    if argv[0] == "replay" and "--stream" in argv:
+        (tmp_path / "x.mcap").write_bytes(b"")
+    rc = _run(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and "error" in err[0] and "Traceback" not in err[0], err
+    if names:
+        assert names in err[0], err
+
+
+def _run(argv) -> int:
+    """main's exit code, whether it returns it or argparse exits with it."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code)
+
+
+def test_a_negative_start_reaches_its_flag(capsys):
+    """``--start -30,0,2`` is a value, not an option (argparse would read it as one)."""
+    assert main(["check", HOP, "--start", "-30,0,2", "--json"]) in (0, 1)
+    r = json.loads(capsys.readouterr().out)
+    assert r["start_state"][0] == -30.0 and r["start_state"][4] == 2.0
+
+
+def test_help_states_every_default_and_the_exit_codes(capsys):
+    with pytest.raises(SystemExit):
+        main(["fly", "--help"])
+    out = capsys.readouterr().out
+    assert "--heartbeat-timeout" in out and "default: 15.0" in out and "default: 0.3" in out
+    assert "exit codes: 0 completed, 1 refused by the check, 2 bad input, 3 not completed" in out
+    for cmd in ("check", "plan", "replay", "design", "sim", "reproduce"):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        assert "exit codes:" in capsys.readouterr().out, cmd
+
+
+# ---------------------------------------------------------------- machine-readable output
+def _no_nonfinite(text: str) -> None:
+    json.loads(text, parse_constant=lambda c: pytest.fail(f"JSON holds {c}"))
+
+
+def test_json_never_holds_infinity_or_nan(capsys, tmp_path):
+    assert main(["check", PAPER_MISSION, "--json", "--start", "5,3,8"]) in (0, 1)  # on the path: unbounded initial-error answer
+    _no_nonfinite(capsys.readouterr().out)
+    assert main(["plan", str(ROOT / "missions" / "tight_sprint.toml"), "--json"]) == 1  # no feasible timing: no total
+    _no_nonfinite(capsys.readouterr().out)
+
+
+# ---------------------------------------------------------------- the ground station
+@pytest.mark.network
+def test_the_vehicle_exits_when_fly_is_killed(tmp_path):
+    """SIGKILL ``fly --sim`` (not its process group): its built-in vehicle goes with it."""
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_regulator.cli", "fly", HOP, "--sim", "--log", str(tmp_path / "k.mcap"), "--quiet"],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        child = None
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and child is None:
+            kids = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+            child = int(kids[0]) if kids else None
+            time.sleep(0.1)
+        assert child is not None, "fly started no vehicle"
+        time.sleep(1.0)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and _alive(child):
+            time.sleep(0.1)
+        assert not _alive(child), "the built-in vehicle outlived its parent"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.network
+@pytest.mark.parametrize("autopilot, failsafe_mode", [("builtin", 2), ("ardupilot", 9), ("px4", (4 << 16) | (3 << 24))])
+def test_gcs_loss_failsafe(autopilot, failsafe_mode):
+    """The built-in vehicle's GCS-loss failsafe (on with --gcs-timeout; off by default like the
+    stacks): a ground station that streams setpoints but no HEARTBEAT loses the vehicle to its
+    failsafe mode after the timeout; with the 1 Hz heartbeat it stays in offboard."""
+    with vehicle_in_thread(speed=1.0, gcs_timeout_s=1.5, autopilot=autopilot, start_nwu=(0, 0, 5, 0)) as (link, veh):
+        if autopilot == "ardupilot":
+            link.param_set("GUID_OPTIONS", 8)
+            while not veh.personality.position_available(veh):
+                link.poll(0.1)
+        hover = veh.personality.reported_hover_thrust
+        offboard = {"builtin": (1, 1, 0), "ardupilot": (1, 4, 0), "px4": (1, 6, 0)}[autopilot]
+        link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+        stream_attitude(link, 0.8, (1, 0, 0, 0), hover)
+        link.command_ok(mavlink.MAV_CMD_DO_SET_MODE, *offboard, what="offboard")
+        stream_attitude(link, 1.6, (1, 0, 0, 0), hover)  # with the 1 Hz heartbeat
+        assert veh.personality.behaviour(veh.mode) == "offboard" and veh.counters["gcs_failsafe"] == 0
+        link.heartbeat_period_s = float("inf")  # the ground station stops its heartbeat, not its setpoints
+        stream_attitude(link, 2.2, (1, 0, 0, 0), hover)
+        assert veh.counters["gcs_failsafe"] == 1
+        assert veh.personality.modes[veh.mode][0] == failsafe_mode
+        assert any("GCS heartbeat lost" in t for t in link.statustexts)
+
+
+@pytest.mark.network
+def test_no_gcs_failsafe_by_default():
+    with vehicle_in_thread(speed=4.0, start_nwu=(0, 0, 5, 0)) as (link, veh):
+        link.heartbeat_period_s = float("inf")
+        arm_offboard(link, thrust=veh.personality.reported_hover_thrust)
+        stream_attitude(link, 2.0, (1, 0, 0, 0), veh.personality.reported_hover_thrust)
+        assert veh.counters["gcs_failsafe"] == 0 and veh.personality.behaviour(veh.mode) == "offboard"
+
+
+@pytest.mark.network
+def test_the_childs_own_error_is_reported_at_once(capsys):
+    """A vehicle that cannot start (a bad vehicle file) is reported with its own message, not
+    after the 15 s heartbeat wait."""
+    t0 = time.monotonic()
+    rc = main(["fly", HOP, "--sim", "--quiet", "--sim-args", "--vehicle /nonexistent/vehicle.toml"])
+    assert rc in (2, 3)
+    assert time.monotonic() - t0 < 10.0
+    assert "vehicle.toml" in capsys.readouterr().err
