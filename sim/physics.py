@@ -38,6 +38,9 @@ class Physics:
         self.t = 0.0
         self.saturated = 0
         self._advance = compiled()["advance"]
+        # compile now (numba compiles on the first call; seconds on a cold cache), before the
+        # vehicle says its first HEARTBEAT: a ground station then never waits on the compiler
+        self._advance(self.x.copy(), np.zeros(4), np.zeros(3), 1.0, False, self.p, self.h, 0, self.ground_z, self.wind)
 
     def set_vehicle(self, vehicle: Vehicle) -> None:
         """New physical parameters (a PARAM_SET that changes the physics)."""

@@ -39,7 +39,7 @@ def add_parser(sub) -> None:
     p.add_argument("--lead-in", action="store_true", help="with --plan: prepend a lead-in segment from the live start state")
     p.add_argument("--hover", type=float, default=5.0, help="seconds to hover at the final waypoint (default 5)")
     p.add_argument("--heartbeat-timeout", type=float, default=15.0, metavar="S", help="wait this long (wall s) for the vehicle's first HEARTBEAT")
-    p.add_argument("--telemetry-timeout", type=float, default=0.3, help="ground failsafe: telemetry older than this (s, vehicle time)")
+    p.add_argument("--telemetry-timeout", type=float, default=0.3, help="ground failsafe: telemetry older than this (s of vehicle time, and at least 0.25 s of wall time whatever --sim-speed)")
     p.add_argument("--max-error", type=float, default=3.0, help="ground failsafe: position error limit (m) after the first dwell time")
     p.add_argument("--sim-speed", type=float, default=1.0, help="with --sim: the vehicle's speed factor")
     p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
@@ -110,6 +110,8 @@ def run(args) -> int:
         summary = fly(mission, opts, say)
     except (LinkError, LinkTimeout) as exc:
         print(f"gcs-regulator fly: error: {exc}", file=sys.stderr)
+        if args.json and getattr(exc, "summary", None) is not None:
+            print(json.dumps(exc.summary.to_json()))  # a failed flight still prints its JSON
         return 3
     if args.json:
         print(json.dumps(summary.to_json()))

@@ -79,6 +79,10 @@ def run_loop(flight) -> str:
         gc.unfreeze()
 
 
+#: the telemetry-loss limit is vehicle time (``--telemetry-timeout``), but never shorter than this
+#: much wall time (s): at ``--sim-speed 4`` 0.3 s of vehicle time is 75 ms of wall time, within
+#: the scheduling hiccups of a loaded 2-core machine
+STALE_WALL_FLOOR_S = 0.25
 #: the regulator's take-off hover is steady once the position error is below this (m) and the
 #: speed below STEADY_M_S (m/s), for half a second
 STEADY_M = 0.05
@@ -118,8 +122,9 @@ def _loop(flight) -> str:
         now = time.monotonic()
         age_s = (now - pos_wall) * flight.speed
         phases.drop_late_acks()
-        if phases.phase == "mission" and age_s > opts.telemetry_timeout_s:
-            flight.ground_failsafe(f"telemetry lost: position is {age_s:.2f} s old (limit {opts.telemetry_timeout_s:g} s)")
+        if phases.phase == "mission" and age_s > opts.telemetry_timeout_s and now - pos_wall > STALE_WALL_FLOOR_S:
+            flight.ground_failsafe(f"telemetry lost: position is {age_s:.2f} s old (limit {opts.telemetry_timeout_s:g} s of vehicle time, "
+                                   f"and at least {STALE_WALL_FLOOR_S:g} s of wall time)")
             return "telemetry lost"
         if phases.left_offboard(link.heartbeat):
             flight.ground_failsafe(f"the vehicle left offboard (mode {prof.mode_name(link.heartbeat)}: its own failsafe?)", command_hold=False)

@@ -31,6 +31,7 @@ from ..metrics import TickArrays, flight_metrics, new_columns
 from ..mission_file import mission_to_toml
 from ..plants import make_plant
 from ..report import format_check, format_plan, plan_comments
+from ..simulate import simulate
 from ..retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
 from .loop import run_loop, started_on_ground, vehicle_state
 from .phases import PhaseLimits
@@ -226,6 +227,9 @@ class Flight:
             self.say(f"fly: on the ground: take-off to {hover[4]:.2f} m ({self.takeoff.duration_s:.1f} s climb after the stack's spool-up), "
                      "then a lead-in to the first waypoint")
             _, lead_s, self.check = self._gate_check(lead_in(self.mission, self.design, hover, disturbance_model=self.dm or False))
+            # the check in the air may ask the nonlinear simulation: compile its kernel now, on
+            # the ground (seconds on a cold cache, holding the interpreter), not mid-flight
+            simulate(self.takeoff, self.design, x0, dt=0.01, n_segments=1)
             self.say(f"fly: pre-flight check from the predicted hover with a {lead_s:.2f} s lead-in:")
             attachment = "check_preflight.json"
         else:
@@ -428,6 +432,9 @@ def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
                 f.hold()
         summary = f.summary(reason)
         return summary
+    except (LinkError, LinkTimeout) as exc:
+        exc.summary = f.summary(f"link error: {exc}")  # what was flown until it failed (fly --json prints it)
+        raise
     finally:
         if summary is None and f.profile is not None and f.link is not None and f.last_tick is not None:
             try:

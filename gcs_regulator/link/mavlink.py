@@ -25,14 +25,20 @@ def connect(url: str, source_system: int, source_component: int):
 
     Auto-switching to MAVLink 1 on a first MAVLink-1 byte is disabled: signing needs v2.
     """
-    from ..errors import InputError
+    import contextlib
+    import io
+
+    from ..errors import InputError, LinkError
     from ..validate import check_url
 
     check_url(url, "connection")
     try:
-        conn = mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component, autoreconnect=False)
-    except (OSError, ValueError, OverflowError) as exc:
+        with contextlib.redirect_stdout(io.StringIO()):  # pymavlink prints its retries ("Connection refused sleeping") there
+            conn = mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component, autoreconnect=False)
+    except (ValueError, OverflowError) as exc:
         raise InputError(f"connection {url!r}: {exc}") from None
+    except OSError as exc:
+        raise LinkError(f"connection {url!r}: {exc.strerror or exc}") from None
     conn.first_byte = False
     conn.mav.robust_parsing = True
     return conn
