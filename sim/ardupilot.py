@@ -19,7 +19,7 @@ from gcs_regulator.link.mavlink import mavlink
 from gcs_regulator.model import tilt_angle
 
 from . import autopilot
-from .personality import Param, Personality, physics_param_table
+from .personality import Param, Personality, fraction_param, physics_param_table, time_param
 
 
 class ArduCopter(Personality):
@@ -46,8 +46,8 @@ class ArduCopter(Personality):
         super().__init__(vehicle, hover_param_error)
         self.params = {
             "GUID_OPTIONS": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),
-            "GUID_TIMEOUT": Param(3.0),
-            "MOT_THST_HOVER": Param(self.reported_hover_thrust),
+            "GUID_TIMEOUT": time_param(3.0),
+            "MOT_THST_HOVER": fraction_param(self.reported_hover_thrust),
             "ANGLE_MAX": Param(round(math.degrees(vehicle.tilt_limit_rad) * 100.0), type=mavlink.MAV_PARAM_TYPE_INT16),
             "PILOT_SPEED_UP": Param(250.0),
             "ATC_ANG_RLL_P": Param(vehicle.attitude_p_roll_pitch_1_s),
@@ -59,9 +59,9 @@ class ArduCopter(Personality):
             "ATC_RAT_YAW_P": Param(vehicle.rate_p_yaw_1_s),
             "SIM_EKF_ORIGIN_S": Param(10.0),
             "ATC_ANGLE_BOOST": Param(1.0, type=mavlink.MAV_PARAM_TYPE_INT8),
-            "MOT_SPOOL_TIME": Param(0.5),
+            "MOT_SPOOL_TIME": time_param(0.5),
             "FS_GCS_ENABLE": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT8),  # 0 off; 5: LAND (the one action the face has)
-            "FS_GCS_TIMEOUT": Param(5.0),
+            "FS_GCS_TIMEOUT": time_param(5.0),
         }
 
     physics_params = physics_param_table(("ANGLE_MAX", "ATC_ANG_RLL_P", "ATC_ANG_YAW_P", "ATC_RAT_RLL_P", "ATC_RAT_YAW_P"), math.pi / 18000.0)
@@ -112,7 +112,7 @@ class ArduCopter(Personality):
         t = min(max(thrust, 0.0), 1.0)
         if int(self.params["GUID_OPTIONS"].value) & 8:
             # the throttle drives the motors; MOT_THST_HOVER is only ArduCopter's belief of where hover is
-            return t / self.true_hover_thrust * v.weight_n
+            return min(t / self.true_hover_thrust * v.weight_n, v.max_thrust_n)
         climb = (t - 0.5) * 2.0 * self.params["PILOT_SPEED_UP"].value / 100.0  # climb rate, 0.5 holds
         return autopilot.climb_rate_thrust(climb, float(core.x[5]), v)
 

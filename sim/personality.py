@@ -26,11 +26,33 @@ def physics_param_table(names: tuple[str, ...], tilt_scale: float) -> dict[str, 
     return dict(zip(names, zip(INNER_LOOP_FIELDS, (tilt_scale, 1.0, 1.0, 1.0, 1.0))))
 
 
+#: the normalised thrust at which every face's vehicle hovers, as the stacks' users expect it
+#: (ArduPilot documents MOT_THST_HOVER within 0.125–0.6875; PX4 SIH hovers at 0.49): thrust 1
+#: means 1/0.4 = 2.5 × the weight (clipped at the model's own maximum).  The paper's model
+#: itself (thrust-to-weight 27, hover at 0.037 of its maximum) is unchanged, and so is
+#: everything ``reproduce`` computes: only what the normalised thrust on the wire means.
+FACE_HOVER_THRUST = 0.4
+
+
 @dataclass
 class Param:
+    """One parameter; a PARAM_SET outside [lo, hi] (or not finite) is refused, as the stacks do."""
+
     value: float
     readonly: bool = False
     type: int = mavlink.MAV_PARAM_TYPE_REAL32
+    lo: float = -1e7
+    hi: float = 1e7
+
+
+def time_param(value: float) -> Param:
+    """A duration parameter (s): 0 … 10 000."""
+    return Param(value, lo=0.0, hi=1e4)
+
+
+def fraction_param(value: float, readonly: bool = False) -> Param:
+    """A normalised thrust: 0 … 1."""
+    return Param(value, readonly=readonly, lo=0.0, hi=1.0)
 
 
 class Personality:
@@ -53,18 +75,18 @@ class Personality:
     def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:
         v = vehicle
         #: the thrust that truly balances gravity (normalised); the physics use this one
-        self.true_hover_thrust = v.hover_thrust_fraction
+        self.true_hover_thrust = FACE_HOVER_THRUST
         #: what the hover-thrust parameter reports: (1 + error) × the truth (a mistuned vehicle)
-        self.reported_hover_thrust = (1.0 + hover_param_error) * v.hover_thrust_fraction
+        self.reported_hover_thrust = (1.0 + hover_param_error) * FACE_HOVER_THRUST
         self.params: dict[str, Param] = {
             "ATT_P_RP": Param(v.attitude_p_roll_pitch_1_s),
             "RATE_P_RP": Param(v.rate_p_roll_pitch_1_s),
             "ATT_P_Y": Param(v.attitude_p_yaw_1_s),
             "RATE_P_Y": Param(v.rate_p_yaw_1_s),
             "TILT_MAX_DEG": Param(math.degrees(v.tilt_limit_rad)),
-            "SP_TIMEOUT": Param(0.5),
-            "HOVER_THR": Param(self.reported_hover_thrust, readonly=True),
-            "GCS_TIMEOUT": Param(0.0),
+            "SP_TIMEOUT": time_param(0.5),
+            "HOVER_THR": fraction_param(self.reported_hover_thrust, readonly=True),
+            "GCS_TIMEOUT": time_param(0.0),
         }
 
     # -- parameters that feed the physics -------------------------------------------------
@@ -141,8 +163,10 @@ class Personality:
         return True, ""
 
     def thrust_newton(self, thrust: float, core) -> float:
-        """MAVLink normalised thrust (0..1) → collective thrust (N): thrust × maximum thrust."""
-        return min(max(thrust, 0.0), 1.0) * core.vehicle.max_thrust_n
+        """MAVLink normalised thrust (0..1) → collective thrust (N): linear, the true hover
+        thrust ↦ the weight, clipped at the model's maximum thrust."""
+        v = core.vehicle
+        return min(min(max(thrust, 0.0), 1.0) / self.true_hover_thrust * v.weight_n, v.max_thrust_n)
 
     def position_available(self, core) -> bool:
         return True

@@ -12,7 +12,7 @@ import math
 
 from gcs_regulator.link.mavlink import mavlink
 
-from .personality import Param, Personality, physics_param_table
+from .personality import Param, Personality, fraction_param, physics_param_table, time_param
 
 MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED = 1, 2, 3, 4, 5, 6, 7
 AUTO_LOITER, AUTO_LAND = 3, 6
@@ -44,8 +44,8 @@ class PX4(Personality):
     def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:
         super().__init__(vehicle, hover_param_error)
         self.params = {
-            "MPC_THR_HOVER": Param(self.reported_hover_thrust),
-            "COM_OF_LOSS_T": Param(1.0),
+            "MPC_THR_HOVER": fraction_param(self.reported_hover_thrust),
+            "COM_OF_LOSS_T": time_param(1.0),
             "MPC_TILTMAX_AIR": Param(math.degrees(vehicle.tilt_limit_rad)),
             "MC_ROLL_P": Param(vehicle.attitude_p_roll_pitch_1_s),
             "MC_PITCH_P": Param(vehicle.attitude_p_roll_pitch_1_s),
@@ -54,9 +54,9 @@ class PX4(Personality):
             "MC_ROLLRATE_P": Param(vehicle.rate_p_roll_pitch_1_s),
             "MC_PITCHRATE_P": Param(vehicle.rate_p_roll_pitch_1_s),
             "MC_YAWRATE_P": Param(vehicle.rate_p_yaw_1_s),
-            "COM_SPOOLUP_TIME": Param(1.0),
+            "COM_SPOOLUP_TIME": time_param(1.0),
             "NAV_DLL_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),  # 0 off, 1 hold, 3 land
-            "COM_DL_LOSS_T": Param(10.0),
+            "COM_DL_LOSS_T": time_param(10.0),
         }
 
     physics_params = physics_param_table(("MPC_TILTMAX_AIR", "MC_ROLL_P", "MC_YAW_P", "MC_ROLLRATE_P", "MC_YAWRATE_P"), math.pi / 180.0)
@@ -98,7 +98,7 @@ class PX4(Personality):
         """Raw normalised collective thrust, linear through the true hover thrust ↦ weight
         (MPC_THR_HOVER is only PX4's belief of it, used by its own position control)."""
         v = core.vehicle
-        return min(max(thrust, 0.0), 1.0) / self.true_hover_thrust * v.weight_n
+        return min(min(max(thrust, 0.0), 1.0) / self.true_hover_thrust * v.weight_n, v.max_thrust_n)
 
     def gcs_loss(self):
         act = int(self.params["NAV_DLL_ACT"].value)

@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from gcs_regulator import frames
+from gcs_regulator.errors import InputError
 from gcs_regulator.link.mavlink import mavlink
 
 from . import autopilot
@@ -244,8 +245,9 @@ class SimVehicle:
         if h is None:
             self.counters["ignored"] += 1
             return
-        if kind not in ("COMMAND_LONG", "COMMAND_INT") and not finite_fields(msg):
-            # (a command's unused params may be NaN by the MAVLink convention: _command checks the ones it uses)
+        if kind not in ("COMMAND_LONG", "COMMAND_INT", "PARAM_SET") and not finite_fields(msg):
+            # (a command's unused params may be NaN by the MAVLink convention: carry_out checks the ones it
+            # uses; a PARAM_SET is answered with the value unchanged)
             self.counters["rejected_nonfinite"] += 1
             return
         h(msg)
@@ -360,6 +362,8 @@ class SimVehicle:
         self.wire.param_read(self.personality.params, msg)
 
     def on_PARAM_SET(self, msg) -> None:
+        """Set a parameter and answer PARAM_VALUE; a value that is not finite, outside the
+        parameter's range or that the physics refuse leaves it unchanged (answered, counted)."""
         if msg.target_system not in (0, self.system_id):
             return
         params = self.personality.params
@@ -368,18 +372,29 @@ class SimVehicle:
             self.statustext(f"unknown parameter {pid}")
             return
         prm = params[pid]
+        value = float(msg.param_value)
         if not prm.readonly:
-            prm.value = float(msg.param_value)
-            self._apply_params()
+            if not (math.isfinite(value) and prm.lo <= value <= prm.hi):
+                self.counters["params_rejected"] += 1
+                self.statustext(f"{pid}: {value:g} refused (range {prm.lo:g} to {prm.hi:g})")
+            else:
+                old, prm.value = prm.value, value
+                if not self._apply_params():
+                    prm.value = old
+                    self._apply_params()
+                    self.statustext(f"{pid}: {value:g} refused by the vehicle model")
         self.wire.param_value(params, pid)
 
-    def _apply_params(self) -> None:
+    def _apply_params(self) -> bool:
+        """The physics parameters into the vehicle model; False (counted) when it refuses them."""
         changes = {fld: self.personality.params[name].value * scale
                    for name, (fld, scale) in self.personality.physics_params.items() if name in self.personality.params}
         try:
             self.physics.set_vehicle(self.vehicle.replace(**changes))
-        except ValueError:
+        except (ValueError, InputError):
             self.counters["bad_params"] += 1
+            return False
+        return True
 
     # ------------------------------------------------------------------ main loop
     def _receive(self) -> None:

@@ -91,7 +91,18 @@ class Wire:
             self.conn.write(self._out.popleft()[1])
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
-        self.send(self.mav.statustext_encode(severity, text.encode()[:50]))
+        """STATUSTEXT; a text longer than 50 bytes goes out in chunks with one nonzero ``id`` and
+        ``chunk_seq`` 0, 1, … (MAVLink 2), the last one shorter than 50 (an empty one if need be)."""
+        data = text.encode()
+        if len(data) <= 50:
+            self.send(self.mav.statustext_encode(severity, data, 0, 0))
+            return
+        self._statustext_id = getattr(self, "_statustext_id", 0) % 65535 + 1
+        chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        for seq, chunk in enumerate(chunks[:256]):
+            self.send(self.mav.statustext_encode(severity, chunk, self._statustext_id, seq))
 
     def protocol_version(self) -> None:
         self.send(protocol_version_message())
@@ -172,9 +183,12 @@ class Wire:
         return min([self.next_heartbeat] + [s[1] for s in self.streams.values() if s[0] > 0])
 
     def set_interval(self, msg_id: int, interval_us: float, t: float) -> bool:
-        """MAV_CMD_SET_MESSAGE_INTERVAL: < 0 stops, 0 is the default rate; False for an unknown stream."""
-        if msg_id not in self.streams:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: < 0 stops, 0 is the default rate, faster than 1 kHz is
+        1 kHz; False for an unknown stream or an interval that is not a finite number."""
+        if msg_id not in self.streams or not math.isfinite(interval_us):
             return False
+        if 0 < interval_us < 1000.0:
+            interval_us = 1000.0
         if interval_us < 0:
             self.streams[msg_id][0] = 0.0
         else:

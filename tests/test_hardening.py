@@ -172,3 +172,50 @@ def test_the_childs_own_error_is_reported_at_once(capsys):
     assert rc in (2, 3)
     assert time.monotonic() - t0 < 10.0
     assert "vehicle.toml" in capsys.readouterr().err
+
+
+@pytest.mark.network
+def test_long_statustext_goes_out_in_chunks_and_is_joined():
+    """PX4's refusal "OFFBOARD refused: no setpoint stream (>2 Hz for 1 s)" is 51 bytes: two
+    STATUSTEXT chunks with one id and chunk_seq 0, 1 (MAVLink 2), joined by the ground link."""
+    raw = []
+    with vehicle_in_thread(speed=4.0, autopilot="px4") as (link, veh):
+        link.on_message = lambda d, m: raw.append(m) if d == "in" and m.get_type() == "STATUSTEXT" else None
+        link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+        res = link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+        assert res == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        deadline = time.monotonic() + 2
+        while time.monotonic() < deadline and not any("stream" in t for t in link.statustexts):
+            link.poll(0.05)
+    want = "OFFBOARD refused: no setpoint stream (>2 Hz for 1 s)"
+    assert want in link.statustexts
+    chunks = [m for m in raw if m.id]
+    assert len(chunks) == 2 and len({m.id for m in chunks}) == 1 and [m.chunk_seq for m in chunks] == [0, 1]
+
+
+@pytest.mark.network
+def test_a_failed_flight_still_prints_its_json(capsys):
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()  # nothing listens there
+    assert main(["fly", HOP, "--connect", f"tcp:127.0.0.1:{port}", "--json", "--quiet", "--heartbeat-timeout", "1"]) == 3
+    out = capsys.readouterr().out
+    r = json.loads(out)  # only the summary on stdout (pymavlink's "Connection refused sleeping" kept off it)
+    assert r["completed"] is False and "Connection refused" in r["reason"]
+
+
+@pytest.mark.slow
+@pytest.mark.network
+def test_cold_start_flies_on_the_first_run(tmp_path):
+    """An empty numba cache (a fresh machine): the README's command still completes — the
+    vehicle compiles before its first HEARTBEAT and fly waits for that, not a fixed 3 s."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty_cache"))
+    os.makedirs(env["NUMBA_CACHE_DIR"])
+    proc = subprocess.run([sys.executable, "-m", "gcs_regulator.cli", "fly", HOP, "--sim", "--sim-speed", "4", "--json", "--quiet",
+                           "--log", str(tmp_path / "cold.mcap")], capture_output=True, text=True, timeout=240, env=env, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout)["completed"]
+    assert os.listdir(env["NUMBA_CACHE_DIR"])  # it did compile from nothing

@@ -14,11 +14,12 @@ from gcs_regulator.link.mavlink import mavlink
 from gcs_regulator.log.reader import read_messages
 from gcs_regulator.mission_file import load_mission
 from gcs_regulator.vehicle import Vehicle
+from sim.personality import FACE_HOVER_THRUST
 from simtools import stream_attitude, vehicle_in_thread
 
 pytestmark = pytest.mark.network
 HOP = str(ROOT / "missions" / "short_hop.toml")
-HOVER = Vehicle().hover_thrust_fraction
+HOVER = FACE_HOVER_THRUST  # every face's vehicle hovers at this normalised thrust
 
 
 #: the faces' arming-to-motion time: ArduCopter's 2 s arming delay (+ MOT_SPOOL_TIME 0.5 s ramp), PX4's COM_SPOOLUP_TIME

@@ -8,11 +8,11 @@ import pytest
 from gcs_regulator.frames import euler_to_quaternion
 from gcs_regulator.link.gcs import GroundLink
 from gcs_regulator.link.mavlink import mavlink
-from gcs_regulator.vehicle import Vehicle
+from sim.personality import FACE_HOVER_THRUST
 from simtools import arm_offboard, stream_attitude, vehicle_in_thread, vehicle_process
 
 pytestmark = pytest.mark.network
-HOVER = Vehicle().hover_thrust_fraction
+HOVER = FACE_HOVER_THRUST  # every face's vehicle hovers at this normalised thrust
 
 
 def test_heartbeat_contents():

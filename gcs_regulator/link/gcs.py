@@ -36,6 +36,7 @@ class GroundLink:
         self.latest_wall: dict[str, float] = {}
         self.counts: dict[str, int] = {}
         self.statustexts: list[str] = []
+        self._statustext_parts: dict[int, dict[int, str]] = {}
         self._acks: list = []
         self._params: dict[str, float] = {}
         self.sent = 0
@@ -86,11 +87,25 @@ class GroundLink:
                 pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
                 self._params[pid.rstrip("\x00")] = msg.param_value
             elif kind == "STATUSTEXT":
-                self.statustexts.append(msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace"))
+                self._statustext(msg)
             if self.on_message is not None:
                 self.on_message("in", msg)
             got.append(msg)
         return got
+
+    def _statustext(self, msg) -> None:
+        """Collect a STATUSTEXT; chunks (MAVLink 2 ``id`` ≠ 0, ``chunk_seq``) are joined until one is shorter than 50."""
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+        text = text.rstrip("\x00")
+        sid = getattr(msg, "id", 0)
+        if not sid:
+            self.statustexts.append(text)
+            return
+        parts = self._statustext_parts.setdefault(sid, {})
+        parts[getattr(msg, "chunk_seq", 0)] = text
+        if len(text) < 50:
+            self.statustexts.append("".join(parts[k] for k in sorted(parts)))
+            del self._statustext_parts[sid]
 
     # -- steps -------------------------------------------------------------------------
     def wait_heartbeat(self, timeout: float = 10.0):
