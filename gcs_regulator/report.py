@@ -7,6 +7,7 @@ Nothing here computes a number of its own: a value that is not in the data is no
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -137,8 +138,13 @@ def format_flight(s) -> str:
         f"latency p50 {_num(s.latency_p50_ms, '.2f')} ms p99 {_num(s.latency_p99_ms, '.2f')} ms, jitter {_num(s.jitter_ms, '.2f')} ms",
         f"  log: {s.log}",
     ]
+    if s.started_on_ground:
+        lines.insert(2, f"  from the ground: take-off {_num(s.takeoff_s, '.2f', 'not reached')} s (arming to a steady hover), "
+                        f"lead-in {_num(s.lead_in_s, '.2f', 'none')} s")
     if s.clipped_ticks:
         lines.insert(-1, f"  {s.clipped_ticks} ticks with a setpoint clipped to the tilt limit or the thrust range")
+    if s.foreign_datagrams:
+        lines.insert(-1, f"  {s.foreign_datagrams} datagrams from {s.foreign_peers} other addresses ignored (the link is locked onto the vehicle)")
     if s.disturbance_model and s.d_hat_final_m_s2:
         lines.insert(-1, f"  disturbance estimate at the end: [{', '.join(f'{v:+.3f}' for v in s.d_hat_final_m_s2)}] m/s² (NWU; internal model on)")
     elif s.setpoints == "position":
@@ -190,3 +196,22 @@ def format_reanalysis(r: dict) -> str:
         lines.append(f"{s.index:>4} {s.dwell_time_exact_s:>11.3f} {s.dwell_time_bound_s:>8.3f} {row['sim_arrival_s']:>11.3f} {row['flown_arrival_s']:>13.3f} {row['sim_waypoint_error_m']:>10.4f}")
     lines.append(f"feasible by the check: {chk.feasible}; RMS difference flown vs simulated position error: {r['rms_difference_m']:.4f} m")
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- JSON
+def json_text(obj) -> str:
+    """``--json`` output: valid JSON always — no NaN or Infinity (null instead, as the README
+    says), numpy scalars and arrays as numbers and lists, anything else as its string."""
+    return json.dumps(_json_safe(obj), allow_nan=False, default=str)
+
+
+def _json_safe(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if hasattr(obj, "tolist"):  # numpy
+        return _json_safe(obj.tolist())
+    return obj

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from gcs_regulator import frames
-from gcs_regulator.link.mavlink import connect, mavlink
+from gcs_regulator.link.mavlink import PeerLock, connect, mavlink
 
 from .protocol_version import protocol_version_message
 
@@ -54,6 +54,8 @@ class Wire:
         self.counters = counters
         self.rng = rng
         self.conn = connect(config.url, config.system_id, config.component_id)
+        #: --listen: locked onto the first peer that speaks valid MAVLink; the rest dropped and counted
+        self.peer_lock = PeerLock(self.conn)
         if config.signing_key is not None:
             self.conn.setup_signing(config.signing_key, sign_outgoing=True,
                                     allow_unsigned_callback=lambda mav, msg_id: msg_id in UNSIGNED_OK)
@@ -119,6 +121,8 @@ class Wire:
                 break
             if msg is None:
                 break
+            if not self.peer_lock.locked and msg.get_type() != "BAD_DATA":
+                self.peer_lock.lock()
             self.counters["received"] += 1
             if self.config.uplink_cut_s is not None and t >= self.config.uplink_cut_s:
                 self.counters["dropped_uplink_cut"] += 1

@@ -101,7 +101,7 @@ def test_flight_log_is_complete_mcap(paper_flight):
 
 def test_loss_and_delay_still_completes(tmp_path, capsys):
     path = str(tmp_path / "lossy.mcap")
-    mission = load_mission(PAPER_MISSION)
+    mission = load_mission(str(ROOT / "missions" / "square.toml"))
     s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, sim_loss=0.10, sim_delay_ms=20.0, log_path=path, quiet=True, sim_start="air"))
     assert s.completed, s.reason
     with capsys.disabled():

@@ -10,7 +10,6 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 
 from conftest import PAPER_MISSION, ROOT
@@ -138,8 +137,7 @@ def test_gcs_loss_failsafe(autopilot, failsafe_mode):
     with vehicle_in_thread(speed=1.0, gcs_timeout_s=1.5, autopilot=autopilot, start_nwu=(0, 0, 5, 0)) as (link, veh):
         if autopilot == "ardupilot":
             link.param_set("GUID_OPTIONS", 8)
-            while not veh.personality.position_available(veh):
-                link.poll(0.1)
+            link.param_set("SIM_EKF_ORIGIN_S", 0)  # the face's EKF origin at once
         hover = veh.personality.reported_hover_thrust
         offboard = {"builtin": (1, 1, 0), "ardupilot": (1, 4, 0), "px4": (1, 6, 0)}[autopilot]
         link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
@@ -219,3 +217,78 @@ def test_cold_start_flies_on_the_first_run(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout)["completed"]
     assert os.listdir(env["NUMBA_CACHE_DIR"])  # it did compile from nothing
+
+
+def _fly_with_flood(tmp_path, flood: bool):
+    """fly --connect udpin:127.0.0.1:PORT against ``python -m sim``, optionally with 10 000
+    garbage datagrams from 1 000 other source ports while it flies; returns the summary and
+    how many datagrams the flooders received back."""
+    import socket
+    import threading
+
+    from gcs_regulator.fly import FlyOptions, fly
+    from gcs_regulator.mission_file import load_mission
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    proc = subprocess.Popen([sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", "--speed", "2", "--start=0,0,2,0"],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    flooders = []
+    stop = threading.Event()
+
+    def flood_once():
+        time.sleep(2.0)  # the flight is under way
+        for _ in range(1000):
+            f = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            f.bind(("127.0.0.1", 0))
+            f.setblocking(False)
+            flooders.append(f)
+        for k in range(10):
+            for i, f in enumerate(flooders):
+                f.sendto(b"\xfd\x09garbage" + bytes([k]) * 20, ("127.0.0.1", port))
+                if i % 100 == 99 and stop.wait(0.01):  # paced: the kernel's receive buffer would drop a burst
+                    return
+
+    th = threading.Thread(target=flood_once, daemon=True)
+    try:
+        if flood:
+            th.start()
+        summary = fly(load_mission(HOP), FlyOptions(connect=f"udpin:127.0.0.1:{port}", log_path=str(tmp_path / f"flood{int(flood)}.mcap"),
+                                                    quiet=True, hover_s=1.0))
+    finally:
+        stop.set()
+        if flood:
+            th.join(10)
+        from gcs_regulator.fly import stop_process
+
+        stop_process(proc)
+    back = 0
+    for f in flooders:
+        while True:
+            try:
+                f.recv(65535)
+                back += 1
+            except BlockingIOError:
+                break
+        f.close()
+    return summary, back
+
+
+@pytest.mark.slow
+@pytest.mark.network
+def test_a_garbage_flood_from_1000_ports_reaches_nobody(tmp_path, capsys):
+    """udpin locks onto the vehicle at its first heartbeat: 10 000 datagrams from 1 000 other
+    source ports during the flight are dropped and counted, none of them gets a single setpoint
+    back, and the flight completes as the clean one does."""
+    clean, _ = _fly_with_flood(tmp_path, False)
+    flooded, back = _fly_with_flood(tmp_path, True)
+    with capsys.disabled():
+        print(f"\n[flood] clean: misses {clean.deadline_misses}, p50 {clean.latency_p50_ms:.2f} ms, p99 {clean.latency_p99_ms:.2f} ms; "
+              f"flooded: {flooded.foreign_datagrams} datagrams from {flooded.foreign_peers} ports ignored, misses {flooded.deadline_misses}, "
+              f"p50 {flooded.latency_p50_ms:.2f} ms, p99 {flooded.latency_p99_ms:.2f} ms, datagrams back to the flooders {back}")
+    assert clean.completed and flooded.completed, flooded.reason
+    assert back == 0
+    assert flooded.foreign_datagrams >= 9000 and flooded.foreign_peers >= 900
+    assert max(flooded.waypoint_errors_m) < 0.05

@@ -56,9 +56,10 @@ def test_export_tlog_counts_match(hop_flight, tmp_path):
             got[m.get_type()] += 1
     want = Counter()
     for topic, _, _ in read_messages(path, decode=False):
-        if topic.startswith("/mavlink/in/"):
+        if topic.startswith(("/mavlink/in/", "/mavlink/out/")):  # both directions, as a MAVProxy tlog
             want[topic.split("/")[-1]] += 1
     assert got == want and sum(got.values()) > 500
+    assert got["SET_ATTITUDE_TARGET"] > 500 and got["HEARTBEAT"] > 10
 
 
 def test_export_csv(hop_flight, tmp_path):
@@ -199,3 +200,52 @@ def test_ground_station_heartbeat_at_1_hz(hop_flight):
     assert every[0] < arm and every[0] - out[0] < 0.1e9  # the first packet the ground station sends is a heartbeat, long before arming
     assert every[-1] > ticks[-1] - 1.1e9  # ... and they go on to the end
     assert np.max(np.diff(every)) / 1e9 < 1.5 and len(every) >= int((out[-1] - out[0]) / 1e9) - 1
+
+
+def test_repair_writes_a_complete_indexed_log(hop_flight, tmp_path, capsys):
+    """A log cut at 60 % (as a killed fly leaves it): the indexed reader cannot use it; replay
+    --repair writes every whole record into a file mcap.make_reader reads in full."""
+    from mcap.reader import make_reader
+
+    s, path = hop_flight
+    cut = tmp_path / "cut.mcap"
+    data = open(path, "rb").read()
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    with open(cut, "rb") as fh:
+        with pytest.raises(Exception):
+            make_reader(fh).get_summary() or next(iter(make_reader(fh).iter_messages()))
+    st = ReadStatus(str(cut), 0)
+    recoverable = sum(1 for _ in read_messages(str(cut), st, decode=False))
+    out = tmp_path / "repaired.mcap"
+    assert main(["replay", str(cut), "--repair", str(out), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert not r["source_complete"] and r["messages"] == recoverable > 1000
+    with open(out, "rb") as fh:
+        reader = make_reader(fh)
+        assert reader.get_summary() is not None and reader.get_summary().statistics.message_count == recoverable
+        assert sum(1 for _ in reader.iter_messages()) == recoverable
+        assert {a.name for a in reader.iter_attachments()} >= {"mission.toml"}
+    assert main(["replay", str(out)]) == 0  # and replay reads it without a warning
+    assert "cut short" not in capsys.readouterr().err
+
+
+def test_every_logged_message_matches_its_channels_schema(hop_flight):
+    """Each JSON message of a flight log validates against the JSON schema of its channel."""
+    import jsonschema
+    from mcap.reader import make_reader
+
+    s, path = hop_flight
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        validators = {}
+        n = 0
+        for schema, channel, message in reader.iter_messages():
+            if channel.message_encoding != "json":
+                continue
+            v = validators.get(channel.id)
+            if v is None:
+                v = validators[channel.id] = jsonschema.Draft202012Validator(json.loads(schema.data))
+            errors = list(v.iter_errors(json.loads(message.data)))
+            assert not errors, (channel.topic, errors[0].message)
+            n += 1
+    assert n > 5000 and len(validators) > 10

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import json
 
 from ..check import run_check
 from ..errors import InputError
 from ..plots import check_figure
-from ..report import format_check
+from ..report import format_check, json_text
 from ..retime import confirm_nonlinear
 from ..validate import parse_floats
 from .common import (
@@ -47,7 +46,7 @@ def run(args) -> int:
     if args.plot:
         check_figure(report, args.plot)
     if args.json:
-        print(json.dumps(report.to_json()))
+        print(json_text(report.to_json()))
     else:
         print(format_check(report))
         if args.plot:

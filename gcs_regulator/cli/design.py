@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import json
 
 from ..disturbance import disturbance_model
 from ..mission_file import load_vehicle_file
-from ..report import format_design
+from ..report import format_design, json_text
 from ..vehicle import Vehicle
 from .common import add_design_args, build_design, poles_arg
 
@@ -34,7 +33,7 @@ def run(args) -> int:
         dm = disturbance_model(d)
         out.update(Pi_d=dm.Pi_d.tolist(), Gamma_d=dm.Gamma_d.tolist(), L_d=dm.L_d.tolist(), estimator_poles=dm.estimator_poles.tolist())
         out["residuals"] = {**d.residuals, "disturbance": dm.residual}
-        print(json.dumps(out))
+        print(json_text(out))
     else:
         print(format_design(d, disturbance_model(d)))
     return 0

@@ -6,7 +6,6 @@ failsafe), 4 completed but the flight log is incomplete.
 
 from __future__ import annotations
 
-import json
 import math
 import shlex
 import sys
@@ -14,7 +13,7 @@ import sys
 from ..errors import InputError, LinkError, LinkTimeout
 from ..fly import FlyOptions, fly
 from ..link.mavlink import load_signing_key
-from ..report import format_flight
+from ..report import format_flight, json_text
 from ..validate import check_output_file, check_url, join_negative_values
 from .common import add_disturbance_args, add_vehicle_arg, load_mission_args
 
@@ -111,10 +110,10 @@ def run(args) -> int:
     except (LinkError, LinkTimeout) as exc:
         print(f"gcs-regulator fly: error: {exc}", file=sys.stderr)
         if args.json and getattr(exc, "summary", None) is not None:
-            print(json.dumps(exc.summary.to_json()))  # a failed flight still prints its JSON
+            print(json_text(exc.summary.to_json()))  # a failed flight still prints its JSON
         return 3
     if args.json:
-        print(json.dumps(summary.to_json()))
+        print(json_text(summary.to_json()))
     else:
         print(format_flight(summary))
     if summary.log_error:

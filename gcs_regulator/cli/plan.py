@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 
 from ..errors import InputError
 from ..mission_file import mission_to_toml
-from ..report import format_plan, plan_comments
+from ..report import format_plan, json_text, plan_comments
 from ..retime import retime
 from ..validate import check_output_file
 from .common import add_design_args, add_mission_args, load_mission_args, mission_design, parse_start
@@ -39,7 +38,7 @@ def run(args) -> int:
     if args.json:
         out = r.to_json()
         out["output"] = args.output if r.feasible else None
-        print(json.dumps(out))
+        print(json_text(out))
     else:
         print(format_plan(r, args.mission))
         if r.feasible and args.output:

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-import json
+import os
 import sys
+from dataclasses import asdict
 
 from .. import replay
 from ..errors import InputError, LogError
+from ..log.repair import repair
 from ..plots import replay_figures
-from ..report import format_reanalysis, format_replay
+from ..report import format_reanalysis, format_replay, json_text
+from ..validate import check_output_file
 from .common import add_design_args, poles_arg
 
 
@@ -21,8 +24,24 @@ def add_parser(sub) -> None:
     p.add_argument("--stream", metavar="URL", help="re-send the vehicle's recorded packets to URL (e.g. udpout:127.0.0.1:14550)")
     p.add_argument("--speed", type=float, default=1.0, help="with --stream: replay speed factor")
     p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
+    p.add_argument("--repair", metavar="OUT", help="write every whole record of a log cut short (a killed fly) into OUT, a complete "
+                                                  "indexed MCAP every reader opens, and stop")
     p.add_argument("--json", action="store_true", help="the summary as one JSON object")
     p.set_defaults(func=run)
+
+
+def _repair(args) -> int:
+    if not os.path.isfile(args.log):
+        raise InputError(f"{args.log}: no such file")
+    check_output_file(args.repair, "--repair")
+    r = repair(args.log, args.repair)
+    if args.json:
+        print(json_text(asdict(r)))
+    else:
+        state = "was complete" if r.source_complete else f"was cut short ({r.error})"
+        print(f"repaired {args.log} ({state}) -> {args.repair}: {r.messages} messages on {r.channels} channels, "
+              f"{r.attachments} attachments, {r.metadata} metadata records")
+    return 0
 
 
 def run(args) -> int:
@@ -31,6 +50,8 @@ def run(args) -> int:
     if args.export and args.export[0] not in ("csv", "tlog"):
         raise InputError(f"--export: unknown format {args.export[0]!r} (csv or tlog)")
     poles = poles_arg(args)
+    if args.repair:
+        return _repair(args)
     log = replay.load(args.log, keep_ticks=bool(args.plot or args.reanalyse))
     warn = log.status.warning()
     if warn:
@@ -39,7 +60,7 @@ def run(args) -> int:
         raise LogError(f"{args.log}: no readable MCAP records ({log.status.error})")
     report = replay.analyse(log)
     if args.json:
-        print(json.dumps(report, default=str))
+        print(json_text(report))
     else:
         print(format_replay(report))
     re = None

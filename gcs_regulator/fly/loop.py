@@ -21,7 +21,7 @@ from ..disturbance import DisturbanceObserver, VelocityBiasEstimator, control, l
 from ..link.mavlink import mavlink
 from ..metrics import append_tick
 from ..model import tilt_angle
-from .phases import PhaseLimits, Phases
+from .phases import Phases
 
 #: the young generation is collected by hand this often (s of wall time), after a send
 GC_PERIOD_S = 0.5

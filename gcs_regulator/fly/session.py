@@ -100,6 +100,8 @@ class FlightSummary:
     started_on_ground: bool = False
     takeoff_s: float | None = None  # arming → a steady hover (s of vehicle time); None for an air start
     lead_in_s: float | None = None  # the lead-in from the measured hover to the first waypoint (s); None without one
+    foreign_datagrams: int = 0  # datagrams from other addresses than the vehicle's, ignored (udpin: the link is locked)
+    foreign_peers: int = 0
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -153,6 +155,7 @@ class Flight:
         self.log = FlightLogWriter(path)
         url = "udpin:127.0.0.1:0" if self.opts.sim else self.opts.connect
         self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
+        self.link.start_heartbeat()  # 1 Hz from connect to close, whatever the flight is doing
         if self.opts.sim:
             # on the ground at home, as a real flight; --sim-start air: the mission's start state
             s = self.mission.start_or_first_waypoint() if self.opts.sim_start == "air" else np.zeros(12)
@@ -391,7 +394,8 @@ class Flight:
             dwell_robust_s=[finite_or_none(s.dwell_time_robust_s) for s in self.check.segments] if self.check else [],
             setpoints=self.opts.setpoints, clipped_ticks=self.clipped_ticks, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
             started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None,
-            lead_in_s=self.lead_in_s)
+            lead_in_s=self.lead_in_s,
+            foreign_datagrams=self.link.peer_lock.foreign_datagrams if self.link else 0, foreign_peers=self.link.peer_lock.foreign_peers if self.link else 0)
 
     def close(self, summary: FlightSummary | None = None) -> None:
         """Write the summary into the log, close log and link, stop the built-in vehicle.

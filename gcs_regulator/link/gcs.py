@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import math
 import select
+import threading
 import time
 from typing import Callable
 
 from ..errors import LinkError, LinkTimeout
-from .mavlink import connect, mavlink
+from .mavlink import PeerLock, connect, mavlink
 
 RESULT_NAMES = {v: k[len("MAV_RESULT_"):] for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int) and not k.endswith("ENUM_END")}
 
@@ -26,6 +27,7 @@ class GroundLink:
                  on_message: Callable | None = None) -> None:
         self.url = url
         self.conn = connect(url, source_system, source_component)
+        self.peer_lock = PeerLock(self.conn)  # udpin: locked onto the vehicle at its first heartbeat
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True)
         self.on_message = on_message
@@ -40,24 +42,44 @@ class GroundLink:
         self._acks: list = []
         self._params: dict[str, float] = {}
         self.sent = 0
-        #: the ground station's HEARTBEAT goes out this often (wall s) from every poll, connect to close
+        #: the ground station's HEARTBEAT goes out this often (wall s), connect to close: from every
+        #: poll, and from a background thread (:meth:`start_heartbeat`) while the caller computes
         self.heartbeat_period_s = 1.0
         self._last_gcs_heartbeat = -math.inf
+        self._send_lock = threading.Lock()  # the loop and the heartbeat thread share one pymavlink sender
+        self._heartbeat_stop = threading.Event()
+        self._heartbeat_thread: threading.Thread | None = None
 
     # -- low level ---------------------------------------------------------------------
     def fileno_socket(self):
         return getattr(self.conn, "port", None)
 
+    def start_heartbeat(self) -> None:
+        """Send the ground station's 1 Hz HEARTBEAT from a daemon thread until :meth:`close`, so
+        that a long computation (a check, a compile) never leaves a gap the stacks' GCS-loss
+        failsafes would see."""
+        if self._heartbeat_thread is not None:
+            return
+
+        def run() -> None:
+            while not self._heartbeat_stop.wait(max(self._last_gcs_heartbeat + self.heartbeat_period_s - time.monotonic(), 0.01)):
+                if time.monotonic() - self._last_gcs_heartbeat >= self.heartbeat_period_s:
+                    self.gcs_heartbeat()
+
+        self._heartbeat_thread = threading.Thread(target=run, name="gcs heartbeat", daemon=True)
+        self._heartbeat_thread.start()
+
     def send(self, msg) -> None:
-        self.conn.mav.send(msg)
-        self.sent += 1
+        with self._send_lock:
+            self.conn.mav.send(msg)
+            self.sent += 1
         if self.on_message is not None:
             self.on_message("out", msg)
 
     def poll(self, timeout: float = 0.0) -> list:
         """Send the ground station's HEARTBEAT when due, wait up to ``timeout`` s for data, then
         drain everything available."""
-        if time.monotonic() - self._last_gcs_heartbeat >= self.heartbeat_period_s:
+        if self._heartbeat_thread is None and time.monotonic() - self._last_gcs_heartbeat >= self.heartbeat_period_s:
             self.gcs_heartbeat()
         sock = self.fileno_socket()
         if timeout > 0 and sock is not None:
@@ -69,6 +91,7 @@ class GroundLink:
             msg = self.conn.recv_msg()
             if msg is None:
                 break
+            msg._from_addr = self.peer_lock.last_addr  # the datagram it came in (udpin)
             kind = msg.get_type()
             if kind == "BAD_DATA":
                 self.counts["BAD_DATA"] = self.counts.get("BAD_DATA", 0) + 1
@@ -114,6 +137,7 @@ class GroundLink:
         while time.monotonic() < deadline:
             for msg in self.poll(0.2):  # (a udpin link cannot send before it has heard the peer: poll's heartbeats then go nowhere)
                 if msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID and msg.type != mavlink.MAV_TYPE_GCS:
+                    self.peer_lock.lock(msg._from_addr)  # the sender of this very message: the vehicle
                     self.target_system = msg.get_srcSystem()
                     self.target_component = msg.get_srcComponent()
                     self.heartbeat = msg
@@ -198,4 +222,7 @@ class GroundLink:
         return self._param_exchange(name, req, timeout, "not confirmed")
 
     def close(self) -> None:
+        self._heartbeat_stop.set()
+        if self._heartbeat_thread is not None:
+            self._heartbeat_thread.join(2.0)
         self.conn.close()

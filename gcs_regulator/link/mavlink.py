@@ -44,6 +44,67 @@ def connect(url: str, source_system: int, source_component: int):
     return conn
 
 
+class PeerLock:
+    """One peer for a listening (``udpin``) link.
+
+    pymavlink's udpin adds every sender as a recipient for ever, so one stray packet from
+    anywhere makes every later setpoint go there too.  This wraps the connection's ``recv``:
+    until :meth:`lock` it remembers the address of the latest datagram (and lets pymavlink add
+    it, so replies reach it); after, the connection sends only to the locked peer and drops —
+    and counts — every datagram from any other address.  Other link kinds pass untouched.
+    """
+
+    def __init__(self, conn) -> None:
+        self.conn = conn
+        self.peer = None
+        self.last_addr = None
+        self.foreign_datagrams = 0
+        self.foreign_peers = 0
+        self._seen: set = set()
+        if getattr(conn, "udp_server", False):
+            conn.recv = self._recv
+
+    def _recv(self, n=None):
+        import errno
+        import socket
+        import time
+
+        while True:
+            try:
+                data, addr = self.conn.port.recvfrom(65535)
+            except socket.error as e:
+                if e.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                    return ""
+                raise
+            if self.peer is not None and addr != self.peer:
+                self.foreign_datagrams += 1
+                if len(self._seen) < 100_000 and addr not in self._seen:
+                    self._seen.add(addr)
+                    self.foreign_peers += 1
+                continue  # read on: a flood must not starve the peer's datagrams
+            self.last_addr = addr
+            if self.peer is None:
+                self.conn.clients.add(addr)
+                self.conn.clients_last_alive[addr] = time.time()
+            return data
+
+    def lock(self, addr=None) -> None:
+        """Lock onto ``addr`` (default: the sender of the latest datagram, i.e. of the message
+        just parsed): from now on only it is heard and sent to."""
+        if not getattr(self.conn, "udp_server", False) or self.peer is not None:
+            return
+        self.peer = addr or self.last_addr
+        if self.peer is None:
+            return
+        self.foreign_peers = len(self.conn.clients - {self.peer})
+        self.conn.clients = {self.peer}
+        self.conn.clients_last_alive = {self.peer: self.conn.clients_last_alive.get(self.peer, 0.0)}
+
+    @property
+    def locked(self) -> bool:
+        return self.peer is not None
+
+
 def local_port(conn) -> int:
     """The bound local UDP port of a pymavlink udp connection (for ``udpin:127.0.0.1:0``)."""
     return conn.port.getsockname()[1]

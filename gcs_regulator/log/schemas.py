@@ -63,7 +63,7 @@ TICK = {
 EVENT = {
     "title": "gcs_regulator.Event",
     "type": "object",
-    "properties": {"kind": {"type": "string"}, "text": {"type": "string"}, "t_mission_s": {"type": "number"}},
+    "properties": {"kind": {"type": "string"}, "text": {"type": "string"}, "t_mission_s": {"type": ["number", "null"], "description": "mission time (s); null before the mission clock runs"}},
 }
 RAW = {
     "title": "gcs_regulator.RawMavlink",

@@ -57,17 +57,19 @@ def _flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def raw_vehicle_packets(path: str):
-    """(log_time_ns, bytes) of every packet the vehicle sent (raw, as recorded)."""
-    for topic, t_ns, data in read_messages(path, decode=False, topics={"/mavlink/raw/in"}):
+def raw_vehicle_packets(path: str, topics=("/mavlink/raw/in",)):
+    """(log_time_ns, bytes) of every packet the vehicle sent (raw, as recorded); with
+    ``topics`` also ``/mavlink/raw/out``, the ground station's own, in the order logged."""
+    for topic, t_ns, data in read_messages(path, decode=False, topics=set(topics)):
         yield t_ns, base64.b64decode(orjson.loads(data)["data_b64"])
 
 
 def export_tlog(path: str, out_dir: str) -> str:
-    """A MAVLink .tlog of the vehicle's messages: [8-byte big-endian µs][packet] per message."""
+    """A MAVLink .tlog of both directions, as MAVProxy writes one: [8-byte big-endian µs][packet]
+    per message, the vehicle's and the ground station's in the order they were logged."""
     os.makedirs(out_dir, exist_ok=True)
     fn = os.path.join(out_dir, os.path.splitext(os.path.basename(path))[0] + ".tlog")
     with open(fn, "wb") as fh:
-        for t_ns, buf in raw_vehicle_packets(path):
+        for t_ns, buf in raw_vehicle_packets(path, ("/mavlink/raw/in", "/mavlink/raw/out")):
             fh.write(struct.pack(">Q", (t_ns // 1000) & ~3) + buf)
     return fn
