@@ -195,3 +195,24 @@ def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) 
     axs[1].set_title("loop timing")
     save(fig, "timing.png")
     return files
+
+
+def identify_figures(t, measured, simulated, setpoint, names, out_dir: str) -> list[str]:
+    """Per axis: the measured attitude, the fitted inner loop's free-run response to the same
+    setpoint, and the setpoint (deg against s)."""
+    import os
+
+    plt = _plt()
+    os.makedirs(out_dir, exist_ok=True)
+    files = []
+    for k, name in enumerate(names):
+        fig, ax = plt.subplots(figsize=(9, 3.2))
+        ax.plot(t - t[0], np.degrees(setpoint[:, k]), lw=0.8, color="0.6", label="setpoint")
+        ax.plot(t - t[0], np.degrees(measured[:, k]), lw=1.2, label="measured")
+        ax.plot(t - t[0], np.degrees(simulated[:, k]), lw=1.0, ls="--", label="fitted model (free run)")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(f"{name} (deg)")
+        ax.legend(loc="upper right", fontsize=8)
+        ax.grid(alpha=0.3)
+        files.append(_save(fig, os.path.join(out_dir, f"identify_{name}.png")))
+    return files

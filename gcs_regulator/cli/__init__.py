@@ -11,9 +11,9 @@ import sys
 
 from ..errors import GcsRegulatorError
 from ..validate import join_negative_values
-from . import check, design, fly, plan, replay, reproduce, sim
+from . import check, design, fly, identify, plan, replay, reproduce, sim
 
-SUBCOMMANDS = (design, check, sim, fly, replay, plan, reproduce)
+SUBCOMMANDS = (design, check, sim, fly, replay, identify, plan, reproduce)
 #: each subcommand's exit codes, shown in its --help
 EXIT_CODES = {
     "design": "0 printed, 2 bad input",
@@ -21,6 +21,7 @@ EXIT_CODES = {
     "sim": "0 stopped (Ctrl-C or --duration), 2 bad input",
     "fly": "0 completed, 1 refused by the check, 2 bad input, 3 not completed (link error, failsafe), 4 completed but the log is incomplete",
     "replay": "0 done, 2 bad input (no such log, not MCAP, a bad flag)",
+    "identify": "0 identified, 2 bad input (no such log, no attitude setpoints, not enough excitation)",
     "plan": "0 a feasible timing was written, 1 none exists, 2 bad input",
     "reproduce": "0 written, 2 bad input",
 }

@@ -43,6 +43,9 @@ def add_parser(sub) -> None:
     p.add_argument("--sim-speed", type=float, default=1.0, help="with --sim: the vehicle's speed factor")
     p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
     p.add_argument("--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms of vehicle time)")
+    p.add_argument("--identify", action="store_true",
+                   help="instead of the mission, fly the identification manoeuvre in hover at its first waypoint (attitude and thrust "
+                        "doublets, tilt <= 10 deg, inside a 1 m box); `gcs-regulator identify LOG` then fits the vehicle from its log")
     p.add_argument("--sim-start", choices=("ground", "air"), default="ground",
                    help="with --sim: start on the ground at home like a real flight (default: take-off, lead-in, mission, hold), "
                         "or in the air at the mission's start state (reproduction runs)")
@@ -103,7 +106,7 @@ def run(args) -> int:
                       set_params=args.set_params, hover_s=args.hover, telemetry_timeout_s=args.telemetry_timeout, max_error_m=args.max_error,
                       sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
                       sim_extra=tuple(shlex.split(args.sim_args)), disturbance_model=not args.no_disturbance_model,
-                      setpoints=args.setpoints, sim_start=args.sim_start, heartbeat_timeout_s=args.heartbeat_timeout)
+                      setpoints=args.setpoints, sim_start=args.sim_start, heartbeat_timeout_s=args.heartbeat_timeout, identify=args.identify)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)

@@ -20,6 +20,7 @@ from .. import frames
 from ..disturbance import DisturbanceObserver, VelocityBiasEstimator, control, linear_acceleration
 from ..link.mavlink import mavlink
 from ..metrics import append_tick
+from ..identify import excitation
 from ..model import tilt_angle
 from .phases import Phases
 
@@ -83,8 +84,9 @@ def run_loop(flight) -> str:
 #: much wall time (s): at ``--sim-speed 4`` 0.3 s of vehicle time is 75 ms of wall time, within
 #: the scheduling hiccups of a loaded 2-core machine
 STALE_WALL_FLOOR_S = 0.25
-#: the regulator's take-off hover is steady once the position error is below this (m) and the
-#: speed below STEADY_M_S (m/s), for half a second
+#: the regulator's take-off hover is steady once the position error is below the mission's ε_s
+#: (and this, m) and the speed below STEADY_M_S (m/s), for a second: the disturbance estimate
+#: has converged by then, so the lead-in starts clean
 STEADY_M = 0.05
 STEADY_M_S = 0.1
 
@@ -151,6 +153,8 @@ def _loop(flight) -> str:
         if observer is not None:
             d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
         u_raw = control(d, flight.dm, x, w, d_hat)
+        if opts.identify and phases.flying:  # the identification manoeuvre on top of the regulator
+            u_raw = u_raw + excitation(t_m) * np.array([veh.weight_n, 1.0, 1.0, 1.0])
         thrust = prof.thrust(float(u_raw[0]), veh, tilt)  # clipped to the vehicle's range, in the stack's meaning
         u, tilt_clipped = clip_tilt(u_raw, veh.tilt_limit_rad)  # nothing beyond the tilt limit leaves the ground station
         was_saturated = tilt_clipped or not (0.0 < thrust < 1.0) or not (0.0 < u_raw[0] < veh.max_thrust_n)  # an input at its limit
@@ -196,7 +200,8 @@ def _loop(flight) -> str:
             gc.collect(0)
             last_gc = time.monotonic()
         if regulator_takeoff:
-            phases.steady(ms, airborne and rec["position_error_m"] < STEADY_M and float(np.linalg.norm(x[[1, 3, 5]])) < STEADY_M_S)
+            phases.steady(ms, airborne and rec["position_error_m"] < min(STEADY_M, flight.mission.permissible_error_m)
+                          and float(np.linalg.norm(x[[1, 3, 5]])) < STEADY_M_S)
         reason = phases.step(ms, now, t_m, rec["position_error_m"], airborne)
         if reason == "tracking error":
             flight.ground_failsafe(f"tracking error {rec['position_error_m']:.2f} m beyond the limit {opts.max_error_m:g} m", t_m)

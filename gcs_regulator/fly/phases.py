@@ -139,7 +139,7 @@ class Phases:
             raise LinkTimeout(f"the vehicle did not lift off within {lim.takeoff_climb_s + lim.takeoff_timeout_s:g} s of the take-off's start")
         if t_m < lim.takeoff_climb_s:
             return None
-        settled = self.steady_since_ms is not None and ms - self.steady_since_ms >= 500
+        settled = self.steady_since_ms is not None and ms - self.steady_since_ms >= 1000
         if not settled and t_m < lim.takeoff_climb_s + lim.settle_timeout_s:
             return None
         if not settled and self.takeoff_s is None:

@@ -22,6 +22,7 @@ from ..check import finite_or_none, run_check
 from ..design import design
 from ..disturbance import disturbance_model
 from ..errors import LinkError, LinkTimeout
+from ..identify import IDENT_BOX_M, identification_mission
 from ..link import profiles
 from ..link.gcs import GroundLink
 from ..link.mavlink import local_port, mavlink
@@ -65,6 +66,7 @@ class FlyOptions:
     lead_in: bool = False
     disturbance_model: bool = True  # u = u0 − K x + L w + L_d d̂ with the online estimate (docs/theory.md §7)
     setpoints: str = "attitude"  # "attitude": the regulator; "position": the autopilot's own position control fed p, v, a (the baseline)
+    identify: bool = False  # fly the identification manoeuvre (identify.excitation) in hover at the first waypoint instead of the mission
     sim_start: str = "ground"  # with --sim: "ground" (at home, as a real flight) or "air" (the mission's start state: reproduction runs)
 
 
@@ -122,6 +124,9 @@ class Flight:
     """One flight: owns the link, the log and (with ``--sim``) the vehicle process."""
 
     def __init__(self, mission, opts: FlyOptions, say=None) -> None:
+        if opts.identify:  # the manoeuvre in hover at the first waypoint, inside a 1 m box, instead of the mission
+            mission = identification_mission(mission)
+            opts = dataclasses.replace(opts, max_error_m=min(opts.max_error_m, IDENT_BOX_M), plan=False)
         self.mission = mission.in_vehicle_frame()  # flown in the vehicle's local frame: [mission] origin_m applied
         self.opts = opts
         self.say = say or (lambda s: print(s, file=sys.stderr, flush=True))

@@ -1,0 +1,83 @@
+"""``gcs-regulator identify``: the vehicle that was flown, fitted from a log (MCAP, dataflash, ULog).
+
+Writes a ``[vehicle]`` file that ``check``, ``fly``, ``plan`` and ``sim`` take with ``--vehicle``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from ..identify import identify, simulate_axis, uniform
+from ..replay.sources import load_flight_data
+from ..report import json_text
+from ..validate import check_output_file
+from ..vehicle import Vehicle
+
+AXES = ("roll", "pitch", "yaw")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("identify", help="fit the vehicle's attitude loop, hover thrust and drag from a flight log; write a [vehicle] file")
+    p.add_argument("log", help="this project's MCAP flight log (best: of a `fly --identify` flight), an ArduPilot .BIN or a PX4 .ulg")
+    p.add_argument("-o", "--out", metavar="VEHICLE.toml", help="write the fitted [vehicle] table there")
+    p.add_argument("--mass", type=float, metavar="KG", help="the mass the drag is scaled to (default: the model's, 1 kg)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--plot", metavar="DIR", help="measured vs fitted attitude responses as PNGs in DIR")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..errors import InputError
+
+    if args.out:
+        check_output_file(args.out, "--out")
+    if args.mass is not None and not (args.mass > 0 and math.isfinite(args.mass)):
+        raise InputError(f"--mass: must be > 0 kg, got {args.mass:g}")
+    mass = args.mass or Vehicle().mass_kg
+    if not os.path.isfile(args.log):
+        raise InputError(f"{args.log}: no such file")
+    data = load_flight_data(args.log)
+    r = identify(data)
+    fields = r.vehicle_fields(mass)
+    Vehicle().replace(**fields)  # the fitted values make a valid vehicle (or one clear line)
+    out = {"vehicle": fields, "hover_thrust": r.hover_thrust, "intervals": r.intervals(mass),
+           "fit": {**{n: a.vaf for n, a in r.axes.items()}, "vertical": r.vaf_vertical, "x": r.vaf_horizontal[0], "y": r.vaf_horizontal[1]},
+           "delay_s": {n: a.delay_s for n, a in r.axes.items()}, "samples": r.samples, "source": r.source, "notes": list(r.notes)}
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(vehicle_toml(args.log, r, fields, out["intervals"]))
+    if args.plot:
+        u, hz = uniform(data)
+        sim = np.column_stack([simulate_axis(r.axes[n], u.euler_sp_rad[:, k], u.euler_rad[0, k], u.rates_rad_s[0, k], hz) for k, n in enumerate(AXES)])
+        from ..plots import identify_figures
+
+        files = identify_figures(u.t_s, u.euler_rad, sim, u.euler_sp_rad, AXES, args.plot)
+    if args.json:
+        print(json_text(out))
+        return 0
+    print(f"identified from {args.log} ({r.source}, {r.samples} samples):")
+    print(f"  {'axis':6s} {'attitude P (1/s)':>20s} {'rate P (1/s)':>18s} {'delay (ms)':>10s} {'VAF':>6s}")
+    for n, a in r.axes.items():
+        print(f"  {n:6s} {a.attitude_p_1_s:10.3f} ± {a.attitude_p_hw:<7.3f} {a.rate_p_1_s:9.3f} ± {a.rate_p_hw:<6.3f} {a.delay_s * 1e3:10.1f} {a.vaf:6.3f}")
+    print(f"  hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised, as the stack's thrust means it; VAF {r.vaf_vertical:.3f})")
+    print("  drag (N/(m/s) on " + f"{mass:g} kg): " + ", ".join(f"{ax} {fields[f'drag_{ax}_n_s_m']:.3f} ± {out['intervals'][f'drag_{ax}_n_s_m']:.3f}" for ax in "xyz"))
+    for note in r.notes:
+        print(f"  note: {note}")
+    if args.out:
+        print(f"vehicle file: {args.out} (use with --vehicle)")
+    if args.plot:
+        print(f"plots: {', '.join(files)}")
+    return 0
+
+
+def vehicle_toml(log: str, r, fields: dict, intervals: dict) -> str:
+    lines = [f"# identified by `gcs-regulator identify` from {os.path.basename(log)} ({r.source}, {r.samples} samples)",
+             f"# hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised): set the stack's hover-thrust parameter to it,",
+             "# or let the disturbance model absorb the difference.  95 % half-widths after each value.",
+             "[vehicle]"]
+    for k, v in fields.items():
+        lines.append(f"{k} = {v:.6g}  # ± {intervals.get(k, float('nan')):.3g}")
+    return "\n".join(lines) + "\n"

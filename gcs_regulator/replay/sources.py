@@ -1,0 +1,144 @@
+"""Flight data for :mod:`gcs_regulator.identify` from the logs pilots have: this project's MCAP
+flight log, an ArduPilot dataflash log (``.BIN``, pymavlink's DFReader) or a PX4 ULog
+(``pyulog``).  Every source is converted to the model frame (NWU / FLU) by :mod:`..frames`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import frames
+from ..errors import InputError
+from ..identify import FlightData
+from ..log.reader import MAGIC, read_messages
+
+#: the first bytes of a dataflash log (HEAD1 0xA3, HEAD2 0x95, FMT 128) and of a ULog
+DATAFLASH_MAGIC = b"\xa3\x95\x80"
+ULOG_MAGIC = b"ULog\x01\x12\x35"
+#: samples more than this far above the height the vehicle started at count as flown (m)
+AIRBORNE_M = 0.3
+
+
+def load_flight_data(path: str) -> FlightData:
+    """The flight data of ``path``, whichever of the three kinds it is (by its first bytes)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except OSError as exc:
+        raise InputError(f"{path}: {exc.strerror}") from None
+    if head.startswith(MAGIC[:5]):
+        return from_mcap(path)
+    if head.startswith(DATAFLASH_MAGIC):
+        return from_dataflash(path)
+    if head.startswith(ULOG_MAGIC[:4]):
+        return from_ulog(path)
+    raise InputError(f"{path}: neither an MCAP flight log, an ArduPilot dataflash log (.BIN) nor a PX4 ULog")
+
+
+def _airborne(z: np.ndarray) -> np.ndarray:
+    return z > (z[0] if z.size else 0.0) + AIRBORNE_M
+
+
+def from_mcap(path: str) -> FlightData:
+    """This project's ticks: the state the loop measured, the setpoint it sent, the thrust."""
+    rows = [m for _, _, m in read_messages(path, topics={"/regulator/tick"})
+            if m.get("phase") in ("takeoff", "mission", "hover") and m.get("setpoints", "attitude") == "attitude"]
+    if not rows:
+        raise InputError(f"{path}: no attitude-setpoint ticks (/regulator/tick) to identify from")
+    x = np.array([r["x"] for r in rows])
+    sel = _airborne(x[:, 4])
+    if sel.sum() < 100:
+        raise InputError(f"{path}: only {int(sel.sum())} airborne ticks: too short a flight to identify from")
+    u = np.array([r["u"] for r in rows])
+    return FlightData(np.array([r["time_boot_ms"] for r in rows])[sel] / 1000.0, x[sel][:, [6, 8, 10]], x[sel][:, [7, 9, 11]],
+                      u[sel][:, 1:4], np.array([r["thrust"] for r in rows])[sel], x[sel][:, [1, 3, 5]], "mcap")
+
+
+def _series(log, kind: str, fields: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    t, vals = [], []
+    log.rewind()
+    while True:
+        m = log.recv_match(type=kind)
+        if m is None:
+            break
+        t.append(m.TimeUS / 1e6)
+        vals.append([getattr(m, f) for f in fields])
+    return np.array(t), np.array(vals, float)
+
+
+def from_dataflash(path: str) -> FlightData:
+    """ArduCopter's own log: the GUIDED attitude targets as received (GUIA: Roll, Pitch, Yaw in
+    deg and Thrust, at the rate they came — ATT.Des* is the target after ArduCopter's input
+    shaping, not what was sent), the gyro (IMU, body rad/s), the attitude (ATT, deg) and the
+    EKF's velocity (XKF1, NED), on GUIA's times."""
+    from ..link.mavlink import mavutil
+
+    try:
+        log = mavutil.mavlink_connection(path)
+    except Exception as exc:  # DFReader raises whatever its parser meets in a broken file
+        raise InputError(f"{path}: not a readable dataflash log ({exc})") from None
+    t_sp, sp = _series(log, "GUIA", ("Roll", "Pitch", "Yaw", "Thrust"))
+    t_att, att = _series(log, "ATT", ("Roll", "Pitch", "Yaw"))
+    t_imu, gyr = _series(log, "IMU", ("GyrX", "GyrY", "GyrZ"))
+    t_kf, vel = _series(log, "XKF1", ("VN", "VE", "VD", "PD"))
+    for name, tt in (("GUIA (GUIDED attitude targets)", t_sp), ("ATT", t_att), ("IMU", t_imu), ("XKF1", t_kf)):
+        if tt.size < 50:
+            raise InputError(f"{path}: {tt.size} {name} messages: a log of a GUIDED flight with attitude targets is needed")
+    t = t_sp
+
+    def at(ts, v):
+        return np.column_stack([np.interp(t, ts, v[:, k]) for k in range(v.shape[1])])
+
+    d2r = math.pi / 180.0
+    a = at(t_att, np.column_stack([att[:, 0], att[:, 1], np.unwrap(att[:, 2] * d2r) / d2r])) * d2r
+    eul = np.column_stack(frames.frd_euler_to_flu(a[:, 0], a[:, 1], a[:, 2]))
+    s = sp[:, :3] * d2r
+    eul_sp = np.column_stack(frames.frd_euler_to_flu(s[:, 0], s[:, 1], s[:, 2]))
+    g = at(t_imu, gyr)
+    rates = np.column_stack(frames.frd_euler_to_flu(g[:, 0], g[:, 1], g[:, 2]))
+    v = at(t_kf, vel)
+    sel = _airborne(-v[:, 3])
+    if sel.sum() < 100:
+        raise InputError(f"{path}: only {int(sel.sum())} airborne GUIDED samples in the dataflash log")
+    return FlightData(t[sel], eul[sel], rates[sel], eul_sp[sel], sp[sel, 3], frames.ned_to_nwu(v[:, :3])[sel], "dataflash")
+
+
+def from_ulog(path: str) -> FlightData:
+    """PX4's vehicle_attitude (q), vehicle_attitude_setpoint (q_d), vehicle_angular_velocity,
+    vehicle_thrust_setpoint and vehicle_local_position (NED velocity), resampled onto the attitude's times."""
+    try:
+        from pyulog import ULog
+    except ImportError:  # pragma: no cover - pyulog is a dependency
+        raise InputError("identify: reading a PX4 ULog needs pyulog (pip install pyulog)") from None
+    try:
+        ulog = ULog(path, ["vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_angular_velocity", "vehicle_thrust_setpoint",
+                           "vehicle_local_position"])
+    except Exception as exc:  # pyulog raises whatever its parser meets in a broken file
+        raise InputError(f"{path}: not a readable ULog ({exc})") from None
+    topics = {d.name: d.data for d in ulog.data_list}
+    need = ("vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_angular_velocity", "vehicle_thrust_setpoint", "vehicle_local_position")
+    missing = [n for n in need if n not in topics]
+    if missing:
+        raise InputError(f"{path}: the ULog lacks {', '.join(missing)}")
+    att, sp, av, th, lp = (topics[n] for n in need)
+    t = att["timestamp"] / 1e6
+
+    def at(d, key):
+        return np.interp(t, d["timestamp"] / 1e6, d[key])
+
+    def euler(q0, q1, q2, q3):
+        e = [frames.quaternion_to_euler((a, b, c, dd)) for a, b, c, dd in zip(q0, q1, q2, q3)]
+        return np.array([frames.frd_euler_to_flu(*x) for x in e])
+
+    eul = euler(att["q[0]"], att["q[1]"], att["q[2]"], att["q[3]"])
+    eul_sp = euler(*(at(sp, f"q_d[{k}]") for k in range(4)))
+    rates = np.column_stack(frames.frd_euler_to_flu(at(av, "xyz[0]"), at(av, "xyz[1]"), at(av, "xyz[2]")))
+    thrust = -at(th, "xyz[2]")  # body z up: the collective thrust, normalised
+    vel = frames.ned_to_nwu(np.column_stack([at(lp, "vx"), at(lp, "vy"), at(lp, "vz")]))
+    sel = _airborne(-at(lp, "z"))
+    if sel.sum() < 100:
+        raise InputError(f"{path}: only {int(sel.sum())} airborne samples in the ULog")
+    return FlightData(t[sel], eul[sel], rates[sel], eul_sp[sel], thrust[sel], vel[sel], "ulog")
+

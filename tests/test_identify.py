@@ -1,0 +1,114 @@
+"""``fly --identify`` + ``identify``: the vehicle's inner loop, hover thrust and drag fitted from
+a log, against the values the built-in vehicle was given (an independent truth)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from gcs_regulator.cli import main
+from gcs_regulator.fly import FlyOptions, fly
+from gcs_regulator.identify import FlightData, fit_axis, identify, simulate_axis
+from gcs_regulator.mission_file import load_mission, load_vehicle_file
+from sim.personality import FACE_HOVER_THRUST
+
+HOP = str(ROOT / "missions" / "short_hop.toml")
+#: the built-in vehicle told an inner loop unlike the default (6 / 16 1/s) and a 6 % wrong hover parameter
+TRUE = {"attitude_p_roll_pitch_1_s": 4.5, "rate_p_roll_pitch_1_s": 12.0, "attitude_p_yaw_1_s": 2.5, "rate_p_yaw_1_s": 6.0,
+        "drag_x_n_s_m": 0.3, "drag_y_n_s_m": 0.3}
+
+
+@pytest.fixture(scope="module")
+def ident_flight(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ident")
+    veh = d / "truth.toml"
+    veh.write_text("[vehicle]\n" + "".join(f"{k} = {v}\n" for k, v in TRUE.items()))
+    path = str(d / "ident.mcap")
+    s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=1.0, identify=True,
+                                          sim_extra=("--vehicle", str(veh), "--hover-param-error", "0.06")))
+    return s, path, d
+
+
+@pytest.mark.network
+def test_identify_recovers_the_vehicle_it_flew(ident_flight, capsys):
+    s, path, d = ident_flight
+    assert s.completed, s.reason
+    assert s.max_error_after_dwell_m < 1.0  # inside the safety box
+    out = d / "fitted.toml"
+    assert main(["identify", path, "-o", str(out), "--json", "--plot", str(d / "plots")]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["source"] == "mcap"
+    for k, truth in TRUE.items():
+        if k.startswith("drag"):
+            assert r["vehicle"][k] == pytest.approx(truth, abs=0.1), k  # small and noisy: 0.1 N/(m/s)
+        else:
+            assert r["vehicle"][k] == pytest.approx(truth, rel=0.05), k
+        assert r["intervals"][k] >= 0
+    # the hover thrust that truly balances the weight, not the 6 % wrong parameter (0.424)
+    assert r["hover_thrust"] == pytest.approx(FACE_HOVER_THRUST, rel=0.05)
+    assert min(r["fit"][a] for a in ("roll", "pitch", "yaw")) > 0.9
+    fitted = load_vehicle_file(str(out))  # a file check/fly/plan/sim take with --vehicle
+    assert fitted.attitude_p_roll_pitch_1_s == pytest.approx(4.5, rel=0.05)
+    assert sorted(p.name for p in (d / "plots").iterdir()) == ["identify_pitch.png", "identify_roll.png", "identify_yaw.png"]
+
+
+@pytest.mark.network
+def test_a_flight_without_excitation_is_refused(ident_flight, tmp_path, capsys):
+    """A hover-and-hop log excites no roll: one line, exit 2; so does a truncated or foreign file."""
+    from gcs_regulator.log.reader import read_messages
+
+    s, path, d = ident_flight
+    short = tmp_path / "cut.mcap"
+    data = open(path, "rb").read()
+    short.write_bytes(data[:4000])
+    (tmp_path / "notalog.bin").write_bytes(b"hello")
+    for bad, why in ((str(short), "ticks"), (str(tmp_path / "notalog.bin"), "neither"), (str(tmp_path / "none.mcap"), "no such file")):
+        assert main(["identify", bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and why in err[0], err
+    assert any(True for _ in read_messages(path, topics={"/regulator/tick"}))
+
+
+def test_fit_axis_against_a_simulated_loop():
+    """An independent check of the estimator: the exact discretisation of the model, driven by a
+    random setpoint, gives back its gains and delay."""
+    hz, ka, kr = 50.0, 4.0, 10.0
+    rng = np.random.default_rng(1)
+    sp = np.repeat(rng.normal(scale=0.08, size=200), 10)
+    from gcs_regulator.identify import AxisFit
+
+    th = simulate_axis(AxisFit(ka, kr, 0.0, 0, 0, 1), sp, 0.0, 0.0, hz)
+    w = np.gradient(th, 1.0 / hz)  # a rate the fit did not produce
+    fit = fit_axis(th, w, sp, hz)
+    assert fit.attitude_p_1_s == pytest.approx(ka, rel=0.05) and fit.rate_p_1_s == pytest.approx(kr, rel=0.15)
+
+
+def test_hover_thrust_and_drag_from_synthetic_flight():
+    """A synthetic flight with a known inner loop, hover thrust (0.37) and drag (0.4 1/s),
+    integrated independently of the fit: the translational fit gives them back."""
+    from gcs_regulator.identify import AxisFit
+
+    hz = 50.0
+    t = np.arange(0, 40, 1 / hz)
+    rng = np.random.default_rng(2)
+    sp = np.column_stack([np.repeat(rng.normal(scale=0.06, size=len(t) // 25 + 1), 25)[: len(t)] for _ in range(3)])
+    eul = np.column_stack([simulate_axis(AxisFit(5.0, 12.0, 0.0, 0, 0, 1), sp[:, k], 0.0, 0.0, hz) for k in range(3)])
+    rates = np.gradient(eul, 1 / hz, axis=0)
+    theta, phi = eul[:, 1], eul[:, 0]
+    thrust = 0.37 * (1 + 0.05 * np.sin(1.3 * t)) / (np.cos(theta) * np.cos(phi))
+    vx = np.zeros_like(t)
+    vz = np.zeros_like(t)
+    for k in range(1, len(t)):  # ψ ≈ 0 within a few degrees: x follows θ (FLU: +θ tilts the thrust forward)
+        e3 = np.array([np.cos(eul[k - 1, 2]) * np.sin(theta[k - 1]) * np.cos(phi[k - 1]) + np.sin(eul[k - 1, 2]) * np.sin(phi[k - 1]),
+                       0.0, np.cos(theta[k - 1]) * np.cos(phi[k - 1])])
+        acc = 9.81 * thrust[k - 1] / 0.37 * e3 - 0.4 * np.array([vx[k - 1], 0.0, vz[k - 1]]) - np.array([0, 0, 9.81])
+        vx[k] = vx[k - 1] + acc[0] / hz
+        vz[k] = vz[k - 1] + acc[2] / hz
+    data = FlightData(t, eul, rates, sp, thrust, np.column_stack([vx, 0 * vx, vz]))
+    r = identify(data)
+    assert r.hover_thrust == pytest.approx(0.37, rel=0.01)
+    assert r.drag_per_kg_1_s[0] == pytest.approx(0.4, rel=0.1) and r.drag_per_kg_1_s[2] == pytest.approx(0.4, rel=0.1)
+    assert r.axes["roll"].attitude_p_1_s == pytest.approx(5.0, rel=0.1)
