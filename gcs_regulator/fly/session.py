@@ -214,6 +214,7 @@ class Flight:
             self.say(f"fly: heartbeat from system {link.target_system}: autopilot id {hb.autopilot} -> profile '{self.profile.name}'")
         self.event("connected", f"vehicle system {link.target_system}/{link.target_component}, autopilot {hb.autopilot}, profile {self.profile.name}")
         self.profile.prepare(link, self.mission.vehicle, self.opts.set_params, self.say)
+        self._compare_inner_loop()
         for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             link.set_message_interval(mid, self.opts.rate_hz)
         link.wait_for(("ATTITUDE",), timeout=10.0)
@@ -304,6 +305,23 @@ class Flight:
         self.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(m).encode())
         self.phases.limits = self.phase_limits()
         return True
+
+    #: a reported attitude gain this far from the design's is warned about
+    GAIN_MISMATCH = 0.20
+
+    def _compare_inner_loop(self) -> None:
+        """What the design assumes of the attitude loop next to what the vehicle reports
+        (ArduPilot ATC_ANG_*_P, PX4 MC_*_P); a warning beyond 20 % (and the way to identify it)."""
+        v = self.mission.vehicle
+        for fld, (value, names) in self.profile.reported_gains(self.link).items():
+            assumed = getattr(v, fld)
+            off = abs(value - assumed) / assumed
+            line = f"fly: the design assumes {fld} = {assumed:g}; the vehicle reports {names} = {value:g}"
+            if off > self.GAIN_MISMATCH:
+                self.event("warning", line[5:] + f" ({off:.0%} off): identify the vehicle (fly --identify, then gcs-regulator identify) "
+                                                "and fly with --vehicle FILE")
+            else:
+                self.say(line)
 
     def _wait_heartbeat(self):
         """The vehicle's first HEARTBEAT; with ``--sim`` the child is watched meanwhile, so its

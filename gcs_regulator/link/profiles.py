@@ -33,6 +33,23 @@ class Profile:
         """Read (and possibly set) the parameters the flight depends on; raise LinkError if wrong."""
         self.read_hover_thrust(link, "HOVER_THR", say)
 
+    #: the stack's attitude-loop gains: Vehicle field → the parameters that report it (averaged)
+    GAIN_PARAMS: dict[str, tuple[str, ...]] = {"attitude_p_roll_pitch_1_s": ("ATT_P_RP",), "attitude_p_yaw_1_s": ("ATT_P_Y",)}
+
+    def reported_gains(self, link) -> dict[str, tuple[float, str]]:
+        """What the vehicle reports of the inner loop the design assumes: field → (value, params)."""
+        out = {}
+        for fld, names in self.GAIN_PARAMS.items():
+            vals = []
+            for n in names:
+                try:
+                    vals.append(link.param_get(n, timeout=1.0))
+                except (LinkError, LinkTimeout):
+                    pass
+            if vals:
+                out[fld] = (sum(vals) / len(vals), "/".join(names))
+        return out
+
     def read_optional(self, link, param: str, default: float, say) -> float:
         """A parameter the flight can do without (older stacks lack some): its default then."""
         try:
@@ -72,6 +89,7 @@ class PX4(Profile):
     before the switch; raw normalised thrust with hover from MPC_THR_HOVER."""
 
     name = "px4"
+    GAIN_PARAMS = {"attitude_p_roll_pitch_1_s": ("MC_ROLL_P", "MC_PITCH_P"), "attitude_p_yaw_1_s": ("MC_YAW_P",)}
     offboard = (1, 6, 0)
     hold = (1, 4, 3)  # AUTO.LOITER
     pre_stream_s = 1.2
@@ -95,6 +113,7 @@ class ArduCopter(Profile):
     is set, then normalised thrust with hover MOT_THST_HOVER; GUIDED needs a position."""
 
     name = "ardupilot"
+    GAIN_PARAMS = {"attitude_p_roll_pitch_1_s": ("ATC_ANG_RLL_P", "ATC_ANG_PIT_P"), "attitude_p_yaw_1_s": ("ATC_ANG_YAW_P",)}
     position_timeout_s = 90.0  # the EKF needs an origin first (~40 s on a real SITL with simulated GPS)
     offboard = (1, 4, 0)
     hold = (1, 5, 0)  # LOITER
