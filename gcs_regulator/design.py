@@ -232,3 +232,11 @@ def design(plant: Plant, gain: str = "lqr", *, poles=None, K=None, q=None, r=Non
         eigenvalues=eig[order],
         residuals={"sylvester": sol.residual_sylvester, "output": sol.residual_output},
     )
+
+
+def flight_design(vehicle, gain: str = "lqr", poles=None) -> Design:
+    """The design ``fly`` (and a sweep) flies: the ``attitude`` plant — what SET_ATTITUDE_TARGET
+    commands — with the mission's gain choice (the paper's K is for the rotor plant: LQR then)."""
+    from .plants import make_plant
+
+    return design(make_plant("attitude", vehicle), gain if gain != "paper" else "lqr", poles=poles if gain == "place" else None)

@@ -16,7 +16,7 @@ import numpy as np
 from . import model
 
 # The kernels below call these by name; _build() rebinds the names to the compiled versions.
-from .model import _G, _M, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, mix, rotor_rhs, unmix  # noqa: F401
+from .model import _G, _M, _TILT, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, mix, rotor_rhs, unmix  # noqa: F401
 
 #: a state component beyond this (m, m/s, rad, rad/s) means the closed loop diverged
 DIVERGED_ABS = 1e7
@@ -92,7 +92,7 @@ def rk4_finish(x, k1, k2, k3, k4, h):
 
 
 def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps,
-                wind, record_every, out_t, out_x, out_u, out_uraw, out_sat, out_j):
+                wind, record_every, out_t, out_x, out_u, out_uraw, out_sat, out_j, use_dm, Ld, Av, Bv, lam, freeze_tilt):
     """Fixed-step RK4 of the hybrid closed loop (eq. (26)–(29)); jumps land on step boundaries.
 
     ``kind`` 0 = rotor plant, 1 = attitude plant.  ``linear`` integrates ẋ = A x + B (u − u_trim)
@@ -101,6 +101,12 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
     ``delay_steps`` steps old.  Segment j spans ``steps[j]`` steps of (seg_t[j+1]−seg_t[j])/steps[j].
     Writes every ``record_every``-th step into the ``out_*`` arrays; returns the count written
     and whether the run diverged (a state not finite or beyond ``DIVERGED_ABS``: it stops there).
+
+    ``use_dm`` (sample-and-hold only) adds the internal model of constant disturbances as
+    ``fly`` runs it (docs/theory.md §7): at each control sample the residual acceleration
+    r = Δv/Δt − ½(Av(x_prev + x) + 2 Bv(u_prev − u_trim)) moves d̂ by (1 − e^{−λΔt})(r − d̂),
+    held while an input was at its limit or the tilt beyond ``freeze_tilt`` (rad), and
+    u = u_trim − K x + L w + Ld d̂.
     """
     n = x0.shape[0]
     x = x0.copy()
@@ -120,6 +126,11 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
     n_seg = steps.shape[0]
     k = 0
     rec = 0
+    dhat = np.zeros(3)
+    x_prev = x0.copy()
+    u_prev = u_trim.copy()
+    t_prev = -1.0
+    frozen = True
     for j in range(n_seg):
         t0 = seg_t[j]
         h = (seg_t[j + 1] - t0) / steps[j]
@@ -130,7 +141,35 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
             flow_into(w, w0, dt)
             xm = hist[(k + 1) % nh] if delay_steps > 0 else x
             if hold_every == 0 or k % hold_every == 0:
+                if use_dm:
+                    dtc = t - t_prev
+                    if t_prev >= 0.0 and dtc > 0.0 and not frozen:
+                        for i in range(3):
+                            pred = 0.0
+                            for m in range(n):
+                                pred += 0.5 * Av[i, m] * (x_prev[m] + xm[m])
+                            for m in range(u.shape[0]):
+                                pred += Bv[i, m] * (u_prev[m] - u_trim[m])
+                            r = (xm[2 * i + 1] - x_prev[2 * i + 1]) / dtc - pred
+                            dhat[i] += (1.0 - math.exp(-lam[i] * dtc)) * (r - dhat[i])
                 control_into(uraw, u, u_trim, K, L, xm, w, u_lo, u_hi)
+                if use_dm:
+                    frozen = False
+                    for i in range(u.shape[0]):
+                        for m in range(3):
+                            uraw[i] += Ld[i, m] * dhat[m]
+                        u[i] = min(max(uraw[i], u_lo[i]), u_hi[i])
+                        if u[i] != uraw[i]:
+                            frozen = True
+                    if math.acos(min(max(math.cos(xm[6]) * math.cos(xm[8]), -1.0), 1.0)) > freeze_tilt:
+                        frozen = True
+                    if kind == 1 and math.sqrt(u[1] * u[1] + u[2] * u[2]) > p[_TILT]:
+                        frozen = True
+                    for m in range(n):
+                        x_prev[m] = xm[m]
+                    for m in range(u.shape[0]):
+                        u_prev[m] = u[m]
+                    t_prev = t
             if k % record_every == 0:
                 out_t[rec] = t
                 out_x[rec] = x

@@ -216,3 +216,35 @@ def identify_figures(t, measured, simulated, setpoint, names, out_dir: str) -> l
         ax.grid(alpha=0.3)
         files.append(_save(fig, os.path.join(out_dir, f"identify_{name}.png")))
     return files
+
+
+def sweep_figures(records: list, out_dir: str, title: str) -> list[str]:
+    """Sensitivity: per parameter, the success rate in bins of its value and the worst
+    waypoint error of every sample against it."""
+    import os
+
+    from .robustness import PARAMETERS
+
+    plt = _plt()
+    os.makedirs(out_dir, exist_ok=True)
+    ok = np.array([r["metrics"]["success"] for r in records])
+    err = np.array([r["metrics"]["max_waypoint_error_m"] if r["metrics"]["max_waypoint_error_m"] is not None else np.nan for r in records])
+    fig, axes = plt.subplots(2, len(PARAMETERS), figsize=(2.6 * len(PARAMETERS), 5.2), squeeze=False)
+    for k, name in enumerate(PARAMETERS):
+        v = np.array([r["parameters"][name] for r in records])
+        top, bottom = axes[0, k], axes[1, k]
+        if np.ptp(v) > 0:
+            edges = np.linspace(v.min(), v.max(), 7)
+            idx = np.clip(np.digitize(v, edges) - 1, 0, 5)
+            rate = [ok[idx == b].mean() if np.any(idx == b) else np.nan for b in range(6)]
+            top.bar(0.5 * (edges[:-1] + edges[1:]), rate, width=np.diff(edges) * 0.9, color="tab:green")
+        top.set_ylim(0, 1.05)
+        top.set_title(name, fontsize=8)
+        top.set_ylabel("P(success)" if k == 0 else "")
+        bottom.scatter(v, err, s=4, c=np.where(ok, "tab:green", "tab:red"))
+        bottom.set_yscale("log")
+        bottom.set_ylabel("max wp error (m)" if k == 0 else "")
+        bottom.tick_params(labelsize=7)
+        top.tick_params(labelsize=7)
+    fig.suptitle(f"sweep of {title}: {ok.sum()}/{ok.size} succeeded", fontsize=10)
+    return [_save(fig, os.path.join(out_dir, "sweep_sensitivity.png"))]

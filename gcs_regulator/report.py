@@ -198,6 +198,23 @@ def format_reanalysis(r: dict) -> str:
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------- sweep
+def format_sweep(s: dict, mission: str, with_dm: bool) -> str:
+    """A sweep's summary: P(success) with its Wilson interval, the engine, the worst samples."""
+    lo, hi = s["wilson95"]
+    lines = [f"sweep of {mission} ({'with the disturbance model' if with_dm else 'plain regulator'}): {s['successes']}/{s['samples']} succeeded, "
+             f"P(success) = {_num(s['p_success'], '.3f', '-')} (Wilson 95 % [{lo:.3f}, {hi:.3f}])",
+             f"  engine {s['engine']}, {s['workers']} workers, {_num(s['samples_per_s'], '.1f', '-')} samples/s"]
+    for r in s["worst"]:
+        m, p = r["metrics"], r["parameters"]
+        lines.append(f"  worst: sample {r['index']} (seed {r['seed']}): {'ok' if m['success'] else 'FAILED'} "
+                     f"max wp error {_num(m['max_waypoint_error_m'], '.4f', '-')} m, tilt {_num(m['peak_tilt_deg'], '.1f', '-')} deg"
+                     + (f" — {m['why']}" if m["why"] else "")
+                     + f"; mass {p['mass_pct']:+.1f} %, hover {p['hover_thrust_error_pct']:+.1f} %, wind {p['wind_speed_m_s']:.2f} m/s, "
+                       f"delay {p['telemetry_delay_ms']:.0f} ms")
+    return "\n".join(lines)
+
+
 # ---------------------------------------------------------------- JSON
 def json_text(obj) -> str:
     """``--json`` output: valid JSON always — no NaN or Infinity (null instead, as the README

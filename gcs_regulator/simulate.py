@@ -79,10 +79,15 @@ def _schedule(t_jumps: np.ndarray, dt: float) -> np.ndarray:
     return np.maximum(np.ceil(np.diff(t_jumps) / dt - 1e-9).astype(np.int64), 1)
 
 
+#: the observer holds its estimate beyond this tilt, as ``fly`` does (its linear prediction is off there)
+FREEZE_TILT_RAD = float(np.radians(15.0))
+
+
 def simulate(mission: Mission, design: Design, start_state=None, *, model: str = "nonlinear", dt: float = 1e-3,
              hold_s: float = 0.0, control_rate_hz: float | None = None, delay_s: float = 0.0,
              vehicle: Vehicle | None = None, wind_force_n=(0.0, 0.0, 0.0), record_every: int = 1,
-             method: str = "rk4", rtol: float = 1e-10, atol: float = 1e-10, n_segments: int | None = None) -> SimResult:
+             method: str = "rk4", rtol: float = 1e-10, atol: float = 1e-10, n_segments: int | None = None,
+             disturbance_model=None) -> SimResult:
     """Run the hybrid closed loop of eq. (26)–(29).
 
     Parameters
@@ -99,6 +104,9 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         The simulated vehicle if it differs from the design's (parameter perturbations).
     n_segments : int, optional
         Simulate only the first ``n_segments`` segments (no hover hold then).
+    disturbance_model : DisturbanceModel, optional
+        Fly the regulator with the internal model of constant disturbances and its sampled
+        observer, as ``fly`` does (u += L_d d̂; needs ``control_rate_hz``).
     method : "rk4" | "solve_ivp"
         ``solve_ivp`` (DOP853, segment by segment: the jumps are its events) cross-checks RK4;
         continuous control only.
@@ -147,9 +155,17 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         j = np.empty(n_rec, np.int64)
         from .kernels import compiled
 
+        dm = disturbance_model
+        if dm is not None and not hold_every:
+            raise ValueError("the disturbance model's observer is sampled: give control_rate_hz")
+        vel = [1, 3, 5]
+        Ld = np.ascontiguousarray(dm.L_d if dm is not None else np.zeros((4, 3)))
+        Av = np.ascontiguousarray(plant.A[vel])
+        Bv = np.ascontiguousarray(plant.B[vel])
+        lam = np.ascontiguousarray(np.asarray(dm.bandwidth_rad_s if dm is not None else np.ones(3), float) * np.ones(3))
         n, blew_up = compiled()["closed_loop"](x0, p, kind, model == "linear", *(np.ascontiguousarray(a) for a in (plant.A, plant.B, design.K, design.L, plant.u_trim)),
                                       u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps, wind, record_every,
-                                      t, x, u, uraw, sat, j)
+                                      t, x, u, uraw, sat, j, dm is not None, Ld, Av, Bv, lam, FREEZE_TILT_RAD)
     t, x, u, uraw, sat, j = t[:n], x[:n], u[:n], uraw[:n], sat[:n], j[:n]
     # w and τ from the closed form, with the left limit at jumps of the last recorded point
     w = w0s[j].copy()

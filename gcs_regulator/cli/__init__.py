@@ -11,9 +11,9 @@ import sys
 
 from ..errors import GcsRegulatorError
 from ..validate import join_negative_values
-from . import check, design, fly, identify, plan, replay, reproduce, sim
+from . import check, design, fly, identify, plan, replay, reproduce, sim, sweep
 
-SUBCOMMANDS = (design, check, sim, fly, replay, identify, plan, reproduce)
+SUBCOMMANDS = (design, check, sim, fly, replay, identify, plan, sweep, reproduce)
 #: each subcommand's exit codes, shown in its --help
 EXIT_CODES = {
     "design": "0 printed, 2 bad input",
@@ -23,6 +23,7 @@ EXIT_CODES = {
     "replay": "0 done, 2 bad input (no such log, not MCAP, a bad flag)",
     "identify": "0 identified, 2 bad input (no such log, no attitude setpoints, not enough excitation)",
     "plan": "0 a feasible timing was written, 1 none exists, 2 bad input",
+    "sweep": "0 done (whatever the success rate), 2 bad input (spec keys or values, flags)",
     "reproduce": "0 written, 2 bad input",
 }
 
@@ -71,4 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"gcs-regulator {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of our stdout went away (| head): not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 

@@ -27,6 +27,7 @@ def add_parser(sub) -> None:
     p.add_argument("--nonlinear", action="store_true",
                    help="where the linear prediction leaves the vehicle's limits (tilt, thrust, rotor speeds), confirm with the nonlinear "
                         "simulation with the limits applied (sample-and-hold at 50 Hz, as fly): FEASIBLE only if it tracks")
+    p.add_argument("--sweep", type=int, metavar="N", help="add the success probability of N robustness samples (see `sweep`, default spec)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="PNG", help="write the path and the predicted error norm to a PNG")
     p.set_defaults(func=run)
@@ -43,12 +44,27 @@ def run(args) -> int:
     report = run_check(mission, mission_design(mission, args), start, disturbance_m_s2=box, disturbance_model=not args.no_disturbance_model)
     if args.nonlinear:
         report = confirm_nonlinear(report)
+    swept = None
+    if args.sweep is not None:
+        if not 1 <= args.sweep <= 1_000_000:
+            raise InputError(f"--sweep: must be within 1..1000000, got {args.sweep}")
+        from ..sweep import run_sweep
+        from .sweep import load_spec, sweep_job
+
+        swept = run_sweep(sweep_job(mission, load_spec(None), args.no_disturbance_model, 0), args.sweep).summary(worst=1)
     if args.plot:
         check_figure(report, args.plot)
     if args.json:
-        print(json_text(report.to_json()))
+        out = report.to_json()
+        if swept is not None:
+            out["sweep"] = swept
+        print(json_text(out))
     else:
         print(format_check(report))
+        if swept is not None:
+            lo, hi = swept["wilson95"]
+            print(f"robustness sweep ({swept['samples']} samples, default spec): P(success) = {swept['p_success']:.3f} "
+                  f"(Wilson 95 % [{lo:.3f}, {hi:.3f}])")
         if args.plot:
             print(f"plot: {args.plot}")
     return 0 if report.feasible else 1

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..check import finite_or_none, run_check
-from ..design import design
+from ..design import flight_design
 from ..disturbance import disturbance_model
 from ..errors import LinkError, LinkTimeout
 from ..identify import IDENT_BOX_M, identification_mission
@@ -30,7 +30,6 @@ from ..log import schemas
 from ..log.writer import FlightLogWriter
 from ..metrics import TickArrays, flight_metrics, new_columns
 from ..mission_file import mission_to_toml
-from ..plants import make_plant
 from ..report import format_check, format_plan, plan_comments
 from ..simulate import simulate
 from ..retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
@@ -130,8 +129,7 @@ class Flight:
         self.mission = mission.in_vehicle_frame()  # flown in the vehicle's local frame: [mission] origin_m applied
         self.opts = opts
         self.say = say or (lambda s: print(s, file=sys.stderr, flush=True))
-        self.design = design(make_plant("attitude", mission.vehicle), mission.design.gain if mission.design.gain != "paper" else "lqr",
-                             poles=mission.design.poles if mission.design.gain == "place" else None)
+        self.design = flight_design(mission.vehicle, mission.design.gain, mission.design.poles)
         if mission.design.plant != "attitude" or mission.design.gain == "paper":
             self.say(f"fly: designing for the attitude plant (what SET_ATTITUDE_TARGET commands), not {mission.design.plant}/{mission.design.gain}")
         self.dm = disturbance_model(self.design, mission.design.estimator_bandwidth_rad_s) if opts.disturbance_model else None
