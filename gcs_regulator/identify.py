@@ -66,6 +66,8 @@ DELAYS_S = np.arange(0.0, 0.1001, 0.02)
 #: an axis needs this much excitation: std of the attitude error (rad) and of the rate (rad/s)
 MIN_ERROR_STD_RAD = math.radians(0.4)
 MIN_RATE_STD_RAD_S = math.radians(2.0)
+#: the horizontal drag is fitted where the yaw rate is below this (rad/s)
+MAX_YAW_RATE_FOR_DRAG_RAD_S = 0.1
 #: ... and an estimate whose 95 % half-width exceeds this fraction of itself is refused
 MAX_RELATIVE_INTERVAL = 0.3
 
@@ -135,7 +137,7 @@ class Identification:
         return out
 
 
-def uniform(data: FlightData, hz: float = GRID_HZ) -> tuple[FlightData, float]:
+def uniform(data: FlightData, hz: float = GRID_HZ, resample: bool = False) -> tuple[FlightData, float]:
     """The signals on a uniform time grid and its rate (Hz): as they are when they were sampled
     uniformly already (this project's ticks: resampling would smear the setpoint's timing),
     else resampled at ``hz`` — measured signals interpolated, setpoints held (yaw unwrapped)."""
@@ -148,7 +150,7 @@ def uniform(data: FlightData, hz: float = GRID_HZ) -> tuple[FlightData, float]:
         raise InputError(f"identify: {t.size} samples over {t[-1] - t[0] if t.size else 0:.1f} s: too short a log to identify from")
     dt = np.diff(t)
     h = float(np.median(dt))
-    if np.mean(np.abs(dt - h) < 0.05 * h) > 0.95:  # uniform but for a few lost samples
+    if not resample and np.mean(np.abs(dt - h) < 0.05 * h) > 0.95:  # uniform but for a few lost samples
         hz = 1.0 / h
         grid = t
     else:
@@ -259,9 +261,12 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
     hover_hw = 1.96 * math.sqrt(max(float(cov[0, 0]), 0.0)) * g / k1**2
     thrust_acc = g * tn / hover  # T/m
     drags, hws, vafs = [], [], []
+    # while the vehicle yaws fast, a sample of attitude a few ms off the velocity's turns the
+    # horizontal thrust enough to swamp the drag: those samples are left out of its fit
+    calm = np.abs(data.rates_rad_s[:, 2]) < MAX_YAW_RATE_FOR_DRAG_RAD_S
     for k in (0, 1):
-        y = thrust_acc * e3[:, k] - acc[:, k]
-        X = np.column_stack([data.velocity_m_s[:, k], np.ones_like(y)])
+        y = (thrust_acc * e3[:, k] - acc[:, k])[calm]
+        X = np.column_stack([data.velocity_m_s[calm, k], np.ones_like(y)])
         (c, _), covh, vaf = _ols(X, y)
         drags.append(float(c))
         hws.append(1.96 * math.sqrt(max(float(covh[0, 0]), 0.0)))
@@ -278,7 +283,8 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
     axes = {}
     for k, name in enumerate(("roll", "pitch", "yaw") if yaw else ("roll", "pitch")):
         axes[name] = fit_axis(u.euler_rad[:, k], u.rates_rad_s[:, k], u.euler_sp_rad[:, k], hz, wrap=(k == 2), name=name, t_s=u.t_s)
-    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h = fit_translational(u, hz)
+    # the accelerations are a derivative of the velocity: on an exactly uniform grid
+    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h = fit_translational(*uniform(data, GRID_HZ, resample=True))
     notes = []
     for name, a in axes.items():
         if a.rate_p_hw > MAX_RELATIVE_INTERVAL * a.rate_p_1_s or a.attitude_p_hw > MAX_RELATIVE_INTERVAL * a.attitude_p_1_s:

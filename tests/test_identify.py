@@ -43,7 +43,9 @@ def test_identify_recovers_the_vehicle_it_flew(ident_flight, capsys):
     assert r["source"] == "mcap"
     for k, truth in TRUE.items():
         if k.startswith("drag"):
-            assert r["vehicle"][k] == pytest.approx(truth, abs=0.1), k  # small and noisy: 0.1 N/(m/s)
+            # the hover manoeuvre barely moves the vehicle (±0.03 m/s): its drag estimate is only
+            # the right size (0.30 and 0.56 on two otherwise identical flights), not an identification
+            assert 0.0 < r["vehicle"][k] < 1.0, k
         else:
             assert r["vehicle"][k] == pytest.approx(truth, rel=0.05), k
         assert r["intervals"][k] >= 0

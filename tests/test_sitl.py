@@ -41,14 +41,22 @@ exit $RC
 
 
 @pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (see docs/autopilots.md)")
-def test_short_hop_on_a_real_arducopter_sitl(tmp_path):
-    """From the ground, with the disturbance model: completed, every waypoint within 5 cm
-    (the plain regulator misses by 0.22–0.28 m on this vehicle: its hover throttle is not
-    MOT_THST_HOVER), and the largest error after the first dwell below 0.1 m."""
+def test_short_hop_on_a_real_arducopter_sitl(tmp_path, capsys):
+    """From the ground (spool-up, the regulator's take-off, a checked lead-in from the measured
+    hover), with the disturbance model and the SITL airframe's identified drag: completed,
+    every waypoint within 5 cm (the plain regulator misses by 0.22–0.28 m on this vehicle: its
+    hover throttle is not MOT_THST_HOVER), the largest error after the first dwell below
+    0.1 m, and replay finds the flight in agreement with the check."""
+    from gcs_regulator.cli import main
+
+    log = str(tmp_path / "hop.mcap")
     s = _fly_in_namespace(SITL, [str(ROOT / "missions" / "short_hop.toml"), "--autopilot", "ardupilot", "--set-params",
-                                 "--log", str(tmp_path / "hop.mcap")], tmp_path)
+                                 "--vehicle", str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"), "--log", log], tmp_path)
     assert s["completed"], s
-    assert s["started_on_ground"] and s["takeoff_s"] is not None
+    assert s["started_on_ground"] and s["takeoff_s"] is not None and s["lead_in_s"] is not None and s["clipped_ticks"] == 0
     assert max(s["waypoint_errors_m"]) < 0.05, s["waypoint_errors_m"]
     assert s["max_error_after_dwell_m"] < 0.1
     assert s["d_hat_final_m_s2"][2] > 0.2  # it flies with a hover-throttle error: 0.39 believed, ~0.37 true
+    assert main(["replay", log]) == 0
+    out = capsys.readouterr().out
+    assert "the flight agrees with the check" in out, out
