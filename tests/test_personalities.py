@@ -195,7 +195,7 @@ def test_px4_offboard_needs_streaming_first():
         assert veh.counters["not_for_us"] == n + 1 and veh.armed
 
 
-@pytest.mark.parametrize("autopilot,expect", [("px4", "vehicle left offboard"), ("ardupilot", "tracking error")])
+@pytest.mark.parametrize("autopilot,expect", [("px4", "vehicle left offboard"), pytest.param("ardupilot", "tracking error", marks=pytest.mark.slow)])
 def test_setpoint_stream_stops_vehicle_failsafe_in_log(autopilot, expect, tmp_path):
     path = str(tmp_path / "cut.mcap")
     opts = FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, set_params=True, max_error_m=0.5,
