@@ -39,6 +39,7 @@ class ArduCopter(Personality):
     failsafe_mode = "GUIDED"  # GUID_TIMEOUT levels and holds without leaving GUIDED
     land_mode = "LAND"
     offboard_mode = "GUIDED"
+    takeoff_mode = "GUIDED"  # GUIDED's take-off: a position target straight above
     keeps_mode_when_disarmed = True  # after LAND it stays in LAND, disarmed
     _GUIDED_FLAG_MODES = {"GUIDED", "LOITER", "POSHOLD", "BRAKE"}
 

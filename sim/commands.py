@@ -17,6 +17,8 @@ USED_PARAMS = {
     mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: (1, 2),
     mavlink.MAV_CMD_REQUEST_MESSAGE: (1,),
 }
+#: NAV_TAKEOFF without a usable altitude climbs this high above home (m; PX4's MIS_TAKEOFF_ALT default)
+DEFAULT_TAKEOFF_M = 2.5
 
 
 def carry_out(core, msg) -> int:
@@ -43,6 +45,19 @@ def carry_out(core, msg) -> int:
         if not int(msg.param1) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return R.MAV_RESULT_DENIED
         return core.request_mode(core.personality.mode_from_custom(msg.param2, msg.param3))
+    if c == R.MAV_CMD_NAV_TAKEOFF:
+        if not core.armed:
+            return R.MAV_RESULT_DENIED
+        alt = float(msg.param7 if hasattr(msg, "param7") else msg.z)  # COMMAND_INT carries it in z
+        home = core.config.home_alt_m
+        if not math.isfinite(alt) or alt <= 0:
+            rel = DEFAULT_TAKEOFF_M
+        else:
+            rel = alt - home if alt > home - 50.0 and alt > 100.0 else alt  # AMSL (PX4) or relative to home (ArduPilot)
+        if not 0.5 <= rel <= 1000.0:
+            return R.MAV_RESULT_DENIED
+        core.take_off(rel)
+        return R.MAV_RESULT_ACCEPTED
     if c == R.MAV_CMD_NAV_LAND:
         if not core.armed:
             return R.MAV_RESULT_DENIED

@@ -27,6 +27,11 @@ class SimConfig:
     position_noise_m: float = 0.0
     attitude_noise_rad: float = 0.0
     gcs_timeout_s: float | None = None  # GCS-loss failsafe after this long without a GCS HEARTBEAT (None: off, as the stacks' default)
+    #: home on the WGS84 ellipsoid (deg, deg, m AMSL): GLOBAL_POSITION_INT, GPS_RAW_INT and HOME_POSITION
+    #: are the local frame about it — by default ArduPilot's SITL field (CMAC, Canberra)
+    home_lat_deg: float = -35.363261
+    home_lon_deg: float = 149.165230
+    home_alt_m: float = 584.0
     system_id: int = 1
     component_id: int = 1
     vehicle: Vehicle = field(default_factory=Vehicle)

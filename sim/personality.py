@@ -69,6 +69,8 @@ class Personality:
     failsafe_mode = "HOLD"
     land_mode = "LAND"
     offboard_mode = "OFFBOARD"
+    #: MAV_CMD_NAV_TAKEOFF climbs in this mode
+    takeoff_mode = "HOLD"
     #: disarming (a landing's end) leaves the mode as it is (ArduCopter stays in LAND) or returns to boot_mode
     keeps_mode_when_disarmed = False
 

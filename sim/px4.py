@@ -15,7 +15,7 @@ from gcs_regulator.link.mavlink import mavlink
 from .personality import Param, Personality, fraction_param, physics_param_table, time_param
 
 MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED = 1, 2, 3, 4, 5, 6, 7
-AUTO_LOITER, AUTO_LAND = 3, 6
+AUTO_TAKEOFF, AUTO_LOITER, AUTO_LAND = 2, 3, 6
 
 
 def custom(main: int, sub: int = 0) -> int:
@@ -32,12 +32,14 @@ class PX4(Personality):
         "POSCTL": (custom(POSCTL), "hold"),
         "AUTO.LOITER": (custom(AUTO, AUTO_LOITER), "hold"),
         "AUTO.LAND": (custom(AUTO, AUTO_LAND), "land"),
+        "AUTO.TAKEOFF": (custom(AUTO, AUTO_TAKEOFF), "hold"),
         "OFFBOARD": (custom(OFFBOARD), "offboard"),
     }
     boot_mode = "MANUAL"
     failsafe_mode = "AUTO.LOITER"
     land_mode = "AUTO.LAND"
     offboard_mode = "OFFBOARD"
+    takeoff_mode = "AUTO.TAKEOFF"
     #: the stream needed before OFFBOARD: this many setpoints within the last second
     STREAM_MIN_COUNT = 3
 

@@ -143,6 +143,20 @@ class SimVehicle:
         if reason:
             self.statustext(reason)
 
+    def take_off(self, height_m: float) -> None:
+        """MAV_CMD_NAV_TAKEOFF: climb straight up to ``height_m`` above home and hold there, in
+        the face's take-off mode (ArduPilot: GUIDED with a position target)."""
+        mode = self.personality.takeoff_mode
+        self.set_mode(mode)
+        target = np.array([self.x[0], self.x[2], self.physics.ground_z + height_m])
+        if self.personality.behaviour(mode) == "offboard":
+            self.position_target = (target, np.zeros(3), np.zeros(3), float(self.x[10]))
+            self.position_integrator[:] = 0.0
+            self.last_target_t = self.t + 3600.0  # a take-off target does not time out like a stream
+        else:
+            self.hold_pos = target
+            self.hold_yaw = float(self.x[10])
+
     def arm(self, armed: bool, by: int) -> None:
         self.armed = armed
         self.armed_by = by if armed else None

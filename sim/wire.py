@@ -23,7 +23,17 @@ STREAMS = {
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: ("LOCAL_POSITION_NED", 0.1),
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: ("SYS_STATUS", 1.0),
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: ("EXTENDED_SYS_STATE", 1.0),
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: ("GLOBAL_POSITION_INT", 0.2),
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: ("GPS_RAW_INT", 1.0),
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: ("HOME_POSITION", 1.0),
 }
+#: the sensors and controllers SYS_STATUS reports present, enabled and healthy (MAVSDK's health
+#: reads them: gyro/accel/mag calibrated, GPS → global position ok, PREARM_CHECK → armable)
+SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+           | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+           | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+           | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+POSITION_SENSORS = mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_PREARM_CHECK
 HEARTBEAT_PERIOD_S = 1.0
 #: Messages PX4 lets through unsigned when signing is required.
 UNSIGNED_OK = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_RADIO_STATUS, 246, 247}
@@ -161,10 +171,33 @@ class Wire:
         if msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             return m.local_position_ned_encode(time_boot_ms, *pos, *vel) if position_ok else None
         if msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            sensors = mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+            healthy = SENSORS if position_ok else SENSORS & ~POSITION_SENSORS  # no fix yet: GPS and pre-arm not healthy
             drop = int(self.counters["dropped_in"] * 10000 / max(1, self.counters["received"]))
-            return m.sys_status_encode(sensors, sensors, sensors, 100, 12600, -1, -1, min(drop, 10000), self.counters["bad_data"] & 0xFFFF, 0, 0, 0, 0)
+            return m.sys_status_encode(SENSORS, SENSORS, healthy, 100, 12600, -1, -1, min(drop, 10000), self.counters["bad_data"] & 0xFFFF, 0, 0, 0, 0)
+        if msg_id in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+            if not position_ok:
+                return None
+            return self._geodetic(msg_id, pos, vel, eul, time_boot_ms)
         raise ValueError(f"message id {msg_id} is not a telemetry stream")
+
+    def _geodetic(self, msg_id: int, pos, vel, eul, time_boot_ms: int):
+        """GLOBAL_POSITION_INT, GPS_RAW_INT or HOME_POSITION about the configured home
+        (geodetic ↔ local NED by pymap3d, on the WGS84 ellipsoid)."""
+        import pymap3d
+
+        m, c = self.mav, self.config
+        lat0, lon0, h0 = c.home_lat_deg, c.home_lon_deg, c.home_alt_m
+        if msg_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            q = [1.0, 0.0, 0.0, 0.0]
+            return m.home_position_encode(int(lat0 * 1e7), int(lon0 * 1e7), int(h0 * 1000), 0.0, 0.0, 0.0, q, 0.0, 0.0, 0.0, time_boot_ms * 1000)
+        lat, lon, h = pymap3d.ned2geodetic(float(pos[0]), float(pos[1]), float(pos[2]), lat0, lon0, h0)
+        if msg_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            hdg = int(round((math.degrees(eul[2]) % 360.0) * 100)) % 36000
+            return m.global_position_int_encode(time_boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(h * 1000)),
+                                                int(round(-pos[2] * 1000)), *(int(round(v * 100)) for v in vel), hdg)
+        speed = int(round(math.hypot(vel[0], vel[1]) * 100))
+        cog = int(round((math.degrees(math.atan2(vel[1], vel[0])) % 360.0) * 100)) % 36000
+        return m.gps_raw_int_encode(time_boot_ms * 1000, 3, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(h * 1000)), 80, 120, speed, cog, 12)
 
     def due_streams(self, t: float) -> list[int]:
         """The stream ids due at vehicle time ``t`` (their next due time advanced)."""

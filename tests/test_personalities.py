@@ -40,9 +40,11 @@ def _assert_flown_from_the_ground(s, path, mission, autopilot):
     # (PX4's 1 s spool-up is over within the 1.2 s of setpoints it needs before OFFBOARD)
     want = (["spool-up"] if autopilot == "ardupilot" else []) + ["takeoff", "mission", "hover"]
     assert [p for p in order if p in ("spool-up", "takeoff", "mission", "hover")] == want, order
-    first_ms = ticks[0]["time_boot_ms"]  # the stream starts right after the arming ack
+    # the vehicle's clock at the arming, at the latest: its last position report before the arming's ACK
+    ack_ns = next(t for _, t, m in read_messages(path, topics={"/mavlink/in/COMMAND_ACK"}) if m["command"] == mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+    armed_ms = max(m["time_boot_ms"] for _, t, m in read_messages(path, topics={"/mavlink/in/LOCAL_POSITION_NED"}) if t <= ack_ns)
     lift = next(t for t in ticks if t["x"][4] > 0.05)
-    assert (lift["time_boot_ms"] - first_ms) / 1000.0 >= MOTION_AFTER_S[autopilot] - 0.1
+    assert (lift["time_boot_ms"] - armed_ms) / 1000.0 >= MOTION_AFTER_S[autopilot] - 0.1
     assert all(t["x"][4] < 0.02 for t in ticks if t["phase"] == "spool-up")  # the motors are not running yet
     flown = [t for t in ticks if t["phase"] in ("mission", "hover")]
     assert min(t["x"][4] for t in flown) > mission.min_clearance_m - 0.05  # never back to the ground

@@ -87,3 +87,47 @@ def test_mavproxy_connects_sees_params_and_arms(tmp_path):
         child.close(force=True)
         v.stop()
         th.join(5)
+
+
+def test_mavsdk_health_is_ok_and_in_air_follows_takeoff_and_landing(capsys):
+    """What a MAVSDK script waits for before arming: global position, home and armable become
+    true (GLOBAL_POSITION_INT, HOME_POSITION, GPS_RAW_INT, SYS_STATUS health bits); ``in_air``
+    follows a MAVSDK take-off and landing (EXTENDED_SYS_STATE)."""
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port = _free_udp_port()
+    m = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
+    v, th = _vehicle(port, autopilot="px4", speed=2.0)
+    try:
+        assert m.add_any_connection(f"udpin://127.0.0.1:{port}") == mavsdk.ConnectionResult.SUCCESS
+        system = m.first_autopilot(10.0)
+        tel = Telemetry(system)
+
+        def wait(cond, seconds):
+            deadline = time.monotonic() + seconds
+            while time.monotonic() < deadline and not cond():
+                time.sleep(0.1)
+            return cond()
+
+        assert wait(lambda: tel.health().is_global_position_ok and tel.health().is_home_position_ok and tel.health().is_armable, 10)
+        h = tel.health()
+        home = tel.home()
+        with capsys.disabled():
+            print(f"\n[mavsdk health] {h}; home {home.latitude_deg:.6f}, {home.longitude_deg:.6f}")
+        assert home.latitude_deg == pytest.approx(-35.363261, abs=1e-6) and home.longitude_deg == pytest.approx(149.165230, abs=1e-6)
+        assert not tel.in_air()
+        action = Action(system)
+        action.arm()
+        action.takeoff()
+        assert wait(lambda: v.x[4] > 1.0, 15), v.x[4]  # climbing to the take-off height
+        assert wait(lambda: tel.in_air(), 3)
+        pos = tel.position()
+        assert pos.relative_altitude_m == pytest.approx(v.x[4], abs=0.2)
+        action.land()
+        assert wait(lambda: not tel.in_air(), 20) and v.on_ground()
+    finally:
+        v.stop()
+        th.join(5)
+        m.destroy()

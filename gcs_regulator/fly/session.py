@@ -197,6 +197,8 @@ class Flight:
     def event(self, kind: str, text: str, t_m: float = float("nan")) -> None:
         self.events.append(f"{kind}: {text}")
         self.log.event(kind, text, t_m)
+        if not self.opts.quiet and sys.stderr.isatty():
+            print("\r\033[K", end="", file=sys.stderr)  # the progress line (\r-updated on a terminal) ends first
         self.say(f"fly: {text}")
 
     # ------------------------------------------------------------------ steps
