@@ -292,3 +292,21 @@ def test_a_garbage_flood_from_1000_ports_reaches_nobody(tmp_path, capsys):
     assert back == 0
     assert flooded.foreign_datagrams >= 9000 and flooded.foreign_peers >= 900
     assert max(flooded.waypoint_errors_m) < 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.network
+def test_telemetry_limit_holds_at_speed_8_on_a_loaded_machine(tmp_path):
+    """``--telemetry-timeout 0.3`` is vehicle time — 37 ms of wall time at --sim-speed 8 — but
+    never shorter than 0.25 s of wall time: with every core kept busy by other processes the
+    flight still completes instead of aborting on a scheduling hiccup."""
+    from gcs_regulator.fly import FlyOptions, fly, stop_process
+    from gcs_regulator.mission_file import load_mission
+
+    burners = [subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<40: pass"]) for _ in range(os.cpu_count() or 2)]
+    try:
+        s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=8.0, sim_start="air", log_path=str(tmp_path / "fast.mcap"), quiet=True, hover_s=1.0))
+    finally:
+        for b in burners:
+            stop_process(b)
+    assert s.completed, s.reason
