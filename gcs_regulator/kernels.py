@@ -92,7 +92,8 @@ def rk4_finish(x, k1, k2, k3, k4, h):
 
 
 def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps,
-                wind, record_every, out_t, out_x, out_u, out_uraw, out_sat, out_j, use_dm, Ld, Av, Bv, lam, freeze_tilt):
+                wind, record_every, out_t, out_x, out_u, out_uraw, out_sat, out_j, use_dm, Ld, Av, Bv, lam, freeze_tilt,
+                noise_m, noise_seed):
     """Fixed-step RK4 of the hybrid closed loop (eq. (26)–(29)); jumps land on step boundaries.
 
     ``kind`` 0 = rotor plant, 1 = attitude plant.  ``linear`` integrates ẋ = A x + B (u − u_trim)
@@ -106,7 +107,9 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
     ``fly`` runs it (docs/theory.md §7): at each control sample the residual acceleration
     r = Δv/Δt − ½(Av(x_prev + x) + 2 Bv(u_prev − u_trim)) moves d̂ by (1 − e^{−λΔt})(r − d̂),
     held while an input was at its limit or the tilt beyond ``freeze_tilt`` (rad), and
-    u = u_trim − K x + L w + Ld d̂.
+    u = u_trim − K x + L w + Ld d̂.  ``noise_m`` > 0 (sample-and-hold): the measured positions
+    carry white Gaussian noise of that σ, from a generator seeded with ``noise_seed`` (numba's
+    is per thread: the same seed gives the same run on every engine).
     """
     n = x0.shape[0]
     x = x0.copy()
@@ -131,6 +134,9 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
     u_prev = u_trim.copy()
     t_prev = -1.0
     frozen = True
+    xn = x0.copy()
+    if noise_m > 0.0:
+        np.random.seed(noise_seed)
     for j in range(n_seg):
         t0 = seg_t[j]
         h = (seg_t[j + 1] - t0) / steps[j]
@@ -140,6 +146,12 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
             dt = s * h
             flow_into(w, w0, dt)
             xm = hist[(k + 1) % nh] if delay_steps > 0 else x
+            if noise_m > 0.0 and hold_every > 0 and k % hold_every == 0:
+                for m in range(n):
+                    xn[m] = xm[m]
+                for m in range(3):
+                    xn[2 * m] += np.random.normal(0.0, noise_m)
+                xm = xn
             if hold_every == 0 or k % hold_every == 0:
                 if use_dm:
                     dtc = t - t_prev

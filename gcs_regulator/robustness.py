@@ -30,10 +30,11 @@ DEFAULT_SPEC = {
     "wind_speed_m_s": 3.0,  # a constant wind, 0 … this speed, direction uniform in the horizontal plane
     "telemetry_delay_ms": 40.0,  # a pure delay of the measured state, 0 … this
     "start_box_m": 0.3,  # the start position ± this per axis
+    "position_noise_m": 0.002,  # white noise on the measured positions, σ 0 … this (m)
 }
 PARAMETERS = tuple(DEFAULT_SPEC)
 #: the one-sided parameters (drawn in [0, bound]; the others in [−bound, +bound])
-ONE_SIDED = ("wind_speed_m_s", "telemetry_delay_ms")
+ONE_SIDED = ("wind_speed_m_s", "telemetry_delay_ms", "position_noise_m")
 #: the force of the wind on the airframe (N per m/s of wind): a small quadrotor's linear drag
 WIND_DRAG_N_S_M = 0.25
 #: a sample may have its inputs at a limit this long in all (s) and still succeed
@@ -93,6 +94,7 @@ def draw(spec: SweepSpec, seed: int, index: int) -> dict:
     out = {name: float(rng.uniform(lo, hi)) if hi > lo else lo for name, (lo, hi) in spec.bounds.items()}
     out["wind_direction_rad"] = float(rng.uniform(-math.pi, math.pi))
     out["start_offset_m"] = [float(v) for v in rng.uniform(-1.0, 1.0, 3) * spec.bounds["start_box_m"][1]]
+    out["noise_seed"] = int(rng.integers(0, 2**31 - 1))
     return out
 
 
@@ -126,7 +128,8 @@ def run_sample(mission, design, dm, spec: SweepSpec, seed: int, index: int) -> d
                 "metrics": {"success": False, "diverged": False, "max_waypoint_error_m": None, "peak_tilt_deg": None, "saturated_s": None,
                             "why": str(exc)}}
     r = simulate(mission, design, x0, dt=spec.dt_s, control_rate_hz=spec.control_rate_hz, delay_s=delay, vehicle=veh,
-                 wind_force_n=wind, disturbance_model=dm, record_every=5)
+                 wind_force_n=wind, disturbance_model=dm, record_every=5, position_noise_m=params["position_noise_m"],
+                 noise_seed=params["noise_seed"])
     return {"index": int(index), "seed": int(seed), "parameters": params, "metrics": judge(r, mission, veh, spec)}
 
 

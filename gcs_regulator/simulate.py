@@ -87,7 +87,7 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
              hold_s: float = 0.0, control_rate_hz: float | None = None, delay_s: float = 0.0,
              vehicle: Vehicle | None = None, wind_force_n=(0.0, 0.0, 0.0), record_every: int = 1,
              method: str = "rk4", rtol: float = 1e-10, atol: float = 1e-10, n_segments: int | None = None,
-             disturbance_model=None) -> SimResult:
+             disturbance_model=None, position_noise_m: float = 0.0, noise_seed: int = 0) -> SimResult:
     """Run the hybrid closed loop of eq. (26)–(29).
 
     Parameters
@@ -107,6 +107,8 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
     disturbance_model : DisturbanceModel, optional
         Fly the regulator with the internal model of constant disturbances and its sampled
         observer, as ``fly`` does (u += L_d d̂; needs ``control_rate_hz``).
+    position_noise_m, noise_seed : optional
+        White Gaussian noise (σ, m) on the measured positions at each control sample, seeded.
     method : "rk4" | "solve_ivp"
         ``solve_ivp`` (DOP853, segment by segment: the jumps are its events) cross-checks RK4;
         continuous control only.
@@ -165,7 +167,8 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         lam = np.ascontiguousarray(np.asarray(dm.bandwidth_rad_s if dm is not None else np.ones(3), float) * np.ones(3))
         n, blew_up = compiled()["closed_loop"](x0, p, kind, model == "linear", *(np.ascontiguousarray(a) for a in (plant.A, plant.B, design.K, design.L, plant.u_trim)),
                                       u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps, wind, record_every,
-                                      t, x, u, uraw, sat, j, dm is not None, Ld, Av, Bv, lam, FREEZE_TILT_RAD)
+                                      t, x, u, uraw, sat, j, dm is not None, Ld, Av, Bv, lam, FREEZE_TILT_RAD,
+                                      float(position_noise_m), int(noise_seed))
     t, x, u, uraw, sat, j = t[:n], x[:n], u[:n], uraw[:n], sat[:n], j[:n]
     # w and τ from the closed form, with the left limit at jumps of the last recorded point
     w = w0s[j].copy()

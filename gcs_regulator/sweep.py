@@ -146,6 +146,7 @@ def flat_rows(records: list) -> list[dict]:
         row = {"index": r["index"], "seed": r["seed"]}
         row.update({k: p[k] for k in PARAMETERS})
         row["wind_direction_rad"] = p["wind_direction_rad"]
+        row["noise_seed"] = p["noise_seed"]
         row.update({f"start_offset_{a}_m": v for a, v in zip("xyz", p["start_offset_m"])})
         row.update(r["metrics"])
         rows.append(row)
