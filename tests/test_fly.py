@@ -99,6 +99,7 @@ def test_flight_log_is_complete_mcap(paper_flight):
     assert st.complete and n_out == s.ticks + sum(1 for _ in read_messages(path, topics={"/regulator/tick"}) if _[2]["phase"] not in ("mission", "hover"))
 
 
+@pytest.mark.slow
 def test_loss_and_delay_still_completes(tmp_path, capsys):
     path = str(tmp_path / "lossy.mcap")
     mission = load_mission(str(ROOT / "missions" / "square.toml"))

@@ -65,6 +65,7 @@ def test_mavsdk_connects_reads_telemetry_and_arms():
         m.destroy()
 
 
+@pytest.mark.slow
 def test_mavproxy_connects_sees_params_and_arms(tmp_path):
     pexpect = pytest.importorskip("pexpect")
     pytest.importorskip("MAVProxy")
