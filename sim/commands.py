@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from gcs_regulator.link.mavlink import mavlink
 
 #: the COMMAND_LONG parameters each command reads (the others may be NaN: "unset" in MAVLink)
@@ -56,7 +58,7 @@ def carry_out(core, msg) -> int:
             rel = alt - home if alt > home - 50.0 and alt > 100.0 else alt  # AMSL (PX4) or relative to home (ArduPilot)
         if not 0.5 <= rel <= 1000.0:
             return R.MAV_RESULT_DENIED
-        core.take_off(rel)
+        take_off(core, rel)
         return R.MAV_RESULT_ACCEPTED
     if c == R.MAV_CMD_NAV_LAND:
         if not core.armed:
@@ -81,3 +83,32 @@ def carry_out(core, msg) -> int:
         core.after_ack = core.wire.protocol_version
         return R.MAV_RESULT_ACCEPTED
     return R.MAV_RESULT_UNSUPPORTED
+
+
+def take_off(core, height_m: float) -> None:
+    """MAV_CMD_NAV_TAKEOFF: climb straight up to ``height_m`` above home and hold there, in
+    the face's take-off mode (ArduPilot: GUIDED with a position target)."""
+    mode = core.personality.takeoff_mode
+    core.set_mode(mode)
+    target = np.array([core.x[0], core.x[2], core.physics.ground_z + height_m])
+    if core.personality.behaviour(mode) == "offboard":
+        core.position_target = (target, np.zeros(3), np.zeros(3), float(core.x[10]))
+        core.position_integrator[:] = 0.0
+        core.last_target_t = core.t + 3600.0  # a take-off target does not time out like a stream
+    else:
+        core.hold_pos = target
+        core.hold_yaw = float(core.x[10])
+
+
+def gcs_loss_timer(core) -> None:
+    """The GCS-loss failsafe: armed, and no GCS HEARTBEAT for the stack's timeout (counted
+    from arming when none came yet) → its failsafe mode, once per loss."""
+    fs = core.personality.gcs_loss()
+    if fs is None or not core.armed or core.gcs_lost:
+        return
+    timeout, mode = fs
+    since = max(core.last_gcs_heartbeat_t if core.last_gcs_heartbeat_t is not None else -math.inf, core.armed_t)
+    if core.t - since > timeout:
+        core.gcs_lost = True
+        core.counters["gcs_failsafe"] += 1
+        core.set_mode(mode, f"GCS heartbeat lost {timeout:g}s: {mode}")

@@ -22,15 +22,15 @@ import time
 import numpy as np
 
 from gcs_regulator import frames
-from gcs_regulator.errors import InputError
 from gcs_regulator.link.mavlink import mavlink
 
 from . import autopilot
-from .commands import carry_out
+from .commands import carry_out, gcs_loss_timer
 from .config import SimConfig
 from .personalities import make_personality
+from .params import apply_params, param_set
 from .physics import Physics
-from .wire import Wire, finite_fields, param_name
+from .wire import Wire, finite_fields
 
 __all__ = ["SimConfig", "SimVehicle"]
 
@@ -143,20 +143,6 @@ class SimVehicle:
         if reason:
             self.statustext(reason)
 
-    def take_off(self, height_m: float) -> None:
-        """MAV_CMD_NAV_TAKEOFF: climb straight up to ``height_m`` above home and hold there, in
-        the face's take-off mode (ArduPilot: GUIDED with a position target)."""
-        mode = self.personality.takeoff_mode
-        self.set_mode(mode)
-        target = np.array([self.x[0], self.x[2], self.physics.ground_z + height_m])
-        if self.personality.behaviour(mode) == "offboard":
-            self.position_target = (target, np.zeros(3), np.zeros(3), float(self.x[10]))
-            self.position_integrator[:] = 0.0
-            self.last_target_t = self.t + 3600.0  # a take-off target does not time out like a stream
-        else:
-            self.hold_pos = target
-            self.hold_yaw = float(self.x[10])
-
     def arm(self, armed: bool, by: int) -> None:
         self.armed = armed
         self.armed_by = by if armed else None
@@ -208,7 +194,7 @@ class SimVehicle:
             self._telemetry()
 
     def _timers(self) -> None:
-        self._gcs_loss_timer()
+        gcs_loss_timer(self)
         beh = self.personality.behaviour(self.mode)
         if beh == "offboard" and not self.setpoint_lost and self.t - self.last_target_t > self.personality.setpoint_timeout_s():
             self.counters["failsafe"] += 1
@@ -224,19 +210,6 @@ class SimVehicle:
                     self.statustext("landed, disarmed", mavlink.MAV_SEVERITY_INFO)
             else:
                 self.landed_since = None
-
-    def _gcs_loss_timer(self) -> None:
-        """The GCS-loss failsafe: armed, and no GCS HEARTBEAT for the stack's timeout (counted
-        from arming when none came yet) → its failsafe mode, once per loss."""
-        fs = self.personality.gcs_loss()
-        if fs is None or not self.armed or self.gcs_lost:
-            return
-        timeout, mode = fs
-        since = max(self.last_gcs_heartbeat_t if self.last_gcs_heartbeat_t is not None else -math.inf, self.armed_t)
-        if self.t - since > timeout:
-            self.gcs_lost = True
-            self.counters["gcs_failsafe"] += 1
-            self.set_mode(mode, f"GCS heartbeat lost {timeout:g}s: {mode}")
 
     # ------------------------------------------------------------------ receiving
     def on_HEARTBEAT(self, msg) -> None:
@@ -376,39 +349,10 @@ class SimVehicle:
         self.wire.param_read(self.personality.params, msg)
 
     def on_PARAM_SET(self, msg) -> None:
-        """Set a parameter and answer PARAM_VALUE; a value that is not finite, outside the
-        parameter's range or that the physics refuse leaves it unchanged (answered, counted)."""
-        if msg.target_system not in (0, self.system_id):
-            return
-        params = self.personality.params
-        pid = param_name(msg)
-        if pid not in params:
-            self.statustext(f"unknown parameter {pid}")
-            return
-        prm = params[pid]
-        value = float(msg.param_value)
-        if not prm.readonly:
-            if not (math.isfinite(value) and prm.lo <= value <= prm.hi):
-                self.counters["params_rejected"] += 1
-                self.statustext(f"{pid}: {value:g} refused (range {prm.lo:g} to {prm.hi:g})")
-            else:
-                old, prm.value = prm.value, value
-                if not self._apply_params():
-                    prm.value = old
-                    self._apply_params()
-                    self.statustext(f"{pid}: {value:g} refused by the vehicle model")
-        self.wire.param_value(params, pid)
+        param_set(self, msg)
 
     def _apply_params(self) -> bool:
-        """The physics parameters into the vehicle model; False (counted) when it refuses them."""
-        changes = {fld: self.personality.params[name].value * scale
-                   for name, (fld, scale) in self.personality.physics_params.items() if name in self.personality.params}
-        try:
-            self.physics.set_vehicle(self.vehicle.replace(**changes))
-        except (ValueError, InputError):
-            self.counters["bad_params"] += 1
-            return False
-        return True
+        return apply_params(self)
 
     # ------------------------------------------------------------------ main loop
     def _receive(self) -> None:

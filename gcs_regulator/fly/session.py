@@ -12,9 +12,8 @@ import json
 import math
 import os
 import sys
-import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -35,6 +34,8 @@ from ..simulate import simulate
 from ..retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
 from .loop import run_loop, started_on_ground, vehicle_state
 from .phases import PhaseLimits
+from . import airborne
+from .summary import FlightSummary
 from .simproc import child_failure, start_sim, stop_process
 
 
@@ -67,49 +68,6 @@ class FlyOptions:
     setpoints: str = "attitude"  # "attitude": the regulator; "position": the autopilot's own position control fed p, v, a (the baseline)
     identify: bool = False  # fly the identification manoeuvre (identify.excitation) in hover at the first waypoint instead of the mission
     sim_start: str = "ground"  # with --sim: "ground" (at home, as a real flight) or "air" (the mission's start state: reproduction runs)
-
-
-@dataclass
-class FlightSummary:
-    """What ``fly`` prints at the end (``--json``: these keys); the metrics are
-    :class:`~gcs_regulator.metrics.FlightMetrics`, shared with ``replay``."""
-
-    completed: bool
-    reason: str
-    waypoint_errors_m: list
-    max_error_after_dwell_m: float
-    rms_error_after_dwell_m: float
-    loop_rate_hz: float
-    deadline_misses: int
-    telemetry_gaps: int
-    ticks: int
-    latency_p50_ms: float
-    latency_p99_ms: float
-    jitter_ms: float
-    arrival_s: float
-    log: str
-    autopilot: str
-    check_feasible: bool
-    dwell_exact_s: list = field(default_factory=list)
-    dwell_robust_s: list = field(default_factory=list)  # the check's verdict times (null: never settles)
-    refused: bool = False
-    log_error: str | None = None  # why the flight log is incomplete; None when whole
-    disturbance_model: bool = True
-    d_hat_final_m_s2: list = field(default_factory=list)  # the disturbance estimate at the end (NWU, m/s²)
-    setpoints: str = "attitude"
-    clipped_ticks: int = 0  # ticks whose setpoint was clipped to the tilt limit or the thrust range
-    started_on_ground: bool = False
-    takeoff_s: float | None = None  # arming → a steady hover (s of vehicle time); None for an air start
-    lead_in_s: float | None = None  # the lead-in from the measured hover to the first waypoint (s); None without one
-    foreign_datagrams: int = 0  # datagrams from other addresses than the vehicle's, ignored (udpin: the link is locked)
-    foreign_peers: int = 0
-
-    def to_json(self) -> dict:
-        d = asdict(self)
-        for k, v in d.items():
-            if isinstance(v, float) and not math.isfinite(v):
-                d[k] = None
-        return d
 
 
 def default_log_path(mission_name: str) -> str:
@@ -149,7 +107,7 @@ class Flight:
         self.takeoff = None  # the regulator's take-off climb (a Mission) for a ground start
         self.armed_ms: int | None = None
         self.lead_in_s: float | None = None
-        self._takeoff_plan = None  # (measured hover state, worker thread, its result) while the lead-in is checked
+        self.takeoff_plan = None  # (measured hover state, worker thread, its result) while the lead-in is checked
 
     # ------------------------------------------------------------------ setup
     def open(self) -> None:
@@ -235,14 +193,14 @@ class Flight:
             hover = hover_state(self.takeoff)
             self.say(f"fly: on the ground: take-off to {hover[4]:.2f} m ({self.takeoff.duration_s:.1f} s climb after the stack's spool-up), "
                      "then a lead-in to the first waypoint")
-            _, lead_s, self.check = self._gate_check(lead_in(self.mission, self.design, hover, disturbance_model=self.dm or False))
+            _, lead_s, self.check = self.gate_check(lead_in(self.mission, self.design, hover, disturbance_model=self.dm or False))
             # the check in the air may ask the nonlinear simulation: compile its kernel now, on
             # the ground (seconds on a cold cache, holding the interpreter), not mid-flight
             simulate(self.takeoff, self.design, x0, dt=0.01, n_segments=1)
             self.say(f"fly: pre-flight check from the predicted hover with a {lead_s:.2f} s lead-in:")
             attachment = "check_preflight.json"
         else:
-            self.check = self._gate_check((self.mission, None, run_check(self.mission, self.design, x0, disturbance_model=self.dm or False)))[2]
+            self.check = self.gate_check((self.mission, None, run_check(self.mission, self.design, x0, disturbance_model=self.dm or False)))[2]
             attachment = "check.json"
         if not self.opts.quiet:
             print(format_check(self.check), file=sys.stderr)
@@ -254,7 +212,7 @@ class Flight:
             self.event("forced", "infeasible mission flown because of --force")
         return True
 
-    def _gate_check(self, planned):
+    def gate_check(self, planned):
         """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear
         simulation with the limits (fly clips the setpoints it sends)."""
         m, lead_s, rep = planned
@@ -269,59 +227,11 @@ class Flight:
         return PhaseLimits(float(self.mission.exosystem().t_jumps_s[-1]), self.opts.hover_s, tau1, self.opts.max_error_m, takeoff_climb_s=climb)
 
     def begin_mission(self, ms: int) -> bool | None:
-        """At the take-off's steady hover: the start state measured in the air, the lead-in from
-        it to the first waypoint and the check of both (logged as check.json) — computed in a
-        worker thread while the loop goes on holding the hover (a stalled loop would trip the
-        stack's setpoint timeout).  None while it is computing; then True to fly it."""
-        if self._takeoff_plan is None:
-            x0 = vehicle_state(self.link)
-            box: dict = {}
-
-            def work() -> None:
-                box["result"] = self._gate_check(lead_in(self.mission, self.design, x0, disturbance_model=self.dm or False))
-
-            th = threading.Thread(target=work, name="lead-in check", daemon=True)
-            self._takeoff_plan = (x0, th, box)
-            th.start()
-            return None
-        x0, th, box = self._takeoff_plan
-        if th.is_alive():
-            return None
-        if "result" not in box:
-            raise LinkError("the check from the hover failed (see the traceback above)")
-        m, lead_s, rep = box["result"]
-        self.event("airborne", f"hovering at x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} m; lead-in {lead_s:.2f} s to the first waypoint; "
-                            f"check from here: {'FEASIBLE' if rep.feasible else 'INFEASIBLE'}")
-        if not self.opts.quiet:
-            print(format_check(rep), file=sys.stderr)
-        self.log.attachment("check.json", "application/json", json.dumps(rep.to_json()).encode())
-        if not rep.feasible and not self.opts.force:
-            self.event("refused", "the check from the hover says the mission is infeasible; holding")
-            self.check = rep
-            self.hold()
-            return False
-        self.mission, self.check, self.lead_in_s = m, rep, lead_s
-        self.exo = m.exosystem()
-        self.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(m).encode())
-        self.phases.limits = self.phase_limits()
-        return True
-
-    #: a reported attitude gain this far from the design's is warned about
-    GAIN_MISMATCH = 0.20
+        """At the take-off's steady hover: see :func:`.airborne.begin_mission`."""
+        return airborne.begin_mission(self, ms)
 
     def _compare_inner_loop(self) -> None:
-        """What the design assumes of the attitude loop next to what the vehicle reports
-        (ArduPilot ATC_ANG_*_P, PX4 MC_*_P); a warning beyond 20 % (and the way to identify it)."""
-        v = self.mission.vehicle
-        for fld, (value, names) in self.profile.reported_gains(self.link).items():
-            assumed = getattr(v, fld)
-            off = abs(value - assumed) / assumed
-            line = f"fly: the design assumes {fld} = {assumed:g}; the vehicle reports {names} = {value:g}"
-            if off > self.GAIN_MISMATCH:
-                self.event("warning", line[5:] + f" ({off:.0%} off): identify the vehicle (fly --identify, then gcs-regulator identify) "
-                                                "and fly with --vehicle FILE")
-            else:
-                self.say(line)
+        airborne.compare_inner_loop(self)
 
     def _wait_heartbeat(self):
         """The vehicle's first HEARTBEAT; with ``--sim`` the child is watched meanwhile, so its

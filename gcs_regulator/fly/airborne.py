@@ -1,0 +1,72 @@
+"""The flight's airborne start: the lead-in from the measured hover and its check, and the
+design's inner loop against what the vehicle reports — the steps of :class:`.session.Flight`
+between take-off and the mission clock."""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+
+from ..errors import LinkError
+from ..mission_file import mission_to_toml
+from ..report import format_check
+from ..retime import lead_in
+from .loop import vehicle_state
+
+#: a reported attitude gain this far from the design's is warned about
+GAIN_MISMATCH = 0.20
+
+
+def begin_mission(flight, ms: int) -> bool | None:
+    """At the take-off's steady hover: the start state measured in the air, the lead-in from
+    it to the first waypoint and the check of both (logged as check.json) — computed in a
+    worker thread while the loop goes on holding the hover (a stalled loop would trip the
+    stack's setpoint timeout).  None while it is computing; then True to fly it."""
+    if flight.takeoff_plan is None:
+        x0 = vehicle_state(flight.link)
+        box: dict = {}
+
+        def work() -> None:
+            box["result"] = flight.gate_check(lead_in(flight.mission, flight.design, x0, disturbance_model=flight.dm or False))
+
+        th = threading.Thread(target=work, name="lead-in check", daemon=True)
+        flight.takeoff_plan = (x0, th, box)
+        th.start()
+        return None
+    x0, th, box = flight.takeoff_plan
+    if th.is_alive():
+        return None
+    if "result" not in box:
+        raise LinkError("the check from the hover failed (see the traceback above)")
+    m, lead_s, rep = box["result"]
+    flight.event("airborne", f"hovering at x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} m; lead-in {lead_s:.2f} s to the first waypoint; "
+                        f"check from here: {'FEASIBLE' if rep.feasible else 'INFEASIBLE'}")
+    if not flight.opts.quiet:
+        print(format_check(rep), file=sys.stderr)
+    flight.log.attachment("check.json", "application/json", json.dumps(rep.to_json()).encode())
+    if not rep.feasible and not flight.opts.force:
+        flight.event("refused", "the check from the hover says the mission is infeasible; holding")
+        flight.check = rep
+        flight.hold()
+        return False
+    flight.mission, flight.check, flight.lead_in_s = m, rep, lead_s
+    flight.exo = m.exosystem()
+    flight.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(m).encode())
+    flight.phases.limits = flight.phase_limits()
+    return True
+
+
+def compare_inner_loop(flight) -> None:
+    """What the design assumes of the attitude loop next to what the vehicle reports
+    (ArduPilot ATC_ANG_*_P, PX4 MC_*_P); a warning beyond 20 % (and the way to identify it)."""
+    v = flight.mission.vehicle
+    for fld, (value, names) in flight.profile.reported_gains(flight.link).items():
+        assumed = getattr(v, fld)
+        off = abs(value - assumed) / assumed
+        line = f"fly: the design assumes {fld} = {assumed:g}; the vehicle reports {names} = {value:g}"
+        if off > GAIN_MISMATCH:
+            flight.event("warning", line[5:] + f" ({off:.0%} off): identify the vehicle (fly --identify, then gcs-regulator identify) "
+                                            "and fly with --vehicle FILE")
+        else:
+            flight.say(line)

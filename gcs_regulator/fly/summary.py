@@ -1,0 +1,49 @@
+"""What ``fly`` prints and logs at the end of a flight (``--json``: its keys)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass
+class FlightSummary:
+    """What ``fly`` prints at the end (``--json``: these keys); the metrics are
+    :class:`~gcs_regulator.metrics.FlightMetrics`, shared with ``replay``."""
+
+    completed: bool
+    reason: str
+    waypoint_errors_m: list
+    max_error_after_dwell_m: float
+    rms_error_after_dwell_m: float
+    loop_rate_hz: float
+    deadline_misses: int
+    telemetry_gaps: int
+    ticks: int
+    latency_p50_ms: float
+    latency_p99_ms: float
+    jitter_ms: float
+    arrival_s: float
+    log: str
+    autopilot: str
+    check_feasible: bool
+    dwell_exact_s: list = field(default_factory=list)
+    dwell_robust_s: list = field(default_factory=list)  # the check's verdict times (null: never settles)
+    refused: bool = False
+    log_error: str | None = None  # why the flight log is incomplete; None when whole
+    disturbance_model: bool = True
+    d_hat_final_m_s2: list = field(default_factory=list)  # the disturbance estimate at the end (NWU, m/s²)
+    setpoints: str = "attitude"
+    clipped_ticks: int = 0  # ticks whose setpoint was clipped to the tilt limit or the thrust range
+    started_on_ground: bool = False
+    takeoff_s: float | None = None  # arming → a steady hover (s of vehicle time); None for an air start
+    lead_in_s: float | None = None  # the lead-in from the measured hover to the first waypoint (s); None without one
+    foreign_datagrams: int = 0  # datagrams from other addresses than the vehicle's, ignored (udpin: the link is locked)
+    foreign_peers: int = 0
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        for k, v in d.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None
+        return d
