@@ -13,6 +13,7 @@ import sys
 from ..errors import InputError, LinkError, LinkTimeout
 from ..fly import FlyOptions, fly
 from ..link.mavlink import load_signing_key
+from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from ..report import format_flight, json_text
 from ..validate import check_output_file, check_url, join_negative_values
 from .common import add_disturbance_args, add_vehicle_arg, load_mission_args
@@ -55,6 +56,9 @@ def add_parser(sub) -> None:
     p.add_argument("--setpoints", choices=("attitude", "position"), default="attitude",
                    help="attitude: the regulator's SET_ATTITUDE_TARGET (default); position: the baseline, the autopilot's own position "
                         "controller fed the exosystem's p, v, a as SET_POSITION_TARGET_LOCAL_NED")
+    p.add_argument("--live", nargs="?", const=f"{DEFAULT_HOST}:{DEFAULT_PORT}", metavar="HOST:PORT",
+                   help=f"serve the flight live to Foxglove (WebSocket, default {DEFAULT_HOST}:{DEFAULT_PORT}; port 0: a free one): "
+                        "the log's topics plus the reference, the trail and the dwell countdown")
     add_disturbance_args(p, "fly", box=False)
     p.set_defaults(func=run)
 
@@ -106,7 +110,8 @@ def run(args) -> int:
                       set_params=args.set_params, hover_s=args.hover, telemetry_timeout_s=args.telemetry_timeout, max_error_m=args.max_error,
                       sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
                       sim_extra=tuple(shlex.split(args.sim_args)), disturbance_model=not args.no_disturbance_model,
-                      setpoints=args.setpoints, sim_start=args.sim_start, heartbeat_timeout_s=args.heartbeat_timeout, identify=args.identify)
+                      setpoints=args.setpoints, sim_start=args.sim_start, heartbeat_timeout_s=args.heartbeat_timeout, identify=args.identify,
+                      live=parse_address(args.live) if args.live else None)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)

@@ -8,6 +8,7 @@ from dataclasses import asdict
 
 from .. import replay
 from ..errors import InputError, LogError
+from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from ..log.repair import repair
 from ..plots import replay_figures
 from ..report import format_reanalysis, format_replay, json_text
@@ -22,7 +23,10 @@ def add_parser(sub) -> None:
     p.add_argument("--reanalyse", action="store_true", help="re-run check and simulation from the log's start state with another design")
     add_design_args(p, defaults=False)
     p.add_argument("--stream", metavar="URL", help="re-send the vehicle's recorded packets to URL (e.g. udpout:127.0.0.1:14550)")
-    p.add_argument("--speed", type=float, default=1.0, help="with --stream: replay speed factor")
+    p.add_argument("--live", nargs="?", const=f"{DEFAULT_HOST}:{DEFAULT_PORT}", metavar="HOST:PORT",
+                   help=f"serve the log to Foxglove (WebSocket, default {DEFAULT_HOST}:{DEFAULT_PORT}): it plays, at --speed, once a "
+                        "client subscribes; play, pause and seek from Foxglove's playback bar")
+    p.add_argument("--speed", type=float, default=1.0, help="with --stream or --live: replay speed factor")
     p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
     p.add_argument("--repair", metavar="OUT", help="write every whole record of a log cut short (a killed fly) into OUT, a complete "
                                                   "indexed MCAP every reader opens, and stop")
@@ -50,8 +54,14 @@ def run(args) -> int:
     if args.export and args.export[0] not in ("csv", "tlog"):
         raise InputError(f"--export: unknown format {args.export[0]!r} (csv or tlog)")
     poles = poles_arg(args)
+    live = parse_address(args.live) if args.live else None
     if args.repair:
         return _repair(args)
+    if live is not None:  # any complete MCAP, ours or not (foxglove-sdk is loaded only for this)
+        from ..replay.live import serve
+
+        serve(args.log, *live, speed=args.speed, say=lambda s: print(s, file=sys.stderr, flush=True))
+        return 0
     log = replay.load(args.log, keep_ticks=bool(args.plot or args.reanalyse))
     warn = log.status.warning()
     if warn:

@@ -26,6 +26,7 @@ from ..link import profiles
 from ..link.gcs import GroundLink
 from ..link.mavlink import local_port, mavlink
 from ..log import schemas
+from ..log.live import start_live
 from ..log.writer import FlightLogWriter
 from ..metrics import TickArrays, flight_metrics, new_columns
 from ..mission_file import mission_to_toml
@@ -68,6 +69,7 @@ class FlyOptions:
     setpoints: str = "attitude"  # "attitude": the regulator; "position": the autopilot's own position control fed p, v, a (the baseline)
     identify: bool = False  # fly the identification manoeuvre (identify.excitation) in hover at the first waypoint instead of the mission
     sim_start: str = "ground"  # with --sim: "ground" (at home, as a real flight) or "air" (the mission's start state: reproduction runs)
+    live: tuple[str, int] | None = None  # (host, port): serve the flight live to Foxglove (log.live); port 0 = a free one
 
 
 def default_log_path(mission_name: str) -> str:
@@ -95,6 +97,7 @@ class Flight:
         self.exo = self.mission.exosystem()
         self.proc = None
         self.log = None
+        self.live = None
         self.link = None
         self.profile = None
         self.phases = None
@@ -113,7 +116,10 @@ class Flight:
     def open(self) -> None:
         """Open the log and the link; with ``--sim`` start the built-in vehicle."""
         path = self.opts.log_path or default_log_path(self.mission.name)
-        self.log = FlightLogWriter(path)
+        if self.opts.live is not None:
+            self.live = start_live(*self.opts.live)
+            self.say(f"fly: live view on {self.live.url} (Foxglove: Open connection -> Foxglove WebSocket; layout docs/foxglove/layout.json)")
+        self.log = FlightLogWriter(path, live=self.live)
         url = "udpin:127.0.0.1:0" if self.opts.sim else self.opts.connect
         self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
         self.link.start_heartbeat()  # 1 Hz from connect to close, whatever the flight is doing
@@ -327,7 +333,7 @@ class Flight:
             dwell_robust_s=[finite_or_none(s.dwell_time_robust_s) for s in self.check.segments] if self.check else [],
             setpoints=self.opts.setpoints, clipped_ticks=self.clipped_ticks, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
             started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None,
-            lead_in_s=self.lead_in_s,
+            lead_in_s=self.lead_in_s, live_url=self.live.url if self.live else None, live_error=self.log.live_error if self.log else None,
             foreign_datagrams=self.link.peer_lock.foreign_datagrams if self.link else 0, foreign_peers=self.link.peer_lock.foreign_peers if self.link else 0)
 
     def close(self, summary: FlightSummary | None = None) -> None:
@@ -344,6 +350,8 @@ class Flight:
         finally:
             if self.link is not None:
                 self.link.close()
+            if self.live is not None:
+                self.live.close()
             stop_process(self.proc)
 
 

@@ -40,6 +40,8 @@ class FlightSummary:
     lead_in_s: float | None = None  # the lead-in from the measured hover to the first waypoint (s); None without one
     foreign_datagrams: int = 0  # datagrams from other addresses than the vehicle's, ignored (udpin: the link is locked)
     foreign_peers: int = 0
+    live_url: str | None = None  # fly --live: the Foxglove WebSocket the flight was served on
+    live_error: str | None = None  # why the live view stopped early (the flight and its log went on)
 
     def to_json(self) -> dict:
         d = asdict(self)

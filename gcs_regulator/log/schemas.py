@@ -94,6 +94,11 @@ def mavlink_schema(msg) -> dict:
     return {"title": f"mavlink.{msg.get_type()}", "type": "object", "properties": props}
 
 
+def stamp(t_ns: int) -> dict:
+    """A Foxglove ``time`` from nanoseconds."""
+    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+
 def encode(obj) -> bytes:
     """JSON bytes (orjson: numpy arrays and scalars serialise natively)."""
     import orjson

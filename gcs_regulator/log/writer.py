@@ -26,7 +26,7 @@ class FlightLogWriter:
     """The flight log: a background thread writes every record to one MCAP file (zstd chunks
     closed about every ``flush_period_s``, so a killed process loses at most that much)."""
 
-    def __init__(self, path: str, flush_period_s: float = 1.0, clock=time.monotonic) -> None:
+    def __init__(self, path: str, flush_period_s: float = 1.0, clock=time.monotonic, live=None) -> None:
         self.path = path
         self.flush_period_s = flush_period_s
         self.clock = clock  # the flush schedule's time source (a test passes a simulated one)
@@ -38,6 +38,8 @@ class FlightLogWriter:
         self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
         self._closed = False
         self.error: BaseException | None = None
+        self.live = live  # a :class:`~gcs_regulator.log.live.LiveServer` fed the same records, or None
+        self.live_error: str | None = None
         self.counts: dict[str, int] = {}
         self._thread.start()
 
@@ -67,7 +69,7 @@ class FlightLogWriter:
     def path_poses(self, points_nwu, t_ns: int | None = None) -> None:
         """The planned path as foxglove.PosesInFrame (frame ``nwu``)."""
         t = t_ns or time.time_ns()
-        rec = {"timestamp": _stamp(t), "frame_id": "nwu",
+        rec = {"timestamp": schemas.stamp(t), "frame_id": "nwu",
                "poses": [{"position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}} for p in points_nwu]}
         self._q.put(("json", "/mission/path", schemas.FOXGLOVE_POSES_IN_FRAME, rec, t))
 
@@ -109,8 +111,19 @@ class FlightLogWriter:
 
     def _write(self, topic: str, schema: dict, record: dict, t_ns: int) -> None:
         cid = self._channel(topic, schema)
-        self._w.add_message(channel_id=cid, log_time=t_ns, publish_time=t_ns, data=schemas.encode(record))
+        data = schemas.encode(record)
+        self._w.add_message(channel_id=cid, log_time=t_ns, publish_time=t_ns, data=data)
         self.counts[topic] = self.counts.get(topic, 0) + 1
+        if self.live is not None:
+            self._live(self.live.publish, topic, schema, data, t_ns, record)
+
+    def _live(self, fn, *args) -> None:
+        """A live-view failure ends the live view, never the log."""
+        try:
+            fn(*args)
+        except Exception as exc:  # noqa: BLE001 - whatever the SDK raises, the log goes on
+            self.live_error = f"live view stopped: {type(exc).__name__}: {exc}"
+            self.live = None
 
     def _run(self) -> None:
         last_flush = self.clock()
@@ -153,7 +166,7 @@ class FlightLogWriter:
             from ..frames import euler_to_quaternion
 
             q = euler_to_quaternion(float(x[6]), float(x[8]), float(x[10]))
-            rec = {"timestamp": _stamp(t), "frame_id": "nwu",
+            rec = {"timestamp": schemas.stamp(t), "frame_id": "nwu",
                    "pose": {"position": {"x": float(x[0]), "y": float(x[2]), "z": float(x[4])}, "orientation": {"w": q[0], "x": q[1], "y": q[2], "z": q[3]}}}
             self._write("/vehicle/pose", schemas.FOXGLOVE_POSE_IN_FRAME, rec, t)
         elif kind == "meta":
@@ -161,7 +174,6 @@ class FlightLogWriter:
         elif kind == "attach":
             _, name, media, data, t = item
             self._w.add_attachment(create_time=t, log_time=t, name=name, media_type=media, data=data)
+            if self.live is not None:
+                self._live(self.live.attachment, name, data)
 
-
-def _stamp(t_ns: int) -> dict:
-    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
