@@ -115,6 +115,7 @@ class CheckReport:
         """The ``check --json`` object (keys fixed by the check issue)."""
         return {
             "mission": self.mission.name,
+            "source": self.mission.geo.kind if self.mission.geo is not None else "toml",
             "feasible": self.feasible,
             "alpha": self.alpha,
             "design": {"plant": self.design.plant.name, "gain": self.design.gain},
@@ -146,6 +147,7 @@ class CheckReport:
                     "min_height_flown_m": s.min_height_flown_m,
                     "within_limits": s.within_limits,
                     "limit_violations": list(s.limit_violations),
+                    **({"lat_lon_alt": list(self.mission.lat_lon_alt(s.index))} if self.mission.geo is not None else {}),
                 }
                 for s in self.segments
             ],

@@ -10,6 +10,7 @@ import numpy as np
 from .disturbance import DEFAULT_BANDWIDTH_RAD_S, DEFAULT_BOX_M_S2
 from .exosystem import HybridExosystem
 from .bezier import Segment, build_segments, exosystem_for
+from .geodesy import nwu_to_geodetic
 from .vehicle import Vehicle
 
 
@@ -24,6 +25,20 @@ class DesignChoice:
     disturbance_m_s2: tuple[float, float, float] = DEFAULT_BOX_M_S2
     #: the disturbance observer's bandwidth Λ per axis (rad/s)
     estimator_bandwidth_rad_s: tuple[float, float, float] = DEFAULT_BANDWIDTH_RAD_S
+
+
+@dataclass(frozen=True)
+class GeoReference:
+    """Where a geodetic mission (a QGroundControl plan, or ``lat_lon_alt`` waypoints) is on
+    the earth: the mission frame's origin is ``home_lat_lon_alt`` (deg, deg, m AMSL); heights
+    are metres above home along each point's vertical (as the autopilots' local frames)."""
+
+    home_lat_lon_alt: tuple[float, float, float]
+    kind: str = "toml"  # "qgc-plan" or "toml"
+    #: a plan: the index in ``mission.items`` of the item each waypoint comes from
+    item_of_waypoint: tuple[int, ...] = ()
+    #: a plan: the original ``.plan`` JSON, whose other fields a written plan keeps
+    document: str = ""
 
 
 @dataclass(frozen=True)
@@ -52,6 +67,10 @@ class Mission:
     origin_m: np.ndarray | None = None
     #: the lowest height above the ground the planned and the predicted flown path may reach (m)
     min_clearance_m: float = 1.0
+    #: a geodetic mission's place on the earth (None: a mission in metres from home)
+    geo: GeoReference | None = None
+    #: the mission ends by landing (a plan's NAV_LAND or RETURN_TO_LAUNCH): ``fly`` lands after the final hover
+    land_at_end: bool = False
 
     @property
     def n_segments(self) -> int:
@@ -84,6 +103,14 @@ class Mission:
             start[[0, 2, 4]] += o
         cons = tuple({k: np.asarray(v, float) + o for k, v in c.items()} for c in self.construction)
         return dataclasses.replace(self, waypoints_m=np.asarray(self.waypoints_m, float) + o, start_state=start, construction=cons, origin_m=None)
+
+    def lat_lon_alt(self, k: int) -> tuple[float, float, float] | None:
+        """Waypoint ``k`` as (lat deg, lon deg, m above home) for a geodetic mission, else None."""
+        if self.geo is None:
+            return None
+        p = np.asarray(self.waypoints_m[k], float)
+        lat, lon, _ = nwu_to_geodetic([p[0], p[1], 0.0], self.geo.home_lat_lon_alt)
+        return (float(lat), float(lon), float(p[2]))
 
     def start_or_first_waypoint(self) -> np.ndarray:
         """The mission's start state, or hovering at the first waypoint when it has none."""

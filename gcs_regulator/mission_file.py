@@ -15,12 +15,13 @@ import numpy as np
 from .disturbance import DEFAULT_BANDWIDTH_RAD_S, DEFAULT_BOX_M_S2
 from .errors import InputError
 from .frames import ned_to_nwu
-from .mission import DesignChoice, Mission
+from .geodesy import check_lat_lon, geodetic_position
+from .mission import DesignChoice, GeoReference, Mission
 from .validate import finite_vector
 from .vehicle import Vehicle, vehicle_from_table
 
 _MISSION_KEYS = {"name", "frame", "closed", "continuity", "permissible_error_m", "yaw_rad", "start_state", "start_yaw_rad", "origin_m",
-                 "min_clearance_m"}
+                 "min_clearance_m", "home_lat_lon_alt", "altitude"}
 _DESIGN_KEYS = {"plant", "gain", "poles", "disturbance_m_s2", "estimator_bandwidth_rad_s"}
 _TOP = {"mission", "design", "vehicle", "waypoints", "segments"}
 
@@ -88,6 +89,14 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
     if clearance < 0:
         raise InputError(f"{source}: [mission] min_clearance_m: must be >= 0, got {clearance!r}")
 
+    home = None
+    if "home_lat_lon_alt" in m:
+        home = tuple(finite_vector(m["home_lat_lon_alt"], 3, f"{source}: [mission] home_lat_lon_alt"))
+        check_lat_lon(home[0], home[1], f"{source}: [mission] home_lat_lon_alt")
+    altitude = m.get("altitude", "relative")
+    if altitude not in ("relative", "amsl"):
+        raise InputError(f"{source}: [mission] altitude: must be 'relative' (to home) or 'amsl', got {altitude!r}")
+
     wps = data.get("waypoints")
     if not isinstance(wps, list) or len(wps) < 2:
         raise InputError(f"{source}: [[waypoints]]: a mission needs at least 2 waypoints, got {0 if not isinstance(wps, list) else len(wps)}")
@@ -96,13 +105,20 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         where = f"{source}: waypoints[{i}]"
         if not isinstance(wp, dict):
             raise InputError(f"{where}: must be a table")
-        _unknown(wp, {"position_m", "time_s"}, where)
-        if "position_m" not in wp:
-            raise InputError(f"{where}: missing position_m")
+        _unknown(wp, {"position_m", "lat_lon_alt", "time_s"}, where)
+        if ("position_m" in wp) == ("lat_lon_alt" in wp):
+            raise InputError(f"{where}: give one of position_m (m from home) and lat_lon_alt ([lat_deg, lon_deg, alt_m])")
         if "time_s" not in wp:
             raise InputError(f"{where}: missing time_s")
-        p = finite_vector(wp["position_m"], 3, f"{where}.position_m")
-        pos.append(ned_to_nwu(p) if frame == "ned" else np.array(p))
+        if "lat_lon_alt" in wp:
+            if home is None:
+                raise InputError(f"{where}.lat_lon_alt: needs [mission] home_lat_lon_alt = [lat_deg, lon_deg, alt_m AMSL], the frame's origin")
+            lat, lon, alt = finite_vector(wp["lat_lon_alt"], 3, f"{where}.lat_lon_alt")
+            check_lat_lon(lat, lon, f"{where}.lat_lon_alt")
+            pos.append(geodetic_position(lat, lon, alt - home[2] if altitude == "amsl" else alt, home, f"{where}.lat_lon_alt"))
+        else:
+            p = finite_vector(wp["position_m"], 3, f"{where}.position_m")
+            pos.append(ned_to_nwu(p) if frame == "ned" else np.array(p))
         times.append(_number(wp["time_s"], f"{where}.time_s"))
     for i in range(1, len(times)):
         if times[i] <= times[i - 1]:
@@ -184,6 +200,7 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         design=DesignChoice(plant, gain, poles, box, bandwidth),
         vehicle=vehicle,
         source=source,
+        geo=GeoReference(home_lat_lon_alt=home, kind="toml") if home is not None else None,
     )
 
 

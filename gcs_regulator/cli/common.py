@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
 from ..design import design
 from ..mission import start_state_from
 from ..mission_file import load_mission, load_vehicle_file
+from ..errors import InputError
 from ..plants import make_plant
+from ..qgc_plan import load_plan
 from ..validate import parse_floats
 
 
@@ -60,14 +63,30 @@ def add_vehicle_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file with a [vehicle] table (a mission's own [vehicle] keys still override it)")
 
 
+def add_plan_args(p: argparse.ArgumentParser) -> None:
+    """What a QGroundControl ``.plan`` mission needs beyond the file: its speed, and whether
+    items the regulator cannot fly may be skipped."""
+    p.add_argument("--speed", type=float, metavar="M/S",
+                   help="a .plan mission: time its segments at this speed (default: the plan's hoverSpeed, else cruiseSpeed, else 5 m/s)")
+    p.add_argument("--skip-unsupported", action="store_true",
+                   help="a .plan mission: skip items the regulator cannot fly (surveys, other DO_ commands) with a warning instead of refusing")
+
+
 def load_mission_args(args):
-    """The mission of ``args.mission`` over the vehicle of ``--vehicle`` (when given)."""
+    """The mission of ``args.mission`` (TOML, or a QGroundControl ``.plan``) over the vehicle of ``--vehicle`` (when given)."""
     base = load_vehicle_file(args.vehicle) if getattr(args, "vehicle", None) else None
+    if args.mission.lower().endswith(".plan"):
+        speed = getattr(args, "speed", None)
+        if speed is not None and not (speed > 0 and np.isfinite(speed)):
+            raise InputError(f"--speed: must be > 0 m/s, got {speed:g}")
+        return load_plan(args.mission, base, speed, getattr(args, "skip_unsupported", False),
+                         warn=lambda s: print(f"gcs-regulator: warning: {s}", file=sys.stderr))
     return load_mission(args.mission, base)
 
 
 def add_mission_args(p: argparse.ArgumentParser, start_help: str) -> None:
     """The mission file, ``--vehicle`` and ``--start`` of the commands that analyse a mission."""
-    p.add_argument("mission", help="mission TOML file")
+    p.add_argument("mission", help="mission TOML file or QGroundControl .plan")
     add_vehicle_arg(p)
+    add_plan_args(p)
     p.add_argument("--start", help=start_help)

@@ -16,7 +16,7 @@ from ..link.mavlink import load_signing_key
 from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from ..report import format_flight, json_text
 from ..validate import check_output_file, check_url, join_negative_values
-from .common import add_disturbance_args, add_vehicle_arg, load_mission_args
+from .common import add_disturbance_args, add_plan_args, add_vehicle_arg, load_mission_args
 
 EXIT_LOG_INCOMPLETE = 4
 
@@ -24,8 +24,9 @@ EXIT_LOG_INCOMPLETE = 4
 def add_parser(sub) -> None:
     p = sub.add_parser("fly", help="fly a mission over MAVLink under the regulator, logging everything to MCAP",
                        epilog="exit codes: 0 completed, 1 refused by the check, 2 bad input, 3 not completed, 4 completed but the log is incomplete")
-    p.add_argument("mission", help="mission TOML file")
+    p.add_argument("mission", help="mission TOML file or QGroundControl .plan")
     add_vehicle_arg(p)
+    add_plan_args(p)
     p.add_argument("--connect", metavar="URL", help="pymavlink connection string, e.g. udpin:0.0.0.0:14550 (SITL sends there)")
     p.add_argument("--sim", action="store_true", help="start the built-in vehicle on a free loopback port and fly it")
     p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), help="autopilot profile (default: from the heartbeat)")

@@ -6,6 +6,7 @@ import dataclasses
 
 from ..errors import InputError
 from ..mission_file import mission_to_toml
+from ..qgc_plan import write_plan
 from ..report import format_plan, json_text, plan_comments
 from ..retime import retime
 from ..validate import check_output_file
@@ -17,7 +18,8 @@ def add_parser(sub) -> None:
     add_mission_args(p, "start state x,y,z[,yaw] (model frame) or 12 states; default: the mission's")
     p.add_argument("--lead-in", action="store_true", help="prepend a segment from the start state to the first waypoint")
     p.add_argument("--margin", type=float, default=0.10, help="dwell-time margin (default 0.10 = 10 %%)")
-    p.add_argument("-o", "--output", metavar="OUT.toml", help="write the retimed mission file")
+    p.add_argument("-o", "--output", metavar="OUT.toml|OUT.plan",
+                   help="write the retimed mission: a mission file, or (for a .plan mission) a QGroundControl plan keeping every item")
     add_design_args(p, defaults=False)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
@@ -25,16 +27,24 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     mission = load_mission_args(args)
+    as_plan = bool(args.output) and args.output.lower().endswith(".plan")
     if args.output:
         check_output_file(args.output, "--output")  # before the seconds of work, not after
+    if as_plan and (mission.geo is None or mission.geo.kind != "qgc-plan"):
+        raise InputError(f"--output {args.output}: a .plan is written only for a mission read from a .plan (write a .toml)")
+    if as_plan and args.lead_in:
+        raise InputError(f"--output {args.output}: --lead-in adds a waypoint no item of the plan holds; write a .toml")
     if not (0.0 <= args.margin < 10.0):
         raise InputError(f"--margin: must be in [0, 10), got {args.margin:g}")
     start = parse_start(args.start) if args.start else mission.start_or_first_waypoint()
     r = retime(mission, mission_design(mission, args), start, margin=args.margin, lead_in=args.lead_in, rate_hz=50.0)
     if r.feasible and args.output:
         m = dataclasses.replace(r.mission, start_state=start)
-        with open(args.output, "w") as fh:
-            fh.write(mission_to_toml(m, plan_comments(r, args.mission, args.margin)))
+        if as_plan:
+            write_plan(m, args.output)
+        else:
+            with open(args.output, "w") as fh:
+                fh.write(mission_to_toml(m, plan_comments(r, args.mission, args.margin)))
     if args.json:
         out = r.to_json()
         out["output"] = args.output if r.feasible else None

@@ -14,13 +14,14 @@ from ..report import format_sweep, json_text
 from ..robustness import SweepSpec
 from ..sweep import run_sweep, write_results
 from ..validate import check_output_file
-from .common import add_disturbance_args, add_vehicle_arg, load_mission_args
+from .common import add_disturbance_args, add_plan_args, add_vehicle_arg, load_mission_args
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("sweep", help="P(success) of a mission over vehicle and world uncertainty (Monte-Carlo, local or Dask)")
-    p.add_argument("mission", help="mission TOML file")
+    p.add_argument("mission", help="mission TOML file or QGroundControl .plan")
     add_vehicle_arg(p)
+    add_plan_args(p)
     p.add_argument("--samples", type=int, default=200, help="number of samples")
     p.add_argument("--seed", type=int, default=0, help="seed: sample i is a function of (seed, i) only, on every engine")
     p.add_argument("--spec", metavar="SPEC.toml", help="uncertainty spec ([parameters], [simulation]; default: robustness.DEFAULT_SPEC, README)")
