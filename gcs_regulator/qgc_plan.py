@@ -313,3 +313,61 @@ def with_home(mission: Mission, vehicle_home_lat_lon_alt, home_local_nwu, max_di
     off = geodetic_to_nwu(geo.home_lat_lon_alt[0], geo.home_lat_lon_alt[1], vehicle_home_lat_lon_alt[2], vehicle_home_lat_lon_alt)
     origin = np.asarray(home_local_nwu, float) + np.array([off[0], off[1], 0.0])
     return replace(mission, origin_m=origin)
+
+
+def classify(items: list[PlanItem]) -> list[tuple[int, PlanItem | None, str]]:
+    """Items from a vehicle, marked flyable or not as :func:`plan_items` marks a plan's."""
+    out = []
+    for i, it in enumerate(items):
+        name = CMD_NAMES.get(it.command)
+        positioned = it.command in (CMD_WAYPOINT, CMD_TAKEOFF, CMD_LAND)
+        if name is None:
+            out.append((i, None, f"MAV_CMD {it.command}"))
+        elif positioned and it.frame not in FRAME_AMSL + FRAME_RELATIVE:
+            out.append((i, None, f"{name} in frame {it.frame} (only relative 3/6 and AMSL 0/5)"))
+        else:
+            out.append((i, it, name))
+    return out
+
+
+def simple_items(doc: dict, source: str) -> list[PlanItem]:
+    """A plan's items as they go to a vehicle: SimpleItems only (a survey or other complex item
+    is expanded by QGroundControl itself when it uploads; refused here)."""
+    out = []
+    for i, it in enumerate(doc["mission"].get("items") or []):
+        if not isinstance(it, dict) or it.get("type") != "SimpleItem":
+            kind = it.get("complexItemType", it.get("type")) if isinstance(it, dict) else type(it).__name__
+            raise InputError(f"{source}: mission.items[{i}]: a {kind} item: only SimpleItems can be uploaded (QGroundControl expands complex items)")
+        p = it.get("params")
+        if not isinstance(p, list) or len(p) != 7:
+            raise InputError(f"{source}: mission.items[{i}].params: must be 7 numbers, got {p!r}")
+        vals = []
+        for k, v in enumerate(p):
+            if v is None:
+                v = float("nan")  # QGroundControl's null: MAVLink's NaN, "unchanged"
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise InputError(f"{source}: mission.items[{i}].params[{k}]: must be a number or null, got {v!r}")
+            vals.append(float(v))
+        for k in (4, 5):
+            if not math.isfinite(vals[k]):
+                vals[k] = 0.0
+        if not all(math.isfinite(v) for v in vals[4:]):
+            raise InputError(f"{source}: mission.items[{i}].params[4..6]: coordinates must be finite, got {p[4:]!r}")
+        out.append(PlanItem(int(it.get("command", 0)), int(it.get("frame", 3)), tuple(vals[:4]), vals[4], vals[5], vals[6],
+                            int(bool(it.get("autoContinue", True)))))
+    return out
+
+
+def plan_from_items(items: list[PlanItem], home_lat_lon_alt) -> dict:
+    """Mission items (e.g. downloaded from a vehicle) as a QGroundControl plan document."""
+    def num(v):
+        return None if not math.isfinite(v) else (int(v) if float(v).is_integer() and abs(v) < 2**53 else float(v))
+
+    out = []
+    for k, it in enumerate(items, start=1):
+        out.append({"type": "SimpleItem", "command": it.command, "frame": it.frame, "autoContinue": bool(it.autocontinue), "doJumpId": k,
+                    "params": [num(v) for v in it.params] + [it.lat_deg, it.lon_deg, it.alt_m]})
+    return {"fileType": "Plan", "groundStation": "gcs_regulator", "version": 1,
+            "geoFence": {"circles": [], "polygons": [], "version": 2}, "rallyPoints": {"points": [], "version": 2},
+            "mission": {"cruiseSpeed": 15, "firmwareType": 0, "hoverSpeed": DEFAULT_SPEED_M_S, "plannedHomePosition": [float(v) for v in home_lat_lon_alt],
+                        "vehicleType": 2, "version": 2, "items": out}}

@@ -32,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wind", default="0,0,0", help="constant wind force x,y,z in N (model frame)")
     p.add_argument("--hover-param-error", type=float, default=0.0, metavar="F",
                    help="the hover-thrust parameter (MOT_THST_HOVER, MPC_THR_HOVER, HOVER_THR) reports (1+F) x the truth (default 0)")
+    p.add_argument("--home", metavar="LAT,LON,ALT", help="home (deg, deg, m AMSL) of GLOBAL_POSITION_INT and HOME_POSITION "
+                   "(default the ArduPilot SITL's, -35.363261,149.165230,584)")
     p.add_argument("--noise", type=float, default=0.0, help="position noise std (m); attitude noise is noise/10 rad")
     p.add_argument("--vehicle", help="vehicle TOML file with a [vehicle] table")
     p.add_argument("--gcs-timeout", type=float, metavar="S",
@@ -58,7 +60,13 @@ def config_from_args(args):
         raise InputError(f"--gcs-timeout: must be > 0 s, got {args.gcs_timeout:g}")
     start = parse_floats(args.start, "--start", (3, 4))
     wind = parse_floats(args.wind, "--wind", (3,))
-    return SimConfig(
+    home = {}
+    if args.home:
+        lat, lon, alt = parse_floats(args.home, "--home", (3,))
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+            raise InputError(f"--home: latitude within [-90, 90] and longitude within [-180, 180], got {args.home!r}")
+        home = {"home_lat_deg": lat, "home_lon_deg": lon, "home_alt_m": alt}
+    return SimConfig(**home,
         url=url,
         speed=args.speed,
         seed=args.seed,

@@ -26,6 +26,7 @@ from gcs_regulator.link.mavlink import mavlink
 
 from . import autopilot
 from .commands import carry_out, gcs_loss_timer
+from .missions import MissionServer
 from .config import SimConfig
 from .personalities import make_personality
 from .params import apply_params, param_set
@@ -49,6 +50,7 @@ class SimVehicle:
         self.physics = Physics(config.vehicle, config.start_nwu, config.ground_z_m, config.physics_hz, config.wind_force_n)
         self.wire = Wire(config, self.counters, self.rng)
         self.conn = self.wire.conn
+        self.missions = MissionServer(self)  # the mission protocol's lists (sim.missions)
         syaw = float(self.physics.x[10])
         self.armed = False
         self.armed_t = 0.0  # vehicle time of the last arming (the face's spool-up counts from it)
@@ -195,6 +197,7 @@ class SimVehicle:
 
     def _timers(self) -> None:
         gcs_loss_timer(self)
+        self.missions.tick()
         beh = self.personality.behaviour(self.mode)
         if beh == "offboard" and not self.setpoint_lost and self.t - self.last_target_t > self.personality.setpoint_timeout_s():
             self.counters["failsafe"] += 1
@@ -228,6 +231,8 @@ class SimVehicle:
             self.counters["bad_data"] += 1
             return
         self.counters["rx_" + kind] += 1
+        if kind.startswith("MISSION_") and self.missions.handle(msg):  # NaN params are MAVLink's "unchanged" in items
+            return
         h = getattr(self, "on_" + kind, None)
         if h is None:
             self.counters["ignored"] += 1

@@ -12,6 +12,7 @@ from ..validate import parse_floats
 from .common import (
     add_design_args,
     add_disturbance_args,
+    add_from_vehicle_args,
     add_mission_args,
     load_mission_args,
     mission_design,
@@ -22,6 +23,7 @@ from .common import (
 def add_parser(sub) -> None:
     p = sub.add_parser("check", help="pre-flight dwell-time check of a mission (exit 0 feasible, 1 infeasible, 2 bad input)")
     add_mission_args(p, "start state x,y,z[,yaw] in the model frame (NWU, m, rad), or all 12 states")
+    add_from_vehicle_args(p, connect=True)
     add_design_args(p, defaults=False)
     add_disturbance_args(p, "check", box=True)
     p.add_argument("--nonlinear", action="store_true",

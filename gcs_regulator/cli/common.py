@@ -12,7 +12,8 @@ from ..mission import start_state_from
 from ..mission_file import load_mission, load_vehicle_file
 from ..errors import InputError
 from ..plants import make_plant
-from ..qgc_plan import load_plan
+from ..qgc_plan import DEFAULT_SPEED_M_S, load_plan
+from ..validate import check_url
 from ..validate import parse_floats
 
 
@@ -73,20 +74,62 @@ def add_plan_args(p: argparse.ArgumentParser) -> None:
 
 
 def load_mission_args(args):
-    """The mission of ``args.mission`` (TOML, or a QGroundControl ``.plan``) over the vehicle of ``--vehicle`` (when given)."""
+    """The mission of ``args.mission`` (TOML, or a QGroundControl ``.plan``), or with
+    ``--from-vehicle`` the one stored on the vehicle at ``--connect``, over the vehicle of
+    ``--vehicle`` (when given)."""
     base = load_vehicle_file(args.vehicle) if getattr(args, "vehicle", None) else None
+    speed = getattr(args, "speed", None)
+    if speed is not None and not (speed > 0 and np.isfinite(speed)):
+        raise InputError(f"--speed: must be > 0 m/s, got {speed:g}")
+    if getattr(args, "from_vehicle", False):
+        return mission_from_vehicle(args, base, speed)
+    if not args.mission:
+        raise InputError("name the mission: a mission TOML file or a QGroundControl .plan (or --from-vehicle --connect URL)")
     if args.mission.lower().endswith(".plan"):
-        speed = getattr(args, "speed", None)
-        if speed is not None and not (speed > 0 and np.isfinite(speed)):
-            raise InputError(f"--speed: must be > 0 m/s, got {speed:g}")
         return load_plan(args.mission, base, speed, getattr(args, "skip_unsupported", False),
                          warn=lambda s: print(f"gcs-regulator: warning: {s}", file=sys.stderr))
     return load_mission(args.mission, base)
 
 
+def add_from_vehicle_args(p: argparse.ArgumentParser, connect: bool) -> None:
+    p.add_argument("--from-vehicle", action="store_true",
+                   help="the mission stored on the vehicle (downloaded with the MAVLink mission protocol from --connect), placed about its home")
+    if connect:
+        p.add_argument("--connect", metavar="URL", help="with --from-vehicle: the vehicle's pymavlink connection string")
+    p.add_argument("--max-home-distance", type=float, default=100.0, metavar="M",
+                   help="a geodetic mission (.plan, lat_lon_alt): refuse it when its home is farther than this from the vehicle's (default 100 m)")
+
+
+def mission_from_vehicle(args, base, speed):
+    """``--from-vehicle``: download the vehicle's mission (one short connection) as a mission about its home."""
+    from ..errors import LinkError, LinkTimeout
+    from ..link import missions
+    from .mission import connect_vehicle
+
+    if args.mission:
+        raise InputError(f"--from-vehicle: the mission comes from the vehicle; drop {args.mission!r}")
+    if not getattr(args, "connect", None):
+        raise InputError("--from-vehicle: say where the vehicle is: --connect URL")
+    check_url(args.connect, "--connect")
+    try:
+        link = connect_vehicle(args.connect, getattr(args, "signing_key", None))
+    except (LinkError, LinkTimeout) as exc:
+        raise LinkError(f"--from-vehicle: {exc}") from None
+    try:
+        m = missions.vehicle_mission(link, speed or DEFAULT_SPEED_M_S, getattr(args, "skip_unsupported", False), base,
+                                     say=lambda s: print(s, file=sys.stderr), warn=lambda s: print(f"gcs-regulator: warning: {s}", file=sys.stderr))
+    finally:
+        link.close()
+    try:
+        m.segments()
+    except InputError as exc:
+        raise InputError(f"{m.source}: {exc}") from None
+    return m
+
+
 def add_mission_args(p: argparse.ArgumentParser, start_help: str) -> None:
     """The mission file, ``--vehicle`` and ``--start`` of the commands that analyse a mission."""
-    p.add_argument("mission", help="mission TOML file or QGroundControl .plan")
+    p.add_argument("mission", nargs="?", help="mission TOML file or QGroundControl .plan")
     add_vehicle_arg(p)
     add_plan_args(p)
     p.add_argument("--start", help=start_help)

@@ -16,7 +16,7 @@ from ..link.mavlink import load_signing_key
 from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from ..report import format_flight, json_text
 from ..validate import check_output_file, check_url, join_negative_values
-from .common import add_disturbance_args, add_plan_args, add_vehicle_arg, load_mission_args
+from .common import add_disturbance_args, add_from_vehicle_args, add_plan_args, add_vehicle_arg, load_mission_args
 
 EXIT_LOG_INCOMPLETE = 4
 
@@ -24,9 +24,10 @@ EXIT_LOG_INCOMPLETE = 4
 def add_parser(sub) -> None:
     p = sub.add_parser("fly", help="fly a mission over MAVLink under the regulator, logging everything to MCAP",
                        epilog="exit codes: 0 completed, 1 refused by the check, 2 bad input, 3 not completed, 4 completed but the log is incomplete")
-    p.add_argument("mission", help="mission TOML file or QGroundControl .plan")
+    p.add_argument("mission", nargs="?", help="mission TOML file or QGroundControl .plan (none with --from-vehicle)")
     add_vehicle_arg(p)
     add_plan_args(p)
+    add_from_vehicle_args(p, connect=False)
     p.add_argument("--connect", metavar="URL", help="pymavlink connection string, e.g. udpin:0.0.0.0:14550 (SITL sends there)")
     p.add_argument("--sim", action="store_true", help="start the built-in vehicle on a free loopback port and fly it")
     p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), help="autopilot profile (default: from the heartbeat)")
@@ -84,6 +85,10 @@ def check_sim_args(extra: list[str]) -> None:
 
 
 def run(args) -> int:
+    if args.from_vehicle and args.sim:
+        raise InputError("fly: --from-vehicle downloads the mission of the vehicle at --connect; the built-in vehicle of --sim has none yet")
+    if not (args.max_home_distance > 0 and math.isfinite(args.max_home_distance)):
+        raise InputError(f"--max-home-distance: must be > 0 m, got {args.max_home_distance:g}")
     mission = load_mission_args(args)
     if args.log:
         check_output_file(args.log, "--log")
@@ -112,7 +117,7 @@ def run(args) -> int:
                       sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
                       sim_extra=tuple(shlex.split(args.sim_args)), disturbance_model=not args.no_disturbance_model,
                       setpoints=args.setpoints, sim_start=args.sim_start, heartbeat_timeout_s=args.heartbeat_timeout, identify=args.identify,
-                      live=parse_address(args.live) if args.live else None)
+                      live=parse_address(args.live) if args.live else None, max_home_distance_m=args.max_home_distance)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)

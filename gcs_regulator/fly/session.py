@@ -26,7 +26,9 @@ from ..link import profiles
 from ..link.gcs import GroundLink
 from ..link.mavlink import local_port, mavlink
 from ..log import schemas
+from ..link import missions as link_missions
 from ..log.live import start_live
+from ..qgc_plan import with_home
 from ..log.writer import FlightLogWriter
 from ..metrics import TickArrays, flight_metrics, new_columns
 from ..mission_file import mission_to_toml
@@ -70,6 +72,7 @@ class FlyOptions:
     identify: bool = False  # fly the identification manoeuvre (identify.excitation) in hover at the first waypoint instead of the mission
     sim_start: str = "ground"  # with --sim: "ground" (at home, as a real flight) or "air" (the mission's start state: reproduction runs)
     live: tuple[str, int] | None = None  # (host, port): serve the flight live to Foxglove (log.live); port 0 = a free one
+    max_home_distance_m: float = 100.0  # a geodetic mission whose home is farther from the vehicle's is refused
 
 
 def default_log_path(mission_name: str) -> str:
@@ -133,8 +136,11 @@ class Flight:
             low = min(min(seg.lowest_point()[1] for seg in self.mission.segments()), s[4])
             ground = 0.0 if low >= 0.0 else low - 1.0
             o = self.opts
+            extra = o.sim_extra
+            if self.mission.geo is not None and "--home" not in extra:  # the built-in vehicle stands where the plan's home is
+                extra = (*extra, "--home", ",".join(repr(float(v)) for v in self.mission.geo.home_lat_lon_alt))
             self.proc = start_sim(local_port(self.link.conn), (s[0], s[2], s[4], s[10]), speed=o.sim_speed, loss=o.sim_loss, delay_ms=o.sim_delay_ms,
-                                  autopilot=o.autopilot or "builtin", ground_z_m=ground, signing_key_path=o.signing_key_path, extra=o.sim_extra)
+                                  autopilot=o.autopilot or "builtin", ground_z_m=ground, signing_key_path=o.signing_key_path, extra=extra)
             self.say(f"fly: started the built-in vehicle (pid {self.proc.pid}) at speed {o.sim_speed:g}x")
         self._log_static()
 
@@ -178,6 +184,8 @@ class Flight:
             self.say(f"fly: heartbeat from system {link.target_system}: autopilot id {hb.autopilot} -> profile '{self.profile.name}'")
         self.event("connected", f"vehicle system {link.target_system}/{link.target_component}, autopilot {hb.autopilot}, profile {self.profile.name}")
         self.profile.prepare(link, self.mission.vehicle, self.opts.set_params, self.say)
+        if self.mission.geo is not None:
+            self._place_geodetic()
         self._compare_inner_loop()
         for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             link.set_message_interval(mid, self.opts.rate_hz)
@@ -217,6 +225,15 @@ class Flight:
                 return False
             self.event("forced", "infeasible mission flown because of --force")
         return True
+
+    def _place_geodetic(self) -> None:
+        """A geodetic mission (a plan, coordinates) is flown about the vehicle's own home:
+        refused when its home is farther than ``--max-home-distance`` from it."""
+        home_lla, home_local = link_missions.home(self.link)
+        self.mission = with_home(self.mission, home_lla, home_local, self.opts.max_home_distance_m).in_vehicle_frame()
+        self.exo = self.mission.exosystem()
+        self.event("placed", f"geodetic mission about the vehicle's home {home_lla[0]:.7f}, {home_lla[1]:.7f}, {home_lla[2]:.1f} m "
+                             f"(local {home_local[0]:.2f}, {home_local[1]:.2f}, {home_local[2]:.2f} m NWU)")
 
     def gate_check(self, planned):
         """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear
@@ -371,7 +388,7 @@ def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
             f.ground_failsafe("interrupted (Ctrl-C)")
             reason = "interrupted"
         if reason == "completed":
-            if opts.land:
+            if opts.land or f.mission.land_at_end:
                 f.land()
             else:
                 f.hold()

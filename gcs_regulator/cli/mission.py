@@ -1,0 +1,85 @@
+"""``gcs-regulator mission upload|download``: move a mission between a file and a vehicle (MAVLink mission protocol).
+
+Exit codes: 0 done, 2 bad input, 3 the link failed (no heartbeat, the exchange timed out or
+was refused; the vehicle keeps the mission it had).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from ..errors import InputError, LinkError, LinkTimeout
+from ..link.gcs import GroundLink
+from ..link.mavlink import load_signing_key
+from ..link import missions
+from ..qgc_plan import plan_from_items, read_plan, simple_items
+from ..report import json_text
+from ..validate import check_output_file, check_url
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("mission", help="upload a QGroundControl .plan to a vehicle, or download the vehicle's mission as a .plan")
+    p.add_argument("action", choices=("upload", "download"))
+    p.add_argument("file", nargs="?", help="upload: the .plan to store on the vehicle")
+    p.add_argument("--connect", metavar="URL", required=True, help="pymavlink connection string of the vehicle")
+    p.add_argument("-o", "--output", metavar="FILE.plan", help="download: where to write the vehicle's mission")
+    p.add_argument("--timeout", type=float, default=30.0, metavar="S", help="give the whole exchange this long (wall s, default 30)")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes or 64 hex digits)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def connect_vehicle(url: str, signing_key_path: str | None, timeout_s: float = 15.0) -> GroundLink:
+    link = GroundLink(url, signing_key=load_signing_key(signing_key_path) if signing_key_path else None)
+    link.start_heartbeat()
+    try:
+        link.wait_heartbeat(timeout_s)
+    except BaseException:
+        link.close()
+        raise
+    return link
+
+
+def run(args) -> int:
+    check_url(args.connect, "--connect")
+    if not (args.timeout > 0):
+        raise InputError(f"--timeout: must be > 0 s, got {args.timeout:g}")
+    if args.action == "upload":
+        if not args.file:
+            raise InputError("mission upload: name the .plan file to upload")
+        if not args.file.lower().endswith(".plan"):
+            raise InputError(f"{args.file}: mission upload takes a QGroundControl .plan")
+        doc = read_plan(args.file)
+        items = simple_items(doc, args.file)
+        home = doc["mission"].get("plannedHomePosition") or [0.0, 0.0, 0.0]
+    else:
+        if not args.output:
+            raise InputError("mission download: say where to write it: -o FILE.plan")
+        check_output_file(args.output, "--output")
+    say = (lambda s: None) if args.json else (lambda s: print(s, file=sys.stderr, flush=True))
+    try:
+        link = connect_vehicle(args.connect, args.signing_key)
+    except (LinkError, LinkTimeout) as exc:
+        print(f"gcs-regulator mission: error: {exc}", file=sys.stderr)
+        return 3
+    try:
+        if args.action == "upload":
+            stored = missions.with_home_item(link, items, home)
+            missions.upload(link, stored, timeout_s=args.timeout, say=say)
+            out = {"action": "upload", "file": args.file, "items": len(items), "stored_items": len(stored)}
+        else:
+            got = missions.download(link, timeout_s=args.timeout, say=say)
+            home_lla, _ = missions.home(link)
+            flown = got[1:] if missions.home_item_first(link) and got else got
+            with open(args.output, "w") as fh:
+                json.dump(plan_from_items(flown, home_lla), fh, indent=4)
+                fh.write("\n")
+            out = {"action": "download", "output": args.output, "items": len(flown), "stored_items": len(got), "home_lat_lon_alt": list(home_lla)}
+    except (LinkError, LinkTimeout) as exc:
+        print(f"gcs-regulator mission: error: {exc}", file=sys.stderr)
+        return 3
+    finally:
+        link.close()
+    print(json_text(out) if args.json else f"mission {args.action}: {out['items']} items " + ("from " + args.file if args.action == "upload" else "to " + args.output))
+    return 0
