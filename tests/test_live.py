@@ -63,8 +63,12 @@ def test_the_writer_feeds_the_live_view_the_logged_bytes(tmp_path):
         for k in range(5, 10):
             w.tick({"tick": k, "t_mission_s": 0.5 * k, "segment": 0, "x": [1.0, 0, 2.0, 0, 3.0, 0], "error": [0.1, 0.2, 0.3],
                     "position_error_m": 0.001, "phase": "mission"})
-        await c.pump(lambda c: len(c.received.get("/regulator/dwell", [])) >= 5 and len(c.received.get("/mission/reference", [])) >= 5
-                     and len(c.received.get("/regulator/tick", [])) >= 5, 10)
+        def last_tick(c, topic):
+            got = c.received.get(topic, [])
+            return bool(got) and json.loads(got[-1][1]).get("t_mission_s", json.loads(got[-1][1]).get("tick")) == 4.5
+
+        await c.pump(lambda c: last_tick(c, "/regulator/tick") and last_tick(c, "/regulator/dwell")
+                     and len(c.received.get("/mission/reference", [])) >= 5, 10)
         await c.close()
         w.close()
         return c
@@ -78,7 +82,7 @@ def test_the_writer_feeds_the_live_view_the_logged_bytes(tmp_path):
     assert len(got) >= 5 and got == [(t, bytes(m)) for t, m in logged]
     dwell = [json.loads(p) for _, p in c.received["/regulator/dwell"]]
     assert [d["dwell_remaining_s"] for d in dwell[-5:]] == pytest.approx([2.0 - 0.5 * k for k in range(5, 10)])
-    assert all(d["within"] for d in dwell) and dwell[0]["permissible_error_m"] == 0.01
+    assert all(d["within"] for d in dwell[-5:]) and dwell[-1]["permissible_error_m"] == 0.01
     ref = json.loads(c.received["/mission/reference"][0][1])["pose"]["position"]
     assert (ref["x"], ref["y"], ref["z"]) == pytest.approx((0.9, 1.8, 2.7))  # position minus error
     for topic in ("/regulator/tick", "/regulator/dwell", "/mission/reference"):

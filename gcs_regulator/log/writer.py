@@ -116,6 +116,7 @@ class FlightLogWriter:
         self.counts[topic] = self.counts.get(topic, 0) + 1
         if self.live is not None:
             self._live(self.live.publish, topic, schema, data, t_ns, record)
+            time.sleep(0)  # hand the interpreter back: the control loop must not wait for the live view's work
 
     def _live(self, fn, *args) -> None:
         """A live-view failure ends the live view, never the log."""

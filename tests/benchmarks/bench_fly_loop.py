@@ -12,9 +12,8 @@ with ``--live`` (live issue) p99 within 10 % of the run without.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
-import threading
+import subprocess
 import os
 import sys
 import tempfile
@@ -35,20 +34,24 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=200.0)
     ap.add_argument("--speed", type=float, default=1.0)
     ap.add_argument("--mission", default=os.path.join(os.path.dirname(__file__), "..", "..", "missions", "paper_example.toml"))
-    ap.add_argument("--live", action="store_true", help="serve the flight live, with a client subscribed to every topic")
+    ap.add_argument("--live", action="store_true", help="serve the flight live, with a client (its own process) subscribed to the layout's topics")
+    ap.add_argument("--live-all", action="store_true", help="with --live: the client subscribes to every topic")
     a = ap.parse_args()
     path = os.path.join(tempfile.mkdtemp(), "bench.mcap")
-    received: dict = {}
+    clients: list = []
 
-    def say(line: str) -> None:  # the client connects when fly says where the live view is
+    def say(line: str) -> None:  # the client (its own process, as the Foxglove app) connects when fly says where the live view is
         if "live view on ws://" in line:
             url = line.split("live view on ", 1)[1].split()[0]
-            threading.Thread(target=lambda: asyncio.run(_client(url, received)), daemon=True).start()
+            clients.append(subprocess.Popen([sys.executable, os.path.join(os.path.dirname(__file__), "live_client.py"), url]
+                                            + (["--all"] if a.live_all else []),
+                                            stdout=subprocess.PIPE, text=True))
 
     t0 = time.monotonic()
     s = fly(load_mission(a.mission), FlyOptions(sim=True, sim_speed=a.speed, rate_hz=a.rate, log_path=path, quiet=True,
                                                 live=("127.0.0.1", 0) if a.live else None), say=say)
     wall = time.monotonic() - t0
+    received = json.loads(clients[0].communicate(timeout=60)[0] or "{}") if clients else {}
     ticks = [m for _, _, m in read_messages(path, topics={"/regulator/tick"}) if m["phase"] in ("mission", "hover")]
     lat = np.array([t["latency_ms"] for t in ticks])
     per = np.diff([t["time_boot_ms"] for t in ticks])
@@ -59,31 +62,10 @@ def main() -> int:
         "deadline_misses": s.deadline_misses, "telemetry_gaps": s.telemetry_gaps, "latency_p50_ms": float(np.percentile(lat, 50)), "latency_p99_ms": float(np.percentile(lat, 99)),
         "latency_max_ms": float(lat.max()), "period_jitter_ms": float(np.std(per)), "period_max_ms": float(per.max()),
         "waypoint_errors_m": s.waypoint_errors_m, "wall_s": wall, "log_bytes": os.path.getsize(path),
-        "live": a.live, "live_messages_received": sum(received.values()), "live_ticks_received": received.get("/regulator/tick", 0),
+        "live": a.live, "live_all_topics": a.live_all, "live_messages_received": sum(received.values()), "live_ticks_received": received.get("/regulator/tick", 0),
     }
     print(json.dumps(out, indent=1))
     return 0
-
-
-async def _client(url: str, received: dict) -> None:
-    """Subscribe to every advertised topic (re-checked as channels appear) and count what arrives."""
-    from livetools import Client
-
-    c = await Client.connect(url)
-    subscribed: set = set()
-    while True:
-        try:
-            await c.pump(lambda c: set(c.channels) - subscribed, 1.0)
-        except asyncio.TimeoutError:
-            pass
-        except Exception:  # the server stopped: the flight is over
-            return
-        new = set(c.channels) - subscribed
-        if new:
-            await c.subscribe(sorted(new))
-            subscribed |= new
-        for t, v in c.received.items():
-            received[t] = len(v)
 
 
 if __name__ == "__main__":
