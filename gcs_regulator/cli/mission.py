@@ -70,7 +70,7 @@ def run(args) -> int:
             out = {"action": "upload", "file": args.file, "items": len(items), "stored_items": len(stored)}
         else:
             got = missions.download(link, timeout_s=args.timeout, say=say)
-            home_lla, _ = missions.home(link)
+            home_lla, _ = missions.home(link, timeout_s=args.timeout)
             flown = got[1:] if missions.home_item_first(link) and got else got
             with open(args.output, "w") as fh:
                 json.dump(plan_from_items(flown, home_lla), fh, indent=4)

@@ -110,7 +110,8 @@ def upload(link, items: list[PlanItem], mission_type: int = MISSION, timeout_s: 
                     say(f"mission: uploaded {n} items")
                 return
             if m.type != mavlink.MAV_MISSION_ACCEPTED:
-                raise LinkError(f"mission upload refused by the vehicle: {RESULT_NAMES.get(m.type, m.type)}")
+                why = link.last_statustext()
+                raise LinkError(f"mission upload refused by the vehicle: {RESULT_NAMES.get(m.type, m.type)}" + (f" ({why})" if why else ""))
             continue  # an old acknowledgement
         seq = int(m.seq)
         if not 0 <= seq < n:
