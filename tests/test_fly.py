@@ -250,3 +250,25 @@ def test_fly_land_lands_and_disarms(tmp_path):
     from gcs_regulator.link.mavlink import mavlink
 
     assert not hb["base_mode"] & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def test_a_ground_start_follows_the_stacks_landed_state():
+    """PX4's estimate put a landed vehicle at z = +0.34 m at boot and -0.71 m after a flight:
+    the stack's EXTENDED_SYS_STATE says it is on the ground, and that decides within 1 m."""
+    from gcs_regulator.fly.loop import started_on_ground
+    from gcs_regulator.link.mavlink import mavlink
+
+    low = np.zeros(12)
+    low[4] = -0.71
+    assert not started_on_ground(low)  # no landed state: only near home's height
+    assert started_on_ground(low, mavlink.MAV_LANDED_STATE_ON_GROUND)
+    high = np.zeros(12)
+    high[4] = 0.34
+    assert not started_on_ground(high) and started_on_ground(high, mavlink.MAV_LANDED_STATE_ON_GROUND)
+    assert started_on_ground(np.zeros(12)) and not started_on_ground(np.zeros(12), mavlink.MAV_LANDED_STATE_IN_AIR)
+    moving = low.copy()
+    moving[1] = 0.5
+    assert not started_on_ground(moving, mavlink.MAV_LANDED_STATE_ON_GROUND)
+    pad = np.zeros(12)
+    pad[4] = 7.0  # the built-in vehicle's pad for an air start: the mission starts from there, no take-off
+    assert not started_on_ground(pad, mavlink.MAV_LANDED_STATE_ON_GROUND)

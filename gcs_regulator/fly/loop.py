@@ -58,9 +58,21 @@ def clip_tilt(u, tilt_limit_rad: float) -> tuple[np.ndarray, bool]:
     return out, True
 
 
-def started_on_ground(x0) -> bool:
-    """At rest at home height (within 0.2 m of the local origin, still, level): a ground start."""
-    return abs(float(x0[4])) < 0.2 and float(np.linalg.norm(np.asarray(x0)[[1, 3, 5]])) < 0.1 and float(tilt_angle(x0)) < np.radians(5.0)
+#: how far a landed vehicle's height estimate may be from home's and still count as on the ground (m)
+GROUND_DRIFT_M = 1.0
+
+
+def started_on_ground(x0, landed_state: int | None = None) -> bool:
+    """A ground start: still and level, and on the ground — within 0.2 m of home's height, or
+    within ``GROUND_DRIFT_M`` of it when the stack says so in EXTENDED_SYS_STATE (a landed
+    PX4's estimate measured +0.34 m at boot and −0.71 m after a landing).  Standing higher up
+    (the built-in vehicle's pad for an air start at the mission's start state) is not one."""
+    still = float(np.linalg.norm(np.asarray(x0)[[1, 3, 5]])) < 0.1 and float(tilt_angle(x0)) < np.radians(5.0)
+    if landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND and abs(float(x0[4])) < GROUND_DRIFT_M:
+        return still
+    if landed_state in (mavlink.MAV_LANDED_STATE_IN_AIR, mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_LANDING):
+        return False
+    return abs(float(x0[4])) < 0.2 and still
 
 
 def run_loop(flight) -> str:
@@ -100,7 +112,7 @@ def _loop(flight) -> str:
     first_height_m = float(flight.mission.exosystem()(np.array([0.0]))[0][8])
     regulator_takeoff = flight.takeoff is not None
     phases = Phases(link, prof, flight.phase_limits(), flight.event,
-                    on_ground=started_on_ground(flight.start_state),
+                    on_ground=started_on_ground(flight.start_state, flight.start_landed_state),
                     takeoff_altitude_m=first_height_m - float(flight.start_state[4]) if position_mode and prof.name == "ardupilot" else None,
                     armed_ms=flight.armed_ms, on_hover=flight.begin_mission if regulator_takeoff else None)
     flight.phases = phases

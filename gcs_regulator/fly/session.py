@@ -110,6 +110,7 @@ class Flight:
         self.clipped_ticks = 0  # mission/hover ticks with a setpoint clipped to the tilt limit or the thrust range
         self.events: list[str] = []
         self.check = None
+        self.start_landed_state: int | None = None  # EXTENDED_SYS_STATE landed_state at connect (None: not reported)
         self.takeoff = None  # the regulator's take-off climb (a Mission) for a ground start
         self.armed_ms: int | None = None
         self.lead_in_s: float | None = None
@@ -196,10 +197,11 @@ class Flight:
         self.speed = self._measure_speed()
         x0 = vehicle_state(link)
         self.start_state = x0
+        self.start_landed_state = self._landed_state()
         self.say(f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall")
         if self.opts.plan and not self._replan(x0):
             return False
-        if started_on_ground(x0) and self.opts.setpoints == "attitude":
+        if started_on_ground(x0, self.start_landed_state) and self.opts.setpoints == "attitude":
             # the regulator takes off: a vertical climb, then a lead-in from the hover it reaches;
             # checked now from the predicted hover, and again from the measured one before the mission
             self.takeoff = takeoff_mission(self.mission, x0)
@@ -225,6 +227,18 @@ class Flight:
                 return False
             self.event("forced", "infeasible mission flown because of --force")
         return True
+
+    def _landed_state(self) -> int | None:
+        """The stack's EXTENDED_SYS_STATE landed_state (asked for at 2 Hz, 1.5 s to come), or None."""
+        link = self.link
+        if "EXTENDED_SYS_STATE" not in link.latest:
+            link.set_message_interval(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 2.0)
+            try:
+                link.wait_for(("EXTENDED_SYS_STATE",), timeout=1.5)
+            except LinkTimeout:
+                return None
+        state = int(link.latest["EXTENDED_SYS_STATE"].landed_state)
+        return state if state != mavlink.MAV_LANDED_STATE_UNDEFINED else None
 
     def _place_geodetic(self) -> None:
         """A geodetic mission (a plan, coordinates) is flown about the vehicle's own home:
