@@ -60,3 +60,44 @@ def test_short_hop_on_a_real_arducopter_sitl(tmp_path, capsys):
     assert main(["replay", log]) == 0
     out = capsys.readouterr().out
     assert "the flight agrees with the check" in out, out
+
+
+@pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (see docs/autopilots.md)")
+def test_a_plan_uploaded_to_a_real_arducopter_and_flown_from_it(tmp_path):
+    """`mission upload` of a QGroundControl plan to the real ArduCopter (its home item 0
+    added), `mission download` back, `fly --from-vehicle`: completed from the ground, landed
+    (the plan ends with RTL), every waypoint within 5 cm."""
+    from gcs_regulator.qgc_plan import read_plan, simple_items
+
+    plan = str(ROOT / "missions" / "cmac_box.plan")
+    parm = Path(SITL).resolve().parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
+    cli = " ".join(shlex.quote(a) for a in [sys.executable, "-m", "gcs_regulator.cli"])
+    url = "tcp:127.0.0.1:5760"
+    ready = ("from gcs_regulator.link.gcs import GroundLink; from gcs_regulator.link.mavlink import mavlink; "
+             f"l = GroundLink({url!r}); l.wait_heartbeat(30); l.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 5); "
+             "l.wait_for(('LOCAL_POSITION_NED',), timeout=120); l.close()")
+    script = f"""
+ip link set lo up
+cd {shlex.quote(str(tmp_path))}
+{shlex.quote(SITL)} --model + --speedup 1 --defaults {shlex.quote(str(parm))} -I0 -w > sitl.log 2>&1 &
+SP=$!
+for i in $(seq 50); do (exec 3<>/dev/tcp/127.0.0.1/5760) 2>/dev/null && break; sleep 0.2; done
+{shlex.quote(sys.executable)} -c {shlex.quote(ready)} 2> ready.err
+{cli} mission upload {shlex.quote(plan)} --connect {url} --json > up.json 2> up.err
+{cli} mission download --connect {url} -o down.plan --json > down.json 2> down.err
+{cli} fly --from-vehicle --connect {url} --speed 2 --autopilot ardupilot --set-params --json --quiet \
+    --vehicle {shlex.quote(str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"))} --log plan.mcap > fly.json 2> fly.err
+RC=$?
+kill $SP; wait $SP 2>/dev/null
+exit $RC
+"""
+    proc = subprocess.run(["unshare", "-n", "bash", "-c", script], timeout=600, capture_output=True, text=True)
+    for name in ("up", "down", "fly"):
+        assert (tmp_path / f"{name}.json").read_text(), (tmp_path / f"{name}.err").read_text()[-2000:] + proc.stderr
+    up, down, s = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("up", "down", "fly"))
+    assert up["stored_items"] == up["items"] + 1 == down["stored_items"]  # ArduPilot's home item 0
+    sent, back = simple_items(read_plan(plan), plan), simple_items(read_plan(str(tmp_path / "down.plan")), "down")
+    assert [(a.command, round(a.lat_deg, 6), round(a.lon_deg, 6), a.alt_m) for a in sent] == \
+           [(b.command, round(b.lat_deg, 6), round(b.lon_deg, 6), b.alt_m) for b in back]
+    assert s["completed"] and s["started_on_ground"], s
+    assert max(s["waypoint_errors_m"]) < 0.05, s["waypoint_errors_m"]
