@@ -26,6 +26,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -116,7 +117,7 @@ def plan_items(doc: dict, source: str) -> tuple[list[tuple[int, PlanItem | None,
             out.append((i, None, f"MAV_CMD {cmd}"))
             continue
         frame = it.get("frame", 3)
-        p = [None if v is None else v for v in params]
+        p = params
         if cmd == CMD_CHANGE_SPEED:
             speed = _num(p[1], f"{where}.params[1] (speed, m/s)")
             out.append((i, PlanItem(cmd, FRAME_MISSION, (_num(p[0] or 0, f"{where}.params[0]"), speed, 0.0, 0.0), 0.0, 0.0, 0.0), CMD_NAMES[cmd]))
@@ -168,17 +169,10 @@ def mission_from_items(items: list[tuple[int, PlanItem | None, str]], home: tupl
             origin_item.append(idx)
 
     def position(it: PlanItem, where: str) -> np.ndarray:
-        lat, lon = it.lat_deg, it.lon_deg
-        if lat == 0.0 and lon == 0.0:  # a take-off or landing "here"
-            lat, lon = (home[0], home[1]) if not pts else _here()
         h = it.alt_m - home[2] if it.frame in FRAME_AMSL else it.alt_m
-        return geodetic_position(lat, lon, h, home, where, MAX_RANGE_M)
-
-    def _here():
-        from .geodesy import nwu_to_geodetic
-
-        lat, lon, _ = nwu_to_geodetic([pts[-1][0], pts[-1][1], 0.0], home)
-        return float(lat), float(lon)
+        if it.lat_deg == 0.0 and it.lon_deg == 0.0:  # a take-off or landing "here": above home, or the waypoint before
+            return np.array([*(pts[-1][:2] if pts else (0.0, 0.0)), h])
+        return geodetic_position(it.lat_deg, it.lon_deg, h, home, where, MAX_RANGE_M)
 
     for i, it, desc in items:
         if it is None:
@@ -210,8 +204,13 @@ def mission_from_items(items: list[tuple[int, PlanItem | None, str]], home: tupl
     if len(pts) < 2:
         raise InputError(f"{source}: mission.items: a mission needs at least 2 waypoints to fly between, got {len(pts)}")
     geo = GeoReference(home_lat_lon_alt=home, kind=kind, item_of_waypoint=tuple(origin_item), document=document)
-    return Mission(name=name, waypoints_m=np.array(pts), times_s=np.array(times), continuity="c2", geo=geo, land_at_end=land,
-                   source=source, vehicle=vehicle if vehicle is not None else Vehicle())
+    mission = Mission(name=name, waypoints_m=np.array(pts), times_s=np.array(times), continuity="c2", geo=geo, land_at_end=land,
+                      source=source, vehicle=vehicle if vehicle is not None else Vehicle())
+    try:
+        mission.segments()
+    except InputError as exc:
+        raise InputError(f"{source}: {exc}") from None
+    return mission
 
 
 def plan_speed(doc: dict, source: str, override: float | None) -> float:
@@ -232,16 +231,9 @@ def load_plan(path: str, vehicle: Vehicle | None = None, speed_m_s: float | None
     """Read a QGroundControl ``.plan`` as a mission (metres from its planned home)."""
     doc = read_plan(path)
     items, home = plan_items(doc, path)
-    import os
-
     name = os.path.splitext(os.path.basename(path))[0] or "plan"
-    m = mission_from_items(items, home, path, plan_speed(doc, path, speed_m_s), skip_unsupported, warn, vehicle, name,
-                           document=json.dumps(doc))
-    try:
-        m.segments()
-    except InputError as exc:
-        raise InputError(f"{path}: {exc}") from None
-    return m
+    return mission_from_items(items, home, path, plan_speed(doc, path, speed_m_s), skip_unsupported, warn, vehicle, name,
+                              document=json.dumps(doc))
 
 
 def speed_item(speed_m_s: float, seq_hint: int) -> dict:
@@ -281,7 +273,7 @@ def plan_document(mission: Mission) -> dict:
         it = copy.deepcopy(it)
         if i in speed_before:
             v = speed_before[i]
-            if current is None and not math.isclose(v, base, rel_tol=1e-12) or current is not None and not math.isclose(v, current, rel_tol=1e-12):
+            if not math.isclose(v, base if current is None else current, rel_tol=1e-12):
                 items.append(speed_item(v, jump))
                 jump += 1
             current = v

@@ -29,7 +29,7 @@ from .commands import carry_out, gcs_loss_timer
 from .missions import MissionServer
 from .config import SimConfig
 from .personalities import make_personality
-from .params import apply_params, param_set
+from .params import param_set
 from .physics import Physics
 from .wire import Wire, finite_fields
 
@@ -355,9 +355,6 @@ class SimVehicle:
 
     def on_PARAM_SET(self, msg) -> None:
         param_set(self, msg)
-
-    def _apply_params(self) -> bool:
-        return apply_params(self)
 
     # ------------------------------------------------------------------ main loop
     def _receive(self) -> None:

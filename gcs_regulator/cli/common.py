@@ -120,10 +120,6 @@ def mission_from_vehicle(args, base, speed):
                                      say=lambda s: print(s, file=sys.stderr), warn=lambda s: print(f"gcs-regulator: warning: {s}", file=sys.stderr))
     finally:
         link.close()
-    try:
-        m.segments()
-    except InputError as exc:
-        raise InputError(f"{m.source}: {exc}") from None
     return m
 
 

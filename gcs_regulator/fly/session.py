@@ -26,9 +26,7 @@ from ..link import profiles
 from ..link.gcs import GroundLink
 from ..link.mavlink import local_port, mavlink
 from ..log import schemas
-from ..link import missions as link_missions
 from ..log.live import start_live
-from ..qgc_plan import with_home
 from ..log.writer import FlightLogWriter
 from ..metrics import TickArrays, flight_metrics, new_columns
 from ..mission_file import mission_to_toml
@@ -39,6 +37,7 @@ from .loop import run_loop, started_on_ground, vehicle_state
 from .phases import PhaseLimits
 from . import airborne
 from .summary import FlightSummary
+from .whereabouts import landed_state, place_geodetic
 from .simproc import child_failure, start_sim, stop_process
 
 
@@ -186,7 +185,8 @@ class Flight:
         self.event("connected", f"vehicle system {link.target_system}/{link.target_component}, autopilot {hb.autopilot}, profile {self.profile.name}")
         self.profile.prepare(link, self.mission.vehicle, self.opts.set_params, self.say)
         if self.mission.geo is not None:
-            self._place_geodetic()
+            self.mission = place_geodetic(self.mission, link, self.opts.max_home_distance_m, self.event)
+            self.exo = self.mission.exosystem()
         self._compare_inner_loop()
         for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             link.set_message_interval(mid, self.opts.rate_hz)
@@ -197,7 +197,7 @@ class Flight:
         self.speed = self._measure_speed()
         x0 = vehicle_state(link)
         self.start_state = x0
-        self.start_landed_state = self._landed_state()
+        self.start_landed_state = landed_state(link)
         self.say(f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall")
         if self.opts.plan and not self._replan(x0):
             return False
@@ -227,27 +227,6 @@ class Flight:
                 return False
             self.event("forced", "infeasible mission flown because of --force")
         return True
-
-    def _landed_state(self) -> int | None:
-        """The stack's EXTENDED_SYS_STATE landed_state (asked for at 2 Hz, 1.5 s to come), or None."""
-        link = self.link
-        if "EXTENDED_SYS_STATE" not in link.latest:
-            link.set_message_interval(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 2.0)
-            try:
-                link.wait_for(("EXTENDED_SYS_STATE",), timeout=1.5)
-            except LinkTimeout:
-                return None
-        state = int(link.latest["EXTENDED_SYS_STATE"].landed_state)
-        return state if state != mavlink.MAV_LANDED_STATE_UNDEFINED else None
-
-    def _place_geodetic(self) -> None:
-        """A geodetic mission (a plan, coordinates) is flown about the vehicle's own home:
-        refused when its home is farther than ``--max-home-distance`` from it."""
-        home_lla, home_local = link_missions.home(self.link)
-        self.mission = with_home(self.mission, home_lla, home_local, self.opts.max_home_distance_m).in_vehicle_frame()
-        self.exo = self.mission.exosystem()
-        self.event("placed", f"geodetic mission about the vehicle's home {home_lla[0]:.7f}, {home_lla[1]:.7f}, {home_lla[2]:.1f} m "
-                             f"(local {home_local[0]:.2f}, {home_local[1]:.2f}, {home_local[2]:.2f} m NWU)")
 
     def gate_check(self, planned):
         """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear

@@ -26,15 +26,12 @@ def _wait(link, match, timeout_s: float):
     """The first received message for which ``match(msg)`` is true, or None after ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
     while True:
-        for msg in link.poll(0.0):
+        left = deadline - time.monotonic()
+        for msg in link.poll(min(max(left, 0.0), 0.05)):
             if match(msg):
                 return msg
-        left = deadline - time.monotonic()
         if left <= 0:
             return None
-        for msg in link.poll(min(left, 0.05)):
-            if match(msg):
-                return msg
 
 
 def item_from_message(msg) -> PlanItem:

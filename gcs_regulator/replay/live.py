@@ -42,8 +42,7 @@ class Player(ServerListener):
         self.start_ns = summary.statistics.message_start_time
         self.end_ns = summary.statistics.message_end_time
         self.total = summary.statistics.message_count
-        self._lock = threading.Lock()
-        self._cond = threading.Condition(self._lock)
+        self._cond = threading.Condition()
         self._playing = True
         self._seek_ns: int | None = None
         self._position_ns = self.start_ns
