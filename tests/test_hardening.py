@@ -310,3 +310,28 @@ def test_telemetry_limit_holds_at_speed_8_on_a_loaded_machine(tmp_path):
         for b in burners:
             stop_process(b)
     assert s.completed, s.reason
+
+
+def test_garbage_before_the_vehicle_is_heard_earns_no_reply():
+    """Before the link locks onto the vehicle, a sender becomes a recipient only by sending
+    valid MAVLink: garbage (even behind a MAVLink 2 magic byte) gets no heartbeat back."""
+    import socket
+
+    from gcs_regulator.link.gcs import GroundLink
+    from gcs_regulator.link.mavlink import local_port
+
+    link = GroundLink("udpin:127.0.0.1:0")
+    junk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    junk.bind(("127.0.0.1", 0))
+    junk.settimeout(0.3)
+    try:
+        junk.sendto(b"\xfd\x09garbage" + bytes(20), ("127.0.0.1", local_port(link.conn)))
+        time.sleep(0.1)
+        link.poll(0.1)
+        assert link.peer_lock.last_addr == junk.getsockname()  # it was read
+        link.gcs_heartbeat()
+        with pytest.raises(socket.timeout):
+            junk.recvfrom(1024)
+    finally:
+        junk.close()
+        link.close()

@@ -96,6 +96,7 @@ class GroundLink:
             if kind == "BAD_DATA":
                 self.counts["BAD_DATA"] = self.counts.get("BAD_DATA", 0) + 1
                 continue
+            self.peer_lock.heard(msg._from_addr)
             if self.target_system and msg.get_srcSystem() != self.target_system:
                 continue
             now = time.monotonic()

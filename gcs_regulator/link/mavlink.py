@@ -49,9 +49,10 @@ class PeerLock:
 
     pymavlink's udpin adds every sender as a recipient for ever, so one stray packet from
     anywhere makes every later setpoint go there too.  This wraps the connection's ``recv``:
-    until :meth:`lock` it remembers the address of the latest datagram (and lets pymavlink add
-    it, so replies reach it); after, the connection sends only to the locked peer and drops —
-    and counts — every datagram from any other address.  Other link kinds pass untouched.
+    until :meth:`lock` it remembers the address of the latest datagram, and a sender becomes a
+    recipient only once a valid MAVLink message came from it (:meth:`heard`) — garbage earns no
+    replies; after, the connection sends only to the locked peer and drops — and counts —
+    every datagram from any other address.  Other link kinds pass untouched.
     """
 
     def __init__(self, conn) -> None:
@@ -67,7 +68,6 @@ class PeerLock:
     def _recv(self, n=None):
         import errno
         import socket
-        import time
 
         while True:
             try:
@@ -83,10 +83,15 @@ class PeerLock:
                     self.foreign_peers += 1
                 continue  # read on: a flood must not starve the peer's datagrams
             self.last_addr = addr
-            if self.peer is None:
-                self.conn.clients.add(addr)
-                self.conn.clients_last_alive[addr] = time.time()
             return data
+
+    def heard(self, addr) -> None:
+        """A valid MAVLink message came from ``addr``: before the lock, replies may go there."""
+        import time
+
+        if self.peer is None and addr is not None and getattr(self.conn, "udp_server", False):
+            self.conn.clients.add(addr)
+            self.conn.clients_last_alive[addr] = time.time()
 
     def lock(self, addr=None) -> None:
         """Lock onto ``addr`` (default: the sender of the latest datagram, i.e. of the message
