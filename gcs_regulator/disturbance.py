@@ -137,12 +137,15 @@ class DisturbanceObserver:
     ends), is the residual acceleration r; the estimate follows d̂′ = Λ (r − d̂) exactly
     over h: d̂ ← d̂ + (1 − e^{−Λ h}) (r − d̂).  For a constant d on the model, r = d and
     d̂ → d with the time constants 1/Λ, no velocity derivative taken.  :meth:`update` with
-    ``frozen=True`` (on the ground, disarmed, saturated) holds d̂: no windup.
+    ``frozen=True`` (on the ground, disarmed, saturated) holds d̂: no windup.  With a loop delay
+    the input that acted over an interval is not the one sent at its start: ``held_input(t0, t)``
+    gives it (:meth:`~gcs_regulator.predictor.LoopPredictor.mean_input`).
     """
 
-    def __init__(self, dm: DisturbanceModel, accel) -> None:
+    def __init__(self, dm: DisturbanceModel, accel, held_input=None) -> None:
         self.bandwidth = np.asarray(dm.bandwidth_rad_s, float)
         self.accel = accel  # accel(x, u) → (3,) m/s², the model's translational acceleration
+        self.held_input = held_input
         self.d_hat = np.zeros(3)
         self._last: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, x, u applied from t)
 
@@ -153,6 +156,8 @@ class DisturbanceObserver:
             t0, x0, u0 = self._last
             h = t_s - t0
             if h > 0:
+                if self.held_input is not None:
+                    u0 = self.held_input(t0, t_s)
                 predicted = 0.5 * (self.accel(x0, u0) + self.accel(x, u0))
                 r = (x[_VEL] - x0[_VEL]) / h - predicted
                 self.d_hat = self.d_hat + (1.0 - np.exp(-self.bandwidth * h)) * (r - self.d_hat)

@@ -120,6 +120,9 @@ class Identification:
             out["rate_p_yaw_1_s"] = self.axes["yaw"].rate_p_1_s
         for name, c in zip(("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m"), self.drag_per_kg_1_s):
             out[name] = max(float(c) * mass_kg, 0.0)
+        # the roll/pitch loop's delay: from the measurement a setpoint answered (its stamp) to its
+        # effect — in this project's log the whole loop the predictor needs (docs/theory.md §7c)
+        out["loop_delay_s"] = float(np.mean([a.delay_s for a in rp]))
         return out
 
     def intervals(self, mass_kg: float) -> dict:
@@ -286,6 +289,10 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
     # the accelerations are a derivative of the velocity: on an exactly uniform grid
     hover, hover_hw, drag, drag_hw, vaf_z, vaf_h = fit_translational(*uniform(data, GRID_HZ, resample=True))
     notes = []
+    if data.source != "mcap":
+        notes.append("the delay of an onboard log is the stack's alone (its setpoints are stamped on arrival): the link's telemetry and "
+                     "uplink latency come on top of it in flight — identify this project's log of a `fly --identify` flight for the loop "
+                     "delay `fly` predicts over")
     for name, a in axes.items():
         if a.rate_p_hw > MAX_RELATIVE_INTERVAL * a.rate_p_1_s or a.attitude_p_hw > MAX_RELATIVE_INTERVAL * a.attitude_p_1_s:
             notes.append(f"{name}: wide intervals (attitude P {a.attitude_p_1_s:.2f} ± {a.attitude_p_hw:.2f}, rate P {a.rate_p_1_s:.2f} ± {a.rate_p_hw:.2f})")

@@ -17,6 +17,8 @@ from .errors import InputError
 
 
 DRAG_FIELDS = ("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m")
+#: fields for which 0 is a meaningful value (the paper's model)
+ZERO_ALLOWED = DRAG_FIELDS + ("loop_delay_s",)
 
 
 @dataclass(frozen=True)
@@ -49,17 +51,23 @@ class Vehicle:
     drag_x_n_s_m: float = 0.0
     drag_y_n_s_m: float = 0.0
     drag_z_n_s_m: float = 0.0
+    #: the loop delay (s): from the instant a state is measured (the vehicle's clock) to the
+    #: moment the setpoint answering it acts — telemetry age, the ground station, the uplink and
+    #: the stack's handling; ``fly`` predicts over it (docs/theory.md §7c).  0 is the paper's loop.
+    loop_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise InputError(f"vehicle.{f.name}: must be a finite number, got {v!r}")
-            if f.name in DRAG_FIELDS:
+            if f.name in ZERO_ALLOWED:
                 if v < 0:
                     raise InputError(f"vehicle.{f.name}: must be >= 0, got {v!r}")
             elif v <= 0:
                 raise InputError(f"vehicle.{f.name}: must be > 0, got {v!r}")
+        if self.loop_delay_s > 1.0:
+            raise InputError(f"vehicle.loop_delay_s: must be <= 1 s, got {self.loop_delay_s!r}")
         if self.tilt_limit_rad >= math.pi / 2:
             raise InputError(f"vehicle.tilt_limit_rad: must be < pi/2, got {self.tilt_limit_rad!r}")
         if self.max_thrust_n <= self.weight_n:

@@ -46,6 +46,9 @@ def add_parser(sub) -> None:
     p.add_argument("--sim-speed", type=float, default=1.0, help="with --sim: the vehicle's speed factor")
     p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
     p.add_argument("--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms of vehicle time)")
+    p.add_argument("--loop-delay-ms", type=float, default=None, metavar="MS",
+                   help="the loop delay the regulator predicts over (measurement to effect, ms; default the vehicle's loop_delay_s, "
+                        "which `identify` measures; 0 = no prediction, the paper's loop)")
     p.add_argument("--identify", action="store_true",
                    help="instead of the mission, fly the identification manoeuvre in hover at its first waypoint (attitude and thrust "
                         "doublets, tilt <= 10 deg, inside a 1 m box); `gcs-regulator identify LOG` then fits the vehicle from its log")
@@ -106,7 +109,8 @@ def run(args) -> int:
                                   ("--heartbeat-timeout", args.heartbeat_timeout, args.heartbeat_timeout > 0, "> 0 s"),
                                   ("--sim-speed", args.sim_speed, 0 < args.sim_speed <= 50, "within (0, 50]"),
                                   ("--sim-loss", args.sim_loss, 0 <= args.sim_loss < 1, "within [0, 1)"),
-                                  ("--sim-delay-ms", args.sim_delay_ms, args.sim_delay_ms >= 0, ">= 0 ms")):
+                                  ("--sim-delay-ms", args.sim_delay_ms, args.sim_delay_ms >= 0, ">= 0 ms"),
+                                  ("--loop-delay-ms", args.loop_delay_ms or 0.0, 0 <= (args.loop_delay_ms or 0.0) <= 1000, "within [0, 1000] ms")):
         if not (ok and math.isfinite(value)):
             raise InputError(f"{flag}: must be {want}, got {value:g}")
     if args.sim_args:
@@ -117,7 +121,8 @@ def run(args) -> int:
                       sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
                       sim_extra=tuple(shlex.split(args.sim_args)), disturbance_model=not args.no_disturbance_model,
                       setpoints=args.setpoints, sim_start=args.sim_start, heartbeat_timeout_s=args.heartbeat_timeout, identify=args.identify,
-                      live=parse_address(args.live) if args.live else None, max_home_distance_m=args.max_home_distance)
+                      live=parse_address(args.live) if args.live else None, max_home_distance_m=args.max_home_distance,
+                      loop_delay_ms=args.loop_delay_ms)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)

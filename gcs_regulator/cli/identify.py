@@ -79,5 +79,5 @@ def vehicle_toml(log: str, r, fields: dict, intervals: dict) -> str:
              "# or let the disturbance model absorb the difference.  95 % half-widths after each value.",
              "[vehicle]"]
     for k, v in fields.items():
-        lines.append(f"{k} = {v:.6g}  # ± {intervals.get(k, float('nan')):.3g}")
+        lines.append(f"{k} = {v:.6g}  # " + (f"± {intervals[k]:.3g}" if k in intervals else "a grid search in tenths of a sample, no interval"))
     return "\n".join(lines) + "\n"

@@ -4,7 +4,9 @@ Each tick: the state x in the model frame (:mod:`gcs_regulator.frames`), the exo
 w(t) in closed form, the disturbance estimate d̂ (:class:`~gcs_regulator.disturbance.DisturbanceObserver`,
 held while not flying or at an input limit), u = u0 − K x + L w + L_d d̂ (eq. (16)–(18) with
 L = Γ + K Π; docs/theory.md §7), the attitude setpoint and thrust in the stack's meaning,
-one SET_ATTITUDE_TARGET out.  Nothing re-sends a
+one SET_ATTITUDE_TARGET out.  With a loop delay τ the regulator answers the state predicted
+at t + τ (:class:`~gcs_regulator.predictor.LoopPredictor`) with w(t + τ) — when its setpoint
+acts (docs/theory.md §7c); the log keeps the measured x and the error at t.  Nothing re-sends a
 stale setpoint.  The phases (:mod:`.phases`) decide when the mission clock runs and ends.
 """
 
@@ -22,6 +24,7 @@ from ..link.mavlink import mavlink
 from ..metrics import append_tick
 from ..identify import excitation
 from ..model import tilt_angle
+from ..predictor import LoopPredictor
 from .phases import Phases
 
 #: the young generation is collected by hand this often (s of wall time), after a send
@@ -108,7 +111,6 @@ def _loop(flight) -> str:
     veh = flight.mission.vehicle
     period_ms = 1000.0 / opts.rate_hz
     position_mode = opts.setpoints == "position"
-    exo = flight.exo  # the take-off's exosystem first when the regulator takes off; the mission's after flight.begin_mission
     first_height_m = float(flight.mission.exosystem()(np.array([0.0]))[0][8])
     regulator_takeoff = flight.takeoff is not None
     phases = Phases(link, prof, flight.phase_limits(), flight.event,
@@ -119,7 +121,10 @@ def _loop(flight) -> str:
     # the observer predicts with the design's own linear model: then a constant residual is
     # exactly what L_d cancels (the internal model principle), nonlinear effects included
     estimating = flight.dm is not None and not position_mode  # the autopilot's own control needs neither
-    observer = DisturbanceObserver(flight.dm, linear_acceleration(d)) if estimating else None
+    delay_s = flight.loop_delay_s if not position_mode else 0.0
+    predictor = LoopPredictor.for_design(d, delay_s) if delay_s > 0 else None
+    delay_ms = delay_s * 1000.0
+    observer = DisturbanceObserver(flight.dm, linear_acceleration(d), held_input=predictor.mean_input if predictor else None) if estimating else None
     velocity_bias = VelocityBiasEstimator() if estimating else None
     d_hat = np.zeros(3)
     was_saturated = False
@@ -164,7 +169,10 @@ def _loop(flight) -> str:
         frozen = not phases.offboard or not airborne or was_saturated or tilt > LINEAR_TILT_RAD
         if observer is not None:
             d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
-        u_raw = control(d, flight.dm, x, w, d_hat)
+        if predictor is not None and airborne:  # answer the state and the reference of t + τ, when the setpoint acts
+            u_raw = control(d, flight.dm, predictor.predict(ms / 1000.0, x, d_hat), exo(np.array([phases.mission_time(ms + delay_ms)]))[0], d_hat)
+        else:
+            u_raw = control(d, flight.dm, x, w, d_hat)
         if opts.identify and phases.flying:  # the identification manoeuvre on top of the regulator
             u_raw = u_raw + excitation(t_m) * np.array([veh.weight_n, 1.0, 1.0, 1.0])
         thrust = prof.thrust(float(u_raw[0]), veh, tilt)  # clipped to the vehicle's range, in the stack's meaning
@@ -174,6 +182,8 @@ def _loop(flight) -> str:
             flight.clipped_ticks += 1
         if observer is not None:
             observer.applied(ms / 1000.0, x, u)
+        if predictor is not None:
+            predictor.applied(ms / 1000.0, np.array([min(max(float(u[0]), 0.0), veh.max_thrust_n), u[1], u[2], u[3]]))
         q = frames.attitude_setpoint_to_mavlink(float(u[1]), float(u[2]), float(u[3]))
         if position_mode and phases.phase == "takeoff" and phases.takeoff_altitude_m is not None:
             pass  # the stack's own take-off runs: a position target now would cancel it (ArduCopter, landed)

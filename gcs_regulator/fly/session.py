@@ -72,6 +72,7 @@ class FlyOptions:
     sim_start: str = "ground"  # with --sim: "ground" (at home, as a real flight) or "air" (the mission's start state: reproduction runs)
     live: tuple[str, int] | None = None  # (host, port): serve the flight live to Foxglove (log.live); port 0 = a free one
     max_home_distance_m: float = 100.0  # a geodetic mission whose home is farther from the vehicle's is refused
+    loop_delay_ms: float | None = None  # the loop delay predicted over (predictor); None: the vehicle's loop_delay_s
 
 
 def default_log_path(mission_name: str) -> str:
@@ -114,6 +115,8 @@ class Flight:
         self.armed_ms: int | None = None
         self.lead_in_s: float | None = None
         self.takeoff_plan = None  # (measured hover state, worker thread, its result) while the lead-in is checked
+        # the loop delay the regulator predicts over (predictor.LoopPredictor; 0: none)
+        self.loop_delay_s = opts.loop_delay_ms / 1000.0 if opts.loop_delay_ms is not None else self.mission.vehicle.loop_delay_s
 
     # ------------------------------------------------------------------ setup
     def open(self) -> None:
@@ -187,7 +190,7 @@ class Flight:
         if self.mission.geo is not None:
             self.mission = place_geodetic(self.mission, link, self.opts.max_home_distance_m, self.event)
             self.exo = self.mission.exosystem()
-        self._compare_inner_loop()
+        airborne.compare_inner_loop(self)
         for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             link.set_message_interval(mid, self.opts.rate_hz)
         link.wait_for(("ATTITUDE",), timeout=10.0)
@@ -245,9 +248,6 @@ class Flight:
     def begin_mission(self, ms: int) -> bool | None:
         """At the take-off's steady hover: see :func:`.airborne.begin_mission`."""
         return airborne.begin_mission(self, ms)
-
-    def _compare_inner_loop(self) -> None:
-        airborne.compare_inner_loop(self)
 
     def _wait_heartbeat(self):
         """The vehicle's first HEARTBEAT; with ``--sim`` the child is watched meanwhile, so its
@@ -343,7 +343,7 @@ class Flight:
             dwell_robust_s=[finite_or_none(s.dwell_time_robust_s) for s in self.check.segments] if self.check else [],
             setpoints=self.opts.setpoints, clipped_ticks=self.clipped_ticks, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
             started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None,
-            lead_in_s=self.lead_in_s, live_url=self.live.url if self.live else None, live_error=self.log.live_error if self.log else None,
+            lead_in_s=self.lead_in_s, loop_delay_s=self.loop_delay_s if self.opts.setpoints == "attitude" else 0.0, live_url=self.live.url if self.live else None, live_error=self.log.live_error if self.log else None,
             foreign_datagrams=self.link.peer_lock.foreign_datagrams if self.link else 0, foreign_peers=self.link.peer_lock.foreign_peers if self.link else 0)
 
     def close(self, summary: FlightSummary | None = None) -> None:

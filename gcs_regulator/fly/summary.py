@@ -42,6 +42,7 @@ class FlightSummary:
     foreign_peers: int = 0
     live_url: str | None = None  # fly --live: the Foxglove WebSocket the flight was served on
     live_error: str | None = None  # why the live view stopped early (the flight and its log went on)
+    loop_delay_s: float = 0.0  # the loop delay the regulator predicted over (0: no prediction, the paper's loop)
 
     def to_json(self) -> dict:
         d = asdict(self)
