@@ -114,3 +114,42 @@ def test_hover_thrust_and_drag_from_synthetic_flight():
     assert r.hover_thrust == pytest.approx(0.37, rel=0.01)
     assert r.drag_per_kg_1_s[0] == pytest.approx(0.4, rel=0.1) and r.drag_per_kg_1_s[2] == pytest.approx(0.4, rel=0.1)
     assert r.axes["roll"].attitude_p_1_s == pytest.approx(5.0, rel=0.1)
+
+
+#: a real PX4 v1.16 SIH ULog of `fly missions/short_hop.toml --autopilot px4 --identify --land` (PX4 logged only the
+#: six topics identify reads and its hover-thrust estimate, every 20 ms, from a logger_topics.txt: 1.4 MB)
+PX4_ULOG = ROOT / "tests" / "data" / "px4_sih_identify.ulg"
+
+
+def test_a_real_px4_ulog_is_identified_against_px4s_own_hover_estimate(capsys):
+    """The ULog path on a real log: the hover thrust against PX4's own estimate in the same log
+    (hover_thrust_estimate, read here with pyulog — an independent computation) and against
+    MPC_THR_HOVER's 0.49 measured value, the delay noted as the stack's alone."""
+    from pyulog import ULog
+
+    assert PX4_ULOG.stat().st_size <= 2_000_000
+    assert main(["identify", str(PX4_ULOG), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["source"] == "ulog"
+    log = ULog(str(PX4_ULOG), ["hover_thrust_estimate"])
+    est = log.data_list[0].data
+    valid = est["valid"].astype(bool) & np.isfinite(est["hover_thrust"])
+    assert valid.sum() > 100
+    px4_hover = float(np.median(est["hover_thrust"][valid]))
+    assert r["hover_thrust"] == pytest.approx(px4_hover, rel=0.05)
+    assert r["hover_thrust"] == pytest.approx(0.49, rel=0.05)
+    assert r["hover_thrust"] != pytest.approx(log.initial_parameters["MPC_THR_HOVER"], rel=0.01)  # not the parameter (0.5)
+    assert 0.0 < r["vehicle"]["loop_delay_s"] < 0.1
+    assert any("onboard log" in n for n in r["notes"])
+    for k in ("attitude_p_roll_pitch_1_s", "rate_p_roll_pitch_1_s"):
+        assert r["vehicle"][k] > 0 and r["intervals"][k] > 0
+
+
+def test_a_truncated_real_ulog_is_one_line_and_exit_2(tmp_path, capsys):
+    cut = tmp_path / "cut.ulg"
+    cut.write_bytes(PX4_ULOG.read_bytes()[:20000])
+    assert main(["identify", str(cut), "--json"]) == 2
+    out = capsys.readouterr()
+    err = out.err.strip().splitlines()
+    assert len(err) == 1 and "cut.ulg" in err[0] and "cut short" in err[0], err
+    assert out.out == ""  # pyulog's own complaint is kept off stdout

@@ -59,7 +59,16 @@ def test_the_writer_feeds_the_live_view_the_logged_bytes(tmp_path):
                     "position_error_m": 0.05 * k, "phase": "mission"})
         await c.pump(lambda c: {"/regulator/tick", "/regulator/dwell", "/mission/reference"} <= set(c.channels), 10)
         await c.subscribe(["/regulator/tick", "/regulator/dwell", "/mission/reference"])
-        await asyncio.sleep(0.3)  # the subscription reaches the server before the next records
+        # probe ticks until one arrives: the subscription has then reached the server (a fixed
+        # sleep was too short once on a loaded machine)
+        for probe in range(100):
+            w.tick({"tick": 100 + probe, "t_mission_s": 0.0, "segment": 0, "x": [1.0, 0, 2.0, 0, 3.0, 0], "error": [0.1, 0.2, 0.3],
+                    "position_error_m": 0.0, "phase": "mission"})
+            try:
+                await c.pump(lambda c: bool(c.received.get("/regulator/tick")), 0.2)
+                break
+            except asyncio.TimeoutError:
+                pass
         for k in range(5, 10):
             w.tick({"tick": k, "t_mission_s": 0.5 * k, "segment": 0, "x": [1.0, 0, 2.0, 0, 3.0, 0], "error": [0.1, 0.2, 0.3],
                     "position_error_m": 0.001, "phase": "mission"})

@@ -156,3 +156,25 @@ def test_a_vehicle_file_takes_the_loop_delay_and_refuses_nonsense():
             Vehicle(loop_delay_s=bad)
     with pytest.raises(ValueError):
         LoopPredictor(np.zeros((2, 2)), np.zeros((2, 1)), np.zeros(1), np.zeros((2, 3)), 0.0)
+
+
+@pytest.mark.network
+@pytest.mark.slow
+def test_on_a_vehicle_with_a_loop_delay_the_prediction_restores_the_tracking(tmp_path):
+    """The built-in vehicle behind a 20 ms one-way link: short_hop flown with the paper's loop
+    and with the prediction over the loop delay `identify` measures there (2 × 20 ms + ~12 ms:
+    at 15 ms one-way it found 42 ms, VAF 0.998).  Both complete; the prediction cuts the
+    waypoint errors (measured with 41 ms: 2.4 / 3.0 mm → 0.6 / 0.5 mm) — the comparison fails
+    if the predictor does nothing."""
+    from gcs_regulator.fly import FlyOptions, fly
+
+    mission = load_mission(str(ROOT / "missions" / "short_hop.toml"))
+    out = {}
+    for name, delay_ms in (("plain", 0.0), ("predicted", 52.0)):
+        s = fly(mission, FlyOptions(sim=True, sim_speed=2.0, sim_delay_ms=20.0, quiet=True, hover_s=1.0, loop_delay_ms=delay_ms,
+                                    log_path=str(tmp_path / f"{name}.mcap")))
+        assert s.completed, (name, s.reason)
+        assert s.loop_delay_s == pytest.approx(delay_ms / 1000.0)
+        out[name] = max(s.waypoint_errors_m[1:])  # after the lead-in's own first waypoint
+    assert out["predicted"] < 0.5 * out["plain"], out
+    assert out["predicted"] < mission.permissible_error_m

@@ -5,6 +5,9 @@ flight log, an ArduPilot dataflash log (``.BIN``, pymavlink's DFReader) or a PX4
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 import math
 
 import numpy as np
@@ -112,16 +115,18 @@ def from_ulog(path: str) -> FlightData:
         from pyulog import ULog
     except ImportError:  # pragma: no cover - pyulog is a dependency
         raise InputError("identify: reading a PX4 ULog needs pyulog (pip install pyulog)") from None
+    need = ("vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_angular_velocity", "vehicle_thrust_setpoint", "vehicle_local_position")
+    said = io.StringIO()  # pyulog prints what it finds wrong on stdout: kept off ours (--json), and told in the error
     try:
-        ulog = ULog(path, ["vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_angular_velocity", "vehicle_thrust_setpoint",
-                           "vehicle_local_position"])
+        with contextlib.redirect_stdout(said):
+            ulog = ULog(path, list(need))
     except Exception as exc:  # pyulog raises whatever its parser meets in a broken file
         raise InputError(f"{path}: not a readable ULog ({exc})") from None
     topics = {d.name: d.data for d in ulog.data_list}
-    need = ("vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_angular_velocity", "vehicle_thrust_setpoint", "vehicle_local_position")
     missing = [n for n in need if n not in topics]
     if missing:
-        raise InputError(f"{path}: the ULog lacks {', '.join(missing)}")
+        why = " ".join(said.getvalue().split())
+        raise InputError(f"{path}: the ULog lacks {', '.join(missing)}" + (f" (pyulog: {why} — a log cut short?)" if why else ""))
     att, sp, av, th, lp = (topics[n] for n in need)
     t = att["timestamp"] / 1e6
 
