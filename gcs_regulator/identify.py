@@ -18,6 +18,7 @@ method where an estimate is a ratio).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -34,7 +35,17 @@ IDENT_DOUBLETS = (  # (start s, half period s, axis 0 thrust / 1 roll / 2 pitch 
     (2.0, 0.6, 1, math.radians(4.0)), (5.0, 0.6, 2, math.radians(4.0)), (8.0, 1.0, 3, math.radians(10.0)), (11.5, 0.8, 0, 0.10),
     (15.0, 0.4, 1, math.radians(5.0)), (17.5, 0.4, 2, math.radians(5.0)), (20.0, 0.6, 3, math.radians(12.0)), (23.0, 0.5, 0, 0.12),
 )
-IDENT_S = 27.0
+#: the doublets end by then (s); a horizontal sweep follows for the drag, which the doublets
+#: barely excite (±0.04 m/s: the drag came out 0.30 and 0.56 on two identical flights):
+#: ±IDENT_SWEEP_M along x then y, a leg every IDENT_SWEEP_LEG_S, stopping at each point
+#: (peak 0.5 m/s, 0.67 m/s² — tilt 4° —, inside the box)
+IDENT_DOUBLETS_S = 27.0
+IDENT_SWEEP_M = 0.5
+IDENT_SWEEP_LEG_S = 3.0
+#: the manoeuvre's own tolerance (m): it is judged by its box, not by the mission's ε_s
+IDENT_PERMISSIBLE_ERROR_M = 0.05
+IDENT_SWEEP = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.0, 0.0))  # in units of IDENT_SWEEP_M
+IDENT_S = IDENT_DOUBLETS_S + IDENT_SWEEP_LEG_S * len(IDENT_SWEEP)
 IDENT_BOX_M = 1.0
 
 
@@ -50,13 +61,16 @@ def excitation(t_s: float) -> np.ndarray:
 
 
 def identification_mission(mission: Mission) -> Mission:
-    """Hover at the mission's first waypoint for :data:`IDENT_S` (a stationary C2 segment):
-    what ``fly --identify`` flies while :func:`excitation` plays on top of the regulator."""
-    import dataclasses
-
+    """What ``fly --identify`` flies while :func:`excitation` plays on top of the regulator:
+    a hover at the mission's first waypoint for :data:`IDENT_DOUBLETS_S`, then the horizontal
+    sweep, every leg a cubic that starts and stops at rest (construction points on its ends)."""
     p = np.asarray(mission.waypoints_m[0], float)
-    return dataclasses.replace(mission, name=mission.name + "-identify", waypoints_m=np.vstack([p, p]), times_s=np.array([0.0, IDENT_S]),
-                               closed=False, continuity="c2", construction=(), start_state=None, start_yaw_rad=None)
+    points = [p, p] + [p + IDENT_SWEEP_M * np.array([dx, dy, 0.0]) for dx, dy in IDENT_SWEEP]
+    times = [0.0, IDENT_DOUBLETS_S] + [IDENT_DOUBLETS_S + IDENT_SWEEP_LEG_S * (k + 1) for k in range(len(IDENT_SWEEP))]
+    construction = ({"p1_m": p.tolist(), "p2_m": p.tolist()},) + tuple({"p2_m": q.tolist()} for q in points[2:])
+    return dataclasses.replace(mission, name=mission.name + "-identify", waypoints_m=np.vstack(points), times_s=np.array(times),
+                               closed=False, continuity="c1", construction=construction, start_state=None, start_yaw_rad=None,
+                               permissible_error_m=max(mission.permissible_error_m, IDENT_PERMISSIBLE_ERROR_M))
 
 #: the uniform grid the signals are resampled to (Hz) and the derivative filter's window (s)
 GRID_HZ = 50.0
@@ -286,8 +300,12 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
     axes = {}
     for k, name in enumerate(("roll", "pitch", "yaw") if yaw else ("roll", "pitch")):
         axes[name] = fit_axis(u.euler_rad[:, k], u.rates_rad_s[:, k], u.euler_sp_rad[:, k], hz, wrap=(k == 2), name=name, t_s=u.t_s)
-    # the accelerations are a derivative of the velocity: on an exactly uniform grid
-    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h = fit_translational(*uniform(data, GRID_HZ, resample=True))
+    # the thrust that acted is the one sent a loop delay earlier (the roll/pitch fits' τ); the
+    # accelerations are a derivative of the velocity: on an exactly uniform grid
+    tau = float(np.mean([axes["roll"].delay_s, axes["pitch"].delay_s]))
+    order = np.argsort(data.t_s, kind="stable")
+    acted = np.interp(np.asarray(data.t_s, float) - tau, np.asarray(data.t_s, float)[order], np.asarray(data.thrust_norm, float)[order])
+    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h = fit_translational(*uniform(dataclasses.replace(data, thrust_norm=acted), GRID_HZ, resample=True))
     notes = []
     if data.source != "mcap":
         notes.append("the delay of an onboard log is the stack's alone (its setpoints are stamped on arrival): the link's telemetry and "

@@ -42,12 +42,9 @@ def test_identify_recovers_the_vehicle_it_flew(ident_flight, capsys):
     r = json.loads(capsys.readouterr().out)
     assert r["source"] == "mcap"
     for k, truth in TRUE.items():
-        if k.startswith("drag"):
-            # the hover manoeuvre barely moves the vehicle (±0.03 m/s): its drag estimate is only
-            # the right size (0.30 and 0.56 on two otherwise identical flights), not an identification
-            assert 0.0 < r["vehicle"][k] < 1.0, k
-        else:
-            assert r["vehicle"][k] == pytest.approx(truth, rel=0.05), k
+        # the drag from the manoeuvre's horizontal sweep (the doublets alone left it 0.30 or 0.56;
+        # with the sweep measured 0.316 behind a 15 ms link at speed 2, 0.334 here at speed 4)
+        assert r["vehicle"][k] == pytest.approx(truth, rel=0.15 if k.startswith("drag") else 0.05), k
         assert r["intervals"][k] >= 0
     # the hover thrust that truly balances the weight, not the 6 % wrong parameter (0.424)
     assert r["hover_thrust"] == pytest.approx(FACE_HOVER_THRUST, rel=0.05)
@@ -153,3 +150,36 @@ def test_a_truncated_real_ulog_is_one_line_and_exit_2(tmp_path, capsys):
     err = out.err.strip().splitlines()
     assert len(err) == 1 and "cut.ulg" in err[0] and "cut short" in err[0], err
     assert out.out == ""  # pyulog's own complaint is kept off stdout
+
+
+PAPER = str(ROOT / "missions" / "paper_example.toml")
+
+
+@pytest.mark.network
+@pytest.mark.slow
+def test_a_design_from_the_identified_file_flies_the_paper_mission_as_the_check_says(tmp_path, capsys):
+    """The built-in vehicle told the unusual inner loop, a 6 % wrong hover parameter and a 15 ms
+    one-way link: `fly --identify`, `identify -o`, then the paper mission with the fitted file
+    (its gains, drag and loop delay, predicted over): every waypoint within ε_s and segment 1's
+    arrival within 10 % of the check's exact dwell time.  (With the default vehicle file instead
+    the same flight measured waypoint errors 0.061, 0.019, 0.014, 0.014, 0.0098 m and replay
+    disagreed on four segments.)"""
+    veh = tmp_path / "truth.toml"
+    veh.write_text("[vehicle]\n" + "".join(f"{k} = {v}\n" for k, v in TRUE.items()))
+    world = ("--vehicle", str(veh), "--hover-param-error", "0.06")
+    ident = str(tmp_path / "ident.mcap")
+    s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=2.0, sim_delay_ms=15.0, log_path=ident, quiet=True, hover_s=1.0,
+                                          identify=True, sim_extra=world))
+    assert s.completed, s.reason
+    fitted = tmp_path / "fitted.toml"
+    assert main(["identify", ident, "-o", str(fitted)]) == 0
+    capsys.readouterr()
+    v = load_vehicle_file(str(fitted))
+    assert v.loop_delay_s == pytest.approx(0.042, abs=0.008)  # 2 × 15 ms + the ground's and the vehicle's own few ms
+    mission = load_mission(PAPER, vehicle=v)
+    s = fly(mission, FlyOptions(sim=True, sim_speed=2.0, sim_delay_ms=15.0, log_path=str(tmp_path / "paper.mcap"), quiet=True,
+                                hover_s=1.0, sim_extra=world))
+    assert s.completed, s.reason
+    assert s.loop_delay_s == v.loop_delay_s
+    assert max(s.waypoint_errors_m) < mission.permissible_error_m, s.waypoint_errors_m
+    assert s.arrival_s == pytest.approx(s.dwell_exact_s[0], rel=0.10)
