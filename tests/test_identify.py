@@ -114,14 +114,14 @@ def test_hover_thrust_and_drag_from_synthetic_flight():
 
 
 #: a real PX4 v1.16 SIH ULog of `fly missions/short_hop.toml --autopilot px4 --identify --land` (PX4 logged only the
-#: six topics identify reads and its hover-thrust estimate, every 20 ms, from a logger_topics.txt: 1.4 MB)
+#: five topics identify reads and its hover-thrust estimate, every 20 ms, from a logger_topics.txt: 1.7 MB)
 PX4_ULOG = ROOT / "tests" / "data" / "px4_sih_identify.ulg"
 
 
 def test_a_real_px4_ulog_is_identified_against_px4s_own_hover_estimate(capsys):
     """The ULog path on a real log: the hover thrust against PX4's own estimate in the same log
-    (hover_thrust_estimate, read here with pyulog — an independent computation) and against
-    MPC_THR_HOVER's 0.49 measured value, the delay noted as the stack's alone."""
+    (hover_thrust_estimate, read here with pyulog — an independent computation) and against the
+    measured 0.49, the drag against SIH_KDV, the delay noted as the stack's alone."""
     from pyulog import ULog
 
     assert PX4_ULOG.stat().st_size <= 2_000_000
@@ -138,6 +138,11 @@ def test_a_real_px4_ulog_is_identified_against_px4s_own_hover_estimate(capsys):
     assert r["hover_thrust"] != pytest.approx(log.initial_parameters["MPC_THR_HOVER"], rel=0.01)  # not the parameter (0.5)
     assert 0.0 < r["vehicle"]["loop_delay_s"] < 0.1
     assert any("onboard log" in n for n in r["notes"])
+    # the drag against the simulator's own SIH_KDV (N/(m/s) on its SIH_MASS), from the log's parameters:
+    # measured 1.007 and 0.880 (the raw estimated velocity gave 0.70 and 0.76: docs/autopilots.md)
+    kdv = log.initial_parameters["SIH_KDV"] / log.initial_parameters["SIH_MASS"]
+    assert r["vehicle"]["drag_x_n_s_m"] == pytest.approx(kdv, rel=0.10)
+    assert r["vehicle"]["drag_y_n_s_m"] == pytest.approx(kdv, rel=0.15)
     for k in ("attitude_p_roll_pitch_1_s", "rate_p_roll_pitch_1_s"):
         assert r["vehicle"][k] > 0 and r["intervals"][k] > 0
 

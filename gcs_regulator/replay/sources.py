@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .. import frames
+from ..disturbance import VelocityBiasEstimator
 from ..errors import InputError
 from ..identify import FlightData
 from ..log.reader import MAGIC, read_messages
@@ -38,6 +39,21 @@ def load_flight_data(path: str) -> FlightData:
     if head.startswith(ULOG_MAGIC[:4]):
         return from_ulog(path)
     raise InputError(f"{path}: neither an MCAP flight log, an ArduPilot dataflash log (.BIN) nor a PX4 ULog")
+
+
+def _as_the_regulator_sees_it(t_s, pos_nwu, vel_nwu) -> np.ndarray:
+    """The velocities made consistent with the positions by the velocity-bias estimate ``fly``
+    feeds the regulator (:class:`~gcs_regulator.disturbance.VelocityBiasEstimator`): an onboard
+    log's raw estimate is then read as this project's log holds it.  PX4 SIH's estimated
+    velocity is 1.5× its position's rate in manoeuvres (docs/autopilots.md): raw, the drag came
+    out 0.70 for its SIH_KDV of 1.0; so corrected, 0.99."""
+    est = VelocityBiasEstimator()
+    out = np.empty_like(np.asarray(vel_nwu, float))
+    x = np.zeros(12)
+    for k, (t, p, v) in enumerate(zip(t_s, pos_nwu, vel_nwu)):
+        x[[0, 2, 4]], x[[1, 3, 5]] = p, v
+        out[k] = est.correct(float(t), x)[[1, 3, 5]]
+    return out
 
 
 def _airborne(z: np.ndarray) -> np.ndarray:
@@ -75,7 +91,8 @@ def from_dataflash(path: str) -> FlightData:
     """ArduCopter's own log: the GUIDED attitude targets as received (GUIA: Roll, Pitch, Yaw in
     deg and Thrust, at the rate they came — ATT.Des* is the target after ArduCopter's input
     shaping, not what was sent), the gyro (IMU, body rad/s), the attitude (ATT, deg) and the
-    EKF's velocity (XKF1, NED), on GUIA's times."""
+    EKF's velocity (XKF1, NED, made consistent with its position as the regulator sees it), on
+    GUIA's times."""
     from ..link.mavlink import mavutil
 
     try:
@@ -85,7 +102,7 @@ def from_dataflash(path: str) -> FlightData:
     t_sp, sp = _series(log, "GUIA", ("Roll", "Pitch", "Yaw", "Thrust"))
     t_att, att = _series(log, "ATT", ("Roll", "Pitch", "Yaw"))
     t_imu, gyr = _series(log, "IMU", ("GyrX", "GyrY", "GyrZ"))
-    t_kf, vel = _series(log, "XKF1", ("VN", "VE", "VD", "PD"))
+    t_kf, vel = _series(log, "XKF1", ("VN", "VE", "VD", "PN", "PE", "PD"))
     for name, tt in (("GUIA (GUIDED attitude targets)", t_sp), ("ATT", t_att), ("IMU", t_imu), ("XKF1", t_kf)):
         if tt.size < 50:
             raise InputError(f"{path}: {tt.size} {name} messages: a log of a GUIDED flight with attitude targets is needed")
@@ -102,15 +119,17 @@ def from_dataflash(path: str) -> FlightData:
     g = at(t_imu, gyr)
     rates = np.column_stack(frames.frd_euler_to_flu(g[:, 0], g[:, 1], g[:, 2]))
     v = at(t_kf, vel)
-    sel = _airborne(-v[:, 3])
+    sel = _airborne(-v[:, 5])
     if sel.sum() < 100:
         raise InputError(f"{path}: only {int(sel.sum())} airborne GUIDED samples in the dataflash log")
-    return FlightData(t[sel], eul[sel], rates[sel], eul_sp[sel], sp[sel, 3], frames.ned_to_nwu(v[:, :3])[sel], "dataflash")
+    velocity = _as_the_regulator_sees_it(t, frames.ned_to_nwu(v[:, 3:6]), frames.ned_to_nwu(v[:, :3]))
+    return FlightData(t[sel], eul[sel], rates[sel], eul_sp[sel], sp[sel, 3], velocity[sel], "dataflash")
 
 
 def from_ulog(path: str) -> FlightData:
     """PX4's vehicle_attitude (q), vehicle_attitude_setpoint (q_d), vehicle_angular_velocity,
-    vehicle_thrust_setpoint and vehicle_local_position (NED velocity), resampled onto the attitude's times."""
+    vehicle_thrust_setpoint and vehicle_local_position (NED velocity, made consistent with its
+    position as the regulator sees it), resampled onto the attitude's times."""
     try:
         from pyulog import ULog
     except ImportError:  # pragma: no cover - pyulog is a dependency
@@ -141,7 +160,8 @@ def from_ulog(path: str) -> FlightData:
     eul_sp = euler(*(at(sp, f"q_d[{k}]") for k in range(4)))
     rates = np.column_stack(frames.frd_euler_to_flu(at(av, "xyz[0]"), at(av, "xyz[1]"), at(av, "xyz[2]")))
     thrust = -at(th, "xyz[2]")  # body z up: the collective thrust, normalised
-    vel = frames.ned_to_nwu(np.column_stack([at(lp, "vx"), at(lp, "vy"), at(lp, "vz")]))
+    vel = _as_the_regulator_sees_it(t, frames.ned_to_nwu(np.column_stack([at(lp, "x"), at(lp, "y"), at(lp, "z")])),
+                                    frames.ned_to_nwu(np.column_stack([at(lp, "vx"), at(lp, "vy"), at(lp, "vz")])))
     sel = _airborne(-at(lp, "z"))
     if sel.sum() < 100:
         raise InputError(f"{path}: only {int(sel.sum())} airborne samples in the ULog")
