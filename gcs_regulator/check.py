@@ -154,6 +154,7 @@ class CheckReport:
             "max_initial_error_m": {"paper": finite_or_none(self.max_initial_error_paper_m), "exact": finite_or_none(self.max_initial_error_exact_m)},
             "disturbance_m_s2": [float(v) for v in self.disturbance_m_s2],
             "min_clearance_m": self.mission.min_clearance_m,
+            "loop_delay_s": self.mission.vehicle.loop_delay_s,  # the times hold with fly's prediction over it (docs/theory.md §7c)
             "disturbance_model": self.disturbance_model,
             "within_limits": self.within_limits,
             "nonlinear": self.nonlinear,

@@ -63,6 +63,10 @@ def format_check(report) -> str:
                     f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m")
     rows.append("tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s; "
                 "robust: the exact time for the worst constant disturbance in the box (the verdict)")
+    delay = report.mission.vehicle.loop_delay_s
+    if delay > 0:
+        rows.append(f"loop delay {delay * 1e3:.1f} ms (vehicle file): these times hold as computed when `fly` predicts over it, "
+                    "as it does by default (docs/theory.md §7c; --loop-delay-ms 0 flies without)")
     late = [s.index for s in report.segments if s.dwell_time_robust_s > s.available_s]
     low = [s for s in report.segments if not s.clear_of_ground]
     beyond = [s.index for s in report.segments if not s.within_limits]

@@ -178,3 +178,21 @@ def test_on_a_vehicle_with_a_loop_delay_the_prediction_restores_the_tracking(tmp
         out[name] = max(s.waypoint_errors_m[1:])  # after the lead-in's own first waypoint
     assert out["predicted"] < 0.5 * out["plain"], out
     assert out["predicted"] < mission.permissible_error_m
+
+
+def test_the_check_says_what_loop_delay_its_times_assume(capsys):
+    """`check --vehicle FILE` with a loop delay: the JSON carries it, the text says the times
+    hold with fly's prediction; without one the key is 0 and the text silent."""
+    from gcs_regulator.cli import main
+    import json
+
+    hop = str(ROOT / "missions" / "short_hop.toml")
+    ardu = str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml")
+    assert main(["check", hop, "--vehicle", ardu, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["loop_delay_s"] == 0.03  # the file's value
+    assert main(["check", hop, "--vehicle", ardu]) == 0
+    assert "loop delay 30.0 ms" in capsys.readouterr().out
+    assert main(["check", hop, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["loop_delay_s"] == 0.0
+    assert main(["check", hop]) == 0
+    assert "loop delay" not in capsys.readouterr().out
