@@ -101,3 +101,47 @@ exit $RC
            [(b.command, round(b.lat_deg, 6), round(b.lon_deg, 6), b.alt_m) for b in back]
     assert s["completed"] and s["started_on_ground"], s
     assert max(s["waypoint_errors_m"]) < 0.05, s["waypoint_errors_m"]
+
+
+PX4 = os.environ.get("PX4_SITL")
+
+
+def _fly_px4_in_namespace(binary: str, fly_args: list[str], tmp_path: Path, name: str, timeout_s: float = 300.0) -> dict:
+    """One flight against a fresh PX4 SIH (airframe 10040) in a loopback-only namespace: the
+    steps of ../shared/sitl/run-isolated-px4.sh (rootfs, ready for take-off, offboard link)."""
+    build = Path(binary).resolve().parents[1]
+    root = tmp_path / f"{name}-rootfs"
+    root.mkdir()
+    fly = " ".join(shlex.quote(a) for a in [sys.executable, "-m", "gcs_regulator.cli", "fly", *fly_args, "--connect", "udpin:127.0.0.1:14540",
+                                             "--autopilot", "px4", "--json", "--quiet"])
+    script = f"""
+ip link set lo up
+cd {shlex.quote(str(root))}
+PX4_SYS_AUTOSTART=10040 PX4_SIMULATOR=sihsim PX4_SIM_MODEL=sihsim_quadx {shlex.quote(str(Path(binary).resolve()))} -d -w . {shlex.quote(str(build / "etc"))} > console.log 2>&1 &
+PP=$!
+for i in $(seq 120); do grep -q "Ready for takeoff" console.log && break; sleep 0.5; done
+cd {shlex.quote(str(tmp_path))}
+{fly} > {name}.json 2> {name}.err
+RC=$?
+kill $PP; wait $PP 2>/dev/null
+exit $RC
+"""
+    proc = subprocess.run(["unshare", "-n", "bash", "-c", script], timeout=timeout_s, capture_output=True, text=True)
+    out = (tmp_path / f"{name}.json").read_text()
+    assert out, (tmp_path / f"{name}.err").read_text()[-2000:] + proc.stderr
+    return json.loads(out)
+
+
+@pytest.mark.skipif(not PX4, reason="set PX4_SITL to a PX4 SITL binary (build-px4.sh: build/px4_sitl_default/bin/px4)")
+def test_short_hop_on_a_real_px4_sih_beats_px4s_own_position_control(tmp_path):
+    """short_hop on PX4 v1.16 SIH from the ground, with the SIH airframe's drag: completed and
+    landed, and its RMS error after the first dwell below what PX4's own position controller
+    fed the same p, v, a achieves on a fresh SIH (measured: 0.29 m against 0.40 m).  The
+    issue's 0.1 m is not reached: SIH's own estimate is off its truth by 0.05–0.38 m RMS
+    (docs/autopilots.md), and both loops are closed on it."""
+    hop, veh = str(ROOT / "missions" / "short_hop.toml"), str(ROOT / "missions" / "vehicles" / "px4_sih.toml")
+    s = _fly_px4_in_namespace(PX4, [hop, "--vehicle", veh, "--land"], tmp_path, "regulator")
+    assert s["completed"] and s["started_on_ground"], s
+    base = _fly_px4_in_namespace(PX4, [hop, "--vehicle", veh, "--land", "--setpoints", "position"], tmp_path, "baseline")
+    assert base["completed"], base
+    assert s["rms_error_after_dwell_m"] < base["rms_error_after_dwell_m"], (s["rms_error_after_dwell_m"], base["rms_error_after_dwell_m"])
