@@ -161,7 +161,7 @@ def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=
     x0 = np.asarray(start_state, float)
     first = mission.segments()[0].control_points_m[0]
     dist = float(np.linalg.norm(first - x0[[0, 2, 4]]))
-    durations = np.diff(mission.times_s) if not mission.closed else np.array([s.duration_s for s in mission.segments()])
+    durations = np.diff(mission.times_s)  # the segments' durations, closed or open (build_segments takes them from times_s)
     lead_s = max(LEAD_IN_MIN_S, dist / LEAD_IN_SPEED_M_S)
     while True:
         m = lead_in_mission(mission, x0, lead_s, durations)
