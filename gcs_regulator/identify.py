@@ -134,9 +134,7 @@ class Identification:
             out["rate_p_yaw_1_s"] = self.axes["yaw"].rate_p_1_s
         for name, c in zip(("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m"), self.drag_per_kg_1_s):
             out[name] = max(float(c) * mass_kg, 0.0)
-        # the roll/pitch loop's delay: from the measurement a setpoint answered (its stamp) to its
-        # effect — in this project's log the whole loop the predictor needs (docs/theory.md §7c)
-        out["loop_delay_s"] = float(np.mean([a.delay_s for a in rp]))
+        out["loop_delay_s"] = loop_delay(self.axes)
         return out
 
     def intervals(self, mass_kg: float) -> dict:
@@ -293,6 +291,12 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
     return float(hover), float(hover_hw), tuple(drags), tuple(hws), float(vaf_z), tuple(vafs)
 
 
+def loop_delay(axes: dict) -> float:
+    """The roll/pitch loop's delay (s): from the measurement a setpoint answered (its stamp) to
+    its effect — in this project's log the whole loop the predictor needs (docs/theory.md §7c)."""
+    return float(np.mean([axes["roll"].delay_s, axes["pitch"].delay_s]))
+
+
 def identify(data: FlightData, yaw: bool = True) -> Identification:
     """Every estimate from one log (see the module docstring); InputError when the log does
     not excite what is asked."""
@@ -302,7 +306,7 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
         axes[name] = fit_axis(u.euler_rad[:, k], u.rates_rad_s[:, k], u.euler_sp_rad[:, k], hz, wrap=(k == 2), name=name, t_s=u.t_s)
     # the thrust that acted is the one sent a loop delay earlier (the roll/pitch fits' τ); the
     # accelerations are a derivative of the velocity: on an exactly uniform grid
-    tau = float(np.mean([axes["roll"].delay_s, axes["pitch"].delay_s]))
+    tau = loop_delay(axes)
     order = np.argsort(data.t_s, kind="stable")
     acted = np.interp(np.asarray(data.t_s, float) - tau, np.asarray(data.t_s, float)[order], np.asarray(data.thrust_norm, float)[order])
     hover, hover_hw, drag, drag_hw, vaf_z, vaf_h = fit_translational(*uniform(dataclasses.replace(data, thrust_norm=acted), GRID_HZ, resample=True))

@@ -70,5 +70,5 @@ def compare_inner_loop(flight) -> None:
                                             "and fly with --vehicle FILE")
         else:
             flight.say(line)
-    if flight.loop_delay_s > 0 and flight.opts.setpoints == "attitude":
+    if flight.loop_delay_s > 0:
         flight.say(f"fly: predicting over a loop delay of {flight.loop_delay_s * 1e3:.1f} ms (measurement to effect; docs/theory.md §7c)")

@@ -121,9 +121,8 @@ def _loop(flight) -> str:
     # the observer predicts with the design's own linear model: then a constant residual is
     # exactly what L_d cancels (the internal model principle), nonlinear effects included
     estimating = flight.dm is not None and not position_mode  # the autopilot's own control needs neither
-    delay_s = flight.loop_delay_s if not position_mode else 0.0
-    predictor = LoopPredictor.for_design(d, delay_s) if delay_s > 0 else None
-    delay_ms = delay_s * 1000.0
+    predictor = LoopPredictor.for_design(d, flight.loop_delay_s) if flight.loop_delay_s > 0 else None
+    delay_ms = flight.loop_delay_s * 1000.0
     observer = DisturbanceObserver(flight.dm, linear_acceleration(d), held_input=predictor.mean_input if predictor else None) if estimating else None
     velocity_bias = VelocityBiasEstimator() if estimating else None
     d_hat = np.zeros(3)

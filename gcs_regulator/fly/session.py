@@ -115,8 +115,9 @@ class Flight:
         self.armed_ms: int | None = None
         self.lead_in_s: float | None = None
         self.takeoff_plan = None  # (measured hover state, worker thread, its result) while the lead-in is checked
-        # the loop delay the regulator predicts over (predictor.LoopPredictor; 0: none)
-        self.loop_delay_s = opts.loop_delay_ms / 1000.0 if opts.loop_delay_ms is not None else self.mission.vehicle.loop_delay_s
+        # the loop delay predicted over (predictor.LoopPredictor; 0: none, always for position setpoints)
+        delay = opts.loop_delay_ms / 1000.0 if opts.loop_delay_ms is not None else self.mission.vehicle.loop_delay_s
+        self.loop_delay_s = delay if opts.setpoints == "attitude" else 0.0
 
     # ------------------------------------------------------------------ setup
     def open(self) -> None:
@@ -343,7 +344,7 @@ class Flight:
             dwell_robust_s=[finite_or_none(s.dwell_time_robust_s) for s in self.check.segments] if self.check else [],
             setpoints=self.opts.setpoints, clipped_ticks=self.clipped_ticks, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
             started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None,
-            lead_in_s=self.lead_in_s, loop_delay_s=self.loop_delay_s if self.opts.setpoints == "attitude" else 0.0, live_url=self.live.url if self.live else None, live_error=self.log.live_error if self.log else None,
+            lead_in_s=self.lead_in_s, loop_delay_s=self.loop_delay_s, live_url=self.live.url if self.live else None, live_error=self.log.live_error if self.log else None,
             foreign_datagrams=self.link.peer_lock.foreign_datagrams if self.link else 0, foreign_peers=self.link.peer_lock.foreign_peers if self.link else 0)
 
     def close(self, summary: FlightSummary | None = None) -> None:
