@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import savgol_filter
+from scipy.signal import butter, filtfilt, savgol_filter
 
 from .errors import InputError
 from .mission import Mission
@@ -72,18 +72,32 @@ def identification_mission(mission: Mission) -> Mission:
                                closed=False, continuity="c1", construction=construction, start_state=None, start_yaw_rad=None,
                                permissible_error_m=max(mission.permissible_error_m, IDENT_PERMISSIBLE_ERROR_M))
 
-#: the uniform grid the signals are resampled to (Hz) and the derivative filter's window (s)
+#: the uniform grid the signals are resampled to (Hz) and the derivative filter's window (s);
+#: an onboard log's inner loop is fitted on a finer grid (its setpoints are stamped on arrival,
+#: off any 50 Hz grid: held on one they would act up to a period late)
 GRID_HZ = 50.0
+ONBOARD_GRID_HZ = 200.0
 DERIVATIVE_WINDOW_S = 0.18
-#: delays tried for the inner loop (s), in tenths of a sample
-DELAYS_S = np.arange(0.0, 0.1001, 0.02)
+#: delays the one-step fit tries for the inner loop (s; in tenths of a sample between), the
+#: output-error fit's range
+DELAYS_S = np.arange(0.0, 0.1601, 0.02)
 #: an axis needs this much excitation: std of the attitude error (rad) and of the rate (rad/s)
 MIN_ERROR_STD_RAD = math.radians(0.4)
 MIN_RATE_STD_RAD_S = math.radians(2.0)
+#: the horizontal drag is fitted below this frequency (Hz; 2nd-order Butterworth both ways, on
+#: both sides of its equation): the sweep's 3 s legs live below it, the velocity estimate's
+#: noise above it, and noise in the regressor biases a least-squares slope toward 0 — PX4 SIH's
+#: y drag came out 0.88 for its SIH_KDV of 1.0 unfiltered, 0.975 so (x 1.006 / 1.036;
+#: ArduCopter's 0.278 / 0.264 moved by < 0.5 %)
+DRAG_BAND_HZ = 1.0
 #: the horizontal drag is fitted where the yaw rate is below this (rad/s)
 MAX_YAW_RATE_FOR_DRAG_RAD_S = 0.1
 #: ... and an estimate whose 95 % half-width exceeds this fraction of itself is refused
 MAX_RELATIVE_INTERVAL = 0.3
+#: the output-error refinement: free runs this long (s) from the measured state, the rate's
+#: residual weighted by this time (s) against the angle's
+OE_WINDOW_S = 4.0
+OE_RATE_WEIGHT_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -106,7 +120,8 @@ class AxisFit:
     delay_s: float
     attitude_p_hw: float  # 95 % half-widths
     rate_p_hw: float
-    vaf: float  # variance accounted for (0..1) of the rate derivative
+    vaf: float  # variance accounted for (0..1) of the rate in the free runs
+    delay_hw: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -148,6 +163,7 @@ class Identification:
             out["rate_p_yaw_1_s"] = self.axes["yaw"].rate_p_hw
         for name, c in zip(("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m"), self.drag_hw):
             out[name] = float(c) * mass_kg
+        out["loop_delay_s"] = float(np.hypot(*[a.delay_hw for a in rp]) / 2)
         out["hover_thrust"] = self.hover_thrust_hw
         return out
 
@@ -186,6 +202,12 @@ def uniform(data: FlightData, hz: float = GRID_HZ, resample: bool = False) -> tu
                       res(data.thrust_norm, hold=True)[:, 0], res(data.velocity_m_s), data.source), hz
 
 
+def axis_grid(data: FlightData) -> tuple[FlightData, float]:
+    """The grid the inner loop is fitted on: this project's ticks as they are, an onboard log
+    resampled at :data:`ONBOARD_GRID_HZ`."""
+    return uniform(data) if data.source == "mcap" else uniform(data, ONBOARD_GRID_HZ, resample=True)
+
+
 def _derivative(x: np.ndarray, hz: float) -> np.ndarray:
     win = max(5, int(round(DERIVATIVE_WINDOW_S * hz)) | 1)
     return savgol_filter(x, win, 2, deriv=1, delta=1.0 / hz, axis=0)
@@ -202,23 +224,10 @@ def _ols(X: np.ndarray, y: np.ndarray):
     return beta, cov, vaf
 
 
-def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "axis", t_s=None) -> AxisFit:
-    """The inner loop ω̇ = k_r (k_a (θ_sp(t − τ) − θ) − ω) of one axis, fitted in its exact
-    discretisation at the sample period h (no differentiated signal): with the attitude error
-    e_k over a step (the setpoint as it was τ earlier, held; the angle at mid-step),
-
-        ω_{k+1} = α ω_k + β e_k,   α = e^{−k_r h},   β = k_a (1 − α),
-
-    by least squares in (α, β) for each τ on a grid of 1/10 sample; the τ with the largest
-    variance accounted for (of the one-step change ω_{k+1} − ω_k) wins.  Steps whose length
-    (``t_s``) is not the period (a lost sample) are left out.  Intervals: 95 % from the
-    covariance of (α, β) through the delta method."""
+def _arx(angle, rate, angle_sp, hz: float, wrap: bool, step_ok):
+    """The one-step fit ω_{k+1} = α ω_k + β e_k for every delay on the grid: the best
+    (variance accounted for, τ, (α, β))."""
     h = 1.0 / hz
-    step_ok = np.ones(len(rate) - 1, bool) if t_s is None else np.abs(np.diff(t_s) - h) < 0.05 * h
-    err_std = float(np.std(angle_sp - angle))
-    if err_std < MIN_ERROR_STD_RAD or float(np.std(rate)) < MIN_RATE_STD_RAD_S:
-        raise InputError(f"identify: not enough excitation on {name} (attitude error std {math.degrees(err_std):.2f} deg, "
-                         f"rate std {math.degrees(float(np.std(rate))):.2f} deg/s): fly `fly --identify` for a log with doublets")
     n = len(rate)
     mid = 0.5 * (angle[:-1] + angle[1:])
     dw = rate[1:] - rate[:-1]
@@ -228,29 +237,112 @@ def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "
             k0 = m + 1
             sp_m = np.concatenate([np.full(m, angle_sp[0]), angle_sp[: n - m]])
             sp_m1 = np.concatenate([np.full(m + 1, angle_sp[0]), angle_sp[: n - m - 1]])
-            sp = (1.0 - frac) * sp_m + frac * sp_m1
-            e = sp[:-1] - mid
+            e = ((1.0 - frac) * sp_m + frac * sp_m1)[:-1] - mid
             if wrap:
                 e = (e + np.pi) % (2 * np.pi) - np.pi
             X = np.column_stack([rate[:-1], e])[k0:][step_ok[k0:]]
             y = rate[1:][k0:][step_ok[k0:]]
             beta, *_ = np.linalg.lstsq(X, y, rcond=None)
-            r = y - X @ beta
-            vaf = 1.0 - float(np.var(r)) / max(float(np.var(dw[k0:][step_ok[k0:]])), 1e-300)
+            vaf = 1.0 - float(np.var(y - X @ beta)) / max(float(np.var(dw[k0:][step_ok[k0:]])), 1e-300)
             if best is None or vaf > best[0]:
-                dof = max(len(y) - 2, 1)
-                cov = float(r @ r) / dof * np.linalg.pinv(X.T @ X)
-                best = (vaf, (m + frac) * h, beta, cov)
-    vaf, tau, (alpha, beta), cov = best
+                best = (vaf, (m + frac) * h, beta)
+    return best
+
+
+def _zoh(ka: float, kr: float, h: float, frac: float):
+    """The loop θ̈ = k_r (k_a (θ_sp − θ) − θ̇) over one period h, exactly: the state matrix and
+    the input vectors of the setpoint held over the step's first ``frac``·h (the previous one,
+    a fractional delay) and over the rest (the current one)."""
+    from scipy.linalg import expm
+
+    a = np.array([[0.0, 1.0, 0.0], [-kr * ka, -kr, kr * ka], [0.0, 0.0, 0.0]])
+    whole, first, rest = expm(a * h), expm(a * (frac * h)), expm(a * ((1.0 - frac) * h))
+    return whole[:2, :2], rest[:2, :2] @ first[:2, 2], rest[:2, 2]
+
+
+def _held(angle_sp, tau: float, hz: float):
+    """The setpoint delayed by τ, held: per step the one acting over its first fraction (old),
+    the one over the rest (new), and that fraction."""
+    m = int(math.floor(tau * hz + 1e-9))
+    sp = np.asarray(angle_sp, float)
+    new = np.concatenate([np.full(m, sp[0]), sp[: len(sp) - m]])
+    return np.concatenate([new[:1], new[:-1]]), new, tau * hz - m
+
+
+def _run(mats, old, new, angle0: float, rate0: float) -> np.ndarray:
+    ad, b_old, b_new = mats
+    a00, a01, a10, a11 = (float(v) for v in ad.ravel())
+    o0, o1, n0, n1 = float(b_old[0]), float(b_old[1]), float(b_new[0]), float(b_new[1])
+    out = np.empty((len(new), 2))
+    th, w = float(angle0), float(rate0)
+    for k in range(len(new)):
+        out[k, 0], out[k, 1] = th, w
+        th, w = a00 * th + a01 * w + o0 * old[k] + n0 * new[k], a10 * th + a11 * w + o1 * old[k] + n1 * new[k]
+    return out
+
+
+def free_run(ka: float, kr: float, tau: float, angle_sp, angle0: float, rate0: float, hz: float) -> np.ndarray:
+    """The loop driven by the held setpoint delayed by τ from (angle0, rate0), exactly: (N, 2)
+    angle, rate."""
+    old, new, frac = _held(angle_sp, tau, hz)
+    return _run(_zoh(ka, kr, 1.0 / hz, frac), old, new, angle0, rate0)
+
+
+def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "axis", t_s=None) -> AxisFit:
+    """The inner loop ω̇ = k_r (k_a (θ_sp(t − τ) − θ) − ω) of one axis.
+
+    First the one-step (equation-error) fit of its exact discretisation at the period h,
+    ω_{k+1} = α ω_k + β e_k (α = e^{−k_r h}, β = k_a (1 − α), e_k the attitude error with the
+    setpoint as it was τ earlier), by least squares for each τ on a grid of 1/10 sample.  Its
+    regressor ω_k is itself measured, so the estimate is biased by the sampling: when 1/k_r is
+    about one period (ArduCopter at 50 Hz) the same flight gave k_r 50 from this project's log
+    and 42 from the vehicle's own.  So it is only the start of the output-error fit: (k_a, k_r,
+    τ) minimising the free runs' angle and rate errors (:func:`free_run`, windows of
+    :data:`OE_WINDOW_S` from the measured state, rate weighted by :data:`OE_RATE_WEIGHT_S`) —
+    consistent whatever the sampling (the two logs then agree within 6 %).  Steps whose length
+    (``t_s``) is not the period (a lost sample) start a new window.  Intervals: 95 % from the
+    residuals' variance and the Jacobian; the variance accounted for is of the rate."""
+    from scipy.optimize import least_squares
+
+    h = 1.0 / hz
+    step_ok = np.ones(len(rate) - 1, bool) if t_s is None else np.abs(np.diff(t_s) - h) < 0.05 * h
+    err_std = float(np.std(angle_sp - angle))
+    if err_std < MIN_ERROR_STD_RAD or float(np.std(rate)) < MIN_RATE_STD_RAD_S:
+        raise InputError(f"identify: not enough excitation on {name} (attitude error std {math.degrees(err_std):.2f} deg, "
+                         f"rate std {math.degrees(float(np.std(rate))):.2f} deg/s): fly `fly --identify` for a log with doublets")
+    _, tau0, (alpha, beta) = _arx(angle, rate, angle_sp, hz, wrap, step_ok)
     if not (0.0 < alpha < 1.0) or beta <= 0:
         raise InputError(f"identify: the {name} response does not fit the attitude loop model (alpha = {alpha:.3g}, beta = {beta:.3g})")
-    kr = -math.log(alpha) / h
-    ka = beta / (1.0 - alpha)
-    g_kr = np.array([-1.0 / (alpha * h), 0.0])
-    g_ka = np.array([beta / (1.0 - alpha) ** 2, 1.0 / (1.0 - alpha)])
-    kr_hw = 1.96 * math.sqrt(max(float(g_kr @ cov @ g_kr), 0.0))
-    ka_hw = 1.96 * math.sqrt(max(float(g_ka @ cov @ g_ka), 0.0))
-    return AxisFit(float(ka), float(kr), float(tau), ka_hw, kr_hw, float(vaf))
+    angle, rate = np.asarray(angle, float), np.asarray(rate, float)
+    sp = np.asarray(angle_sp, float)
+    if wrap:  # the setpoint within ±π of the angle: the loop turns the short way
+        sp = angle + (sp - angle + np.pi) % (2 * np.pi) - np.pi
+    win = max(int(round(OE_WINDOW_S * hz)), 10)
+    breaks = np.flatnonzero(~step_ok) + 1
+    starts = sorted(set(range(0, len(rate), win)) | set(breaks.tolist()))
+    spans = [(a, b) for a, b in zip(starts, starts[1:] + [len(rate)]) if b - a >= 5]
+
+    def runs(p):
+        old, new, frac = _held(sp, p[2], hz)
+        mats = _zoh(p[0], p[1], h, frac)
+        return [_run(mats, old[a:b], new[a:b], angle[a], rate[a]) for a, b in spans]
+
+    def residuals(p):
+        return np.concatenate([np.concatenate([r[:, 0] - angle[a:b], OE_RATE_WEIGHT_S * (r[:, 1] - rate[a:b])])
+                               for r, (a, b) in zip(runs(p), spans)])
+
+    kr0 = -math.log(alpha) / h
+    sol = least_squares(residuals, [beta / (1.0 - alpha), kr0, tau0], x_scale=[1.0, kr0, 0.01],
+                        bounds=([0.05, 0.05, 0.0], [200.0, 1000.0, (round(max(DELAYS_S) * hz) + 1) * h]))
+    ka, kr, tau = (float(v) for v in sol.x)
+    r = sol.fun
+    dof = max(len(r) - 3, 1)
+    cov = float(r @ r) / dof * np.linalg.pinv(sol.jac.T @ sol.jac)
+    hw = 1.96 * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    rate_err = np.concatenate([r[:, 1] - rate[a:b] for r, (a, b) in zip(runs(sol.x), spans)])
+    measured = np.concatenate([rate[a:b] for a, b in spans])
+    vaf = 1.0 - float(np.var(rate_err)) / max(float(np.var(measured)), 1e-300)
+    return AxisFit(ka, kr, tau, float(hw[0]), float(hw[1]), vaf, float(hw[2]))
 
 
 def rotation_e3(euler: np.ndarray) -> np.ndarray:
@@ -279,9 +371,10 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
     # while the vehicle yaws fast, a sample of attitude a few ms off the velocity's turns the
     # horizontal thrust enough to swamp the drag: those samples are left out of its fit
     calm = np.abs(data.rates_rad_s[:, 2]) < MAX_YAW_RATE_FOR_DRAG_RAD_S
+    band = butter(2, DRAG_BAND_HZ / (0.5 * hz))
     for k in (0, 1):
-        y = (thrust_acc * e3[:, k] - acc[:, k])[calm]
-        X = np.column_stack([data.velocity_m_s[calm, k], np.ones_like(y)])
+        y = filtfilt(*band, thrust_acc * e3[:, k] - acc[:, k])[calm]
+        X = np.column_stack([filtfilt(*band, data.velocity_m_s[:, k])[calm], np.ones_like(y)])
         (c, _), covh, vaf = _ols(X, y)
         drags.append(float(c))
         hws.append(1.96 * math.sqrt(max(float(covh[0, 0]), 0.0)))
@@ -300,7 +393,7 @@ def loop_delay(axes: dict) -> float:
 def identify(data: FlightData, yaw: bool = True) -> Identification:
     """Every estimate from one log (see the module docstring); InputError when the log does
     not excite what is asked."""
-    u, hz = uniform(data)
+    u, hz = axis_grid(data)
     axes = {}
     for k, name in enumerate(("roll", "pitch", "yaw") if yaw else ("roll", "pitch")):
         axes[name] = fit_axis(u.euler_rad[:, k], u.rates_rad_s[:, k], u.euler_sp_rad[:, k], hz, wrap=(k == 2), name=name, t_s=u.t_s)
@@ -324,15 +417,4 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
 def simulate_axis(fit: AxisFit, angle_sp, angle0: float, rate0: float, hz: float) -> np.ndarray:
     """The fitted axis driven by the logged setpoint from the logged start: its angle (rad) —
     the free-run response ``identify --plot`` draws against the measured one."""
-    h = 1.0 / hz
-    alpha = math.exp(-fit.rate_p_1_s * h)
-    beta = fit.attitude_p_1_s * (1.0 - alpha)
-    m = int(round(fit.delay_s * hz))
-    sp = np.concatenate([np.full(m, angle_sp[0]), np.asarray(angle_sp)[: len(angle_sp) - m]])
-    th = np.empty(len(sp))
-    th[0], w = angle0, rate0
-    for k in range(len(sp) - 1):
-        w_next = alpha * w + beta * (sp[k] - th[k])  # (the angle at mid-step approximated by its start in free run)
-        th[k + 1] = th[k] + 0.5 * h * (w + w_next)
-        w = w_next
-    return th
+    return free_run(fit.attitude_p_1_s, fit.rate_p_1_s, fit.delay_s, angle_sp, angle0, rate0, hz)[:, 0]

@@ -188,3 +188,73 @@ def test_a_design_from_the_identified_file_flies_the_paper_mission_as_the_check_
     assert s.loop_delay_s == v.loop_delay_s
     assert max(s.waypoint_errors_m) < mission.permissible_error_m, s.waypoint_errors_m
     assert s.arrival_s == pytest.approx(s.dwell_exact_s[0], rel=0.10)
+
+
+#: one real ArduCopter SITL identification flight seen from both ends of the link: this project's
+#: log and the vehicle's own dataflash log (tests/data/README.md)
+ARDU_MCAP = ROOT / "tests" / "data" / "arducopter_sitl_identify.mcap"
+ARDU_BIN = ROOT / "tests" / "data" / "arducopter_sitl_identify.BIN"
+
+
+def test_the_dataflash_reader_sees_what_the_telemetry_saw():
+    """The `.BIN` reader against this project's log of the same flight, an independent
+    measurement of the same vehicle: attitude and body rates agree on the common times (RATE,
+    not IMU, which interleaves every IMU's gyro at 10 Hz), and so do the velocities (XKF1 of
+    one EKF core)."""
+    from gcs_regulator.replay.sources import from_dataflash, from_mcap
+
+    m, b = from_mcap(str(ARDU_MCAP)), from_dataflash(str(ARDU_BIN))
+    assert b.source == "dataflash" and m.source == "mcap"
+    common = (m.t_s > b.t_s[0] + 1.0) & (m.t_s < b.t_s[-1] - 1.0)
+    assert common.sum() > 2000
+
+    def on_mcap_times(v):
+        return np.column_stack([np.interp(m.t_s[common], b.t_s, v[:, k]) for k in range(v.shape[1])])
+
+    rms = lambda a: float(np.sqrt(np.mean(a ** 2)))  # noqa: E731
+    assert rms(on_mcap_times(b.euler_rad[:, :2]) - m.euler_rad[common, :2]) < np.radians(0.1)
+    assert rms(on_mcap_times(b.rates_rad_s) - m.rates_rad_s[common]) < 0.15 * float(np.std(m.rates_rad_s[common]))
+    assert rms(on_mcap_times(b.velocity_m_s) - m.velocity_m_s[common]) < 0.02
+
+
+def test_one_arducopter_flight_identified_from_both_logs_agrees(capsys):
+    """Issue evidence: the MCAP and the `.BIN` of one identification flight on a real ArduCopter
+    give the same vehicle — every gain and the horizontal drag within 10 %, the hover thrust
+    within 1 % (and not the 0.39 the vehicle's MOT_THST_HOVER believes), the vertical drag
+    within the two intervals; the delays differ by what each log stamps (the whole loop / the
+    stack's part), so the onboard one is the shorter."""
+    out = {}
+    for path in (ARDU_MCAP, ARDU_BIN):
+        assert path.stat().st_size <= 1_500_000
+        assert main(["identify", str(path), "--json"]) == 0
+        r = json.loads(capsys.readouterr().out)
+        out[r["source"]] = r
+    m, b = out["mcap"], out["dataflash"]
+    for k in ("attitude_p_roll_pitch_1_s", "rate_p_roll_pitch_1_s", "attitude_p_yaw_1_s", "rate_p_yaw_1_s", "drag_x_n_s_m", "drag_y_n_s_m"):
+        assert m["vehicle"][k] == pytest.approx(b["vehicle"][k], rel=0.10), k
+    assert m["hover_thrust"] == pytest.approx(b["hover_thrust"], rel=0.01)
+    assert m["hover_thrust"] < 0.38  # ArduCopter's MOT_THST_HOVER is 0.39; it hovers at 0.369
+    dz = abs(m["vehicle"]["drag_z_n_s_m"] - b["vehicle"]["drag_z_n_s_m"])
+    assert dz < m["intervals"]["drag_z_n_s_m"] + b["intervals"]["drag_z_n_s_m"]
+    assert 0.0 < b["vehicle"]["loop_delay_s"] < m["vehicle"]["loop_delay_s"] < 0.05
+    assert min(min(r["fit"][a] for a in ("roll", "pitch", "yaw")) for r in (m, b)) > 0.9
+
+
+def test_fit_axis_is_not_biased_by_a_rate_loop_as_fast_as_the_sampling():
+    """The case that made the one-step fit disagree with itself across logs (1/k_r ≈ a period):
+    an independent simulation — scipy's lsim of the continuous loop at 1 kHz with the setpoint
+    delayed by 15 ms, sampled at 50 Hz, rate noise 0.02 rad/s — gives back k_a, k_r, τ."""
+    from scipy.signal import lsim
+
+    ka, kr, tau, hz = 5.8, 35.0, 0.015, 50.0
+    rng = np.random.default_rng(3)
+    fine = np.arange(0, 60, 0.001)
+    sp50 = np.repeat(rng.normal(scale=0.06, size=int(60 * hz / 15) + 1), 15)[: int(60 * hz)]
+    sp_fine = sp50[np.minimum((np.maximum(fine - tau, 0) * hz).astype(int), len(sp50) - 1)]
+    _, y, x = lsim(([[0.0, 1.0], [-kr * ka, -kr]], [[0.0], [kr * ka]], np.eye(2), np.zeros((2, 1))), sp_fine, fine)
+    pick = (np.arange(len(sp50)) * 1000 / hz).astype(int)
+    th, w = y[pick, 0], y[pick, 1] + rng.normal(scale=0.02, size=len(pick))
+    fit = fit_axis(th, w, sp50, hz)
+    assert fit.attitude_p_1_s == pytest.approx(ka, rel=0.03)
+    assert fit.rate_p_1_s == pytest.approx(kr, rel=0.08)
+    assert fit.delay_s == pytest.approx(tau, abs=0.004)

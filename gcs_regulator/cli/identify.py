@@ -10,7 +10,7 @@ import os
 
 import numpy as np
 
-from ..identify import identify, simulate_axis, uniform
+from ..identify import axis_grid, identify, simulate_axis
 from ..replay.sources import load_flight_data
 from ..report import json_text
 from ..validate import check_output_file
@@ -50,7 +50,7 @@ def run(args) -> int:
         with open(args.out, "w") as fh:
             fh.write(vehicle_toml(args.log, r, fields, out["intervals"]))
     if args.plot:
-        u, hz = uniform(data)
+        u, hz = axis_grid(data)
         sim = np.column_stack([simulate_axis(r.axes[n], u.euler_sp_rad[:, k], u.euler_rad[0, k], u.rates_rad_s[0, k], hz) for k, n in enumerate(AXES)])
         from ..plots import identify_figures
 
@@ -79,5 +79,5 @@ def vehicle_toml(log: str, r, fields: dict, intervals: dict) -> str:
              "# or let the disturbance model absorb the difference.  95 % half-widths after each value.",
              "[vehicle]"]
     for k, v in fields.items():
-        lines.append(f"{k} = {v:.6g}  # " + (f"± {intervals[k]:.3g}" if k in intervals else "a grid search in tenths of a sample, no interval"))
+        lines.append(f"{k} = {v:.6g}  # " + (f"± {intervals[k]:.3g}" if k in intervals else "no interval"))
     return "\n".join(lines) + "\n"

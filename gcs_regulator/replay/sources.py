@@ -75,13 +75,17 @@ def from_mcap(path: str) -> FlightData:
                       u[sel][:, 1:4], np.array([r["thrust"] for r in rows])[sel], x[sel][:, [1, 3, 5]], "mcap")
 
 
-def _series(log, kind: str, fields: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+def _series(log, kind: str, fields: tuple[str, ...], instance: tuple[str, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Every ``kind`` message's ``fields`` and times (s); ``instance`` = (field, value) keeps one
+    of the interleaved instances (XKF1's EKF core ``C``, IMU's ``I``)."""
     t, vals = [], []
     log.rewind()
     while True:
         m = log.recv_match(type=kind)
         if m is None:
             break
+        if instance is not None and getattr(m, instance[0]) != instance[1]:
+            continue
         t.append(m.TimeUS / 1e6)
         vals.append([getattr(m, f) for f in fields])
     return np.array(t), np.array(vals, float)
@@ -90,9 +94,11 @@ def _series(log, kind: str, fields: tuple[str, ...]) -> tuple[np.ndarray, np.nda
 def from_dataflash(path: str) -> FlightData:
     """ArduCopter's own log: the GUIDED attitude targets as received (GUIA: Roll, Pitch, Yaw in
     deg and Thrust, at the rate they came — ATT.Des* is the target after ArduCopter's input
-    shaping, not what was sent), the gyro (IMU, body rad/s), the attitude (ATT, deg) and the
-    EKF's velocity (XKF1, NED, made consistent with its position as the regulator sees it), on
-    GUIA's times."""
+    shaping, not what was sent), the body rates the controller uses (RATE: R, P, Y in deg/s at the
+    loop rate — the telemetry's ATTITUDE rates; IMU interleaves every IMU's gyro at 10 Hz), the
+    attitude (ANG at the loop rate where ``LOG_BITMASK`` has fast attitude, else ATT at 10 Hz; deg)
+    and the first EKF core's velocity (XKF1 C = 0, NED, made consistent with its position as the
+    regulator sees it), on GUIA's times."""
     from ..link.mavlink import mavutil
 
     try:
@@ -100,10 +106,12 @@ def from_dataflash(path: str) -> FlightData:
     except Exception as exc:  # DFReader raises whatever its parser meets in a broken file
         raise InputError(f"{path}: not a readable dataflash log ({exc})") from None
     t_sp, sp = _series(log, "GUIA", ("Roll", "Pitch", "Yaw", "Thrust"))
-    t_att, att = _series(log, "ATT", ("Roll", "Pitch", "Yaw"))
-    t_imu, gyr = _series(log, "IMU", ("GyrX", "GyrY", "GyrZ"))
-    t_kf, vel = _series(log, "XKF1", ("VN", "VE", "VD", "PN", "PE", "PD"))
-    for name, tt in (("GUIA (GUIDED attitude targets)", t_sp), ("ATT", t_att), ("IMU", t_imu), ("XKF1", t_kf)):
+    t_att, att = _series(log, "ANG", ("Roll", "Pitch", "Yaw"))
+    if t_att.size < 50:
+        t_att, att = _series(log, "ATT", ("Roll", "Pitch", "Yaw"))
+    t_rate, gyr = _series(log, "RATE", ("R", "P", "Y"))
+    t_kf, vel = _series(log, "XKF1", ("VN", "VE", "VD", "PN", "PE", "PD"), instance=("C", 0))
+    for name, tt in (("GUIA (GUIDED attitude targets)", t_sp), ("ATT / ANG", t_att), ("RATE", t_rate), ("XKF1", t_kf)):
         if tt.size < 50:
             raise InputError(f"{path}: {tt.size} {name} messages: a log of a GUIDED flight with attitude targets is needed")
     t = t_sp
@@ -116,7 +124,7 @@ def from_dataflash(path: str) -> FlightData:
     eul = np.column_stack(frames.frd_euler_to_flu(a[:, 0], a[:, 1], a[:, 2]))
     s = sp[:, :3] * d2r
     eul_sp = np.column_stack(frames.frd_euler_to_flu(s[:, 0], s[:, 1], s[:, 2]))
-    g = at(t_imu, gyr)
+    g = at(t_rate, gyr) * d2r
     rates = np.column_stack(frames.frd_euler_to_flu(g[:, 0], g[:, 1], g[:, 2]))
     v = at(t_kf, vel)
     sel = _airborne(-v[:, 5])
