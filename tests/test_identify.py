@@ -139,10 +139,11 @@ def test_a_real_px4_ulog_is_identified_against_px4s_own_hover_estimate(capsys):
     assert 0.0 < r["vehicle"]["loop_delay_s"] < 0.1
     assert any("onboard log" in n for n in r["notes"])
     # the drag against the simulator's own SIH_KDV (N/(m/s) on its SIH_MASS), from the log's parameters:
-    # measured 1.007 and 0.880 (the raw estimated velocity gave 0.70 and 0.76: docs/autopilots.md)
+    # measured 1.036 and 0.975 (the raw estimated velocity gave 0.70 and 0.76: docs/autopilots.md;
+    # unfiltered, 1.007 and 0.880)
     kdv = log.initial_parameters["SIH_KDV"] / log.initial_parameters["SIH_MASS"]
-    assert r["vehicle"]["drag_x_n_s_m"] == pytest.approx(kdv, rel=0.10)
-    assert r["vehicle"]["drag_y_n_s_m"] == pytest.approx(kdv, rel=0.15)
+    for k in ("drag_x_n_s_m", "drag_y_n_s_m"):
+        assert r["vehicle"][k] == pytest.approx(kdv, rel=0.10), k
     for k in ("attitude_p_roll_pitch_1_s", "rate_p_roll_pitch_1_s"):
         assert r["vehicle"][k] > 0 and r["intervals"][k] > 0
 
