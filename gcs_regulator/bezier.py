@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .exosystem import HybridExosystem
+from .exosystem import HybridExosystem, flow, turn_back
 
 
 @dataclass(frozen=True)
@@ -159,4 +159,9 @@ def exosystem_for(segments: list[Segment], yaw_rad: float = 0.0, start_yaw_rad: 
     hold = np.zeros(16)
     hold[[0, 4, 8, 12]] = [end[0], end[1], end[2], yaw_rad]
     t = np.array([s.t_start_s for s in segments] + [segments[-1].t_end_s])
-    return HybridExosystem(t, np.array(w0), hold)
+    arrival = flow(w0[-1], segments[-1].duration_s)
+    arrival[[12, 13, 14, 15]] = hold[12:]  # the yaw is held at the end (only a lead-in turns it)
+    if np.abs((arrival - hold)[[0, 1, 2, 4, 5, 6, 8, 9, 10]]).max() < 1e-9:  # at rest, unaccelerated, on the waypoint
+        return HybridExosystem(t, np.array(w0), hold)
+    back, piece_s = turn_back(arrival, hold)
+    return HybridExosystem(t, np.array(w0), hold, w_back=back, back_starts_s=piece_s * np.arange(len(back)), back_s=piece_s * len(back))

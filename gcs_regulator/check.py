@@ -290,6 +290,11 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
         eg.append(np.linalg.norm((xs @ C.T) - ws @ design.Q.T, axis=1))
         xg.append(xs)
         t_low, z_low = seg.lowest_point()
+        if j == len(segments) - 1 and exo.back_s > 0:  # the turn-back to the final waypoint after it
+            tb = seg.t_end_s + np.linspace(0.0, exo.back_s, 401)
+            zb = exo(tb)[:, 8]
+            if zb.min() < z_low:
+                t_low, z_low = float(tb[np.argmin(zb)]), float(zb.min())
         heights = xs[:, 4] - ground
         if j == 0 and heights[0] >= -GROUND_TOLERANCE_M:
             # a start on (or just above) the ground climbs out first: the clearance holds from

@@ -9,7 +9,7 @@ nilpotent closed form of eq. (21), never numerical integration.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -59,12 +59,19 @@ class HybridExosystem:
         Exosystem initial condition of each segment (eq. (22)).
     w_hold : (16,) array
         What it holds after the last segment: the final waypoint at rest (hover).
+    w_back, back_starts_s : (K, 16), (K,) arrays
+        Between the two, the turn-back (:func:`turn_back`): K constant-jerk pieces from the
+        state the last segment ends in back to ``w_hold``, starting that long after its end;
+        none (K = 0) when the mission ends at rest.
     """
 
     t_jumps_s: np.ndarray
     w0: np.ndarray
     w_hold: np.ndarray
     order: int = 4
+    w_back: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))
+    back_starts_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    back_s: float = 0.0  # the turn-back's duration
 
     @property
     def n_segments(self) -> int:
@@ -93,8 +100,59 @@ class HybridExosystem:
         jj = np.minimum(j, self.n_segments - 1)
         dt = np.maximum(t - self.t_jumps_s[jj], 0.0)
         w = flow(self.w0[jj], dt, self.order)
-        return np.where((j >= self.n_segments)[..., None], self.w_hold, w)
+        hold = self.w_hold
+        if len(self.w_back):
+            after = t - self.t_jumps_s[-1]
+            k = np.clip(np.searchsorted(self.back_starts_s, after, side="right") - 1, 0, len(self.w_back) - 1)
+            back = flow(self.w_back[k], np.maximum(after - self.back_starts_s[k], 0.0), self.order)
+            hold = np.where((after < self.back_s)[..., None], back, self.w_hold)
+        return np.where((j >= self.n_segments)[..., None], hold, w)
 
     def w_after_jump(self, j: int) -> np.ndarray:
-        """w just after jump j (0-based): w0_j, or the hover hold after the last segment."""
-        return self.w0[j] if j < self.n_segments else self.w_hold
+        """w just after jump j (0-based): w0_j, or after the last segment the turn-back's start
+        (the hover hold when there is none)."""
+        if j < self.n_segments:
+            return self.w0[j]
+        return self.w_back[0] if len(self.w_back) else self.w_hold
+
+
+#: the turn-back after a mission's last segment: its pieces, their shortest duration (s), and
+#: the largest acceleration it may ask for (m/s²)
+TURN_BACK_PIECES = 3
+TURN_BACK_MIN_PIECE_S = 0.5
+TURN_BACK_ACCEL_M_S2 = 1.0
+
+
+def turn_back(end: np.ndarray, hold: np.ndarray, order: int = 4) -> tuple[np.ndarray, float]:
+    """From ``end`` — the state w the last segment arrives with, at the final waypoint, moving —
+    back to ``hold`` (that waypoint at rest, zero acceleration) with the reference's position,
+    velocity and acceleration continuous (C2): three pieces of constant jerk, each T long,
+    whose jerks solve, per axis, s(3T) = Φ³ s(0) + Φ²Γ j₁ + ΦΓ j₂ + Γ j₃ = (p_hold, 0, 0) for
+    s = (p, v, a), Φ = e^{S T} on one chain, Γ the jerk's input over T.  T is the shortest
+    (from :data:`TURN_BACK_MIN_PIECE_S`, growing by a quarter) whose acceleration stays within
+    :data:`TURN_BACK_ACCEL_M_S2` (it is piecewise linear: largest at the knots).  Without it
+    the hover's reference jumps from the arrival's velocity to rest: on a real ArduCopter a
+    0.23–0.27 m overshoot after the square's and the paper mission's final waypoints
+    (0.5–0.6 m/s).  Returns the pieces' initial w (3, 16) and T."""
+    n = end.size // order
+    s0 = end.reshape(n, order)[:, :3]  # per axis p, v, a (the jerk is free)
+    goal = hold.reshape(n, order)[:, :3]
+    T = TURN_BACK_MIN_PIECE_S
+    while True:
+        phi = chain_flow(np.float64(T), order)[:3, :3]
+        gam = chain_flow(np.float64(T), order)[:3, 3]
+        M = np.column_stack([phi @ phi @ gam, phi @ gam, gam])
+        jerks = np.linalg.solve(M, (goal - s0 @ np.linalg.matrix_power(phi, TURN_BACK_PIECES).T).T).T  # (n, 3)
+        knots, s = [s0], s0
+        for k in range(TURN_BACK_PIECES):
+            s = s @ phi.T + np.outer(jerks[:, k], gam)
+            knots.append(s)
+        peak = max(float(np.abs(kn[:3, 2]).max()) for kn in knots)  # x, y, z accelerations
+        if peak <= TURN_BACK_ACCEL_M_S2 or T > 60.0:
+            break
+        T *= 1.25
+    w, s = [], s0
+    for k in range(TURN_BACK_PIECES):
+        w.append(np.column_stack([s, jerks[:, k]]).ravel())
+        s = s @ phi.T + np.outer(jerks[:, k], gam)
+    return np.array(w), T

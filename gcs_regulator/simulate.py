@@ -125,8 +125,15 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         t_j = t_j[: n_segments + 1]
         exo = type(exo)(t_j, exo.w0[:n_segments], exo.w_hold)
         hold_s = 0.0
-    seg_t = np.r_[t_j, t_j[-1] + hold_s] if hold_s > 0 else t_j
-    w0s = np.vstack([exo.w0, exo.w_hold[None, :]]) if hold_s > 0 else exo.w0
+    seg_t, w0s = t_j, exo.w0
+    if hold_s > 0:  # the turn-back's pieces (while the hold lasts), then the hover
+        keep = exo.back_starts_s < hold_s
+        ends = np.minimum(np.r_[exo.back_starts_s[1:], exo.back_s][keep], hold_s)
+        tail_t, tail_w = list(ends), list(exo.w_back[keep])
+        if hold_s > exo.back_s:
+            tail_t.append(hold_s)
+            tail_w.append(exo.w_hold)
+        seg_t, w0s = np.r_[t_j, t_j[-1] + np.array(tail_t)], np.vstack([exo.w0, np.array(tail_w)])
     kind = 0 if plant.name == "rotor" else 1
     if kind == 0:
         u_lo, u_hi = np.zeros(4), np.full(4, veh.rotor_limit_rad_s)

@@ -124,7 +124,7 @@ class Phases:
                 return "tracking error"
             if t_m >= lim.t_end_s:
                 self.phase = "hover"
-                self.event("hover", f"mission complete at t = {t_m:.2f} s; hovering at the final waypoint for {lim.hover_s:g} s", t_m)
+                self.event("hover", f"mission complete at t = {t_m:.2f} s; turning back to the final waypoint and hovering there, {lim.hover_s:g} s", t_m)
         elif self.phase == "hover" and t_m >= lim.t_end_s + lim.hover_s:
             return "completed"
         return None

@@ -244,7 +244,8 @@ class Flight:
         """The phases' limits for the exosystem flown now (the mission's: its end and first dwell)."""
         tau1 = self.check.segments[0].dwell_time_exact_s if self.check else 0.0
         climb = self.takeoff.duration_s if self.takeoff is not None else 0.0
-        return PhaseLimits(float(self.mission.exosystem().t_jumps_s[-1]), self.opts.hover_s, tau1, self.opts.max_error_m, takeoff_climb_s=climb)
+        exo = self.mission.exosystem()  # the hover lasts at least its turn-back to the final waypoint
+        return PhaseLimits(float(exo.t_jumps_s[-1]), max(self.opts.hover_s, exo.back_s), tau1, self.opts.max_error_m, takeoff_climb_s=climb)
 
     def begin_mission(self, ms: int) -> bool | None:
         """At the take-off's steady hover: see :func:`.airborne.begin_mission`."""
