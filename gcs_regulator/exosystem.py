@@ -147,8 +147,8 @@ def turn_back(end: np.ndarray, hold: np.ndarray, order: int = 4) -> tuple[np.nda
         for k in range(TURN_BACK_PIECES):
             s = s @ phi.T + np.outer(jerks[:, k], gam)
             knots.append(s)
-        peak = max(float(np.abs(kn[:3, 2]).max()) for kn in knots)  # x, y, z accelerations
-        if peak <= TURN_BACK_ACCEL_M_S2 or T > 60.0:
+        peak = max(float(np.abs(kn[:3, 2]).max()) for kn in knots[1:])  # x, y, z; the first knot is the arrival's own
+        if peak <= max(TURN_BACK_ACCEL_M_S2, float(np.abs(s0[:3, 2]).max())) or T > 60.0:
             break
         T *= 1.25
     w, s = [], s0

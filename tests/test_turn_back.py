@@ -31,7 +31,8 @@ def test_the_turn_back_is_c2_and_ends_at_rest_on_the_final_waypoint(name):
     assert np.abs(end[[1, 2, 5, 6, 9, 10]]).max() < 1e-9
     t = np.linspace(t_end, t_end + exo.back_s, 2001)
     w = exo(t)
-    assert np.abs(w[:, [2, 6, 10]]).max() <= TURN_BACK_ACCEL_M_S2 + 1e-9
+    arrival = float(np.abs(exo(t_end - 1e-9)[[2, 6, 10]]).max())
+    assert np.abs(w[:, [2, 6, 10]]).max() <= max(TURN_BACK_ACCEL_M_S2, arrival) + 1e-9
     h = t[1] - t[0]
     acc_fd = (w[2:, [0, 4, 8]] - 2 * w[1:-1, [0, 4, 8]] + w[:-2, [0, 4, 8]]) / h**2  # from positions only
     assert np.abs(acc_fd - w[1:-1, [2, 6, 10]]).max() < 1e-3
@@ -45,6 +46,14 @@ def test_a_mission_that_ends_at_rest_has_none():
     assert exosystem_for([Segment(1, 0.0, 2.0, np.array([p - [1, 0, 0], p - [0.5, 0, 0], p, p]))]).back_s > 0
     rest = Segment(1, 0.0, 2.0, np.array([p - [1, 0, 0], p, p, p]))  # P1 = P2 = P3: v = a = 0 at the end
     assert exosystem_for([rest]).back_s == 0 and len(exosystem_for([rest]).w_back) == 0
+    # arriving harder than the turn-back's own limit (4 m/s²): it never asks for more than that,
+    # and stays short (the limit alone could never be met: T would grow without end)
+    hard = Segment(1, 0.0, 1.0, np.array([p - [1, 0, 0], p - [1, 0, 0], p - [0.33, 0, 0], p]))
+    exo = exosystem_for([hard])
+    t = np.linspace(1.0, 1.0 + exo.back_s, 1001)
+    a0 = abs(float(exo(1.0 - 1e-9)[2]))
+    assert a0 > 1.0 and exo.back_s < 10.0
+    assert np.abs(exo(t)[:, 2]).max() <= a0 + 1e-6
 
 
 @pytest.mark.network
