@@ -57,6 +57,7 @@ def test_a_mission_that_ends_at_rest_has_none():
 
 
 @pytest.mark.network
+@pytest.mark.slow
 def test_the_hover_after_the_square_stays_on_its_reference(tmp_path, capsys):
     """Built-in vehicle: the square arrives at 0.53 m/s; the hover after it (turn-back included)
     keeps the error below the mission's ε_s and ends on the final waypoint."""
