@@ -84,6 +84,8 @@ DELAYS_S = np.arange(0.0, 0.1601, 0.02)
 #: an axis needs this much excitation: std of the attitude error (rad) and of the rate (rad/s)
 MIN_ERROR_STD_RAD = math.radians(0.4)
 MIN_RATE_STD_RAD_S = math.radians(2.0)
+#: the vertical fit's window (s): velocity changes over it against the thrust's integral
+VERTICAL_WINDOW_S = 0.18
 #: the horizontal drag is fitted below this frequency (Hz; 2nd-order Butterworth both ways, on
 #: both sides of its equation): the sweep's 3 s legs live below it, the velocity estimate's
 #: noise above it, and noise in the regressor biases a least-squares slope toward 0 — PX4 SIH's
@@ -136,6 +138,8 @@ class Identification:
     samples: int
     source: str
     notes: tuple = field(default_factory=tuple)
+    thrust_slope_ratio: float = 1.0  # the incremental thrust gain at hover over the secant (Vehicle's field)
+    thrust_slope_ratio_hw: float = 0.0
 
     def vehicle_fields(self, mass_kg: float) -> dict:
         """The fitted values under the names of :class:`gcs_regulator.vehicle.Vehicle`'s fields."""
@@ -150,6 +154,7 @@ class Identification:
         for name, c in zip(("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m"), self.drag_per_kg_1_s):
             out[name] = max(float(c) * mass_kg, 0.0)
         out["loop_delay_s"] = loop_delay(self.axes)
+        out["thrust_slope_ratio"] = self.thrust_slope_ratio
         return out
 
     def intervals(self, mass_kg: float) -> dict:
@@ -164,6 +169,7 @@ class Identification:
         for name, c in zip(("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m"), self.drag_hw):
             out[name] = float(c) * mass_kg
         out["loop_delay_s"] = float(np.hypot(*[a.delay_hw for a in rp]) / 2)
+        out["thrust_slope_ratio"] = self.thrust_slope_ratio_hw
         out["hover_thrust"] = self.hover_thrust_hw
         return out
 
@@ -211,6 +217,7 @@ def axis_grid(data: FlightData) -> tuple[FlightData, float]:
 def _derivative(x: np.ndarray, hz: float) -> np.ndarray:
     win = max(5, int(round(DERIVATIVE_WINDOW_S * hz)) | 1)
     return savgol_filter(x, win, 2, deriv=1, delta=1.0 / hz, axis=0)
+
 
 
 def _ols(X: np.ndarray, y: np.ndarray):
@@ -360,13 +367,30 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
     tn = data.thrust_norm
     if float(np.std(tn)) < 1e-4 and float(np.std(data.velocity_m_s[:, 2])) < 0.02:
         raise InputError("identify: the thrust never changes and the vehicle never climbs: no excitation for the hover thrust")
-    X = np.column_stack([tn * e3[:, 2], -data.velocity_m_s[:, 2]])
-    (k1, cz), cov, vaf_z = _ols(X, acc[:, 2] + g)
-    if k1 <= 0:
+    # affine about hover: T/m = k1 T_n + k0 along the body axis (a stack's thrust curve need
+    # not be proportional: PX4 SIH's incremental gain is 0.72 of the secant's), so the hover
+    # thrust is (g − k0)/k1 and the slope ratio k1 h / g = 1 − k0/g, the vehicle's
+    # thrust_slope_ratio.  Fitted in integral form, no derivative: over every window of
+    # VERTICAL_WINDOW_S, v_z(t + W) − v_z(t) + g W = k1 ∫T_n e3z + k0 ∫e3z − c_z ∫v_z (the
+    # thrust held over each sample, the velocity by trapezoids) — exact for a held input, where
+    # a Savitzky–Golay acceleration against the samples biased the slope 5–16 % low (the built-in
+    # vehicle, truly 1: 0.90; one ArduCopter flight: 0.84, in integral form 0.995 / 0.982 from its
+    # MCAP / .BIN)
+    m = max(int(round(VERTICAL_WINDOW_S * hz)), 1)
+    h = 1.0 / hz
+    rect = lambda x: np.concatenate([[0.0], np.cumsum(x[:-1])]) * h  # noqa: E731
+    trap = lambda x: np.concatenate([[0.0], np.cumsum(0.5 * (x[:-1] + x[1:]))]) * h  # noqa: E731
+    over = lambda c: c[m:] - c[:-m]  # noqa: E731
+    vz = data.velocity_m_s[:, 2]
+    X = np.column_stack([over(rect(tn * e3[:, 2])), over(rect(e3[:, 2])), -over(trap(vz))])
+    (k1, k0, cz), cov, vaf_z = _ols(X, over(vz) + g * m * h)
+    if k1 <= 0 or k0 >= g:
         raise InputError("identify: the vertical acceleration does not follow the thrust (a log without thrust?)")
-    hover = g / k1
-    hover_hw = 1.96 * math.sqrt(max(float(cov[0, 0]), 0.0)) * g / k1**2
-    thrust_acc = g * tn / hover  # T/m
+    hover = (g - k0) / k1
+    grad = np.array([-(g - k0) / k1**2, -1.0 / k1, 0.0])
+    hover_hw = 1.96 * math.sqrt(max(float(grad @ cov @ grad), 0.0))
+    slope, slope_hw = 1.0 - k0 / g, 1.96 * math.sqrt(max(float(cov[1, 1]), 0.0)) / g
+    thrust_acc = k1 * tn + k0  # T/m
     drags, hws, vafs = [], [], []
     # while the vehicle yaws fast, a sample of attitude a few ms off the velocity's turns the
     # horizontal thrust enough to swamp the drag: those samples are left out of its fit
@@ -380,8 +404,8 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
         hws.append(1.96 * math.sqrt(max(float(covh[0, 0]), 0.0)))
         vafs.append(float(vaf))
     drags.append(float(cz))
-    hws.append(1.96 * math.sqrt(max(float(cov[1, 1]), 0.0)))
-    return float(hover), float(hover_hw), tuple(drags), tuple(hws), float(vaf_z), tuple(vafs)
+    hws.append(1.96 * math.sqrt(max(float(cov[2, 2]), 0.0)))
+    return float(hover), float(hover_hw), tuple(drags), tuple(hws), float(vaf_z), tuple(vafs), (float(slope), float(slope_hw))
 
 
 def loop_delay(axes: dict) -> float:
@@ -402,7 +426,7 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
     tau = loop_delay(axes)
     order = np.argsort(data.t_s, kind="stable")
     acted = np.interp(np.asarray(data.t_s, float) - tau, np.asarray(data.t_s, float)[order], np.asarray(data.thrust_norm, float)[order])
-    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h = fit_translational(*uniform(dataclasses.replace(data, thrust_norm=acted), GRID_HZ, resample=True))
+    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, slope = fit_translational(*uniform(dataclasses.replace(data, thrust_norm=acted), GRID_HZ, resample=True))
     notes = []
     if data.source != "mcap":
         notes.append("the delay of an onboard log is the stack's alone (its setpoints are stamped on arrival): the link's telemetry and "
@@ -411,7 +435,7 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
     for name, a in axes.items():
         if a.rate_p_hw > MAX_RELATIVE_INTERVAL * a.rate_p_1_s or a.attitude_p_hw > MAX_RELATIVE_INTERVAL * a.attitude_p_1_s:
             notes.append(f"{name}: wide intervals (attitude P {a.attitude_p_1_s:.2f} ± {a.attitude_p_hw:.2f}, rate P {a.rate_p_1_s:.2f} ± {a.rate_p_hw:.2f})")
-    return Identification(axes, hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, int(u.t_s.size), data.source, tuple(notes))
+    return Identification(axes, hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, int(u.t_s.size), data.source, tuple(notes), *slope)
 
 
 def simulate_axis(fit: AxisFit, angle_sp, angle0: float, rate0: float, hz: float) -> np.ndarray:

@@ -55,6 +55,12 @@ class Vehicle:
     #: moment the setpoint answering it acts — telemetry age, the ground station, the uplink and
     #: the stack's handling; ``fly`` predicts over it (docs/theory.md §7c).  0 is the paper's loop.
     loop_delay_s: float = 0.0
+    #: the stack's normalised thrust T_n near hover, as the vehicle answers it: its incremental
+    #: gain dT/dT_n at the hover thrust h over the secant m g / h (1 = thrust proportional to
+    #: T_n, the paper's and the built-in vehicle's).  The profiles send
+    #: T_n = h (1 + (T/(m g) − 1) / s); a real ArduCopter SITL answers with s ≈ 0.81
+    #: (its thrust curve, `identify` from both of its logs) — docs/theory.md §7b.
+    thrust_slope_ratio: float = 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -66,6 +72,8 @@ class Vehicle:
                     raise InputError(f"vehicle.{f.name}: must be >= 0, got {v!r}")
             elif v <= 0:
                 raise InputError(f"vehicle.{f.name}: must be > 0, got {v!r}")
+        if not 0.3 <= self.thrust_slope_ratio <= 3.0:
+            raise InputError(f"vehicle.thrust_slope_ratio: must be within [0.3, 3], got {self.thrust_slope_ratio!r}")
         if self.loop_delay_s > 1.0:
             raise InputError(f"vehicle.loop_delay_s: must be <= 1 s, got {self.loop_delay_s!r}")
         if self.tilt_limit_rad >= math.pi / 2:

@@ -113,7 +113,7 @@ class ArduCopter(Personality):
         t = min(max(thrust, 0.0), 1.0)
         if int(self.params["GUID_OPTIONS"].value) & 8:
             # the throttle drives the motors; MOT_THST_HOVER is only ArduCopter's belief of where hover is
-            return min(t / self.true_hover_thrust * v.weight_n, v.max_thrust_n)
+            return self.thrust_curve(t, v)
         climb = (t - 0.5) * 2.0 * self.params["PILOT_SPEED_UP"].value / 100.0  # climb rate, 0.5 holds
         return autopilot.climb_rate_thrust(climb, float(core.x[5]), v)
 

@@ -165,10 +165,16 @@ class Personality:
         return True, ""
 
     def thrust_newton(self, thrust: float, core) -> float:
-        """MAVLink normalised thrust (0..1) → collective thrust (N): linear, the true hover
-        thrust ↦ the weight, clipped at the model's maximum thrust."""
-        v = core.vehicle
-        return min(min(max(thrust, 0.0), 1.0) / self.true_hover_thrust * v.weight_n, v.max_thrust_n)
+        """MAVLink normalised thrust (0..1) → collective thrust (N): see :meth:`thrust_curve`."""
+        return self.thrust_curve(thrust, core.vehicle)
+
+    def thrust_curve(self, thrust: float, v) -> float:
+        """The vehicle's thrust curve: the true hover thrust h ↦ the weight, W (T_n / h)^s —
+        proportional for the vehicle's ``thrust_slope_ratio`` s = 1 (the default), else with
+        the incremental gain s W / h at hover (a real ArduCopter SITL: s ≈ 0.81) — clipped at
+        the model's maximum thrust."""
+        t = min(max(thrust, 0.0), 1.0)
+        return min(v.weight_n * (t / self.true_hover_thrust) ** v.thrust_slope_ratio, v.max_thrust_n)
 
     def position_available(self, core) -> bool:
         return True

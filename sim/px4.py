@@ -97,10 +97,9 @@ class PX4(Personality):
         return mavlink.MAV_RESULT_ACCEPTED, ""
 
     def thrust_newton(self, thrust: float, core) -> float:
-        """Raw normalised collective thrust, linear through the true hover thrust ↦ weight
-        (MPC_THR_HOVER is only PX4's belief of it, used by its own position control)."""
-        v = core.vehicle
-        return min(min(max(thrust, 0.0), 1.0) / self.true_hover_thrust * v.weight_n, v.max_thrust_n)
+        """Raw normalised collective thrust through the vehicle's thrust curve (true hover thrust ↦ weight;
+        MPC_THR_HOVER is only PX4's belief of it, used by its own position control)."""
+        return self.thrust_curve(thrust, core.vehicle)
 
     def gcs_loss(self):
         act = int(self.params["NAV_DLL_ACT"].value)

@@ -222,7 +222,8 @@ def test_one_arducopter_flight_identified_from_both_logs_agrees(capsys):
     """Issue evidence: the MCAP and the `.BIN` of one identification flight on a real ArduCopter
     give the same vehicle — every gain and the horizontal drag within 10 %, the hover thrust
     within 1 % (and not the 0.39 the vehicle's MOT_THST_HOVER believes), the vertical drag
-    within the two intervals; the delays differ by what each log stamps (the whole loop / the
+    within the two intervals (measured 0.285 / 0.295), the thrust proportional to what was
+    sent (slope ratio 0.995 / 0.982); the delays differ by what each log stamps (the whole loop / the
     stack's part), so the onboard one is the shorter."""
     out = {}
     for path in (ARDU_MCAP, ARDU_BIN):
@@ -231,10 +232,12 @@ def test_one_arducopter_flight_identified_from_both_logs_agrees(capsys):
         r = json.loads(capsys.readouterr().out)
         out[r["source"]] = r
     m, b = out["mcap"], out["dataflash"]
-    for k in ("attitude_p_roll_pitch_1_s", "rate_p_roll_pitch_1_s", "attitude_p_yaw_1_s", "rate_p_yaw_1_s", "drag_x_n_s_m", "drag_y_n_s_m"):
+    for k in ("attitude_p_roll_pitch_1_s", "rate_p_roll_pitch_1_s", "attitude_p_yaw_1_s", "rate_p_yaw_1_s", "drag_x_n_s_m", "drag_y_n_s_m",
+              "drag_z_n_s_m", "thrust_slope_ratio"):
         assert m["vehicle"][k] == pytest.approx(b["vehicle"][k], rel=0.10), k
     assert m["hover_thrust"] == pytest.approx(b["hover_thrust"], rel=0.01)
     assert m["hover_thrust"] < 0.38  # ArduCopter's MOT_THST_HOVER is 0.39; it hovers at 0.369
+    assert m["vehicle"]["thrust_slope_ratio"] == pytest.approx(1.0, abs=0.05)
     dz = abs(m["vehicle"]["drag_z_n_s_m"] - b["vehicle"]["drag_z_n_s_m"])
     assert dz < m["intervals"]["drag_z_n_s_m"] + b["intervals"]["drag_z_n_s_m"]
     assert 0.0 < b["vehicle"]["loop_delay_s"] < m["vehicle"]["loop_delay_s"] < 0.05
@@ -259,3 +262,28 @@ def test_fit_axis_is_not_biased_by_a_rate_loop_as_fast_as_the_sampling():
     assert fit.attitude_p_1_s == pytest.approx(ka, rel=0.03)
     assert fit.rate_p_1_s == pytest.approx(kr, rel=0.08)
     assert fit.delay_s == pytest.approx(tau, abs=0.004)
+
+
+def test_the_thrust_slope_of_a_synthetic_affine_vehicle():
+    """A vertical flight whose thrust answers T_n affinely about hover with an incremental gain
+    0.8 of the proportional one (integrated here, independently of the fit): identify gives
+    back the hover thrust and the slope ratio; a proportional one gives 1."""
+    from gcs_regulator.identify import fit_translational
+
+    hz, h = 50.0, 0.37
+    t = np.arange(0, 40, 1 / hz)
+    rng = np.random.default_rng(5)
+    tn = h * (1 + np.repeat(rng.normal(scale=0.06, size=len(t) // 25 + 1), 25)[: len(t)])
+    fine = 20  # integrated at 1 kHz, the thrust held from each 50 Hz sample, sampled at 50 Hz
+    for slope in (0.8, 1.0):
+        vz, v = np.zeros_like(t), 0.0
+        for k in range(len(t)):
+            vz[k] = v
+            for _ in range(fine):
+                v += (9.81 * (1 + slope * (tn[k] / h - 1)) - 0.2 * v - 9.81) / (hz * fine)
+        data = FlightData(t, np.zeros((len(t), 3)), np.zeros((len(t), 3)), np.zeros((len(t), 3)), tn,
+                          np.column_stack([0 * t, 0 * t, vz]))
+        hover, _, drag, _, _, _, (s, s_hw) = fit_translational(data, hz)
+        assert hover == pytest.approx(h, rel=0.01)
+        assert s == pytest.approx(slope, rel=0.03) and s_hw > 0
+        assert drag[2] == pytest.approx(0.2, rel=0.1)

@@ -243,3 +243,37 @@ def test_mavproxy_shows_ardupilot_modes_switches_and_arms(tmp_path):
         child.close(force=True)
         veh.stop()
         th.join(5)
+
+
+@pytest.mark.parametrize("slope", [1.0, 0.84, 1.2])
+def test_a_thrust_curve_is_answered_by_its_incremental_gain(slope):
+    """The profile sends h (1 + (T/W − 1)/s) for a vehicle answering with incremental gain s at
+    hover; the built-in face's curve W (T_n/h)^s has exactly that gain (a finite difference) and
+    turns the profile's thrust back into the one asked for, to first order about hover."""
+    from gcs_regulator.link.profiles import PX4
+    from sim.px4 import PX4 as Face
+
+    class Core:
+        vehicle = Vehicle(thrust_slope_ratio=slope)
+        x = np.zeros(12)
+
+    core, face, prof = Core(), Face(Core.vehicle), PX4()
+    prof.hover_thrust = face.true_hover_thrust
+    w = core.vehicle.weight_n
+    h = prof.hover_thrust
+    assert prof.thrust(w, core.vehicle) == pytest.approx(h, rel=1e-12)
+    assert prof.thrust(1.1 * w, core.vehicle) == pytest.approx(h * (1 + 0.1 / slope), rel=1e-12)
+    dt = 1e-6
+    gain = (face.thrust_newton(h + dt, core) - face.thrust_newton(h - dt, core)) / (2 * dt)
+    assert gain == pytest.approx(slope * w / h, rel=1e-6)
+    for load in (0.97, 1.03):  # second-order error only: (s − 1)/s · δ²/2 at most
+        back = face.thrust_newton(prof.thrust(load * w, core.vehicle), core) / w
+        assert back == pytest.approx(load, abs=0.01 * abs(load - 1) + 1e-3)
+
+
+def test_a_thrust_slope_outside_its_range_is_refused():
+    from gcs_regulator.errors import InputError
+
+    for bad in (0.1, 5.0, float("nan")):
+        with pytest.raises(InputError, match="thrust_slope_ratio"):
+            Vehicle(thrust_slope_ratio=bad)

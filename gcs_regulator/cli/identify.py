@@ -62,7 +62,8 @@ def run(args) -> int:
     print(f"  {'axis':6s} {'attitude P (1/s)':>20s} {'rate P (1/s)':>18s} {'delay (ms)':>10s} {'VAF':>6s}")
     for n, a in r.axes.items():
         print(f"  {n:6s} {a.attitude_p_1_s:10.3f} ± {a.attitude_p_hw:<7.3f} {a.rate_p_1_s:9.3f} ± {a.rate_p_hw:<6.3f} {a.delay_s * 1e3:10.1f} {a.vaf:6.3f}")
-    print(f"  hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised, as the stack's thrust means it; VAF {r.vaf_vertical:.3f})")
+    print(f"  hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised, as the stack's thrust means it; VAF {r.vaf_vertical:.3f}),"
+          f" its incremental gain {r.thrust_slope_ratio:.3f} ± {r.thrust_slope_ratio_hw:.3f} of the proportional one")
     print("  drag (N/(m/s) on " + f"{mass:g} kg): " + ", ".join(f"{ax} {fields[f'drag_{ax}_n_s_m']:.3f} ± {out['intervals'][f'drag_{ax}_n_s_m']:.3f}" for ax in "xyz"))
     for note in r.notes:
         print(f"  note: {note}")

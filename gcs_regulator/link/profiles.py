@@ -73,9 +73,12 @@ class Profile:
 
     def thrust(self, thrust_n: float, vehicle, tilt_rad: float = 0.0) -> float:
         """Collective thrust (N, clipped to the vehicle's range) → MAVLink normalised thrust in
-        [0, 1]: linear, hover ↦ the hover thrust; with the stack's angle boost on, multiplied by
-        the cosine of the current tilt (clamped at 0.1, as ArduCopter) that the stack divides by."""
-        t = min(max(thrust_n, 0.0), vehicle.max_thrust_n) / vehicle.weight_n * self.hover_thrust
+        [0, 1]: hover ↦ the hover thrust h, affine about it with the vehicle's incremental gain,
+        h (1 + (T/(m g) − 1) / s) (s = ``thrust_slope_ratio``; 1: proportional); with the
+        stack's angle boost on, multiplied by the cosine of the current tilt (clamped at 0.1,
+        as ArduCopter) that the stack divides by."""
+        load = min(max(thrust_n, 0.0), vehicle.max_thrust_n) / vehicle.weight_n
+        t = self.hover_thrust * (1.0 + (load - 1.0) / vehicle.thrust_slope_ratio)
         if self.angle_boost:
             t *= max(math.cos(tilt_rad), 0.1)
         return min(max(t, 0.0), 1.0)
