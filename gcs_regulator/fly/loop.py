@@ -179,10 +179,13 @@ def _loop(flight) -> str:
         was_saturated = tilt_clipped or not (0.0 < thrust < 1.0) or not (0.0 < u_raw[0] < veh.max_thrust_n)  # an input at its limit
         if was_saturated and phases.offboard:
             flight.clipped_ticks += 1
+        # the input as it will act — the thrust within the vehicle's range, the tilt clipped — for
+        # both the observer and the predictor (the observer is frozen at a limit regardless)
+        acting = np.array([min(max(float(u[0]), 0.0), veh.max_thrust_n), u[1], u[2], u[3]])
         if observer is not None:
-            observer.applied(ms / 1000.0, x, u)
+            observer.applied(ms / 1000.0, x, acting)
         if predictor is not None:
-            predictor.applied(ms / 1000.0, np.array([min(max(float(u[0]), 0.0), veh.max_thrust_n), u[1], u[2], u[3]]))
+            predictor.applied(ms / 1000.0, acting)
         q = frames.attitude_setpoint_to_mavlink(float(u[1]), float(u[2]), float(u[3]))
         if position_mode and phases.phase == "takeoff" and phases.takeoff_altitude_m is not None:
             pass  # the stack's own take-off runs: a position target now would cancel it (ArduCopter, landed)
