@@ -1,16 +1,16 @@
 """Identify the vehicle that was flown from what a log measured: the autopilot's attitude loop
 per axis, the hover thrust and a linear drag per axis (docs/theory.md §7b).  Pure: arrays in,
-estimates with 95 % intervals and fit quality out; the log readers are in :mod:`.log.sources`.
+estimates with 95 % intervals and fit quality out; the log readers are in :mod:`.replay.sources`.
 
 The models are the ``attitude`` plant's own (:mod:`gcs_regulator.model`):
 
 * inner loop, per axis (roll/pitch/yaw, small angles): ω̇(t) = k_r·(k_a·(θ_sp(t−τ) − θ(t)) − ω(t)),
-  fitted in its exact discretisation (:func:`fit_axis`), the pure delay τ by a grid search on
-  the variance accounted for;
-* vertical: a_z + g = (g / h)·T_n cos φ cos θ − c_z v_z, T_n the normalised thrust sent, h the
-  hover thrust, c_z the drag per unit mass (1/s);
-* horizontal: a_x = (g T_n / h)·(R e₃)_x − c_x v_x (and y): the drag per unit mass from the
-  thrust direction the attitude says.
+  fitted by output error (:mod:`.inner_loop`);
+* vertical: a_z + g = (k₁ T_n + k₀) cos φ cos θ − c_z v_z, T_n the normalised thrust sent, so the
+  hover thrust h = (g − k₀)/k₁ and the thrust slope ratio 1 − k₀/g, c_z the drag per unit mass
+  (1/s), in integral form;
+* horizontal: a_x = (k₁ T_n + k₀)·(R e₃)_x − c_x v_x (and y): the drag per unit mass from the
+  thrust direction the attitude says, below 1 Hz.
 
 Intervals are the least-squares 95 % half-widths (1.96 σ from σ²(XᵀX)⁻¹, through the delta
 method where an estimate is a ratio).
@@ -26,6 +26,7 @@ import numpy as np
 from scipy.signal import butter, filtfilt, savgol_filter
 
 from .errors import InputError
+from .inner_loop import AxisFit, fit_axis, free_run, simulate_axis  # noqa: F401 (identify's own API, re-exported)
 from .mission import Mission
 
 #: ``fly --identify``: the manoeuvre flown in hover (s of its clock) — per axis a doublet on the
@@ -78,12 +79,6 @@ def identification_mission(mission: Mission) -> Mission:
 GRID_HZ = 50.0
 ONBOARD_GRID_HZ = 200.0
 DERIVATIVE_WINDOW_S = 0.18
-#: delays the one-step fit tries for the inner loop (s; in tenths of a sample between), the
-#: output-error fit's range
-DELAYS_S = np.arange(0.0, 0.1601, 0.02)
-#: an axis needs this much excitation: std of the attitude error (rad) and of the rate (rad/s)
-MIN_ERROR_STD_RAD = math.radians(0.4)
-MIN_RATE_STD_RAD_S = math.radians(2.0)
 #: the vertical fit's window (s): velocity changes over it against the thrust's integral
 VERTICAL_WINDOW_S = 0.18
 #: the horizontal drag is fitted below this frequency (Hz; 2nd-order Butterworth both ways, on
@@ -96,10 +91,6 @@ DRAG_BAND_HZ = 1.0
 MAX_YAW_RATE_FOR_DRAG_RAD_S = 0.1
 #: ... and an estimate whose 95 % half-width exceeds this fraction of itself is refused
 MAX_RELATIVE_INTERVAL = 0.3
-#: the output-error refinement: free runs this long (s) from the measured state, the rate's
-#: residual weighted by this time (s) against the angle's
-OE_WINDOW_S = 4.0
-OE_RATE_WEIGHT_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -113,17 +104,6 @@ class FlightData:
     thrust_norm: np.ndarray  # (N,) the normalised thrust sent (the stack's meaning)
     velocity_m_s: np.ndarray  # (N, 3) world NWU
     source: str = "mcap"  # mcap | dataflash | ulog
-
-
-@dataclass(frozen=True)
-class AxisFit:
-    attitude_p_1_s: float
-    rate_p_1_s: float
-    delay_s: float
-    attitude_p_hw: float  # 95 % half-widths
-    rate_p_hw: float
-    vaf: float  # variance accounted for (0..1) of the rate in the free runs
-    delay_hw: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -231,127 +211,6 @@ def _ols(X: np.ndarray, y: np.ndarray):
     return beta, cov, vaf
 
 
-def _arx(angle, rate, angle_sp, hz: float, wrap: bool, step_ok):
-    """The one-step fit ω_{k+1} = α ω_k + β e_k for every delay on the grid: the best
-    (variance accounted for, τ, (α, β))."""
-    h = 1.0 / hz
-    n = len(rate)
-    mid = 0.5 * (angle[:-1] + angle[1:])
-    dw = rate[1:] - rate[:-1]
-    best = None
-    for m in range(0, int(round(max(DELAYS_S) * hz)) + 1):
-        for frac in np.arange(0.0, 1.0, 0.1):
-            k0 = m + 1
-            sp_m = np.concatenate([np.full(m, angle_sp[0]), angle_sp[: n - m]])
-            sp_m1 = np.concatenate([np.full(m + 1, angle_sp[0]), angle_sp[: n - m - 1]])
-            e = ((1.0 - frac) * sp_m + frac * sp_m1)[:-1] - mid
-            if wrap:
-                e = (e + np.pi) % (2 * np.pi) - np.pi
-            X = np.column_stack([rate[:-1], e])[k0:][step_ok[k0:]]
-            y = rate[1:][k0:][step_ok[k0:]]
-            beta, *_ = np.linalg.lstsq(X, y, rcond=None)
-            vaf = 1.0 - float(np.var(y - X @ beta)) / max(float(np.var(dw[k0:][step_ok[k0:]])), 1e-300)
-            if best is None or vaf > best[0]:
-                best = (vaf, (m + frac) * h, beta)
-    return best
-
-
-def _zoh(ka: float, kr: float, h: float, frac: float):
-    """The loop θ̈ = k_r (k_a (θ_sp − θ) − θ̇) over one period h, exactly: the state matrix and
-    the input vectors of the setpoint held over the step's first ``frac``·h (the previous one,
-    a fractional delay) and over the rest (the current one)."""
-    from scipy.linalg import expm
-
-    a = np.array([[0.0, 1.0, 0.0], [-kr * ka, -kr, kr * ka], [0.0, 0.0, 0.0]])
-    whole, first, rest = expm(a * h), expm(a * (frac * h)), expm(a * ((1.0 - frac) * h))
-    return whole[:2, :2], rest[:2, :2] @ first[:2, 2], rest[:2, 2]
-
-
-def _held(angle_sp, tau: float, hz: float):
-    """The setpoint delayed by τ, held: per step the one acting over its first fraction (old),
-    the one over the rest (new), and that fraction."""
-    m = int(math.floor(tau * hz + 1e-9))
-    sp = np.asarray(angle_sp, float)
-    new = np.concatenate([np.full(m, sp[0]), sp[: len(sp) - m]])
-    return np.concatenate([new[:1], new[:-1]]), new, tau * hz - m
-
-
-def _run(mats, old, new, angle0: float, rate0: float) -> np.ndarray:
-    ad, b_old, b_new = mats
-    a00, a01, a10, a11 = (float(v) for v in ad.ravel())
-    o0, o1, n0, n1 = float(b_old[0]), float(b_old[1]), float(b_new[0]), float(b_new[1])
-    out = np.empty((len(new), 2))
-    th, w = float(angle0), float(rate0)
-    for k in range(len(new)):
-        out[k, 0], out[k, 1] = th, w
-        th, w = a00 * th + a01 * w + o0 * old[k] + n0 * new[k], a10 * th + a11 * w + o1 * old[k] + n1 * new[k]
-    return out
-
-
-def free_run(ka: float, kr: float, tau: float, angle_sp, angle0: float, rate0: float, hz: float) -> np.ndarray:
-    """The loop driven by the held setpoint delayed by τ from (angle0, rate0), exactly: (N, 2)
-    angle, rate."""
-    old, new, frac = _held(angle_sp, tau, hz)
-    return _run(_zoh(ka, kr, 1.0 / hz, frac), old, new, angle0, rate0)
-
-
-def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "axis", t_s=None) -> AxisFit:
-    """The inner loop ω̇ = k_r (k_a (θ_sp(t − τ) − θ) − ω) of one axis.
-
-    First the one-step (equation-error) fit of its exact discretisation at the period h,
-    ω_{k+1} = α ω_k + β e_k (α = e^{−k_r h}, β = k_a (1 − α), e_k the attitude error with the
-    setpoint as it was τ earlier), by least squares for each τ on a grid of 1/10 sample.  Its
-    regressor ω_k is itself measured, so the estimate is biased by the sampling: when 1/k_r is
-    about one period (ArduCopter at 50 Hz) the same flight gave k_r 50 from this project's log
-    and 42 from the vehicle's own.  So it is only the start of the output-error fit: (k_a, k_r,
-    τ) minimising the free runs' angle and rate errors (:func:`free_run`, windows of
-    :data:`OE_WINDOW_S` from the measured state, rate weighted by :data:`OE_RATE_WEIGHT_S`) —
-    consistent whatever the sampling (the two logs then agree within 6 %).  Steps whose length
-    (``t_s``) is not the period (a lost sample) start a new window.  Intervals: 95 % from the
-    residuals' variance and the Jacobian; the variance accounted for is of the rate."""
-    from scipy.optimize import least_squares
-
-    h = 1.0 / hz
-    step_ok = np.ones(len(rate) - 1, bool) if t_s is None else np.abs(np.diff(t_s) - h) < 0.05 * h
-    err_std = float(np.std(angle_sp - angle))
-    if err_std < MIN_ERROR_STD_RAD or float(np.std(rate)) < MIN_RATE_STD_RAD_S:
-        raise InputError(f"identify: not enough excitation on {name} (attitude error std {math.degrees(err_std):.2f} deg, "
-                         f"rate std {math.degrees(float(np.std(rate))):.2f} deg/s): fly `fly --identify` for a log with doublets")
-    _, tau0, (alpha, beta) = _arx(angle, rate, angle_sp, hz, wrap, step_ok)
-    if not (0.0 < alpha < 1.0) or beta <= 0:
-        raise InputError(f"identify: the {name} response does not fit the attitude loop model (alpha = {alpha:.3g}, beta = {beta:.3g})")
-    angle, rate = np.asarray(angle, float), np.asarray(rate, float)
-    sp = np.asarray(angle_sp, float)
-    if wrap:  # the setpoint within ±π of the angle: the loop turns the short way
-        sp = angle + (sp - angle + np.pi) % (2 * np.pi) - np.pi
-    win = max(int(round(OE_WINDOW_S * hz)), 10)
-    breaks = np.flatnonzero(~step_ok) + 1
-    starts = sorted(set(range(0, len(rate), win)) | set(breaks.tolist()))
-    spans = [(a, b) for a, b in zip(starts, starts[1:] + [len(rate)]) if b - a >= 5]
-
-    def runs(p):
-        old, new, frac = _held(sp, p[2], hz)
-        mats = _zoh(p[0], p[1], h, frac)
-        return [_run(mats, old[a:b], new[a:b], angle[a], rate[a]) for a, b in spans]
-
-    def residuals(p):
-        return np.concatenate([np.concatenate([r[:, 0] - angle[a:b], OE_RATE_WEIGHT_S * (r[:, 1] - rate[a:b])])
-                               for r, (a, b) in zip(runs(p), spans)])
-
-    kr0 = -math.log(alpha) / h
-    sol = least_squares(residuals, [beta / (1.0 - alpha), kr0, tau0], x_scale=[1.0, kr0, 0.01],
-                        bounds=([0.05, 0.05, 0.0], [200.0, 1000.0, (round(max(DELAYS_S) * hz) + 1) * h]))
-    ka, kr, tau = (float(v) for v in sol.x)
-    r = sol.fun
-    dof = max(len(r) - 3, 1)
-    cov = float(r @ r) / dof * np.linalg.pinv(sol.jac.T @ sol.jac)
-    hw = 1.96 * np.sqrt(np.maximum(np.diag(cov), 0.0))
-    rate_err = np.concatenate([r[:, 1] - rate[a:b] for r, (a, b) in zip(runs(sol.x), spans)])
-    measured = np.concatenate([rate[a:b] for a, b in spans])
-    vaf = 1.0 - float(np.var(rate_err)) / max(float(np.var(measured)), 1e-300)
-    return AxisFit(ka, kr, tau, float(hw[0]), float(hw[1]), vaf, float(hw[2]))
-
-
 def rotation_e3(euler: np.ndarray) -> np.ndarray:
     """The body z axis in the world (NWU) for FLU Euler angles (Z-Y-X): R e₃."""
     phi, th, psi = euler[:, 0], euler[:, 1], euler[:, 2]
@@ -436,9 +295,3 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
         if a.rate_p_hw > MAX_RELATIVE_INTERVAL * a.rate_p_1_s or a.attitude_p_hw > MAX_RELATIVE_INTERVAL * a.attitude_p_1_s:
             notes.append(f"{name}: wide intervals (attitude P {a.attitude_p_1_s:.2f} ± {a.attitude_p_hw:.2f}, rate P {a.rate_p_1_s:.2f} ± {a.rate_p_hw:.2f})")
     return Identification(axes, hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, int(u.t_s.size), data.source, tuple(notes), *slope)
-
-
-def simulate_axis(fit: AxisFit, angle_sp, angle0: float, rate0: float, hz: float) -> np.ndarray:
-    """The fitted axis driven by the logged setpoint from the logged start: its angle (rad) —
-    the free-run response ``identify --plot`` draws against the measured one."""
-    return free_run(fit.attitude_p_1_s, fit.rate_p_1_s, fit.delay_s, angle_sp, angle0, rate0, hz)[:, 0]

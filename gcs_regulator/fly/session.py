@@ -242,8 +242,7 @@ class Flight:
 
     def phase_limits(self) -> PhaseLimits:
         """The phases' limits for the exosystem flown now (the mission's: its end and first dwell)."""
-        tau1 = self.check.segments[0].dwell_time_exact_s if self.check else 0.0
-        climb = self.takeoff.duration_s if self.takeoff is not None else 0.0
+        tau1, climb = (self.check.segments[0].dwell_time_exact_s if self.check else 0.0), (self.takeoff.duration_s if self.takeoff is not None else 0.0)
         exo = self.mission.exosystem()  # the hover lasts at least its turn-back to the final waypoint
         return PhaseLimits(float(exo.t_jumps_s[-1]), max(self.opts.hover_s, exo.back_s), tau1, self.opts.max_error_m, takeoff_climb_s=climb)
 
