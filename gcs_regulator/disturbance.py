@@ -168,9 +168,13 @@ class DisturbanceObserver:
         self._last = (t_s, np.array(x, float), np.array(u, float))
 
 
-#: default bandwidth (rad/s) of the velocity-bias estimate: slower than the loop, so that the
-#: velocity the regulator feeds back is made consistent with the position over seconds
-DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S = 0.5
+#: default bandwidth (rad/s) of the velocity-bias estimate: the velocity fed back is the
+#: estimate's above it and the position's rate below it.  An estimator's bias is not constant:
+#: a real ArduCopter SITL's LOCAL_POSITION_NED velocity differs from its position's rate by
+#: −15 ± 3 mm/s, the ±3 mm/s wandering below 0.5 Hz; at 0.5 rad/s the estimate left ±2 mm/s of
+#: it, which held the vehicle off its path by 5–10 mm (ε_s of the paper mission is 10 mm); at
+#: 5 rad/s ±0.6 mm/s (docs/theory.md §7)
+DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S = 5.0
 
 
 class VelocityBiasEstimator:

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .disturbance import DEFAULT_BANDWIDTH_RAD_S, DEFAULT_BOX_M_S2
+from .disturbance import DEFAULT_BANDWIDTH_RAD_S, DEFAULT_BOX_M_S2, DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S
 from .exosystem import HybridExosystem
 from .bezier import Segment, build_segments, exosystem_for
 from .geodesy import nwu_to_geodetic
@@ -25,6 +25,8 @@ class DesignChoice:
     disturbance_m_s2: tuple[float, float, float] = DEFAULT_BOX_M_S2
     #: the disturbance observer's bandwidth Λ per axis (rad/s)
     estimator_bandwidth_rad_s: tuple[float, float, float] = DEFAULT_BANDWIDTH_RAD_S
+    #: the bandwidth λ_b of the measured velocity's bias estimate (rad/s, docs/theory.md §7)
+    velocity_bias_bandwidth_rad_s: float = DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S
 
 
 @dataclass(frozen=True)

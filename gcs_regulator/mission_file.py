@@ -12,7 +12,7 @@ from dataclasses import fields
 
 import numpy as np
 
-from .disturbance import DEFAULT_BANDWIDTH_RAD_S, DEFAULT_BOX_M_S2
+from .disturbance import DEFAULT_BANDWIDTH_RAD_S, DEFAULT_BOX_M_S2, DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S
 from .errors import InputError
 from .frames import ned_to_nwu
 from .geodesy import check_lat_lon, geodetic_position
@@ -22,7 +22,7 @@ from .vehicle import Vehicle, vehicle_from_table
 
 _MISSION_KEYS = {"name", "frame", "closed", "continuity", "permissible_error_m", "yaw_rad", "start_state", "start_yaw_rad", "origin_m",
                  "min_clearance_m", "home_lat_lon_alt", "altitude"}
-_DESIGN_KEYS = {"plant", "gain", "poles", "disturbance_m_s2", "estimator_bandwidth_rad_s"}
+_DESIGN_KEYS = {"plant", "gain", "poles", "disturbance_m_s2", "estimator_bandwidth_rad_s", "velocity_bias_bandwidth_rad_s"}
 _TOP = {"mission", "design", "vehicle", "waypoints", "segments"}
 
 
@@ -183,6 +183,8 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         bandwidth = tuple(finite_vector(d["estimator_bandwidth_rad_s"], 3, f"{source}: [design] estimator_bandwidth_rad_s"))
         if any(v <= 0 for v in bandwidth):
             raise InputError(f"{source}: [design] estimator_bandwidth_rad_s: must be > 0, got {list(bandwidth)}")
+    bias_bandwidth = _number(d.get("velocity_bias_bandwidth_rad_s", DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S),
+                             f"{source}: [design] velocity_bias_bandwidth_rad_s", positive=True)
     vehicle = vehicle_from_table(data.get("vehicle", {}), where=f"{source}: [vehicle]", base=vehicle)  # the mission's keys win
     return Mission(
         name=name,
@@ -197,7 +199,7 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         min_clearance_m=clearance,
         start_yaw_rad=start_yaw,
         construction=tuple(construction),
-        design=DesignChoice(plant, gain, poles, box, bandwidth),
+        design=DesignChoice(plant, gain, poles, box, bandwidth, float(bias_bandwidth)),
         vehicle=vehicle,
         source=source,
         geo=GeoReference(home_lat_lon_alt=home, kind="toml") if home is not None else None,
@@ -253,6 +255,7 @@ def mission_to_toml(mission: Mission, comments: list[str] = (), explicit_constru
         lines.append(f"poles = {_fmt(list(mission.design.poles))}")
     lines.append(f"disturbance_m_s2 = {_fmt(list(mission.design.disturbance_m_s2))}")
     lines.append(f"estimator_bandwidth_rad_s = {_fmt(list(mission.design.estimator_bandwidth_rad_s))}")
+    lines.append(f"velocity_bias_bandwidth_rad_s = {_fmt(float(mission.design.velocity_bias_bandwidth_rad_s))}")
     default = Vehicle()
     changed = [(f.name, getattr(mission.vehicle, f.name)) for f in fields(Vehicle) if getattr(mission.vehicle, f.name) != getattr(default, f.name)]
     if changed:

@@ -4,6 +4,7 @@ the observer, and the robust dwell time over a box."""
 from __future__ import annotations
 
 import itertools
+import tomllib
 
 import numpy as np
 import pytest
@@ -13,9 +14,11 @@ from numpy.testing import assert_allclose
 from conftest import X01
 from gcs_regulator.check import run_check
 from gcs_regulator.design import design
-from gcs_regulator.disturbance import (DisturbanceObserver, box_vertices, control, disturbance_input, disturbance_model, error_system,
-                                       linear_acceleration)
+from gcs_regulator.disturbance import (DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S, DisturbanceObserver, VelocityBiasEstimator, box_vertices,
+                                       control, disturbance_input, disturbance_model, error_system, linear_acceleration)
 from gcs_regulator.dwell import Modes, dwell_times
+from gcs_regulator.errors import InputError
+from gcs_regulator.mission_file import mission_from_dict, mission_to_toml
 from gcs_regulator.plants import make_plant
 from gcs_regulator.vehicle import Vehicle
 
@@ -200,3 +203,36 @@ def test_paper_mission_on_a_mismatched_vehicle(tmp_path, hover_error):
     assert s.completed
     assert max(s.waypoint_errors_m) < m.permissible_error_m, s.waypoint_errors_m
     assert replay.analyse(replay.load(path))["flags"] == []
+
+
+@pytest.mark.parametrize("bandwidth", [0.5, 3.0])
+def test_velocity_bias_estimate_converges_as_its_first_order_law(bandwidth):
+    """A position quadratic in time (the trapezoid is then exact) measured with its true
+    velocity plus a constant bias b: the estimate is b (1 − e^{−λ t}) at every sample, and
+    the corrected velocity is the true one less b e^{−λ t}."""
+    b = np.array([0.02, -0.015, 0.004])
+    a, v0, p0 = np.array([0.3, -0.2, 0.1]), np.array([0.5, 0.0, -0.4]), np.array([1.0, 2.0, 3.0])
+    est = VelocityBiasEstimator(bandwidth)
+    t = np.arange(0.0, 4.0, 0.02) + 0.37
+    for k, tk in enumerate(t):
+        s = tk - t[0]
+        x = np.zeros(12)
+        x[[0, 2, 4]] = p0 + v0 * s + 0.5 * a * s**2
+        x[[1, 3, 5]] = v0 + a * s + b
+        corrected = est.correct(tk, x)
+        assert_allclose(est.bias, b * (1.0 - np.exp(-bandwidth * s)), atol=1e-12)
+        assert_allclose(corrected[[1, 3, 5]], v0 + a * s + b * np.exp(-bandwidth * s), atol=1e-12)
+
+
+def test_the_velocity_bias_bandwidth_is_a_design_key(tmp_path):
+    doc = {"mission": {"continuity": "c2"}, "design": {"velocity_bias_bandwidth_rad_s": 4},
+           "waypoints": [{"position_m": [0, 0, 2], "time_s": 0}, {"position_m": [1, 0, 2], "time_s": 5}]}
+    m = mission_from_dict(doc)
+    assert m.design.velocity_bias_bandwidth_rad_s == 4.0
+    assert mission_from_dict(tomllib.loads(mission_to_toml(m))).design.velocity_bias_bandwidth_rad_s == 4.0
+    del doc["design"]
+    assert mission_from_dict(doc).design.velocity_bias_bandwidth_rad_s == DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S
+    for bad in (0, -1, "fast", float("nan")):
+        doc["design"] = {"velocity_bias_bandwidth_rad_s": bad}
+        with pytest.raises(InputError, match=r"\[design\] velocity_bias_bandwidth_rad_s"):
+            mission_from_dict(doc, source="m.toml")

@@ -124,7 +124,7 @@ def _loop(flight) -> str:
     predictor = LoopPredictor.for_design(d, flight.loop_delay_s) if flight.loop_delay_s > 0 else None
     delay_ms = flight.loop_delay_s * 1000.0
     observer = DisturbanceObserver(flight.dm, linear_acceleration(d), held_input=predictor.mean_input if predictor else None) if estimating else None
-    velocity_bias = VelocityBiasEstimator() if estimating else None
+    velocity_bias = VelocityBiasEstimator(flight.mission.design.velocity_bias_bandwidth_rad_s) if estimating else None
     d_hat = np.zeros(3)
     was_saturated = False
     airborne = False  # latched once the vehicle has left the height it started at

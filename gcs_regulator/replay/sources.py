@@ -41,13 +41,20 @@ def load_flight_data(path: str) -> FlightData:
     raise InputError(f"{path}: neither an MCAP flight log, an ArduPilot dataflash log (.BIN) nor a PX4 ULog")
 
 
-def _as_the_regulator_sees_it(t_s, pos_nwu, vel_nwu) -> np.ndarray:
-    """The velocities made consistent with the positions by the velocity-bias estimate ``fly``
-    feeds the regulator (:class:`~gcs_regulator.disturbance.VelocityBiasEstimator`): an onboard
-    log's raw estimate is then read as this project's log holds it.  PX4 SIH's estimated
-    velocity is 1.5× its position's rate in manoeuvres (docs/autopilots.md): raw, the drag came
-    out 0.70 for its SIH_KDV of 1.0; so corrected, 0.99."""
-    est = VelocityBiasEstimator()
+#: bandwidth (rad/s) of the bias removed from an onboard log's velocity before identification:
+#: its slow bias only, so that the fits (below 1 Hz) see the estimate's own velocity.  Against
+#: PX4 SIH's SIH_KDV of 1.0 the drag came out 0.70 raw, 1.03 at 0.5 rad/s, 0.70 at 2 and 0.61
+#: at 5 (fly's default, where the velocity below it is the position's rate)
+ONBOARD_VELOCITY_BIAS_BANDWIDTH_RAD_S = 0.5
+
+
+def _slow_bias_removed(t_s, pos_nwu, vel_nwu) -> np.ndarray:
+    """The velocities with their slow bias removed by the velocity-bias estimate
+    (:class:`~gcs_regulator.disturbance.VelocityBiasEstimator`) at
+    :data:`ONBOARD_VELOCITY_BIAS_BANDWIDTH_RAD_S`.  PX4 SIH's estimated velocity is 1.5× its
+    position's rate in manoeuvres (docs/autopilots.md): raw, the drag came out 0.70 for its
+    SIH_KDV of 1.0; so corrected, 1.03."""
+    est = VelocityBiasEstimator(ONBOARD_VELOCITY_BIAS_BANDWIDTH_RAD_S)
     out = np.empty_like(np.asarray(vel_nwu, float))
     x = np.zeros(12)
     for k, (t, p, v) in enumerate(zip(t_s, pos_nwu, vel_nwu)):
@@ -97,8 +104,8 @@ def from_dataflash(path: str) -> FlightData:
     shaping, not what was sent), the body rates the controller uses (RATE: R, P, Y in deg/s at the
     loop rate — the telemetry's ATTITUDE rates; IMU interleaves every IMU's gyro at 10 Hz), the
     attitude (ANG at the loop rate where ``LOG_BITMASK`` has fast attitude, else ATT at 10 Hz; deg)
-    and the first EKF core's velocity (XKF1 C = 0, NED, made consistent with its position as the
-    regulator sees it), on GUIA's times."""
+    and the first EKF core's velocity (XKF1 C = 0, NED, its slow bias against its position removed:
+    :func:`_slow_bias_removed`), on GUIA's times."""
     from ..link.mavlink import mavutil
 
     try:
@@ -130,14 +137,14 @@ def from_dataflash(path: str) -> FlightData:
     sel = _airborne(-v[:, 5])
     if sel.sum() < 100:
         raise InputError(f"{path}: only {int(sel.sum())} airborne GUIDED samples in the dataflash log")
-    velocity = _as_the_regulator_sees_it(t, frames.ned_to_nwu(v[:, 3:6]), frames.ned_to_nwu(v[:, :3]))
+    velocity = _slow_bias_removed(t, frames.ned_to_nwu(v[:, 3:6]), frames.ned_to_nwu(v[:, :3]))
     return FlightData(t[sel], eul[sel], rates[sel], eul_sp[sel], sp[sel, 3], velocity[sel], "dataflash")
 
 
 def from_ulog(path: str) -> FlightData:
     """PX4's vehicle_attitude (q), vehicle_attitude_setpoint (q_d), vehicle_angular_velocity,
-    vehicle_thrust_setpoint and vehicle_local_position (NED velocity, made consistent with its
-    position as the regulator sees it), resampled onto the attitude's times."""
+    vehicle_thrust_setpoint and vehicle_local_position (NED velocity, its slow bias against its
+    position removed: :func:`_slow_bias_removed`), resampled onto the attitude's times."""
     try:
         from pyulog import ULog
     except ImportError:  # pragma: no cover - pyulog is a dependency
@@ -168,7 +175,7 @@ def from_ulog(path: str) -> FlightData:
     eul_sp = euler(*(at(sp, f"q_d[{k}]") for k in range(4)))
     rates = np.column_stack(frames.frd_euler_to_flu(at(av, "xyz[0]"), at(av, "xyz[1]"), at(av, "xyz[2]")))
     thrust = -at(th, "xyz[2]")  # body z up: the collective thrust, normalised
-    vel = _as_the_regulator_sees_it(t, frames.ned_to_nwu(np.column_stack([at(lp, "x"), at(lp, "y"), at(lp, "z")])),
+    vel = _slow_bias_removed(t, frames.ned_to_nwu(np.column_stack([at(lp, "x"), at(lp, "y"), at(lp, "z")])),
                                     frames.ned_to_nwu(np.column_stack([at(lp, "vx"), at(lp, "vy"), at(lp, "vz")])))
     sel = _airborne(-at(lp, "z"))
     if sel.sum() < 100:
