@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 
@@ -35,6 +36,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--home", metavar="LAT,LON,ALT", help="home (deg, deg, m AMSL) of GLOBAL_POSITION_INT and HOME_POSITION "
                    "(default the ArduPilot SITL's, -35.363261,149.165230,584)")
     p.add_argument("--noise", type=float, default=0.0, help="position noise std (m); attitude noise is noise/10 rad")
+    p.add_argument("--velocity-bias", default="0,0,0", metavar="X,Y,Z",
+                   help="the reported velocity's bias against the position's rate, x,y,z in m/s (model frame; default 0; "
+                        "a real ArduCopter SITL: -0.015,-0.012,0)")
+    p.add_argument("--velocity-wander", type=float, default=0.0, metavar="SIGMA",
+                   help="std (m/s) of that bias's slow wander (correlation 2 s; default 0; a real ArduCopter SITL: 0.003)")
     p.add_argument("--vehicle", help="vehicle TOML file with a [vehicle] table")
     p.add_argument("--gcs-timeout", type=float, metavar="S",
                    help="GCS-loss failsafe: after S s without a ground-station HEARTBEAT while armed, the stack's failsafe mode "
@@ -60,6 +66,9 @@ def config_from_args(args):
         raise InputError(f"--gcs-timeout: must be > 0 s, got {args.gcs_timeout:g}")
     start = parse_floats(args.start, "--start", (3, 4))
     wind = parse_floats(args.wind, "--wind", (3,))
+    velocity_bias = parse_floats(args.velocity_bias, "--velocity-bias", (3,))
+    if not (math.isfinite(args.velocity_wander) and args.velocity_wander >= 0):
+        raise InputError(f"--velocity-wander: must be a finite std >= 0 m/s, got {args.velocity_wander:g}")
     home = {}
     if args.home:
         lat, lon, alt = parse_floats(args.home, "--home", (3,))
@@ -81,6 +90,8 @@ def config_from_args(args):
         hover_param_error=args.hover_param_error,
         position_noise_m=args.noise,
         attitude_noise_rad=args.noise / 10.0,
+        velocity_bias_m_s=tuple(velocity_bias),
+        velocity_wander_m_s=args.velocity_wander,
         vehicle=load_vehicle_file(args.vehicle) if args.vehicle else Vehicle(),
         gcs_timeout_s=args.gcs_timeout,
     )

@@ -14,6 +14,7 @@ import numpy as np
 from gcs_regulator import frames
 from gcs_regulator.link.mavlink import PeerLock, connect, mavlink
 
+from .estimate import EstimateErrors
 from .protocol_version import protocol_version_message
 
 #: Streams the vehicle can send periodically: message id → (name, default interval s).
@@ -63,6 +64,7 @@ class Wire:
         self.config = config
         self.counters = counters
         self.rng = rng
+        self.estimate = EstimateErrors(config, rng)
         self.conn = connect(config.url, config.system_id, config.component_id)
         #: --listen: locked onto the first peer that speaks valid MAVLink; the rest dropped and counted
         self.peer_lock = PeerLock(self.conn)
@@ -158,11 +160,7 @@ class Wire:
         m = self.mav
         if msg_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return m.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed_state)
-        x = x.copy()
-        if self.config.position_noise_m > 0:
-            x[[0, 2, 4]] += self.rng.normal(scale=self.config.position_noise_m, size=3)
-        if self.config.attitude_noise_rad > 0:
-            x[[6, 8, 10]] += self.rng.normal(scale=self.config.attitude_noise_rad, size=3)
+        x = self.estimate.reported(x, time_boot_ms)
         pos, vel, eul, rates = frames.mavlink_from_state(x)
         if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
             return m.attitude_encode(time_boot_ms, *eul, *rates)

@@ -173,6 +173,37 @@ def test_mismatched_vehicle_tracks_with_the_internal_model(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.network
+def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path):
+    """The built-in ArduPilot face with the velocity bias a real ArduCopter SITL's estimate has
+    (−15 / −12 mm/s against its position's rate, wandering ±3 mm/s over 2 s: sim/estimate.py):
+    the square flown with the velocity-bias estimate at its default 5 rad/s misses its waypoints
+    by well under half what the former 0.5 rad/s left (measured 1.3 mm against 4.3 mm), both
+    agree with the check."""
+    import dataclasses
+
+    from gcs_regulator import replay
+    from gcs_regulator.fly import FlyOptions, fly
+    from gcs_regulator.mission_file import load_mission
+
+    from conftest import ROOT
+
+    m = load_mission(str(ROOT / "missions" / "square.toml"))
+    assert m.design.velocity_bias_bandwidth_rad_s == 5.0
+    worst = {}
+    for bandwidth in (0.5, 5.0):
+        flown = dataclasses.replace(m, design=dataclasses.replace(m.design, velocity_bias_bandwidth_rad_s=bandwidth))
+        path = str(tmp_path / f"wander_{bandwidth}.mcap")
+        s = fly(flown, FlyOptions(sim=True, sim_speed=4.0, autopilot="ardupilot", set_params=True, log_path=path, quiet=True, hover_s=2.0,
+                                  sim_extra=("--velocity-bias", "-0.015,-0.012,0", "--velocity-wander", "0.003", "--seed", "3")))
+        assert s.completed
+        worst[bandwidth] = max(s.waypoint_errors_m)
+        assert replay.analyse(replay.load(path))["flags"] == [], bandwidth
+    assert worst[5.0] < 0.5 * worst[0.5], worst
+    assert worst[5.0] < 0.3 * m.permissible_error_m, worst
+
+
+@pytest.mark.slow
+@pytest.mark.network
 def test_plain_regulator_misses_on_the_same_vehicle(tmp_path):
     """The paper's regulator (--no-disturbance-model) on the same mismatched vehicle is refused
     by the robust check, and flown with --force it settles off the path by far more than eps_s."""
