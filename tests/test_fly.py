@@ -269,6 +269,9 @@ def test_a_ground_start_follows_the_stacks_landed_state():
     moving = low.copy()
     moving[1] = 0.5
     assert not started_on_ground(moving, mavlink.MAV_LANDED_STATE_ON_GROUND)
+    drifting = np.zeros(12)
+    drifting[[1, 3, 4, 5]] = [0.02, 0.14, -0.26, -0.07]  # a landed PX4 SIH's estimate after a flight
+    assert started_on_ground(drifting, mavlink.MAV_LANDED_STATE_ON_GROUND) and not started_on_ground(drifting)
     pad = np.zeros(12)
     pad[4] = 7.0  # the built-in vehicle's pad for an air start: the mission starts from there, no take-off
     assert not started_on_ground(pad, mavlink.MAV_LANDED_STATE_ON_GROUND)

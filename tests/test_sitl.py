@@ -1,6 +1,7 @@
-"""Opt-in flights against a real ArduCopter SITL (``pytest -m sitl``), skipped unless
-``ARDUCOPTER_SITL`` names the binary.  The SITL opens its sockets on every interface, so it
-runs only inside a new network namespace with nothing but loopback (``unshare -n``, root).
+"""Opt-in flights against a real ArduCopter SITL and a real PX4 SIH (``pytest -m sitl``),
+skipped unless ``ARDUCOPTER_SITL`` / ``PX4_SITL`` name the binaries.  The SITLs open their
+sockets on every interface, so they run only inside a new network namespace with nothing but
+loopback (``unshare -n``, root: :func:`_in_namespace`), and are stopped by their id.
 """
 
 from __future__ import annotations
@@ -20,21 +21,42 @@ pytestmark = [pytest.mark.sitl, pytest.mark.network]
 SITL = os.environ.get("ARDUCOPTER_SITL")
 
 
-def _fly_in_namespace(binary: str, fly_args: list[str], tmp_path: Path, timeout_s: float = 400.0) -> dict:
-    parm = Path(binary).resolve().parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
-    fly = " ".join(shlex.quote(a) for a in [sys.executable, "-m", "gcs_regulator.cli", "fly", *fly_args, "--connect", "tcp:127.0.0.1:5760", "--json", "--quiet"])
+def _in_namespace(start: str, ready: str, commands: str, tmp_path: Path, timeout_s: float) -> subprocess.CompletedProcess:
+    """``commands`` (shell) in ``tmp_path`` inside a new network namespace with only loopback,
+    beside an autopilot started by ``start`` and awaited by ``ready``; the autopilot is stopped by
+    its id afterwards, and the commands' exit code is the script's."""
     script = f"""
 ip link set lo up
 cd {shlex.quote(str(tmp_path))}
-{shlex.quote(binary)} --model + --speedup 1 --defaults {shlex.quote(str(parm))} -I0 -w > sitl.log 2>&1 &
+{start} &
 SP=$!
-for i in $(seq 50); do (exec 3<>/dev/tcp/127.0.0.1/5760) 2>/dev/null && break; sleep 0.2; done
-{fly} > fly.json 2> fly.err
+{ready}
+cd {shlex.quote(str(tmp_path))}
+{commands}
 RC=$?
 kill $SP; wait $SP 2>/dev/null
 exit $RC
 """
-    proc = subprocess.run(["unshare", "-n", "bash", "-c", script], timeout=timeout_s, capture_output=True, text=True)
+    return subprocess.run(["unshare", "-n", "bash", "-c", script], timeout=timeout_s, capture_output=True, text=True)
+
+
+ARDUCOPTER_URL = "tcp:127.0.0.1:5760"
+
+
+def _arducopter(binary: str) -> tuple[str, str]:
+    """The start and ready lines of an ArduCopter SITL (quad "+", default copter parameters)."""
+    parm = Path(binary).resolve().parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
+    start = f"{shlex.quote(binary)} --model + --speedup 1 --defaults {shlex.quote(str(parm))} -I0 -w > sitl.log 2>&1"
+    return start, "for i in $(seq 50); do (exec 3<>/dev/tcp/127.0.0.1/5760) 2>/dev/null && break; sleep 0.2; done"
+
+
+def _cli(*args: str) -> str:
+    return " ".join(shlex.quote(a) for a in [sys.executable, "-m", "gcs_regulator.cli", *args])
+
+
+def _fly_in_namespace(binary: str, fly_args: list[str], tmp_path: Path, timeout_s: float = 400.0) -> dict:
+    proc = _in_namespace(*_arducopter(binary), _cli("fly", *fly_args, "--connect", ARDUCOPTER_URL, "--json", "--quiet") + " > fly.json 2> fly.err",
+                         tmp_path, timeout_s)
     out = (tmp_path / "fly.json").read_text()
     assert out, (tmp_path / "fly.err").read_text()[-2000:] + proc.stderr
     return json.loads(out)
@@ -70,28 +92,16 @@ def test_a_plan_uploaded_to_a_real_arducopter_and_flown_from_it(tmp_path):
     from gcs_regulator.qgc_plan import read_plan, simple_items
 
     plan = str(ROOT / "missions" / "cmac_box.plan")
-    parm = Path(SITL).resolve().parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
-    cli = " ".join(shlex.quote(a) for a in [sys.executable, "-m", "gcs_regulator.cli"])
-    url = "tcp:127.0.0.1:5760"
+    url = ARDUCOPTER_URL
     ready = ("from gcs_regulator.link.gcs import GroundLink; from gcs_regulator.link.mavlink import mavlink; "
              f"l = GroundLink({url!r}); l.wait_heartbeat(30); l.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 5); "
              "l.wait_for(('LOCAL_POSITION_NED',), timeout=120); l.close()")
-    script = f"""
-ip link set lo up
-cd {shlex.quote(str(tmp_path))}
-{shlex.quote(SITL)} --model + --speedup 1 --defaults {shlex.quote(str(parm))} -I0 -w > sitl.log 2>&1 &
-SP=$!
-for i in $(seq 50); do (exec 3<>/dev/tcp/127.0.0.1/5760) 2>/dev/null && break; sleep 0.2; done
-{shlex.quote(sys.executable)} -c {shlex.quote(ready)} 2> ready.err
-{cli} mission upload {shlex.quote(plan)} --connect {url} --json > up.json 2> up.err
-{cli} mission download --connect {url} -o down.plan --json > down.json 2> down.err
-{cli} fly --from-vehicle --connect {url} --speed 2 --autopilot ardupilot --set-params --json --quiet \
-    --vehicle {shlex.quote(str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"))} --log plan.mcap > fly.json 2> fly.err
-RC=$?
-kill $SP; wait $SP 2>/dev/null
-exit $RC
-"""
-    proc = subprocess.run(["unshare", "-n", "bash", "-c", script], timeout=600, capture_output=True, text=True)
+    commands = f"""{shlex.quote(sys.executable)} -c {shlex.quote(ready)} 2> ready.err
+{_cli("mission", "upload", plan, "--connect", url, "--json")} > up.json 2> up.err
+{_cli("mission", "download", "--connect", url, "-o", "down.plan", "--json")} > down.json 2> down.err
+{_cli("fly", "--from-vehicle", "--connect", url, "--speed", "2", "--autopilot", "ardupilot", "--set-params", "--json", "--quiet",
+      "--vehicle", str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"), "--log", "plan.mcap")} > fly.json 2> fly.err"""
+    proc = _in_namespace(*_arducopter(SITL), commands, tmp_path, 600)
     for name in ("up", "down", "fly"):
         assert (tmp_path / f"{name}.json").read_text(), (tmp_path / f"{name}.err").read_text()[-2000:] + proc.stderr
     up, down, s = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("up", "down", "fly"))
@@ -112,21 +122,11 @@ def _fly_px4_in_namespace(binary: str, fly_args: list[str], tmp_path: Path, name
     build = Path(binary).resolve().parents[1]
     root = tmp_path / f"{name}-rootfs"
     root.mkdir()
-    fly = " ".join(shlex.quote(a) for a in [sys.executable, "-m", "gcs_regulator.cli", "fly", *fly_args, "--connect", "udpin:127.0.0.1:14540",
-                                             "--autopilot", "px4", "--json", "--quiet"])
-    script = f"""
-ip link set lo up
-cd {shlex.quote(str(root))}
-PX4_SYS_AUTOSTART=10040 PX4_SIMULATOR=sihsim PX4_SIM_MODEL=sihsim_quadx {shlex.quote(str(Path(binary).resolve()))} -d -w . {shlex.quote(str(build / "etc"))} > console.log 2>&1 &
-PP=$!
-for i in $(seq 120); do grep -q "Ready for takeoff" console.log && break; sleep 0.5; done
-cd {shlex.quote(str(tmp_path))}
-{fly} > {name}.json 2> {name}.err
-RC=$?
-kill $PP; wait $PP 2>/dev/null
-exit $RC
-"""
-    proc = subprocess.run(["unshare", "-n", "bash", "-c", script], timeout=timeout_s, capture_output=True, text=True)
+    start = (f"cd {shlex.quote(str(root))}; PX4_SYS_AUTOSTART=10040 PX4_SIMULATOR=sihsim PX4_SIM_MODEL=sihsim_quadx "
+             f"exec {shlex.quote(str(Path(binary).resolve()))} -d -w . {shlex.quote(str(build / 'etc'))} > console.log 2>&1")
+    ready = f'for i in $(seq 120); do grep -q "Ready for takeoff" {shlex.quote(str(root / "console.log"))} && break; sleep 0.5; done'
+    fly = _cli("fly", *fly_args, "--connect", "udpin:127.0.0.1:14540", "--autopilot", "px4", "--json", "--quiet")
+    proc = _in_namespace(f"({start})", ready, f"{fly} > {name}.json 2> {name}.err", tmp_path, timeout_s)
     out = (tmp_path / f"{name}.json").read_text()
     assert out, (tmp_path / f"{name}.err").read_text()[-2000:] + proc.stderr
     return json.loads(out)
@@ -135,13 +135,15 @@ exit $RC
 @pytest.mark.skipif(not PX4, reason="set PX4_SITL to a PX4 SITL binary (build-px4.sh: build/px4_sitl_default/bin/px4)")
 def test_short_hop_on_a_real_px4_sih_beats_px4s_own_position_control(tmp_path):
     """short_hop on PX4 v1.16 SIH from the ground, with the SIH airframe's drag: completed and
-    landed, and its RMS error after the first dwell below what PX4's own position controller
-    fed the same p, v, a achieves on a fresh SIH (measured: 0.29 m against 0.40 m).  The
-    issue's 0.1 m is not reached: SIH's own estimate is off its truth by 0.05–0.38 m RMS
-    (docs/autopilots.md), and both loops are closed on it."""
+    landed, its RMS error after the first dwell (in SIH's estimate) below 0.15 m and below what
+    PX4's own position controller fed the same p, v, a achieves on a fresh SIH.  Measured in
+    session 7, with the velocity fed back the position's rate below 5 rad/s (SIH's estimated
+    velocity is not its position's rate: docs/autopilots.md): RMS 0.072–0.086 m, waypoints
+    0.04–0.11 m, against PX4's own 0.40–0.50 m (session 6, at 0.5 rad/s: 0.29 m)."""
     hop, veh = str(ROOT / "missions" / "short_hop.toml"), str(ROOT / "missions" / "vehicles" / "px4_sih.toml")
     s = _fly_px4_in_namespace(PX4, [hop, "--vehicle", veh, "--land"], tmp_path, "regulator")
     assert s["completed"] and s["started_on_ground"], s
     base = _fly_px4_in_namespace(PX4, [hop, "--vehicle", veh, "--land", "--setpoints", "position"], tmp_path, "baseline")
     assert base["completed"], base
+    assert s["rms_error_after_dwell_m"] < 0.15, s["rms_error_after_dwell_m"]
     assert s["rms_error_after_dwell_m"] < base["rms_error_after_dwell_m"], (s["rms_error_after_dwell_m"], base["rms_error_after_dwell_m"])

@@ -63,16 +63,21 @@ def clip_tilt(u, tilt_limit_rad: float) -> tuple[np.ndarray, bool]:
 
 #: how far a landed vehicle's height estimate may be from home's and still count as on the ground (m)
 GROUND_DRIFT_M = 1.0
+#: how fast a landed vehicle's velocity estimate may say it moves when the stack says it is on
+#: the ground (m/s; a landed PX4 SIH's read 0.14 m/s); without the stack's word, 0.1 m/s
+GROUND_DRIFT_M_S = 0.3
 
 
 def started_on_ground(x0, landed_state: int | None = None) -> bool:
     """A ground start: still and level, and on the ground — within 0.2 m of home's height, or
     within ``GROUND_DRIFT_M`` of it when the stack says so in EXTENDED_SYS_STATE (a landed
-    PX4's estimate measured +0.34 m at boot and −0.71 m after a landing).  Standing higher up
-    (the built-in vehicle's pad for an air start at the mission's start state) is not one."""
-    still = float(np.linalg.norm(np.asarray(x0)[[1, 3, 5]])) < 0.1 and float(tilt_angle(x0)) < np.radians(5.0)
+    PX4's estimate measured +0.34 m at boot and −0.71 m after a landing, and 0.14 m/s after
+    another).  Standing higher up (the built-in vehicle's pad for an air start at the mission's
+    start state) is not one."""
+    speed, level = float(np.linalg.norm(np.asarray(x0)[[1, 3, 5]])), float(tilt_angle(x0)) < np.radians(5.0)
+    still = speed < 0.1 and level
     if landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND and abs(float(x0[4])) < GROUND_DRIFT_M:
-        return still
+        return speed < GROUND_DRIFT_M_S and level
     if landed_state in (mavlink.MAV_LANDED_STATE_IN_AIR, mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_LANDING):
         return False
     return abs(float(x0[4])) < 0.2 and still

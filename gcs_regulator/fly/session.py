@@ -155,7 +155,7 @@ class Flight:
         meta = {"plant": d.plant.name, "gain": d.gain, "alpha": d.alpha, "K": json.dumps(d.K.tolist()), "Pi": json.dumps(d.Pi.tolist()),
                 "Gamma": json.dumps(d.Gamma.tolist()), "L": json.dumps(d.L.tolist()), "disturbance_model": self.dm is not None}
         if self.dm is not None:
-            meta.update(L_d=json.dumps(self.dm.L_d.tolist()), estimator_bandwidth_rad_s=json.dumps(self.dm.bandwidth_rad_s.tolist()))
+            meta.update(L_d=json.dumps(self.dm.L_d.tolist()), estimator_bandwidth_rad_s=json.dumps(self.dm.bandwidth_rad_s.tolist()), velocity_bias_bandwidth_rad_s=repr(self.mission.design.velocity_bias_bandwidth_rad_s))
         self.log.metadata("design", meta)
         self.log.metadata("vehicle", {k: repr(v) for k, v in asdict(self.mission.vehicle).items()})
         try:
