@@ -177,6 +177,11 @@ def format_replay(r: dict) -> str:
                      f"latency p50 {_num(m['latency_p50_ms'], '.2f')} ms p99 {_num(m['latency_p99_ms'], '.2f')} ms, jitter {_num(m['jitter_ms'], '.2f')} ms")
         lines.append(f"tracking: waypoint errors [{', '.join(f'{e:.4f}' for e in m['waypoint_errors_m'])}] m; after the first dwell time "
                      f"max {_num(m['max_error_after_dwell_m'], '.4f')} m, RMS {_num(m['rms_error_after_dwell_m'], '.4f')} m")
+        vb = r.get("velocity_bias")
+        if vb:
+            mm = lambda v: ", ".join(f"{1000 * x:.1f}" for x in v)  # noqa: E731
+            below = f", removed below {vb['bandwidth_rad_s']:g} rad/s" if vb.get("bandwidth_rad_s") else ""
+            lines.append(f"velocity estimate less the position's rate (x, y, z): mean [{mm(vb['mean_m_s'])}] mm/s, std [{mm(vb['std_m_s'])}] mm/s{below}")
         lines.append(f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'robust':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}")
         for s in r["segments"]:
             lines.append(f"{s['index']:>4} {s['arrival_s']:>8.3f} {s['predicted_exact_s']:>8.3f} {_num(s['predicted_bound_s'], '8.3f', '-'):>8} "

@@ -197,7 +197,14 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
                                   sim_extra=("--velocity-bias", "-0.015,-0.012,0", "--velocity-wander", "0.003", "--seed", "3")))
         assert s.completed
         worst[bandwidth] = max(s.waypoint_errors_m)
-        assert replay.analyse(replay.load(path))["flags"] == [], bandwidth
+        r = replay.analyse(replay.load(path))
+        assert r["flags"] == [], bandwidth
+        # replay tells what the estimate removed: the bias the vehicle was given, and its wander
+        vb = r["velocity_bias"]
+        assert vb["bandwidth_rad_s"] == bandwidth
+        assert_allclose(vb["mean_m_s"], [-0.015, -0.012, 0.0], atol=0.004)
+        if bandwidth == 5.0:  # (at 0.5 rad/s the estimate follows only the slowest part of the wander)
+            assert all(0.001 < v < 0.005 for v in vb["std_m_s"]), vb
     assert worst[5.0] < 0.5 * worst[0.5], worst
     assert worst[5.0] < 0.3 * m.permissible_error_m, worst
 

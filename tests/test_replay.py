@@ -20,7 +20,9 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
 @pytest.fixture(scope="module")
 def hop_flight(tmp_path_factory):
     path = str(tmp_path_factory.mktemp("replay") / "hop.mcap")
-    s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=2.0))
+    # its velocity estimate 2 cm/s off its position's rate in x, as a real autopilot's can be (sim/estimate.py)
+    s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=2.0,
+                                          sim_extra=("--velocity-bias", "0.02,0,-0.01")))
     assert s.completed
     return s, path
 
@@ -35,9 +37,12 @@ def test_replay_summary_equals_fly_summary(hop_flight, capsys):
         assert m[key] == pytest.approx(getattr(s, key), rel=1e-12, abs=1e-12), key
     assert r["fly_summary"]["waypoint_errors_m"] == pytest.approx(s.waypoint_errors_m)
     assert r["complete"] and r["mission"] == "short-hop-lead-in"  # from the ground: the lead-in from the measured hover is what was flown
+    assert r["velocity_bias"]["mean_m_s"] == pytest.approx([0.02, 0.0, -0.01], abs=5e-4)  # what the bias estimate removed
+    assert r["velocity_bias"]["bandwidth_rad_s"] == 5.0
     assert main(["replay", path]) == 0
     out = capsys.readouterr().out
     assert "the flight agrees with the check" in out and "/regulator/tick" in out
+    assert "velocity estimate less the position's rate (x, y, z): mean [" in out
 
 
 def test_export_tlog_counts_match(hop_flight, tmp_path):

@@ -37,6 +37,7 @@ class FlightLog:
     columns: dict = field(default_factory=lambda: {k: [] for k in COLUMNS})
     events: list = field(default_factory=list)
     summary: dict | None = None
+    velocity_bias: list = field(default_factory=list)  # velocity_bias_m_s of the mission and hover ticks
 
     @property
     def ours(self) -> bool:
@@ -90,6 +91,8 @@ def load(path: str, keep_ticks: bool = False) -> FlightLog:
             if topic == "/regulator/tick":
                 for col, k in zip(cols, COLUMNS):
                     col.append(msg.get(k))
+                if msg.get("phase") in ("mission", "hover") and msg.get("velocity_bias_m_s") is not None:
+                    log.velocity_bias.append(msg["velocity_bias_m_s"])
                 if keep_ticks:
                     log.ticks.append(msg)
             elif topic == "/events":
@@ -152,10 +155,22 @@ def analyse(log: FlightLog) -> dict:
             flags.append(f"segment {j + 1}: never settled within eps_s = {eps:g} m in its {tj[j + 1] - tj[j]:g} s")
         if seg["waypoint_error_m"] is not None and seg["waypoint_error_m"] > eps:
             flags.append(f"waypoint {j + 2}: position error {seg['waypoint_error_m']:.4f} m exceeds eps_s = {eps:g} m")
+    out["velocity_bias"] = _velocity_bias(log.velocity_bias, design.get("velocity_bias_bandwidth_rad_s"))
     out.update(mission=mission.name, design={k: design.get(k) for k in ("plant", "gain", "alpha")}, segments=segs, flags=flags,
                events=[e for e in log.events], fly_summary=log.summary,
                vehicle={k: v for k, v in log.status.metadata.get("vehicle", {}).items() if k in ("mass_kg", "tilt_limit_rad", "rotor_limit_rad_s")})
     return out
+
+
+def _velocity_bias(samples: list, bandwidth) -> dict | None:
+    """What the velocity-bias estimate removed in the air (docs/theory.md §7): its mean and std
+    per axis (NWU, m/s) — how far the autopilot's velocity is from its position's rate, and how
+    much that wanders (below the estimate's bandwidth, in the log's design metadata)."""
+    b = np.asarray(samples, float)
+    if b.ndim != 2 or b.shape[0] < 2 or not np.any(b):
+        return None
+    return {"mean_m_s": b.mean(axis=0).tolist(), "std_m_s": b.std(axis=0).tolist(),
+            "bandwidth_rad_s": float(bandwidth) if bandwidth is not None else None}
 
 
 def _or_inf(v) -> float:
