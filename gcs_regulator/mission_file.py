@@ -199,7 +199,7 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         min_clearance_m=clearance,
         start_yaw_rad=start_yaw,
         construction=tuple(construction),
-        design=DesignChoice(plant, gain, poles, box, bandwidth, float(bias_bandwidth)),
+        design=DesignChoice(plant, gain, poles, box, bandwidth, bias_bandwidth),
         vehicle=vehicle,
         source=source,
         geo=GeoReference(home_lat_lon_alt=home, kind="toml") if home is not None else None,

@@ -58,8 +58,8 @@ class Vehicle:
     #: the stack's normalised thrust T_n near hover, as the vehicle answers it: its incremental
     #: gain dT/dT_n at the hover thrust h over the secant m g / h (1 = thrust proportional to
     #: T_n, the paper's and the built-in vehicle's).  The profiles send
-    #: T_n = h (1 + (T/(m g) − 1) / s); a real ArduCopter SITL answers with s ≈ 0.81
-    #: (its thrust curve, `identify` from both of its logs) — docs/theory.md §7b.
+    #: T_n = h (1 + (T/(m g) − 1) / s); `identify` finds s = 0.995 / 0.982 for a real
+    #: ArduCopter SITL (its MCAP / .BIN) and 0.72 for PX4 SIH — docs/theory.md §7b.
     thrust_slope_ratio: float = 1.0
 
     def __post_init__(self) -> None:

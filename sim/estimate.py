@@ -33,10 +33,10 @@ class EstimateErrors:
 
     def velocity_bias(self, time_boot_ms: int) -> np.ndarray:
         """The velocity bias (m/s) at ``time_boot_ms``; the wander advances once per new time."""
-        if self.wander_std > 0 and self._last_ms is not None and time_boot_ms > self._last_ms:
-            a = math.exp(-(time_boot_ms - self._last_ms) / 1000.0 / WANDER_CORRELATION_S)
-            self.wander = a * self.wander + self.wander_std * math.sqrt(1.0 - a * a) * self.rng.normal(size=3)
         if self._last_ms is None or time_boot_ms > self._last_ms:
+            if self._last_ms is not None and self.wander_std > 0:
+                a = math.exp(-(time_boot_ms - self._last_ms) / 1000.0 / WANDER_CORRELATION_S)
+                self.wander = a * self.wander + self.wander_std * math.sqrt(1.0 - a * a) * self.rng.normal(size=3)
             self._last_ms = time_boot_ms
         return self.bias_mean + self.wander
 

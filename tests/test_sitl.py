@@ -31,7 +31,6 @@ cd {shlex.quote(str(tmp_path))}
 {start} &
 SP=$!
 {ready}
-cd {shlex.quote(str(tmp_path))}
 {commands}
 RC=$?
 kill $SP; wait $SP 2>/dev/null
