@@ -31,16 +31,19 @@ def frd_euler_to_flu(roll, pitch, yaw) -> tuple[float, float, float]:
 flu_euler_to_frd = frd_euler_to_flu
 
 
-def state_from_mavlink(pos_ned_m, vel_ned_m_s, euler_frd_rad, rates_frd_rad_s) -> np.ndarray:
+def state_from_mavlink(pos_ned_m, vel_ned_m_s, euler_frd_rad, rates_frd_rad_s, attitude_age_s: float = 0.0) -> np.ndarray:
     """The model's 12-state from LOCAL_POSITION_NED + ATTITUDE fields.
 
-    The paper's model uses Euler rates = body rates (small-angle rigid body, eq. (4)).
+    The paper's model uses Euler rates = body rates (small-angle rigid body, eq. (4)).  An
+    ATTITUDE sampled ``attitude_age_s`` before the position (their time_boot_ms apart; < 0: after
+    it) is carried to the position's time along its own rates, so that x is one instant's state.
     """
     p = ned_to_nwu(pos_ned_m)
     v = ned_to_nwu(vel_ned_m_s)
     phi, th, psi = frd_euler_to_flu(*euler_frd_rad)
     p_r, q_r, r_r = frd_euler_to_flu(*rates_frd_rad_s)
-    return np.array([p[0], v[0], p[1], v[1], p[2], v[2], phi, p_r, th, q_r, psi, r_r])
+    a = float(attitude_age_s)
+    return np.array([p[0], v[0], p[1], v[1], p[2], v[2], phi + a * p_r, p_r, th + a * q_r, q_r, psi + a * r_r, r_r])
 
 
 def mavlink_from_state(x) -> tuple[np.ndarray, np.ndarray, tuple, tuple]:

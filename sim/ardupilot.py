@@ -41,6 +41,7 @@ class ArduCopter(Personality):
     offboard_mode = "GUIDED"
     takeoff_mode = "GUIDED"  # GUIDED's take-off: a position target straight above
     keeps_mode_when_disarmed = True  # after LAND it stays in LAND, disarmed
+    streams_share_phase = True  # GCS_MAVLINK::set_ap_message_interval: a bucket per interval
     _GUIDED_FLAG_MODES = {"GUIDED", "LOITER", "POSHOLD", "BRAKE"}
 
     def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:

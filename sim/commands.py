@@ -66,7 +66,7 @@ def carry_out(core, msg) -> int:
         core.set_mode(core.personality.land_mode)
         return R.MAV_RESULT_ACCEPTED
     if c == R.MAV_CMD_SET_MESSAGE_INTERVAL:
-        return R.MAV_RESULT_ACCEPTED if core.wire.set_interval(int(msg.param1), msg.param2, core.t) else R.MAV_RESULT_DENIED
+        return R.MAV_RESULT_ACCEPTED if core.wire.set_interval(int(msg.param1), msg.param2, core.t, core.personality.streams_share_phase) else R.MAV_RESULT_DENIED
     if c == R.MAV_CMD_REQUEST_MESSAGE:
         mid = int(msg.param1)
         if mid in core.wire.streams or mid in (R.MAVLINK_MSG_ID_AUTOPILOT_VERSION, R.MAVLINK_MSG_ID_HEARTBEAT):

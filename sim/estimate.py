@@ -5,8 +5,9 @@ against the position's rate (``--velocity-bias``, ``--velocity-wander``): a real
 SITL's LOCAL_POSITION_NED velocity differs from its position's rate by −15 / −12 / 0 mm/s
 (north / east / down), and that difference wanders by about ±3 mm/s below 0.5 Hz while the
 position itself stays on the truth.  The wander is a first-order Gauss–Markov process
-(stationary std σ, correlation time :data:`WANDER_CORRELATION_S`), advanced exactly over each
-report's interval.  Pure: no I/O.
+(stationary std σ, correlation time :data:`WANDER_CORRELATION_S`), sampled exactly on a fixed
+grid of vehicle time from its own generator: one seed gives one wander as a function of vehicle
+time, however many reports a flight asks for before its mission.  Pure: no I/O.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import numpy as np
 
 #: correlation time (s) of the velocity bias's wander: its power lies below ≈ 0.5 Hz
 WANDER_CORRELATION_S = 2.0
+#: the wander's grid (ms of vehicle time): a report carries the value of the last grid time
+WANDER_STEP_MS = 10
 _POS, _VEL, _ANG = [0, 2, 4], [1, 3, 5], [6, 8, 10]
 
 
@@ -28,16 +31,19 @@ class EstimateErrors:
         self.rng = rng
         self.bias_mean = np.asarray(config.velocity_bias_m_s, float)
         self.wander_std = float(config.velocity_wander_m_s)
-        self.wander = self.rng.normal(scale=self.wander_std, size=3) if self.wander_std > 0 else np.zeros(3)
-        self._last_ms: int | None = None
+        #: the wander's own generator (the noise and the link's faults draw per message)
+        self.wander_rng = np.random.default_rng([int(config.seed), 0x57A])
+        self.wander = self.wander_rng.normal(scale=self.wander_std, size=3) if self.wander_std > 0 else np.zeros(3)
+        self._grid_ms = 0  # the wander's value is the one at this vehicle time
+        a = math.exp(-WANDER_STEP_MS / 1000.0 / WANDER_CORRELATION_S)
+        self._decay, self._innovation = a, self.wander_std * math.sqrt(1.0 - a * a)
 
     def velocity_bias(self, time_boot_ms: int) -> np.ndarray:
-        """The velocity bias (m/s) at ``time_boot_ms``; the wander advances once per new time."""
-        if self._last_ms is None or time_boot_ms > self._last_ms:
-            if self._last_ms is not None and self.wander_std > 0:
-                a = math.exp(-(time_boot_ms - self._last_ms) / 1000.0 / WANDER_CORRELATION_S)
-                self.wander = a * self.wander + self.wander_std * math.sqrt(1.0 - a * a) * self.rng.normal(size=3)
-            self._last_ms = time_boot_ms
+        """The velocity bias (m/s) at ``time_boot_ms``: the wander at the last grid time."""
+        if self.wander_std > 0:
+            while self._grid_ms + WANDER_STEP_MS <= time_boot_ms:
+                self.wander = self._decay * self.wander + self._innovation * self.wander_rng.normal(size=3)
+                self._grid_ms += WANDER_STEP_MS
         return self.bias_mean + self.wander
 
     def reported(self, x: np.ndarray, time_boot_ms: int) -> np.ndarray:

@@ -73,6 +73,9 @@ class Personality:
     takeoff_mode = "HOLD"
     #: disarming (a landing's end) leaves the mode as it is (ArduCopter stays in LAND) or returns to boot_mode
     keeps_mode_when_disarmed = False
+    #: MAV_CMD_SET_MESSAGE_INTERVAL puts a stream with another's interval on that one's schedule
+    #: (ArduPilot's deferred-message buckets: one phase per interval) instead of starting it anew
+    streams_share_phase = False
 
     def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:
         v = vehicle

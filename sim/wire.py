@@ -217,18 +217,23 @@ class Wire:
         """The next time a heartbeat or a stream is due (s of vehicle time)."""
         return min([self.next_heartbeat] + [s[1] for s in self.streams.values() if s[0] > 0])
 
-    def set_interval(self, msg_id: int, interval_us: float, t: float) -> bool:
+    def set_interval(self, msg_id: int, interval_us: float, t: float, share_phase: bool = False) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL: < 0 stops, 0 is the default rate, faster than 1 kHz is
-        1 kHz; False for an unknown stream or an interval that is not a finite number."""
+        1 kHz; False for an unknown stream or an interval that is not a finite number.  The
+        stream starts now, or with ``share_phase`` on the schedule of a stream already running at
+        that interval (sent in the same step, in :data:`STREAMS` order)."""
         if msg_id not in self.streams or not math.isfinite(interval_us):
             return False
         if 0 < interval_us < 1000.0:
             interval_us = 1000.0
         if interval_us < 0:
             self.streams[msg_id][0] = 0.0
-        else:
-            self.streams[msg_id][0] = STREAMS[msg_id][1] if interval_us == 0 else interval_us / 1e6
-            self.streams[msg_id][1] = t
+            return True
+        period = STREAMS[msg_id][1] if interval_us == 0 else interval_us / 1e6
+        due = t
+        if share_phase:
+            due = next((d for mid, (p, d) in self.streams.items() if mid != msg_id and p > 0 and abs(p - period) < 1e-9), t)
+        self.streams[msg_id][:] = [period, due]
         return True
 
     # ------------------------------------------------------------------ parameters

@@ -177,8 +177,9 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
     """The built-in ArduPilot face with the velocity bias a real ArduCopter SITL's estimate has
     (−15 / −12 mm/s against its position's rate, wandering ±3 mm/s over 2 s: sim/estimate.py):
     the square flown with the velocity-bias estimate at its default 5 rad/s misses its waypoints
-    by well under half what the former 0.5 rad/s left (measured 1.3 mm against 4.3 mm), both
-    agree with the check."""
+    by well under half what the former 0.5 rad/s left, on average over the five (measured 0.9
+    mm against 3.3–3.4 mm; the worst one, a single draw of the wander, 1.2 mm against 3.0–6.4
+    mm over six flights), both agree with the check."""
     import dataclasses
 
     from gcs_regulator import replay
@@ -189,14 +190,14 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
 
     m = load_mission(str(ROOT / "missions" / "square.toml"))
     assert m.design.velocity_bias_bandwidth_rad_s == 5.0
-    worst = {}
+    worst, mean = {}, {}
     for bandwidth in (0.5, 5.0):
         flown = dataclasses.replace(m, design=dataclasses.replace(m.design, velocity_bias_bandwidth_rad_s=bandwidth))
         path = str(tmp_path / f"wander_{bandwidth}.mcap")
         s = fly(flown, FlyOptions(sim=True, sim_speed=4.0, autopilot="ardupilot", set_params=True, log_path=path, quiet=True, hover_s=2.0,
                                   sim_extra=("--velocity-bias", "-0.015,-0.012,0", "--velocity-wander", "0.003", "--seed", "3")))
         assert s.completed
-        worst[bandwidth] = max(s.waypoint_errors_m)
+        worst[bandwidth], mean[bandwidth] = max(s.waypoint_errors_m), float(np.mean(s.waypoint_errors_m))
         r = replay.analyse(replay.load(path))
         assert r["flags"] == [], bandwidth
         # replay tells what the estimate removed: the bias the vehicle was given, and its wander
@@ -205,7 +206,7 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
         assert_allclose(vb["mean_m_s"], [-0.015, -0.012, 0.0], atol=0.004)
         if bandwidth == 5.0:  # (at 0.5 rad/s the estimate follows only the slowest part of the wander)
             assert all(0.001 < v < 0.005 for v in vb["std_m_s"]), vb
-    assert worst[5.0] < 0.5 * worst[0.5], worst
+    assert mean[5.0] < 0.5 * mean[0.5], (mean, worst)
     assert worst[5.0] < 0.3 * m.permissible_error_m, worst
 
 

@@ -76,3 +76,18 @@ def test_state_round_trip_with_rates():
     pos, vel, eul, rates = frames.mavlink_from_state(x)
     assert_allclose(frames.state_from_mavlink(pos, vel, eul, rates), x, atol=0)
     assert pos[1] == -x[2] and vel[2] == -x[5] and eul[2] == -x[10] and rates[2] == -x[11]
+
+
+def test_an_older_attitude_is_carried_to_the_position_time_along_its_rates():
+    """An ATTITUDE sampled 18 ms before the LOCAL_POSITION_NED it is paired with: the model's
+    angles advance by (its rates, in FLU) × 18 ms, as the model's Euler rates = body rates say;
+    position, velocity and rates are untouched, and a later attitude is carried back."""
+    pos, vel, eul, rates = (1.0, 2.0, -3.0), (0.4, -0.5, 0.6), (0.1, -0.2, 0.3), (0.5, -1.0, 2.0)
+    x0 = frames.state_from_mavlink(pos, vel, eul, rates)
+    x = frames.state_from_mavlink(pos, vel, eul, rates, attitude_age_s=0.018)
+    flu = np.array([0.1 + 0.018 * 0.5, 0.2 + 0.018 * 1.0, -0.3 - 0.018 * 2.0])  # FRD → FLU: (r, −p, −y)
+    assert_allclose(x[[6, 8, 10]], flu, atol=1e-15)
+    keep = [0, 1, 2, 3, 4, 5, 7, 9, 11]
+    assert_allclose(x[keep], x0[keep], atol=0)
+    back = frames.state_from_mavlink(pos, vel, eul, rates, attitude_age_s=-0.018)
+    assert_allclose(back[[6, 8, 10]] + x[[6, 8, 10]], 2 * x0[[6, 8, 10]], atol=1e-15)

@@ -44,3 +44,20 @@ def test_the_wander_advances_once_per_report_time():
     a = est.velocity_bias(100)
     assert np.all(est.velocity_bias(100) == a)
     assert np.all(est.velocity_bias(140) != a)
+
+
+def test_one_seed_gives_one_wander_in_vehicle_time_however_often_it_is_asked():
+    """Two flights of one seed ask at different times and for different numbers of reports
+    (take-off and link timing differ): at the times both ask, the wander is the same; the
+    noise's and the link's generator does not move it; another seed gives another wander."""
+    cfg = SimConfig(velocity_wander_m_s=0.003, position_noise_m=0.01, seed=3)
+    sparse = EstimateErrors(cfg, np.random.default_rng(1))
+    dense = EstimateErrors(cfg, np.random.default_rng(2))
+    x = np.zeros(12)
+    asked = {t: sparse.velocity_bias(t) for t in range(0, 60_000, 20)}
+    for t in range(0, 60_000, 2):
+        dense.reported(x, t)  # draws position noise from its own generator in between
+        if t in asked:
+            assert np.all(dense.velocity_bias(t) == asked[t]), t
+    other = EstimateErrors(SimConfig(velocity_wander_m_s=0.003, seed=4), np.random.default_rng(1))
+    assert np.all(other.velocity_bias(30_000) != asked[30_000])

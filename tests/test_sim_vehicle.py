@@ -51,6 +51,40 @@ def test_message_interval_rate(rate_hz):
         assert np.median(np.diff(stamps)) == pytest.approx(1000.0 / rate_hz, abs=1.0)
 
 
+def test_a_stream_joins_the_schedule_of_its_interval_only_on_the_ardupilot_face():
+    """ArduPilot sends the messages of one interval together (a deferred-message bucket per
+    interval, GCS_MAVLINK::set_ap_message_interval): ATTITUDE and ATTITUDE_QUATERNION (the face
+    sends no position before its EKF origin) asked for at 50 Hz 7 ms apart carry the same
+    time_boot_ms.  The other faces start each stream when it is asked for (PX4's streams keep
+    their own phases): LOCAL_POSITION_NED asked for 7 ms after ATTITUDE runs 7 ms behind it."""
+    A, Q, P = mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+    with vehicle_in_thread(autopilot="ardupilot") as (link, veh):
+        link.set_message_interval(A, 50)
+        time.sleep(0.007)
+        link.set_message_interval(Q, 50)
+        stamps = {"ATTITUDE": [], "ATTITUDE_QUATERNION": []}
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            for m in link.poll(0.01):
+                if m.get_type() in stamps:
+                    stamps[m.get_type()].append(m.time_boot_ms)
+        att, quat = set(stamps["ATTITUDE"][5:-5]), set(stamps["ATTITUDE_QUATERNION"])
+        assert len(att) > 30 and att <= quat
+    from sim.vehicle import SimConfig, SimVehicle
+
+    for face, shared in (("builtin", False), ("px4", False), ("ardupilot", True)):
+        veh = SimVehicle(SimConfig(url="udpout:127.0.0.1:9", autopilot=face))  # never run: the schedule only
+        try:
+            assert veh.personality.streams_share_phase == shared
+            veh.wire.set_interval(A, 20000, 1.000, veh.personality.streams_share_phase)
+            veh.wire.set_interval(P, 20000, 1.007, veh.personality.streams_share_phase)
+            assert veh.wire.streams[P] == [0.02, 1.000 if shared else 1.007]
+            veh.wire.set_interval(P, 40000, 1.011, veh.personality.streams_share_phase)  # no stream runs at 25 Hz: starts now
+            assert veh.wire.streams[P] == [0.04, 1.011]
+        finally:
+            veh.wire.close()
+
+
 def test_every_command_long_is_acked():
     cmds = [mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink.MAV_CMD_REQUEST_MESSAGE, 31337, mavlink.MAV_CMD_NAV_TAKEOFF,
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION]

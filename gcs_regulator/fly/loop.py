@@ -33,12 +33,28 @@ GC_PERIOD_S = 0.5
 POSITION_TYPE_MASK = 2048
 
 
+#: the farthest an ATTITUDE is carried toward its position's time (s; two periods of the 50 Hz
+#: streams: a phase and a lost message)
+ATTITUDE_ALIGN_MAX_S = 0.05
+
+
+def attitude_age_s(pos_time_boot_ms: int, att_time_boot_ms: int) -> float:
+    """How long before the position the attitude was sampled (s; the uint32 ms clock's wrap
+    allowed), clipped to ±``ATTITUDE_ALIGN_MAX_S``.  Streams configured one after the other run
+    with their own phases (PX4's each; the built-in vehicle's; not ArduPilot's, which sends a
+    rate's messages together): the freshest ATTITUDE may be up to a period older than the
+    position it is paired with — 18 ms of stale attitude measured 2 mm more error at a waypoint."""
+    d = ((int(pos_time_boot_ms) - int(att_time_boot_ms) + 2**31) % 2**32) - 2**31
+    return min(max(d / 1000.0, -ATTITUDE_ALIGN_MAX_S), ATTITUDE_ALIGN_MAX_S)
+
+
 def vehicle_state(link) -> np.ndarray:
-    """The 12-state x (model frame) from the freshest LOCAL_POSITION_NED and ATTITUDE."""
+    """The 12-state x (model frame) from the freshest LOCAL_POSITION_NED and ATTITUDE, the
+    attitude carried to the position's time."""
     pos = link.latest["LOCAL_POSITION_NED"]
     att = link.latest["ATTITUDE"]
     return frames.state_from_mavlink((pos.x, pos.y, pos.z), (pos.vx, pos.vy, pos.vz), (att.roll, att.pitch, att.yaw),
-                                     (att.rollspeed, att.pitchspeed, att.yawspeed))
+                                     (att.rollspeed, att.pitchspeed, att.yawspeed), attitude_age_s(pos.time_boot_ms, att.time_boot_ms))
 
 
 #: beyond this tilt (rad) the linear model the observer predicts with is off by more than
