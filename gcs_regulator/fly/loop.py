@@ -173,6 +173,7 @@ def _loop(flight) -> str:
         # ---- one tick
         ms = pos.time_boot_ms
         x_measured = vehicle_state(link)
+        att_age_s = attitude_age_s(ms, link.latest["ATTITUDE"].time_boot_ms)
         x = velocity_bias.correct(ms / 1000.0, x_measured) if velocity_bias is not None else x_measured
         phase = phases.label(ms)
         exo = flight.exo
@@ -229,7 +230,8 @@ def _loop(flight) -> str:
         rec = {"tick": tick, "time_boot_ms": ms, "t_mission_s": t_m, "segment": j, "tau": tau, "x": x.tolist(), "w": w.tolist(),
                "error": err.tolist(), "error_norm_m": float(np.linalg.norm(err)), "position_error_m": float(np.linalg.norm(err[:3])),
                "u": u.tolist(), "u_unclipped": u_raw.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": latency_ms,
-               "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3, "phase": phase,
+               "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3,
+               "attitude_age_ms": att_age_s * 1e3, "phase": phase,
                "d_hat_m_s2": d_hat.tolist(), "estimator_frozen": bool(frozen),
                "setpoints": opts.setpoints,
                "velocity_bias_m_s": (velocity_bias.bias.tolist() if velocity_bias is not None else [0.0, 0.0, 0.0])}

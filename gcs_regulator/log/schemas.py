@@ -52,6 +52,7 @@ TICK = {
         "deadline_miss": {"type": "boolean", "description": "the loop answered this sample later than one period"},
         "telemetry_gap": {"type": "boolean", "description": "vehicle-time interval since the previous tick above 1.5 periods"},
         "telemetry_age_ms": {"type": "number"},
+        "attitude_age_ms": {"type": "number", "description": "how long before the position the ATTITUDE in x was sampled; x carries its angles (not its rates) that far along its rates"},
         "d_hat_m_s2": {**_NUM_ARRAY, "description": "estimated constant disturbance acceleration (model frame NWU, m/s^2); zeros without the disturbance model"},
         "estimator_frozen": {"type": "boolean", "description": "the disturbance estimate was held this tick (not flying, or an input saturated)"},
         "phase": {"type": "string", "description": "prestream | switching | spool-up | takeoff | mission | hover"},

@@ -78,7 +78,11 @@ def from_mcap(path: str) -> FlightData:
     if sel.sum() < 100:
         raise InputError(f"{path}: only {int(sel.sum())} airborne ticks: too short a flight to identify from")
     u = np.array([r["u"] for r in rows])
-    return FlightData(np.array([r["time_boot_ms"] for r in rows])[sel] / 1000.0, x[sel][:, [6, 8, 10]], x[sel][:, [7, 9, 11]],
+    # the angles as the ATTITUDE sampled them, with its rates (the loop carried them to the
+    # position's time, not the rates): one instant's attitude, its stream's phase in the delay
+    age = np.array([r.get("attitude_age_ms", 0.0) for r in rows]) / 1000.0
+    angles = x[:, [6, 8, 10]] - age[:, None] * x[:, [7, 9, 11]]
+    return FlightData(np.array([r["time_boot_ms"] for r in rows])[sel] / 1000.0, angles[sel], x[sel][:, [7, 9, 11]],
                       u[sel][:, 1:4], np.array([r["thrust"] for r in rows])[sel], x[sel][:, [1, 3, 5]], "mcap")
 
 
