@@ -279,10 +279,12 @@ def test_a_ground_start_follows_the_stacks_landed_state():
     assert not started_on_ground(high) and started_on_ground(high, mavlink.MAV_LANDED_STATE_ON_GROUND)
     assert started_on_ground(np.zeros(12)) and not started_on_ground(np.zeros(12), mavlink.MAV_LANDED_STATE_IN_AIR)
     moving = low.copy()
-    moving[1] = 0.5
+    moving[1] = 1.5
     assert not started_on_ground(moving, mavlink.MAV_LANDED_STATE_ON_GROUND)
     drifting = np.zeros(12)
     drifting[[1, 3, 4, 5]] = [0.02, 0.14, -0.26, -0.07]  # a landed PX4 SIH's estimate after a flight
+    assert started_on_ground(drifting, mavlink.MAV_LANDED_STATE_ON_GROUND) and not started_on_ground(drifting)
+    drifting[[0, 1, 2, 3, 4, 5]] = [-0.50, -0.17, -0.84, -0.28, -0.55, -0.19]  # after another (NED -> NWU): 0.55 m below home, sinking
     assert started_on_ground(drifting, mavlink.MAV_LANDED_STATE_ON_GROUND) and not started_on_ground(drifting)
     pad = np.zeros(12)
     pad[4] = 7.0  # the built-in vehicle's pad for an air start: the mission starts from there, no take-off

@@ -80,8 +80,10 @@ def clip_tilt(u, tilt_limit_rad: float) -> tuple[np.ndarray, bool]:
 #: how far a landed vehicle's height estimate may be from home's and still count as on the ground (m)
 GROUND_DRIFT_M = 1.0
 #: how fast a landed vehicle's velocity estimate may say it moves when the stack says it is on
-#: the ground (m/s; a landed PX4 SIH's read 0.14 m/s); without the stack's word, 0.1 m/s
-GROUND_DRIFT_M_S = 0.3
+#: the ground (m/s): the stack's land detector has judged, this only refuses nonsense — a landed
+#: PX4 SIH's estimate read 0.14 m/s after one flight, and 0.37 m/s after another (0.55 m below
+#: home, sinking at 0.19 m/s); without the stack's word, 0.1 m/s
+GROUND_DRIFT_M_S = 1.0
 
 
 def started_on_ground(x0, landed_state: int | None = None) -> bool:
