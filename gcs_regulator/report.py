@@ -182,6 +182,10 @@ def format_replay(r: dict) -> str:
             mm = lambda v: ", ".join(f"{1000 * x:.1f}" for x in v)  # noqa: E731
             below = f", removed below {vb['bandwidth_rad_s']:g} rad/s" if vb.get("bandwidth_rad_s") else ""
             lines.append(f"velocity estimate less the position's rate (x, y, z): mean [{mm(vb['mean_m_s'])}] mm/s, std [{mm(vb['std_m_s'])}] mm/s{below}")
+        age = r.get("attitude_age_ms")
+        if age:
+            lines.append(f"ATTITUDE paired with each position: {age['median']:.1f} ms older (median; at most {age['max']:.1f} ms), "
+                         f"carried to the position's time along its rates")
         lines.append(f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'robust':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}")
         for s in r["segments"]:
             lines.append(f"{s['index']:>4} {s['arrival_s']:>8.3f} {s['predicted_exact_s']:>8.3f} {_num(s['predicted_bound_s'], '8.3f', '-'):>8} "

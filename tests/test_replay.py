@@ -43,6 +43,29 @@ def test_replay_summary_equals_fly_summary(hop_flight, capsys):
     out = capsys.readouterr().out
     assert "the flight agrees with the check" in out and "/regulator/tick" in out
     assert "velocity estimate less the position's rate (x, y, z): mean [" in out
+    assert "ATTITUDE paired with each position: " in out
+
+
+def test_replay_gives_the_attitude_age_the_streams_had(hop_flight, capsys):
+    """Each tick's attitude age, against the raw messages of the same log: the position's stamp
+    less the age is the stamp of an ATTITUDE that came over the link (the built-in face starts
+    each stream when asked, so their phases differ by chance); replay's median and largest
+    are those of the mission's and hover's ticks."""
+    s, path = hop_flight
+    assert main(["replay", path, "--json"]) == 0
+    age = json.loads(capsys.readouterr().out)["attitude_age_ms"]
+    att, ticks = set(), []
+    for topic, _, m in read_messages(path, topics={"/mavlink/in/ATTITUDE", "/regulator/tick"}):
+        if topic == "/mavlink/in/ATTITUDE":
+            att.add(m["time_boot_ms"])
+        elif m["phase"] in ("mission", "hover"):
+            ticks.append((m["time_boot_ms"], m["attitude_age_ms"]))
+    assert len(ticks) > 100
+    assert all(round(ms - a) in att for ms, a in ticks)
+    ages = np.array([a for _, a in ticks])
+    assert age["median"] == pytest.approx(float(np.median(ages))) and age["max"] == pytest.approx(float(np.max(np.abs(ages))))
+    assert -20.0 < age["median"] < 20.0 and age["max"] <= 50.0
+
 
 
 def test_export_tlog_counts_match(hop_flight, tmp_path):

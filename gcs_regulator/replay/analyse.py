@@ -38,6 +38,7 @@ class FlightLog:
     events: list = field(default_factory=list)
     summary: dict | None = None
     velocity_bias: list = field(default_factory=list)  # velocity_bias_m_s of the mission and hover ticks
+    attitude_age: list = field(default_factory=list)  # attitude_age_ms of the mission and hover ticks
 
     @property
     def ours(self) -> bool:
@@ -91,8 +92,11 @@ def load(path: str, keep_ticks: bool = False) -> FlightLog:
             if topic == "/regulator/tick":
                 for col, k in zip(cols, COLUMNS):
                     col.append(msg.get(k))
-                if msg.get("phase") in ("mission", "hover") and msg.get("velocity_bias_m_s") is not None:
-                    log.velocity_bias.append(msg["velocity_bias_m_s"])
+                if msg.get("phase") in ("mission", "hover"):
+                    if msg.get("velocity_bias_m_s") is not None:
+                        log.velocity_bias.append(msg["velocity_bias_m_s"])
+                    if msg.get("attitude_age_ms") is not None:
+                        log.attitude_age.append(msg["attitude_age_ms"])
                 if keep_ticks:
                     log.ticks.append(msg)
             elif topic == "/events":
@@ -156,6 +160,8 @@ def analyse(log: FlightLog) -> dict:
         if seg["waypoint_error_m"] is not None and seg["waypoint_error_m"] > eps:
             flags.append(f"waypoint {j + 2}: position error {seg['waypoint_error_m']:.4f} m exceeds eps_s = {eps:g} m")
     out["velocity_bias"] = _velocity_bias(log.velocity_bias, design.get("velocity_bias_bandwidth_rad_s"))
+    age = np.asarray(log.attitude_age, float)
+    out["attitude_age_ms"] = {"median": float(np.median(age)), "max": float(np.max(np.abs(age)))} if age.size else None
     out.update(mission=mission.name, design={k: design.get(k) for k in ("plant", "gain", "alpha")}, segments=segs, flags=flags,
                events=[e for e in log.events], fly_summary=log.summary,
                vehicle={k: v for k, v in log.status.metadata.get("vehicle", {}).items() if k in ("mass_kg", "tilt_limit_rad", "rotor_limit_rad_s")})
