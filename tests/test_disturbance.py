@@ -178,8 +178,8 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
     (−15 / −12 mm/s against its position's rate, wandering ±3 mm/s over 2 s: sim/estimate.py):
     the square flown with the velocity-bias estimate at its default 5 rad/s misses its waypoints
     by well under half what the former 0.5 rad/s left, on average over the five (measured 0.9
-    mm against 3.3–3.4 mm; the worst one, a single draw of the wander, 1.2 mm against 3.0–6.4
-    mm over six flights), both agree with the check."""
+    mm against 3.3–3.4 mm; the worst one, a single draw of the wander, 1.0–1.6 mm against
+    3.0–6.4 mm over eight pairs of flights), both agree with the check."""
     import dataclasses
 
     from gcs_regulator import replay
