@@ -61,6 +61,13 @@ def last_above(t: np.ndarray, err: np.ndarray, eps_s: float, t_from: float = -np
     return float(t[sel][above[-1]]) if above.size else None
 
 
+def waypoint_indices(t_mission_s: np.ndarray, t_jumps_s, rate_hz: float = 50.0) -> list[int]:
+    """The tick nearest each waypoint (the jump times after the start) that the ticks reach,
+    to within 1.5 periods."""
+    t = np.asarray(t_mission_s, float)
+    return [int(np.argmin(np.abs(t - tj))) for tj in np.asarray(t_jumps_s)[1:] if t.size and t[-1] >= tj - 1.5 / rate_hz]
+
+
 @dataclass(frozen=True)
 class FlightMetrics:
     waypoint_errors_m: list
@@ -81,10 +88,7 @@ def flight_metrics(a: TickArrays, t_jumps_s, first_dwell_s: float, eps_s: float,
     position error after the first (predicted exact) dwell time, loop rate, misses, latency."""
     m = a.mission
     t, pe = a.t_mission_s[m], a.position_error_m[m]
-    wp = []
-    for tj in np.asarray(t_jumps_s)[1:]:
-        if t.size and t[-1] >= tj - 1.5 / rate_hz:
-            wp.append(float(pe[int(np.argmin(np.abs(t - tj)))]))
+    wp = [float(pe[i]) for i in waypoint_indices(t, t_jumps_s, rate_hz)]
     after = pe[t >= first_dwell_s]
     n = a.time_boot_ms.size
     span = (a.time_boot_ms[-1] - a.time_boot_ms[0]) / 1000.0 if n > 1 else 0.0

@@ -1,6 +1,7 @@
 import json
 import os
 import socket
+import struct
 from collections import Counter
 
 import numpy as np
@@ -277,3 +278,66 @@ def test_every_logged_message_matches_its_channels_schema(hop_flight):
             assert not errors, (channel.topic, errors[0].message)
             n += 1
     assert n > 5000 and len(validators) > 10
+
+
+#: struct codes of the dataflash format characters the fixture writes (pymavlink's DFReader reads
+#: 'L' as an int32 of 1e-7 degrees)
+_DF = {"Q": "Q", "B": "B", "L": "i", "f": "f"}
+
+
+def _dataflash(path, records) -> None:
+    """A minimal ArduPilot dataflash log: one FMT record per (name, format, labels, rows), then
+    its rows (header 0xA3 0x95, type id)."""
+    out = bytearray()
+    for k, (name, fmt, labels, rows) in enumerate(records):
+        tid, body = 200 + k, "<" + "".join(_DF[c] for c in fmt)
+        out += struct.pack("<3BBB4s16s64s", 0xA3, 0x95, 128, tid, 3 + struct.calcsize(body), name.encode(), fmt.encode(), labels.encode())
+        for row in rows:
+            out += struct.pack("<3B", 0xA3, 0x95, tid) + struct.pack(body, *row)
+    path.write_bytes(bytes(out))
+
+
+def test_replay_truth_measures_the_flight_against_the_simulators_truth(hop_flight, tmp_path, capsys):
+    """An ArduPilot SITL's truth (SIM: Lat, Lng, Alt at each tick's time, about ORGN, the EKF
+    origin) put 4 / −7 / 3 cm off the estimate the flight fed back: replay --truth finds the
+    estimate that far off, and its errors in truth are those computed here from the ticks and
+    the truth as logged (pymap3d's NED of the rounded Lat, Lng); a dataflash log without SIM
+    records is one line, exit 2."""
+    import pymap3d
+
+    from gcs_regulator.geodesy import nwu_to_geodetic
+
+    s, path = hop_flight
+    ticks = [m for _, _, m in read_messages(path, topics={"/regulator/tick"}) if m["phase"] == "mission"]
+    t = np.array([m["time_boot_ms"] for m in ticks]) / 1000.0
+    est = np.array([np.asarray(m["x"])[[0, 2, 4]] for m in ticks])
+    ref = est - np.array([m["error"][:3] for m in ticks])
+    offset = np.array([0.04, -0.07, 0.03])
+    origin = (-35.363261, 149.165230, 584.0)
+    geo = nwu_to_geodetic(est - offset, origin)
+    sim = [(int(round(tk * 1e6)), int(round(g[0] * 1e7)), int(round(g[1] * 1e7)), float(g[2])) for tk, g in zip(t, geo)]
+    orgn = [(int(round(t[0] * 1e6)), 0, int(round(origin[0] * 1e7)), int(round(origin[1] * 1e7)), origin[2])]
+    bin_path = tmp_path / "00000001.BIN"
+    _dataflash(bin_path, [("ORGN", "QBLLf", "TimeUS,Type,Lat,Lng,Alt", orgn), ("SIM", "QLLf", "TimeUS,Lat,Lng,Alt", sim)])
+    assert main(["replay", path, "--truth", str(bin_path), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    tr = r["truth"]
+    # the truth as logged: 1e-7° steps (≈ 1 cm), Alt as a float32
+    n, e, d = pymap3d.geodetic2ned(np.array([q[1] for q in sim]) / 1e7, np.array([q[2] for q in sim]) / 1e7,
+                                   np.array([q[3] for q in sim], np.float32).astype(float), origin[0], origin[1], origin[2])
+    truth = np.column_stack([n, -e, -d])
+    assert tr["estimate_less_truth_mean_m"] == pytest.approx((est - truth).mean(axis=0).tolist(), abs=1e-6)
+    assert tr["estimate_less_truth_mean_m"] == pytest.approx(offset.tolist(), abs=0.006)  # half a step: ≤ 5.6 mm
+    err = np.linalg.norm(truth - ref, axis=1)
+    tm = np.array([m["t_mission_s"] for m in ticks])
+    after = tm >= r["segments"][0]["predicted_exact_s"]
+    assert tr["rms_error_after_dwell_m"] == pytest.approx(float(np.sqrt(np.mean(err[after] ** 2))), rel=1e-6)
+    assert tr["max_error_after_dwell_m"] == pytest.approx(float(err[after].max()), rel=1e-6)
+    want = [err[int(np.argmin(np.abs(tm - tj)))] for tj in replay.load(path).mission().times_s[1:]]
+    assert tr["waypoint_errors_m"] == pytest.approx(want, abs=1e-6)
+    assert main(["replay", path, "--truth", str(bin_path)]) == 0
+    assert "in the simulator's truth: waypoint errors [" in capsys.readouterr().out
+    _dataflash(bin_path, [("ORGN", "QBLLf", "TimeUS,Type,Lat,Lng,Alt", orgn)])
+    assert main(["replay", path, "--truth", str(bin_path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "0 SIM records" in lines[0], lines

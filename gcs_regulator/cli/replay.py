@@ -11,6 +11,7 @@ from ..errors import InputError, LogError
 from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from ..log.repair import repair
 from ..plots import replay_figures
+from ..replay.truth import read_sitl_truth, truth_errors
 from ..report import format_reanalysis, format_replay, json_text
 from ..validate import check_output_file
 from .common import add_design_args, poles_arg
@@ -30,6 +31,8 @@ def add_parser(sub) -> None:
     p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
     p.add_argument("--repair", metavar="OUT", help="write every whole record of a log cut short (a killed fly) into OUT, a complete "
                                                   "indexed MCAP every reader opens, and stop")
+    p.add_argument("--truth", metavar="FILE.BIN", help="an ArduPilot SITL's dataflash log of the same flight: the tracking error in the "
+                                                        "simulator's truth (its SIM records) beside the estimate's, and how far the estimate was off")
     p.add_argument("--json", action="store_true", help="the summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -62,13 +65,19 @@ def run(args) -> int:
 
         serve(args.log, *live, speed=args.speed, say=lambda s: print(s, file=sys.stderr, flush=True))
         return 0
-    log = replay.load(args.log, keep_ticks=bool(args.plot or args.reanalyse))
+    log = replay.load(args.log, keep_ticks=bool(args.plot or args.reanalyse or args.truth))
     warn = log.status.warning()
     if warn:
         print(f"gcs-regulator replay: warning: {warn}", file=sys.stderr)
     if log.status.messages == 0 and not log.status.complete:
         raise LogError(f"{args.log}: no readable MCAP records ({log.status.error})")
     report = replay.analyse(log)
+    if args.truth:
+        if not report.get("segments"):
+            raise InputError(f"{args.log}: --truth needs a gcs_regulator flight log with a mission flown")
+        t_s, p_nwu = read_sitl_truth(args.truth)
+        report["truth"] = truth_errors(log.ticks, log.mission().times_s, report["segments"][0]["predicted_exact_s"], t_s, p_nwu,
+                                       report["metrics"]["loop_rate_hz"] or 50.0)
     if args.json:
         print(json_text(report))
     else:
