@@ -21,6 +21,11 @@ def _num(v, fmt: str, missing: str = "not reached") -> str:
 
 
 # ---------------------------------------------------------------- design
+def _mm(v) -> str:
+    """Metres (per axis) as millimetres, one decimal."""
+    return ", ".join(f"{1000 * x:.1f}" for x in v)
+
+
 def format_design(d, dm=None) -> str:
     """The design: plant, gain, α, eigenvalues of A − BK, the nonzero Π and Γ entries (and L_d)."""
     rows = [f"design: plant {d.plant.name} (inputs {', '.join(d.plant.input_names)}), gain {d.gain}",
@@ -179,15 +184,13 @@ def format_replay(r: dict) -> str:
                      f"max {_num(m['max_error_after_dwell_m'], '.4f')} m, RMS {_num(m['rms_error_after_dwell_m'], '.4f')} m")
         vb = r.get("velocity_bias")
         if vb:
-            mm = lambda v: ", ".join(f"{1000 * x:.1f}" for x in v)  # noqa: E731
             below = f", removed below {vb['bandwidth_rad_s']:g} rad/s" if vb.get("bandwidth_rad_s") else ""
-            lines.append(f"velocity estimate less the position's rate (x, y, z): mean [{mm(vb['mean_m_s'])}] mm/s, std [{mm(vb['std_m_s'])}] mm/s{below}")
+            lines.append(f"velocity estimate less the position's rate (x, y, z): mean [{_mm(vb['mean_m_s'])}] mm/s, std [{_mm(vb['std_m_s'])}] mm/s{below}")
         tr = r.get("truth")
         if tr:
-            mm = lambda v: ", ".join(f"{1000 * x:.1f}" for x in v)  # noqa: E731
             lines.append(f"in the simulator's truth: waypoint errors [{', '.join(f'{e:.4f}' for e in tr['waypoint_errors_m'])}] m; after the first "
                          f"dwell time max {_num(tr['max_error_after_dwell_m'], '.4f')} m, RMS {_num(tr['rms_error_after_dwell_m'], '.4f')} m; "
-                         f"the estimate less the truth (x, y, z): mean [{mm(tr['estimate_less_truth_mean_m'])}] mm, std [{mm(tr['estimate_less_truth_std_m'])}] mm")
+                         f"the estimate less the truth (x, y, z): mean [{_mm(tr['estimate_less_truth_mean_m'])}] mm, std [{_mm(tr['estimate_less_truth_std_m'])}] mm")
         age = r.get("attitude_age_ms")
         if age:
             lines.append(f"ATTITUDE paired with each position: {age['median']:.1f} ms older (median; at most {age['max']:.1f} ms), "

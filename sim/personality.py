@@ -174,8 +174,8 @@ class Personality:
     def thrust_curve(self, thrust: float, v) -> float:
         """The vehicle's thrust curve: the true hover thrust h ↦ the weight, W (T_n / h)^s —
         proportional for the vehicle's ``thrust_slope_ratio`` s = 1 (the default), else with
-        the incremental gain s W / h at hover (identified: a real ArduCopter SITL ≈ 1, PX4 SIH 0.72) — clipped at
-        the model's maximum thrust."""
+        the incremental gain s W / h at hover (identified: a real ArduCopter SITL ≈ 1, PX4 SIH
+        0.72) — clipped at the model's maximum thrust."""
         t = min(max(thrust, 0.0), 1.0)
         return min(v.weight_n * (t / self.true_hover_thrust) ** v.thrust_slope_ratio, v.max_thrust_n)
 

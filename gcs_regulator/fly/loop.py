@@ -48,13 +48,19 @@ def attitude_age_s(pos_time_boot_ms: int, att_time_boot_ms: int) -> float:
     return min(max(d / 1000.0, -ATTITUDE_ALIGN_MAX_S), ATTITUDE_ALIGN_MAX_S)
 
 
-def vehicle_state(link) -> np.ndarray:
+def measured_state(link) -> tuple[np.ndarray, float]:
     """The 12-state x (model frame) from the freshest LOCAL_POSITION_NED and ATTITUDE, the
-    attitude carried to the position's time."""
+    attitude carried to the position's time, and how far it was carried (s)."""
     pos = link.latest["LOCAL_POSITION_NED"]
     att = link.latest["ATTITUDE"]
+    age = attitude_age_s(pos.time_boot_ms, att.time_boot_ms)
     return frames.state_from_mavlink((pos.x, pos.y, pos.z), (pos.vx, pos.vy, pos.vz), (att.roll, att.pitch, att.yaw),
-                                     (att.rollspeed, att.pitchspeed, att.yawspeed), attitude_age_s(pos.time_boot_ms, att.time_boot_ms))
+                                     (att.rollspeed, att.pitchspeed, att.yawspeed), age), age
+
+
+def vehicle_state(link) -> np.ndarray:
+    """:func:`measured_state`'s x."""
+    return measured_state(link)[0]
 
 
 #: beyond this tilt (rad) the linear model the observer predicts with is off by more than
@@ -174,8 +180,7 @@ def _loop(flight) -> str:
             continue
         # ---- one tick
         ms = pos.time_boot_ms
-        x_measured = vehicle_state(link)
-        att_age_s = attitude_age_s(ms, link.latest["ATTITUDE"].time_boot_ms)
+        x_measured, att_age_s = measured_state(link)
         x = velocity_bias.correct(ms / 1000.0, x_measured) if velocity_bias is not None else x_measured
         phase = phases.label(ms)
         exo = flight.exo

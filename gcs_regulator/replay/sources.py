@@ -9,6 +9,7 @@ import contextlib
 import io
 
 import math
+import os
 
 import numpy as np
 
@@ -86,7 +87,19 @@ def from_mcap(path: str) -> FlightData:
                       u[sel][:, 1:4], np.array([r["thrust"] for r in rows])[sel], x[sel][:, [1, 3, 5]], "mcap")
 
 
-def _series(log, kind: str, fields: tuple[str, ...], instance: tuple[str, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def open_dataflash(path: str):
+    """pymavlink's reader of an ArduPilot dataflash log (``.BIN``), or one InputError naming it."""
+    from ..link.mavlink import mavutil
+
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: no such file")
+    try:
+        return mavutil.mavlink_connection(path)
+    except Exception as exc:  # DFReader raises whatever its parser meets in a broken file
+        raise InputError(f"{path}: not a readable dataflash log ({exc})") from None
+
+
+def dataflash_series(log, kind: str, fields: tuple[str, ...], instance: tuple[str, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Every ``kind`` message's ``fields`` and times (s); ``instance`` = (field, value) keeps one
     of the interleaved instances (XKF1's EKF core ``C``, IMU's ``I``)."""
     t, vals = [], []
@@ -110,18 +123,13 @@ def from_dataflash(path: str) -> FlightData:
     attitude (ANG at the loop rate where ``LOG_BITMASK`` has fast attitude, else ATT at 10 Hz; deg)
     and the first EKF core's velocity (XKF1 C = 0, NED, its slow bias against its position removed:
     :func:`_slow_bias_removed`), on GUIA's times."""
-    from ..link.mavlink import mavutil
-
-    try:
-        log = mavutil.mavlink_connection(path)
-    except Exception as exc:  # DFReader raises whatever its parser meets in a broken file
-        raise InputError(f"{path}: not a readable dataflash log ({exc})") from None
-    t_sp, sp = _series(log, "GUIA", ("Roll", "Pitch", "Yaw", "Thrust"))
-    t_att, att = _series(log, "ANG", ("Roll", "Pitch", "Yaw"))
+    log = open_dataflash(path)
+    t_sp, sp = dataflash_series(log, "GUIA", ("Roll", "Pitch", "Yaw", "Thrust"))
+    t_att, att = dataflash_series(log, "ANG", ("Roll", "Pitch", "Yaw"))
     if t_att.size < 50:
-        t_att, att = _series(log, "ATT", ("Roll", "Pitch", "Yaw"))
-    t_rate, gyr = _series(log, "RATE", ("R", "P", "Y"))
-    t_kf, vel = _series(log, "XKF1", ("VN", "VE", "VD", "PN", "PE", "PD"), instance=("C", 0))
+        t_att, att = dataflash_series(log, "ATT", ("Roll", "Pitch", "Yaw"))
+    t_rate, gyr = dataflash_series(log, "RATE", ("R", "P", "Y"))
+    t_kf, vel = dataflash_series(log, "XKF1", ("VN", "VE", "VD", "PN", "PE", "PD"), instance=("C", 0))
     for name, tt in (("GUIA (GUIDED attitude targets)", t_sp), ("ATT / ANG", t_att), ("RATE", t_rate), ("XKF1", t_kf)):
         if tt.size < 50:
             raise InputError(f"{path}: {tt.size} {name} messages: a log of a GUIDED flight with attitude targets is needed")

@@ -11,13 +11,12 @@ linearly at the ticks' times.  Lat/Lng are logged in 1e-7° steps (about 1 cm).
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from ..errors import InputError
 from ..geodesy import geodetic_to_nwu
 from ..metrics import waypoint_indices
+from .sources import dataflash_series, open_dataflash
 
 #: ORGN.Type of the EKF origin (1 is the AHRS home)
 EKF_ORIGIN = 0
@@ -25,30 +24,14 @@ EKF_ORIGIN = 0
 
 def read_sitl_truth(path: str) -> tuple[np.ndarray, np.ndarray]:
     """(t_s (n,), p_nwu (n, 3)): the SITL's simulated position about the EKF origin."""
-    from ..link.mavlink import mavutil
-
-    if not os.path.isfile(path):
-        raise InputError(f"{path}: no such file")
-    try:
-        log = mavutil.mavlink_connection(path)
-    except Exception as exc:  # DFReader raises whatever its parser meets in a broken file
-        raise InputError(f"{path}: not a readable dataflash log ({exc})") from None
-    t, geo, origin = [], [], None
-    while True:
-        m = log.recv_match(type=["SIM", "ORGN"])
-        if m is None:
-            break
-        if m.get_type() == "SIM":
-            t.append(m.TimeUS / 1e6)
-            geo.append((m.Lat, m.Lng, m.Alt))
-        elif origin is None and m.Type == EKF_ORIGIN:
-            origin = (m.Lat, m.Lng, m.Alt)
-    if len(t) < 2:
-        raise InputError(f"{path}: {len(t)} SIM records: --truth needs the dataflash log of an ArduPilot SITL (its simulated vehicle)")
-    if origin is None:
+    log = open_dataflash(path)
+    t, geo = dataflash_series(log, "SIM", ("Lat", "Lng", "Alt"))
+    _, orgn = dataflash_series(log, "ORGN", ("Lat", "Lng", "Alt"), instance=("Type", EKF_ORIGIN))
+    if t.size < 2:
+        raise InputError(f"{path}: {t.size} SIM records: --truth needs the dataflash log of an ArduPilot SITL (its simulated vehicle)")
+    if not orgn.size:
         raise InputError(f"{path}: no ORGN record of the EKF origin: the truth cannot be put in the estimate's frame")
-    g = np.array(geo, float)
-    return np.array(t), geodetic_to_nwu(g[:, 0], g[:, 1], g[:, 2], origin)
+    return t, geodetic_to_nwu(geo[:, 0], geo[:, 1], geo[:, 2], orgn[0])
 
 
 def truth_errors(ticks: list, times_s, first_dwell_s: float, t_truth_s, p_truth_nwu, rate_hz: float = 50.0) -> dict:
