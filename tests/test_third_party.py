@@ -127,7 +127,11 @@ def test_mavsdk_health_is_ok_and_in_air_follows_takeoff_and_landing(capsys):
         pos = tel.position()
         assert pos.relative_altitude_m == pytest.approx(v.x[4], abs=0.2)
         action.land()
-        assert wait(lambda: not tel.in_air(), 20) and v.on_ground()
+        assert wait(lambda: not tel.in_air(), 20)
+        # on the ground by the vehicle's own land detector, which disarms it after 1 s there (in
+        # its thread: a read of its state from this one can fall inside a kernel step, which
+        # runs without the GIL, and see the vehicle a step below the ground, falling)
+        assert wait(lambda: not v.armed, 5)
     finally:
         v.stop()
         th.join(5)
