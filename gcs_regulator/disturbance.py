@@ -22,6 +22,7 @@ import numpy as np
 
 from .design import Design, check_non_resonance
 from .errors import DesignError
+from .model import quadratic_drag
 
 #: the velocity states ẋ, ẏ, ż (x2, x4, x6) where a constant acceleration enters
 VELOCITY_STATES = (1, 3, 5)
@@ -118,13 +119,17 @@ def control(design: Design, dm: DisturbanceModel | None, x, w, d_hat) -> np.ndar
     return u if dm is None else u + dm.L_d @ np.asarray(d_hat, float)
 
 
-def linear_acceleration(design: Design):
-    """The model's translational acceleration E⁺ (A x + B (u − u0)) — the observer's prediction."""
+def model_acceleration(design: Design):
+    """The model's translational acceleration E⁺ (A x + B (u − u0)) + q(x) — the observer's
+    prediction; q the design vehicle's quadratic drag (:func:`~gcs_regulator.model.quadratic_drag`,
+    known: :mod:`gcs_regulator.known_drag`), which the linear model cannot hold."""
     A, B, u0 = design.plant.A, design.plant.B, design.plant.u_trim
     A_v, B_v = A[_VEL], B[_VEL]  # sliced once, not every tick
+    p = design.plant.vehicle.as_array()
 
     def accel(x, u):
-        return A_v @ x + B_v @ (np.asarray(u, float) - u0)
+        x = np.asarray(x, float)
+        return A_v @ x + B_v @ (np.asarray(u, float) - u0) + np.array(quadratic_drag(x, p))
 
     return accel
 

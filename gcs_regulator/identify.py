@@ -91,6 +91,10 @@ DRAG_BAND_HZ = 1.0
 MAX_YAW_RATE_FOR_DRAG_RAD_S = 0.1
 #: ... and an estimate whose 95 % half-width exceeds this fraction of itself is refused
 MAX_RELATIVE_INTERVAL = 0.3
+#: the quadratic drag (one c for x and y, beside their linear ones) is fitted only from a
+#: flight this fast (m/s, peak horizontal speed): below it |v| v and v are too alike over the
+#: speeds flown (the manoeuvre's sweep peaks at 0.5 m/s) and the linear drag absorbs it
+QUADRATIC_DRAG_MIN_SPEED_M_S = 1.5
 
 
 @dataclass(frozen=True)
@@ -120,6 +124,9 @@ class Identification:
     notes: tuple = field(default_factory=tuple)
     thrust_slope_ratio: float = 1.0  # the incremental thrust gain at hover over the secant (Vehicle's field)
     thrust_slope_ratio_hw: float = 0.0
+    #: the quadratic drag per unit mass (1/m) and its half-width; None: the flight was too slow
+    drag_quadratic_per_kg: float | None = None
+    drag_quadratic_hw: float = 0.0
 
     def vehicle_fields(self, mass_kg: float) -> dict:
         """The fitted values under the names of :class:`gcs_regulator.vehicle.Vehicle`'s fields."""
@@ -133,6 +140,8 @@ class Identification:
             out["rate_p_yaw_1_s"] = self.axes["yaw"].rate_p_1_s
         for name, c in zip(("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m"), self.drag_per_kg_1_s):
             out[name] = max(float(c) * mass_kg, 0.0)
+        if self.drag_quadratic_per_kg is not None:
+            out["drag_quadratic_n_s2_m2"] = max(float(self.drag_quadratic_per_kg) * mass_kg, 0.0)
         out["loop_delay_s"] = loop_delay(self.axes)
         out["thrust_slope_ratio"] = self.thrust_slope_ratio
         return out
@@ -148,6 +157,8 @@ class Identification:
             out["rate_p_yaw_1_s"] = self.axes["yaw"].rate_p_hw
         for name, c in zip(("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m"), self.drag_hw):
             out[name] = float(c) * mass_kg
+        if self.drag_quadratic_per_kg is not None:
+            out["drag_quadratic_n_s2_m2"] = self.drag_quadratic_hw * mass_kg
         out["loop_delay_s"] = float(np.hypot(*[a.delay_hw for a in rp]) / 2)
         out["thrust_slope_ratio"] = self.thrust_slope_ratio_hw
         out["hover_thrust"] = self.hover_thrust_hw
@@ -255,16 +266,30 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
     # horizontal thrust enough to swamp the drag: those samples are left out of its fit
     calm = np.abs(data.rates_rad_s[:, 2]) < MAX_YAW_RATE_FOR_DRAG_RAD_S
     band = butter(2, DRAG_BAND_HZ / (0.5 * hz))
+    ys, vs, qs = [], [], []
     for k in (0, 1):
-        y = filtfilt(*band, thrust_acc * e3[:, k] - acc[:, k])[calm]
-        X = np.column_stack([filtfilt(*band, data.velocity_m_s[:, k])[calm], np.ones_like(y)])
-        (c, _), covh, vaf = _ols(X, y)
+        v = data.velocity_m_s[:, k]
+        ys.append(filtfilt(*band, thrust_acc * e3[:, k] - acc[:, k])[calm])
+        vs.append(filtfilt(*band, v)[calm])
+        qs.append(filtfilt(*band, np.abs(v) * v)[calm])
+        (c, _), covh, vaf = _ols(np.column_stack([vs[k], np.ones_like(ys[k])]), ys[k])
         drags.append(float(c))
         hws.append(1.96 * math.sqrt(max(float(covh[0, 0]), 0.0)))
         vafs.append(float(vaf))
+    quadratic = None
+    if float(np.max(np.hypot(data.velocity_m_s[:, 0], data.velocity_m_s[:, 1]))) >= QUADRATIC_DRAG_MIN_SPEED_M_S:
+        # x and y at once: their own linear drags and offsets, one quadratic c (docs/theory.md §7d)
+        nx, ny = len(ys[0]), len(ys[1])
+        X = np.zeros((nx + ny, 5))
+        X[:nx, 0], X[:nx, 1], X[nx:, 2], X[nx:, 3] = vs[0], 1.0, vs[1], 1.0
+        X[:, 4] = np.concatenate(qs)
+        beta, covq, _ = _ols(X, np.concatenate(ys))
+        drags[0], drags[1] = float(beta[0]), float(beta[2])
+        hws[0], hws[1] = (1.96 * math.sqrt(max(float(covq[i, i]), 0.0)) for i in (0, 2))
+        quadratic = (float(beta[4]), 1.96 * math.sqrt(max(float(covq[4, 4]), 0.0)))
     drags.append(float(cz))
     hws.append(1.96 * math.sqrt(max(float(cov[2, 2]), 0.0)))
-    return float(hover), float(hover_hw), tuple(drags), tuple(hws), float(vaf_z), tuple(vafs), (float(slope), float(slope_hw))
+    return float(hover), float(hover_hw), tuple(drags), tuple(hws), float(vaf_z), tuple(vafs), (float(slope), float(slope_hw)), quadratic
 
 
 def loop_delay(axes: dict) -> float:
@@ -278,15 +303,21 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
     not excite what is asked."""
     u, hz = axis_grid(data)
     axes = {}
+    notes = []
     for k, name in enumerate(("roll", "pitch", "yaw") if yaw else ("roll", "pitch")):
-        axes[name] = fit_axis(u.euler_rad[:, k], u.rates_rad_s[:, k], u.euler_sp_rad[:, k], hz, wrap=(k == 2), name=name, t_s=u.t_s)
+        try:
+            axes[name] = fit_axis(u.euler_rad[:, k], u.rates_rad_s[:, k], u.euler_sp_rad[:, k], hz, wrap=(k == 2), name=name, t_s=u.t_s)
+        except InputError as exc:
+            if name != "yaw":
+                raise
+            # a mission's log seldom turns: roll, pitch and the drag are still in it
+            notes.append(f"yaw not identified ({str(exc).removeprefix('identify: ')}); the vehicle file keeps the yaw gains it is used with")
     # the thrust that acted is the one sent a loop delay earlier (the roll/pitch fits' τ); the
     # accelerations are a derivative of the velocity: on an exactly uniform grid
     tau = loop_delay(axes)
     order = np.argsort(data.t_s, kind="stable")
     acted = np.interp(np.asarray(data.t_s, float) - tau, np.asarray(data.t_s, float)[order], np.asarray(data.thrust_norm, float)[order])
-    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, slope = fit_translational(*uniform(dataclasses.replace(data, thrust_norm=acted), GRID_HZ, resample=True))
-    notes = []
+    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, slope, quadratic = fit_translational(*uniform(dataclasses.replace(data, thrust_norm=acted), GRID_HZ, resample=True))
     if data.source != "mcap":
         notes.append("the delay of an onboard log is the stack's alone (its setpoints are stamped on arrival): the link's telemetry and "
                      "uplink latency come on top of it in flight — identify this project's log of a `fly --identify` flight for the loop "
@@ -294,4 +325,8 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
     for name, a in axes.items():
         if a.rate_p_hw > MAX_RELATIVE_INTERVAL * a.rate_p_1_s or a.attitude_p_hw > MAX_RELATIVE_INTERVAL * a.attitude_p_1_s:
             notes.append(f"{name}: wide intervals (attitude P {a.attitude_p_1_s:.2f} ± {a.attitude_p_hw:.2f}, rate P {a.rate_p_1_s:.2f} ± {a.rate_p_hw:.2f})")
-    return Identification(axes, hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, int(u.t_s.size), data.source, tuple(notes), *slope)
+    if quadratic is None:
+        notes.append(f"no quadratic drag: the flight never reached {QUADRATIC_DRAG_MIN_SPEED_M_S:g} m/s, below which the linear drag "
+                     "absorbs it (identify a faster mission's log for it)")
+    return Identification(axes, hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, int(u.t_s.size), data.source, tuple(notes), *slope,
+                          *(quadratic or (None, 0.0)))

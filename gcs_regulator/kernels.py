@@ -16,13 +16,13 @@ import numpy as np
 from . import model
 
 # The kernels below call these by name; _build() rebinds the names to the compiled versions.
-from .model import _G, _M, _TILT, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, mix, rotor_rhs, unmix  # noqa: F401
+from .model import _DQ, _G, _M, _TILT, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, mix, quadratic_drag, quadratic_drag_rates, rotor_rhs, unmix  # noqa: F401
 
 #: a state component beyond this (m, m/s, rad, rad/s) means the closed loop diverged
 DIVERGED_ABS = 1e7
 
 _LOCAL = ("flow_into", "control_into", "linear_into", "rk4_stage", "add_wind", "rk4_finish", "closed_loop", "advance")
-_ORDER = ("mix", "unmix", "rigid_body", "wrap_angle", "attitude_torques_ff", "attitude_torques", "rotor_rhs", "attitude_rhs_ff", "attitude_rhs")
+_ORDER = ("mix", "unmix", "quadratic_drag", "quadratic_drag_rates", "rigid_body", "wrap_angle", "attitude_torques_ff", "attitude_torques", "rotor_rhs", "attitude_rhs_ff", "attitude_rhs")
 
 
 def flow_into(w, w0, dt):
@@ -38,14 +38,23 @@ def flow_into(w, w0, dt):
         w[4 * c + 3] = a3
 
 
-def control_into(uraw, u, u_trim, K, L, x, w, u_lo, u_hi):
-    """uraw = u_trim − K x + L w; u = uraw limited to [u_lo, u_hi]."""
+def control_into(uraw, u, u_trim, K, L, x, w, u_lo, u_hi, Lq, p_design):
+    """uraw = u_trim − K x + L w + Lq [q(x); d′; d″]; u = uraw limited to [u_lo, u_hi].
+
+    The last term is the design vehicle's quadratic drag fed forward (``Lq`` = [L_d | L₁ | L₂],
+    :mod:`gcs_regulator.known_drag`), skipped when ``p_design`` has none."""
+    cq = p_design[_DQ] / p_design[_M]
+    q = quadratic_drag(x, p_design)
     for i in range(u.shape[0]):
         acc = u_trim[i]
         for k in range(x.shape[0]):
             acc -= K[i, k] * x[k]
         for k in range(w.shape[0]):
             acc += L[i, k] * w[k]
+        if cq != 0.0:
+            for m in range(3):
+                d1, d2 = quadratic_drag_rates(cq, w[4 * m + 1], w[4 * m + 2], w[4 * m + 3])
+                acc += Lq[i, m] * q[m] + Lq[i, 3 + m] * d1 + Lq[i, 6 + m] * d2
         uraw[i] = acc
         u[i] = min(max(acc, u_lo[i]), u_hi[i])
 
@@ -93,7 +102,7 @@ def rk4_finish(x, k1, k2, k3, k4, h):
 
 def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps,
                 wind, record_every, out_t, out_x, out_u, out_uraw, out_sat, out_j, use_dm, Ld, Av, Bv, lam, freeze_tilt,
-                noise_m, noise_seed):
+                noise_m, noise_seed, p_design, Lq):
     """Fixed-step RK4 of the hybrid closed loop (eq. (26)–(29)); jumps land on step boundaries.
 
     ``kind`` 0 = rotor plant, 1 = attitude plant.  ``linear`` integrates ẋ = A x + B (u − u_trim)
@@ -107,7 +116,10 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
     ``fly`` runs it (docs/theory.md §7): at each control sample the residual acceleration
     r = Δv/Δt − ½(Av(x_prev + x) + 2 Bv(u_prev − u_trim)) moves d̂ by (1 − e^{−λΔt})(r − d̂),
     held while an input was at its limit or the tilt beyond ``freeze_tilt`` (rad), and
-    u = u_trim − K x + L w + Ld d̂.  ``noise_m`` > 0 (sample-and-hold): the measured positions
+    u = u_trim − K x + L w + Ld d̂ (+ the known drag's feed-forward, always: ``control_into``;
+    its q(x) is in the prediction of r too, so d̂ is what is left).  ``p_design`` is the design
+    vehicle's parameters (``p`` the simulated one's); with ``linear`` give one without quadratic
+    drag (the linear plant has none to cancel).  ``noise_m`` > 0 (sample-and-hold): the measured positions
     carry white Gaussian noise of that σ, from a generator seeded with ``noise_seed`` (numba's
     is per thread: the same seed gives the same run on every engine).
     """
@@ -156,15 +168,17 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
                 if use_dm:
                     dtc = t - t_prev
                     if t_prev >= 0.0 and dtc > 0.0 and not frozen:
+                        q0 = quadratic_drag(x_prev, p_design)
+                        q1 = quadratic_drag(xm, p_design)
                         for i in range(3):
-                            pred = 0.0
+                            pred = 0.5 * (q0[i] + q1[i])
                             for m in range(n):
                                 pred += 0.5 * Av[i, m] * (x_prev[m] + xm[m])
                             for m in range(u.shape[0]):
                                 pred += Bv[i, m] * (u_prev[m] - u_trim[m])
                             r = (xm[2 * i + 1] - x_prev[2 * i + 1]) / dtc - pred
                             dhat[i] += (1.0 - math.exp(-lam[i] * dtc)) * (r - dhat[i])
-                control_into(uraw, u, u_trim, K, L, xm, w, u_lo, u_hi)
+                control_into(uraw, u, u_trim, K, L, xm, w, u_lo, u_hi, Lq, p_design)
                 if use_dm:
                     frozen = False
                     for i in range(u.shape[0]):
@@ -206,7 +220,7 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
                 kk = k1 if stage == 0 else (k2 if stage == 1 else (k3 if stage == 2 else k4))
                 if hold_every == 0:
                     flow_into(w, w0, dt + ts)
-                    control_into(uraw, u, u_trim, K, L, xs, w, u_lo, u_hi)
+                    control_into(uraw, u, u_trim, K, L, xs, w, u_lo, u_hi, Lq, p_design)
                 if linear:
                     linear_into(kk, A, B, xs, u, u_trim)
                 elif kind == 0:

@@ -30,6 +30,7 @@ _ULIM = PARAM_INDEX["rotor_limit_rad_s"]
 _DX = PARAM_INDEX["drag_x_n_s_m"]
 _DY = PARAM_INDEX["drag_y_n_s_m"]
 _DZ = PARAM_INDEX["drag_z_n_s_m"]
+_DQ = PARAM_INDEX["drag_quadratic_n_s2_m2"]
 _KA_RP = PARAM_INDEX["attitude_p_roll_pitch_1_s"]
 _KR_RP = PARAM_INDEX["rate_p_roll_pitch_1_s"]
 _KA_Y = PARAM_INDEX["attitude_p_yaw_1_s"]
@@ -98,12 +99,30 @@ def unmix(thrust, tau_x, tau_y, tau_z, p):
     return (np.sqrt(s1), np.sqrt(s2), np.sqrt(s3), np.sqrt(s4)), saturated
 
 
+def quadratic_drag(x, p):
+    """The quadratic drag's accelerations (m/s²) on the world velocities, −(c/m) |v_i| v_i.
+
+    |v| is written √(v²) so that the complex step differentiates it (its derivative is 0 at
+    hover: the linearisation never sees this drag)."""
+    q = p[_DQ] / p[_M]
+    return -q * np.sqrt(x[1] * x[1]) * x[1], -q * np.sqrt(x[3] * x[3]) * x[3], -q * np.sqrt(x[5] * x[5]) * x[5]
+
+
+def quadratic_drag_rates(c_per_kg, v, a, j):
+    """d′, d″ of one axis's quadratic drag −(c/m)|v| v along a path of velocity ``v``,
+    acceleration ``a`` and jerk ``j`` (scalars or arrays): −2 (c/m)|v| a and
+    −2 (c/m)(sgn(v) a² + |v| j) (docs/theory.md §7d)."""
+    s = np.sqrt(v * v)
+    return -2.0 * c_per_kg * s * a, -2.0 * c_per_kg * (np.sign(v) * a * a + s * j)
+
+
 def rigid_body(x, thrust, tau_x, tau_y, tau_z, omega, p, out):
     """Right-hand side of eq. (4) for given thrust (N), torques (N m) and Ω (rad/s).
 
     Writes ẋ into ``out`` (same shape as ``x``) and returns it.  The roll/pitch equations
     are the paper's, gyroscopic sign included; the yaw torque enters without arm length.
-    A linear drag −(k_i/m) v_i on each world velocity (default k = 0: the paper's model).
+    A linear drag −(k_i/m) v_i and a quadratic one (:func:`quadratic_drag`) on each world
+    velocity (default 0: the paper's model).
     """
     m = p[_M]
     g = p[_G]
@@ -118,12 +137,13 @@ def rigid_body(x, thrust, tau_x, tau_y, tau_z, omega, p, out):
     spsi = np.sin(x[10])
     cpsi = np.cos(x[10])
     a = thrust / m
+    qx, qy, qz = quadratic_drag(x, p)
     out[0] = x[1]
-    out[1] = (spsi * sphi + cpsi * sth * cphi) * a - p[_DX] / m * x[1]
+    out[1] = (spsi * sphi + cpsi * sth * cphi) * a - p[_DX] / m * x[1] + qx
     out[2] = x[3]
-    out[3] = (-cpsi * sphi + spsi * sth * cphi) * a - p[_DY] / m * x[3]
+    out[3] = (-cpsi * sphi + spsi * sth * cphi) * a - p[_DY] / m * x[3] + qy
     out[4] = x[5]
-    out[5] = -g + cth * cphi * a - p[_DZ] / m * x[5]
+    out[5] = -g + cth * cphi * a - p[_DZ] / m * x[5] + qz
     out[6] = x[7]
     out[7] = x[9] * x[11] * (iyy - izz) / ixx - jtp / ixx * x[9] * omega + tau_x / ixx
     out[8] = x[9]

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .design import Design
+from .known_drag import known_drag
 from .mission import Mission
 from .vehicle import Vehicle
 
@@ -106,7 +107,8 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         Simulate only the first ``n_segments`` segments (no hover hold then).
     disturbance_model : DisturbanceModel, optional
         Fly the regulator with the internal model of constant disturbances and its sampled
-        observer, as ``fly`` does (u += L_d d̂; needs ``control_rate_hz``).
+        observer, as ``fly`` does (u += L_d d̂, and the design vehicle's quadratic drag fed
+        forward — that with or without it —, :mod:`gcs_regulator.known_drag`; needs ``control_rate_hz``).
     position_noise_m, noise_seed : optional
         White Gaussian noise (σ, m) on the measured positions at each control sample, seeded.
     method : "rk4" | "solve_ivp"
@@ -171,11 +173,15 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         Ld = np.ascontiguousarray(dm.L_d if dm is not None else np.zeros((4, 3)))
         Av = np.ascontiguousarray(plant.A[vel])
         Bv = np.ascontiguousarray(plant.B[vel])
+        # the known quadratic drag fed forward (none to cancel on the linear plant)
+        drag = known_drag(design) if model != "linear" else None
+        Lq = np.ascontiguousarray(drag.stacked if drag is not None else np.zeros((plant.B.shape[1], 9)))
+        p_design = plant.vehicle.as_array() if drag is not None else plant.vehicle.replace(drag_quadratic_n_s2_m2=0.0).as_array()
         lam = np.ascontiguousarray(np.asarray(dm.bandwidth_rad_s if dm is not None else np.ones(3), float) * np.ones(3))
         n, blew_up = compiled()["closed_loop"](x0, p, kind, model == "linear", *(np.ascontiguousarray(a) for a in (plant.A, plant.B, design.K, design.L, plant.u_trim)),
                                       u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps, wind, record_every,
                                       t, x, u, uraw, sat, j, dm is not None, Ld, Av, Bv, lam, FREEZE_TILT_RAD,
-                                      float(position_noise_m), int(noise_seed))
+                                      float(position_noise_m), int(noise_seed), p_design, Lq)
     t, x, u, uraw, sat, j = t[:n], x[:n], u[:n], uraw[:n], sat[:n], j[:n]
     # w and τ from the closed form, with the left limit at jumps of the last recorded point
     w = w0s[j].copy()
@@ -197,6 +203,7 @@ def _solve_ivp(plant, p, model, design, seg_t, w0s, x0, u_lo, u_hi, wind, dt_out
     from .exosystem import flow
 
     m = p[3]
+    drag = known_drag(design) if model != "linear" else None
     ts, xs, us = [], [], []
     x = x0.copy()
     for j in range(len(seg_t) - 1):
@@ -204,7 +211,9 @@ def _solve_ivp(plant, p, model, design, seg_t, w0s, x0, u_lo, u_hi, wind, dt_out
         w0 = w0s[j]
 
         def control(t, xx):
-            return np.clip(plant.u_trim - design.K @ xx + design.L @ flow(w0, t - t0), u_lo, u_hi)
+            w = flow(w0, t - t0)
+            u = plant.u_trim - design.K @ xx + design.L @ w
+            return np.clip(u if drag is None else u + drag.input(xx, w), u_lo, u_hi)
 
         def rhs(t, xx):
             u = control(t, xx)

@@ -16,7 +16,7 @@ import numpy as np
 from .errors import InputError
 
 
-DRAG_FIELDS = ("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m")
+DRAG_FIELDS = ("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m", "drag_quadratic_n_s2_m2")
 #: fields for which 0 is a meaningful value (the paper's model)
 ZERO_ALLOWED = DRAG_FIELDS + ("loop_delay_s",)
 
@@ -51,6 +51,12 @@ class Vehicle:
     drag_x_n_s_m: float = 0.0
     drag_y_n_s_m: float = 0.0
     drag_z_n_s_m: float = 0.0
+    #: quadratic drag force per world velocity component, −c |v_i| v_i (N per (m/s)²); 0 is the
+    #: paper's model.  ArduPilot's SITL frame has it per body axis (the same at yaw 0; along a
+    #: diagonal at 45° its drag is 0.71 of this) with 0.5 ρ/EK3_DRAG_BCOEF per unit mass: 0.0336
+    #: at CMAC.  Flat at hover, so the linear design never sees it: the regulator cancels it as
+    #: a known disturbance, fed forward along the reference (docs/theory.md §7d)
+    drag_quadratic_n_s2_m2: float = 0.0
     #: the loop delay (s): from the instant a state is measured (the vehicle's clock) to the
     #: moment the setpoint answering it acts — telemetry age, the ground station, the uplink and
     #: the stack's handling; ``fly`` predicts over it (docs/theory.md §7c).  0 is the paper's loop.

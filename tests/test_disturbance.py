@@ -15,7 +15,7 @@ from conftest import X01
 from gcs_regulator.check import run_check
 from gcs_regulator.design import design
 from gcs_regulator.disturbance import (DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S, DisturbanceObserver, VelocityBiasEstimator, box_vertices,
-                                       control, disturbance_input, disturbance_model, error_system, linear_acceleration)
+                                       control, disturbance_input, disturbance_model, error_system, model_acceleration)
 from gcs_regulator.dwell import Modes, dwell_times
 from gcs_regulator.errors import InputError
 from gcs_regulator.mission_file import mission_from_dict, mission_to_toml
@@ -58,7 +58,7 @@ def test_observer_converges_on_the_linear_plant():
     the sampled observer's estimate reaches d within 1e-6 m/s² once the loop has settled (10 s)."""
     d = design(make_plant("attitude"))
     dm = disturbance_model(d, (2.0, 3.0, 4.0))
-    obs = DisturbanceObserver(dm, linear_acceleration(d))
+    obs = DisturbanceObserver(dm, model_acceleration(d))
     dist = np.array([0.3, -0.2, 0.5])
     A, B, E, u0 = d.plant.A, d.plant.B, dm.E, d.plant.u_trim
     h = 0.02
@@ -78,7 +78,7 @@ def test_observer_converges_on_the_linear_plant():
 def test_observer_frozen_holds_the_estimate():
     d = design(make_plant("attitude"))
     dm = disturbance_model(d)
-    obs = DisturbanceObserver(dm, linear_acceleration(d))
+    obs = DisturbanceObserver(dm, model_acceleration(d))
     x = np.zeros(12)
     obs.update(0.0, x)
     obs.applied(0.0, x, d.plant.u_trim + np.array([1.0, 0, 0, 0]))  # 1 N more thrust, but on the ground: no climb

@@ -283,7 +283,7 @@ def test_the_thrust_slope_of_a_synthetic_affine_vehicle():
                 v += (9.81 * (1 + slope * (tn[k] / h - 1)) - 0.2 * v - 9.81) / (hz * fine)
         data = FlightData(t, np.zeros((len(t), 3)), np.zeros((len(t), 3)), np.zeros((len(t), 3)), tn,
                           np.column_stack([0 * t, 0 * t, vz]))
-        hover, _, drag, _, _, _, (s, s_hw) = fit_translational(data, hz)
+        hover, _, drag, _, _, _, (s, s_hw), _ = fit_translational(data, hz)
         assert hover == pytest.approx(h, rel=0.01)
         assert s == pytest.approx(slope, rel=0.03) and s_hw > 0
         assert drag[2] == pytest.approx(0.2, rel=0.1)

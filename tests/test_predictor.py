@@ -10,7 +10,7 @@ import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from gcs_regulator.design import flight_design
-from gcs_regulator.disturbance import DisturbanceObserver, disturbance_input, disturbance_model, linear_acceleration
+from gcs_regulator.disturbance import DisturbanceObserver, disturbance_input, disturbance_model, model_acceleration
 from gcs_regulator.errors import InputError
 from gcs_regulator.mission_file import load_mission
 from gcs_regulator.predictor import LoopPredictor
@@ -123,8 +123,8 @@ def test_the_observer_sees_the_input_that_acted_not_the_one_sent():
     dm = disturbance_model(d)
     p = d.plant
     pred = LoopPredictor.for_design(d, TAU)
-    obs = DisturbanceObserver(dm, linear_acceleration(d), held_input=pred.mean_input)
-    plain = DisturbanceObserver(dm, linear_acceleration(d))
+    obs = DisturbanceObserver(dm, model_acceleration(d), held_input=pred.mean_input)
+    plain = DisturbanceObserver(dm, model_acceleration(d))
     rng = np.random.default_rng(5)
     x = np.zeros(12)
     acting = np.zeros(4)

@@ -51,10 +51,11 @@ def run(args) -> int:
             fh.write(vehicle_toml(args.log, r, fields, out["intervals"]))
     if args.plot:
         u, hz = axis_grid(data)
-        sim = np.column_stack([simulate_axis(r.axes[n], u.euler_sp_rad[:, k], u.euler_rad[0, k], u.rates_rad_s[0, k], hz) for k, n in enumerate(AXES)])
+        ks = [k for k, n in enumerate(AXES) if n in r.axes]  # a mission's log may leave yaw out
+        sim = np.column_stack([simulate_axis(r.axes[AXES[k]], u.euler_sp_rad[:, k], u.euler_rad[0, k], u.rates_rad_s[0, k], hz) for k in ks])
         from ..plots import identify_figures
 
-        files = identify_figures(u.t_s, u.euler_rad, sim, u.euler_sp_rad, AXES, args.plot)
+        files = identify_figures(u.t_s, u.euler_rad[:, ks], sim, u.euler_sp_rad[:, ks], tuple(AXES[k] for k in ks), args.plot)
     if args.json:
         print(json_text(out))
         return 0
@@ -65,6 +66,8 @@ def run(args) -> int:
     print(f"  hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised, as the stack's thrust means it; VAF {r.vaf_vertical:.3f}),"
           f" its incremental gain {r.thrust_slope_ratio:.3f} ± {r.thrust_slope_ratio_hw:.3f} of the proportional one")
     print("  drag (N/(m/s) on " + f"{mass:g} kg): " + ", ".join(f"{ax} {fields[f'drag_{ax}_n_s_m']:.3f} ± {out['intervals'][f'drag_{ax}_n_s_m']:.3f}" for ax in "xyz"))
+    if "drag_quadratic_n_s2_m2" in fields:
+        print(f"  quadratic drag (N/(m/s)² on {mass:g} kg, x and y): {fields['drag_quadratic_n_s2_m2']:.4f} ± {out['intervals']['drag_quadratic_n_s2_m2']:.4f}")
     for note in r.notes:
         print(f"  note: {note}")
     if args.out:

@@ -19,7 +19,8 @@ import time
 import numpy as np
 
 from .. import frames
-from ..disturbance import DisturbanceObserver, VelocityBiasEstimator, control, linear_acceleration
+from ..disturbance import DisturbanceObserver, VelocityBiasEstimator, control, model_acceleration
+from ..known_drag import known_drag
 from ..link.mavlink import mavlink
 from ..metrics import append_tick
 from ..identify import excitation
@@ -147,12 +148,17 @@ def _loop(flight) -> str:
                     takeoff_altitude_m=first_height_m - float(flight.start_state[4]) if position_mode and prof.name == "ardupilot" else None,
                     armed_ms=flight.armed_ms, on_hover=flight.begin_mission if regulator_takeoff else None)
     flight.phases = phases
-    # the observer predicts with the design's own linear model: then a constant residual is
-    # exactly what L_d cancels (the internal model principle), nonlinear effects included
+    # the observer predicts with the design's own linear model and the vehicle's known quadratic
+    # drag: then a constant residual is exactly what L_d cancels (the internal model principle),
+    # other nonlinear effects included
     estimating = flight.dm is not None and not position_mode  # the autopilot's own control needs neither
     predictor = LoopPredictor.for_design(d, flight.loop_delay_s) if flight.loop_delay_s > 0 else None
     delay_ms = flight.loop_delay_s * 1000.0
-    observer = DisturbanceObserver(flight.dm, linear_acceleration(d), held_input=predictor.mean_input if predictor else None) if estimating else None
+    observer = DisturbanceObserver(flight.dm, model_acceleration(d), held_input=predictor.mean_input if predictor else None) if estimating else None
+    drag = known_drag(d) if not position_mode else None  # the quadratic drag, fed forward (§7d)
+    if drag is not None:
+        flight.say(f"fly: the vehicle's quadratic drag ({d.plant.vehicle.drag_quadratic_n_s2_m2:g} N/(m/s)^2) is fed forward along the reference "
+                   "(docs/theory.md section 7d)")
     velocity_bias = VelocityBiasEstimator(flight.mission.design.velocity_bias_bandwidth_rad_s) if estimating else None
     d_hat = np.zeros(3)
     was_saturated = False
@@ -198,9 +204,12 @@ def _loop(flight) -> str:
         if observer is not None:
             d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
         if predictor is not None and airborne:  # answer the state and the reference of t + τ, when the setpoint acts
-            u_raw = control(d, flight.dm, predictor.predict(ms / 1000.0, x, d_hat), exo(np.array([phases.mission_time(ms + delay_ms)]))[0], d_hat)
+            x_c, w_c = predictor.predict(ms / 1000.0, x, d_hat if drag is None else d_hat + drag.acceleration(x)), exo(np.array([phases.mission_time(ms + delay_ms)]))[0]
         else:
-            u_raw = control(d, flight.dm, x, w, d_hat)
+            x_c, w_c = x, w
+        u_raw = control(d, flight.dm, x_c, w_c, d_hat)
+        if drag is not None:
+            u_raw = u_raw + drag.input(x_c, w_c)
         if opts.identify and phases.flying:  # the identification manoeuvre on top of the regulator
             u_raw = u_raw + excitation(t_m) * np.array([veh.weight_n, 1.0, 1.0, 1.0])
         thrust = prof.thrust(float(u_raw[0]), veh, tilt)  # clipped to the vehicle's range, in the stack's meaning
