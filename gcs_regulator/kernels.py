@@ -16,13 +16,13 @@ import numpy as np
 from . import model
 
 # The kernels below call these by name; _build() rebinds the names to the compiled versions.
-from .model import _DQ, _G, _M, _TILT, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, mix, quadratic_drag, quadratic_drag_rates, rotor_rhs, unmix  # noqa: F401
+from .model import _DQ, _G, _M, _TILT, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, lift_factor, mix, quadratic_drag, quadratic_drag_rates, rotor_rhs, unmix  # noqa: F401
 
 #: a state component beyond this (m, m/s, rad, rad/s) means the closed loop diverged
 DIVERGED_ABS = 1e7
 
-_LOCAL = ("flow_into", "control_into", "linear_into", "rk4_stage", "add_wind", "rk4_finish", "closed_loop", "advance")
-_ORDER = ("mix", "unmix", "quadratic_drag", "quadratic_drag_rates", "rigid_body", "wrap_angle", "attitude_torques_ff", "attitude_torques", "rotor_rhs", "attitude_rhs_ff", "attitude_rhs")
+_LOCAL = ("flow_into", "control_into", "lift_into", "linear_into", "rk4_stage", "add_wind", "rk4_finish", "closed_loop", "advance")
+_ORDER = ("mix", "unmix", "quadratic_drag", "quadratic_drag_rates", "lift_factor", "rigid_body", "wrap_angle", "attitude_torques_ff", "attitude_torques", "rotor_rhs", "attitude_rhs_ff", "attitude_rhs")
 
 
 def flow_into(w, w0, dt):
@@ -57,6 +57,16 @@ def control_into(uraw, u, u_trim, K, L, x, w, u_lo, u_hi, Lq, p_design):
                 acc += Lq[i, m] * q[m] + Lq[i, 3 + m] * d1 + Lq[i, 6 + m] * d2
         uraw[i] = acc
         u[i] = min(max(acc, u_lo[i]), u_hi[i])
+
+
+def lift_into(up, u, kind, linear, x, p_design, u_lo, u_hi):
+    """up = u, but the attitude plant's thrust (the vertical force the design commands) divided
+    by cos φ cos θ at x's attitude and limited again (docs/theory.md §7e); the linear plant and
+    the rotor plant take u as it is."""
+    for i in range(u.shape[0]):
+        up[i] = u[i]
+    if kind == 1 and not linear:
+        up[0] = min(max(u[0] * lift_factor(x, p_design), u_lo[0]), u_hi[0])
 
 
 def linear_into(out, A, B, x, u, u_trim):
@@ -132,6 +142,7 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
     xs = np.empty(n)
     u = u_trim.copy()
     uraw = u_trim.copy()
+    up = u_trim.copy()  # what the plant is given: u, the attitude plant's thrust divided by cos tilt
     w = np.empty(w0s.shape[1])
     nh = delay_steps + 1
     hist = np.empty((nh, n))
@@ -180,13 +191,18 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
                             dhat[i] += (1.0 - math.exp(-lam[i] * dtc)) * (r - dhat[i])
                 control_into(uraw, u, u_trim, K, L, xm, w, u_lo, u_hi, Lq, p_design)
                 if use_dm:
-                    frozen = False
                     for i in range(u.shape[0]):
                         for m in range(3):
                             uraw[i] += Ld[i, m] * dhat[m]
                         u[i] = min(max(uraw[i], u_lo[i]), u_hi[i])
+                lift_into(up, u, kind, linear, xm, p_design, u_lo, u_hi)
+                if use_dm:
+                    frozen = False
+                    for i in range(u.shape[0]):
                         if u[i] != uraw[i]:
                             frozen = True
+                    if up[0] >= u_hi[0] or up[0] <= u_lo[0]:
+                        frozen = True
                     if math.acos(min(max(math.cos(xm[6]) * math.cos(xm[8]), -1.0), 1.0)) > freeze_tilt:
                         frozen = True
                     if kind == 1 and math.sqrt(u[1] * u[1] + u[2] * u[2]) > p[_TILT]:
@@ -199,11 +215,11 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
             if k % record_every == 0:
                 out_t[rec] = t
                 out_x[rec] = x
-                out_u[rec] = u
+                out_u[rec] = up
                 out_uraw[rec] = uraw
                 out_j[rec] = j
                 if kind == 1:
-                    th, tx, ty, tz = attitude_torques(x, u, p)
+                    th, tx, ty, tz = attitude_torques(x, up, p)
                     _, sat = unmix(th, tx, ty, tz, p)
                     out_sat[rec] = sat
                 else:
@@ -221,12 +237,13 @@ def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s,
                 if hold_every == 0:
                     flow_into(w, w0, dt + ts)
                     control_into(uraw, u, u_trim, K, L, xs, w, u_lo, u_hi, Lq, p_design)
+                    lift_into(up, u, kind, linear, xs, p_design, u_lo, u_hi)
                 if linear:
-                    linear_into(kk, A, B, xs, u, u_trim)
+                    linear_into(kk, A, B, xs, up, u_trim)
                 elif kind == 0:
-                    rotor_rhs(xs, u, p, kk)
+                    rotor_rhs(xs, up, p, kk)
                 else:
-                    attitude_rhs(xs, u, p, kk)
+                    attitude_rhs(xs, up, p, kk)
                 add_wind(kk, wind, mass)
             rk4_finish(x, k1, k2, k3, k4, h)
             k += 1

@@ -210,6 +210,14 @@ def attitude_rhs_ff(x, v, ff_p, ff_q, ff_r, attitude_on, p, out):
     return rigid_body(x, thrust, tau_x, tau_y, tau_z, omega, p, out)
 
 
+def lift_factor(x, p):
+    """1 / (cos φ cos θ), the cosine floored at the tilt limit's: what the body thrust must be
+    times the vertical force the linear design commands (its B has the thrust vertical) for the
+    vertical component to be that force at x's attitude (docs/theory.md §7e)."""
+    c = np.cos(x[6]) * np.cos(x[8])
+    return 1.0 / np.maximum(c, np.cos(p[_TILT]))
+
+
 def tilt_angle(x):
     """Tilt of the body z axis from vertical (rad): arccos(cos φ cos θ)."""
     return np.arccos(np.clip(np.cos(x[6]) * np.cos(x[8]), -1.0, 1.0))

@@ -15,6 +15,7 @@ import numpy as np
 
 from .design import Design
 from .known_drag import known_drag
+from .model import lift_factor
 from .mission import Mission
 from .vehicle import Vehicle
 
@@ -28,8 +29,8 @@ class SimResult:
     w: np.ndarray  # (T, 16)
     segment: np.ndarray  # (T,) 0-based segment index; n_segments while holding the last waypoint
     tau: np.ndarray  # (T,) timer of eq. (26)
-    u: np.ndarray  # (T, 4) applied (limited) input
-    u_unclipped: np.ndarray  # (T, 4)
+    u: np.ndarray  # (T, 4) applied (limited) input: the attitude plant's thrust as the body's (§7e)
+    u_unclipped: np.ndarray  # (T, 4) the regulator's (its thrust the vertical force)
     saturated: np.ndarray  # (T,) number of saturated actuators
     error: np.ndarray  # (T, 4) ε = C x − Q w
     jump_times_s: np.ndarray = field(repr=False)
@@ -204,6 +205,8 @@ def _solve_ivp(plant, p, model, design, seg_t, w0s, x0, u_lo, u_hi, wind, dt_out
 
     m = p[3]
     drag = known_drag(design) if model != "linear" else None
+    lifted = model != "linear" and plant.name != "rotor"
+    design_p = plant.vehicle.as_array()
     ts, xs, us = [], [], []
     x = x0.copy()
     for j in range(len(seg_t) - 1):
@@ -213,7 +216,10 @@ def _solve_ivp(plant, p, model, design, seg_t, w0s, x0, u_lo, u_hi, wind, dt_out
         def control(t, xx):
             w = flow(w0, t - t0)
             u = plant.u_trim - design.K @ xx + design.L @ w
-            return np.clip(u if drag is None else u + drag.input(xx, w), u_lo, u_hi)
+            u = np.clip(u if drag is None else u + drag.input(xx, w), u_lo, u_hi)
+            if lifted:  # the attitude plant's thrust, divided by cos tilt (docs/theory.md §7e)
+                u[0] = min(max(u[0] * lift_factor(xx, design_p), u_lo[0]), u_hi[0])
+            return u
 
         def rhs(t, xx):
             u = control(t, xx)

@@ -110,7 +110,9 @@ def test_the_vehicle_exits_when_fly_is_killed(tmp_path):
         time.sleep(1.0)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
-        deadline = time.monotonic() + 10
+        # (its SIGTERM is handled between bytecodes: a vehicle still compiling its kernels on a
+        # cold numba cache — the first run after they change — answers only when that is done)
+        deadline = time.monotonic() + 40
         while time.monotonic() < deadline and _alive(child):
             time.sleep(0.1)
         assert not _alive(child), "the built-in vehicle outlived its parent"

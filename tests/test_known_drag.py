@@ -158,7 +158,7 @@ def test_the_feed_forward_flies_a_dragging_vehicle_as_well_as_one_without_drag()
     """The box at 2.6 m/s, nonlinear, 50 Hz with the internal model: the SITL frame's vehicle
     flown by a design that knows its quadratic drag misses its waypoints by about what the same
     vehicle without it does; a design blind to it (the drag left to the observer) by several
-    times more.  Measured: 1.4–5.7 mm, 1.6–6.1 mm, 8.9–33 mm."""
+    times more.  Measured: 0.9, 3.2, 1.7 mm; 0.9, 2.8, 1.4 mm; 8.4, 24, 20 mm."""
 
     def worst(truth: Vehicle, known: Vehicle) -> float:
         m = _box(known)
@@ -209,8 +209,8 @@ def test_fly_feeds_the_drag_forward_on_the_built_in_vehicle(tmp_path):
     """`fly --sim` of the box, the built-in vehicle given the SITL frame's drag: with the vehicle
     file that says so, every waypoint within ε_s and the log saying it is fed forward; with one
     blind to the quadratic drag (the linear 0.26 a slow identification finds), several times
-    worse — the same figures as the simulation above, through MAVLink (measured: 4.4 mm against
-    25 mm)."""
+    worse — the same figures as the simulation above, through MAVLink (measured: 3.9 mm against
+    25 mm; 4.4 before the thrust's lift of docs/theory.md §7e)."""
     from gcs_regulator.fly import FlyOptions, fly
 
     truth = tmp_path / "truth.toml"

@@ -142,3 +142,24 @@ def test_linear_drag_enters_the_velocity_rows(plant):
     assert_allclose(D, expected, atol=1e-12)
     with pytest.raises(ValueError, match="drag_x_n_s_m: must be >= 0"):
         Vehicle(drag_x_n_s_m=-1.0)
+
+
+def test_the_lifted_thrust_gives_the_vertical_force_the_design_commands():
+    """At any attitude within the tilt limit, the body thrust F · lift_factor makes the rigid
+    body's vertical acceleration F/m − g exactly (docs/theory.md §7e); beyond the limit the
+    factor stays the limit's, 1/cos 45° for the default vehicle."""
+    v = Vehicle(mass_kg=1.3)
+    p = v.as_array()
+    rng = np.random.default_rng(3)
+    for phi, theta in rng.uniform(-0.5, 0.5, size=(20, 2)):
+        if np.arccos(np.cos(phi) * np.cos(theta)) >= v.tilt_limit_rad:
+            continue
+        x = np.zeros(12)
+        x[6], x[8], x[10] = phi, theta, rng.uniform(-3, 3)
+        F = rng.uniform(8.0, 16.0)
+        out = np.empty(12)
+        model.rigid_body(x, F * model.lift_factor(x, p), 0.0, 0.0, 0.0, 0.0, p, out)
+        assert out[5] == pytest.approx(F / v.mass_kg - v.gravity_m_s2, abs=1e-12)
+    x = np.zeros(12)
+    x[6] = 1.2  # 69° of roll
+    assert model.lift_factor(x, p) == pytest.approx(1.0 / np.cos(v.tilt_limit_rad), rel=1e-12)

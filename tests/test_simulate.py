@@ -141,3 +141,24 @@ def test_table1_verdict_is_the_tracking_outcome(paper_mission, paper_design):
         assert np.isfinite(r.arrival_nonlinear_s) == tracked
         assert r.clip_s >= 0.0 or not np.isfinite(r.final_error_nonlinear_m)  # no clip figure for a diverged run
     assert any(r.verdict == "tracked" and r.clip_s > 0 for r in rows)  # the clipped-but-tracking case exists
+
+
+def test_the_nonlinear_height_follows_the_linear_design_exactly():
+    """The attitude plant's thrust lifted by 1/(cos φ cos θ) (docs/theory.md §7e): on a 15 m box
+    flown at up to 2.7 m/s (9° of tilt) the nonlinear vehicle's height is the linear model's to
+    1e-9 m (the LQR's thrust row sees only z, ż), where the tilt's loss of lift left 18 mm."""
+    from gcs_regulator.mission_file import mission_from_dict
+
+    box = {"mission": {"name": "box", "frame": "nwu", "continuity": "c2", "permissible_error_m": 0.01,
+                       "start_state": [0, 0, 0, 0, 5, 0, 0, 0, 0, 0, 0, 0]},
+           "waypoints": [{"position_m": p, "time_s": t} for p, t in
+                         (([0, 0, 5], 0), ([15, 0, 5], 7.5), ([15, 10, 6], 12.5), ([0, 10, 6], 20), ([0, 0, 5], 26))]}
+    m = mission_from_dict(box)
+    d = design(make_plant("attitude"))
+    a = simulate(m, d, m.start_state, model="nonlinear", hold_s=2.0)
+    b = simulate(m, d, m.start_state, model="linear", hold_s=2.0)
+    assert np.degrees(a.peak_tilt_rad) > 8.0
+    assert np.max(np.abs(a.x[:, 4] - b.x[:, 4])) < 1e-9
+    # the body thrust it was given: the vertical force over cos φ cos θ
+    tilt_cos = np.cos(a.x[:, 6]) * np.cos(a.x[:, 8])
+    assert_allclose(a.u[:, 0] * tilt_cos, a.u_unclipped[:, 0], rtol=1e-9)

@@ -24,7 +24,7 @@ from ..known_drag import known_drag
 from ..link.mavlink import mavlink
 from ..metrics import append_tick
 from ..identify import excitation
-from ..model import tilt_angle
+from ..model import lift_factor, tilt_angle
 from ..predictor import LoopPredictor
 from .phases import Phases
 
@@ -156,6 +156,7 @@ def _loop(flight) -> str:
     delay_ms = flight.loop_delay_s * 1000.0
     observer = DisturbanceObserver(flight.dm, model_acceleration(d), held_input=predictor.mean_input if predictor else None) if estimating else None
     drag = known_drag(d) if not position_mode else None  # the quadratic drag, fed forward (§7d)
+    p_design = d.plant.vehicle.as_array()
     if drag is not None:
         flight.say(f"fly: the vehicle's quadratic drag ({d.plant.vehicle.drag_quadratic_n_s2_m2:g} N/(m/s)^2) is fed forward along the reference "
                    "(docs/theory.md section 7d)")
@@ -212,14 +213,19 @@ def _loop(flight) -> str:
             u_raw = u_raw + drag.input(x_c, w_c)
         if opts.identify and phases.flying:  # the identification manoeuvre on top of the regulator
             u_raw = u_raw + excitation(t_m) * np.array([veh.weight_n, 1.0, 1.0, 1.0])
-        thrust = prof.thrust(float(u_raw[0]), veh, tilt)  # clipped to the vehicle's range, in the stack's meaning
+        # the regulator's thrust is the vertical force: the body's is that over cos φ cos θ at the
+        # attitude it will act at (docs/theory.md §7e)
+        lift = float(lift_factor(x_c, p_design))
+        body_n = float(u_raw[0]) * lift
+        thrust = prof.thrust(body_n, veh, tilt)  # clipped to the vehicle's range, in the stack's meaning
         u, tilt_clipped = clip_tilt(u_raw, veh.tilt_limit_rad)  # nothing beyond the tilt limit leaves the ground station
-        was_saturated = tilt_clipped or not (0.0 < thrust < 1.0) or not (0.0 < u_raw[0] < veh.max_thrust_n)  # an input at its limit
+        was_saturated = tilt_clipped or not (0.0 < thrust < 1.0) or not (0.0 < body_n < veh.max_thrust_n)  # an input at its limit
         if was_saturated and phases.offboard:
             flight.clipped_ticks += 1
-        # the input as it will act — the thrust within the vehicle's range, the tilt clipped — for
-        # both the observer and the predictor (the observer is frozen at a limit regardless)
-        acting = np.array([min(max(float(u[0]), 0.0), veh.max_thrust_n), u[1], u[2], u[3]])
+        # the input as it will act, in the design's terms — the vertical force the body thrust
+        # within the vehicle's range gives, the tilt clipped — for both the observer and the
+        # predictor (the observer is frozen at a limit regardless)
+        acting = np.array([min(max(body_n, 0.0), veh.max_thrust_n) / lift, u[1], u[2], u[3]])
         if observer is not None:
             observer.applied(ms / 1000.0, x, acting)
         if predictor is not None:
