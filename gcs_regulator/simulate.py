@@ -108,8 +108,9 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         Simulate only the first ``n_segments`` segments (no hover hold then).
     disturbance_model : DisturbanceModel, optional
         Fly the regulator with the internal model of constant disturbances and its sampled
-        observer, as ``fly`` does (u += L_d d̂, and the design vehicle's quadratic drag fed
-        forward — that with or without it —, :mod:`gcs_regulator.known_drag`; needs ``control_rate_hz``).
+        observer, as ``fly`` does (u += L_d d̂; needs ``control_rate_hz``).  With or without it
+        the design vehicle's quadratic drag is fed forward (:mod:`gcs_regulator.known_drag`) and
+        the attitude plant's thrust sent as the body's (docs/theory.md §7e), as ``fly`` does.
     position_noise_m, noise_seed : optional
         White Gaussian noise (σ, m) on the measured positions at each control sample, seeded.
     method : "rk4" | "solve_ivp"
