@@ -230,3 +230,26 @@ def test_fly_feeds_the_drag_forward_on_the_built_in_vehicle(tmp_path):
     assert not any("quadratic drag" in line for line in said)
     print(f"\n[fly known drag] worst waypoint: fed forward {fed * 1e3:.2f} mm, blind {blind * 1e3:.2f} mm")
     assert fed < 0.01 and blind > 3 * fed
+
+
+def test_identify_of_a_missions_log_leaves_yaw_out_and_says_so():
+    """The same fast box as a log (no yaw excitation: a mission seldom turns): identify gives
+    back the vehicle's roll/pitch loop (6 / 16 1/s, no delay), its drags and the quadratic one,
+    and no yaw gains — with a note, where it used to refuse the whole log.  Measured: 6.00002 /
+    16.00008, 0.2411, 0.03353."""
+    from gcs_regulator.identify import FlightData, identify
+
+    m = _box(SITL_FRAME)
+    d = design(make_plant("attitude", SITL_FRAME))
+    r = simulate(m, d, m.start_state, vehicle=SITL_FRAME, control_rate_hz=50, disturbance_model=disturbance_model(d), hold_s=2.0, record_every=20)
+    data = FlightData(r.t_s, r.x[:, [6, 8, 10]], r.x[:, [7, 9, 11]], r.u[:, 1:], r.u[:, 0] / SITL_FRAME.max_thrust_n, r.x[:, [1, 3, 5]])
+    res = identify(data)
+    assert set(res.axes) == {"roll", "pitch"}
+    assert any(n.startswith("yaw not identified") for n in res.notes), res.notes
+    f = res.vehicle_fields(SITL_FRAME.mass_kg)
+    assert "attitude_p_yaw_1_s" not in f and "rate_p_yaw_1_s" not in f
+    assert f["attitude_p_roll_pitch_1_s"] == pytest.approx(SITL_FRAME.attitude_p_roll_pitch_1_s, rel=0.01)
+    assert f["rate_p_roll_pitch_1_s"] == pytest.approx(SITL_FRAME.rate_p_roll_pitch_1_s, rel=0.01)
+    assert f["loop_delay_s"] < 0.002
+    assert f["drag_quadratic_n_s2_m2"] == pytest.approx(SITL_FRAME.drag_quadratic_n_s2_m2, rel=0.05)
+    Vehicle().replace(**f)  # a valid vehicle file's table
