@@ -62,19 +62,28 @@ class DisturbanceModel:
 def disturbance_model(design: Design, bandwidth_rad_s=DEFAULT_BANDWIDTH_RAD_S) -> DisturbanceModel:
     """Solve A Π_d + B Γ_d = −E, C Π_d = 0 for ``design`` (non-resonance at λ = 0 checked)."""
     A, B, C = design.plant.A, design.plant.B, design.plant.C
-    n, m = B.shape
-    p = C.shape[0]
+    n = B.shape[0]
     lam = np.asarray(bandwidth_rad_s, float).reshape(-1)
     if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam <= 0):
         raise DesignError(f"estimator bandwidth: need 3 positive numbers (rad/s), got {bandwidth_rad_s!r}")
     check_non_resonance(A, B, C, np.zeros((1, 1)))
     E = disturbance_input(n)
-    M = np.block([[A, B], [C, np.zeros((p, m))]])
-    rhs = np.vstack([-E, np.zeros((p, 3))])
-    sol = np.linalg.solve(M, rhs) if m == p else np.linalg.lstsq(M, rhs, rcond=None)[0]
-    Pi_d, Gamma_d = sol[:n], sol[n:]
+    Pi_d, Gamma_d = solve_at_zero(design, -E)
     res = float(np.linalg.norm(A @ Pi_d + B @ Gamma_d + E) + np.linalg.norm(C @ Pi_d))
     return DisturbanceModel(E, Pi_d, Gamma_d, Gamma_d + design.K @ Pi_d, lam, res)
+
+
+def solve_at_zero(design: Design, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Π, Γ with A Π + B Γ = ``rhs`` (n × k), C Π = 0: the Francis equations at λ = 0, whose
+    matrix [[A, B], [C, 0]] the non-resonance check guarantees (least squares when B has more
+    columns than C rows)."""
+    A, B, C = design.plant.A, design.plant.B, design.plant.C
+    n, m = B.shape
+    p = C.shape[0]
+    M = np.block([[A, B], [C, np.zeros((p, m))]])
+    full = np.vstack([rhs, np.zeros((p, rhs.shape[1]))])
+    sol = np.linalg.solve(M, full) if m == p else np.linalg.lstsq(M, full, rcond=None)[0]
+    return sol[:n], sol[n:]
 
 
 def error_system(design: Design, dm: DisturbanceModel | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

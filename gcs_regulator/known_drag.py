@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .design import Design
-from .disturbance import disturbance_model
+from .disturbance import disturbance_model, solve_at_zero
 from .model import quadratic_drag, quadratic_drag_rates
 from .vehicle import PARAM_INDEX
 
@@ -78,15 +78,10 @@ def known_drag(design: Design) -> KnownDrag | None:
         return None
     dm = disturbance_model(design)
     A, B, C, K = design.plant.A, design.plant.B, design.plant.C, design.K
-    n, m = B.shape
-    p = C.shape[0]
-    M = np.block([[A, B], [C, np.zeros((p, m))]])
-    solve = (lambda r: np.linalg.solve(M, r)) if m == p else (lambda r: np.linalg.lstsq(M, r, rcond=None)[0])
     Pis, Ls = [dm.Pi_d], [dm.L_d]
     residual = dm.residual
     for _ in range(2):
-        sol = solve(np.vstack([Pis[-1], np.zeros((p, 3))]))
-        Pi, Gamma = sol[:n], sol[n:]
+        Pi, Gamma = solve_at_zero(design, Pis[-1])
         residual += float(np.linalg.norm(A @ Pi + B @ Gamma - Pis[-1]) + np.linalg.norm(C @ Pi))
         Pis.append(Pi)
         Ls.append(Gamma + K @ Pi)
