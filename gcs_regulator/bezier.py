@@ -42,12 +42,14 @@ class Segment:
         """[B, B′, B″, B‴] at t_start per axis, shape (4, 3) — the exosystem's w0 (eq. (22))."""
         p0, p1, p2, p3 = self.control_points_m
         T = self.duration_s
-        return np.array([
-            p0,
-            3.0 * (p1 - p0) / T,
-            6.0 * (p0 - 2.0 * p1 + p2) / T**2,
-            6.0 * (-p0 + 3.0 * p1 - 3.0 * p2 + p3) / T**3,
-        ])
+        return np.array(
+            [
+                p0,
+                3.0 * (p1 - p0) / T,
+                6.0 * (p0 - 2.0 * p1 + p2) / T**2,
+                6.0 * (-p0 + 3.0 * p1 - 3.0 * p2 + p3) / T**3,
+            ]
+        )
 
     def lowest_point(self) -> tuple[float, float]:
         """(t, z) of the segment's lowest point, exactly: z(s) is a cubic in s ∈ [0, 1]; its
@@ -55,7 +57,9 @@ class Segment:
         z0, z1, z2, z3 = self.control_points_m[:, 2]
         a, b, c = z1 - z0, z2 - z1, z3 - z2  # z′(s)/3 = a (1−s)² + 2 b (1−s) s + c s²
         cand = [0.0, 1.0]
-        for r in np.roots([a - 2.0 * b + c, 2.0 * (b - a), a]) if abs(a - 2.0 * b + c) + abs(b - a) > 0 else []:
+        for r in (
+            np.roots([a - 2.0 * b + c, 2.0 * (b - a), a]) if abs(a - 2.0 * b + c) + abs(b - a) > 0 else []
+        ):
             if abs(r.imag) < 1e-12 and 0.0 < r.real < 1.0:
                 cand.append(float(r.real))
         s = np.array(cand)
@@ -125,21 +129,27 @@ def c2_control_points(waypoints_m, times_s, closed: bool) -> list[np.ndarray]:
     return out
 
 
-def build_segments(waypoints_m, times_s, *, closed: bool, continuity: str, given: list[dict] | None = None) -> list[Segment]:
+def build_segments(
+    waypoints_m, times_s, *, closed: bool, continuity: str, given: list[dict] | None = None
+) -> list[Segment]:
     """The mission's Bézier segments (model frame)."""
     t = np.asarray(times_s, float)
     if continuity == "c1":
         cps = c1_control_points(waypoints_m, t, closed, given or [])
     elif continuity == "c2":
         if given:
-            raise InputError("segments: construction points are not allowed in c2 mode (they come from the spline)")
+            raise InputError(
+                "segments: construction points are not allowed in c2 mode (they come from the spline)"
+            )
         cps = c2_control_points(waypoints_m, t, closed)
     else:
         raise InputError(f"continuity: unknown mode {continuity!r} (choose c1 or c2)")
     return [Segment(j + 1, float(t[j]), float(t[j + 1]), cp) for j, cp in enumerate(cps)]
 
 
-def exosystem_for(segments: list[Segment], yaw_rad: float = 0.0, start_yaw_rad: float | None = None) -> HybridExosystem:
+def exosystem_for(
+    segments: list[Segment], yaw_rad: float = 0.0, start_yaw_rad: float | None = None
+) -> HybridExosystem:
     """Hybrid exosystem (eq. (25)–(29)) of the segments: w0_j per segment, yaw chain held.
 
     w is ordered as Q expects: [x, x′, x″, x‴, y, …, z, …, ψ, ψ′, ψ″, ψ‴].  With
@@ -161,7 +171,16 @@ def exosystem_for(segments: list[Segment], yaw_rad: float = 0.0, start_yaw_rad: 
     t = np.array([s.t_start_s for s in segments] + [segments[-1].t_end_s])
     arrival = flow(w0[-1], segments[-1].duration_s)
     arrival[[12, 13, 14, 15]] = hold[12:]  # the yaw is held at the end (only a lead-in turns it)
-    if np.abs((arrival - hold)[[0, 1, 2, 4, 5, 6, 8, 9, 10]]).max() < 1e-9:  # at rest, unaccelerated, on the waypoint
+    if (
+        np.abs((arrival - hold)[[0, 1, 2, 4, 5, 6, 8, 9, 10]]).max() < 1e-9
+    ):  # at rest, unaccelerated, on the waypoint
         return HybridExosystem(t, np.array(w0), hold)
     back, piece_s = turn_back(arrival, hold)
-    return HybridExosystem(t, np.array(w0), hold, w_back=back, back_starts_s=piece_s * np.arange(len(back)), back_s=piece_s * len(back))
+    return HybridExosystem(
+        t,
+        np.array(w0),
+        hold,
+        w_back=back,
+        back_starts_s=piece_s * np.arange(len(back)),
+        back_s=piece_s * len(back),
+    )

@@ -45,9 +45,13 @@ class SegmentCheck:
     peak_input: float  # max rotor speed (rad/s, rotor plant) or thrust (N, attitude plant)
     min_input: float
     warnings: tuple[str, ...]
-    min_height_m: float = float("inf")  # the planned path's lowest height above the ground (exact, Bézier minimum)
+    min_height_m: float = float(
+        "inf"
+    )  # the planned path's lowest height above the ground (exact, Bézier minimum)
     min_height_t_s: float = 0.0
-    min_height_flown_m: float = float("inf")  # the predicted flown path's (linear closed loop from the start state)
+    min_height_flown_m: float = float(
+        "inf"
+    )  # the predicted flown path's (linear closed loop from the start state)
     min_height_flown_t_s: float = 0.0
     min_clearance_m: float = 0.0
     #: the predicted response beyond the vehicle's limits (tilt, thrust or rotor speeds): there
@@ -147,11 +151,18 @@ class CheckReport:
                     "min_height_flown_m": s.min_height_flown_m,
                     "within_limits": s.within_limits,
                     "limit_violations": list(s.limit_violations),
-                    **({"lat_lon_alt": list(self.mission.lat_lon_alt(s.index))} if self.mission.geo is not None else {}),
+                    **(
+                        {"lat_lon_alt": list(self.mission.lat_lon_alt(s.index))}
+                        if self.mission.geo is not None
+                        else {}
+                    ),
                 }
                 for s in self.segments
             ],
-            "max_initial_error_m": {"paper": finite_or_none(self.max_initial_error_paper_m), "exact": finite_or_none(self.max_initial_error_exact_m)},
+            "max_initial_error_m": {
+                "paper": finite_or_none(self.max_initial_error_paper_m),
+                "exact": finite_or_none(self.max_initial_error_exact_m),
+            },
             "disturbance_m_s2": [float(v) for v in self.disturbance_m_s2],
             "min_clearance_m": self.mission.min_clearance_m,
             "loop_delay_s": self.mission.vehicle.loop_delay_s,  # the times hold with fly's prediction over it (docs/theory.md §7c)
@@ -180,14 +191,18 @@ def propagate_linear(design: Design, x0: np.ndarray, w0: np.ndarray, duration_s:
     return z[: x0.shape[0]]
 
 
-def linear_response(design: Design, modes: Modes, eps0: np.ndarray, w0: np.ndarray, dt: np.ndarray) -> np.ndarray:
+def linear_response(
+    design: Design, modes: Modes, eps0: np.ndarray, w0: np.ndarray, dt: np.ndarray
+) -> np.ndarray:
     """x(t_j + dt) = e^{A1 dt} ε0 + Π e^{S dt} w0 (eq. (33)), shape (T, n)."""
     c = modes.W @ eps0
     e = np.exp(np.multiply.outer(dt, modes.lam)) * c  # (T, n)
     return (e @ modes.V.T).real + flow(np.broadcast_to(w0, (dt.size, w0.size)), dt) @ design.Pi.T
 
 
-def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple[float, float, float, list[str]]:
+def input_limits_warnings(
+    design: Design, x: np.ndarray, w: np.ndarray
+) -> tuple[float, float, float, list[str]]:
     """Peak tilt, peak/min input along a predicted response, and its violations of the limits."""
     from .model import tilt_angle
 
@@ -196,7 +211,9 @@ def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple
     tilt = float(np.max(tilt_angle(x.T))) if len(x) else 0.0
     warn = []
     if tilt > v.tilt_limit_rad:
-        warn.append(f"peak tilt {np.degrees(tilt):.1f} deg exceeds the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (linear region left)")
+        warn.append(
+            f"peak tilt {np.degrees(tilt):.1f} deg exceeds the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (linear region left)"
+        )
     if design.plant.name == "rotor":
         hi, lo = float(np.max(u)), float(np.min(u))
         if hi > v.rotor_limit_rad_s:
@@ -211,7 +228,9 @@ def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple
             warn.append(f"thrust command {lo:.1f} N is negative")
         sp_tilt = float(np.max(np.hypot(u[:, 1], u[:, 2])))
         if sp_tilt > v.tilt_limit_rad:
-            warn.append(f"attitude setpoint {np.degrees(sp_tilt):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (fly clips it)")
+            warn.append(
+                f"attitude setpoint {np.degrees(sp_tilt):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (fly clips it)"
+            )
     return tilt, hi, lo, warn
 
 
@@ -219,8 +238,9 @@ def input_limits_warnings(design: Design, x: np.ndarray, w: np.ndarray) -> tuple
 GROUND_TOLERANCE_M = 0.05
 
 
-def robust_dwell_times(design: Design, dm: DisturbanceModel | None, eps0s: list, durations_s: list, box_m_s2,
-                       eps_s: float) -> tuple[np.ndarray, np.ndarray]:
+def robust_dwell_times(
+    design: Design, dm: DisturbanceModel | None, eps0s: list, durations_s: list, box_m_s2, eps_s: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The robust dwell time of every segment: the largest exact dwell time over the box's vertices,
     and the largest modal bound over them (the bound is convex in d too: rigorous for the box).
 
@@ -257,8 +277,15 @@ def robust_dwell_times(design: Design, dm: DisturbanceModel | None, eps0s: list,
     return out, bound
 
 
-def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: float = 0.02, *,
-              disturbance_m_s2=None, disturbance_model: DisturbanceModel | None | bool = True) -> CheckReport:
+def run_check(
+    mission: Mission,
+    design: Design,
+    start_state=None,
+    grid_step_s: float = 0.02,
+    *,
+    disturbance_m_s2=None,
+    disturbance_model: DisturbanceModel | None | bool = True,
+) -> CheckReport:
     """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame).
 
     ``disturbance_m_s2`` is the box of constant disturbance accelerations the verdict must hold
@@ -303,17 +330,31 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
             if len(above):
                 heights = np.where(np.arange(len(heights)) >= above[0], heights, np.inf)
         k_low = int(np.argmin(heights))
-        out.append(dict(seg=seg, w0=w0, tilt=tilt, hi=hi, lo=lo, violations=violations, low=(z_low - ground, t_low),
-                        low_flown=(float(heights[k_low]), seg.t_start_s + float(dt[k_low]))))
+        out.append(
+            dict(
+                seg=seg,
+                w0=w0,
+                tilt=tilt,
+                hi=hi,
+                lo=lo,
+                violations=violations,
+                low=(z_low - ground, t_low),
+                low_flown=(float(heights[k_low]), seg.t_start_s + float(dt[k_low])),
+            )
+        )
         x = propagate_linear(design, x, w0, T)
     res = dwell_times(modes, C, np.array(eps_list), eps_s, alpha_paper=design.alpha)
-    box = tuple(float(v) for v in (mission.design.disturbance_m_s2 if disturbance_m_s2 is None else disturbance_m_s2))
+    box = tuple(
+        float(v) for v in (mission.design.disturbance_m_s2 if disturbance_m_s2 is None else disturbance_m_s2)
+    )
     if disturbance_model is True:
         dm = _disturbance_model(design, mission.design.estimator_bandwidth_rad_s)
     else:
         dm = disturbance_model or None
     if any(box):
-        robust, robust_bound = robust_dwell_times(design, dm, eps_list, [seg.duration_s for seg in segments], box, eps_s)
+        robust, robust_bound = robust_dwell_times(
+            design, dm, eps_list, [seg.duration_s for seg in segments], box, eps_s
+        )
     else:
         robust, robust_bound = res.exact_s, res.bound_s
     paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
@@ -326,14 +367,19 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
         clear = mission.min_clearance_m
         for what, (h, t) in (("planned path", o["low"]), ("predicted flown path", o["low_flown"])):
             if h < clear:
-                warn.append(f"the {what} comes to {h:.2f} m above the ground at t = {t:.1f} s "
-                            + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {clear:g} m)")
-                            + ("; set [mission] origin_m to raise the mission" if mission.origin_m is None else ""))
+                warn.append(
+                    f"the {what} comes to {h:.2f} m above the ground at t = {t:.1f} s "
+                    + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {clear:g} m)")
+                    + ("; set [mission] origin_m to raise the mission" if mission.origin_m is None else "")
+                )
         if robust[j] > seg.duration_s >= res.exact_s[j]:
-            warn.append(f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² can keep the error above eps_s "
-                        f"for {robust[j]:.2f} s" if np.isfinite(robust[j]) else
-                        f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² keeps the error above eps_s for ever "
-                        "(the regulator has no internal model of it)")
+            warn.append(
+                f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² can keep the error above eps_s "
+                f"for {robust[j]:.2f} s"
+                if np.isfinite(robust[j])
+                else f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² keeps the error above eps_s for ever "
+                "(the regulator has no internal model of it)"
+            )
         checks.append(
             SegmentCheck(
                 index=seg.index,
@@ -364,8 +410,24 @@ def run_check(mission: Mission, design: Design, start_state=None, grid_step_s: f
             )
         )
     first = eps_list[0]
-    mp, me = max_initial_error(modes, C, first, eps_s, segments[0].duration_s, design.alpha) if np.linalg.norm(C @ first) > 0 else (float("inf"), float("inf"))
-    return CheckReport(mission, design, x_start, tuple(checks), mp, me, box, dm is not None, np.concatenate(tg), np.concatenate(eg), np.concatenate(xg))
+    mp, me = (
+        max_initial_error(modes, C, first, eps_s, segments[0].duration_s, design.alpha)
+        if np.linalg.norm(C @ first) > 0
+        else (float("inf"), float("inf"))
+    )
+    return CheckReport(
+        mission,
+        design,
+        x_start,
+        tuple(checks),
+        mp,
+        me,
+        box,
+        dm is not None,
+        np.concatenate(tg),
+        np.concatenate(eg),
+        np.concatenate(xg),
+    )
 
 
 def _disturbance_model(design: Design, bandwidth_rad_s) -> DisturbanceModel | None:

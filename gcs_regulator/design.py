@@ -181,7 +181,9 @@ def _lqr_gain(plant: Plant, q=None, r=None, alpha: float | None = None) -> np.nd
     return np.linalg.solve(rd, plant.B.T @ P)
 
 
-def stabilising_gain(plant: Plant, gain: str = "lqr", poles=None, K=None, q=None, r=None, alpha=None) -> np.ndarray:
+def stabilising_gain(
+    plant: Plant, gain: str = "lqr", poles=None, K=None, q=None, r=None, alpha=None
+) -> np.ndarray:
     """K for the plant: ``lqr`` (default), ``place`` (python-control ``place``) or ``paper``."""
     if K is not None:
         return _matrix(K, plant.B.T.shape, "K")
@@ -204,7 +206,9 @@ def stabilising_gain(plant: Plant, gain: str = "lqr", poles=None, K=None, q=None
     raise InputError(f"gain: unknown gain {gain!r} (choose one of {', '.join(GAIN_NAMES)})")
 
 
-def design(plant: Plant, gain: str = "lqr", *, poles=None, K=None, q=None, r=None, alpha=None, S=None, Q=None) -> Design:
+def design(
+    plant: Plant, gain: str = "lqr", *, poles=None, K=None, q=None, r=None, alpha=None, S=None, Q=None
+) -> Design:
     """The full regulator for ``plant``: K, then Π, Γ from the Francis equations, L = Γ + K Π.
 
     Refuses a K whose A − B K is not Hurwitz, naming the offending eigenvalues.
@@ -239,4 +243,8 @@ def flight_design(vehicle, gain: str = "lqr", poles=None) -> Design:
     commands — with the mission's gain choice (the paper's K is for the rotor plant: LQR then)."""
     from .plants import make_plant
 
-    return design(make_plant("attitude", vehicle), gain if gain != "paper" else "lqr", poles=poles if gain == "place" else None)
+    return design(
+        make_plant("attitude", vehicle),
+        gain if gain != "paper" else "lqr",
+        poles=poles if gain == "place" else None,
+    )

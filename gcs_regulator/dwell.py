@@ -38,7 +38,9 @@ class Modes:
     def of(cls, A1: np.ndarray, C: np.ndarray) -> "Modes":
         lam, V = np.linalg.eig(A1)
         if np.linalg.cond(V) > 1e12:
-            raise DesignError("A - B K is not diagonalisable (defective eigenvalues); the modal bound needs distinct modes")
+            raise DesignError(
+                "A - B K is not diagonalisable (defective eigenvalues); the modal bound needs distinct modes"
+            )
         W = np.linalg.inv(V)
         cv = C @ V
         return cls(lam, cv, W, np.linalg.norm(cv, axis=0), V)
@@ -129,8 +131,15 @@ class DwellResult:
     peak_error_m: np.ndarray  # max ‖ε(t)‖ over t ≥ 0
 
 
-def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: float | None = None, grid_step_s: float = 0.05,
-                offset=None) -> DwellResult:
+def dwell_times(
+    modes: Modes,
+    C: np.ndarray,
+    eps0,
+    eps_s: float,
+    alpha_paper: float | None = None,
+    grid_step_s: float = 0.05,
+    offset=None,
+) -> DwellResult:
     """Paper, bound and exact dwell times for each row of ``eps0`` (state errors, n).
 
     The exact time is bracketed on a grid over [0, bound] (step ≤ 0.5/|λ|max, so a mode
@@ -185,11 +194,22 @@ def dwell_times(modes: Modes, C: np.ndarray, eps0, eps_s: float, alpha_paper: fl
         exact[lo : lo + 2048] = np.where(has & (tbb > 0), res, 0.0)
     exact = np.where(never, np.inf, exact)
     tb = np.where(never, np.inf, tb)
-    return DwellResult(out_norm, np.linalg.norm(eps0, axis=1), paper_dwell_time(out_norm, eps_s, alpha), tb, exact, peak)
+    return DwellResult(
+        out_norm, np.linalg.norm(eps0, axis=1), paper_dwell_time(out_norm, eps_s, alpha), tb, exact, peak
+    )
 
 
-def _refine_crossing(modes: Modes, eps0: np.ndarray, eps_s: float, t: np.ndarray, a: np.ndarray, b: np.ndarray,
-                     tol_s: float = 1e-13, max_iter: int = 60, offset=None) -> np.ndarray:
+def _refine_crossing(
+    modes: Modes,
+    eps0: np.ndarray,
+    eps_s: float,
+    t: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    tol_s: float = 1e-13,
+    max_iter: int = 60,
+    offset=None,
+) -> np.ndarray:
     """The crossing ‖ε(t)‖ = ε_s inside brackets [a, b] with ‖ε(a)‖ ≥ ε_s > ‖ε(b)‖.
 
     Safeguarded Newton: a Newton step is taken when it stays inside the bracket (the ends
@@ -215,7 +235,9 @@ def _refine_crossing(modes: Modes, eps0: np.ndarray, eps_s: float, t: np.ndarray
     return t
 
 
-def max_initial_error(modes: Modes, C: np.ndarray, direction, eps_s: float, available_s: float, alpha_paper: float) -> tuple[float, float]:
+def max_initial_error(
+    modes: Modes, C: np.ndarray, direction, eps_s: float, available_s: float, alpha_paper: float
+) -> tuple[float, float]:
     """Largest ‖C ε0‖ along ``direction`` for which the dwell time still fits ``available_s``.
 
     Paper: τ = ln(s/ε_s)/α + 1 ≤ T  ⇔  s ≤ ε_s e^{α (T − 1)}.
@@ -226,7 +248,11 @@ def max_initial_error(modes: Modes, C: np.ndarray, direction, eps_s: float, avai
     d = d / np.linalg.norm(C @ d)
     paper = eps_s * float(np.exp(alpha_paper * (available_s - 1.0)))
     # beyond t_far the bound of d is below 1e-12 of its start; sup over [T, t_far] densely
-    t_far = available_s + float(bound_dwell_time(modes, d, 1e-12 * max(1.0, float(modes.bound(np.array([0.0]), d)[0])))[0]) + 1.0
+    t_far = (
+        available_s
+        + float(bound_dwell_time(modes, d, 1e-12 * max(1.0, float(modes.bound(np.array([0.0]), d)[0])))[0])
+        + 1.0
+    )
     grid = np.linspace(available_s, t_far, 4000)
     sup = float(np.max(modes.error(grid, d)))
     return paper, (eps_s / sup if sup > 0 else float("inf"))

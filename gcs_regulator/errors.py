@@ -30,4 +30,3 @@ class LinkTimeout(GcsRegulatorError, TimeoutError):
 
 class LogError(GcsRegulatorError, ValueError):
     """A file that is not a readable MCAP flight log."""
-

@@ -142,11 +142,15 @@ def turn_back(end: np.ndarray, hold: np.ndarray, order: int = 4) -> tuple[np.nda
         e = chain_flow(np.float64(T), order)
         phi, gam = e[:3, :3], e[:3, 3]
         M = np.column_stack([phi @ phi @ gam, phi @ gam, gam])
-        jerks = np.linalg.solve(M, (goal - s0 @ np.linalg.matrix_power(phi, TURN_BACK_PIECES).T).T).T  # (n, 3)
+        jerks = np.linalg.solve(
+            M, (goal - s0 @ np.linalg.matrix_power(phi, TURN_BACK_PIECES).T).T
+        ).T  # (n, 3)
         knots = [s0]  # the state at each piece's start, and the end
         for k in range(TURN_BACK_PIECES):
             knots.append(knots[-1] @ phi.T + np.outer(jerks[:, k], gam))
-        peak = max(float(np.abs(kn[:3, 2]).max()) for kn in knots[1:])  # x, y, z; the first knot is the arrival's own
+        peak = max(
+            float(np.abs(kn[:3, 2]).max()) for kn in knots[1:]
+        )  # x, y, z; the first knot is the arrival's own
         if peak <= max(TURN_BACK_ACCEL_M_S2, float(np.abs(s0[:3, 2]).max())) or T > 60.0:
             break
         T *= 1.25

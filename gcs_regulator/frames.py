@@ -31,7 +31,9 @@ def frd_euler_to_flu(roll, pitch, yaw) -> tuple[float, float, float]:
 flu_euler_to_frd = frd_euler_to_flu
 
 
-def state_from_mavlink(pos_ned_m, vel_ned_m_s, euler_frd_rad, rates_frd_rad_s, attitude_age_s: float = 0.0) -> np.ndarray:
+def state_from_mavlink(
+    pos_ned_m, vel_ned_m_s, euler_frd_rad, rates_frd_rad_s, attitude_age_s: float = 0.0
+) -> np.ndarray:
     """The model's 12-state from LOCAL_POSITION_NED + ATTITUDE fields.
 
     The paper's model uses Euler rates = body rates (small-angle rigid body, eq. (4)).  An
@@ -43,7 +45,9 @@ def state_from_mavlink(pos_ned_m, vel_ned_m_s, euler_frd_rad, rates_frd_rad_s, a
     phi, th, psi = frd_euler_to_flu(*euler_frd_rad)
     p_r, q_r, r_r = frd_euler_to_flu(*rates_frd_rad_s)
     a = float(attitude_age_s)
-    return np.array([p[0], v[0], p[1], v[1], p[2], v[2], phi + a * p_r, p_r, th + a * q_r, q_r, psi + a * r_r, r_r])
+    return np.array(
+        [p[0], v[0], p[1], v[1], p[2], v[2], phi + a * p_r, p_r, th + a * q_r, q_r, psi + a * r_r, r_r]
+    )
 
 
 def mavlink_from_state(x) -> tuple[np.ndarray, np.ndarray, tuple, tuple]:
@@ -59,12 +63,14 @@ def euler_to_quaternion(roll, pitch, yaw) -> np.ndarray:
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array([
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ])
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
 
 
 def quaternion_to_euler(q_wxyz) -> tuple[float, float, float]:
@@ -81,7 +87,9 @@ def attitude_setpoint_to_mavlink(roll_flu, pitch_flu, yaw_flu) -> np.ndarray:
     return euler_to_quaternion(*flu_euler_to_frd(roll_flu, pitch_flu, yaw_flu))
 
 
-def position_target_to_mavlink(pos_nwu_m, vel_nwu_m_s, acc_nwu_m_s2, yaw_nwu_rad) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def position_target_to_mavlink(
+    pos_nwu_m, vel_nwu_m_s, acc_nwu_m_s2, yaw_nwu_rad
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """A model-frame reference → SET_POSITION_TARGET_LOCAL_NED fields (NED position, velocity,
     acceleration; yaw about down, rad)."""
     return nwu_to_ned(pos_nwu_m), nwu_to_ned(vel_nwu_m_s), nwu_to_ned(acc_nwu_m_s2), -float(yaw_nwu_rad)

@@ -45,8 +45,14 @@ def horizontal_distance_m(a_lat_lon_alt, b_lat_lon_alt) -> float:
     return float(np.hypot(p[0], p[1]))
 
 
-def geodetic_position(lat_deg: float, lon_deg: float, height_m: float, home_lat_lon_alt, where: str,
-                      max_range_m: float = 20_000.0) -> np.ndarray:
+def geodetic_position(
+    lat_deg: float,
+    lon_deg: float,
+    height_m: float,
+    home_lat_lon_alt,
+    where: str,
+    max_range_m: float = 20_000.0,
+) -> np.ndarray:
     """A waypoint given by coordinates → NWU metres from home: north and west on the ellipsoid
     (at home's altitude), up = ``height_m`` above home along the point's vertical — as the
     autopilots' local frames place it.  Farther than ``max_range_m`` from home: one line."""
@@ -54,5 +60,7 @@ def geodetic_position(lat_deg: float, lon_deg: float, height_m: float, home_lat_
     ne = geodetic_to_nwu(lat_deg, lon_deg, home_lat_lon_alt[2], home_lat_lon_alt)
     dist = float(np.hypot(ne[0], ne[1]))
     if dist > max_range_m:
-        raise InputError(f"{where}: ({lat_deg:.7f}, {lon_deg:.7f}) is {dist / 1000:.1f} km from home: beyond {max_range_m / 1000:g} km")
+        raise InputError(
+            f"{where}: ({lat_deg:.7f}, {lon_deg:.7f}) is {dist / 1000:.1f} km from home: beyond {max_range_m / 1000:g} km"
+        )
     return np.array([ne[0], ne[1], float(height_m)])

@@ -33,8 +33,14 @@ from .mission import Mission
 #: attitude setpoint (rad) and a thrust doublet (fraction of the weight), twice; small enough
 #: to stay inside the safety box (tilt ≤ 10°, ≤ 1 m from the hover point)
 IDENT_DOUBLETS = (  # (start s, half period s, axis 0 thrust / 1 roll / 2 pitch / 3 yaw, amplitude)
-    (2.0, 0.6, 1, math.radians(4.0)), (5.0, 0.6, 2, math.radians(4.0)), (8.0, 1.0, 3, math.radians(10.0)), (11.5, 0.8, 0, 0.10),
-    (15.0, 0.4, 1, math.radians(5.0)), (17.5, 0.4, 2, math.radians(5.0)), (20.0, 0.6, 3, math.radians(12.0)), (23.0, 0.5, 0, 0.12),
+    (2.0, 0.6, 1, math.radians(4.0)),
+    (5.0, 0.6, 2, math.radians(4.0)),
+    (8.0, 1.0, 3, math.radians(10.0)),
+    (11.5, 0.8, 0, 0.10),
+    (15.0, 0.4, 1, math.radians(5.0)),
+    (17.5, 0.4, 2, math.radians(5.0)),
+    (20.0, 0.6, 3, math.radians(12.0)),
+    (23.0, 0.5, 0, 0.12),
 )
 #: the doublets end by then (s); a horizontal sweep follows for the drag, which the doublets
 #: barely excite (±0.04 m/s: the drag came out 0.30 and 0.56 on two identical flights):
@@ -67,11 +73,25 @@ def identification_mission(mission: Mission) -> Mission:
     sweep, every leg a cubic that starts and stops at rest (construction points on its ends)."""
     p = np.asarray(mission.waypoints_m[0], float)
     points = [p, p] + [p + IDENT_SWEEP_M * np.array([dx, dy, 0.0]) for dx, dy in IDENT_SWEEP]
-    times = [0.0, IDENT_DOUBLETS_S] + [IDENT_DOUBLETS_S + IDENT_SWEEP_LEG_S * (k + 1) for k in range(len(IDENT_SWEEP))]
-    construction = ({"p1_m": p.tolist(), "p2_m": p.tolist()},) + tuple({"p2_m": q.tolist()} for q in points[2:])
-    return dataclasses.replace(mission, name=mission.name + "-identify", waypoints_m=np.vstack(points), times_s=np.array(times),
-                               closed=False, continuity="c1", construction=construction, start_state=None, start_yaw_rad=None,
-                               permissible_error_m=max(mission.permissible_error_m, IDENT_PERMISSIBLE_ERROR_M))
+    times = [0.0, IDENT_DOUBLETS_S] + [
+        IDENT_DOUBLETS_S + IDENT_SWEEP_LEG_S * (k + 1) for k in range(len(IDENT_SWEEP))
+    ]
+    construction = ({"p1_m": p.tolist(), "p2_m": p.tolist()},) + tuple(
+        {"p2_m": q.tolist()} for q in points[2:]
+    )
+    return dataclasses.replace(
+        mission,
+        name=mission.name + "-identify",
+        waypoints_m=np.vstack(points),
+        times_s=np.array(times),
+        closed=False,
+        continuity="c1",
+        construction=construction,
+        start_state=None,
+        start_yaw_rad=None,
+        permissible_error_m=max(mission.permissible_error_m, IDENT_PERMISSIBLE_ERROR_M),
+    )
+
 
 #: the uniform grid the signals are resampled to (Hz) and the derivative filter's window (s);
 #: an onboard log's inner loop is fitted on a finer grid (its setpoints are stamped on arrival,
@@ -175,7 +195,9 @@ def uniform(data: FlightData, hz: float = GRID_HZ, resample: bool = False) -> tu
     keep = np.concatenate([[True], np.diff(t) > 1e-6])
     t = t[keep]
     if t.size < 10 or t[-1] - t[0] < 2.0:
-        raise InputError(f"identify: {t.size} samples over {t[-1] - t[0] if t.size else 0:.1f} s: too short a log to identify from")
+        raise InputError(
+            f"identify: {t.size} samples over {t[-1] - t[0] if t.size else 0:.1f} s: too short a log to identify from"
+        )
     dt = np.diff(t)
     h = float(np.median(dt))
     if not resample and np.mean(np.abs(dt - h) < 0.05 * h) > 0.95:  # uniform but for a few lost samples
@@ -195,8 +217,15 @@ def uniform(data: FlightData, hz: float = GRID_HZ, resample: bool = False) -> tu
         return out
 
     # the measured signals interpolated, the setpoints held (a setpoint is held until the next one)
-    return FlightData(grid, res(data.euler_rad, (2,)), res(data.rates_rad_s), res(data.euler_sp_rad, (2,), hold=True),
-                      res(data.thrust_norm, hold=True)[:, 0], res(data.velocity_m_s), data.source), hz
+    return FlightData(
+        grid,
+        res(data.euler_rad, (2,)),
+        res(data.rates_rad_s),
+        res(data.euler_sp_rad, (2,), hold=True),
+        res(data.thrust_norm, hold=True)[:, 0],
+        res(data.velocity_m_s),
+        data.source,
+    ), hz
 
 
 def axis_grid(data: FlightData) -> tuple[FlightData, float]:
@@ -208,7 +237,6 @@ def axis_grid(data: FlightData) -> tuple[FlightData, float]:
 def _derivative(x: np.ndarray, hz: float) -> np.ndarray:
     win = max(5, int(round(DERIVATIVE_WINDOW_S * hz)) | 1)
     return savgol_filter(x, win, 2, deriv=1, delta=1.0 / hz, axis=0)
-
 
 
 def _ols(X: np.ndarray, y: np.ndarray):
@@ -225,9 +253,13 @@ def _ols(X: np.ndarray, y: np.ndarray):
 def rotation_e3(euler: np.ndarray) -> np.ndarray:
     """The body z axis in the world (NWU) for FLU Euler angles (Z-Y-X): R e₃."""
     phi, th, psi = euler[:, 0], euler[:, 1], euler[:, 2]
-    return np.column_stack([np.cos(psi) * np.sin(th) * np.cos(phi) + np.sin(psi) * np.sin(phi),
-                            np.sin(psi) * np.sin(th) * np.cos(phi) - np.cos(psi) * np.sin(phi),
-                            np.cos(th) * np.cos(phi)])
+    return np.column_stack(
+        [
+            np.cos(psi) * np.sin(th) * np.cos(phi) + np.sin(psi) * np.sin(phi),
+            np.sin(psi) * np.sin(th) * np.cos(phi) - np.cos(psi) * np.sin(phi),
+            np.cos(th) * np.cos(phi),
+        ]
+    )
 
 
 def fit_translational(data: FlightData, hz: float, g: float = 9.81):
@@ -236,7 +268,9 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
     e3 = rotation_e3(data.euler_rad)
     tn = data.thrust_norm
     if float(np.std(tn)) < 1e-4 and float(np.std(data.velocity_m_s[:, 2])) < 0.02:
-        raise InputError("identify: the thrust never changes and the vehicle never climbs: no excitation for the hover thrust")
+        raise InputError(
+            "identify: the thrust never changes and the vehicle never climbs: no excitation for the hover thrust"
+        )
     # affine about hover: T/m = k1 T_n + k0 along the body axis (a stack's thrust curve need
     # not be proportional: PX4 SIH's incremental gain is 0.72 of the secant's), so the hover
     # thrust is (g − k0)/k1 and the slope ratio k1 h / g = 1 − k0/g, the vehicle's
@@ -255,7 +289,9 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
     X = np.column_stack([over(rect(tn * e3[:, 2])), over(rect(e3[:, 2])), -over(trap(vz))])
     (k1, k0, cz), cov, vaf_z = _ols(X, over(vz) + g * m * h)
     if k1 <= 0 or k0 >= g:
-        raise InputError("identify: the vertical acceleration does not follow the thrust (a log without thrust?)")
+        raise InputError(
+            "identify: the vertical acceleration does not follow the thrust (a log without thrust?)"
+        )
     hover = (g - k0) / k1
     grad = np.array([-(g - k0) / k1**2, -1.0 / k1, 0.0])
     hover_hw = 1.96 * math.sqrt(max(float(grad @ cov @ grad), 0.0))
@@ -277,7 +313,10 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
         hws.append(1.96 * math.sqrt(max(float(covh[0, 0]), 0.0)))
         vafs.append(float(vaf))
     quadratic = None
-    if float(np.max(np.hypot(data.velocity_m_s[:, 0], data.velocity_m_s[:, 1]))) >= QUADRATIC_DRAG_MIN_SPEED_M_S:
+    if (
+        float(np.max(np.hypot(data.velocity_m_s[:, 0], data.velocity_m_s[:, 1])))
+        >= QUADRATIC_DRAG_MIN_SPEED_M_S
+    ):
         # x and y at once: their own linear drags and offsets, one quadratic c (docs/theory.md §7d)
         nx, ny = len(ys[0]), len(ys[1])
         X = np.zeros((nx + ny, 5))
@@ -289,7 +328,16 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
         quadratic = (float(beta[4]), 1.96 * math.sqrt(max(float(covq[4, 4]), 0.0)))
     drags.append(float(cz))
     hws.append(1.96 * math.sqrt(max(float(cov[2, 2]), 0.0)))
-    return float(hover), float(hover_hw), tuple(drags), tuple(hws), float(vaf_z), tuple(vafs), (float(slope), float(slope_hw)), quadratic
+    return (
+        float(hover),
+        float(hover_hw),
+        tuple(drags),
+        tuple(hws),
+        float(vaf_z),
+        tuple(vafs),
+        (float(slope), float(slope_hw)),
+        quadratic,
+    )
 
 
 def loop_delay(axes: dict) -> float:
@@ -306,27 +354,64 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
     notes = []
     for k, name in enumerate(("roll", "pitch", "yaw") if yaw else ("roll", "pitch")):
         try:
-            axes[name] = fit_axis(u.euler_rad[:, k], u.rates_rad_s[:, k], u.euler_sp_rad[:, k], hz, wrap=(k == 2), name=name, t_s=u.t_s)
+            axes[name] = fit_axis(
+                u.euler_rad[:, k],
+                u.rates_rad_s[:, k],
+                u.euler_sp_rad[:, k],
+                hz,
+                wrap=(k == 2),
+                name=name,
+                t_s=u.t_s,
+            )
         except InputError as exc:
             if name != "yaw":
                 raise
             # a mission's log seldom turns: roll, pitch and the drag are still in it
-            notes.append(f"yaw not identified ({str(exc).removeprefix('identify: ')}); the vehicle file keeps the yaw gains it is used with")
+            notes.append(
+                f"yaw not identified ({str(exc).removeprefix('identify: ')}); the vehicle file keeps the yaw gains it is used with"
+            )
     # the thrust that acted is the one sent a loop delay earlier (the roll/pitch fits' τ); the
     # accelerations are a derivative of the velocity: on an exactly uniform grid
     tau = loop_delay(axes)
     order = np.argsort(data.t_s, kind="stable")
-    acted = np.interp(np.asarray(data.t_s, float) - tau, np.asarray(data.t_s, float)[order], np.asarray(data.thrust_norm, float)[order])
-    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, slope, quadratic = fit_translational(*uniform(dataclasses.replace(data, thrust_norm=acted), GRID_HZ, resample=True))
+    acted = np.interp(
+        np.asarray(data.t_s, float) - tau,
+        np.asarray(data.t_s, float)[order],
+        np.asarray(data.thrust_norm, float)[order],
+    )
+    hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, slope, quadratic = fit_translational(
+        *uniform(dataclasses.replace(data, thrust_norm=acted), GRID_HZ, resample=True)
+    )
     if data.source != "mcap":
-        notes.append("the delay of an onboard log is the stack's alone (its setpoints are stamped on arrival): the link's telemetry and "
-                     "uplink latency come on top of it in flight — identify this project's log of a `fly --identify` flight for the loop "
-                     "delay `fly` predicts over")
+        notes.append(
+            "the delay of an onboard log is the stack's alone (its setpoints are stamped on arrival): the link's telemetry and "
+            "uplink latency come on top of it in flight — identify this project's log of a `fly --identify` flight for the loop "
+            "delay `fly` predicts over"
+        )
     for name, a in axes.items():
-        if a.rate_p_hw > MAX_RELATIVE_INTERVAL * a.rate_p_1_s or a.attitude_p_hw > MAX_RELATIVE_INTERVAL * a.attitude_p_1_s:
-            notes.append(f"{name}: wide intervals (attitude P {a.attitude_p_1_s:.2f} ± {a.attitude_p_hw:.2f}, rate P {a.rate_p_1_s:.2f} ± {a.rate_p_hw:.2f})")
+        if (
+            a.rate_p_hw > MAX_RELATIVE_INTERVAL * a.rate_p_1_s
+            or a.attitude_p_hw > MAX_RELATIVE_INTERVAL * a.attitude_p_1_s
+        ):
+            notes.append(
+                f"{name}: wide intervals (attitude P {a.attitude_p_1_s:.2f} ± {a.attitude_p_hw:.2f}, rate P {a.rate_p_1_s:.2f} ± {a.rate_p_hw:.2f})"
+            )
     if quadratic is None:
-        notes.append(f"no quadratic drag: the flight never reached {QUADRATIC_DRAG_MIN_SPEED_M_S:g} m/s, below which the linear drag "
-                     "absorbs it (identify a faster mission's log for it)")
-    return Identification(axes, hover, hover_hw, drag, drag_hw, vaf_z, vaf_h, int(u.t_s.size), data.source, tuple(notes), *slope,
-                          *(quadratic or (None, 0.0)))
+        notes.append(
+            f"no quadratic drag: the flight never reached {QUADRATIC_DRAG_MIN_SPEED_M_S:g} m/s, below which the linear drag "
+            "absorbs it (identify a faster mission's log for it)"
+        )
+    return Identification(
+        axes,
+        hover,
+        hover_hw,
+        drag,
+        drag_hw,
+        vaf_z,
+        vaf_h,
+        int(u.t_s.size),
+        data.source,
+        tuple(notes),
+        *slope,
+        *(quadratic or (None, 0.0)),
+    )

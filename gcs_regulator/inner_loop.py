@@ -93,7 +93,9 @@ def _run(mats, old, new, angle0: float, rate0: float) -> np.ndarray:
     return out
 
 
-def free_run(ka: float, kr: float, tau: float, angle_sp, angle0: float, rate0: float, hz: float) -> np.ndarray:
+def free_run(
+    ka: float, kr: float, tau: float, angle_sp, angle0: float, rate0: float, hz: float
+) -> np.ndarray:
     """The loop driven by the held setpoint delayed by τ from (angle0, rate0), exactly: (N, 2)
     angle, rate."""
     old, new, frac = _held(angle_sp, tau, hz)
@@ -120,11 +122,15 @@ def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "
     step_ok = np.ones(len(rate) - 1, bool) if t_s is None else np.abs(np.diff(t_s) - h) < 0.05 * h
     err_std = float(np.std(angle_sp - angle))
     if err_std < MIN_ERROR_STD_RAD or float(np.std(rate)) < MIN_RATE_STD_RAD_S:
-        raise InputError(f"identify: not enough excitation on {name} (attitude error std {math.degrees(err_std):.2f} deg, "
-                         f"rate std {math.degrees(float(np.std(rate))):.2f} deg/s): fly `fly --identify` for a log with doublets")
+        raise InputError(
+            f"identify: not enough excitation on {name} (attitude error std {math.degrees(err_std):.2f} deg, "
+            f"rate std {math.degrees(float(np.std(rate))):.2f} deg/s): fly `fly --identify` for a log with doublets"
+        )
     _, tau0, (alpha, beta) = _arx(angle, rate, angle_sp, hz, wrap, step_ok)
     if not (0.0 < alpha < 1.0) or beta <= 0:
-        raise InputError(f"identify: the {name} response does not fit the attitude loop model (alpha = {alpha:.3g}, beta = {beta:.3g})")
+        raise InputError(
+            f"identify: the {name} response does not fit the attitude loop model (alpha = {alpha:.3g}, beta = {beta:.3g})"
+        )
     angle, rate = np.asarray(angle, float), np.asarray(rate, float)
     sp = np.asarray(angle_sp, float)
     if wrap:  # the setpoint within ±π of the angle: the loop turns the short way
@@ -140,12 +146,20 @@ def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "
         return [_run(mats, old[a:b], new[a:b], angle[a], rate[a]) for a, b in spans]
 
     def residuals(p):
-        return np.concatenate([np.concatenate([r[:, 0] - angle[a:b], OE_RATE_WEIGHT_S * (r[:, 1] - rate[a:b])])
-                               for r, (a, b) in zip(runs(p), spans)])
+        return np.concatenate(
+            [
+                np.concatenate([r[:, 0] - angle[a:b], OE_RATE_WEIGHT_S * (r[:, 1] - rate[a:b])])
+                for r, (a, b) in zip(runs(p), spans)
+            ]
+        )
 
     kr0 = -math.log(alpha) / h
-    sol = least_squares(residuals, [beta / (1.0 - alpha), kr0, tau0], x_scale=[1.0, kr0, 0.01],
-                        bounds=([0.05, 0.05, 0.0], [200.0, 1000.0, (round(max(DELAYS_S) * hz) + 1) * h]))
+    sol = least_squares(
+        residuals,
+        [beta / (1.0 - alpha), kr0, tau0],
+        x_scale=[1.0, kr0, 0.01],
+        bounds=([0.05, 0.05, 0.0], [200.0, 1000.0, (round(max(DELAYS_S) * hz) + 1) * h]),
+    )
     ka, kr, tau = (float(v) for v in sol.x)
     r = sol.fun
     dof = max(len(r) - 3, 1)

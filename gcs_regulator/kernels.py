@@ -16,13 +16,51 @@ import numpy as np
 from . import model
 
 # The kernels below call these by name; _build() rebinds the names to the compiled versions.
-from .model import _DQ, _G, _M, _TILT, attitude_rhs, attitude_rhs_ff, attitude_torques, attitude_torques_ff, lift_factor, mix, quadratic_drag, quadratic_drag_rates, rotor_rhs, unmix  # noqa: F401
+from .model import (
+    _DQ,
+    _G,
+    _M,
+    _TILT,
+    attitude_rhs,
+    attitude_rhs_ff,
+    attitude_torques,
+    attitude_torques_ff,
+    lift_factor,
+    mix,
+    quadratic_drag,
+    quadratic_drag_rates,
+    rotor_rhs,
+    unmix,
+)  # noqa: F401
 
 #: a state component beyond this (m, m/s, rad, rad/s) means the closed loop diverged
 DIVERGED_ABS = 1e7
 
-_LOCAL = ("flow_into", "control_into", "lift_into", "linear_into", "rk4_stage", "add_wind", "rk4_finish", "closed_loop", "advance")
-_ORDER = ("mix", "unmix", "quadratic_drag", "quadratic_drag_rates", "lift_factor", "rigid_body", "wrap_angle", "attitude_torques_ff", "attitude_torques", "rotor_rhs", "attitude_rhs_ff", "attitude_rhs")
+_LOCAL = (
+    "flow_into",
+    "control_into",
+    "lift_into",
+    "linear_into",
+    "rk4_stage",
+    "add_wind",
+    "rk4_finish",
+    "closed_loop",
+    "advance",
+)
+_ORDER = (
+    "mix",
+    "unmix",
+    "quadratic_drag",
+    "quadratic_drag_rates",
+    "lift_factor",
+    "rigid_body",
+    "wrap_angle",
+    "attitude_torques_ff",
+    "attitude_torques",
+    "rotor_rhs",
+    "attitude_rhs_ff",
+    "attitude_rhs",
+)
 
 
 def flow_into(w, w0, dt):
@@ -110,9 +148,42 @@ def rk4_finish(x, k1, k2, k3, k4, h):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-def closed_loop(x0, p, kind, linear, A, B, K, L, u_trim, u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps,
-                wind, record_every, out_t, out_x, out_u, out_uraw, out_sat, out_j, use_dm, Ld, Av, Bv, lam, freeze_tilt,
-                noise_m, noise_seed, p_design, Lq):
+def closed_loop(
+    x0,
+    p,
+    kind,
+    linear,
+    A,
+    B,
+    K,
+    L,
+    u_trim,
+    u_lo,
+    u_hi,
+    seg_t,
+    w0s,
+    steps,
+    hold_every,
+    delay_steps,
+    wind,
+    record_every,
+    out_t,
+    out_x,
+    out_u,
+    out_uraw,
+    out_sat,
+    out_j,
+    use_dm,
+    Ld,
+    Av,
+    Bv,
+    lam,
+    freeze_tilt,
+    noise_m,
+    noise_seed,
+    p_design,
+    Lq,
+):
     """Fixed-step RK4 of the hybrid closed loop (eq. (26)–(29)); jumps land on step boundaries.
 
     ``kind`` 0 = rotor plant, 1 = attitude plant.  ``linear`` integrates ẋ = A x + B (u − u_trim)

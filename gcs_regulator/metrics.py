@@ -14,7 +14,16 @@ from dataclasses import dataclass
 import numpy as np
 
 
-COLUMNS = ("t_mission_s", "time_boot_ms", "position_error_m", "latency_ms", "period_ms", "deadline_miss", "telemetry_gap", "phase")
+COLUMNS = (
+    "t_mission_s",
+    "time_boot_ms",
+    "position_error_m",
+    "latency_ms",
+    "period_ms",
+    "deadline_miss",
+    "telemetry_gap",
+    "phase",
+)
 
 
 def new_columns() -> dict:
@@ -45,8 +54,16 @@ class TickArrays:
         keep = np.array([p in ("mission", "hover") for p in c["phase"]], bool)
         arr = lambda k, dt=float: np.array(c[k], dtype=dt)[keep]  # noqa: E731
         gap = np.array([bool(g) for g in c.get("telemetry_gap", [False] * len(c["phase"]))], bool)[keep]
-        return cls(arr("t_mission_s"), arr("time_boot_ms", np.int64), arr("position_error_m"), arr("latency_ms"), arr("period_ms"),
-                   arr("deadline_miss", bool), gap, np.array([p == "mission" for p in c["phase"]], bool)[keep])
+        return cls(
+            arr("t_mission_s"),
+            arr("time_boot_ms", np.int64),
+            arr("position_error_m"),
+            arr("latency_ms"),
+            arr("period_ms"),
+            arr("deadline_miss", bool),
+            gap,
+            np.array([p == "mission" for p in c["phase"]], bool)[keep],
+        )
 
     @classmethod
     def from_ticks(cls, ticks) -> "TickArrays":
@@ -54,7 +71,9 @@ class TickArrays:
         return cls.from_columns({k: [t.get(k, False) for t in ticks] for k in COLUMNS})
 
 
-def last_above(t: np.ndarray, err: np.ndarray, eps_s: float, t_from: float = -np.inf, t_to: float = np.inf) -> float | None:
+def last_above(
+    t: np.ndarray, err: np.ndarray, eps_s: float, t_from: float = -np.inf, t_to: float = np.inf
+) -> float | None:
     """The last sample time in [t_from, t_to) at which ``err`` ≥ ε_s, or None if there is none."""
     sel = (t >= t_from) & (t < t_to)
     above = np.nonzero(err[sel] >= eps_s)[0]
@@ -65,7 +84,11 @@ def waypoint_indices(t_mission_s: np.ndarray, t_jumps_s, rate_hz: float = 50.0) 
     """The tick nearest each waypoint (the jump times after the start) that the ticks reach,
     to within 1.5 periods."""
     t = np.asarray(t_mission_s, float)
-    return [int(np.argmin(np.abs(t - tj))) for tj in np.asarray(t_jumps_s)[1:] if t.size and t[-1] >= tj - 1.5 / rate_hz]
+    return [
+        int(np.argmin(np.abs(t - tj)))
+        for tj in np.asarray(t_jumps_s)[1:]
+        if t.size and t[-1] >= tj - 1.5 / rate_hz
+    ]
 
 
 @dataclass(frozen=True)
@@ -83,7 +106,9 @@ class FlightMetrics:
     arrival_s: float  # last time in segment 1 the position error was >= eps_s
 
 
-def flight_metrics(a: TickArrays, t_jumps_s, first_dwell_s: float, eps_s: float, rate_hz: float) -> FlightMetrics:
+def flight_metrics(
+    a: TickArrays, t_jumps_s, first_dwell_s: float, eps_s: float, rate_hz: float
+) -> FlightMetrics:
     """Per-waypoint error (the tick nearest each waypoint time after the start), max/RMS
     position error after the first (predicted exact) dwell time, loop rate, misses, latency."""
     m = a.mission

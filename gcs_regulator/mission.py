@@ -83,11 +83,19 @@ class Mission:
         return float(self.times_s[-1] - self.times_s[0])
 
     def segments(self) -> list[Segment]:
-        return build_segments(self.waypoints_m, self.times_s, closed=self.closed, continuity=self.continuity, given=list(self.construction))
+        return build_segments(
+            self.waypoints_m,
+            self.times_s,
+            closed=self.closed,
+            continuity=self.continuity,
+            given=list(self.construction),
+        )
 
     def exosystem(self, segments: list[Segment] | None = None) -> HybridExosystem:
         """The hybrid exosystem (of ``segments`` when the caller already built them)."""
-        return exosystem_for(self.segments() if segments is None else segments, self.yaw_rad, self.start_yaw_rad)
+        return exosystem_for(
+            self.segments() if segments is None else segments, self.yaw_rad, self.start_yaw_rad
+        )
 
     @property
     def ground_z_m(self) -> float:
@@ -104,7 +112,13 @@ class Mission:
             start = np.array(self.start_state, float)
             start[[0, 2, 4]] += o
         cons = tuple({k: np.asarray(v, float) + o for k, v in c.items()} for c in self.construction)
-        return dataclasses.replace(self, waypoints_m=np.asarray(self.waypoints_m, float) + o, start_state=start, construction=cons, origin_m=None)
+        return dataclasses.replace(
+            self,
+            waypoints_m=np.asarray(self.waypoints_m, float) + o,
+            start_state=start,
+            construction=cons,
+            origin_m=None,
+        )
 
     def lat_lon_alt(self, k: int) -> tuple[float, float, float] | None:
         """Waypoint ``k`` as (lat deg, lon deg, m above home) for a geodetic mission, else None."""

@@ -20,9 +20,28 @@ from .mission import DesignChoice, GeoReference, Mission
 from .validate import finite_vector
 from .vehicle import Vehicle, vehicle_from_table
 
-_MISSION_KEYS = {"name", "frame", "closed", "continuity", "permissible_error_m", "yaw_rad", "start_state", "start_yaw_rad", "origin_m",
-                 "min_clearance_m", "home_lat_lon_alt", "altitude"}
-_DESIGN_KEYS = {"plant", "gain", "poles", "disturbance_m_s2", "estimator_bandwidth_rad_s", "velocity_bias_bandwidth_rad_s"}
+_MISSION_KEYS = {
+    "name",
+    "frame",
+    "closed",
+    "continuity",
+    "permissible_error_m",
+    "yaw_rad",
+    "start_state",
+    "start_yaw_rad",
+    "origin_m",
+    "min_clearance_m",
+    "home_lat_lon_alt",
+    "altitude",
+}
+_DESIGN_KEYS = {
+    "plant",
+    "gain",
+    "poles",
+    "disturbance_m_s2",
+    "estimator_bandwidth_rad_s",
+    "velocity_bias_bandwidth_rad_s",
+}
 _TOP = {"mission", "design", "vehicle", "waypoints", "segments"}
 
 
@@ -73,7 +92,9 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
     continuity = m.get("continuity", "c1")
     if continuity not in ("c1", "c2"):
         raise InputError(f"{source}: [mission] continuity: must be 'c1' or 'c2', got {continuity!r}")
-    eps = _number(m.get("permissible_error_m", 0.01), f"{source}: [mission] permissible_error_m", positive=True)
+    eps = _number(
+        m.get("permissible_error_m", 0.01), f"{source}: [mission] permissible_error_m", positive=True
+    )
     yaw = _number(m.get("yaw_rad", 0.0), f"{source}: [mission] yaw_rad")
     start_yaw = None
     if "start_yaw_rad" in m:
@@ -95,11 +116,15 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         check_lat_lon(home[0], home[1], f"{source}: [mission] home_lat_lon_alt")
     altitude = m.get("altitude", "relative")
     if altitude not in ("relative", "amsl"):
-        raise InputError(f"{source}: [mission] altitude: must be 'relative' (to home) or 'amsl', got {altitude!r}")
+        raise InputError(
+            f"{source}: [mission] altitude: must be 'relative' (to home) or 'amsl', got {altitude!r}"
+        )
 
     wps = data.get("waypoints")
     if not isinstance(wps, list) or len(wps) < 2:
-        raise InputError(f"{source}: [[waypoints]]: a mission needs at least 2 waypoints, got {0 if not isinstance(wps, list) else len(wps)}")
+        raise InputError(
+            f"{source}: [[waypoints]]: a mission needs at least 2 waypoints, got {0 if not isinstance(wps, list) else len(wps)}"
+        )
     pos, times = [], []
     for i, wp in enumerate(wps, start=1):
         where = f"{source}: waypoints[{i}]"
@@ -107,32 +132,46 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
             raise InputError(f"{where}: must be a table")
         _unknown(wp, {"position_m", "lat_lon_alt", "time_s"}, where)
         if ("position_m" in wp) == ("lat_lon_alt" in wp):
-            raise InputError(f"{where}: give one of position_m (m from home) and lat_lon_alt ([lat_deg, lon_deg, alt_m])")
+            raise InputError(
+                f"{where}: give one of position_m (m from home) and lat_lon_alt ([lat_deg, lon_deg, alt_m])"
+            )
         if "time_s" not in wp:
             raise InputError(f"{where}: missing time_s")
         if "lat_lon_alt" in wp:
             if home is None:
-                raise InputError(f"{where}.lat_lon_alt: needs [mission] home_lat_lon_alt = [lat_deg, lon_deg, alt_m AMSL], the frame's origin")
+                raise InputError(
+                    f"{where}.lat_lon_alt: needs [mission] home_lat_lon_alt = [lat_deg, lon_deg, alt_m AMSL], the frame's origin"
+                )
             lat, lon, alt = finite_vector(wp["lat_lon_alt"], 3, f"{where}.lat_lon_alt")
             check_lat_lon(lat, lon, f"{where}.lat_lon_alt")
-            pos.append(geodetic_position(lat, lon, alt - home[2] if altitude == "amsl" else alt, home, f"{where}.lat_lon_alt"))
+            pos.append(
+                geodetic_position(
+                    lat, lon, alt - home[2] if altitude == "amsl" else alt, home, f"{where}.lat_lon_alt"
+                )
+            )
         else:
             p = finite_vector(wp["position_m"], 3, f"{where}.position_m")
             pos.append(ned_to_nwu(p) if frame == "ned" else np.array(p))
         times.append(_number(wp["time_s"], f"{where}.time_s"))
     for i in range(1, len(times)):
         if times[i] <= times[i - 1]:
-            raise InputError(f"{source}: waypoints[{i + 1}].time_s: times must be strictly increasing ({times[i]:g} <= {times[i - 1]:g})")
+            raise InputError(
+                f"{source}: waypoints[{i + 1}].time_s: times must be strictly increasing ({times[i]:g} <= {times[i - 1]:g})"
+            )
     pos = np.array(pos, float)
     if closed and not np.allclose(pos[-1], pos[0], atol=1e-9):
-        raise InputError(f"{source}: waypoints[{len(pos)}].position_m: a closed mission must end at its first waypoint {pos[0].tolist()}")
+        raise InputError(
+            f"{source}: waypoints[{len(pos)}].position_m: a closed mission must end at its first waypoint {pos[0].tolist()}"
+        )
 
     segs = data.get("segments", [])
     if not isinstance(segs, list):
         raise InputError(f"{source}: [[segments]] must be an array of tables")
     n = len(pos) - 1
     if segs and continuity == "c2":
-        raise InputError(f"{source}: segments[1]: construction points are not allowed with continuity = 'c2' (the spline sets them)")
+        raise InputError(
+            f"{source}: segments[1]: construction points are not allowed with continuity = 'c2' (the spline sets them)"
+        )
     if len(segs) > n:
         raise InputError(f"{source}: segments[{n + 1}]: the mission has only {n} segments")
     construction = []
@@ -149,12 +188,18 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         construction.append(c)
     if continuity == "c1":
         if not construction or "p1_m" not in construction[0] or "p2_m" not in construction[0]:
-            raise InputError(f"{source}: segments[1]: continuity 'c1' needs p1_m and p2_m for the first segment")
+            raise InputError(
+                f"{source}: segments[1]: continuity 'c1' needs p1_m and p2_m for the first segment"
+            )
         for j in range(1, n - 1):
             if j >= len(construction) or "p2_m" not in construction[j]:
-                raise InputError(f"{source}: segments[{j + 1}]: continuity 'c1' needs p2_m for an intermediate segment")
+                raise InputError(
+                    f"{source}: segments[{j + 1}]: continuity 'c1' needs p2_m for an intermediate segment"
+                )
         if closed and n > 1 and len(construction) >= n and "p2_m" in construction[n - 1]:
-            raise InputError(f"{source}: segments[{n}].p2_m: a closed c1 path sets its last p2 by closure; remove it")
+            raise InputError(
+                f"{source}: segments[{n}].p2_m: a closed c1 path sets its last p2 by closure; remove it"
+            )
 
     d = data.get("design", {})
     if not isinstance(d, dict):
@@ -180,12 +225,21 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
             raise InputError(f"{source}: [design] disturbance_m_s2: bounds must be >= 0, got {list(box)}")
     bandwidth = DEFAULT_BANDWIDTH_RAD_S
     if "estimator_bandwidth_rad_s" in d:
-        bandwidth = tuple(finite_vector(d["estimator_bandwidth_rad_s"], 3, f"{source}: [design] estimator_bandwidth_rad_s"))
+        bandwidth = tuple(
+            finite_vector(d["estimator_bandwidth_rad_s"], 3, f"{source}: [design] estimator_bandwidth_rad_s")
+        )
         if any(v <= 0 for v in bandwidth):
-            raise InputError(f"{source}: [design] estimator_bandwidth_rad_s: must be > 0, got {list(bandwidth)}")
-    bias_bandwidth = _number(d.get("velocity_bias_bandwidth_rad_s", DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S),
-                             f"{source}: [design] velocity_bias_bandwidth_rad_s", positive=True)
-    vehicle = vehicle_from_table(data.get("vehicle", {}), where=f"{source}: [vehicle]", base=vehicle)  # the mission's keys win
+            raise InputError(
+                f"{source}: [design] estimator_bandwidth_rad_s: must be > 0, got {list(bandwidth)}"
+            )
+    bias_bandwidth = _number(
+        d.get("velocity_bias_bandwidth_rad_s", DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S),
+        f"{source}: [design] velocity_bias_bandwidth_rad_s",
+        positive=True,
+    )
+    vehicle = vehicle_from_table(
+        data.get("vehicle", {}), where=f"{source}: [vehicle]", base=vehicle
+    )  # the mission's keys win
     return Mission(
         name=name,
         waypoints_m=pos,
@@ -240,28 +294,49 @@ def mission_to_toml(mission: Mission, comments: list[str] = (), explicit_constru
     points must stay exactly where they are).
     """
     lines = [f"# {c}" for c in comments]
-    lines += ["[mission]", f"name = {_fmt(mission.name)}", 'frame = "nwu"', f"closed = {_fmt(mission.closed)}",
-              f"continuity = {_fmt(mission.continuity)}", f"permissible_error_m = {_fmt(mission.permissible_error_m)}",
-              f"yaw_rad = {_fmt(mission.yaw_rad)}"]
+    lines += [
+        "[mission]",
+        f"name = {_fmt(mission.name)}",
+        'frame = "nwu"',
+        f"closed = {_fmt(mission.closed)}",
+        f"continuity = {_fmt(mission.continuity)}",
+        f"permissible_error_m = {_fmt(mission.permissible_error_m)}",
+        f"yaw_rad = {_fmt(mission.yaw_rad)}",
+    ]
     if mission.start_state is not None:
         lines.append(f"start_state = {_fmt(list(map(float, mission.start_state)))}")
     if mission.origin_m is not None:
-        lines.append(f"origin_m = {_fmt(list(map(float, mission.origin_m)))}  # the mission frame's origin in the vehicle's local frame")
+        lines.append(
+            f"origin_m = {_fmt(list(map(float, mission.origin_m)))}  # the mission frame's origin in the vehicle's local frame"
+        )
     lines.append(f"min_clearance_m = {_fmt(float(mission.min_clearance_m))}")
     if mission.start_yaw_rad is not None:
-        lines.append(f"start_yaw_rad = {_fmt(float(mission.start_yaw_rad))}  # segment 1 turns from this yaw to yaw_rad")
+        lines.append(
+            f"start_yaw_rad = {_fmt(float(mission.start_yaw_rad))}  # segment 1 turns from this yaw to yaw_rad"
+        )
     lines += ["", "[design]", f"plant = {_fmt(mission.design.plant)}", f"gain = {_fmt(mission.design.gain)}"]
     if mission.design.poles is not None:
         lines.append(f"poles = {_fmt(list(mission.design.poles))}")
     lines.append(f"disturbance_m_s2 = {_fmt(list(mission.design.disturbance_m_s2))}")
     lines.append(f"estimator_bandwidth_rad_s = {_fmt(list(mission.design.estimator_bandwidth_rad_s))}")
-    lines.append(f"velocity_bias_bandwidth_rad_s = {_fmt(float(mission.design.velocity_bias_bandwidth_rad_s))}")
+    lines.append(
+        f"velocity_bias_bandwidth_rad_s = {_fmt(float(mission.design.velocity_bias_bandwidth_rad_s))}"
+    )
     default = Vehicle()
-    changed = [(f.name, getattr(mission.vehicle, f.name)) for f in fields(Vehicle) if getattr(mission.vehicle, f.name) != getattr(default, f.name)]
+    changed = [
+        (f.name, getattr(mission.vehicle, f.name))
+        for f in fields(Vehicle)
+        if getattr(mission.vehicle, f.name) != getattr(default, f.name)
+    ]
     if changed:
         lines += ["", "[vehicle]"] + [f"{k} = {_fmt(v)}" for k, v in changed]
     for p, t in zip(mission.waypoints_m, mission.times_s):
-        lines += ["", "[[waypoints]]", f"position_m = {_fmt(list(map(float, p)))}", f"time_s = {_fmt(float(t))}"]
+        lines += [
+            "",
+            "[[waypoints]]",
+            f"position_m = {_fmt(list(map(float, p)))}",
+            f"time_s = {_fmt(float(t))}",
+        ]
     if mission.continuity == "c1":
         if explicit_construction:
             segs = mission.segments()

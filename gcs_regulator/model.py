@@ -88,9 +88,7 @@ def unmix(thrust, tau_x, tau_y, tau_z, p):
     c2 = np.minimum(np.maximum(s2.real, 0.0), lim2)
     c3 = np.minimum(np.maximum(s3.real, 0.0), lim2)
     c4 = np.minimum(np.maximum(s4.real, 0.0), lim2)
-    saturated = (
-        (c1 != s1.real) * 1 + (c2 != s2.real) * 1 + (c3 != s3.real) * 1 + (c4 != s4.real) * 1
-    )
+    saturated = (c1 != s1.real) * 1 + (c2 != s2.real) * 1 + (c3 != s3.real) * 1 + (c4 != s4.real) * 1
     # shift the real part only, so the complex-step derivative of an inactive clip is exact
     s1 = s1 - (s1.real - c1)
     s2 = s2 - (s2.real - c2)
@@ -105,7 +103,11 @@ def quadratic_drag(x, p):
     |v| is written √(v²) so that the complex step differentiates it (its derivative is 0 at
     hover: the linearisation never sees this drag)."""
     q = p[_DQ] / p[_M]
-    return -q * np.sqrt(x[1] * x[1]) * x[1], -q * np.sqrt(x[3] * x[3]) * x[3], -q * np.sqrt(x[5] * x[5]) * x[5]
+    return (
+        -q * np.sqrt(x[1] * x[1]) * x[1],
+        -q * np.sqrt(x[3] * x[3]) * x[3],
+        -q * np.sqrt(x[5] * x[5]) * x[5],
+    )
 
 
 def quadratic_drag_rates(c_per_kg, v, a, j):
@@ -224,6 +226,7 @@ def tilt_angle(x):
 
 
 # ---- array-friendly public wrappers (batch on the *last* axis is the user convention) ----
+
 
 def _state_first(a, n: int, name: str) -> np.ndarray:
     a = np.asarray(a)

@@ -47,7 +47,9 @@ class Plant:
         """Nonlinear ẋ for ``x`` (..., 12), ``u`` (..., 4)."""
         xs = np.moveaxis(np.asarray(x), -1, 0)
         us = np.moveaxis(np.asarray(u), -1, 0)
-        out = np.empty(np.broadcast_shapes(xs.shape, (12,) + us.shape[1:]), dtype=np.result_type(xs, us, float))
+        out = np.empty(
+            np.broadcast_shapes(xs.shape, (12,) + us.shape[1:]), dtype=np.result_type(xs, us, float)
+        )
         self.rhs(xs, us, self.vehicle.as_array(), out)
         return np.moveaxis(out, 0, -1)
 

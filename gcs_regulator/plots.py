@@ -19,12 +19,29 @@ def path_axes(ax, segments, flown=None, planned_label="planned path"):
     for seg in segments:
         t = np.linspace(seg.t_start_s, seg.t_end_s, 100)
         p = seg.position(t)
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], color="tab:blue", lw=1.5, label=planned_label if seg.index == 1 else None)
+        ax.plot(
+            p[:, 0],
+            p[:, 1],
+            p[:, 2],
+            color="tab:blue",
+            lw=1.5,
+            label=planned_label if seg.index == 1 else None,
+        )
         cp = seg.control_points_m
         ax.plot(cp[:, 0], cp[:, 1], cp[:, 2], ":", color="gray", lw=0.8)
-        ax.scatter(cp[1:3, 0], cp[1:3, 1], cp[1:3, 2], marker="x", color="gray", s=20, label="construction points" if seg.index == 1 else None)
+        ax.scatter(
+            cp[1:3, 0],
+            cp[1:3, 1],
+            cp[1:3, 2],
+            marker="x",
+            color="gray",
+            s=20,
+            label="construction points" if seg.index == 1 else None,
+        )
     wp = np.array([s.control_points_m[0] for s in segments] + [segments[-1].control_points_m[3]])
-    ax.scatter(wp[:, 0], wp[:, 1], wp[:, 2], color="tab:red", s=40, depthshade=False, label="mandatory waypoints")
+    ax.scatter(
+        wp[:, 0], wp[:, 1], wp[:, 2], color="tab:red", s=40, depthshade=False, label="mandatory waypoints"
+    )
     for i, p in enumerate(wp[:-1] if np.allclose(wp[0], wp[-1]) else wp, start=1):
         ax.text(p[0], p[1], p[2], f" P{i}", fontsize=8)
     if flown is not None:
@@ -109,7 +126,9 @@ def check_figure(report, path: str) -> None:
         ax2.text(s.t_start_s, eps * 3, f" j={s.index}\n {'PASS' if s.feasible else 'FAIL'}", fontsize=7)
     ax2.set_xlabel("t (s)")
     ax2.set_ylabel("output error norm (m)")
-    ax2.set_title(f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.3f}; green: exact dwell")
+    ax2.set_title(
+        f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.3f}; green: exact dwell"
+    )
     ax2.legend(fontsize=8)
     ax2.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
@@ -129,10 +148,22 @@ def reproduction_figures(mission, report, lin, non, prefix: str) -> None:
     fig.savefig(f"{prefix}_fig3_path.png", dpi=100)
     plt.close(fig)
 
-    _save(tracking_figure(non.t_s, non.x, non.w, non.jump_times_s, "Fig. 4–6: tracking per axis", "quadrotor (nonlinear)"), f"{prefix}_fig4_6_tracking.png")
+    _save(
+        tracking_figure(
+            non.t_s, non.x, non.w, non.jump_times_s, "Fig. 4–6: tracking per axis", "quadrotor (nonlinear)"
+        ),
+        f"{prefix}_fig4_6_tracking.png",
+    )
 
-    _save(error_figure([(lin.t_s, lin.error_norm, "linear"), (non.t_s, non.error_norm, "nonlinear")], mission.permissible_error_m,
-                       non.jump_times_s, "Fig. 7: tracking error, linear vs nonlinear"), f"{prefix}_fig7_error.png")
+    _save(
+        error_figure(
+            [(lin.t_s, lin.error_norm, "linear"), (non.t_s, non.error_norm, "nonlinear")],
+            mission.permissible_error_m,
+            non.jump_times_s,
+            "Fig. 7: tracking error, linear vs nonlinear",
+        ),
+        f"{prefix}_fig7_error.png",
+    )
     _save(timer_figure(non.t_s, non.tau, "Fig. 8: timer tau (eq. (26), (28))"), f"{prefix}_fig8_timer.png")
 
 
@@ -162,14 +193,35 @@ def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) 
     ax.set_title(f"{mission.name}: flown vs planned")
     save(fig, "path3d.png")
 
-    files.append(_save(tracking_figure(t, x, w, tj, "per-axis tracking (as the paper's Fig. 4-6)", "flown"), os.path.join(out_dir, "tracking.png")))
+    files.append(
+        _save(
+            tracking_figure(t, x, w, tj, "per-axis tracking (as the paper's Fig. 4-6)", "flown"),
+            os.path.join(out_dir, "tracking.png"),
+        )
+    )
 
     series = [(t, err, "flown ||position error||")]
     if reanalysis is not None:
-        series.append((reanalysis["t"], reanalysis["simulated"], f"simulated ({reanalysis['design']['plant']}/{reanalysis['design']['gain']})"))
-    files.append(_save(error_figure(series, eps_s, tj, "tracking error (as Fig. 7); jumps marked", "mission time (s)"), os.path.join(out_dir, "error.png")))
+        series.append(
+            (
+                reanalysis["t"],
+                reanalysis["simulated"],
+                f"simulated ({reanalysis['design']['plant']}/{reanalysis['design']['gain']})",
+            )
+        )
+    files.append(
+        _save(
+            error_figure(series, eps_s, tj, "tracking error (as Fig. 7); jumps marked", "mission time (s)"),
+            os.path.join(out_dir, "error.png"),
+        )
+    )
 
-    files.append(_save(timer_figure(t, [k["tau"] for k in mt], "timer tau (as Fig. 8)"), os.path.join(out_dir, "timer.png")))
+    files.append(
+        _save(
+            timer_figure(t, [k["tau"] for k in mt], "timer tau (as Fig. 8)"),
+            os.path.join(out_dir, "timer.png"),
+        )
+    )
 
     fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     axs[0].plot(t, u[:, 0], lw=1)
@@ -228,7 +280,14 @@ def sweep_figures(records: list, out_dir: str, title: str) -> list[str]:
     plt = _plt()
     os.makedirs(out_dir, exist_ok=True)
     ok = np.array([r["metrics"]["success"] for r in records])
-    err = np.array([r["metrics"]["max_waypoint_error_m"] if r["metrics"]["max_waypoint_error_m"] is not None else np.nan for r in records])
+    err = np.array(
+        [
+            r["metrics"]["max_waypoint_error_m"]
+            if r["metrics"]["max_waypoint_error_m"] is not None
+            else np.nan
+            for r in records
+        ]
+    )
     fig, axes = plt.subplots(2, len(PARAMETERS), figsize=(2.6 * len(PARAMETERS), 5.2), squeeze=False)
     for k, name in enumerate(PARAMETERS):
         v = np.array([r["parameters"][name] for r in records])

@@ -43,9 +43,9 @@ class LoopPredictor:
         self.steps = max(1, int(round(delay_s / step_s)))
         self.h = self.delay_s / self.steps
         M = np.zeros((n + m + 3, n + m + 3))
-        M[:n, :n], M[:n, n:n + m], M[:n, n + m:] = A, B, E
+        M[:n, :n], M[:n, n : n + m], M[:n, n + m :] = A, B, E
         F = sla.expm(M * self.h)
-        phi, gam, gam_e = F[:n, :n], F[:n, n:n + m], F[:n, n + m:]
+        phi, gam, gam_e = F[:n, :n], F[:n, n : n + m], F[:n, n + m :]
         powers = [np.eye(n)]
         for _ in range(self.steps):
             powers.append(phi @ powers[-1])
@@ -54,7 +54,9 @@ class LoopPredictor:
         self.input_weights = np.stack([powers[self.steps - 1 - k] @ gam for k in range(self.steps)])
         self.disturbance_weight = sum(powers[j] @ gam_e for j in range(self.steps))
         self.u_trim = np.asarray(u_trim, float)
-        self._act_s = np.full(HISTORY, -np.inf)  # when each input starts acting (ring, ascending by insertion)
+        self._act_s = np.full(
+            HISTORY, -np.inf
+        )  # when each input starts acting (ring, ascending by insertion)
         self._v = np.zeros((HISTORY, m))  # its deviation from the trim
         self._count = 0
 

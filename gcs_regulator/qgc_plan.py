@@ -37,7 +37,13 @@ from .mission import GeoReference, Mission
 from .vehicle import Vehicle
 
 CMD_WAYPOINT, CMD_RTL, CMD_LAND, CMD_TAKEOFF, CMD_CHANGE_SPEED = 16, 20, 21, 22, 178
-CMD_NAMES = {16: "NAV_WAYPOINT", 20: "NAV_RETURN_TO_LAUNCH", 21: "NAV_LAND", 22: "NAV_TAKEOFF", 178: "DO_CHANGE_SPEED"}
+CMD_NAMES = {
+    16: "NAV_WAYPOINT",
+    20: "NAV_RETURN_TO_LAUNCH",
+    21: "NAV_LAND",
+    22: "NAV_TAKEOFF",
+    178: "DO_CHANGE_SPEED",
+}
 FRAME_AMSL = (0, 5)  # MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT
 FRAME_RELATIVE = (3, 6)  # MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT)
 FRAME_MISSION = 2  # MAV_FRAME_MISSION: commands without a position (DO_CHANGE_SPEED)
@@ -75,9 +81,9 @@ def read_plan(path: str) -> dict:
         raise InputError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         got = doc.get("fileType") if isinstance(doc, dict) else type(doc).__name__
-        raise InputError(f"{path}: fileType: not a QGroundControl plan (expected \"Plan\", got {got!r})")
+        raise InputError(f'{path}: fileType: not a QGroundControl plan (expected "Plan", got {got!r})')
     if not isinstance(doc.get("mission"), dict):
-        raise InputError(f"{path}: mission: missing (a .plan keeps its items under \"mission\")")
+        raise InputError(f'{path}: mission: missing (a .plan keeps its items under "mission")')
     return doc
 
 
@@ -87,7 +93,9 @@ def _num(v, where: str) -> float:
     return float(v)
 
 
-def plan_items(doc: dict, source: str) -> tuple[list[tuple[int, PlanItem | None, str]], tuple[float, float, float]]:
+def plan_items(
+    doc: dict, source: str
+) -> tuple[list[tuple[int, PlanItem | None, str]], tuple[float, float, float]]:
     """The plan's items as (index, item or None for an unflyable one, its description) and its home."""
     m = doc["mission"]
     home = m.get("plannedHomePosition")
@@ -120,7 +128,20 @@ def plan_items(doc: dict, source: str) -> tuple[list[tuple[int, PlanItem | None,
         p = params
         if cmd == CMD_CHANGE_SPEED:
             speed = _num(p[1], f"{where}.params[1] (speed, m/s)")
-            out.append((i, PlanItem(cmd, FRAME_MISSION, (_num(p[0] or 0, f"{where}.params[0]"), speed, 0.0, 0.0), 0.0, 0.0, 0.0), CMD_NAMES[cmd]))
+            out.append(
+                (
+                    i,
+                    PlanItem(
+                        cmd,
+                        FRAME_MISSION,
+                        (_num(p[0] or 0, f"{where}.params[0]"), speed, 0.0, 0.0),
+                        0.0,
+                        0.0,
+                        0.0,
+                    ),
+                    CMD_NAMES[cmd],
+                )
+            )
             continue
         if cmd == CMD_RTL:  # no position: home's
             out.append((i, PlanItem(cmd, FRAME_MISSION, (0.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0), CMD_NAMES[cmd]))
@@ -130,15 +151,41 @@ def plan_items(doc: dict, source: str) -> tuple[list[tuple[int, PlanItem | None,
             continue
         lat, lon, alt = (_num(p[k], f"{where}.params[{k}]") for k in (4, 5, 6))
         hold = _num(p[0] or 0.0, f"{where}.params[0]")
-        out.append((i, PlanItem(cmd, frame, (hold, _num(p[1] or 0, f"{where}.params[1]"), _num(p[2] or 0, f"{where}.params[2]"),
-                                             0.0 if p[3] is None else _num(p[3], f"{where}.params[3]")), lat, lon, alt,
-                                int(it.get("autoContinue", True))), CMD_NAMES[cmd]))
+        out.append(
+            (
+                i,
+                PlanItem(
+                    cmd,
+                    frame,
+                    (
+                        hold,
+                        _num(p[1] or 0, f"{where}.params[1]"),
+                        _num(p[2] or 0, f"{where}.params[2]"),
+                        0.0 if p[3] is None else _num(p[3], f"{where}.params[3]"),
+                    ),
+                    lat,
+                    lon,
+                    alt,
+                    int(it.get("autoContinue", True)),
+                ),
+                CMD_NAMES[cmd],
+            )
+        )
     return out, home
 
 
-def mission_from_items(items: list[tuple[int, PlanItem | None, str]], home: tuple[float, float, float], source: str, speed_m_s: float,
-                       skip_unsupported: bool = False, warn=None, vehicle: Vehicle | None = None, name: str = "plan",
-                       kind: str = "qgc-plan", document: str = "") -> Mission:
+def mission_from_items(
+    items: list[tuple[int, PlanItem | None, str]],
+    home: tuple[float, float, float],
+    source: str,
+    speed_m_s: float,
+    skip_unsupported: bool = False,
+    warn=None,
+    vehicle: Vehicle | None = None,
+    name: str = "plan",
+    kind: str = "qgc-plan",
+    document: str = "",
+) -> Mission:
     """Mission items → a c2 mission in metres from ``home`` (see the module's table)."""
     bad = [(i, d) for i, it, d in items if it is None]
     if bad:
@@ -170,7 +217,9 @@ def mission_from_items(items: list[tuple[int, PlanItem | None, str]], home: tupl
 
     def position(it: PlanItem, where: str) -> np.ndarray:
         h = it.alt_m - home[2] if it.frame in FRAME_AMSL else it.alt_m
-        if it.lat_deg == 0.0 and it.lon_deg == 0.0:  # a take-off or landing "here": above home, or the waypoint before
+        if (
+            it.lat_deg == 0.0 and it.lon_deg == 0.0
+        ):  # a take-off or landing "here": above home, or the waypoint before
             return np.array([*(pts[-1][:2] if pts else (0.0, 0.0)), h])
         return geodetic_position(it.lat_deg, it.lon_deg, h, home, where, MAX_RANGE_M)
 
@@ -202,10 +251,22 @@ def mission_from_items(items: list[tuple[int, PlanItem | None, str]], home: tupl
             add(np.array([p[0], p[1], pts[-1][2]]), i)
             land = True
     if len(pts) < 2:
-        raise InputError(f"{source}: mission.items: a mission needs at least 2 waypoints to fly between, got {len(pts)}")
-    geo = GeoReference(home_lat_lon_alt=home, kind=kind, item_of_waypoint=tuple(origin_item), document=document)
-    mission = Mission(name=name, waypoints_m=np.array(pts), times_s=np.array(times), continuity="c2", geo=geo, land_at_end=land,
-                      source=source, vehicle=vehicle if vehicle is not None else Vehicle())
+        raise InputError(
+            f"{source}: mission.items: a mission needs at least 2 waypoints to fly between, got {len(pts)}"
+        )
+    geo = GeoReference(
+        home_lat_lon_alt=home, kind=kind, item_of_waypoint=tuple(origin_item), document=document
+    )
+    mission = Mission(
+        name=name,
+        waypoints_m=np.array(pts),
+        times_s=np.array(times),
+        continuity="c2",
+        geo=geo,
+        land_at_end=land,
+        source=source,
+        vehicle=vehicle if vehicle is not None else Vehicle(),
+    )
     try:
         mission.segments()
     except InputError as exc:
@@ -227,19 +288,40 @@ def plan_speed(doc: dict, source: str, override: float | None) -> float:
     return DEFAULT_SPEED_M_S
 
 
-def load_plan(path: str, vehicle: Vehicle | None = None, speed_m_s: float | None = None, skip_unsupported: bool = False, warn=None) -> Mission:
+def load_plan(
+    path: str,
+    vehicle: Vehicle | None = None,
+    speed_m_s: float | None = None,
+    skip_unsupported: bool = False,
+    warn=None,
+) -> Mission:
     """Read a QGroundControl ``.plan`` as a mission (metres from its planned home)."""
     doc = read_plan(path)
     items, home = plan_items(doc, path)
     name = os.path.splitext(os.path.basename(path))[0] or "plan"
-    return mission_from_items(items, home, path, plan_speed(doc, path, speed_m_s), skip_unsupported, warn, vehicle, name,
-                              document=json.dumps(doc))
+    return mission_from_items(
+        items,
+        home,
+        path,
+        plan_speed(doc, path, speed_m_s),
+        skip_unsupported,
+        warn,
+        vehicle,
+        name,
+        document=json.dumps(doc),
+    )
 
 
 def speed_item(speed_m_s: float, seq_hint: int) -> dict:
     """A DO_CHANGE_SPEED SimpleItem (ground speed) as QGroundControl writes one."""
-    return {"type": "SimpleItem", "command": CMD_CHANGE_SPEED, "frame": FRAME_MISSION, "autoContinue": True, "doJumpId": seq_hint,
-            "params": [1, float(speed_m_s), -1, 0, 0, 0, 0]}
+    return {
+        "type": "SimpleItem",
+        "command": CMD_CHANGE_SPEED,
+        "frame": FRAME_MISSION,
+        "autoContinue": True,
+        "doJumpId": seq_hint,
+        "params": [1, float(speed_m_s), -1, 0, 0, 0, 0],
+    }
 
 
 def plan_document(mission: Mission) -> dict:
@@ -251,8 +333,10 @@ def plan_document(mission: Mission) -> dict:
     if geo is None or geo.kind != "qgc-plan" or not geo.document:
         raise InputError(f"{mission.source}: a .plan can be written only for a mission read from a .plan")
     if len(geo.item_of_waypoint) != len(mission.waypoints_m):
-        raise InputError(f"{mission.source}: the mission no longer matches its plan's items (a lead-in adds a waypoint no item holds); "
-                         "write a .toml instead")
+        raise InputError(
+            f"{mission.source}: the mission no longer matches its plan's items (a lead-in adds a waypoint no item holds); "
+            "write a .toml instead"
+        )
     doc = json.loads(geo.document)
     old = doc["mission"]["items"]
     hold: dict[int, float] = {}
@@ -299,10 +383,17 @@ def with_home(mission: Mission, vehicle_home_lat_lon_alt, home_local_nwu, max_di
         return mission
     d = horizontal_distance_m(vehicle_home_lat_lon_alt, geo.home_lat_lon_alt)
     if d > max_distance_m:
-        raise InputError(f"{mission.source}: the plan's home ({geo.home_lat_lon_alt[0]:.7f}, {geo.home_lat_lon_alt[1]:.7f}) is {d:.0f} m from "
-                         f"the vehicle's home ({vehicle_home_lat_lon_alt[0]:.7f}, {vehicle_home_lat_lon_alt[1]:.7f}): beyond "
-                         f"--max-home-distance {max_distance_m:g} m")
-    off = geodetic_to_nwu(geo.home_lat_lon_alt[0], geo.home_lat_lon_alt[1], vehicle_home_lat_lon_alt[2], vehicle_home_lat_lon_alt)
+        raise InputError(
+            f"{mission.source}: the plan's home ({geo.home_lat_lon_alt[0]:.7f}, {geo.home_lat_lon_alt[1]:.7f}) is {d:.0f} m from "
+            f"the vehicle's home ({vehicle_home_lat_lon_alt[0]:.7f}, {vehicle_home_lat_lon_alt[1]:.7f}): beyond "
+            f"--max-home-distance {max_distance_m:g} m"
+        )
+    off = geodetic_to_nwu(
+        geo.home_lat_lon_alt[0],
+        geo.home_lat_lon_alt[1],
+        vehicle_home_lat_lon_alt[2],
+        vehicle_home_lat_lon_alt,
+    )
     origin = np.asarray(home_local_nwu, float) + np.array([off[0], off[1], 0.0])
     return replace(mission, origin_m=origin)
 
@@ -329,7 +420,9 @@ def simple_items(doc: dict, source: str) -> list[PlanItem]:
     for i, it in enumerate(doc["mission"].get("items") or []):
         if not isinstance(it, dict) or it.get("type") != "SimpleItem":
             kind = it.get("complexItemType", it.get("type")) if isinstance(it, dict) else type(it).__name__
-            raise InputError(f"{source}: mission.items[{i}]: a {kind} item: only SimpleItems can be uploaded (QGroundControl expands complex items)")
+            raise InputError(
+                f"{source}: mission.items[{i}]: a {kind} item: only SimpleItems can be uploaded (QGroundControl expands complex items)"
+            )
         p = it.get("params")
         if not isinstance(p, list) or len(p) != 7:
             raise InputError(f"{source}: mission.items[{i}].params: must be 7 numbers, got {p!r}")
@@ -338,28 +431,66 @@ def simple_items(doc: dict, source: str) -> list[PlanItem]:
             if v is None:
                 v = float("nan")  # QGroundControl's null: MAVLink's NaN, "unchanged"
             if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise InputError(f"{source}: mission.items[{i}].params[{k}]: must be a number or null, got {v!r}")
+                raise InputError(
+                    f"{source}: mission.items[{i}].params[{k}]: must be a number or null, got {v!r}"
+                )
             vals.append(float(v))
         for k in (4, 5):
             if not math.isfinite(vals[k]):
                 vals[k] = 0.0
         if not all(math.isfinite(v) for v in vals[4:]):
-            raise InputError(f"{source}: mission.items[{i}].params[4..6]: coordinates must be finite, got {p[4:]!r}")
-        out.append(PlanItem(int(it.get("command", 0)), int(it.get("frame", 3)), tuple(vals[:4]), vals[4], vals[5], vals[6],
-                            int(bool(it.get("autoContinue", True)))))
+            raise InputError(
+                f"{source}: mission.items[{i}].params[4..6]: coordinates must be finite, got {p[4:]!r}"
+            )
+        out.append(
+            PlanItem(
+                int(it.get("command", 0)),
+                int(it.get("frame", 3)),
+                tuple(vals[:4]),
+                vals[4],
+                vals[5],
+                vals[6],
+                int(bool(it.get("autoContinue", True))),
+            )
+        )
     return out
 
 
 def plan_from_items(items: list[PlanItem], home_lat_lon_alt) -> dict:
     """Mission items (e.g. downloaded from a vehicle) as a QGroundControl plan document."""
+
     def num(v):
-        return None if not math.isfinite(v) else (int(v) if float(v).is_integer() and abs(v) < 2**53 else float(v))
+        return (
+            None
+            if not math.isfinite(v)
+            else (int(v) if float(v).is_integer() and abs(v) < 2**53 else float(v))
+        )
 
     out = []
     for k, it in enumerate(items, start=1):
-        out.append({"type": "SimpleItem", "command": it.command, "frame": it.frame, "autoContinue": bool(it.autocontinue), "doJumpId": k,
-                    "params": [num(v) for v in it.params] + [it.lat_deg, it.lon_deg, it.alt_m]})
-    return {"fileType": "Plan", "groundStation": "gcs_regulator", "version": 1,
-            "geoFence": {"circles": [], "polygons": [], "version": 2}, "rallyPoints": {"points": [], "version": 2},
-            "mission": {"cruiseSpeed": 15, "firmwareType": 0, "hoverSpeed": DEFAULT_SPEED_M_S, "plannedHomePosition": [float(v) for v in home_lat_lon_alt],
-                        "vehicleType": 2, "version": 2, "items": out}}
+        out.append(
+            {
+                "type": "SimpleItem",
+                "command": it.command,
+                "frame": it.frame,
+                "autoContinue": bool(it.autocontinue),
+                "doJumpId": k,
+                "params": [num(v) for v in it.params] + [it.lat_deg, it.lon_deg, it.alt_m],
+            }
+        )
+    return {
+        "fileType": "Plan",
+        "groundStation": "gcs_regulator",
+        "version": 1,
+        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "rallyPoints": {"points": [], "version": 2},
+        "mission": {
+            "cruiseSpeed": 15,
+            "firmwareType": 0,
+            "hoverSpeed": DEFAULT_SPEED_M_S,
+            "plannedHomePosition": [float(v) for v in home_lat_lon_alt],
+            "vehicleType": 2,
+            "version": 2,
+            "items": out,
+        },
+    }

@@ -28,17 +28,28 @@ def _mm(v) -> str:
 
 def format_design(d, dm=None) -> str:
     """The design: plant, gain, α, eigenvalues of A − BK, the nonzero Π and Γ entries (and L_d)."""
-    rows = [f"design: plant {d.plant.name} (inputs {', '.join(d.plant.input_names)}), gain {d.gain}",
-            f"alpha = {d.alpha:.6f}  (slowest closed-loop eigenvalue {-d.alpha:.6f})", "eigenvalues of A - B K:"]
+    rows = [
+        f"design: plant {d.plant.name} (inputs {', '.join(d.plant.input_names)}), gain {d.gain}",
+        f"alpha = {d.alpha:.6f}  (slowest closed-loop eigenvalue {-d.alpha:.6f})",
+        "eigenvalues of A - B K:",
+    ]
     rows += [f"  {z.real:12.6f} {z.imag:+12.6f}j" for z in d.eigenvalues]
     for name, M in (("Pi", d.Pi), ("Gamma", d.Gamma)):
         rows.append(f"nonzero entries of {name} (1-based):")
         rows += [f"  {name}({i + 1},{j + 1}) = {M[i, j]: .6g}" for i, j in np.argwhere(np.abs(M) > 1e-12)]
-    rows.append(f"residuals: ||A Pi + B Gamma - Pi S|| = {d.residuals['sylvester']:.3g}, ||C Pi - Q|| = {d.residuals['output']:.3g}")
+    rows.append(
+        f"residuals: ||A Pi + B Gamma - Pi S|| = {d.residuals['sylvester']:.3g}, ||C Pi - Q|| = {d.residuals['output']:.3g}"
+    )
     if dm is not None:
-        rows.append("disturbance model (u += L_d d_hat; d = constant accelerations on x', y', z'), nonzero entries of L_d (1-based):")
-        rows += [f"  L_d({i + 1},{j + 1}) = {dm.L_d[i, j]: .6g}" for i, j in np.argwhere(np.abs(dm.L_d) > 1e-12)]
-        rows.append(f"estimator poles {', '.join(f'{p:g}' for p in dm.estimator_poles)} 1/s; residual ||A Pi_d + B Gamma_d + E|| + ||C Pi_d|| = {dm.residual:.3g}")
+        rows.append(
+            "disturbance model (u += L_d d_hat; d = constant accelerations on x', y', z'), nonzero entries of L_d (1-based):"
+        )
+        rows += [
+            f"  L_d({i + 1},{j + 1}) = {dm.L_d[i, j]: .6g}" for i, j in np.argwhere(np.abs(dm.L_d) > 1e-12)
+        ]
+        rows.append(
+            f"estimator poles {', '.join(f'{p:g}' for p in dm.estimator_poles)} 1/s; residual ||A Pi_d + B Gamma_d + E|| + ||C Pi_d|| = {dm.residual:.3g}"
+        )
     return "\n".join(rows)
 
 
@@ -46,11 +57,19 @@ def format_design(d, dm=None) -> str:
 def format_check(report) -> str:
     """The pre-flight check as a table, one row per segment, and the verdict."""
     box = ", ".join(f"{v:g}" for v in report.disturbance_m_s2)
-    model = "with the internal model of constant disturbances" if report.disturbance_model else "plain regulator (no disturbance model)"
-    rows = [f"mission {report.mission.name}: {report.mission.n_segments} segments, eps_s = {report.mission.permissible_error_m:g} m; "
-            f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.4f}; {model}, disturbance box ±[{box}] m/s²"]
-    hdr = (f"{'seg':>3} {'t_j':>7} {'|C e0|':>9} {'|e0|':>9} {'tau paper':>9} {'bound':>8} {'exact':>8} {'robust':>8} {'avail':>7} "
-           f"{'peak err':>9} {'tilt':>6}  verdict")
+    model = (
+        "with the internal model of constant disturbances"
+        if report.disturbance_model
+        else "plain regulator (no disturbance model)"
+    )
+    rows = [
+        f"mission {report.mission.name}: {report.mission.n_segments} segments, eps_s = {report.mission.permissible_error_m:g} m; "
+        f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.4f}; {model}, disturbance box ±[{box}] m/s²"
+    ]
+    hdr = (
+        f"{'seg':>3} {'t_j':>7} {'|C e0|':>9} {'|e0|':>9} {'tau paper':>9} {'bound':>8} {'exact':>8} {'robust':>8} {'avail':>7} "
+        f"{'peak err':>9} {'tilt':>6}  verdict"
+    )
     rows += [hdr, "-" * len(hdr)]
     for s in report.segments:
         rows.append(
@@ -62,39 +81,65 @@ def format_check(report) -> str:
         rows += [f"      limit: {w}" for w in s.limit_violations]
         rows += [f"      warning: {w}" for w in s.warnings]
     if report.segments and report.segments[0].initial_error_norm == 0.0:
-        rows.append("the start position is on the path: no initial output error (the largest admissible one has no direction to be measured along)")
+        rows.append(
+            "the start position is on the path: no initial output error (the largest admissible one has no direction to be measured along)"
+        )
     else:
-        rows.append(f"largest first-segment initial error along this start direction: paper formula {_num(report.max_initial_error_paper_m, '.4g', 'unbounded')} m, "
-                    f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m")
-    rows.append("tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s; "
-                "robust: the exact time for the worst constant disturbance in the box (the verdict)")
+        rows.append(
+            f"largest first-segment initial error along this start direction: paper formula {_num(report.max_initial_error_paper_m, '.4g', 'unbounded')} m, "
+            f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m"
+        )
+    rows.append(
+        "tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s; "
+        "robust: the exact time for the worst constant disturbance in the box (the verdict)"
+    )
     delay = report.mission.vehicle.loop_delay_s
     if delay > 0:
-        rows.append(f"loop delay {delay * 1e3:.1f} ms (vehicle file): these times hold as computed when `fly` predicts over it, "
-                    "as it does by default (docs/theory.md §7c; --loop-delay-ms 0 flies without)")
+        rows.append(
+            f"loop delay {delay * 1e3:.1f} ms (vehicle file): these times hold as computed when `fly` predicts over it, "
+            "as it does by default (docs/theory.md §7c; --loop-delay-ms 0 flies without)"
+        )
     late = [s.index for s in report.segments if s.dwell_time_robust_s > s.available_s]
     low = [s for s in report.segments if not s.clear_of_ground]
     beyond = [s.index for s in report.segments if not s.within_limits]
     nl = report.nonlinear
     if nl is not None:
         wp = ", ".join(f"{e:.4g}" for e in nl["waypoint_errors_m"])
-        rows.append(f"nonlinear simulation with the limits: {'tracks' if nl['tracked'] else 'does NOT track'} — waypoint errors [{wp}] m, "
-                    f"peak tilt {math.degrees(nl['peak_tilt_rad']):.1f}°" + (", diverged" if nl["diverged"] else ""))
+        rows.append(
+            f"nonlinear simulation with the limits: {'tracks' if nl['tracked'] else 'does NOT track'} — waypoint errors [{wp}] m, "
+            f"peak tilt {math.degrees(nl['peak_tilt_rad']):.1f}°" + (", diverged" if nl["diverged"] else "")
+        )
     limits_ok = not beyond or bool(nl and nl["tracked"])
     if not late and not low and limits_ok:
-        how = " (beyond the linear limits in segment(s) " + ", ".join(map(str, beyond)) + ", confirmed by the nonlinear simulation)" if beyond else ""
-        rows.append(f"verdict: FEASIBLE — every segment reaches eps_s within its time, at least {report.mission.min_clearance_m:g} m above the ground{how}")
+        how = (
+            " (beyond the linear limits in segment(s) "
+            + ", ".join(map(str, beyond))
+            + ", confirmed by the nonlinear simulation)"
+            if beyond
+            else ""
+        )
+        rows.append(
+            f"verdict: FEASIBLE — every segment reaches eps_s within its time, at least {report.mission.min_clearance_m:g} m above the ground{how}"
+        )
     else:
         why = []
         if late:
             why.append(f"segment(s) {', '.join(map(str, late))} cannot reach eps_s in the time allowed")
         for s in low:
             h, t = min((s.min_height_m, s.min_height_t_s), (s.min_height_flown_m, s.min_height_flown_t_s))
-            why.append(f"segment {s.index} comes to {h:.2f} m above the ground at t = {t:.1f} s "
-                       + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {s.min_clearance_m:g} m)"))
+            why.append(
+                f"segment {s.index} comes to {h:.2f} m above the ground at t = {t:.1f} s "
+                + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {s.min_clearance_m:g} m)")
+            )
         if not limits_ok:
-            why.append(f"segment(s) {', '.join(map(str, beyond))} leave the vehicle's limits"
-                       + (" and the nonlinear simulation does not track" if nl else " (check --nonlinear simulates them with the limits)"))
+            why.append(
+                f"segment(s) {', '.join(map(str, beyond))} leave the vehicle's limits"
+                + (
+                    " and the nonlinear simulation does not track"
+                    if nl
+                    else " (check --nonlinear simulates them with the limits)"
+                )
+            )
         rows.append("verdict: INFEASIBLE — " + "; ".join(why))
     return "\n".join(rows)
 
@@ -106,29 +151,45 @@ def format_plan(r, source: str) -> str:
         return f"plan: INFEASIBLE — {r.reason}"
     old = list(r.durations_old_s)
     new = list(r.durations_new_s)
-    lines = [f"plan for {source}: total {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s "
-             f"({'saves' if r.total_new_s < r.total_old_s else 'costs'} {abs(r.total_old_s - r.total_new_s):.2f} s)"]
+    lines = [
+        f"plan for {source}: total {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s "
+        f"({'saves' if r.total_new_s < r.total_old_s else 'costs'} {abs(r.total_old_s - r.total_new_s):.2f} s)"
+    ]
     if r.lead_in_s is not None:
-        lines.append(f"  lead-in from the start state: {r.lead_in_s:.2f} s (first dwell {r.dwell_exact_s[0]:.3f} s)")
+        lines.append(
+            f"  lead-in from the start state: {r.lead_in_s:.2f} s (first dwell {r.dwell_exact_s[0]:.3f} s)"
+        )
         old = [None] + old
-    lines.append(f"{'seg':>4} {'old (s)':>8} {'new (s)':>8} {'exact dwell':>11} {'peak tilt':>9} {'nonlinear wp err':>16}")
+    lines.append(
+        f"{'seg':>4} {'old (s)':>8} {'new (s)':>8} {'exact dwell':>11} {'peak tilt':>9} {'nonlinear wp err':>16}"
+    )
     for j, (o, n_) in enumerate(zip(old, new)):
-        lab = "lead" if (r.lead_in_s is not None and j == 0) else str(j + (0 if r.lead_in_s is not None else 1))
+        lab = (
+            "lead" if (r.lead_in_s is not None and j == 0) else str(j + (0 if r.lead_in_s is not None else 1))
+        )
         wp = r.waypoint_errors_m[j] if j < len(r.waypoint_errors_m) else None
-        lines.append(f"{lab:>4} {_num(o, '8.2f', '-'):>8} {n_:>8.2f} {r.dwell_exact_s[j]:>11.3f} {math.degrees(r.peak_tilt_rad[j]):>8.1f}° {_num(wp, '16.4f', '-'):>16}")
-    lines.append(f"  ({r.checks} linear checks, {r.simulations} nonlinear simulations; uniform scale {r.uniform_scale:.4f})")
+        lines.append(
+            f"{lab:>4} {_num(o, '8.2f', '-'):>8} {n_:>8.2f} {r.dwell_exact_s[j]:>11.3f} {math.degrees(r.peak_tilt_rad[j]):>8.1f}° {_num(wp, '16.4f', '-'):>16}"
+        )
+    lines.append(
+        f"  ({r.checks} linear checks, {r.simulations} nonlinear simulations; uniform scale {r.uniform_scale:.4f})"
+    )
     lines += [f"  note: {n}" for n in r.notes]
     return "\n".join(lines)
 
 
 def plan_comments(r, source: str, margin: float) -> list[str]:
     """The comment block on top of a retimed mission file."""
-    c = [f"Retimed by `gcs-regulator plan` from {source}: the fastest timing of the same mandatory waypoints",
-         f"that passes the dwell-time check with a {margin:.0%} margin, the tilt and thrust limits, and the nonlinear simulation.",
-         f"Segment durations (s): {', '.join(f'{t:.3f}' for t in r.durations_old_s)} -> {', '.join(f'{t:.3f}' for t in r.durations_new_s)}",
-         f"Total {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s."]
+    c = [
+        f"Retimed by `gcs-regulator plan` from {source}: the fastest timing of the same mandatory waypoints",
+        f"that passes the dwell-time check with a {margin:.0%} margin, the tilt and thrust limits, and the nonlinear simulation.",
+        f"Segment durations (s): {', '.join(f'{t:.3f}' for t in r.durations_old_s)} -> {', '.join(f'{t:.3f}' for t in r.durations_new_s)}",
+        f"Total {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s.",
+    ]
     if r.lead_in_s is not None:
-        c.append(f"A {r.lead_in_s:.2f} s lead-in segment from the start state was prepended; all construction points are explicit (c1).")
+        c.append(
+            f"A {r.lead_in_s:.2f} s lead-in segment from the start state was prepended; all construction points are explicit (c1)."
+        )
     return c
 
 
@@ -148,18 +209,34 @@ def format_flight(s) -> str:
         f"  log: {s.log}",
     ]
     if s.started_on_ground:
-        lines.insert(2, f"  from the ground: take-off {_num(s.takeoff_s, '.2f', 'not reached')} s (arming to a steady hover), "
-                        f"lead-in {_num(s.lead_in_s, '.2f', 'none')} s")
+        lines.insert(
+            2,
+            f"  from the ground: take-off {_num(s.takeoff_s, '.2f', 'not reached')} s (arming to a steady hover), "
+            f"lead-in {_num(s.lead_in_s, '.2f', 'none')} s",
+        )
     if s.clipped_ticks:
-        lines.insert(-1, f"  {s.clipped_ticks} ticks with a setpoint clipped to the tilt limit or the thrust range")
+        lines.insert(
+            -1, f"  {s.clipped_ticks} ticks with a setpoint clipped to the tilt limit or the thrust range"
+        )
     if s.foreign_datagrams:
-        lines.insert(-1, f"  {s.foreign_datagrams} datagrams from {s.foreign_peers} other addresses ignored (the link is locked onto the vehicle)")
+        lines.insert(
+            -1,
+            f"  {s.foreign_datagrams} datagrams from {s.foreign_peers} other addresses ignored (the link is locked onto the vehicle)",
+        )
     if s.disturbance_model and s.d_hat_final_m_s2:
-        lines.insert(-1, f"  disturbance estimate at the end: [{', '.join(f'{v:+.3f}' for v in s.d_hat_final_m_s2)}] m/s² (NWU; internal model on)")
+        lines.insert(
+            -1,
+            f"  disturbance estimate at the end: [{', '.join(f'{v:+.3f}' for v in s.d_hat_final_m_s2)}] m/s² (NWU; internal model on)",
+        )
     elif s.setpoints == "position":
-        lines.insert(-1, "  setpoints: position (the autopilot's own position controller fed the exosystem's p, v, a: the baseline)")
+        lines.insert(
+            -1,
+            "  setpoints: position (the autopilot's own position controller fed the exosystem's p, v, a: the baseline)",
+        )
     elif not s.disturbance_model:
-        lines.insert(-1, "  plain regulator (--no-disturbance-model): no internal model of constant disturbances")
+        lines.insert(
+            -1, "  plain regulator (--no-disturbance-model): no internal model of constant disturbances"
+        )
     if s.log_error:
         lines.append(f"  LOG INCOMPLETE: {s.log_error}")
     return "\n".join(lines)
@@ -168,39 +245,63 @@ def format_flight(s) -> str:
 # ---------------------------------------------------------------- replay
 def format_replay(r: dict) -> str:
     """The replay summary (the dict of :func:`gcs_regulator.replay.analyse.analyse`)."""
-    lines = [f"log {r['log']}: {'complete' if r['complete'] else 'RECOVERED (cut short)'}, {r['duration_s']:.1f} s, {sum(c['messages'] for c in r['channels'].values())} messages"]
+    lines = [
+        f"log {r['log']}: {'complete' if r['complete'] else 'RECOVERED (cut short)'}, {r['duration_s']:.1f} s, {sum(c['messages'] for c in r['channels'].values())} messages"
+    ]
     if "mission" in r:
         d = r["design"]
-        lines.append(f"mission {r['mission']}; design {d.get('plant')}/{d.get('gain')}, alpha {float(d['alpha']):.4f}" if d.get("alpha") else f"mission {r['mission']}")
+        lines.append(
+            f"mission {r['mission']}; design {d.get('plant')}/{d.get('gain')}, alpha {float(d['alpha']):.4f}"
+            if d.get("alpha")
+            else f"mission {r['mission']}"
+        )
         if r.get("vehicle"):
             lines.append("vehicle " + ", ".join(f"{k} {v}" for k, v in r["vehicle"].items()))
     lines.append("channels:")
     lines += [f"  {t:45s} {c['messages']:8d}  {c['rate_hz']:8.1f} Hz" for t, c in r["channels"].items()]
     m = r.get("metrics")
     if m:
-        lines.append(f"loop: {_num(m['loop_rate_hz'], '.1f')} Hz (vehicle time), {m['ticks']} ticks, {m['deadline_misses']} deadline misses, {m['telemetry_gaps']} telemetry gaps, "
-                     f"latency p50 {_num(m['latency_p50_ms'], '.2f')} ms p99 {_num(m['latency_p99_ms'], '.2f')} ms, jitter {_num(m['jitter_ms'], '.2f')} ms")
-        lines.append(f"tracking: waypoint errors [{', '.join(f'{e:.4f}' for e in m['waypoint_errors_m'])}] m; after the first dwell time "
-                     f"max {_num(m['max_error_after_dwell_m'], '.4f')} m, RMS {_num(m['rms_error_after_dwell_m'], '.4f')} m")
+        lines.append(
+            f"loop: {_num(m['loop_rate_hz'], '.1f')} Hz (vehicle time), {m['ticks']} ticks, {m['deadline_misses']} deadline misses, {m['telemetry_gaps']} telemetry gaps, "
+            f"latency p50 {_num(m['latency_p50_ms'], '.2f')} ms p99 {_num(m['latency_p99_ms'], '.2f')} ms, jitter {_num(m['jitter_ms'], '.2f')} ms"
+        )
+        lines.append(
+            f"tracking: waypoint errors [{', '.join(f'{e:.4f}' for e in m['waypoint_errors_m'])}] m; after the first dwell time "
+            f"max {_num(m['max_error_after_dwell_m'], '.4f')} m, RMS {_num(m['rms_error_after_dwell_m'], '.4f')} m"
+        )
         vb = r.get("velocity_bias")
         if vb:
             below = f", removed below {vb['bandwidth_rad_s']:g} rad/s" if vb.get("bandwidth_rad_s") else ""
-            lines.append(f"velocity estimate less the position's rate (x, y, z): mean [{_mm(vb['mean_m_s'])}] mm/s, std [{_mm(vb['std_m_s'])}] mm/s{below}")
+            lines.append(
+                f"velocity estimate less the position's rate (x, y, z): mean [{_mm(vb['mean_m_s'])}] mm/s, std [{_mm(vb['std_m_s'])}] mm/s{below}"
+            )
         tr = r.get("truth")
         if tr:
-            lines.append(f"in the simulator's truth: waypoint errors [{', '.join(f'{e:.4f}' for e in tr['waypoint_errors_m'])}] m; after the first "
-                         f"dwell time max {_num(tr['max_error_after_dwell_m'], '.4f')} m, RMS {_num(tr['rms_error_after_dwell_m'], '.4f')} m; "
-                         f"the estimate less the truth (x, y, z): mean [{_mm(tr['estimate_less_truth_mean_m'])}] mm, std [{_mm(tr['estimate_less_truth_std_m'])}] mm")
+            lines.append(
+                f"in the simulator's truth: waypoint errors [{', '.join(f'{e:.4f}' for e in tr['waypoint_errors_m'])}] m; after the first "
+                f"dwell time max {_num(tr['max_error_after_dwell_m'], '.4f')} m, RMS {_num(tr['rms_error_after_dwell_m'], '.4f')} m; "
+                f"the estimate less the truth (x, y, z): mean [{_mm(tr['estimate_less_truth_mean_m'])}] mm, std [{_mm(tr['estimate_less_truth_std_m'])}] mm"
+            )
         age = r.get("attitude_age_ms")
         if age:
-            lines.append(f"ATTITUDE paired with each position: {age['median']:.1f} ms older (median; at most {age['max']:.1f} ms), "
-                         f"carried to the position's time along its rates")
-        lines.append(f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'robust':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}")
+            lines.append(
+                f"ATTITUDE paired with each position: {age['median']:.1f} ms older (median; at most {age['max']:.1f} ms), "
+                f"carried to the position's time along its rates"
+            )
+        lines.append(
+            f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'robust':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}"
+        )
         for s in r["segments"]:
-            lines.append(f"{s['index']:>4} {s['arrival_s']:>8.3f} {s['predicted_exact_s']:>8.3f} {_num(s['predicted_bound_s'], '8.3f', '-'):>8} "
-                         f"{_num(s.get('predicted_robust_s'), '8.3f', 'never'):>8} {s['max_error_m']:>9.4f} "
-                         f"{s['rms_error_m']:>9.4f} {_num(s['waypoint_error_m'], '9.4f', '-'):>9}")
-        lines += [f"event {e['kind']}: {e['text']}" for e in r["events"] if e["kind"] in ("failsafe", "refused", "forced", "hold", "land", "disarmed")]
+            lines.append(
+                f"{s['index']:>4} {s['arrival_s']:>8.3f} {s['predicted_exact_s']:>8.3f} {_num(s['predicted_bound_s'], '8.3f', '-'):>8} "
+                f"{_num(s.get('predicted_robust_s'), '8.3f', 'never'):>8} {s['max_error_m']:>9.4f} "
+                f"{s['rms_error_m']:>9.4f} {_num(s['waypoint_error_m'], '9.4f', '-'):>9}"
+            )
+        lines += [
+            f"event {e['kind']}: {e['text']}"
+            for e in r["events"]
+            if e["kind"] in ("failsafe", "refused", "forced", "hold", "land", "disarmed")
+        ]
         lines += [f"DISAGREES WITH THE CHECK: {f}" for f in r["flags"]]
         if not r["flags"]:
             lines.append("the flight agrees with the check")
@@ -212,11 +313,17 @@ def format_replay(r: dict) -> str:
 def format_reanalysis(r: dict) -> str:
     """The re-analysis of a flight with another design (:func:`gcs_regulator.replay.analyse.reanalyse`)."""
     chk = r["check"]
-    lines = [f"re-analysis with design {r['design']['plant']}/{r['design']['gain']} (alpha {r['design']['alpha']:.4f}) from the flight's start state:",
-             f"{'seg':>4} {'exact dwell':>11} {'bound':>8} {'sim arrival':>11} {'flown arrival':>13} {'sim wp err':>10}"]
+    lines = [
+        f"re-analysis with design {r['design']['plant']}/{r['design']['gain']} (alpha {r['design']['alpha']:.4f}) from the flight's start state:",
+        f"{'seg':>4} {'exact dwell':>11} {'bound':>8} {'sim arrival':>11} {'flown arrival':>13} {'sim wp err':>10}",
+    ]
     for s, row in zip(chk.segments, r["segments"]):
-        lines.append(f"{s.index:>4} {s.dwell_time_exact_s:>11.3f} {s.dwell_time_bound_s:>8.3f} {row['sim_arrival_s']:>11.3f} {row['flown_arrival_s']:>13.3f} {row['sim_waypoint_error_m']:>10.4f}")
-    lines.append(f"feasible by the check: {chk.feasible}; RMS difference flown vs simulated position error: {r['rms_difference_m']:.4f} m")
+        lines.append(
+            f"{s.index:>4} {s.dwell_time_exact_s:>11.3f} {s.dwell_time_bound_s:>8.3f} {row['sim_arrival_s']:>11.3f} {row['flown_arrival_s']:>13.3f} {row['sim_waypoint_error_m']:>10.4f}"
+        )
+    lines.append(
+        f"feasible by the check: {chk.feasible}; RMS difference flown vs simulated position error: {r['rms_difference_m']:.4f} m"
+    )
     return "\n".join(lines)
 
 
@@ -224,16 +331,20 @@ def format_reanalysis(r: dict) -> str:
 def format_sweep(s: dict, mission: str, with_dm: bool) -> str:
     """A sweep's summary: P(success) with its Wilson interval, the engine, the worst samples."""
     lo, hi = s["wilson95"]
-    lines = [f"sweep of {mission} ({'with the disturbance model' if with_dm else 'plain regulator'}): {s['successes']}/{s['samples']} succeeded, "
-             f"P(success) = {_num(s['p_success'], '.3f', '-')} (Wilson 95 % [{lo:.3f}, {hi:.3f}])",
-             f"  engine {s['engine']}, {s['workers']} workers, {_num(s['samples_per_s'], '.1f', '-')} samples/s"]
+    lines = [
+        f"sweep of {mission} ({'with the disturbance model' if with_dm else 'plain regulator'}): {s['successes']}/{s['samples']} succeeded, "
+        f"P(success) = {_num(s['p_success'], '.3f', '-')} (Wilson 95 % [{lo:.3f}, {hi:.3f}])",
+        f"  engine {s['engine']}, {s['workers']} workers, {_num(s['samples_per_s'], '.1f', '-')} samples/s",
+    ]
     for r in s["worst"]:
         m, p = r["metrics"], r["parameters"]
-        lines.append(f"  worst: sample {r['index']} (seed {r['seed']}): {'ok' if m['success'] else 'FAILED'} "
-                     f"max wp error {_num(m['max_waypoint_error_m'], '.4f', '-')} m, tilt {_num(m['peak_tilt_deg'], '.1f', '-')} deg"
-                     + (f" — {m['why']}" if m["why"] else "")
-                     + f"; mass {p['mass_pct']:+.1f} %, hover {p['hover_thrust_error_pct']:+.1f} %, wind {p['wind_speed_m_s']:.2f} m/s, "
-                       f"delay {p['telemetry_delay_ms']:.0f} ms")
+        lines.append(
+            f"  worst: sample {r['index']} (seed {r['seed']}): {'ok' if m['success'] else 'FAILED'} "
+            f"max wp error {_num(m['max_waypoint_error_m'], '.4f', '-')} m, tilt {_num(m['peak_tilt_deg'], '.1f', '-')} deg"
+            + (f" — {m['why']}" if m["why"] else "")
+            + f"; mass {p['mass_pct']:+.1f} %, hover {p['hover_thrust_error_pct']:+.1f} %, wind {p['wind_speed_m_s']:.2f} m/s, "
+            f"delay {p['telemetry_delay_ms']:.0f} ms"
+        )
     return "\n".join(lines)
 
 

@@ -101,10 +101,22 @@ def table1(mission: Mission, d: Design, dt: float = 1e-3) -> list[Table1Row]:
         verdict = nonlinear_verdict(non, eps_s)
         arr_non = non.arrival_time(eps_s) if verdict == "tracked" else float("nan")
         clip = actuator_clip_s(non, d.plant.name) if not non.diverged else float("nan")
-        rows.append(Table1Row(norm, s.dwell_time_paper_alpha1_s, s.dwell_time_paper_s, s.dwell_time_exact_s,
-                              lin.arrival_time(eps_s), arr_non,
-                              _error_at(lin, s.dwell_time_paper_alpha1_s), _error_at(non, s.dwell_time_paper_alpha1_s) if not non.diverged else float("nan"),
-                              float(lin.error_norm[-1]), float(non.error_norm[-1]) if not non.diverged else float("nan"), verdict, clip))
+        rows.append(
+            Table1Row(
+                norm,
+                s.dwell_time_paper_alpha1_s,
+                s.dwell_time_paper_s,
+                s.dwell_time_exact_s,
+                lin.arrival_time(eps_s),
+                arr_non,
+                _error_at(lin, s.dwell_time_paper_alpha1_s),
+                _error_at(non, s.dwell_time_paper_alpha1_s) if not non.diverged else float("nan"),
+                float(lin.error_norm[-1]),
+                float(non.error_norm[-1]) if not non.diverged else float("nan"),
+                verdict,
+                clip,
+            )
+        )
     return rows
 
 
@@ -120,7 +132,9 @@ def _display_path(path: str) -> str:
         return Path(path).name
 
 
-def steady_error_m(d: Design, hover_thrust_error: float = 0.06, with_disturbance_model: bool = False) -> float:
+def steady_error_m(
+    d: Design, hover_thrust_error: float = 0.06, with_disturbance_model: bool = False
+) -> float:
     """The steady output error (m) under a hover-thrust error, linear closed loop.
 
     A thrust-scale error F is a constant vertical acceleration F·g on ż
@@ -137,18 +151,27 @@ def write_report(mission: Mission, out_dir: str, dt: float = 1e-3, progress=prin
     from . import plots
 
     os.makedirs(out_dir, exist_ok=True)
-    designs = [("paper", design(make_plant("rotor", mission.vehicle), "paper")),
-               ("default", design(make_plant(mission.design.plant, mission.vehicle), mission.design.gain))]
+    designs = [
+        ("paper", design(make_plant("rotor", mission.vehicle), "paper")),
+        ("default", design(make_plant(mission.design.plant, mission.vehicle), mission.design.gain)),
+    ]
     paper_first = TABLE1_PAPER[TABLE1_NORMS[0]]
-    md = ["# Reproduction of the paper's results (section 3.3–3.4)", "",
-          f"Mission `{_display_path(mission.source)}` ({mission.name}), start state x01 = {X01.tolist()}, eps_s = {mission.permissible_error_m} m, "
-          f"RK4 dt = {dt * 1e3:g} ms with every jump on a step boundary.", "",
-          "Misprints of the paper corrected as listed in `docs/theory.md` (section \"The paper's misprints\"): A(4,7) = -g, the B sign pattern, "
-          "C(1,3) → C(2,3), Π(2,2), Π(12,14), y(0), z(0), z(0)'s last entry 3/2000, the copied j = 4 vectors.", ""]
+    md = [
+        "# Reproduction of the paper's results (section 3.3–3.4)",
+        "",
+        f"Mission `{_display_path(mission.source)}` ({mission.name}), start state x01 = {X01.tolist()}, eps_s = {mission.permissible_error_m} m, "
+        f"RK4 dt = {dt * 1e3:g} ms with every jump on a step boundary.",
+        "",
+        'Misprints of the paper corrected as listed in `docs/theory.md` (section "The paper\'s misprints"): A(4,7) = -g, the B sign pattern, '
+        "C(1,3) → C(2,3), Π(2,2), Π(12,14), y(0), z(0), z(0)'s last entry 3/2000, the copied j = 4 vectors.",
+        "",
+    ]
     for tag, d in designs:
         label = f"{d.plant.name}/{d.gain}"
         progress(f"reproduce: {tag} design ({label}) ...")
-        chk = run_check(mission, d, X01, disturbance_m_s2=(0.0, 0.0, 0.0), disturbance_model=False)  # the paper's regulator
+        chk = run_check(
+            mission, d, X01, disturbance_m_s2=(0.0, 0.0, 0.0), disturbance_model=False
+        )  # the paper's regulator
         lin = simulate(mission, d, X01, model="linear", dt=dt, hold_s=10.0)
         non = simulate(mission, d, X01, model="nonlinear", dt=dt, hold_s=10.0)
         rows = table1(mission, d, dt)
@@ -156,52 +179,82 @@ def write_report(mission: Mission, out_dir: str, dt: float = 1e-3, progress=prin
         plots.reproduction_figures(mission, chk, lin, non, prefix)
         first = rows[0]
         alpha_note = f"; the paper claims -1, but its own K gives {-d.alpha:.4f}" if tag == "paper" else ""
-        md += [f"## {'The paper K' if tag == 'paper' else 'The default design'}: plant `{d.plant.name}`, gain `{d.gain}`", "",
-               f"alpha = {d.alpha:.4f} (the slowest eigenvalue of A - B K is {-d.alpha:.4f}{alpha_note}).", "",
-               "### Table 1 (first jump, start states along the x01 error direction)", "",
-               "The start error scaled is the whole 12-state ε01 = x01 − Π w01 (position, velocity, attitude and rate components alike): "
-               "x0 = Π w01 + s·ε01/‖C ε01‖ with s the first column.", "",
-               "| ‖Cε0‖ (m) | τ_D α=1 (ours / paper) | τ_D α design | exact dwell | arrival linear sim (ours / paper) | arrival nonlinear | "
-               "‖ε‖ at τ_D linear (ours / paper) | ‖ε‖ at τ_D nonlinear | ‖ε‖ at t=20 s linear | ‖ε‖ at t=20 s nonlinear (paper) | nonlinear | actuator clip |",
-               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        md += [
+            f"## {'The paper K' if tag == 'paper' else 'The default design'}: plant `{d.plant.name}`, gain `{d.gain}`",
+            "",
+            f"alpha = {d.alpha:.4f} (the slowest eigenvalue of A - B K is {-d.alpha:.4f}{alpha_note}).",
+            "",
+            "### Table 1 (first jump, start states along the x01 error direction)",
+            "",
+            "The start error scaled is the whole 12-state ε01 = x01 − Π w01 (position, velocity, attitude and rate components alike): "
+            "x0 = Π w01 + s·ε01/‖C ε01‖ with s the first column.",
+            "",
+            "| ‖Cε0‖ (m) | τ_D α=1 (ours / paper) | τ_D α design | exact dwell | arrival linear sim (ours / paper) | arrival nonlinear | "
+            "‖ε‖ at τ_D linear (ours / paper) | ‖ε‖ at τ_D nonlinear | ‖ε‖ at t=20 s linear | ‖ε‖ at t=20 s nonlinear (paper) | nonlinear | actuator clip |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for r in rows:
             p = TABLE1_PAPER[r.norm_m]
             clip = "none" if r.clip_s == 0 else f"{_fmt(r.clip_s * 1e3, '.0f')} ms"
-            md.append(f"| {r.norm_m:g} | {r.tau_paper_alpha1_s:.4f} / {p[0]} | {r.tau_paper_alpha_s:.4f} | {r.tau_exact_s:.4f} | "
-                      f"{r.arrival_linear_s:.4f} / {p[1]} | {_fmt(r.arrival_nonlinear_s, '.4f')} | {_fmt(r.error_at_tau_linear_m, '.4g')} / {p[2]} | "
-                      f"{_fmt(r.error_at_tau_nonlinear_m, '.4g')} | {r.final_error_linear_m:.3g} | {_fmt(r.final_error_nonlinear_m, '.3g')} ({p[3]}) | "
-                      f"{r.verdict} | {clip} |")
-        md += ["", "The nonlinear column is the tracking outcome: the error below eps_s at the end of segment 1, no tumble (tilt ≤ 90 deg), no divergence. "
-               "An actuator clip (rotor plant: a rotor at 0 or its limit; attitude plant: the commanded thrust clipped) is reported beside it, not as a failure.",
-               f"τ_D with α = 1 reproduces the paper's column to 4 decimals. Our linear arrival time is the exact dwell time of the check "
-               f"({first.tau_exact_s:.2f} s for {first.norm_m:g} m with this design)."]
+            md.append(
+                f"| {r.norm_m:g} | {r.tau_paper_alpha1_s:.4f} / {p[0]} | {r.tau_paper_alpha_s:.4f} | {r.tau_exact_s:.4f} | "
+                f"{r.arrival_linear_s:.4f} / {p[1]} | {_fmt(r.arrival_nonlinear_s, '.4f')} | {_fmt(r.error_at_tau_linear_m, '.4g')} / {p[2]} | "
+                f"{_fmt(r.error_at_tau_nonlinear_m, '.4g')} | {r.final_error_linear_m:.3g} | {_fmt(r.final_error_nonlinear_m, '.3g')} ({p[3]}) | "
+                f"{r.verdict} | {clip} |"
+            )
+        md += [
+            "",
+            "The nonlinear column is the tracking outcome: the error below eps_s at the end of segment 1, no tumble (tilt ≤ 90 deg), no divergence. "
+            "An actuator clip (rotor plant: a rotor at 0 or its limit; attitude plant: the commanded thrust clipped) is reported beside it, not as a failure.",
+            f"τ_D with α = 1 reproduces the paper's column to 4 decimals. Our linear arrival time is the exact dwell time of the check "
+            f"({first.tau_exact_s:.2f} s for {first.norm_m:g} m with this design).",
+        ]
         if tag == "paper":
-            md.append(f"The paper's arrival column sits within 2 ms of its own τ_D; with its printed K the linear system arrives at {first.arrival_linear_s:.2f} s "
-                      f"for {first.norm_m:g} m (the slowest eigenvalue is {-d.alpha:.4f}, not -1), so that column cannot be reproduced from the printed gain.")
-        md += ["The paper's 'final error' column is ≈ eps_s, i.e. the error at τ_D, which is what the ‖ε‖-at-τ_D columns show.", "",
-               f"Steady error under a 6 % hover-thrust error (a constant {0.06 * d.plant.vehicle.gravity_m_s2:.3f} m/s² on ż), linear model: "
-               f"plain regulator {steady_error_m(d):.4f} m, with the disturbance model {steady_error_m(d, with_disturbance_model=True):.2g} m "
-               "(docs/theory.md §7; the tables above use the paper's plain regulator).", ""]
-        md += ["### Dwell time of every jump (from x01)", "",
-               "| j | t_j | ‖ε0‖ state | τ paper (α design) | bound | exact | available | peak ‖ε‖ after jump | paper |", "|---|---|---|---|---|---|---|---|---|"]
+            md.append(
+                f"The paper's arrival column sits within 2 ms of its own τ_D; with its printed K the linear system arrives at {first.arrival_linear_s:.2f} s "
+                f"for {first.norm_m:g} m (the slowest eigenvalue is {-d.alpha:.4f}, not -1), so that column cannot be reproduced from the printed gain."
+            )
+        md += [
+            "The paper's 'final error' column is ≈ eps_s, i.e. the error at τ_D, which is what the ‖ε‖-at-τ_D columns show.",
+            "",
+            f"Steady error under a 6 % hover-thrust error (a constant {0.06 * d.plant.vehicle.gravity_m_s2:.3f} m/s² on ż), linear model: "
+            f"plain regulator {steady_error_m(d):.4f} m, with the disturbance model {steady_error_m(d, with_disturbance_model=True):.2g} m "
+            "(docs/theory.md §7; the tables above use the paper's plain regulator).",
+            "",
+        ]
+        md += [
+            "### Dwell time of every jump (from x01)",
+            "",
+            "| j | t_j | ‖ε0‖ state | τ paper (α design) | bound | exact | available | peak ‖ε‖ after jump | paper |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for s in chk.segments:
             printed = PAPER_DWELL_J.get(s.index, paper_first[0] if s.index == 1 else "—")
-            md.append(f"| {s.index} | {s.t_start_s:g} | {s.initial_state_error_norm:.4g} | {s.dwell_time_paper_s:.4f} | {s.dwell_time_bound_s:.3f} | "
-                      f"{s.dwell_time_exact_s:.3f} | {s.available_s:g} | {s.peak_error_m:.4g} | {printed} |")
+            md.append(
+                f"| {s.index} | {s.t_start_s:g} | {s.initial_state_error_norm:.4g} | {s.dwell_time_paper_s:.4f} | {s.dwell_time_bound_s:.3f} | "
+                f"{s.dwell_time_exact_s:.3f} | {s.available_s:g} | {s.peak_error_m:.4g} | {printed} |"
+            )
         peaks = ", ".join(f"{s.peak_error_m:.3g}" for s in chk.segments[1:])
         printed_later = ", ".join(f"{v:.2f}" for v in PAPER_DWELL_J.values())
-        md += ["", f"The paper's τ_D for j = 2..4 ({printed_later} s) cannot be reproduced from its text. "
-               "Here the dwell time of jump j is measured from t_j with ε0_j = x(t_j) − Π w0_j: C1 joins keep the position continuous but jump in "
-               f"the second and third derivatives, so the attitude/rate error jumps and the output error climbs back (peaks {peaks} m after the later jumps): "
-               "the paper's claim that later segments stay within 0.01 m does not hold for C1 joins.", "",
-               f"Nonlinear flight of the whole mission: waypoint errors {np.array2string(non.waypoint_errors(), precision=5)} m, "
-               f"peak tilt {math.degrees(non.peak_tilt_rad):.1f} deg, max input {np.max(non.u, axis=0).round(2).tolist()}, "
-               f"final error linear {lin.error_norm[-1]:.3g} m / nonlinear {non.error_norm[-1]:.3g} m "
-               f"(paper: {paper_first[3]} for the {TABLE1_NORMS[0]} m case).", ""]
-        for fig, cap in (("fig3_path", "Fig. 3 — 3-D path, waypoints, construction points, nonlinear flight"),
-                         ("fig4_6_tracking", "Fig. 4–6 — x, y, z tracking against the exosystem (nonlinear model)"),
-                         ("fig7_error", "Fig. 7 — error norm, linear vs nonlinear, eps_s and jumps marked"),
-                         ("fig8_timer", "Fig. 8 — timer τ")):
+        md += [
+            "",
+            f"The paper's τ_D for j = 2..4 ({printed_later} s) cannot be reproduced from its text. "
+            "Here the dwell time of jump j is measured from t_j with ε0_j = x(t_j) − Π w0_j: C1 joins keep the position continuous but jump in "
+            f"the second and third derivatives, so the attitude/rate error jumps and the output error climbs back (peaks {peaks} m after the later jumps): "
+            "the paper's claim that later segments stay within 0.01 m does not hold for C1 joins.",
+            "",
+            f"Nonlinear flight of the whole mission: waypoint errors {np.array2string(non.waypoint_errors(), precision=5)} m, "
+            f"peak tilt {math.degrees(non.peak_tilt_rad):.1f} deg, max input {np.max(non.u, axis=0).round(2).tolist()}, "
+            f"final error linear {lin.error_norm[-1]:.3g} m / nonlinear {non.error_norm[-1]:.3g} m "
+            f"(paper: {paper_first[3]} for the {TABLE1_NORMS[0]} m case).",
+            "",
+        ]
+        for fig, cap in (
+            ("fig3_path", "Fig. 3 — 3-D path, waypoints, construction points, nonlinear flight"),
+            ("fig4_6_tracking", "Fig. 4–6 — x, y, z tracking against the exosystem (nonlinear model)"),
+            ("fig7_error", "Fig. 7 — error norm, linear vs nonlinear, eps_s and jumps marked"),
+            ("fig8_timer", "Fig. 8 — timer τ"),
+        ):
             md += [f"![{cap}]({tag}_{fig}.png)", f"*{cap}*", ""]
     path = os.path.join(out_dir, "report.md")
     with open(path, "w") as fh:

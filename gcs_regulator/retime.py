@@ -73,27 +73,54 @@ def lead_in_mission(mission: Mission, start_state, lead_s: float, durations) -> 
     first = segs[0].control_points_m
     v1 = 3.0 * (first[1] - first[0]) / segs[0].duration_s
     lead = np.array([p_s, p_s + v_s * lead_s / 3.0, first[0] - v1 * lead_s / 3.0, first[0]])
-    cons = [{"p1_m": lead[1], "p2_m": lead[2]}] + [{"p1_m": s.control_points_m[1], "p2_m": s.control_points_m[2]} for s in segs]
+    cons = [{"p1_m": lead[1], "p2_m": lead[2]}] + [
+        {"p1_m": s.control_points_m[1], "p2_m": s.control_points_m[2]} for s in segs
+    ]
     wp = np.vstack([p_s, base.waypoints_m])
     t = base.times_s[0] + np.concatenate([[0.0], lead_s + base.times_s - base.times_s[0]])
-    return dataclasses.replace(base, name=base.name + "-lead-in", waypoints_m=wp, times_s=t, closed=False, continuity="c1",
-                               construction=tuple(cons), start_state=x, start_yaw_rad=float(x[10]))
+    return dataclasses.replace(
+        base,
+        name=base.name + "-lead-in",
+        waypoints_m=wp,
+        times_s=t,
+        closed=False,
+        continuity="c1",
+        construction=tuple(cons),
+        start_state=x,
+        start_yaw_rad=float(x[10]),
+    )
 
 
-def _limits_ok(report, design: Design, margin: float, lead_in_dwell_s: float | None = None) -> tuple[bool, str]:
+def _limits_ok(
+    report, design: Design, margin: float, lead_in_dwell_s: float | None = None
+) -> tuple[bool, str]:
     v = design.plant.vehicle
     if lead_in_dwell_s is not None and report.segments[0].dwell_time_exact_s > lead_in_dwell_s:
-        return False, f"lead-in: first dwell {report.segments[0].dwell_time_exact_s:.2f} s above {lead_in_dwell_s:g} s"
+        return (
+            False,
+            f"lead-in: first dwell {report.segments[0].dwell_time_exact_s:.2f} s above {lead_in_dwell_s:g} s",
+        )
     for s in report.segments:
         if not s.clear_of_ground:  # no timing lifts a path off the ground
             h = min(s.min_height_m, s.min_height_flown_m)
-            return False, f"segment {s.index}: comes to {h:.2f} m above the ground (clearance {s.min_clearance_m:g} m; raise it with [mission] origin_m)"
-        if s.dwell_time_robust_s * (1.0 + margin) > s.available_s:  # the check's verdict: robust over the disturbance box
-            return False, f"segment {s.index}: robust dwell {s.dwell_time_robust_s:.2f} s (+{margin:.0%}) exceeds its {s.available_s:.2f} s"
+            return (
+                False,
+                f"segment {s.index}: comes to {h:.2f} m above the ground (clearance {s.min_clearance_m:g} m; raise it with [mission] origin_m)",
+            )
+        if (
+            s.dwell_time_robust_s * (1.0 + margin) > s.available_s
+        ):  # the check's verdict: robust over the disturbance box
+            return (
+                False,
+                f"segment {s.index}: robust dwell {s.dwell_time_robust_s:.2f} s (+{margin:.0%}) exceeds its {s.available_s:.2f} s",
+            )
         # the predicted response's limits that a timing can change (the attitude setpoint's tilt
         # from a large initial error cannot: fly clips it, the nonlinear verification judges it)
         if s.peak_tilt_rad > v.tilt_limit_rad:
-            return False, f"segment {s.index}: peak tilt {np.degrees(s.peak_tilt_rad):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg"
+            return (
+                False,
+                f"segment {s.index}: peak tilt {np.degrees(s.peak_tilt_rad):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg",
+            )
         if design.plant.name == "rotor":
             if s.peak_input > v.rotor_limit_rad_s or s.min_input < 0:
                 return False, f"segment {s.index}: rotor speed outside [0, {v.rotor_limit_rad_s:.0f}] rad/s"
@@ -121,8 +148,18 @@ def takeoff_mission(mission: Mission, ground_state) -> Mission:
     top = np.array([x[0], x[2], takeoff_height_m(mission)])
     climb = top[2] - x[4]
     T = max(TAKEOFF_MIN_S, climb / TAKEOFF_CLIMB_M_S)
-    return dataclasses.replace(mission, name=mission.name + "-takeoff", waypoints_m=np.vstack([x[[0, 2, 4]], top]), times_s=np.array([0.0, T]),
-                               closed=False, continuity="c2", construction=(), start_state=x, start_yaw_rad=float(x[10]), origin_m=None)
+    return dataclasses.replace(
+        mission,
+        name=mission.name + "-takeoff",
+        waypoints_m=np.vstack([x[[0, 2, 4]], top]),
+        times_s=np.array([0.0, T]),
+        closed=False,
+        continuity="c2",
+        construction=(),
+        start_state=x,
+        start_yaw_rad=float(x[10]),
+        origin_m=None,
+    )
 
 
 def hover_state(mission: Mission) -> np.ndarray:
@@ -142,8 +179,15 @@ def confirm_nonlinear(report, rate_hz: float = 50.0):
     r = simulate(m, report.design, report.start_state, dt=2e-3, control_rate_hz=rate_hz)
     wp = r.waypoint_errors()
     tracked = not r.diverged and bool(np.all(wp < m.permissible_error_m))
-    return dataclasses.replace(report, nonlinear={"tracked": tracked, "waypoint_errors_m": [float(e) for e in wp],
-                                                  "peak_tilt_rad": float(r.peak_tilt_rad) if not r.diverged else None, "diverged": bool(r.diverged)})
+    return dataclasses.replace(
+        report,
+        nonlinear={
+            "tracked": tracked,
+            "waypoint_errors_m": [float(e) for e in wp],
+            "peak_tilt_rad": float(r.peak_tilt_rad) if not r.diverged else None,
+            "diverged": bool(r.diverged),
+        },
+    )
 
 
 #: lead-in durations tried (s) as multiples of the distance at this average speed (m/s), and their bounds
@@ -161,7 +205,9 @@ def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=
     x0 = np.asarray(start_state, float)
     first = mission.segments()[0].control_points_m[0]
     dist = float(np.linalg.norm(first - x0[[0, 2, 4]]))
-    durations = np.diff(mission.times_s)  # the segments' durations, closed or open (build_segments takes them from times_s)
+    durations = np.diff(
+        mission.times_s
+    )  # the segments' durations, closed or open (build_segments takes them from times_s)
     lead_s = max(LEAD_IN_MIN_S, dist / LEAD_IN_SPEED_M_S)
     while True:
         m = lead_in_mission(mission, x0, lead_s, durations)
@@ -173,7 +219,14 @@ def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=
 
 class _Oracle:
     def __init__(self, mission, design, start, margin, lead_in, rate_hz, lead_in_dwell_s):
-        self.mission, self.design, self.start, self.margin, self.lead_in, self.rate_hz = mission, design, start, margin, lead_in, rate_hz
+        self.mission, self.design, self.start, self.margin, self.lead_in, self.rate_hz = (
+            mission,
+            design,
+            start,
+            margin,
+            lead_in,
+            rate_hz,
+        )
         self.lead_in_dwell_s = lead_in_dwell_s if lead_in else None
         self.checks = 0
         self.sims = 0
@@ -205,9 +258,19 @@ class _Oracle:
         return True, "", wp
 
 
-def retime(mission: Mission, design: Design, start_state=None, *, margin: float = 0.10, lead_in: bool = False,
-           rate_hz: float = 50.0, max_scale: float = 16.0, rel_tol: float = 0.01, rounds: int = 1,
-           lead_in_dwell_s: float = 1.0) -> PlanResult:
+def retime(
+    mission: Mission,
+    design: Design,
+    start_state=None,
+    *,
+    margin: float = 0.10,
+    lead_in: bool = False,
+    rate_hz: float = 50.0,
+    max_scale: float = 16.0,
+    rel_tol: float = 0.01,
+    rounds: int = 1,
+    lead_in_dwell_s: float = 1.0,
+) -> PlanResult:
     """The fastest feasible timing of ``mission`` from ``start_state`` (see the module doc)."""
     start = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
     T_old = np.diff(mission.times_s)
@@ -230,10 +293,23 @@ def retime(mission: Mission, design: Design, start_state=None, *, margin: float 
     def result(feasible, reason, T=None, wp=(), s=float("nan")):
         m = orc.build(T) if T is not None else None
         rep = run_check(m, design, start) if m is not None else None
-        return PlanResult(feasible, reason, m, tuple(T_old), tuple(T) if T is not None else (), float(T_old.sum()),
-                          float(np.sum(T)) if T is not None else float("nan"), s,
-                          tuple(x.dwell_time_exact_s for x in rep.segments) if rep else (), tuple(x.peak_tilt_rad for x in rep.segments) if rep else (),
-                          tuple(float(e) for e in wp), float(T[0]) if (lead_in and T is not None) else None, orc.checks, orc.sims, tuple(notes))
+        return PlanResult(
+            feasible,
+            reason,
+            m,
+            tuple(T_old),
+            tuple(T) if T is not None else (),
+            float(T_old.sum()),
+            float(np.sum(T)) if T is not None else float("nan"),
+            s,
+            tuple(x.dwell_time_exact_s for x in rep.segments) if rep else (),
+            tuple(x.peak_tilt_rad for x in rep.segments) if rep else (),
+            tuple(float(e) for e in wp),
+            float(T[0]) if (lead_in and T is not None) else None,
+            orc.checks,
+            orc.sims,
+            tuple(notes),
+        )
 
     # (1) uniform scale: double until feasible, then bisect down
     hi = 1.0
@@ -263,7 +339,9 @@ def retime(mission: Mission, design: Design, start_state=None, *, margin: float 
         return result(False, f"the nonlinear simulation never meets eps_s (last: {why})")
     uniform = fixed + T0 * s
     uniform_wp = wp
-    notes.append(f"uniform scale {s:.4f} of the given durations passes the check and the nonlinear simulation")
+    notes.append(
+        f"uniform scale {s:.4f} of the given durations passes the check and the nonlinear simulation"
+    )
     # (2) coordinate descent, segment by segment: the linear check finds how far T_j can
     # shrink; the nonlinear simulation then confirms it, or a short bisection backs off, so
     # the timing stays verified after every segment

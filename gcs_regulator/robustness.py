@@ -53,11 +53,15 @@ class SweepSpec:
         message naming the key for anything unknown or out of range."""
         unknown = set(d) - {"parameters", "simulation"}
         if unknown:
-            raise InputError(f"{source}: unknown table {sorted(unknown)[0]!r} (a sweep spec has [parameters] and [simulation])")
+            raise InputError(
+                f"{source}: unknown table {sorted(unknown)[0]!r} (a sweep spec has [parameters] and [simulation])"
+            )
         params = dict(d.get("parameters", {}))
         bad = set(params) - set(PARAMETERS)
         if bad:
-            raise InputError(f"{source}: unknown parameter {sorted(bad)[0]!r} (known: {', '.join(PARAMETERS)})")
+            raise InputError(
+                f"{source}: unknown parameter {sorted(bad)[0]!r} (known: {', '.join(PARAMETERS)})"
+            )
         bounds = {}
         for name in PARAMETERS:
             v = params.get(name, DEFAULT_SPEC[name])
@@ -78,13 +82,17 @@ class SweepSpec:
             bounds[name] = (float(lo), float(hi))
         sim = dict(d.get("simulation", {}))
         if set(sim) - {"control_rate_hz", "dt_s"}:
-            raise InputError(f"{source}: unknown key simulation.{sorted(set(sim) - {'control_rate_hz', 'dt_s'})[0]}")
+            raise InputError(
+                f"{source}: unknown key simulation.{sorted(set(sim) - {'control_rate_hz', 'dt_s'})[0]}"
+            )
         rate = sim.get("control_rate_hz", 50.0)
         dt = sim.get("dt_s", 4e-3)
         if not (isinstance(rate, (int, float)) and 1 <= rate <= 1000):
             raise InputError(f"{source}: simulation.control_rate_hz must be within 1..1000, got {rate!r}")
         if not (isinstance(dt, (int, float)) and 1e-4 <= dt <= 0.01 and dt <= 0.5 / rate):
-            raise InputError(f"{source}: simulation.dt_s must be within 1e-4..0.01 s and below half a control period, got {dt!r}")
+            raise InputError(
+                f"{source}: simulation.dt_s must be within 1e-4..0.01 s and below half a control period, got {dt!r}"
+            )
         return SweepSpec(bounds, float(rate), float(dt))
 
 
@@ -107,10 +115,16 @@ def sample_world(mission, params: dict):
     ai = 1.0 + params["inertia_pct"] / 100.0
     ap = 1.0 + params["attitude_p_pct"] / 100.0
     rp = 1.0 + params["rate_p_pct"] / 100.0
-    veh = v.replace(mass_kg=mass, inertia_xx_kg_m2=v.inertia_xx_kg_m2 * ai, inertia_yy_kg_m2=v.inertia_yy_kg_m2 * ai,
-                    inertia_zz_kg_m2=v.inertia_zz_kg_m2 * ai, attitude_p_roll_pitch_1_s=v.attitude_p_roll_pitch_1_s * ap,
-                    attitude_p_yaw_1_s=v.attitude_p_yaw_1_s * ap, rate_p_roll_pitch_1_s=v.rate_p_roll_pitch_1_s * rp,
-                    rate_p_yaw_1_s=v.rate_p_yaw_1_s * rp)
+    veh = v.replace(
+        mass_kg=mass,
+        inertia_xx_kg_m2=v.inertia_xx_kg_m2 * ai,
+        inertia_yy_kg_m2=v.inertia_yy_kg_m2 * ai,
+        inertia_zz_kg_m2=v.inertia_zz_kg_m2 * ai,
+        attitude_p_roll_pitch_1_s=v.attitude_p_roll_pitch_1_s * ap,
+        attitude_p_yaw_1_s=v.attitude_p_yaw_1_s * ap,
+        rate_p_roll_pitch_1_s=v.rate_p_roll_pitch_1_s * rp,
+        rate_p_yaw_1_s=v.rate_p_yaw_1_s * rp,
+    )
     w = params["wind_speed_m_s"] * WIND_DRAG_N_S_M
     wind = (w * math.cos(params["wind_direction_rad"]), w * math.sin(params["wind_direction_rad"]), 0.0)
     x0 = np.array(mission.start_or_first_waypoint(), float)
@@ -123,14 +137,42 @@ def run_sample(mission, design, dm, spec: SweepSpec, seed: int, index: int) -> d
     params = draw(spec, seed, index)
     try:
         veh, wind, delay, x0 = sample_world(mission, params)
-    except InputError as exc:  # a drawn vehicle that cannot exist (it cannot lift itself): a failure, not an error
-        return {"index": int(index), "seed": int(seed), "parameters": params,
-                "metrics": {"success": False, "diverged": False, "max_waypoint_error_m": None, "peak_tilt_deg": None, "saturated_s": None,
-                            "why": str(exc)}}
-    r = simulate(mission, design, x0, dt=spec.dt_s, control_rate_hz=spec.control_rate_hz, delay_s=delay, vehicle=veh,
-                 wind_force_n=wind, disturbance_model=dm, record_every=5, position_noise_m=params["position_noise_m"],
-                 noise_seed=params["noise_seed"])
-    return {"index": int(index), "seed": int(seed), "parameters": params, "metrics": judge(r, mission, veh, spec)}
+    except (
+        InputError
+    ) as exc:  # a drawn vehicle that cannot exist (it cannot lift itself): a failure, not an error
+        return {
+            "index": int(index),
+            "seed": int(seed),
+            "parameters": params,
+            "metrics": {
+                "success": False,
+                "diverged": False,
+                "max_waypoint_error_m": None,
+                "peak_tilt_deg": None,
+                "saturated_s": None,
+                "why": str(exc),
+            },
+        }
+    r = simulate(
+        mission,
+        design,
+        x0,
+        dt=spec.dt_s,
+        control_rate_hz=spec.control_rate_hz,
+        delay_s=delay,
+        vehicle=veh,
+        wind_force_n=wind,
+        disturbance_model=dm,
+        record_every=5,
+        position_noise_m=params["position_noise_m"],
+        noise_seed=params["noise_seed"],
+    )
+    return {
+        "index": int(index),
+        "seed": int(seed),
+        "parameters": params,
+        "metrics": judge(r, mission, veh, spec),
+    }
 
 
 def judge(r, mission, vehicle, spec: SweepSpec) -> dict:
@@ -138,7 +180,14 @@ def judge(r, mission, vehicle, spec: SweepSpec) -> dict:
     the limit, the inputs at a limit no longer than :data:`MAX_SATURATED_S` in all."""
     eps = mission.permissible_error_m
     if r.diverged:
-        return {"success": False, "diverged": True, "max_waypoint_error_m": None, "peak_tilt_deg": None, "saturated_s": None, "why": "diverged"}
+        return {
+            "success": False,
+            "diverged": True,
+            "max_waypoint_error_m": None,
+            "peak_tilt_deg": None,
+            "saturated_s": None,
+            "why": "diverged",
+        }
     wp = r.waypoint_errors()
     tilt = float(r.peak_tilt_rad)
     sat_s = float(np.count_nonzero(r.saturated) * (r.t_s[1] - r.t_s[0])) if r.t_s.size > 1 else 0.0
@@ -149,8 +198,14 @@ def judge(r, mission, vehicle, spec: SweepSpec) -> dict:
         why.append(f"tilt {math.degrees(tilt):.1f} deg")
     if sat_s > MAX_SATURATED_S:
         why.append(f"inputs at a limit for {sat_s:.2f} s")
-    return {"success": not why, "diverged": False, "max_waypoint_error_m": float(np.max(wp)) if wp.size else 0.0,
-            "peak_tilt_deg": math.degrees(tilt), "saturated_s": sat_s, "why": "; ".join(why)}
+    return {
+        "success": not why,
+        "diverged": False,
+        "max_waypoint_error_m": float(np.max(wp)) if wp.size else 0.0,
+        "peak_tilt_deg": math.degrees(tilt),
+        "saturated_s": sat_s,
+        "why": "; ".join(why),
+    }
 
 
 def run_batch(job: tuple, indices) -> list[dict]:

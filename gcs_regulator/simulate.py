@@ -85,11 +85,27 @@ def _schedule(t_jumps: np.ndarray, dt: float) -> np.ndarray:
 FREEZE_TILT_RAD = float(np.radians(15.0))
 
 
-def simulate(mission: Mission, design: Design, start_state=None, *, model: str = "nonlinear", dt: float = 1e-3,
-             hold_s: float = 0.0, control_rate_hz: float | None = None, delay_s: float = 0.0,
-             vehicle: Vehicle | None = None, wind_force_n=(0.0, 0.0, 0.0), record_every: int = 1,
-             method: str = "rk4", rtol: float = 1e-10, atol: float = 1e-10, n_segments: int | None = None,
-             disturbance_model=None, position_noise_m: float = 0.0, noise_seed: int = 0) -> SimResult:
+def simulate(
+    mission: Mission,
+    design: Design,
+    start_state=None,
+    *,
+    model: str = "nonlinear",
+    dt: float = 1e-3,
+    hold_s: float = 0.0,
+    control_rate_hz: float | None = None,
+    delay_s: float = 0.0,
+    vehicle: Vehicle | None = None,
+    wind_force_n=(0.0, 0.0, 0.0),
+    record_every: int = 1,
+    method: str = "rk4",
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    n_segments: int | None = None,
+    disturbance_model=None,
+    position_noise_m: float = 0.0,
+    noise_seed: int = 0,
+) -> SimResult:
     """Run the hybrid closed loop of eq. (26)–(29).
 
     Parameters
@@ -148,8 +164,14 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         u_lo, u_hi = np.full(4, -np.inf), np.full(4, np.inf)
     wind = np.asarray(wind_force_n, float)
     if method == "solve_ivp":
-        t, x, u = _solve_ivp(plant, p, model, design, seg_t, w0s, x0, u_lo, u_hi, wind, dt * record_every, rtol, atol)
-        uraw, sat, j = u, np.zeros(len(t), np.int64), np.clip(np.searchsorted(seg_t, t, side="right") - 1, 0, len(w0s) - 1)
+        t, x, u = _solve_ivp(
+            plant, p, model, design, seg_t, w0s, x0, u_lo, u_hi, wind, dt * record_every, rtol, atol
+        )
+        uraw, sat, j = (
+            u,
+            np.zeros(len(t), np.int64),
+            np.clip(np.searchsorted(seg_t, t, side="right") - 1, 0, len(w0s) - 1),
+        )
         n = len(t)
         blew_up = bool(n and t[-1] < seg_t[-1] - 1e-6)  # solve_ivp stopped early
     else:
@@ -178,12 +200,46 @@ def simulate(mission: Mission, design: Design, start_state=None, *, model: str =
         # the known quadratic drag fed forward (none to cancel on the linear plant)
         drag = known_drag(design) if model != "linear" else None
         Lq = np.ascontiguousarray(drag.stacked if drag is not None else np.zeros((plant.B.shape[1], 9)))
-        p_design = plant.vehicle.as_array() if drag is not None else plant.vehicle.replace(drag_quadratic_n_s2_m2=0.0).as_array()
-        lam = np.ascontiguousarray(np.asarray(dm.bandwidth_rad_s if dm is not None else np.ones(3), float) * np.ones(3))
-        n, blew_up = compiled()["closed_loop"](x0, p, kind, model == "linear", *(np.ascontiguousarray(a) for a in (plant.A, plant.B, design.K, design.L, plant.u_trim)),
-                                      u_lo, u_hi, seg_t, w0s, steps, hold_every, delay_steps, wind, record_every,
-                                      t, x, u, uraw, sat, j, dm is not None, Ld, Av, Bv, lam, FREEZE_TILT_RAD,
-                                      float(position_noise_m), int(noise_seed), p_design, Lq)
+        p_design = (
+            plant.vehicle.as_array()
+            if drag is not None
+            else plant.vehicle.replace(drag_quadratic_n_s2_m2=0.0).as_array()
+        )
+        lam = np.ascontiguousarray(
+            np.asarray(dm.bandwidth_rad_s if dm is not None else np.ones(3), float) * np.ones(3)
+        )
+        n, blew_up = compiled()["closed_loop"](
+            x0,
+            p,
+            kind,
+            model == "linear",
+            *(np.ascontiguousarray(a) for a in (plant.A, plant.B, design.K, design.L, plant.u_trim)),
+            u_lo,
+            u_hi,
+            seg_t,
+            w0s,
+            steps,
+            hold_every,
+            delay_steps,
+            wind,
+            record_every,
+            t,
+            x,
+            u,
+            uraw,
+            sat,
+            j,
+            dm is not None,
+            Ld,
+            Av,
+            Bv,
+            lam,
+            FREEZE_TILT_RAD,
+            float(position_noise_m),
+            int(noise_seed),
+            p_design,
+            Lq,
+        )
     t, x, u, uraw, sat, j = t[:n], x[:n], u[:n], uraw[:n], sat[:n], j[:n]
     # w and τ from the closed form, with the left limit at jumps of the last recorded point
     w = w0s[j].copy()
@@ -260,9 +316,20 @@ class MonteCarloResult:
         return ~self.diverged & np.isfinite(self.arrival_s)
 
 
-def monte_carlo(mission: Mission, design: Design, start_states, *, n_segments: int | None = 1, dt: float = 1e-3,
-                mass_scale=None, inertia_scale=None, wind_force_n=None, workers: int = 2, progress=None,
-                record_every: int = 10) -> MonteCarloResult:
+def monte_carlo(
+    mission: Mission,
+    design: Design,
+    start_states,
+    *,
+    n_segments: int | None = 1,
+    dt: float = 1e-3,
+    mass_scale=None,
+    inertia_scale=None,
+    wind_force_n=None,
+    workers: int = 2,
+    progress=None,
+    record_every: int = 10,
+) -> MonteCarloResult:
     """Many nonlinear runs (start states, optional mass/inertia scales and constant wind).
 
     Runs go to a thread pool: the compiled kernel releases the GIL, so two workers use both
@@ -275,7 +342,9 @@ def monte_carlo(mission: Mission, design: Design, start_states, *, n_segments: i
     n = len(starts)
     ms = np.ones(n) if mass_scale is None else np.broadcast_to(np.asarray(mass_scale, float), (n,))
     js = np.ones(n) if inertia_scale is None else np.broadcast_to(np.asarray(inertia_scale, float), (n,))
-    wf = np.zeros((n, 3)) if wind_force_n is None else np.broadcast_to(np.asarray(wind_force_n, float), (n, 3))
+    wf = (
+        np.zeros((n, 3)) if wind_force_n is None else np.broadcast_to(np.asarray(wind_force_n, float), (n, 3))
+    )
     base = design.plant.vehicle
     eps_s = mission.permissible_error_m
     simulate(mission, design, starts[0], dt=max(dt, 0.05), n_segments=1)  # compile once, outside the pool
@@ -283,13 +352,31 @@ def monte_carlo(mission: Mission, design: Design, start_states, *, n_segments: i
     def one(i: int):
         veh = base
         if ms[i] != 1.0 or js[i] != 1.0:
-            veh = base.replace(mass_kg=base.mass_kg * ms[i], inertia_xx_kg_m2=base.inertia_xx_kg_m2 * js[i],
-                               inertia_yy_kg_m2=base.inertia_yy_kg_m2 * js[i], inertia_zz_kg_m2=base.inertia_zz_kg_m2 * js[i])
-        r = simulate(mission, design, starts[i], dt=dt, vehicle=veh, wind_force_n=wf[i], n_segments=n_segments, record_every=record_every)
+            veh = base.replace(
+                mass_kg=base.mass_kg * ms[i],
+                inertia_xx_kg_m2=base.inertia_xx_kg_m2 * js[i],
+                inertia_yy_kg_m2=base.inertia_yy_kg_m2 * js[i],
+                inertia_zz_kg_m2=base.inertia_zz_kg_m2 * js[i],
+            )
+        r = simulate(
+            mission,
+            design,
+            starts[i],
+            dt=dt,
+            vehicle=veh,
+            wind_force_n=wf[i],
+            n_segments=n_segments,
+            record_every=record_every,
+        )
         e = r.error_norm
         below = e[-1] < eps_s
-        return (r.arrival_time(eps_s) if below and not r.diverged else np.nan, float(e[-1]), r.peak_tilt_rad,
-                bool(np.any(r.saturated > 0)), r.diverged or not np.all(np.isfinite(e)))
+        return (
+            r.arrival_time(eps_s) if below and not r.diverged else np.nan,
+            float(e[-1]),
+            r.peak_tilt_rad,
+            bool(np.any(r.saturated > 0)),
+            r.diverged or not np.all(np.isfinite(e)),
+        )
 
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         rows = []
@@ -298,4 +385,11 @@ def monte_carlo(mission: Mission, design: Design, start_states, *, n_segments: i
             if progress:
                 progress(len(rows), n)
     a = np.array(rows, dtype=object)
-    return MonteCarloResult(starts, a[:, 0].astype(float), a[:, 1].astype(float), a[:, 2].astype(float), a[:, 3].astype(bool), a[:, 4].astype(bool))
+    return MonteCarloResult(
+        starts,
+        a[:, 0].astype(float),
+        a[:, 1].astype(float),
+        a[:, 2].astype(float),
+        a[:, 3].astype(bool),
+        a[:, 4].astype(bool),
+    )

@@ -39,11 +39,21 @@ class SweepResult:
 
         def badness(r):
             m = r["metrics"]
-            return (m["success"], -(m["max_waypoint_error_m"] if m["max_waypoint_error_m"] is not None else float("inf")))
+            return (
+                m["success"],
+                -(m["max_waypoint_error_m"] if m["max_waypoint_error_m"] is not None else float("inf")),
+            )
 
-        return {"samples": n, "successes": k, "p_success": k / n if n else None, "wilson95": list(wilson95(k, n)), "engine": self.engine,
-                "workers": self.workers, "samples_per_s": n / self.elapsed_s if self.elapsed_s > 0 else None,
-                "worst": sorted(self.records, key=badness)[:worst]}
+        return {
+            "samples": n,
+            "successes": k,
+            "p_success": k / n if n else None,
+            "wilson95": list(wilson95(k, n)),
+            "engine": self.engine,
+            "workers": self.workers,
+            "samples_per_s": n / self.elapsed_s if self.elapsed_s > 0 else None,
+            "worst": sorted(self.records, key=badness)[:worst],
+        }
 
 
 def _batches(n: int, size: int) -> list[range]:
@@ -56,7 +66,9 @@ def batch_size(n: int, workers: int, sample_s: float) -> int:
     return max(1, min(by_time, -(-n // (4 * max(workers, 1)))))
 
 
-def run_sweep(job: tuple, n: int, *, scheduler: str | None = None, workers: int | None = None, progress=None) -> SweepResult:
+def run_sweep(
+    job: tuple, n: int, *, scheduler: str | None = None, workers: int | None = None, progress=None
+) -> SweepResult:
     """Run samples 0 … n−1 of ``job`` (see :func:`robustness.run_batch`); ``progress(done, n)``."""
     t0 = time.perf_counter()
     # one sample in this process first: the compile (cached afterwards) and the cost estimate
@@ -75,7 +87,9 @@ def run_sweep(job: tuple, n: int, *, scheduler: str | None = None, workers: int 
         if rest > 0:
             size = batch_size(rest, k, sample_s)
             with ThreadPoolExecutor(max_workers=k) as pool:
-                futs = [pool.submit(run_batch, job, [len(first) + i for i in b]) for b in _batches(rest, size)]
+                futs = [
+                    pool.submit(run_batch, job, [len(first) + i for i in b]) for b in _batches(rest, size)
+                ]
                 try:
                     for f in as_completed(futs):
                         done += f.result()
@@ -98,7 +112,9 @@ def _run_dask(job, n, start, scheduler, sample_s, progress) -> tuple[list, int]:
     try:
         from dask.distributed import Client, LocalCluster, as_completed as dask_completed
     except ImportError:  # pragma: no cover - a declared dependency
-        raise InputError("--scheduler: dask.distributed is not installed (pip install 'dask[distributed]')") from None
+        raise InputError(
+            "--scheduler: dask.distributed is not installed (pip install 'dask[distributed]')"
+        ) from None
     cluster = None
     if scheduler.startswith("local:"):
         try:
@@ -107,11 +123,15 @@ def _run_dask(job, n, start, scheduler, sample_s, progress) -> tuple[list, int]:
             raise InputError(f"--scheduler: local:K needs a number of workers, got {scheduler!r}") from None
         if not 1 <= k <= 256:
             raise InputError(f"--scheduler: local:K needs 1..256 workers, got {k}")
-        cluster = LocalCluster(n_workers=k, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None)
+        cluster = LocalCluster(
+            n_workers=k, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        )
         client = Client(cluster)
     else:
         if not scheduler.startswith(("tcp://", "tls://")):
-            raise InputError(f"--scheduler: expected tcp://HOST:PORT, tls://HOST:PORT or local:K, got {scheduler!r}")
+            raise InputError(
+                f"--scheduler: expected tcp://HOST:PORT, tls://HOST:PORT or local:K, got {scheduler!r}"
+            )
         try:
             client = Client(scheduler, timeout="10s")
         except OSError as exc:
@@ -122,7 +142,9 @@ def _run_dask(job, n, start, scheduler, sample_s, progress) -> tuple[list, int]:
         rest = n - start
         size = batch_size(rest, nw, sample_s)
         job_f = client.scatter(job, broadcast=True)
-        futs = [client.submit(run_batch, job_f, [start + i for i in b], pure=False) for b in _batches(rest, size)]
+        futs = [
+            client.submit(run_batch, job_f, [start + i for i in b], pure=False) for b in _batches(rest, size)
+        ]
         try:
             for f in dask_completed(futs):
                 out += f.result()
@@ -169,4 +191,3 @@ def write_results(path: str, records: list) -> None:
             w.writerows(rows)
     else:
         raise InputError(f"--out: {path}: the results are written as .csv or .parquet")
-

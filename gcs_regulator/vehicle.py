@@ -79,7 +79,9 @@ class Vehicle:
             elif v <= 0:
                 raise InputError(f"vehicle.{f.name}: must be > 0, got {v!r}")
         if not 0.3 <= self.thrust_slope_ratio <= 3.0:
-            raise InputError(f"vehicle.thrust_slope_ratio: must be within [0.3, 3], got {self.thrust_slope_ratio!r}")
+            raise InputError(
+                f"vehicle.thrust_slope_ratio: must be within [0.3, 3], got {self.thrust_slope_ratio!r}"
+            )
         if self.loop_delay_s > 1.0:
             raise InputError(f"vehicle.loop_delay_s: must be <= 1 s, got {self.loop_delay_s!r}")
         if self.tilt_limit_rad >= math.pi / 2:
@@ -139,4 +141,3 @@ def vehicle_from_table(table: object, where: str = "[vehicle]", base: Vehicle | 
         return base.replace(**{k: float(v) for k, v in table.items()})
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
-

@@ -50,7 +50,9 @@ class ArduCopter(Personality):
             "GUID_OPTIONS": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),
             "GUID_TIMEOUT": time_param(3.0),
             "MOT_THST_HOVER": fraction_param(self.reported_hover_thrust),
-            "ANGLE_MAX": Param(round(math.degrees(vehicle.tilt_limit_rad) * 100.0), type=mavlink.MAV_PARAM_TYPE_INT16),
+            "ANGLE_MAX": Param(
+                round(math.degrees(vehicle.tilt_limit_rad) * 100.0), type=mavlink.MAV_PARAM_TYPE_INT16
+            ),
             "PILOT_SPEED_UP": Param(250.0),
             "ATC_ANG_RLL_P": Param(vehicle.attitude_p_roll_pitch_1_s),
             "ATC_ANG_PIT_P": Param(vehicle.attitude_p_roll_pitch_1_s),
@@ -62,26 +64,38 @@ class ArduCopter(Personality):
             "SIM_EKF_ORIGIN_S": Param(10.0),
             "ATC_ANGLE_BOOST": Param(1.0, type=mavlink.MAV_PARAM_TYPE_INT8),
             "MOT_SPOOL_TIME": time_param(0.5),
-            "FS_GCS_ENABLE": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT8),  # 0 off; 5: LAND (the one action the face has)
+            "FS_GCS_ENABLE": Param(
+                0.0, type=mavlink.MAV_PARAM_TYPE_INT8
+            ),  # 0 off; 5: LAND (the one action the face has)
             "FS_GCS_TIMEOUT": time_param(5.0),
         }
 
-    physics_params = physics_param_table(("ANGLE_MAX", "ATC_ANG_RLL_P", "ATC_ANG_YAW_P", "ATC_RAT_RLL_P", "ATC_RAT_YAW_P"), math.pi / 18000.0)
+    physics_params = physics_param_table(
+        ("ANGLE_MAX", "ATC_ANG_RLL_P", "ATC_ANG_YAW_P", "ATC_RAT_RLL_P", "ATC_RAT_YAW_P"), math.pi / 18000.0
+    )
 
     def setpoint_timeout_s(self) -> float:
         return self.params["GUID_TIMEOUT"].value
 
     def gcs_loss(self):
-        return (self.params["FS_GCS_TIMEOUT"].value, "LAND") if int(self.params["FS_GCS_ENABLE"].value) else None
+        return (
+            (self.params["FS_GCS_TIMEOUT"].value, "LAND") if int(self.params["FS_GCS_ENABLE"].value) else None
+        )
 
     def enable_gcs_failsafe(self, timeout_s: float) -> None:
         self.params["FS_GCS_ENABLE"].value, self.params["FS_GCS_TIMEOUT"].value = 5.0, timeout_s
 
     def on_setpoint_loss(self, core) -> None:
-        core.statustext(f"GUIDED: no attitude target for {self.setpoint_timeout_s():g}s, levelling and holding")
+        core.statustext(
+            f"GUIDED: no attitude target for {self.setpoint_timeout_s():g}s, levelling and holding"
+        )
 
     def heartbeat_modes(self, mode: str, armed: bool) -> tuple[int, int]:
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        base = (
+            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+            | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        )
         if mode in self._GUIDED_FLAG_MODES:
             base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         if armed:
@@ -134,7 +148,10 @@ class ArduCopter(Personality):
             return setpoint
         cos_tilt = math.cos(float(tilt_angle(core.x)))
         out = np.array(setpoint, float)
-        out[0] = min(out[0] * min(max(10.0 * cos_tilt, 0.0), 1.0) / min(max(cos_tilt, 0.1), 1.0), core.vehicle.max_thrust_n)
+        out[0] = min(
+            out[0] * min(max(10.0 * cos_tilt, 0.0), 1.0) / min(max(cos_tilt, 0.1), 1.0),
+            core.vehicle.max_thrust_n,
+        )
         return out
 
     def version(self) -> tuple[int, int]:

@@ -15,7 +15,9 @@ KP_POS, KD_POS, KP_Z, KD_Z, HOLD_TILT_RAD = 1.0, 1.8, 2.0, 2.5, math.radians(20)
 LAND_SPEED_M_S = 0.7
 
 
-def hold_setpoint(x: np.ndarray, target_pos_m: np.ndarray, yaw_rad: float, vehicle, climb_rate_m_s: float | None = None) -> np.ndarray:
+def hold_setpoint(
+    x: np.ndarray, target_pos_m: np.ndarray, yaw_rad: float, vehicle, climb_rate_m_s: float | None = None
+) -> np.ndarray:
     """Level, brake and hold ``target_pos_m`` (NWU); with ``climb_rate_m_s`` the vertical
     channel follows that climb rate instead of the target altitude (landing)."""
     ax = KP_POS * (target_pos_m[0] - x[0]) - KD_POS * x[1]
@@ -37,17 +39,30 @@ def hold_setpoint(x: np.ndarray, target_pos_m: np.ndarray, yaw_rad: float, vehic
 
 def climb_rate_thrust(climb_rate_m_s: float, vz_m_s: float, vehicle) -> float:
     """Collective thrust (N) that makes the vertical speed follow a climb-rate demand."""
-    return min(max(vehicle.mass_kg * (vehicle.gravity_m_s2 + KD_Z * (climb_rate_m_s - vz_m_s)), 0.0), vehicle.max_thrust_n)
+    return min(
+        max(vehicle.mass_kg * (vehicle.gravity_m_s2 + KD_Z * (climb_rate_m_s - vz_m_s)), 0.0),
+        vehicle.max_thrust_n,
+    )
 
 
 #: the position controller that takes SET_POSITION_TARGET_LOCAL_NED, in ArduCopter's shape
 #: (AC_PosControl): position P → velocity P (+ I) with velocity and acceleration feed-forward
 #: → tilt and thrust.  Gains as ArduCopter's defaults: PSC_POSXY_P 1, PSC_VELXY_P 2,
 #: PSC_VELXY_I 1, PSC_POSZ_P 1, PSC_VELZ_P 5 (1/s); the integrator is clipped at 1 m/s².
-POS_P_XY, VEL_P_XY, VEL_I_XY, POS_P_Z, VEL_P_Z, VEL_I_Z, INTEGRATOR_LIMIT_M_S2 = 1.0, 2.0, 1.0, 1.0, 5.0, 2.0, 1.0
+POS_P_XY, VEL_P_XY, VEL_I_XY, POS_P_Z, VEL_P_Z, VEL_I_Z, INTEGRATOR_LIMIT_M_S2 = (
+    1.0,
+    2.0,
+    1.0,
+    1.0,
+    5.0,
+    2.0,
+    1.0,
+)
 
 
-def track_setpoint(x: np.ndarray, pos_m, vel_m_s, acc_m_s2, yaw_rad: float, vehicle, integrator: np.ndarray, dt_s: float) -> np.ndarray:
+def track_setpoint(
+    x: np.ndarray, pos_m, vel_m_s, acc_m_s2, yaw_rad: float, vehicle, integrator: np.ndarray, dt_s: float
+) -> np.ndarray:
     """Attitude-plant setpoints that track a position/velocity/acceleration target (NWU).
 
     ``integrator`` (3,) is the velocity loop's integral (m/s²), updated in place over ``dt_s``."""

@@ -19,32 +19,78 @@ from .vehicle import SimVehicle
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--connect", metavar="URL", help="send to a ground station, e.g. udpout:127.0.0.1:14550 (the default)")
+    g.add_argument(
+        "--connect", metavar="URL", help="send to a ground station, e.g. udpout:127.0.0.1:14550 (the default)"
+    )
     g.add_argument("--listen", metavar="URL", help="bind and answer whoever speaks, e.g. udpin:0.0.0.0:14560")
     p.add_argument("--speed", type=float, default=1.0, help="times faster than real time (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the noise and fault injection")
-    p.add_argument("--start", default="0,0,0,0", help="start x,y,z[,yaw] in the model frame (NWU m, rad); z < 0 lowers the ground")
-    p.add_argument("--ground-z", type=float, help="ground plane height (model frame z, m); default min(0, start z); a start above it stands on a pad")
+    p.add_argument(
+        "--start",
+        default="0,0,0,0",
+        help="start x,y,z[,yaw] in the model frame (NWU m, rad); z < 0 lowers the ground",
+    )
+    p.add_argument(
+        "--ground-z",
+        type=float,
+        help="ground plane height (model frame z, m); default min(0, start z); a start above it stands on a pad",
+    )
     p.add_argument("--signing-key", metavar="FILE", help="require MAVLink 2 signing with this 32-byte key")
     p.add_argument("--loss", type=float, default=0.0, help="packet drop probability, both ways")
-    p.add_argument("--delay-ms", type=float, default=0.0, help="one-way delay (ms of vehicle time), both ways")
-    p.add_argument("--cut-uplink-at", type=float, metavar="T", help="fault injection: ignore everything received after T s of vehicle time")
-    p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), default="builtin", help="which stack's face to show")
+    p.add_argument(
+        "--delay-ms", type=float, default=0.0, help="one-way delay (ms of vehicle time), both ways"
+    )
+    p.add_argument(
+        "--cut-uplink-at",
+        type=float,
+        metavar="T",
+        help="fault injection: ignore everything received after T s of vehicle time",
+    )
+    p.add_argument(
+        "--autopilot",
+        choices=("builtin", "ardupilot", "px4"),
+        default="builtin",
+        help="which stack's face to show",
+    )
     p.add_argument("--wind", default="0,0,0", help="constant wind force x,y,z in N (model frame)")
-    p.add_argument("--hover-param-error", type=float, default=0.0, metavar="F",
-                   help="the hover-thrust parameter (MOT_THST_HOVER, MPC_THR_HOVER, HOVER_THR) reports (1+F) x the truth (default 0)")
-    p.add_argument("--home", metavar="LAT,LON,ALT", help="home (deg, deg, m AMSL) of GLOBAL_POSITION_INT and HOME_POSITION "
-                   "(default the ArduPilot SITL's, -35.363261,149.165230,584)")
-    p.add_argument("--noise", type=float, default=0.0, help="position noise std (m); attitude noise is noise/10 rad")
-    p.add_argument("--velocity-bias", default="0,0,0", metavar="X,Y,Z",
-                   help="the reported velocity's bias against the position's rate, x,y,z in m/s (model frame; default 0; "
-                        "a real ArduCopter SITL: -0.015,-0.012,0)")
-    p.add_argument("--velocity-wander", type=float, default=0.0, metavar="SIGMA",
-                   help="std (m/s) of that bias's slow wander (correlation 2 s; default 0; a real ArduCopter SITL: 0.003)")
+    p.add_argument(
+        "--hover-param-error",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="the hover-thrust parameter (MOT_THST_HOVER, MPC_THR_HOVER, HOVER_THR) reports (1+F) x the truth (default 0)",
+    )
+    p.add_argument(
+        "--home",
+        metavar="LAT,LON,ALT",
+        help="home (deg, deg, m AMSL) of GLOBAL_POSITION_INT and HOME_POSITION "
+        "(default the ArduPilot SITL's, -35.363261,149.165230,584)",
+    )
+    p.add_argument(
+        "--noise", type=float, default=0.0, help="position noise std (m); attitude noise is noise/10 rad"
+    )
+    p.add_argument(
+        "--velocity-bias",
+        default="0,0,0",
+        metavar="X,Y,Z",
+        help="the reported velocity's bias against the position's rate, x,y,z in m/s (model frame; default 0; "
+        "a real ArduCopter SITL: -0.015,-0.012,0)",
+    )
+    p.add_argument(
+        "--velocity-wander",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="std (m/s) of that bias's slow wander (correlation 2 s; default 0; a real ArduCopter SITL: 0.003)",
+    )
     p.add_argument("--vehicle", help="vehicle TOML file with a [vehicle] table")
-    p.add_argument("--gcs-timeout", type=float, metavar="S",
-                   help="GCS-loss failsafe: after S s without a ground-station HEARTBEAT while armed, the stack's failsafe mode "
-                        "(sets FS_GCS_ENABLE/FS_GCS_TIMEOUT, NAV_DLL_ACT/COM_DL_LOSS_T or GCS_TIMEOUT; default off, as the stacks)")
+    p.add_argument(
+        "--gcs-timeout",
+        type=float,
+        metavar="S",
+        help="GCS-loss failsafe: after S s without a ground-station HEARTBEAT while armed, the stack's failsafe mode "
+        "(sets FS_GCS_ENABLE/FS_GCS_TIMEOUT, NAV_DLL_ACT/COM_DL_LOSS_T or GCS_TIMEOUT; default off, as the stacks)",
+    )
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     p.add_argument("--quiet", action="store_true")
 
@@ -52,7 +98,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def config_from_args(args):
     url = args.connect or args.listen or "udpout:127.0.0.1:14550"
     if not url.startswith(("udpin:", "udpout:", "udp:")):
-        raise InputError(f"--connect/--listen: the built-in vehicle speaks UDP (udpin:H:P or udpout:H:P), got {url!r}")
+        raise InputError(
+            f"--connect/--listen: the built-in vehicle speaks UDP (udpin:H:P or udpout:H:P), got {url!r}"
+        )
     check_url(url, "--connect/--listen")
     if not (args.speed > 0):
         raise InputError(f"--speed: must be > 0, got {args.speed}")
@@ -73,9 +121,12 @@ def config_from_args(args):
     if args.home:
         lat, lon, alt = parse_floats(args.home, "--home", (3,))
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
-            raise InputError(f"--home: latitude within [-90, 90] and longitude within [-180, 180], got {args.home!r}")
+            raise InputError(
+                f"--home: latitude within [-90, 90] and longitude within [-180, 180], got {args.home!r}"
+            )
         home = {"home_lat_deg": lat, "home_lon_deg": lon, "home_alt_m": alt}
-    return SimConfig(**home,
+    return SimConfig(
+        **home,
         url=url,
         speed=args.speed,
         seed=args.seed,
@@ -102,16 +153,23 @@ def run(args) -> int:
     veh = SimVehicle(cfg)
     signal.signal(signal.SIGTERM, lambda *_: veh.stop())
     if not args.quiet:
-        print(f"sim: {cfg.autopilot} quadrotor, system {cfg.system_id}, on {cfg.url}, speed {cfg.speed:g}x"
-              f"{', signing required' if cfg.signing_key else ''}", file=sys.stderr, flush=True)
+        print(
+            f"sim: {cfg.autopilot} quadrotor, system {cfg.system_id}, on {cfg.url}, speed {cfg.speed:g}x"
+            f"{', signing required' if cfg.signing_key else ''}",
+            file=sys.stderr,
+            flush=True,
+        )
     try:
         veh.run(duration_s=args.duration)
     except KeyboardInterrupt:
         pass
     if not args.quiet:
         c = veh.counters
-        print(f"sim: stopped at t = {veh.t:.2f} s; received {c['received']}, sent {c['sent']}, bad {c['bad_data']}; "
-              f"longest loop gap {c['max_loop_gap_ms']} ms ({c['loop_gaps_over_20ms']} over 20 ms)", file=sys.stderr)
+        print(
+            f"sim: stopped at t = {veh.t:.2f} s; received {c['received']}, sent {c['sent']}, bad {c['bad_data']}; "
+            f"longest loop gap {c['max_loop_gap_ms']} ms ({c['loop_gaps_over_20ms']} over 20 ms)",
+            file=sys.stderr,
+        )
     return 0
 
 

@@ -55,7 +55,9 @@ def carry_out(core, msg) -> int:
         if not math.isfinite(alt) or alt <= 0:
             rel = DEFAULT_TAKEOFF_M
         else:
-            rel = alt - home if alt > home - 50.0 and alt > 100.0 else alt  # AMSL (PX4) or relative to home (ArduPilot)
+            rel = (
+                alt - home if alt > home - 50.0 and alt > 100.0 else alt
+            )  # AMSL (PX4) or relative to home (ArduPilot)
         if not 0.5 <= rel <= 1000.0:
             return R.MAV_RESULT_DENIED
         take_off(core, rel)
@@ -66,10 +68,19 @@ def carry_out(core, msg) -> int:
         core.set_mode(core.personality.land_mode)
         return R.MAV_RESULT_ACCEPTED
     if c == R.MAV_CMD_SET_MESSAGE_INTERVAL:
-        return R.MAV_RESULT_ACCEPTED if core.wire.set_interval(int(msg.param1), msg.param2, core.t, core.personality.streams_share_phase) else R.MAV_RESULT_DENIED
+        return (
+            R.MAV_RESULT_ACCEPTED
+            if core.wire.set_interval(
+                int(msg.param1), msg.param2, core.t, core.personality.streams_share_phase
+            )
+            else R.MAV_RESULT_DENIED
+        )
     if c == R.MAV_CMD_REQUEST_MESSAGE:
         mid = int(msg.param1)
-        if mid in core.wire.streams or mid in (R.MAVLINK_MSG_ID_AUTOPILOT_VERSION, R.MAVLINK_MSG_ID_HEARTBEAT):
+        if mid in core.wire.streams or mid in (
+            R.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+            R.MAVLINK_MSG_ID_HEARTBEAT,
+        ):
             core.after_ack = lambda: core.send_stream(mid)
             return R.MAV_RESULT_ACCEPTED
         if mid == 300:
@@ -107,7 +118,9 @@ def gcs_loss_timer(core) -> None:
     if fs is None or not core.armed or core.gcs_lost:
         return
     timeout, mode = fs
-    since = max(core.last_gcs_heartbeat_t if core.last_gcs_heartbeat_t is not None else -math.inf, core.armed_t)
+    since = max(
+        core.last_gcs_heartbeat_t if core.last_gcs_heartbeat_t is not None else -math.inf, core.armed_t
+    )
     if core.t - since > timeout:
         core.gcs_lost = True
         core.counters["gcs_failsafe"] += 1

@@ -26,9 +26,15 @@ class SimConfig:
     uplink_cut_s: float | None = None  # fault injection: drop everything received after this vehicle time
     position_noise_m: float = 0.0
     attitude_noise_rad: float = 0.0
-    velocity_bias_m_s: tuple = (0.0, 0.0, 0.0)  # reported velocity less the position's rate, constant part (model frame)
+    velocity_bias_m_s: tuple = (
+        0.0,
+        0.0,
+        0.0,
+    )  # reported velocity less the position's rate, constant part (model frame)
     velocity_wander_m_s: float = 0.0  # std of its wander (sim/estimate.py)
-    gcs_timeout_s: float | None = None  # GCS-loss failsafe after this long without a GCS HEARTBEAT (None: off, as the stacks' default)
+    gcs_timeout_s: float | None = (
+        None  # GCS-loss failsafe after this long without a GCS HEARTBEAT (None: off, as the stacks' default)
+    )
     #: home on the WGS84 ellipsoid (deg, deg, m AMSL): GLOBAL_POSITION_INT, GPS_RAW_INT and HOME_POSITION
     #: are the local frame about it — by default ArduPilot's SITL field (CMAC, Canberra)
     home_lat_deg: float = -35.363261

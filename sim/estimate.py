@@ -33,7 +33,9 @@ class EstimateErrors:
         self.wander_std = float(config.velocity_wander_m_s)
         #: the wander's own generator (the noise and the link's faults draw per message)
         self.wander_rng = np.random.default_rng([int(config.seed), 0x57A])
-        self.wander = self.wander_rng.normal(scale=self.wander_std, size=3) if self.wander_std > 0 else np.zeros(3)
+        self.wander = (
+            self.wander_rng.normal(scale=self.wander_std, size=3) if self.wander_std > 0 else np.zeros(3)
+        )
         self._grid_ms = 0  # the wander's value is the one at this vehicle time
         a = math.exp(-WANDER_STEP_MS / 1000.0 / WANDER_CORRELATION_S)
         self._decay, self._innovation = a, self.wander_std * math.sqrt(1.0 - a * a)

@@ -42,7 +42,15 @@ def stored(msg) -> StoredItem:
         x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
     else:
         x, y = int(msg.x), int(msg.y)
-    return StoredItem(int(msg.frame), int(msg.command), int(msg.autocontinue), (msg.param1, msg.param2, msg.param3, msg.param4), x, y, float(msg.z))
+    return StoredItem(
+        int(msg.frame),
+        int(msg.command),
+        int(msg.autocontinue),
+        (msg.param1, msg.param2, msg.param3, msg.param4),
+        x,
+        y,
+        float(msg.z),
+    )
 
 
 class MissionServer:
@@ -82,13 +90,21 @@ class MissionServer:
             self.lists[mtype] = []
             self._ack(msg, mavlink.MAV_MISSION_ACCEPTED, mtype)
             return
-        self.upload = {"type": mtype, "count": int(msg.count), "items": [], "peer": (msg.get_srcSystem(), msg.get_srcComponent()),
-                       "requested_t": self.core.t, "retries": 0}
+        self.upload = {
+            "type": mtype,
+            "count": int(msg.count),
+            "items": [],
+            "peer": (msg.get_srcSystem(), msg.get_srcComponent()),
+            "requested_t": self.core.t,
+            "retries": 0,
+        }
         self._request_next()
 
     def _request_next(self) -> None:
         u = self.upload
-        self.core.send(self.mav.mission_request_int_encode(u["peer"][0], u["peer"][1], len(u["items"]), u["type"]))
+        self.core.send(
+            self.mav.mission_request_int_encode(u["peer"][0], u["peer"][1], len(u["items"]), u["type"])
+        )
         u["requested_t"] = self.core.t
 
     def _item(self, msg) -> None:
@@ -108,7 +124,9 @@ class MissionServer:
             self.current = 0
         self.upload = None
         self.counters["uploads"] += 1
-        self.core.send(self.mav.mission_ack_encode(u["peer"][0], u["peer"][1], mavlink.MAV_MISSION_ACCEPTED, u["type"]))
+        self.core.send(
+            self.mav.mission_ack_encode(u["peer"][0], u["peer"][1], mavlink.MAV_MISSION_ACCEPTED, u["type"])
+        )
 
     on_MISSION_ITEM_INT = _item
     on_MISSION_ITEM = _item
@@ -118,7 +136,9 @@ class MissionServer:
         mtype = int(getattr(msg, "mission_type", 0))
         items = self.lists.get(mtype, [])
         self.counters["downloads"] += 1
-        self.core.send(self.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), len(items), mtype))
+        self.core.send(
+            self.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), len(items), mtype)
+        )
 
     def _send_item(self, msg, as_int: bool) -> None:
         mtype = int(getattr(msg, "mission_type", 0))
@@ -129,11 +149,35 @@ class MissionServer:
         it = items[msg.seq]
         cur = 1 if (mtype == 0 and msg.seq == self.current) else 0
         if as_int:
-            m = self.mav.mission_item_int_encode(msg.get_srcSystem(), msg.get_srcComponent(), msg.seq, it.frame, it.command, cur, it.autocontinue,
-                                                 *it.params, it.x, it.y, it.z, mtype)
+            m = self.mav.mission_item_int_encode(
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                msg.seq,
+                it.frame,
+                it.command,
+                cur,
+                it.autocontinue,
+                *it.params,
+                it.x,
+                it.y,
+                it.z,
+                mtype,
+            )
         else:
-            m = self.mav.mission_item_encode(msg.get_srcSystem(), msg.get_srcComponent(), msg.seq, it.frame, it.command, cur, it.autocontinue,
-                                             *it.params, it.x / 1e7, it.y / 1e7, it.z, mtype)
+            m = self.mav.mission_item_encode(
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                msg.seq,
+                it.frame,
+                it.command,
+                cur,
+                it.autocontinue,
+                *it.params,
+                it.x / 1e7,
+                it.y / 1e7,
+                it.z,
+                mtype,
+            )
         self.core.send(m)
 
     def on_MISSION_REQUEST_INT(self, msg) -> None:
@@ -162,12 +206,19 @@ class MissionServer:
         self._send_current()
 
     def _send_current(self) -> None:
-        self.core.send(self.mav.mission_current_encode(self.current, len(self.lists[0]), mavlink.MISSION_STATE_NOT_STARTED if self.lists[0]
-                                                       else mavlink.MISSION_STATE_NO_MISSION))
+        self.core.send(
+            self.mav.mission_current_encode(
+                self.current,
+                len(self.lists[0]),
+                mavlink.MISSION_STATE_NOT_STARTED if self.lists[0] else mavlink.MISSION_STATE_NO_MISSION,
+            )
+        )
         self._last_current_t = self.core.t
 
     def _ack(self, msg, result: int, mtype: int) -> None:
-        self.core.send(self.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result, mtype))
+        self.core.send(
+            self.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result, mtype)
+        )
 
     # -- timers -----------------------------------------------------------------------------
     def tick(self) -> None:
@@ -177,7 +228,11 @@ class MissionServer:
             if u["retries"] >= MAX_RETRIES:
                 self.upload = None
                 self.counters["uploads_cancelled"] += 1
-                self.core.send(self.mav.mission_ack_encode(u["peer"][0], u["peer"][1], mavlink.MAV_MISSION_OPERATION_CANCELLED, u["type"]))
+                self.core.send(
+                    self.mav.mission_ack_encode(
+                        u["peer"][0], u["peer"][1], mavlink.MAV_MISSION_OPERATION_CANCELLED, u["type"]
+                    )
+                )
             else:
                 u["retries"] += 1
                 self.counters["re_requests"] += 1

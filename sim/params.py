@@ -38,7 +38,11 @@ def param_set(core, msg) -> None:
 def apply_params(core) -> bool:
     """The physics parameters into the vehicle model; False (counted) when it refuses them."""
     p = core.personality
-    changes = {fld: p.params[name].value * scale for name, (fld, scale) in p.physics_params.items() if name in p.params}
+    changes = {
+        fld: p.params[name].value * scale
+        for name, (fld, scale) in p.physics_params.items()
+        if name in p.params
+    }
     try:
         core.physics.set_vehicle(core.vehicle.replace(**changes))
     except (ValueError, InputError):

@@ -18,7 +18,13 @@ from gcs_regulator.link.mavlink import mavlink
 
 
 #: the vehicle fields a stack's parameters set (tilt limit, angle P roll/pitch and yaw, rate P roll/pitch and yaw)
-INNER_LOOP_FIELDS = ("tilt_limit_rad", "attitude_p_roll_pitch_1_s", "attitude_p_yaw_1_s", "rate_p_roll_pitch_1_s", "rate_p_yaw_1_s")
+INNER_LOOP_FIELDS = (
+    "tilt_limit_rad",
+    "attitude_p_roll_pitch_1_s",
+    "attitude_p_yaw_1_s",
+    "rate_p_roll_pitch_1_s",
+    "rate_p_yaw_1_s",
+)
 
 
 def physics_param_table(names: tuple[str, ...], tilt_scale: float) -> dict[str, tuple[str, float]]:
@@ -147,13 +153,17 @@ class Personality:
     def on_setpoint_loss(self, core) -> None:
         """Offboard setpoints stopped for :meth:`setpoint_timeout_s`: the default is the
         failsafe mode (level, brake, hold), reported, returning only when asked."""
-        core.set_mode(self.failsafe_mode, f"setpoint lost {self.setpoint_timeout_s():g}s: {self.failsafe_mode}")
+        core.set_mode(
+            self.failsafe_mode, f"setpoint lost {self.setpoint_timeout_s():g}s: {self.failsafe_mode}"
+        )
 
     def rate_mask(self, type_mask: int) -> tuple[bool, bool, bool]:
         """Which body-rate fields of SET_ATTITUDE_TARGET are used (each by its own bit)."""
-        return (not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE,
-                not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
-                not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
+        return (
+            not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE,
+            not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
+            not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+        )
 
     def can_enter(self, mode: str, core) -> tuple[int, str]:
         """May the vehicle switch to ``mode`` now?  (MAV_RESULT, reason); a refusal's reason
@@ -196,8 +206,12 @@ class Personality:
 
     def version(self) -> tuple[int, int]:
         """(flight_sw_version, capabilities) for AUTOPILOT_VERSION."""
-        caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT)
+        caps = (
+            mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+            | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+            | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+        )
         return (0 << 24) | (1 << 16) | (0 << 8) | 255, caps
-

@@ -23,7 +23,9 @@ class Physics:
     Time comes from an integer step count (``t = steps · h``), so it never drifts.
     """
 
-    def __init__(self, vehicle: Vehicle, start_nwu, ground_z_m: float | None, physics_hz: float, wind_force_n) -> None:
+    def __init__(
+        self, vehicle: Vehicle, start_nwu, ground_z_m: float | None, physics_hz: float, wind_force_n
+    ) -> None:
         self.vehicle = vehicle
         self.p = vehicle.as_array()
         self.h = 1.0 / physics_hz
@@ -40,7 +42,9 @@ class Physics:
         self._advance = compiled()["advance"]
         # compile now (numba compiles on the first call; seconds on a cold cache), before the
         # vehicle says its first HEARTBEAT: a ground station then never waits on the compiler
-        self._advance(self.x.copy(), np.zeros(4), np.zeros(3), 1.0, False, self.p, self.h, 0, self.ground_z, self.wind)
+        self._advance(
+            self.x.copy(), np.zeros(4), np.zeros(3), 1.0, False, self.p, self.h, 0, self.ground_z, self.wind
+        )
 
     def set_vehicle(self, vehicle: Vehicle) -> None:
         """New physical parameters (a PARAM_SET that changes the physics)."""
@@ -49,7 +53,11 @@ class Physics:
 
     def support_z(self) -> float:
         """Height of what is under the vehicle: its launch pad, or the ground plane."""
-        if self.pad is not None and math.hypot(self.x[0] - self.pad[0], self.x[2] - self.pad[1]) <= PAD_RADIUS_M and self.x[4] >= self.pad[2] - 0.05:
+        if (
+            self.pad is not None
+            and math.hypot(self.x[0] - self.pad[0], self.x[2] - self.pad[1]) <= PAD_RADIUS_M
+            and self.x[4] >= self.pad[2] - 0.05
+        ):
             return float(self.pad[2])
         return self.ground_z
 
@@ -62,6 +70,17 @@ class Physics:
 
     def advance(self, n: int, setpoint, ff, attitude_on: float, armed: bool) -> None:
         """``n`` RK4 steps with the attitude setpoint [thrust N, φ, θ, ψ] (model frame) held."""
-        self.saturated = self._advance(self.x, np.asarray(setpoint, float), ff, attitude_on, armed, self.p, self.h, n, self.support_z(), self.wind)
+        self.saturated = self._advance(
+            self.x,
+            np.asarray(setpoint, float),
+            ff,
+            attitude_on,
+            armed,
+            self.p,
+            self.h,
+            n,
+            self.support_z(),
+            self.wind,
+        )
         self.steps += n
         self.t = self.steps * self.h

@@ -31,7 +31,14 @@ class MAVLink_protocol_version_message(mavlink.MAVLink_message):
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, version: int, min_version: int, max_version: int, spec_version_hash: bytes, library_version_hash: bytes):
+    def __init__(
+        self,
+        version: int,
+        min_version: int,
+        max_version: int,
+        spec_version_hash: bytes,
+        library_version_hash: bytes,
+    ):
         mavlink.MAVLink_message.__init__(self, self.id, self.msgname)
         self._fieldnames = self.fieldnames
         self._instance_field = self.instance_field
@@ -43,7 +50,13 @@ class MAVLink_protocol_version_message(mavlink.MAVLink_message):
         self.library_version_hash = library_version_hash
 
     def pack(self, mav, force_mavlink1: bool = False) -> bytes:
-        payload = self.unpacker.pack(self.version, self.min_version, self.max_version, self.spec_version_hash, self.library_version_hash)
+        payload = self.unpacker.pack(
+            self.version,
+            self.min_version,
+            self.max_version,
+            self.spec_version_hash,
+            self.library_version_hash,
+        )
         return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
 
 

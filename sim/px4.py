@@ -61,13 +61,19 @@ class PX4(Personality):
             "COM_DL_LOSS_T": time_param(10.0),
         }
 
-    physics_params = physics_param_table(("MPC_TILTMAX_AIR", "MC_ROLL_P", "MC_YAW_P", "MC_ROLLRATE_P", "MC_YAWRATE_P"), math.pi / 180.0)
+    physics_params = physics_param_table(
+        ("MPC_TILTMAX_AIR", "MC_ROLL_P", "MC_YAW_P", "MC_ROLLRATE_P", "MC_YAWRATE_P"), math.pi / 180.0
+    )
 
     def setpoint_timeout_s(self) -> float:
         return self.params["COM_OF_LOSS_T"].value
 
     def heartbeat_modes(self, mode: str, armed: bool) -> tuple[int, int]:
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        base = (
+            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+            | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        )
         if mode in ("POSCTL", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD"):
             base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         if mode.startswith("AUTO"):
@@ -80,7 +86,9 @@ class PX4(Personality):
         """MAV_CMD_DO_SET_MODE: param2 = main mode, param3 = sub mode."""
         want = custom(int(custom_mode), int(sub_mode))
         for name, (num, _) in self.modes.items():
-            if num == want or (int(sub_mode) == 0 and num == custom(int(custom_mode), 3) and int(custom_mode) == AUTO):
+            if num == want or (
+                int(sub_mode) == 0 and num == custom(int(custom_mode), 3) and int(custom_mode) == AUTO
+            ):
                 return name
         return None
 
@@ -103,7 +111,9 @@ class PX4(Personality):
 
     def gcs_loss(self):
         act = int(self.params["NAV_DLL_ACT"].value)
-        return (self.params["COM_DL_LOSS_T"].value, "AUTO.LAND" if act == 3 else "AUTO.LOITER") if act else None
+        return (
+            (self.params["COM_DL_LOSS_T"].value, "AUTO.LAND" if act == 3 else "AUTO.LOITER") if act else None
+        )
 
     def enable_gcs_failsafe(self, timeout_s: float) -> None:
         self.params["NAV_DLL_ACT"].value, self.params["COM_DL_LOSS_T"].value = 1.0, timeout_s

@@ -36,7 +36,6 @@ from .wire import Wire, finite_fields
 __all__ = ["SimConfig", "SimVehicle"]
 
 
-
 class SimVehicle:
     """One simulated vehicle; :meth:`run` is its main loop (call from a thread or a process)."""
 
@@ -47,7 +46,9 @@ class SimVehicle:
         self.personality = make_personality(config.autopilot, config.vehicle, config.hover_param_error)
         self.rng = np.random.default_rng(config.seed)
         self.counters = collections.Counter()
-        self.physics = Physics(config.vehicle, config.start_nwu, config.ground_z_m, config.physics_hz, config.wind_force_n)
+        self.physics = Physics(
+            config.vehicle, config.start_nwu, config.ground_z_m, config.physics_hz, config.wind_force_n
+        )
         self.wire = Wire(config, self.counters, self.rng)
         self.conn = self.wire.conn
         self.missions = MissionServer(self)  # the mission protocol's lists (sim.missions)
@@ -113,15 +114,25 @@ class SimVehicle:
     def heartbeat(self) -> None:
         base, custom = self.personality.heartbeat_modes(self.mode, self.armed)
         state = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
-        self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, self.personality.autopilot, base, custom, state))
+        self.send(
+            self.conn.mav.heartbeat_encode(
+                mavlink.MAV_TYPE_QUADROTOR, self.personality.autopilot, base, custom, state
+            )
+        )
 
     def send_stream(self, msg_id: int) -> None:
         if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             return self.heartbeat()
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             sw, caps = self.personality.version()
-            return self.send(self.conn.mav.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x1234))
-        msg = self.wire.encode_stream(msg_id, self.x, self.time_boot_ms, self.personality.position_available(self), self.landed_state())
+            return self.send(
+                self.conn.mav.autopilot_version_encode(
+                    caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x1234
+                )
+            )
+        msg = self.wire.encode_stream(
+            msg_id, self.x, self.time_boot_ms, self.personality.position_available(self), self.landed_state()
+        )
         if msg is not None:
             self.send(msg)
 
@@ -177,12 +188,23 @@ class SimVehicle:
             self.ff[:] = 0.0
             self.attitude_on = 1.0
             p, v, a, yaw = self.position_target
-            return autopilot.track_setpoint(self.x, p, v, a, yaw, self.vehicle, self.position_integrator, self.physics.h * self._steps_per_call)
+            return autopilot.track_setpoint(
+                self.x,
+                p,
+                v,
+                a,
+                yaw,
+                self.vehicle,
+                self.position_integrator,
+                self.physics.h * self._steps_per_call,
+            )
         if beh in ("hold", "land"):
             self.ff[:] = 0.0
             self.attitude_on = 1.0
             climb = -autopilot.LAND_SPEED_M_S if beh == "land" else None
-            return autopilot.hold_setpoint(self.x, self.hold_pos, self.hold_yaw, self.vehicle, climb_rate_m_s=climb)
+            return autopilot.hold_setpoint(
+                self.x, self.hold_pos, self.hold_yaw, self.vehicle, climb_rate_m_s=climb
+            )
         return np.array([0.0, 0.0, 0.0, float(self.x[10])])  # manual: motors idle
 
     def step_to(self, t_target: float) -> None:
@@ -199,7 +221,11 @@ class SimVehicle:
         gcs_loss_timer(self)
         self.missions.tick()
         beh = self.personality.behaviour(self.mode)
-        if beh == "offboard" and not self.setpoint_lost and self.t - self.last_target_t > self.personality.setpoint_timeout_s():
+        if (
+            beh == "offboard"
+            and not self.setpoint_lost
+            and self.t - self.last_target_t > self.personality.setpoint_timeout_s()
+        ):
             self.counters["failsafe"] += 1
             self.setpoint_lost = True
             self.hold_pos = self.x[[0, 2, 4]].copy()
@@ -219,6 +245,7 @@ class SimVehicle:
         if msg.type == mavlink.MAV_TYPE_GCS:
             self.last_gcs_heartbeat_t = self.t
             self.gcs_lost = False
+
     def handle(self, msg) -> None:
         """Dispatch one received message to its ``on_<TYPE>`` handler.
 
@@ -231,7 +258,9 @@ class SimVehicle:
             self.counters["bad_data"] += 1
             return
         self.counters["rx_" + kind] += 1
-        if kind.startswith("MISSION_") and self.missions.handle(msg):  # NaN params are MAVLink's "unchanged" in items
+        if kind.startswith("MISSION_") and self.missions.handle(
+            msg
+        ):  # NaN params are MAVLink's "unchanged" in items
             return
         h = getattr(self, "on_" + kind, None)
         if h is None:
@@ -246,7 +275,11 @@ class SimVehicle:
 
     def ack(self, msg, result: int) -> None:
         self.counters[f"ack_{result}"] += 1
-        self.send(self.conn.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+        self.send(
+            self.conn.mav.command_ack_encode(
+                msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            )
+        )
 
     def on_COMMAND_INT(self, msg) -> None:
         self.on_COMMAND_LONG(msg)
@@ -330,8 +363,14 @@ class SimVehicle:
         in the offboard mode by the face's position controller (:func:`autopilot.track_setpoint`)."""
         if not self._target_admitted(msg):
             return
-        full = msg.coordinate_frame == mavlink.MAV_FRAME_LOCAL_NED and not msg.type_mask & 0b111 and not msg.type_mask & 512
-        if not self._follow(full, "position_targets_rejected", "position_targets"):  # only full position targets, no force
+        full = (
+            msg.coordinate_frame == mavlink.MAV_FRAME_LOCAL_NED
+            and not msg.type_mask & 0b111
+            and not msg.type_mask & 512
+        )
+        if not self._follow(
+            full, "position_targets_rejected", "position_targets"
+        ):  # only full position targets, no force
             return
         mask = msg.type_mask
         zero = np.zeros(3)

@@ -30,10 +30,19 @@ STREAMS = {
 }
 #: the sensors and controllers SYS_STATUS reports present, enabled and healthy (MAVSDK's health
 #: reads them: gyro/accel/mag calibrated, GPS → global position ok, PREARM_CHECK → armable)
-SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
-           | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-           | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-           | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+)
 POSITION_SENSORS = mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_PREARM_CHECK
 HEARTBEAT_PERIOD_S = 1.0
 #: Messages PX4 lets through unsigned when signing is required.
@@ -69,8 +78,11 @@ class Wire:
         #: --listen: locked onto the first peer that speaks valid MAVLink; the rest dropped and counted
         self.peer_lock = PeerLock(self.conn)
         if config.signing_key is not None:
-            self.conn.setup_signing(config.signing_key, sign_outgoing=True,
-                                    allow_unsigned_callback=lambda mav, msg_id: msg_id in UNSIGNED_OK)
+            self.conn.setup_signing(
+                config.signing_key,
+                sign_outgoing=True,
+                allow_unsigned_callback=lambda mav, msg_id: msg_id in UNSIGNED_OK,
+            )
         self.mav = self.conn.mav
         self._out: collections.deque = collections.deque()
         self._in: collections.deque = collections.deque()
@@ -112,7 +124,7 @@ class Wire:
             self.send(self.mav.statustext_encode(severity, data, 0, 0))
             return
         self._statustext_id = getattr(self, "_statustext_id", 0) % 65535 + 1
-        chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+        chunks = [data[i : i + 50] for i in range(0, len(data), 50)]
         if len(chunks[-1]) == 50:
             chunks.append(b"")
         for seq, chunk in enumerate(chunks[:256]):
@@ -154,7 +166,9 @@ class Wire:
         return wait
 
     # ------------------------------------------------------------------ telemetry
-    def encode_stream(self, msg_id: int, x: np.ndarray, time_boot_ms: int, position_ok: bool, landed_state: int = 0):
+    def encode_stream(
+        self, msg_id: int, x: np.ndarray, time_boot_ms: int, position_ok: bool, landed_state: int = 0
+    ):
         """The telemetry message ``msg_id`` for state ``x`` (model frame), with the sensor noise;
         ``landed_state`` is MAV_LANDED_STATE for EXTENDED_SYS_STATE."""
         m = self.mav
@@ -169,10 +183,30 @@ class Wire:
         if msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             return m.local_position_ned_encode(time_boot_ms, *pos, *vel) if position_ok else None
         if msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            healthy = SENSORS if position_ok else SENSORS & ~POSITION_SENSORS  # no fix yet: GPS and pre-arm not healthy
+            healthy = (
+                SENSORS if position_ok else SENSORS & ~POSITION_SENSORS
+            )  # no fix yet: GPS and pre-arm not healthy
             drop = int(self.counters["dropped_in"] * 10000 / max(1, self.counters["received"]))
-            return m.sys_status_encode(SENSORS, SENSORS, healthy, 100, 12600, -1, -1, min(drop, 10000), self.counters["bad_data"] & 0xFFFF, 0, 0, 0, 0)
-        if msg_id in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+            return m.sys_status_encode(
+                SENSORS,
+                SENSORS,
+                healthy,
+                100,
+                12600,
+                -1,
+                -1,
+                min(drop, 10000),
+                self.counters["bad_data"] & 0xFFFF,
+                0,
+                0,
+                0,
+                0,
+            )
+        if msg_id in (
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+            mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+        ):
             if not position_ok:
                 return None
             return self._geodetic(msg_id, pos, vel, eul, time_boot_ms)
@@ -187,15 +221,45 @@ class Wire:
         lat0, lon0, h0 = c.home_lat_deg, c.home_lon_deg, c.home_alt_m
         if msg_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
             q = [1.0, 0.0, 0.0, 0.0]
-            return m.home_position_encode(int(lat0 * 1e7), int(lon0 * 1e7), int(h0 * 1000), 0.0, 0.0, 0.0, q, 0.0, 0.0, 0.0, time_boot_ms * 1000)
+            return m.home_position_encode(
+                int(lat0 * 1e7),
+                int(lon0 * 1e7),
+                int(h0 * 1000),
+                0.0,
+                0.0,
+                0.0,
+                q,
+                0.0,
+                0.0,
+                0.0,
+                time_boot_ms * 1000,
+            )
         lat, lon, h = pymap3d.ned2geodetic(float(pos[0]), float(pos[1]), float(pos[2]), lat0, lon0, h0)
         if msg_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             hdg = int(round((math.degrees(eul[2]) % 360.0) * 100)) % 36000
-            return m.global_position_int_encode(time_boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(h * 1000)),
-                                                int(round(-pos[2] * 1000)), *(int(round(v * 100)) for v in vel), hdg)
+            return m.global_position_int_encode(
+                time_boot_ms,
+                int(round(lat * 1e7)),
+                int(round(lon * 1e7)),
+                int(round(h * 1000)),
+                int(round(-pos[2] * 1000)),
+                *(int(round(v * 100)) for v in vel),
+                hdg,
+            )
         speed = int(round(math.hypot(vel[0], vel[1]) * 100))
         cog = int(round((math.degrees(math.atan2(vel[1], vel[0])) % 360.0) * 100)) % 36000
-        return m.gps_raw_int_encode(time_boot_ms * 1000, 3, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(h * 1000)), 80, 120, speed, cog, 12)
+        return m.gps_raw_int_encode(
+            time_boot_ms * 1000,
+            3,
+            int(round(lat * 1e7)),
+            int(round(lon * 1e7)),
+            int(round(h * 1000)),
+            80,
+            120,
+            speed,
+            cog,
+            12,
+        )
 
     def due_streams(self, t: float) -> list[int]:
         """The stream ids due at vehicle time ``t`` (their next due time advanced)."""
@@ -232,14 +296,25 @@ class Wire:
         period = STREAMS[msg_id][1] if interval_us == 0 else interval_us / 1e6
         due = t
         if share_phase:
-            due = next((d for mid, (p, d) in self.streams.items() if mid != msg_id and p > 0 and abs(p - period) < 1e-9), t)
+            due = next(
+                (
+                    d
+                    for mid, (p, d) in self.streams.items()
+                    if mid != msg_id and p > 0 and abs(p - period) < 1e-9
+                ),
+                t,
+            )
         self.streams[msg_id][:] = [period, due]
         return True
 
     # ------------------------------------------------------------------ parameters
     def param_value(self, params: dict, name: str) -> None:
         prm = params[name]
-        self.send(self.mav.param_value_encode(name.encode(), float(prm.value), prm.type, len(params), list(params).index(name)))
+        self.send(
+            self.mav.param_value_encode(
+                name.encode(), float(prm.value), prm.type, len(params), list(params).index(name)
+            )
+        )
 
     def param_list(self, params: dict) -> None:
         for name in params:

@@ -36,10 +36,12 @@ class Client:
 
     async def pump(self, until, timeout_s: float) -> None:
         """Handle frames until ``until(self)`` is true (or raise TimeoutError)."""
+
         async def loop():
             while not until(self):
                 frame = await self.ws.recv()
                 self.handle(frame)
+
         await asyncio.wait_for(loop(), timeout_s)
 
     def handle(self, frame) -> None:

@@ -37,8 +37,12 @@ def vehicle_process(*args):
     """``python -m sim`` as a subprocess sending to our ephemeral udpin port; stopped by pid."""
     link = GroundLink("udpin:127.0.0.1:0")
     port = local_port(link.conn)
-    proc = subprocess.Popen([sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", *args],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", *args],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     try:
         yield link, proc
     finally:
@@ -46,10 +50,16 @@ def vehicle_process(*args):
         link.close()
 
 
-def stream_attitude(link, seconds_wall: float, q, thrust: float, rate_hz: float = 50.0, mask: int = 0b111) -> None:
+def stream_attitude(
+    link, seconds_wall: float, q, thrust: float, rate_hz: float = 50.0, mask: int = 0b111
+) -> None:
     end = time.monotonic() + seconds_wall
     while time.monotonic() < end:
-        link.send(link.conn.mav.set_attitude_target_encode(0, link.target_system, link.target_component, mask, list(q), 0, 0, 0, thrust))
+        link.send(
+            link.conn.mav.set_attitude_target_encode(
+                0, link.target_system, link.target_component, mask, list(q), 0, 0, 0, thrust
+            )
+        )
         link.poll(1.0 / rate_hz)
 
 

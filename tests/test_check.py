@@ -39,11 +39,15 @@ def test_initial_error_and_table1(paper_mission, paper_design):
     assert r.segments[0].initial_error_norm == pytest.approx(6.083, abs=5e-4)
     table1 = {6.083: 7.4107, 10.1: 7.92, 17.41: 8.4622, 86.27: 10.0627, 913.5: 12.4225}
     for norm, tau in table1.items():
-        assert round(float(paper_dwell_time(norm, 0.01, 1.0)), 4) == pytest.approx(tau, abs=1.1e-4 if tau != 7.92 else 3e-3)
+        assert round(float(paper_dwell_time(norm, 0.01, 1.0)), 4) == pytest.approx(
+            tau, abs=1.1e-4 if tau != 7.92 else 3e-3
+        )
     assert r.segments[0].dwell_time_exact_s == pytest.approx(8.842, abs=1e-3)
     assert r.segments[0].dwell_time_bound_s == pytest.approx(9.004, abs=1e-3)
     peaks = [s.peak_error_m for s in r.segments[1:]]
-    assert_allclose(peaks, [0.016, 0.022, 0.019], atol=1e-3)  # docs/theory.md §6: C1 joins climb back above eps_s
+    assert_allclose(
+        peaks, [0.016, 0.022, 0.019], atol=1e-3
+    )  # docs/theory.md §6: C1 joins climb back above eps_s
 
 
 def test_bound_is_an_upper_bound_and_exact_is_last_crossing(paper_design):
@@ -62,7 +66,9 @@ def test_bound_is_an_upper_bound_and_exact_is_last_crossing(paper_design):
 
 def _brute_force_exact(d, eps0, eps_s):
     A1, C = d.A1, d.plant.C
-    sol = solve_ivp(lambda t, x: A1 @ x, (0, 30), eps0, method="DOP853", rtol=1e-12, atol=1e-14, dense_output=True)
+    sol = solve_ivp(
+        lambda t, x: A1 @ x, (0, 30), eps0, method="DOP853", rtol=1e-12, atol=1e-14, dense_output=True
+    )
     t = np.arange(0, 30, 1e-4)
     e = np.linalg.norm(C @ sol.sol(t), axis=0)
     idx = np.nonzero(e >= eps_s)[0]
@@ -82,9 +88,15 @@ def test_exact_dwell_matches_brute_force_random_missions(seed):
     n = int(rng.integers(2, 4))
     wp = rng.uniform(-10, 10, size=(n + 1, 3))
     times = np.cumsum(np.r_[0, rng.uniform(8, 25, size=n)])
-    doc = {"mission": {"continuity": "c2", "permissible_error_m": 0.01,
-                       "start_state": list(np.r_[wp[0] + rng.normal(scale=3, size=3), 0, 0, 0][[0, 3, 1, 4, 2, 5]]) + [0] * 6},
-           "waypoints": [{"position_m": list(p), "time_s": float(t)} for p, t in zip(wp, times)]}
+    doc = {
+        "mission": {
+            "continuity": "c2",
+            "permissible_error_m": 0.01,
+            "start_state": list(np.r_[wp[0] + rng.normal(scale=3, size=3), 0, 0, 0][[0, 3, 1, 4, 2, 5]])
+            + [0] * 6,
+        },
+        "waypoints": [{"position_m": list(p), "time_s": float(t)} for p, t in zip(wp, times)],
+    }
     doc["mission"]["start_state"] = [float(v) for v in doc["mission"]["start_state"]]
     m = mission_from_dict(doc)
     d = design(attitude_plant())
@@ -125,8 +137,21 @@ def test_check_cli_json(capsys):
     out = json.loads(capsys.readouterr().out)
     assert rc == 0 and out["feasible"] is True
     seg = out["segments"][0]
-    for key in ("index", "t_start_s", "t_end_s", "control_points_m", "w0", "initial_error_norm", "initial_state_error_norm",
-                "dwell_time_paper_s", "dwell_time_bound_s", "dwell_time_exact_s", "available_s", "feasible", "peak_tilt_rad"):
+    for key in (
+        "index",
+        "t_start_s",
+        "t_end_s",
+        "control_points_m",
+        "w0",
+        "initial_error_norm",
+        "initial_state_error_norm",
+        "dwell_time_paper_s",
+        "dwell_time_bound_s",
+        "dwell_time_exact_s",
+        "available_s",
+        "feasible",
+        "peak_tilt_rad",
+    ):
         assert key in seg
     assert seg["index"] == 1 and len(seg["w0"]) == 16 and np.array(seg["control_points_m"]).shape == (4, 3)
     assert set(out["max_initial_error_m"]) == {"paper", "exact"}
@@ -290,7 +315,9 @@ def test_limits_are_verdicts_unless_the_nonlinear_simulation_tracks(tmp_path, ca
     assert main(["check", str(f), "--start", start, "--json"]) == 1
     r = json.loads(capsys.readouterr().out)
     seg = r["segments"][0]
-    assert seg["dwell_time_robust_s"] < seg["available_s"] and seg["min_height_flown_m"] >= 1.0  # only the limits fail
+    assert (
+        seg["dwell_time_robust_s"] < seg["available_s"] and seg["min_height_flown_m"] >= 1.0
+    )  # only the limits fail
     assert not seg["within_limits"] and any("tilt limit 20 deg" in v for v in seg["limit_violations"])
     assert r["nonlinear"] is None
     assert main(["check", str(f), "--start", start, "--json", "--nonlinear"]) == (0 if tracks else 1)
@@ -300,4 +327,8 @@ def test_limits_are_verdicts_unless_the_nonlinear_simulation_tracks(tmp_path, ca
     assert nl["peak_tilt_rad"] <= 0.35 + 0.01  # the simulation applies the limit
     assert main(["check", str(f), "--start", start, "--nonlinear"]) == (0 if tracks else 1)
     out = capsys.readouterr().out
-    assert ("verdict: FEASIBLE" in out and "confirmed by the nonlinear simulation" in out) if tracks else "leave the vehicle's limits and the nonlinear simulation does not track" in out
+    assert (
+        ("verdict: FEASIBLE" in out and "confirmed by the nonlinear simulation" in out)
+        if tracks
+        else "leave the vehicle's limits and the nonlinear simulation does not track" in out
+    )

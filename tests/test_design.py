@@ -16,7 +16,7 @@ from gcs_regulator.vehicle import Vehicle
 def test_paper_pi_gamma_corrected(paper_design):
     g = 9.81
     Pi = np.zeros((12, 16))
-    for (i, j) in [(1, 1), (2, 2), (3, 5), (4, 6), (5, 9), (6, 10), (11, 13), (12, 14)]:
+    for i, j in [(1, 1), (2, 2), (3, 5), (4, 6), (5, 9), (6, 10), (11, 13), (12, 14)]:
         Pi[i - 1, j - 1] = 1.0
     Pi[6, 6] = Pi[7, 7] = -1 / g
     Pi[8, 2] = Pi[9, 3] = 1 / g
@@ -35,7 +35,10 @@ def test_paper_gain_slowest_eigenvalue(paper_design):
 
 
 @pytest.mark.parametrize("plant", ["rotor", "attitude"])
-@pytest.mark.parametrize("vehicle", [Vehicle(), Vehicle(mass_kg=1.7, inertia_xx_kg_m2=0.02, inertia_zz_kg_m2=0.03, arm_length_m=0.3)])
+@pytest.mark.parametrize(
+    "vehicle",
+    [Vehicle(), Vehicle(mass_kg=1.7, inertia_xx_kg_m2=0.02, inertia_zz_kg_m2=0.03, arm_length_m=0.3)],
+)
 def test_francis_residuals_and_default_alpha(plant, vehicle):
     d = design(make_plant(plant, vehicle))
     assert d.residuals["sylvester"] < 1e-9 and d.residuals["output"] < 1e-9
@@ -51,13 +54,17 @@ def test_francis_agrees_with_kronecker_solve():
     p = attitude_plant()
     S, Q = chain_exosystem()
     n, m, r = 12, 4, 16
-    M = np.block([[np.kron(np.eye(r), p.A) - np.kron(S.T, np.eye(n)), np.kron(np.eye(r), p.B)],
-                  [np.kron(np.eye(r), p.C), np.zeros((4 * r, m * r))]])
+    M = np.block(
+        [
+            [np.kron(np.eye(r), p.A) - np.kron(S.T, np.eye(n)), np.kron(np.eye(r), p.B)],
+            [np.kron(np.eye(r), p.C), np.zeros((4 * r, m * r))],
+        ]
+    )
     rhs = np.concatenate([np.zeros(n * r), Q.flatten(order="F")])
     sol = np.linalg.solve(M, rhs)
     sol_s = solve_francis(p.A, p.B, p.C, S, Q)
     assert_allclose(sol_s.Pi, sol[: n * r].reshape((n, r), order="F"), atol=1e-10)
-    assert_allclose(sol_s.Gamma, sol[n * r:].reshape((m, r), order="F"), atol=1e-10)
+    assert_allclose(sol_s.Gamma, sol[n * r :].reshape((m, r), order="F"), atol=1e-10)
 
 
 def test_francis_general_exosystem_via_schur():
@@ -147,13 +154,16 @@ def test_cli_design_table(capsys):
     assert "alpha =" in out and "Pi(1,1) =  1" in out
 
 
-@pytest.mark.parametrize("content,msg", [
-    ("[vehicle]\nmass_kg = -1\n", "mass_kg"),
-    ("[vehicle]\nmass = 1\n", "unknown key 'mass'"),
-    ("[vehicle]\nmass_kg = nan\n", "mass_kg"),
-    ("[vehicel]\n", "unknown table 'vehicel'"),
-    ("[vehicle\n", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "content,msg",
+    [
+        ("[vehicle]\nmass_kg = -1\n", "mass_kg"),
+        ("[vehicle]\nmass = 1\n", "unknown key 'mass'"),
+        ("[vehicle]\nmass_kg = nan\n", "mass_kg"),
+        ("[vehicel]\n", "unknown table 'vehicel'"),
+        ("[vehicle\n", "not valid TOML"),
+    ],
+)
 def test_cli_design_bad_vehicle_file(tmp_path, capsys, content, msg):
     f = tmp_path / "v.toml"
     f.write_text(content)

@@ -14,8 +14,17 @@ from numpy.testing import assert_allclose
 from conftest import X01
 from gcs_regulator.check import run_check
 from gcs_regulator.design import design
-from gcs_regulator.disturbance import (DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S, DisturbanceObserver, VelocityBiasEstimator, box_vertices,
-                                       control, disturbance_input, disturbance_model, error_system, model_acceleration)
+from gcs_regulator.disturbance import (
+    DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S,
+    DisturbanceObserver,
+    VelocityBiasEstimator,
+    box_vertices,
+    control,
+    disturbance_input,
+    disturbance_model,
+    error_system,
+    model_acceleration,
+)
 from gcs_regulator.dwell import Modes, dwell_times
 from gcs_regulator.errors import InputError
 from gcs_regulator.mission_file import mission_from_dict, mission_to_toml
@@ -81,7 +90,9 @@ def test_observer_frozen_holds_the_estimate():
     obs = DisturbanceObserver(dm, model_acceleration(d))
     x = np.zeros(12)
     obs.update(0.0, x)
-    obs.applied(0.0, x, d.plant.u_trim + np.array([1.0, 0, 0, 0]))  # 1 N more thrust, but on the ground: no climb
+    obs.applied(
+        0.0, x, d.plant.u_trim + np.array([1.0, 0, 0, 0])
+    )  # 1 N more thrust, but on the ground: no climb
     assert_allclose(obs.update(0.02, x, frozen=True), 0.0)
     assert obs.update(0.04, x)[2] != 0.0  # not frozen: the missing climb reads as a disturbance
 
@@ -118,7 +129,9 @@ def test_robust_at_least_exact_and_equal_for_a_zero_box(paper_mission, attitude_
         assert s0.dwell_time_exact_s == s.dwell_time_exact_s
 
 
-def test_plain_regulator_robust_dwell_is_infinite_when_its_steady_error_reaches_eps(paper_mission, attitude_design):
+def test_plain_regulator_robust_dwell_is_infinite_when_its_steady_error_reaches_eps(
+    paper_mission, attitude_design
+):
     """Without the internal model a 0.6 m/s² box holds the error off the path for ever (the
     verdict says so); a box small enough to stay under eps_s gets a finite, exact answer."""
     d = attitude_design
@@ -147,8 +160,17 @@ def _fly_mismatched(mission_path: str, path: str, hover_error: float):
     from gcs_regulator.mission_file import load_mission
 
     m = load_mission(mission_path)
-    s = fly(m, FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=2.0,
-                          sim_extra=("--hover-param-error", repr(hover_error), "--wind", "0.3,-0.2,0")))
+    s = fly(
+        m,
+        FlyOptions(
+            sim=True,
+            sim_speed=4.0,
+            log_path=path,
+            quiet=True,
+            hover_s=2.0,
+            sim_extra=("--hover-param-error", repr(hover_error), "--wind", "0.3,-0.2,0"),
+        ),
+    )
     return m, s
 
 
@@ -192,10 +214,23 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
     assert m.design.velocity_bias_bandwidth_rad_s == 5.0
     worst, mean = {}, {}
     for bandwidth in (0.5, 5.0):
-        flown = dataclasses.replace(m, design=dataclasses.replace(m.design, velocity_bias_bandwidth_rad_s=bandwidth))
+        flown = dataclasses.replace(
+            m, design=dataclasses.replace(m.design, velocity_bias_bandwidth_rad_s=bandwidth)
+        )
         path = str(tmp_path / f"wander_{bandwidth}.mcap")
-        s = fly(flown, FlyOptions(sim=True, sim_speed=4.0, autopilot="ardupilot", set_params=True, log_path=path, quiet=True, hover_s=2.0,
-                                  sim_extra=("--velocity-bias", "-0.015,-0.012,0", "--velocity-wander", "0.003", "--seed", "3")))
+        s = fly(
+            flown,
+            FlyOptions(
+                sim=True,
+                sim_speed=4.0,
+                autopilot="ardupilot",
+                set_params=True,
+                log_path=path,
+                quiet=True,
+                hover_s=2.0,
+                sim_extra=("--velocity-bias", "-0.015,-0.012,0", "--velocity-wander", "0.003", "--seed", "3"),
+            ),
+        )
         assert s.completed
         worst[bandwidth], mean[bandwidth] = max(s.waypoint_errors_m), float(np.mean(s.waypoint_errors_m))
         r = replay.analyse(replay.load(path))
@@ -221,8 +256,14 @@ def test_plain_regulator_misses_on_the_same_vehicle(tmp_path):
     from conftest import ROOT
 
     m = load_mission(str(ROOT / "missions" / "short_hop.toml"))
-    opts = dict(sim=True, sim_speed=4.0, quiet=True, hover_s=2.0, disturbance_model=False,
-                sim_extra=("--hover-param-error", "0.06", "--wind", "0.3,-0.2,0"))
+    opts = dict(
+        sim=True,
+        sim_speed=4.0,
+        quiet=True,
+        hover_s=2.0,
+        disturbance_model=False,
+        sim_extra=("--hover-param-error", "0.06", "--wind", "0.3,-0.2,0"),
+    )
     refused = fly(m, FlyOptions(log_path=str(tmp_path / "r.mcap"), **opts))
     assert refused.refused and not refused.completed
     forced = fly(m, FlyOptions(log_path=str(tmp_path / "f.mcap"), force=True, **opts))
@@ -264,13 +305,18 @@ def test_velocity_bias_estimate_converges_as_its_first_order_law(bandwidth):
 
 
 def test_the_velocity_bias_bandwidth_is_a_design_key(tmp_path):
-    doc = {"mission": {"continuity": "c2"}, "design": {"velocity_bias_bandwidth_rad_s": 4},
-           "waypoints": [{"position_m": [0, 0, 2], "time_s": 0}, {"position_m": [1, 0, 2], "time_s": 5}]}
+    doc = {
+        "mission": {"continuity": "c2"},
+        "design": {"velocity_bias_bandwidth_rad_s": 4},
+        "waypoints": [{"position_m": [0, 0, 2], "time_s": 0}, {"position_m": [1, 0, 2], "time_s": 5}],
+    }
     m = mission_from_dict(doc)
     assert m.design.velocity_bias_bandwidth_rad_s == 4.0
     assert mission_from_dict(tomllib.loads(mission_to_toml(m))).design.velocity_bias_bandwidth_rad_s == 4.0
     del doc["design"]
-    assert mission_from_dict(doc).design.velocity_bias_bandwidth_rad_s == DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S
+    assert (
+        mission_from_dict(doc).design.velocity_bias_bandwidth_rad_s == DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S
+    )
     for bad in (0, -1, "fast", float("nan")):
         doc["design"] = {"velocity_bias_bandwidth_rad_s": bad}
         with pytest.raises(InputError, match=r"\[design\] velocity_bias_bandwidth_rad_s"):

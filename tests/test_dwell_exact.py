@@ -21,7 +21,9 @@ HORIZON_S = 40.0
 GRID_STEP_S = 0.01
 
 
-def independent_exact(A1: np.ndarray, C: np.ndarray, eps0: np.ndarray, grid_expm: np.ndarray, grid: np.ndarray) -> np.ndarray:
+def independent_exact(
+    A1: np.ndarray, C: np.ndarray, eps0: np.ndarray, grid_expm: np.ndarray, grid: np.ndarray
+) -> np.ndarray:
     """Last crossing of ‖C e^{A1 t} ε0‖ = ε_s for each row of eps0, via expm + brentq."""
     CE = C @ grid_expm  # (T, p, n)
     err = np.linalg.norm(np.einsum("tpn,bn->btp", CE, eps0), axis=-1)  # (b, T)

@@ -24,7 +24,11 @@ pytestmark = pytest.mark.network
 
 
 def _ticks(path):
-    return [m for topic, _, m in read_messages(path, topics={"/regulator/tick"}) if m["phase"] in ("mission", "hover")]
+    return [
+        m
+        for topic, _, m in read_messages(path, topics={"/regulator/tick"})
+        if m["phase"] in ("mission", "hover")
+    ]
 
 
 def _assert_tracks(summary, path, mission, bound_m=0.05):
@@ -33,7 +37,11 @@ def _assert_tracks(summary, path, mission, bound_m=0.05):
     assert max(summary.waypoint_errors_m) < bound_m
     ticks = _ticks(path)
     tau = summary.dwell_exact_s[0]
-    after = [t["position_error_m"] for t in ticks if t["t_mission_s"] > tau + 1.0 and t["t_mission_s"] <= mission.times_s[-1]]
+    after = [
+        t["position_error_m"]
+        for t in ticks
+        if t["t_mission_s"] > tau + 1.0 and t["t_mission_s"] <= mission.times_s[-1]
+    ]
     assert max(after) < bound_m
     return ticks
 
@@ -87,27 +95,58 @@ def test_flight_log_is_complete_mcap(paper_flight):
         for ch in summary.channels.values():
             assert ch.schema_id in summary.schemas and summary.schemas[ch.schema_id].encoding == "jsonschema"
         topics = {ch.topic for ch in summary.channels.values()}
-        assert {"/regulator/tick", "/vehicle/pose", "/mission/path", "/mavlink/raw/in", "/mavlink/raw/out", "/mavlink/out/SET_ATTITUDE_TARGET",
-                "/mavlink/in/LOCAL_POSITION_NED", "/events", "/flight/summary"} <= topics
-        assert summary.schemas[[c for c in summary.channels.values() if c.topic == "/vehicle/pose"][0].schema_id].name == "foxglove.PoseInFrame"
+        assert {
+            "/regulator/tick",
+            "/vehicle/pose",
+            "/mission/path",
+            "/mavlink/raw/in",
+            "/mavlink/raw/out",
+            "/mavlink/out/SET_ATTITUDE_TARGET",
+            "/mavlink/in/LOCAL_POSITION_NED",
+            "/events",
+            "/flight/summary",
+        } <= topics
+        assert (
+            summary.schemas[
+                [c for c in summary.channels.values() if c.topic == "/vehicle/pose"][0].schema_id
+            ].name
+            == "foxglove.PoseInFrame"
+        )
         names = {a.name for a in reader.iter_attachments()}
         assert {"mission.toml", "check.json"} <= names
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert np.array(json.loads(meta["design"]["K"])).shape == (4, 12)
     st = ReadStatus(path, 0)
     n_out = sum(1 for _ in read_messages(path, st, topics={"/mavlink/out/SET_ATTITUDE_TARGET"}))
-    assert st.complete and n_out == s.ticks + sum(1 for _ in read_messages(path, topics={"/regulator/tick"}) if _[2]["phase"] not in ("mission", "hover"))
+    assert st.complete and n_out == s.ticks + sum(
+        1
+        for _ in read_messages(path, topics={"/regulator/tick"})
+        if _[2]["phase"] not in ("mission", "hover")
+    )
 
 
 @pytest.mark.slow
 def test_loss_and_delay_still_completes(tmp_path, capsys):
     path = str(tmp_path / "lossy.mcap")
     mission = load_mission(str(ROOT / "missions" / "square.toml"))
-    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, sim_loss=0.10, sim_delay_ms=20.0, log_path=path, quiet=True, sim_start="air"))
+    s = fly(
+        mission,
+        FlyOptions(
+            sim=True,
+            sim_speed=4.0,
+            sim_loss=0.10,
+            sim_delay_ms=20.0,
+            log_path=path,
+            quiet=True,
+            sim_start="air",
+        ),
+    )
     assert s.completed, s.reason
     with capsys.disabled():
-        print(f"\n[loss 10 %, delay 20 ms] waypoint errors {np.round(s.waypoint_errors_m, 4).tolist()} m, "
-              f"max after dwell {s.max_error_after_dwell_m:.4f} m, rms {s.rms_error_after_dwell_m:.4f} m, misses {s.deadline_misses}")
+        print(
+            f"\n[loss 10 %, delay 20 ms] waypoint errors {np.round(s.waypoint_errors_m, 4).tolist()} m, "
+            f"max after dwell {s.max_error_after_dwell_m:.4f} m, rms {s.rms_error_after_dwell_m:.4f} m, misses {s.deadline_misses}"
+        )
     assert max(s.waypoint_errors_m) < 0.05
 
 
@@ -120,8 +159,12 @@ def _free_port():
 
 
 def _sim_process(port, *args):
-    return subprocess.Popen([sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", *args],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen(
+        [sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", *args],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
 def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
@@ -132,7 +175,9 @@ def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
     result = {}
 
     def run():
-        result["s"] = fly(mission, FlyOptions(connect=f"udpin:127.0.0.1:{port}", sim_speed=4.0, log_path=path, quiet=True))
+        result["s"] = fly(
+            mission, FlyOptions(connect=f"udpin:127.0.0.1:{port}", sim_speed=4.0, log_path=path, quiet=True)
+        )
 
     th = threading.Thread(target=run)
     th.start()
@@ -173,7 +218,10 @@ def test_infeasible_mission_refused_before_arming(tmp_path):
     th = threading.Thread(target=veh.run, daemon=True)
     th.start()
     try:
-        s = fly(mission, FlyOptions(connect=f"udpin:127.0.0.1:{port}", log_path=str(tmp_path / "r.mcap"), quiet=True))
+        s = fly(
+            mission,
+            FlyOptions(connect=f"udpin:127.0.0.1:{port}", log_path=str(tmp_path / "r.mcap"), quiet=True),
+        )
     finally:
         veh.stop()
         th.join(5)
@@ -185,8 +233,25 @@ def test_infeasible_mission_refused_before_arming(tmp_path):
 def test_cli_fly_json_and_sigkill_leaves_readable_log(tmp_path):
     """SIGKILL the flying process: the log opens, missing at most about the last second."""
     path = str(tmp_path / "killed.mcap")
-    proc = subprocess.Popen([sys.executable, "-m", "gcs_regulator.cli", "fly", PAPER_MISSION, "--sim", "--sim-speed", "4", "--log", path, "--quiet"],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gcs_regulator.cli",
+            "fly",
+            PAPER_MISSION,
+            "--sim",
+            "--sim-speed",
+            "4",
+            "--log",
+            path,
+            "--quiet",
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and (not os.path.exists(path) or os.path.getsize(path) < 300_000):
@@ -229,7 +294,12 @@ def test_paper_mission_real_time(tmp_path):
 def test_fly_plan_flies_the_retimed_mission(tmp_path):
     path = str(tmp_path / "planned.mcap")
     mission = load_mission(str(ROOT / "missions" / "short_hop.toml"))
-    s = fly(mission, FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, plan=True, hover_s=1.0, sim_start="air"))
+    s = fly(
+        mission,
+        FlyOptions(
+            sim=True, sim_speed=4.0, log_path=path, quiet=True, plan=True, hover_s=1.0, sim_start="air"
+        ),
+    )
     assert s.completed and max(s.waypoint_errors_m) < 0.05
     from gcs_regulator import replay
 
@@ -242,7 +312,10 @@ def test_fly_plan_flies_the_retimed_mission(tmp_path):
 
 def test_fly_land_lands_and_disarms(tmp_path):
     path = str(tmp_path / "land.mcap")
-    s = fly(load_mission(str(ROOT / "missions" / "short_hop.toml")), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=1.0, land=True))
+    s = fly(
+        load_mission(str(ROOT / "missions" / "short_hop.toml")),
+        FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=1.0, land=True),
+    )
     assert s.completed
     events = [m["kind"] for _, _, m in read_messages(path, topics={"/events"})]
     assert "land" in events and "disarmed" in events
@@ -261,7 +334,10 @@ def test_the_attitude_age_is_the_stamps_difference_wrapped_and_bounded():
     assert attitude_age_s(71914, 71916) == pytest.approx(-0.002)
     assert attitude_age_s(3, 2**32 - 15) == pytest.approx(0.018)
     assert attitude_age_s(2**32 - 15, 3) == pytest.approx(-0.018)
-    assert attitude_age_s(10_000, 9_000) == ATTITUDE_ALIGN_MAX_S and attitude_age_s(9_000, 10_000) == -ATTITUDE_ALIGN_MAX_S
+    assert (
+        attitude_age_s(10_000, 9_000) == ATTITUDE_ALIGN_MAX_S
+        and attitude_age_s(9_000, 10_000) == -ATTITUDE_ALIGN_MAX_S
+    )
 
 
 def test_a_ground_start_follows_the_stacks_landed_state():
@@ -277,14 +353,23 @@ def test_a_ground_start_follows_the_stacks_landed_state():
     high = np.zeros(12)
     high[4] = 0.34
     assert not started_on_ground(high) and started_on_ground(high, mavlink.MAV_LANDED_STATE_ON_GROUND)
-    assert started_on_ground(np.zeros(12)) and not started_on_ground(np.zeros(12), mavlink.MAV_LANDED_STATE_IN_AIR)
+    assert started_on_ground(np.zeros(12)) and not started_on_ground(
+        np.zeros(12), mavlink.MAV_LANDED_STATE_IN_AIR
+    )
     moving = low.copy()
     moving[1] = 1.5
     assert not started_on_ground(moving, mavlink.MAV_LANDED_STATE_ON_GROUND)
     drifting = np.zeros(12)
     drifting[[1, 3, 4, 5]] = [0.02, 0.14, -0.26, -0.07]  # a landed PX4 SIH's estimate after a flight
     assert started_on_ground(drifting, mavlink.MAV_LANDED_STATE_ON_GROUND) and not started_on_ground(drifting)
-    drifting[[0, 1, 2, 3, 4, 5]] = [-0.50, -0.17, -0.84, -0.28, -0.55, -0.19]  # after another (NED -> NWU): 0.55 m below home, sinking
+    drifting[[0, 1, 2, 3, 4, 5]] = [
+        -0.50,
+        -0.17,
+        -0.84,
+        -0.28,
+        -0.55,
+        -0.19,
+    ]  # after another (NED -> NWU): 0.55 m below home, sinking
     assert started_on_ground(drifting, mavlink.MAV_LANDED_STATE_ON_GROUND) and not started_on_ground(drifting)
     pad = np.zeros(12)
     pad[4] = 7.0  # the built-in vehicle's pad for an air start: the mission starts from there, no take-off

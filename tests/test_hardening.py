@@ -21,27 +21,30 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
 
 
 # ---------------------------------------------------------------- bad input: one line, exit 2
-@pytest.mark.parametrize("argv, names", [
-    (["replay", "nonexistent.mcap"], "nonexistent.mcap"),
-    (["fly", HOP, "--connect", "udpin:127.0.0.1:70000"], "70000"),
-    (["fly", HOP, "--connect", "udpout:127.0.0.1:-5"], "-5"),
-    (["replay", "x.mcap", "--stream", "udpout:127.0.0.1:99999"], None),
-    (["sim", "--listen", "udpin:127.0.0.1:65536"], "65536"),
-    (["fly", HOP, "--sim", "--log", "no/such/folder/x.mcap"], "no/such/folder"),
-    (["fly", HOP, "--sim", "--log", "."], "is a folder"),
-    (["plan", HOP, "-o", "no/such/folder/p.toml"], "no/such/folder"),
-    (["fly", HOP, "--sim", "--sim-loss", "2"], "--sim-loss"),
-    (["fly", HOP, "--sim", "--sim-speed", "-1"], "--sim-speed"),
-    (["fly", HOP, "--sim", "--sim-args", "--wind abc"], "--wind"),
-    (["fly", HOP, "--sim", "--telemetry-timeout", "-1"], "--telemetry-timeout"),
-    (["fly", HOP, "--sim", "--max-error", "0"], "--max-error"),
-    (["fly", HOP, "--sim", "--hover", "-5"], "--hover"),
-    (["fly", HOP, "--sim", "--heartbeat-timeout", "0"], "--heartbeat-timeout"),
-    (["fly", HOP, "--sim", "--connect", "udpin:127.0.0.1:14550"], "--connect"),
-    (["check", HOP, "--start", "1,2"], "--start"),
-    (["check"], "mission"),
-    (["check", HOP, "--bogus"], "--bogus"),
-])
+@pytest.mark.parametrize(
+    "argv, names",
+    [
+        (["replay", "nonexistent.mcap"], "nonexistent.mcap"),
+        (["fly", HOP, "--connect", "udpin:127.0.0.1:70000"], "70000"),
+        (["fly", HOP, "--connect", "udpout:127.0.0.1:-5"], "-5"),
+        (["replay", "x.mcap", "--stream", "udpout:127.0.0.1:99999"], None),
+        (["sim", "--listen", "udpin:127.0.0.1:65536"], "65536"),
+        (["fly", HOP, "--sim", "--log", "no/such/folder/x.mcap"], "no/such/folder"),
+        (["fly", HOP, "--sim", "--log", "."], "is a folder"),
+        (["plan", HOP, "-o", "no/such/folder/p.toml"], "no/such/folder"),
+        (["fly", HOP, "--sim", "--sim-loss", "2"], "--sim-loss"),
+        (["fly", HOP, "--sim", "--sim-speed", "-1"], "--sim-speed"),
+        (["fly", HOP, "--sim", "--sim-args", "--wind abc"], "--wind"),
+        (["fly", HOP, "--sim", "--telemetry-timeout", "-1"], "--telemetry-timeout"),
+        (["fly", HOP, "--sim", "--max-error", "0"], "--max-error"),
+        (["fly", HOP, "--sim", "--hover", "-5"], "--hover"),
+        (["fly", HOP, "--sim", "--heartbeat-timeout", "0"], "--heartbeat-timeout"),
+        (["fly", HOP, "--sim", "--connect", "udpin:127.0.0.1:14550"], "--connect"),
+        (["check", HOP, "--start", "1,2"], "--start"),
+        (["check"], "mission"),
+        (["check", HOP, "--bogus"], "--bogus"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(argv, names, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     if argv[0] == "replay" and "--stream" in argv:
@@ -87,9 +90,14 @@ def _no_nonfinite(text: str) -> None:
 
 
 def test_json_never_holds_infinity_or_nan(capsys, tmp_path):
-    assert main(["check", PAPER_MISSION, "--json", "--start", "5,3,8"]) in (0, 1)  # on the path: unbounded initial-error answer
+    assert main(["check", PAPER_MISSION, "--json", "--start", "5,3,8"]) in (
+        0,
+        1,
+    )  # on the path: unbounded initial-error answer
     _no_nonfinite(capsys.readouterr().out)
-    assert main(["plan", str(ROOT / "missions" / "tight_sprint.toml"), "--json"]) == 1  # no feasible timing: no total
+    assert (
+        main(["plan", str(ROOT / "missions" / "tight_sprint.toml"), "--json"]) == 1
+    )  # no feasible timing: no total
     _no_nonfinite(capsys.readouterr().out)
 
 
@@ -97,13 +105,29 @@ def test_json_never_holds_infinity_or_nan(capsys, tmp_path):
 @pytest.mark.network
 def test_the_vehicle_exits_when_fly_is_killed(tmp_path):
     """SIGKILL ``fly --sim`` (not its process group): its built-in vehicle goes with it."""
-    proc = subprocess.Popen([sys.executable, "-m", "gcs_regulator.cli", "fly", HOP, "--sim", "--log", str(tmp_path / "k.mcap"), "--quiet"],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gcs_regulator.cli",
+            "fly",
+            HOP,
+            "--sim",
+            "--log",
+            str(tmp_path / "k.mcap"),
+            "--quiet",
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         child = None
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and child is None:
-            kids = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+            kids = subprocess.run(
+                ["pgrep", "-P", str(proc.pid)], capture_output=True, text=True
+            ).stdout.split()
             child = int(kids[0]) if kids else None
             time.sleep(0.1)
         assert child is not None, "fly started no vehicle"
@@ -131,12 +155,17 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.network
-@pytest.mark.parametrize("autopilot, failsafe_mode", [("builtin", 2), ("ardupilot", 9), ("px4", (4 << 16) | (3 << 24))])
+@pytest.mark.parametrize(
+    "autopilot, failsafe_mode", [("builtin", 2), ("ardupilot", 9), ("px4", (4 << 16) | (3 << 24))]
+)
 def test_gcs_loss_failsafe(autopilot, failsafe_mode):
     """The built-in vehicle's GCS-loss failsafe (on with --gcs-timeout; off by default like the
     stacks): a ground station that streams setpoints but no HEARTBEAT loses the vehicle to its
     failsafe mode after the timeout; with the 1 Hz heartbeat it stays in offboard."""
-    with vehicle_in_thread(speed=1.0, gcs_timeout_s=1.5, autopilot=autopilot, start_nwu=(0, 0, 5, 0)) as (link, veh):
+    with vehicle_in_thread(speed=1.0, gcs_timeout_s=1.5, autopilot=autopilot, start_nwu=(0, 0, 5, 0)) as (
+        link,
+        veh,
+    ):
         if autopilot == "ardupilot":
             link.param_set("GUID_OPTIONS", 8)
             link.param_set("SIM_EKF_ORIGIN_S", 0)  # the face's EKF origin at once
@@ -201,7 +230,21 @@ def test_a_failed_flight_still_prints_its_json(capsys):
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()  # nothing listens there
-    assert main(["fly", HOP, "--connect", f"tcp:127.0.0.1:{port}", "--json", "--quiet", "--heartbeat-timeout", "1"]) == 3
+    assert (
+        main(
+            [
+                "fly",
+                HOP,
+                "--connect",
+                f"tcp:127.0.0.1:{port}",
+                "--json",
+                "--quiet",
+                "--heartbeat-timeout",
+                "1",
+            ]
+        )
+        == 3
+    )
     out = capsys.readouterr().out
     r = json.loads(out)  # only the summary on stdout (pymavlink's "Connection refused sleeping" kept off it)
     assert r["completed"] is False and "Connection refused" in r["reason"]
@@ -214,8 +257,27 @@ def test_cold_start_flies_on_the_first_run(tmp_path):
     vehicle compiles before its first HEARTBEAT and fly waits for that, not a fixed 3 s."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty_cache"))
     os.makedirs(env["NUMBA_CACHE_DIR"])
-    proc = subprocess.run([sys.executable, "-m", "gcs_regulator.cli", "fly", HOP, "--sim", "--sim-speed", "4", "--json", "--quiet",
-                           "--log", str(tmp_path / "cold.mcap")], capture_output=True, text=True, timeout=240, env=env, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gcs_regulator.cli",
+            "fly",
+            HOP,
+            "--sim",
+            "--sim-speed",
+            "4",
+            "--json",
+            "--quiet",
+            "--log",
+            str(tmp_path / "cold.mcap"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        env=env,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout)["completed"]
     assert os.listdir(env["NUMBA_CACHE_DIR"])  # it did compile from nothing
@@ -235,8 +297,22 @@ def _fly_with_flood(tmp_path, flood: bool):
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()
-    proc = subprocess.Popen([sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", "--speed", "2", "--start=0,0,2,0"],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim",
+            "--connect",
+            f"udpout:127.0.0.1:{port}",
+            "--quiet",
+            "--speed",
+            "2",
+            "--start=0,0,2,0",
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     flooders = []
     stop = threading.Event()
 
@@ -257,8 +333,15 @@ def _fly_with_flood(tmp_path, flood: bool):
     try:
         if flood:
             th.start()
-        summary = fly(load_mission(HOP), FlyOptions(connect=f"udpin:127.0.0.1:{port}", log_path=str(tmp_path / f"flood{int(flood)}.mcap"),
-                                                    quiet=True, hover_s=1.0))
+        summary = fly(
+            load_mission(HOP),
+            FlyOptions(
+                connect=f"udpin:127.0.0.1:{port}",
+                log_path=str(tmp_path / f"flood{int(flood)}.mcap"),
+                quiet=True,
+                hover_s=1.0,
+            ),
+        )
     finally:
         stop.set()
         if flood:
@@ -287,9 +370,11 @@ def test_a_garbage_flood_from_1000_ports_reaches_nobody(tmp_path, capsys):
     clean, _ = _fly_with_flood(tmp_path, False)
     flooded, back = _fly_with_flood(tmp_path, True)
     with capsys.disabled():
-        print(f"\n[flood] clean: misses {clean.deadline_misses}, p50 {clean.latency_p50_ms:.2f} ms, p99 {clean.latency_p99_ms:.2f} ms; "
-              f"flooded: {flooded.foreign_datagrams} datagrams from {flooded.foreign_peers} ports ignored, misses {flooded.deadline_misses}, "
-              f"p50 {flooded.latency_p50_ms:.2f} ms, p99 {flooded.latency_p99_ms:.2f} ms, datagrams back to the flooders {back}")
+        print(
+            f"\n[flood] clean: misses {clean.deadline_misses}, p50 {clean.latency_p50_ms:.2f} ms, p99 {clean.latency_p99_ms:.2f} ms; "
+            f"flooded: {flooded.foreign_datagrams} datagrams from {flooded.foreign_peers} ports ignored, misses {flooded.deadline_misses}, "
+            f"p50 {flooded.latency_p50_ms:.2f} ms, p99 {flooded.latency_p99_ms:.2f} ms, datagrams back to the flooders {back}"
+        )
     assert clean.completed and flooded.completed, flooded.reason
     assert back == 0
     assert flooded.foreign_datagrams >= 9000 and flooded.foreign_peers >= 900
@@ -305,9 +390,22 @@ def test_telemetry_limit_holds_at_speed_8_on_a_loaded_machine(tmp_path):
     from gcs_regulator.fly import FlyOptions, fly, stop_process
     from gcs_regulator.mission_file import load_mission
 
-    burners = [subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<40: pass"]) for _ in range(os.cpu_count() or 2)]
+    burners = [
+        subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<40: pass"])
+        for _ in range(os.cpu_count() or 2)
+    ]
     try:
-        s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=8.0, sim_start="air", log_path=str(tmp_path / "fast.mcap"), quiet=True, hover_s=1.0))
+        s = fly(
+            load_mission(HOP),
+            FlyOptions(
+                sim=True,
+                sim_speed=8.0,
+                sim_start="air",
+                log_path=str(tmp_path / "fast.mcap"),
+                quiet=True,
+                hover_s=1.0,
+            ),
+        )
     finally:
         for b in burners:
             stop_process(b)

@@ -17,8 +17,14 @@ from sim.personality import FACE_HOVER_THRUST
 
 HOP = str(ROOT / "missions" / "short_hop.toml")
 #: the built-in vehicle told an inner loop unlike the default (6 / 16 1/s) and a 6 % wrong hover parameter
-TRUE = {"attitude_p_roll_pitch_1_s": 4.5, "rate_p_roll_pitch_1_s": 12.0, "attitude_p_yaw_1_s": 2.5, "rate_p_yaw_1_s": 6.0,
-        "drag_x_n_s_m": 0.3, "drag_y_n_s_m": 0.3}
+TRUE = {
+    "attitude_p_roll_pitch_1_s": 4.5,
+    "rate_p_roll_pitch_1_s": 12.0,
+    "attitude_p_yaw_1_s": 2.5,
+    "rate_p_yaw_1_s": 6.0,
+    "drag_x_n_s_m": 0.3,
+    "drag_y_n_s_m": 0.3,
+}
 
 
 @pytest.fixture(scope="module")
@@ -27,8 +33,18 @@ def ident_flight(tmp_path_factory):
     veh = d / "truth.toml"
     veh.write_text("[vehicle]\n" + "".join(f"{k} = {v}\n" for k, v in TRUE.items()))
     path = str(d / "ident.mcap")
-    s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=1.0, identify=True,
-                                          sim_extra=("--vehicle", str(veh), "--hover-param-error", "0.06")))
+    s = fly(
+        load_mission(HOP),
+        FlyOptions(
+            sim=True,
+            sim_speed=4.0,
+            log_path=path,
+            quiet=True,
+            hover_s=1.0,
+            identify=True,
+            sim_extra=("--vehicle", str(veh), "--hover-param-error", "0.06"),
+        ),
+    )
     return s, path, d
 
 
@@ -51,7 +67,11 @@ def test_identify_recovers_the_vehicle_it_flew(ident_flight, capsys):
     assert min(r["fit"][a] for a in ("roll", "pitch", "yaw")) > 0.9
     fitted = load_vehicle_file(str(out))  # a file check/fly/plan/sim take with --vehicle
     assert fitted.attitude_p_roll_pitch_1_s == pytest.approx(4.5, rel=0.05)
-    assert sorted(p.name for p in (d / "plots").iterdir()) == ["identify_pitch.png", "identify_roll.png", "identify_yaw.png"]
+    assert sorted(p.name for p in (d / "plots").iterdir()) == [
+        "identify_pitch.png",
+        "identify_roll.png",
+        "identify_yaw.png",
+    ]
 
 
 @pytest.mark.network
@@ -64,7 +84,11 @@ def test_a_flight_without_excitation_is_refused(ident_flight, tmp_path, capsys):
     data = open(path, "rb").read()
     short.write_bytes(data[:4000])
     (tmp_path / "notalog.bin").write_bytes(b"hello")
-    for bad, why in ((str(short), "ticks"), (str(tmp_path / "notalog.bin"), "neither"), (str(tmp_path / "none.mcap"), "no such file")):
+    for bad, why in (
+        (str(short), "ticks"),
+        (str(tmp_path / "notalog.bin"), "neither"),
+        (str(tmp_path / "none.mcap"), "no such file"),
+    ):
         assert main(["identify", bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and why in err[0], err
@@ -93,23 +117,39 @@ def test_hover_thrust_and_drag_from_synthetic_flight():
     hz = 50.0
     t = np.arange(0, 40, 1 / hz)
     rng = np.random.default_rng(2)
-    sp = np.column_stack([np.repeat(rng.normal(scale=0.06, size=len(t) // 25 + 1), 25)[: len(t)] for _ in range(3)])
-    eul = np.column_stack([simulate_axis(AxisFit(5.0, 12.0, 0.0, 0, 0, 1), sp[:, k], 0.0, 0.0, hz) for k in range(3)])
+    sp = np.column_stack(
+        [np.repeat(rng.normal(scale=0.06, size=len(t) // 25 + 1), 25)[: len(t)] for _ in range(3)]
+    )
+    eul = np.column_stack(
+        [simulate_axis(AxisFit(5.0, 12.0, 0.0, 0, 0, 1), sp[:, k], 0.0, 0.0, hz) for k in range(3)]
+    )
     rates = np.gradient(eul, 1 / hz, axis=0)
     theta, phi = eul[:, 1], eul[:, 0]
     thrust = 0.37 * (1 + 0.05 * np.sin(1.3 * t)) / (np.cos(theta) * np.cos(phi))
     vx = np.zeros_like(t)
     vz = np.zeros_like(t)
     for k in range(1, len(t)):  # ψ ≈ 0 within a few degrees: x follows θ (FLU: +θ tilts the thrust forward)
-        e3 = np.array([np.cos(eul[k - 1, 2]) * np.sin(theta[k - 1]) * np.cos(phi[k - 1]) + np.sin(eul[k - 1, 2]) * np.sin(phi[k - 1]),
-                       0.0, np.cos(theta[k - 1]) * np.cos(phi[k - 1])])
-        acc = 9.81 * thrust[k - 1] / 0.37 * e3 - 0.4 * np.array([vx[k - 1], 0.0, vz[k - 1]]) - np.array([0, 0, 9.81])
+        e3 = np.array(
+            [
+                np.cos(eul[k - 1, 2]) * np.sin(theta[k - 1]) * np.cos(phi[k - 1])
+                + np.sin(eul[k - 1, 2]) * np.sin(phi[k - 1]),
+                0.0,
+                np.cos(theta[k - 1]) * np.cos(phi[k - 1]),
+            ]
+        )
+        acc = (
+            9.81 * thrust[k - 1] / 0.37 * e3
+            - 0.4 * np.array([vx[k - 1], 0.0, vz[k - 1]])
+            - np.array([0, 0, 9.81])
+        )
         vx[k] = vx[k - 1] + acc[0] / hz
         vz[k] = vz[k - 1] + acc[2] / hz
     data = FlightData(t, eul, rates, sp, thrust, np.column_stack([vx, 0 * vx, vz]))
     r = identify(data)
     assert r.hover_thrust == pytest.approx(0.37, rel=0.01)
-    assert r.drag_per_kg_1_s[0] == pytest.approx(0.4, rel=0.1) and r.drag_per_kg_1_s[2] == pytest.approx(0.4, rel=0.1)
+    assert r.drag_per_kg_1_s[0] == pytest.approx(0.4, rel=0.1) and r.drag_per_kg_1_s[2] == pytest.approx(
+        0.4, rel=0.1
+    )
     assert r.axes["roll"].attitude_p_1_s == pytest.approx(5.0, rel=0.1)
 
 
@@ -135,7 +175,9 @@ def test_a_real_px4_ulog_is_identified_against_px4s_own_hover_estimate(capsys):
     px4_hover = float(np.median(est["hover_thrust"][valid]))
     assert r["hover_thrust"] == pytest.approx(px4_hover, rel=0.05)
     assert r["hover_thrust"] == pytest.approx(0.49, rel=0.05)
-    assert r["hover_thrust"] != pytest.approx(log.initial_parameters["MPC_THR_HOVER"], rel=0.01)  # not the parameter (0.5)
+    assert r["hover_thrust"] != pytest.approx(
+        log.initial_parameters["MPC_THR_HOVER"], rel=0.01
+    )  # not the parameter (0.5)
     assert 0.0 < r["vehicle"]["loop_delay_s"] < 0.1
     assert any("onboard log" in n for n in r["notes"])
     # the drag against the simulator's own SIH_KDV (N/(m/s) on its SIH_MASS), from the log's parameters:
@@ -174,17 +216,40 @@ def test_a_design_from_the_identified_file_flies_the_paper_mission_as_the_check_
     veh.write_text("[vehicle]\n" + "".join(f"{k} = {v}\n" for k, v in TRUE.items()))
     world = ("--vehicle", str(veh), "--hover-param-error", "0.06")
     ident = str(tmp_path / "ident.mcap")
-    s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=2.0, sim_delay_ms=15.0, log_path=ident, quiet=True, hover_s=1.0,
-                                          identify=True, sim_extra=world))
+    s = fly(
+        load_mission(HOP),
+        FlyOptions(
+            sim=True,
+            sim_speed=2.0,
+            sim_delay_ms=15.0,
+            log_path=ident,
+            quiet=True,
+            hover_s=1.0,
+            identify=True,
+            sim_extra=world,
+        ),
+    )
     assert s.completed, s.reason
     fitted = tmp_path / "fitted.toml"
     assert main(["identify", ident, "-o", str(fitted)]) == 0
     capsys.readouterr()
     v = load_vehicle_file(str(fitted))
-    assert v.loop_delay_s == pytest.approx(0.042, abs=0.008)  # 2 × 15 ms + the ground's and the vehicle's own few ms
+    assert v.loop_delay_s == pytest.approx(
+        0.042, abs=0.008
+    )  # 2 × 15 ms + the ground's and the vehicle's own few ms
     mission = load_mission(PAPER, vehicle=v)
-    s = fly(mission, FlyOptions(sim=True, sim_speed=2.0, sim_delay_ms=15.0, log_path=str(tmp_path / "paper.mcap"), quiet=True,
-                                hover_s=1.0, sim_extra=world))
+    s = fly(
+        mission,
+        FlyOptions(
+            sim=True,
+            sim_speed=2.0,
+            sim_delay_ms=15.0,
+            log_path=str(tmp_path / "paper.mcap"),
+            quiet=True,
+            hover_s=1.0,
+            sim_extra=world,
+        ),
+    )
     assert s.completed, s.reason
     assert s.loop_delay_s == v.loop_delay_s
     assert max(s.waypoint_errors_m) < mission.permissible_error_m, s.waypoint_errors_m
@@ -212,9 +277,11 @@ def test_the_dataflash_reader_sees_what_the_telemetry_saw():
     def on_mcap_times(v):
         return np.column_stack([np.interp(m.t_s[common], b.t_s, v[:, k]) for k in range(v.shape[1])])
 
-    rms = lambda a: float(np.sqrt(np.mean(a ** 2)))  # noqa: E731
+    rms = lambda a: float(np.sqrt(np.mean(a**2)))  # noqa: E731
     assert rms(on_mcap_times(b.euler_rad[:, :2]) - m.euler_rad[common, :2]) < np.radians(0.1)
-    assert rms(on_mcap_times(b.rates_rad_s) - m.rates_rad_s[common]) < 0.15 * float(np.std(m.rates_rad_s[common]))
+    assert rms(on_mcap_times(b.rates_rad_s) - m.rates_rad_s[common]) < 0.15 * float(
+        np.std(m.rates_rad_s[common])
+    )
     assert rms(on_mcap_times(b.velocity_m_s) - m.velocity_m_s[common]) < 0.02
 
 
@@ -232,8 +299,16 @@ def test_one_arducopter_flight_identified_from_both_logs_agrees(capsys):
         r = json.loads(capsys.readouterr().out)
         out[r["source"]] = r
     m, b = out["mcap"], out["dataflash"]
-    for k in ("attitude_p_roll_pitch_1_s", "rate_p_roll_pitch_1_s", "attitude_p_yaw_1_s", "rate_p_yaw_1_s", "drag_x_n_s_m", "drag_y_n_s_m",
-              "drag_z_n_s_m", "thrust_slope_ratio"):
+    for k in (
+        "attitude_p_roll_pitch_1_s",
+        "rate_p_roll_pitch_1_s",
+        "attitude_p_yaw_1_s",
+        "rate_p_yaw_1_s",
+        "drag_x_n_s_m",
+        "drag_y_n_s_m",
+        "drag_z_n_s_m",
+        "thrust_slope_ratio",
+    ):
         assert m["vehicle"][k] == pytest.approx(b["vehicle"][k], rel=0.10), k
     assert m["hover_thrust"] == pytest.approx(b["hover_thrust"], rel=0.01)
     assert m["hover_thrust"] < 0.38  # ArduCopter's MOT_THST_HOVER is 0.39; it hovers at 0.369
@@ -255,7 +330,9 @@ def test_fit_axis_is_not_biased_by_a_rate_loop_as_fast_as_the_sampling():
     fine = np.arange(0, 60, 0.001)
     sp50 = np.repeat(rng.normal(scale=0.06, size=int(60 * hz / 15) + 1), 15)[: int(60 * hz)]
     sp_fine = sp50[np.minimum((np.maximum(fine - tau, 0) * hz).astype(int), len(sp50) - 1)]
-    _, y, x = lsim(([[0.0, 1.0], [-kr * ka, -kr]], [[0.0], [kr * ka]], np.eye(2), np.zeros((2, 1))), sp_fine, fine)
+    _, y, x = lsim(
+        ([[0.0, 1.0], [-kr * ka, -kr]], [[0.0], [kr * ka]], np.eye(2), np.zeros((2, 1))), sp_fine, fine
+    )
     pick = (np.arange(len(sp50)) * 1000 / hz).astype(int)
     th, w = y[pick, 0], y[pick, 1] + rng.normal(scale=0.02, size=len(pick))
     fit = fit_axis(th, w, sp50, hz)
@@ -281,8 +358,14 @@ def test_the_thrust_slope_of_a_synthetic_affine_vehicle():
             vz[k] = v
             for _ in range(fine):
                 v += (9.81 * (1 + slope * (tn[k] / h - 1)) - 0.2 * v - 9.81) / (hz * fine)
-        data = FlightData(t, np.zeros((len(t), 3)), np.zeros((len(t), 3)), np.zeros((len(t), 3)), tn,
-                          np.column_stack([0 * t, 0 * t, vz]))
+        data = FlightData(
+            t,
+            np.zeros((len(t), 3)),
+            np.zeros((len(t), 3)),
+            np.zeros((len(t), 3)),
+            tn,
+            np.column_stack([0 * t, 0 * t, vz]),
+        )
         hover, _, drag, _, _, _, (s, s_hw), _ = fit_translational(data, hz)
         assert hover == pytest.approx(h, rel=0.01)
         assert s == pytest.approx(slope, rel=0.03) and s_hw > 0

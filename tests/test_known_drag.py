@@ -95,7 +95,7 @@ def test_the_chains_francis_solution_solves_the_augmented_sylvester_equation(pla
     rhs = np.concatenate([-(dm.E @ Qd).ravel(order="F"), np.zeros(p * nd)])
     sol = np.linalg.lstsq(np.vstack([top, bottom]), rhs, rcond=None)[0]
     Pi = sol[: n * nd].reshape((n, nd), order="F")
-    Gamma = sol[n * nd:].reshape((m, nd), order="F")
+    Gamma = sol[n * nd :].reshape((m, nd), order="F")
     Lq = Gamma + K @ Pi
     for k, Lk in enumerate((kd.L0, kd.L1, kd.L2)):
         assert_allclose(Lk, Lq[:, k::3], rtol=1e-7, atol=1e-9)
@@ -145,7 +145,9 @@ def test_the_observer_predicting_with_the_known_drag_sees_none_of_it():
     # thrust above the weight that the tilt spends on holding the drag (second order) along z
     assert abs(obs.d_hat[0]) < 0.005, obs.d_hat
     assert obs.d_hat[2] == pytest.approx(veh.gravity_m_s2 - thrust / veh.mass_kg, abs=1e-7)
-    blind = DisturbanceObserver(dm, model_acceleration(design(make_plant("attitude", veh.replace(drag_quadratic_n_s2_m2=0.0)))))
+    blind = DisturbanceObserver(
+        dm, model_acceleration(design(make_plant("attitude", veh.replace(drag_quadratic_n_s2_m2=0.0))))
+    )
     for k in range(500):
         xk = x.copy()
         xk[0] = v * k * 0.02
@@ -163,14 +165,24 @@ def test_the_feed_forward_flies_a_dragging_vehicle_as_well_as_one_without_drag()
     def worst(truth: Vehicle, known: Vehicle) -> float:
         m = _box(known)
         d = design(make_plant("attitude", known))
-        r = simulate(m, d, m.start_state, vehicle=truth, control_rate_hz=50, disturbance_model=disturbance_model(d), hold_s=2.0)
+        r = simulate(
+            m,
+            d,
+            m.start_state,
+            vehicle=truth,
+            control_rate_hz=50,
+            disturbance_model=disturbance_model(d),
+            hold_s=2.0,
+        )
         return float(np.max(r.waypoint_errors()[1:]))
 
     without = SITL_FRAME.replace(drag_quadratic_n_s2_m2=0.0)
     fed = worst(SITL_FRAME, SITL_FRAME)
     none = worst(without, without)
     blind = worst(SITL_FRAME, without.replace(drag_x_n_s_m=0.26, drag_y_n_s_m=0.26))
-    print(f"\n[known drag] worst waypoint: fed forward {fed * 1e3:.2f} mm, no drag {none * 1e3:.2f} mm, blind {blind * 1e3:.2f} mm")
+    print(
+        f"\n[known drag] worst waypoint: fed forward {fed * 1e3:.2f} mm, no drag {none * 1e3:.2f} mm, blind {blind * 1e3:.2f} mm"
+    )
     assert fed < 1.3 * none + 0.5e-3
     assert blind > 3 * fed
 
@@ -188,11 +200,21 @@ def test_identify_gives_back_the_quadratic_drag_of_a_fast_flight():
         m = _box(SITL_FRAME)
         m = dataclasses.replace(m, times_s=np.asarray(m.times_s) * scale)
         d = design(make_plant("attitude", SITL_FRAME))
-        r = simulate(m, d, m.start_state, vehicle=SITL_FRAME, control_rate_hz=50, disturbance_model=disturbance_model(d),
-                     hold_s=2.0, record_every=20)
+        r = simulate(
+            m,
+            d,
+            m.start_state,
+            vehicle=SITL_FRAME,
+            control_rate_hz=50,
+            disturbance_model=disturbance_model(d),
+            hold_s=2.0,
+            record_every=20,
+        )
         euler = r.x[:, [6, 8, 10]]
         rates = r.x[:, [7, 9, 11]]  # the model's Euler rates are its body rates (docs/theory.md §7c)
-        data = FlightData(r.t_s, euler, rates, r.u[:, 1:], r.u[:, 0] / SITL_FRAME.max_thrust_n, r.x[:, [1, 3, 5]])
+        data = FlightData(
+            r.t_s, euler, rates, r.u[:, 1:], r.u[:, 0] / SITL_FRAME.max_thrust_n, r.x[:, [1, 3, 5]]
+        )
         return fit_translational(data, 50.0)
 
     _, _, drag, _, _, _, _, quadratic = fitted(1.0)
@@ -214,19 +236,33 @@ def test_fly_feeds_the_drag_forward_on_the_built_in_vehicle(tmp_path):
     from gcs_regulator.fly import FlyOptions, fly
 
     truth = tmp_path / "truth.toml"
-    truth.write_text("[vehicle]\ndrag_x_n_s_m = 0.241\ndrag_y_n_s_m = 0.241\ndrag_z_n_s_m = 0.29\ndrag_quadratic_n_s2_m2 = 0.0336\n")
+    truth.write_text(
+        "[vehicle]\ndrag_x_n_s_m = 0.241\ndrag_y_n_s_m = 0.241\ndrag_z_n_s_m = 0.29\ndrag_quadratic_n_s2_m2 = 0.0336\n"
+    )
     said = []
 
     def flown(vehicle: Vehicle, name: str):
-        s = fly(_box(vehicle), FlyOptions(sim=True, sim_speed=4.0, log_path=str(tmp_path / f"{name}.mcap"), hover_s=1.0, sim_start="air",
-                                          sim_extra=("--vehicle", str(truth))), say=said.append)
+        s = fly(
+            _box(vehicle),
+            FlyOptions(
+                sim=True,
+                sim_speed=4.0,
+                log_path=str(tmp_path / f"{name}.mcap"),
+                hover_s=1.0,
+                sim_start="air",
+                sim_extra=("--vehicle", str(truth)),
+            ),
+            say=said.append,
+        )
         assert s.completed, s.reason
         return max(s.waypoint_errors_m[1:])
 
     fed = flown(SITL_FRAME, "fed")
     assert any("quadratic drag" in line and "fed forward" in line for line in said), said
     said.clear()
-    blind = flown(SITL_FRAME.replace(drag_quadratic_n_s2_m2=0.0, drag_x_n_s_m=0.26, drag_y_n_s_m=0.26), "blind")
+    blind = flown(
+        SITL_FRAME.replace(drag_quadratic_n_s2_m2=0.0, drag_x_n_s_m=0.26, drag_y_n_s_m=0.26), "blind"
+    )
     assert not any("quadratic drag" in line for line in said)
     print(f"\n[fly known drag] worst waypoint: fed forward {fed * 1e3:.2f} mm, blind {blind * 1e3:.2f} mm")
     assert fed < 0.01 and blind > 3 * fed
@@ -241,8 +277,24 @@ def test_identify_of_a_missions_log_leaves_yaw_out_and_says_so():
 
     m = _box(SITL_FRAME)
     d = design(make_plant("attitude", SITL_FRAME))
-    r = simulate(m, d, m.start_state, vehicle=SITL_FRAME, control_rate_hz=50, disturbance_model=disturbance_model(d), hold_s=2.0, record_every=20)
-    data = FlightData(r.t_s, r.x[:, [6, 8, 10]], r.x[:, [7, 9, 11]], r.u[:, 1:], r.u[:, 0] / SITL_FRAME.max_thrust_n, r.x[:, [1, 3, 5]])
+    r = simulate(
+        m,
+        d,
+        m.start_state,
+        vehicle=SITL_FRAME,
+        control_rate_hz=50,
+        disturbance_model=disturbance_model(d),
+        hold_s=2.0,
+        record_every=20,
+    )
+    data = FlightData(
+        r.t_s,
+        r.x[:, [6, 8, 10]],
+        r.x[:, [7, 9, 11]],
+        r.u[:, 1:],
+        r.u[:, 0] / SITL_FRAME.max_thrust_n,
+        r.x[:, [1, 3, 5]],
+    )
     res = identify(data)
     assert set(res.axes) == {"roll", "pitch"}
     assert any(n.startswith("yaw not identified") for n in res.notes), res.notes

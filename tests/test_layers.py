@@ -13,7 +13,9 @@ ROOT = Path(__file__).resolve().parent.parent
 def _lint(cwd: Path) -> subprocess.CompletedProcess:
     code = "import sys; from importlinter.cli import lint_imports_command; sys.exit(lint_imports_command())"
     env = {"PYTHONPATH": str(cwd), "PATH": "/usr/bin:/bin"}
-    return subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True, timeout=120
+    )
 
 
 def test_layers_contract_is_kept():
@@ -27,7 +29,9 @@ def test_planted_upward_import_breaks_the_contract(tmp_path):
         shutil.copytree(ROOT / name, tmp_path / name, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
     dwell = tmp_path / "gcs_regulator" / "dwell.py"
-    dwell.write_text(dwell.read_text() + "\nfrom .report import format_check  # planted: math importing a rendering\n")
+    dwell.write_text(
+        dwell.read_text() + "\nfrom .report import format_check  # planted: math importing a rendering\n"
+    )
     r = _lint(tmp_path)
     assert r.returncode != 0
     assert "gcs_regulator.dwell -> gcs_regulator.report" in r.stdout

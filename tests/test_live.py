@@ -50,34 +50,81 @@ def test_the_writer_feeds_the_live_view_the_logged_bytes(tmp_path):
     async def go():
         w = FlightLogWriter(path, live=live)
         w.event("start", "hello")  # creates /events before the client connects
-        w.attachment("check.json", "application/json", json.dumps(
-            {"permissible_error_m": 0.01, "segments": [{"index": 0, "t_start_s": 0.0, "t_end_s": 10.0, "dwell_time_exact_s": 2.0}]}).encode())
+        w.attachment(
+            "check.json",
+            "application/json",
+            json.dumps(
+                {
+                    "permissible_error_m": 0.01,
+                    "segments": [{"index": 0, "t_start_s": 0.0, "t_end_s": 10.0, "dwell_time_exact_s": 2.0}],
+                }
+            ).encode(),
+        )
         c = await Client.connect(live.url)
         await c.pump(lambda c: "/events" in c.channels, 10)
         for k in range(5):  # ticks advertise /regulator/tick, /mission/reference and /regulator/dwell
-            w.tick({"tick": k, "t_mission_s": 0.5 * k, "segment": 0, "x": [1.0, 0, 2.0, 0, 3.0, 0], "error": [0.1, 0.2, 0.3],
-                    "position_error_m": 0.05 * k, "phase": "mission"})
-        await c.pump(lambda c: {"/regulator/tick", "/regulator/dwell", "/mission/reference"} <= set(c.channels), 10)
+            w.tick(
+                {
+                    "tick": k,
+                    "t_mission_s": 0.5 * k,
+                    "segment": 0,
+                    "x": [1.0, 0, 2.0, 0, 3.0, 0],
+                    "error": [0.1, 0.2, 0.3],
+                    "position_error_m": 0.05 * k,
+                    "phase": "mission",
+                }
+            )
+        await c.pump(
+            lambda c: {"/regulator/tick", "/regulator/dwell", "/mission/reference"} <= set(c.channels), 10
+        )
         await c.subscribe(["/regulator/tick", "/regulator/dwell", "/mission/reference"])
         # probe ticks until one arrives: the subscription has then reached the server (a fixed
         # sleep was too short once on a loaded machine)
         for probe in range(100):
-            w.tick({"tick": 100 + probe, "t_mission_s": 0.0, "segment": 0, "x": [1.0, 0, 2.0, 0, 3.0, 0], "error": [0.1, 0.2, 0.3],
-                    "position_error_m": 0.0, "phase": "mission"})
+            w.tick(
+                {
+                    "tick": 100 + probe,
+                    "t_mission_s": 0.0,
+                    "segment": 0,
+                    "x": [1.0, 0, 2.0, 0, 3.0, 0],
+                    "error": [0.1, 0.2, 0.3],
+                    "position_error_m": 0.0,
+                    "phase": "mission",
+                }
+            )
             try:
                 await c.pump(lambda c: bool(c.received.get("/regulator/tick")), 0.2)
                 break
             except asyncio.TimeoutError:
                 pass
         for k in range(5, 10):
-            w.tick({"tick": k, "t_mission_s": 0.5 * k, "segment": 0, "x": [1.0, 0, 2.0, 0, 3.0, 0], "error": [0.1, 0.2, 0.3],
-                    "position_error_m": 0.001, "phase": "mission"})
+            w.tick(
+                {
+                    "tick": k,
+                    "t_mission_s": 0.5 * k,
+                    "segment": 0,
+                    "x": [1.0, 0, 2.0, 0, 3.0, 0],
+                    "error": [0.1, 0.2, 0.3],
+                    "position_error_m": 0.001,
+                    "phase": "mission",
+                }
+            )
+
         def last_tick(c, topic):
             got = c.received.get(topic, [])
-            return bool(got) and json.loads(got[-1][1]).get("t_mission_s", json.loads(got[-1][1]).get("tick")) == 4.5
+            return (
+                bool(got)
+                and json.loads(got[-1][1]).get("t_mission_s", json.loads(got[-1][1]).get("tick")) == 4.5
+            )
 
-        await c.pump(lambda c: last_tick(c, "/regulator/tick") and last_tick(c, "/regulator/dwell")
-                     and len(c.received.get("/mission/reference", [])) >= 5, 10)
+        await c.pump(
+            lambda c: (
+                last_tick(c, "/regulator/tick")
+                and last_tick(c, "/regulator/dwell")
+                and len(c.received.get("/mission/reference", [])) >= 5
+            ),
+            10,
+        )
         await c.close()
         w.close()
         return c
@@ -87,10 +134,14 @@ def test_the_writer_feeds_the_live_view_the_logged_bytes(tmp_path):
     finally:
         live.close()
     got = c.received["/regulator/tick"]  # what was logged after the subscription reached the server
-    logged = [(t, m) for _, t, m in read_messages(path, topics={"/regulator/tick"}, decode=False)][-len(got):]
+    logged = [(t, m) for _, t, m in read_messages(path, topics={"/regulator/tick"}, decode=False)][
+        -len(got) :
+    ]
     assert len(got) >= 5 and got == [(t, bytes(m)) for t, m in logged]
     dwell = [json.loads(p) for _, p in c.received["/regulator/dwell"]]
-    assert [d["dwell_remaining_s"] for d in dwell[-5:]] == pytest.approx([2.0 - 0.5 * k for k in range(5, 10)])
+    assert [d["dwell_remaining_s"] for d in dwell[-5:]] == pytest.approx(
+        [2.0 - 0.5 * k for k in range(5, 10)]
+    )
     assert all(d["within"] for d in dwell[-5:]) and dwell[-1]["permissible_error_m"] == 0.01
     ref = json.loads(c.received["/mission/reference"][0][1])["pose"]["position"]
     assert (ref["x"], ref["y"], ref["z"]) == pytest.approx((0.9, 1.8, 2.7))  # position minus error
@@ -99,9 +150,27 @@ def test_the_writer_feeds_the_live_view_the_logged_bytes(tmp_path):
 
 
 def _fly(tmp_path, name, *extra):
-    return subprocess.Popen([sys.executable, "-m", "gcs_regulator.cli", "fly", SHORT_HOP, "--sim", "--sim-speed", "2", "--json",
-                             "--log", str(tmp_path / f"{name}.mcap"), *extra],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gcs_regulator.cli",
+            "fly",
+            SHORT_HOP,
+            "--sim",
+            "--sim-speed",
+            "2",
+            "--json",
+            "--log",
+            str(tmp_path / f"{name}.mcap"),
+            *extra,
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 @pytest.mark.slow
@@ -132,7 +201,9 @@ def test_fly_live_serves_the_flight_and_a_client_that_leaves_costs_nothing(tmp_p
 
         async def watch():
             c = await Client.connect(url)
-            stalled = await Client.connect(url)  # a client that subscribes to everything and never reads again
+            stalled = await Client.connect(
+                url
+            )  # a client that subscribes to everything and never reads again
             await c.pump(lambda c: c.server_info is not None and set(topics) <= set(c.channels), 90)
             await stalled.pump(lambda s: set(topics) <= set(s.channels), 30)
             await stalled.subscribe(sorted(stalled.channels))
@@ -165,15 +236,33 @@ def _short_log(path: str, n: int = 300) -> None:
 
     t0 = 1_700_000_000_000_000_000
     with FlightLogWriter(path) as w:
-        w.attachment("check.json", "application/json", json.dumps(
-            {"permissible_error_m": 0.01, "segments": [{"index": 0, "t_start_s": 0.0, "t_end_s": 6.0, "dwell_time_exact_s": 1.0}]}).encode())
+        w.attachment(
+            "check.json",
+            "application/json",
+            json.dumps(
+                {
+                    "permissible_error_m": 0.01,
+                    "segments": [{"index": 0, "t_start_s": 0.0, "t_end_s": 6.0, "dwell_time_exact_s": 1.0}],
+                }
+            ).encode(),
+        )
         w.event("mission", "start", 0.0, t_ns=t0)
         for k in range(n):
             t = t0 + k * 20_000_000
             x = np.zeros(12)
             x[0], x[2], x[4] = 0.01 * k, 0.0, 2.0
-            w.tick({"tick": k, "t_mission_s": 0.02 * k, "segment": 0, "x": x.tolist(), "error": [0.001, 0.0, 0.0, 0.0],
-                    "position_error_m": 0.001, "phase": "mission"}, t_ns=t)
+            w.tick(
+                {
+                    "tick": k,
+                    "t_mission_s": 0.02 * k,
+                    "segment": 0,
+                    "x": x.tolist(),
+                    "error": [0.001, 0.0, 0.0, 0.0],
+                    "position_error_m": 0.001,
+                    "phase": "mission",
+                },
+                t_ns=t,
+            )
             w.pose(x, t_ns=t + 1)
         w.event("mission", "complete", 0.02 * n, t_ns=t0 + n * 20_000_000)
 
@@ -191,7 +280,10 @@ def test_replay_live_delivers_every_message_of_a_log_in_order(tmp_path):
 
     async def watch():
         c = await Client.connect(player.live.url)
-        await c.pump(lambda c: {"/regulator/tick", "/vehicle/pose", "/events", "/regulator/dwell"} <= set(c.channels), 10)
+        await c.pump(
+            lambda c: {"/regulator/tick", "/vehicle/pose", "/events", "/regulator/dwell"} <= set(c.channels),
+            10,
+        )
         await c.subscribe(sorted(c.channels))
         order: list[int] = []
         orig = c.handle
@@ -202,7 +294,13 @@ def test_replay_live_delivers_every_message_of_a_log_in_order(tmp_path):
             orig(frame)
 
         c.handle = handle
-        await c.pump(lambda c: sum(len(c.received.get(t, [])) for t in ("/regulator/tick", "/vehicle/pose", "/events")) >= len(logged), 30)
+        await c.pump(
+            lambda c: (
+                sum(len(c.received.get(t, [])) for t in ("/regulator/tick", "/vehicle/pose", "/events"))
+                >= len(logged)
+            ),
+            30,
+        )
         await c.close()
         return c, order
 
@@ -244,9 +342,16 @@ def test_the_shipped_layout_is_the_generated_one_and_names_real_fields():
     from gcs_regulator.log.live import DERIVED
 
     shipped = open(os.path.join(HERE, "..", "docs", "foxglove", "layout.json")).read()
-    assert shipped == layout_json(), "regenerate: python -m gcs_regulator.log.layout > docs/foxglove/layout.json"
-    known = {"/mission/path": schemas.FOXGLOVE_POSES_IN_FRAME, "/vehicle/pose": schemas.FOXGLOVE_POSE_IN_FRAME,
-             "/regulator/tick": schemas.TICK, "/events": schemas.EVENT, **DERIVED}
+    assert shipped == layout_json(), (
+        "regenerate: python -m gcs_regulator.log.layout > docs/foxglove/layout.json"
+    )
+    known = {
+        "/mission/path": schemas.FOXGLOVE_POSES_IN_FRAME,
+        "/vehicle/pose": schemas.FOXGLOVE_POSE_IN_FRAME,
+        "/regulator/tick": schemas.TICK,
+        "/events": schemas.EVENT,
+        **DERIVED,
+    }
     doc = json.loads(shipped)
     refs = re.findall(r'"(?:value|topicPath)": "([^"]+)"', shipped)
     topics_3d = [t for t in re.findall(r'"(/[a-z/_]+)": \{', shipped)]

@@ -21,7 +21,11 @@ def _ticks_on_disk(path: str) -> int:
 
     if os.path.getsize(path) == 0:
         return 0  # not even the header flushed yet
-    return sum(1 for topic, _, _ in read_messages(path, ReadStatus(path, 0), decode=False) if topic == "/regulator/tick")
+    return sum(
+        1
+        for topic, _, _ in read_messages(path, ReadStatus(path, 0), decode=False)
+        if topic == "/regulator/tick"
+    )
 
 
 def _wait_idle(w: FlightLogWriter, timeout_s: float = 10.0) -> None:

@@ -44,7 +44,9 @@ def _same(a, b):
 
 def _nan_as_zero(items):
     """The items as a tool that writes no NaN (a waypoint file, MAVSDK) sends them."""
-    return [dataclasses.replace(it, params=tuple(0.0 if math.isnan(v) else v for v in it.params)) for it in items]
+    return [
+        dataclasses.replace(it, params=tuple(0.0 if math.isnan(v) else v for v in it.params)) for it in items
+    ]
 
 
 def _free_udp_port() -> int:
@@ -77,7 +79,9 @@ def test_an_upload_that_stalls_fails_clearly_and_the_vehicle_keeps_its_mission()
         deadline = time.monotonic() + 10
         while veh.missions.upload is not None and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert veh.missions.upload is None and veh.missions.lists[0] == before  # the stalled upload was cancelled
+        assert (
+            veh.missions.upload is None and veh.missions.lists[0] == before
+        )  # the stalled upload was cancelled
 
 
 def _vehicle(port, **kw):
@@ -95,33 +99,69 @@ def test_mission_cli_uploads_and_downloads_a_plan(tmp_path, capsys):
         up = json.loads(capsys.readouterr().out)
         assert up["items"] == len(_items()) == len(v.missions.lists[0])
         out = tmp_path / "down.plan"
-        assert main(["mission", "download", "--connect", f"udpin:127.0.0.1:{port}", "-o", str(out), "--json"]) == 0
+        assert (
+            main(["mission", "download", "--connect", f"udpin:127.0.0.1:{port}", "-o", str(out), "--json"])
+            == 0
+        )
         down = json.loads(capsys.readouterr().out)
     finally:
         v.stop()
         th.join(5)
     assert down["items"] == up["items"]
     _same(simple_items(read_plan(str(out)), str(out)), _items())
-    assert down["home_lat_lon_alt"] == pytest.approx([v.config.home_lat_deg, v.config.home_lon_deg, v.config.home_alt_m], abs=1e-6)
+    assert down["home_lat_lon_alt"] == pytest.approx(
+        [v.config.home_lat_deg, v.config.home_lon_deg, v.config.home_alt_m], abs=1e-6
+    )
 
 
 def test_mission_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     bad = tmp_path / "x.plan"
-    bad.write_text(json.dumps({"fileType": "Plan", "mission": {"items": [{"type": "ComplexItem", "complexItemType": "survey"}],
-                                                               "plannedHomePosition": [0, 0, 0]}}))
+    bad.write_text(
+        json.dumps(
+            {
+                "fileType": "Plan",
+                "mission": {
+                    "items": [{"type": "ComplexItem", "complexItemType": "survey"}],
+                    "plannedHomePosition": [0, 0, 0],
+                },
+            }
+        )
+    )
     assert main(["mission", "upload", str(bad), "--connect", "udpin:127.0.0.1:0"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "survey" in err
 
 
 def _sim_process(port, *args):
-    return subprocess.Popen([sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", *args],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen(
+        [sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", *args],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
 def _fly_from_vehicle(port, tmp_path, name, *extra):
-    out = subprocess.run([sys.executable, "-m", "gcs_regulator.cli", "fly", "--from-vehicle", "--connect", f"udpin:127.0.0.1:{port}",
-                          "--json", "--speed", "2", "--log", str(tmp_path / f"{name}.mcap"), *extra], capture_output=True, text=True, timeout=240)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gcs_regulator.cli",
+            "fly",
+            "--from-vehicle",
+            "--connect",
+            f"udpin:127.0.0.1:{port}",
+            "--json",
+            "--speed",
+            "2",
+            "--log",
+            str(tmp_path / f"{name}.mcap"),
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout)
 
@@ -142,16 +182,31 @@ def test_mavproxy_wp_load_then_fly_from_vehicle(tmp_path):
     pytest.importorskip("MAVProxy")
     items = _items()
     home = read_plan(PLAN)["mission"]["plannedHomePosition"]
-    wpl = ["QGC WPL 110", f"0\t1\t0\t16\t0\t0\t0\t0\t{home[0]:.7f}\t{home[1]:.7f}\t{home[2]:.3f}\t1"]  # line 0: home, as MAVProxy writes
+    wpl = [
+        "QGC WPL 110",
+        f"0\t1\t0\t16\t0\t0\t0\t0\t{home[0]:.7f}\t{home[1]:.7f}\t{home[2]:.3f}\t1",
+    ]  # line 0: home, as MAVProxy writes
     for k, it in enumerate(items, start=1):
         p = [0.0 if math.isnan(v) else v for v in it.params]
-        wpl.append(f"{k}\t0\t{it.frame}\t{it.command}\t{p[0]:g}\t{p[1]:g}\t{p[2]:g}\t{p[3]:g}\t{it.lat_deg:.7f}\t{it.lon_deg:.7f}\t{it.alt_m:.3f}\t1")
+        wpl.append(
+            f"{k}\t0\t{it.frame}\t{it.command}\t{p[0]:g}\t{p[1]:g}\t{p[2]:g}\t{p[3]:g}\t{it.lat_deg:.7f}\t{it.lon_deg:.7f}\t{it.alt_m:.3f}\t1"
+        )
     path = tmp_path / "box.txt"
     path.write_text("\n".join(wpl) + "\n")
     port = _free_udp_port()
     proc = _sim_process(port, "--autopilot", "ardupilot", "--speed", "2")
-    child = pexpect.spawn(sys.executable, ["-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}", "--nowait",
-                                           f"--state-basedir={tmp_path}"], encoding="utf-8", timeout=30)
+    child = pexpect.spawn(
+        sys.executable,
+        [
+            "-m",
+            "MAVProxy.mavproxy",
+            f"--master=udpin:127.0.0.1:{port}",
+            "--nowait",
+            f"--state-basedir={tmp_path}",
+        ],
+        encoding="utf-8",
+        timeout=30,
+    )
     try:
         child.expect("online system 1", timeout=30)
         child.sendline(f"wp load {path}")
@@ -182,12 +237,27 @@ def test_mavsdk_mission_raw_upload_then_fly_from_vehicle(tmp_path):
         system = m.first_autopilot(15.0)
         assert system is not None
         raw = MissionRaw(system)
-        raw.upload_mission([MissionItem(k, it.frame, it.command, 1 if k == 0 else 0, it.autocontinue,
-                                        *[0.0 if math.isnan(v) else v for v in it.params],
-                                        int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7)), it.alt_m, 0)
-                            for k, it in enumerate(items)])
+        raw.upload_mission(
+            [
+                MissionItem(
+                    k,
+                    it.frame,
+                    it.command,
+                    1 if k == 0 else 0,
+                    it.autocontinue,
+                    *[0.0 if math.isnan(v) else v for v in it.params],
+                    int(round(it.lat_deg * 1e7)),
+                    int(round(it.lon_deg * 1e7)),
+                    it.alt_m,
+                    0,
+                )
+                for k, it in enumerate(items)
+            ]
+        )
         back = raw.download_mission()
-        assert [(b.command, b.x, b.y) for b in back] == [(it.command, int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7))) for it in items]
+        assert [(b.command, b.x, b.y) for b in back] == [
+            (it.command, int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7))) for it in items
+        ]
     finally:
         m.destroy()
     try:

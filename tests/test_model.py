@@ -115,13 +115,16 @@ def test_tilt_limit_clips_attitude_setpoint():
     assert_allclose(big, at_limit, rtol=1e-12)
 
 
-@pytest.mark.parametrize("table,msg", [
-    ({"mass_kg": 0}, "mass_kg"),
-    ({"mass_kg": float("nan")}, "mass_kg"),
-    ({"mass": 1.0}, "unknown key 'mass'"),
-    ({"inertia_xx_kg_m2": "x"}, "inertia_xx_kg_m2"),
-    ({"rotor_limit_rad_s": 100.0}, "cannot lift"),
-])
+@pytest.mark.parametrize(
+    "table,msg",
+    [
+        ({"mass_kg": 0}, "mass_kg"),
+        ({"mass_kg": float("nan")}, "mass_kg"),
+        ({"mass": 1.0}, "unknown key 'mass'"),
+        ({"inertia_xx_kg_m2": "x"}, "inertia_xx_kg_m2"),
+        ({"rotor_limit_rad_s": 100.0}, "cannot lift"),
+    ],
+)
 def test_vehicle_table_errors_name_the_key(table, msg):
     with pytest.raises(InputError, match=msg):
         vehicle_from_table(table)

@@ -41,22 +41,40 @@ def _assert_flown_from_the_ground(s, path, mission, autopilot):
     want = (["spool-up"] if autopilot == "ardupilot" else []) + ["takeoff", "mission", "hover"]
     assert [p for p in order if p in ("spool-up", "takeoff", "mission", "hover")] == want, order
     # the vehicle's clock at the arming, at the latest: its last position report before the arming's ACK
-    ack_ns = next(t for _, t, m in read_messages(path, topics={"/mavlink/in/COMMAND_ACK"}) if m["command"] == mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
-    armed_ms = max(m["time_boot_ms"] for _, t, m in read_messages(path, topics={"/mavlink/in/LOCAL_POSITION_NED"}) if t <= ack_ns)
+    ack_ns = next(
+        t
+        for _, t, m in read_messages(path, topics={"/mavlink/in/COMMAND_ACK"})
+        if m["command"] == mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+    )
+    armed_ms = max(
+        m["time_boot_ms"]
+        for _, t, m in read_messages(path, topics={"/mavlink/in/LOCAL_POSITION_NED"})
+        if t <= ack_ns
+    )
     lift = next(t for t in ticks if t["x"][4] > 0.05)
     assert (lift["time_boot_ms"] - armed_ms) / 1000.0 >= MOTION_AFTER_S[autopilot] - 0.1
     assert all(t["x"][4] < 0.02 for t in ticks if t["phase"] == "spool-up")  # the motors are not running yet
     flown = [t for t in ticks if t["phase"] in ("mission", "hover")]
     assert min(t["x"][4] for t in flown) > mission.min_clearance_m - 0.05  # never back to the ground
     sent = [quaternion_to_euler(t["q_wxyz_ned_frd"])[:2] for t in ticks]
-    assert max(float(np.arccos(np.cos(r) * np.cos(p))) for r, p in sent) <= mission.vehicle.tilt_limit_rad + 1e-3
+    assert (
+        max(float(np.arccos(np.cos(r) * np.cos(p))) for r, p in sent) <= mission.vehicle.tilt_limit_rad + 1e-3
+    )
     assert s.max_error_after_dwell_m < 0.05 and max(s.waypoint_errors_m) < 0.05
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_short_hop_flown_with_each_profile_autodetected(autopilot, tmp_path):
     path = str(tmp_path / f"{autopilot}.mcap")
-    opts = FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=1.0, set_params=True, sim_extra=("--autopilot", autopilot))
+    opts = FlyOptions(
+        sim=True,
+        sim_speed=4.0,
+        log_path=path,
+        quiet=True,
+        hover_s=1.0,
+        set_params=True,
+        sim_extra=("--autopilot", autopilot),
+    )
     s = fly(load_mission(HOP), opts)
     assert s.autopilot == autopilot  # picked from the HEARTBEAT's autopilot field
     _assert_flown_from_the_ground(s, path, load_mission(HOP), autopilot)
@@ -68,7 +86,10 @@ def test_paper_mission_with_each_profile(autopilot, tmp_path):
     """The paper mission raised by its origin_m, from the ground at home: take-off to 8 m, the
     lead-in to its first waypoint, the four segments, the hover."""
     path = str(tmp_path / "p.mcap")
-    s = fly(load_mission(PAPER_MISSION), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, autopilot=autopilot, set_params=True))
+    s = fly(
+        load_mission(PAPER_MISSION),
+        FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, autopilot=autopilot, set_params=True),
+    )
     _assert_flown_from_the_ground(s, path, load_mission(PAPER_MISSION).in_vehicle_frame(), autopilot)
 
 
@@ -93,7 +114,9 @@ def test_the_ardupilot_angle_boost_is_multiplied_out():
     want_n = 1.2 * core.vehicle.weight_n
     thrust = prof.thrust(want_n, core.vehicle, tilt)
     assert thrust == pytest.approx(want_n / core.vehicle.weight_n * prof.hover_thrust * np.cos(tilt))
-    delivered = face.attitude_target_thrust(np.array([face.thrust_newton(thrust, core), 0.3, -0.2, 0.0]), core)[0]
+    delivered = face.attitude_target_thrust(
+        np.array([face.thrust_newton(thrust, core), 0.3, -0.2, 0.0]), core
+    )[0]
     assert delivered == pytest.approx(want_n, rel=1e-9)
     face.params["ATC_ANGLE_BOOST"].value = 0
     assert face.attitude_target_thrust(np.array([want_n, 0, 0, 0]), core)[0] == want_n
@@ -114,7 +137,15 @@ def _fly_in_thread_against(veh_kwargs, opts_kwargs, tmp_path):
     try:
         err = None
         try:
-            s = fly(load_mission(HOP), FlyOptions(connect=f"udpin:127.0.0.1:{port}", log_path=str(tmp_path / "n.mcap"), quiet=True, **opts_kwargs))
+            s = fly(
+                load_mission(HOP),
+                FlyOptions(
+                    connect=f"udpin:127.0.0.1:{port}",
+                    log_path=str(tmp_path / "n.mcap"),
+                    quiet=True,
+                    **opts_kwargs,
+                ),
+            )
         except LinkError as exc:
             s, err = None, exc
     finally:
@@ -125,7 +156,9 @@ def _fly_in_thread_against(veh_kwargs, opts_kwargs, tmp_path):
 
 def test_ardupilot_guid_options_clear_refused_nothing_armed(tmp_path):
     veh, s, err = _fly_in_thread_against({"autopilot": "ardupilot", "speed": 4.0}, {}, tmp_path)
-    assert err is not None and "GUID_OPTIONS" in str(err) and "bit 3" in str(err) and "--set-params" in str(err)
+    assert (
+        err is not None and "GUID_OPTIONS" in str(err) and "bit 3" in str(err) and "--set-params" in str(err)
+    )
     assert veh.counters["cmd_400"] == 0 and not veh.armed and veh.counters["targets"] == 0
 
 
@@ -137,7 +170,9 @@ def test_ardupilot_guided_refused_before_ekf_origin():
         assert res == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
         link.poll(0.1)
         assert any("EKF has no origin" in t for t in link.statustexts)
-        assert link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 20, timeout=2.0) == mavlink.MAV_RESULT_ACCEPTED  # GUIDED_NOGPS: no position needed
+        assert (
+            link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 20, timeout=2.0) == mavlink.MAV_RESULT_ACCEPTED
+        )  # GUIDED_NOGPS: no position needed
         link.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10)
         link.wait_for(("LOCAL_POSITION_NED",), timeout=10.0)
         assert veh.t >= 10.0
@@ -145,11 +180,17 @@ def test_ardupilot_guided_refused_before_ekf_origin():
         deadline = time.monotonic() + 3
         while link.heartbeat.custom_mode != 4 and time.monotonic() < deadline:
             link.poll(0.05)
-        assert link.heartbeat.custom_mode == 4 and link.heartbeat.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        assert (
+            link.heartbeat.custom_mode == 4
+            and link.heartbeat.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        )
 
 
 def test_ardupilot_thrust_and_type_mask_rules():
-    with vehicle_in_thread(autopilot="ardupilot", speed=5.0, start_nwu=(0, 0, 5, 0), ground_z_m=0.0) as (link, veh):
+    with vehicle_in_thread(autopilot="ardupilot", speed=5.0, start_nwu=(0, 0, 5, 0), ground_z_m=0.0) as (
+        link,
+        veh,
+    ):
         while veh.t < 10.5:
             link.poll(0.05)
         link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
@@ -178,7 +219,10 @@ def test_px4_offboard_needs_streaming_first():
     with vehicle_in_thread(autopilot="px4", speed=2.0, start_nwu=(0, 0, 5, 0), ground_z_m=0.0) as (link, veh):
         assert link.heartbeat.autopilot == mavlink.MAV_AUTOPILOT_PX4
         link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
-        assert link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, timeout=2.0) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        assert (
+            link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, timeout=2.0)
+            == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        )
         stream_attitude(link, 0.6, (1, 0, 0, 0), HOVER, rate_hz=20)  # 1.2 s of vehicle time at 20 Hz
         assert link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, timeout=2.0) == mavlink.MAV_RESULT_ACCEPTED
         deadline = time.monotonic() + 3
@@ -192,16 +236,30 @@ def test_px4_offboard_needs_streaming_first():
         assert veh.mode == "AUTO.LOITER" and 0.9 < veh.t - t0 < 1.5
         # messages addressed to another system are ignored
         n = veh.counters["not_for_us"]
-        link.send(link.conn.mav.command_long_encode(42, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0))
+        link.send(
+            link.conn.mav.command_long_encode(
+                42, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0
+            )
+        )
         link.poll(0.2)
         assert veh.counters["not_for_us"] == n + 1 and veh.armed
 
 
-@pytest.mark.parametrize("autopilot,expect", [("px4", "vehicle left offboard"), pytest.param("ardupilot", "tracking error", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "autopilot,expect",
+    [("px4", "vehicle left offboard"), pytest.param("ardupilot", "tracking error", marks=pytest.mark.slow)],
+)
 def test_setpoint_stream_stops_vehicle_failsafe_in_log(autopilot, expect, tmp_path):
     path = str(tmp_path / "cut.mcap")
-    opts = FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, set_params=True, max_error_m=0.5,
-                      sim_extra=("--autopilot", autopilot, "--cut-uplink-at", "16"))
+    opts = FlyOptions(
+        sim=True,
+        sim_speed=4.0,
+        log_path=path,
+        quiet=True,
+        set_params=True,
+        max_error_m=0.5,
+        sim_extra=("--autopilot", autopilot, "--cut-uplink-at", "16"),
+    )
     s = fly(load_mission(HOP), opts)
     assert not s.completed and s.reason == expect
     texts = [m["text"] for topic, _, m in read_messages(path, topics={"/mavlink/in/STATUSTEXT"})]
@@ -224,8 +282,18 @@ def test_mavproxy_shows_ardupilot_modes_switches_and_arms(tmp_path):
     veh = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", autopilot="ardupilot", speed=5.0))
     th = threading.Thread(target=veh.run, daemon=True)
     th.start()
-    child = pexpect.spawn(sys.executable, ["-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}", "--nowait", f"--state-basedir={tmp_path}"],
-                          encoding="utf-8", timeout=30)
+    child = pexpect.spawn(
+        sys.executable,
+        [
+            "-m",
+            "MAVProxy.mavproxy",
+            f"--master=udpin:127.0.0.1:{port}",
+            "--nowait",
+            f"--state-basedir={tmp_path}",
+        ],
+        encoding="utf-8",
+        timeout=30,
+    )
     try:
         child.expect("STABILIZE>", timeout=30)
         while veh.t < 10.5:  # the EKF origin (GUIDED needs it)

@@ -10,7 +10,12 @@ import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from gcs_regulator.design import flight_design
-from gcs_regulator.disturbance import DisturbanceObserver, disturbance_input, disturbance_model, model_acceleration
+from gcs_regulator.disturbance import (
+    DisturbanceObserver,
+    disturbance_input,
+    disturbance_model,
+    model_acceleration,
+)
 from gcs_regulator.errors import InputError
 from gcs_regulator.mission_file import load_mission
 from gcs_regulator.predictor import LoopPredictor
@@ -52,7 +57,9 @@ def test_the_prediction_is_the_plant_carried_over_the_delay_by_the_inputs_alread
     edges = np.unique(np.r_[t_now, [s for s in times + TAU if t_now < s < t_now + TAU], t_now + TAU])
     x = x_now
     for a, b in zip(edges[:-1], edges[1:]):
-        x = solve_ivp(rhs, (a, b), x, t_eval=[b], rtol=1e-12, atol=1e-14, method="DOP853").y[:, -1]  # the input is constant on (a, b)
+        x = solve_ivp(rhs, (a, b), x, t_eval=[b], rtol=1e-12, atol=1e-14, method="DOP853").y[
+            :, -1
+        ]  # the input is constant on (a, b)
     got = pred.predict(float(t_now), x_now, d_hat)
     assert np.max(np.abs(got - x)) < 1e-9 * max(1.0, np.max(np.abs(x)))
     # and it is not the measured state itself: the delay matters at this size
@@ -109,9 +116,11 @@ def test_with_the_predictor_the_delayed_loop_is_the_delay_free_loop_shifted_by_t
         z = _carry(p, z, d.control(z, exo(np.array([i * T + tau]))[0]) - p.u_trim, T)
         worst = max(worst, float(np.max(np.abs(z - xs[i + 1]))))
     assert worst < 1e-9
+
     # ... which regulates: the output error falls a hundredfold in 5 s
     def err(i):
         return np.linalg.norm(xs[i][[0, 2, 4]] - exo(np.array([i * T + tau]))[0][[0, 4, 8]])
+
     assert err(n - 2) < 0.01 * err(0)
     # without the predictor the same delay leaves another (worse-damped) loop: this comparison can fail
     naive = _delayed_loop(d, exo, x0, n, tau, None)
@@ -171,8 +180,18 @@ def test_on_a_vehicle_with_a_loop_delay_the_prediction_restores_the_tracking(tmp
     mission = load_mission(str(ROOT / "missions" / "short_hop.toml"))
     out = {}
     for name, delay_ms in (("plain", 0.0), ("predicted", 52.0)):
-        s = fly(mission, FlyOptions(sim=True, sim_speed=2.0, sim_delay_ms=20.0, quiet=True, hover_s=1.0, loop_delay_ms=delay_ms,
-                                    log_path=str(tmp_path / f"{name}.mcap")))
+        s = fly(
+            mission,
+            FlyOptions(
+                sim=True,
+                sim_speed=2.0,
+                sim_delay_ms=20.0,
+                quiet=True,
+                hover_s=1.0,
+                loop_delay_ms=delay_ms,
+                log_path=str(tmp_path / f"{name}.mcap"),
+            ),
+        )
         assert s.completed, (name, s.reason)
         assert s.loop_delay_s == pytest.approx(delay_ms / 1000.0)
         out[name] = max(s.waypoint_errors_m[1:])  # after the lead-in's own first waypoint

@@ -25,15 +25,25 @@ HOME = (-35.363261, 149.165230, 584.0)
 def ecef(lat, lon, h):
     la, lo = math.radians(lat), math.radians(lon)
     n = A_M / math.sqrt(1 - E2 * math.sin(la) ** 2)
-    return np.array([(n + h) * math.cos(la) * math.cos(lo), (n + h) * math.cos(la) * math.sin(lo), (n * (1 - E2) + h) * math.sin(la)])
+    return np.array(
+        [
+            (n + h) * math.cos(la) * math.cos(lo),
+            (n + h) * math.cos(la) * math.sin(lo),
+            (n * (1 - E2) + h) * math.sin(la),
+        ]
+    )
 
 
 def enu(lat, lon, h, ref):
     la, lo = math.radians(ref[0]), math.radians(ref[1])
     d = ecef(lat, lon, h) - ecef(*ref)
-    r = np.array([[-math.sin(lo), math.cos(lo), 0.0],
-                  [-math.sin(la) * math.cos(lo), -math.sin(la) * math.sin(lo), math.cos(la)],
-                  [math.cos(la) * math.cos(lo), math.cos(la) * math.sin(lo), math.sin(la)]])
+    r = np.array(
+        [
+            [-math.sin(lo), math.cos(lo), 0.0],
+            [-math.sin(la) * math.cos(lo), -math.sin(la) * math.sin(lo), math.cos(la)],
+            [math.cos(la) * math.cos(lo), math.cos(la) * math.sin(lo), math.sin(la)],
+        ]
+    )
     return r @ d
 
 
@@ -55,8 +65,17 @@ def test_geodesy_against_a_second_computation_within_a_millimetre_at_a_kilometre
 
 
 def _item(cmd, lat, lon, alt, hold=0.0, frame=3, jump=1):
-    return {"type": "SimpleItem", "command": cmd, "frame": frame, "autoContinue": True, "doJumpId": jump, "AMSLAltAboveTerrain": None,
-            "Altitude": alt, "AltitudeMode": 1, "params": [hold, 0, 0, None, lat, lon, alt]}
+    return {
+        "type": "SimpleItem",
+        "command": cmd,
+        "frame": frame,
+        "autoContinue": True,
+        "doJumpId": jump,
+        "AMSLAltAboveTerrain": None,
+        "Altitude": alt,
+        "AltitudeMode": 1,
+        "params": [hold, 0, 0, None, lat, lon, alt],
+    }
 
 
 def _offset(north_m, west_m):
@@ -76,11 +95,33 @@ def qgc_plan(points_nw_h, speed=3.0, extra_items=()):
         lat, lon = _offset(n, w)
         items.append(_item(16, lat, lon, h, jump=k))
     items += list(extra_items)
-    items.append({"type": "SimpleItem", "command": 20, "frame": 2, "autoContinue": True, "doJumpId": len(items) + 1, "params": [0, 0, 0, 0, 0, 0, 0]})
-    return {"fileType": "Plan", "groundStation": "QGroundControl", "version": 1,
-            "geoFence": {"circles": [], "polygons": [], "version": 2}, "rallyPoints": {"points": [], "version": 2},
-            "mission": {"cruiseSpeed": 15, "firmwareType": 3, "globalPlanAltitudeMode": 1, "hoverSpeed": speed,
-                        "plannedHomePosition": list(HOME), "vehicleType": 2, "version": 2, "items": items}}
+    items.append(
+        {
+            "type": "SimpleItem",
+            "command": 20,
+            "frame": 2,
+            "autoContinue": True,
+            "doJumpId": len(items) + 1,
+            "params": [0, 0, 0, 0, 0, 0, 0],
+        }
+    )
+    return {
+        "fileType": "Plan",
+        "groundStation": "QGroundControl",
+        "version": 1,
+        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "rallyPoints": {"points": [], "version": 2},
+        "mission": {
+            "cruiseSpeed": 15,
+            "firmwareType": 3,
+            "globalPlanAltitudeMode": 1,
+            "hoverSpeed": speed,
+            "plannedHomePosition": list(HOME),
+            "vehicleType": 2,
+            "version": 2,
+            "items": items,
+        },
+    }
 
 
 POINTS = [(0.0, 0.0, 5.0), (20.0, 0.0, 5.0), (20.0, 15.0, 8.0), (0.0, 15.0, 8.0), (-5.0, 5.0, 6.0)]
@@ -92,9 +133,13 @@ def _equivalent_toml(points, speed):
     times = [0.0]
     for a, b in zip(pts, pts[1:]):
         times.append(times[-1] + max(np.linalg.norm(b - a) / speed, 1.0))
-    lines = ['[mission]', 'name = "local"', 'continuity = "c2"']
+    lines = ["[mission]", 'name = "local"', 'continuity = "c2"']
     for p, t in zip(pts, times):
-        lines += ["[[waypoints]]", f"position_m = [{float(p[0])!r}, {float(p[1])!r}, {float(p[2])!r}]", f"time_s = {float(t)!r}"]
+        lines += [
+            "[[waypoints]]",
+            f"position_m = [{float(p[0])!r}, {float(p[1])!r}, {float(p[2])!r}]",
+            f"time_s = {float(t)!r}",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -117,7 +162,9 @@ def test_a_plan_checks_like_the_equivalent_local_mission(tmp_path, capsys):
     # each segment's end waypoint as coordinates: the plan's own (the last is RTL: above home)
     doc = json.loads(plan.read_text())
     for seg, it in zip(a["segments"], doc["mission"]["items"][1:5]):
-        assert seg["lat_lon_alt"] == pytest.approx([it["params"][4], it["params"][5], it["params"][6]], abs=1e-9)
+        assert seg["lat_lon_alt"] == pytest.approx(
+            [it["params"][4], it["params"][5], it["params"][6]], abs=1e-9
+        )
     assert a["segments"][-1]["lat_lon_alt"] == pytest.approx([HOME[0], HOME[1], POINTS[-1][2]], abs=1e-9)
     assert set(b) <= set(a)
 
@@ -130,7 +177,9 @@ def test_plan_output_round_trips_the_items_and_the_new_timing(tmp_path, capsys):
     src.write_text(json.dumps(doc, indent=4))
     m = load_plan(str(src))
     assert m.land_at_end and m.continuity == "c2"
-    assert np.count_nonzero(np.diff(m.times_s) == 3.0) == 1 and len(m.waypoints_m) == 7  # the hold: its waypoint twice
+    assert (
+        np.count_nonzero(np.diff(m.times_s) == 3.0) == 1 and len(m.waypoints_m) == 7
+    )  # the hold: its waypoint twice
     out = tmp_path / "out.plan"
     code = main(["plan", str(src), "-o", str(out), "--json"])
     r = json.loads(capsys.readouterr().out)
@@ -138,12 +187,16 @@ def test_plan_output_round_trips_the_items_and_the_new_timing(tmp_path, capsys):
     new = json.loads(out.read_text())
     items = [it for it in new["mission"]["items"] if it.get("command") != 178]
     assert len(items) == len(doc["mission"]["items"])
-    for a, b in zip(items, doc["mission"]["items"]):  # every item kept, every field but the hold time untouched
+    for a, b in zip(
+        items, doc["mission"]["items"]
+    ):  # every item kept, every field but the hold time untouched
         a2, b2 = dict(a), dict(b)
         a2["params"], b2["params"] = a["params"][1:], b["params"][1:]
         assert a2 == b2
         assert a["params"][4:6] == b["params"][4:6]  # coordinates exactly (well within 1e-7 deg)
-    assert {k: v for k, v in new.items() if k != "mission"} == {k: v for k, v in doc.items() if k != "mission"}
+    assert {k: v for k, v in new.items() if k != "mission"} == {
+        k: v for k, v in doc.items() if k != "mission"
+    }
     back = load_plan(str(out))
     retimed = load_plan(str(src))
     np.testing.assert_allclose(back.waypoints_m, retimed.waypoints_m, atol=1e-9)
@@ -151,13 +204,26 @@ def test_plan_output_round_trips_the_items_and_the_new_timing(tmp_path, capsys):
     assert not np.allclose(back.times_s, m.times_s)  # the plan's timing did change
 
 
-@pytest.mark.parametrize("mutate, needle", [
-    (lambda d: d.update(fileType="Fence"), "fileType"),
-    (lambda d: d["mission"]["items"].insert(2, {"type": "ComplexItem", "complexItemType": "survey", "version": 5}), "survey"),
-    (lambda d: d["mission"]["items"][2]["params"].__setitem__(4, d["mission"]["items"][2]["params"][4] + 0.45), "km from home"),
-    (lambda d: d["mission"]["items"][3]["params"].__setitem__(5, float("nan")), "finite"),
-    (lambda d: d["mission"].update(plannedHomePosition=[91.0, 0.0, 0.0]), "latitude"),
-])
+@pytest.mark.parametrize(
+    "mutate, needle",
+    [
+        (lambda d: d.update(fileType="Fence"), "fileType"),
+        (
+            lambda d: d["mission"]["items"].insert(
+                2, {"type": "ComplexItem", "complexItemType": "survey", "version": 5}
+            ),
+            "survey",
+        ),
+        (
+            lambda d: d["mission"]["items"][2]["params"].__setitem__(
+                4, d["mission"]["items"][2]["params"][4] + 0.45
+            ),
+            "km from home",
+        ),
+        (lambda d: d["mission"]["items"][3]["params"].__setitem__(5, float("nan")), "finite"),
+        (lambda d: d["mission"].update(plannedHomePosition=[91.0, 0.0, 0.0]), "latitude"),
+    ],
+)
 def test_bad_plans_get_one_line_and_exit_2(tmp_path, capsys, mutate, needle):
     doc = qgc_plan(POINTS)
     mutate(doc)
@@ -200,16 +266,30 @@ def test_toml_waypoints_as_coordinates_are_the_plans_positions(tmp_path, capsys)
     plan.write_text(json.dumps(qgc_plan(POINTS)))
     m = load_plan(str(plan))
     items = json.loads(plan.read_text())["mission"]["items"]
-    lines = ['[mission]', 'name = "geo"', 'continuity = "c2"', f"home_lat_lon_alt = [{HOME[0]!r}, {HOME[1]!r}, {HOME[2]!r}]", 'altitude = "amsl"']
+    lines = [
+        "[mission]",
+        'name = "geo"',
+        'continuity = "c2"',
+        f"home_lat_lon_alt = [{HOME[0]!r}, {HOME[1]!r}, {HOME[2]!r}]",
+        'altitude = "amsl"',
+    ]
     lines += ["[[waypoints]]", f"position_m = [0.0, 0.0, {POINTS[0][2]!r}]", "time_s = 0.0"]
     for it, t in zip(items[1:5], m.times_s[1:5]):
-        lines += ["[[waypoints]]", f"lat_lon_alt = [{it['params'][4]!r}, {it['params'][5]!r}, {it['params'][6] + HOME[2]!r}]", f"time_s = {float(t)!r}"]
+        lines += [
+            "[[waypoints]]",
+            f"lat_lon_alt = [{it['params'][4]!r}, {it['params'][5]!r}, {it['params'][6] + HOME[2]!r}]",
+            f"time_s = {float(t)!r}",
+        ]
     path = tmp_path / "geo.toml"
     path.write_text("\n".join(lines) + "\n")
     assert main(["check", str(path), "--json"]) in (0, 1)
     out = json.loads(capsys.readouterr().out)
-    np.testing.assert_allclose(np.array([s["control_points_m"][-1] for s in out["segments"]]), m.waypoints_m[1:5], atol=1e-9)
-    assert out["source"] == "toml" and out["segments"][0]["lat_lon_alt"] == pytest.approx(items[1]["params"][4:7], abs=1e-9)
+    np.testing.assert_allclose(
+        np.array([s["control_points_m"][-1] for s in out["segments"]]), m.waypoints_m[1:5], atol=1e-9
+    )
+    assert out["source"] == "toml" and out["segments"][0]["lat_lon_alt"] == pytest.approx(
+        items[1]["params"][4:7], abs=1e-9
+    )
     path.write_text("\n".join(lines).replace("home_lat_lon_alt", "# no home") + "\n")
     assert main(["check", str(path)]) == 2
     assert "home_lat_lon_alt" in capsys.readouterr().err

@@ -22,8 +22,17 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
 def hop_flight(tmp_path_factory):
     path = str(tmp_path_factory.mktemp("replay") / "hop.mcap")
     # its velocity estimate 2 cm/s off its position's rate in x, as a real autopilot's can be (sim/estimate.py)
-    s = fly(load_mission(HOP), FlyOptions(sim=True, sim_speed=4.0, log_path=path, quiet=True, hover_s=2.0,
-                                          sim_extra=("--velocity-bias", "0.02,0,-0.01")))
+    s = fly(
+        load_mission(HOP),
+        FlyOptions(
+            sim=True,
+            sim_speed=4.0,
+            log_path=path,
+            quiet=True,
+            hover_s=2.0,
+            sim_extra=("--velocity-bias", "0.02,0,-0.01"),
+        ),
+    )
     assert s.completed
     return s, path
 
@@ -33,12 +42,27 @@ def test_replay_summary_equals_fly_summary(hop_flight, capsys):
     assert main(["replay", path, "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     m = r["metrics"]
-    for key in ("waypoint_errors_m", "max_error_after_dwell_m", "rms_error_after_dwell_m", "loop_rate_hz", "deadline_misses", "telemetry_gaps", "ticks",
-                "latency_p50_ms", "latency_p99_ms", "jitter_ms", "arrival_s"):
+    for key in (
+        "waypoint_errors_m",
+        "max_error_after_dwell_m",
+        "rms_error_after_dwell_m",
+        "loop_rate_hz",
+        "deadline_misses",
+        "telemetry_gaps",
+        "ticks",
+        "latency_p50_ms",
+        "latency_p99_ms",
+        "jitter_ms",
+        "arrival_s",
+    ):
         assert m[key] == pytest.approx(getattr(s, key), rel=1e-12, abs=1e-12), key
     assert r["fly_summary"]["waypoint_errors_m"] == pytest.approx(s.waypoint_errors_m)
-    assert r["complete"] and r["mission"] == "short-hop-lead-in"  # from the ground: the lead-in from the measured hover is what was flown
-    assert r["velocity_bias"]["mean_m_s"] == pytest.approx([0.02, 0.0, -0.01], abs=5e-4)  # what the bias estimate removed
+    assert (
+        r["complete"] and r["mission"] == "short-hop-lead-in"
+    )  # from the ground: the lead-in from the measured hover is what was flown
+    assert r["velocity_bias"]["mean_m_s"] == pytest.approx(
+        [0.02, 0.0, -0.01], abs=5e-4
+    )  # what the bias estimate removed
     assert r["velocity_bias"]["bandwidth_rad_s"] == 5.0
     assert main(["replay", path]) == 0
     out = capsys.readouterr().out
@@ -64,9 +88,10 @@ def test_replay_gives_the_attitude_age_the_streams_had(hop_flight, capsys):
     assert len(ticks) > 100
     assert all(round(ms - a) in att for ms, a in ticks)
     ages = np.array([a for _, a in ticks])
-    assert age["median"] == pytest.approx(float(np.median(ages))) and age["max"] == pytest.approx(float(np.max(np.abs(ages))))
+    assert age["median"] == pytest.approx(float(np.median(ages))) and age["max"] == pytest.approx(
+        float(np.max(np.abs(ages)))
+    )
     assert -20.0 < age["median"] < 20.0 and age["max"] <= 50.0
-
 
 
 def test_export_tlog_counts_match(hop_flight, tmp_path):
@@ -132,7 +157,15 @@ def test_stream_delivers_in_order_with_timing(hop_flight):
 
     speed = 2.0
     try:
-        n = replay.stream(path, f"udpout:127.0.0.1:{port}", speed, say=lambda s: None, clock=lambda: now[0], sleep=sleep, on_send=on_send)
+        n = replay.stream(
+            path,
+            f"udpout:127.0.0.1:{port}",
+            speed,
+            say=lambda s: None,
+            clock=lambda: now[0],
+            sleep=sleep,
+            on_send=on_send,
+        )
     finally:
         sock.close()
     assert n == len(packets)
@@ -190,7 +223,10 @@ def test_foreign_mcap_generic_summary(tmp_path, capsys):
 
 def test_plots_and_reanalysis(hop_flight, tmp_path, capsys):
     s, path = hop_flight
-    assert main(["replay", path, "--plot", str(tmp_path), "--reanalyse", "--plant", "attitude", "--gain", "lqr"]) == 0
+    assert (
+        main(["replay", path, "--plot", str(tmp_path), "--reanalyse", "--plant", "attitude", "--gain", "lqr"])
+        == 0
+    )
     out = capsys.readouterr().out
     assert "re-analysis with design attitude/lqr" in out
     rms = float(out.split("RMS difference flown vs simulated position error: ")[1].split()[0])
@@ -205,7 +241,9 @@ def test_fast_reader_equals_mcap_reader(hop_flight):
     s, path = hop_flight
     ours = [(t, ts, bytes(m)) for t, ts, m in read_messages(path, decode=False)]
     with open(path, "rb") as fh:
-        theirs = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(fh).iter_messages(log_time_order=False)]
+        theirs = [
+            (c.topic, m.log_time, m.data) for _, c, m in make_reader(fh).iter_messages(log_time_order=False)
+        ]
     assert ours == theirs and len(ours) > 1000
 
 
@@ -216,7 +254,10 @@ def test_ground_station_heartbeat_at_1_hz(hop_flight):
 
     s, path = hop_flight
     beats = [(t, m) for topic, t, m in read_messages(path, topics={"/mavlink/out/HEARTBEAT"})]
-    assert beats and all(m["type"] == mavlink.MAV_TYPE_GCS and m["autopilot"] == mavlink.MAV_AUTOPILOT_INVALID for _, m in beats)
+    assert beats and all(
+        m["type"] == mavlink.MAV_TYPE_GCS and m["autopilot"] == mavlink.MAV_AUTOPILOT_INVALID
+        for _, m in beats
+    )
     ticks = [t for topic, t, _ in read_messages(path, decode=False, topics={"/regulator/tick"})]
     span_s = (ticks[-1] - ticks[0]) / 1e9
     in_loop = [t for t, _ in beats if ticks[0] <= t <= ticks[-1]]
@@ -225,8 +266,14 @@ def test_ground_station_heartbeat_at_1_hz(hop_flight):
     assert np.all(gaps > 0.5)  # not more often than about once a second
     every = np.array([t for t, _ in beats])
     out = [t for topic, t, _ in read_messages(path, decode=False, topics={"/mavlink/raw/out"})]
-    arm = next(t for topic, t, m in read_messages(path, topics={"/mavlink/out/COMMAND_LONG"}) if m["command"] == mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
-    assert every[0] < arm and every[0] - out[0] < 0.1e9  # the first packet the ground station sends is a heartbeat, long before arming
+    arm = next(
+        t
+        for topic, t, m in read_messages(path, topics={"/mavlink/out/COMMAND_LONG"})
+        if m["command"] == mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+    )
+    assert (
+        every[0] < arm and every[0] - out[0] < 0.1e9
+    )  # the first packet the ground station sends is a heartbeat, long before arming
     assert every[-1] > ticks[-1] - 1.1e9  # ... and they go on to the end
     assert np.max(np.diff(every)) / 1e9 < 1.5 and len(every) >= int((out[-1] - out[0]) / 1e9) - 1
 
@@ -251,7 +298,9 @@ def test_repair_writes_a_complete_indexed_log(hop_flight, tmp_path, capsys):
     assert not r["source_complete"] and r["messages"] == recoverable > 1000
     with open(out, "rb") as fh:
         reader = make_reader(fh)
-        assert reader.get_summary() is not None and reader.get_summary().statistics.message_count == recoverable
+        assert (
+            reader.get_summary() is not None and reader.get_summary().statistics.message_count == recoverable
+        )
         assert sum(1 for _ in reader.iter_messages()) == recoverable
         assert {a.name for a in reader.iter_attachments()} >= {"mission.toml"}
     assert main(["replay", str(out)]) == 0  # and replay reads it without a warning
@@ -291,7 +340,17 @@ def _dataflash(path, records) -> None:
     out = bytearray()
     for k, (name, fmt, labels, rows) in enumerate(records):
         tid, body = 200 + k, "<" + "".join(_DF[c] for c in fmt)
-        out += struct.pack("<3BBB4s16s64s", 0xA3, 0x95, 128, tid, 3 + struct.calcsize(body), name.encode(), fmt.encode(), labels.encode())
+        out += struct.pack(
+            "<3BBB4s16s64s",
+            0xA3,
+            0x95,
+            128,
+            tid,
+            3 + struct.calcsize(body),
+            name.encode(),
+            fmt.encode(),
+            labels.encode(),
+        )
         for row in rows:
             out += struct.pack("<3B", 0xA3, 0x95, tid) + struct.pack(body, *row)
     path.write_bytes(bytes(out))
@@ -315,19 +374,33 @@ def test_replay_truth_measures_the_flight_against_the_simulators_truth(hop_fligh
     offset = np.array([0.04, -0.07, 0.03])
     origin = (-35.363261, 149.165230, 584.0)
     geo = nwu_to_geodetic(est - offset, origin)
-    sim = [(int(round(tk * 1e6)), int(round(g[0] * 1e7)), int(round(g[1] * 1e7)), float(g[2])) for tk, g in zip(t, geo)]
+    sim = [
+        (int(round(tk * 1e6)), int(round(g[0] * 1e7)), int(round(g[1] * 1e7)), float(g[2]))
+        for tk, g in zip(t, geo)
+    ]
     orgn = [(int(round(t[0] * 1e6)), 0, int(round(origin[0] * 1e7)), int(round(origin[1] * 1e7)), origin[2])]
     bin_path = tmp_path / "00000001.BIN"
-    _dataflash(bin_path, [("ORGN", "QBLLf", "TimeUS,Type,Lat,Lng,Alt", orgn), ("SIM", "QLLf", "TimeUS,Lat,Lng,Alt", sim)])
+    _dataflash(
+        bin_path,
+        [("ORGN", "QBLLf", "TimeUS,Type,Lat,Lng,Alt", orgn), ("SIM", "QLLf", "TimeUS,Lat,Lng,Alt", sim)],
+    )
     assert main(["replay", path, "--truth", str(bin_path), "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     tr = r["truth"]
     # the truth as logged: 1e-7° steps (≈ 1 cm), Alt as a float32
-    n, e, d = pymap3d.geodetic2ned(np.array([q[1] for q in sim]) / 1e7, np.array([q[2] for q in sim]) / 1e7,
-                                   np.array([q[3] for q in sim], np.float32).astype(float), origin[0], origin[1], origin[2])
+    n, e, d = pymap3d.geodetic2ned(
+        np.array([q[1] for q in sim]) / 1e7,
+        np.array([q[2] for q in sim]) / 1e7,
+        np.array([q[3] for q in sim], np.float32).astype(float),
+        origin[0],
+        origin[1],
+        origin[2],
+    )
     truth = np.column_stack([n, -e, -d])
     assert tr["estimate_less_truth_mean_m"] == pytest.approx((est - truth).mean(axis=0).tolist(), abs=1e-6)
-    assert tr["estimate_less_truth_mean_m"] == pytest.approx(offset.tolist(), abs=0.006)  # half a step: ≤ 5.6 mm
+    assert tr["estimate_less_truth_mean_m"] == pytest.approx(
+        offset.tolist(), abs=0.006
+    )  # half a step: ≤ 5.6 mm
     err = np.linalg.norm(truth - ref, axis=1)
     tm = np.array([m["t_mission_s"] for m in ticks])
     after = tm >= r["segments"][0]["predicted_exact_s"]

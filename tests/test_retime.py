@@ -21,7 +21,9 @@ def att():
 
 def _passes_everything(m, d, start):
     rep = run_check(m, d, start)
-    assert rep.feasible or confirm_nonlinear(rep).feasible  # a setpoint beyond the tilt limit: the nonlinear verdict
+    assert (
+        rep.feasible or confirm_nonlinear(rep).feasible
+    )  # a setpoint beyond the tilt limit: the nonlinear verdict
     r = simulate(m, d, start, dt=1e-3, control_rate_hz=50.0)
     assert not r.diverged
     assert np.all(r.waypoint_errors() < m.permissible_error_m), r.waypoint_errors()
@@ -34,8 +36,12 @@ def test_paper_mission_retimed_from_x01(tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     assert res["feasible"] and res["total_new_s"] < 120.0
     with capsys.disabled():
-        print(f"\n[plan] paper mission from x01: {res['total_old_s']:.1f} s -> {res['total_new_s']:.2f} s, durations {np.round(res['durations_new_s'], 2).tolist()}")
-    assert main(["check", str(out), "--nonlinear"]) == 0  # the written file passes check (its first setpoint is clipped)
+        print(
+            f"\n[plan] paper mission from x01: {res['total_old_s']:.1f} s -> {res['total_new_s']:.2f} s, durations {np.round(res['durations_new_s'], 2).tolist()}"
+        )
+    assert (
+        main(["check", str(out), "--nonlinear"]) == 0
+    )  # the written file passes check (its first setpoint is clipped)
     m = load_mission(str(out))
     assert np.allclose(m.start_state, X01)
     assert np.allclose(np.diff(m.times_s), res["durations_new_s"], atol=1e-9)
@@ -60,8 +66,10 @@ def test_lead_in_collapses_first_dwell(att, tmp_path, capsys):
     rep = _passes_everything(m, att, X01)
     assert rep.segments[0].initial_error_norm < 1e-9  # position and velocity matched at the start
     with capsys.disabled():
-        print(f"\n[plan --lead-in] first dwell {res['dwell_exact_s'][0]:.3f} s (was {original.segments[0].dwell_time_exact_s:.3f} s), "
-              f"lead-in {res['lead_in_s']:.2f} s, total {res['total_new_s']:.2f} s")
+        print(
+            f"\n[plan --lead-in] first dwell {res['dwell_exact_s'][0]:.3f} s (was {original.segments[0].dwell_time_exact_s:.3f} s), "
+            f"lead-in {res['lead_in_s']:.2f} s, total {res['total_new_s']:.2f} s"
+        )
 
 
 def test_infeasible_verdict_not_a_hang(capsys):
@@ -77,8 +85,14 @@ def test_property_random_missions(seed):
     n = int(rng.integers(2, 4))
     wp = np.cumsum(rng.uniform(-6, 6, size=(n + 1, 3)), axis=0)
     times = np.cumsum(np.r_[0, rng.uniform(10, 20, size=n)])
-    doc = {"mission": {"continuity": "c2", "permissible_error_m": 0.02, "origin_m": [0.0, 0.0, 30.0]},  # clear of the ground
-           "waypoints": [{"position_m": [float(v) for v in p], "time_s": float(t)} for p, t in zip(wp, times)]}
+    doc = {
+        "mission": {
+            "continuity": "c2",
+            "permissible_error_m": 0.02,
+            "origin_m": [0.0, 0.0, 30.0],
+        },  # clear of the ground
+        "waypoints": [{"position_m": [float(v) for v in p], "time_s": float(t)} for p, t in zip(wp, times)],
+    }
     m = mission_from_dict(doc)
     d = design(make_plant("attitude"))
     start = m.start_or_first_waypoint()
@@ -91,7 +105,9 @@ def test_property_random_missions(seed):
     uniform_total = r.uniform_scale * float(np.sum(np.diff(m.times_s)))
     assert r.total_new_s <= uniform_total + 1e-9
     # and the uniform scaling it compares with does pass the check
-    assert confirm_nonlinear(run_check(with_durations(m, np.diff(m.times_s) * r.uniform_scale), d, start)).feasible
+    assert confirm_nonlinear(
+        run_check(with_durations(m, np.diff(m.times_s) * r.uniform_scale), d, start)
+    ).feasible
 
 
 def test_lead_in_with_the_papers_gain(capsys):
@@ -103,4 +119,6 @@ def test_lead_in_with_the_papers_gain(capsys):
     assert r.feasible and r.dwell_exact_s[0] < 1.0 and r.total_new_s < 120.0
     _passes_everything(r.mission, d, X01)
     with capsys.disabled():
-        print(f"\n[plan --lead-in, paper K] first dwell {r.dwell_exact_s[0]:.3f} s, lead-in {r.lead_in_s:.2f} s, total {r.total_new_s:.2f} s")
+        print(
+            f"\n[plan --lead-in, paper K] first dwell {r.dwell_exact_s[0]:.3f} s, lead-in {r.lead_in_s:.2f} s, total {r.total_new_s:.2f} s"
+        )

@@ -28,7 +28,9 @@ def test_velocity_bias_has_its_mean_std_and_correlation_time():
     mean, sigma = (-0.015, -0.012, 0.0), 0.003
     out, x = _reported(SimConfig(velocity_bias_m_s=mean, velocity_wander_m_s=sigma), 200_000)
     b = out[:, [1, 3, 5]] - x[[1, 3, 5]]
-    assert np.all(out[:, [0, 2, 4, 6, 7, 8, 9, 10, 11]] == x[[0, 2, 4, 6, 7, 8, 9, 10, 11]])  # only the velocity
+    assert np.all(
+        out[:, [0, 2, 4, 6, 7, 8, 9, 10, 11]] == x[[0, 2, 4, 6, 7, 8, 9, 10, 11]]
+    )  # only the velocity
     # 4000 s at 20 ms = 2000 correlation times: the sample mean's std is σ/√1000 ≈ 0.1 mm/s
     assert b.mean(axis=0) == pytest.approx(mean, abs=4e-4)
     assert b.std(axis=0) == pytest.approx([sigma] * 3, rel=0.08)

@@ -19,7 +19,9 @@ def test_heartbeat_contents():
     with vehicle_in_thread() as (link, veh):
         hb = link.heartbeat
         assert hb.type == mavlink.MAV_TYPE_QUADROTOR
-        assert hb.autopilot == mavlink.MAV_AUTOPILOT_GENERIC  # not INVALID: ground software treats it as an autopilot
+        assert (
+            hb.autopilot == mavlink.MAV_AUTOPILOT_GENERIC
+        )  # not INVALID: ground software treats it as an autopilot
         assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1
         assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
@@ -57,7 +59,11 @@ def test_a_stream_joins_the_schedule_of_its_interval_only_on_the_ardupilot_face(
     sends no position before its EKF origin) asked for at 50 Hz 7 ms apart carry the same
     time_boot_ms.  The other faces start each stream when it is asked for (PX4's streams keep
     their own phases): LOCAL_POSITION_NED asked for 7 ms after ATTITUDE runs 7 ms behind it."""
-    A, Q, P = mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+    A, Q, P = (
+        mavlink.MAVLINK_MSG_ID_ATTITUDE,
+        mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    )
     with vehicle_in_thread(autopilot="ardupilot") as (link, veh):
         link.set_message_interval(A, 50)
         time.sleep(0.007)
@@ -79,17 +85,30 @@ def test_a_stream_joins_the_schedule_of_its_interval_only_on_the_ardupilot_face(
             veh.wire.set_interval(A, 20000, 1.000, veh.personality.streams_share_phase)
             veh.wire.set_interval(P, 20000, 1.007, veh.personality.streams_share_phase)
             assert veh.wire.streams[P] == [0.02, 1.000 if shared else 1.007]
-            veh.wire.set_interval(P, 40000, 1.011, veh.personality.streams_share_phase)  # no stream runs at 25 Hz: starts now
+            veh.wire.set_interval(
+                P, 40000, 1.011, veh.personality.streams_share_phase
+            )  # no stream runs at 25 Hz: starts now
             assert veh.wire.streams[P] == [0.04, 1.011]
         finally:
             veh.wire.close()
 
 
 def test_every_command_long_is_acked():
-    cmds = [mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink.MAV_CMD_REQUEST_MESSAGE, 31337, mavlink.MAV_CMD_NAV_TAKEOFF,
-            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION]
+    cmds = [
+        mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+        mavlink.MAV_CMD_REQUEST_MESSAGE,
+        31337,
+        mavlink.MAV_CMD_NAV_TAKEOFF,
+        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+        mavlink.MAV_CMD_DO_SET_MODE,
+        mavlink.MAV_CMD_NAV_LAND,
+        mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION,
+    ]
     with vehicle_in_thread() as (link, veh):
-        results = {c: link.command(c, 148 if c == mavlink.MAV_CMD_REQUEST_MESSAGE else 0, timeout=2.0, retries=1) for c in cmds}
+        results = {
+            c: link.command(c, 148 if c == mavlink.MAV_CMD_REQUEST_MESSAGE else 0, timeout=2.0, retries=1)
+            for c in cmds
+        }
         assert results[31337] == mavlink.MAV_RESULT_UNSUPPORTED
         assert results[mavlink.MAV_CMD_NAV_LAND] == mavlink.MAV_RESULT_DENIED  # not armed
         assert results[mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES] == mavlink.MAV_RESULT_ACCEPTED
@@ -186,7 +205,10 @@ def test_garbage_packets_survived():
                 link.poll(0.001)
         sock.close()
         _settle(link, 0.3)
-        assert link.command(mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, timeout=3.0) == mavlink.MAV_RESULT_ACCEPTED
+        assert (
+            link.command(mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, timeout=3.0)
+            == mavlink.MAV_RESULT_ACCEPTED
+        )
         assert veh.counters["bad_data"] > 100
 
 
@@ -264,8 +286,12 @@ def test_listen_mode_answers_whoever_speaks():
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()
-    proc = subprocess.Popen([sys.executable, "-m", "gcs_regulator.cli", "sim", "--listen", f"udpin:127.0.0.1:{port}", "--quiet"],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs_regulator.cli", "sim", "--listen", f"udpin:127.0.0.1:{port}", "--quiet"],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         link = GroundLink(f"udpout:127.0.0.1:{port}")  # speaks first (heartbeats) while waiting
         hb = link.wait_heartbeat(15.0)

@@ -121,7 +121,9 @@ def test_diverged_watches_the_whole_state(paper_mission, paper_design):
 
     K = paper_design.K.copy()
     K[:, 10:] *= -1.0
-    r = simulate(paper_mission, dataclasses.replace(paper_design, K=K), X01, model="linear", dt=1e-3, n_segments=1)
+    r = simulate(
+        paper_mission, dataclasses.replace(paper_design, K=K), X01, model="linear", dt=1e-3, n_segments=1
+    )
     assert r.diverged
     assert r.t_s[-1] < 19.0
     assert np.max(np.abs(r.x[:, [0, 2, 4]])) < DIVERGED_ABS  # positions alone would not have told
@@ -139,7 +141,9 @@ def test_table1_verdict_is_the_tracking_outcome(paper_mission, paper_design):
         tracked = np.isfinite(r.final_error_nonlinear_m) and r.final_error_nonlinear_m < eps
         assert (r.verdict == "tracked") == tracked, r
         assert np.isfinite(r.arrival_nonlinear_s) == tracked
-        assert r.clip_s >= 0.0 or not np.isfinite(r.final_error_nonlinear_m)  # no clip figure for a diverged run
+        assert r.clip_s >= 0.0 or not np.isfinite(
+            r.final_error_nonlinear_m
+        )  # no clip figure for a diverged run
     assert any(r.verdict == "tracked" and r.clip_s > 0 for r in rows)  # the clipped-but-tracking case exists
 
 
@@ -149,10 +153,25 @@ def test_the_nonlinear_height_follows_the_linear_design_exactly():
     1e-9 m (the LQR's thrust row sees only z, ż), where the tilt's loss of lift left 18 mm."""
     from gcs_regulator.mission_file import mission_from_dict
 
-    box = {"mission": {"name": "box", "frame": "nwu", "continuity": "c2", "permissible_error_m": 0.01,
-                       "start_state": [0, 0, 0, 0, 5, 0, 0, 0, 0, 0, 0, 0]},
-           "waypoints": [{"position_m": p, "time_s": t} for p, t in
-                         (([0, 0, 5], 0), ([15, 0, 5], 7.5), ([15, 10, 6], 12.5), ([0, 10, 6], 20), ([0, 0, 5], 26))]}
+    box = {
+        "mission": {
+            "name": "box",
+            "frame": "nwu",
+            "continuity": "c2",
+            "permissible_error_m": 0.01,
+            "start_state": [0, 0, 0, 0, 5, 0, 0, 0, 0, 0, 0, 0],
+        },
+        "waypoints": [
+            {"position_m": p, "time_s": t}
+            for p, t in (
+                ([0, 0, 5], 0),
+                ([15, 0, 5], 7.5),
+                ([15, 10, 6], 12.5),
+                ([0, 10, 6], 20),
+                ([0, 0, 5], 26),
+            )
+        ],
+    }
     m = mission_from_dict(box)
     d = design(make_plant("attitude"))
     a = simulate(m, d, m.start_state, model="nonlinear", hold_s=2.0)

@@ -21,7 +21,9 @@ pytestmark = [pytest.mark.sitl, pytest.mark.network]
 SITL = os.environ.get("ARDUCOPTER_SITL")
 
 
-def _in_namespace(start: str, ready: str, commands: str, tmp_path: Path, timeout_s: float) -> subprocess.CompletedProcess:
+def _in_namespace(
+    start: str, ready: str, commands: str, tmp_path: Path, timeout_s: float
+) -> subprocess.CompletedProcess:
     """``commands`` (shell) in ``tmp_path`` inside a new network namespace with only loopback,
     beside an autopilot started by ``start`` and awaited by ``ready``; the autopilot is stopped by
     its id afterwards, and the commands' exit code is the script's."""
@@ -36,7 +38,9 @@ RC=$?
 kill $SP; wait $SP 2>/dev/null
 exit $RC
 """
-    return subprocess.run(["unshare", "-n", "bash", "-c", script], timeout=timeout_s, capture_output=True, text=True)
+    return subprocess.run(
+        ["unshare", "-n", "bash", "-c", script], timeout=timeout_s, capture_output=True, text=True
+    )
 
 
 ARDUCOPTER_URL = "tcp:127.0.0.1:5760"
@@ -46,7 +50,10 @@ def _arducopter(binary: str) -> tuple[str, str]:
     """The start and ready lines of an ArduCopter SITL (quad "+", default copter parameters)."""
     parm = Path(binary).resolve().parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
     start = f"{shlex.quote(binary)} --model + --speedup 1 --defaults {shlex.quote(str(parm))} -I0 -w > sitl.log 2>&1"
-    return start, "for i in $(seq 50); do (exec 3<>/dev/tcp/127.0.0.1/5760) 2>/dev/null && break; sleep 0.2; done"
+    return (
+        start,
+        "for i in $(seq 50); do (exec 3<>/dev/tcp/127.0.0.1/5760) 2>/dev/null && break; sleep 0.2; done",
+    )
 
 
 def _cli(*args: str) -> str:
@@ -54,14 +61,20 @@ def _cli(*args: str) -> str:
 
 
 def _fly_in_namespace(binary: str, fly_args: list[str], tmp_path: Path, timeout_s: float = 400.0) -> dict:
-    proc = _in_namespace(*_arducopter(binary), _cli("fly", *fly_args, "--connect", ARDUCOPTER_URL, "--json", "--quiet") + " > fly.json 2> fly.err",
-                         tmp_path, timeout_s)
+    proc = _in_namespace(
+        *_arducopter(binary),
+        _cli("fly", *fly_args, "--connect", ARDUCOPTER_URL, "--json", "--quiet") + " > fly.json 2> fly.err",
+        tmp_path,
+        timeout_s,
+    )
     out = (tmp_path / "fly.json").read_text()
     assert out, (tmp_path / "fly.err").read_text()[-2000:] + proc.stderr
     return json.loads(out)
 
 
-@pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (see docs/autopilots.md)")
+@pytest.mark.skipif(
+    not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (see docs/autopilots.md)"
+)
 def test_short_hop_on_a_real_arducopter_sitl(tmp_path, capsys):
     """From the ground (spool-up, the regulator's take-off, a checked lead-in from the measured
     hover), with the disturbance model and the SITL airframe's identified drag: completed,
@@ -71,10 +84,27 @@ def test_short_hop_on_a_real_arducopter_sitl(tmp_path, capsys):
     from gcs_regulator.cli import main
 
     log = str(tmp_path / "hop.mcap")
-    s = _fly_in_namespace(SITL, [str(ROOT / "missions" / "short_hop.toml"), "--autopilot", "ardupilot", "--set-params",
-                                 "--vehicle", str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"), "--log", log], tmp_path)
+    s = _fly_in_namespace(
+        SITL,
+        [
+            str(ROOT / "missions" / "short_hop.toml"),
+            "--autopilot",
+            "ardupilot",
+            "--set-params",
+            "--vehicle",
+            str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"),
+            "--log",
+            log,
+        ],
+        tmp_path,
+    )
     assert s["completed"], s
-    assert s["started_on_ground"] and s["takeoff_s"] is not None and s["lead_in_s"] is not None and s["clipped_ticks"] == 0
+    assert (
+        s["started_on_ground"]
+        and s["takeoff_s"] is not None
+        and s["lead_in_s"] is not None
+        and s["clipped_ticks"] == 0
+    )
     assert max(s["waypoint_errors_m"]) < 0.05, s["waypoint_errors_m"]
     assert s["max_error_after_dwell_m"] < 0.1
     assert s["d_hat_final_m_s2"][2] > 0.2  # it flies with a hover-throttle error: 0.39 believed, ~0.37 true
@@ -83,7 +113,9 @@ def test_short_hop_on_a_real_arducopter_sitl(tmp_path, capsys):
     assert "the flight agrees with the check" in out, out
 
 
-@pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (see docs/autopilots.md)")
+@pytest.mark.skipif(
+    not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (see docs/autopilots.md)"
+)
 def test_a_plan_uploaded_to_a_real_arducopter_and_flown_from_it(tmp_path):
     """`mission upload` of a QGroundControl plan to the real ArduCopter (its home item 0
     added), `mission download` back, `fly --from-vehicle`: completed from the ground, landed
@@ -92,22 +124,47 @@ def test_a_plan_uploaded_to_a_real_arducopter_and_flown_from_it(tmp_path):
 
     plan = str(ROOT / "missions" / "cmac_box.plan")
     url = ARDUCOPTER_URL
-    ready = ("from gcs_regulator.link.gcs import GroundLink; from gcs_regulator.link.mavlink import mavlink; "
-             f"l = GroundLink({url!r}); l.wait_heartbeat(30); l.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 5); "
-             "l.wait_for(('LOCAL_POSITION_NED',), timeout=120); l.close()")
+    ready = (
+        "from gcs_regulator.link.gcs import GroundLink; from gcs_regulator.link.mavlink import mavlink; "
+        f"l = GroundLink({url!r}); l.wait_heartbeat(30); l.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 5); "
+        "l.wait_for(('LOCAL_POSITION_NED',), timeout=120); l.close()"
+    )
     commands = f"""{shlex.quote(sys.executable)} -c {shlex.quote(ready)} 2> ready.err
 {_cli("mission", "upload", plan, "--connect", url, "--json")} > up.json 2> up.err
 {_cli("mission", "download", "--connect", url, "-o", "down.plan", "--json")} > down.json 2> down.err
-{_cli("fly", "--from-vehicle", "--connect", url, "--speed", "2", "--autopilot", "ardupilot", "--set-params", "--json", "--quiet",
-      "--vehicle", str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"), "--log", "plan.mcap")} > fly.json 2> fly.err"""
+{
+        _cli(
+            "fly",
+            "--from-vehicle",
+            "--connect",
+            url,
+            "--speed",
+            "2",
+            "--autopilot",
+            "ardupilot",
+            "--set-params",
+            "--json",
+            "--quiet",
+            "--vehicle",
+            str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"),
+            "--log",
+            "plan.mcap",
+        )
+    } > fly.json 2> fly.err"""
     proc = _in_namespace(*_arducopter(SITL), commands, tmp_path, 600)
     for name in ("up", "down", "fly"):
-        assert (tmp_path / f"{name}.json").read_text(), (tmp_path / f"{name}.err").read_text()[-2000:] + proc.stderr
+        assert (tmp_path / f"{name}.json").read_text(), (tmp_path / f"{name}.err").read_text()[
+            -2000:
+        ] + proc.stderr
     up, down, s = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("up", "down", "fly"))
     assert up["stored_items"] == up["items"] + 1 == down["stored_items"]  # ArduPilot's home item 0
-    sent, back = simple_items(read_plan(plan), plan), simple_items(read_plan(str(tmp_path / "down.plan")), "down")
-    assert [(a.command, round(a.lat_deg, 6), round(a.lon_deg, 6), a.alt_m) for a in sent] == \
-           [(b.command, round(b.lat_deg, 6), round(b.lon_deg, 6), b.alt_m) for b in back]
+    sent, back = (
+        simple_items(read_plan(plan), plan),
+        simple_items(read_plan(str(tmp_path / "down.plan")), "down"),
+    )
+    assert [(a.command, round(a.lat_deg, 6), round(a.lon_deg, 6), a.alt_m) for a in sent] == [
+        (b.command, round(b.lat_deg, 6), round(b.lon_deg, 6), b.alt_m) for b in back
+    ]
     assert s["completed"] and s["started_on_ground"], s
     assert max(s["waypoint_errors_m"]) < 0.05, s["waypoint_errors_m"]
 
@@ -115,23 +172,31 @@ def test_a_plan_uploaded_to_a_real_arducopter_and_flown_from_it(tmp_path):
 PX4 = os.environ.get("PX4_SITL")
 
 
-def _fly_px4_in_namespace(binary: str, fly_args: list[str], tmp_path: Path, name: str, timeout_s: float = 300.0) -> dict:
+def _fly_px4_in_namespace(
+    binary: str, fly_args: list[str], tmp_path: Path, name: str, timeout_s: float = 300.0
+) -> dict:
     """One flight against a fresh PX4 SIH (airframe 10040) in a loopback-only namespace: the
     steps of ../shared/sitl/run-isolated-px4.sh (rootfs, ready for take-off, offboard link)."""
     build = Path(binary).resolve().parents[1]
     root = tmp_path / f"{name}-rootfs"
     root.mkdir()
-    start = (f"cd {shlex.quote(str(root))}; PX4_SYS_AUTOSTART=10040 PX4_SIMULATOR=sihsim PX4_SIM_MODEL=sihsim_quadx "
-             f"exec {shlex.quote(str(Path(binary).resolve()))} -d -w . {shlex.quote(str(build / 'etc'))} > console.log 2>&1")
+    start = (
+        f"cd {shlex.quote(str(root))}; PX4_SYS_AUTOSTART=10040 PX4_SIMULATOR=sihsim PX4_SIM_MODEL=sihsim_quadx "
+        f"exec {shlex.quote(str(Path(binary).resolve()))} -d -w . {shlex.quote(str(build / 'etc'))} > console.log 2>&1"
+    )
     ready = f'for i in $(seq 120); do grep -q "Ready for takeoff" {shlex.quote(str(root / "console.log"))} && break; sleep 0.5; done'
-    fly = _cli("fly", *fly_args, "--connect", "udpin:127.0.0.1:14540", "--autopilot", "px4", "--json", "--quiet")
+    fly = _cli(
+        "fly", *fly_args, "--connect", "udpin:127.0.0.1:14540", "--autopilot", "px4", "--json", "--quiet"
+    )
     proc = _in_namespace(f"({start})", ready, f"{fly} > {name}.json 2> {name}.err", tmp_path, timeout_s)
     out = (tmp_path / f"{name}.json").read_text()
     assert out, (tmp_path / f"{name}.err").read_text()[-2000:] + proc.stderr
     return json.loads(out)
 
 
-@pytest.mark.skipif(not PX4, reason="set PX4_SITL to a PX4 SITL binary (build-px4.sh: build/px4_sitl_default/bin/px4)")
+@pytest.mark.skipif(
+    not PX4, reason="set PX4_SITL to a PX4 SITL binary (build-px4.sh: build/px4_sitl_default/bin/px4)"
+)
 def test_short_hop_on_a_real_px4_sih_beats_px4s_own_position_control(tmp_path):
     """short_hop on PX4 v1.16 SIH from the ground, with the SIH airframe's drag: completed and
     landed, its RMS error after the first dwell (in SIH's estimate) below 0.15 m and below what
@@ -142,7 +207,12 @@ def test_short_hop_on_a_real_px4_sih_beats_px4s_own_position_control(tmp_path):
     hop, veh = str(ROOT / "missions" / "short_hop.toml"), str(ROOT / "missions" / "vehicles" / "px4_sih.toml")
     s = _fly_px4_in_namespace(PX4, [hop, "--vehicle", veh, "--land"], tmp_path, "regulator")
     assert s["completed"] and s["started_on_ground"], s
-    base = _fly_px4_in_namespace(PX4, [hop, "--vehicle", veh, "--land", "--setpoints", "position"], tmp_path, "baseline")
+    base = _fly_px4_in_namespace(
+        PX4, [hop, "--vehicle", veh, "--land", "--setpoints", "position"], tmp_path, "baseline"
+    )
     assert base["completed"], base
     assert s["rms_error_after_dwell_m"] < 0.15, s["rms_error_after_dwell_m"]
-    assert s["rms_error_after_dwell_m"] < base["rms_error_after_dwell_m"], (s["rms_error_after_dwell_m"], base["rms_error_after_dwell_m"])
+    assert s["rms_error_after_dwell_m"] < base["rms_error_after_dwell_m"], (
+        s["rms_error_after_dwell_m"],
+        base["rms_error_after_dwell_m"],
+    )

@@ -33,7 +33,10 @@ def test_local_and_dask_give_identical_samples(local_and_dask):
     assert json.dumps(local.records) == json.dumps(dask.records)  # bit for bit, parameters and metrics
     s = local.summary()
     assert s["samples"] == 200 and s["successes"] == sum(r["metrics"]["success"] for r in local.records)
-    assert s["wilson95"] == list(wilson95(s["successes"], 200)) and s["wilson95"][0] <= s["p_success"] <= s["wilson95"][1]
+    assert (
+        s["wilson95"] == list(wilson95(s["successes"], 200))
+        and s["wilson95"][0] <= s["p_success"] <= s["wilson95"][1]
+    )
 
 
 @pytest.mark.network
@@ -58,7 +61,10 @@ def test_a_spec_that_fails_every_sample(tmp_path, capsys):
     spec = tmp_path / "bad.toml"
     spec.write_text("[parameters]\nhover_thrust_error_pct = {low = -99, high = -98}\n")
     out = tmp_path / "r.parquet"
-    assert main(["sweep", HOP, "--samples", "30", "--spec", str(spec), "--json", "--quiet", "--out", str(out)]) == 0
+    assert (
+        main(["sweep", HOP, "--samples", "30", "--spec", str(spec), "--json", "--quiet", "--out", str(out)])
+        == 0
+    )
     r = json.loads(capsys.readouterr().out)
     assert r["successes"] == 0 and r["p_success"] == 0.0
     assert r["wilson95"][0] == 0.0 and r["wilson95"][1] == pytest.approx(wilson95(0, 30)[1])
@@ -70,24 +76,34 @@ def test_a_spec_that_fails_every_sample(tmp_path, capsys):
 
 def test_results_csv_and_plot(tmp_path, capsys):
     out = tmp_path / "r.csv"
-    assert main(["sweep", HOP, "--samples", "20", "--quiet", "--out", str(out), "--plot", str(tmp_path / "plots")]) == 0
+    assert (
+        main(
+            ["sweep", HOP, "--samples", "20", "--quiet", "--out", str(out), "--plot", str(tmp_path / "plots")]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "P(success)" in text and "Wilson 95 %" in text
     import csv
 
     rows = list(csv.DictReader(open(out)))
-    assert len(rows) == 20 and {"mass_pct", "wind_speed_m_s", "success", "max_waypoint_error_m"} <= set(rows[0])
+    assert len(rows) == 20 and {"mass_pct", "wind_speed_m_s", "success", "max_waypoint_error_m"} <= set(
+        rows[0]
+    )
     assert (tmp_path / "plots" / "sweep_sensitivity.png").exists()
 
 
-@pytest.mark.parametrize("text, names", [
-    ("[parameters]\nmass = 10\n", "mass"),
-    ("[parameters]\nmass_pct = \"ten\"\n", "mass_pct"),
-    ("[parameters]\nwind_speed_m_s = {low = 2, high = 1}\n", "wind_speed_m_s"),
-    ("[parameters]\ntelemetry_delay_ms = -5\n", "telemetry_delay_ms"),
-    ("[simulation]\ndt_s = 1\n", "dt_s"),
-    ("[bogus]\n", "bogus"),
-])
+@pytest.mark.parametrize(
+    "text, names",
+    [
+        ("[parameters]\nmass = 10\n", "mass"),
+        ('[parameters]\nmass_pct = "ten"\n', "mass_pct"),
+        ("[parameters]\nwind_speed_m_s = {low = 2, high = 1}\n", "wind_speed_m_s"),
+        ("[parameters]\ntelemetry_delay_ms = -5\n", "telemetry_delay_ms"),
+        ("[simulation]\ndt_s = 1\n", "dt_s"),
+        ("[bogus]\n", "bogus"),
+    ],
+)
 def test_bad_spec_is_one_line_and_exit_2(tmp_path, capsys, text, names):
     spec = tmp_path / "s.toml"
     spec.write_text(text)

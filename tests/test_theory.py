@@ -26,7 +26,9 @@ def test_yaw_torque_carries_no_arm_length():
     """B(12, ·) = 2 d u0 / I_zz = 0.0330 (printed) — with the arm length of eq. (4) it would be 0.0079."""
     v = Vehicle()
     b12 = abs(rotor_plant().B[11, 0])
-    assert_allclose(b12, 2 * v.drag_coefficient_n_m_s2 * v.hover_rotor_speed_rad_s / v.inertia_zz_kg_m2, rtol=1e-12)
+    assert_allclose(
+        b12, 2 * v.drag_coefficient_n_m_s2 * v.hover_rotor_speed_rad_s / v.inertia_zz_kg_m2, rtol=1e-12
+    )
     assert abs(b12 - 0.0330) < 6e-5 and abs(b12 * v.arm_length_m - 0.0330) > 0.02
 
 

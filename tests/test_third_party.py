@@ -71,8 +71,18 @@ def test_mavproxy_connects_sees_params_and_arms(tmp_path):
     pytest.importorskip("MAVProxy")
     port = _free_udp_port()
     v, th = _vehicle(port)
-    child = pexpect.spawn(sys.executable, ["-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}", "--nowait",
-                                           f"--state-basedir={tmp_path}"], encoding="utf-8", timeout=30)
+    child = pexpect.spawn(
+        sys.executable,
+        [
+            "-m",
+            "MAVProxy.mavproxy",
+            f"--master=udpin:127.0.0.1:{port}",
+            "--nowait",
+            f"--state-basedir={tmp_path}",
+        ],
+        encoding="utf-8",
+        timeout=30,
+    )
     try:
         child.expect("online system 1", timeout=30)
         child.expect(r"Received (\d+) parameters", timeout=30)
@@ -112,12 +122,21 @@ def test_mavsdk_health_is_ok_and_in_air_follows_takeoff_and_landing(capsys):
                 time.sleep(0.1)
             return cond()
 
-        assert wait(lambda: tel.health().is_global_position_ok and tel.health().is_home_position_ok and tel.health().is_armable, 10)
+        assert wait(
+            lambda: (
+                tel.health().is_global_position_ok
+                and tel.health().is_home_position_ok
+                and tel.health().is_armable
+            ),
+            10,
+        )
         h = tel.health()
         home = tel.home()
         with capsys.disabled():
             print(f"\n[mavsdk health] {h}; home {home.latitude_deg:.6f}, {home.longitude_deg:.6f}")
-        assert home.latitude_deg == pytest.approx(-35.363261, abs=1e-6) and home.longitude_deg == pytest.approx(149.165230, abs=1e-6)
+        assert home.latitude_deg == pytest.approx(
+            -35.363261, abs=1e-6
+        ) and home.longitude_deg == pytest.approx(149.165230, abs=1e-6)
         assert not tel.in_air()
         action = Action(system)
         action.arm()

@@ -65,11 +65,28 @@ def test_the_hover_after_the_square_stays_on_its_reference(tmp_path, capsys):
     from gcs_regulator.log.reader import read_messages
 
     log = tmp_path / "sq.mcap"
-    assert main(["fly", str(ROOT / "missions" / "square.toml"), "--sim", "--sim-speed", "4", "--json", "--quiet", "--log", str(log)]) == 0
+    assert (
+        main(
+            [
+                "fly",
+                str(ROOT / "missions" / "square.toml"),
+                "--sim",
+                "--sim-speed",
+                "4",
+                "--json",
+                "--quiet",
+                "--log",
+                str(log),
+            ]
+        )
+        == 0
+    )
     s = json.loads(capsys.readouterr().out)
     assert s["completed"], s
     hover = [m for _, _, m in read_messages(str(log), topics={"/regulator/tick"}) if m["phase"] == "hover"]
     m = load_mission(str(ROOT / "missions" / "square.toml"))
     assert len(hover) > 100
     assert max(r["error_norm_m"] for r in hover) < m.permissible_error_m
-    assert np.asarray(hover[-1]["x"])[[0, 2, 4]] == pytest.approx(np.asarray(m.waypoints_m[0], float), abs=0.01)
+    assert np.asarray(hover[-1]["x"])[[0, 2, 4]] == pytest.approx(
+        np.asarray(m.waypoints_m[0], float), abs=0.01
+    )

@@ -52,13 +52,18 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="gcs-regulator", description="Output linear regulation with a hybrid Bezier exosystem, over MAVLink.",
-                    epilog="every subcommand: exit code 2 on bad input (one line on stderr naming what is wrong)")
+    parser = Parser(
+        prog="gcs-regulator",
+        description="Output linear regulation with a hybrid Bezier exosystem, over MAVLink.",
+        epilog="every subcommand: exit code 2 on bad input (one line on stderr naming what is wrong)",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     for cmd in SUBCOMMANDS:
         cmd.add_parser(sub)
     for name, p in sub.choices.items():
-        p.epilog = ((p.epilog + "; ") if p.epilog and "exit codes" not in p.epilog else "") + f"exit codes: {EXIT_CODES[name]}"
+        p.epilog = (
+            (p.epilog + "; ") if p.epilog and "exit codes" not in p.epilog else ""
+        ) + f"exit codes: {EXIT_CODES[name]}"
     return parser
 
 
@@ -78,4 +83,3 @@ def main(argv: list[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-

@@ -21,15 +21,25 @@ from .common import (
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("check", help="pre-flight dwell-time check of a mission (exit 0 feasible, 1 infeasible, 2 bad input)")
+    p = sub.add_parser(
+        "check", help="pre-flight dwell-time check of a mission (exit 0 feasible, 1 infeasible, 2 bad input)"
+    )
     add_mission_args(p, "start state x,y,z[,yaw] in the model frame (NWU, m, rad), or all 12 states")
     add_from_vehicle_args(p, connect=True)
     add_design_args(p, defaults=False)
     add_disturbance_args(p, "check", box=True)
-    p.add_argument("--nonlinear", action="store_true",
-                   help="where the linear prediction leaves the vehicle's limits (tilt, thrust, rotor speeds), confirm with the nonlinear "
-                        "simulation with the limits applied (sample-and-hold at 50 Hz, as fly): FEASIBLE only if it tracks")
-    p.add_argument("--sweep", type=int, metavar="N", help="add the success probability of N robustness samples (see `sweep`, default spec)")
+    p.add_argument(
+        "--nonlinear",
+        action="store_true",
+        help="where the linear prediction leaves the vehicle's limits (tilt, thrust, rotor speeds), confirm with the nonlinear "
+        "simulation with the limits applied (sample-and-hold at 50 Hz, as fly): FEASIBLE only if it tracks",
+    )
+    p.add_argument(
+        "--sweep",
+        type=int,
+        metavar="N",
+        help="add the success probability of N robustness samples (see `sweep`, default spec)",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="PNG", help="write the path and the predicted error norm to a PNG")
     p.set_defaults(func=run)
@@ -43,7 +53,13 @@ def run(args) -> int:
         box = parse_floats(args.disturbance, "--disturbance", (3,))
         if any(v < 0 for v in box):
             raise InputError(f"--disturbance: bounds must be >= 0, got {args.disturbance!r}")
-    report = run_check(mission, mission_design(mission, args), start, disturbance_m_s2=box, disturbance_model=not args.no_disturbance_model)
+    report = run_check(
+        mission,
+        mission_design(mission, args),
+        start,
+        disturbance_m_s2=box,
+        disturbance_model=not args.no_disturbance_model,
+    )
     if args.nonlinear:
         report = confirm_nonlinear(report)
     swept = None
@@ -53,7 +69,9 @@ def run(args) -> int:
         from ..sweep import run_sweep
         from .sweep import load_spec, sweep_job
 
-        swept = run_sweep(sweep_job(mission, load_spec(None), args.no_disturbance_model, 0), args.sweep).summary(worst=1)
+        swept = run_sweep(
+            sweep_job(mission, load_spec(None), args.no_disturbance_model, 0), args.sweep
+        ).summary(worst=1)
     if args.plot:
         check_figure(report, args.plot)
     if args.json:
@@ -65,8 +83,10 @@ def run(args) -> int:
         print(format_check(report))
         if swept is not None:
             lo, hi = swept["wilson95"]
-            print(f"robustness sweep ({swept['samples']} samples, default spec): P(success) = {swept['p_success']:.3f} "
-                  f"(Wilson 95 % [{lo:.3f}, {hi:.3f}])")
+            print(
+                f"robustness sweep ({swept['samples']} samples, default spec): P(success) = {swept['p_success']:.3f} "
+                f"(Wilson 95 % [{lo:.3f}, {hi:.3f}])"
+            )
         if args.plot:
             print(f"plot: {args.plot}")
     return 0 if report.feasible else 1

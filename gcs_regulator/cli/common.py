@@ -27,8 +27,18 @@ def parse_start(text: str) -> np.ndarray:
 
 def add_design_args(p: argparse.ArgumentParser, defaults: bool) -> None:
     """``--plant``, ``--gain``, ``--poles`` (with defaults for ``design``, overrides elsewhere)."""
-    p.add_argument("--plant", choices=("rotor", "attitude"), default="attitude" if defaults else None, help="plant the regulator is designed for")
-    p.add_argument("--gain", choices=("lqr", "place", "paper"), default="lqr" if defaults else None, help="how K is obtained")
+    p.add_argument(
+        "--plant",
+        choices=("rotor", "attitude"),
+        default="attitude" if defaults else None,
+        help="plant the regulator is designed for",
+    )
+    p.add_argument(
+        "--gain",
+        choices=("lqr", "place", "paper"),
+        default="lqr" if defaults else None,
+        help="how K is obtained",
+    )
     p.add_argument("--poles", help="12 comma-separated closed-loop poles for --gain place")
 
 
@@ -52,25 +62,42 @@ def add_disturbance_args(p: argparse.ArgumentParser, what: str, box: bool) -> No
     """``--no-disturbance-model`` (the paper's plain regulator instead) and, with ``box``,
     ``--disturbance`` (the box of constant disturbances the check's verdict holds for)."""
     if box:
-        p.add_argument("--disturbance", metavar="AX,AY,AZ",
-                       help="box of constant disturbance accelerations |d_i| <= a_i (m/s^2, model frame) the verdict must hold for "
-                            "(default: the mission's [design] disturbance_m_s2, else 0.5,0.5,0.6; 0,0,0 = the nominal check)")
-    p.add_argument("--no-disturbance-model", action="store_true",
-                   help=f"{what} the paper's plain regulator u = u0 - K x + L w (default: with the internal model of constant "
-                        "disturbances and its estimator, docs/theory.md section 7)")
+        p.add_argument(
+            "--disturbance",
+            metavar="AX,AY,AZ",
+            help="box of constant disturbance accelerations |d_i| <= a_i (m/s^2, model frame) the verdict must hold for "
+            "(default: the mission's [design] disturbance_m_s2, else 0.5,0.5,0.6; 0,0,0 = the nominal check)",
+        )
+    p.add_argument(
+        "--no-disturbance-model",
+        action="store_true",
+        help=f"{what} the paper's plain regulator u = u0 - K x + L w (default: with the internal model of constant "
+        "disturbances and its estimator, docs/theory.md section 7)",
+    )
 
 
 def add_vehicle_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML file with a [vehicle] table (a mission's own [vehicle] keys still override it)")
+    p.add_argument(
+        "--vehicle",
+        metavar="FILE",
+        help="vehicle TOML file with a [vehicle] table (a mission's own [vehicle] keys still override it)",
+    )
 
 
 def add_plan_args(p: argparse.ArgumentParser) -> None:
     """What a QGroundControl ``.plan`` mission needs beyond the file: its speed, and whether
     items the regulator cannot fly may be skipped."""
-    p.add_argument("--speed", type=float, metavar="M/S",
-                   help="a .plan mission: time its segments at this speed (default: the plan's hoverSpeed, else cruiseSpeed, else 5 m/s)")
-    p.add_argument("--skip-unsupported", action="store_true",
-                   help="a .plan mission: skip items the regulator cannot fly (surveys, other DO_ commands) with a warning instead of refusing")
+    p.add_argument(
+        "--speed",
+        type=float,
+        metavar="M/S",
+        help="a .plan mission: time its segments at this speed (default: the plan's hoverSpeed, else cruiseSpeed, else 5 m/s)",
+    )
+    p.add_argument(
+        "--skip-unsupported",
+        action="store_true",
+        help="a .plan mission: skip items the regulator cannot fly (surveys, other DO_ commands) with a warning instead of refusing",
+    )
 
 
 def load_mission_args(args):
@@ -84,20 +111,37 @@ def load_mission_args(args):
     if getattr(args, "from_vehicle", False):
         return mission_from_vehicle(args, base, speed)
     if not args.mission:
-        raise InputError("name the mission: a mission TOML file or a QGroundControl .plan (or --from-vehicle --connect URL)")
+        raise InputError(
+            "name the mission: a mission TOML file or a QGroundControl .plan (or --from-vehicle --connect URL)"
+        )
     if args.mission.lower().endswith(".plan"):
-        return load_plan(args.mission, base, speed, getattr(args, "skip_unsupported", False),
-                         warn=lambda s: print(f"gcs-regulator: warning: {s}", file=sys.stderr))
+        return load_plan(
+            args.mission,
+            base,
+            speed,
+            getattr(args, "skip_unsupported", False),
+            warn=lambda s: print(f"gcs-regulator: warning: {s}", file=sys.stderr),
+        )
     return load_mission(args.mission, base)
 
 
 def add_from_vehicle_args(p: argparse.ArgumentParser, connect: bool) -> None:
-    p.add_argument("--from-vehicle", action="store_true",
-                   help="the mission stored on the vehicle (downloaded with the MAVLink mission protocol from --connect), placed about its home")
+    p.add_argument(
+        "--from-vehicle",
+        action="store_true",
+        help="the mission stored on the vehicle (downloaded with the MAVLink mission protocol from --connect), placed about its home",
+    )
     if connect:
-        p.add_argument("--connect", metavar="URL", help="with --from-vehicle: the vehicle's pymavlink connection string")
-    p.add_argument("--max-home-distance", type=float, default=100.0, metavar="M",
-                   help="a geodetic mission (.plan, lat_lon_alt): refuse it when its home is farther than this from the vehicle's (default 100 m)")
+        p.add_argument(
+            "--connect", metavar="URL", help="with --from-vehicle: the vehicle's pymavlink connection string"
+        )
+    p.add_argument(
+        "--max-home-distance",
+        type=float,
+        default=100.0,
+        metavar="M",
+        help="a geodetic mission (.plan, lat_lon_alt): refuse it when its home is farther than this from the vehicle's (default 100 m)",
+    )
 
 
 def mission_from_vehicle(args, base, speed):
@@ -116,8 +160,14 @@ def mission_from_vehicle(args, base, speed):
     except (LinkError, LinkTimeout) as exc:
         raise LinkError(f"--from-vehicle: {exc}") from None
     try:
-        m = missions.vehicle_mission(link, speed or DEFAULT_SPEED_M_S, getattr(args, "skip_unsupported", False), base,
-                                     say=lambda s: print(s, file=sys.stderr), warn=lambda s: print(f"gcs-regulator: warning: {s}", file=sys.stderr))
+        m = missions.vehicle_mission(
+            link,
+            speed or DEFAULT_SPEED_M_S,
+            getattr(args, "skip_unsupported", False),
+            base,
+            say=lambda s: print(s, file=sys.stderr),
+            warn=lambda s: print(f"gcs-regulator: warning: {s}", file=sys.stderr),
+        )
     finally:
         link.close()
     return m

@@ -31,7 +31,12 @@ def run(args) -> int:
         out["gain"] = d.gain
         out["inputs"] = list(d.plant.input_names)
         dm = disturbance_model(d)
-        out.update(Pi_d=dm.Pi_d.tolist(), Gamma_d=dm.Gamma_d.tolist(), L_d=dm.L_d.tolist(), estimator_poles=dm.estimator_poles.tolist())
+        out.update(
+            Pi_d=dm.Pi_d.tolist(),
+            Gamma_d=dm.Gamma_d.tolist(),
+            L_d=dm.L_d.tolist(),
+            estimator_poles=dm.estimator_poles.tolist(),
+        )
         out["residuals"] = {**d.residuals, "disturbance": dm.residual}
         print(json_text(out))
     else:

@@ -16,54 +16,132 @@ from ..link.mavlink import load_signing_key
 from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from ..report import format_flight, json_text
 from ..validate import check_output_file, check_url, join_negative_values
-from .common import add_disturbance_args, add_from_vehicle_args, add_plan_args, add_vehicle_arg, load_mission_args
+from .common import (
+    add_disturbance_args,
+    add_from_vehicle_args,
+    add_plan_args,
+    add_vehicle_arg,
+    load_mission_args,
+)
 
 EXIT_LOG_INCOMPLETE = 4
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("fly", help="fly a mission over MAVLink under the regulator, logging everything to MCAP",
-                       epilog="exit codes: 0 completed, 1 refused by the check, 2 bad input, 3 not completed, 4 completed but the log is incomplete")
-    p.add_argument("mission", nargs="?", help="mission TOML file or QGroundControl .plan (none with --from-vehicle)")
+    p = sub.add_parser(
+        "fly",
+        help="fly a mission over MAVLink under the regulator, logging everything to MCAP",
+        epilog="exit codes: 0 completed, 1 refused by the check, 2 bad input, 3 not completed, 4 completed but the log is incomplete",
+    )
+    p.add_argument(
+        "mission", nargs="?", help="mission TOML file or QGroundControl .plan (none with --from-vehicle)"
+    )
     add_vehicle_arg(p)
     add_plan_args(p)
     add_from_vehicle_args(p, connect=False)
-    p.add_argument("--connect", metavar="URL", help="pymavlink connection string, e.g. udpin:0.0.0.0:14550 (SITL sends there)")
-    p.add_argument("--sim", action="store_true", help="start the built-in vehicle on a free loopback port and fly it")
-    p.add_argument("--autopilot", choices=("builtin", "ardupilot", "px4"), help="autopilot profile (default: from the heartbeat)")
+    p.add_argument(
+        "--connect",
+        metavar="URL",
+        help="pymavlink connection string, e.g. udpin:0.0.0.0:14550 (SITL sends there)",
+    )
+    p.add_argument(
+        "--sim", action="store_true", help="start the built-in vehicle on a free loopback port and fly it"
+    )
+    p.add_argument(
+        "--autopilot",
+        choices=("builtin", "ardupilot", "px4"),
+        help="autopilot profile (default: from the heartbeat)",
+    )
     p.add_argument("--rate", type=float, default=50.0, help="loop rate in Hz of vehicle time (default 50)")
     p.add_argument("--log", metavar="FILE.mcap", help="flight log (default flights/<UTC>_<mission>.mcap)")
     p.add_argument("--force", action="store_true", help="fly even if the pre-flight check says infeasible")
     p.add_argument("--land", action="store_true", help="land and disarm after the final hover")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes or 64 hex digits)")
-    p.add_argument("--set-params", action="store_true", help="allow setting the parameters the profile needs (ArduPilot GUID_OPTIONS)")
-    p.add_argument("--plan", action="store_true", help="retime the mission from the live start state before arming (see `plan`)")
-    p.add_argument("--lead-in", action="store_true", help="with --plan: prepend a lead-in segment from the live start state")
-    p.add_argument("--hover", type=float, default=5.0, help="seconds to hover at the final waypoint (default 5)")
-    p.add_argument("--heartbeat-timeout", type=float, default=15.0, metavar="S", help="wait this long (wall s) for the vehicle's first HEARTBEAT")
-    p.add_argument("--telemetry-timeout", type=float, default=0.3, help="ground failsafe: telemetry older than this (s of vehicle time, and at least 0.25 s of wall time whatever --sim-speed)")
-    p.add_argument("--max-error", type=float, default=3.0, help="ground failsafe: position error limit (m) after the first dwell time")
+    p.add_argument(
+        "--set-params",
+        action="store_true",
+        help="allow setting the parameters the profile needs (ArduPilot GUID_OPTIONS)",
+    )
+    p.add_argument(
+        "--plan",
+        action="store_true",
+        help="retime the mission from the live start state before arming (see `plan`)",
+    )
+    p.add_argument(
+        "--lead-in",
+        action="store_true",
+        help="with --plan: prepend a lead-in segment from the live start state",
+    )
+    p.add_argument(
+        "--hover", type=float, default=5.0, help="seconds to hover at the final waypoint (default 5)"
+    )
+    p.add_argument(
+        "--heartbeat-timeout",
+        type=float,
+        default=15.0,
+        metavar="S",
+        help="wait this long (wall s) for the vehicle's first HEARTBEAT",
+    )
+    p.add_argument(
+        "--telemetry-timeout",
+        type=float,
+        default=0.3,
+        help="ground failsafe: telemetry older than this (s of vehicle time, and at least 0.25 s of wall time whatever --sim-speed)",
+    )
+    p.add_argument(
+        "--max-error",
+        type=float,
+        default=3.0,
+        help="ground failsafe: position error limit (m) after the first dwell time",
+    )
     p.add_argument("--sim-speed", type=float, default=1.0, help="with --sim: the vehicle's speed factor")
     p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
-    p.add_argument("--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms of vehicle time)")
-    p.add_argument("--loop-delay-ms", type=float, default=None, metavar="MS",
-                   help="the loop delay the regulator predicts over (measurement to effect, ms; default the vehicle's loop_delay_s, "
-                        "which `identify` measures; 0 = no prediction, the paper's loop)")
-    p.add_argument("--identify", action="store_true",
-                   help="instead of the mission, fly the identification manoeuvre in hover at its first waypoint (attitude and thrust "
-                        "doublets, tilt <= 10 deg, inside a 1 m box); `gcs-regulator identify LOG` then fits the vehicle from its log")
-    p.add_argument("--sim-start", choices=("ground", "air"), default="ground",
-                   help="with --sim: start on the ground at home like a real flight (default: take-off, lead-in, mission, hold), "
-                        "or in the air at the mission's start state (reproduction runs)")
-    p.add_argument("--sim-args", default="", help="with --sim: extra arguments for the built-in vehicle, e.g. \"--wind 0.5,0,0\"")
+    p.add_argument(
+        "--sim-delay-ms", type=float, default=0.0, help="with --sim: one-way delay (ms of vehicle time)"
+    )
+    p.add_argument(
+        "--loop-delay-ms",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="the loop delay the regulator predicts over (measurement to effect, ms; default the vehicle's loop_delay_s, "
+        "which `identify` measures; 0 = no prediction, the paper's loop)",
+    )
+    p.add_argument(
+        "--identify",
+        action="store_true",
+        help="instead of the mission, fly the identification manoeuvre in hover at its first waypoint (attitude and thrust "
+        "doublets, tilt <= 10 deg, inside a 1 m box); `gcs-regulator identify LOG` then fits the vehicle from its log",
+    )
+    p.add_argument(
+        "--sim-start",
+        choices=("ground", "air"),
+        default="ground",
+        help="with --sim: start on the ground at home like a real flight (default: take-off, lead-in, mission, hold), "
+        "or in the air at the mission's start state (reproduction runs)",
+    )
+    p.add_argument(
+        "--sim-args",
+        default="",
+        help='with --sim: extra arguments for the built-in vehicle, e.g. "--wind 0.5,0,0"',
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.add_argument("--setpoints", choices=("attitude", "position"), default="attitude",
-                   help="attitude: the regulator's SET_ATTITUDE_TARGET (default); position: the baseline, the autopilot's own position "
-                        "controller fed the exosystem's p, v, a as SET_POSITION_TARGET_LOCAL_NED")
-    p.add_argument("--live", nargs="?", const=f"{DEFAULT_HOST}:{DEFAULT_PORT}", metavar="HOST:PORT",
-                   help=f"serve the flight live to Foxglove (WebSocket, default {DEFAULT_HOST}:{DEFAULT_PORT}; port 0: a free one): "
-                        "the log's topics plus the reference, the trail and the dwell countdown")
+    p.add_argument(
+        "--setpoints",
+        choices=("attitude", "position"),
+        default="attitude",
+        help="attitude: the regulator's SET_ATTITUDE_TARGET (default); position: the baseline, the autopilot's own position "
+        "controller fed the exosystem's p, v, a as SET_POSITION_TARGET_LOCAL_NED",
+    )
+    p.add_argument(
+        "--live",
+        nargs="?",
+        const=f"{DEFAULT_HOST}:{DEFAULT_PORT}",
+        metavar="HOST:PORT",
+        help=f"serve the flight live to Foxglove (WebSocket, default {DEFAULT_HOST}:{DEFAULT_PORT}; port 0: a free one): "
+        "the log's topics plus the reference, the trail and the dwell countdown",
+    )
     add_disturbance_args(p, "fly", box=False)
     p.set_defaults(func=run)
 
@@ -89,7 +167,9 @@ def check_sim_args(extra: list[str]) -> None:
 
 def run(args) -> int:
     if args.from_vehicle and args.sim:
-        raise InputError("fly: --from-vehicle downloads the mission of the vehicle at --connect; the built-in vehicle of --sim has none yet")
+        raise InputError(
+            "fly: --from-vehicle downloads the mission of the vehicle at --connect; the built-in vehicle of --sim has none yet"
+        )
     if not (args.max_home_distance > 0 and math.isfinite(args.max_home_distance)):
         raise InputError(f"--max-home-distance: must be > 0 m, got {args.max_home_distance:g}")
     mission = load_mission_args(args)
@@ -98,31 +178,62 @@ def run(args) -> int:
     if not args.sim and not args.connect:
         raise InputError("fly: say where the vehicle is: --connect URL (e.g. udpin:0.0.0.0:14550) or --sim")
     if args.sim and args.connect:
-        raise InputError("fly: --sim starts its own vehicle on a free loopback port; --connect names another one: give one of them")
+        raise InputError(
+            "fly: --sim starts its own vehicle on a free loopback port; --connect names another one: give one of them"
+        )
     if args.connect:
         check_url(args.connect, "--connect")
     if not (1.0 <= args.rate <= 1000.0):
         raise InputError(f"--rate: must be within 1..1000 Hz, got {args.rate:g}")
-    for flag, value, ok, want in (("--telemetry-timeout", args.telemetry_timeout, args.telemetry_timeout > 0, "> 0 s"),
-                                  ("--max-error", args.max_error, args.max_error > 0, "> 0 m"),
-                                  ("--hover", args.hover, args.hover >= 0, ">= 0 s"),
-                                  ("--heartbeat-timeout", args.heartbeat_timeout, args.heartbeat_timeout > 0, "> 0 s"),
-                                  ("--sim-speed", args.sim_speed, 0 < args.sim_speed <= 50, "within (0, 50]"),
-                                  ("--sim-loss", args.sim_loss, 0 <= args.sim_loss < 1, "within [0, 1)"),
-                                  ("--sim-delay-ms", args.sim_delay_ms, args.sim_delay_ms >= 0, ">= 0 ms"),
-                                  ("--loop-delay-ms", args.loop_delay_ms or 0.0, 0 <= (args.loop_delay_ms or 0.0) <= 1000, "within [0, 1000] ms")):
+    for flag, value, ok, want in (
+        ("--telemetry-timeout", args.telemetry_timeout, args.telemetry_timeout > 0, "> 0 s"),
+        ("--max-error", args.max_error, args.max_error > 0, "> 0 m"),
+        ("--hover", args.hover, args.hover >= 0, ">= 0 s"),
+        ("--heartbeat-timeout", args.heartbeat_timeout, args.heartbeat_timeout > 0, "> 0 s"),
+        ("--sim-speed", args.sim_speed, 0 < args.sim_speed <= 50, "within (0, 50]"),
+        ("--sim-loss", args.sim_loss, 0 <= args.sim_loss < 1, "within [0, 1)"),
+        ("--sim-delay-ms", args.sim_delay_ms, args.sim_delay_ms >= 0, ">= 0 ms"),
+        (
+            "--loop-delay-ms",
+            args.loop_delay_ms or 0.0,
+            0 <= (args.loop_delay_ms or 0.0) <= 1000,
+            "within [0, 1000] ms",
+        ),
+    ):
         if not (ok and math.isfinite(value)):
             raise InputError(f"{flag}: must be {want}, got {value:g}")
     if args.sim_args:
         check_sim_args(shlex.split(args.sim_args))
-    opts = FlyOptions(connect=args.connect, sim=args.sim, autopilot=args.autopilot, rate_hz=args.rate, log_path=args.log, force=args.force,
-                      land=args.land, signing_key=load_signing_key(args.signing_key) if args.signing_key else None, signing_key_path=args.signing_key,
-                      set_params=args.set_params, hover_s=args.hover, telemetry_timeout_s=args.telemetry_timeout, max_error_m=args.max_error,
-                      sim_speed=args.sim_speed, sim_loss=args.sim_loss, sim_delay_ms=args.sim_delay_ms, quiet=args.quiet, plan=args.plan, lead_in=args.lead_in,
-                      sim_extra=tuple(shlex.split(args.sim_args)), disturbance_model=not args.no_disturbance_model,
-                      setpoints=args.setpoints, sim_start=args.sim_start, heartbeat_timeout_s=args.heartbeat_timeout, identify=args.identify,
-                      live=parse_address(args.live) if args.live else None, max_home_distance_m=args.max_home_distance,
-                      loop_delay_ms=args.loop_delay_ms)
+    opts = FlyOptions(
+        connect=args.connect,
+        sim=args.sim,
+        autopilot=args.autopilot,
+        rate_hz=args.rate,
+        log_path=args.log,
+        force=args.force,
+        land=args.land,
+        signing_key=load_signing_key(args.signing_key) if args.signing_key else None,
+        signing_key_path=args.signing_key,
+        set_params=args.set_params,
+        hover_s=args.hover,
+        telemetry_timeout_s=args.telemetry_timeout,
+        max_error_m=args.max_error,
+        sim_speed=args.sim_speed,
+        sim_loss=args.sim_loss,
+        sim_delay_ms=args.sim_delay_ms,
+        quiet=args.quiet,
+        plan=args.plan,
+        lead_in=args.lead_in,
+        sim_extra=tuple(shlex.split(args.sim_args)),
+        disturbance_model=not args.no_disturbance_model,
+        setpoints=args.setpoints,
+        sim_start=args.sim_start,
+        heartbeat_timeout_s=args.heartbeat_timeout,
+        identify=args.identify,
+        live=parse_address(args.live) if args.live else None,
+        max_home_distance_m=args.max_home_distance,
+        loop_delay_ms=args.loop_delay_ms,
+    )
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         summary = fly(mission, opts, say)
@@ -136,7 +247,9 @@ def run(args) -> int:
     else:
         print(format_flight(summary))
     if summary.log_error:
-        print(f"gcs-regulator fly: warning: the flight log is incomplete: {summary.log_error}", file=sys.stderr)
+        print(
+            f"gcs-regulator fly: warning: the flight log is incomplete: {summary.log_error}", file=sys.stderr
+        )
     if summary.refused:
         return 1
     if not summary.completed:

@@ -20,10 +20,18 @@ AXES = ("roll", "pitch", "yaw")
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("identify", help="fit the vehicle's attitude loop, hover thrust and drag from a flight log; write a [vehicle] file")
-    p.add_argument("log", help="this project's MCAP flight log (best: of a `fly --identify` flight), an ArduPilot .BIN or a PX4 .ulg")
+    p = sub.add_parser(
+        "identify",
+        help="fit the vehicle's attitude loop, hover thrust and drag from a flight log; write a [vehicle] file",
+    )
+    p.add_argument(
+        "log",
+        help="this project's MCAP flight log (best: of a `fly --identify` flight), an ArduPilot .BIN or a PX4 .ulg",
+    )
     p.add_argument("-o", "--out", metavar="VEHICLE.toml", help="write the fitted [vehicle] table there")
-    p.add_argument("--mass", type=float, metavar="KG", help="the mass the drag is scaled to (default: the model's, 1 kg)")
+    p.add_argument(
+        "--mass", type=float, metavar="KG", help="the mass the drag is scaled to (default: the model's, 1 kg)"
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR", help="measured vs fitted attitude responses as PNGs in DIR")
     p.set_defaults(func=run)
@@ -43,31 +51,65 @@ def run(args) -> int:
     r = identify(data)
     fields = r.vehicle_fields(mass)
     Vehicle().replace(**fields)  # the fitted values make a valid vehicle (or one clear line)
-    out = {"vehicle": fields, "hover_thrust": r.hover_thrust, "intervals": r.intervals(mass),
-           "fit": {**{n: a.vaf for n, a in r.axes.items()}, "vertical": r.vaf_vertical, "x": r.vaf_horizontal[0], "y": r.vaf_horizontal[1]},
-           "delay_s": {n: a.delay_s for n, a in r.axes.items()}, "samples": r.samples, "source": r.source, "notes": list(r.notes)}
+    out = {
+        "vehicle": fields,
+        "hover_thrust": r.hover_thrust,
+        "intervals": r.intervals(mass),
+        "fit": {
+            **{n: a.vaf for n, a in r.axes.items()},
+            "vertical": r.vaf_vertical,
+            "x": r.vaf_horizontal[0],
+            "y": r.vaf_horizontal[1],
+        },
+        "delay_s": {n: a.delay_s for n, a in r.axes.items()},
+        "samples": r.samples,
+        "source": r.source,
+        "notes": list(r.notes),
+    }
     if args.out:
         with open(args.out, "w") as fh:
             fh.write(vehicle_toml(args.log, r, fields, out["intervals"]))
     if args.plot:
         u, hz = axis_grid(data)
         ks = [k for k, n in enumerate(AXES) if n in r.axes]  # a mission's log may leave yaw out
-        sim = np.column_stack([simulate_axis(r.axes[AXES[k]], u.euler_sp_rad[:, k], u.euler_rad[0, k], u.rates_rad_s[0, k], hz) for k in ks])
+        sim = np.column_stack(
+            [
+                simulate_axis(
+                    r.axes[AXES[k]], u.euler_sp_rad[:, k], u.euler_rad[0, k], u.rates_rad_s[0, k], hz
+                )
+                for k in ks
+            ]
+        )
         from ..plots import identify_figures
 
-        files = identify_figures(u.t_s, u.euler_rad[:, ks], sim, u.euler_sp_rad[:, ks], tuple(AXES[k] for k in ks), args.plot)
+        files = identify_figures(
+            u.t_s, u.euler_rad[:, ks], sim, u.euler_sp_rad[:, ks], tuple(AXES[k] for k in ks), args.plot
+        )
     if args.json:
         print(json_text(out))
         return 0
     print(f"identified from {args.log} ({r.source}, {r.samples} samples):")
     print(f"  {'axis':6s} {'attitude P (1/s)':>20s} {'rate P (1/s)':>18s} {'delay (ms)':>10s} {'VAF':>6s}")
     for n, a in r.axes.items():
-        print(f"  {n:6s} {a.attitude_p_1_s:10.3f} ± {a.attitude_p_hw:<7.3f} {a.rate_p_1_s:9.3f} ± {a.rate_p_hw:<6.3f} {a.delay_s * 1e3:10.1f} {a.vaf:6.3f}")
-    print(f"  hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised, as the stack's thrust means it; VAF {r.vaf_vertical:.3f}),"
-          f" its incremental gain {r.thrust_slope_ratio:.3f} ± {r.thrust_slope_ratio_hw:.3f} of the proportional one")
-    print("  drag (N/(m/s) on " + f"{mass:g} kg): " + ", ".join(f"{ax} {fields[f'drag_{ax}_n_s_m']:.3f} ± {out['intervals'][f'drag_{ax}_n_s_m']:.3f}" for ax in "xyz"))
+        print(
+            f"  {n:6s} {a.attitude_p_1_s:10.3f} ± {a.attitude_p_hw:<7.3f} {a.rate_p_1_s:9.3f} ± {a.rate_p_hw:<6.3f} {a.delay_s * 1e3:10.1f} {a.vaf:6.3f}"
+        )
+    print(
+        f"  hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised, as the stack's thrust means it; VAF {r.vaf_vertical:.3f}),"
+        f" its incremental gain {r.thrust_slope_ratio:.3f} ± {r.thrust_slope_ratio_hw:.3f} of the proportional one"
+    )
+    print(
+        "  drag (N/(m/s) on "
+        + f"{mass:g} kg): "
+        + ", ".join(
+            f"{ax} {fields[f'drag_{ax}_n_s_m']:.3f} ± {out['intervals'][f'drag_{ax}_n_s_m']:.3f}"
+            for ax in "xyz"
+        )
+    )
     if "drag_quadratic_n_s2_m2" in fields:
-        print(f"  quadratic drag (N/(m/s)² on {mass:g} kg, x and y): {fields['drag_quadratic_n_s2_m2']:.4f} ± {out['intervals']['drag_quadratic_n_s2_m2']:.4f}")
+        print(
+            f"  quadratic drag (N/(m/s)² on {mass:g} kg, x and y): {fields['drag_quadratic_n_s2_m2']:.4f} ± {out['intervals']['drag_quadratic_n_s2_m2']:.4f}"
+        )
     for note in r.notes:
         print(f"  note: {note}")
     if args.out:
@@ -78,10 +120,12 @@ def run(args) -> int:
 
 
 def vehicle_toml(log: str, r, fields: dict, intervals: dict) -> str:
-    lines = [f"# identified by `gcs-regulator identify` from {os.path.basename(log)} ({r.source}, {r.samples} samples)",
-             f"# hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised): set the stack's hover-thrust parameter to it,",
-             "# or let the disturbance model absorb the difference.  95 % half-widths after each value.",
-             "[vehicle]"]
+    lines = [
+        f"# identified by `gcs-regulator identify` from {os.path.basename(log)} ({r.source}, {r.samples} samples)",
+        f"# hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised): set the stack's hover-thrust parameter to it,",
+        "# or let the disturbance model absorb the difference.  95 % half-widths after each value.",
+        "[vehicle]",
+    ]
     for k, v in fields.items():
         lines.append(f"{k} = {v:.6g}  # " + (f"± {intervals[k]:.3g}" if k in intervals else "no interval"))
     return "\n".join(lines) + "\n"

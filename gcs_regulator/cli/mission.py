@@ -19,12 +19,25 @@ from ..validate import check_output_file, check_url
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("mission", help="upload a QGroundControl .plan to a vehicle, or download the vehicle's mission as a .plan")
+    p = sub.add_parser(
+        "mission",
+        help="upload a QGroundControl .plan to a vehicle, or download the vehicle's mission as a .plan",
+    )
     p.add_argument("action", choices=("upload", "download"))
     p.add_argument("file", nargs="?", help="upload: the .plan to store on the vehicle")
-    p.add_argument("--connect", metavar="URL", required=True, help="pymavlink connection string of the vehicle")
-    p.add_argument("-o", "--output", metavar="FILE.plan", help="download: where to write the vehicle's mission")
-    p.add_argument("--timeout", type=float, default=30.0, metavar="S", help="give the whole exchange this long (wall s, default 30)")
+    p.add_argument(
+        "--connect", metavar="URL", required=True, help="pymavlink connection string of the vehicle"
+    )
+    p.add_argument(
+        "-o", "--output", metavar="FILE.plan", help="download: where to write the vehicle's mission"
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="give the whole exchange this long (wall s, default 30)",
+    )
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes or 64 hex digits)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(func=run)
@@ -75,11 +88,22 @@ def run(args) -> int:
             with open(args.output, "w") as fh:
                 json.dump(plan_from_items(flown, home_lla), fh, indent=4)
                 fh.write("\n")
-            out = {"action": "download", "output": args.output, "items": len(flown), "stored_items": len(got), "home_lat_lon_alt": list(home_lla)}
+            out = {
+                "action": "download",
+                "output": args.output,
+                "items": len(flown),
+                "stored_items": len(got),
+                "home_lat_lon_alt": list(home_lla),
+            }
     except (LinkError, LinkTimeout) as exc:
         print(f"gcs-regulator mission: error: {exc}", file=sys.stderr)
         return 3
     finally:
         link.close()
-    print(json_text(out) if args.json else f"mission {args.action}: {out['items']} items " + ("from " + args.file if args.action == "upload" else "to " + args.output))
+    print(
+        json_text(out)
+        if args.json
+        else f"mission {args.action}: {out['items']} items "
+        + ("from " + args.file if args.action == "upload" else "to " + args.output)
+    )
     return 0

@@ -14,12 +14,21 @@ from .common import add_design_args, add_mission_args, load_mission_args, missio
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("plan", help="retime a mission to the fastest feasible timing (optionally with a lead-in from the start state)")
+    p = sub.add_parser(
+        "plan",
+        help="retime a mission to the fastest feasible timing (optionally with a lead-in from the start state)",
+    )
     add_mission_args(p, "start state x,y,z[,yaw] (model frame) or 12 states; default: the mission's")
-    p.add_argument("--lead-in", action="store_true", help="prepend a segment from the start state to the first waypoint")
+    p.add_argument(
+        "--lead-in", action="store_true", help="prepend a segment from the start state to the first waypoint"
+    )
     p.add_argument("--margin", type=float, default=0.10, help="dwell-time margin (default 0.10 = 10 %%)")
-    p.add_argument("-o", "--output", metavar="OUT.toml|OUT.plan",
-                   help="write the retimed mission: a mission file, or (for a .plan mission) a QGroundControl plan keeping every item")
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT.toml|OUT.plan",
+        help="write the retimed mission: a mission file, or (for a .plan mission) a QGroundControl plan keeping every item",
+    )
     add_design_args(p, defaults=False)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
@@ -31,13 +40,19 @@ def run(args) -> int:
     if args.output:
         check_output_file(args.output, "--output")  # before the seconds of work, not after
     if as_plan and (mission.geo is None or mission.geo.kind != "qgc-plan"):
-        raise InputError(f"--output {args.output}: a .plan is written only for a mission read from a .plan (write a .toml)")
+        raise InputError(
+            f"--output {args.output}: a .plan is written only for a mission read from a .plan (write a .toml)"
+        )
     if as_plan and args.lead_in:
-        raise InputError(f"--output {args.output}: --lead-in adds a waypoint no item of the plan holds; write a .toml")
+        raise InputError(
+            f"--output {args.output}: --lead-in adds a waypoint no item of the plan holds; write a .toml"
+        )
     if not (0.0 <= args.margin < 10.0):
         raise InputError(f"--margin: must be in [0, 10), got {args.margin:g}")
     start = parse_start(args.start) if args.start else mission.start_or_first_waypoint()
-    r = retime(mission, mission_design(mission, args), start, margin=args.margin, lead_in=args.lead_in, rate_hz=50.0)
+    r = retime(
+        mission, mission_design(mission, args), start, margin=args.margin, lead_in=args.lead_in, rate_hz=50.0
+    )
     if r.feasible and args.output:
         m = dataclasses.replace(r.mission, start_state=start)
         if as_plan:

@@ -21,18 +21,39 @@ def add_parser(sub) -> None:
     p = sub.add_parser("replay", help="summarise, plot, re-analyse, export or re-stream an MCAP flight log")
     p.add_argument("log", help="MCAP file")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
-    p.add_argument("--reanalyse", action="store_true", help="re-run check and simulation from the log's start state with another design")
+    p.add_argument(
+        "--reanalyse",
+        action="store_true",
+        help="re-run check and simulation from the log's start state with another design",
+    )
     add_design_args(p, defaults=False)
-    p.add_argument("--stream", metavar="URL", help="re-send the vehicle's recorded packets to URL (e.g. udpout:127.0.0.1:14550)")
-    p.add_argument("--live", nargs="?", const=f"{DEFAULT_HOST}:{DEFAULT_PORT}", metavar="HOST:PORT",
-                   help=f"serve the log to Foxglove (WebSocket, default {DEFAULT_HOST}:{DEFAULT_PORT}): it plays, at --speed, once a "
-                        "client subscribes; play, pause and seek from Foxglove's playback bar")
+    p.add_argument(
+        "--stream",
+        metavar="URL",
+        help="re-send the vehicle's recorded packets to URL (e.g. udpout:127.0.0.1:14550)",
+    )
+    p.add_argument(
+        "--live",
+        nargs="?",
+        const=f"{DEFAULT_HOST}:{DEFAULT_PORT}",
+        metavar="HOST:PORT",
+        help=f"serve the log to Foxglove (WebSocket, default {DEFAULT_HOST}:{DEFAULT_PORT}): it plays, at --speed, once a "
+        "client subscribes; play, pause and seek from Foxglove's playback bar",
+    )
     p.add_argument("--speed", type=float, default=1.0, help="with --stream or --live: replay speed factor")
     p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
-    p.add_argument("--repair", metavar="OUT", help="write every whole record of a log cut short (a killed fly) into OUT, a complete "
-                                                  "indexed MCAP every reader opens, and stop")
-    p.add_argument("--truth", metavar="FILE.BIN", help="an ArduPilot SITL's dataflash log of the same flight: the tracking error in the "
-                                                        "simulator's truth (its SIM records) beside the estimate's, and how far the estimate was off")
+    p.add_argument(
+        "--repair",
+        metavar="OUT",
+        help="write every whole record of a log cut short (a killed fly) into OUT, a complete "
+        "indexed MCAP every reader opens, and stop",
+    )
+    p.add_argument(
+        "--truth",
+        metavar="FILE.BIN",
+        help="an ArduPilot SITL's dataflash log of the same flight: the tracking error in the "
+        "simulator's truth (its SIM records) beside the estimate's, and how far the estimate was off",
+    )
     p.add_argument("--json", action="store_true", help="the summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -46,8 +67,10 @@ def _repair(args) -> int:
         print(json_text(asdict(r)))
     else:
         state = "was complete" if r.source_complete else f"was cut short ({r.error})"
-        print(f"repaired {args.log} ({state}) -> {args.repair}: {r.messages} messages on {r.channels} channels, "
-              f"{r.attachments} attachments, {r.metadata} metadata records")
+        print(
+            f"repaired {args.log} ({state}) -> {args.repair}: {r.messages} messages on {r.channels} channels, "
+            f"{r.attachments} attachments, {r.metadata} metadata records"
+        )
     return 0
 
 
@@ -76,8 +99,14 @@ def run(args) -> int:
         if not report.get("segments"):
             raise InputError(f"{args.log}: --truth needs a gcs_regulator flight log with a mission flown")
         t_s, p_nwu = read_sitl_truth(args.truth)
-        report["truth"] = truth_errors(log.ticks, log.mission().times_s, report["segments"][0]["predicted_exact_s"], t_s, p_nwu,
-                                       report["metrics"]["loop_rate_hz"] or 50.0)
+        report["truth"] = truth_errors(
+            log.ticks,
+            log.mission().times_s,
+            report["segments"][0]["predicted_exact_s"],
+            t_s,
+            p_nwu,
+            report["metrics"]["loop_rate_hz"] or 50.0,
+        )
     if args.json:
         print(json_text(report))
     else:

@@ -13,9 +13,13 @@ PAPER_MISSION = Path(__file__).resolve().parents[2] / "missions" / "paper_exampl
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("reproduce", help="regenerate the paper's results: Table 1, Fig. 3-8, dwell times -> DIR/report.md")
+    p = sub.add_parser(
+        "reproduce", help="regenerate the paper's results: Table 1, Fig. 3-8, dwell times -> DIR/report.md"
+    )
     p.add_argument("--out", default="reproduction", help="output directory (default: reproduction)")
-    p.add_argument("--mission", default=str(PAPER_MISSION), help="mission file (default: the paper's example)")
+    p.add_argument(
+        "--mission", default=str(PAPER_MISSION), help="mission file (default: the paper's example)"
+    )
     p.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1 ms)")
     p.set_defaults(func=run)
 

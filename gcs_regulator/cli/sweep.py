@@ -18,14 +18,27 @@ from .common import add_disturbance_args, add_plan_args, add_vehicle_arg, load_m
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("sweep", help="P(success) of a mission over vehicle and world uncertainty (Monte-Carlo, local or Dask)")
+    p = sub.add_parser(
+        "sweep",
+        help="P(success) of a mission over vehicle and world uncertainty (Monte-Carlo, local or Dask)",
+    )
     p.add_argument("mission", help="mission TOML file or QGroundControl .plan")
     add_vehicle_arg(p)
     add_plan_args(p)
     p.add_argument("--samples", type=int, default=200, help="number of samples")
-    p.add_argument("--seed", type=int, default=0, help="seed: sample i is a function of (seed, i) only, on every engine")
-    p.add_argument("--spec", metavar="SPEC.toml", help="uncertainty spec ([parameters], [simulation]; default: robustness.DEFAULT_SPEC, README)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (tcp://HOST:8786), or local:K for a LocalCluster of K processes on loopback")
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed: sample i is a function of (seed, i) only, on every engine"
+    )
+    p.add_argument(
+        "--spec",
+        metavar="SPEC.toml",
+        help="uncertainty spec ([parameters], [simulation]; default: robustness.DEFAULT_SPEC, README)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a Dask scheduler (tcp://HOST:8786), or local:K for a LocalCluster of K processes on loopback",
+    )
     p.add_argument("--workers", type=int, help="local engine: threads (default: every core)")
     p.add_argument("--out", metavar="RESULTS", help="per-sample results: .csv or .parquet")
     p.add_argument("--plot", metavar="DIR", help="success and error against each parameter (PNGs)")

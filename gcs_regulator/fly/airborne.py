@@ -28,7 +28,9 @@ def begin_mission(flight, ms: int) -> bool | None:
         box: dict = {}
 
         def work() -> None:
-            box["result"] = flight.gate_check(lead_in(flight.mission, flight.design, x0, disturbance_model=flight.dm or False))
+            box["result"] = flight.gate_check(
+                lead_in(flight.mission, flight.design, x0, disturbance_model=flight.dm or False)
+            )
 
         th = threading.Thread(target=work, name="lead-in check", daemon=True)
         flight.takeoff_plan = (x0, th, box)
@@ -40,8 +42,11 @@ def begin_mission(flight, ms: int) -> bool | None:
     if "result" not in box:
         raise LinkError("the check from the hover failed (see the traceback above)")
     m, lead_s, rep = box["result"]
-    flight.event("airborne", f"hovering at x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} m; lead-in {lead_s:.2f} s to the first waypoint; "
-                        f"check from here: {'FEASIBLE' if rep.feasible else 'INFEASIBLE'}")
+    flight.event(
+        "airborne",
+        f"hovering at x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} m; lead-in {lead_s:.2f} s to the first waypoint; "
+        f"check from here: {'FEASIBLE' if rep.feasible else 'INFEASIBLE'}",
+    )
     if not flight.opts.quiet:
         print(format_check(rep), file=sys.stderr)
     flight.log.attachment("check.json", "application/json", json.dumps(rep.to_json()).encode())
@@ -66,9 +71,15 @@ def compare_inner_loop(flight) -> None:
         off = abs(value - assumed) / assumed
         line = f"fly: the design assumes {fld} = {assumed:g}; the vehicle reports {names} = {value:g}"
         if off > GAIN_MISMATCH:
-            flight.event("warning", line[5:] + f" ({off:.0%} off): identify the vehicle (fly --identify, then gcs-regulator identify) "
-                                            "and fly with --vehicle FILE")
+            flight.event(
+                "warning",
+                line[5:]
+                + f" ({off:.0%} off): identify the vehicle (fly --identify, then gcs-regulator identify) "
+                "and fly with --vehicle FILE",
+            )
         else:
             flight.say(line)
     if flight.loop_delay_s > 0:
-        flight.say(f"fly: predicting over a loop delay of {flight.loop_delay_s * 1e3:.1f} ms (measurement to effect; docs/theory.md §7c)")
+        flight.say(
+            f"fly: predicting over a loop delay of {flight.loop_delay_s * 1e3:.1f} ms (measurement to effect; docs/theory.md §7c)"
+        )

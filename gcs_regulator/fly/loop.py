@@ -55,8 +55,13 @@ def measured_state(link) -> tuple[np.ndarray, float]:
     pos = link.latest["LOCAL_POSITION_NED"]
     att = link.latest["ATTITUDE"]
     age = attitude_age_s(pos.time_boot_ms, att.time_boot_ms)
-    return frames.state_from_mavlink((pos.x, pos.y, pos.z), (pos.vx, pos.vy, pos.vz), (att.roll, att.pitch, att.yaw),
-                                     (att.rollspeed, att.pitchspeed, att.yawspeed), age), age
+    return frames.state_from_mavlink(
+        (pos.x, pos.y, pos.z),
+        (pos.vx, pos.vy, pos.vz),
+        (att.roll, att.pitch, att.yaw),
+        (att.rollspeed, att.pitchspeed, att.yawspeed),
+        age,
+    ), age
 
 
 def vehicle_state(link) -> np.ndarray:
@@ -103,7 +108,11 @@ def started_on_ground(x0, landed_state: int | None = None) -> bool:
     still = speed < 0.1 and level
     if landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND and abs(float(x0[4])) < GROUND_DRIFT_M:
         return speed < GROUND_DRIFT_M_S and level
-    if landed_state in (mavlink.MAV_LANDED_STATE_IN_AIR, mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_LANDING):
+    if landed_state in (
+        mavlink.MAV_LANDED_STATE_IN_AIR,
+        mavlink.MAV_LANDED_STATE_TAKEOFF,
+        mavlink.MAV_LANDED_STATE_LANDING,
+    ):
         return False
     return abs(float(x0[4])) < 0.2 and still
 
@@ -143,10 +152,18 @@ def _loop(flight) -> str:
     position_mode = opts.setpoints == "position"
     first_height_m = float(flight.mission.exosystem()(np.array([0.0]))[0][8])
     regulator_takeoff = flight.takeoff is not None
-    phases = Phases(link, prof, flight.phase_limits(), flight.event,
-                    on_ground=started_on_ground(flight.start_state, flight.start_landed_state),
-                    takeoff_altitude_m=first_height_m - float(flight.start_state[4]) if position_mode and prof.name == "ardupilot" else None,
-                    armed_ms=flight.armed_ms, on_hover=flight.begin_mission if regulator_takeoff else None)
+    phases = Phases(
+        link,
+        prof,
+        flight.phase_limits(),
+        flight.event,
+        on_ground=started_on_ground(flight.start_state, flight.start_landed_state),
+        takeoff_altitude_m=first_height_m - float(flight.start_state[4])
+        if position_mode and prof.name == "ardupilot"
+        else None,
+        armed_ms=flight.armed_ms,
+        on_hover=flight.begin_mission if regulator_takeoff else None,
+    )
     flight.phases = phases
     # the observer predicts with the design's own linear model and the vehicle's known quadratic
     # drag: then a constant residual is exactly what L_d cancels (the internal model principle),
@@ -154,13 +171,23 @@ def _loop(flight) -> str:
     estimating = flight.dm is not None and not position_mode  # the autopilot's own control needs neither
     predictor = LoopPredictor.for_design(d, flight.loop_delay_s) if flight.loop_delay_s > 0 else None
     delay_ms = flight.loop_delay_s * 1000.0
-    observer = DisturbanceObserver(flight.dm, model_acceleration(d), held_input=predictor.mean_input if predictor else None) if estimating else None
+    observer = (
+        DisturbanceObserver(
+            flight.dm, model_acceleration(d), held_input=predictor.mean_input if predictor else None
+        )
+        if estimating
+        else None
+    )
     drag = known_drag(d) if not position_mode else None  # the quadratic drag, fed forward (§7d)
     p_design = d.plant.vehicle.as_array()
     if drag is not None:
-        flight.say(f"fly: the vehicle's quadratic drag ({d.plant.vehicle.drag_quadratic_n_s2_m2:g} N/(m/s)^2) is fed forward along the reference "
-                   "(docs/theory.md section 7d)")
-    velocity_bias = VelocityBiasEstimator(flight.mission.design.velocity_bias_bandwidth_rad_s) if estimating else None
+        flight.say(
+            f"fly: the vehicle's quadratic drag ({d.plant.vehicle.drag_quadratic_n_s2_m2:g} N/(m/s)^2) is fed forward along the reference "
+            "(docs/theory.md section 7d)"
+        )
+    velocity_bias = (
+        VelocityBiasEstimator(flight.mission.design.velocity_bias_bandwidth_rad_s) if estimating else None
+    )
     d_hat = np.zeros(3)
     was_saturated = False
     airborne = False  # latched once the vehicle has left the height it started at
@@ -176,12 +203,21 @@ def _loop(flight) -> str:
         now = time.monotonic()
         age_s = (now - pos_wall) * flight.speed
         phases.drop_late_acks()
-        if phases.phase == "mission" and age_s > opts.telemetry_timeout_s and now - pos_wall > STALE_WALL_FLOOR_S:
-            flight.ground_failsafe(f"telemetry lost: position is {age_s:.2f} s old (limit {opts.telemetry_timeout_s:g} s of vehicle time, "
-                                   f"and at least {STALE_WALL_FLOOR_S:g} s of wall time)")
+        if (
+            phases.phase == "mission"
+            and age_s > opts.telemetry_timeout_s
+            and now - pos_wall > STALE_WALL_FLOOR_S
+        ):
+            flight.ground_failsafe(
+                f"telemetry lost: position is {age_s:.2f} s old (limit {opts.telemetry_timeout_s:g} s of vehicle time, "
+                f"and at least {STALE_WALL_FLOOR_S:g} s of wall time)"
+            )
             return "telemetry lost"
         if phases.left_offboard(link.heartbeat):
-            flight.ground_failsafe(f"the vehicle left offboard (mode {prof.mode_name(link.heartbeat)}: its own failsafe?)", command_hold=False)
+            flight.ground_failsafe(
+                f"the vehicle left offboard (mode {prof.mode_name(link.heartbeat)}: its own failsafe?)",
+                command_hold=False,
+            )
             return "vehicle left offboard"
         if pos is None or pos.time_boot_ms == last_ms:
             continue
@@ -204,8 +240,13 @@ def _loop(flight) -> str:
         frozen = not phases.offboard or not airborne or was_saturated or tilt > LINEAR_TILT_RAD
         if observer is not None:
             d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
-        if predictor is not None and airborne:  # answer the state and the reference of t + τ, when the setpoint acts
-            x_c, w_c = predictor.predict(ms / 1000.0, x, d_hat if drag is None else d_hat + drag.acceleration(x)), exo(np.array([phases.mission_time(ms + delay_ms)]))[0]
+        if (
+            predictor is not None and airborne
+        ):  # answer the state and the reference of t + τ, when the setpoint acts
+            x_c, w_c = (
+                predictor.predict(ms / 1000.0, x, d_hat if drag is None else d_hat + drag.acceleration(x)),
+                exo(np.array([phases.mission_time(ms + delay_ms)]))[0],
+            )
         else:
             x_c, w_c = x, w
         u_raw = control(d, flight.dm, x_c, w_c, d_hat)
@@ -218,8 +259,12 @@ def _loop(flight) -> str:
         lift = float(lift_factor(x_c, p_design))
         body_n = float(u_raw[0]) * lift
         thrust = prof.thrust(body_n, veh, tilt)  # clipped to the vehicle's range, in the stack's meaning
-        u, tilt_clipped = clip_tilt(u_raw, veh.tilt_limit_rad)  # nothing beyond the tilt limit leaves the ground station
-        was_saturated = tilt_clipped or not (0.0 < thrust < 1.0) or not (0.0 < body_n < veh.max_thrust_n)  # an input at its limit
+        u, tilt_clipped = clip_tilt(
+            u_raw, veh.tilt_limit_rad
+        )  # nothing beyond the tilt limit leaves the ground station
+        was_saturated = (
+            tilt_clipped or not (0.0 < thrust < 1.0) or not (0.0 < body_n < veh.max_thrust_n)
+        )  # an input at its limit
         if was_saturated and phases.offboard:
             flight.clipped_ticks += 1
         # the input as it will act, in the design's terms — the vertical force the body thrust
@@ -233,12 +278,40 @@ def _loop(flight) -> str:
         q = frames.attitude_setpoint_to_mavlink(float(u[1]), float(u[2]), float(u[3]))
         if position_mode and phases.phase == "takeoff" and phases.takeoff_altitude_m is not None:
             pass  # the stack's own take-off runs: a position target now would cancel it (ArduCopter, landed)
-        elif position_mode:  # the baseline: the autopilot's own position controller fed p, v, a of the exosystem
-            p_ned, v_ned, a_ned, yaw_ned = frames.position_target_to_mavlink(w[[0, 4, 8]], w[[1, 5, 9]], w[[2, 6, 10]], w[12])
-            link.send(link.conn.mav.set_position_target_local_ned_encode(ms, link.target_system, link.target_component, mavlink.MAV_FRAME_LOCAL_NED,
-                                                                         POSITION_TYPE_MASK, *p_ned, *v_ned, *a_ned, yaw_ned, 0.0))
+        elif (
+            position_mode
+        ):  # the baseline: the autopilot's own position controller fed p, v, a of the exosystem
+            p_ned, v_ned, a_ned, yaw_ned = frames.position_target_to_mavlink(
+                w[[0, 4, 8]], w[[1, 5, 9]], w[[2, 6, 10]], w[12]
+            )
+            link.send(
+                link.conn.mav.set_position_target_local_ned_encode(
+                    ms,
+                    link.target_system,
+                    link.target_component,
+                    mavlink.MAV_FRAME_LOCAL_NED,
+                    POSITION_TYPE_MASK,
+                    *p_ned,
+                    *v_ned,
+                    *a_ned,
+                    yaw_ned,
+                    0.0,
+                )
+            )
         else:
-            link.send(link.conn.mav.set_attitude_target_encode(ms, link.target_system, link.target_component, 0b00000111, q.tolist(), 0.0, 0.0, 0.0, thrust))
+            link.send(
+                link.conn.mav.set_attitude_target_encode(
+                    ms,
+                    link.target_system,
+                    link.target_component,
+                    0b00000111,
+                    q.tolist(),
+                    0.0,
+                    0.0,
+                    0.0,
+                    thrust,
+                )
+            )
         sent = time.monotonic()
         err = d.plant.C @ x - d.Q @ w
         period = (ms - last_ms) if last_ms is not None else period_ms
@@ -249,14 +322,35 @@ def _loop(flight) -> str:
         # (vehicle-time interval above 1.5 periods: the link, not the loop)
         miss = flying and latency_ms * flight.speed > period_ms
         gap = flying and period > 1.5 * period_ms
-        rec = {"tick": tick, "time_boot_ms": ms, "t_mission_s": t_m, "segment": j, "tau": tau, "x": x.tolist(), "w": w.tolist(),
-               "error": err.tolist(), "error_norm_m": float(np.linalg.norm(err)), "position_error_m": float(np.linalg.norm(err[:3])),
-               "u": u.tolist(), "u_unclipped": u_raw.tolist(), "q_wxyz_ned_frd": q.tolist(), "thrust": thrust, "latency_ms": latency_ms,
-               "period_ms": float(period), "deadline_miss": bool(miss), "telemetry_gap": bool(gap), "telemetry_age_ms": age_s * 1e3,
-               "attitude_age_ms": att_age_s * 1e3, "phase": phase,
-               "d_hat_m_s2": d_hat.tolist(), "estimator_frozen": bool(frozen),
-               "setpoints": opts.setpoints,
-               "velocity_bias_m_s": (velocity_bias.bias.tolist() if velocity_bias is not None else [0.0, 0.0, 0.0])}
+        rec = {
+            "tick": tick,
+            "time_boot_ms": ms,
+            "t_mission_s": t_m,
+            "segment": j,
+            "tau": tau,
+            "x": x.tolist(),
+            "w": w.tolist(),
+            "error": err.tolist(),
+            "error_norm_m": float(np.linalg.norm(err)),
+            "position_error_m": float(np.linalg.norm(err[:3])),
+            "u": u.tolist(),
+            "u_unclipped": u_raw.tolist(),
+            "q_wxyz_ned_frd": q.tolist(),
+            "thrust": thrust,
+            "latency_ms": latency_ms,
+            "period_ms": float(period),
+            "deadline_miss": bool(miss),
+            "telemetry_gap": bool(gap),
+            "telemetry_age_ms": age_s * 1e3,
+            "attitude_age_ms": att_age_s * 1e3,
+            "phase": phase,
+            "d_hat_m_s2": d_hat.tolist(),
+            "estimator_frozen": bool(frozen),
+            "setpoints": opts.setpoints,
+            "velocity_bias_m_s": (
+                velocity_bias.bias.tolist() if velocity_bias is not None else [0.0, 0.0, 0.0]
+            ),
+        }
         flight.log.tick(rec)
         flight.log.pose(x)
         if flying:
@@ -269,11 +363,17 @@ def _loop(flight) -> str:
             gc.collect(0)
             last_gc = time.monotonic()
         if regulator_takeoff:
-            phases.steady(ms, airborne and rec["position_error_m"] < min(STEADY_M, flight.mission.permissible_error_m)
-                          and float(np.linalg.norm(x[[1, 3, 5]])) < STEADY_M_S)
+            phases.steady(
+                ms,
+                airborne
+                and rec["position_error_m"] < min(STEADY_M, flight.mission.permissible_error_m)
+                and float(np.linalg.norm(x[[1, 3, 5]])) < STEADY_M_S,
+            )
         reason = phases.step(ms, now, t_m, rec["position_error_m"], airborne)
         if reason == "tracking error":
-            flight.ground_failsafe(f"tracking error {rec['position_error_m']:.2f} m beyond the limit {opts.max_error_m:g} m", t_m)
+            flight.ground_failsafe(
+                f"tracking error {rec['position_error_m']:.2f} m beyond the limit {opts.max_error_m:g} m", t_m
+            )
             return reason
         if reason is not None:
             return reason
@@ -281,8 +381,10 @@ def _loop(flight) -> str:
             last_progress = now
             n_seg = flight.mission.n_segments
             rate = flight.recent_rate_hz()
-            line = (f"fly: {phase:9s} seg {min(j + 1, n_seg)}/{n_seg} t={t_m:7.2f} s |e|={rec['position_error_m']:.4f} m"
-                    + (f" rate {rate:5.1f} Hz" if rate == rate else ""))
+            line = (
+                f"fly: {phase:9s} seg {min(j + 1, n_seg)}/{n_seg} t={t_m:7.2f} s |e|={rec['position_error_m']:.4f} m"
+                + (f" rate {rate:5.1f} Hz" if rate == rate else "")
+            )
             if sys.stderr.isatty():
                 print("\r" + line, end="", file=sys.stderr, flush=True)
             else:

@@ -52,8 +52,17 @@ class PhaseLimits:
 class Phases:
     """One flight's phase; :meth:`step` is called once per tick."""
 
-    def __init__(self, link, profile, limits: PhaseLimits, event, on_ground: bool = False, takeoff_altitude_m: float | None = None,
-                 armed_ms: int | None = None, on_hover=None) -> None:
+    def __init__(
+        self,
+        link,
+        profile,
+        limits: PhaseLimits,
+        event,
+        on_ground: bool = False,
+        takeoff_altitude_m: float | None = None,
+        armed_ms: int | None = None,
+        on_hover=None,
+    ) -> None:
         self.on_ground = on_ground  # the vehicle starts on the ground: take off before the mission clock
         self.armed_ms = armed_ms  # vehicle time of the arming (the spool-up counts from it)
         #: the regulator's take-off: called at the steady hover with the vehicle time, every tick until
@@ -85,7 +94,12 @@ class Phases:
     def label(self, ms: int) -> str:
         """The phase as logged: ``spool-up`` while the regulator's take-off waits out the stack's
         arming delay and spool-up, else the phase."""
-        if self.phase == "takeoff" and self.on_hover is not None and self.t0_ms is not None and ms < self.t0_ms:
+        if (
+            self.phase == "takeoff"
+            and self.on_hover is not None
+            and self.t0_ms is not None
+            and ms < self.t0_ms
+        ):
             return "spool-up"
         return self.phase
 
@@ -100,7 +114,9 @@ class Phases:
             self.first_ms = ms
         return 0.0 if self.t0_ms is None else max((ms - self.t0_ms) / 1000.0, 0.0)
 
-    def step(self, ms: int, wall: float, t_m: float, position_error_m: float, airborne: bool = True) -> str | None:
+    def step(
+        self, ms: int, wall: float, t_m: float, position_error_m: float, airborne: bool = True
+    ) -> str | None:
         """Advance after a tick at vehicle time ``ms`` (wall time ``wall``, s); an end reason or None."""
         lim = self.limits
         if self.phase == "takeoff" and self.on_hover is not None:
@@ -110,9 +126,15 @@ class Phases:
                 self.t0_ms = ms
                 self.phase = "mission"
                 self.takeoff_s = (ms - self.switched_ms) / 1000.0
-                self.event("liftoff", f"lift-off {self.takeoff_s:.2f} s after the switch; mission clock starts at vehicle time {ms / 1000:.3f} s", 0.0)
+                self.event(
+                    "liftoff",
+                    f"lift-off {self.takeoff_s:.2f} s after the switch; mission clock starts at vehicle time {ms / 1000:.3f} s",
+                    0.0,
+                )
             elif (ms - self.switched_ms) / 1000.0 > lim.takeoff_timeout_s:
-                raise LinkTimeout(f"the vehicle did not lift off within {lim.takeoff_timeout_s:g} s of the switch to offboard")
+                raise LinkTimeout(
+                    f"the vehicle did not lift off within {lim.takeoff_timeout_s:g} s of the switch to offboard"
+                )
             return None
         if self.phase == "prestream" and (ms - self.first_ms) / 1000.0 >= self.profile.pre_stream_s:
             self.phase = "switching"
@@ -124,28 +146,44 @@ class Phases:
                 return "tracking error"
             if t_m >= lim.t_end_s:
                 self.phase = "hover"
-                self.event("hover", f"mission complete at t = {t_m:.2f} s; turning back to the final waypoint and hovering there, {lim.hover_s:g} s", t_m)
+                self.event(
+                    "hover",
+                    f"mission complete at t = {t_m:.2f} s; turning back to the final waypoint and hovering there, {lim.hover_s:g} s",
+                    t_m,
+                )
         elif self.phase == "hover" and t_m >= lim.t_end_s + lim.hover_s:
             return "completed"
         return None
 
     def steady(self, ms: int, steady: bool) -> None:
         """Feed whether the hover is steady at this tick (error and speed small)."""
-        self.steady_since_ms = (self.steady_since_ms if self.steady_since_ms is not None else ms) if steady else None
+        self.steady_since_ms = (
+            (self.steady_since_ms if self.steady_since_ms is not None else ms) if steady else None
+        )
 
     def _regulator_takeoff(self, ms: int, t_m: float, airborne: bool) -> str | None:
         lim = self.limits
         if not airborne and t_m > lim.takeoff_climb_s + lim.takeoff_timeout_s:
-            raise LinkTimeout(f"the vehicle did not lift off within {lim.takeoff_climb_s + lim.takeoff_timeout_s:g} s of the take-off's start")
+            raise LinkTimeout(
+                f"the vehicle did not lift off within {lim.takeoff_climb_s + lim.takeoff_timeout_s:g} s of the take-off's start"
+            )
         if t_m < lim.takeoff_climb_s:
             return None
         settled = self.steady_since_ms is not None and ms - self.steady_since_ms >= 1000
         if not settled and t_m < lim.takeoff_climb_s + lim.settle_timeout_s:
             return None
         if not settled and self.takeoff_s is None:
-            self.event("takeoff", f"hover not steady {lim.settle_timeout_s:g} s after the climb; starting from where the vehicle is", t_m)
+            self.event(
+                "takeoff",
+                f"hover not steady {lim.settle_timeout_s:g} s after the climb; starting from where the vehicle is",
+                t_m,
+            )
         if self.takeoff_s is None:
-            self.takeoff_s = (ms - self.armed_ms) / 1000.0 if self.armed_ms is not None else (ms - self.switched_ms) / 1000.0
+            self.takeoff_s = (
+                (ms - self.armed_ms) / 1000.0
+                if self.armed_ms is not None
+                else (ms - self.switched_ms) / 1000.0
+            )
         go = self.on_hover(ms)
         if go is None:  # the lead-in's check is still computing: hold the hover
             return None
@@ -153,7 +191,11 @@ class Phases:
             return "refused in the air"
         self.t0_ms = ms
         self.phase = "mission"
-        self.event("mission", f"airborne and steady {self.takeoff_s:.2f} s after arming; mission clock starts at vehicle time {ms / 1000:.3f} s", 0.0)
+        self.event(
+            "mission",
+            f"airborne and steady {self.takeoff_s:.2f} s after arming; mission clock starts at vehicle time {ms / 1000:.3f} s",
+            0.0,
+        )
         return None
 
     def _switch(self, ms: int, wall: float) -> None:
@@ -162,30 +204,52 @@ class Phases:
         if ack is not None:
             if ack.result != mavlink.MAV_RESULT_ACCEPTED:
                 why = f" ({link.last_statustext()})" if link.last_statustext() else ""
-                raise LinkError(f"switch to {self.profile.name} offboard mode refused: {RESULT_NAMES.get(ack.result, ack.result)}{why}")
+                raise LinkError(
+                    f"switch to {self.profile.name} offboard mode refused: {RESULT_NAMES.get(ack.result, ack.result)}{why}"
+                )
             self.heartbeats_at_offboard = link.counts.get("HEARTBEAT", 0)
             self.switched_ms = ms
             if self.on_ground and self.on_hover is not None:
                 self.phase = "takeoff"
                 spool_ms = int(round(self.profile.spool_s * 1000.0))
                 self.t0_ms = max(ms, (self.armed_ms if self.armed_ms is not None else ms) + spool_ms)
-                self.event("offboard", f"offboard mode accepted at vehicle time {ms / 1000:.3f} s; on the ground: the climb starts at "
-                                       f"{self.t0_ms / 1000:.3f} s, after the stack's spool-up ({self.profile.spool_s:g} s from arming)", 0.0)
+                self.event(
+                    "offboard",
+                    f"offboard mode accepted at vehicle time {ms / 1000:.3f} s; on the ground: the climb starts at "
+                    f"{self.t0_ms / 1000:.3f} s, after the stack's spool-up ({self.profile.spool_s:g} s from arming)",
+                    0.0,
+                )
                 return
             if self.on_ground:
                 self.phase = "takeoff"
-                self.event("offboard", f"offboard mode accepted at vehicle time {ms / 1000:.3f} s; on the ground: the mission clock waits for lift-off", 0.0)
+                self.event(
+                    "offboard",
+                    f"offboard mode accepted at vehicle time {ms / 1000:.3f} s; on the ground: the mission clock waits for lift-off",
+                    0.0,
+                )
                 if self.takeoff_altitude_m is not None:
-                    link.send_command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, self.takeoff_altitude_m)
-                    self.event("takeoff", f"MAV_CMD_NAV_TAKEOFF to {self.takeoff_altitude_m:.2f} m (the stack's own take-off)", 0.0)
+                    link.send_command(
+                        mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, self.takeoff_altitude_m
+                    )
+                    self.event(
+                        "takeoff",
+                        f"MAV_CMD_NAV_TAKEOFF to {self.takeoff_altitude_m:.2f} m (the stack's own take-off)",
+                        0.0,
+                    )
                 return
             self.t0_ms = ms
             self.phase = "mission"
             self.takeoff_s = None
-            self.event("offboard", f"offboard mode accepted; mission clock starts at vehicle time {ms / 1000:.3f} s", 0.0)
+            self.event(
+                "offboard",
+                f"offboard mode accepted; mission clock starts at vehicle time {ms / 1000:.3f} s",
+                0.0,
+            )
             return
         if wall - self.mode_first_wall > MODE_TIMEOUT_S:
-            raise LinkTimeout(f"no COMMAND_ACK for the offboard mode switch within {MODE_TIMEOUT_S:g} s ({self.tries} tries)")
+            raise LinkTimeout(
+                f"no COMMAND_ACK for the offboard mode switch within {MODE_TIMEOUT_S:g} s ({self.tries} tries)"
+            )
         if self.mode_sent_wall is None or wall - self.mode_sent_wall > MODE_RETRY_S:
             # (re)send the mode switch while streaming; a lost command or ack is retried
             p1, p2, p3 = self.profile.offboard
@@ -195,8 +259,11 @@ class Phases:
 
     def left_offboard(self, heartbeat) -> bool:
         """True when a heartbeat after the switch shows the vehicle out of its offboard mode."""
-        return (self.offboard and self.link.counts.get("HEARTBEAT", 0) > self.heartbeats_at_offboard
-                and not self.profile.is_offboard(heartbeat))
+        return (
+            self.offboard
+            and self.link.counts.get("HEARTBEAT", 0) > self.heartbeats_at_offboard
+            and not self.profile.is_offboard(heartbeat)
+        )
 
     def drop_late_acks(self) -> None:
         """Once switched, a further ack of the switch (PX4 sends two) is not a second switch."""

@@ -70,9 +70,15 @@ class FlyOptions:
     setpoints: str = "attitude"  # "attitude": the regulator; "position": the autopilot's own position control fed p, v, a (the baseline)
     identify: bool = False  # fly the identification manoeuvre (identify.excitation) in hover at the first waypoint instead of the mission
     sim_start: str = "ground"  # with --sim: "ground" (at home, as a real flight) or "air" (the mission's start state: reproduction runs)
-    live: tuple[str, int] | None = None  # (host, port): serve the flight live to Foxglove (log.live); port 0 = a free one
-    max_home_distance_m: float = 100.0  # a geodetic mission whose home is farther from the vehicle's is refused
-    loop_delay_ms: float | None = None  # the loop delay predicted over (predictor); None: the vehicle's loop_delay_s
+    live: tuple[str, int] | None = (
+        None  # (host, port): serve the flight live to Foxglove (log.live); port 0 = a free one
+    )
+    max_home_distance_m: float = (
+        100.0  # a geodetic mission whose home is farther from the vehicle's is refused
+    )
+    loop_delay_ms: float | None = (
+        None  # the loop delay predicted over (predictor); None: the vehicle's loop_delay_s
+    )
 
 
 def default_log_path(mission_name: str) -> str:
@@ -86,16 +92,26 @@ class Flight:
     """One flight: owns the link, the log and (with ``--sim``) the vehicle process."""
 
     def __init__(self, mission, opts: FlyOptions, say=None) -> None:
-        if opts.identify:  # the manoeuvre in hover at the first waypoint, inside a 1 m box, instead of the mission
+        if (
+            opts.identify
+        ):  # the manoeuvre in hover at the first waypoint, inside a 1 m box, instead of the mission
             mission = identification_mission(mission)
             opts = dataclasses.replace(opts, max_error_m=min(opts.max_error_m, IDENT_BOX_M), plan=False)
-        self.mission = mission.in_vehicle_frame()  # flown in the vehicle's local frame: [mission] origin_m applied
+        self.mission = (
+            mission.in_vehicle_frame()
+        )  # flown in the vehicle's local frame: [mission] origin_m applied
         self.opts = opts
         self.say = say or (lambda s: print(s, file=sys.stderr, flush=True))
         self.design = flight_design(mission.vehicle, mission.design.gain, mission.design.poles)
         if mission.design.plant != "attitude" or mission.design.gain == "paper":
-            self.say(f"fly: designing for the attitude plant (what SET_ATTITUDE_TARGET commands), not {mission.design.plant}/{mission.design.gain}")
-        self.dm = disturbance_model(self.design, mission.design.estimator_bandwidth_rad_s) if opts.disturbance_model else None
+            self.say(
+                f"fly: designing for the attitude plant (what SET_ATTITUDE_TARGET commands), not {mission.design.plant}/{mission.design.gain}"
+            )
+        self.dm = (
+            disturbance_model(self.design, mission.design.estimator_bandwidth_rad_s)
+            if opts.disturbance_model
+            else None
+        )
         self.d_hat = np.zeros(3)
         self.exo = self.mission.exosystem()
         self.proc = None
@@ -107,16 +123,26 @@ class Flight:
         self.speed = 1.0
         self.cols = new_columns()  # the mission/hover ticks, as columns (metrics.COLUMNS)
         self.last_tick: dict | None = None
-        self.clipped_ticks = 0  # mission/hover ticks with a setpoint clipped to the tilt limit or the thrust range
+        self.clipped_ticks = (
+            0  # mission/hover ticks with a setpoint clipped to the tilt limit or the thrust range
+        )
         self.events: list[str] = []
         self.check = None
-        self.start_landed_state: int | None = None  # EXTENDED_SYS_STATE landed_state at connect (None: not reported)
+        self.start_landed_state: int | None = (
+            None  # EXTENDED_SYS_STATE landed_state at connect (None: not reported)
+        )
         self.takeoff = None  # the regulator's take-off climb (a Mission) for a ground start
         self.armed_ms: int | None = None
         self.lead_in_s: float | None = None
-        self.takeoff_plan = None  # (measured hover state, worker thread, its result) while the lead-in is checked
+        self.takeoff_plan = (
+            None  # (measured hover state, worker thread, its result) while the lead-in is checked
+        )
         # the loop delay predicted over (predictor.LoopPredictor; 0: none, always for position setpoints)
-        delay = opts.loop_delay_ms / 1000.0 if opts.loop_delay_ms is not None else self.mission.vehicle.loop_delay_s
+        delay = (
+            opts.loop_delay_ms / 1000.0
+            if opts.loop_delay_ms is not None
+            else self.mission.vehicle.loop_delay_s
+        )
         self.loop_delay_s = delay if opts.setpoints == "attitude" else 0.0
 
     # ------------------------------------------------------------------ setup
@@ -125,7 +151,9 @@ class Flight:
         path = self.opts.log_path or default_log_path(self.mission.name)
         if self.opts.live is not None:
             self.live = start_live(*self.opts.live)
-            self.say(f"fly: live view on {self.live.url} (Foxglove: Open connection -> Foxglove WebSocket; layout docs/foxglove/layout.json)")
+            self.say(
+                f"fly: live view on {self.live.url} (Foxglove: Open connection -> Foxglove WebSocket; layout docs/foxglove/layout.json)"
+            )
         self.log = FlightLogWriter(path, live=self.live)
         url = "udpin:127.0.0.1:0" if self.opts.sim else self.opts.connect
         self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
@@ -141,21 +169,55 @@ class Flight:
             ground = 0.0 if low >= 0.0 else low - 1.0
             o = self.opts
             extra = o.sim_extra
-            if self.mission.geo is not None and "--home" not in extra:  # the built-in vehicle stands where the plan's home is
-                extra = (*extra, "--home", ",".join(repr(float(v)) for v in self.mission.geo.home_lat_lon_alt))
-            self.proc = start_sim(local_port(self.link.conn), (s[0], s[2], s[4], s[10]), speed=o.sim_speed, loss=o.sim_loss, delay_ms=o.sim_delay_ms,
-                                  autopilot=o.autopilot or "builtin", ground_z_m=ground, signing_key_path=o.signing_key_path, extra=extra)
+            if (
+                self.mission.geo is not None and "--home" not in extra
+            ):  # the built-in vehicle stands where the plan's home is
+                extra = (
+                    *extra,
+                    "--home",
+                    ",".join(repr(float(v)) for v in self.mission.geo.home_lat_lon_alt),
+                )
+            self.proc = start_sim(
+                local_port(self.link.conn),
+                (s[0], s[2], s[4], s[10]),
+                speed=o.sim_speed,
+                loss=o.sim_loss,
+                delay_ms=o.sim_delay_ms,
+                autopilot=o.autopilot or "builtin",
+                ground_z_m=ground,
+                signing_key_path=o.signing_key_path,
+                extra=extra,
+            )
             self.say(f"fly: started the built-in vehicle (pid {self.proc.pid}) at speed {o.sim_speed:g}x")
         self._log_static()
 
     def _log_static(self) -> None:
         d = self.design
-        self.log.metadata("mission", {"name": self.mission.name, "source": self.mission.source, "n_segments": self.mission.n_segments,
-                                      "permissible_error_m": self.mission.permissible_error_m})
-        meta = {"plant": d.plant.name, "gain": d.gain, "alpha": d.alpha, "K": json.dumps(d.K.tolist()), "Pi": json.dumps(d.Pi.tolist()),
-                "Gamma": json.dumps(d.Gamma.tolist()), "L": json.dumps(d.L.tolist()), "disturbance_model": self.dm is not None}
+        self.log.metadata(
+            "mission",
+            {
+                "name": self.mission.name,
+                "source": self.mission.source,
+                "n_segments": self.mission.n_segments,
+                "permissible_error_m": self.mission.permissible_error_m,
+            },
+        )
+        meta = {
+            "plant": d.plant.name,
+            "gain": d.gain,
+            "alpha": d.alpha,
+            "K": json.dumps(d.K.tolist()),
+            "Pi": json.dumps(d.Pi.tolist()),
+            "Gamma": json.dumps(d.Gamma.tolist()),
+            "L": json.dumps(d.L.tolist()),
+            "disturbance_model": self.dm is not None,
+        }
         if self.dm is not None:
-            meta.update(L_d=json.dumps(self.dm.L_d.tolist()), estimator_bandwidth_rad_s=json.dumps(self.dm.bandwidth_rad_s.tolist()), velocity_bias_bandwidth_rad_s=repr(self.mission.design.velocity_bias_bandwidth_rad_s))
+            meta.update(
+                L_d=json.dumps(self.dm.L_d.tolist()),
+                estimator_bandwidth_rad_s=json.dumps(self.dm.bandwidth_rad_s.tolist()),
+                velocity_bias_bandwidth_rad_s=repr(self.mission.design.velocity_bias_bandwidth_rad_s),
+            )
         self.log.metadata("design", meta)
         self.log.metadata("vehicle", {k: repr(v) for k, v in asdict(self.mission.vehicle).items()})
         try:
@@ -164,15 +226,23 @@ class Flight:
         except OSError:
             text = mission_to_toml(self.mission).encode()
         self.log.attachment("mission.toml", "application/toml", text)
-        self.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(self.mission, explicit_construction=False).encode())
-        pts = np.vstack([s.position(np.linspace(s.t_start_s, s.t_end_s, 60)) for s in self.mission.segments()])
+        self.log.attachment(
+            "mission_model_frame.toml",
+            "application/toml",
+            mission_to_toml(self.mission, explicit_construction=False).encode(),
+        )
+        pts = np.vstack(
+            [s.position(np.linspace(s.t_start_s, s.t_end_s, 60)) for s in self.mission.segments()]
+        )
         self.log.path_poses(pts)
 
     def event(self, kind: str, text: str, t_m: float = float("nan")) -> None:
         self.events.append(f"{kind}: {text}")
         self.log.event(kind, text, t_m)
         if not self.opts.quiet and sys.stderr.isatty():
-            print("\r\033[K", end="", file=sys.stderr)  # the progress line (\r-updated on a terminal) ends first
+            print(
+                "\r\033[K", end="", file=sys.stderr
+            )  # the progress line (\r-updated on a terminal) ends first
         self.say(f"fly: {text}")
 
     # ------------------------------------------------------------------ steps
@@ -185,8 +255,13 @@ class Flight:
             self.profile = profiles.PROFILES[self.opts.autopilot]()
         else:
             self.profile = profiles.detect(hb)
-            self.say(f"fly: heartbeat from system {link.target_system}: autopilot id {hb.autopilot} -> profile '{self.profile.name}'")
-        self.event("connected", f"vehicle system {link.target_system}/{link.target_component}, autopilot {hb.autopilot}, profile {self.profile.name}")
+            self.say(
+                f"fly: heartbeat from system {link.target_system}: autopilot id {hb.autopilot} -> profile '{self.profile.name}'"
+            )
+        self.event(
+            "connected",
+            f"vehicle system {link.target_system}/{link.target_component}, autopilot {hb.autopilot}, profile {self.profile.name}",
+        )
         self.profile.prepare(link, self.mission.vehicle, self.opts.set_params, self.say)
         if self.mission.geo is not None:
             self.mission = place_geodetic(self.mission, link, self.opts.max_home_distance_m, self.event)
@@ -196,13 +271,17 @@ class Flight:
             link.set_message_interval(mid, self.opts.rate_hz)
         link.wait_for(("ATTITUDE",), timeout=10.0)
         if "LOCAL_POSITION_NED" not in link.latest:
-            self.say(f"fly: waiting for a position (LOCAL_POSITION_NED; the {self.profile.name} EKF needs an origin) ...")
+            self.say(
+                f"fly: waiting for a position (LOCAL_POSITION_NED; the {self.profile.name} EKF needs an origin) ..."
+            )
         link.wait_for(("LOCAL_POSITION_NED",), timeout=self.profile.position_timeout_s)
         self.speed = self._measure_speed()
         x0 = vehicle_state(link)
         self.start_state = x0
         self.start_landed_state = landed_state(link)
-        self.say(f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall")
+        self.say(
+            f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall"
+        )
         if self.opts.plan and not self._replan(x0):
             return False
         if started_on_ground(x0, self.start_landed_state) and self.opts.setpoints == "attitude":
@@ -211,23 +290,36 @@ class Flight:
             self.takeoff = takeoff_mission(self.mission, x0)
             self.exo = self.takeoff.exosystem()
             hover = hover_state(self.takeoff)
-            self.say(f"fly: on the ground: take-off to {hover[4]:.2f} m ({self.takeoff.duration_s:.1f} s climb after the stack's spool-up), "
-                     "then a lead-in to the first waypoint")
-            _, lead_s, self.check = self.gate_check(lead_in(self.mission, self.design, hover, disturbance_model=self.dm or False))
+            self.say(
+                f"fly: on the ground: take-off to {hover[4]:.2f} m ({self.takeoff.duration_s:.1f} s climb after the stack's spool-up), "
+                "then a lead-in to the first waypoint"
+            )
+            _, lead_s, self.check = self.gate_check(
+                lead_in(self.mission, self.design, hover, disturbance_model=self.dm or False)
+            )
             # the check in the air may ask the nonlinear simulation: compile its kernel now, on
             # the ground (seconds on a cold cache, holding the interpreter), not mid-flight
             simulate(self.takeoff, self.design, x0, dt=0.01, n_segments=1)
             self.say(f"fly: pre-flight check from the predicted hover with a {lead_s:.2f} s lead-in:")
             attachment = "check_preflight.json"
         else:
-            self.check = self.gate_check((self.mission, None, run_check(self.mission, self.design, x0, disturbance_model=self.dm or False)))[2]
+            self.check = self.gate_check(
+                (
+                    self.mission,
+                    None,
+                    run_check(self.mission, self.design, x0, disturbance_model=self.dm or False),
+                )
+            )[2]
             attachment = "check.json"
         if not self.opts.quiet:
             print(format_check(self.check), file=sys.stderr)
         self.log.attachment(attachment, "application/json", json.dumps(self.check.to_json()).encode())
         if not self.check.feasible:
             if not self.opts.force:
-                self.event("refused", "the pre-flight check says this mission is infeasible from here; not arming (use --force to fly anyway)")
+                self.event(
+                    "refused",
+                    "the pre-flight check says this mission is infeasible from here; not arming (use --force to fly anyway)",
+                )
                 return False
             self.event("forced", "infeasible mission flown because of --force")
         return True
@@ -242,9 +334,18 @@ class Flight:
 
     def phase_limits(self) -> PhaseLimits:
         """The phases' limits for the exosystem flown now (the mission's: its end and first dwell)."""
-        tau1, climb = (self.check.segments[0].dwell_time_exact_s if self.check else 0.0), (self.takeoff.duration_s if self.takeoff is not None else 0.0)
+        tau1, climb = (
+            (self.check.segments[0].dwell_time_exact_s if self.check else 0.0),
+            (self.takeoff.duration_s if self.takeoff is not None else 0.0),
+        )
         exo = self.mission.exosystem()  # the hover lasts at least its turn-back to the final waypoint
-        return PhaseLimits(float(exo.t_jumps_s[-1]), max(self.opts.hover_s, exo.back_s), tau1, self.opts.max_error_m, takeoff_climb_s=climb)
+        return PhaseLimits(
+            float(exo.t_jumps_s[-1]),
+            max(self.opts.hover_s, exo.back_s),
+            tau1,
+            self.opts.max_error_m,
+            takeoff_climb_s=climb,
+        )
 
     def begin_mission(self, ms: int) -> bool | None:
         """At the take-off's steady hover: see :func:`.airborne.begin_mission`."""
@@ -262,8 +363,10 @@ class Flight:
                 return self.link.wait_heartbeat(min(0.5, max(deadline - time.monotonic(), 0.01)))
             except LinkTimeout:
                 if time.monotonic() >= deadline:
-                    raise LinkTimeout(f"no vehicle heartbeat on {self.opts.connect or 'the built-in vehicle'} within "
-                                      f"{self.opts.heartbeat_timeout_s:g} s (--heartbeat-timeout)") from None
+                    raise LinkTimeout(
+                        f"no vehicle heartbeat on {self.opts.connect or 'the built-in vehicle'} within "
+                        f"{self.opts.heartbeat_timeout_s:g} s (--heartbeat-timeout)"
+                    ) from None
 
     def _replan(self, x0) -> bool:
         """``--plan``: retime the mission from the live start state and fly the result."""
@@ -277,8 +380,14 @@ class Flight:
         src = self.mission.source
         self.mission = dataclasses.replace(r.mission, start_state=x0, source=src)
         self.exo = self.mission.exosystem()
-        self.log.attachment("plan.toml", "application/toml", mission_to_toml(self.mission, plan_comments(r, src, 0.10)).encode())
-        self.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(self.mission).encode())
+        self.log.attachment(
+            "plan.toml",
+            "application/toml",
+            mission_to_toml(self.mission, plan_comments(r, src, 0.10)).encode(),
+        )
+        self.log.attachment(
+            "mission_model_frame.toml", "application/toml", mission_to_toml(self.mission).encode()
+        )
         self.event("planned", f"flying the retimed mission: {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s")
         return True
 
@@ -335,17 +444,38 @@ class Flight:
     # ------------------------------------------------------------------ summary
     def summary(self, reason: str, refused: bool = False) -> FlightSummary:
         tau1 = self.check.segments[0].dwell_time_exact_s if self.check else 0.0
-        m = flight_metrics(TickArrays.from_columns(self.cols), self.exo.t_jumps_s, tau1, self.mission.permissible_error_m, self.opts.rate_hz)
+        m = flight_metrics(
+            TickArrays.from_columns(self.cols),
+            self.exo.t_jumps_s,
+            tau1,
+            self.mission.permissible_error_m,
+            self.opts.rate_hz,
+        )
         return FlightSummary(
-            completed=reason == "completed", reason=reason, **asdict(m),
-            log=self.log.path if self.log else "", autopilot=self.profile.name if self.profile else "?",
+            completed=reason == "completed",
+            reason=reason,
+            **asdict(m),
+            log=self.log.path if self.log else "",
+            autopilot=self.profile.name if self.profile else "?",
             check_feasible=bool(self.check.feasible) if self.check else False,
-            dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [], refused=refused,
-            dwell_robust_s=[finite_or_none(s.dwell_time_robust_s) for s in self.check.segments] if self.check else [],
-            setpoints=self.opts.setpoints, clipped_ticks=self.clipped_ticks, disturbance_model=self.dm is not None and self.opts.setpoints == "attitude", d_hat_final_m_s2=[float(v) for v in self.d_hat],
-            started_on_ground=bool(self.phases.on_ground) if self.phases else False, takeoff_s=self.phases.takeoff_s if self.phases else None,
-            lead_in_s=self.lead_in_s, loop_delay_s=self.loop_delay_s, live_url=self.live.url if self.live else None, live_error=self.log.live_error if self.log else None,
-            foreign_datagrams=self.link.peer_lock.foreign_datagrams if self.link else 0, foreign_peers=self.link.peer_lock.foreign_peers if self.link else 0)
+            dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [],
+            refused=refused,
+            dwell_robust_s=[finite_or_none(s.dwell_time_robust_s) for s in self.check.segments]
+            if self.check
+            else [],
+            setpoints=self.opts.setpoints,
+            clipped_ticks=self.clipped_ticks,
+            disturbance_model=self.dm is not None and self.opts.setpoints == "attitude",
+            d_hat_final_m_s2=[float(v) for v in self.d_hat],
+            started_on_ground=bool(self.phases.on_ground) if self.phases else False,
+            takeoff_s=self.phases.takeoff_s if self.phases else None,
+            lead_in_s=self.lead_in_s,
+            loop_delay_s=self.loop_delay_s,
+            live_url=self.live.url if self.live else None,
+            live_error=self.log.live_error if self.log else None,
+            foreign_datagrams=self.link.peer_lock.foreign_datagrams if self.link else 0,
+            foreign_peers=self.link.peer_lock.foreign_peers if self.link else 0,
+        )
 
     def close(self, summary: FlightSummary | None = None) -> None:
         """Write the summary into the log, close log and link, stop the built-in vehicle.

@@ -23,8 +23,18 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child before e
         pass  # not Linux: the vehicle then outlives a killed parent
 
 
-def start_sim(port: int, start_nwu, *, speed: float = 1.0, loss: float = 0.0, delay_ms: float = 0.0, autopilot: str = "builtin",
-              ground_z_m: float = 0.0, signing_key_path: str | None = None, extra: tuple = ()) -> subprocess.Popen:
+def start_sim(
+    port: int,
+    start_nwu,
+    *,
+    speed: float = 1.0,
+    loss: float = 0.0,
+    delay_ms: float = 0.0,
+    autopilot: str = "builtin",
+    ground_z_m: float = 0.0,
+    signing_key_path: str | None = None,
+    extra: tuple = (),
+) -> subprocess.Popen:
     """The built-in vehicle as a child process, sending to our loopback ``port``.
 
     Parameters
@@ -36,13 +46,28 @@ def start_sim(port: int, start_nwu, *, speed: float = 1.0, loss: float = 0.0, de
     ground_z_m : float
         The ground plane's height in the model frame (m).
     """
-    cmd = [sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", f"--speed={speed!r}", f"--loss={loss!r}",
-           f"--delay-ms={delay_ms!r}", "--quiet", "--start=" + ",".join(repr(float(v)) for v in start_nwu), "--autopilot", autopilot,
-           f"--ground-z={float(ground_z_m)!r}", *extra]  # (values with "=": a negative one is not read as an option)
+    cmd = [
+        sys.executable,
+        "-m",
+        "sim",
+        "--connect",
+        f"udpout:127.0.0.1:{port}",
+        f"--speed={speed!r}",
+        f"--loss={loss!r}",
+        f"--delay-ms={delay_ms!r}",
+        "--quiet",
+        "--start=" + ",".join(repr(float(v)) for v in start_nwu),
+        "--autopilot",
+        autopilot,
+        f"--ground-z={float(ground_z_m)!r}",
+        *extra,
+    ]  # (values with "=": a negative one is not read as an option)
     if signing_key_path:
         cmd += ["--signing-key", signing_key_path]
     err = tempfile.TemporaryFile()
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, preexec_fn=_die_with_parent)
+    proc = subprocess.Popen(
+        cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, preexec_fn=_die_with_parent
+    )
     proc.stderr_file = err
     return proc
 

@@ -37,12 +37,18 @@ class FlightSummary:
     clipped_ticks: int = 0  # ticks whose setpoint was clipped to the tilt limit or the thrust range
     started_on_ground: bool = False
     takeoff_s: float | None = None  # arming → a steady hover (s of vehicle time); None for an air start
-    lead_in_s: float | None = None  # the lead-in from the measured hover to the first waypoint (s); None without one
-    foreign_datagrams: int = 0  # datagrams from other addresses than the vehicle's, ignored (udpin: the link is locked)
+    lead_in_s: float | None = (
+        None  # the lead-in from the measured hover to the first waypoint (s); None without one
+    )
+    foreign_datagrams: int = (
+        0  # datagrams from other addresses than the vehicle's, ignored (udpin: the link is locked)
+    )
     foreign_peers: int = 0
     live_url: str | None = None  # fly --live: the Foxglove WebSocket the flight was served on
     live_error: str | None = None  # why the live view stopped early (the flight and its log went on)
-    loop_delay_s: float = 0.0  # the loop delay the regulator predicted over (0: no prediction, the paper's loop)
+    loop_delay_s: float = (
+        0.0  # the loop delay the regulator predicted over (0: no prediction, the paper's loop)
+    )
 
     def to_json(self) -> dict:
         d = asdict(self)

@@ -26,6 +26,9 @@ def place_geodetic(mission, link, max_home_distance_m: float, event):
     refused (InputError) when its home is farther than ``max_home_distance_m`` from it."""
     home_lla, home_local = missions.home(link)
     placed = with_home(mission, home_lla, home_local, max_home_distance_m).in_vehicle_frame()
-    event("placed", f"geodetic mission about the vehicle's home {home_lla[0]:.7f}, {home_lla[1]:.7f}, {home_lla[2]:.1f} m "
-                    f"(local {home_local[0]:.2f}, {home_local[1]:.2f}, {home_local[2]:.2f} m NWU)")
+    event(
+        "placed",
+        f"geodetic mission about the vehicle's home {home_lla[0]:.7f}, {home_lla[1]:.7f}, {home_lla[2]:.1f} m "
+        f"(local {home_local[0]:.2f}, {home_local[1]:.2f}, {home_local[2]:.2f} m NWU)",
+    )
     return placed

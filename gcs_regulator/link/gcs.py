@@ -17,14 +17,24 @@ from typing import Callable
 from ..errors import LinkError, LinkTimeout
 from .mavlink import PeerLock, connect, mavlink
 
-RESULT_NAMES = {v: k[len("MAV_RESULT_"):] for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int) and not k.endswith("ENUM_END")}
+RESULT_NAMES = {
+    v: k[len("MAV_RESULT_") :]
+    for k, v in vars(mavlink).items()
+    if k.startswith("MAV_RESULT_") and isinstance(v, int) and not k.endswith("ENUM_END")
+}
 
 
 class GroundLink:
     """A ground station's view of one vehicle (system/component learned from its heartbeat)."""
 
-    def __init__(self, url: str, source_system: int = 255, source_component: int = 190, signing_key: bytes | None = None,
-                 on_message: Callable | None = None) -> None:
+    def __init__(
+        self,
+        url: str,
+        source_system: int = 255,
+        source_component: int = 190,
+        signing_key: bytes | None = None,
+        on_message: Callable | None = None,
+    ) -> None:
         self.url = url
         self.conn = connect(url, source_system, source_component)
         self.peer_lock = PeerLock(self.conn)  # udpin: locked onto the vehicle at its first heartbeat
@@ -62,7 +72,9 @@ class GroundLink:
             return
 
         def run() -> None:
-            while not self._heartbeat_stop.wait(max(self._last_gcs_heartbeat + self.heartbeat_period_s - time.monotonic(), 0.01)):
+            while not self._heartbeat_stop.wait(
+                max(self._last_gcs_heartbeat + self.heartbeat_period_s - time.monotonic(), 0.01)
+            ):
                 if time.monotonic() - self._last_gcs_heartbeat >= self.heartbeat_period_s:
                     self.gcs_heartbeat()
 
@@ -79,7 +91,10 @@ class GroundLink:
     def poll(self, timeout: float = 0.0) -> list:
         """Send the ground station's HEARTBEAT when due, wait up to ``timeout`` s for data, then
         drain everything available."""
-        if self._heartbeat_thread is None and time.monotonic() - self._last_gcs_heartbeat >= self.heartbeat_period_s:
+        if (
+            self._heartbeat_thread is None
+            and time.monotonic() - self._last_gcs_heartbeat >= self.heartbeat_period_s
+        ):
             self.gcs_heartbeat()
         sock = self.fileno_socket()
         if timeout > 0 and sock is not None:
@@ -103,7 +118,9 @@ class GroundLink:
             self.counts[kind] = self.counts.get(kind, 0) + 1
             self.latest[kind] = msg
             self.latest_wall[kind] = now
-            if kind == "HEARTBEAT" and msg.get_srcComponent() == (self.target_component or msg.get_srcComponent()):
+            if kind == "HEARTBEAT" and msg.get_srcComponent() == (
+                self.target_component or msg.get_srcComponent()
+            ):
                 self.heartbeat = msg
             elif kind == "COMMAND_ACK":
                 self._acks.append(msg)
@@ -136,8 +153,14 @@ class GroundLink:
         """Wait for an autopilot's HEARTBEAT (not a GCS's) and remember its ids."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            for msg in self.poll(0.2):  # (a udpin link cannot send before it has heard the peer: poll's heartbeats then go nowhere)
-                if msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID and msg.type != mavlink.MAV_TYPE_GCS:
+            for msg in self.poll(
+                0.2
+            ):  # (a udpin link cannot send before it has heard the peer: poll's heartbeats then go nowhere)
+                if (
+                    msg.get_type() == "HEARTBEAT"
+                    and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+                    and msg.type != mavlink.MAV_TYPE_GCS
+                ):
                     self.peer_lock.lock(msg._from_addr)  # the sender of this very message: the vehicle
                     self.target_system = msg.get_srcSystem()
                     self.target_component = msg.get_srcComponent()
@@ -162,7 +185,9 @@ class GroundLink:
     def gcs_heartbeat(self) -> None:
         """The ground station's own HEARTBEAT (type GCS, autopilot INVALID): MAVLink expects
         1 Hz, and the stacks' GCS-loss failsafes (FS_GCS_ENABLE, NAV_DLL_ACT) act on it."""
-        self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        self.send(
+            self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        )
         self._last_gcs_heartbeat = time.monotonic()
 
     def take_ack(self, command: int):
@@ -176,7 +201,11 @@ class GroundLink:
     def send_command(self, command: int, *params: float, confirmation: int = 0) -> None:
         """COMMAND_LONG without waiting: the caller collects the ack with :meth:`take_ack`."""
         p = list(params) + [0.0] * (7 - len(params))
-        self.send(self.conn.mav.command_long_encode(self.target_system, self.target_component, command, confirmation, *p))
+        self.send(
+            self.conn.mav.command_long_encode(
+                self.target_system, self.target_component, command, confirmation, *p
+            )
+        )
 
     def last_statustext(self) -> str | None:
         """The vehicle's latest STATUSTEXT (its reason for a refusal), or None."""
@@ -189,7 +218,12 @@ class GroundLink:
             raise LinkError(f"{what} refused: {RESULT_NAMES.get(res, res)}{last}")
 
     def set_message_interval(self, msg_id: int, rate_hz: float) -> None:
-        self.command_ok(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz, what=f"message interval for id {msg_id}")
+        self.command_ok(
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+            msg_id,
+            1e6 / rate_hz,
+            what=f"message interval for id {msg_id}",
+        )
 
     def wait_for(self, kinds: tuple[str, ...], timeout: float) -> None:
         """Wait until every message type in ``kinds`` has been received since now."""
@@ -215,11 +249,15 @@ class GroundLink:
         raise LinkTimeout(f"parameter {name} {what} within {timeout:g} s")
 
     def param_get(self, name: str, timeout: float = 3.0) -> float:
-        req = self.conn.mav.param_request_read_encode(self.target_system, self.target_component, name.encode(), -1)
+        req = self.conn.mav.param_request_read_encode(
+            self.target_system, self.target_component, name.encode(), -1
+        )
         return self._param_exchange(name, req, timeout, "not received")
 
     def param_set(self, name: str, value: float, timeout: float = 3.0) -> float:
-        req = self.conn.mav.param_set_encode(self.target_system, self.target_component, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32)
+        req = self.conn.mav.param_set_encode(
+            self.target_system, self.target_component, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32
+        )
         return self._param_exchange(name, req, timeout, "not confirmed")
 
     def close(self) -> None:

@@ -33,8 +33,12 @@ def connect(url: str, source_system: int, source_component: int):
 
     check_url(url, "connection")
     try:
-        with contextlib.redirect_stdout(io.StringIO()):  # pymavlink prints its retries ("Connection refused sleeping") there
-            conn = mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component, autoreconnect=False)
+        with contextlib.redirect_stdout(
+            io.StringIO()
+        ):  # pymavlink prints its retries ("Connection refused sleeping") there
+            conn = mavutil.mavlink_connection(
+                url, source_system=source_system, source_component=source_component, autoreconnect=False
+            )
     except (ValueError, OverflowError) as exc:
         raise InputError(f"connection {url!r}: {exc}") from None
     except OSError as exc:

@@ -19,7 +19,11 @@ from .mavlink import mavlink
 RETRY_S = 0.5
 TRIES = 8
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
-RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_MISSION_") and isinstance(v, int) and not k.startswith("MAV_MISSION_TYPE")}
+RESULT_NAMES = {
+    v: k
+    for k, v in vars(mavlink).items()
+    if k.startswith("MAV_MISSION_") and isinstance(v, int) and not k.startswith("MAV_MISSION_TYPE")
+}
 
 
 def _wait(link, match, timeout_s: float):
@@ -40,8 +44,15 @@ def item_from_message(msg) -> PlanItem:
         lat, lon = msg.x / 1e7, msg.y / 1e7
     else:
         lat, lon = float(msg.x), float(msg.y)
-    return PlanItem(int(msg.command), int(msg.frame), (float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)),
-                    lat, lon, float(msg.z), int(msg.autocontinue))
+    return PlanItem(
+        int(msg.command),
+        int(msg.frame),
+        (float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)),
+        lat,
+        lon,
+        float(msg.z),
+        int(msg.autocontinue),
+    )
 
 
 def download(link, mission_type: int = MISSION, timeout_s: float = 30.0, say=None) -> list[PlanItem]:
@@ -51,7 +62,11 @@ def download(link, mission_type: int = MISSION, timeout_s: float = 30.0, say=Non
     count = None
     for _ in range(TRIES):
         link.send(link.conn.mav.mission_request_list_encode(ts, tc, mission_type))
-        m = _wait(link, lambda m: m.get_type() == "MISSION_COUNT" and getattr(m, "mission_type", 0) == mission_type, RETRY_S * 2)
+        m = _wait(
+            link,
+            lambda m: m.get_type() == "MISSION_COUNT" and getattr(m, "mission_type", 0) == mission_type,
+            RETRY_S * 2,
+        )
         if m is not None:
             count = int(m.count)
             break
@@ -62,10 +77,19 @@ def download(link, mission_type: int = MISSION, timeout_s: float = 30.0, say=Non
         got = None
         for _ in range(TRIES):
             if time.monotonic() > deadline:
-                raise LinkTimeout(f"mission download: item {seq} of {count} not received within {timeout_s:g} s")
+                raise LinkTimeout(
+                    f"mission download: item {seq} of {count} not received within {timeout_s:g} s"
+                )
             link.send(link.conn.mav.mission_request_int_encode(ts, tc, seq, mission_type))
-            got = _wait(link, lambda m, s=seq: m.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM") and m.seq == s
-                        and getattr(m, "mission_type", 0) == mission_type, RETRY_S)
+            got = _wait(
+                link,
+                lambda m, s=seq: (
+                    m.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM")
+                    and m.seq == s
+                    and getattr(m, "mission_type", 0) == mission_type
+                ),
+                RETRY_S,
+            )
             if got is not None:
                 break
         if got is None:
@@ -77,7 +101,9 @@ def download(link, mission_type: int = MISSION, timeout_s: float = 30.0, say=Non
     return items
 
 
-def upload(link, items: list[PlanItem], mission_type: int = MISSION, timeout_s: float = 30.0, say=None) -> None:
+def upload(
+    link, items: list[PlanItem], mission_type: int = MISSION, timeout_s: float = 30.0, say=None
+) -> None:
     """Store ``items`` on the vehicle (replacing its mission).  Raises unless the vehicle acknowledged it."""
     ts, tc = link.target_system, link.target_component
     n = len(items)
@@ -91,8 +117,14 @@ def upload(link, items: list[PlanItem], mission_type: int = MISSION, timeout_s: 
     sent_count_t = time.monotonic()
     highest = -1
     while time.monotonic() < deadline:
-        m = _wait(link, lambda m: m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
-                  and getattr(m, "mission_type", 0) == mission_type, RETRY_S)
+        m = _wait(
+            link,
+            lambda m: (
+                m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
+                and getattr(m, "mission_type", 0) == mission_type
+            ),
+            RETRY_S,
+        )
         if m is None:
             if last_heard is None or time.monotonic() - last_heard > 4 * RETRY_S:
                 # nothing heard (the count, or the final ack, was lost): start again from the count
@@ -108,16 +140,35 @@ def upload(link, items: list[PlanItem], mission_type: int = MISSION, timeout_s: 
                 return
             if m.type != mavlink.MAV_MISSION_ACCEPTED:
                 why = link.last_statustext()
-                raise LinkError(f"mission upload refused by the vehicle: {RESULT_NAMES.get(m.type, m.type)}" + (f" ({why})" if why else ""))
+                raise LinkError(
+                    f"mission upload refused by the vehicle: {RESULT_NAMES.get(m.type, m.type)}"
+                    + (f" ({why})" if why else "")
+                )
             continue  # an old acknowledgement
         seq = int(m.seq)
         if not 0 <= seq < n:
             continue
         highest = max(highest, seq)
         it = items[seq]
-        link.send(link.conn.mav.mission_item_int_encode(ts, tc, seq, it.frame, it.command, 1 if seq == 0 else 0, it.autocontinue, *it.params,
-                                                        int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7)), float(it.alt_m), mission_type))
-    raise LinkTimeout(f"mission upload: not acknowledged within {timeout_s:g} s (the vehicle keeps its previous mission)")
+        link.send(
+            link.conn.mav.mission_item_int_encode(
+                ts,
+                tc,
+                seq,
+                it.frame,
+                it.command,
+                1 if seq == 0 else 0,
+                it.autocontinue,
+                *it.params,
+                int(round(it.lat_deg * 1e7)),
+                int(round(it.lon_deg * 1e7)),
+                float(it.alt_m),
+                mission_type,
+            )
+        )
+    raise LinkTimeout(
+        f"mission upload: not acknowledged within {timeout_s:g} s (the vehicle keeps its previous mission)"
+    )
 
 
 def home(link, timeout_s: float = 5.0):
@@ -126,10 +177,14 @@ def home(link, timeout_s: float = 5.0):
     for _ in range(3):
         if m is not None:
             break
-        link.send_command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+        link.send_command(
+            mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0
+        )
         m = _wait(link, lambda m: m.get_type() == "HOME_POSITION", timeout_s / 3)
     if m is None:
-        raise LinkTimeout(f"the vehicle sent no HOME_POSITION within {timeout_s:g} s (is its position known?)")
+        raise LinkTimeout(
+            f"the vehicle sent no HOME_POSITION within {timeout_s:g} s (is its position known?)"
+        )
     return (m.latitude / 1e7, m.longitude / 1e7, m.altitude / 1000.0), (float(m.x), -float(m.y), -float(m.z))
 
 
@@ -139,17 +194,30 @@ def home_item_first(link) -> bool:
     return hb is not None and hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 
 
-def vehicle_mission(link, speed_m_s: float, skip_unsupported: bool = False, vehicle=None, say=None, warn=None):
+def vehicle_mission(
+    link, speed_m_s: float, skip_unsupported: bool = False, vehicle=None, say=None, warn=None
+):
     """The vehicle's stored mission as a :class:`~gcs_regulator.mission.Mission` about its home
     (``fly --from-vehicle``, ``check --from-vehicle``)."""
     items = download(link, say=say)
     if home_item_first(link) and items:
         items = items[1:]
     if not items:
-        raise LinkError("the vehicle has no mission stored (upload one: gcs-regulator mission upload FILE --connect URL)")
+        raise LinkError(
+            "the vehicle has no mission stored (upload one: gcs-regulator mission upload FILE --connect URL)"
+        )
     home_lla, _ = home(link)
-    return mission_from_items(classify(items), home_lla, f"the vehicle's mission ({link.url})", speed_m_s, skip_unsupported, warn, vehicle,
-                              name="vehicle_mission", kind="vehicle")
+    return mission_from_items(
+        classify(items),
+        home_lla,
+        f"the vehicle's mission ({link.url})",
+        speed_m_s,
+        skip_unsupported,
+        warn,
+        vehicle,
+        name="vehicle_mission",
+        kind="vehicle",
+    )
 
 
 def with_home_item(link, items: list[PlanItem], home_lat_lon_alt) -> list[PlanItem]:

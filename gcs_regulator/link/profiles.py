@@ -34,7 +34,10 @@ class Profile:
         self.read_hover_thrust(link, "HOVER_THR", say)
 
     #: the stack's attitude-loop gains: Vehicle field → the parameters that report it (averaged)
-    GAIN_PARAMS: dict[str, tuple[str, ...]] = {"attitude_p_roll_pitch_1_s": ("ATT_P_RP",), "attitude_p_yaw_1_s": ("ATT_P_Y",)}
+    GAIN_PARAMS: dict[str, tuple[str, ...]] = {
+        "attitude_p_roll_pitch_1_s": ("ATT_P_RP",),
+        "attitude_p_yaw_1_s": ("ATT_P_Y",),
+    }
 
     def reported_gains(self, link) -> dict[str, tuple[float, str]]:
         """What the vehicle reports of the inner loop the design assumes: field → (value, params)."""
@@ -62,14 +65,20 @@ class Profile:
         """The stack's hover-thrust parameter: the normalised thrust mapped to the weight."""
         self.hover_thrust = link.param_get(param)
         if not 0.0 < self.hover_thrust < 1.0:
-            raise LinkError(f"{self.name} parameter {param} = {self.hover_thrust:g} is not a hover thrust in (0, 1)")
+            raise LinkError(
+                f"{self.name} parameter {param} = {self.hover_thrust:g} is not a hover thrust in (0, 1)"
+            )
         say(f"{self.name}: {param} = {self.hover_thrust:.4f}")
 
     def is_offboard(self, hb) -> bool:
         return hb is not None and hb.custom_mode == self.offboard[1]
 
     def mode_name(self, hb) -> str:
-        return {0: "MANUAL", 1: "OFFBOARD", 2: "HOLD", 3: "LAND"}.get(hb.custom_mode, str(hb.custom_mode)) if hb else "?"
+        return (
+            {0: "MANUAL", 1: "OFFBOARD", 2: "HOLD", 3: "LAND"}.get(hb.custom_mode, str(hb.custom_mode))
+            if hb
+            else "?"
+        )
 
     def thrust(self, thrust_n: float, vehicle, tilt_rad: float = 0.0) -> float:
         """Collective thrust (N, clipped to the vehicle's range) → MAVLink normalised thrust in
@@ -92,7 +101,10 @@ class PX4(Profile):
     before the switch; raw normalised thrust with hover from MPC_THR_HOVER."""
 
     name = "px4"
-    GAIN_PARAMS = {"attitude_p_roll_pitch_1_s": ("MC_ROLL_P", "MC_PITCH_P"), "attitude_p_yaw_1_s": ("MC_YAW_P",)}
+    GAIN_PARAMS = {
+        "attitude_p_roll_pitch_1_s": ("MC_ROLL_P", "MC_PITCH_P"),
+        "attitude_p_yaw_1_s": ("MC_YAW_P",),
+    }
     offboard = (1, 6, 0)
     hold = (1, 4, 3)  # AUTO.LOITER
     pre_stream_s = 1.2
@@ -108,7 +120,9 @@ class PX4(Profile):
         if hb is None:
             return "?"
         main, sub = (hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF
-        return {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 6: "OFFBOARD", 7: "STABILIZED"}.get(main, {(4, 3): "AUTO.LOITER", (4, 6): "AUTO.LAND"}.get((main, sub), f"{main}.{sub}"))
+        return {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 6: "OFFBOARD", 7: "STABILIZED"}.get(
+            main, {(4, 3): "AUTO.LOITER", (4, 6): "AUTO.LAND"}.get((main, sub), f"{main}.{sub}")
+        )
 
 
 class ArduCopter(Profile):
@@ -116,20 +130,36 @@ class ArduCopter(Profile):
     is set, then normalised thrust with hover MOT_THST_HOVER; GUIDED needs a position."""
 
     name = "ardupilot"
-    GAIN_PARAMS = {"attitude_p_roll_pitch_1_s": ("ATC_ANG_RLL_P", "ATC_ANG_PIT_P"), "attitude_p_yaw_1_s": ("ATC_ANG_YAW_P",)}
+    GAIN_PARAMS = {
+        "attitude_p_roll_pitch_1_s": ("ATC_ANG_RLL_P", "ATC_ANG_PIT_P"),
+        "attitude_p_yaw_1_s": ("ATC_ANG_YAW_P",),
+    }
     position_timeout_s = 90.0  # the EKF needs an origin first (~40 s on a real SITL with simulated GPS)
     offboard = (1, 4, 0)
     hold = (1, 5, 0)  # LOITER
     pre_stream_s = 0.2
     ARMING_DELAY_S = 2.0
-    MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND", 16: "POSHOLD", 17: "BRAKE", 20: "GUIDED_NOGPS"}
+    MODES = {
+        0: "STABILIZE",
+        2: "ALT_HOLD",
+        3: "AUTO",
+        4: "GUIDED",
+        5: "LOITER",
+        6: "RTL",
+        9: "LAND",
+        16: "POSHOLD",
+        17: "BRAKE",
+        20: "GUIDED_NOGPS",
+    }
 
     def prepare(self, link, vehicle, set_params: bool, say) -> None:
         opts = int(link.param_get("GUID_OPTIONS"))
         if not opts & 8:
             if not set_params:
-                raise LinkError(f"ArduPilot GUID_OPTIONS = {opts}: bit 3 (8) is clear, so SET_ATTITUDE_TARGET thrust would be read as a climb rate; "
-                                f"set GUID_OPTIONS = {opts | 8} or rerun with --set-params")
+                raise LinkError(
+                    f"ArduPilot GUID_OPTIONS = {opts}: bit 3 (8) is clear, so SET_ATTITUDE_TARGET thrust would be read as a climb rate; "
+                    f"set GUID_OPTIONS = {opts | 8} or rerun with --set-params"
+                )
             new = int(link.param_set("GUID_OPTIONS", opts | 8))
             if not new & 8:
                 raise LinkError(f"ArduPilot refused GUID_OPTIONS = {opts | 8} (still {new})")
@@ -140,10 +170,14 @@ class ArduCopter(Profile):
         boost = int(self.read_optional(link, "ATC_ANGLE_BOOST", 1.0, say))
         if boost and set_params:
             boost = int(link.param_set("ATC_ANGLE_BOOST", 0))
-            say(f"ardupilot: set ATC_ANGLE_BOOST 1 -> {boost} (the regulator's thrust is already along the body axis)")
+            say(
+                f"ardupilot: set ATC_ANGLE_BOOST 1 -> {boost} (the regulator's thrust is already along the body axis)"
+            )
         self.angle_boost = bool(boost)
         if self.angle_boost:
-            say("ardupilot: ATC_ANGLE_BOOST = 1: ArduCopter divides the thrust by cos(tilt); fly multiplies it back out")
+            say(
+                "ardupilot: ATC_ANGLE_BOOST = 1: ArduCopter divides the thrust by cos(tilt); fly multiplies it back out"
+            )
 
     def mode_name(self, hb) -> str:
         return self.MODES.get(hb.custom_mode, str(hb.custom_mode)) if hb else "?"

@@ -36,17 +36,34 @@ DWELL = {
         "segment": {"type": "integer", "description": "0-based"},
         "phase": {"type": "string"},
         "t_mission_s": {"type": ["number", "null"]},
-        "t_in_segment_s": {"type": ["number", "null"], "description": "time since the segment's waypoint switch"},
-        "dwell_time_s": {"type": ["number", "null"], "description": "the check's exact dwell time (robust one when the disturbance model is on)"},
-        "dwell_remaining_s": {"type": ["number", "null"], "description": "countdown to the dwell time; <= 0: the error must now stay below eps_s"},
+        "t_in_segment_s": {
+            "type": ["number", "null"],
+            "description": "time since the segment's waypoint switch",
+        },
+        "dwell_time_s": {
+            "type": ["number", "null"],
+            "description": "the check's exact dwell time (robust one when the disturbance model is on)",
+        },
+        "dwell_remaining_s": {
+            "type": ["number", "null"],
+            "description": "countdown to the dwell time; <= 0: the error must now stay below eps_s",
+        },
         "permissible_error_m": {"type": ["number", "null"]},
         "error_norm_m": {"type": ["number", "null"]},
         "within": {"type": "boolean", "description": "error below eps_s"},
     },
 }
-CHECK_SEGMENT = {"title": "gcs_regulator.CheckSegment", "description": "One segment's row of check --json", "type": "object"}
-DERIVED = {"/mission/reference": schemas.FOXGLOVE_POSE_IN_FRAME, "/vehicle/trail": schemas.FOXGLOVE_POSES_IN_FRAME,
-           "/regulator/dwell": DWELL, "/check/segment": CHECK_SEGMENT}
+CHECK_SEGMENT = {
+    "title": "gcs_regulator.CheckSegment",
+    "description": "One segment's row of check --json",
+    "type": "object",
+}
+DERIVED = {
+    "/mission/reference": schemas.FOXGLOVE_POSE_IN_FRAME,
+    "/vehicle/trail": schemas.FOXGLOVE_POSES_IN_FRAME,
+    "/regulator/dwell": DWELL,
+    "/check/segment": CHECK_SEGMENT,
+}
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -59,7 +76,7 @@ def parse_address(text: str) -> tuple[str, int]:
         end = t.find("]")
         if end < 0:
             raise InputError(f"--live: bad address {text!r} (HOST:PORT, e.g. 127.0.0.1:8765)")
-        host, rest = t[1:end], t[end + 1:]
+        host, rest = t[1:end], t[end + 1 :]
         t = rest[1:] if rest.startswith(":") else rest
         if rest and not rest.startswith(":"):
             raise InputError(f"--live: bad address {text!r} (HOST:PORT, e.g. 127.0.0.1:8765)")
@@ -96,14 +113,28 @@ class LiveServer:
     thread (the writer's); the SDK's own threads serve the clients.
     """
 
-    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, name: str = "gcs_regulator",
-                 playback_time_range: tuple[int, int] | None = None, listener=None, capabilities=None) -> None:
+    def __init__(
+        self,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        name: str = "gcs_regulator",
+        playback_time_range: tuple[int, int] | None = None,
+        listener=None,
+        capabilities=None,
+    ) -> None:
         import foxglove
 
         self._fg = foxglove
         self.context = foxglove.Context()
-        self.server = foxglove.start_server(name=name, host=host, port=port, context=self.context,
-                                            capabilities=capabilities, server_listener=listener, playback_time_range=playback_time_range)
+        self.server = foxglove.start_server(
+            name=name,
+            host=host,
+            port=port,
+            context=self.context,
+            capabilities=capabilities,
+            server_listener=listener,
+            playback_time_range=playback_time_range,
+        )
         self.host = host
         self._channels: dict[str, object] = {}
         self._segments: list[dict] = []
@@ -115,7 +146,10 @@ class LiveServer:
         self._last_segment: int | None = None
         self._last_row_ns = 0
         self.published = 0
-        for topic, schema in DERIVED.items():  # advertised from the start: a client subscribes to them before the first tick
+        for (
+            topic,
+            schema,
+        ) in DERIVED.items():  # advertised from the start: a client subscribes to them before the first tick
             self.channel(topic, schema)
 
     @property
@@ -127,7 +161,13 @@ class LiveServer:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"ws://{host}:{self.port}"
 
-    def channel(self, topic: str, schema: dict | None, schema_name: str | None = None, schema_data: bytes | None = None):
+    def channel(
+        self,
+        topic: str,
+        schema: dict | None,
+        schema_name: str | None = None,
+        schema_data: bytes | None = None,
+    ):
         ch = self._channels.get(topic)
         if ch is None:
             if schema_data is None:
@@ -142,7 +182,11 @@ class LiveServer:
         """One record as the log wrote it (``data``: its JSON bytes), and what it implies.
 
         ``schema``: the JSON schema as a dict, or (name, its bytes) as a log stores it."""
-        ch = self.channel(topic, schema) if isinstance(schema, dict) else self.channel(topic, None, schema[0], schema[1])
+        ch = (
+            self.channel(topic, schema)
+            if isinstance(schema, dict)
+            else self.channel(topic, None, schema[0], schema[1])
+        )
         ch.log(data, log_time=t_ns)
         self.published += 1
         if record is None:
@@ -162,8 +206,12 @@ class LiveServer:
             return
         self._segments = list(check.get("segments", []))
         self._eps = float(check.get("permissible_error_m", float("nan")))
-        self._dwell_key = "dwell_time_robust_s" if check.get("disturbance_m_s2") and any(
-            s.get("dwell_time_robust_s") is not None for s in self._segments) else "dwell_time_exact_s"
+        self._dwell_key = (
+            "dwell_time_robust_s"
+            if check.get("disturbance_m_s2")
+            and any(s.get("dwell_time_robust_s") is not None for s in self._segments)
+            else "dwell_time_exact_s"
+        )
         self._last_segment = None
 
     def broadcast_time(self, t_ns: int) -> None:
@@ -184,9 +232,14 @@ class LiveServer:
     def _derive_tick(self, rec: dict, t_ns: int) -> None:
         x, err = rec.get("x"), rec.get("error")
         if x and err and len(x) >= 5 and len(err) >= 3:
-            ref = {"timestamp": schemas.stamp(t_ns), "frame_id": "nwu",
-                   "pose": {"position": {"x": x[0] - err[0], "y": x[2] - err[1], "z": x[4] - err[2]},
-                            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
+            ref = {
+                "timestamp": schemas.stamp(t_ns),
+                "frame_id": "nwu",
+                "pose": {
+                    "position": {"x": x[0] - err[0], "y": x[2] - err[1], "z": x[4] - err[2]},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                },
+            }
             self._log("/mission/reference", schemas.FOXGLOVE_POSE_IN_FRAME, ref, t_ns)
         j = int(rec.get("segment", 0))
         t_m = rec.get("t_mission_s")
@@ -201,11 +254,27 @@ class LiveServer:
             remaining = (float(dwell) - t_in) if dwell is not None else None
         e = rec.get("position_error_m")
         eps = self._eps if self._eps == self._eps else None
-        self._log("/regulator/dwell", DWELL, {"segment": j, "phase": rec.get("phase", ""), "t_mission_s": t_m, "t_in_segment_s": t_in,
-                                              "dwell_time_s": dwell, "dwell_remaining_s": remaining, "permissible_error_m": eps,
-                                              "error_norm_m": e, "within": bool(e is not None and eps is not None and e < eps)}, t_ns)
+        self._log(
+            "/regulator/dwell",
+            DWELL,
+            {
+                "segment": j,
+                "phase": rec.get("phase", ""),
+                "t_mission_s": t_m,
+                "t_in_segment_s": t_in,
+                "dwell_time_s": dwell,
+                "dwell_remaining_s": remaining,
+                "permissible_error_m": eps,
+                "error_norm_m": e,
+                "within": bool(e is not None and eps is not None and e < eps),
+            },
+            t_ns,
+        )
         if seg is not None and (j != self._last_segment or t_ns - self._last_row_ns > 500_000_000):
-            self._last_segment, self._last_row_ns = j, t_ns  # re-sent twice a second for a client that joins late
+            self._last_segment, self._last_row_ns = (
+                j,
+                t_ns,
+            )  # re-sent twice a second for a client that joins late
             row = {k: v for k, v in seg.items() if k not in ("control_points_m", "w0")}
             self._log("/check/segment", CHECK_SEGMENT, row, t_ns)
 
@@ -216,4 +285,9 @@ class LiveServer:
             del self._trail[:-TRAIL_MAX_POSES]
         if t_ns - self._last_trail_sent_ns >= TRAIL_PUBLISH_NS:
             self._last_trail_sent_ns = t_ns
-            self._log("/vehicle/trail", schemas.FOXGLOVE_POSES_IN_FRAME, {"timestamp": schemas.stamp(t_ns), "frame_id": "nwu", "poses": self._trail}, t_ns)
+            self._log(
+                "/vehicle/trail",
+                schemas.FOXGLOVE_POSES_IN_FRAME,
+                {"timestamp": schemas.stamp(t_ns), "frame_id": "nwu", "poses": self._trail},
+                t_ns,
+            )

@@ -24,7 +24,16 @@ from mcap.records import Attachment, Channel, Header, Metadata, Schema
 from ..errors import LogError
 
 #: what a cut or corrupt MCAP file raises while it is parsed (a bug raises something else)
-CORRUPT = (struct.error, zstandard.ZstdError, zlib.error, McapError, EOFError, ValueError, IndexError, KeyError)
+CORRUPT = (
+    struct.error,
+    zstandard.ZstdError,
+    zlib.error,
+    McapError,
+    EOFError,
+    ValueError,
+    IndexError,
+    KeyError,
+)
 
 MAGIC = b"\x89MCAP0\r\n"
 #: no chunk this project writes comes near this (4 MiB chunks); a larger claim is corruption
@@ -50,8 +59,10 @@ class ReadStatus:
         if self.complete:
             return None
         pct = 100.0 * self.bytes_recovered / max(self.size_bytes, 1)
-        return (f"{self.path}: the log is cut short ({self.error}); recovered {self.messages} messages "
-                f"from the first {self.bytes_recovered} of {self.size_bytes} bytes ({pct:.1f} %)")
+        return (
+            f"{self.path}: the log is cut short ({self.error}); recovered {self.messages} messages "
+            f"from the first {self.bytes_recovered} of {self.size_bytes} bytes ({pct:.1f} %)"
+        )
 
 
 def loads(data: bytes):
@@ -92,7 +103,9 @@ def _record(cls, body) -> object:
     return cls.read(ReadDataStream(io.BytesIO(bytes(body))))
 
 
-def read_messages(path: str, status: ReadStatus | None = None, decode: bool = True, topics: set | None = None) -> Iterator[tuple[str, int, object]]:
+def read_messages(
+    path: str, status: ReadStatus | None = None, decode: bool = True, topics: set | None = None
+) -> Iterator[tuple[str, int, object]]:
     """Yield ``(topic, log_time_ns, message)`` for every message, in file order.
 
     ``message`` is the decoded JSON object (``decode=True`` and a JSON channel) or the raw
@@ -146,7 +159,9 @@ def read_messages(path: str, status: ReadStatus | None = None, decode: bool = Tr
             op = head[0]
             (length,) = _LEN.unpack_from(head, 1)
             if pos + 9 + length > size:  # a cut file, or a corrupt length: never allocate it
-                raise EOFError(f"record {op:#04x} at byte {pos} claims {length} bytes beyond the end of the file")
+                raise EOFError(
+                    f"record {op:#04x} at byte {pos} claims {length} bytes beyond the end of the file"
+                )
             body = fh.read(length)
             if len(body) < length:
                 raise EOFError(f"record {op:#04x} at byte {pos} is cut short")
@@ -198,7 +213,11 @@ def read_messages(path: str, status: ReadStatus | None = None, decode: bool = Tr
                 st.messages += 1
                 if wanted.get(cid, topics is None):
                     payload = body[22:]
-                    yield topic_of.get(cid, "?"), log_time, (loads(payload) if decode and cid in json_ch else payload)
+                    yield (
+                        topic_of.get(cid, "?"),
+                        log_time,
+                        (loads(payload) if decode and cid in json_ch else payload),
+                    )
             elif op == Opcode.FOOTER:
                 st.complete = True
                 pos += 9 + length

@@ -51,9 +51,13 @@ def repair(src: str, dst: str) -> RepairResult:
                 if isinstance(rec, Schema):
                     schemas[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
                 elif isinstance(rec, Channel):
-                    channels[rec.id] = w.register_channel(rec.topic, rec.message_encoding, schemas.get(rec.schema_id, 0), dict(rec.metadata))
+                    channels[rec.id] = w.register_channel(
+                        rec.topic, rec.message_encoding, schemas.get(rec.schema_id, 0), dict(rec.metadata)
+                    )
                 elif isinstance(rec, Message) and rec.channel_id in channels:
-                    w.add_message(channels[rec.channel_id], rec.log_time, rec.data, rec.publish_time, rec.sequence)
+                    w.add_message(
+                        channels[rec.channel_id], rec.log_time, rec.data, rec.publish_time, rec.sequence
+                    )
                     n["messages"] += 1
                 elif isinstance(rec, Attachment):
                     w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)

@@ -55,7 +55,15 @@ class FlightLogWriter:
         self._q.put(("pose", x, t_ns or time.time_ns()))
 
     def event(self, kind: str, text: str, t_mission_s: float = float("nan"), t_ns: int | None = None) -> None:
-        self._q.put(("json", "/events", schemas.EVENT, {"kind": kind, "text": text, "t_mission_s": t_mission_s}, t_ns or time.time_ns()))
+        self._q.put(
+            (
+                "json",
+                "/events",
+                schemas.EVENT,
+                {"kind": kind, "text": text, "t_mission_s": t_mission_s},
+                t_ns or time.time_ns(),
+            )
+        )
 
     def json(self, topic: str, schema: dict, record: dict, t_ns: int | None = None) -> None:
         self._q.put(("json", topic, schema, record, t_ns or time.time_ns()))
@@ -69,8 +77,17 @@ class FlightLogWriter:
     def path_poses(self, points_nwu, t_ns: int | None = None) -> None:
         """The planned path as foxglove.PosesInFrame (frame ``nwu``)."""
         t = t_ns or time.time_ns()
-        rec = {"timestamp": schemas.stamp(t), "frame_id": "nwu",
-               "poses": [{"position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}} for p in points_nwu]}
+        rec = {
+            "timestamp": schemas.stamp(t),
+            "frame_id": "nwu",
+            "poses": [
+                {
+                    "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                }
+                for p in points_nwu
+            ],
+        }
         self._q.put(("json", "/mission/path", schemas.FOXGLOVE_POSES_IN_FRAME, rec, t))
 
     def close(self) -> None:
@@ -104,7 +121,11 @@ class FlightLogWriter:
     def _channel(self, topic: str, schema: dict, encoding: str = MessageEncoding.JSON) -> int:
         cid = self._channels.get(topic)
         if cid is None:
-            sid = self._w.register_schema(name=schema.get("title", topic), encoding=SchemaEncoding.JSONSchema, data=schemas.encode(schema))
+            sid = self._w.register_schema(
+                name=schema.get("title", topic),
+                encoding=SchemaEncoding.JSONSchema,
+                data=schemas.encode(schema),
+            )
             cid = self._w.register_channel(topic=topic, message_encoding=encoding, schema_id=sid)
             self._channels[topic] = cid
         return cid
@@ -116,7 +137,9 @@ class FlightLogWriter:
         self.counts[topic] = self.counts.get(topic, 0) + 1
         if self.live is not None:
             self._live(self.live.publish, topic, schema, data, t_ns, record)
-            time.sleep(0)  # hand the interpreter back: the control loop must not wait for the live view's work
+            time.sleep(
+                0
+            )  # hand the interpreter back: the control loop must not wait for the live view's work
 
     def _live(self, fn, *args) -> None:
         """A live-view failure ends the live view, never the log."""
@@ -157,8 +180,17 @@ class FlightLogWriter:
             self._write(f"/mavlink/{direction}/{mtype}", schemas.mavlink_schema(msg), d, t)
             buf = msg.get_msgbuf()
             if buf:
-                self._write(f"/mavlink/raw/{direction}", schemas.RAW, {"direction": direction, "msg_type": mtype, "src_system": msg.get_srcSystem(),
-                                                                    "data_b64": base64.b64encode(bytes(buf)).decode()}, t)
+                self._write(
+                    f"/mavlink/raw/{direction}",
+                    schemas.RAW,
+                    {
+                        "direction": direction,
+                        "msg_type": mtype,
+                        "src_system": msg.get_srcSystem(),
+                        "data_b64": base64.b64encode(bytes(buf)).decode(),
+                    },
+                    t,
+                )
         elif kind == "json":
             _, topic, schema, rec, t = item
             self._write(topic, schema, rec, t)
@@ -167,8 +199,14 @@ class FlightLogWriter:
             from ..frames import euler_to_quaternion
 
             q = euler_to_quaternion(float(x[6]), float(x[8]), float(x[10]))
-            rec = {"timestamp": schemas.stamp(t), "frame_id": "nwu",
-                   "pose": {"position": {"x": float(x[0]), "y": float(x[2]), "z": float(x[4])}, "orientation": {"w": q[0], "x": q[1], "y": q[2], "z": q[3]}}}
+            rec = {
+                "timestamp": schemas.stamp(t),
+                "frame_id": "nwu",
+                "pose": {
+                    "position": {"x": float(x[0]), "y": float(x[2]), "z": float(x[4])},
+                    "orientation": {"w": q[0], "x": q[1], "y": q[2], "z": q[3]},
+                },
+            }
             self._write("/vehicle/pose", schemas.FOXGLOVE_POSE_IN_FRAME, rec, t)
         elif kind == "meta":
             self._w.add_metadata(item[1], {k: str(v) for k, v in item[2].items()})
@@ -177,4 +215,3 @@ class FlightLogWriter:
             self._w.add_attachment(create_time=t, log_time=t, name=name, media_type=media, data=data)
             if self.live is not None:
                 self._live(self.live.attachment, name, data)
-

@@ -4,4 +4,13 @@ from .analyse import FlightLog, analyse, load, reanalyse
 from .export import export_csv, export_tlog, raw_vehicle_packets
 from .stream import stream
 
-__all__ = ["FlightLog", "analyse", "load", "reanalyse", "export_csv", "export_tlog", "raw_vehicle_packets", "stream"]
+__all__ = [
+    "FlightLog",
+    "analyse",
+    "load",
+    "reanalyse",
+    "export_csv",
+    "export_tlog",
+    "raw_vehicle_packets",
+    "stream",
+]

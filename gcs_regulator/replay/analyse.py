@@ -115,10 +115,22 @@ def _iter(path, st, decode_topics):
 # ---------------------------------------------------------------------------- summary
 def analyse(log: FlightLog) -> dict:
     """The replay summary as a dict (rendered by :func:`gcs_regulator.report.format_replay`)."""
-    out: dict = {"log": log.status.path, "complete": log.status.complete, "duration_s": log.duration_s,
-                 "channels": {t: {"messages": n, "rate_hz": (n - 1) / ((log.last_ns[t] - log.first_ns[t]) / 1e9) if n > 1 and log.last_ns[t] > log.first_ns[t] else 0.0}
-                              for t, n in sorted(log.counts.items())},
-                 "metadata": log.status.metadata, "ours": log.ours}
+    out: dict = {
+        "log": log.status.path,
+        "complete": log.status.complete,
+        "duration_s": log.duration_s,
+        "channels": {
+            t: {
+                "messages": n,
+                "rate_hz": (n - 1) / ((log.last_ns[t] - log.first_ns[t]) / 1e9)
+                if n > 1 and log.last_ns[t] > log.first_ns[t]
+                else 0.0,
+            }
+            for t, n in sorted(log.counts.items())
+        },
+        "metadata": log.status.metadata,
+        "ours": log.ours,
+    }
     if not log.ours or not log.has_ticks:
         return out
     mission = log.mission()
@@ -127,8 +139,16 @@ def analyse(log: FlightLog) -> dict:
     bound = [s["dwell_time_bound_s"] for s in check["segments"]] if check else [math.nan] * mission.n_segments
     # a check with a disturbance box predicts for every constant disturbance in it: the flight
     # is compared with those (robust) times; a null robust time (never settles) is infinite
-    robust = [_or_inf(s.get("dwell_time_robust_s", s["dwell_time_exact_s"])) for s in check["segments"]] if check else dwell
-    robust_bound = [_or_inf(s.get("dwell_time_robust_bound_s", s["dwell_time_bound_s"])) for s in check["segments"]] if check else bound
+    robust = (
+        [_or_inf(s.get("dwell_time_robust_s", s["dwell_time_exact_s"])) for s in check["segments"]]
+        if check
+        else dwell
+    )
+    robust_bound = (
+        [_or_inf(s.get("dwell_time_robust_bound_s", s["dwell_time_bound_s"])) for s in check["segments"]]
+        if check
+        else bound
+    )
     design = log.status.metadata.get("design", {})
     a = log.tick_arrays()
     rate = float(log.summary.get("loop_rate_hz") or 50.0) if log.summary else 50.0
@@ -146,25 +166,50 @@ def analyse(log: FlightLog) -> dict:
         ee = pe[sel]
         last = last_above(t, pe, eps, tj[j], tj[j + 1])
         arrival = 0.0 if last is None else last - tj[j]
-        seg = {"index": j + 1, "arrival_s": arrival, "predicted_exact_s": dwell[j], "predicted_bound_s": bound[j],
-               "predicted_robust_s": finite_or_none(robust[j]), "predicted_robust_bound_s": finite_or_none(robust_bound[j]),
-               "max_error_m": float(np.max(ee)), "rms_error_m": float(np.sqrt(np.mean(ee**2))),
-               "waypoint_error_m": m.waypoint_errors_m[j] if j < len(m.waypoint_errors_m) else None}
+        seg = {
+            "index": j + 1,
+            "arrival_s": arrival,
+            "predicted_exact_s": dwell[j],
+            "predicted_bound_s": bound[j],
+            "predicted_robust_s": finite_or_none(robust[j]),
+            "predicted_robust_bound_s": finite_or_none(robust_bound[j]),
+            "max_error_m": float(np.max(ee)),
+            "rms_error_m": float(np.sqrt(np.mean(ee**2))),
+            "waypoint_error_m": m.waypoint_errors_m[j] if j < len(m.waypoint_errors_m) else None,
+        }
         segs.append(seg)
         limit = max(bound[j], robust_bound[j]) if math.isfinite(bound[j]) else robust_bound[j]
         if math.isfinite(limit) and arrival > limit + 0.1:
-            flags.append(f"segment {j + 1}: arrival at eps_s after {arrival:.2f} s, later than the rigorous bound {limit:.2f} s the check predicted"
-                         f"{' for its disturbance box' if limit > bound[j] else ''}")
+            flags.append(
+                f"segment {j + 1}: arrival at eps_s after {arrival:.2f} s, later than the rigorous bound {limit:.2f} s the check predicted"
+                f"{' for its disturbance box' if limit > bound[j] else ''}"
+            )
         if arrival > tj[j + 1] - tj[j]:
-            flags.append(f"segment {j + 1}: never settled within eps_s = {eps:g} m in its {tj[j + 1] - tj[j]:g} s")
+            flags.append(
+                f"segment {j + 1}: never settled within eps_s = {eps:g} m in its {tj[j + 1] - tj[j]:g} s"
+            )
         if seg["waypoint_error_m"] is not None and seg["waypoint_error_m"] > eps:
-            flags.append(f"waypoint {j + 2}: position error {seg['waypoint_error_m']:.4f} m exceeds eps_s = {eps:g} m")
+            flags.append(
+                f"waypoint {j + 2}: position error {seg['waypoint_error_m']:.4f} m exceeds eps_s = {eps:g} m"
+            )
     out["velocity_bias"] = _velocity_bias(log.velocity_bias, design.get("velocity_bias_bandwidth_rad_s"))
     age = np.asarray(log.attitude_age, float)
-    out["attitude_age_ms"] = {"median": float(np.median(age)), "max": float(np.max(np.abs(age)))} if age.size else None
-    out.update(mission=mission.name, design={k: design.get(k) for k in ("plant", "gain", "alpha")}, segments=segs, flags=flags,
-               events=[e for e in log.events], fly_summary=log.summary,
-               vehicle={k: v for k, v in log.status.metadata.get("vehicle", {}).items() if k in ("mass_kg", "tilt_limit_rad", "rotor_limit_rad_s")})
+    out["attitude_age_ms"] = (
+        {"median": float(np.median(age)), "max": float(np.max(np.abs(age)))} if age.size else None
+    )
+    out.update(
+        mission=mission.name,
+        design={k: design.get(k) for k in ("plant", "gain", "alpha")},
+        segments=segs,
+        flags=flags,
+        events=[e for e in log.events],
+        fly_summary=log.summary,
+        vehicle={
+            k: v
+            for k, v in log.status.metadata.get("vehicle", {}).items()
+            if k in ("mass_kg", "tilt_limit_rad", "rotor_limit_rad_s")
+        },
+    )
     return out
 
 
@@ -175,8 +220,11 @@ def _velocity_bias(samples: list, bandwidth) -> dict | None:
     b = np.asarray(samples, float)
     if b.ndim != 2 or b.shape[0] < 2 or not np.any(b):
         return None
-    return {"mean_m_s": b.mean(axis=0).tolist(), "std_m_s": b.std(axis=0).tolist(),
-            "bandwidth_rad_s": float(bandwidth) if bandwidth is not None else None}
+    return {
+        "mean_m_s": b.mean(axis=0).tolist(),
+        "std_m_s": b.std(axis=0).tolist(),
+        "bandwidth_rad_s": float(bandwidth) if bandwidth is not None else None,
+    }
 
 
 def _or_inf(v) -> float:
@@ -209,7 +257,22 @@ def reanalyse(log: FlightLog, plant: str | None, gain: str | None, poles) -> dic
     rows = []
     for j in range(mission.n_segments):
         last = last_above(t, flown, eps, tj[j], tj[j + 1])
-        rows.append({"index": j + 1, "sim_arrival_s": sim.arrival_time(eps, j), "flown_arrival_s": 0.0 if last is None else last - tj[j],
-                     "sim_waypoint_error_m": float(wps[j])})
-    return {"design": {"plant": d.plant.name, "gain": d.gain, "alpha": d.alpha}, "check": chk, "sim": sim, "t": t, "flown": flown,
-            "simulated": simulated, "mission": mission, "segments": rows, "rms_difference_m": float(np.sqrt(np.mean((flown - simulated) ** 2)))}
+        rows.append(
+            {
+                "index": j + 1,
+                "sim_arrival_s": sim.arrival_time(eps, j),
+                "flown_arrival_s": 0.0 if last is None else last - tj[j],
+                "sim_waypoint_error_m": float(wps[j]),
+            }
+        )
+    return {
+        "design": {"plant": d.plant.name, "gain": d.gain, "alpha": d.alpha},
+        "check": chk,
+        "sim": sim,
+        "t": t,
+        "flown": flown,
+        "simulated": simulated,
+        "mission": mission,
+        "segments": rows,
+        "rms_difference_m": float(np.sqrt(np.mean((flown - simulated) ** 2))),
+    }

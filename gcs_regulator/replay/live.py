@@ -36,9 +36,13 @@ class Player(ServerListener):
             self.reader = make_reader(self._fh)
             summary = self.reader.get_summary()
         except Exception as exc:  # noqa: BLE001 - mcap raises its own and struct errors for a cut file
-            raise LogError(f"{path}: not a complete MCAP log ({type(exc).__name__}: {exc}); `replay --repair OUT` first") from None
+            raise LogError(
+                f"{path}: not a complete MCAP log ({type(exc).__name__}: {exc}); `replay --repair OUT` first"
+            ) from None
         if summary is None or summary.statistics is None or not summary.statistics.message_count:
-            raise LogError(f"{path}: no indexed messages to serve; `replay --repair OUT` first if the flight was cut short")
+            raise LogError(
+                f"{path}: no indexed messages to serve; `replay --repair OUT` first if the flight was cut short"
+            )
         self.start_ns = summary.statistics.message_start_time
         self.end_ns = summary.statistics.message_end_time
         self.total = summary.statistics.message_count
@@ -48,8 +52,13 @@ class Player(ServerListener):
         self._position_ns = self.start_ns
         self._request_id: str | None = None
         self.subscribed = threading.Event()
-        self.live = start_live(host, port, playback_time_range=(self.start_ns, self.end_ns), listener=self,
-                               capabilities=[Capability.PlaybackControl, Capability.Time])
+        self.live = start_live(
+            host,
+            port,
+            playback_time_range=(self.start_ns, self.end_ns),
+            listener=self,
+            capabilities=[Capability.PlaybackControl, Capability.Time],
+        )
         for att in self.reader.iter_attachments():
             self.live.attachment(att.name, att.data)  # the check's numbers for the dwell countdown
         for ch in summary.channels.values():  # every channel advertised before the first message
@@ -78,15 +87,27 @@ class Player(ServerListener):
     def _state(self, did_seek: bool = False, ended: bool = False):
         from foxglove.websocket import PlaybackState, PlaybackStatus
 
-        status = PlaybackStatus.Ended if ended else (PlaybackStatus.Playing if self._playing else PlaybackStatus.Paused)
-        return PlaybackState(status=status, current_time=int(self._position_ns), playback_speed=self.speed, did_seek=did_seek, request_id=self._request_id)
+        status = (
+            PlaybackStatus.Ended
+            if ended
+            else (PlaybackStatus.Playing if self._playing else PlaybackStatus.Paused)
+        )
+        return PlaybackState(
+            status=status,
+            current_time=int(self._position_ns),
+            playback_speed=self.speed,
+            did_seek=did_seek,
+            request_id=self._request_id,
+        )
 
     # -- playing ---------------------------------------------------------------------------
     def run(self, wait_s: float | None = None, settle_s: float = 0.5, stay: bool = False) -> int:
         """Wait for a subscriber (``wait_s`` None: as long as it takes), then play to the end;
         ``stay``: then keep serving, a seek from the client plays again (until Ctrl-C).
         Returns the number of messages published."""
-        self.say(f"replay: serving {self.path} on {self.live.url} ({self.total} messages); waiting for a Foxglove client")
+        self.say(
+            f"replay: serving {self.path} on {self.live.url} ({self.total} messages); waiting for a Foxglove client"
+        )
         if not self.subscribed.wait(wait_s):
             raise LogError(f"replay --live: no client subscribed within {wait_s:g} s on {self.live.url}")
         time.sleep(settle_s)  # the client's other subscriptions arrive together with the first
@@ -97,8 +118,10 @@ class Player(ServerListener):
             with self._cond:
                 self._position_ns = self.end_ns
                 self.live.server.broadcast_playback_state(self._state(ended=True))
-            self.say(f"replay: published {self.sent} messages at {self.speed:g}x"
-                     + ("; seek in Foxglove to play again, Ctrl-C to stop" if stay else ""))
+            self.say(
+                f"replay: published {self.sent} messages at {self.speed:g}x"
+                + ("; seek in Foxglove to play again, Ctrl-C to stop" if stay else "")
+            )
             while stay and start is None:
                 with self._cond:
                     self._cond.wait(0.5)
@@ -123,7 +146,13 @@ class Player(ServerListener):
             if delay > 0:
                 time.sleep(delay)
             record = loads(message.data) if channel.topic in DERIVED_FROM else None
-            self.live.publish(channel.topic, (schema.name if schema else channel.topic, schema.data if schema else b"{}"), message.data, t, record)
+            self.live.publish(
+                channel.topic,
+                (schema.name if schema else channel.topic, schema.data if schema else b"{}"),
+                message.data,
+                t,
+                record,
+            )
             self.sent += 1
             self._position_ns = t
             if t - last_time_ns >= TIME_PERIOD_NS:
@@ -136,7 +165,15 @@ class Player(ServerListener):
         self._fh.close()
 
 
-def serve(path: str, host: str, port: int, speed: float = 1.0, say=print, wait_s: float | None = None, stay: bool = True) -> int:
+def serve(
+    path: str,
+    host: str,
+    port: int,
+    speed: float = 1.0,
+    say=print,
+    wait_s: float | None = None,
+    stay: bool = True,
+) -> int:
     """``replay --live``: serve ``path``; played once to the end, then (``stay``) on a seek again until Ctrl-C."""
     p = Player(path, host, port, speed, say)
     try:

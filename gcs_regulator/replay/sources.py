@@ -70,8 +70,11 @@ def _airborne(z: np.ndarray) -> np.ndarray:
 
 def from_mcap(path: str) -> FlightData:
     """This project's ticks: the state the loop measured, the setpoint it sent, the thrust."""
-    rows = [m for _, _, m in read_messages(path, topics={"/regulator/tick"})
-            if m.get("phase") in ("takeoff", "mission", "hover") and m.get("setpoints", "attitude") == "attitude"]
+    rows = [
+        m
+        for _, _, m in read_messages(path, topics={"/regulator/tick"})
+        if m.get("phase") in ("takeoff", "mission", "hover") and m.get("setpoints", "attitude") == "attitude"
+    ]
     if not rows:
         raise InputError(f"{path}: no attitude-setpoint ticks (/regulator/tick) to identify from")
     x = np.array([r["x"] for r in rows])
@@ -83,8 +86,15 @@ def from_mcap(path: str) -> FlightData:
     # position's time, not the rates): one instant's attitude, its stream's phase in the delay
     age = np.array([r.get("attitude_age_ms", 0.0) for r in rows]) / 1000.0
     angles = x[:, [6, 8, 10]] - age[:, None] * x[:, [7, 9, 11]]
-    return FlightData(np.array([r["time_boot_ms"] for r in rows])[sel] / 1000.0, angles[sel], x[sel][:, [7, 9, 11]],
-                      u[sel][:, 1:4], np.array([r["thrust"] for r in rows])[sel], x[sel][:, [1, 3, 5]], "mcap")
+    return FlightData(
+        np.array([r["time_boot_ms"] for r in rows])[sel] / 1000.0,
+        angles[sel],
+        x[sel][:, [7, 9, 11]],
+        u[sel][:, 1:4],
+        np.array([r["thrust"] for r in rows])[sel],
+        x[sel][:, [1, 3, 5]],
+        "mcap",
+    )
 
 
 def open_dataflash(path: str):
@@ -99,7 +109,9 @@ def open_dataflash(path: str):
         raise InputError(f"{path}: not a readable dataflash log ({exc})") from None
 
 
-def dataflash_series(log, kind: str, fields: tuple[str, ...], instance: tuple[str, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def dataflash_series(
+    log, kind: str, fields: tuple[str, ...], instance: tuple[str, int] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Every ``kind`` message's ``fields`` and times (s); ``instance`` = (field, value) keeps one
     of the interleaved instances (XKF1's EKF core ``C``, IMU's ``I``)."""
     t, vals = [], []
@@ -130,9 +142,16 @@ def from_dataflash(path: str) -> FlightData:
         t_att, att = dataflash_series(log, "ATT", ("Roll", "Pitch", "Yaw"))
     t_rate, gyr = dataflash_series(log, "RATE", ("R", "P", "Y"))
     t_kf, vel = dataflash_series(log, "XKF1", ("VN", "VE", "VD", "PN", "PE", "PD"), instance=("C", 0))
-    for name, tt in (("GUIA (GUIDED attitude targets)", t_sp), ("ATT / ANG", t_att), ("RATE", t_rate), ("XKF1", t_kf)):
+    for name, tt in (
+        ("GUIA (GUIDED attitude targets)", t_sp),
+        ("ATT / ANG", t_att),
+        ("RATE", t_rate),
+        ("XKF1", t_kf),
+    ):
         if tt.size < 50:
-            raise InputError(f"{path}: {tt.size} {name} messages: a log of a GUIDED flight with attitude targets is needed")
+            raise InputError(
+                f"{path}: {tt.size} {name} messages: a log of a GUIDED flight with attitude targets is needed"
+            )
     t = t_sp
 
     def at(ts, v):
@@ -161,8 +180,16 @@ def from_ulog(path: str) -> FlightData:
         from pyulog import ULog
     except ImportError:  # pragma: no cover - pyulog is a dependency
         raise InputError("identify: reading a PX4 ULog needs pyulog (pip install pyulog)") from None
-    need = ("vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_angular_velocity", "vehicle_thrust_setpoint", "vehicle_local_position")
-    said = io.StringIO()  # pyulog prints what it finds wrong on stdout: kept off ours (--json), and told in the error
+    need = (
+        "vehicle_attitude",
+        "vehicle_attitude_setpoint",
+        "vehicle_angular_velocity",
+        "vehicle_thrust_setpoint",
+        "vehicle_local_position",
+    )
+    said = (
+        io.StringIO()
+    )  # pyulog prints what it finds wrong on stdout: kept off ours (--json), and told in the error
     try:
         with contextlib.redirect_stdout(said):
             ulog = ULog(path, list(need))
@@ -172,7 +199,10 @@ def from_ulog(path: str) -> FlightData:
     missing = [n for n in need if n not in topics]
     if missing:
         why = " ".join(said.getvalue().split())
-        raise InputError(f"{path}: the ULog lacks {', '.join(missing)}" + (f" (pyulog: {why} — a log cut short?)" if why else ""))
+        raise InputError(
+            f"{path}: the ULog lacks {', '.join(missing)}"
+            + (f" (pyulog: {why} — a log cut short?)" if why else "")
+        )
     att, sp, av, th, lp = (topics[n] for n in need)
     t = att["timestamp"] / 1e6
 
@@ -187,10 +217,12 @@ def from_ulog(path: str) -> FlightData:
     eul_sp = euler(*(at(sp, f"q_d[{k}]") for k in range(4)))
     rates = np.column_stack(frames.frd_euler_to_flu(at(av, "xyz[0]"), at(av, "xyz[1]"), at(av, "xyz[2]")))
     thrust = -at(th, "xyz[2]")  # body z up: the collective thrust, normalised
-    vel = _slow_bias_removed(t, frames.ned_to_nwu(np.column_stack([at(lp, "x"), at(lp, "y"), at(lp, "z")])),
-                                    frames.ned_to_nwu(np.column_stack([at(lp, "vx"), at(lp, "vy"), at(lp, "vz")])))
+    vel = _slow_bias_removed(
+        t,
+        frames.ned_to_nwu(np.column_stack([at(lp, "x"), at(lp, "y"), at(lp, "z")])),
+        frames.ned_to_nwu(np.column_stack([at(lp, "vx"), at(lp, "vy"), at(lp, "vz")])),
+    )
     sel = _airborne(-at(lp, "z"))
     if sel.sum() < 100:
         raise InputError(f"{path}: only {int(sel.sum())} airborne samples in the ULog")
     return FlightData(t[sel], eul[sel], rates[sel], eul_sp[sel], thrust[sel], vel[sel], "ulog")
-

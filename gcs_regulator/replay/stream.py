@@ -12,7 +12,9 @@ from ..link.mavlink import connect
 from .export import raw_vehicle_packets
 
 
-def stream(path: str, url: str, speed: float = 1.0, say=print, clock=time.monotonic, sleep=time.sleep, on_send=None) -> int:
+def stream(
+    path: str, url: str, speed: float = 1.0, say=print, clock=time.monotonic, sleep=time.sleep, on_send=None
+) -> int:
     """Re-send the vehicle's recorded packets to ``url`` at the recorded timing / ``speed``.
 
     A reader thread decodes the log ahead into a bounded queue (decompressing a chunk takes

@@ -49,15 +49,39 @@ def generate(path: str, n_ticks: int) -> int:
             w = exo(np.array([t_m]))[0]
             x = d.Pi @ w
             tn = t0 + ms * 1_000_000
-            for m in (mav.local_position_ned_encode(ms, x[0], -x[2], -x[4], x[1], -x[3], -x[5]), mav.attitude_encode(ms, x[6], -x[8], -x[10], 0, 0, 0)):
+            for m in (
+                mav.local_position_ned_encode(ms, x[0], -x[2], -x[4], x[1], -x[3], -x[5]),
+                mav.attitude_encode(ms, x[6], -x[8], -x[10], 0, 0, 0),
+            ):
                 m.pack(mav)
                 log.mavlink("in", m, tn)
             m = mav.set_attitude_target_encode(ms, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.04)
             m.pack(mav)
             log.mavlink("out", m, tn)
-            log.tick({"tick": k, "time_boot_ms": ms, "t_mission_s": t_m, "segment": 0, "tau": 0.0, "x": x, "w": w, "error": [0.0] * 4,
-                      "error_norm_m": 0.001, "position_error_m": 0.001, "u": [9.81, 0, 0, 0], "q_wxyz_ned_frd": [1, 0, 0, 0], "thrust": 0.04,
-                      "latency_ms": 0.4, "period_ms": 5.0, "deadline_miss": False, "telemetry_gap": False, "telemetry_age_ms": 1.0, "phase": "mission"}, tn)
+            log.tick(
+                {
+                    "tick": k,
+                    "time_boot_ms": ms,
+                    "t_mission_s": t_m,
+                    "segment": 0,
+                    "tau": 0.0,
+                    "x": x,
+                    "w": w,
+                    "error": [0.0] * 4,
+                    "error_norm_m": 0.001,
+                    "position_error_m": 0.001,
+                    "u": [9.81, 0, 0, 0],
+                    "q_wxyz_ned_frd": [1, 0, 0, 0],
+                    "thrust": 0.04,
+                    "latency_ms": 0.4,
+                    "period_ms": 5.0,
+                    "deadline_miss": False,
+                    "telemetry_gap": False,
+                    "telemetry_age_ms": 1.0,
+                    "phase": "mission",
+                },
+                tn,
+            )
             log.pose(x, tn)
             if k % 20000 == 0:
                 print(f"generated {k}/{n_ticks} ticks", file=sys.stderr)
@@ -72,8 +96,14 @@ def measure(path: str) -> dict:
     report = replay.analyse(log)
     el = time.perf_counter() - t
     n = log.status.messages
-    return {"messages": n, "seconds": el, "messages_per_s": n / el, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "file_mb": os.path.getsize(path) / 2**20, "ticks": report["metrics"]["ticks"]}
+    return {
+        "messages": n,
+        "seconds": el,
+        "messages_per_s": n / el,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "file_mb": os.path.getsize(path) / 2**20,
+        "ticks": report["metrics"]["ticks"],
+    }
 
 
 def main() -> int:
@@ -90,7 +120,12 @@ def main() -> int:
         t = time.perf_counter()
         n = generate(path, a.ticks)
         print(f"generated {n} messages in {time.perf_counter() - t:.1f} s: {path}", file=sys.stderr)
-    out = subprocess.run([sys.executable, __file__, "--measure-only", "--log", path], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, __file__, "--measure-only", "--log", path],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     print(out.stdout.strip())
     return 0
 

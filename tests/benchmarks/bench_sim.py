@@ -39,7 +39,10 @@ def speed_no_client(wall_s: float = 5.0) -> float:
 def cpu_real_time(seconds: float = 20.0) -> dict:
     link = GroundLink("udpin:127.0.0.1:0")
     port = local_port(link.conn)
-    proc = subprocess.Popen([sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet"], stdin=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet"],
+        stdin=subprocess.DEVNULL,
+    )
     try:
         link.wait_heartbeat(15)
         for mid in (mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
@@ -54,7 +57,10 @@ def cpu_real_time(seconds: float = 20.0) -> dict:
         while time.monotonic() - t0 < seconds:
             link.poll(0.05)
         c1, t1 = cpu(), time.monotonic()
-        return {"cpu_percent_of_one_core": 100.0 * (c1 - c0) / (t1 - t0), "attitude_rate_hz": (link.counts["ATTITUDE"] - n0) / (t1 - t0)}
+        return {
+            "cpu_percent_of_one_core": 100.0 * (c1 - c0) / (t1 - t0),
+            "attitude_rate_hz": (link.counts["ATTITUDE"] - n0) / (t1 - t0),
+        }
     finally:
         proc.terminate()
         proc.wait(5)

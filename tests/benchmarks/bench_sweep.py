@@ -35,13 +35,19 @@ def main() -> None:
         res = run_sweep(job, n, **kw)
         dt = time.perf_counter() - t0
         rates[name] = n / dt
-        print(f"{name:34s} {n} samples in {dt:6.2f} s: {n / dt:7.1f} samples/s = {60 * n / dt:7.0f} paper missions/min "
-              f"(P(success) {res.successes / n:.3f})")
+        print(
+            f"{name:34s} {n} samples in {dt:6.2f} s: {n / dt:7.1f} samples/s = {60 * n / dt:7.0f} paper missions/min "
+            f"(P(success) {res.successes / n:.3f})"
+        )
 
     timed("local (threads, all cores)")
     for k in (1, 2):
-        with LocalCluster(n_workers=k, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
-            run_sweep(job, 2 * k, scheduler=cluster.scheduler_address)  # the workers compile (or load the cache)
+        with LocalCluster(
+            n_workers=k, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster:
+            run_sweep(
+                job, 2 * k, scheduler=cluster.scheduler_address
+            )  # the workers compile (or load the cache)
             timed(f"dask LocalCluster {k} worker(s), warm", scheduler=cluster.scheduler_address)
     r1, r2 = rates["dask LocalCluster 1 worker(s), warm"], rates["dask LocalCluster 2 worker(s), warm"]
     print(f"scaling efficiency 1 -> 2 workers: {r2 / (2 * r1):.0%}")

@@ -33,7 +33,9 @@ async def run(url: str, everything: bool) -> dict:
     subscribed: set = set()
     while True:
         try:
-            await c.pump(lambda c: {t for t in set(c.channels) - subscribed if wanted is None or t in wanted}, 1.0)
+            await c.pump(
+                lambda c: {t for t in set(c.channels) - subscribed if wanted is None or t in wanted}, 1.0
+            )
         except asyncio.TimeoutError:
             pass
         except Exception:  # the server stopped: the flight is over

@@ -55,7 +55,10 @@ def test_bench_check_paper_robust(benchmark):
     m = load_mission(PAPER_MISSION)
     d = design(make_plant("attitude"))
     r = benchmark(lambda: run_check(m, d, X01))  # the mission's default box, 8 vertices per segment
-    assert all(s.timing_ok for s in r.segments) and r.segments[0].dwell_time_robust_s > r.segments[0].dwell_time_exact_s
+    assert (
+        all(s.timing_ok for s in r.segments)
+        and r.segments[0].dwell_time_robust_s > r.segments[0].dwell_time_exact_s
+    )
 
 
 def test_bench_dwell_10000(benchmark):
@@ -73,7 +76,9 @@ def test_bench_nonlinear_120s(benchmark):
     d = design(make_plant("attitude"))
     simulate(m, d, X01, n_segments=1, dt=0.01)  # compile
     r = benchmark.pedantic(lambda: simulate(m, d, X01, dt=1e-3), rounds=5, iterations=1)
-    benchmark.extra_info["sim_seconds_per_wall_second"] = 120.0 / benchmark.stats.stats.mean if benchmark.stats else None
+    benchmark.extra_info["sim_seconds_per_wall_second"] = (
+        120.0 / benchmark.stats.stats.mean if benchmark.stats else None
+    )
     assert not r.diverged
 
 

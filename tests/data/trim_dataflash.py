@@ -24,7 +24,7 @@ def trim(data: bytes, t0_s: float, t1_s: float) -> bytes:
             i += 1
             continue
         length, name, fmt = formats[data[i + 2]]
-        msg = data[i:i + length]
+        msg = data[i : i + length]
         if len(msg) < length:
             break
         i += length
