@@ -30,6 +30,7 @@ class ArduCopter(Personality):
         "ALT_HOLD": (2, "hold"),
         "GUIDED": (4, "offboard"),
         "LOITER": (5, "hold"),
+        "RTL": (6, "rtl"),
         "LAND": (9, "land"),
         "POSHOLD": (16, "hold"),
         "BRAKE": (17, "hold"),
@@ -38,7 +39,14 @@ class ArduCopter(Personality):
     boot_mode = "STABILIZE"
     failsafe_mode = "GUIDED"  # GUID_TIMEOUT levels and holds without leaving GUIDED
     land_mode = "LAND"
+    rtl_mode = "RTL"
     offboard_mode = "GUIDED"
+    health_message = "EKF_STATUS_REPORT"
+    estimator_failsafe_s = 1.0  # ekf_check: 10 iterations at 10 Hz over FS_EKF_THRESH, then FS_EKF_ACTION
+    #: FS_GCS_ENABLE → mode (Copter::failsafe_gcs_on_event): 1 RTL, 3/6 (Smart)RTL, 4/5 Land, 7 Brake
+    FS_GCS_MODES = {1: "RTL", 2: "RTL", 3: "RTL", 4: "LAND", 5: "LAND", 6: "RTL", 7: "BRAKE"}
+    #: the modes whose is_autopilot() is false (FS_OPTIONS bit 4 continues in them on a GCS loss)
+    PILOT_MODES = {"STABILIZE", "ALT_HOLD", "LOITER", "POSHOLD", "BRAKE"}
     takeoff_mode = "GUIDED"  # GUIDED's take-off: a position target straight above
     keeps_mode_when_disarmed = True  # after LAND it stays in LAND, disarmed
     streams_share_phase = True  # GCS_MAVLINK::set_ap_message_interval: a bucket per interval
@@ -68,6 +76,12 @@ class ArduCopter(Personality):
                 0.0, type=mavlink.MAV_PARAM_TYPE_INT8
             ),  # 0 off; 5: LAND (the one action the face has)
             "FS_GCS_TIMEOUT": time_param(5.0),
+            "FS_OPTIONS": Param(16.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=1023),
+            "FENCE_ENABLE": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT8, lo=0, hi=1),
+            "FENCE_TYPE": Param(7.0, type=mavlink.MAV_PARAM_TYPE_INT8, lo=0, hi=15),
+            "FENCE_RADIUS": Param(300.0, lo=30.0, hi=10000.0),
+            "FENCE_ALT_MAX": Param(100.0, lo=10.0, hi=1000.0),
+            "FENCE_ACTION": Param(1.0, type=mavlink.MAV_PARAM_TYPE_INT8, lo=0, hi=7),
         }
 
     physics_params = physics_param_table(
@@ -78,9 +92,30 @@ class ArduCopter(Personality):
         return self.params["GUID_TIMEOUT"].value
 
     def gcs_loss(self):
-        return (
-            (self.params["FS_GCS_TIMEOUT"].value, "LAND") if int(self.params["FS_GCS_ENABLE"].value) else None
+        fs = int(self.params["FS_GCS_ENABLE"].value)
+        return (self.params["FS_GCS_TIMEOUT"].value, self.FS_GCS_MODES.get(fs, "RTL")) if fs else None
+
+    def gcs_loss_mode(self, mode: str, core) -> str | None:
+        """As Copter::failsafe_gcs_on_event: landing continues, pilot modes continue with
+        FS_OPTIONS bit 4; BRAKE/RTL without a position → LAND."""
+        if self.behaviour(core.mode) == "land" or core.mode == mode:
+            return None
+        if int(self.params["FS_OPTIONS"].value) & 16 and core.mode in self.PILOT_MODES:
+            core.statustext("GCS Failsafe: Continuing Pilot Control")
+            return None
+        return mode
+
+    def fence(self) -> tuple[float, float, str] | None:
+        """(radius m, ceiling m, the breach mode) of the circle + ceiling fence when on."""
+        if not int(self.params["FENCE_ENABLE"].value):
+            return None
+        action = {0: None, 1: "RTL", 2: "LAND", 3: "RTL", 4: "BRAKE", 5: "RTL"}.get(
+            int(self.params["FENCE_ACTION"].value), "RTL"
         )
+        t = int(self.params["FENCE_TYPE"].value)
+        radius = self.params["FENCE_RADIUS"].value if t & 2 else math.inf
+        ceiling = self.params["FENCE_ALT_MAX"].value if t & 1 else math.inf
+        return (radius, ceiling, action) if action else None
 
     def enable_gcs_failsafe(self, timeout_s: float) -> None:
         self.params["FS_GCS_ENABLE"].value, self.params["FS_GCS_TIMEOUT"].value = 5.0, timeout_s

@@ -37,6 +37,31 @@ def hold_setpoint(
     return np.array([min(max(thrust, 0.0), vehicle.max_thrust_n), phi, theta, yaw_rad])
 
 
+#: the return's height above home (m; ArduCopter RTL_ALT 15 m) and its horizontal speed (m/s)
+RTL_ALT_M = 15.0
+RTL_SPEED_M_S = 3.0
+
+
+def rtl_target(x: np.ndarray, home_m: np.ndarray, rtl_z_m: float, stage: str) -> tuple[np.ndarray, str]:
+    """The return-to-launch as the stacks fly it: climb to ``rtl_z_m`` where the vehicle is,
+    fly home at that height, then land there.  The hold target now and the stage
+    (``climb`` → ``return`` → ``land``)."""
+    p = np.array([x[0], x[2], x[4]])
+    if stage == "climb":
+        if abs(p[2] - rtl_z_m) < 0.5:
+            stage = "return"
+        else:
+            return np.array([p[0], p[1], rtl_z_m]), stage
+    d = home_m[:2] - p[:2]
+    dist = float(np.hypot(*d))
+    if stage == "return" and dist < 0.3 and math.hypot(x[1], x[3]) < 0.3:
+        stage = "land"
+    if stage == "land":
+        return np.array([home_m[0], home_m[1], p[2]]), stage
+    step = d if dist <= RTL_SPEED_M_S else d * (RTL_SPEED_M_S / dist)  # a carrot 1 s ahead
+    return np.array([p[0] + step[0], p[1] + step[1], rtl_z_m]), stage
+
+
 def climb_rate_thrust(climb_rate_m_s: float, vz_m_s: float, vehicle) -> float:
     """Collective thrust (N) that makes the vertical speed follow a climb-rate demand."""
     return min(

@@ -91,6 +91,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="GCS-loss failsafe: after S s without a ground-station HEARTBEAT while armed, the stack's failsafe mode "
         "(sets FS_GCS_ENABLE/FS_GCS_TIMEOUT, NAV_DLL_ACT/COM_DL_LOSS_T or GCS_TIMEOUT; default off, as the stacks)",
     )
+    p.add_argument(
+        "--fail",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("KIND", "T"),
+        help="inject a fault at vehicle time T (s): gps-at (the GPS loses its fix) or estimator-at (the "
+        "estimator reports itself degraded); the face reacts as its stack does (docs/safety.md)",
+    )
+    p.add_argument(
+        "--wind-gust",
+        metavar="T,DURATION,FX,FY,FZ",
+        help="a gust: extra wind force FX,FY,FZ (N, model frame) from vehicle time T for DURATION s",
+    )
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     p.add_argument("--quiet", action="store_true")
 
@@ -125,8 +139,26 @@ def config_from_args(args):
                 f"--home: latitude within [-90, 90] and longitude within [-180, 180], got {args.home!r}"
             )
         home = {"home_lat_deg": lat, "home_lon_deg": lon, "home_alt_m": alt}
+    faults = []
+    for kind, t in args.fail:
+        if kind not in ("gps-at", "estimator-at"):
+            raise InputError(f"--fail: KIND must be gps-at or estimator-at, got {kind!r}")
+        try:
+            t_s = float(t)
+        except ValueError:
+            raise InputError(f"--fail {kind}: T must be a time in s, got {t!r}") from None
+        if not (math.isfinite(t_s) and t_s >= 0):
+            raise InputError(f"--fail {kind}: T must be a finite time >= 0 s, got {t!r}")
+        faults.append((kind[: -len("-at")], t_s))
+    gust = None
+    if args.wind_gust:
+        gust = tuple(parse_floats(args.wind_gust, "--wind-gust", (5,)))
+        if not (gust[0] >= 0 and gust[1] > 0):
+            raise InputError(f"--wind-gust: T >= 0 s and DURATION > 0 s, got {args.wind_gust!r}")
     return SimConfig(
         **home,
+        faults=tuple(faults),
+        gust=gust,
         url=url,
         speed=args.speed,
         seed=args.seed,

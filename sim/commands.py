@@ -7,6 +7,7 @@ Answers to requests (AUTOPILOT_VERSION, a stream sample, PROTOCOL_VERSION) are q
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -19,6 +20,9 @@ USED_PARAMS = {
     mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: (1, 2),
     mavlink.MAV_CMD_REQUEST_MESSAGE: (1,),
 }
+#: a ground station's HEARTBEAT comes at 1 Hz of *wall* time whatever the vehicle's speed: a GCS
+#: loss is declared only once this much wall time passed without one as well (two lost heartbeats)
+GCS_LOSS_WALL_FLOOR_S = 2.5
 #: NAV_TAKEOFF without a usable altitude climbs this high above home (m; PX4's MIS_TAKEOFF_ALT default)
 DEFAULT_TAKEOFF_M = 2.5
 
@@ -121,7 +125,14 @@ def gcs_loss_timer(core) -> None:
     since = max(
         core.last_gcs_heartbeat_t if core.last_gcs_heartbeat_t is not None else -math.inf, core.armed_t
     )
-    if core.t - since > timeout:
+    wall_gap = time.monotonic() - core.last_gcs_heartbeat_wall
+    if core.t - since > timeout and wall_gap > max(GCS_LOSS_WALL_FLOOR_S, timeout / core.config.speed):
         core.gcs_lost = True
         core.counters["gcs_failsafe"] += 1
-        core.set_mode(mode, f"GCS heartbeat lost {timeout:g}s: {mode}")
+        if core.on_ground():  # landed: the stacks disarm (Copter::should_disarm_on_failsafe)
+            core.statustext(f"GCS heartbeat lost {timeout:g}s: disarming on the ground")
+            core.arm(False, 0)
+            return
+        target = core.personality.gcs_loss_mode(mode, core)
+        if target is not None:
+            core.set_mode(target, f"GCS heartbeat lost {timeout:g}s: {target}")

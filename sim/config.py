@@ -40,6 +40,10 @@ class SimConfig:
     home_lat_deg: float = -35.363261
     home_lon_deg: float = 149.165230
     home_alt_m: float = 584.0
+    #: fault injection (sim --fail KIND T): (("gps", t_s), ("estimator", t_s), ...) in vehicle time
+    faults: tuple = ()
+    #: a gust (sim --wind-gust T,DURATION,FX,FY,FZ): extra wind force (N, model frame) over [T, T + DURATION)
+    gust: tuple | None = None
     system_id: int = 1
     component_id: int = 1
     vehicle: Vehicle = field(default_factory=Vehicle)

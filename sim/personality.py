@@ -70,11 +70,24 @@ class Personality:
     name = "builtin"
     autopilot = mavlink.MAV_AUTOPILOT_GENERIC
     #: mode name → (custom_mode, behaviour)
-    modes = {"MANUAL": (0, "manual"), "OFFBOARD": (1, "offboard"), "HOLD": (2, "hold"), "LAND": (3, "land")}
+    modes = {
+        "MANUAL": (0, "manual"),
+        "OFFBOARD": (1, "offboard"),
+        "HOLD": (2, "hold"),
+        "LAND": (3, "land"),
+        "RTL": (4, "rtl"),
+    }
     boot_mode = "MANUAL"
     failsafe_mode = "HOLD"
     land_mode = "LAND"
+    rtl_mode = "RTL"
     offboard_mode = "OFFBOARD"
+    #: the estimator-health message the face streams (ArduPilot: EKF_STATUS_REPORT)
+    health_message = "ESTIMATOR_STATUS"
+    #: a lost GPS fix or a failed estimator: this long (s) after it the stack's own estimator
+    #: failsafe takes the vehicle to its land mode (ArduCopter FS_EKF_ACTION 1, PX4's position
+    #: loss: 1 s on their faces); the generic vehicle has none — fly's guard is what lands it
+    estimator_failsafe_s = math.inf
     #: MAV_CMD_NAV_TAKEOFF climbs in this mode
     takeoff_mode = "HOLD"
     #: disarming (a landing's end) leaves the mode as it is (ArduCopter stays in LAND) or returns to boot_mode
@@ -98,6 +111,9 @@ class Personality:
             "SP_TIMEOUT": time_param(0.5),
             "HOVER_THR": fraction_param(self.reported_hover_thrust, readonly=True),
             "GCS_TIMEOUT": time_param(0.0),
+            "GCS_ACTION": Param(
+                1.0, type=mavlink.MAV_PARAM_TYPE_INT8, lo=1, hi=3
+            ),  # 1 hold, 2 land, 3 return
         }
 
     # -- parameters that feed the physics -------------------------------------------------
@@ -117,7 +133,18 @@ class Personality:
     def gcs_loss(self) -> tuple[float, str] | None:
         """(timeout s, the mode it switches to) when the GCS-loss failsafe is on, else None."""
         t = self.params["GCS_TIMEOUT"].value
-        return (t, self.failsafe_mode) if t > 0 else None
+        mode = {1: self.failsafe_mode, 2: self.land_mode, 3: self.rtl_mode}[
+            int(self.params["GCS_ACTION"].value)
+        ]
+        return (t, mode) if t > 0 else None
+
+    def gcs_loss_mode(self, mode: str, core) -> str | None:
+        """The mode the GCS-loss failsafe goes to from where the vehicle is (None: it stays)."""
+        return mode
+
+    def offboard_loss_mode(self) -> str:
+        """The mode an offboard setpoint loss goes to (the builtin face: its hold)."""
+        return self.failsafe_mode
 
     def enable_gcs_failsafe(self, timeout_s: float) -> None:
         """Turn the GCS-loss failsafe on through the stack's own parameters."""
@@ -147,15 +174,18 @@ class Personality:
         """Mode name from a SET_MODE message's custom_mode."""
         return self.mode_from_custom(custom_mode)
 
+    def fence(self) -> tuple[float, float, str] | None:
+        """(radius m, ceiling m about home, the breach mode) of the stack's fence, None when off."""
+        return None
+
     def can_arm(self, core) -> tuple[bool, str]:
         return True, ""
 
     def on_setpoint_loss(self, core) -> None:
-        """Offboard setpoints stopped for :meth:`setpoint_timeout_s`: the default is the
-        failsafe mode (level, brake, hold), reported, returning only when asked."""
-        core.set_mode(
-            self.failsafe_mode, f"setpoint lost {self.setpoint_timeout_s():g}s: {self.failsafe_mode}"
-        )
+        """Offboard setpoints stopped for :meth:`setpoint_timeout_s`: the offboard-loss mode
+        (the builtin face: level, brake, hold), reported, returning only when asked."""
+        mode = self.offboard_loss_mode()
+        core.set_mode(mode, f"setpoint lost {self.setpoint_timeout_s():g}s: {mode}")
 
     def rate_mask(self, type_mask: int) -> tuple[bool, bool, bool]:
         """Which body-rate fields of SET_ATTITUDE_TARGET are used (each by its own bit)."""

@@ -15,7 +15,11 @@ from gcs_regulator.link.mavlink import mavlink
 from .personality import Param, Personality, fraction_param, physics_param_table, time_param
 
 MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED = 1, 2, 3, 4, 5, 6, 7
-AUTO_TAKEOFF, AUTO_LOITER, AUTO_LAND = 2, 3, 6
+AUTO_TAKEOFF, AUTO_LOITER, AUTO_RTL, AUTO_LAND = 2, 3, 5, 6
+#: COM_OBL_RC_ACT → the mode an offboard loss goes to (no RC: the pilot modes 0–2 are hold)
+OFFBOARD_LOSS_MODES = {3: "AUTO.RTL", 4: "AUTO.LAND", 5: "AUTO.LOITER"}
+#: NAV_DLL_ACT → the mode a GCS link loss goes to
+DATALINK_LOSS_MODES = {1: "AUTO.LOITER", 2: "AUTO.RTL", 3: "AUTO.LAND"}
 
 
 def custom(main: int, sub: int = 0) -> int:
@@ -32,12 +36,15 @@ class PX4(Personality):
         "POSCTL": (custom(POSCTL), "hold"),
         "AUTO.LOITER": (custom(AUTO, AUTO_LOITER), "hold"),
         "AUTO.LAND": (custom(AUTO, AUTO_LAND), "land"),
+        "AUTO.RTL": (custom(AUTO, AUTO_RTL), "rtl"),
         "AUTO.TAKEOFF": (custom(AUTO, AUTO_TAKEOFF), "hold"),
         "OFFBOARD": (custom(OFFBOARD), "offboard"),
     }
     boot_mode = "MANUAL"
     failsafe_mode = "AUTO.LOITER"
     land_mode = "AUTO.LAND"
+    rtl_mode = "AUTO.RTL"
+    estimator_failsafe_s = 1.0  # COM_POS_FS_DELAY: position invalid this long, then the failsafe
     offboard_mode = "OFFBOARD"
     takeoff_mode = "AUTO.TAKEOFF"
     #: the stream needed before OFFBOARD: this many setpoints within the last second
@@ -59,6 +66,10 @@ class PX4(Personality):
             "COM_SPOOLUP_TIME": time_param(1.0),
             "NAV_DLL_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),  # 0 off, 1 hold, 3 land
             "COM_DL_LOSS_T": time_param(10.0),
+            "COM_OBL_RC_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=7),
+            "GF_ACTION": Param(2.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=5),
+            "GF_MAX_HOR_DIST": Param(0.0, lo=0.0, hi=1e4),
+            "GF_MAX_VER_DIST": Param(0.0, lo=0.0, hi=1e4),
         }
 
     physics_params = physics_param_table(
@@ -112,8 +123,23 @@ class PX4(Personality):
     def gcs_loss(self):
         act = int(self.params["NAV_DLL_ACT"].value)
         return (
-            (self.params["COM_DL_LOSS_T"].value, "AUTO.LAND" if act == 3 else "AUTO.LOITER") if act else None
+            (self.params["COM_DL_LOSS_T"].value, DATALINK_LOSS_MODES.get(act, "AUTO.LAND")) if act else None
         )
+
+    def gcs_loss_mode(self, mode: str, core) -> str | None:
+        """A landing continues; otherwise the NAV_DLL_ACT mode (from hold too: hold, then land)."""
+        return None if self.behaviour(core.mode) == "land" or core.mode == mode else mode
+
+    def offboard_loss_mode(self) -> str:
+        return OFFBOARD_LOSS_MODES.get(int(self.params["COM_OBL_RC_ACT"].value), "AUTO.LOITER")
+
+    def fence(self) -> tuple[float, float, str] | None:
+        """(radius m, ceiling m, the breach mode) of the geofence when a distance is set (0: off)."""
+        action = {2: "AUTO.LOITER", 3: "AUTO.RTL", 5: "AUTO.LAND"}.get(int(self.params["GF_ACTION"].value))
+        hor, ver = self.params["GF_MAX_HOR_DIST"].value, self.params["GF_MAX_VER_DIST"].value
+        if action is None or (hor <= 0 and ver <= 0):
+            return None
+        return (hor if hor > 0 else math.inf, ver if ver > 0 else math.inf, action)
 
     def enable_gcs_failsafe(self, timeout_s: float) -> None:
         self.params["NAV_DLL_ACT"].value, self.params["COM_DL_LOSS_T"].value = 1.0, timeout_s

@@ -72,9 +72,21 @@ class SimVehicle:
         self.stop_event = threading.Event()
         self.last_gcs_heartbeat_t: float | None = None  # vehicle time of the last GCS HEARTBEAT
         self.gcs_lost = False
+        self.last_gcs_heartbeat_wall = -math.inf
         if config.gcs_timeout_s:
             self.personality.enable_gcs_failsafe(config.gcs_timeout_s)
         self.after_ack = None  # what a command sends after its COMMAND_ACK
+        #: fault injection (sim --fail): the GPS's fix and the estimator's health
+        self.gps_ok = True
+        self.estimator_ok = True
+        self.fault_t: float | None = None  # vehicle time of the first fault
+        self._faults_fired: set = set()
+        self._wind_base = self.physics.wind.copy()
+        self.fence_breached = False
+        #: the return-to-launch: home (model frame, the ground under the local origin), its height, its stage
+        self.home_m = np.array([0.0, 0.0, self.physics.ground_z])
+        self.rtl_z = 0.0
+        self.rtl_stage = "climb"
 
     # ------------------------------------------------------------------ the state, for the personalities
     @property
@@ -130,11 +142,47 @@ class SimVehicle:
                     caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x1234
                 )
             )
+        if msg_id in (mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT, mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS):
+            return self._health(msg_id)
+        if msg_id == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT and not self.gps_ok:
+            return self.send(
+                self.conn.mav.gps_raw_int_encode(self.time_boot_ms * 1000, 1, 0, 0, 0, 9999, 9999, 0, 0, 0)
+            )
         msg = self.wire.encode_stream(
             msg_id, self.x, self.time_boot_ms, self.personality.position_available(self), self.landed_state()
         )
         if msg is not None:
             self.send(msg)
+
+    def _health(self, msg_id: int) -> None:
+        """The estimator's health in the face's own message: every flag of a good 3D estimate,
+        small variances; a lost fix clears the absolute horizontal position, a failed estimator
+        reports variances over ArduCopter's FS_EKF_THRESH (0.8) and no position."""
+        name = (
+            "EKF_STATUS_REPORT" if msg_id == mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT else "ESTIMATOR_STATUS"
+        )
+        if name != self.personality.health_message:
+            return None
+        R = mavlink
+        flags = R.ESTIMATOR_ATTITUDE | R.ESTIMATOR_VELOCITY_VERT | R.ESTIMATOR_POS_VERT_ABS
+        if self.personality.position_available(self):
+            flags |= R.ESTIMATOR_VELOCITY_HORIZ | R.ESTIMATOR_POS_HORIZ_REL | R.ESTIMATOR_POS_HORIZ_ABS
+            flags |= R.ESTIMATOR_PRED_POS_HORIZ_REL | R.ESTIMATOR_PRED_POS_HORIZ_ABS
+        var = 0.05
+        if not self.gps_ok:
+            flags &= ~(R.ESTIMATOR_POS_HORIZ_ABS | R.ESTIMATOR_PRED_POS_HORIZ_ABS)
+            var = 0.5
+        if not self.estimator_ok:
+            flags &= ~(
+                R.ESTIMATOR_POS_HORIZ_ABS | R.ESTIMATOR_VELOCITY_HORIZ | R.ESTIMATOR_PRED_POS_HORIZ_ABS
+            )
+            var = 1.2
+        m = self.conn.mav
+        if name == "EKF_STATUS_REPORT":
+            return self.send(m.ekf_status_report_encode(flags, var, var, var, var, 0.0))
+        return self.send(
+            m.estimator_status_encode(self.time_boot_ms * 1000, flags, var, var, var, var, 0, 0, 0.5, 0.5)
+        )
 
     def _telemetry(self) -> None:
         if self.wire.heartbeat_due(self.t):
@@ -149,9 +197,12 @@ class SimVehicle:
         self.mode = mode
         self.setpoint_lost = False
         self.position_target = None
-        if self.personality.behaviour(mode) in ("hold", "land"):
+        if self.personality.behaviour(mode) in ("hold", "land", "rtl"):
             self.hold_pos = self.x[[0, 2, 4]].copy()
             self.hold_yaw = float(self.x[10])
+        if self.personality.behaviour(mode) == "rtl":
+            self.rtl_z = max(float(self.x[4]), self.physics.ground_z + autopilot.RTL_ALT_M)
+            self.rtl_stage = "climb"
         self.counters["mode_changes"] += 1
         if reason:
             self.statustext(reason)
@@ -198,6 +249,12 @@ class SimVehicle:
                 self.position_integrator,
                 self.physics.h * self._steps_per_call,
             )
+        if beh == "rtl":
+            self.ff[:] = 0.0
+            self.attitude_on = 1.0
+            target, self.rtl_stage = autopilot.rtl_target(self.x, self.home_m, self.rtl_z, self.rtl_stage)
+            climb = -autopilot.LAND_SPEED_M_S if self.rtl_stage == "land" else None
+            return autopilot.hold_setpoint(self.x, target, self.hold_yaw, self.vehicle, climb_rate_m_s=climb)
         if beh in ("hold", "land"):
             self.ff[:] = 0.0
             self.attitude_on = 1.0
@@ -217,8 +274,45 @@ class SimVehicle:
             self._timers()
             self._telemetry()
 
+    def _faults(self) -> None:
+        """The injected faults (sim --fail, --wind-gust) and what the stack does about them:
+        its estimator failsafe lands ``estimator_failsafe_s`` after a lost fix or a failed
+        estimator; a breached fence switches to the fence's mode."""
+        for kind, t in self.config.faults:
+            if self.t >= t and (kind, t) not in self._faults_fired:
+                self._faults_fired.add((kind, t))
+                self.fault_t = self.t if self.fault_t is None else self.fault_t
+                if kind == "gps":
+                    self.gps_ok = False
+                    self.statustext("GPS 1: lost fix", mavlink.MAV_SEVERITY_CRITICAL)
+                else:
+                    self.estimator_ok = False
+                    self.statustext("EKF variance", mavlink.MAV_SEVERITY_CRITICAL)
+        p = self.personality
+        if (
+            self.fault_t is not None
+            and self.armed
+            and not self.on_ground()
+            and p.behaviour(self.mode) != "land"
+            and self.t - self.fault_t >= p.estimator_failsafe_s
+        ):
+            self.set_mode(p.land_mode, f"EKF failsafe: {p.land_mode}")
+        g = self.config.gust
+        if g is not None:
+            on = g[0] <= self.t < g[0] + g[1]
+            self.physics.wind[:] = self._wind_base + (np.asarray(g[2:5], float) if on else 0.0)
+        fence = p.fence()
+        if fence is not None and self.armed and not self.fence_breached and not self.on_ground():
+            radius, ceiling, mode = fence
+            if math.hypot(self.x[0] - self.home_m[0], self.x[2] - self.home_m[1]) > radius or (
+                self.x[4] - self.home_m[2] > ceiling
+            ):
+                self.fence_breached = True
+                self.set_mode(mode, f"Fence breached: {mode}")
+
     def _timers(self) -> None:
         gcs_loss_timer(self)
+        self._faults()
         self.missions.tick()
         beh = self.personality.behaviour(self.mode)
         if (
@@ -231,7 +325,7 @@ class SimVehicle:
             self.hold_pos = self.x[[0, 2, 4]].copy()
             self.hold_yaw = float(self.x[10])
             self.personality.on_setpoint_loss(self)
-        if beh == "land" and self.armed:
+        if (beh == "land" or (beh == "rtl" and self.rtl_stage == "land")) and self.armed:
             if self.on_ground():
                 self.landed_since = self.t if self.landed_since is None else self.landed_since
                 if self.t - self.landed_since > 1.0:
@@ -244,6 +338,7 @@ class SimVehicle:
     def on_HEARTBEAT(self, msg) -> None:
         if msg.type == mavlink.MAV_TYPE_GCS:
             self.last_gcs_heartbeat_t = self.t
+            self.last_gcs_heartbeat_wall = time.monotonic()
             self.gcs_lost = False
 
     def handle(self, msg) -> None:

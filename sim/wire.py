@@ -27,6 +27,9 @@ STREAMS = {
     mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: ("GLOBAL_POSITION_INT", 0.2),
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: ("GPS_RAW_INT", 1.0),
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: ("HOME_POSITION", 1.0),
+    # the estimator's health (ArduPilot's face sends EKF_STATUS_REPORT, the others ESTIMATOR_STATUS)
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: ("EKF_STATUS_REPORT", 1.0),
+    mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS: ("ESTIMATOR_STATUS", 1.0),
 }
 #: the sensors and controllers SYS_STATUS reports present, enabled and healthy (MAVSDK's health
 #: reads them: gyro/accel/mag calibrated, GPS → global position ok, PREARM_CHECK → armable)

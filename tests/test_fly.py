@@ -176,7 +176,10 @@ def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
 
     def run():
         result["s"] = fly(
-            mission, FlyOptions(connect=f"udpin:127.0.0.1:{port}", sim_speed=4.0, log_path=path, quiet=True)
+            mission,
+            FlyOptions(
+                connect=f"udpin:127.0.0.1:{port}", sim_speed=4.0, log_path=path, quiet=True, set_params=True
+            ),
         )
 
     th = threading.Thread(target=run)
@@ -220,7 +223,12 @@ def test_infeasible_mission_refused_before_arming(tmp_path):
     try:
         s = fly(
             mission,
-            FlyOptions(connect=f"udpin:127.0.0.1:{port}", log_path=str(tmp_path / "r.mcap"), quiet=True),
+            FlyOptions(
+                connect=f"udpin:127.0.0.1:{port}",
+                log_path=str(tmp_path / "r.mcap"),
+                quiet=True,
+                set_params=True,
+            ),
         )
     finally:
         veh.stop()

@@ -337,6 +337,7 @@ def _fly_with_flood(tmp_path, flood: bool):
             load_mission(HOP),
             FlyOptions(
                 connect=f"udpin:127.0.0.1:{port}",
+                set_params=True,
                 log_path=str(tmp_path / f"flood{int(flood)}.mcap"),
                 quiet=True,
                 hover_s=1.0,

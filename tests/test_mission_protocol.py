@@ -151,6 +151,7 @@ def _fly_from_vehicle(port, tmp_path, name, *extra):
             "--from-vehicle",
             "--connect",
             f"udpin:127.0.0.1:{port}",
+            "--set-params",
             "--json",
             "--speed",
             "2",

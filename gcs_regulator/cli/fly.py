@@ -60,7 +60,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--set-params",
         action="store_true",
-        help="allow setting the parameters the profile needs (ArduPilot GUID_OPTIONS)",
+        help="allow setting the parameters the profile needs (ArduPilot GUID_OPTIONS, ATC_ANGLE_BOOST), the failsafes for --on-loss and the fence",
     )
     p.add_argument(
         "--plan",
@@ -89,10 +89,35 @@ def add_parser(sub) -> None:
         help="ground failsafe: telemetry older than this (s of vehicle time, and at least 0.25 s of wall time whatever --sim-speed)",
     )
     p.add_argument(
+        "--abort-error-m",
         "--max-error",
+        dest="max_error",
+        type=float,
+        default=None,
+        metavar="M",
+        help="guard: the tracking error (m) after the first dwell time that ends the flight in the --on-loss "
+        "mode (default: the larger of 1 m and 20 x the mission's permissible error)",
+    )
+    p.add_argument(
+        "--on-loss",
+        choices=("land", "rtl", "hold"),
+        default="land",
+        help="what the vehicle does when fly ends, is interrupted or dies, or the link is lost: land (default), "
+        "rtl, or hold (position hold / brake, landing after 30 s); with --set-params the stack's own failsafes "
+        "are set to it (docs/safety.md)",
+    )
+    p.add_argument(
+        "--accept-unsafe-failsafe",
+        action="store_true",
+        help="fly a vehicle whose failsafes would leave it flying with no ground station (refused otherwise)",
+    )
+    p.add_argument(
+        "--fence-margin-m",
         type=float,
         default=3.0,
-        help="ground failsafe: position error limit (m) after the first dwell time",
+        metavar="M",
+        help="guard: the fence is the mission's bounding box grown by this (m, default 3); with --set-params "
+        "the stack's own fence is set around it",
     )
     p.add_argument("--sim-speed", type=float, default=1.0, help="with --sim: the vehicle's speed factor")
     p.add_argument("--sim-loss", type=float, default=0.0, help="with --sim: packet loss probability")
@@ -187,7 +212,13 @@ def run(args) -> int:
         raise InputError(f"--rate: must be within 1..1000 Hz, got {args.rate:g}")
     for flag, value, ok, want in (
         ("--telemetry-timeout", args.telemetry_timeout, args.telemetry_timeout > 0, "> 0 s"),
-        ("--max-error", args.max_error, args.max_error > 0, "> 0 m"),
+        (
+            "--abort-error-m",
+            args.max_error if args.max_error is not None else 1.0,
+            args.max_error is None or args.max_error > 0,
+            "> 0 m",
+        ),
+        ("--fence-margin-m", args.fence_margin_m, args.fence_margin_m >= 0, ">= 0 m"),
         ("--hover", args.hover, args.hover >= 0, ">= 0 s"),
         ("--heartbeat-timeout", args.heartbeat_timeout, args.heartbeat_timeout > 0, "> 0 s"),
         ("--sim-speed", args.sim_speed, 0 < args.sim_speed <= 50, "within (0, 50]"),
@@ -218,6 +249,9 @@ def run(args) -> int:
         hover_s=args.hover,
         telemetry_timeout_s=args.telemetry_timeout,
         max_error_m=args.max_error,
+        on_loss=args.on_loss,
+        accept_unsafe_failsafe=args.accept_unsafe_failsafe,
+        fence_margin_m=args.fence_margin_m,
         sim_speed=args.sim_speed,
         sim_loss=args.sim_loss,
         sim_delay_ms=args.sim_delay_ms,

@@ -51,9 +51,8 @@ def begin_mission(flight, ms: int) -> bool | None:
         print(format_check(rep), file=sys.stderr)
     flight.log.attachment("check.json", "application/json", json.dumps(rep.to_json()).encode())
     if not rep.feasible and not flight.opts.force:
-        flight.event("refused", "the check from the hover says the mission is infeasible; holding")
+        flight.event("refused", "the check from the hover says the mission is infeasible; handing over")
         flight.check = rep
-        flight.hold()
         return False
     flight.mission, flight.check, flight.lead_in_s = m, rep, lead_s
     flight.exo = m.exosystem()

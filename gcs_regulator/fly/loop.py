@@ -145,6 +145,15 @@ STEADY_M = 0.05
 STEADY_M_S = 0.1
 
 
+def guard(flight, x, d_hat, phase: str, airborne: bool) -> str | None:
+    """The flight's guards (:mod:`.guards`) and the flight log's health: the fault that ends it."""
+    if flight.log.log_error:
+        return f"the flight log failed: {flight.log.log_error}"
+    if flight.guards is None or phase in ("prestream", "switching"):
+        return None
+    return flight.guards.check(flight.link.latest, (x[0], x[2], x[4]), d_hat, phase, airborne)
+
+
 def _loop(flight) -> str:
     link, opts, d, prof = flight.link, flight.opts, flight.design, flight.profile
     veh = flight.mission.vehicle
@@ -196,6 +205,7 @@ def _loop(flight) -> str:
     last_progress = time.monotonic()
     last_ms = None
     tick = 0
+    flight.watchdog.arm()  # from now on the GCS heartbeat says the loop is ticking
     while True:
         link.poll(0.05)  # (it sends the ground station's 1 Hz HEARTBEAT, between ticks)
         pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
@@ -215,8 +225,7 @@ def _loop(flight) -> str:
             return "telemetry lost"
         if phases.left_offboard(link.heartbeat):
             flight.ground_failsafe(
-                f"the vehicle left offboard (mode {prof.mode_name(link.heartbeat)}: its own failsafe?)",
-                command_hold=False,
+                f"the vehicle left offboard (mode {prof.mode_name(link.heartbeat)}: its own failsafe?)"
             )
             return "vehicle left offboard"
         if pos is None or pos.time_boot_ms == last_ms:
@@ -353,6 +362,7 @@ def _loop(flight) -> str:
         }
         flight.log.tick(rec)
         flight.log.pose(x)
+        flight.watchdog.feed()
         if flying:
             append_tick(flight.cols, rec)
             flight.last_tick = rec
@@ -369,6 +379,10 @@ def _loop(flight) -> str:
                 and rec["position_error_m"] < min(STEADY_M, flight.mission.permissible_error_m)
                 and float(np.linalg.norm(x[[1, 3, 5]])) < STEADY_M_S,
             )
+        fault = guard(flight, x, d_hat, phases.phase, airborne)
+        if fault is not None:
+            flight.ground_failsafe(fault, t_m)
+            return "aborted"
         reason = phases.step(ms, now, t_m, rec["position_error_m"], airborne)
         if reason == "tracking error":
             flight.ground_failsafe(

@@ -23,6 +23,7 @@ from ..disturbance import disturbance_model
 from ..errors import LinkError, LinkTimeout
 from ..identify import IDENT_BOX_M, identification_mission
 from ..link import profiles
+from ..link.failsafes import fence_box
 from ..link.gcs import GroundLink
 from ..link.mavlink import local_port, mavlink
 from ..log import schemas
@@ -33,6 +34,8 @@ from ..mission_file import mission_to_toml
 from ..report import format_check, format_plan, plan_comments
 from ..simulate import simulate
 from ..retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
+from .guards import Fence, Guards, default_abort_error_m
+from .handover import Interrupted, Watchdog, hand_over, signals_raise
 from .loop import run_loop, started_on_ground, vehicle_state
 from .phases import PhaseLimits
 from . import airborne
@@ -57,7 +60,12 @@ class FlyOptions:
     set_params: bool = False
     hover_s: float = 5.0
     telemetry_timeout_s: float = 0.3
-    max_error_m: float = 3.0
+    max_error_m: float | None = None  # --abort-error-m; None: the larger of 1 m and 20 ε_s
+    on_loss: str = (
+        "land"  # the safe mode every way out ends in, and the stack's own failsafes (docs/safety.md)
+    )
+    accept_unsafe_failsafe: bool = False  # fly a stack whose failsafes would leave it flying with no GCS
+    fence_margin_m: float = 3.0  # the fence box: the mission's bounding box grown by this much
     sim_speed: float = 1.0
     sim_loss: float = 0.0
     sim_delay_ms: float = 0.0
@@ -81,6 +89,15 @@ class FlyOptions:
     )
 
 
+#: the vehicle's health reports the guards read (fly.guards), requested at HEALTH_RATE_HZ
+HEALTH_STREAMS = (
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
+    mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+)
+HEALTH_RATE_HZ = 5.0
+
+
 def default_log_path(mission_name: str) -> str:
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in mission_name)
@@ -92,6 +109,8 @@ class Flight:
     """One flight: owns the link, the log and (with ``--sim``) the vehicle process."""
 
     def __init__(self, mission, opts: FlyOptions, say=None) -> None:
+        if opts.max_error_m is None:
+            opts = dataclasses.replace(opts, max_error_m=default_abort_error_m(mission.permissible_error_m))
         if (
             opts.identify
         ):  # the manoeuvre in hover at the first waypoint, inside a 1 m box, instead of the mission
@@ -128,6 +147,12 @@ class Flight:
         )
         self.events: list[str] = []
         self.check = None
+        self.watchdog = Watchdog()  # the GCS heartbeat goes out while the loop ticks (handover)
+        self.failsafe: dict | None = None  # the stack's failsafe parameters as flown
+        self.exit_action: dict | None = None  # the safe mode handed over to on the way out
+        self.aborted: str | None = None  # the guard (or ground failsafe) that ended the flight
+        self.guards: Guards | None = None
+        self.refusal = "refused: infeasible"  # why connect_and_check said no
         self.start_landed_state: int | None = (
             None  # EXTENDED_SYS_STATE landed_state at connect (None: not reported)
         )
@@ -157,6 +182,7 @@ class Flight:
         self.log = FlightLogWriter(path, live=self.live)
         url = "udpin:127.0.0.1:0" if self.opts.sim else self.opts.connect
         self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
+        self.link.alive = self.watchdog.alive
         self.link.start_heartbeat()  # 1 Hz from connect to close, whatever the flight is doing
         if self.opts.sim:
             # on the ground at home, as a real flight; --sim-start air: the mission's start state
@@ -266,9 +292,16 @@ class Flight:
         if self.mission.geo is not None:
             self.mission = place_geodetic(self.mission, link, self.opts.max_home_distance_m, self.event)
             self.exo = self.mission.exosystem()
+        if not self._failsafes():
+            return False
         airborne.compare_inner_loop(self)
         for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             link.set_message_interval(mid, self.opts.rate_hz)
+        for mid in HEALTH_STREAMS:  # what the estimator guard reads; a stack without one says no
+            try:
+                link.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / HEALTH_RATE_HZ, timeout=1.0)
+            except LinkTimeout:
+                pass
         link.wait_for(("ATTITUDE",), timeout=10.0)
         if "LOCAL_POSITION_NED" not in link.latest:
             self.say(
@@ -278,6 +311,7 @@ class Flight:
         self.speed = self._measure_speed()
         x0 = vehicle_state(link)
         self.start_state = x0
+        self.guards = Guards(self._fence(x0), self.mission.design.disturbance_m_s2)
         self.start_landed_state = landed_state(link)
         self.say(
             f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall"
@@ -323,6 +357,52 @@ class Flight:
                 return False
             self.event("forced", "infeasible mission flown because of --force")
         return True
+
+    def _failsafes(self) -> bool:
+        """The stack's own failsafes for ``--on-loss`` (set with ``--set-params`` or on the
+        built-in vehicle fly starts, read back; docs/safety.md); False when they would leave the
+        vehicle flying with no ground station and ``--accept-unsafe-failsafe`` is not given."""
+        o = self.opts
+        fs = self.profile.configure_failsafes(self.link, o.on_loss, o.set_params or o.sim, self.say)
+        fs["policy"] = o.on_loss
+        fs["accepted_unsafe"] = bool(fs["unsafe"] and o.accept_unsafe_failsafe)
+        self.failsafe = fs
+        self.log.metadata("failsafe", {k: json.dumps(v) for k, v in fs.items()})
+        if fs["unsafe"] is None:
+            listed = ", ".join(f"{k} {v:g}" for k, v in fs["parameters"].items())
+            self.say(f"fly: failsafes for --on-loss {o.on_loss}: {listed}")
+            return True
+        if o.accept_unsafe_failsafe:
+            self.event(
+                "warning", f"{self.profile.name} {fs['unsafe']}; flown because of --accept-unsafe-failsafe"
+            )
+            return True
+        self.event(
+            "refused",
+            f"{self.profile.name} {fs['unsafe']}: not arming (--set-params sets the failsafes for --on-loss "
+            f"{o.on_loss}; --accept-unsafe-failsafe flies anyway)",
+        )
+        self.refusal = f"refused: unsafe failsafe ({fs['unsafe']})"
+        return False
+
+    def _fence(self, x0) -> Fence:
+        """The box the guards keep the vehicle in: the mission's path, its start and home, grown
+        by ``--fence-margin-m``; with ``--set-params`` the stack's own fence is set around it."""
+        pts = [s.position(np.linspace(s.t_start_s, s.t_end_s, 60)) for s in self.mission.segments()]
+        pts.append(np.array([[x0[0], x0[2], x0[4]], [0.0, 0.0, 0.0]]))
+        fence = Fence.around(np.vstack(pts), self.opts.fence_margin_m, self.mission.min_clearance_m)
+        if self.opts.set_params:
+            radius, ceiling = fence_box(fence.lo_m, fence.hi_m, 0.0)
+            settings = self.profile.fence_settings(self.opts.on_loss, radius, ceiling)
+            for st in settings:
+                self.failsafe["parameters"][st.name] = self.link.param_set(st.name, st.value, timeout=5.0)
+            if settings:
+                listed = ", ".join(f"{st.name} {self.failsafe['parameters'][st.name]:g}" for st in settings)
+                self.say(f"fly: the {self.profile.name} fence: {listed}")
+                self.log.metadata("failsafe", {k: json.dumps(v) for k, v in self.failsafe.items()})
+        box = {"lo_m": json.dumps(fence.lo_m), "hi_m": json.dumps(fence.hi_m), "floor_m": repr(fence.floor_m)}
+        self.log.metadata("fence", box)
+        return fence
 
     def gate_check(self, planned):
         """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear
@@ -416,30 +496,37 @@ class Flight:
         span = (recent[-1] - recent[0]) / 1000.0 if len(recent) > 1 else 0.0
         return (len(recent) - 1) / span if span > 0 else float("nan")
 
-    def ground_failsafe(self, why: str, t_m: float = float("nan"), command_hold: bool = True) -> None:
-        self.event("failsafe", why + ("; commanding the vehicle's hold mode" if command_hold else ""), t_m)
-        if command_hold:
-            self.hold()
+    def ground_failsafe(self, why: str, t_m: float = float("nan")) -> None:
+        """A guard ended the flight: recorded; the handover (:func:`fly`) puts the vehicle in the
+        policy's safe mode."""
+        self.aborted = why
+        self.event("failsafe", f"{why}; handing the vehicle over to --on-loss {self.opts.on_loss}", t_m)
 
-    def hold(self) -> None:
-        p1, p2, p3 = self.profile.hold
-        try:
-            res = self.link.command(mavlink.MAV_CMD_DO_SET_MODE, p1, p2, p3, timeout=2.0)
-            self.event("hold", f"hold mode command: result {res}")
-        except LinkTimeout as exc:
-            self.event("hold", f"hold mode command not acknowledged: {exc}")
+    def end(self, reason: str, signals=None) -> None:
+        """Hand the vehicle over (nothing when it is not armed): at a completed mission to LAND
+        with ``--land``, ``land_at_end`` or ``--on-loss land`` (then wait for the touch-down), else
+        to the policy's mode."""
+        land = reason == "completed" and (self.opts.land or self.mission.land_at_end)
+        self.exit_action = hand_over(self, reason, signals, policy="land" if land else None)
+        if (
+            reason == "completed"
+            and self.exit_action is not None
+            and self.exit_action.get("confirmed")
+            and self.exit_action.get("policy") == "land"
+        ):
+            self.wait_disarmed()
 
-    def land(self) -> None:
-        self.link.command_ok(mavlink.MAV_CMD_NAV_LAND, what="landing")
-        self.event("land", "landing")
-        deadline = time.monotonic() + 60.0 / max(self.speed, 0.1)
+    def wait_disarmed(self, timeout_s: float = 60.0) -> None:
+        """Wait (the heartbeat kept going) until the vehicle disarms after a landing."""
+        deadline = time.monotonic() + timeout_s / max(self.speed, 0.1)
         while time.monotonic() < deadline:
+            self.watchdog.feed()
             self.link.poll(0.1)
             hb = self.link.heartbeat
             if hb is not None and not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
                 self.event("disarmed", "landed and disarmed")
                 return
-        self.event("land", "not disarmed within 60 s of landing")
+        self.event("land", f"not disarmed within {timeout_s:g} s of landing")
 
     # ------------------------------------------------------------------ summary
     def summary(self, reason: str, refused: bool = False) -> FlightSummary:
@@ -475,6 +562,10 @@ class Flight:
             live_error=self.log.live_error if self.log else None,
             foreign_datagrams=self.link.peer_lock.foreign_datagrams if self.link else 0,
             foreign_peers=self.link.peer_lock.foreign_peers if self.link else 0,
+            failsafe=self.failsafe,
+            exit_action=self.exit_action,
+            aborted=self.aborted,
+            heartbeats_withheld=self.link.heartbeats_withheld if self.link else 0,
         )
 
     def close(self, summary: FlightSummary | None = None) -> None:
@@ -497,34 +588,35 @@ class Flight:
 
 
 def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
-    """Fly ``mission``; the summary says whether it completed.  Link errors propagate."""
+    """Fly ``mission``; the summary says whether it completed.  Every way out once armed — the
+    end, a guard, Ctrl-C, SIGTERM, SIGHUP, a link error, an exception — hands the vehicle over
+    to the ``--on-loss`` policy's safe mode (:func:`.handover.hand_over`) before the error, if
+    any, propagates (link errors carry the summary as ``exc.summary``)."""
     f = Flight(mission, opts, say)
     summary = None
-    try:
-        f.open()
-        if not f.connect_and_check():
-            summary = f.summary("refused: infeasible", refused=True)
-            return summary
-        f.arm()
+    with signals_raise() as signals:
         try:
-            reason = run_loop(f)
-        except KeyboardInterrupt:
-            f.ground_failsafe("interrupted (Ctrl-C)")
-            reason = "interrupted"
-        if reason == "completed":
-            if opts.land or f.mission.land_at_end:
-                f.land()
-            else:
-                f.hold()
-        summary = f.summary(reason)
-        return summary
-    except (LinkError, LinkTimeout) as exc:
-        exc.summary = f.summary(f"link error: {exc}")  # what was flown until it failed (fly --json prints it)
-        raise
-    finally:
-        if summary is None and f.profile is not None and f.link is not None and f.last_tick is not None:
+            failure = None
             try:
-                f.hold()  # best effort while already failing: the link itself may be what failed
-            except (LinkError, LinkTimeout, OSError) as exc:
-                f.say(f"fly: could not command hold while failing: {exc}")
-        f.close(summary)
+                f.open()
+                if not f.connect_and_check():
+                    summary = f.summary(f.refusal, refused=True)
+                    return summary
+                f.arm()
+                reason = run_loop(f)
+            except Interrupted as exc:
+                reason = f"interrupted ({exc.signame})"
+            except KeyboardInterrupt:
+                reason = "interrupted (SIGINT)"
+            except (LinkError, LinkTimeout) as exc:
+                reason, failure = f"link error: {exc}", exc
+            except Exception as exc:  # a bug, or bad input found late: hand over, then let it out
+                reason, failure = f"error: {type(exc).__name__}: {exc}", exc
+            f.end(reason, signals)
+            summary = f.summary(reason)
+            if failure is not None:
+                failure.summary = summary  # what was flown until it failed (fly --json prints it)
+                raise failure
+            return summary
+        finally:
+            f.close(summary)

@@ -49,6 +49,15 @@ class FlightSummary:
     loop_delay_s: float = (
         0.0  # the loop delay the regulator predicted over (0: no prediction, the paper's loop)
     )
+    #: the stack's failsafe configuration flown: policy, each parameter as read back, why unsafe
+    failsafe: dict | None = None
+    #: the mode commanded on the way out and whether a HEARTBEAT confirmed it (None: none needed)
+    exit_action: dict | None = None
+    #: the guard that ended the flight (estimator, tracking error, fence, disturbance box,
+    #: telemetry, mode), or None
+    aborted: str | None = None
+    #: GCS heartbeats held back because the control loop had stopped ticking (handover.Watchdog)
+    heartbeats_withheld: int = 0
 
     def to_json(self) -> dict:
         d = asdict(self)

@@ -59,6 +59,10 @@ class GroundLink:
         self._send_lock = threading.Lock()  # the loop and the heartbeat thread share one pymavlink sender
         self._heartbeat_stop = threading.Event()
         self._heartbeat_thread: threading.Thread | None = None
+        #: the HEARTBEAT goes out only while this says the sender is alive (fly: the control loop
+        #: has completed a tick recently, fly.handover.Watchdog); heartbeats held back are counted
+        self.alive: Callable[[], bool] = lambda: True
+        self.heartbeats_withheld = 0
 
     # -- low level ---------------------------------------------------------------------
     def fileno_socket(self):
@@ -185,10 +189,13 @@ class GroundLink:
     def gcs_heartbeat(self) -> None:
         """The ground station's own HEARTBEAT (type GCS, autopilot INVALID): MAVLink expects
         1 Hz, and the stacks' GCS-loss failsafes (FS_GCS_ENABLE, NAV_DLL_ACT) act on it."""
+        self._last_gcs_heartbeat = time.monotonic()
+        if not self.alive():
+            self.heartbeats_withheld += 1
+            return
         self.send(
             self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         )
-        self._last_gcs_heartbeat = time.monotonic()
 
     def take_ack(self, command: int):
         """The oldest COMMAND_ACK received for ``command`` (removed from the queue), or None."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from ..errors import LinkError, LinkTimeout
+from . import failsafes
 from .mavlink import mavlink
 
 
@@ -19,6 +20,8 @@ class Profile:
     name = "builtin"
     offboard = (1, 1, 0)  # DO_SET_MODE param1 (custom mode enabled), param2, param3
     hold = (1, 2, 0)
+    #: ``--on-loss`` policy → DO_SET_MODE (param1, param2, param3) of the mode fly hands over to
+    safe_modes = {"land": ("LAND", (1, 3, 0)), "rtl": ("RTL", (1, 4, 0)), "hold": ("HOLD", (1, 2, 0))}
     pre_stream_s = 0.2
     position_timeout_s = 10.0  # wall seconds to wait for LOCAL_POSITION_NED
 
@@ -70,12 +73,57 @@ class Profile:
             )
         say(f"{self.name}: {param} = {self.hover_thrust:.4f}")
 
+    # -- failsafes (docs/safety.md) ----------------------------------------------------------
+    def failsafe_settings(self, policy: str) -> list[failsafes.Setting]:
+        """The stack parameters that make it act on ``policy`` without a ground station."""
+        return [
+            failsafes.Setting("GCS_TIMEOUT", failsafes.GCS_LOSS_TIMEOUT_S, "s without a GCS heartbeat"),
+            failsafes.Setting("GCS_ACTION", failsafes.BUILTIN_GCS_ACTION[policy], f"GCS lost: {policy}"),
+        ]
+
+    def failsafe_unsafe(self, values: dict[str, float]) -> str | None:
+        if float(values.get("GCS_TIMEOUT", 0.0)) <= 0:
+            return "GCS_TIMEOUT = 0: with no ground station the built-in vehicle holds until it is stopped"
+        return None
+
+    def fence_settings(self, policy: str, radius_m: float, ceiling_m: float) -> list[failsafes.Setting]:
+        """The stack's own fence (a cylinder about home) for ``--set-params``; none on the built-in vehicle."""
+        return []
+
+    def configure_failsafes(self, link, policy: str, set_params: bool, say, fence=None) -> dict:
+        """Read the stack's failsafe parameters; with ``set_params`` set them to ``policy`` and read
+        them back.  Returns ``{name: value}`` as the vehicle holds them, plus ``unsafe``: why
+        they would leave it flying with no ground station (None when safe)."""
+        wanted = list(self.failsafe_settings(policy))
+        if fence is not None:
+            wanted += self.fence_settings(policy, *fence)
+        values: dict[str, float] = {}
+        for s in wanted:
+            values[s.name] = link.param_get(s.name, timeout=5.0)
+            if set_params and values[s.name] != s.value:
+                got = link.param_set(s.name, s.value, timeout=5.0)
+                if abs(got - s.value) > 1e-6 * max(1.0, abs(s.value)):
+                    raise LinkError(f"{self.name} refused {s.name} = {s.value:g} (still {got:g})")
+                say(f"{self.name}: set {s.name} {values[s.name]:g} -> {got:g} ({s.why})")
+                values[s.name] = got
+        self.extra_failsafes(link, set_params, values, say)
+        return {"parameters": values, "unsafe": self.failsafe_unsafe(values)}
+
+    def extra_failsafes(self, link, set_params: bool, values: dict, say) -> None:
+        """Stack parameters whose wanted value depends on the one read (ArduPilot FS_OPTIONS)."""
+
+    def in_mode(self, hb, name: str) -> bool:
+        """The HEARTBEAT shows the vehicle in the mode called ``name`` (the profile's mode names)."""
+        return hb is not None and self.mode_name(hb) == name
+
     def is_offboard(self, hb) -> bool:
         return hb is not None and hb.custom_mode == self.offboard[1]
 
     def mode_name(self, hb) -> str:
         return (
-            {0: "MANUAL", 1: "OFFBOARD", 2: "HOLD", 3: "LAND"}.get(hb.custom_mode, str(hb.custom_mode))
+            {0: "MANUAL", 1: "OFFBOARD", 2: "HOLD", 3: "LAND", 4: "RTL"}.get(
+                hb.custom_mode, str(hb.custom_mode)
+            )
             if hb
             else "?"
         )
@@ -107,7 +155,21 @@ class PX4(Profile):
     }
     offboard = (1, 6, 0)
     hold = (1, 4, 3)  # AUTO.LOITER
+    safe_modes = {
+        "land": ("AUTO.LAND", (1, 4, 6)),
+        "rtl": ("AUTO.RTL", (1, 4, 5)),
+        "hold": ("AUTO.LOITER", (1, 4, 3)),
+    }
     pre_stream_s = 1.2
+
+    def failsafe_settings(self, policy: str) -> list[failsafes.Setting]:
+        return failsafes.px4_settings(policy)
+
+    def failsafe_unsafe(self, values: dict[str, float]) -> str | None:
+        return failsafes.px4_unsafe(values)
+
+    def fence_settings(self, policy: str, radius_m: float, ceiling_m: float) -> list[failsafes.Setting]:
+        return failsafes.px4_fence(policy, radius_m, ceiling_m)
 
     def prepare(self, link, vehicle, set_params: bool, say) -> None:
         self.read_hover_thrust(link, "MPC_THR_HOVER", say)
@@ -121,7 +183,10 @@ class PX4(Profile):
             return "?"
         main, sub = (hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF
         return {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 6: "OFFBOARD", 7: "STABILIZED"}.get(
-            main, {(4, 3): "AUTO.LOITER", (4, 6): "AUTO.LAND"}.get((main, sub), f"{main}.{sub}")
+            main,
+            {(4, 3): "AUTO.LOITER", (4, 5): "AUTO.RTL", (4, 6): "AUTO.LAND"}.get(
+                (main, sub), f"{main}.{sub}"
+            ),
         )
 
 
@@ -136,8 +201,34 @@ class ArduCopter(Profile):
     }
     position_timeout_s = 90.0  # the EKF needs an origin first (~40 s on a real SITL with simulated GPS)
     offboard = (1, 4, 0)
-    hold = (1, 5, 0)  # LOITER
+    hold = (
+        1,
+        17,
+        0,
+    )  # BRAKE: LOITER with no pilot throttle descends at full rate (it hit the ground at 2.3 m/s)
+    safe_modes = {"land": ("LAND", (1, 9, 0)), "rtl": ("RTL", (1, 6, 0)), "hold": ("BRAKE", (1, 17, 0))}
     pre_stream_s = 0.2
+
+    def failsafe_settings(self, policy: str) -> list[failsafes.Setting]:
+        return failsafes.ardupilot_settings(policy)
+
+    def failsafe_unsafe(self, values: dict[str, float]) -> str | None:
+        return failsafes.ardupilot_unsafe(values)
+
+    def fence_settings(self, policy: str, radius_m: float, ceiling_m: float) -> list[failsafes.Setting]:
+        return failsafes.ardupilot_fence(policy, radius_m, ceiling_m)
+
+    def extra_failsafes(self, link, set_params: bool, values: dict, say) -> None:
+        read = int(link.param_get("FS_OPTIONS", timeout=5.0))
+        values["FS_OPTIONS"] = read
+        want = failsafes.ardupilot_fs_options(read)
+        if set_params and want != read:
+            got = int(link.param_set("FS_OPTIONS", want, timeout=5.0))
+            if got != want:
+                raise LinkError(f"ardupilot refused FS_OPTIONS = {want} (still {got})")
+            say(f"ardupilot: set FS_OPTIONS {read} -> {got} (a GCS loss is acted on in BRAKE and LOITER too)")
+            values["FS_OPTIONS"] = got
+
     ARMING_DELAY_S = 2.0
     MODES = {
         0: "STABILIZE",

@@ -1,0 +1,135 @@
+"""Guards in flight: what ends a flight in the ``--on-loss`` policy's safe mode (docs/safety.md).
+
+Each guard reads one tick (the state in the model frame, the phase, the error, d̂) and the
+vehicle's own reports the link keeps (EKF_STATUS_REPORT, ESTIMATOR_STATUS, GPS_RAW_INT), and
+names the fault it sees; :class:`Guards` runs them in order.  A report that never came is no
+fault (the built-in vehicle's builtin face has no EKF_STATUS_REPORT): a guard on a report fires
+only once that report has been good.  Times are wall seconds (the persistence a fault needs).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..link.mavlink import mavlink
+
+#: a degraded estimator or a lost GPS fix must persist this long (wall s) before the abort
+ESTIMATOR_PERSIST_S = 0.5
+#: d̂ outside the certified box this long (wall s) ends the flight
+DISTURBANCE_PERSIST_S = 1.0
+#: the EKF's own failsafe threshold (ArduCopter FS_EKF_THRESH default 0.8): a normalised
+#: innovation variance above it is a degraded estimate
+EKF_VARIANCE_LIMIT = 0.8
+#: the estimator flags a position-controlled flight needs (MAVLink ESTIMATOR_STATUS_FLAGS, the
+#: same bits in ArduPilot's EKF_STATUS_REPORT and PX4's ESTIMATOR_STATUS)
+NEEDED_FLAGS = mavlink.ESTIMATOR_ATTITUDE | mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_POS_HORIZ_ABS
+BAD_FLAGS = mavlink.ESTIMATOR_GPS_GLITCH | mavlink.ESTIMATOR_ACCEL_ERROR
+#: a 3D fix or better (GPS_FIX_TYPE)
+GOOD_FIX = mavlink.GPS_FIX_TYPE_3D_FIX
+
+
+def default_abort_error_m(permissible_error_m: float) -> float:
+    """``--abort-error-m``'s default: the larger of 1 m and 20 ε_s."""
+    return max(1.0, 20.0 * float(permissible_error_m))
+
+
+@dataclass(frozen=True)
+class Fence:
+    """The box the vehicle must stay in (model frame NWU about home, m) and the lowest height
+    allowed during the mission (m above home; -inf: none)."""
+
+    lo_m: tuple[float, float, float]
+    hi_m: tuple[float, float, float]
+    floor_m: float
+
+    @classmethod
+    def around(cls, points_m, margin_m: float, min_clearance_m: float) -> "Fence":
+        """The bounding box of ``points_m`` (n × 3: the mission's path, its start and home) grown
+        by ``margin_m``; the floor at half the mission's clearance."""
+        p = np.asarray(points_m, float).reshape(-1, 3)
+        lo, hi = p.min(axis=0) - margin_m, p.max(axis=0) + margin_m
+        floor = 0.5 * min_clearance_m if min_clearance_m > 0 else -np.inf
+        return cls(tuple(map(float, lo)), tuple(map(float, hi)), float(floor))
+
+    def breach(self, p_m, mission_phase: bool) -> str | None:
+        p = np.asarray(p_m, float)
+        lo, hi = np.asarray(self.lo_m), np.asarray(self.hi_m)
+        if np.any(p < lo) or np.any(p > hi):
+            return (
+                f"left the fence box (x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f}, "
+                f"z {lo[2]:.1f}..{hi[2]:.1f} m) at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m"
+            )
+        if mission_phase and p[2] < self.floor_m:
+            return f"below half the mission's clearance: z = {p[2]:.2f} m < {self.floor_m:.2f} m"
+        return None
+
+
+def estimator_fault(latest: dict) -> str | None:
+    """What the vehicle's own reports say is wrong with its position estimate, or None."""
+    gps = latest.get("GPS_RAW_INT")
+    if gps is not None and gps.fix_type < GOOD_FIX:
+        return f"GPS fix lost (GPS_RAW_INT fix_type {gps.fix_type}, satellites {gps.satellites_visible})"
+    for kind in ("EKF_STATUS_REPORT", "ESTIMATOR_STATUS"):
+        m = latest.get(kind)
+        if m is None:
+            continue
+        missing = NEEDED_FLAGS & ~int(m.flags)
+        if missing or int(m.flags) & BAD_FLAGS:
+            return f"estimator degraded ({kind} flags 0x{int(m.flags):x})"
+        if kind == "EKF_STATUS_REPORT":
+            worst = max(m.velocity_variance, m.pos_horiz_variance, m.compass_variance)
+            if worst > EKF_VARIANCE_LIMIT:
+                return f"estimator degraded (EKF_STATUS_REPORT variance {worst:.2f} > {EKF_VARIANCE_LIMIT:g})"
+    return None
+
+
+class Guards:
+    """The guards of one flight; :meth:`check` once per tick returns the fault that ends it."""
+
+    def __init__(self, fence: Fence | None, box_m_s2, clock=time.monotonic) -> None:
+        self.fence = fence
+        self.box = np.asarray(box_m_s2, float)
+        self.clock = clock
+        self.estimator_seen_good = False
+        self.estimator_bad_since: float | None = None
+        self.outside_box_since: float | None = None
+        #: wall seconds d̂ spent outside the certified box during the mission
+        self.outside_box_s = 0.0
+        self._last_t: float | None = None
+
+    def check(self, latest: dict, p_m, d_hat_m_s2, phase: str, airborne: bool) -> str | None:
+        now = self.clock()
+        dt = 0.0 if self._last_t is None else now - self._last_t
+        self._last_t = now
+        why = estimator_fault(latest)
+        if why is None:
+            self.estimator_seen_good = True
+            self.estimator_bad_since = None
+        elif self.estimator_seen_good:
+            self.estimator_bad_since = (
+                self.estimator_bad_since if self.estimator_bad_since is not None else now
+            )
+            if now - self.estimator_bad_since >= ESTIMATOR_PERSIST_S:
+                return why
+        if self.fence is not None and airborne:
+            breach = self.fence.breach(p_m, phase in ("mission", "hover"))
+            if breach is not None:
+                return breach
+        if phase in ("mission", "hover") and np.any(self.box > 0):
+            outside = bool(np.any(np.abs(np.asarray(d_hat_m_s2, float)) > self.box))
+            if outside:
+                self.outside_box_s += dt
+                self.outside_box_since = self.outside_box_since if self.outside_box_since is not None else now
+                if now - self.outside_box_since >= DISTURBANCE_PERSIST_S:
+                    d = np.asarray(d_hat_m_s2, float)
+                    return (
+                        f"disturbance estimate ({d[0]:.2f}, {d[1]:.2f}, {d[2]:.2f}) m/s^2 outside the certified "
+                        f"box ±({self.box[0]:g}, {self.box[1]:g}, {self.box[2]:g}) for "
+                        f"{DISTURBANCE_PERSIST_S:g} s"
+                    )
+            else:
+                self.outside_box_since = None
+        return None

@@ -1,0 +1,301 @@
+"""Safe when the ground side fails (docs/safety.md), on the built-in vehicle's faces.
+
+Every way out of ``fly`` hands the vehicle over to the ``--on-loss`` mode, confirmed from its
+HEARTBEAT; the stacks' own failsafes are set (or refused) before arming; the GCS heartbeat
+stops when the loop stops; the guards end a flight on a lost fix, a failed estimator, a fence
+breach, a tracking error or a disturbance outside the certified box.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from gcs_regulator.fly import FlyOptions, fly
+from gcs_regulator.fly.guards import Fence, Guards, default_abort_error_m, estimator_fault
+from gcs_regulator.fly.handover import Watchdog
+from gcs_regulator.link import failsafes
+from gcs_regulator.link.mavlink import mavlink
+from gcs_regulator.mission_file import load_mission
+
+from sim.vehicle import SimConfig, SimVehicle
+
+HOP = "missions/short_hop.toml"
+pytestmark = pytest.mark.network
+
+
+# ---------------------------------------------------------------------------------- pure rules
+def test_unsafe_failsafes_name_the_parameter_and_its_value():
+    assert "FS_GCS_ENABLE = 0" in failsafes.ardupilot_unsafe({"FS_GCS_ENABLE": 0, "FS_OPTIONS": 0})
+    assert "FS_OPTIONS = 16" in failsafes.ardupilot_unsafe({"FS_GCS_ENABLE": 5, "FS_OPTIONS": 16})
+    assert failsafes.ardupilot_unsafe({"FS_GCS_ENABLE": 5, "FS_OPTIONS": 8}) is None
+    assert "NAV_DLL_ACT = 0" in failsafes.px4_unsafe({"NAV_DLL_ACT": 0, "COM_OF_LOSS_T": 1.0})
+    assert failsafes.px4_unsafe({"NAV_DLL_ACT": 3, "COM_OF_LOSS_T": 1.0}) is None
+    # FS_OPTIONS keeps the bits it does not own (3: continue landing) and clears 1 and 4
+    assert failsafes.ardupilot_fs_options(16 | 8 | 2) == 8
+
+
+def test_policies_map_to_the_stacks_values():
+    ap = {s.name: s.value for s in failsafes.ardupilot_settings("rtl")}
+    assert ap["FS_GCS_ENABLE"] == 1 and ap["FS_GCS_TIMEOUT"] == 3.0 and ap["GUID_TIMEOUT"] == 1.0
+    px = {s.name: s.value for s in failsafes.px4_settings("hold")}
+    assert px["COM_OBL_RC_ACT"] == 5 and px["NAV_DLL_ACT"] == 3  # hold, then land on the link loss
+
+
+def test_fence_box_and_floor():
+    f = Fence.around([[0, 0, 0], [4, -2, 3]], 3.0, 1.0)
+    assert f.lo_m == (-3.0, -5.0, -3.0) and f.hi_m == (7.0, 3.0, 6.0) and f.floor_m == 0.5
+    assert f.breach((0, 0, 2), True) is None
+    assert "fence box" in f.breach((7.5, 0, 2), True)
+    assert "clearance" in f.breach((0, 0, 0.2), True) and f.breach((0, 0, 0.2), False) is None
+    radius, ceiling = failsafes.fence_box(f.lo_m, f.hi_m, 0.0)
+    assert radius == pytest.approx((7.0**2 + 5.0**2) ** 0.5) and ceiling == 6.0
+
+
+def test_default_abort_error():
+    assert default_abort_error_m(0.02) == 1.0 and default_abort_error_m(0.1) == 2.0
+
+
+class _Msg:
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+def test_estimator_guard_fires_only_after_the_report_was_good_and_the_fault_persists():
+    now = [0.0]
+    g = Guards(None, (0.5, 0.5, 0.6), clock=lambda: now[0])
+    bad = {"GPS_RAW_INT": _Msg(fix_type=1, satellites_visible=0)}
+    assert g.check(bad, (0, 0, 2), (0, 0, 0), "mission", True) is None  # never good: not a loss
+    good = {"GPS_RAW_INT": _Msg(fix_type=3, satellites_visible=12)}
+    assert g.check(good, (0, 0, 2), (0, 0, 0), "mission", True) is None
+    now[0] = 1.0
+    assert g.check(bad, (0, 0, 2), (0, 0, 0), "mission", True) is None  # not yet persistent
+    now[0] = 1.6
+    assert "GPS fix lost" in g.check(bad, (0, 0, 2), (0, 0, 0), "mission", True)
+    ekf = _Msg(
+        flags=mavlink.ESTIMATOR_ATTITUDE | mavlink.ESTIMATOR_VELOCITY_HORIZ,
+        velocity_variance=0.1,
+        pos_horiz_variance=0.1,
+        compass_variance=0.1,
+    )
+    assert "flags" in estimator_fault({"EKF_STATUS_REPORT": ekf})
+
+
+def test_disturbance_guard_needs_a_second_outside_the_box():
+    now = [0.0]
+    g = Guards(None, (0.5, 0.5, 0.6), clock=lambda: now[0])
+    for t in (0.0, 0.5, 0.9):
+        now[0] = t
+        assert g.check({}, (0, 0, 2), (0.7, 0, 0), "mission", True) is None
+    now[0] = 1.05
+    assert "outside the certified box" in g.check({}, (0, 0, 2), (0.7, 0, 0), "mission", True)
+    assert g.outside_box_s == pytest.approx(1.05)
+
+
+def test_watchdog_withholds_the_heartbeat_when_the_loop_stops():
+    now = [0.0]
+    w = Watchdog(1.0, clock=lambda: now[0])
+    assert w.alive()  # before the loop: the heartbeat says "connected"
+    w.arm()
+    now[0] = 0.9
+    assert w.alive()
+    now[0] = 1.1
+    assert not w.alive()
+    w.feed()
+    assert w.alive()
+
+
+# ---------------------------------------------------------------------------------- flights
+def _fly_subprocess(args, kill_after_line=None, sig=None, timeout=240):
+    """``gcs-regulator fly`` as a subprocess; optionally signalled once stderr shows a line."""
+    cmd = [sys.executable, "-m", "gcs_regulator.cli", "fly", *args, "--json"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    err_lines: list[str] = []
+
+    def read_err():
+        for line in proc.stderr:
+            err_lines.append(line)
+            if kill_after_line and kill_after_line in line and sig is not None and proc.poll() is None:
+                os.kill(proc.pid, sig)
+
+    th = threading.Thread(target=read_err, daemon=True)
+    th.start()
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+    th.join(5)
+    return proc.returncode, out, "".join(err_lines)
+
+
+@pytest.mark.parametrize(
+    "sig",
+    [
+        signal.SIGTERM,
+        pytest.param(signal.SIGINT, marks=pytest.mark.slow),
+        pytest.param(signal.SIGHUP, marks=pytest.mark.slow),
+    ],
+)
+def test_a_signal_mid_mission_hands_the_vehicle_over_to_land(tmp_path, sig):
+    rc, out, err = _fly_subprocess(
+        [HOP, "--sim", "--sim-speed", "4", "--log", str(tmp_path / "f.mcap")],
+        kill_after_line="mission   seg 2",
+        sig=sig,
+    )
+    s = json.loads(out)
+    assert rc == 3 and s["reason"] == f"interrupted ({sig.name})", err[-2000:]
+    assert s["exit_action"]["mode"] == "LAND" and s["exit_action"]["confirmed"] is True
+    assert s["exit_action"]["how"] == "confirmed by HEARTBEAT"
+    assert s["failsafe"]["policy"] == "land" and s["failsafe"]["parameters"]["GCS_TIMEOUT"] == 3.0
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    ("autopilot", "fault", "mode", "speed"),
+    [
+        ("builtin", "gps-at", "LAND", "4"),
+        pytest.param("ardupilot", "gps-at", "LAND", "1", marks=pytest.mark.slow),
+        pytest.param("px4", "estimator-at", "AUTO.LAND", "1", marks=pytest.mark.slow),
+    ],
+)
+def test_a_lost_fix_or_a_failed_estimator_aborts_to_land(tmp_path, autopilot, fault, mode, speed):
+    """The fault at vehicle time 24 s (mid-mission after the take-off): the guard fires within
+    ESTIMATOR_PERSIST_S (wall), before the stack's own estimator failsafe (1 s of vehicle time on
+    the ArduPilot and PX4 faces, none on the builtin one), and the vehicle lands."""
+    rc, out, err = _fly_subprocess(
+        [
+            HOP,
+            "--sim",
+            "--sim-speed",
+            speed,
+            "--autopilot",
+            autopilot,
+            "--set-params",
+            "--sim-args",
+            f"--fail {fault} 24",
+            "--log",
+            str(tmp_path / "f.mcap"),
+        ]
+    )
+    s = json.loads(out)
+    assert rc == 3, err[-3000:]
+    why = "GPS fix lost" if fault == "gps-at" else "estimator degraded"
+    assert s["aborted"] is not None and why in s["aborted"], (s["aborted"], s["reason"])
+    assert s["exit_action"]["mode"] == mode and s["exit_action"]["confirmed"] is True
+
+
+@contextlib.contextmanager
+def _vehicle(**kw):
+    """A built-in vehicle in a thread, sending to a free loopback port: (its udpin URL, the vehicle)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()
+    v = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", **kw))
+    th = threading.Thread(target=v.run, daemon=True)
+    th.start()
+    try:
+        yield f"udpin:127.0.0.1:{port}", v
+    finally:
+        v.stop()
+        th.join(5.0)
+
+
+def test_unsafe_failsafe_is_refused_before_arming_and_flown_when_accepted(tmp_path, capsys):
+    """The PX4 face as PX4 ships (NAV_DLL_ACT 0): without --set-params one line naming the
+    parameter and its value, exit 1, never armed; --accept-unsafe-failsafe flies it."""
+    from gcs_regulator.cli import main
+
+    with _vehicle(speed=4.0, autopilot="px4") as (url, veh):
+        rc = main(["fly", HOP, "--connect", url, "--json", "--log", str(tmp_path / "a.mcap")])
+        assert veh.counters["armed"] == 0
+    err = capsys.readouterr().err
+    assert rc == 1 and "NAV_DLL_ACT = 0" in err and "--accept-unsafe-failsafe" in err
+    with _vehicle(speed=4.0, autopilot="px4") as (url, veh):
+        rc = main(
+            [
+                "fly",
+                HOP,
+                "--connect",
+                url,
+                "--json",
+                "--quiet",
+                "--accept-unsafe-failsafe",
+                "--log",
+                str(tmp_path / "b.mcap"),
+            ]
+        )
+    out = capsys.readouterr().out
+    s = json.loads(out)
+    assert rc == 0 and s["failsafe"]["accepted_unsafe"] is True and "NAV_DLL_ACT" in s["failsafe"]["unsafe"]
+
+
+@pytest.mark.parametrize(
+    ("autopilot", "mode"), [("ardupilot", "LAND"), pytest.param("px4", "AUTO.LAND", marks=pytest.mark.slow)]
+)
+def test_sigkill_leaves_the_vehicle_to_the_failsafes_fly_set(tmp_path, autopilot, mode):
+    """fly killed with SIGKILL mid-mission: nothing of fly runs any more; the stack's own
+    failsafes, set by --set-params before arming, land the vehicle (ArduPilot: FS_GCS_ENABLE 5
+    after FS_GCS_TIMEOUT; PX4: COM_OBL_RC_ACT 4 after COM_OF_LOSS_T) and it disarms on the ground."""
+    with _vehicle(speed=2.0, autopilot=autopilot) as (url, veh):
+        rc, out, err = _fly_subprocess(
+            [
+                HOP,
+                "--connect",
+                url,
+                "--autopilot",
+                autopilot,
+                "--set-params",
+                "--log",
+                str(tmp_path / "f.mcap"),
+            ],
+            kill_after_line="mission   seg 2",
+            sig=signal.SIGKILL,
+        )
+        assert rc == -signal.SIGKILL, err[-2000:]
+        killed = time.monotonic()
+        while veh.mode != mode and time.monotonic() - killed < 10.0:
+            time.sleep(0.05)
+        to_safe_s = time.monotonic() - killed
+        assert veh.mode == mode, (veh.mode, err[-2000:])
+        # ArduPilot: FS_GCS_TIMEOUT 3 s (vehicle time; the face's 2.5 s wall floor) after the last
+        # heartbeat, up to 1 s before the kill; PX4: COM_OF_LOSS_T 1 s after the last setpoint
+        assert to_safe_s < 3.5
+        while veh.armed and time.monotonic() - killed < 40.0:
+            time.sleep(0.1)
+        assert not veh.armed and veh.on_ground()
+
+
+def test_a_hung_loop_stops_the_heartbeat_and_the_vehicle_lands(tmp_path):
+    """The control loop stalls for 6 s (here: inside its own event printer) — the GCS heartbeat
+    stops after LIVENESS_S, the built-in vehicle's GCS failsafe (GCS_ACTION land, set by fly)
+    lands it; when the loop wakes it sees the vehicle out of offboard and hands over."""
+    stalled = []
+    seen = {}
+
+    def say(line: str) -> None:
+        if "mission complete" in line and not stalled:
+            stalled.append(time.monotonic())
+            time.sleep(6.0)
+            seen.update(mode=veh.mode, gcs_failsafes=veh.counters["gcs_failsafe"], armed=veh.armed)
+
+    with _vehicle(speed=4.0) as (url, veh):
+        opts = FlyOptions(connect=url, set_params=True, quiet=True, log_path=str(tmp_path / "h.mcap"))
+        s = fly(load_mission(HOP), opts, say)
+    assert stalled and s.heartbeats_withheld >= 2
+    # the setpoint loss (SP_TIMEOUT 0.5 s) held it first; the GCS loss (3 s) then landed it
+    # (landed and disarmed within the stall: the builtin face is back in MANUAL, nothing to hand over)
+    assert seen["gcs_failsafes"] == 1 and seen["mode"] in ("LAND", "MANUAL"), seen
+    assert s.reason == "vehicle left offboard" and "left offboard" in s.aborted
+    assert s.exit_action is None or s.exit_action["confirmed"]
