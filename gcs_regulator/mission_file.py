@@ -17,10 +17,11 @@ from .errors import InputError
 from .frames import ned_to_nwu
 from .geodesy import check_lat_lon, geodetic_position
 from .mission import DesignChoice, GeoReference, Mission
-from .validate import finite_vector
+from .validate import DEFAULT_MAX_RANGE_M, finite_vector, in_range, within_range_of_home
 from .vehicle import Vehicle, vehicle_from_table
 
 _MISSION_KEYS = {
+    "max_range_m",
     "name",
     "frame",
     "closed",
@@ -73,6 +74,18 @@ def _number(v, where: str, positive: bool = False) -> float:
     return float(v)
 
 
+def _start_state_in_range(x, max_range_m: float, name: str) -> None:
+    """A start state's position within range of home, its speeds, angles and rates physical."""
+    within_range_of_home(x[[0, 2, 4]], max_range_m, name + " position")
+    for i, kind, what in ((1, "speed_m_s", "vx"), (3, "speed_m_s", "vy"), (5, "speed_m_s", "vz")):
+        in_range(abs(float(x[i])), kind, f"{name} {what}")
+    for i, what in ((6, "roll"), (8, "pitch")):
+        in_range(float(x[i]), "angle_rad", f"{name} {what}")
+    in_range(float(x[10]), "yaw_rad", f"{name} yaw")
+    for i, what in ((7, "roll rate"), (9, "pitch rate"), (11, "yaw rate")):
+        in_range(float(x[i]), "rate_rad_s", f"{name} {what}")
+
+
 def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | None = None) -> Mission:
     """Validate a parsed mission document and build the :class:`Mission`."""
     _unknown(data, _TOP, source)
@@ -95,20 +108,31 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
     eps = _number(
         m.get("permissible_error_m", 0.01), f"{source}: [mission] permissible_error_m", positive=True
     )
-    yaw = _number(m.get("yaw_rad", 0.0), f"{source}: [mission] yaw_rad")
+    in_range(eps, "permissible_error_m", f"{source}: [mission] permissible_error_m")
+    max_range = in_range(
+        _number(m.get("max_range_m", DEFAULT_MAX_RANGE_M), f"{source}: [mission] max_range_m"),
+        "max_range_m",
+        f"{source}: [mission] max_range_m",
+    )
+    yaw = in_range(
+        _number(m.get("yaw_rad", 0.0), f"{source}: [mission] yaw_rad"),
+        "yaw_rad",
+        f"{source}: [mission] yaw_rad",
+    )
     start_yaw = None
     if "start_yaw_rad" in m:
         start_yaw = _number(m["start_yaw_rad"], f"{source}: [mission] start_yaw_rad")
     start = None
     if "start_state" in m:
         start = np.array(finite_vector(m["start_state"], 12, f"{source}: [mission] start_state"))
+        _start_state_in_range(start, max_range, f"{source}: [mission] start_state")
     origin = None
     if "origin_m" in m:
         o = finite_vector(m["origin_m"], 3, f"{source}: [mission] origin_m")
         origin = ned_to_nwu(o) if frame == "ned" else np.array(o)
+        within_range_of_home(origin, max_range, f"{source}: [mission] origin_m")
     clearance = _number(m.get("min_clearance_m", 1.0), f"{source}: [mission] min_clearance_m")
-    if clearance < 0:
-        raise InputError(f"{source}: [mission] min_clearance_m: must be >= 0, got {clearance!r}")
+    in_range(clearance, "min_clearance_m", f"{source}: [mission] min_clearance_m")
 
     home = None
     if "home_lat_lon_alt" in m:
@@ -152,7 +176,10 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         else:
             p = finite_vector(wp["position_m"], 3, f"{where}.position_m")
             pos.append(ned_to_nwu(p) if frame == "ned" else np.array(p))
-        times.append(_number(wp["time_s"], f"{where}.time_s"))
+        within_range_of_home(
+            pos[-1], max_range, f"{where}.position_m" if "position_m" in wp else f"{where}.lat_lon_alt"
+        )
+        times.append(in_range(_number(wp["time_s"], f"{where}.time_s"), "time_s", f"{where}.time_s"))
     for i in range(1, len(times)):
         if times[i] <= times[i - 1]:
             raise InputError(

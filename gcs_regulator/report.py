@@ -237,9 +237,31 @@ def format_flight(s) -> str:
         lines.insert(
             -1, "  plain regulator (--no-disturbance-model): no internal model of constant disturbances"
         )
+    lines[-1:-1] = _safety_lines(s)
     if s.log_error:
         lines.append(f"  LOG INCOMPLETE: {s.log_error}")
     return "\n".join(lines)
+
+
+def _safety_lines(s) -> list[str]:
+    """What the flight did for safety: the failsafes flown, the guard that ended it, the handover."""
+    out = []
+    fs = getattr(s, "failsafe", None)
+    if fs:
+        params = ", ".join(f"{k} {v:g}" for k, v in fs.get("parameters", {}).items())
+        out.append(
+            f"  failsafes (--on-loss {fs.get('policy')}): {params}"
+            + (f"; UNSAFE, flown anyway: {fs['unsafe']}" if fs.get("unsafe") else "")
+        )
+    if getattr(s, "aborted", None):
+        out.append(f"  aborted by a guard: {s.aborted}")
+    ex = getattr(s, "exit_action", None)
+    if ex:
+        state = "confirmed" if ex.get("confirmed") else "NOT CONFIRMED"
+        out.append(f"  handed over to {ex.get('mode')} ({state}: {ex.get('how')})")
+    if getattr(s, "heartbeats_withheld", 0):
+        out.append(f"  {s.heartbeats_withheld} GCS heartbeats withheld while the control loop was stalled")
+    return out
 
 
 # ---------------------------------------------------------------- replay

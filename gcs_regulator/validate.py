@@ -63,12 +63,58 @@ def parse_floats(text: str, name: str, n: tuple[int, ...] | None = None) -> list
 
 
 def check_output_file(path: str, name: str) -> None:
-    """A file the command will write: its folder must exist and it must not be a folder."""
+    """A file the command will write, checked before any work: its folder must exist and be
+    writable, it must not be a folder, and an existing file must be writable."""
     folder = os.path.dirname(os.path.abspath(path))
     if os.path.isdir(path):
         raise InputError(f"{name}: {path} is a folder, not a file")
     if not os.path.isdir(folder):
         raise InputError(f"{name}: the folder {os.path.dirname(path) or '.'} does not exist (for {path})")
+    if not os.access(folder, os.W_OK | os.X_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise InputError(f"{name}: cannot write {path} (permission denied)")
+
+
+def check_output_dir(path: str, name: str) -> None:
+    """A folder the command will create (or write into), checked before any work: not a file,
+    and the folder itself or its nearest existing parent writable."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise InputError(f"{name}: {path} is a file, not a folder")
+    probe = os.path.abspath(path)
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe) or not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(f"{name}: cannot write into {path} (permission denied at {probe})")
+
+
+#: the physical range of every number a mission, plan or flag gives: name → (low, high, unit)
+#: (closed intervals; docs/safety.md).  A value outside is refused before any work.
+RANGES = {
+    "max_range_m": (1.0, 1.0e6, "m"),  # [mission] max_range_m: how far from home any point may be
+    "time_s": (0.0, 86400.0, "s"),  # a waypoint's time: a mission lasts at most 24 h
+    "permissible_error_m": (1e-6, 100.0, "m"),
+    "yaw_rad": (-100.0, 100.0, "rad"),
+    "min_clearance_m": (0.0, 1000.0, "m"),
+    "speed_m_s": (0.0, 100.0, "m/s"),
+    "angle_rad": (-math.pi, math.pi, "rad"),
+    "rate_rad_s": (-50.0, 50.0, "rad/s"),
+}
+#: the default of [mission] max_range_m: no point farther than this from home (m)
+DEFAULT_MAX_RANGE_M = 10_000.0
+
+
+def in_range(value: float, kind: str, name: str) -> float:
+    """``value`` within :data:`RANGES` ``kind``, else one line naming ``name``, the value and the range."""
+    lo, hi, unit = RANGES[kind]
+    if not (lo <= value <= hi):
+        raise InputError(f"{name}: {value:g} {unit} is outside the physical range [{lo:g}, {hi:g}] {unit}")
+    return value
+
+
+def within_range_of_home(p, max_range_m: float, name: str) -> None:
+    """A position (m from home) no farther than ``max_range_m`` from it."""
+    d = math.hypot(*(float(v) for v in p))
+    if d > max_range_m:
+        raise InputError(f"{name}: {d:g} m from home, beyond [mission] max_range_m = {max_range_m:g} m")
 
 
 #: a flag's value that is a negative number or list (``--start -30,0,0``): argparse would read it as an option
@@ -97,3 +143,11 @@ def check_url(url: str, name: str) -> None:
         raise InputError(f"{name}: expected {kind}:HOST:PORT, got {url!r}")
     if not port.isdigit() or not 0 <= int(port) <= 65535:
         raise InputError(f"{name}: port {port!r} in {url!r} is not a number in 0..65535")
+    import socket
+
+    try:
+        socket.getaddrinfo(
+            host.strip("[]"), int(port), proto=socket.IPPROTO_UDP if kind.startswith("udp") else 0
+        )
+    except (socket.gaierror, UnicodeError) as exc:
+        raise InputError(f"{name}: cannot resolve host {host!r} in {url!r} ({exc})") from None

@@ -124,6 +124,10 @@ def config_from_args(args):
         raise InputError(f"--delay-ms: must be >= 0, got {args.delay_ms}")
     if not (-0.5 < args.hover_param_error < 0.5):
         raise InputError(f"--hover-param-error: must be within (-0.5, 0.5), got {args.hover_param_error:g}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise InputError(f"--duration: must be a finite time > 0 s, got {args.duration:g}")
+    if not 0 <= args.seed < 2**63:
+        raise InputError(f"--seed: must be within 0..2**63-1, got {args.seed}")
     if args.gcs_timeout is not None and not (args.gcs_timeout > 0):
         raise InputError(f"--gcs-timeout: must be > 0 s, got {args.gcs_timeout:g}")
     start = parse_floats(args.start, "--start", (3, 4))

@@ -7,6 +7,8 @@ import math
 
 from gcs_regulator.errors import InputError
 
+from gcs_regulator.link.mavlink import param_from_wire
+
 from .wire import param_name
 
 
@@ -21,7 +23,13 @@ def param_set(core, msg) -> None:
         core.statustext(f"unknown parameter {pid}")
         return
     prm = params[pid]
-    value = float(msg.param_value)
+    bytewise = core.personality.param_bytewise
+    if bytewise and msg.param_type != prm.type:  # PX4 ignores a PARAM_SET of the wrong type
+        core.counters["params_rejected"] += 1
+        core.statustext(f"{pid}: PARAM_SET type {msg.param_type} is not the parameter's {prm.type}")
+        core.wire.param_value(params, pid, bytewise)
+        return
+    value = param_from_wire(msg.param_value, msg.param_type if bytewise else prm.type, bytewise)
     if not prm.readonly:
         if not (math.isfinite(value) and prm.lo <= value <= prm.hi):
             core.counters["params_rejected"] += 1
@@ -32,7 +40,7 @@ def param_set(core, msg) -> None:
                 prm.value = old
                 apply_params(core)
                 core.statustext(f"{pid}: {value:g} refused by the vehicle model")
-    core.wire.param_value(params, pid)
+    core.wire.param_value(params, pid, bytewise)
 
 
 def apply_params(core) -> bool:

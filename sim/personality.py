@@ -95,6 +95,8 @@ class Personality:
     #: MAV_CMD_SET_MESSAGE_INTERVAL puts a stream with another's interval on that one's schedule
     #: (ArduPilot's deferred-message buckets: one phase per interval) instead of starting it anew
     streams_share_phase = False
+    #: integer parameters' values travel bytewise in PARAM_VALUE's float (PX4), else cast (ArduPilot)
+    param_bytewise = False
 
     def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:
         v = vehicle

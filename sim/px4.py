@@ -47,6 +47,7 @@ class PX4(Personality):
     estimator_failsafe_s = 1.0  # COM_POS_FS_DELAY: position invalid this long, then the failsafe
     offboard_mode = "OFFBOARD"
     takeoff_mode = "AUTO.TAKEOFF"
+    param_bytewise = True  # mavlink_parameters.cpp: INT32 values memcpy'd into the float
     #: the stream needed before OFFBOARD: this many setpoints within the last second
     STREAM_MIN_COUNT = 3
 
@@ -65,7 +66,7 @@ class PX4(Personality):
             "MC_YAWRATE_P": Param(vehicle.rate_p_yaw_1_s),
             "COM_SPOOLUP_TIME": time_param(1.0),
             "NAV_DLL_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),  # 0 off, 1 hold, 3 land
-            "COM_DL_LOSS_T": time_param(10.0),
+            "COM_DL_LOSS_T": Param(10.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=5, hi=300),
             "COM_OBL_RC_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=7),
             "GF_ACTION": Param(2.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=5),
             "GF_MAX_HOR_DIST": Param(0.0, lo=0.0, hi=1e4),

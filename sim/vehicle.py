@@ -35,6 +35,10 @@ from .wire import Wire, finite_fields
 
 __all__ = ["SimConfig", "SimVehicle"]
 
+#: the setpoint-loss timeout is vehicle time, but never shorter than this much wall time (s): at
+#: ``--sim-speed 4`` PX4's 1 s is 0.25 s of wall time, within a loaded machine's scheduling hiccups
+SETPOINT_LOSS_WALL_FLOOR_S = 0.25
+
 
 class SimVehicle:
     """One simulated vehicle; :meth:`run` is its main loop (call from a thread or a process)."""
@@ -61,6 +65,7 @@ class SimVehicle:
         self.ff = np.zeros(3)
         self.attitude_on = 1.0
         self.last_target_t = -math.inf
+        self.last_target_wall = -math.inf
         self.setpoint_lost = False
         self.target_times: collections.deque = collections.deque(maxlen=64)
         self.hold_pos = self.physics.x[[0, 2, 4]].copy()
@@ -319,6 +324,7 @@ class SimVehicle:
             beh == "offboard"
             and not self.setpoint_lost
             and self.t - self.last_target_t > self.personality.setpoint_timeout_s()
+            and time.monotonic() - self.last_target_wall > SETPOINT_LOSS_WALL_FLOOR_S
         ):
             self.counters["failsafe"] += 1
             self.setpoint_lost = True
@@ -399,6 +405,7 @@ class SimVehicle:
             return res
         if self.personality.behaviour(mode) == "offboard":
             self.last_target_t = max(self.last_target_t, self.t)  # the timeout counts from entry
+            self.last_target_wall = max(self.last_target_wall, time.monotonic())
         self.set_mode(mode)
         return mavlink.MAV_RESULT_ACCEPTED
 
@@ -429,6 +436,7 @@ class SimVehicle:
             return False
         self.counters[accepted] += 1
         self.last_target_t = self.t
+        self.last_target_wall = time.monotonic()
         self.setpoint_lost = False
         return True
 
@@ -482,10 +490,10 @@ class SimVehicle:
             self.send(self.conn.mav.timesync_encode(int(self.t * 1e9), msg.ts1))
 
     def on_PARAM_REQUEST_LIST(self, msg) -> None:
-        self.wire.param_list(self.personality.params)
+        self.wire.param_list(self.personality.params, self.personality.param_bytewise)
 
     def on_PARAM_REQUEST_READ(self, msg) -> None:
-        self.wire.param_read(self.personality.params, msg)
+        self.wire.param_read(self.personality.params, msg, self.personality.param_bytewise)
 
     def on_PARAM_SET(self, msg) -> None:
         param_set(self, msg)

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from gcs_regulator import frames
-from gcs_regulator.link.mavlink import PeerLock, connect, mavlink
+from gcs_regulator.link.mavlink import PeerLock, connect, mavlink, param_to_wire
 
 from .estimate import EstimateErrors
 from .protocol_version import protocol_version_message
@@ -311,25 +311,24 @@ class Wire:
         return True
 
     # ------------------------------------------------------------------ parameters
-    def param_value(self, params: dict, name: str) -> None:
+    def param_value(self, params: dict, name: str, bytewise: bool = False) -> None:
         prm = params[name]
+        value = param_to_wire(prm.value, prm.type, bytewise)
         self.send(
-            self.mav.param_value_encode(
-                name.encode(), float(prm.value), prm.type, len(params), list(params).index(name)
-            )
+            self.mav.param_value_encode(name.encode(), value, prm.type, len(params), list(params).index(name))
         )
 
-    def param_list(self, params: dict) -> None:
+    def param_list(self, params: dict, bytewise: bool = False) -> None:
         for name in params:
-            self.param_value(params, name)
+            self.param_value(params, name, bytewise)
 
-    def param_read(self, params: dict, msg) -> None:
+    def param_read(self, params: dict, msg, bytewise: bool = False) -> None:
         names = list(params)
         pid = param_name(msg)
         if 0 <= msg.param_index < len(names):
             pid = names[msg.param_index]
         if pid in params:
-            self.param_value(params, pid)
+            self.param_value(params, pid, bytewise)
 
     def signing_rejects(self) -> int:
         s = getattr(self.mav, "signing", None)

@@ -43,12 +43,31 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
         (["check", HOP, "--start", "1,2"], "--start"),
         (["check"], "mission"),
         (["check", HOP, "--bogus"], "--bogus"),
+        (["check", "far.toml"], "max_range_m"),
+        (["check", "long.toml"], "time_s"),
+        (["plan", "long.toml"], "time_s"),
+        (["fly", "far.toml", "--sim"], "max_range_m"),
+        (["mission", "upload", "lat91.plan", "--connect", "udpin:127.0.0.1:0"], "latitude"),
+        (["sweep", HOP, "--seed", "-1"], "--seed"),
+        (["reproduce", "--dt", "0"], "--dt"),
+        (["reproduce", "--dt", "-1"], "--dt"),
+        (["sim", "--duration", "-1"], "--duration"),
+        (["fly", HOP, "--connect", "udpout:no-such-host.invalid:14550"], "cannot resolve host"),
+        (["replay", "x.mcap", "--stream", "udpout:no-such-host.invalid:14550"], "cannot resolve host"),
+        (["fly", HOP, "--sim", "--fence-margin-m", "-1"], "--fence-margin-m"),
+        (["fly", HOP, "--sim", "--on-loss", "crash"], "--on-loss"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, names, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     if argv[0] == "replay" and "--stream" in argv:
         (tmp_path / "x.mcap").write_bytes(b"")
+    wp = "[[waypoints]]\nposition_m = [0, 0, 2]\ntime_s = 0\n[[waypoints]]\nposition_m = [{x}, 0, 2]\ntime_s = {t}\n"
+    (tmp_path / "far.toml").write_text("[mission]\nname = 'far'\n" + wp.format(x="1e308", t="10"))
+    (tmp_path / "long.toml").write_text("[mission]\nname = 'long'\n" + wp.format(x="1", t="1e308"))
+    plan = json.loads((ROOT / "missions" / "cmac_box.plan").read_text())
+    next(i for i in plan["mission"]["items"] if i.get("command") == 16)["params"][4] = 91.0
+    (tmp_path / "lat91.plan").write_text(json.dumps(plan))
     rc = _run(argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2

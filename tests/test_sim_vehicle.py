@@ -106,8 +106,7 @@ def test_every_command_long_is_acked():
     ]
     with vehicle_in_thread() as (link, veh):
         results = {
-            c: link.command(c, 148 if c == mavlink.MAV_CMD_REQUEST_MESSAGE else 0, timeout=2.0, retries=1)
-            for c in cmds
+            c: link.command(c, 148 if c == mavlink.MAV_CMD_REQUEST_MESSAGE else 0, timeout=2.0) for c in cmds
         }
         assert results[31337] == mavlink.MAV_RESULT_UNSUPPORTED
         assert results[mavlink.MAV_CMD_NAV_LAND] == mavlink.MAV_RESULT_DENIED  # not armed
@@ -166,7 +165,7 @@ def test_signing_required():
     with vehicle_in_thread(signing_key=key) as (link, veh):
         res = None
         try:
-            res = link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout=1.0, retries=2)
+            res = link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout=1.0)
         except TimeoutError:
             pass
         assert res is None and not veh.armed

@@ -213,7 +213,7 @@ def run(args) -> int:
     for flag, value, ok, want in (
         ("--telemetry-timeout", args.telemetry_timeout, args.telemetry_timeout > 0, "> 0 s"),
         (
-            "--abort-error-m",
+            "--abort-error-m/--max-error",
             args.max_error if args.max_error is not None else 1.0,
             args.max_error is None or args.max_error > 0,
             "> 0 m",

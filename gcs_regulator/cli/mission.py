@@ -13,7 +13,7 @@ from ..errors import InputError, LinkError, LinkTimeout
 from ..link.gcs import GroundLink
 from ..link.mavlink import load_signing_key
 from ..link import missions
-from ..qgc_plan import plan_from_items, read_plan, simple_items
+from ..qgc_plan import load_plan, plan_from_items, read_plan, simple_items
 from ..report import json_text
 from ..validate import check_output_file, check_url
 
@@ -63,6 +63,7 @@ def run(args) -> int:
             raise InputError("mission upload: name the .plan file to upload")
         if not args.file.lower().endswith(".plan"):
             raise InputError(f"{args.file}: mission upload takes a QGroundControl .plan")
+        load_plan(args.file)  # what `check` validates, with its messages: nothing is uploaded that it refuses
         doc = read_plan(args.file)
         items = simple_items(doc, args.file)
         home = doc["mission"].get("plannedHomePosition") or [0.0, 0.0, 0.0]

@@ -13,7 +13,7 @@ from ..log.repair import repair
 from ..plots import replay_figures
 from ..replay.truth import read_sitl_truth, truth_errors
 from ..report import format_reanalysis, format_replay, json_text
-from ..validate import check_output_file
+from ..validate import check_output_dir, check_output_file, check_url
 from .common import add_design_args, poles_arg
 
 
@@ -81,6 +81,12 @@ def run(args) -> int:
         raise InputError(f"--export: unknown format {args.export[0]!r} (csv or tlog)")
     poles = poles_arg(args)
     live = parse_address(args.live) if args.live else None
+    if args.stream:
+        check_url(args.stream, "--stream")
+    if args.plot:
+        check_output_dir(args.plot, "--plot")
+    if args.export:
+        (check_output_dir if args.export[0] == "csv" else check_output_file)(args.export[1], "--export")
     if args.repair:
         return _repair(args)
     if live is not None:  # any complete MCAP, ours or not (foxglove-sdk is loaded only for this)
@@ -107,28 +113,33 @@ def run(args) -> int:
             p_nwu,
             report["metrics"]["loop_rate_hz"] or 50.0,
         )
-    if args.json:
-        print(json_text(report))
-    else:
-        print(format_replay(report))
     re = None
     if args.reanalyse:
         if not report.get("ours"):
             raise InputError(f"{args.log}: --reanalyse needs a gcs_regulator flight log (mission and ticks)")
         re = replay.reanalyse(log, args.plant, args.gain, poles)
-        print(format_reanalysis(re))
+        if args.json:
+            report["reanalysis"] = re
+    # with --json stdout holds the one JSON object; what else is said goes to stderr
+    say = (lambda line: print(line, file=sys.stderr)) if args.json else print
+    if args.json:
+        print(json_text(report))
+    else:
+        print(format_replay(report))
+        if re is not None:
+            print(format_reanalysis(re))
     if args.plot:
         if not report.get("ours"):
             raise InputError(f"{args.log}: --plot needs a gcs_regulator flight log")
         files = replay_figures(log.mission(), log.ticks, args.plot, log.mission().permissible_error_m, re)
-        print(f"plots: {', '.join(files)}")
+        say(f"plots: {', '.join(files)}")
     if args.export:
         kind, out = args.export
         if kind == "csv":
             files = replay.export_csv(args.log, out)
-            print(f"csv: {len(files)} files in {out}")
+            say(f"csv: {len(files)} files in {out}")
         else:
-            print(f"tlog: {replay.export_tlog(args.log, out)}")
+            say(f"tlog: {replay.export_tlog(args.log, out)}")
     if args.stream:
         replay.stream(args.log, args.stream, args.speed, say=lambda s: print(s, file=sys.stderr))
     return 0

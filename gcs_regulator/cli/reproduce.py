@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
 
+from ..errors import InputError
 from ..mission_file import load_mission
+from ..validate import check_output_dir
 from ..reproduce import write_report
 
 PAPER_MISSION = Path(__file__).resolve().parents[2] / "missions" / "paper_example.toml"
@@ -26,6 +29,10 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     t0 = time.monotonic()
+    if not (math.isfinite(args.dt) and 1e-5 <= args.dt <= 0.05):
+        raise InputError(f"--dt: the RK4 step must be within [1e-05, 0.05] s, got {args.dt:g}")
+    if args.out:
+        check_output_dir(args.out, "--out")
     mission = load_mission(args.mission)
     path = write_report(mission, args.out, dt=args.dt, progress=lambda s: print(s, file=sys.stderr))
     print(f"report: {path} ({time.monotonic() - t0:.1f} s)")

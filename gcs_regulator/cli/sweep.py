@@ -62,6 +62,8 @@ def run(args) -> int:
     mission = load_mission_args(args)
     if not 1 <= args.samples <= 10_000_000:
         raise InputError(f"--samples: must be within 1..10000000, got {args.samples}")
+    if not 0 <= args.seed < 2**63:
+        raise InputError(f"--seed: must be within 0..2**63-1 (numpy's SeedSequence), got {args.seed}")
     if args.workers is not None and not 1 <= args.workers <= 1024:
         raise InputError(f"--workers: must be within 1..1024, got {args.workers}")
     if args.out:

@@ -1,7 +1,7 @@
 """Handing the vehicle over: every way out of ``fly`` ends in the ``--on-loss`` policy's safe
 mode, confirmed from the vehicle's HEARTBEAT (docs/safety.md).
 
-* :class:`Watchdog`: the ground station's 1 Hz HEARTBEAT means "the regulator is alive" — it
+* :class:`Watchdog`: the ground station's 2 Hz HEARTBEAT means "the regulator is alive" — it
   stops once the control loop has not completed a tick for ``LIVENESS_S`` of wall time, so the
   stack's own GCS-loss failsafe (set before arming, :mod:`gcs_regulator.link.failsafes`) fires.
 * :func:`signals_raise`: SIGTERM and SIGHUP end the flight as Ctrl-C (SIGINT) does, by an
@@ -25,7 +25,7 @@ from ..link.mavlink import mavlink
 
 #: no completed control tick for this long (wall s) and the ground station's HEARTBEAT stops;
 #: with the stacks' GCS-loss timeout set by fly (3 s) the vehicle is in its failsafe mode at most
-#: LIVENESS_S + 1 s (the heartbeat period) + 3 s after the loop stopped
+#: LIVENESS_S + 0.5 s (the heartbeat period) + 3 s after the loop stopped
 LIVENESS_S = 1.0
 #: the mode change must show in a HEARTBEAT within this long (wall s)
 CONFIRM_TIMEOUT_S = 5.0

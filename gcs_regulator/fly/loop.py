@@ -207,7 +207,7 @@ def _loop(flight) -> str:
     tick = 0
     flight.watchdog.arm()  # from now on the GCS heartbeat says the loop is ticking
     while True:
-        link.poll(0.05)  # (it sends the ground station's 1 Hz HEARTBEAT, between ticks)
+        link.poll(0.05)  # (it sends the ground station's 2 Hz HEARTBEAT, between ticks)
         pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
         pos = link.latest.get("LOCAL_POSITION_NED")
         now = time.monotonic()

@@ -183,7 +183,7 @@ class Flight:
         url = "udpin:127.0.0.1:0" if self.opts.sim else self.opts.connect
         self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
         self.link.alive = self.watchdog.alive
-        self.link.start_heartbeat()  # 1 Hz from connect to close, whatever the flight is doing
+        self.link.start_heartbeat()  # 2 Hz from connect to close, whatever the flight is doing
         if self.opts.sim:
             # on the ground at home, as a real flight; --sim-start air: the mission's start state
             s = self.mission.start_or_first_waypoint() if self.opts.sim_start == "air" else np.zeros(12)
@@ -395,6 +395,9 @@ class Flight:
             radius, ceiling = fence_box(fence.lo_m, fence.hi_m, 0.0)
             settings = self.profile.fence_settings(self.opts.on_loss, radius, ceiling)
             for st in settings:
+                self.link.param_get(
+                    st.name, timeout=5.0
+                )  # its type first: PX4 takes a PARAM_SET of that type only
                 self.failsafe["parameters"][st.name] = self.link.param_set(st.name, st.value, timeout=5.0)
             if settings:
                 listed = ", ".join(f"{st.name} {self.failsafe['parameters'][st.name]:g}" for st in settings)

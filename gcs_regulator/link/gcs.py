@@ -15,13 +15,29 @@ import time
 from typing import Callable
 
 from ..errors import LinkError, LinkTimeout
-from .mavlink import PeerLock, connect, mavlink
+from .mavlink import PeerLock, connect, mavlink, param_from_wire, param_to_wire
 
 RESULT_NAMES = {
     v: k[len("MAV_RESULT_") :]
     for k, v in vars(mavlink).items()
     if k.startswith("MAV_RESULT_") and isinstance(v, int) and not k.endswith("ENUM_END")
 }
+
+
+#: the first resend of a request after this long (s); each later one waits twice as long, at most 1 s
+FIRST_RESEND_S = 0.25
+
+
+def resend_times(timeout_s: float) -> list[float]:
+    """How long to wait after each send of a request before sending it again: 0.25, 0.5, 1, 1,
+    ... s, summing to ``timeout_s`` (a deadline, not a count of tries)."""
+    out, total, wait = [], 0.0, FIRST_RESEND_S
+    while total < timeout_s - 1e-9:
+        w = min(wait, timeout_s - total)
+        out.append(w)
+        total += w
+        wait = min(2 * wait, 1.0)
+    return out or [timeout_s]
 
 
 class GroundLink:
@@ -51,10 +67,15 @@ class GroundLink:
         self._statustext_parts: dict[int, dict[int, str]] = {}
         self._acks: list = []
         self._params: dict[str, float] = {}
+        self._param_types: dict[str, int] = {}
+        #: PX4 encodes integer parameters bytewise in the float (the profile says so)
+        self.param_bytewise = False
         self.sent = 0
         #: the ground station's HEARTBEAT goes out this often (wall s), connect to close: from every
         #: poll, and from a background thread (:meth:`start_heartbeat`) while the caller computes
-        self.heartbeat_period_s = 1.0
+        #: 2 Hz (MAVLink asks at least 1 Hz): with the GCS-loss timeout fly sets (3 s) a link losing
+        #: 30 % of its packets loses six in a row about once in 1 400 heartbeats, not once a minute
+        self.heartbeat_period_s = 0.5
         self._last_gcs_heartbeat = -math.inf
         self._send_lock = threading.Lock()  # the loop and the heartbeat thread share one pymavlink sender
         self._heartbeat_stop = threading.Event()
@@ -69,7 +90,7 @@ class GroundLink:
         return getattr(self.conn, "port", None)
 
     def start_heartbeat(self) -> None:
-        """Send the ground station's 1 Hz HEARTBEAT from a daemon thread until :meth:`close`, so
+        """Send the ground station's 2 Hz HEARTBEAT from a daemon thread until :meth:`close`, so
         that a long computation (a check, a compile) never leaves a gap the stacks' GCS-loss
         failsafes would see."""
         if self._heartbeat_thread is not None:
@@ -130,7 +151,9 @@ class GroundLink:
                 self._acks.append(msg)
             elif kind == "PARAM_VALUE":
                 pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
-                self._params[pid.rstrip("\x00")] = msg.param_value
+                pid = pid.rstrip("\x00")
+                self._param_types[pid] = msg.param_type
+                self._params[pid] = param_from_wire(msg.param_value, msg.param_type, self.param_bytewise)
             elif kind == "STATUSTEXT":
                 self._statustext(msg)
             if self.on_message is not None:
@@ -172,14 +195,16 @@ class GroundLink:
                     return msg
         raise LinkTimeout(f"no vehicle heartbeat on {self.url} within {timeout:g} s")
 
-    def command(self, command: int, *params: float, timeout: float = 3.0, retries: int = 3) -> int:
-        """COMMAND_LONG and wait for its COMMAND_ACK; returns the MAV_RESULT."""
+    def command(self, command: int, *params: float, timeout: float = 3.0) -> int:
+        """COMMAND_LONG and wait for its COMMAND_ACK, resent with back-off (:func:`resend_times`)
+        until ``timeout`` s have passed; returns the MAV_RESULT."""
         p = list(params) + [0.0] * (7 - len(params))
-        for attempt in range(retries):
-            self._acks = [a for a in self._acks if a.command != command]
-            self.send_command(command, *p, confirmation=attempt)
-            deadline = time.monotonic() + timeout / retries
-            while time.monotonic() < deadline:
+        self._acks = [a for a in self._acks if a.command != command]
+        deadline = time.monotonic() + timeout
+        for attempt, wait in enumerate(resend_times(timeout)):
+            self.send_command(command, *p, confirmation=min(attempt, 255))
+            until = min(time.monotonic() + wait, deadline)
+            while time.monotonic() < until:
                 self.poll(0.02)
                 a = self.take_ack(command)
                 if a is not None:
@@ -244,26 +269,32 @@ class GroundLink:
         raise LinkTimeout(f"telemetry {', '.join(missing)} did not arrive within {timeout:g} s")
 
     def _param_exchange(self, name: str, request, timeout: float, what: str) -> float:
-        """Send ``request`` (up to 3 times) until a PARAM_VALUE for ``name`` comes back."""
+        """Send ``request`` with back-off (:func:`resend_times`) until a PARAM_VALUE for ``name``
+        comes back or ``timeout`` s have passed (a lossy link: 30 % loss still arms)."""
         self._params.pop(name, None)
-        for _ in range(3):
+        for wait in resend_times(timeout):
             self.send(request)
-            deadline = time.monotonic() + timeout / 3
-            while time.monotonic() < deadline:
+            until = time.monotonic() + wait
+            while time.monotonic() < until:
                 self.poll(0.02)
                 if name in self._params:
                     return self._params[name]
         raise LinkTimeout(f"parameter {name} {what} within {timeout:g} s")
 
-    def param_get(self, name: str, timeout: float = 3.0) -> float:
+    def param_get(self, name: str, timeout: float = 8.0) -> float:
         req = self.conn.mav.param_request_read_encode(
             self.target_system, self.target_component, name.encode(), -1
         )
         return self._param_exchange(name, req, timeout, "not received")
 
-    def param_set(self, name: str, value: float, timeout: float = 3.0) -> float:
+    def param_set(self, name: str, value: float, timeout: float = 8.0) -> float:
+        kind = self._param_types.get(name, mavlink.MAV_PARAM_TYPE_REAL32)  # as the vehicle last reported it
         req = self.conn.mav.param_set_encode(
-            self.target_system, self.target_component, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32
+            self.target_system,
+            self.target_component,
+            name.encode(),
+            param_to_wire(value, kind, self.param_bytewise),
+            kind,
         )
         return self._param_exchange(name, req, timeout, "not confirmed")
 

@@ -8,6 +8,7 @@ that import.  Everything else imports ``mavutil``/``mavlink`` from here.
 from __future__ import annotations
 
 import os
+import struct
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -137,3 +138,33 @@ def load_signing_key(path: str) -> bytes:
     if len(key) != 32:
         raise InputError(f"--signing-key {path}: expected 32 raw bytes or 64 hex digits")
     return key
+
+
+#: the integer MAV_PARAM_TYPEs (a parameter of one of these is an integer on the vehicle)
+INT_PARAM_TYPES = {
+    mavlink.MAV_PARAM_TYPE_UINT8: "<B",
+    mavlink.MAV_PARAM_TYPE_INT8: "<b",
+    mavlink.MAV_PARAM_TYPE_UINT16: "<H",
+    mavlink.MAV_PARAM_TYPE_INT16: "<h",
+    mavlink.MAV_PARAM_TYPE_UINT32: "<I",
+    mavlink.MAV_PARAM_TYPE_INT32: "<i",
+}
+
+
+def param_to_wire(value: float, param_type: int, bytewise: bool) -> float:
+    """A parameter value as PARAM_VALUE / PARAM_SET carry it: cast to float (ArduPilot), or with
+    ``bytewise`` (PX4: MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE) an integer's bytes in the float."""
+    fmt = INT_PARAM_TYPES.get(param_type)
+    if not bytewise or fmt is None:
+        return float(value)
+    raw = struct.pack(fmt, int(round(value))).ljust(4, b"\0")
+    return struct.unpack("<f", raw)[0]
+
+
+def param_from_wire(wire_value: float, param_type: int, bytewise: bool) -> float:
+    """The inverse of :func:`param_to_wire`."""
+    fmt = INT_PARAM_TYPES.get(param_type)
+    if not bytewise or fmt is None:
+        return float(wire_value)
+    raw = struct.pack("<f", wire_value)[: struct.calcsize(fmt)]
+    return float(struct.unpack(fmt, raw)[0])

@@ -172,6 +172,7 @@ class PX4(Profile):
         return failsafes.px4_fence(policy, radius_m, ceiling_m)
 
     def prepare(self, link, vehicle, set_params: bool, say) -> None:
+        link.param_bytewise = True  # PX4's integer parameters travel bytewise (mavlink_parameters.cpp)
         self.read_hover_thrust(link, "MPC_THR_HOVER", say)
         self.spool_s = self.read_optional(link, "COM_SPOOLUP_TIME", 1.0, say)
 

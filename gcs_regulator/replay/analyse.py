@@ -204,8 +204,8 @@ def analyse(log: FlightLog) -> dict:
         flags=flags,
         events=[e for e in log.events],
         fly_summary=log.summary,
-        vehicle={
-            k: v
+        vehicle={  # the log's metadata holds repr()s: numbers again
+            k: _number_or_text(v)
             for k, v in log.status.metadata.get("vehicle", {}).items()
             if k in ("mass_kg", "tilt_limit_rad", "rotor_limit_rad_s")
         },
@@ -238,6 +238,14 @@ def _nominal_rate(a) -> float | None:
 
 
 # ---------------------------------------------------------------------------- re-analysis
+def _number_or_text(v: str):
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return v
+    return x if math.isfinite(x) else None
+
+
 def reanalyse(log: FlightLog, plant: str | None, gain: str | None, poles) -> dict:
     """Check and simulate the log's mission from its own start state with another design."""
     mission = log.mission()

@@ -1,0 +1,250 @@
+"""One fault on a real SITL, measured from a second link (docs/safety.md's table).
+
+Run inside a loopback-only namespace beside the SITL (``../shared/sitl/run-isolated.sh`` or
+``run-isolated-px4.sh``, which set ``SITL_URL``)::
+
+    python tests/sitl_faults.py --stack ardupilot --fault sigkill --out result.json -- \\
+        missions/square.toml --vehicle missions/vehicles/arducopter_sitl.toml
+
+It flies ``gcs-regulator fly MISSION --connect $SITL_URL --autopilot STACK --set-params`` from the
+ground, watches the vehicle on the stack's second link (ArduCopter tcp:127.0.0.1:5762, PX4
+udpin:127.0.0.1:14550), and once the mission's second segment runs injects the fault: a signal
+to ``fly`` (sigkill, sigint, sigterm), a GPS loss (ArduPilot SIM_GPS1_ENABLE 0; PX4
+SYS_FAILURE_EN 1 + MAV_CMD_INJECT_FAILURE), or a wind beyond the vehicle's authority
+(ArduPilot SIM_WIND_SPD 15 with SIM_WIND_T 1).  It then watches for ``--watch`` s and writes:
+the time from the fault to the first HEARTBEAT in a safe mode, the horizontal drift from the
+position at the fault to where the vehicle ends, the largest descent speed below 1 m, and the
+final state.  ``python tests/sitl_faults.py --table RESULT.json...`` prints docs/safety.md's table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from pymavlink import mavutil
+
+SAFE = {
+    "ardupilot": {"LAND", "RTL", "BRAKE"},
+    "px4": {"AUTO.LAND", "AUTO.RTL", "AUTO.LOITER"},
+}
+WATCH_URL = {"ardupilot": "tcp:127.0.0.1:5762", "px4": "udpin:127.0.0.1:14550"}
+
+
+def mode_name(stack: str, hb) -> str:
+    if stack == "px4":
+        main, sub = (hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF
+        return {6: "OFFBOARD", 3: "POSCTL", 2: "ALTCTL"}.get(
+            main,
+            {(4, 3): "AUTO.LOITER", (4, 5): "AUTO.RTL", (4, 6): "AUTO.LAND", (4, 2): "AUTO.TAKEOFF"}.get(
+                (main, sub), f"{main}.{sub}"
+            ),
+        )
+    return mavutil.mode_mapping_acm.get(hb.custom_mode, str(hb.custom_mode))
+
+
+class Watcher(threading.Thread):
+    """The second link: every HEARTBEAT's mode and armed flag, every position, every STATUSTEXT."""
+
+    def __init__(self, stack: str) -> None:
+        super().__init__(daemon=True)
+        self.stack = stack
+        self.conn = mavutil.mavlink_connection(WATCH_URL[stack], source_system=250, source_component=191)
+        self.events: list[tuple[float, str, object]] = []
+        self.stop = threading.Event()
+        self.lock = threading.Lock()
+
+    def run(self) -> None:
+        # ArduPilot streams on its second port once asked; its GCS failsafe counts only system 255's
+        # heartbeats, and PX4's datalink loss any GCS's: this link sends none, only listens
+        last_req = 0.0
+        while not self.stop.is_set():
+            if self.stack == "ardupilot" and time.monotonic() - last_req > 5.0:
+                self.conn.mav.request_data_stream_send(1, 1, mavutil.mavlink.MAV_DATA_STREAM_ALL, 10, 1)
+                last_req = time.monotonic()
+            m = self.conn.recv_match(blocking=True, timeout=0.2)
+            if m is None or m.get_srcSystem() != 1 or m.get_srcComponent() != 1:
+                continue
+            t = time.monotonic()
+            kind = m.get_type()
+            with self.lock:
+                if kind == "HEARTBEAT":
+                    armed = bool(m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                    self.events.append((t, "mode", (mode_name(self.stack, m), armed)))
+                elif kind == "LOCAL_POSITION_NED":
+                    self.events.append((t, "pos", (m.x, m.y, m.z, m.vz)))
+                elif kind == "STATUSTEXT":
+                    self.events.append((t, "text", m.text))
+
+    def last(self, kind: str):
+        with self.lock:
+            for t, k, v in reversed(self.events):
+                if k == kind:
+                    return t, v
+        return None, None
+
+    def param_set(self, name: str, value: float) -> None:
+        self.conn.mav.param_set_send(1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+
+
+def inject(w: Watcher, stack: str, fault: str, fly: subprocess.Popen) -> None:
+    if fault in ("sigkill", "sigint", "sigterm"):
+        os.kill(
+            fly.pid, {"sigkill": signal.SIGKILL, "sigint": signal.SIGINT, "sigterm": signal.SIGTERM}[fault]
+        )
+    elif fault == "gps" and stack == "ardupilot":
+        w.param_set("SIM_GPS1_ENABLE", 0)
+    elif fault == "gps":
+        w.param_set("SYS_FAILURE_EN", 1)
+        time.sleep(0.3)
+        for _ in range(3):  # FAILURE_UNIT_SENSOR_GPS (7), FAILURE_TYPE_OFF (1)
+            w.conn.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_INJECT_FAILURE, 0, 7, 1, 0, 0, 0, 0, 0)
+            time.sleep(0.2)
+    elif fault == "wind":
+        w.param_set("SIM_WIND_T", 1)
+        w.param_set("SIM_WIND_DIR", 90)
+        w.param_set("SIM_WIND_SPD", 15)
+    else:
+        raise SystemExit(f"unknown fault {fault}")
+
+
+def table(paths: list[str]) -> str:
+    """The markdown table of docs/safety.md from result files of this script."""
+    rows = [
+        "| stack | fault | fly's exit | time to safe mode (s) | drift (m) | touch-down (m/s) | final state |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for path in paths:
+        with open(path) as fh:
+            r = json.load(fh)
+        s = r.get("fly_summary") or {}
+        how = (s.get("aborted") or s.get("reason") or "killed").split(";")[0]
+        hit = r.get("hit_ground_m_s") or r.get("max_descent_below_1m_m_s")
+        final = f"{r['final']['mode']}, {'armed' if r['final']['armed'] else 'disarmed'}"
+        rows.append(
+            f"| {r['stack']} | {r['fault']} | {how} | {r['time_to_safe_mode_s']} | {r['drift_m']:.2f} | "
+            f"{hit if hit is None else f'{hit:.2f}'} | {final} |"
+        )
+    return "\n".join(rows)
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "--table":
+        print(table(argv[1:]))
+        return 0
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--stack", choices=("ardupilot", "px4"), required=True)
+    p.add_argument("--fault", choices=("sigkill", "sigint", "sigterm", "gps", "wind"), required=True)
+    p.add_argument("--watch", type=float, default=40.0, help="seconds to watch after the fault")
+    p.add_argument("--out", required=True)
+    p.add_argument("fly_args", nargs="+", help="mission and further fly flags (after --)")
+    a = p.parse_args(argv)
+    w = Watcher(a.stack)
+    w.start()
+    url = os.environ["SITL_URL"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "gcs_regulator.cli",
+        "fly",
+        *a.fly_args,
+        "--connect",
+        url,
+        "--autopilot",
+        a.stack,
+        "--set-params",
+        "--json",
+        "--heartbeat-timeout",
+        "60",
+    ]
+    fly = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    err_lines: list[str] = []
+    fired = threading.Event()
+    t_fault = [None]
+
+    def read_err() -> None:
+        for line in fly.stderr:
+            err_lines.append(line)
+            if "mission   seg 2" in line and not fired.is_set():
+                fired.set()
+                t_fault[0] = time.monotonic()
+                inject(w, a.stack, a.fault, fly)
+
+    th = threading.Thread(target=read_err, daemon=True)
+    th.start()
+    deadline = time.monotonic() + 300
+    while not fired.is_set() and time.monotonic() < deadline and fly.poll() is None:
+        time.sleep(0.1)
+    if not fired.is_set():
+        print("".join(err_lines[-30:]), file=sys.stderr)
+        raise SystemExit("the mission never reached its second segment")
+    _, p0 = w.last("pos")
+    end = t_fault[0] + a.watch
+    while time.monotonic() < end:
+        time.sleep(0.2)
+    try:
+        out, _ = fly.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        fly.kill()
+        out, _ = fly.communicate()
+    w.stop.set()
+    with w.lock:
+        ev = list(w.events)
+    after = [(t - t_fault[0], k, v) for t, k, v in ev if t >= t_fault[0]]
+    safe = next((t for t, k, v in after if k == "mode" and v[0] in SAFE[a.stack]), None)
+    modes = []
+    for t, k, v in after:
+        if k == "mode" and (not modes or modes[-1][1:] != (v[0], v[1])):
+            modes.append((round(t, 2), v[0], v[1]))
+    pos = [v for t, k, v in after if k == "pos"]
+    p_end = pos[-1] if pos else p0
+    descent_near_ground = max((v[3] for v in pos if -v[2] < 1.0), default=0.0)
+    texts = [(round(t, 2), v) for t, k, v in after if k == "text"]
+    hits = [float(v.split(" at ")[1].split()[0]) for _, v in texts if v.startswith("SIM Hit ground at ")]
+    res = {
+        "stack": a.stack,
+        "fault": a.fault,
+        "fly_exit_code": fly.returncode,
+        "time_to_safe_mode_s": None if safe is None else round(safe, 2),
+        "modes": modes,
+        "drift_m": round(math.hypot(p_end[0] - p0[0], p_end[1] - p0[1]), 3),
+        "position_at_fault_ned_m": [round(v, 3) for v in p0[:3]],
+        "position_at_end_ned_m": [round(v, 3) for v in p_end[:3]],
+        "max_descent_below_1m_m_s": round(descent_near_ground, 3),
+        "hit_ground_m_s": max(hits) if hits else None,
+        "final": {"mode": modes[-1][1] if modes else None, "armed": modes[-1][2] if modes else None},
+        "statustexts": texts[:40],
+        "fly_summary": json.loads(out) if out.strip().startswith("{") else None,
+        "fly_stderr_tail": err_lines[-12:],
+    }
+    with open(a.out, "w") as fh:
+        json.dump(res, fh, indent=1)
+    print(
+        json.dumps(
+            {
+                k: res[k]
+                for k in (
+                    "stack",
+                    "fault",
+                    "time_to_safe_mode_s",
+                    "drift_m",
+                    "final",
+                    "max_descent_below_1m_m_s",
+                    "fly_exit_code",
+                )
+            }
+        )
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
