@@ -17,7 +17,7 @@ import scipy.linalg as sla
 
 from .design import Design
 from .disturbance import DisturbanceModel, box_vertices, disturbance_model, error_system, steady_offset
-from .errors import DesignError
+from .errors import DesignError, InputError
 from .dwell import Modes, dwell_times, max_initial_error, paper_dwell_time
 from .exosystem import flow
 from .mission import Mission
@@ -344,6 +344,17 @@ def run_check(
         )
         x = propagate_linear(design, x, w0, T)
     res = dwell_times(modes, C, np.array(eps_list), eps_s, alpha_paper=design.alpha)
+    bad = [
+        j + 1
+        for j in range(len(segments))
+        if not (np.all(np.isfinite(eps_list[j])) and np.isfinite(res.output_error_norm[j]))
+        or np.isnan(res.exact_s[j])
+    ]
+    if bad:  # never a nan in a table or a PASS: the input is what is wrong
+        raise InputError(
+            f"{mission.source}: segment {bad[0]}: the check cannot be computed (a value is not finite: "
+            "a waypoint, time or start state out of any physical range?)"
+        )
     box = tuple(
         float(v) for v in (mission.design.disturbance_m_s2 if disturbance_m_s2 is None else disturbance_m_s2)
     )

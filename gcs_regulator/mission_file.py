@@ -58,6 +58,8 @@ def read_toml(path: str) -> dict:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
     except UnicodeDecodeError:
         raise InputError(f"{path}: not a text file") from None
+    except (OSError, ValueError) as exc:  # permission, a device, a name with a NUL byte
+        raise InputError(f"{path!r}: cannot be read ({exc})") from None
 
 
 def _unknown(table: dict, known: set, where: str) -> None:

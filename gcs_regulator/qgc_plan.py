@@ -78,7 +78,9 @@ def read_plan(path: str) -> dict:
     except IsADirectoryError:
         raise InputError(f"{path}: is a directory, expected a QGroundControl .plan file") from None
     except (ValueError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid JSON ({exc})") from None
+        raise InputError(f"{path!r}: not valid JSON or not readable ({exc})") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read ({exc.strerror})") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         got = doc.get("fileType") if isinstance(doc, dict) else type(doc).__name__
         raise InputError(f'{path}: fileType: not a QGroundControl plan (expected "Plan", got {got!r})')

@@ -71,6 +71,11 @@ class SweepSpec:
                     raise InputError(f"{key}: a range is {{low = …, high = …}}, got {v!r}")
                 lo, hi = v["low"], v["high"]
             else:
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and v < 0:
+                    raise InputError(
+                        f"{key}: a single number is a half-width (the range is -v..v) and must be >= 0, got {v!r}; "
+                        "give {low = …, high = …} for a range of your own"
+                    )
                 lo, hi = (0.0, v) if name in ONE_SIDED else (-v if isinstance(v, (int, float)) else v, v)
             for x in (lo, hi):
                 if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):

@@ -65,11 +65,20 @@ def parse_floats(text: str, name: str, n: tuple[int, ...] | None = None) -> list
 def check_output_file(path: str, name: str) -> None:
     """A file the command will write, checked before any work: its folder must exist and be
     writable, it must not be a folder, and an existing file must be writable."""
+    if "\x00" in path:
+        raise InputError(f"{name}: {path!r}: a file name cannot hold a NUL byte")
     folder = os.path.dirname(os.path.abspath(path))
     if os.path.isdir(path):
         raise InputError(f"{name}: {path} is a folder, not a file")
     if not os.path.isdir(folder):
         raise InputError(f"{name}: the folder {os.path.dirname(path) or '.'} does not exist (for {path})")
+    try:
+        os.stat(path)
+    except FileNotFoundError:
+        pass
+    except OSError as exc:  # a name too long, a loop of links, ...
+        shown = path if len(path) <= 80 else path[:77] + "..."
+        raise InputError(f"{name}: {shown}: {exc.strerror}") from None
     if not os.access(folder, os.W_OK | os.X_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
         raise InputError(f"{name}: cannot write {path} (permission denied)")
 
@@ -77,6 +86,8 @@ def check_output_file(path: str, name: str) -> None:
 def check_output_dir(path: str, name: str) -> None:
     """A folder the command will create (or write into), checked before any work: not a file,
     and the folder itself or its nearest existing parent writable."""
+    if "\x00" in path:
+        raise InputError(f"{name}: {path!r}: a folder name cannot hold a NUL byte")
     if os.path.exists(path) and not os.path.isdir(path):
         raise InputError(f"{name}: {path} is a file, not a folder")
     probe = os.path.abspath(path)
@@ -132,11 +143,21 @@ def join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+#: the network schemes pymavlink's mavlink_connection takes (mavutil.py)
+NETWORK_SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
+
+
 def check_url(url: str, name: str) -> None:
     """A network connection string (``udpin:H:P``, ``udpout:H:P``, ``udp:``, ``tcp:``, ``tcpin:``):
     its port must be a number in 0..65535 (serial devices and files pass unchecked)."""
     kind, _, rest = url.partition(":")
-    if kind not in ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin"):
+    if kind not in NETWORK_SCHEMES:
+        if "://" in url or (rest and not (url.startswith(("/", ".", "COM")) or os.path.exists(url))):
+            raise InputError(
+                f"{name}: {url!r} is not a connection pymavlink opens: use one of "
+                + ", ".join(f"{k}:HOST:PORT" for k in NETWORK_SCHEMES)
+                + ", or a serial device path (/dev/ttyACM0)"
+            )
         return
     host, sep, port = rest.rpartition(":")
     if not sep or not host:

@@ -23,8 +23,6 @@ USED_PARAMS = {
 #: a ground station's HEARTBEAT comes at 1 Hz of *wall* time whatever the vehicle's speed: a GCS
 #: loss is declared only once this much wall time passed without one as well (two lost heartbeats)
 GCS_LOSS_WALL_FLOOR_S = 2.5
-#: NAV_TAKEOFF without a usable altitude climbs this high above home (m; PX4's MIS_TAKEOFF_ALT default)
-DEFAULT_TAKEOFF_M = 2.5
 
 
 def carry_out(core, msg) -> int:
@@ -57,7 +55,7 @@ def carry_out(core, msg) -> int:
         alt = float(msg.param7 if hasattr(msg, "param7") else msg.z)  # COMMAND_INT carries it in z
         home = core.config.home_alt_m
         if not math.isfinite(alt) or alt <= 0:
-            rel = DEFAULT_TAKEOFF_M
+            rel = core.personality.takeoff_altitude_m()
         else:
             rel = (
                 alt - home if alt > home - 50.0 and alt > 100.0 else alt
@@ -126,7 +124,8 @@ def gcs_loss_timer(core) -> None:
         core.last_gcs_heartbeat_t if core.last_gcs_heartbeat_t is not None else -math.inf, core.armed_t
     )
     wall_gap = time.monotonic() - core.last_gcs_heartbeat_wall
-    if core.t - since > timeout and wall_gap > max(GCS_LOSS_WALL_FLOOR_S, timeout / core.config.speed):
+    wall_floor = max(min(GCS_LOSS_WALL_FLOOR_S, timeout), timeout / core.config.speed)
+    if core.t - since > timeout and wall_gap > wall_floor:
         core.gcs_lost = True
         core.counters["gcs_failsafe"] += 1
         if core.on_ground():  # landed: the stacks disarm (Copter::should_disarm_on_failsafe)

@@ -113,6 +113,9 @@ class Personality:
             "SP_TIMEOUT": time_param(0.5),
             "HOVER_THR": fraction_param(self.reported_hover_thrust, readonly=True),
             "GCS_TIMEOUT": time_param(0.0),
+            "MIS_TAKEOFF_ALT": Param(
+                2.5, lo=0.0, hi=1000.0
+            ),  # NAV_TAKEOFF's default height (as PX4: MAVSDK sets it)
             "GCS_ACTION": Param(
                 1.0, type=mavlink.MAV_PARAM_TYPE_INT8, lo=1, hi=3
             ),  # 1 hold, 2 land, 3 return
@@ -165,12 +168,23 @@ class Personality:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         return base, self.modes[mode][0]
 
+    #: what MAVSDK (and QGroundControl's generic firmware plugin) send to a generic autopilot:
+    #: PX4's main mode numbers in DO_SET_MODE param2 — OFFBOARD 6, POSCTL 3, AUTO 4 (LOITER 3, LAND 6)
+    PX4_MODE_ALIASES = {(6, 0): "OFFBOARD", (4, 3): "HOLD", (4, 6): "LAND", (4, 5): "RTL"}
+
     def mode_from_custom(self, custom_mode: int, sub_mode: int = 0) -> str | None:
-        """Mode name from MAV_CMD_DO_SET_MODE param2 (and param3) or SET_MODE custom_mode."""
+        """Mode name from MAV_CMD_DO_SET_MODE param2 (and param3) or SET_MODE custom_mode; the
+        builtin face also takes PX4's main/sub mode numbers, which MAVSDK sends (offboard.start)."""
         for name, (num, _) in self.modes.items():
             if num == int(custom_mode):
                 return name
+        if self.name == "builtin":
+            return self.PX4_MODE_ALIASES.get((int(custom_mode), int(sub_mode)))
         return None
+
+    def takeoff_altitude_m(self) -> float:
+        """NAV_TAKEOFF without a usable altitude climbs this high above home (m)."""
+        return self.params["MIS_TAKEOFF_ALT"].value if "MIS_TAKEOFF_ALT" in self.params else 2.5
 
     def mode_from_set_mode(self, custom_mode: int) -> str | None:
         """Mode name from a SET_MODE message's custom_mode."""

@@ -48,8 +48,6 @@ class PX4(Personality):
     offboard_mode = "OFFBOARD"
     takeoff_mode = "AUTO.TAKEOFF"
     param_bytewise = True  # mavlink_parameters.cpp: INT32 values memcpy'd into the float
-    #: the stream needed before OFFBOARD: this many setpoints within the last second
-    STREAM_MIN_COUNT = 3
 
     def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:
         super().__init__(vehicle, hover_param_error)
@@ -67,6 +65,7 @@ class PX4(Personality):
             "COM_SPOOLUP_TIME": time_param(1.0),
             "NAV_DLL_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),  # 0 off, 1 hold, 3 land
             "COM_DL_LOSS_T": Param(10.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=5, hi=300),
+            "MIS_TAKEOFF_ALT": Param(2.5, lo=0.0, hi=1000.0),  # NAV_TAKEOFF without an altitude (MAVSDK's)
             "COM_OBL_RC_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=7),
             "GF_ACTION": Param(2.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=5),
             "GF_MAX_HOR_DIST": Param(0.0, lo=0.0, hi=1e4),
@@ -111,9 +110,10 @@ class PX4(Personality):
         res, why = super().can_enter(mode, core)
         if res != mavlink.MAV_RESULT_ACCEPTED or self.behaviour(mode) != "offboard":
             return res, why
-        recent = [t for t in core.target_times if core.t - t <= 1.0]
-        if len(recent) < self.STREAM_MIN_COUNT or core.t - recent[-1] > 0.5:
-            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "no setpoint stream (>2 Hz for 1 s)"
+        # PX4 v1.16 (measured with MAVSDK on SIH): OFFBOARD is accepted right after the first
+        # setpoint, as long as the last one is younger than COM_OF_LOSS_T
+        if not core.target_times or core.t - core.target_times[-1] > self.params["COM_OF_LOSS_T"].value:
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "no offboard setpoint within COM_OF_LOSS_T"
         return mavlink.MAV_RESULT_ACCEPTED, ""
 
     def thrust_newton(self, thrust: float, core) -> float:

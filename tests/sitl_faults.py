@@ -9,8 +9,8 @@ Run inside a loopback-only namespace beside the SITL (``../shared/sitl/run-isola
 It flies ``gcs-regulator fly MISSION --connect $SITL_URL --autopilot STACK --set-params`` from the
 ground, watches the vehicle on the stack's second link (ArduCopter tcp:127.0.0.1:5762, PX4
 udpin:127.0.0.1:14550), and once the mission's second segment runs injects the fault: a signal
-to ``fly`` (sigkill, sigint, sigterm), a GPS loss (ArduPilot SIM_GPS1_ENABLE 0; PX4
-SYS_FAILURE_EN 1 + MAV_CMD_INJECT_FAILURE), or a wind beyond the vehicle's authority
+to ``fly`` (sigkill, sigint, sigterm), a GPS loss (ArduPilot SIM_GPS1_ENABLE 0; PX4 SIH
+SIM_GPS_USED 0 — v1.16's MAV_CMD_INJECT_FAILURE reaches only the Gazebo bridge), or a wind beyond the vehicle's authority
 (ArduPilot SIM_WIND_SPD 15 with SIM_WIND_T 1).  It then watches for ``--watch`` s and writes:
 the time from the fault to the first HEARTBEAT in a safe mode, the horizontal drift from the
 position at the fault to where the vehicle ends, the largest descent speed below 1 m, and the
@@ -30,6 +30,8 @@ import threading
 import time
 
 from pymavlink import mavutil
+
+from gcs_regulator.link.mavlink import param_to_wire
 
 SAFE = {
     "ardupilot": {"LAND", "RTL", "BRAKE"},
@@ -90,8 +92,11 @@ class Watcher(threading.Thread):
                     return t, v
         return None, None
 
-    def param_set(self, name: str, value: float) -> None:
-        self.conn.mav.param_set_send(1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    def param_set(self, name: str, value: float, integer: bool = False) -> None:
+        """PARAM_SET; PX4 takes an integer parameter only as INT32, its bytes in the float."""
+        kind = mavutil.mavlink.MAV_PARAM_TYPE_INT32 if integer else mavutil.mavlink.MAV_PARAM_TYPE_REAL32
+        wire = param_to_wire(value, kind, bytewise=self.stack == "px4")
+        self.conn.mav.param_set_send(1, 1, name.encode(), wire, kind)
 
 
 def inject(w: Watcher, stack: str, fault: str, fly: subprocess.Popen) -> None:
@@ -101,12 +106,8 @@ def inject(w: Watcher, stack: str, fault: str, fly: subprocess.Popen) -> None:
         )
     elif fault == "gps" and stack == "ardupilot":
         w.param_set("SIM_GPS1_ENABLE", 0)
-    elif fault == "gps":
-        w.param_set("SYS_FAILURE_EN", 1)
-        time.sleep(0.3)
-        for _ in range(3):  # FAILURE_UNIT_SENSOR_GPS (7), FAILURE_TYPE_OFF (1)
-            w.conn.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_INJECT_FAILURE, 0, 7, 1, 0, 0, 0, 0, 0)
-            time.sleep(0.2)
+    elif fault == "gps":  # PX4 SIH: its simulated receiver has no fix below 4 satellites (SensorGpsSim)
+        w.param_set("SIM_GPS_USED", 0, integer=True)
     elif fault == "wind":
         w.param_set("SIM_WIND_T", 1)
         w.param_set("SIM_WIND_DIR", 90)
@@ -118,8 +119,8 @@ def inject(w: Watcher, stack: str, fault: str, fly: subprocess.Popen) -> None:
 def table(paths: list[str]) -> str:
     """The markdown table of docs/safety.md from result files of this script."""
     rows = [
-        "| stack | fault | fly's exit | time to safe mode (s) | drift (m) | touch-down (m/s) | final state |",
-        "|---|---|---|---|---|---|---|",
+        "| stack | fault | what ended the flight | safe mode | time to it (s) | drift (m) | touch-down (m/s) | final |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for path in paths:
         with open(path) as fh:
@@ -127,9 +128,10 @@ def table(paths: list[str]) -> str:
         s = r.get("fly_summary") or {}
         how = (s.get("aborted") or s.get("reason") or "killed").split(";")[0]
         hit = r.get("hit_ground_m_s") or r.get("max_descent_below_1m_m_s")
-        final = f"{r['final']['mode']}, {'armed' if r['final']['armed'] else 'disarmed'}"
+        final = "disarmed" if not r["final"]["armed"] else f"armed in {r['final']['mode']}"
+        safe = next((m for t, m, _ in r["modes"] if t == r["time_to_safe_mode_s"]), None)
         rows.append(
-            f"| {r['stack']} | {r['fault']} | {how} | {r['time_to_safe_mode_s']} | {r['drift_m']:.2f} | "
+            f"| {r['stack']} | {r['fault']} | {how} | {safe} | {r['time_to_safe_mode_s']} | {r['drift_m']:.2f} | "
             f"{hit if hit is None else f'{hit:.2f}'} | {final} |"
         )
     return "\n".join(rows)

@@ -201,7 +201,10 @@ def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
     assert not s.completed and s.reason == "telemetry lost"
     events = [m for topic, _, m in read_messages(path, topics={"/events"})]
     fs = [e for e in events if e["kind"] == "failsafe"]
-    assert fs and "telemetry lost" in fs[0]["text"] and "hold" in fs[0]["text"]
+    assert fs and "telemetry lost" in fs[0]["text"] and "handing the vehicle over" in fs[0]["text"]
+    assert (
+        s.exit_action is not None and s.exit_action["mode"] == "LAND"
+    )  # commanded (the vehicle was stopped)
     ticks = _ticks(path)
     # the last tick's telemetry was fresh; the failsafe fired on the age limit (0.3 s of vehicle time)
     assert ticks[-1]["telemetry_age_ms"] < 300
@@ -326,7 +329,7 @@ def test_fly_land_lands_and_disarms(tmp_path):
     )
     assert s.completed
     events = [m["kind"] for _, _, m in read_messages(path, topics={"/events"})]
-    assert "land" in events and "disarmed" in events
+    assert "exit" in events and "disarmed" in events and s.exit_action["mode"] == "LAND"
     hb = [m for _, _, m in read_messages(path, topics={"/mavlink/in/HEARTBEAT"})][-1]
     from gcs_regulator.link.mavlink import mavlink
 

@@ -180,7 +180,7 @@ def _alive(pid: int) -> bool:
 def test_gcs_loss_failsafe(autopilot, failsafe_mode):
     """The built-in vehicle's GCS-loss failsafe (on with --gcs-timeout; off by default like the
     stacks): a ground station that streams setpoints but no HEARTBEAT loses the vehicle to its
-    failsafe mode after the timeout; with the 1 Hz heartbeat it stays in offboard."""
+    failsafe mode after the timeout; with the heartbeat it stays in offboard."""
     with vehicle_in_thread(speed=1.0, gcs_timeout_s=1.5, autopilot=autopilot, start_nwu=(0, 0, 5, 0)) as (
         link,
         veh,
@@ -188,12 +188,14 @@ def test_gcs_loss_failsafe(autopilot, failsafe_mode):
         if autopilot == "ardupilot":
             link.param_set("GUID_OPTIONS", 8)
             link.param_set("SIM_EKF_ORIGIN_S", 0)  # the face's EKF origin at once
-        hover = veh.personality.reported_hover_thrust
+        hover = (
+            1.05 * veh.personality.reported_hover_thrust
+        )  # off its pad: a landed vehicle is disarmed instead
         offboard = {"builtin": (1, 1, 0), "ardupilot": (1, 4, 0), "px4": (1, 6, 0)}[autopilot]
         link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
         stream_attitude(link, 0.8, (1, 0, 0, 0), hover)
         link.command_ok(mavlink.MAV_CMD_DO_SET_MODE, *offboard, what="offboard")
-        stream_attitude(link, 1.6, (1, 0, 0, 0), hover)  # with the 1 Hz heartbeat
+        stream_attitude(link, 1.6, (1, 0, 0, 0), hover)  # with the heartbeat
         assert veh.personality.behaviour(veh.mode) == "offboard" and veh.counters["gcs_failsafe"] == 0
         link.heartbeat_period_s = float("inf")  # the ground station stops its heartbeat, not its setpoints
         stream_attitude(link, 2.2, (1, 0, 0, 0), hover)
@@ -224,7 +226,7 @@ def test_the_childs_own_error_is_reported_at_once(capsys):
 
 @pytest.mark.network
 def test_long_statustext_goes_out_in_chunks_and_is_joined():
-    """PX4's refusal "OFFBOARD refused: no setpoint stream (>2 Hz for 1 s)" is 51 bytes: two
+    """PX4's refusal "OFFBOARD refused: no offboard setpoint within COM_OF_LOSS_T" is 59 bytes: two
     STATUSTEXT chunks with one id and chunk_seq 0, 1 (MAVLink 2), joined by the ground link."""
     raw = []
     with vehicle_in_thread(speed=4.0, autopilot="px4") as (link, veh):
@@ -233,9 +235,9 @@ def test_long_statustext_goes_out_in_chunks_and_is_joined():
         res = link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0)
         assert res == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
         deadline = time.monotonic() + 2
-        while time.monotonic() < deadline and not any("stream" in t for t in link.statustexts):
+        while time.monotonic() < deadline and not any("setpoint" in t for t in link.statustexts):
             link.poll(0.05)
-    want = "OFFBOARD refused: no setpoint stream (>2 Hz for 1 s)"
+    want = "OFFBOARD refused: no offboard setpoint within COM_OF_LOSS_T"
     assert want in link.statustexts
     chunks = [m for m in raw if m.id]
     assert len(chunks) == 2 and len({m.id for m in chunks}) == 1 and [m.chunk_seq for m in chunks] == [0, 1]

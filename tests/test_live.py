@@ -362,3 +362,29 @@ def test_the_shipped_layout_is_the_generated_one_and_names_real_fields():
         if field:
             name = re.match(r"[a-z_0-9]+", field).group(0)
             assert name in known[topic]["properties"], ref
+
+
+def test_a_late_subscriber_gets_the_path_published_before_it_came(tmp_path):
+    """/mission/path is written once, at the start: a client that connects and subscribes
+    afterwards still receives it (latched topics are sent again on subscribe)."""
+    live = LiveServer("127.0.0.1", 0)
+    w = FlightLogWriter(str(tmp_path / "late.mcap"), live=live)
+
+    async def go():
+        w.path_poses([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
+        w.event("start", "before any client")
+        await asyncio.sleep(0.5)  # the writer's thread has published both by now
+        c = await Client.connect(live.url)
+        await c.pump(lambda c: "/mission/path" in c.channels, 10)
+        await c.subscribe(["/mission/path", "/events"])
+        await c.pump(lambda c: c.received.get("/mission/path") and c.received.get("/events"), 10)
+        path = json.loads(c.received["/mission/path"][-1][1])
+        await c.close()
+        return path
+
+    try:
+        path = asyncio.run(go())
+    finally:
+        w.close()
+        live.close()
+    assert len(path["poses"]) == 3 and path["poses"][1]["position"]["x"] == 1.0

@@ -79,13 +79,16 @@ class _FailingWriter(FlightLogWriter):
 
 
 @pytest.mark.network
-def test_fly_reports_a_failed_log_in_summary_json_and_exit_code(tmp_path, capsys, monkeypatch):
+def test_a_log_disk_filling_mid_flight_hands_the_vehicle_over(tmp_path, capsys, monkeypatch):
+    """The flight log stops being written (the disk is full): nothing more is recorded, so the
+    flight ends in the --on-loss mode (docs/safety.md), the summary and exit code say why."""
     monkeypatch.setattr(session, "FlightLogWriter", _FailingWriter)
     path = str(tmp_path / "full.mcap")
     code = main(["fly", HOP, "--sim", "--sim-speed", "4", "--hover", "1", "--log", path, "--quiet", "--json"])
     cap = capsys.readouterr()
     out = json.loads(cap.out)
-    assert out["completed"] is True
+    assert out["completed"] is False and "the flight log failed" in out["aborted"]
     assert "No space left on device" in out["log_error"]
-    assert code == 4
+    assert out["exit_action"]["mode"] == "LAND" and out["exit_action"]["confirmed"] is True
+    assert code == 3
     assert "the flight log is incomplete" in cap.err

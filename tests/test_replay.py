@@ -247,8 +247,8 @@ def test_fast_reader_equals_mcap_reader(hop_flight):
     assert ours == theirs and len(ours) > 1000
 
 
-def test_ground_station_heartbeat_at_1_hz(hop_flight):
-    """The flight's own HEARTBEAT (type GCS) goes out once a second of wall time from connect to
+def test_ground_station_heartbeat_at_2_hz(hop_flight):
+    """The flight's own HEARTBEAT (type GCS) goes out twice a second of wall time from connect to
     close: before arming, through the loop, after it."""
     from gcs_regulator.link.mavlink import mavlink
 
@@ -261,9 +261,9 @@ def test_ground_station_heartbeat_at_1_hz(hop_flight):
     ticks = [t for topic, t, _ in read_messages(path, decode=False, topics={"/regulator/tick"})]
     span_s = (ticks[-1] - ticks[0]) / 1e9
     in_loop = [t for t, _ in beats if ticks[0] <= t <= ticks[-1]]
-    assert len(in_loop) >= int(span_s) - 1
+    assert len(in_loop) >= int(2 * span_s) - 1
     gaps = np.diff(np.array(in_loop)) / 1e9
-    assert np.all(gaps > 0.5)  # not more often than about once a second
+    assert np.all(gaps > 0.45)  # not more often than about twice a second
     every = np.array([t for t, _ in beats])
     out = [t for topic, t, _ in read_messages(path, decode=False, topics={"/mavlink/raw/out"})]
     arm = next(
@@ -274,8 +274,8 @@ def test_ground_station_heartbeat_at_1_hz(hop_flight):
     assert (
         every[0] < arm and every[0] - out[0] < 0.1e9
     )  # the first packet the ground station sends is a heartbeat, long before arming
-    assert every[-1] > ticks[-1] - 1.1e9  # ... and they go on to the end
-    assert np.max(np.diff(every)) / 1e9 < 1.5 and len(every) >= int((out[-1] - out[0]) / 1e9) - 1
+    assert every[-1] > ticks[-1] - 0.6e9  # ... and they go on to the end
+    assert np.max(np.diff(every)) / 1e9 < 1.0 and len(every) >= int(2 * (out[-1] - out[0]) / 1e9) - 1
 
 
 def test_repair_writes_a_complete_indexed_log(hop_flight, tmp_path, capsys):

@@ -90,15 +90,18 @@ def test_estimator_guard_fires_only_after_the_report_was_good_and_the_fault_pers
     assert "flags" in estimator_fault({"EKF_STATUS_REPORT": ekf})
 
 
-def test_disturbance_guard_needs_a_second_outside_the_box():
+def test_disturbance_guard_warns_outside_the_box_and_aborts_outside_twice_it():
     now = [0.0]
     g = Guards(None, (0.5, 0.5, 0.6), clock=lambda: now[0])
-    for t in (0.0, 0.5, 0.9):
+    for t in (0.0, 0.5, 0.9, 1.05, 3.0):
         now[0] = t
-        assert g.check({}, (0, 0, 2), (0.7, 0, 0), "mission", True) is None
-    now[0] = 1.05
-    assert "outside the certified box" in g.check({}, (0, 0, 2), (0.7, 0, 0), "mission", True)
-    assert g.outside_box_s == pytest.approx(1.05)
+        assert g.check({}, (0, 0, 2), (0.7, 0, 0), "mission", True) is None  # 1.4 x the box
+    assert len(g.warnings) == 1 and "does not cover" in g.warnings[0]
+    assert g.outside_box_s == pytest.approx(3.0)
+    for t in (3.1, 3.6, 4.15):
+        now[0] = t
+        fault = g.check({}, (0, 0, 2), (0, 1.1, 0), "mission", True)  # 2.2 x the box
+    assert fault is not None and "2 x the certified box" in fault
 
 
 def test_watchdog_withholds_the_heartbeat_when_the_loop_stops():
@@ -115,17 +118,28 @@ def test_watchdog_withholds_the_heartbeat_when_the_loop_stops():
 
 
 # ---------------------------------------------------------------------------------- flights
-def _fly_subprocess(args, kill_after_line=None, sig=None, timeout=240):
-    """``gcs-regulator fly`` as a subprocess; optionally signalled once stderr shows a line."""
+def _fly_subprocess(args, kill_after_line=None, sig=None, timeout=240, repeat=1):
+    """``gcs-regulator fly`` as a subprocess; optionally signalled (``repeat`` times, 50 ms
+    apart) once stderr shows a line."""
     cmd = [sys.executable, "-m", "gcs_regulator.cli", "fly", *args, "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err_lines: list[str] = []
 
     def read_err():
+        sent = False
         for line in proc.stderr:
             err_lines.append(line)
-            if kill_after_line and kill_after_line in line and sig is not None and proc.poll() is None:
-                os.kill(proc.pid, sig)
+            if (
+                kill_after_line
+                and kill_after_line in line
+                and sig is not None
+                and not sent
+                and proc.poll() is None
+            ):
+                for k in range(repeat):
+                    os.kill(proc.pid, sig)
+                    time.sleep(0.05)
+                sent = True
 
     th = threading.Thread(target=read_err, daemon=True)
     th.start()
@@ -159,6 +173,21 @@ def test_a_signal_mid_mission_hands_the_vehicle_over_to_land(tmp_path, sig):
     assert s["exit_action"]["how"] == "confirmed by HEARTBEAT"
     assert s["failsafe"]["policy"] == "land" and s["failsafe"]["parameters"]["GCS_TIMEOUT"] == 3.0
     assert "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_a_second_signal_does_not_cut_the_hand_over_short(tmp_path):
+    """Ctrl-C pressed three times: the first ends the flight, the others are only noted; the
+    vehicle is still handed over and the summary printed."""
+    rc, out, err = _fly_subprocess(
+        [HOP, "--sim", "--sim-speed", "4", "--log", str(tmp_path / "f.mcap")],
+        kill_after_line="mission   seg 2",
+        sig=signal.SIGINT,
+        repeat=3,
+    )
+    assert rc == 3 and "Traceback" not in err, err[-2000:]
+    s = json.loads(out)
+    assert s["reason"] == "interrupted (SIGINT)" and s["exit_action"]["confirmed"] is True
 
 
 @pytest.mark.parametrize(
@@ -241,9 +270,8 @@ def test_unsafe_failsafe_is_refused_before_arming_and_flown_when_accepted(tmp_pa
     assert rc == 0 and s["failsafe"]["accepted_unsafe"] is True and "NAV_DLL_ACT" in s["failsafe"]["unsafe"]
 
 
-@pytest.mark.parametrize(
-    ("autopilot", "mode"), [("ardupilot", "LAND"), pytest.param("px4", "AUTO.LAND", marks=pytest.mark.slow)]
-)
+@pytest.mark.slow
+@pytest.mark.parametrize(("autopilot", "mode"), [("ardupilot", "LAND"), ("px4", "AUTO.LAND")])
 def test_sigkill_leaves_the_vehicle_to_the_failsafes_fly_set(tmp_path, autopilot, mode):
     """fly killed with SIGKILL mid-mission: nothing of fly runs any more; the stack's own
     failsafes, set by --set-params before arming, land the vehicle (ArduPilot: FS_GCS_ENABLE 5
@@ -299,3 +327,29 @@ def test_a_hung_loop_stops_the_heartbeat_and_the_vehicle_lands(tmp_path):
     assert seen["gcs_failsafes"] == 1 and seen["mode"] in ("LAND", "MANUAL"), seen
     assert s.reason == "vehicle left offboard" and "left offboard" in s.aborted
     assert s.exit_action is None or s.exit_action["confirmed"]
+
+
+@pytest.mark.slow
+def test_a_gust_beyond_the_vehicles_authority_aborts_to_land(tmp_path):
+    """A 6 N gust on the 1 kg built-in vehicle from vehicle time 24 s (6 m/s², beyond the certified
+    box ±0.5 m/s² and beyond its tilt-limited authority to hold): a guard ends the flight — the
+    disturbance estimate outside its box for 1 s, the tracking error or the fence, whichever comes
+    first — and the
+    vehicle is handed over to LAND."""
+    rc, out, err = _fly_subprocess(
+        [
+            HOP,
+            "--sim",
+            "--sim-speed",
+            "4",
+            "--sim-args",
+            "--wind-gust 24,60,0,6,0",
+            "--log",
+            str(tmp_path / "g.mcap"),
+        ]
+    )
+    s = json.loads(out)
+    assert rc == 3, err[-3000:]
+    guards = ("x the certified box", "fence", "tracking error")
+    assert s["aborted"] is not None and any(g in s["aborted"] for g in guards), s["aborted"]
+    assert s["exit_action"]["mode"] == "LAND" and s["exit_action"]["confirmed"] is True

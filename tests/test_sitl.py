@@ -186,7 +186,15 @@ def _fly_px4_in_namespace(
     )
     ready = f'for i in $(seq 120); do grep -q "Ready for takeoff" {shlex.quote(str(root / "console.log"))} && break; sleep 0.5; done'
     fly = _cli(
-        "fly", *fly_args, "--connect", "udpin:127.0.0.1:14540", "--autopilot", "px4", "--json", "--quiet"
+        "fly",
+        *fly_args,
+        "--connect",
+        "udpin:127.0.0.1:14540",
+        "--autopilot",
+        "px4",
+        "--set-params",  # the failsafes for --on-loss (PX4 ships NAV_DLL_ACT 0: refused without)
+        "--json",
+        "--quiet",
     )
     proc = _in_namespace(f"({start})", ready, f"{fly} > {name}.json 2> {name}.err", tmp_path, timeout_s)
     out = (tmp_path / f"{name}.json").read_text()
@@ -216,3 +224,57 @@ def test_short_hop_on_a_real_px4_sih_beats_px4s_own_position_control(tmp_path):
         s["rms_error_after_dwell_m"],
         base["rms_error_after_dwell_m"],
     )
+
+
+def _fault_in_namespace(
+    start_ready: tuple[str, str], stack: str, fault: str, vehicle: str, tmp_path: Path
+) -> dict:
+    """tests/sitl_faults.py beside a fresh SITL: the square from the ground, the fault at its
+    second segment, the vehicle watched on the stack's second link."""
+    script = str(ROOT / "tests" / "sitl_faults.py")
+    url = "tcp:127.0.0.1:5760" if stack == "ardupilot" else "udpin:127.0.0.1:14540"
+    run = (
+        f"cd {shlex.quote(str(ROOT))}; SITL_URL={url} {shlex.quote(sys.executable)} {shlex.quote(script)} "
+        f"--stack {stack} --fault {fault} --out {shlex.quote(str(tmp_path / 'fault.json'))} -- "
+        f"missions/square.toml --vehicle {shlex.quote(vehicle)} > {shlex.quote(str(tmp_path / 'fault.out'))} 2>&1"
+    )
+    proc = _in_namespace(*start_ready, run, tmp_path, 600.0)
+    out = tmp_path / "fault.json"
+    assert out.exists(), (tmp_path / "fault.out").read_text()[-3000:] + proc.stderr[-2000:]
+    return json.loads(out.read_text())
+
+
+def _px4_start_ready(binary: str, tmp_path: Path) -> tuple[str, str]:
+    build = Path(binary).resolve().parents[1]
+    root = tmp_path / "px4-rootfs"
+    root.mkdir()
+    start = (
+        f"(cd {shlex.quote(str(root))}; PX4_SYS_AUTOSTART=10040 PX4_SIMULATOR=sihsim PX4_SIM_MODEL=sihsim_quadx "
+        f"exec {shlex.quote(str(Path(binary).resolve()))} -d -w . {shlex.quote(str(build / 'etc'))} > console.log 2>&1)"
+    )
+    ready = f'for i in $(seq 120); do grep -q "Ready for takeoff" {shlex.quote(str(root / "console.log"))} && break; sleep 0.5; done'
+    return start, ready
+
+
+@pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (build-arducopter.sh)")
+def test_sigkill_on_a_real_arducopter_lands_it_by_its_own_failsafe(tmp_path):
+    """fly killed with SIGKILL mid-square: ArduCopter's GCS failsafe, set by --set-params
+    (FS_GCS_ENABLE 5, FS_GCS_TIMEOUT 3 s), lands it within 5 s with < 2 m of drift, softly."""
+    r = _fault_in_namespace(
+        _arducopter(SITL), "ardupilot", "sigkill", "missions/vehicles/arducopter_sitl.toml", tmp_path
+    )
+    assert r["time_to_safe_mode_s"] is not None and r["time_to_safe_mode_s"] < 5.0, r
+    assert r["drift_m"] < 2.0 and r["final"] == {"mode": "LAND", "armed": False}, r
+    assert r["hit_ground_m_s"] is not None and r["hit_ground_m_s"] < 1.0, r
+
+
+@pytest.mark.skipif(not PX4, reason="set PX4_SITL to a PX4 SITL binary (build-px4.sh)")
+def test_sigkill_on_a_real_px4_lands_it_by_its_own_failsafe(tmp_path):
+    """fly killed with SIGKILL mid-square: PX4's offboard-loss failsafe, set by --set-params
+    (COM_OF_LOSS_T 1 s, COM_OBL_RC_ACT 4), lands it within 5 s with < 2 m of drift, softly."""
+    r = _fault_in_namespace(
+        _px4_start_ready(PX4, tmp_path), "px4", "sigkill", "missions/vehicles/px4_sih.toml", tmp_path
+    )
+    assert r["time_to_safe_mode_s"] is not None and r["time_to_safe_mode_s"] < 5.0, r
+    assert r["drift_m"] < 2.0 and r["final"]["armed"] is False, r
+    assert r["max_descent_below_1m_m_s"] < 1.0, r

@@ -155,3 +155,45 @@ def test_mavsdk_health_is_ok_and_in_air_follows_takeoff_and_landing(capsys):
         v.stop()
         th.join(5)
         m.destroy()
+
+
+@pytest.mark.parametrize("autopilot", ["builtin", "px4"])
+def test_mavsdk_offboard_attitude_after_one_setpoint_and_takeoff_altitude(autopilot):
+    """MAVSDK's standard offboard sequence as on real PX4 v1.16 SIH (measured there with the same
+    script: accepted right after the first setpoint, the 8° roll held at 7.99°, and
+    ``set_takeoff_altitude(3)`` succeeds): ``offboard.set_attitude`` once, then ``start()``."""
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.offboard import Attitude, Offboard
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port = _free_udp_port()
+    m = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
+    v, th = _vehicle(port, autopilot=autopilot, start_nwu=(0.0, 0.0, 5.0, 0.0))  # on a pad 5 m up
+    try:
+        assert m.add_any_connection(f"udpin://127.0.0.1:{port}") == mavsdk.ConnectionResult.SUCCESS
+        system = m.first_autopilot(10.0)
+        action, offboard, tel = Action(system), Offboard(system), Telemetry(system)
+        action.set_takeoff_altitude(3.0)  # MIS_TAKEOFF_ALT (raises on an error result)
+        assert action.get_takeoff_altitude() == pytest.approx(3.0)
+        if (
+            autopilot == "px4"
+        ):  # (for a generic autopilot MAVSDK keeps it itself and sends it with NAV_TAKEOFF)
+            assert v.personality.params["MIS_TAKEOFF_ALT"].value == pytest.approx(3.0)
+        action.arm()
+        offboard.set_attitude(Attitude(8.0, 0.0, 0.0, 0.42))  # a little above the 0.4 hover
+        try:
+            offboard.start()
+        except Exception as exc:  # the plugin raises OffboardError with the result
+            pytest.fail(f"offboard.start() refused: {exc}")
+        assert v.personality.behaviour(v.mode) == "offboard"
+        deadline = time.monotonic() + 3.0
+        roll = None
+        while time.monotonic() < deadline:
+            roll = tel.attitude_euler().roll_deg
+            time.sleep(0.1)
+        assert roll == pytest.approx(8.0, abs=0.3)
+    finally:
+        v.stop()
+        th.join(5)
+        m.destroy()

@@ -69,7 +69,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
+    argv = list(sys.argv[1:] if argv is None else argv)
+    for a in argv:  # argparse strips a value "--" and hands the flag an empty list (bpo-14364)
+        if a.startswith("--") and a.partition("=")[2] == "--":
+            parser.error(f"{a.partition('=')[0]}: expected a value, got '--'")
+    args = parser.parse_args(join_negative_values(argv))
     try:
         return int(args.func(args))
     except GcsRegulatorError as exc:

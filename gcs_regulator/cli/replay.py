@@ -86,7 +86,10 @@ def run(args) -> int:
     if args.plot:
         check_output_dir(args.plot, "--plot")
     if args.export:
-        (check_output_dir if args.export[0] == "csv" else check_output_file)(args.export[1], "--export")
+        out = args.export[1]
+        (check_output_dir if args.export[0] == "csv" or os.path.isdir(out) else check_output_file)(
+            out, "--export"
+        )
     if args.repair:
         return _repair(args)
     if live is not None:  # any complete MCAP, ours or not (foxglove-sdk is loaded only for this)

@@ -18,8 +18,12 @@ from ..link.mavlink import mavlink
 
 #: a degraded estimator or a lost GPS fix must persist this long (wall s) before the abort
 ESTIMATOR_PERSIST_S = 0.5
-#: d̂ outside the certified box this long (wall s) ends the flight
+#: d̂ outside the certified box this long (wall s) is reported (the verdict no longer holds);
+#: outside DISTURBANCE_ABORT_FACTOR times the box this long ends the flight — a disturbance the
+#: certificate does not cover by a wide margin (a real PX4 SIH's estimate wanders to 1.3 × the
+#: default box in calm air: reported, not aborted; a 15 m/s wind on ArduCopter reached 2.8 ×)
 DISTURBANCE_PERSIST_S = 1.0
+DISTURBANCE_ABORT_FACTOR = 2.0
 #: the EKF's own failsafe threshold (ArduCopter FS_EKF_THRESH default 0.8): a normalised
 #: innovation variance above it is a degraded estimate
 EKF_VARIANCE_LIMIT = 0.8
@@ -96,8 +100,12 @@ class Guards:
         self.estimator_seen_good = False
         self.estimator_bad_since: float | None = None
         self.outside_box_since: float | None = None
+        self.saturated_since: float | None = None
         #: wall seconds d̂ spent outside the certified box during the mission
         self.outside_box_s = 0.0
+        #: what the pilot should know but does not end the flight (the loop logs each as an event)
+        self.warnings: list[str] = []
+        self._warned_box = False
         self._last_t: float | None = None
 
     def check(self, latest: dict, p_m, d_hat_m_s2, phase: str, airborne: bool) -> str | None:
@@ -119,17 +127,32 @@ class Guards:
             if breach is not None:
                 return breach
         if phase in ("mission", "hover") and np.any(self.box > 0):
-            outside = bool(np.any(np.abs(np.asarray(d_hat_m_s2, float)) > self.box))
-            if outside:
-                self.outside_box_s += dt
-                self.outside_box_since = self.outside_box_since if self.outside_box_since is not None else now
-                if now - self.outside_box_since >= DISTURBANCE_PERSIST_S:
-                    d = np.asarray(d_hat_m_s2, float)
-                    return (
-                        f"disturbance estimate ({d[0]:.2f}, {d[1]:.2f}, {d[2]:.2f}) m/s^2 outside the certified "
-                        f"box ±({self.box[0]:g}, {self.box[1]:g}, {self.box[2]:g}) for "
-                        f"{DISTURBANCE_PERSIST_S:g} s"
-                    )
-            else:
-                self.outside_box_since = None
+            return self._disturbance(np.asarray(d_hat_m_s2, float), now, dt)
+        return None
+
+    def _disturbance(self, d, now: float, dt: float) -> str | None:
+        """d̂ against the certified box: outside it for DISTURBANCE_PERSIST_S a warning (once),
+        outside DISTURBANCE_ABORT_FACTOR × the box for as long the fault that ends the flight."""
+        said = f"disturbance estimate ({d[0]:.2f}, {d[1]:.2f}, {d[2]:.2f}) m/s^2 outside"
+        b = self.box
+        if bool(np.any(np.abs(d) > b)):
+            self.outside_box_s += dt
+            self.outside_box_since = self.outside_box_since if self.outside_box_since is not None else now
+            if now - self.outside_box_since >= DISTURBANCE_PERSIST_S and not self._warned_box:
+                self._warned_box = True
+                self.warnings.append(
+                    f"{said} the certified box ±({b[0]:g}, {b[1]:g}, {b[2]:g}) for {DISTURBANCE_PERSIST_S:g} s: "
+                    "the check's verdict does not cover this flight"
+                )
+        else:
+            self.outside_box_since = None
+        if bool(np.any(np.abs(d) > DISTURBANCE_ABORT_FACTOR * b)):
+            self.saturated_since = self.saturated_since if self.saturated_since is not None else now
+            if now - self.saturated_since >= DISTURBANCE_PERSIST_S:
+                return (
+                    f"{said} {DISTURBANCE_ABORT_FACTOR:g} x the certified box ±({b[0]:g}, {b[1]:g}, {b[2]:g}) "
+                    f"for {DISTURBANCE_PERSIST_S:g} s"
+                )
+        else:
+            self.saturated_since = None
         return None

@@ -71,6 +71,7 @@ class _Signals:
     def __init__(self) -> None:
         self.during_handover: list[str] = []
         self.handing_over = False
+        self.interrupted = False  # the first signal has ended the flight
 
 
 @contextmanager
@@ -84,21 +85,18 @@ def signals_raise():
 
     def handler(signum, frame):
         name = signal.Signals(signum).name
-        if state.handing_over:
+        if state.handing_over or state.interrupted:
             state.during_handover.append(name)
             return
+        state.interrupted = True  # from here on a signal is only noted: nothing cuts the hand-over short
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
         raise Interrupted(name)
-
-    def sigint(signum, frame):
-        if state.handing_over:
-            state.during_handover.append("SIGINT")
-            return
-        raise KeyboardInterrupt
 
     wanted = [signal.SIGTERM, signal.SIGINT] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
     old = {s: signal.getsignal(s) for s in wanted}
     for s in wanted:
-        signal.signal(s, sigint if s == signal.SIGINT else handler)
+        signal.signal(s, handler)
     try:
         yield state
     finally:
@@ -160,6 +158,7 @@ def hand_over(flight, why: str, signals: _Signals | None = None, policy: str | N
         return None
     if signals is not None:
         signals.handing_over = True
+        signals.during_handover.clear()  # (signals before the hand-over began were the one that ended it)
     feed = flight.watchdog.feed
     name, params = profile.safe_modes[policy]
     try:

@@ -151,7 +151,10 @@ def guard(flight, x, d_hat, phase: str, airborne: bool) -> str | None:
         return f"the flight log failed: {flight.log.log_error}"
     if flight.guards is None or phase in ("prestream", "switching"):
         return None
-    return flight.guards.check(flight.link.latest, (x[0], x[2], x[4]), d_hat, phase, airborne)
+    fault = flight.guards.check(flight.link.latest, (x[0], x[2], x[4]), d_hat, phase, airborne)
+    while flight.guards.warnings:
+        flight.event("warning", flight.guards.warnings.pop(0))
+    return fault
 
 
 def _loop(flight) -> str:

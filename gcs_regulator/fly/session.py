@@ -20,7 +20,7 @@ import numpy as np
 from ..check import finite_or_none, run_check
 from ..design import flight_design
 from ..disturbance import disturbance_model
-from ..errors import LinkError, LinkTimeout
+from ..errors import InputError, LinkError, LinkTimeout
 from ..identify import IDENT_BOX_M, identification_mission
 from ..link import profiles
 from ..link.failsafes import fence_box
@@ -179,7 +179,10 @@ class Flight:
             self.say(
                 f"fly: live view on {self.live.url} (Foxglove: Open connection -> Foxglove WebSocket; layout docs/foxglove/layout.json)"
             )
-        self.log = FlightLogWriter(path, live=self.live)
+        try:
+            self.log = FlightLogWriter(path, live=self.live)
+        except OSError as exc:
+            raise InputError(f"--log {path}: cannot write it ({exc.strerror})") from None
         url = "udpin:127.0.0.1:0" if self.opts.sim else self.opts.connect
         self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
         self.link.alive = self.watchdog.alive

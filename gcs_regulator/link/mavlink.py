@@ -126,8 +126,8 @@ def load_signing_key(path: str) -> bytes:
 
     try:
         data = open(path, "rb").read()
-    except OSError as exc:
-        raise InputError(f"--signing-key {path}: {exc.strerror}") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"--signing-key {path!r}: {getattr(exc, 'strerror', None) or exc}") from None
     text = data.strip()
     if len(data) == 32:
         return data

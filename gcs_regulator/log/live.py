@@ -96,6 +96,11 @@ def parse_address(text: str) -> tuple[str, int]:
     return host, port
 
 
+#: topics published once (or seldom) whose last message every new subscriber is sent again: a
+#: client that opens the live view after the start still sees the path, the check's row, the summary
+LATCHED = ("/mission/path", "/flight/summary", "/check/segment", "/events")
+
+
 def start_live(host: str, port: int, **kw) -> "LiveServer":
     """A :class:`LiveServer`, or one line saying why it cannot listen there (exit 2)."""
     from ..errors import InputError
@@ -126,6 +131,10 @@ class LiveServer:
 
         self._fg = foxglove
         self.context = foxglove.Context()
+        self._latched: dict[str, tuple[bytes, int]] = {}
+        self._latch_lock = threading.Lock()
+        if listener is None:
+            listener = _latch_listener(self)
         self.server = foxglove.start_server(
             name=name,
             host=host,
@@ -189,12 +198,24 @@ class LiveServer:
         )
         ch.log(data, log_time=t_ns)
         self.published += 1
+        if topic in LATCHED:
+            with self._latch_lock:
+                self._latched[topic] = (data, t_ns)
         if record is None:
             return
         if topic == "/regulator/tick":
             self._derive_tick(record, t_ns)
         elif topic == "/vehicle/pose":
             self._derive_trail(record, t_ns)
+
+    def on_subscribed(self, topic: str) -> None:
+        """A client subscribed to ``topic``: a latched topic's last message goes out again (to
+        every subscriber of it: the SDK logs per channel; a repeat of a latched message is harmless)."""
+        with self._latch_lock:
+            last = self._latched.get(topic)
+        ch = self._channels.get(topic)
+        if last is not None and ch is not None:
+            ch.log(last[0], log_time=last[1])
 
     def attachment(self, name: str, data: bytes) -> None:
         """The check's JSON attachments give the dwell countdown its numbers."""
@@ -291,3 +312,14 @@ class LiveServer:
                 {"timestamp": schemas.stamp(t_ns), "frame_id": "nwu", "poses": self._trail},
                 t_ns,
             )
+
+
+def _latch_listener(server: "LiveServer"):
+    """The server's listener when nobody else listens: re-sends latched topics on subscribe."""
+    from foxglove.websocket import ServerListener
+
+    class Latch(ServerListener):
+        def on_subscribe(self, client, channel) -> None:
+            server.on_subscribed(channel.topic)
+
+    return Latch()

@@ -83,6 +83,8 @@ def open_log(path: str):
         raise LogError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise LogError(f"{path}: is a directory, expected an MCAP file") from None
+    except (OSError, ValueError) as exc:
+        raise LogError(f"{path!r}: cannot be read ({exc})") from None
     head = fh.read(len(MAGIC))
     if len(head) == 0:
         fh.close()

@@ -69,6 +69,7 @@ class Player(ServerListener):
     # -- the server's listener (the SDK's threads) ----------------------------------------
     def on_subscribe(self, client, channel) -> None:
         self.subscribed.set()
+        self.live.on_subscribed(channel.topic)
 
     def on_playback_control_request(self, req):
         from foxglove.websocket import PlaybackCommand

@@ -31,8 +31,8 @@ def load_flight_data(path: str) -> FlightData:
     try:
         with open(path, "rb") as fh:
             head = fh.read(8)
-    except OSError as exc:
-        raise InputError(f"{path}: {exc.strerror}") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path!r}: {getattr(exc, 'strerror', None) or exc}") from None
     if head.startswith(MAGIC[:5]):
         return from_mcap(path)
     if head.startswith(DATAFLASH_MAGIC):

@@ -1,0 +1,226 @@
+"""Fuzzing every subcommand as a careless user would: generated flag values and mission files.
+
+Whatever comes in, ``main(argv)`` returns a documented exit code (0 done, 1 refused or
+infeasible, 2 bad input, 3 not completed), never raises (a traceback reaching a user is a
+bug), prints only JSON on stdout with ``--json``, and never prints PASS or FEASIBLE beside a
+number that is not finite.  About 2 000 cases per run (``FLAG_CASES`` + ``MISSION_CASES``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import tempfile
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import ROOT
+from gcs_regulator.cli import main
+
+HOP = str(ROOT / "missions" / "short_hop.toml")
+FLAG_CASES = 1600
+MISSION_CASES = 400
+CODES = {0, 1, 2, 3}
+
+#: values a careless user types: extremes, signed zeros, subnormals, non-numbers, unicode, lists
+NASTY = st.one_of(
+    st.sampled_from(
+        [
+            "1e308",
+            "-1e308",
+            "-0",
+            "0",
+            "5e-324",
+            "nan",
+            "inf",
+            "-inf",
+            "-1",
+            "1e-300",
+            "abc",
+            "",
+            " ",
+            "😀",
+            "1,2",
+            "1,,2",
+            "0x10",
+            "1_000",
+            "٣",
+            "9" * 400,
+            "-",
+            "--",
+            "1e309",
+            "+5",
+            "0.0.0",
+        ]
+    ),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(min_value=-(2**70), max_value=2**70).map(str),
+    st.text(max_size=30),
+)
+
+#: (subcommand and fixed arguments, the flags whose values are fuzzed): nothing here starts a
+#: flight or a long computation when the value happens to be valid (fly waits 0.05 s for a
+#: heartbeat on a loopback port nobody serves)
+TARGETS = [
+    (["check", HOP, "--json"], ["--start", "--disturbance", "--gust", "--vehicle", "--poles"]),
+    (["plan", HOP, "--json", "-o", "{tmp}/p.toml"], ["--margin", "--start", "--vehicle"]),
+    (
+        ["fly", HOP, "--json", "--connect", "udpin:127.0.0.1:9", "--heartbeat-timeout", "0.05"],
+        [
+            "--rate",
+            "--hover",
+            "--telemetry-timeout",
+            "--abort-error-m",
+            "--fence-margin-m",
+            "--loop-delay-ms",
+            "--on-loss",
+            "--log",
+            "--connect",
+            "--vehicle",
+        ],
+    ),
+    # (the fixed arguments end each of these in a refusal after the fuzzed flag is validated: no
+    # sweep, reproduction or vehicle actually runs)
+    (
+        ["sweep", HOP, "--json", "--quiet", "--out", "{tmp}/x.txt"],
+        ["--seed", "--samples", "--workers", "--spec"],
+    ),
+    (["reproduce", "--out", "{tmp}/a-file"], ["--dt"]),
+    (
+        ["sim", "--quiet", "--duration=-1"],
+        [
+            "--speed",
+            "--loss",
+            "--delay-ms",
+            "--hover-param-error",
+            "--start",
+            "--wind",
+            "--seed",
+            "--wind-gust",
+            "--home",
+            "--gcs-timeout",
+        ],
+    ),
+    (["replay", "{tmp}/none.mcap", "--json"], ["--speed", "--stream", "--plot", "--export"]),
+    (
+        ["mission", "upload", "{tmp}/none.plan", "--connect", "udpin:127.0.0.1:9", "--timeout", "0.05"],
+        ["--timeout", "--connect"],
+    ),
+]
+
+
+def _run(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:  # argparse's own refusal: one line, exit 2
+            rc = exc.code
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _assert_sane(argv, rc, out, err) -> None:
+    assert rc in CODES, (argv, rc, err[-500:])
+    assert "Traceback" not in err, (argv, err[-2000:])
+    if "--json" in argv and out.strip():
+        doc = json.loads(out)  # only JSON on stdout, and valid JSON (no NaN / Infinity)
+        _no_pass_beside_nonfinite(doc)
+    for line in out.splitlines():
+        if "PASS" in line or "FEASIBLE" in line:
+            assert "nan" not in line.lower().split() and "inf" not in line.lower().split(), (argv, line)
+
+
+def _no_pass_beside_nonfinite(doc) -> None:
+    """A segment that passes has finite numbers where a number is (null is how JSON says 'never')."""
+    for seg in doc.get("segments", []) if isinstance(doc, dict) else []:
+        if seg.get("verdict") == "PASS" or seg.get("feasible") is True:
+            for k, v in seg.items():
+                assert not (isinstance(v, float) and not math.isfinite(v)), (k, v)
+
+
+_tmp = tempfile.TemporaryDirectory(prefix="gcsr-fuzz-")
+open(os.path.join(_tmp.name, "a-file"), "w").close()
+
+
+@settings(max_examples=FLAG_CASES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(target=st.sampled_from(TARGETS), data=st.data())
+def test_every_subcommand_survives_nasty_flag_values(target, data):
+    base, flags = target
+    flag = data.draw(st.sampled_from(flags))
+    value = data.draw(NASTY)
+    argv = [a.format(tmp=_tmp.name) for a in base] + [f"{flag}={value}"]
+    rc, out, err = _run(argv)
+    _assert_sane(argv, rc, out, err)
+
+
+NUMBER = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, -0.0, 5e-324, 1e308, -1e308, 1.0, 2.0, 10.0]),
+    st.integers(min_value=-(2**64), max_value=2**64),
+    st.booleans(),
+    st.text(max_size=5),
+)
+VECTOR = st.one_of(st.lists(NUMBER, min_size=0, max_size=4), NUMBER)
+
+
+@st.composite
+def missions(draw):
+    """A mission document: mostly sane waypoints with one or two nasty values."""
+    n = draw(st.integers(min_value=0, max_value=4))
+    wps = []
+    for i in range(n):
+        pos = draw(st.one_of(st.just([float(i), 0.0, 2.0]), VECTOR))
+        t = draw(st.one_of(st.just(float(4 * i)), NUMBER))
+        wps.append({"position_m": pos, "time_s": t})
+    mission = {"name": draw(st.one_of(st.just("fuzz"), st.text(max_size=8))), "permissible_error_m": 0.02}
+    for key in draw(
+        st.lists(
+            st.sampled_from(
+                [
+                    "permissible_error_m",
+                    "yaw_rad",
+                    "min_clearance_m",
+                    "max_range_m",
+                    "start_state",
+                    "origin_m",
+                    "closed",
+                ]
+            ),
+            max_size=2,
+        )
+    ):
+        mission[key] = draw(VECTOR)
+    return {"mission": mission, "waypoints": wps}
+
+
+def _toml(doc: dict) -> str:
+    def val(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, float):
+            return "nan" if v != v else ("inf" if v == math.inf else "-inf" if v == -math.inf else repr(v))
+        if isinstance(v, int):
+            return str(v)
+        if isinstance(v, str):
+            return json.dumps(v)
+        return "[" + ", ".join(val(x) for x in v) + "]"
+
+    lines = ["[mission]"] + [f"{k} = {val(v)}" for k, v in doc["mission"].items()]
+    for wp in doc["waypoints"]:
+        lines += ["[[waypoints]]"] + [f"{k} = {val(v)}" for k, v in wp.items()]
+    return "\n".join(lines) + "\n"
+
+
+@settings(max_examples=MISSION_CASES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(doc=missions())
+def test_check_survives_generated_missions(doc):
+    path = os.path.join(_tmp.name, "m.toml")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(_toml(doc))
+    argv = ["check", path, "--json"]
+    rc, out, err = _run(argv)
+    _assert_sane(argv, rc, out, err)
