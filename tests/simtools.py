@@ -15,6 +15,26 @@ from sim.vehicle import SimConfig, SimVehicle
 
 
 @contextlib.contextmanager
+def vehicle_for_fly(**cfg):
+    """A built-in vehicle in a thread sending to a free loopback port that nothing holds yet:
+    (the udpin URL for ``fly --connect``, the vehicle)."""
+    import socket
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()
+    v = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", **cfg))
+    th = threading.Thread(target=v.run, daemon=True)
+    th.start()
+    try:
+        yield f"udpin:127.0.0.1:{port}", v
+    finally:
+        v.stop()
+        th.join(5.0)
+
+
+@contextlib.contextmanager
 def vehicle_in_thread(signing_key_gcs=None, **cfg):
     """A GroundLink on udpin:127.0.0.1:<ephemeral> and a SimVehicle thread sending to it."""
     link = GroundLink("udpin:127.0.0.1:0", signing_key=signing_key_gcs)

@@ -8,11 +8,9 @@ breach, a tracking error or a disturbance outside the certified box.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -27,7 +25,7 @@ from gcs_regulator.link import failsafes
 from gcs_regulator.link.mavlink import mavlink
 from gcs_regulator.mission_file import load_mission
 
-from sim.vehicle import SimConfig, SimVehicle
+from simtools import vehicle_for_fly
 
 HOP = "missions/short_hop.toml"
 pytestmark = pytest.mark.network
@@ -224,34 +222,17 @@ def test_a_lost_fix_or_a_failed_estimator_aborts_to_land(tmp_path, autopilot, fa
     assert s["exit_action"]["mode"] == mode and s["exit_action"]["confirmed"] is True
 
 
-@contextlib.contextmanager
-def _vehicle(**kw):
-    """A built-in vehicle in a thread, sending to a free loopback port: (its udpin URL, the vehicle)."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    sock.close()
-    v = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", **kw))
-    th = threading.Thread(target=v.run, daemon=True)
-    th.start()
-    try:
-        yield f"udpin:127.0.0.1:{port}", v
-    finally:
-        v.stop()
-        th.join(5.0)
-
-
 def test_unsafe_failsafe_is_refused_before_arming_and_flown_when_accepted(tmp_path, capsys):
     """The PX4 face as PX4 ships (NAV_DLL_ACT 0): without --set-params one line naming the
     parameter and its value, exit 1, never armed; --accept-unsafe-failsafe flies it."""
     from gcs_regulator.cli import main
 
-    with _vehicle(speed=4.0, autopilot="px4") as (url, veh):
+    with vehicle_for_fly(speed=4.0, autopilot="px4") as (url, veh):
         rc = main(["fly", HOP, "--connect", url, "--json", "--log", str(tmp_path / "a.mcap")])
         assert veh.counters["armed"] == 0
     err = capsys.readouterr().err
     assert rc == 1 and "NAV_DLL_ACT = 0" in err and "--accept-unsafe-failsafe" in err
-    with _vehicle(speed=4.0, autopilot="px4") as (url, veh):
+    with vehicle_for_fly(speed=4.0, autopilot="px4") as (url, veh):
         rc = main(
             [
                 "fly",
@@ -276,7 +257,7 @@ def test_sigkill_leaves_the_vehicle_to_the_failsafes_fly_set(tmp_path, autopilot
     """fly killed with SIGKILL mid-mission: nothing of fly runs any more; the stack's own
     failsafes, set by --set-params before arming, land the vehicle (ArduPilot: FS_GCS_ENABLE 5
     after FS_GCS_TIMEOUT; PX4: COM_OBL_RC_ACT 4 after COM_OF_LOSS_T) and it disarms on the ground."""
-    with _vehicle(speed=2.0, autopilot=autopilot) as (url, veh):
+    with vehicle_for_fly(speed=2.0, autopilot=autopilot) as (url, veh):
         rc, out, err = _fly_subprocess(
             [
                 HOP,
@@ -318,7 +299,7 @@ def test_a_hung_loop_stops_the_heartbeat_and_the_vehicle_lands(tmp_path):
             time.sleep(6.0)
             seen.update(mode=veh.mode, gcs_failsafes=veh.counters["gcs_failsafe"], armed=veh.armed)
 
-    with _vehicle(speed=4.0) as (url, veh):
+    with vehicle_for_fly(speed=4.0) as (url, veh):
         opts = FlyOptions(connect=url, set_params=True, quiet=True, log_path=str(tmp_path / "h.mcap"))
         s = fly(load_mission(HOP), opts, say)
     assert stalled and s.heartbeats_withheld >= 2

@@ -4,9 +4,9 @@ mode, confirmed from the vehicle's HEARTBEAT (docs/safety.md).
 * :class:`Watchdog`: the ground station's 2 Hz HEARTBEAT means "the regulator is alive" — it
   stops once the control loop has not completed a tick for ``LIVENESS_S`` of wall time, so the
   stack's own GCS-loss failsafe (set before arming, :mod:`gcs_regulator.link.failsafes`) fires.
-* :func:`signals_raise`: SIGTERM and SIGHUP end the flight as Ctrl-C (SIGINT) does, by an
-  exception the flight's handover catches; during the handover a further signal only cuts a
-  ``hold`` short (it lands at once).
+* :func:`signals_raise`: SIGINT, SIGTERM and SIGHUP end the flight: before the loop by an
+  exception the flight's handover catches, in the loop by a flag it reads each turn; during the
+  handover a further signal only cuts a ``hold`` short (it lands at once).
 * :func:`hand_over`: DO_SET_MODE to the policy's mode until a HEARTBEAT shows it (refused:
   the stack's LAND instead); ``hold`` lands after ``HOLD_THEN_LAND_S`` unless the vehicle is
   already down.
@@ -71,7 +71,13 @@ class _Signals:
     def __init__(self) -> None:
         self.during_handover: list[str] = []
         self.handing_over = False
-        self.interrupted = False  # the first signal has ended the flight
+        #: the signal that ended the flight (None: none yet)
+        self.interrupted: str | None = None
+        #: outside the control loop a signal raises at once (a long wait, a check); inside it only
+        #: sets ``interrupted``, which the loop reads each turn — an exception raised from a handler
+        #: that happens to run inside a finaliser (the loop collects garbage by hand) would be
+        #: swallowed by Python, and the flight would fly on
+        self.raise_ok = True
 
 
 @contextmanager
@@ -88,7 +94,9 @@ def signals_raise():
         if state.handing_over or state.interrupted:
             state.during_handover.append(name)
             return
-        state.interrupted = True  # from here on a signal is only noted: nothing cuts the hand-over short
+        state.interrupted = name  # from here on a signal is only noted: nothing cuts the hand-over short
+        if not state.raise_ok:  # the control loop reads the flag at its next turn (<= 50 ms)
+            return
         if signum == signal.SIGINT:
             raise KeyboardInterrupt
         raise Interrupted(name)

@@ -127,9 +127,14 @@ def run_loop(flight) -> str:
     gc.collect()
     gc.freeze()
     gc.disable()
+    signals = flight.signals
+    if signals is not None:
+        signals.raise_ok = False  # a signal sets a flag the loop reads (fly.handover)
     try:
         return _loop(flight)
     finally:
+        if signals is not None:
+            signals.raise_ok = True
         gc.enable()
         gc.unfreeze()
 
@@ -210,6 +215,8 @@ def _loop(flight) -> str:
     tick = 0
     flight.watchdog.arm()  # from now on the GCS heartbeat says the loop is ticking
     while True:
+        if flight.signals is not None and flight.signals.interrupted:
+            return f"interrupted ({flight.signals.interrupted})"
         link.poll(0.05)  # (it sends the ground station's 2 Hz HEARTBEAT, between ticks)
         pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
         pos = link.latest.get("LOCAL_POSITION_NED")

@@ -153,6 +153,7 @@ class Flight:
         self.aborted: str | None = None  # the guard (or ground failsafe) that ended the flight
         self.guards: Guards | None = None
         self.refusal = "refused: infeasible"  # why connect_and_check said no
+        self.signals = None  # handover._Signals while fly() runs: the loop reads its flag
         self.start_landed_state: int | None = (
             None  # EXTENDED_SYS_STATE landed_state at connect (None: not reported)
         )
@@ -601,6 +602,7 @@ def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
     f = Flight(mission, opts, say)
     summary = None
     with signals_raise() as signals:
+        f.signals = signals
         try:
             failure = None
             try:
