@@ -334,3 +334,40 @@ def test_a_gust_beyond_the_vehicles_authority_aborts_to_land(tmp_path):
     guards = ("x the certified box", "fence", "tracking error")
     assert s["aborted"] is not None and any(g in s["aborted"] for g in guards), s["aborted"]
     assert s["exit_action"]["mode"] == "LAND" and s["exit_action"]["confirmed"] is True
+
+
+@pytest.mark.slow
+def test_on_loss_hold_holds_then_lands_and_rtl_returns(tmp_path):
+    """--on-loss hold: SIGTERM mid-mission holds (HOLD), then lands after HOLD_THEN_LAND_S of
+    vehicle time; --on-loss rtl at the normal end: RTL, confirmed."""
+    rc, out, err = _fly_subprocess(
+        [HOP, "--sim", "--sim-speed", "4", "--on-loss", "hold", "--log", str(tmp_path / "h.mcap")],
+        kill_after_line="mission   seg 2",
+        sig=signal.SIGTERM,
+    )
+    s = json.loads(out)
+    assert rc == 3, err[-2000:]
+    assert s["exit_action"]["mode"] == "HOLD" and s["exit_action"]["confirmed"]
+    assert s["exit_action"]["then"]["mode"] == "LAND" and s["exit_action"]["then"]["confirmed"]
+    assert s["failsafe"]["parameters"]["GCS_ACTION"] == 1.0
+    rc, out, err = _fly_subprocess(
+        [
+            HOP,
+            "--sim",
+            "--sim-speed",
+            "4",
+            "--on-loss",
+            "rtl",
+            "--hover",
+            "1",
+            "--log",
+            str(tmp_path / "r.mcap"),
+        ]
+    )
+    s = json.loads(out)
+    assert rc == 0 and s["completed"], err[-2000:]
+    assert (
+        s["exit_action"]["mode"] == "RTL"
+        and s["exit_action"]["confirmed"]
+        and s["exit_action"]["policy"] == "rtl"
+    )
