@@ -56,6 +56,10 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
         (["replay", "x.mcap", "--stream", "udpout:no-such-host.invalid:14550"], "cannot resolve host"),
         (["fly", HOP, "--sim", "--fence-margin-m", "-1"], "--fence-margin-m"),
         (["fly", HOP, "--sim", "--on-loss", "crash"], "--on-loss"),
+        (["check", HOP, "--plot", "no/such/folder/c.png"], "no/such/folder"),
+        (["fly", HOP, "--sim", "--log", "x" * 300 + ".mcap"], "too long"),
+        (["fly", HOP, "--connect", "bogus://x"], "pymavlink"),
+        (["sim", "--speed=--"], "expected a value"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, names, capsys, tmp_path, monkeypatch):

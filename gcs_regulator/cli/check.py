@@ -6,6 +6,7 @@ from __future__ import annotations
 from ..check import run_check
 from ..errors import InputError
 from ..plots import check_figure
+from ..validate import check_output_file
 from ..report import format_check, json_text
 from ..retime import confirm_nonlinear
 from ..validate import parse_floats
@@ -46,6 +47,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    if args.plot:
+        check_output_file(args.plot, "--plot")  # before the work, not after
     mission = load_mission_args(args)
     start = parse_start(args.start) if args.start else None
     box = None

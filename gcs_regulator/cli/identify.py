@@ -13,7 +13,7 @@ import numpy as np
 from ..identify import axis_grid, identify, simulate_axis
 from ..replay.sources import load_flight_data
 from ..report import json_text
-from ..validate import check_output_file
+from ..validate import check_output_dir, check_output_file
 from ..vehicle import Vehicle
 
 AXES = ("roll", "pitch", "yaw")
@@ -42,6 +42,8 @@ def run(args) -> int:
 
     if args.out:
         check_output_file(args.out, "--out")
+    if args.plot:
+        check_output_dir(args.plot, "--plot")
     if args.mass is not None and not (args.mass > 0 and math.isfinite(args.mass)):
         raise InputError(f"--mass: must be > 0 kg, got {args.mass:g}")
     mass = args.mass or Vehicle().mass_kg

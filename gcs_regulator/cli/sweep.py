@@ -13,7 +13,7 @@ from ..mission_file import read_toml
 from ..report import format_sweep, json_text
 from ..robustness import SweepSpec
 from ..sweep import run_sweep, write_results
-from ..validate import check_output_file
+from ..validate import check_output_dir, check_output_file
 from .common import add_disturbance_args, add_plan_args, add_vehicle_arg, load_mission_args
 
 
@@ -70,6 +70,8 @@ def run(args) -> int:
         check_output_file(args.out, "--out")
         if not args.out.endswith((".csv", ".parquet")):
             raise InputError(f"--out: {args.out}: the results are written as .csv or .parquet")
+    if args.plot:
+        check_output_dir(args.plot, "--plot")
     spec = load_spec(args.spec)
     job = sweep_job(mission, spec, args.no_disturbance_model, args.seed)
     bar = None
