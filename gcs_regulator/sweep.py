@@ -107,6 +107,23 @@ def run_sweep(
     return SweepResult(done, engine, k, time.perf_counter() - t0)
 
 
+def check_scheduler(scheduler: str) -> int | None:
+    """``--scheduler``, checked before any work: the K of ``local:K`` (None for an address)."""
+    if scheduler.startswith("local:"):
+        try:
+            k = int(scheduler.split(":", 1)[1])
+        except ValueError:
+            raise InputError(f"--scheduler: local:K needs a number of workers, got {scheduler!r}") from None
+        if not 1 <= k <= 256:
+            raise InputError(f"--scheduler: local:K needs 1..256 workers, got {k}")
+        return k
+    if not scheduler.startswith(("tcp://", "tls://")):
+        raise InputError(
+            f"--scheduler: expected tcp://HOST:PORT, tls://HOST:PORT or local:K, got {scheduler!r}"
+        )
+    return None
+
+
 def _run_dask(job, n, start, scheduler, sample_s, progress) -> tuple[list, int]:
     """Samples start … n−1 on a Dask cluster; (records, number of workers)."""
     try:
@@ -116,22 +133,13 @@ def _run_dask(job, n, start, scheduler, sample_s, progress) -> tuple[list, int]:
             "--scheduler: dask.distributed is not installed (pip install 'dask[distributed]')"
         ) from None
     cluster = None
-    if scheduler.startswith("local:"):
-        try:
-            k = int(scheduler.split(":", 1)[1])
-        except ValueError:
-            raise InputError(f"--scheduler: local:K needs a number of workers, got {scheduler!r}") from None
-        if not 1 <= k <= 256:
-            raise InputError(f"--scheduler: local:K needs 1..256 workers, got {k}")
+    k = check_scheduler(scheduler)
+    if k is not None:
         cluster = LocalCluster(
             n_workers=k, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
         )
         client = Client(cluster)
     else:
-        if not scheduler.startswith(("tcp://", "tls://")):
-            raise InputError(
-                f"--scheduler: expected tcp://HOST:PORT, tls://HOST:PORT or local:K, got {scheduler!r}"
-            )
         try:
             client = Client(scheduler, timeout="10s")
         except OSError as exc:

@@ -60,6 +60,7 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
         (["fly", HOP, "--sim", "--log", "x" * 300 + ".mcap"], "too long"),
         (["fly", HOP, "--connect", "bogus://x"], "pymavlink"),
         (["sim", "--speed=--"], "expected a value"),
+        (["sweep", HOP, "--samples", "4", "--scheduler", "bogus:x"], "--scheduler"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, names, capsys, tmp_path, monkeypatch):

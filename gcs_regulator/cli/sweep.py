@@ -72,6 +72,10 @@ def run(args) -> int:
             raise InputError(f"--out: {args.out}: the results are written as .csv or .parquet")
     if args.plot:
         check_output_dir(args.plot, "--plot")
+    if args.scheduler:
+        from ..sweep import check_scheduler
+
+        check_scheduler(args.scheduler)  # before the progress bar starts
     spec = load_spec(args.spec)
     job = sweep_job(mission, spec, args.no_disturbance_model, args.seed)
     bar = None
