@@ -61,6 +61,9 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
         (["fly", HOP, "--connect", "bogus://x"], "pymavlink"),
         (["sim", "--speed=--"], "expected a value"),
         (["sweep", HOP, "--samples", "4", "--scheduler", "bogus:x"], "--scheduler"),
+        (["mission", "upload", "lonnull.plan", "--connect", "udpin:127.0.0.1:0"], "params[5]"),
+        (["sweep", HOP, "--spec", "neg.toml"], "half-width"),
+        (["sim", "--connect", "udpout:no-such-host.invalid:14550"], "cannot resolve host"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, names, capsys, tmp_path, monkeypatch):
@@ -73,6 +76,12 @@ def test_bad_input_is_one_line_and_exit_2(argv, names, capsys, tmp_path, monkeyp
     plan = json.loads((ROOT / "missions" / "cmac_box.plan").read_text())
     next(i for i in plan["mission"]["items"] if i.get("command") == 16)["params"][4] = 91.0
     (tmp_path / "lat91.plan").write_text(json.dumps(plan))
+    plan = json.loads((ROOT / "missions" / "cmac_box.plan").read_text())
+    next(i for i in plan["mission"]["items"] if i.get("command") == 16)["params"][5] = (
+        None  # never coerced to 0
+    )
+    (tmp_path / "lonnull.plan").write_text(json.dumps(plan))
+    (tmp_path / "neg.toml").write_text("[parameters]\nmass_pct = -50\n")
     rc = _run(argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2

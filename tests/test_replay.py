@@ -414,3 +414,12 @@ def test_replay_truth_measures_the_flight_against_the_simulators_truth(hop_fligh
     assert main(["replay", path, "--truth", str(bin_path)]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "0 SIM records" in lines[0], lines
+
+
+def test_replay_json_is_one_object_with_the_reanalysis_and_numbers(hop_flight, capsys):
+    """With --json stdout is one JSON object: the reanalysis inside it (not text after it) and
+    the vehicle's numbers as numbers (the log's metadata holds repr()s)."""
+    s, path = hop_flight
+    assert main(["replay", path, "--reanalyse", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)  # one object: json.loads refuses trailing text
+    assert r["reanalysis"]["segments"] and isinstance(r["vehicle"]["mass_kg"], float)

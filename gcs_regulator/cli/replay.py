@@ -121,8 +121,12 @@ def run(args) -> int:
         if not report.get("ours"):
             raise InputError(f"{args.log}: --reanalyse needs a gcs_regulator flight log (mission and ticks)")
         re = replay.reanalyse(log, args.plant, args.gain, poles)
-        if args.json:
-            report["reanalysis"] = re
+        if args.json:  # what the text table shows, as numbers (not the arrays behind the plots)
+            report["reanalysis"] = {
+                "design": re["design"],
+                "check": re["check"].to_json(),
+                "segments": re["segments"],
+            }
     # with --json stdout holds the one JSON object; what else is said goes to stderr
     say = (lambda line: print(line, file=sys.stderr)) if args.json else print
     if args.json:
