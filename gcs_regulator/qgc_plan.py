@@ -33,6 +33,7 @@ import numpy as np
 
 from .errors import InputError
 from .geodesy import check_lat_lon, geodetic_position, geodetic_to_nwu, horizontal_distance_m
+from .validate import DEFAULT_MAX_RANGE_M
 from .mission import GeoReference, Mission
 from .vehicle import Vehicle
 
@@ -49,8 +50,9 @@ FRAME_RELATIVE = (3, 6)  # MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT)
 FRAME_MISSION = 2  # MAV_FRAME_MISSION: commands without a position (DO_CHANGE_SPEED)
 DEFAULT_SPEED_M_S = 5.0
 MIN_SEGMENT_S = 1.0
-#: the farthest a waypoint may be from the plan's home (a typo in a coordinate, not a mission)
-MAX_RANGE_M = 20_000.0
+#: the farthest a waypoint may be from the plan's home (a typo in a coordinate, not a mission):
+#: the same physical range as a mission file's default ``max_range_m`` (validate owns it)
+MAX_RANGE_M = DEFAULT_MAX_RANGE_M
 
 
 @dataclass(frozen=True)
