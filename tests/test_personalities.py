@@ -247,7 +247,12 @@ def test_px4_offboard_needs_streaming_first():
 
 @pytest.mark.parametrize(
     "autopilot,expect",
-    [("px4", "vehicle left offboard"), pytest.param("ardupilot", "tracking error", marks=pytest.mark.slow)],
+    # ArduPilot: its GCS failsafe (FS_GCS_ENABLE 5, set by fly before arming) lands it once the
+    # uplink is cut: the vehicle leaves GUIDED before the tracking error grows
+    [
+        ("px4", "vehicle left offboard"),
+        pytest.param("ardupilot", "vehicle left offboard", marks=pytest.mark.slow),
+    ],
 )
 def test_setpoint_stream_stops_vehicle_failsafe_in_log(autopilot, expect, tmp_path):
     path = str(tmp_path / "cut.mcap")
