@@ -301,7 +301,9 @@ class Flight:
         airborne.compare_inner_loop(self)
         for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             link.set_message_interval(mid, self.opts.rate_hz)
-        for mid in HEALTH_STREAMS:  # what the estimator guard reads; a stack without one says no
+        # what the estimator guard reads, faster than the stacks' defaults (the built-in vehicle's
+        # generic face streams them at 1 Hz of its own time already; a stack without one says no)
+        for mid in HEALTH_STREAMS if self.profile.name != "builtin" else ():
             try:
                 link.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / HEALTH_RATE_HZ, timeout=1.0)
             except LinkTimeout:
