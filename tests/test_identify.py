@@ -254,8 +254,8 @@ def test_a_design_from_the_identified_file_flies_the_paper_mission_as_the_check_
     assert s.loop_delay_s == v.loop_delay_s
     assert max(s.waypoint_errors_m) < mission.permissible_error_m, s.waypoint_errors_m
     # the check analyses the continuous loop; flown, the 50 Hz loop over the 15 ms link arrives
-    # later: 2.84-2.86 s against 2.55 s measured on this machine, also with the code before this
-    # tolerance (it was 10 %, and failed there too): the sampled, delayed verdict is issue 29's
+    # later: 2.84-2.86 s against the check's 2.55 s (11-12 %) measured on this machine — the
+    # verdict for the sampled, delayed loop is not built yet
     assert s.arrival_s == pytest.approx(s.dwell_exact_s[0], rel=0.15)
 
 
