@@ -123,34 +123,17 @@ def test_the_ardupilot_angle_boost_is_multiplied_out():
 
 
 def _fly_in_thread_against(veh_kwargs, opts_kwargs, tmp_path):
-    import socket
+    from simtools import vehicle_for_fly
 
-    from sim.vehicle import SimConfig, SimVehicle
-
-    sk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sk.bind(("127.0.0.1", 0))
-    port = sk.getsockname()[1]
-    sk.close()
-    veh = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", **veh_kwargs))
-    th = threading.Thread(target=veh.run, daemon=True)
-    th.start()
-    try:
-        err = None
+    err = s = None
+    with vehicle_for_fly(**veh_kwargs) as (url, veh):
         try:
             s = fly(
                 load_mission(HOP),
-                FlyOptions(
-                    connect=f"udpin:127.0.0.1:{port}",
-                    log_path=str(tmp_path / "n.mcap"),
-                    quiet=True,
-                    **opts_kwargs,
-                ),
+                FlyOptions(connect=url, log_path=str(tmp_path / "n.mcap"), quiet=True, **opts_kwargs),
             )
         except LinkError as exc:
-            s, err = None, exc
-    finally:
-        veh.stop()
-        th.join(5)
+            err = exc
     return veh, s, err
 
 
