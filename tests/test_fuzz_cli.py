@@ -113,9 +113,15 @@ TARGETS = [
 ]
 
 
+_tmp = tempfile.TemporaryDirectory(prefix="gcsr-fuzz-")
+open(os.path.join(_tmp.name, "a-file"), "w").close()
+
+
 def _run(argv: list[str]) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    # in the fuzz's own folder: a value that happens to be a valid relative path (a log, a report
+    # folder) is written there, never into the checkout
+    with contextlib.chdir(_tmp.name), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
             rc = main(argv)
         except SystemExit as exc:  # argparse's own refusal: one line, exit 2
@@ -142,16 +148,14 @@ def _no_pass_beside_nonfinite(doc) -> None:
                 assert not (isinstance(v, float) and not math.isfinite(v)), (k, v)
 
 
-_tmp = tempfile.TemporaryDirectory(prefix="gcsr-fuzz-")
-open(os.path.join(_tmp.name, "a-file"), "w").close()
-
-
 @settings(max_examples=FLAG_CASES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(target=st.sampled_from(TARGETS), data=st.data())
 def test_every_subcommand_survives_nasty_flag_values(target, data):
     base, flags = target
     flag = data.draw(st.sampled_from(flags))
     value = data.draw(NASTY)
+    if value.startswith("/"):  # a path flag's value stays inside the fuzz's folder
+        value = "." + value
     argv = [a.format(tmp=_tmp.name) for a in base] + [f"{flag}={value}"]
     rc, out, err = _run(argv)
     _assert_sane(argv, rc, out, err)
