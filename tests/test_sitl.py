@@ -208,10 +208,10 @@ def _fly_px4_in_namespace(
 def test_short_hop_on_a_real_px4_sih_beats_px4s_own_position_control(tmp_path):
     """short_hop on PX4 v1.16 SIH from the ground, with the SIH airframe's drag: completed and
     landed, its RMS error after the first dwell (in SIH's estimate) below 0.15 m and below what
-    PX4's own position controller fed the same p, v, a achieves on a fresh SIH.  Measured in
-    session 7, with the velocity fed back the position's rate below 5 rad/s (SIH's estimated
+    PX4's own position controller fed the same p, v, a achieves on a fresh SIH.  Measured with
+    the velocity fed back the position's rate below 5 rad/s (SIH's estimated
     velocity is not its position's rate: docs/autopilots.md): RMS 0.072–0.086 m, waypoints
-    0.04–0.11 m, against PX4's own 0.40–0.50 m (session 6, at 0.5 rad/s: 0.29 m)."""
+    0.04–0.11 m, against PX4's own 0.40–0.50 m (at 0.5 rad/s: 0.29 m)."""
     hop, veh = str(ROOT / "missions" / "short_hop.toml"), str(ROOT / "missions" / "vehicles" / "px4_sih.toml")
     s = _fly_px4_in_namespace(PX4, [hop, "--vehicle", veh, "--land"], tmp_path, "regulator")
     assert s["completed"] and s["started_on_ground"], s
