@@ -55,7 +55,7 @@ def test_fence_box_and_floor():
     assert f.breach((0, 0, 2), True) is None
     assert "fence box" in f.breach((7.5, 0, 2), True)
     assert "clearance" in f.breach((0, 0, 0.2), True) and f.breach((0, 0, 0.2), False) is None
-    radius, ceiling = failsafes.fence_box(f.lo_m, f.hi_m, 0.0)
+    radius, ceiling = failsafes.fence_box(f.lo_m, f.hi_m)
     assert radius == pytest.approx((7.0**2 + 5.0**2) ** 0.5) and ceiling == 6.0
 
 

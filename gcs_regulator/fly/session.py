@@ -398,13 +398,10 @@ class Flight:
         pts.append(np.array([[x0[0], x0[2], x0[4]], [0.0, 0.0, 0.0]]))
         fence = Fence.around(np.vstack(pts), self.opts.fence_margin_m, self.mission.min_clearance_m)
         if self.opts.set_params:
-            radius, ceiling = fence_box(fence.lo_m, fence.hi_m, 0.0)
-            settings = self.profile.fence_settings(self.opts.on_loss, radius, ceiling)
-            for st in settings:
-                self.link.param_get(
-                    st.name, timeout=5.0
-                )  # its type first: PX4 takes a PARAM_SET of that type only
-                self.failsafe["parameters"][st.name] = self.link.param_set(st.name, st.value, timeout=5.0)
+            settings = self.profile.fence_settings(self.opts.on_loss, *fence_box(fence.lo_m, fence.hi_m))
+            self.failsafe["parameters"].update(
+                self.profile.apply_settings(self.link, settings, True, self.say)
+            )
             if settings:
                 listed = ", ".join(f"{st.name} {self.failsafe['parameters'][st.name]:g}" for st in settings)
                 self.say(f"fly: the {self.profile.name} fence: {listed}")

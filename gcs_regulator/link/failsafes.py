@@ -103,11 +103,11 @@ def px4_unsafe(values: dict[str, float]) -> str | None:
     return None
 
 
-def fence_box(corner_lo_m, corner_hi_m, margin_m: float) -> tuple[float, float]:
-    """(radius from home, ceiling above home) of the stacks' cylinder fences around a box (m, NWU
-    about home) grown by ``margin_m``: the stacks' own fences are cylinders about home."""
-    lo = [float(v) - margin_m for v in corner_lo_m]
-    hi = [float(v) + margin_m for v in corner_hi_m]
+def fence_box(corner_lo_m, corner_hi_m) -> tuple[float, float]:
+    """(radius from home, ceiling above home) of the cylinder about home that holds a box (m, NWU
+    about home): the stacks' own fences are cylinders about home."""
+    lo = [float(v) for v in corner_lo_m]
+    hi = [float(v) for v in corner_hi_m]
     radius = max((max(abs(lo[0]), abs(hi[0])) ** 2 + max(abs(lo[1]), abs(hi[1])) ** 2) ** 0.5, 0.0)
     return radius, max(hi[2], 0.0)
 

@@ -90,15 +90,20 @@ class Profile:
         """The stack's own fence (a cylinder about home) for ``--set-params``; none on the built-in vehicle."""
         return []
 
-    def configure_failsafes(self, link, policy: str, set_params: bool, say, fence=None) -> dict:
+    def configure_failsafes(self, link, policy: str, set_params: bool, say) -> dict:
         """Read the stack's failsafe parameters; with ``set_params`` set them to ``policy`` and read
         them back.  Returns ``{name: value}`` as the vehicle holds them, plus ``unsafe``: why
         they would leave it flying with no ground station (None when safe)."""
-        wanted = list(self.failsafe_settings(policy))
-        if fence is not None:
-            wanted += self.fence_settings(policy, *fence)
+        values = self.apply_settings(link, self.failsafe_settings(policy), set_params, say)
+        self.extra_failsafes(link, set_params, values, say)
+        return {"parameters": values, "unsafe": self.failsafe_unsafe(values)}
+
+    def apply_settings(self, link, settings, set_params: bool, say) -> dict[str, float]:
+        """Read each setting's parameter (its type too: PX4 takes a PARAM_SET of that type only);
+        with ``set_params`` set the ones that differ and check the value read back.  ``{name:
+        value}`` as the vehicle holds them."""
         values: dict[str, float] = {}
-        for s in wanted:
+        for s in settings:
             values[s.name] = link.param_get(s.name, timeout=5.0)
             if set_params and values[s.name] != s.value:
                 got = link.param_set(s.name, s.value, timeout=5.0)
@@ -106,8 +111,7 @@ class Profile:
                     raise LinkError(f"{self.name} refused {s.name} = {s.value:g} (still {got:g})")
                 say(f"{self.name}: set {s.name} {values[s.name]:g} -> {got:g} ({s.why})")
                 values[s.name] = got
-        self.extra_failsafes(link, set_params, values, say)
-        return {"parameters": values, "unsafe": self.failsafe_unsafe(values)}
+        return values
 
     def extra_failsafes(self, link, set_params: bool, values: dict, say) -> None:
         """Stack parameters whose wanted value depends on the one read (ArduPilot FS_OPTIONS)."""
