@@ -57,6 +57,21 @@ class SegmentCheck:
     #: the predicted response beyond the vehicle's limits (tilt, thrust or rotor speeds): there
     #: the linear prediction no longer holds, so the segment is INFEASIBLE by the linear check
     limit_violations: tuple[str, ...] = ()
+    #: the loop as flown (:mod:`gcs_regulator.flown`): sampled at the loop rate, delayed,
+    #: nominal and over the box with the gusts and the estimate's noise floor; NaN when not computed
+    dwell_time_sampled_s: float = float("nan")
+    dwell_time_robust_sampled_s: float = float("nan")
+    #: the smallest ε_s the loop as flown holds from the segment's end on (m)
+    min_permissible_error_m: float = float("nan")
+
+    @property
+    def verdict_dwell_s(self) -> float:
+        """The dwell time the verdict uses: the loop as flown's robust one where computed."""
+        return (
+            self.dwell_time_robust_s
+            if np.isnan(self.dwell_time_robust_sampled_s)
+            else self.dwell_time_robust_sampled_s
+        )
 
     @property
     def clear_of_ground(self) -> bool:
@@ -68,8 +83,10 @@ class SegmentCheck:
 
     @property
     def timing_ok(self) -> bool:
-        """The robust dwell time (= exact for a zero box) fits the segment, clear of the ground."""
-        return self.dwell_time_robust_s <= self.available_s and self.clear_of_ground
+        """The verdict's dwell time (the loop as flown's robust one, with gusts and the noise
+        floor; the continuous robust one where that is not computed) fits the segment, clear of
+        the ground."""
+        return self.verdict_dwell_s <= self.available_s and self.clear_of_ground
 
     @property
     def feasible(self) -> bool:
@@ -98,6 +115,14 @@ class CheckReport:
     #: ``check --nonlinear``: the nonlinear simulation with the limits applied
     #: ({"tracked", "waypoint_errors_m", "peak_tilt_rad", "diverged"}); None when not run
     nonlinear: dict | None = None
+    #: the loop as flown: its rate and delay, the gust box, the noise floor (None: not computed)
+    flown: dict | None = None
+
+    @property
+    def min_permissible_error_m(self) -> float:
+        """The smallest ε_s the loop as flown holds at every waypoint in the time it has (m)."""
+        v = [s.min_permissible_error_m for s in self.segments]
+        return float(max(v)) if v and not np.isnan(v).any() else float("nan")
 
     @property
     def within_limits(self) -> bool:
@@ -151,6 +176,9 @@ class CheckReport:
                     "min_height_flown_m": s.min_height_flown_m,
                     "within_limits": s.within_limits,
                     "limit_violations": list(s.limit_violations),
+                    "dwell_time_sampled_s": finite_or_none(s.dwell_time_sampled_s),
+                    "dwell_time_robust_sampled_s": finite_or_none(s.dwell_time_robust_sampled_s),
+                    "min_permissible_error_m": finite_or_none(s.min_permissible_error_m),
                     **(
                         {"lat_lon_alt": list(self.mission.lat_lon_alt(s.index))}
                         if self.mission.geo is not None
@@ -165,7 +193,16 @@ class CheckReport:
             },
             "disturbance_m_s2": [float(v) for v in self.disturbance_m_s2],
             "min_clearance_m": self.mission.min_clearance_m,
-            "loop_delay_s": self.mission.vehicle.loop_delay_s,  # the times hold with fly's prediction over it (docs/theory.md §7c)
+            "loop_delay_s": self.flown["loop_delay_s"] if self.flown else self.mission.vehicle.loop_delay_s,
+            "loop_rate_hz": self.flown["loop_rate_hz"] if self.flown else None,
+            "gust_m_s2": self.flown["gust_m_s2"] if self.flown else None,
+            "position_noise_m": self.flown["position_noise_m"] if self.flown else None,
+            "velocity_noise_m_s": self.flown["velocity_noise_m_s"] if self.flown else None,
+            "gust_peak_m": self.flown["gust_peak_m"] if self.flown else None,
+            "noise_floor_m": self.flown["noise_floor_m"] if self.flown else None,
+            "noise_model": self.flown["noise_model"] if self.flown else None,
+            "min_permissible_error_m": finite_or_none(self.min_permissible_error_m),
+            "verdict_basis": "sampled" if self.flown else "continuous",
             "disturbance_model": self.disturbance_model,
             "within_limits": self.within_limits,
             "nonlinear": self.nonlinear,
@@ -234,12 +271,22 @@ def input_limits_warnings(
     return tilt, hi, lo, warn
 
 
+#: the loop rate the check analyses by default: ``fly``'s (Hz)
+DEFAULT_RATE_HZ = 50.0
+#: the noise floor is this many σ of the stochastic form by default
+DEFAULT_NOISE_SIGMA = 3.0
 #: a start this far below the ground's height (m) still counts as standing on it
 GROUND_TOLERANCE_M = 0.05
 
 
 def robust_dwell_times(
-    design: Design, dm: DisturbanceModel | None, eps0s: list, durations_s: list, box_m_s2, eps_s: float
+    design: Design,
+    dm: DisturbanceModel | None,
+    eps0s: list,
+    durations_s: list,
+    box_m_s2,
+    eps_s: float,
+    delay_s: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The robust dwell time of every segment: the largest exact dwell time over the box's vertices,
     and the largest modal bound over them (the bound is convex in d too: rigorous for the box).
@@ -252,7 +299,7 @@ def robust_dwell_times(
     carries a steady offset −C A1⁻¹ E d (∞ when that alone reaches ε_s).
     """
     verts = box_vertices(box_m_s2)
-    Aa, Ca, Ma = error_system(design, dm)
+    Aa, Ca, Ma = error_system(design, dm, delay_s)
     modes = Modes.of(Aa, Ca)
     out = np.zeros(len(eps0s))
     bound = np.zeros(len(eps0s))
@@ -285,6 +332,9 @@ def run_check(
     *,
     disturbance_m_s2=None,
     disturbance_model: DisturbanceModel | None | bool = True,
+    rate_hz: float | None = DEFAULT_RATE_HZ,
+    gust_m_s2=None,
+    noise_sigma: float | None = DEFAULT_NOISE_SIGMA,
 ) -> CheckReport:
     """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame).
 
@@ -293,6 +343,11 @@ def run_check(
     ``disturbance_model``: True (the default) builds the internal model with the mission's
     estimator bandwidth, a :class:`DisturbanceModel` is used as given, False/None analyses the
     paper's plain regulator u = u0 − K x + L w.
+
+    ``rate_hz``: the loop as flown (:mod:`gcs_regulator.flown`) at that rate, with the vehicle's
+    loop delay, gusts (``gust_m_s2``, default the mission's ``[design] gust_m_s2`` or the
+    vehicle's) and its estimate noise (k σ with ``noise_sigma`` = k, None: the bounded worst
+    case) — the verdict uses its robust dwell times; None: the continuous loop only.
     """
     x = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
     eps_s = mission.permissible_error_m
@@ -364,11 +419,58 @@ def run_check(
         dm = disturbance_model or None
     if any(box):
         robust, robust_bound = robust_dwell_times(
-            design, dm, eps_list, [seg.duration_s for seg in segments], box, eps_s
+            design,
+            dm,
+            eps_list,
+            [seg.duration_s for seg in segments],
+            box,
+            eps_s,
+            mission.vehicle.loop_delay_s,
         )
     else:
         robust, robust_bound = res.exact_s, res.bound_s
     paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
+    veh = mission.vehicle
+    gust = tuple(
+        float(v)
+        for v in (
+            gust_m_s2
+            if gust_m_s2 is not None
+            else (mission.design.gust_m_s2 if mission.design.gust_m_s2 is not None else veh.gust_m_s2)
+        )
+    )
+    noise = tuple(veh.position_noise_m) + tuple(veh.velocity_noise_m_s)
+    sampled = None
+    flown_info = None
+    if rate_hz is not None:
+        from .flown import sampled_dwell_times, sampled_loop
+
+        loop = sampled_loop(
+            design,
+            dm,
+            rate_hz,
+            veh.loop_delay_s,
+            mission.design.velocity_bias_bandwidth_rad_s if dm else None,
+        )
+        if loop.spectral_radius >= 1.0:
+            raise InputError(
+                f"{mission.source}: the loop as flown at {rate_hz:g} Hz with a {veh.loop_delay_s * 1e3:g} ms delay is unstable "
+                f"(spectral radius {loop.spectral_radius:.4f}): fly it faster"
+            )
+        sampled = sampled_dwell_times(
+            loop, design, exo, x_start, eps_s, box, gust, noise, noise_sigma, guide_s=robust_bound
+        )
+        flown_info = {
+            "loop_rate_hz": float(rate_hz),
+            "loop_delay_s": loop.delay_s,
+            "gust_m_s2": list(gust),
+            "position_noise_m": list(veh.position_noise_m),
+            "velocity_noise_m_s": list(veh.velocity_noise_m_s),
+            "gust_peak_m": sampled.gust_peak_m,
+            "noise_floor_m": sampled.noise_floor_m,
+            "noise_model": sampled.noise_model,
+            "spectral_radius": loop.spectral_radius,
+        }
     checks = []
     for j, o in enumerate(out):
         seg = o["seg"]
@@ -391,6 +493,20 @@ def run_check(
                 else f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² keeps the error above eps_s for ever "
                 "(the regulator has no internal model of it)"
             )
+        if sampled is not None:
+            floor = sampled.gust_peak_m + sampled.noise_floor_m
+            if floor >= eps_s:
+                warn.append(
+                    f"the gusts and the estimate's noise alone keep the error at {floor:.4f} m >= eps_s {eps_s:g} m: "
+                    f"it never settles; smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
+                )
+            elif sampled.robust_s[j] > seg.duration_s:
+                warn.append(
+                    f"the loop as flown ({rate_hz:g} Hz, {flown_info['loop_delay_s'] * 1e3:g} ms delay"
+                    + (", gusts and noise floor" if floor > 0 else "")
+                    + f") settles in {sampled.robust_s[j]:.2f} s > {seg.duration_s:.2f} s available; "
+                    f"smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
+                )
         checks.append(
             SegmentCheck(
                 index=seg.index,
@@ -418,6 +534,11 @@ def run_check(
                 min_height_flown_t_s=o["low_flown"][1],
                 min_clearance_m=mission.min_clearance_m,
                 limit_violations=tuple(o["violations"]),
+                dwell_time_sampled_s=float(sampled.nominal_s[j]) if sampled else float("nan"),
+                dwell_time_robust_sampled_s=float(sampled.robust_s[j]) if sampled else float("nan"),
+                min_permissible_error_m=float(sampled.min_permissible_error_m[j])
+                if sampled
+                else float("nan"),
             )
         )
     first = eps_list[0]
@@ -438,6 +559,7 @@ def run_check(
         np.concatenate(tg),
         np.concatenate(eg),
         np.concatenate(xg),
+        flown=flown_info,
     )
 
 

@@ -19,6 +19,7 @@ import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg as sla
 
 from .design import Design, check_non_resonance
 from .errors import DesignError
@@ -86,19 +87,31 @@ def solve_at_zero(design: Design, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return sol[:n], sol[n:]
 
 
-def error_system(design: Design, dm: DisturbanceModel | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def error_system(
+    design: Design, dm: DisturbanceModel | None, delay_s: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The closed loop's error system ξ′ = A_a ξ, e = C_a ξ + c, and the matrix that maps d to ξ(0).
 
     With the internal model, ξ = [x̃; d̃] (x̃ = x − Π w − Π_d d, d̃ = d − d̂), A_a = [[A1, −B L_d],
-    [0, −Λ]], and ξ(0) = [ε0; 0] + [−Π_d; I] d for d̂(0) = 0.  Without it (the paper's
-    regulator) x̃ = x − Π w obeys x̃′ = A1 x̃ + E d: that case is returned as (A1, C, E) and
-    handled with a steady offset (see :func:`vertex_errors`).
+    [0, −Λ]], and ξ(0) = [ε0; 0] + [−Π_d; I] d for d̂(0) = 0.  With a loop delay τ that ``fly``
+    predicts over (docs/theory.md §7c) the prediction carries d̂(t) where the plant has d, so
+    x̂(t + τ) = x(t + τ) − Φ_E(τ) d̃(t), Φ_E(τ) = ∫₀^τ e^{A s} ds E, and the input acting at t
+    holds L_d d̂(t − τ): x̃′ = A1 x̃ − B (L_d − K Φ_E(τ)) e^{Λτ} d̃ (d̃(t − τ) = e^{Λτ} d̃(t)).
+    Without the internal model (the paper's regulator) x̃ = x − Π w obeys x̃′ = A1 x̃ + E d:
+    that case is returned as (A1, C, E) and handled with a steady offset.
     """
     n = design.A1.shape[0]
     if dm is None:
         return design.A1, design.plant.C, disturbance_input(n)
     B = design.plant.B
-    Aa = np.block([[design.A1, -B @ dm.L_d], [np.zeros((3, n)), -np.diag(dm.bandwidth_rad_s)]])
+    coupling = dm.L_d
+    if delay_s > 0:
+        A, E = design.plant.A, disturbance_input(n)
+        M = np.zeros((n + 3, n + 3))
+        M[:n, :n], M[:n, n:] = A, E
+        phi_e = sla.expm(M * delay_s)[:n, n:]
+        coupling = (dm.L_d - design.K @ phi_e) @ np.diag(np.exp(dm.bandwidth_rad_s * delay_s))
+    Aa = np.block([[design.A1, -B @ coupling], [np.zeros((3, n)), -np.diag(dm.bandwidth_rad_s)]])
     Ca = np.hstack([design.plant.C, np.zeros((design.plant.C.shape[0], 3))])
     Ma = np.vstack([-dm.Pi_d, np.eye(3)])
     return Aa, Ca, Ma

@@ -27,6 +27,8 @@ class DesignChoice:
     estimator_bandwidth_rad_s: tuple[float, float, float] = DEFAULT_BANDWIDTH_RAD_S
     #: the bandwidth λ_b of the measured velocity's bias estimate (rad/s, docs/theory.md §7)
     velocity_bias_bandwidth_rad_s: float = DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S
+    #: bounds |d_i(t) − d̄_i| of the gusts the check must hold against (m/s²); None: the vehicle's
+    gust_m_s2: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)

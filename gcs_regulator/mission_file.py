@@ -42,6 +42,7 @@ _DESIGN_KEYS = {
     "disturbance_m_s2",
     "estimator_bandwidth_rad_s",
     "velocity_bias_bandwidth_rad_s",
+    "gust_m_s2",
 }
 _TOP = {"mission", "design", "vehicle", "waypoints", "segments"}
 
@@ -261,6 +262,11 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
             raise InputError(
                 f"{source}: [design] estimator_bandwidth_rad_s: must be > 0, got {list(bandwidth)}"
             )
+    gust = None
+    if "gust_m_s2" in d:
+        gust = tuple(finite_vector(d["gust_m_s2"], 3, f"{source}: [design] gust_m_s2"))
+        if any(v < 0 for v in gust):
+            raise InputError(f"{source}: [design] gust_m_s2: bounds must be >= 0, got {list(gust)}")
     bias_bandwidth = _number(
         d.get("velocity_bias_bandwidth_rad_s", DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S),
         f"{source}: [design] velocity_bias_bandwidth_rad_s",
@@ -282,7 +288,7 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         min_clearance_m=clearance,
         start_yaw_rad=start_yaw,
         construction=tuple(construction),
-        design=DesignChoice(plant, gain, poles, box, bandwidth, bias_bandwidth),
+        design=DesignChoice(plant, gain, poles, box, bandwidth, bias_bandwidth, gust),
         vehicle=vehicle,
         source=source,
         geo=GeoReference(home_lat_lon_alt=home, kind="toml") if home is not None else None,
@@ -351,6 +357,8 @@ def mission_to_toml(mission: Mission, comments: list[str] = (), explicit_constru
     lines.append(
         f"velocity_bias_bandwidth_rad_s = {_fmt(float(mission.design.velocity_bias_bandwidth_rad_s))}"
     )
+    if mission.design.gust_m_s2 is not None:
+        lines.append(f"gust_m_s2 = {_fmt(list(mission.design.gust_m_s2))}")
     default = Vehicle()
     changed = [
         (f.name, getattr(mission.vehicle, f.name))

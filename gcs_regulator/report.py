@@ -67,14 +67,15 @@ def format_check(report) -> str:
         f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.4f}; {model}, disturbance box ±[{box}] m/s²"
     ]
     hdr = (
-        f"{'seg':>3} {'t_j':>7} {'|C e0|':>9} {'|e0|':>9} {'tau paper':>9} {'bound':>8} {'exact':>8} {'robust':>8} {'avail':>7} "
-        f"{'peak err':>9} {'tilt':>6}  verdict"
+        f"{'seg':>3} {'t_j':>7} {'|C e0|':>9} {'|e0|':>9} {'tau paper':>9} {'bound':>8} {'exact':>8} {'robust':>8} {'flown':>8} "
+        f"{'avail':>7} {'min eps':>8} {'peak err':>9} {'tilt':>6}  verdict"
     )
     rows += [hdr, "-" * len(hdr)]
     for s in report.segments:
         rows.append(
             f"{s.index:>3} {s.t_start_s:>7.2f} {s.initial_error_norm:>9.4g} {s.initial_state_error_norm:>9.4g} {s.dwell_time_paper_s:>9.4f} "
-            f"{s.dwell_time_bound_s:>8.3f} {s.dwell_time_exact_s:>8.3f} {_num(s.dwell_time_robust_s, '8.3f', 'never'):>8} {s.available_s:>7.2f} "
+            f"{s.dwell_time_bound_s:>8.3f} {s.dwell_time_exact_s:>8.3f} {_num(s.dwell_time_robust_s, '8.3f', 'never'):>8} "
+            f"{_num(s.dwell_time_robust_sampled_s, '8.3f', 'never'):>8} {s.available_s:>7.2f} {_num(s.min_permissible_error_m, '8.4f', '-'):>8} "
             f"{s.peak_error_m:>9.4g} {math.degrees(s.peak_tilt_rad):>5.1f}°  "
             f"{'PASS' if s.feasible else 'FAIL'}{'' if s.bound_feasible else ' (bound exceeds)'}"
         )
@@ -89,17 +90,28 @@ def format_check(report) -> str:
             f"largest first-segment initial error along this start direction: paper formula {_num(report.max_initial_error_paper_m, '.4g', 'unbounded')} m, "
             f"exact (linear) {_num(report.max_initial_error_exact_m, '.4g', 'unbounded')} m"
         )
+    fl = report.flown
     rows.append(
         "tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s; "
-        "robust: the exact time for the worst constant disturbance in the box (the verdict)"
-    )
-    delay = report.mission.vehicle.loop_delay_s
-    if delay > 0:
-        rows.append(
-            f"loop delay {delay * 1e3:.1f} ms (vehicle file): these times hold as computed when `fly` predicts over it, "
-            "as it does by default (docs/theory.md §7c; --loop-delay-ms 0 flies without)"
+        "robust: the exact time for the worst constant disturbance in the box (continuous loop); "
+        + (
+            "flown: the same for the loop as flown, sampled and delayed, with the gusts and the noise floor (the verdict); "
+            "min eps: the smallest eps_s it holds in the time the segment has"
+            if fl
+            else "(the verdict)"
         )
-    late = [s.index for s in report.segments if s.dwell_time_robust_s > s.available_s]
+    )
+    if fl:
+        gust = ", ".join(f"{v:g}" for v in fl["gust_m_s2"])
+        rows.append(
+            f"loop as flown: {fl['loop_rate_hz']:g} Hz, delay {fl['loop_delay_s'] * 1e3:.1f} ms predicted over (docs/theory.md §8); "
+            f"gusts ±[{gust}] m/s² → worst-case error {fl['gust_peak_m']:.4f} m; estimate noise floor {fl['noise_floor_m']:.4f} m, "
+            f"{fl['noise_model']}"
+        )
+        mp = report.min_permissible_error_m
+        if mp == mp:
+            rows.append(f"smallest eps_s this vehicle can hold on this mission: {mp:.4f} m")
+    late = [s.index for s in report.segments if s.verdict_dwell_s > s.available_s]
     low = [s for s in report.segments if not s.clear_of_ground]
     beyond = [s.index for s in report.segments if not s.within_limits]
     nl = report.nonlinear

@@ -108,11 +108,11 @@ def _limits_ok(
                 f"segment {s.index}: comes to {h:.2f} m above the ground (clearance {s.min_clearance_m:g} m; raise it with [mission] origin_m)",
             )
         if (
-            s.dwell_time_robust_s * (1.0 + margin) > s.available_s
-        ):  # the check's verdict: robust over the disturbance box
+            s.verdict_dwell_s * (1.0 + margin) > s.available_s
+        ):  # the check's verdict: the loop as flown, robust over the disturbance box, gusts and noise
             return (
                 False,
-                f"segment {s.index}: robust dwell {s.dwell_time_robust_s:.2f} s (+{margin:.0%}) exceeds its {s.available_s:.2f} s",
+                f"segment {s.index}: robust dwell {s.verdict_dwell_s:.2f} s (+{margin:.0%}) exceeds its {s.available_s:.2f} s",
             )
         # the predicted response's limits that a timing can change (the attitude setpoint's tilt
         # from a large initial error cannot: fly clips it, the nonlinear verification judges it)
@@ -196,7 +196,7 @@ LEAD_IN_MIN_S = 2.0
 LEAD_IN_MAX_S = 60.0
 
 
-def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=True):
+def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=True, rate_hz: float = 50.0):
     """The shortest lead-in (from a geometric ladder) that makes ``mission`` — its own segment
     durations kept — feasible from ``start_state``: a C1 Bézier segment from the start
     position and velocity to the first waypoint, entering it with the first segment's velocity
@@ -211,7 +211,7 @@ def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=
     lead_s = max(LEAD_IN_MIN_S, dist / LEAD_IN_SPEED_M_S)
     while True:
         m = lead_in_mission(mission, x0, lead_s, durations)
-        rep = run_check(m, design, x0, disturbance_model=disturbance_model)
+        rep = run_check(m, design, x0, disturbance_model=disturbance_model, rate_hz=rate_hz)
         if rep.feasible or lead_s >= LEAD_IN_MAX_S:
             return m, lead_s, rep
         lead_s = min(lead_s * 1.5, LEAD_IN_MAX_S)
@@ -241,7 +241,7 @@ class _Oracle:
             return False, f"a segment shorter than {MIN_SEGMENT_S} s", None
         m = self.build(T)
         self.checks += 1
-        rep = run_check(m, self.design, self.start, grid_step_s=0.1)
+        rep = run_check(m, self.design, self.start, grid_step_s=0.1, rate_hz=self.rate_hz)
         ok, why = _limits_ok(rep, self.design, self.margin, self.lead_in_dwell_s)
         return ok, why, rep
 
@@ -292,7 +292,7 @@ def retime(
 
     def result(feasible, reason, T=None, wp=(), s=float("nan")):
         m = orc.build(T) if T is not None else None
-        rep = run_check(m, design, start) if m is not None else None
+        rep = run_check(m, design, start, rate_hz=rate_hz) if m is not None else None
         return PlanResult(
             feasible,
             reason,

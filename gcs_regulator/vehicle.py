@@ -17,6 +17,8 @@ from .errors import InputError
 
 
 DRAG_FIELDS = ("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m", "drag_quadratic_n_s2_m2")
+#: per-axis (x, y, z) bounds the check carries, not physics: no kernel reads them
+VECTOR_FIELDS = ("position_noise_m", "velocity_noise_m_s", "gust_m_s2")
 #: fields for which 0 is a meaningful value (the paper's model)
 ZERO_ALLOWED = DRAG_FIELDS + ("loop_delay_s",)
 
@@ -67,9 +69,32 @@ class Vehicle:
     #: T_n = h (1 + (T/(m g) − 1) / s); `identify` finds s = 0.995 / 0.982 for a real
     #: ArduCopter SITL (its MCAP / .BIN) and 0.72 for PX4 SIH — docs/theory.md §7b.
     thrust_slope_ratio: float = 1.0
+    #: the state estimate's noise per axis (x, y, z): its position (m) and velocity (m/s) — σ of
+    #: white noise for the check's stochastic floor, or a per-sample bound for its worst case
+    #: (docs/theory.md §8c); ``identify`` measures them from a hover
+    position_noise_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    velocity_noise_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: bounds on the gusts |d_i(t) − d̄_i| (m/s², x y z): the time-varying part of the disturbance
+    #: acceleration the check holds the verdict against (docs/theory.md §8b)
+    gust_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
+        for name in VECTOR_FIELDS:
+            v = getattr(self, name)
+            ok = isinstance(v, (list, tuple, np.ndarray)) and len(v) == 3
+            ok = ok and all(
+                not isinstance(x, bool)
+                and isinstance(x, (int, float, np.floating))
+                and math.isfinite(x)
+                and x >= 0
+                for x in v
+            )
+            if not ok:
+                raise InputError(f"vehicle.{name}: must be 3 finite numbers >= 0 (x, y, z), got {v!r}")
+            object.__setattr__(self, name, tuple(float(x) for x in v))
         for f in fields(self):
+            if f.name in VECTOR_FIELDS:
+                continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise InputError(f"vehicle.{f.name}: must be a finite number, got {v!r}")
@@ -112,15 +137,16 @@ class Vehicle:
         return self.weight_n / self.max_thrust_n
 
     def as_array(self) -> np.ndarray:
-        """The parameters as a float64 vector in field order (for compiled kernels)."""
-        return np.array([getattr(self, f.name) for f in fields(self)], dtype=np.float64)
+        """The physical parameters as a float64 vector in field order (for compiled kernels)."""
+        return np.array([getattr(self, name) for name in SCALAR_NAMES], dtype=np.float64)
 
     def replace(self, **changes: float) -> "Vehicle":
         return dataclasses.replace(self, **changes)
 
 
 FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Vehicle))
-PARAM_INDEX: dict[str, int] = {name: i for i, name in enumerate(FIELD_NAMES)}
+SCALAR_NAMES: tuple[str, ...] = tuple(n for n in FIELD_NAMES if n not in VECTOR_FIELDS)
+PARAM_INDEX: dict[str, int] = {name: i for i, name in enumerate(SCALAR_NAMES)}
 
 
 def vehicle_from_table(table: object, where: str = "[vehicle]", base: Vehicle | None = None) -> Vehicle:
@@ -132,12 +158,15 @@ def vehicle_from_table(table: object, where: str = "[vehicle]", base: Vehicle | 
     if not isinstance(table, dict):
         raise InputError(f"{where}: expected a table of vehicle parameters")
     for key in table:
-        if key not in PARAM_INDEX:
+        if key not in FIELD_NAMES:
             raise InputError(f"{where}: unknown key {key!r} (known: {', '.join(FIELD_NAMES)})")
     for key, v in table.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
+        if key in VECTOR_FIELDS:
+            if not isinstance(v, list) or len(v) != 3:
+                raise InputError(f"{where}.{key}: must be 3 numbers [x, y, z], got {v!r}")
+        elif isinstance(v, bool) or not isinstance(v, (int, float)):
             raise InputError(f"{where}.{key}: must be a number, got {v!r}")
     try:
-        return base.replace(**{k: float(v) for k, v in table.items()})
+        return base.replace(**{k: (tuple(v) if k in VECTOR_FIELDS else float(v)) for k, v in table.items()})
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None

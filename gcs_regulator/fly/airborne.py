@@ -29,7 +29,13 @@ def begin_mission(flight, ms: int) -> bool | None:
 
         def work() -> None:
             box["result"] = flight.gate_check(
-                lead_in(flight.mission, flight.design, x0, disturbance_model=flight.dm or False)
+                lead_in(
+                    flight.mission,
+                    flight.design,
+                    x0,
+                    disturbance_model=flight.dm or False,
+                    rate_hz=flight.opts.rate_hz,
+                )
             )
 
         th = threading.Thread(target=work, name="lead-in check", daemon=True)

@@ -335,7 +335,13 @@ class Flight:
                 "then a lead-in to the first waypoint"
             )
             _, lead_s, self.check = self.gate_check(
-                lead_in(self.mission, self.design, hover, disturbance_model=self.dm or False)
+                lead_in(
+                    self.mission,
+                    self.design,
+                    hover,
+                    disturbance_model=self.dm or False,
+                    rate_hz=self.opts.rate_hz,
+                )
             )
             # the check in the air may ask the nonlinear simulation: compile its kernel now, on
             # the ground (seconds on a cold cache, holding the interpreter), not mid-flight
@@ -347,7 +353,13 @@ class Flight:
                 (
                     self.mission,
                     None,
-                    run_check(self.mission, self.design, x0, disturbance_model=self.dm or False),
+                    run_check(
+                        self.mission,
+                        self.design,
+                        x0,
+                        disturbance_model=self.dm or False,
+                        rate_hz=self.opts.rate_hz,
+                    ),
                 )
             )[2]
             attachment = "check.json"

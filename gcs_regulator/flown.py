@@ -1,0 +1,410 @@
+"""The loop as flown: ``fly``'s sampled, delayed regulator, discretised exactly (docs/theory.md §8).
+
+``fly`` does not fly the continuous loop of eq. (33).  At each sample t_k = k h it measures
+x_k (the estimate, with its noise ν_k), corrects the velocity bias (b̂), updates the sampled
+disturbance observer (d̂), predicts the state at t_k + τ (:class:`~gcs_regulator.predictor.LoopPredictor`),
+and sends u_k = u0 − K x̂ + L w(t_k + τ) + L_d d̂_k, which the vehicle holds from t_k + τ to
+t_{k+1} + τ.  On the design's linear plant ẋ = A x + B (u − u0) + E (d̄ + δ(t)) every one of
+these steps is linear, so one period is an exact linear map of the loop's state
+
+    z = [x, x^m_{k−1}, b̂_{k−1}, d̂_{k−1}, u_{k−1} … u_{k−M}, d̄]
+
+(the true state, the previous measurement, the two estimators, the inputs still in the
+pipeline, the constant disturbance):  z_{k+1} = F z_k + G_ν ν_k + G_ω ω_k + Σ_s G_s δ_{k,s},
+ω_k = L w(t_k + τ) the exosystem's feed-forward, δ_{k,s} the gust over the s-th of
+``substeps`` equal parts of the period.  The plant's part is the zero-order hold's matrix
+exponential over each interval where the input is constant (the fractional delay splits the
+period in two), so nothing is approximated but the delay's rounding to h / ``substeps``.
+
+The error ``fly`` logs — and ``replay`` judges — is the measured one, e_k = C x^m_k − Q w(t_k).
+Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from .design import Design
+from .disturbance import DisturbanceModel, box_vertices, disturbance_input
+
+_POS = np.array([0, 2, 4])
+_VEL = np.array([1, 3, 5])
+#: the period is split into this many equal parts: the delay is rounded to one part, a gust
+#: is constant over each (2 ms at 50 Hz)
+DEFAULT_SUBSTEPS = 10
+#: the kernels' tails are summed until they fall below this fraction of their sum
+KERNEL_TOL = 1e-9
+#: the longest a kernel is summed (periods) — a loop this slow to forget is not one to fly
+KERNEL_MAX_PERIODS = 200_000
+
+
+def zoh(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """(e^{A t}, ∫₀ᵗ e^{A s} ds B): the exact zero-order hold over ``t`` (Van Loan's block exponential)."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    F = sla.expm(M * t)
+    return F[:n, :n], F[:n, n:]
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """The period map of the loop as flown (see the module's docstring).
+
+    ``T``/``T_first`` act on ζ = [z; ν; ω] (the first tick updates neither estimator: ``fly``'s
+    estimators need a previous sample); ``gust`` (substeps, nz, 3) maps each part's gust to
+    z_{k+1}; ``C_z``, ``C_nu`` give the measured output C x^m_k = C_z z_k + C_nu ν_k.
+    """
+
+    rate_hz: float
+    delay_s: float  # the delay flown: the asked one rounded to h / substeps
+    substeps: int
+    n_z: int
+    T: np.ndarray = field(repr=False)
+    T_first: np.ndarray = field(repr=False)
+    gust: np.ndarray = field(repr=False)
+    C_z: np.ndarray = field(repr=False)
+    C_nu: np.ndarray = field(repr=False)
+    L: np.ndarray = field(repr=False)  # the feed-forward gain of ω = L w(t + τ)
+    n_x: int = 12  # z[:n_x] is the plant's state
+    dbar_start: int = 0  # z[dbar_start:dbar_start + 3] is d̄
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def F(self) -> np.ndarray:
+        return self.T[:, : self.n_z]
+
+    @property
+    def G_nu(self) -> np.ndarray:
+        return self.T[:, self.n_z : self.n_z + 6]
+
+    @property
+    def G_omega(self) -> np.ndarray:
+        return self.T[:, self.n_z + 6 :]
+
+    @property
+    def F_loop(self) -> np.ndarray:
+        """F without the constant d̄ (its eigenvalues 1): the loop's own dynamics."""
+        k = self.dbar_start
+        return self.T[:k, :k]
+
+    @property
+    def spectral_radius(self) -> float:
+        """The loop's (d̄ left out): below 1 when the sampled loop is stable."""
+        return float(np.max(np.abs(np.linalg.eigvals(self.F_loop))))
+
+
+def sampled_loop(
+    design: Design,
+    dm: DisturbanceModel | None,
+    rate_hz: float,
+    delay_s: float = 0.0,
+    velocity_bias_bandwidth_rad_s: float | None = None,
+    substeps: int = DEFAULT_SUBSTEPS,
+) -> SampledLoop:
+    """The exact period map of ``fly``'s loop at ``rate_hz`` with loop delay ``delay_s``.
+
+    ``dm`` None: the plain regulator (no observer; d̂ ≡ 0).  ``velocity_bias_bandwidth_rad_s``
+    None: no velocity-bias estimate (as ``fly`` without the internal model).
+    """
+    A, B, C = design.plant.A, design.plant.B, design.plant.C
+    n, m = B.shape
+    p = C.shape[0]
+    E = disturbance_input(n)
+    h = 1.0 / rate_hz
+    ds = h / substeps
+    D = int(round(delay_s / ds))
+    q, r = divmod(D, substeps)
+    M = q + 2  # inputs kept: u_{k−1} … u_{k−q−2}
+    # z layout
+    ix = slice(0, n)
+    ixm = slice(n, 2 * n)
+    ib = slice(2 * n, 2 * n + 3)
+    idh = slice(2 * n + 3, 2 * n + 6)
+    iu0 = 2 * n + 6
+    iU = [slice(iu0 + i * m, iu0 + (i + 1) * m) for i in range(M)]  # iU[i] = u_{k−1−i}
+    idb = slice(iu0 + M * m, iu0 + M * m + 3)
+    nz = idb.stop
+    nzeta = nz + 6 + m
+    inu = slice(nz, nz + 6)
+    iom = slice(nz + 6, nzeta)
+
+    def sel(s: slice, rows: int) -> np.ndarray:
+        out = np.zeros((rows, nzeta))
+        out[:, s] = np.eye(rows)
+        return out
+
+    P = np.zeros((n, 6))  # the noise enters the measured positions and velocities
+    P[_POS, [0, 1, 2]] = 1.0
+    P[_VEL, [3, 4, 5]] = 1.0
+    Vsel = np.zeros((n, 3))
+    Vsel[_VEL, [0, 1, 2]] = 1.0
+    x = sel(ix, n)
+    xm = x + P @ sel(inu, 6)
+    xm_prev = sel(ixm, n)
+    b_prev, dh_prev = sel(ib, 3), sel(idh, 3)
+    U = [sel(s, m) for s in iU]  # U[i] = u_{k−1−i}
+    omega = sel(iom, m)
+    dbar = sel(idb, 3)
+
+    tau = D * ds
+    # the prediction over [t_k, t_k + τ] with the inputs already sent (predictor.py), in time
+    # order: u_{k−q−1} over [0, r ds), then u_{k−q} … u_{k−1} a period each — each carried to t_k + τ
+    pred_pieces = [(q, 0.0, r * ds)] + [(q - 1 - i, r * ds + i * h, r * ds + (i + 1) * h) for i in range(q)]
+    pred_weights = [
+        (i, sla.expm(A * (tau - a1)) @ zoh(A, B, a1 - a0)[1]) for i, a0, a1 in pred_pieces if a1 > a0
+    ]
+    phi_tau, gam_e_tau = zoh(A, E, tau)
+    phi_r, gam_r = zoh(A, B, r * ds)
+    phi_rest, gam_rest = zoh(A, B, (substeps - r) * ds)
+    _, gam_eh = zoh(A, E, h)
+
+    def tick(first: bool) -> np.ndarray:
+        if velocity_bias_bandwidth_rad_s is None:
+            b = np.zeros((3, nzeta))
+        elif first:
+            b = b_prev
+        else:
+            beta = 1.0 - np.exp(-velocity_bias_bandwidth_rad_s * h)
+            resid = 0.5 * (xm[_VEL] + xm_prev[_VEL]) - (xm[_POS] - xm_prev[_POS]) / h
+            b = (1.0 - beta) * b_prev + beta * resid
+        xc = xm - Vsel @ b
+        xc_prev = xm_prev - Vsel @ b_prev
+        if dm is None:
+            dh = np.zeros((3, nzeta))
+        elif first:
+            dh = dh_prev
+        else:
+            held = (r * U[q + 1] + (substeps - r) * U[q]) / substeps  # the input acting over [t_{k−1}, t_k]
+            pred = 0.5 * (A[_VEL] @ (xc + xc_prev)) + B[_VEL] @ held
+            rho = (xc[_VEL] - xc_prev[_VEL]) / h - pred
+            a = (1.0 - np.exp(-np.asarray(dm.bandwidth_rad_s) * h))[:, None]
+            dh = (1.0 - a) * dh_prev + a * rho
+        if D > 0:
+            xh = phi_tau @ xc + gam_e_tau @ dh
+            for i, wgt in pred_weights:
+                xh = xh + wgt @ U[i]
+        else:
+            xh = xc
+        u = -design.K @ xh + omega + (dm.L_d @ dh if dm is not None else 0.0)
+        # the plant over the period: u_{k−q−1} for r parts, then u_{k−q} (u_k itself when q = 0)
+        acting_late = u if q == 0 else U[q - 1]
+        x_next = phi_rest @ (phi_r @ x + gam_r @ U[q]) + gam_rest @ acting_late + gam_eh @ dbar
+        rows = np.zeros((nz, nzeta))
+        rows[ix] = x_next
+        rows[ixm] = xm
+        rows[ib] = b
+        rows[idh] = dh
+        rows[iU[0]] = u
+        for i in range(1, M):
+            rows[iU[i]] = U[i - 1]
+        rows[idb] = dbar
+        return rows
+
+    T, T_first = tick(False), tick(True)
+    gust = np.zeros((substeps, nz, 3))
+    phi_s, gam_s = zoh(A, E, ds)
+    for s in range(substeps):
+        gust[s, ix] = np.linalg.matrix_power(phi_s, substeps - 1 - s) @ gam_s
+    C_z = np.zeros((p, nz))
+    C_z[:, ix] = C
+    return SampledLoop(
+        float(rate_hz),
+        D * ds,
+        int(substeps),
+        nz,
+        T,
+        T_first,
+        gust,
+        C_z,
+        C @ P,
+        design.L,
+        n,
+        idb.start,
+    )
+
+
+def _run(loop: SampledLoop, z0: np.ndarray, omega: np.ndarray, first: bool) -> np.ndarray:
+    """z_0 … z_K (K = len(omega)) for the columns of ``z0`` (nz, c); ``omega`` (K, m) drives
+    column 0 only (the others are the responses to a unit d̄ and carry no reference)."""
+    nz = loop.n_z
+    F, F1 = loop.F, loop.T_first[:, :nz]
+    drive = omega @ loop.G_omega.T  # (K, nz)
+    drive1 = omega[:1] @ loop.T_first[:, nz + 6 :].T
+    out = np.empty((len(omega) + 1,) + z0.shape)
+    out[0] = z = z0
+    for k in range(len(omega)):
+        z = (F1 if (first and k == 0) else F) @ z
+        z[:, 0] += drive1[0] if (first and k == 0) else drive[k]
+        out[k + 1] = z
+    return out
+
+
+@dataclass(frozen=True)
+class Kernels:
+    """The worst-case peaks of the measured error per output axis (x, y, z, ψ) in the loop's
+    steady state: ``gust_m`` from gusts |δ_i(t)| ≤ g_i, ``noise_bounded_m`` from per-sample
+    estimate noise |ν_i| ≤ n_i, and ``noise_std_m`` the stationary standard deviation of the
+    error norm for white noise of σ_i = n_i (the square root of its covariance's trace)."""
+
+    gust_m: np.ndarray  # (p,)
+    noise_bounded_m: np.ndarray  # (p,)
+    noise_std_m: float
+
+    @property
+    def gust_norm_m(self) -> float:
+        """The norm of the per-axis peaks: a bound on the Euclidean peak (exact per axis)."""
+        return float(np.linalg.norm(self.gust_m))
+
+
+def kernels(loop: SampledLoop, gust_m_s2, noise) -> Kernels:
+    """The gust and noise kernels' L1 sums and the noise's stationary covariance.
+
+    The gust's effect on e_k is Σ_{ℓ ≥ 0} Σ_s C_z F^ℓ G_s δ_{k−1−ℓ, s}; its sup over
+    |δ_i| ≤ g_i along output axis a is Σ_i g_i Σ_{ℓ,s} |(C_z F^ℓ G_s)_{a i}|, reached by the
+    bang-bang gust δ = g sign(…): exact per axis at the samples, for gusts constant over each of
+    the period's ``substeps`` parts (the limit of a continuous gust as they shrink); the norm of
+    the per-axis peaks bounds the Euclidean peak (within √p of it).  The noise the same way,
+    ``noise`` = (n_x, n_y, n_z, n_vx, n_vy, n_vz), plus its direct term C ν_k.  The stochastic
+    form solves P = F P Fᵀ + G_ν Σ G_νᵀ (Σ = diag n²) and gives sqrt(tr(C_z P C_zᵀ + C Σ Cᵀ)).
+    """
+    g = np.asarray(gust_m_s2, float)
+    nv = np.asarray(noise, float)
+    k = loop.dbar_start  # the kernels act on the loop's own states (d̄ is not excited)
+    F = loop.F_loop
+    C_z = loop.C_z[:, :k]
+    Gg = np.concatenate(list(loop.gust), axis=1)[:k]  # (nz, 3 substeps), column s*3 + i
+    wg = np.tile(g, loop.substeps)
+    Gn = loop.G_nu[:k]
+    R_g, R_n = Gg.copy(), Gn.copy()
+    acc_g, acc_n = np.zeros(C_z.shape[0]), np.abs(loop.C_nu) @ nv
+    for _ in range(KERNEL_MAX_PERIODS):
+        dg = np.abs(C_z @ R_g) @ wg
+        dn = np.abs(C_z @ R_n) @ nv
+        acc_g, acc_n = acc_g + dg, acc_n + dn
+        if np.all(dg <= KERNEL_TOL * np.maximum(acc_g, 1e-300)) and np.all(
+            dn <= KERNEL_TOL * np.maximum(acc_n, 1e-300)
+        ):
+            break
+        R_g, R_n = F @ R_g, F @ R_n
+    Sig = np.diag(nv**2)
+    Pz = sla.solve_discrete_lyapunov(F, Gn @ Sig @ Gn.T)
+    cov_e = C_z @ Pz @ C_z.T + loop.C_nu @ Sig @ loop.C_nu.T
+    return Kernels(acc_g, acc_n, float(np.sqrt(max(np.trace(cov_e), 0.0))))
+
+
+@dataclass(frozen=True)
+class SampledDwell:
+    """Per segment: the dwell times of the loop as flown (s from the segment's start, ∞ when it
+    never settles), and the smallest ε_s it can hold within the segment's time (m)."""
+
+    nominal_s: np.ndarray
+    robust_s: np.ndarray
+    min_permissible_error_m: np.ndarray
+    gust_peak_m: float  # the gust's worst-case error (norm of the per-axis peaks)
+    noise_floor_m: float  # the estimate noise's, as the verdict counts it
+    noise_model: str  # "stochastic (k sigma)" or "worst case"
+    steady_error_m: np.ndarray  # the nominal error the loop settles to along each segment's cubic
+
+
+#: a segment is followed this much longer than the continuous bound says it settles (factor, s)
+HORIZON_FACTOR, HORIZON_PAD_S = 1.5, 2.0
+#: a segment's continuation that has not settled is followed this many times twice as long
+HORIZON_DOUBLINGS = 2
+
+
+def sampled_dwell_times(
+    loop: SampledLoop,
+    design: Design,
+    exo,
+    x_start,
+    eps_s: float,
+    box_m_s2=(0.0, 0.0, 0.0),
+    gust_m_s2=(0.0, 0.0, 0.0),
+    noise=(0.0,) * 6,
+    noise_sigma: float | None = 3.0,
+    guide_s=None,
+) -> SampledDwell:
+    """The dwell times of the loop as flown, from ``x_start`` through the hybrid exosystem ``exo``.
+
+    The loop flies the hybrid reference (``fly`` looks τ ahead, so it sees a jump τ early) up to
+    the sample that first sees the next segment; from there each segment's own cubic is followed
+    on (as the continuous check follows e^{A1 t} ε0) for ``guide_s`` (the continuous bound) ×
+    1.5 + 2 s, up to twice twice as long while it has not settled (∞ then).  Unlike the
+    continuous loop's, the sampled loop's steady error along a cubic is not zero: it grows with
+    the cubic's derivatives, which is why the continuation is followed only this far.  The error at sample k over the box is
+    max over its vertices of ‖e_nom,k + E_k d̄‖ (affine in d̄: exact), plus the gust's and the
+    noise's worst cases (a bound: the triangle inequality); the dwell time is the last sample at
+    or above ε_s plus one period (the error is below ε_s at every sample after it).
+    ``noise_sigma`` k: the floor is k σ of the stochastic form; None: the bounded worst case.
+    """
+    h, tau = loop.period_s, loop.delay_s
+    jumps = np.asarray(exo.t_jumps_s, float)
+    n_seg = len(jumps) - 1
+    nz, n = loop.n_z, loop.n_x
+    db = loop.dbar_start
+    Q = design.Q
+    z0 = np.zeros((nz, 4))
+    z0[:n, 0] = x_start
+    z0[n : 2 * n, 0] = x_start
+    z0[db : db + 3, 1:] = np.eye(3)
+    K_main = int(np.ceil(jumps[-1] / h)) + 1
+    t_main = np.arange(K_main) * h
+    Z = _run(loop, z0, exo(t_main + tau) @ loop.L.T, first=True)  # (K_main + 1, nz, 4)
+    verts = box_vertices(box_m_s2)
+    if any(np.asarray(gust_m_s2, float) > 0) or any(np.asarray(noise, float) > 0):
+        kern = kernels(loop, gust_m_s2, noise)
+    else:
+        kern = Kernels(np.zeros(design.plant.C.shape[0]), np.zeros(design.plant.C.shape[0]), 0.0)
+    floor = (
+        float(noise_sigma * kern.noise_std_m) if noise_sigma else float(np.linalg.norm(kern.noise_bounded_m))
+    )
+    gust = kern.gust_norm_m
+    nominal, robust, min_eps, steady = (np.zeros(n_seg) for _ in range(4))
+    guide = np.zeros(n_seg) if guide_s is None else np.asarray(guide_s, float)
+    for j in range(n_seg):
+        tj, tj1 = jumps[j], jumps[j + 1]
+        w0 = exo.w0[j]
+        k0 = int(np.ceil(tj / h - 1e-9))  # the first sample of the segment
+        k1 = min(max(int(np.ceil((tj1 - tau) / h - 1e-9)), k0), K_main)  # the first to see the next jump
+        T = tj1 - tj
+        g = guide[j] if np.isfinite(guide[j]) else T
+        H = max(T, g) * HORIZON_FACTOR + HORIZON_PAD_S
+        for attempt in range(HORIZON_DOUBLINGS + 1):
+            K_ext = max(int(np.ceil((tj + H) / h)) + 1 - k1, 1)
+            t_ext = (k1 + np.arange(K_ext)) * h
+            from .exosystem import flow
+
+            om = flow(np.broadcast_to(w0, (K_ext, w0.size)), t_ext + tau - tj) @ loop.L.T
+            Z_ext = _run(loop, Z[k1], om, first=(k1 == 0))
+            Zs = np.concatenate([Z[k0:k1], Z_ext[:-1]])
+            ts = np.arange(k0, k0 + len(Zs)) * h
+            ws = flow(np.broadcast_to(w0, (len(ts), w0.size)), ts - tj)
+            Y = np.einsum("pz,kzc->kpc", loop.C_z, Zs)  # (K, p, 4)
+            e_nom = Y[:, :, 0] - ws @ Q.T
+            ev = e_nom[:, None, :] + np.einsum("kpi,vi->kvp", Y[:, :, 1:], verts)
+            worst = np.max(np.linalg.norm(ev, axis=2), axis=1) + gust + floor
+            settled = worst[-1] < eps_s
+            if settled or gust + floor >= eps_s:
+                break
+            H = 2 * H
+        nrm = np.linalg.norm(e_nom, axis=1)
+        nominal[j] = _last_above(nrm, ts, tj, h, eps_s)
+        robust[j] = _last_above(worst, ts, tj, h, eps_s) if settled else np.inf
+        tail = ts > tj + T - h + 1e-12
+        min_eps[j] = float(np.max(worst[tail])) if tail.any() else float(worst[-1])
+        steady[j] = float(nrm[-1])
+    noise_model = f"stochastic ({noise_sigma:g} sigma)" if noise_sigma else "worst case (bounded noise)"
+    return SampledDwell(nominal, robust, min_eps, gust, floor, noise_model, steady)
+
+
+def _last_above(err: np.ndarray, ts: np.ndarray, t0: float, h: float, eps_s: float) -> float:
+    """One period after the last sample at or above ε_s, from ``t0`` (0 when none is)."""
+    above = np.nonzero(err >= eps_s)[0]
+    return 0.0 if len(above) == 0 else float(ts[above[-1]] + h - t0)
