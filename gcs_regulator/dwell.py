@@ -4,12 +4,15 @@ Three answers, never confused:
 
 * ``paper`` — eq. (37) in the form that reproduces Table 1, τ = ln(‖C ε0‖/ε_s)/α + 1.  It
   rests on ‖e^{A1 t}‖ ≤ e^{−αt}, false for non-normal A1: a heuristic, not a guarantee.
-* ``bound`` — the modal triangle-inequality bound.  With A1 = V Λ V⁻¹ (A1 diagonalisable,
-  v_i the columns of V, w_iᵀ the rows of V⁻¹),
-  ``C e^{A1 t} ε0 = Σ_i C v_i (w_iᵀ ε0) e^{λ_i t}``, so
-  ``‖ε(t)‖ ≤ b(t) = Σ_i ‖C v_i‖ |w_iᵀ ε0| e^{Re λ_i t}``.  b is strictly decreasing (every
-  Re λ_i < 0), so its ε_s-crossing is unique and after it the true error can never return
-  above ε_s: a rigorous upper bound on the dwell time.
+* ``bound`` — the modal triangle-inequality bound, basis-free.  With A1 = V Λ V⁻¹ (A1
+  diagonalisable) and P_λ = Σ_{λ_i = λ} v_i w_iᵀ the spectral projector of each *distinct*
+  eigenvalue λ (unique, whatever eigenbasis LAPACK picks for a repeated eigenvalue),
+  ``C e^{A1 t} ε0 = Σ_λ C P_λ ε0 e^{λ t}``, so
+  ``‖ε(t)‖ ≤ b(t) = Σ_λ ‖C P_λ ε0‖ e^{Re λ t}``.  b is strictly decreasing (every
+  Re λ < 0), so its ε_s-crossing is unique and after it the true error can never return
+  above ε_s: a rigorous upper bound on the dwell time.  (Summing per eigenvector instead,
+  Σ_i ‖C v_i‖ |w_iᵀ ε0| e^{Re λ_i t}, depends on the basis chosen inside an eigenspace: the
+  paper's segment 1 bound moved by 0.2 s over re-mixed bases.)
 * ``exact`` — the last t at which ‖ε(t)‖ ≥ ε_s, found on a dense grid over [0, bound]
   (the answer cannot lie later) and refined with safeguarded Newton steps on that bracket.
 
@@ -31,11 +34,13 @@ class Modes:
     lam: np.ndarray  # (n,) eigenvalues of A1
     cv: np.ndarray  # (p, n) C v_i
     W: np.ndarray  # (n, n) left eigenvectors (rows), V⁻¹
-    cv_norm: np.ndarray  # (n,) ‖C v_i‖
     V: np.ndarray  # (n, n) right eigenvectors (columns)
+    #: (n, c) one-hot: which distinct eigenvalue (cluster) each mode belongs to
+    groups: np.ndarray
+    group_re: np.ndarray  # (c,) the real part of each distinct eigenvalue (the largest in its cluster)
 
     @classmethod
-    def of(cls, A1: np.ndarray, C: np.ndarray) -> "Modes":
+    def of(cls, A1: np.ndarray, C: np.ndarray, rel_tol: float = 1e-7) -> "Modes":
         lam, V = np.linalg.eig(A1)
         if np.linalg.cond(V) > 1e12:
             raise DesignError(
@@ -43,7 +48,15 @@ class Modes:
             )
         W = np.linalg.inv(V)
         cv = C @ V
-        return cls(lam, cv, W, np.linalg.norm(cv, axis=0), V)
+        groups = distinct_eigenvalues(lam, rel_tol)
+        group_re = np.array([np.max(lam.real[groups[:, c] > 0]) for c in range(groups.shape[1])])
+        return cls(lam, cv, W, V, groups, group_re)
+
+    def amplitudes(self, eps0) -> np.ndarray:
+        """‖C P_λ ε0‖ per distinct eigenvalue λ, shape (..., c): basis-free."""
+        c = np.asarray(eps0) @ self.W.T  # (..., n)
+        y = np.einsum("pn,...n,nc->...cp", self.cv, c, self.groups)
+        return np.linalg.norm(y, axis=-1)
 
     @property
     def alpha(self) -> float:
@@ -80,10 +93,27 @@ class Modes:
         return nrm, np.sum(y * yd, axis=-1) / np.maximum(nrm, 1e-300)
 
     def bound(self, t, eps0) -> np.ndarray:
-        """The modal bound b(t) ≥ ‖ε(t)‖, shape (..., T)."""
-        a = np.abs(np.asarray(eps0) @ self.W.T) * self.cv_norm  # (..., n)
-        e = np.exp(np.multiply.outer(np.asarray(t, float), self.lam.real))  # (T, n)
+        """The modal bound b(t) = Σ_λ ‖C P_λ ε0‖ e^{Re λ t} ≥ ‖ε(t)‖, shape (..., T)."""
+        a = self.amplitudes(eps0)  # (..., c)
+        e = np.exp(np.multiply.outer(np.asarray(t, float), self.group_re))  # (T, c)
         return a @ e.T
+
+
+def distinct_eigenvalues(lam: np.ndarray, rel_tol: float = 1e-7) -> np.ndarray:
+    """(n, c) one-hot clusters of eigenvalues equal to ``rel_tol`` (relative to max(1, |λ|)):
+    one per distinct eigenvalue — a repeated one comes out of LAPACK split by rounding."""
+    n = len(lam)
+    label = -np.ones(n, int)
+    c = 0
+    for i in range(n):
+        if label[i] >= 0:
+            continue
+        close = np.abs(lam - lam[i]) <= rel_tol * max(1.0, abs(lam[i]))
+        label[close & (label < 0)] = c
+        c += 1
+    out = np.zeros((n, c))
+    out[np.arange(n), label] = 1.0
+    return out
 
 
 def paper_dwell_time(error_norm, eps_s: float, alpha: float = 1.0):
@@ -101,8 +131,8 @@ def bound_dwell_time(modes: Modes, eps0, eps_s, iterations: int = 30) -> np.ndar
     method on log b(t) − log ε_s started at t = 0 climbs monotonically to the root.
     """
     eps0 = np.atleast_2d(np.asarray(eps0, float))
-    a = np.abs(eps0 @ modes.W.T) * modes.cv_norm  # (N, n)
-    sig = modes.lam.real
+    a = modes.amplitudes(eps0)  # (N, c)
+    sig = modes.group_re
     t = np.zeros(len(eps0))
     eps_s = np.broadcast_to(np.asarray(eps_s, float), t.shape)
     total = np.sum(a, axis=1)

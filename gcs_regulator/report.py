@@ -137,6 +137,9 @@ def format_check(report) -> str:
         why = []
         if late:
             why.append(f"segment(s) {', '.join(map(str, late))} cannot reach eps_s in the time allowed")
+            mp = report.min_permissible_error_m
+            if mp == mp:
+                why.append(f"smallest eps_s this vehicle can hold here: {mp:.4g} m")
         for s in low:
             h, t = min((s.min_height_m, s.min_height_t_s), (s.min_height_flown_m, s.min_height_flown_t_s))
             why.append(

@@ -14,7 +14,9 @@ from .common import (
     add_design_args,
     add_disturbance_args,
     add_from_vehicle_args,
+    add_flown_args,
     add_mission_args,
+    flown_kwargs,
     load_mission_args,
     mission_design,
     parse_start,
@@ -29,11 +31,17 @@ def add_parser(sub) -> None:
     add_from_vehicle_args(p, connect=True)
     add_design_args(p, defaults=False)
     add_disturbance_args(p, "check", box=True)
+    add_flown_args(p)
     p.add_argument(
         "--nonlinear",
         action="store_true",
-        help="where the linear prediction leaves the vehicle's limits (tilt, thrust, rotor speeds), confirm with the nonlinear "
-        "simulation with the limits applied (sample-and-hold at 50 Hz, as fly): FEASIBLE only if it tracks",
+        help="run the nonlinear simulation with the limits applied (sample-and-hold at the loop rate, as fly) even where "
+        "the linear prediction stays within the vehicle's limits (where it leaves them, the check runs it anyway)",
+    )
+    p.add_argument(
+        "--linear-only",
+        action="store_true",
+        help="never run the nonlinear confirmation: a prediction beyond the limits is INFEASIBLE",
     )
     p.add_argument(
         "--sweep",
@@ -56,15 +64,18 @@ def run(args) -> int:
         box = parse_floats(args.disturbance, "--disturbance", (3,))
         if any(v < 0 for v in box):
             raise InputError(f"--disturbance: bounds must be >= 0, got {args.disturbance!r}")
+    if args.nonlinear and args.linear_only:
+        raise InputError("--nonlinear and --linear-only: choose one")
     report = run_check(
         mission,
         mission_design(mission, args),
         start,
         disturbance_m_s2=box,
         disturbance_model=not args.no_disturbance_model,
+        **flown_kwargs(args),
     )
-    if args.nonlinear:
-        report = confirm_nonlinear(report)
+    if args.nonlinear or (not report.within_limits and not args.linear_only):
+        report = confirm_nonlinear(report, rate_hz=args.rate)
     swept = None
     if args.sweep is not None:
         if not 1 <= args.sweep <= 1_000_000:

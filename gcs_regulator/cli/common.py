@@ -76,6 +76,55 @@ def add_disturbance_args(p: argparse.ArgumentParser, what: str, box: bool) -> No
     )
 
 
+def add_flown_args(p: argparse.ArgumentParser) -> None:
+    """The loop as flown that the check's verdict is for (docs/theory.md §8)."""
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=50.0,
+        help="the loop rate (Hz) the verdict is for: fly's --rate (default 50)",
+    )
+    p.add_argument(
+        "--gust",
+        metavar="GX,GY,GZ",
+        help="bounds on the gusts |d_i(t) - d_i| (m/s^2, model frame) the verdict must hold for "
+        "(default: the mission's [design] gust_m_s2, else the vehicle's gust_m_s2, else 0)",
+    )
+    p.add_argument(
+        "--noise-sigma",
+        type=float,
+        default=3.0,
+        metavar="K",
+        help="the estimate's noise floor is K sigma of its stationary error (the vehicle's position_noise_m and "
+        "velocity_noise_m_s taken as white-noise sigma; default 3)",
+    )
+    p.add_argument(
+        "--noise-worst-case",
+        action="store_true",
+        help="take the vehicle's noise values as per-sample bounds and the floor as their worst case instead",
+    )
+
+
+def flown_kwargs(args) -> dict:
+    """run_check's keywords for the loop as flown, validated."""
+    from ..validate import parse_floats
+
+    if not (isinstance(args.rate, float) and 1.0 <= args.rate <= 1000.0):
+        raise InputError(f"--rate: must be within 1..1000 Hz, got {args.rate:g}")
+    if not (0.0 < args.noise_sigma <= 10.0):
+        raise InputError(f"--noise-sigma: must be within (0, 10], got {args.noise_sigma:g}")
+    gust = None
+    if args.gust:
+        gust = parse_floats(args.gust, "--gust", (3,))
+        if any(v < 0 for v in gust):
+            raise InputError(f"--gust: bounds must be >= 0, got {args.gust!r}")
+    return {
+        "rate_hz": args.rate,
+        "gust_m_s2": gust,
+        "noise_sigma": None if args.noise_worst_case else args.noise_sigma,
+    }
+
+
 def add_vehicle_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--vehicle",
