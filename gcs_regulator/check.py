@@ -209,6 +209,13 @@ class CheckReport:
         }
 
 
+def gust_of(mission: Mission, override=None) -> tuple[float, float, float]:
+    """The gust bounds a verdict is for (m/s²): ``override``, else the mission's
+    ``[design] gust_m_s2``, else its vehicle's."""
+    g = override if override is not None else mission.design.gust_m_s2
+    return tuple(float(v) for v in (g if g is not None else mission.vehicle.gust_m_s2))
+
+
 def finite_or_none(v: float) -> float | None:
     """JSON has no infinity: a dwell time that never ends (or an unbounded error) is null."""
     return float(v) if np.isfinite(v) else None
@@ -431,14 +438,7 @@ def run_check(
         robust, robust_bound = res.exact_s, res.bound_s
     paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
     veh = mission.vehicle
-    gust = tuple(
-        float(v)
-        for v in (
-            gust_m_s2
-            if gust_m_s2 is not None
-            else (mission.design.gust_m_s2 if mission.design.gust_m_s2 is not None else veh.gust_m_s2)
-        )
-    )
+    gust = gust_of(mission, gust_m_s2)
     noise = tuple(veh.position_noise_m) + tuple(veh.velocity_noise_m_s)
     sampled = None
     flown_info = None

@@ -218,7 +218,7 @@ def format_flight(s) -> str:
         f"flight: {'COMPLETED' if s.completed else 'NOT COMPLETED'} ({s.reason}); autopilot profile {s.autopilot}",
         f"  waypoint position errors (m): [{wp}]",
         f"  after the first dwell time: max {_num(s.max_error_after_dwell_m, '.4f')} m, RMS {_num(s.rms_error_after_dwell_m, '.4f')} m; "
-        f"arrival at eps_s {_num(s.arrival_s, '.2f')} s (check predicted {predicted} s, {robust} s for its disturbance box)",
+        f"arrival at eps_s {_num(s.arrival_s, '.2f')} s (check predicted {predicted} s; the verdict, as flown over its box, gusts and noise floor: {robust} s)",
         f"  loop {_num(s.loop_rate_hz, '.1f')} Hz (vehicle time), {s.ticks} ticks, {s.deadline_misses} deadline misses, {s.telemetry_gaps} telemetry gaps, "
         f"latency p50 {_num(s.latency_p50_ms, '.2f')} ms p99 {_num(s.latency_p99_ms, '.2f')} ms, jitter {_num(s.jitter_ms, '.2f')} ms",
         f"  log: {s.log}",
@@ -274,6 +274,11 @@ def _safety_lines(s) -> list[str]:
     if ex:
         state = "confirmed" if ex.get("confirmed") else "NOT CONFIRMED"
         out.append(f"  handed over to {ex.get('mode')} ({state}: {ex.get('how')})")
+    if getattr(s, "disturbance_outside_box_s", 0.0) > 0:
+        out.append(
+            f"  the disturbance estimate was outside the certified box for {s.disturbance_outside_box_s:.1f} s: "
+            "the verdict was not for this disturbance (identify the vehicle, or check with a larger --disturbance / --gust)"
+        )
     if getattr(s, "heartbeats_withheld", 0):
         out.append(f"  {s.heartbeats_withheld} GCS heartbeats withheld while the control loop was stalled")
     return out
@@ -326,12 +331,12 @@ def format_replay(r: dict) -> str:
                 f"carried to the position's time along its rates"
             )
         lines.append(
-            f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'robust':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}"
+            f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'robust':>8} {'verdict':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}"
         )
         for s in r["segments"]:
             lines.append(
                 f"{s['index']:>4} {s['arrival_s']:>8.3f} {s['predicted_exact_s']:>8.3f} {_num(s['predicted_bound_s'], '8.3f', '-'):>8} "
-                f"{_num(s.get('predicted_robust_s'), '8.3f', 'never'):>8} {s['max_error_m']:>9.4f} "
+                f"{_num(s.get('predicted_robust_s'), '8.3f', 'never'):>8} {_num(s.get('predicted_s'), '8.3f', 'never'):>8} {s['max_error_m']:>9.4f} "
                 f"{s['rms_error_m']:>9.4f} {_num(s['waypoint_error_m'], '9.4f', '-'):>9}"
             )
         lines += [
@@ -339,6 +344,13 @@ def format_replay(r: dict) -> str:
             for e in r["events"]
             if e["kind"] in ("failsafe", "refused", "forced", "hold", "land", "disarmed")
         ]
+        pe = [
+            f"{s['index']}: {s['prediction_error_s']:+.2f} s"
+            for s in r["segments"]
+            if s.get("prediction_error_s") is not None
+        ]
+        if pe:
+            lines.append("arrival − the verdict's time per segment: " + ", ".join(pe))
         lines += [f"DISAGREES WITH THE CHECK: {f}" for f in r["flags"]]
         if not r["flags"]:
             lines.append("the flight agrees with the check")

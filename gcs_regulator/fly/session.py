@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..check import finite_or_none, run_check
+from ..check import gust_of, finite_or_none, run_check
 from ..design import flight_design
 from ..disturbance import disturbance_model
 from ..errors import InputError, LinkError, LinkTimeout
@@ -317,7 +317,12 @@ class Flight:
         self.speed = self._measure_speed()
         x0 = vehicle_state(link)
         self.start_state = x0
-        self.guards = Guards(self._fence(x0), self.mission.design.disturbance_m_s2)
+        # the certified box: the constant disturbances and the gusts on top of them
+        self.guards = Guards(
+            self._fence(x0),
+            np.asarray(self.mission.design.disturbance_m_s2, float)
+            + np.asarray(gust_of(self.mission), float),
+        )
         self.start_landed_state = landed_state(link)
         self.say(
             f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall"
@@ -565,7 +570,7 @@ class Flight:
             check_feasible=bool(self.check.feasible) if self.check else False,
             dwell_exact_s=[s.dwell_time_exact_s for s in self.check.segments] if self.check else [],
             refused=refused,
-            dwell_robust_s=[finite_or_none(s.dwell_time_robust_s) for s in self.check.segments]
+            dwell_robust_s=[finite_or_none(s.verdict_dwell_s) for s in self.check.segments]
             if self.check
             else [],
             setpoints=self.opts.setpoints,
@@ -584,6 +589,7 @@ class Flight:
             exit_action=self.exit_action,
             aborted=self.aborted,
             heartbeats_withheld=self.link.heartbeats_withheld if self.link else 0,
+            disturbance_outside_box_s=self.guards.outside_box_s if self.guards else 0.0,
         )
 
     def close(self, summary: FlightSummary | None = None) -> None:

@@ -58,6 +58,9 @@ class FlightSummary:
     aborted: str | None = None
     #: GCS heartbeats held back because the control loop had stopped ticking (handover.Watchdog)
     heartbeats_withheld: int = 0
+    #: wall seconds the disturbance estimate spent outside the certified box (constant box +
+    #: gusts) in the mission and hover: the verdict was not for such a disturbance
+    disturbance_outside_box_s: float = 0.0
 
     def to_json(self) -> dict:
         d = asdict(self)

@@ -39,6 +39,7 @@ class FlightLog:
     summary: dict | None = None
     velocity_bias: list = field(default_factory=list)  # velocity_bias_m_s of the mission and hover ticks
     attitude_age: list = field(default_factory=list)  # attitude_age_ms of the mission and hover ticks
+    d_hat: list = field(default_factory=list)  # (vehicle time s, d_hat_m_s2) of the mission and hover ticks
 
     @property
     def ours(self) -> bool:
@@ -97,6 +98,8 @@ def load(path: str, keep_ticks: bool = False) -> FlightLog:
                         log.velocity_bias.append(msg["velocity_bias_m_s"])
                     if msg.get("attitude_age_ms") is not None:
                         log.attitude_age.append(msg["attitude_age_ms"])
+                    if msg.get("d_hat_m_s2") is not None and msg.get("time_boot_ms") is not None:
+                        log.d_hat.append((msg["time_boot_ms"] / 1000.0, msg["d_hat_m_s2"]))
                 if keep_ticks:
                     log.ticks.append(msg)
             elif topic == "/events":
@@ -149,6 +152,15 @@ def analyse(log: FlightLog) -> dict:
         if check
         else bound
     )
+    # the verdict's own time: the loop as flown's robust dwell time where the check computed it
+    verdict = (
+        [
+            _or_inf(s["dwell_time_robust_sampled_s"]) if "dwell_time_robust_sampled_s" in s else r
+            for s, r in zip(check["segments"], robust)
+        ]
+        if check
+        else robust
+    )
     design = log.status.metadata.get("design", {})
     a = log.tick_arrays()
     rate = float(log.summary.get("loop_rate_hz") or 50.0) if log.summary else 50.0
@@ -156,6 +168,7 @@ def analyse(log: FlightLog) -> dict:
     tj = mission.times_s  # the jump times of the hybrid exosystem
     m = flight_metrics(a, tj, dwell[0], mission.permissible_error_m, nominal or rate)
     out["metrics"] = asdict(m)
+    period_s = 1.0 / (nominal or rate)
     eps = mission.permissible_error_m
     segs, flags = [], []
     t, pe = a.t_mission_s[a.mission], a.position_error_m[a.mission]
@@ -173,16 +186,17 @@ def analyse(log: FlightLog) -> dict:
             "predicted_bound_s": bound[j],
             "predicted_robust_s": finite_or_none(robust[j]),
             "predicted_robust_bound_s": finite_or_none(robust_bound[j]),
+            "predicted_s": finite_or_none(verdict[j]),  # the verdict's time
+            "prediction_error_s": arrival - verdict[j] if math.isfinite(verdict[j]) else None,
             "max_error_m": float(np.max(ee)),
             "rms_error_m": float(np.sqrt(np.mean(ee**2))),
             "waypoint_error_m": m.waypoint_errors_m[j] if j < len(m.waypoint_errors_m) else None,
         }
         segs.append(seg)
-        limit = max(bound[j], robust_bound[j]) if math.isfinite(bound[j]) else robust_bound[j]
-        if math.isfinite(limit) and arrival > limit + 0.1:
+        if arrival > verdict[j] + period_s + 1e-9:
             flags.append(
-                f"segment {j + 1}: arrival at eps_s after {arrival:.2f} s, later than the rigorous bound {limit:.2f} s the check predicted"
-                f"{' for its disturbance box' if limit > bound[j] else ''}"
+                f"segment {j + 1}: arrival at eps_s after {arrival:.2f} s, later than the verdict's {verdict[j]:.2f} s "
+                f"(+ one period, {period_s * 1e3:.0f} ms)"
             )
         if arrival > tj[j + 1] - tj[j]:
             flags.append(
@@ -192,6 +206,13 @@ def analyse(log: FlightLog) -> dict:
             flags.append(
                 f"waypoint {j + 2}: position error {seg['waypoint_error_m']:.4f} m exceeds eps_s = {eps:g} m"
             )
+    out["disturbance_outside_box_s"] = _outside_box_s(log.d_hat, check)
+    if out["disturbance_outside_box_s"]:
+        flags.append(
+            f"the disturbance estimate was outside the certified box for {out['disturbance_outside_box_s']:.1f} s: "
+            "the verdict was not for this disturbance"
+        )
+    out["agrees"] = not flags
     out["velocity_bias"] = _velocity_bias(log.velocity_bias, design.get("velocity_bias_bandwidth_rad_s"))
     age = np.asarray(log.attitude_age, float)
     out["attitude_age_ms"] = (
@@ -225,6 +246,21 @@ def _velocity_bias(samples: list, bandwidth) -> dict | None:
         "std_m_s": b.std(axis=0).tolist(),
         "bandwidth_rad_s": float(bandwidth) if bandwidth is not None else None,
     }
+
+
+def _outside_box_s(d_hat: list, check: dict | None) -> float:
+    """Vehicle seconds the disturbance estimate spent outside the certified box (the constant
+    box plus the gusts: |d̂_i| > a_i + g_i on some axis); 0 without a check or a box."""
+    if not check or len(d_hat) < 2:
+        return 0.0
+    box = np.asarray(check.get("disturbance_m_s2") or [0.0, 0.0, 0.0], float)
+    box = box + np.asarray(check.get("gust_m_s2") or [0.0, 0.0, 0.0], float)
+    if not np.any(box > 0):
+        return 0.0
+    t = np.array([s for s, _ in d_hat])
+    d = np.array([v for _, v in d_hat], float)
+    dt = np.diff(t, append=t[-1])
+    return float(np.sum(np.where(np.any(np.abs(d) > box, axis=1), np.clip(dt, 0.0, 1.0), 0.0)))
 
 
 def _or_inf(v) -> float:
