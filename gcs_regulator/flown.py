@@ -1,4 +1,4 @@
-"""The loop as flown: ``fly``'s sampled, delayed regulator, discretised exactly (docs/theory.md §8).
+"""The loop as flown: ``fly``'s sampled, delayed regulator, discretised exactly (docs/theory.md §7f).
 
 ``fly`` does not fly the continuous loop of eq. (33).  At each sample t_k = k h it measures
 x_k (the estimate, with its noise ν_k), corrects the velocity bias (b̂), updates the sampled

@@ -128,6 +128,13 @@ class FlightData:
     thrust_norm: np.ndarray  # (N,) the normalised thrust sent (the stack's meaning)
     velocity_m_s: np.ndarray  # (N, 3) world NWU
     source: str = "mcap"  # mcap | dataflash | ulog
+    #: for the estimate's floors (gcs_regulator.floors): the estimated position (N, 3), the
+    #: simulator's truth where the log has it, and this project's disturbance estimate d̂
+    position_m: np.ndarray | None = None
+    truth_position_m: np.ndarray | None = None
+    truth_velocity_m_s: np.ndarray | None = None
+    d_hat_m_s2: np.ndarray | None = None
+    observer_bandwidth_rad_s: tuple = (2.0, 2.0, 2.0)
 
 
 @dataclass(frozen=True)

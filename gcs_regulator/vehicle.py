@@ -71,11 +71,11 @@ class Vehicle:
     thrust_slope_ratio: float = 1.0
     #: the state estimate's noise per axis (x, y, z): its position (m) and velocity (m/s) — σ of
     #: white noise for the check's stochastic floor, or a per-sample bound for its worst case
-    #: (docs/theory.md §8c); ``identify`` measures them from a hover
+    #: (docs/theory.md §7f); ``identify`` measures them from a hover
     position_noise_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     velocity_noise_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: bounds on the gusts |d_i(t) − d̄_i| (m/s², x y z): the time-varying part of the disturbance
-    #: acceleration the check holds the verdict against (docs/theory.md §8b)
+    #: acceleration the check holds the verdict against (docs/theory.md §7f)
     gust_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:

@@ -105,6 +105,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="T,DURATION,FX,FY,FZ",
         help="a gust: extra wind force FX,FY,FZ (N, model frame) from vehicle time T for DURATION s",
     )
+    p.add_argument(
+        "--turbulence",
+        metavar="FX,FY,FZ",
+        help="turbulence: a random wind force bounded by |F_i| <= FX,FY,FZ (N, model frame; correlation 0.5 s, "
+        "sim/turbulence.py) — gusts of FX/mass m/s^2, what check --gust bounds",
+    )
+    p.add_argument(
+        "--velocity-noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="white noise on the reported velocities, std (m/s)",
+    )
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     p.add_argument("--quiet", action="store_true")
 
@@ -159,10 +172,19 @@ def config_from_args(args):
         gust = tuple(parse_floats(args.wind_gust, "--wind-gust", (5,)))
         if not (gust[0] >= 0 and gust[1] > 0):
             raise InputError(f"--wind-gust: T >= 0 s and DURATION > 0 s, got {args.wind_gust!r}")
+    turbulence = None
+    if args.turbulence:
+        turbulence = tuple(parse_floats(args.turbulence, "--turbulence", (3,)))
+        if any(v < 0 for v in turbulence):
+            raise InputError(f"--turbulence: bounds must be >= 0 N, got {args.turbulence!r}")
+    if not (math.isfinite(args.velocity_noise) and args.velocity_noise >= 0):
+        raise InputError(f"--velocity-noise: must be a finite std >= 0 m/s, got {args.velocity_noise:g}")
     return SimConfig(
         **home,
         faults=tuple(faults),
         gust=gust,
+        turbulence_n=turbulence,
+        velocity_noise_m_s=args.velocity_noise,
         url=url,
         speed=args.speed,
         seed=args.seed,

@@ -44,6 +44,10 @@ class SimConfig:
     faults: tuple = ()
     #: a gust (sim --wind-gust T,DURATION,FX,FY,FZ): extra wind force (N, model frame) over [T, T + DURATION)
     gust: tuple | None = None
+    #: turbulence (sim --turbulence FX,FY,FZ): a bounded random wind force, |F_i| <= this (N), sim/turbulence.py
+    turbulence_n: tuple | None = None
+    #: white noise on the reported velocities, std (m/s)
+    velocity_noise_m_s: float = 0.0
     system_id: int = 1
     component_id: int = 1
     vehicle: Vehicle = field(default_factory=Vehicle)

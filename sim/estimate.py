@@ -1,6 +1,7 @@
 """What the built-in vehicle's estimator reports: the truth with the errors a real one has.
 
-White noise on the positions and the attitude (``--noise``), and a bias of the velocity
+White noise on the positions and the attitude (``--noise``) and on the velocities
+(``--velocity-noise``), and a bias of the velocity
 against the position's rate (``--velocity-bias``, ``--velocity-wander``): a real ArduCopter
 SITL's LOCAL_POSITION_NED velocity differs from its position's rate by −15 / −12 / 0 mm/s
 (north / east / down), and that difference wanders by about ±3 mm/s below 0.5 Hz while the
@@ -55,6 +56,8 @@ class EstimateErrors:
             x[_POS] += self.rng.normal(scale=self.config.position_noise_m, size=3)
         if self.config.attitude_noise_rad > 0:
             x[_ANG] += self.rng.normal(scale=self.config.attitude_noise_rad, size=3)
+        if self.config.velocity_noise_m_s > 0:
+            x[_VEL] += self.rng.normal(scale=self.config.velocity_noise_m_s, size=3)
         if self.wander_std > 0 or np.any(self.bias_mean):
             x[_VEL] += self.velocity_bias(time_boot_ms)
         return x

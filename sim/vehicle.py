@@ -31,6 +31,7 @@ from .config import SimConfig
 from .personalities import make_personality
 from .params import param_set
 from .physics import Physics
+from .turbulence import Turbulence
 from .wire import Wire, finite_fields
 
 __all__ = ["SimConfig", "SimVehicle"]
@@ -87,6 +88,11 @@ class SimVehicle:
         self.fault_t: float | None = None  # vehicle time of the first fault
         self._faults_fired: set = set()
         self._wind_base = self.physics.wind.copy()
+        self.turbulence = (
+            Turbulence(self.config.turbulence_n, self.config.seed)
+            if self.config.turbulence_n is not None
+            else None
+        )
         self.fence_breached = False
         #: the return-to-launch: home (model frame, the ground under the local origin), its height, its stage
         self.home_m = np.array([0.0, 0.0, self.physics.ground_z])
@@ -303,9 +309,13 @@ class SimVehicle:
         ):
             self.set_mode(p.land_mode, f"EKF failsafe: {p.land_mode}")
         g = self.config.gust
-        if g is not None:
-            on = g[0] <= self.t < g[0] + g[1]
-            self.physics.wind[:] = self._wind_base + (np.asarray(g[2:5], float) if on else 0.0)
+        extra = np.zeros(3)
+        if g is not None and g[0] <= self.t < g[0] + g[1]:
+            extra = extra + np.asarray(g[2:5], float)
+        if self.turbulence is not None:
+            extra = extra + self.turbulence.force(self.t)
+        if g is not None or self.turbulence is not None:
+            self.physics.wind[:] = self._wind_base + extra
         fence = p.fence()
         if fence is not None and self.armed and not self.fence_breached and not self.on_ground():
             radius, ceiling, mode = fence

@@ -115,7 +115,7 @@ def test_continuous_limit_of_the_sampled_loop(hop):
 
 
 def test_delay_term_in_the_continuous_error_system(hop):
-    """docs/theory.md §8a: with the predictor the robust error system carries
+    """docs/theory.md §7c: with the predictor the robust error system carries
     −B (L_d − K Φ_E(τ)) e^{Λτ} d̃; the sampled loop (exact, independent of that derivation)
     lands within a period of it."""
     m, d, dm = hop

@@ -77,7 +77,7 @@ def add_disturbance_args(p: argparse.ArgumentParser, what: str, box: bool) -> No
 
 
 def add_flown_args(p: argparse.ArgumentParser) -> None:
-    """The loop as flown that the check's verdict is for (docs/theory.md §8)."""
+    """The loop as flown that the check's verdict is for (docs/theory.md §7f)."""
     p.add_argument(
         "--rate",
         type=float,

@@ -10,6 +10,7 @@ import os
 
 import numpy as np
 
+from ..floors import estimate_floors
 from ..identify import axis_grid, identify, simulate_axis
 from ..replay.sources import load_flight_data
 from ..report import json_text
@@ -52,7 +53,27 @@ def run(args) -> int:
     data = load_flight_data(args.log)
     r = identify(data)
     fields = r.vehicle_fields(mass)
-    Vehicle().replace(**fields)  # the fitted values make a valid vehicle (or one clear line)
+    fl = (
+        estimate_floors(
+            data.t_s,
+            data.position_m if data.position_m is not None else np.zeros((data.t_s.size, 3)),
+            data.velocity_m_s,
+            data.truth_position_m,
+            data.truth_velocity_m_s,
+            data.d_hat_m_s2,
+            data.observer_bandwidth_rad_s,
+        )
+        if data.position_m is not None
+        else None
+    )
+    if fl is not None:
+        fields["position_noise_m"] = list(fl.position_noise_m)
+        fields["velocity_noise_m_s"] = list(fl.velocity_noise_m_s)
+        if fl.gust_m_s2 is not None:
+            fields["gust_m_s2"] = list(fl.gust_m_s2)
+    Vehicle().replace(
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
+    )  # valid (or one clear line)
     out = {
         "vehicle": fields,
         "hover_thrust": r.hover_thrust,
@@ -67,6 +88,15 @@ def run(args) -> int:
         "samples": r.samples,
         "source": r.source,
         "notes": list(r.notes),
+        "floors": None
+        if fl is None
+        else {
+            "position_noise_m": list(fl.position_noise_m),
+            "velocity_noise_m_s": list(fl.velocity_noise_m_s),
+            "gust_m_s2": list(fl.gust_m_s2) if fl.gust_m_s2 is not None else None,
+            "method": fl.method,
+            "samples": fl.samples,
+        },
     }
     if args.out:
         with open(args.out, "w") as fh:
@@ -112,6 +142,17 @@ def run(args) -> int:
         print(
             f"  quadratic drag (N/(m/s)² on {mass:g} kg, x and y): {fields['drag_quadratic_n_s2_m2']:.4f} ± {out['intervals']['drag_quadratic_n_s2_m2']:.4f}"
         )
+    if fl is not None:
+        mm = lambda v: ", ".join(f"{1e3 * x:.1f}" for x in v)  # noqa: E731
+        print(
+            f"  estimate noise ({fl.method}, x y z): position [{mm(fl.position_noise_m)}] mm, "
+            f"velocity [{mm(fl.velocity_noise_m_s)}] mm/s"
+            + (
+                f"; gusts (the disturbance estimate's excursions) [{mm(fl.gust_m_s2)}] mm/s²"
+                if fl.gust_m_s2 is not None
+                else "; no gust bound (the log has no disturbance estimate: identify this project's MCAP for it)"
+            )
+        )
     for note in r.notes:
         print(f"  note: {note}")
     if args.out:
@@ -129,5 +170,10 @@ def vehicle_toml(log: str, r, fields: dict, intervals: dict) -> str:
         "[vehicle]",
     ]
     for k, v in fields.items():
+        if isinstance(v, list):
+            lines.append(
+                f"{k} = [{', '.join(f'{x:.4g}' for x in v)}]  # the verdict's floor (docs/theory.md §7f)"
+            )
+            continue
         lines.append(f"{k} = {v:.6g}  # " + (f"± {intervals[k]:.3g}" if k in intervals else "no interval"))
     return "\n".join(lines) + "\n"

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 
 import math
 import os
@@ -17,7 +18,7 @@ from .. import frames
 from ..disturbance import VelocityBiasEstimator
 from ..errors import InputError
 from ..identify import FlightData
-from ..log.reader import MAGIC, read_messages
+from ..log.reader import MAGIC, ReadStatus, read_messages
 
 #: the first bytes of a dataflash log (HEAD1 0xA3, HEAD2 0x95, FMT 128) and of a ULog
 DATAFLASH_MAGIC = b"\xa3\x95\x80"
@@ -82,6 +83,20 @@ def from_mcap(path: str) -> FlightData:
     if sel.sum() < 100:
         raise InputError(f"{path}: only {int(sel.sum())} airborne ticks: too short a flight to identify from")
     u = np.array([r["u"] for r in rows])
+    st = ReadStatus(path, 0)
+    for _ in read_messages(path, st, decode=False, topics=set()):
+        pass
+    bw = st.metadata.get("design", {}).get("estimator_bandwidth_rad_s")
+    # d̂ where the observer ran (mission and hover, not frozen): the gusts' evidence; NaN elsewhere
+    d_hat = np.array(
+        [
+            (r.get("d_hat_m_s2") or [np.nan] * 3)
+            if r.get("phase") in ("mission", "hover") and not r.get("estimator_frozen")
+            else [np.nan] * 3
+            for r in rows
+        ],
+        float,
+    )
     # the angles as the ATTITUDE sampled them, with its rates (the loop carried them to the
     # position's time, not the rates): one instant's attitude, its stream's phase in the delay
     age = np.array([r.get("attitude_age_ms", 0.0) for r in rows]) / 1000.0
@@ -94,6 +109,9 @@ def from_mcap(path: str) -> FlightData:
         np.array([r["thrust"] for r in rows])[sel],
         x[sel][:, [1, 3, 5]],
         "mcap",
+        position_m=x[sel][:, [0, 2, 4]],
+        d_hat_m_s2=d_hat[sel] if any(r.get("d_hat_m_s2") is not None for r in rows) else None,
+        observer_bandwidth_rad_s=tuple(json.loads(bw)) if bw else (2.0, 2.0, 2.0),
     )
 
 
@@ -168,8 +186,33 @@ def from_dataflash(path: str) -> FlightData:
     sel = _airborne(-v[:, 5])
     if sel.sum() < 100:
         raise InputError(f"{path}: only {int(sel.sum())} airborne GUIDED samples in the dataflash log")
-    velocity = _slow_bias_removed(t, frames.ned_to_nwu(v[:, 3:6]), frames.ned_to_nwu(v[:, :3]))
-    return FlightData(t[sel], eul[sel], rates[sel], eul_sp[sel], sp[sel, 3], velocity[sel], "dataflash")
+    position = frames.ned_to_nwu(v[:, 3:6])
+    velocity = _slow_bias_removed(t, position, frames.ned_to_nwu(v[:, :3]))
+    truth = _dataflash_truth(log, t)
+    return FlightData(
+        t[sel],
+        eul[sel],
+        rates[sel],
+        eul_sp[sel],
+        sp[sel, 3],
+        velocity[sel],
+        "dataflash",
+        position_m=position[sel],
+        truth_position_m=truth[sel] if truth is not None else None,
+    )
+
+
+def _dataflash_truth(log, t: np.ndarray) -> np.ndarray | None:
+    """A SITL's simulated position (SIM: Lat, Lng, Alt) about the EKF origin (ORGN type 0) at
+    times ``t``, NWU; None for a real vehicle's log."""
+    from ..geodesy import geodetic_to_nwu
+
+    ts, geo = dataflash_series(log, "SIM", ("Lat", "Lng", "Alt"))
+    _, orgn = dataflash_series(log, "ORGN", ("Lat", "Lng", "Alt"), instance=("Type", 0))
+    if ts.size < 2 or not orgn.size:
+        return None
+    p = geodetic_to_nwu(geo[:, 0], geo[:, 1], geo[:, 2], orgn[0])
+    return np.column_stack([np.interp(t, ts, p[:, k]) for k in range(3)])
 
 
 def from_ulog(path: str) -> FlightData:
@@ -192,7 +235,7 @@ def from_ulog(path: str) -> FlightData:
     )  # pyulog prints what it finds wrong on stdout: kept off ours (--json), and told in the error
     try:
         with contextlib.redirect_stdout(said):
-            ulog = ULog(path, list(need))
+            ulog = ULog(path, list(need) + ["vehicle_local_position_groundtruth"])
     except Exception as exc:  # pyulog raises whatever its parser meets in a broken file
         raise InputError(f"{path}: not a readable ULog ({exc})") from None
     topics = {d.name: d.data for d in ulog.data_list}
@@ -225,4 +268,21 @@ def from_ulog(path: str) -> FlightData:
     sel = _airborne(-at(lp, "z"))
     if sel.sum() < 100:
         raise InputError(f"{path}: only {int(sel.sum())} airborne samples in the ULog")
-    return FlightData(t[sel], eul[sel], rates[sel], eul_sp[sel], thrust[sel], vel[sel], "ulog")
+    position = frames.ned_to_nwu(np.column_stack([at(lp, "x"), at(lp, "y"), at(lp, "z")]))
+    gt = topics.get("vehicle_local_position_groundtruth")
+    tp = tv = None
+    if gt is not None and len(gt["timestamp"]) > 1:
+        tp = frames.ned_to_nwu(np.column_stack([at(gt, "x"), at(gt, "y"), at(gt, "z")]))[sel]
+        tv = frames.ned_to_nwu(np.column_stack([at(gt, "vx"), at(gt, "vy"), at(gt, "vz")]))[sel]
+    return FlightData(
+        t[sel],
+        eul[sel],
+        rates[sel],
+        eul_sp[sel],
+        thrust[sel],
+        vel[sel],
+        "ulog",
+        position_m=position[sel],
+        truth_position_m=tp,
+        truth_velocity_m_s=tv,
+    )

@@ -1,0 +1,96 @@
+"""What limits the verdict from below, measured from a flight: the state estimate's noise and the
+gusts (docs/theory.md §7f).  Pure: arrays in, per-axis bounds out; ``identify`` writes them to
+the vehicle file as ``position_noise_m``, ``velocity_noise_m_s`` and ``gust_m_s2``.
+
+* **Against truth** (a SITL's own: ArduPilot's SIM records, PX4's
+  ``vehicle_local_position_groundtruth``): σ of the estimate less the truth, per axis, its mean
+  removed (a constant offset is a constant disturbance to the regulator, which the box holds).
+* **Without truth**: the estimate's wander about its own smooth course — the residual of a
+  Savitzky–Golay fit over :data:`SMOOTH_S` — the part no vehicle follows.  It misses the
+  estimate's slow drift, which the vehicle follows and the logged error cannot see.
+* **Gusts** from the disturbance estimate d̂ of this project's log: d̂ is d low-passed by the
+  observer (d̂′ = Λ (d − d̂)), so d ≈ d̂ + d̂′/Λ; the bound per axis is the
+  :data:`GUST_PERCENTILE` th percentile of |d − median(d)| over the airborne samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+#: the window of the smooth course the wander is measured about (s)
+SMOOTH_S = 1.0
+#: the window of d̂'s derivative (s): the observer's inverse amplifies what is faster
+DERIVATIVE_S = 0.2
+#: the gust bound is this percentile of the excursions (a few outliers of a log are not gusts)
+GUST_PERCENTILE = 99.5
+#: fewer samples than this give no estimate
+MIN_SAMPLES = 50
+
+
+@dataclass(frozen=True)
+class Floors:
+    position_noise_m: tuple[float, float, float]
+    velocity_noise_m_s: tuple[float, float, float]
+    gust_m_s2: tuple[float, float, float] | None  # None: the log has no disturbance estimate
+    method: str  # "against truth" or "wander about the smooth course"
+    samples: int
+
+
+def _window(n_samples: int, hz: float, seconds: float) -> int:
+    w = max(5, int(round(seconds * hz)) | 1)
+    return min(w, n_samples - 1 if n_samples % 2 == 0 else n_samples)
+
+
+def _rate(t_s: np.ndarray) -> float:
+    return 1.0 / float(np.median(np.diff(t_s)))
+
+
+def estimate_floors(
+    t_s,
+    position_m,
+    velocity_m_s,
+    truth_position_m=None,
+    truth_velocity_m_s=None,
+    d_hat_m_s2=None,
+    bandwidth_rad_s=(2.0, 2.0, 2.0),
+) -> Floors | None:
+    """The floors of one flight's airborne samples (model frame, rows per sample); None when
+    there are too few."""
+    t = np.asarray(t_s, float)
+    if t.size < MIN_SAMPLES:
+        return None
+    p, v = np.asarray(position_m, float), np.asarray(velocity_m_s, float)
+    hz = _rate(t)
+    if truth_position_m is not None:
+        dp = p - np.asarray(truth_position_m, float)
+        pos = dp.std(axis=0)
+        if truth_velocity_m_s is not None:
+            vel = (v - np.asarray(truth_velocity_m_s, float)).std(axis=0)
+        else:  # the truth's velocity as its position's rate, smoothed as the estimate's is not
+            w = _window(t.size, hz, SMOOTH_S)
+            tv = savgol_filter(np.asarray(truth_position_m, float), w, 3, deriv=1, delta=1.0 / hz, axis=0)
+            vel = (v - tv).std(axis=0)
+        method = "against truth"
+    else:
+        w = _window(t.size, hz, SMOOTH_S)
+        pos = (p - savgol_filter(p, w, 3, axis=0)).std(axis=0)
+        vel = (v - savgol_filter(v, w, 3, axis=0)).std(axis=0)
+        method = "wander about the smooth course"
+    gust = None
+    dh = None if d_hat_m_s2 is None else np.asarray(d_hat_m_s2, float)
+    if dh is not None:  # the longest run of samples where the observer ran (NaN elsewhere)
+        ok = np.all(np.isfinite(dh), axis=1)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
+        runs = list(zip(edges[::2], edges[1::2]))
+        lo, hi = max(runs, key=lambda r: r[1] - r[0]) if runs else (0, 0)
+        dh = dh[lo:hi] if hi - lo >= MIN_SAMPLES else None
+    if dh is not None:
+        w = _window(len(dh), hz, DERIVATIVE_S)
+        rate = savgol_filter(dh, w, 2, deriv=1, delta=1.0 / hz, axis=0)
+        d = savgol_filter(dh, w, 2, axis=0) + rate / np.asarray(bandwidth_rad_s, float)
+        exc = np.abs(d - np.median(d, axis=0))
+        gust = tuple(float(x) for x in np.percentile(exc, GUST_PERCENTILE, axis=0))
+    return Floors(tuple(float(x) for x in pos), tuple(float(x) for x in vel), gust, method, int(t.size))
