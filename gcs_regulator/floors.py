@@ -2,15 +2,22 @@
 gusts (docs/theory.md §7f).  Pure: arrays in, per-axis bounds out; ``identify`` writes them to
 the vehicle file as ``position_noise_m``, ``velocity_noise_m_s`` and ``gust_m_s2``.
 
+* **The noise the verdict counts**: the estimate's wander about its own smooth course — the
+  residual of a Savitzky–Golay fit over :data:`SMOOTH_S` — the part no vehicle follows.  The
+  check bounds the error ``fly`` logs and ``replay`` judges, the estimate's; its slow drift the
+  vehicle follows, and that error cannot see it.  (On the real ArduCopter SITL, calm: 0.2–0.6 mm
+  and 1.2–7.4 mm/s; as white noise of the truth's 8 mm the floor alone was 4 cm, while the
+  logged waypoint errors were 1–5 mm.)
 * **Against truth** (a SITL's own: ArduPilot's SIM records, PX4's
-  ``vehicle_local_position_groundtruth``): σ of the estimate less the truth, per axis, its mean
-  removed (a constant offset is a constant disturbance to the regulator, which the box holds).
-* **Without truth**: the estimate's wander about its own smooth course — the residual of a
-  Savitzky–Golay fit over :data:`SMOOTH_S` — the part no vehicle follows.  It misses the
-  estimate's slow drift, which the vehicle follows and the logged error cannot see.
+  ``vehicle_local_position_groundtruth``), reported beside: σ of the estimate less the truth,
+  its mean removed — how far the flown path is from the logged one, which no verdict on the
+  logged error covers.
 * **Gusts** from the disturbance estimate d̂ of this project's log: d̂ is d low-passed by the
   observer (d̂′ = Λ (d − d̂)), so d ≈ d̂ + d̂′/Λ; the bound per axis is the
-  :data:`GUST_PERCENTILE` th percentile of |d − median(d)| over the airborne samples.
+  :data:`GUST_PERCENTILE` th percentile of |d − median(d)| over the airborne samples.  An
+  onboard log (.BIN, .ulg) has no d̂: there d is the acceleration the identified model does not
+  explain (:func:`gcs_regulator.identify.acceleration_residual`), smoothed over
+  :data:`DERIVATIVE_S`.
 """
 
 from __future__ import annotations
@@ -35,8 +42,11 @@ class Floors:
     position_noise_m: tuple[float, float, float]
     velocity_noise_m_s: tuple[float, float, float]
     gust_m_s2: tuple[float, float, float] | None  # None: the log has no disturbance estimate
-    method: str  # "against truth" or "wander about the smooth course"
+    method: str  # how the gusts were found
     samples: int
+    #: σ of the estimate less the simulator's truth (None: the log has no truth)
+    truth_position_std_m: tuple[float, float, float] | None = None
+    truth_velocity_std_m_s: tuple[float, float, float] | None = None
 
 
 def _window(n_samples: int, hz: float, seconds: float) -> int:
@@ -56,6 +66,7 @@ def estimate_floors(
     truth_velocity_m_s=None,
     d_hat_m_s2=None,
     bandwidth_rad_s=(2.0, 2.0, 2.0),
+    residual=None,
 ) -> Floors | None:
     """The floors of one flight's airborne samples (model frame, rows per sample); None when
     there are too few."""
@@ -64,21 +75,18 @@ def estimate_floors(
         return None
     p, v = np.asarray(position_m, float), np.asarray(velocity_m_s, float)
     hz = _rate(t)
+    w = _window(t.size, hz, SMOOTH_S)
+    pos = (p - savgol_filter(p, w, 3, axis=0)).std(axis=0)
+    vel = (v - savgol_filter(v, w, 3, axis=0)).std(axis=0)
+    tp = tv = None
     if truth_position_m is not None:
-        dp = p - np.asarray(truth_position_m, float)
-        pos = dp.std(axis=0)
+        tp = tuple(float(x) for x in (p - np.asarray(truth_position_m, float)).std(axis=0))
         if truth_velocity_m_s is not None:
-            vel = (v - np.asarray(truth_velocity_m_s, float)).std(axis=0)
-        else:  # the truth's velocity as its position's rate, smoothed as the estimate's is not
-            w = _window(t.size, hz, SMOOTH_S)
-            tv = savgol_filter(np.asarray(truth_position_m, float), w, 3, deriv=1, delta=1.0 / hz, axis=0)
-            vel = (v - tv).std(axis=0)
-        method = "against truth"
-    else:
-        w = _window(t.size, hz, SMOOTH_S)
-        pos = (p - savgol_filter(p, w, 3, axis=0)).std(axis=0)
-        vel = (v - savgol_filter(v, w, 3, axis=0)).std(axis=0)
-        method = "wander about the smooth course"
+            vt = np.asarray(truth_velocity_m_s, float)
+        else:  # the truth's velocity as its position's rate
+            vt = savgol_filter(np.asarray(truth_position_m, float), w, 3, deriv=1, delta=1.0 / hz, axis=0)
+        tv = tuple(float(x) for x in (v - vt).std(axis=0))
+    method = "none"
     gust = None
     dh = None if d_hat_m_s2 is None else np.asarray(d_hat_m_s2, float)
     if dh is not None:  # the longest run of samples where the observer ran (NaN elsewhere)
@@ -91,6 +99,19 @@ def estimate_floors(
         w = _window(len(dh), hz, DERIVATIVE_S)
         rate = savgol_filter(dh, w, 2, deriv=1, delta=1.0 / hz, axis=0)
         d = savgol_filter(dh, w, 2, axis=0) + rate / np.asarray(bandwidth_rad_s, float)
-        exc = np.abs(d - np.median(d, axis=0))
-        gust = tuple(float(x) for x in np.percentile(exc, GUST_PERCENTILE, axis=0))
-    return Floors(tuple(float(x) for x in pos), tuple(float(x) for x in vel), gust, method, int(t.size))
+        gust = _excursions(d)
+        method = "the disturbance estimate's excursions"
+    elif residual is not None and len(residual[0]) >= MIN_SAMPLES:
+        tr, res = residual
+        w = _window(len(tr), _rate(np.asarray(tr, float)), DERIVATIVE_S)
+        gust = _excursions(savgol_filter(np.asarray(res, float), w, 2, axis=0))
+        method = "the unexplained acceleration's excursions"
+    return Floors(
+        tuple(float(x) for x in pos), tuple(float(x) for x in vel), gust, method, int(t.size), tp, tv
+    )
+
+
+def _excursions(d: np.ndarray) -> tuple[float, float, float]:
+    """The :data:`GUST_PERCENTILE` th percentile of |d − median(d)| per axis."""
+    exc = np.abs(d - np.median(d, axis=0))
+    return tuple(float(x) for x in np.percentile(exc, GUST_PERCENTILE, axis=0))

@@ -347,6 +347,21 @@ def fit_translational(data: FlightData, hz: float, g: float = 9.81):
     )
 
 
+def acceleration_residual(
+    data: FlightData, r: Identification, g: float = 9.81
+) -> tuple[np.ndarray, np.ndarray]:
+    """(t_s, a_res (N, 3) m/s² NWU) on a uniform grid: the acceleration the identified model does
+    not explain, a − [(k₁ T_n + k₀) R e₃ − c ⊙ v − g e₃] — the disturbance the regulator sees,
+    its constant part and its gusts (:mod:`gcs_regulator.floors`)."""
+    u, hz = uniform(data, GRID_HZ, resample=True)
+    acc = _derivative(u.velocity_m_s, hz)
+    k0 = g * (1.0 - r.thrust_slope_ratio)
+    k1 = (g - k0) / r.hover_thrust
+    model = (k1 * u.thrust_norm + k0)[:, None] * rotation_e3(u.euler_rad)
+    model = model - np.asarray(r.drag_per_kg_1_s, float) * u.velocity_m_s - np.array([0.0, 0.0, g])
+    return u.t_s, acc - model
+
+
 def loop_delay(axes: dict) -> float:
     """The roll/pitch loop's delay (s): from the measurement a setpoint answered (its stamp) to
     its effect — in this project's log the whole loop the predictor needs (docs/theory.md §7c)."""

@@ -11,7 +11,7 @@ import os
 import numpy as np
 
 from ..floors import estimate_floors
-from ..identify import axis_grid, identify, simulate_axis
+from ..identify import acceleration_residual, axis_grid, identify, simulate_axis
 from ..replay.sources import load_flight_data
 from ..report import json_text
 from ..validate import check_output_dir, check_output_file
@@ -51,21 +51,16 @@ def run(args) -> int:
     if not os.path.isfile(args.log):
         raise InputError(f"{args.log}: no such file")
     data = load_flight_data(args.log)
-    r = identify(data)
+    try:
+        r = identify(data)
+    except InputError as exc:
+        # a mission's log may not excite the attitude loop; its floors are still in it
+        fl = floors_of(data, None)
+        if fl is None or (fl.gust_m_s2 is None and data.truth_position_m is None):
+            raise
+        return floors_only(args, fl, str(exc))
     fields = r.vehicle_fields(mass)
-    fl = (
-        estimate_floors(
-            data.t_s,
-            data.position_m if data.position_m is not None else np.zeros((data.t_s.size, 3)),
-            data.velocity_m_s,
-            data.truth_position_m,
-            data.truth_velocity_m_s,
-            data.d_hat_m_s2,
-            data.observer_bandwidth_rad_s,
-        )
-        if data.position_m is not None
-        else None
-    )
+    fl = floors_of(data, r)
     if fl is not None:
         fields["position_noise_m"] = list(fl.position_noise_m)
         fields["velocity_noise_m_s"] = list(fl.velocity_noise_m_s)
@@ -88,15 +83,7 @@ def run(args) -> int:
         "samples": r.samples,
         "source": r.source,
         "notes": list(r.notes),
-        "floors": None
-        if fl is None
-        else {
-            "position_noise_m": list(fl.position_noise_m),
-            "velocity_noise_m_s": list(fl.velocity_noise_m_s),
-            "gust_m_s2": list(fl.gust_m_s2) if fl.gust_m_s2 is not None else None,
-            "method": fl.method,
-            "samples": fl.samples,
-        },
+        "floors": None if fl is None else floors_json(fl),
     }
     if args.out:
         with open(args.out, "w") as fh:
@@ -143,22 +130,97 @@ def run(args) -> int:
             f"  quadratic drag (N/(m/s)² on {mass:g} kg, x and y): {fields['drag_quadratic_n_s2_m2']:.4f} ± {out['intervals']['drag_quadratic_n_s2_m2']:.4f}"
         )
     if fl is not None:
-        mm = lambda v: ", ".join(f"{1e3 * x:.1f}" for x in v)  # noqa: E731
-        print(
-            f"  estimate noise ({fl.method}, x y z): position [{mm(fl.position_noise_m)}] mm, "
-            f"velocity [{mm(fl.velocity_noise_m_s)}] mm/s"
-            + (
-                f"; gusts (the disturbance estimate's excursions) [{mm(fl.gust_m_s2)}] mm/s²"
-                if fl.gust_m_s2 is not None
-                else "; no gust bound (the log has no disturbance estimate: identify this project's MCAP for it)"
-            )
-        )
+        print(floors_line(fl))
     for note in r.notes:
         print(f"  note: {note}")
     if args.out:
         print(f"vehicle file: {args.out} (use with --vehicle)")
     if args.plot:
         print(f"plots: {', '.join(files)}")
+    return 0
+
+
+def floors_of(data, r):
+    """The estimate's floors and the gust bound of ``data`` (gcs_regulator.floors), the
+    identified model ``r`` giving the unexplained acceleration where the log has no d̂."""
+    if data.position_m is None:
+        return None
+    return estimate_floors(
+        data.t_s,
+        data.position_m,
+        data.velocity_m_s,
+        data.truth_position_m,
+        data.truth_velocity_m_s,
+        data.d_hat_m_s2,
+        data.observer_bandwidth_rad_s,
+        residual=acceleration_residual(data, r) if data.d_hat_m_s2 is None and r is not None else None,
+    )
+
+
+def floors_line(fl) -> str:
+    mm = lambda v: ", ".join(f"{1e3 * x:.1f}" for x in v)  # noqa: E731
+    line = (
+        f"  estimate noise (its wander about its smooth course, x y z): position [{mm(fl.position_noise_m)}] mm, "
+        f"velocity [{mm(fl.velocity_noise_m_s)}] mm/s; "
+        + (
+            f"gusts ({fl.method}) [{mm(fl.gust_m_s2)}] mm/s²"
+            if fl.gust_m_s2 is not None
+            else "no gust bound (identify this project's MCAP, or a log that excites the thrust, for it)"
+        )
+    )
+    if fl.truth_position_std_m is not None:
+        line += (
+            f"\n  the estimate less the simulator's truth (std): position [{mm(fl.truth_position_std_m)}] mm, "
+            f"velocity [{mm(fl.truth_velocity_std_m_s)}] mm/s — the flown path is that far from the logged one"
+        )
+    return line
+
+
+def floors_json(fl) -> dict:
+    return {
+        "position_noise_m": list(fl.position_noise_m),
+        "velocity_noise_m_s": list(fl.velocity_noise_m_s),
+        "gust_m_s2": list(fl.gust_m_s2) if fl.gust_m_s2 is not None else None,
+        "method": fl.method,
+        "samples": fl.samples,
+        "truth_position_std_m": list(fl.truth_position_std_m) if fl.truth_position_std_m else None,
+        "truth_velocity_std_m_s": list(fl.truth_velocity_std_m_s) if fl.truth_velocity_std_m_s else None,
+    }
+
+
+def floors_only(args, fl, why: str) -> int:
+    """``identify`` of a log that does not excite the attitude loop: its floors alone."""
+    fields = {
+        "position_noise_m": list(fl.position_noise_m),
+        "velocity_noise_m_s": list(fl.velocity_noise_m_s),
+    }
+    if fl.gust_m_s2 is not None:
+        fields["gust_m_s2"] = list(fl.gust_m_s2)
+    note = f"the attitude loop, thrust and drag not identified ({why.removeprefix('identify: ')}): the floors only"
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(
+                f"# the verdict's floors identified by `gcs-regulator identify` from {os.path.basename(args.log)} "
+                f"({fl.method}, {fl.samples} samples); {note}\n[vehicle]\n"
+                + "".join(f"{k} = [{', '.join(f'{x:.4g}' for x in v)}]\n" for k, v in fields.items())
+            )
+    if args.json:
+        print(
+            json_text(
+                {
+                    "vehicle": fields,
+                    "floors": floors_json(fl),
+                    "notes": [note],
+                }
+            )
+        )
+        return 0
+    print(f"identified from {args.log} ({fl.samples} samples): {note}")
+    print(floors_line(fl))
+    if args.out:
+        print(
+            f"vehicle file: {args.out} (its keys go with the rest of a vehicle file's, or with --vehicle as they are)"
+        )
     return 0
 
 
