@@ -203,6 +203,8 @@ class CheckReport:
             "noise_model": self.flown["noise_model"] if self.flown else None,
             "min_permissible_error_m": finite_or_none(self.min_permissible_error_m),
             "verdict_basis": "sampled" if self.flown else "continuous",
+            "vehicle_identified": self.mission.unidentified_autopilot is None,
+            "unidentified_autopilot": self.mission.unidentified_autopilot,
             "disturbance_model": self.disturbance_model,
             "within_limits": self.within_limits,
             "nonlinear": self.nonlinear,

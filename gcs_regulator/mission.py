@@ -75,6 +75,23 @@ class Mission:
     geo: GeoReference | None = None
     #: the mission ends by landing (a plan's NAV_LAND or RETURN_TO_LAUNCH): ``fly`` lands after the final hover
     land_at_end: bool = False
+    #: the stack whose unidentified vehicle's floors and gusts the verdict assumes (vehicle.UNIDENTIFIED);
+    #: None: the vehicle is as its file (or the mission) states it
+    unidentified_autopilot: str | None = None
+
+    def assuming_unidentified(self, autopilot: str | None) -> "Mission":
+        """The mission with an unidentified ``autopilot`` vehicle's floors and gusts where its
+        vehicle states none (:func:`gcs_regulator.vehicle.unidentified`); itself otherwise."""
+        from .vehicle import UNIDENTIFIED, unidentified
+
+        if autopilot not in UNIDENTIFIED:
+            return self
+        v = unidentified(self.vehicle, autopilot)
+        return (
+            self
+            if v == self.vehicle
+            else dataclasses.replace(self, vehicle=v, unidentified_autopilot=autopilot)
+        )
 
     @property
     def n_segments(self) -> int:

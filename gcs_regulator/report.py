@@ -111,6 +111,13 @@ def format_check(report) -> str:
         mp = report.min_permissible_error_m
         if mp == mp:
             rows.append(f"smallest eps_s this vehicle can hold on this mission: {mp:.4f} m")
+    ua = report.mission.unidentified_autopilot
+    if ua:
+        rows.append(
+            f"the verdict is for an unidentified {ua} vehicle: its SITL's calm-air estimate noise and gusts are assumed "
+            "(docs/verdict.md); identify yours — `gcs-regulator fly MISSION --identify ...`, then "
+            "`gcs-regulator identify LOG -o vehicle.toml` — and check with --vehicle vehicle.toml"
+        )
     late = [s.index for s in report.segments if s.verdict_dwell_s > s.available_s]
     low = [s for s in report.segments if not s.clear_of_ground]
     beyond = [s.index for s in report.segments if not s.within_limits]

@@ -144,6 +144,33 @@ class Vehicle:
         return dataclasses.replace(self, **changes)
 
 
+#: what the check assumes of a stack's vehicle that nothing identified (no vehicle file): the
+#: estimate's noise and the gusts `identify` measured on that stack's SITL in calm air, flying
+#: the square (missions/vehicles/*.toml carry the same, docs/verdict.md) — a real vehicle in real
+#: air is worse; identify it
+UNIDENTIFIED = {
+    "ardupilot": {
+        "position_noise_m": (0.0008, 0.0009, 0.0006),
+        "velocity_noise_m_s": (0.0012, 0.0013, 0.0074),
+        "gust_m_s2": (0.035, 0.049, 0.006),
+    },
+    "px4": {
+        "position_noise_m": (0.0023, 0.0030, 0.0036),
+        "velocity_noise_m_s": (0.0091, 0.0249, 0.0213),
+        "gust_m_s2": (0.36, 0.97, 0.77),
+    },
+}
+
+
+def unidentified(vehicle: "Vehicle", autopilot: str) -> "Vehicle":
+    """``vehicle`` with the floors and gusts of :data:`UNIDENTIFIED` for ``autopilot`` where it
+    states none (all zero); unchanged for another stack."""
+    table = UNIDENTIFIED.get(autopilot)
+    if table is None:
+        return vehicle
+    return vehicle.replace(**{k: v for k, v in table.items() if not any(getattr(vehicle, k))})
+
+
 FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Vehicle))
 SCALAR_NAMES: tuple[str, ...] = tuple(n for n in FIELD_NAMES if n not in VECTOR_FIELDS)
 PARAM_INDEX: dict[str, int] = {name: i for i, name in enumerate(SCALAR_NAMES)}

@@ -209,3 +209,24 @@ def test_modal_bound_is_basis_free():
     # the per-eigenvector sum moves with the basis; the projectors' does not
     per_vec = lambda md: (np.abs(eps0 @ md.W.T) * np.linalg.norm(md.cv, axis=0)).sum(axis=1)  # noqa: E731
     assert np.max(np.abs(per_vec(modes) - per_vec(mixed))) > 1e-3
+
+
+@pytest.mark.parametrize("stack,file", [("ardupilot", "arducopter_sitl"), ("px4", "px4_sih")])
+def test_unidentified_defaults_are_the_shipped_sitl_floors(stack, file):
+    """An unidentified stack's vehicle is assumed to have its SITL's floors: the same numbers as
+    the shipped vehicle file identified there (one fact, two places: kept equal here)."""
+    from gcs_regulator.mission_file import load_vehicle_file
+    from gcs_regulator.vehicle import UNIDENTIFIED, Vehicle
+
+    shipped = load_vehicle_file(f"missions/vehicles/{file}.toml")
+    for key, value in UNIDENTIFIED[stack].items():
+        assert getattr(shipped, key) == pytest.approx(value), key
+    m = load_mission("missions/short_hop.toml")
+    assumed = m.assuming_unidentified(stack)
+    assert assumed.unidentified_autopilot == stack
+    assert assumed.vehicle.gust_m_s2 == pytest.approx(UNIDENTIFIED[stack]["gust_m_s2"])
+    assert m.assuming_unidentified("builtin") is m
+    # a vehicle that states its floors keeps them
+    v = Vehicle().replace(gust_m_s2=(0.01, 0.01, 0.01))
+    own = m.__class__(**{**m.__dict__, "vehicle": v}).assuming_unidentified(stack)
+    assert own.vehicle.gust_m_s2 == (0.01, 0.01, 0.01)

@@ -33,6 +33,13 @@ def add_parser(sub) -> None:
     add_disturbance_args(p, "check", box=True)
     add_flown_args(p)
     p.add_argument(
+        "--autopilot",
+        choices=("builtin", "ardupilot", "px4"),
+        default="builtin",
+        help="the stack the vehicle runs: without --vehicle (nothing identified) the verdict assumes its SITL's calm-air "
+        "estimate noise and gusts (docs/verdict.md) and says so",
+    )
+    p.add_argument(
         "--nonlinear",
         action="store_true",
         help="run the nonlinear simulation with the limits applied (sample-and-hold at the loop rate, as fly) even where "
@@ -58,6 +65,8 @@ def run(args) -> int:
     if args.plot:
         check_output_file(args.plot, "--plot")  # before the work, not after
     mission = load_mission_args(args)
+    if not args.vehicle:
+        mission = mission.assuming_unidentified(args.autopilot)
     start = parse_start(args.start) if args.start else None
     box = None
     if args.disturbance:

@@ -239,6 +239,7 @@ def run(args) -> int:
         connect=args.connect,
         sim=args.sim,
         autopilot=args.autopilot,
+        vehicle_file=args.vehicle,
         rate_hz=args.rate,
         log_path=args.log,
         force=args.force,

@@ -87,6 +87,9 @@ class FlyOptions:
     loop_delay_ms: float | None = (
         None  # the loop delay predicted over (predictor); None: the vehicle's loop_delay_s
     )
+    #: the vehicle file flown with (--vehicle); None: nothing identified, so the check assumes the
+    #: stack's unidentified floors and gusts (vehicle.UNIDENTIFIED)
+    vehicle_file: str | None = None
 
 
 #: the vehicle's health reports the guards read (fly.guards), requested at HEALTH_RATE_HZ
@@ -293,6 +296,16 @@ class Flight:
             f"vehicle system {link.target_system}/{link.target_component}, autopilot {hb.autopilot}, profile {self.profile.name}",
         )
         self.profile.prepare(link, self.mission.vehicle, self.opts.set_params, self.say)
+        if self.opts.vehicle_file is None and not self.opts.identify and not self.opts.sim:  # (a real stack)
+            assumed = self.mission.assuming_unidentified(self.profile.name)
+            if assumed is not self.mission:
+                self.mission = assumed
+                name = "".join(c if c.isalnum() else "_" for c in self.mission.name)
+                self.say(
+                    f"fly: no vehicle file: the check assumes an unidentified {self.profile.name} vehicle (its SITL's calm-air "
+                    f"estimate noise and gusts). Identify yours: `gcs-regulator fly {self.mission.source} --identify ...`, then "
+                    f"`gcs-regulator identify LOG -o vehicles/{name}_{self.profile.name}.toml`, and fly with --vehicle"
+                )
         if self.mission.geo is not None:
             self.mission = place_geodetic(self.mission, link, self.opts.max_home_distance_m, self.event)
             self.exo = self.mission.exosystem()
