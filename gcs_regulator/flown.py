@@ -29,6 +29,7 @@ import scipy.linalg as sla
 
 from .design import Design
 from .disturbance import DisturbanceModel, box_vertices, disturbance_input
+from .exosystem import flow
 
 _POS = np.array([0, 2, 4])
 _VEL = np.array([1, 3, 5])
@@ -230,20 +231,43 @@ def sampled_loop(
     )
 
 
-def _run(loop: SampledLoop, z0: np.ndarray, omega: np.ndarray, first: bool) -> np.ndarray:
-    """z_0 … z_K (K = len(omega)) for the columns of ``z0`` (nz, c); ``omega`` (K, m) drives
-    column 0 only (the others are the responses to a unit d̄ and carry no reference)."""
-    nz = loop.n_z
-    F, F1 = loop.F, loop.T_first[:, :nz]
-    drive = omega @ loop.G_omega.T  # (K, nz)
-    drive1 = omega[:1] @ loop.T_first[:, nz + 6 :].T
-    out = np.empty((len(omega) + 1,) + z0.shape)
-    out[0] = z = z0
-    for k in range(len(omega)):
-        z = (F1 if (first and k == 0) else F) @ z
-        z[:, 0] += drive1[0] if (first and k == 0) else drive[k]
-        out[k + 1] = z
+#: states are propagated this many periods at once (powers of the augmented map)
+BLOCK = 50
+
+
+def exo_powers(loop: SampledLoop, S: np.ndarray, block: int = BLOCK) -> np.ndarray:
+    """F̄, F̄², …, F̄^block of the loop augmented with the exosystem it looks ahead at:
+    z̄ = [z; w(t_k + τ)], z̄_{k+1} = [[F, G_ω L], [0, e^{S h}]] z̄_k — within a segment the
+    reference is the cubic's flow, so the drive is a state and the loop autonomous."""
+    nz, r = loop.n_z, S.shape[0]
+    Fb = np.zeros((nz + r, nz + r))
+    Fb[:nz, :nz] = loop.F
+    Fb[:nz, nz:] = loop.G_omega @ loop.L
+    Fb[nz:, nz:] = sla.expm(S * loop.period_s)
+    out = [Fb]
+    for _ in range(block - 1):
+        out.append(out[-1] @ Fb)
+    return np.stack(out)
+
+
+def _propagate(P: np.ndarray, zbar0: np.ndarray, K: int) -> np.ndarray:
+    """z̄_0 … z̄_K from z̄_0 (n̄, c), a block of periods at a time."""
+    out = np.empty((K + 1,) + zbar0.shape)
+    out[0] = zbar0
+    k = 0
+    while k < K:
+        b = min(len(P), K - k)
+        out[k + 1 : k + 1 + b] = P[:b] @ out[k]
+        k += b
     return out
+
+
+def _with_reference(z: np.ndarray, w_ahead: np.ndarray) -> np.ndarray:
+    """z̄ = [z; w] for the columns of z (nz, c): the reference drives column 0 only (the others
+    are the responses to a unit d̄)."""
+    wb = np.zeros((w_ahead.size, z.shape[1]))
+    wb[:, 0] = w_ahead
+    return np.vstack([z, wb])
 
 
 @dataclass(frozen=True)
@@ -282,17 +306,28 @@ def kernels(loop: SampledLoop, gust_m_s2, noise) -> Kernels:
     Gg = np.concatenate(list(loop.gust), axis=1)[:k]  # (nz, 3 substeps), column s*3 + i
     wg = np.tile(g, loop.substeps)
     Gn = loop.G_nu[:k]
-    R_g, R_n = Gg.copy(), Gn.copy()
-    acc_g, acc_n = np.zeros(C_z.shape[0]), np.abs(loop.C_nu) @ nv
-    for _ in range(KERNEL_MAX_PERIODS):
-        dg = np.abs(C_z @ R_g) @ wg
-        dn = np.abs(C_z @ R_n) @ nv
+    G = np.hstack([Gg, Gn])
+    wts = np.concatenate([wg, nv])
+    ng = Gg.shape[1]
+    p = C_z.shape[0]
+    # C F^ℓ for a block of CHUNK ℓ at a time: rows [C; C F; …; C F^{CHUNK−1}], then × F^CHUNK
+    chunk = 64
+    rows = [C_z]
+    for _ in range(chunk - 1):
+        rows.append(rows[-1] @ F)
+    Y = np.vstack(rows)  # (chunk p, nz)
+    F_chunk = np.linalg.matrix_power(F, chunk)
+    acc_g, acc_n = np.zeros(p), np.abs(loop.C_nu) @ nv
+    for _ in range(KERNEL_MAX_PERIODS // chunk):
+        a = np.abs(Y @ G) * wts  # (chunk p, ng + 6)
+        dg = a[:, :ng].sum(axis=1).reshape(chunk, p).sum(axis=0)
+        dn = a[:, ng:].sum(axis=1).reshape(chunk, p).sum(axis=0)
         acc_g, acc_n = acc_g + dg, acc_n + dn
         if np.all(dg <= KERNEL_TOL * np.maximum(acc_g, 1e-300)) and np.all(
             dn <= KERNEL_TOL * np.maximum(acc_n, 1e-300)
         ):
             break
-        R_g, R_n = F @ R_g, F @ R_n
+        Y = Y @ F_chunk
     Sig = np.diag(nv**2)
     Pz = sla.solve_discrete_lyapunov(F, Gn @ Sig @ Gn.T)
     cov_e = C_z @ Pz @ C_z.T + loop.C_nu @ Sig @ loop.C_nu.T
@@ -354,9 +389,22 @@ def sampled_dwell_times(
     z0[:n, 0] = x_start
     z0[n : 2 * n, 0] = x_start
     z0[db : db + 3, 1:] = np.eye(3)
-    K_main = int(np.ceil(jumps[-1] / h)) + 1
-    t_main = np.arange(K_main) * h
-    Z = _run(loop, z0, exo(t_main + tau) @ loop.L.T, first=True)  # (K_main + 1, nz, 4)
+    P = exo_powers(loop, design.S)
+    # the hybrid flight up to the sample that first sees the last waypoint: the first tick (no
+    # estimator update yet), then a piece per segment the look-ahead w(t_k + τ) is in
+    K_main = max(int(np.ceil((jumps[-1] - tau) / h - 1e-9)), 1)
+    Z = np.empty((K_main + 1, nz, 4))
+    Z[0] = z0
+    zeta = np.vstack([z0, np.zeros((6, 4)), np.zeros((loop.L.shape[0], 4))])
+    zeta[nz + 6 :, 0] = loop.L @ exo(np.array([tau]))[0]
+    Z[1] = loop.T_first @ zeta
+    k = 1
+    for j in range(n_seg):
+        k_end = min(max(int(np.ceil((jumps[j + 1] - tau) / h - 1e-9)), k), K_main)
+        if k_end > k:
+            w_ahead = flow(exo.w0[j], k * h + tau - jumps[j])
+            Z[k : k_end + 1] = _propagate(P, _with_reference(Z[k], w_ahead), k_end - k)[:, :nz]
+            k = k_end
     verts = box_vertices(box_m_s2)
     if any(np.asarray(gust_m_s2, float) > 0) or any(np.asarray(noise, float) > 0):
         kern = kernels(loop, gust_m_s2, noise)
@@ -378,18 +426,15 @@ def sampled_dwell_times(
         H = max(T, g) * HORIZON_FACTOR + HORIZON_PAD_S
         for attempt in range(HORIZON_DOUBLINGS + 1):
             K_ext = max(int(np.ceil((tj + H) / h)) + 1 - k1, 1)
-            t_ext = (k1 + np.arange(K_ext)) * h
-            from .exosystem import flow
-
-            om = flow(np.broadcast_to(w0, (K_ext, w0.size)), t_ext + tau - tj) @ loop.L.T
-            Z_ext = _run(loop, Z[k1], om, first=(k1 == 0))
+            w_ahead = flow(w0, k1 * h + tau - tj)
+            Z_ext = _propagate(P, _with_reference(Z[k1], w_ahead), K_ext)[:, :nz]
             Zs = np.concatenate([Z[k0:k1], Z_ext[:-1]])
             ts = np.arange(k0, k0 + len(Zs)) * h
             ws = flow(np.broadcast_to(w0, (len(ts), w0.size)), ts - tj)
-            Y = np.einsum("pz,kzc->kpc", loop.C_z, Zs)  # (K, p, 4)
+            Y = loop.C_z @ Zs  # (K, p, 4)
             e_nom = Y[:, :, 0] - ws @ Q.T
-            ev = e_nom[:, None, :] + np.einsum("kpi,vi->kvp", Y[:, :, 1:], verts)
-            worst = np.max(np.linalg.norm(ev, axis=2), axis=1) + gust + floor
+            ev = e_nom[:, :, None] + Y[:, :, 1:] @ verts.T  # (K, p, vertices)
+            worst = np.sqrt(np.max(np.sum(ev * ev, axis=1), axis=1)) + gust + floor
             settled = worst[-1] < eps_s
             if settled or gust + floor >= eps_s:
                 break

@@ -43,6 +43,14 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
         (["check", HOP, "--start", "1,2"], "--start"),
         (["check"], "mission"),
         (["check", HOP, "--bogus"], "--bogus"),
+        (["check", HOP, "--gust", "0.1,-1,0"], "--gust"),
+        (["check", HOP, "--gust", "0.1,nan,0"], "--gust"),
+        (["check", HOP, "--noise-sigma", "0"], "--noise-sigma"),
+        (["check", HOP, "--rate", "0.5"], "--rate"),
+        (["check", HOP, "--nonlinear", "--linear-only"], "--linear-only"),
+        (["check", HOP, "--vehicle", "noisy.toml"], "position_noise_m"),
+        (["sim", "--turbulence", "1,-1,0"], "--turbulence"),
+        (["sim", "--velocity-noise", "-1"], "--velocity-noise"),
         (["check", "far.toml"], "max_range_m"),
         (["check", "long.toml"], "time_s"),
         (["plan", "long.toml"], "time_s"),
@@ -82,6 +90,7 @@ def test_bad_input_is_one_line_and_exit_2(argv, names, capsys, tmp_path, monkeyp
     )
     (tmp_path / "lonnull.plan").write_text(json.dumps(plan))
     (tmp_path / "neg.toml").write_text("[parameters]\nmass_pct = -50\n")
+    (tmp_path / "noisy.toml").write_text("[vehicle]\nposition_noise_m = [0.001, -0.001, 0.001]\n")
     rc = _run(argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2

@@ -1,7 +1,8 @@
 """Benchmarks of the math (run: ``python -m pytest tests/benchmarks --benchmark-enable -m 'not slow or slow'``).
 
-Targets (issues): design ≤ 2 ms (with the disturbance model too); check ≤ 50 ms (nominal),
-≤ 100 ms with the robust dwell time over the disturbance box; dwell for 10 000 starts ≤ 100 ms;
+Targets (issues): design ≤ 2 ms (with the disturbance model too); check ≤ 50 ms (nominal, the
+continuous loop), ≤ 100 ms with the robust dwell time over the disturbance box, ≤ 150 ms with
+the loop as flown (sampled, delayed, robust, gusts and noise floor); dwell for 10 000 starts ≤ 100 ms;
 nonlinear 120 s mission at dt = 1 ms ≥ 100× real time; 1 000 nonlinear 20 s runs ≤ 30 s.
 The tests only measure; they never assert a wall-clock time.
 """
@@ -47,18 +48,35 @@ def test_bench_francis_only(benchmark):
 def test_bench_check_paper(benchmark):
     m = load_mission(PAPER_MISSION)
     d = design(make_plant("attitude"))
-    r = benchmark(lambda: run_check(m, d, X01, disturbance_m_s2=(0.0, 0.0, 0.0)))
+    r = benchmark(lambda: run_check(m, d, X01, disturbance_m_s2=(0.0, 0.0, 0.0), rate_hz=None))
     assert all(s.timing_ok for s in r.segments)  # (segment 1 commands 66°: beyond the limits)
 
 
 def test_bench_check_paper_robust(benchmark):
     m = load_mission(PAPER_MISSION)
     d = design(make_plant("attitude"))
-    r = benchmark(lambda: run_check(m, d, X01))  # the mission's default box, 8 vertices per segment
+    r = benchmark(lambda: run_check(m, d, X01, rate_hz=None))  # the default box, 8 vertices per segment
     assert (
         all(s.timing_ok for s in r.segments)
         and r.segments[0].dwell_time_robust_s > r.segments[0].dwell_time_exact_s
     )
+
+
+def test_bench_check_paper_as_flown(benchmark):
+    """The verdict's whole check: continuous and sampled (50 Hz, 30 ms delay predicted over),
+    robust over the box, gusts and the estimate's noise floor."""
+    m = load_mission(PAPER_MISSION)
+    v = m.vehicle.replace(
+        loop_delay_s=0.03,
+        gust_m_s2=(0.01, 0.01, 0.01),
+        position_noise_m=(0.001, 0.001, 0.001),
+        velocity_noise_m_s=(0.005, 0.005, 0.005),
+    )
+    m = m.__class__(**{**m.__dict__, "vehicle": v, "permissible_error_m": 0.05})
+    d = design(make_plant("attitude", v))
+    r = benchmark(lambda: run_check(m, d, X01))
+    assert r.flown["gust_peak_m"] > 0 and r.flown["noise_floor_m"] > 0
+    assert np.isfinite(r.segments[0].dwell_time_robust_sampled_s)
 
 
 def test_bench_dwell_10000(benchmark):

@@ -1,0 +1,71 @@
+"""The verdict's floors measured from a flight (gcs_regulator.floors), against synthetic flights
+whose noise and gusts are known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs_regulator.floors import estimate_floors
+
+HZ = 50.0
+
+
+def _flight(seconds=60.0, sigma_p=0.001, sigma_v=0.01, seed=1):
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, seconds, 1.0 / HZ)
+    course = np.column_stack([np.sin(0.3 * t), np.cos(0.2 * t), 2.0 + 0.1 * np.sin(0.5 * t)])
+    rate = np.column_stack([0.3 * np.cos(0.3 * t), -0.2 * np.sin(0.2 * t), 0.05 * np.cos(0.5 * t)])
+    p = course + rng.normal(scale=sigma_p, size=course.shape)
+    v = rate + rng.normal(scale=sigma_v, size=rate.shape)
+    return t, course, rate, p, v
+
+
+def test_noise_is_the_wander_about_the_smooth_course():
+    t, course, rate, p, v = _flight()
+    f = estimate_floors(t, p, v)
+    assert np.allclose(f.position_noise_m, 0.001, rtol=0.1)
+    assert np.allclose(f.velocity_noise_m_s, 0.01, rtol=0.1)
+    assert f.gust_m_s2 is None and f.truth_position_std_m is None
+
+
+def test_truth_deviation_is_reported_beside():
+    t, course, rate, p, v = _flight()
+    drift = np.column_stack([0.01 * np.sin(0.1 * t)] * 3)  # a slow wander the vehicle follows
+    f = estimate_floors(t, p + drift, v, truth_position_m=course, truth_velocity_m_s=rate)
+    assert np.allclose(f.truth_position_std_m, np.std(drift[:, 0] + 0 * t), rtol=0.1)
+    assert np.allclose(f.position_noise_m, 0.001, rtol=0.15)  # the slow drift is not the verdict's noise
+
+
+def test_gust_from_the_observer_corrected_for_its_bandwidth():
+    """d̂ is d through the observer's first-order low-pass (Λ = 2 rad/s): a ±0.2 m/s² gust
+    switching every 3 s shows in d̂ at about 0.2·(1 − e^{−6}); corrected, its excursion is 0.2."""
+    t, course, rate, p, v = _flight()
+    lam = 2.0
+    d = 0.2 * np.sign(np.sin(2 * np.pi * t / 6.0)) + 0.1  # a constant part, and the gust
+    dh = np.zeros((t.size, 3))
+    for k in range(1, t.size):
+        dh[k] = dh[k - 1] + (1 - np.exp(-lam / HZ)) * (d[k - 1] - dh[k - 1])
+    f = estimate_floors(t, p, v, d_hat_m_s2=dh, bandwidth_rad_s=(lam,) * 3)
+    assert np.allclose(f.gust_m_s2, 0.2, rtol=0.2)
+    # without the correction the low-passed estimate alone would understate a faster gust
+    fast = 0.2 * np.sign(np.sin(2 * np.pi * t / 1.0))
+    dh2 = np.zeros((t.size, 3))
+    for k in range(1, t.size):
+        dh2[k] = dh2[k - 1] + (1 - np.exp(-lam / HZ)) * (fast[k - 1] - dh2[k - 1])
+    f2 = estimate_floors(t, p, v, d_hat_m_s2=dh2, bandwidth_rad_s=(lam,) * 3)
+    assert float(np.max(np.abs(dh2))) < 0.75 * 0.2 < f2.gust_m_s2[0]
+
+
+def test_too_short_a_flight_gives_none():
+    t, course, rate, p, v = _flight(seconds=0.5)
+    assert estimate_floors(t, p, v) is None
+
+
+@pytest.mark.parametrize("nan_until", [0, 500])
+def test_gust_only_where_the_observer_ran(nan_until):
+    t, course, rate, p, v = _flight()
+    dh = np.full((t.size, 3), 0.05)
+    dh[:nan_until] = np.nan
+    f = estimate_floors(t, p, v, d_hat_m_s2=dh)
+    assert np.allclose(f.gust_m_s2, 0.0, atol=1e-9)
