@@ -47,6 +47,9 @@ class Floors:
     #: σ of the estimate less the simulator's truth (None: the log has no truth)
     truth_position_std_m: tuple[float, float, float] | None = None
     truth_velocity_std_m_s: tuple[float, float, float] | None = None
+    #: the disturbance's constant part (the median the gusts are measured about, m/s²): the box
+    #: of constant disturbances ([design] disturbance_m_s2) must hold it
+    constant_m_s2: tuple[float, float, float] | None = None
 
 
 def _window(n_samples: int, hz: float, seconds: float) -> int:
@@ -87,7 +90,7 @@ def estimate_floors(
             vt = savgol_filter(np.asarray(truth_position_m, float), w, 3, deriv=1, delta=1.0 / hz, axis=0)
         tv = tuple(float(x) for x in (v - vt).std(axis=0))
     method = "none"
-    gust = None
+    gust = const = None
     dh = None if d_hat_m_s2 is None else np.asarray(d_hat_m_s2, float)
     if dh is not None:  # the longest run of samples where the observer ran (NaN elsewhere)
         ok = np.all(np.isfinite(dh), axis=1)
@@ -99,15 +102,23 @@ def estimate_floors(
         w = _window(len(dh), hz, DERIVATIVE_S)
         rate = savgol_filter(dh, w, 2, deriv=1, delta=1.0 / hz, axis=0)
         d = savgol_filter(dh, w, 2, axis=0) + rate / np.asarray(bandwidth_rad_s, float)
-        gust = _excursions(d)
+        gust, const = _excursions(d), np.median(d, axis=0)
         method = "the disturbance estimate's excursions"
     elif residual is not None and len(residual[0]) >= MIN_SAMPLES:
         tr, res = residual
         w = _window(len(tr), _rate(np.asarray(tr, float)), DERIVATIVE_S)
-        gust = _excursions(savgol_filter(np.asarray(res, float), w, 2, axis=0))
+        smooth = savgol_filter(np.asarray(res, float), w, 2, axis=0)
+        gust, const = _excursions(smooth), np.median(smooth, axis=0)
         method = "the unexplained acceleration's excursions"
     return Floors(
-        tuple(float(x) for x in pos), tuple(float(x) for x in vel), gust, method, int(t.size), tp, tv
+        tuple(float(x) for x in pos),
+        tuple(float(x) for x in vel),
+        gust,
+        method,
+        int(t.size),
+        tp,
+        tv,
+        None if const is None else tuple(float(x) for x in const),
     )
 
 

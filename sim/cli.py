@@ -8,13 +8,10 @@ import signal
 import sys
 
 from gcs_regulator.errors import GcsRegulatorError, InputError
-from gcs_regulator.link.mavlink import load_signing_key
-from gcs_regulator.mission_file import load_vehicle_file
 from gcs_regulator.validate import check_url, join_negative_values, parse_floats
-from gcs_regulator.vehicle import Vehicle
 
-from .config import SimConfig
-from .vehicle import SimVehicle
+# the vehicle itself (physics, wire, the stack's faces) is imported when it runs: every
+# `gcs-regulator` command builds this parser
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -123,6 +120,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args):
+    from gcs_regulator.link.mavlink import load_signing_key
+    from gcs_regulator.mission_file import load_vehicle_file
+    from gcs_regulator.vehicle import Vehicle
+
+    from .config import SimConfig
+
     url = args.connect or args.listen or "udpout:127.0.0.1:14550"
     if not url.startswith(("udpin:", "udpout:", "udp:")):
         raise InputError(
@@ -207,6 +210,8 @@ def config_from_args(args):
 
 
 def run(args) -> int:
+    from .vehicle import SimVehicle
+
     cfg = config_from_args(args)
     veh = SimVehicle(cfg)
     signal.signal(signal.SIGTERM, lambda *_: veh.stop())

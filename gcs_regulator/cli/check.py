@@ -3,12 +3,8 @@
 from __future__ import annotations
 
 
-from ..check import run_check
 from ..errors import InputError
-from ..plots import check_figure
 from ..validate import check_output_file
-from ..report import format_check, json_text
-from ..retime import confirm_nonlinear
 from ..validate import parse_floats
 from .common import (
     add_design_args,
@@ -62,6 +58,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ..check import run_check
+    from ..report import format_check, json_text
+    from ..retime import confirm_nonlinear
+
     if args.plot:
         check_output_file(args.plot, "--plot")  # before the work, not after
     mission = load_mission_args(args)
@@ -96,6 +96,8 @@ def run(args) -> int:
             sweep_job(mission, load_spec(None), args.no_disturbance_model, 0), args.sweep
         ).summary(worst=1)
     if args.plot:
+        from ..plots import check_figure
+
         check_figure(report, args.plot)
     if args.json:
         out = report.to_json()

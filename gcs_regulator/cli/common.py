@@ -5,20 +5,19 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
-from ..design import design
-from ..mission import start_state_from
-from ..mission_file import load_mission, load_vehicle_file
 from ..errors import InputError
-from ..plants import make_plant
-from ..qgc_plan import DEFAULT_SPEED_M_S, load_plan
-from ..validate import check_url
-from ..validate import parse_floats
+from ..validate import check_url, parse_floats
+
+# The parsers' helpers here are imported by every subcommand for --help: the numerical modules
+# are imported inside the functions that run a command (`gcs-regulator --help` stays fast).
 
 
-def parse_start(text: str) -> np.ndarray:
+def parse_start(text: str):
     """``--start x,y,z[,yaw]`` (model frame) or all 12 states."""
+    import numpy as np
+
+    from ..mission import start_state_from
+
     v = parse_floats(text, "--start", (3, 4, 12))
     if len(v) == 12:
         return np.array(v)
@@ -47,6 +46,9 @@ def poles_arg(args):
 
 
 def build_design(plant_name: str, gain: str, poles, vehicle):
+    from ..design import design
+    from ..plants import make_plant
+
     return design(make_plant(plant_name, vehicle), gain, poles=poles)
 
 
@@ -153,9 +155,14 @@ def load_mission_args(args):
     """The mission of ``args.mission`` (TOML, or a QGroundControl ``.plan``), or with
     ``--from-vehicle`` the one stored on the vehicle at ``--connect``, over the vehicle of
     ``--vehicle`` (when given)."""
+    import math
+
+    from ..mission_file import load_mission, load_vehicle_file
+    from ..qgc_plan import load_plan
+
     base = load_vehicle_file(args.vehicle) if getattr(args, "vehicle", None) else None
     speed = getattr(args, "speed", None)
-    if speed is not None and not (speed > 0 and np.isfinite(speed)):
+    if speed is not None and not (speed > 0 and math.isfinite(speed)):
         raise InputError(f"--speed: must be > 0 m/s, got {speed:g}")
     if getattr(args, "from_vehicle", False):
         return mission_from_vehicle(args, base, speed)
@@ -195,6 +202,7 @@ def add_from_vehicle_args(p: argparse.ArgumentParser, connect: bool) -> None:
 
 def mission_from_vehicle(args, base, speed):
     """``--from-vehicle``: download the vehicle's mission (one short connection) as a mission about its home."""
+    from .. import qgc_plan
     from ..errors import LinkError, LinkTimeout
     from ..link import missions
     from .mission import connect_vehicle
@@ -211,7 +219,7 @@ def mission_from_vehicle(args, base, speed):
     try:
         m = missions.vehicle_mission(
             link,
-            speed or DEFAULT_SPEED_M_S,
+            speed or qgc_plan.DEFAULT_SPEED_M_S,
             getattr(args, "skip_unsupported", False),
             base,
             say=lambda s: print(s, file=sys.stderr),

@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 
-from ..disturbance import disturbance_model
-from ..mission_file import load_vehicle_file
-from ..report import format_design, json_text
-from ..vehicle import Vehicle
 from .common import add_design_args, build_design, poles_arg
 
 
@@ -19,6 +15,11 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ..disturbance import disturbance_model
+    from ..mission_file import load_vehicle_file
+    from ..report import format_design, json_text
+    from ..vehicle import Vehicle
+
     vehicle = load_vehicle_file(args.vehicle) if args.vehicle else Vehicle()
     d = build_design(args.plant, args.gain, poles_arg(args), vehicle)
     if args.json:

@@ -11,10 +11,7 @@ import shlex
 import sys
 
 from ..errors import InputError, LinkError, LinkTimeout
-from ..fly import FlyOptions, fly
-from ..link.mavlink import load_signing_key
 from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
-from ..report import format_flight, json_text
 from ..validate import check_output_file, check_url, join_negative_values
 from .common import (
     add_disturbance_args,
@@ -191,6 +188,10 @@ def check_sim_args(extra: list[str]) -> None:
 
 
 def run(args) -> int:
+    from ..fly import FlyOptions, fly
+    from ..link.mavlink import load_signing_key
+    from ..report import format_flight, json_text
+
     if args.from_vehicle and args.sim:
         raise InputError(
             "fly: --from-vehicle downloads the mission of the vehicle at --connect; the built-in vehicle of --sim has none yet"

@@ -8,14 +8,8 @@ from __future__ import annotations
 import math
 import os
 
-import numpy as np
 
-from ..floors import estimate_floors
-from ..identify import acceleration_residual, axis_grid, identify, simulate_axis
-from ..replay.sources import load_flight_data
-from ..report import json_text
 from ..validate import check_output_dir, check_output_file
-from ..vehicle import Vehicle
 
 AXES = ("roll", "pitch", "yaw")
 
@@ -39,6 +33,12 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    import numpy as np
+    from ..identify import axis_grid, identify, simulate_axis
+    from ..replay.sources import load_flight_data
+    from ..report import json_text
+    from ..vehicle import Vehicle
+
     from ..errors import InputError
 
     if args.out:
@@ -143,6 +143,9 @@ def run(args) -> int:
 def floors_of(data, r):
     """The estimate's floors and the gust bound of ``data`` (gcs_regulator.floors), the
     identified model ``r`` giving the unexplained acceleration where the log has no d̂."""
+    from ..floors import estimate_floors
+    from ..identify import acceleration_residual
+
     if data.position_m is None:
         return None
     return estimate_floors(
@@ -168,6 +171,16 @@ def floors_line(fl) -> str:
             else "no gust bound (identify this project's MCAP, or a log that excites the thrust, for it)"
         )
     )
+    if fl.constant_m_s2 is not None:
+        from ..disturbance import DEFAULT_BOX_M_S2
+
+        box = ", ".join(
+            f"{max(abs(x) * 1.2 + 0.05, b):.2f}" for x, b in zip(fl.constant_m_s2, DEFAULT_BOX_M_S2)
+        )
+        line += (
+            f"\n  the disturbance's constant part (x y z): [{mm(fl.constant_m_s2)}] mm/s² — a mission's box must hold it, "
+            f"e.g. [design] disturbance_m_s2 = [{box}]"
+        )
     if fl.truth_position_std_m is not None:
         line += (
             f"\n  the estimate less the simulator's truth (std): position [{mm(fl.truth_position_std_m)}] mm, "
@@ -185,11 +198,14 @@ def floors_json(fl) -> dict:
         "samples": fl.samples,
         "truth_position_std_m": list(fl.truth_position_std_m) if fl.truth_position_std_m else None,
         "truth_velocity_std_m_s": list(fl.truth_velocity_std_m_s) if fl.truth_velocity_std_m_s else None,
+        "constant_m_s2": list(fl.constant_m_s2) if fl.constant_m_s2 else None,
     }
 
 
 def floors_only(args, fl, why: str) -> int:
     """``identify`` of a log that does not excite the attitude loop: its floors alone."""
+    from ..report import json_text
+
     fields = {
         "position_noise_m": list(fl.position_noise_m),
         "velocity_noise_m_s": list(fl.velocity_noise_m_s),

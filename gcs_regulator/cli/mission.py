@@ -6,15 +6,15 @@ was refused; the vehicle keeps the mission it had).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..link.gcs import GroundLink
+
 import json
 import sys
 
 from ..errors import InputError, LinkError, LinkTimeout
-from ..link.gcs import GroundLink
-from ..link.mavlink import load_signing_key
-from ..link import missions
-from ..qgc_plan import load_plan, plan_from_items, read_plan, simple_items
-from ..report import json_text
 from ..validate import check_output_file, check_url
 
 
@@ -44,6 +44,9 @@ def add_parser(sub) -> None:
 
 
 def connect_vehicle(url: str, signing_key_path: str | None, timeout_s: float = 15.0) -> GroundLink:
+    from ..link.gcs import GroundLink
+    from ..link.mavlink import load_signing_key
+
     link = GroundLink(url, signing_key=load_signing_key(signing_key_path) if signing_key_path else None)
     link.start_heartbeat()
     try:
@@ -55,6 +58,10 @@ def connect_vehicle(url: str, signing_key_path: str | None, timeout_s: float = 1
 
 
 def run(args) -> int:
+    from ..link import missions
+    from ..qgc_plan import load_plan, plan_from_items, read_plan, simple_items
+    from ..report import json_text
+
     check_url(args.connect, "--connect")
     if not (args.timeout > 0):
         raise InputError(f"--timeout: must be > 0 s, got {args.timeout:g}")

@@ -5,10 +5,6 @@ from __future__ import annotations
 import dataclasses
 
 from ..errors import InputError
-from ..mission_file import mission_to_toml
-from ..qgc_plan import write_plan
-from ..report import format_plan, json_text, plan_comments
-from ..retime import retime
 from ..validate import check_output_file
 from .common import add_design_args, add_mission_args, load_mission_args, mission_design, parse_start
 
@@ -35,6 +31,11 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ..mission_file import mission_to_toml
+    from ..qgc_plan import write_plan
+    from ..report import format_plan, json_text, plan_comments
+    from ..retime import retime
+
     mission = load_mission_args(args)
     as_plan = bool(args.output) and args.output.lower().endswith(".plan")
     if args.output:

@@ -6,13 +6,8 @@ import os
 import sys
 from dataclasses import asdict
 
-from .. import replay
 from ..errors import InputError, LogError
 from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
-from ..log.repair import repair
-from ..plots import replay_figures
-from ..replay.truth import read_sitl_truth, truth_errors
-from ..report import format_reanalysis, format_replay, json_text
 from ..validate import check_output_dir, check_output_file, check_url
 from .common import add_design_args, poles_arg
 
@@ -59,6 +54,9 @@ def add_parser(sub) -> None:
 
 
 def _repair(args) -> int:
+    from ..log.repair import repair
+    from ..report import json_text
+
     if not os.path.isfile(args.log):
         raise InputError(f"{args.log}: no such file")
     check_output_file(args.repair, "--repair")
@@ -75,6 +73,11 @@ def _repair(args) -> int:
 
 
 def run(args) -> int:
+    from .. import replay
+    from ..plots import replay_figures
+    from ..replay.truth import read_sitl_truth, truth_errors
+    from ..report import format_reanalysis, format_replay, json_text
+
     if args.speed <= 0:
         raise InputError(f"--speed: must be > 0, got {args.speed:g}")
     if args.export and args.export[0] not in ("csv", "tlog"):

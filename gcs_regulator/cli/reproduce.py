@@ -8,9 +8,7 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from ..mission_file import load_mission
 from ..validate import check_output_dir
-from ..reproduce import write_report
 
 PAPER_MISSION = Path(__file__).resolve().parents[2] / "missions" / "paper_example.toml"
 
@@ -28,6 +26,9 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ..mission_file import load_mission
+    from ..reproduce import write_report
+
     t0 = time.monotonic()
     if not (math.isfinite(args.dt) and 1e-5 <= args.dt <= 0.05):
         raise InputError(f"--dt: the RK4 step must be within [1e-05, 0.05] s, got {args.dt:g}")

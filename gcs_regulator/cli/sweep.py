@@ -3,16 +3,15 @@ nonlinear closed loop over vehicle and world uncertainty, locally or on a Dask c
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..robustness import SweepSpec
+
 import sys
 import time
 
-from ..disturbance import disturbance_model
-from ..design import flight_design
 from ..errors import InputError
-from ..mission_file import read_toml
-from ..report import format_sweep, json_text
-from ..robustness import SweepSpec
-from ..sweep import run_sweep, write_results
 from ..validate import check_output_dir, check_output_file
 from .common import add_disturbance_args, add_plan_args, add_vehicle_arg, load_mission_args
 
@@ -49,16 +48,25 @@ def add_parser(sub) -> None:
 
 
 def load_spec(path: str | None) -> SweepSpec:
+    from ..mission_file import read_toml
+    from ..robustness import SweepSpec
+
     return SweepSpec.from_dict(read_toml(path) if path else {}, path or "default spec")
 
 
 def sweep_job(mission, spec: SweepSpec, plain: bool, seed: int) -> tuple:
+    from ..disturbance import disturbance_model
+    from ..design import flight_design
+
     d = flight_design(mission.vehicle, mission.design.gain, mission.design.poles)
     dm = None if plain else disturbance_model(d, mission.design.estimator_bandwidth_rad_s)
     return (mission.in_vehicle_frame(), d, dm, spec, seed)
 
 
 def run(args) -> int:
+    from ..report import format_sweep, json_text
+    from ..sweep import run_sweep, write_results
+
     mission = load_mission_args(args)
     if not 1 <= args.samples <= 10_000_000:
         raise InputError(f"--samples: must be within 1..10000000, got {args.samples}")
