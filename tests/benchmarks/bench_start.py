@@ -34,7 +34,9 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-m", "gcs_regulator.cli", *cmd], cwd=ROOT, capture_output=True)
             walls.append(time.perf_counter() - t0)
-        print(f"{name:22s} median {statistics.median(walls):.3f} s, min {min(walls):.3f} s over {args.runs} runs")
+        print(
+            f"{name:22s} median {statistics.median(walls):.3f} s, min {min(walls):.3f} s over {args.runs} runs"
+        )
     return 0
 
 
