@@ -145,19 +145,20 @@ class Vehicle:
 
 
 #: what the check assumes of a stack's vehicle that nothing identified (no vehicle file): the
-#: estimate's noise and the gusts `identify` measured on that stack's SITL in calm air, flying
-#: the square (missions/vehicles/*.toml carry the same, docs/verdict.md) — a real vehicle in real
-#: air is worse; identify it
+#: estimate's noise and the gusts `identify` measured on that stack's SITL in calm air from flights
+#: flown *without* a vehicle file (short_hop and the square, the default model's mismatch in
+#: manoeuvres included: a larger gust than the identified vehicle's), and at least the shipped
+#: vehicle file's (docs/verdict.md).  A real vehicle in real air is worse: identify it.
 UNIDENTIFIED = {
     "ardupilot": {
-        "position_noise_m": (0.0008, 0.0009, 0.0006),
-        "velocity_noise_m_s": (0.0012, 0.0013, 0.0074),
-        "gust_m_s2": (0.035, 0.049, 0.006),
+        "position_noise_m": (0.0008, 0.0009, 0.0008),
+        "velocity_noise_m_s": (0.0014, 0.0013, 0.0074),
+        "gust_m_s2": (0.19, 0.16, 0.03),
     },
     "px4": {
-        "position_noise_m": (0.0023, 0.0030, 0.0036),
-        "velocity_noise_m_s": (0.0091, 0.0249, 0.0213),
-        "gust_m_s2": (0.36, 0.97, 0.77),
+        "position_noise_m": (0.0023, 0.0032, 0.0038),
+        "velocity_noise_m_s": (0.0141, 0.0285, 0.028),
+        "gust_m_s2": (0.50, 1.08, 0.98),
     },
 }
 

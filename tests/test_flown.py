@@ -213,14 +213,14 @@ def test_modal_bound_is_basis_free():
 
 @pytest.mark.parametrize("stack,file", [("ardupilot", "arducopter_sitl"), ("px4", "px4_sih")])
 def test_unidentified_defaults_are_the_shipped_sitl_floors(stack, file):
-    """An unidentified stack's vehicle is assumed to have its SITL's floors: the same numbers as
-    the shipped vehicle file identified there (one fact, two places: kept equal here)."""
+    """An unidentified stack's vehicle is assumed to have its SITL's floors as flown without a
+    vehicle file: never below the shipped vehicle file's, identified on the same SITL."""
     from gcs_regulator.mission_file import load_vehicle_file
     from gcs_regulator.vehicle import UNIDENTIFIED, Vehicle
 
     shipped = load_vehicle_file(f"missions/vehicles/{file}.toml")
     for key, value in UNIDENTIFIED[stack].items():
-        assert getattr(shipped, key) == pytest.approx(value), key
+        assert all(u >= s for u, s in zip(value, getattr(shipped, key))), key
     m = load_mission("missions/short_hop.toml")
     assumed = m.assuming_unidentified(stack)
     assert assumed.unidentified_autopilot == stack
