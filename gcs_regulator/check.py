@@ -333,38 +333,11 @@ def robust_dwell_times(
     return out, bound
 
 
-def run_check(
-    mission: Mission,
-    design: Design,
-    start_state=None,
-    grid_step_s: float = 0.02,
-    *,
-    disturbance_m_s2=None,
-    disturbance_model: DisturbanceModel | None | bool = True,
-    rate_hz: float | None = DEFAULT_RATE_HZ,
-    gust_m_s2=None,
-    noise_sigma: float | None = DEFAULT_NOISE_SIGMA,
-) -> CheckReport:
-    """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame).
-
-    ``disturbance_m_s2`` is the box of constant disturbance accelerations the verdict must hold
-    for (default: the mission's ``[design] disturbance_m_s2``; zeros: the nominal check).
-    ``disturbance_model``: True (the default) builds the internal model with the mission's
-    estimator bandwidth, a :class:`DisturbanceModel` is used as given, False/None analyses the
-    paper's plain regulator u = u0 − K x + L w.
-
-    ``rate_hz``: the loop as flown (:mod:`gcs_regulator.flown`) at that rate, with the vehicle's
-    loop delay, gusts (``gust_m_s2``, default the mission's ``[design] gust_m_s2`` or the
-    vehicle's) and its estimate noise (k σ with ``noise_sigma`` = k, None: the bounded worst
-    case) — the verdict uses its robust dwell times; None: the continuous loop only.
-    """
-    x = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
-    eps_s = mission.permissible_error_m
-    segments: list[Segment] = mission.segments()
-    exo = mission.exosystem(segments)
-    modes = Modes.of(design.A1, design.plant.C)
+def _predicted(mission: Mission, design: Design, modes: Modes, x, segments, exo, grid_step_s: float):
+    """Segment by segment from ``x``: the state error after each jump (eq. (36)), the linear
+    response over the segment (eq. (33)) on a grid, its limits and its lowest point, and the
+    state at the next jump (exact, expm).  Returns (per-segment dicts, ε0 list, grids)."""
     C = design.plant.C
-    x_start = x.copy()
     ground = mission.ground_z_m  # home's height in the mission frame
     out, eps_list = [], []
     tg, eg, xg = [], [], []
@@ -407,38 +380,16 @@ def run_check(
             )
         )
         x = propagate_linear(design, x, w0, T)
-    res = dwell_times(modes, C, np.array(eps_list), eps_s, alpha_paper=design.alpha)
-    bad = [
-        j + 1
-        for j in range(len(segments))
-        if not (np.all(np.isfinite(eps_list[j])) and np.isfinite(res.output_error_norm[j]))
-        or np.isnan(res.exact_s[j])
-    ]
-    if bad:  # never a nan in a table or a PASS: the input is what is wrong
-        raise InputError(
-            f"{mission.source}: segment {bad[0]}: the check cannot be computed (a value is not finite: "
-            "a waypoint, time or start state out of any physical range?)"
-        )
-    box = tuple(
-        float(v) for v in (mission.design.disturbance_m_s2 if disturbance_m_s2 is None else disturbance_m_s2)
-    )
-    if disturbance_model is True:
-        dm = _disturbance_model(design, mission.design.estimator_bandwidth_rad_s)
-    else:
-        dm = disturbance_model or None
-    if any(box):
-        robust, robust_bound = robust_dwell_times(
-            design,
-            dm,
-            eps_list,
-            [seg.duration_s for seg in segments],
-            box,
-            eps_s,
-            mission.vehicle.loop_delay_s,
-        )
-    else:
-        robust, robust_bound = res.exact_s, res.bound_s
-    paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
+    return out, eps_list, tg, eg, xg
+
+
+def _as_flown(
+    mission: Mission, design: Design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, guide_s
+):
+    """The loop as flown (:mod:`gcs_regulator.flown`): its dwell times and what it was computed
+    for, or (None, None) without a rate."""
+    eps_s = mission.permissible_error_m
+    robust_bound = guide_s
     veh = mission.vehicle
     gust = gust_of(mission, gust_m_s2)
     noise = tuple(veh.position_noise_m) + tuple(veh.velocity_noise_m_s)
@@ -473,42 +424,124 @@ def run_check(
             "noise_model": sampled.noise_model,
             "spectral_radius": loop.spectral_radius,
         }
+    return sampled, flown_info
+
+
+def _segment_warnings(
+    mission: Mission, j: int, seg, o: dict, res, robust, box, sampled, flown_info, rate_hz
+) -> list:
+    """What the check says of segment ``j`` beyond its numbers: the bound against the exact time,
+    the clearance, the box, the loop as flown and the smallest ε_s it holds."""
+    eps_s = mission.permissible_error_m
+    warn = []
+    if res.bound_s[j] > seg.duration_s >= res.exact_s[j]:
+        warn.append("feasible by the exact response, but the rigorous bound exceeds the segment time")
+    clear = mission.min_clearance_m
+    for what, (h, t) in (("planned path", o["low"]), ("predicted flown path", o["low_flown"])):
+        if h < clear:
+            warn.append(
+                f"the {what} comes to {h:.2f} m above the ground at t = {t:.1f} s "
+                + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {clear:g} m)")
+                + ("; set [mission] origin_m to raise the mission" if mission.origin_m is None else "")
+            )
+    if robust[j] > seg.duration_s >= res.exact_s[j]:
+        warn.append(
+            f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² can keep the error above eps_s "
+            f"for {robust[j]:.2f} s"
+            if np.isfinite(robust[j])
+            else f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² keeps the error above eps_s for ever "
+            "(the regulator has no internal model of it)"
+        )
+    if sampled is not None:
+        floor = sampled.gust_peak_m + sampled.noise_floor_m
+        if floor >= eps_s:
+            warn.append(
+                f"the gusts and the estimate's noise alone keep the error at {floor:.4f} m >= eps_s {eps_s:g} m: "
+                f"it never settles; smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
+            )
+        elif sampled.robust_s[j] > seg.duration_s:
+            warn.append(
+                f"the loop as flown ({rate_hz:g} Hz, {flown_info['loop_delay_s'] * 1e3:g} ms delay"
+                + (", gusts and noise floor" if floor > 0 else "")
+                + f") settles in {sampled.robust_s[j]:.2f} s > {seg.duration_s:.2f} s available; "
+                f"smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
+            )
+    return warn
+
+
+def run_check(
+    mission: Mission,
+    design: Design,
+    start_state=None,
+    grid_step_s: float = 0.02,
+    *,
+    disturbance_m_s2=None,
+    disturbance_model: DisturbanceModel | None | bool = True,
+    rate_hz: float | None = DEFAULT_RATE_HZ,
+    gust_m_s2=None,
+    noise_sigma: float | None = DEFAULT_NOISE_SIGMA,
+) -> CheckReport:
+    """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame).
+
+    ``disturbance_m_s2`` is the box of constant disturbance accelerations the verdict must hold
+    for (default: the mission's ``[design] disturbance_m_s2``; zeros: the nominal check).
+    ``disturbance_model``: True (the default) builds the internal model with the mission's
+    estimator bandwidth, a :class:`DisturbanceModel` is used as given, False/None analyses the
+    paper's plain regulator u = u0 − K x + L w.
+
+    ``rate_hz``: the loop as flown (:mod:`gcs_regulator.flown`) at that rate, with the vehicle's
+    loop delay, gusts (``gust_m_s2``, default the mission's ``[design] gust_m_s2`` or the
+    vehicle's) and its estimate noise (k σ with ``noise_sigma`` = k, None: the bounded worst
+    case) — the verdict uses its robust dwell times; None: the continuous loop only.
+    """
+    # long: the check's steps in order (prediction, dwell times, the box, the loop as flown, the report), each a call; what is left is their wiring
+    x = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
+    eps_s = mission.permissible_error_m
+    segments: list[Segment] = mission.segments()
+    exo = mission.exosystem(segments)
+    modes = Modes.of(design.A1, design.plant.C)
+    C = design.plant.C
+    x_start = x.copy()
+    out, eps_list, tg, eg, xg = _predicted(mission, design, modes, x, segments, exo, grid_step_s)
+    res = dwell_times(modes, C, np.array(eps_list), eps_s, alpha_paper=design.alpha)
+    bad = [
+        j + 1
+        for j in range(len(segments))
+        if not (np.all(np.isfinite(eps_list[j])) and np.isfinite(res.output_error_norm[j]))
+        or np.isnan(res.exact_s[j])
+    ]
+    if bad:  # never a nan in a table or a PASS: the input is what is wrong
+        raise InputError(
+            f"{mission.source}: segment {bad[0]}: the check cannot be computed (a value is not finite: "
+            "a waypoint, time or start state out of any physical range?)"
+        )
+    box = tuple(
+        float(v) for v in (mission.design.disturbance_m_s2 if disturbance_m_s2 is None else disturbance_m_s2)
+    )
+    if disturbance_model is True:
+        dm = _disturbance_model(design, mission.design.estimator_bandwidth_rad_s)
+    else:
+        dm = disturbance_model or None
+    if any(box):
+        robust, robust_bound = robust_dwell_times(
+            design,
+            dm,
+            eps_list,
+            [seg.duration_s for seg in segments],
+            box,
+            eps_s,
+            mission.vehicle.loop_delay_s,
+        )
+    else:
+        robust, robust_bound = res.exact_s, res.bound_s
+    paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
+    sampled, flown_info = _as_flown(
+        mission, design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, robust_bound
+    )
     checks = []
     for j, o in enumerate(out):
         seg = o["seg"]
-        warn = []
-        if res.bound_s[j] > seg.duration_s >= res.exact_s[j]:
-            warn.append("feasible by the exact response, but the rigorous bound exceeds the segment time")
-        clear = mission.min_clearance_m
-        for what, (h, t) in (("planned path", o["low"]), ("predicted flown path", o["low_flown"])):
-            if h < clear:
-                warn.append(
-                    f"the {what} comes to {h:.2f} m above the ground at t = {t:.1f} s "
-                    + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {clear:g} m)")
-                    + ("; set [mission] origin_m to raise the mission" if mission.origin_m is None else "")
-                )
-        if robust[j] > seg.duration_s >= res.exact_s[j]:
-            warn.append(
-                f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² can keep the error above eps_s "
-                f"for {robust[j]:.2f} s"
-                if np.isfinite(robust[j])
-                else f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² keeps the error above eps_s for ever "
-                "(the regulator has no internal model of it)"
-            )
-        if sampled is not None:
-            floor = sampled.gust_peak_m + sampled.noise_floor_m
-            if floor >= eps_s:
-                warn.append(
-                    f"the gusts and the estimate's noise alone keep the error at {floor:.4f} m >= eps_s {eps_s:g} m: "
-                    f"it never settles; smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
-                )
-            elif sampled.robust_s[j] > seg.duration_s:
-                warn.append(
-                    f"the loop as flown ({rate_hz:g} Hz, {flown_info['loop_delay_s'] * 1e3:g} ms delay"
-                    + (", gusts and noise floor" if floor > 0 else "")
-                    + f") settles in {sampled.robust_s[j]:.2f} s > {seg.duration_s:.2f} s available; "
-                    f"smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
-                )
+        warn = _segment_warnings(mission, j, seg, o, res, robust, box, sampled, flown_info, rate_hz)
         checks.append(
             SegmentCheck(
                 index=seg.index,

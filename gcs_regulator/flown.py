@@ -114,6 +114,7 @@ def sampled_loop(
     ``dm`` None: the plain regulator (no observer; d̂ ≡ 0).  ``velocity_bias_bandwidth_rad_s``
     None: no velocity-bias estimate (as ``fly`` without the internal model).
     """
+    # long: the period map built in the order fly's tick runs (measure, bias, observer, predictor, control, hold), one readable block per stage
     A, B, C = design.plant.A, design.plant.B, design.plant.C
     n, m = B.shape
     p = C.shape[0]
@@ -379,6 +380,7 @@ def sampled_dwell_times(
     or above ε_s plus one period (the error is below ε_s at every sample after it).
     ``noise_sigma`` k: the floor is k σ of the stochastic form; None: the bounded worst case.
     """
+    # long: the hybrid flight, then per segment its continuation and the verdict's numbers: one pass
     h, tau = loop.period_s, loop.delay_s
     jumps = np.asarray(exo.t_jumps_s, float)
     n_seg = len(jumps) - 1

@@ -204,6 +204,7 @@ def closed_loop(
     carry white Gaussian noise of that σ, from a generator seeded with ``noise_seed`` (numba's
     is per thread: the same seed gives the same run on every engine).
     """
+    # long: one compiled (numba) kernel: a call per step costs more than the step
     n = x0.shape[0]
     x = x0.copy()
     k1 = np.empty(n)

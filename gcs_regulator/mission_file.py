@@ -91,6 +91,7 @@ def _start_state_in_range(x, max_range_m: float, name: str) -> None:
 
 def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | None = None) -> Mission:
     """Validate a parsed mission document and build the :class:`Mission`."""
+    # long: one validation per key of the mission file, in file order, each naming its key
     _unknown(data, _TOP, source)
     m = data.get("mission", {})
     if not isinstance(m, dict):

@@ -191,6 +191,7 @@ def mission_from_items(
     document: str = "",
 ) -> Mission:
     """Mission items → a c2 mission in metres from ``home`` (see the module's table)."""
+    # long: one branch per MAVLink mission item kind a plan may hold
     bad = [(i, d) for i, it, d in items if it is None]
     if bad:
         listed = "; ".join(f"item {i}: {d}" for i, d in bad)

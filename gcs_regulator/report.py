@@ -56,6 +56,7 @@ def format_design(d, dm=None) -> str:
 # ---------------------------------------------------------------- check
 def format_check(report) -> str:
     """The pre-flight check as a table, one row per segment, and the verdict."""
+    # long: the check's table and its notes, line by line
     box = ", ".join(f"{v:g}" for v in report.disturbance_m_s2)
     model = (
         "with the internal model of constant disturbances"

@@ -148,6 +148,7 @@ def write_report(mission: Mission, out_dir: str, dt: float = 1e-3, progress=prin
     """Run everything for the paper's K and the default design; write figures and report.md.
 
     Every number in the prose comes from the computation of this run."""
+    # long: the reproduction report's sections in the paper's order
     from . import plots
 
     os.makedirs(out_dir, exist_ok=True)

@@ -274,6 +274,7 @@ def retime(
     lead_in_dwell_s: float = 1.0,
 ) -> PlanResult:
     """The fastest feasible timing of ``mission`` from ``start_state`` (see the module doc)."""
+    # long: the search's stages (uniform scale, per segment, lead-in, verification) share its oracle and its notes
     start = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
     T_old = np.diff(mission.times_s)
     orc = _Oracle(mission, design, start, margin, lead_in, rate_hz, lead_in_dwell_s)

@@ -133,6 +133,7 @@ def simulate(
         ``solve_ivp`` (DOP853, segment by segment: the jumps are its events) cross-checks RK4;
         continuous control only.
     """
+    # long: the compiled kernel's inputs prepared and its outputs unpacked: one call
     if model not in ("linear", "nonlinear"):
         raise ValueError(f"model must be 'linear' or 'nonlinear', got {model!r}")
     plant = design.plant

@@ -15,6 +15,7 @@ from gcs_regulator.validate import check_url, join_negative_values, parse_floats
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    # long: one add_argument per flag of sim, in --help order
     g = p.add_mutually_exclusive_group()
     g.add_argument(
         "--connect", metavar="URL", help="send to a ground station, e.g. udpout:127.0.0.1:14550 (the default)"
@@ -120,6 +121,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args):
+    # long: one validation per flag, then SimConfig field by field
     from gcs_regulator.link.mavlink import load_signing_key
     from gcs_regulator.mission_file import load_vehicle_file
     from gcs_regulator.vehicle import Vehicle

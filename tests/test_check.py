@@ -274,13 +274,15 @@ def test_paper_mission_flies_into_the_ground_without_its_origin(tmp_path, capsys
     out = capsys.readouterr().out
     assert "segment 3 comes to -5.19 m above the ground at t = 61.4 s (5.19 m below it)" in out
     # from its in-air start 5.8 m off the path the first segment commands 66° (beyond the tilt
-    # limit): FEASIBLE only by the nonlinear simulation with the limits
-    assert main(["check", PAPER_MISSION, "--json"]) == 1
+    # limit): FEASIBLE only by the nonlinear simulation with the limits, which the check runs
+    # itself where the linear prediction leaves them (--linear-only: INFEASIBLE)
+    assert main(["check", PAPER_MISSION, "--json", "--linear-only"]) == 1
     r = json.loads(capsys.readouterr().out)
     assert not r["within_limits"] and all(s["min_height_m"] >= 1.0 for s in r["segments"])
-    assert main(["check", PAPER_MISSION, "--json", "--nonlinear"]) == 0
+    assert r["nonlinear"] is None
+    assert main(["check", PAPER_MISSION, "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["nonlinear"]["tracked"] and r["feasible"]
+    assert not r["within_limits"] and r["nonlinear"]["tracked"] and r["feasible"]
     assert r["min_clearance_m"] == 1.0
     assert min(min(s["min_height_m"], s["min_height_flown_m"]) for s in r["segments"]) >= 1.0
     assert r["segments"][2]["min_height_m"] == pytest.approx(7 - 5.19, abs=0.01)
@@ -307,12 +309,12 @@ time_s = 8
 @pytest.mark.parametrize("start, tracks", [("8,0,3", True), ("30,0,3", False)])
 def test_limits_are_verdicts_unless_the_nonlinear_simulation_tracks(tmp_path, capsys, start, tracks):
     """Timing and clearance hold (the exact dwell time fits), but the predicted tilt leaves the
-    20° limit: INFEASIBLE by the linear check; --nonlinear simulates with the limits and is
-    FEASIBLE exactly when that simulation meets eps_s at the waypoint (8 m off: it does; 30 m:
-    the 20° tilt cannot cover it in 8 s)."""
+    20° limit: INFEASIBLE by the linear check (--linear-only); by default the check then
+    simulates with the limits and is FEASIBLE exactly when that simulation meets eps_s at the
+    waypoint (8 m off: it does; 30 m: the 20° tilt cannot cover it in 8 s)."""
     f = tmp_path / "dash.toml"
     f.write_text(DASH)
-    assert main(["check", str(f), "--start", start, "--json"]) == 1
+    assert main(["check", str(f), "--start", start, "--json", "--linear-only"]) == 1
     r = json.loads(capsys.readouterr().out)
     seg = r["segments"][0]
     assert (
@@ -320,7 +322,7 @@ def test_limits_are_verdicts_unless_the_nonlinear_simulation_tracks(tmp_path, ca
     )  # only the limits fail
     assert not seg["within_limits"] and any("tilt limit 20 deg" in v for v in seg["limit_violations"])
     assert r["nonlinear"] is None
-    assert main(["check", str(f), "--start", start, "--json", "--nonlinear"]) == (0 if tracks else 1)
+    assert main(["check", str(f), "--start", start, "--json"]) == (0 if tracks else 1)
     r = json.loads(capsys.readouterr().out)
     nl = r["nonlinear"]
     assert nl["tracked"] is tracks and (nl["waypoint_errors_m"][0] < 0.02) is tracks

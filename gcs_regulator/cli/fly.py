@@ -25,6 +25,7 @@ EXIT_LOG_INCOMPLETE = 4
 
 
 def add_parser(sub) -> None:
+    # long: one add_argument per flag of fly, in --help order
     p = sub.add_parser(
         "fly",
         help="fly a mission over MAVLink under the regulator, logging everything to MCAP",
@@ -188,6 +189,7 @@ def check_sim_args(extra: list[str]) -> None:
 
 
 def run(args) -> int:
+    # long: one validation per flag, then FlyOptions field by field
     from ..fly import FlyOptions, fly
     from ..link.mavlink import load_signing_key
     from ..report import format_flight, json_text

@@ -33,6 +33,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    # long: the identification's text report, line by line
     import numpy as np
     from ..identify import axis_grid, identify, simulate_axis
     from ..replay.sources import load_flight_data

@@ -73,6 +73,7 @@ def _repair(args) -> int:
 
 
 def run(args) -> int:
+    # long: one branch per replay action (repair, export, stream, live, truth, plots)
     from .. import replay
     from ..plots import replay_figures
     from ..replay.truth import read_sitl_truth, truth_errors

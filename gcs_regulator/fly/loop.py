@@ -162,254 +162,331 @@ def guard(flight, x, d_hat, phase: str, airborne: bool) -> str | None:
     return fault
 
 
-def _loop(flight) -> str:
-    link, opts, d, prof = flight.link, flight.opts, flight.design, flight.profile
-    veh = flight.mission.vehicle
-    period_ms = 1000.0 / opts.rate_hz
-    position_mode = opts.setpoints == "position"
-    first_height_m = float(flight.mission.exosystem()(np.array([0.0]))[0][8])
-    regulator_takeoff = flight.takeoff is not None
-    phases = Phases(
-        link,
-        prof,
-        flight.phase_limits(),
-        flight.event,
-        on_ground=started_on_ground(flight.start_state, flight.start_landed_state),
-        takeoff_altitude_m=first_height_m - float(flight.start_state[4])
-        if position_mode and prof.name == "ardupilot"
-        else None,
-        armed_ms=flight.armed_ms,
-        on_hover=flight.begin_mission if regulator_takeoff else None,
-    )
-    flight.phases = phases
-    # the observer predicts with the design's own linear model and the vehicle's known quadratic
-    # drag: then a constant residual is exactly what L_d cancels (the internal model principle),
-    # other nonlinear effects included
-    estimating = flight.dm is not None and not position_mode  # the autopilot's own control needs neither
-    predictor = LoopPredictor.for_design(d, flight.loop_delay_s) if flight.loop_delay_s > 0 else None
-    delay_ms = flight.loop_delay_s * 1000.0
-    observer = (
-        DisturbanceObserver(
-            flight.dm, model_acceleration(d), held_input=predictor.mean_input if predictor else None
+class Sample:
+    """One tick's values, stage to stage (vehicle time ``ms``; model frame)."""
+
+    __slots__ = (
+        "ms", "pos_wall", "now", "age_s", "x", "att_age_s", "phase", "t_m", "w", "j", "tau", "tilt", "frozen",
+        "x_c", "w_c", "u_raw", "u", "q", "thrust", "sent",
+    )  # fmt: skip
+
+
+class Loop:
+    """The regulator loop's state and its stages, one tick through each in turn:
+    :meth:`wait` (a fresh position, or why the loop must stop), :meth:`measure`,
+    :meth:`estimate`, :meth:`control`, :meth:`actuate`, :meth:`record`, :meth:`judge`."""
+
+    def __init__(self, flight) -> None:
+        self.flight = flight
+        link, opts, d, prof = flight.link, flight.opts, flight.design, flight.profile
+        self.link, self.opts, self.d, self.prof = link, opts, d, prof
+        self.veh = flight.mission.vehicle
+        self.period_ms = 1000.0 / opts.rate_hz
+        self.position_mode = opts.setpoints == "position"
+        first_height_m = float(flight.mission.exosystem()(np.array([0.0]))[0][8])
+        self.regulator_takeoff = flight.takeoff is not None
+        self.phases = Phases(
+            link,
+            prof,
+            flight.phase_limits(),
+            flight.event,
+            on_ground=started_on_ground(flight.start_state, flight.start_landed_state),
+            takeoff_altitude_m=first_height_m - float(flight.start_state[4])
+            if self.position_mode and prof.name == "ardupilot"
+            else None,
+            armed_ms=flight.armed_ms,
+            on_hover=flight.begin_mission if self.regulator_takeoff else None,
         )
-        if estimating
-        else None
-    )
-    drag = known_drag(d) if not position_mode else None  # the quadratic drag, fed forward (§7d)
-    p_design = d.plant.vehicle.as_array()
-    if drag is not None:
-        flight.say(
-            f"fly: the vehicle's quadratic drag ({d.plant.vehicle.drag_quadratic_n_s2_m2:g} N/(m/s)^2) is fed forward along the reference "
-            "(docs/theory.md section 7d)"
+        flight.phases = self.phases
+        # the observer predicts with the design's own linear model and the vehicle's known quadratic
+        # drag: then a constant residual is exactly what L_d cancels (the internal model principle),
+        # other nonlinear effects included
+        estimating = (
+            flight.dm is not None and not self.position_mode
+        )  # the autopilot's own control needs neither
+        self.predictor = LoopPredictor.for_design(d, flight.loop_delay_s) if flight.loop_delay_s > 0 else None
+        self.delay_ms = flight.loop_delay_s * 1000.0
+        self.observer = (
+            DisturbanceObserver(
+                flight.dm,
+                model_acceleration(d),
+                held_input=self.predictor.mean_input if self.predictor else None,
+            )
+            if estimating
+            else None
         )
-    velocity_bias = (
-        VelocityBiasEstimator(flight.mission.design.velocity_bias_bandwidth_rad_s) if estimating else None
-    )
-    d_hat = np.zeros(3)
-    was_saturated = False
-    airborne = False  # latched once the vehicle has left the height it started at
-    z_start = float(flight.start_state[4])
-    last_gc = time.monotonic()
-    last_progress = time.monotonic()
-    last_ms = None
-    tick = 0
-    flight.watchdog.arm()  # from now on the GCS heartbeat says the loop is ticking
-    while True:
+        self.drag = known_drag(d) if not self.position_mode else None  # the quadratic drag, fed forward (§7d)
+        self.p_design = d.plant.vehicle.as_array()
+        if self.drag is not None:
+            flight.say(
+                f"fly: the vehicle's quadratic drag ({d.plant.vehicle.drag_quadratic_n_s2_m2:g} N/(m/s)^2) is fed "
+                "forward along the reference (docs/theory.md section 7d)"
+            )
+        self.velocity_bias = (
+            VelocityBiasEstimator(flight.mission.design.velocity_bias_bandwidth_rad_s) if estimating else None
+        )
+        self.d_hat = np.zeros(3)
+        self.was_saturated = False
+        self.airborne = False  # latched once the vehicle has left the height it started at
+        self.z_start = float(flight.start_state[4])
+        self.last_gc = self.last_progress = time.monotonic()
+        self.last_ms = None
+        self.tick = 0
+
+    # ---- the stages
+    def wait(self, s: Sample) -> str | None:
+        """Drain the link; why the loop must stop (a signal, stale telemetry, the vehicle out of
+        offboard), else None with ``s.ms`` the fresh position's time (None: nothing new yet)."""
+        flight, link, phases = self.flight, self.link, self.phases
+        s.ms = None
         if flight.signals is not None and flight.signals.interrupted:
             return f"interrupted ({flight.signals.interrupted})"
         link.poll(0.05)  # (it sends the ground station's 2 Hz HEARTBEAT, between ticks)
-        pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
+        s.pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
         pos = link.latest.get("LOCAL_POSITION_NED")
-        now = time.monotonic()
-        age_s = (now - pos_wall) * flight.speed
+        s.now = time.monotonic()
+        s.age_s = (s.now - s.pos_wall) * flight.speed
         phases.drop_late_acks()
         if (
             phases.phase == "mission"
-            and age_s > opts.telemetry_timeout_s
-            and now - pos_wall > STALE_WALL_FLOOR_S
+            and s.age_s > self.opts.telemetry_timeout_s
+            and s.now - s.pos_wall > STALE_WALL_FLOOR_S
         ):
             flight.ground_failsafe(
-                f"telemetry lost: position is {age_s:.2f} s old (limit {opts.telemetry_timeout_s:g} s of vehicle time, "
-                f"and at least {STALE_WALL_FLOOR_S:g} s of wall time)"
+                f"telemetry lost: position is {s.age_s:.2f} s old (limit {self.opts.telemetry_timeout_s:g} s of vehicle "
+                f"time, and at least {STALE_WALL_FLOOR_S:g} s of wall time)"
             )
             return "telemetry lost"
         if phases.left_offboard(link.heartbeat):
             flight.ground_failsafe(
-                f"the vehicle left offboard (mode {prof.mode_name(link.heartbeat)}: its own failsafe?)"
+                f"the vehicle left offboard (mode {self.prof.mode_name(link.heartbeat)}: its own failsafe?)"
             )
             return "vehicle left offboard"
-        if pos is None or pos.time_boot_ms == last_ms:
-            continue
-        # ---- one tick
-        ms = pos.time_boot_ms
-        x_measured, att_age_s = measured_state(link)
-        x = velocity_bias.correct(ms / 1000.0, x_measured) if velocity_bias is not None else x_measured
-        phase = phases.label(ms)
-        exo = flight.exo
-        t_m = phases.mission_time(ms)
-        tt = np.array([t_m])
-        w = exo(tt)[0]
-        j = int(exo.segment_index(tt)[0])
-        tau = float(exo.timer(tt)[0])
-        # no windup before the mission, while still on the ground (or pad) it started from, at an
-        # input limit, or outside the linear model's region
-        if not airborne and phases.offboard:
-            airborne = abs(x[4] - z_start) > LIFTOFF_M or abs(x[5]) > LIFTOFF_M_S
-        tilt = float(tilt_angle(x))
-        frozen = not phases.offboard or not airborne or was_saturated or tilt > LINEAR_TILT_RAD
-        if observer is not None:
-            d_hat = observer.update(ms / 1000.0, x, frozen=frozen)
-        if (
-            predictor is not None and airborne
-        ):  # answer the state and the reference of t + τ, when the setpoint acts
-            x_c, w_c = (
-                predictor.predict(ms / 1000.0, x, d_hat if drag is None else d_hat + drag.acceleration(x)),
-                exo(np.array([phases.mission_time(ms + delay_ms)]))[0],
-            )
+        if pos is not None and pos.time_boot_ms != self.last_ms:
+            s.ms = pos.time_boot_ms
+        return None
+
+    def measure(self, s: Sample) -> None:
+        """The state (velocity bias removed), the phase, the mission clock and the reference."""
+        x_measured, s.att_age_s = measured_state(self.link)
+        vb = self.velocity_bias
+        s.x = vb.correct(s.ms / 1000.0, x_measured) if vb is not None else x_measured
+        s.phase = self.phases.label(s.ms)
+        exo = self.flight.exo
+        s.t_m = self.phases.mission_time(s.ms)
+        tt = np.array([s.t_m])
+        s.w = exo(tt)[0]
+        s.j = int(exo.segment_index(tt)[0])
+        s.tau = float(exo.timer(tt)[0])
+
+    def estimate(self, s: Sample) -> None:
+        """The disturbance estimate d̂ — held (no windup) before offboard, while still on the
+        ground or pad it started from, at an input limit, or outside the linear model's region."""
+        x = s.x
+        if not self.airborne and self.phases.offboard:
+            self.airborne = abs(x[4] - self.z_start) > LIFTOFF_M or abs(x[5]) > LIFTOFF_M_S
+        s.tilt = float(tilt_angle(x))
+        s.frozen = (
+            not self.phases.offboard or not self.airborne or self.was_saturated or s.tilt > LINEAR_TILT_RAD
+        )
+        if self.observer is not None:
+            self.d_hat = self.observer.update(s.ms / 1000.0, x, frozen=s.frozen)
+
+    def control(self, s: Sample) -> None:
+        """u = u0 − K x + L w + L_d d̂ (eq. (16)–(18)), answering the state and the reference of
+        t + τ when the loop delay is predicted over (§7c), the known drag fed forward (§7d)."""
+        d, x = self.d, s.x
+        if self.predictor is not None and self.airborne:
+            acc = self.d_hat if self.drag is None else self.d_hat + self.drag.acceleration(x)
+            s.x_c = self.predictor.predict(s.ms / 1000.0, x, acc)
+            s.w_c = self.flight.exo(np.array([self.phases.mission_time(s.ms + self.delay_ms)]))[0]
         else:
-            x_c, w_c = x, w
-        u_raw = control(d, flight.dm, x_c, w_c, d_hat)
-        if drag is not None:
-            u_raw = u_raw + drag.input(x_c, w_c)
-        if opts.identify and phases.flying:  # the identification manoeuvre on top of the regulator
-            u_raw = u_raw + excitation(t_m) * np.array([veh.weight_n, 1.0, 1.0, 1.0])
+            s.x_c, s.w_c = x, s.w
+        u_raw = control(d, self.flight.dm, s.x_c, s.w_c, self.d_hat)
+        if self.drag is not None:
+            u_raw = u_raw + self.drag.input(s.x_c, s.w_c)
+        if self.opts.identify and self.phases.flying:  # the identification manoeuvre on top of the regulator
+            u_raw = u_raw + excitation(s.t_m) * np.array([self.veh.weight_n, 1.0, 1.0, 1.0])
+        s.u_raw = u_raw
+
+    def actuate(self, s: Sample) -> None:
+        """The setpoint in the stack's meaning, clipped to the vehicle's limits, sent; the input
+        as it will act given to the observer and the predictor."""
+        flight, veh, phases = self.flight, self.veh, self.phases
         # the regulator's thrust is the vertical force: the body's is that over cos φ cos θ at the
         # attitude it will act at (docs/theory.md §7e)
-        lift = float(lift_factor(x_c, p_design))
-        body_n = float(u_raw[0]) * lift
-        thrust = prof.thrust(body_n, veh, tilt)  # clipped to the vehicle's range, in the stack's meaning
-        u, tilt_clipped = clip_tilt(
-            u_raw, veh.tilt_limit_rad
-        )  # nothing beyond the tilt limit leaves the ground station
-        was_saturated = (
-            tilt_clipped or not (0.0 < thrust < 1.0) or not (0.0 < body_n < veh.max_thrust_n)
-        )  # an input at its limit
-        if was_saturated and phases.offboard:
+        lift = float(lift_factor(s.x_c, self.p_design))
+        body_n = float(s.u_raw[0]) * lift
+        s.thrust = self.prof.thrust(
+            body_n, veh, s.tilt
+        )  # clipped to the vehicle's range, in the stack's meaning
+        s.u, tilt_clipped = clip_tilt(s.u_raw, veh.tilt_limit_rad)  # nothing beyond the tilt limit leaves
+        self.was_saturated = (
+            tilt_clipped or not (0.0 < s.thrust < 1.0) or not (0.0 < body_n < veh.max_thrust_n)
+        )
+        if self.was_saturated and phases.offboard:
             flight.clipped_ticks += 1
         # the input as it will act, in the design's terms — the vertical force the body thrust
         # within the vehicle's range gives, the tilt clipped — for both the observer and the
         # predictor (the observer is frozen at a limit regardless)
-        acting = np.array([min(max(body_n, 0.0), veh.max_thrust_n) / lift, u[1], u[2], u[3]])
-        if observer is not None:
-            observer.applied(ms / 1000.0, x, acting)
-        if predictor is not None:
-            predictor.applied(ms / 1000.0, acting)
-        q = frames.attitude_setpoint_to_mavlink(float(u[1]), float(u[2]), float(u[3]))
-        if position_mode and phases.phase == "takeoff" and phases.takeoff_altitude_m is not None:
-            pass  # the stack's own take-off runs: a position target now would cancel it (ArduCopter, landed)
-        elif (
-            position_mode
-        ):  # the baseline: the autopilot's own position controller fed p, v, a of the exosystem
+        acting = np.array([min(max(body_n, 0.0), veh.max_thrust_n) / lift, s.u[1], s.u[2], s.u[3]])
+        if self.observer is not None:
+            self.observer.applied(s.ms / 1000.0, s.x, acting)
+        if self.predictor is not None:
+            self.predictor.applied(s.ms / 1000.0, acting)
+        s.q = frames.attitude_setpoint_to_mavlink(float(s.u[1]), float(s.u[2]), float(s.u[3]))
+        self._send(s)
+        s.sent = time.monotonic()
+
+    def _send(self, s: Sample) -> None:
+        link, w = self.link, s.w
+        if (
+            self.position_mode
+            and self.phases.phase == "takeoff"
+            and self.phases.takeoff_altitude_m is not None
+        ):
+            return  # the stack's own take-off runs: a position target now would cancel it (ArduCopter, landed)
+        if self.position_mode:  # the baseline: the autopilot's own position controller fed p, v, a
             p_ned, v_ned, a_ned, yaw_ned = frames.position_target_to_mavlink(
                 w[[0, 4, 8]], w[[1, 5, 9]], w[[2, 6, 10]], w[12]
             )
-            link.send(
-                link.conn.mav.set_position_target_local_ned_encode(
-                    ms,
-                    link.target_system,
-                    link.target_component,
-                    mavlink.MAV_FRAME_LOCAL_NED,
-                    POSITION_TYPE_MASK,
-                    *p_ned,
-                    *v_ned,
-                    *a_ned,
-                    yaw_ned,
-                    0.0,
-                )
+            msg = link.conn.mav.set_position_target_local_ned_encode(
+                s.ms,
+                link.target_system,
+                link.target_component,
+                mavlink.MAV_FRAME_LOCAL_NED,
+                POSITION_TYPE_MASK,
+                *p_ned,
+                *v_ned,
+                *a_ned,
+                yaw_ned,
+                0.0,
             )
         else:
-            link.send(
-                link.conn.mav.set_attitude_target_encode(
-                    ms,
-                    link.target_system,
-                    link.target_component,
-                    0b00000111,
-                    q.tolist(),
-                    0.0,
-                    0.0,
-                    0.0,
-                    thrust,
-                )
+            msg = link.conn.mav.set_attitude_target_encode(
+                s.ms,
+                link.target_system,
+                link.target_component,
+                0b00000111,
+                s.q.tolist(),
+                0.0,
+                0.0,
+                0.0,
+                s.thrust,
             )
-        sent = time.monotonic()
-        err = d.plant.C @ x - d.Q @ w
-        period = (ms - last_ms) if last_ms is not None else period_ms
-        flying = phases.flying
-        latency_ms = (sent - pos_wall) * 1e3
+        link.send(msg)
+
+    def record(self, s: Sample) -> dict:
+        """The tick's record, logged; the flight's metrics, the watchdog fed, a young-generation
+        collection in the slack after the send."""
+        flight, d = self.flight, self.d
+        err = d.plant.C @ s.x - d.Q @ s.w
+        period = (s.ms - self.last_ms) if self.last_ms is not None else self.period_ms
+        flying = self.phases.flying
+        latency_ms = (s.sent - s.pos_wall) * 1e3
         # a deadline miss: the loop took longer than a period (wall time at the vehicle's
         # clock rate) to answer a sample; a telemetry gap: a sample lost or superseded
         # (vehicle-time interval above 1.5 periods: the link, not the loop)
-        miss = flying and latency_ms * flight.speed > period_ms
-        gap = flying and period > 1.5 * period_ms
+        miss = flying and latency_ms * flight.speed > self.period_ms
+        gap = flying and period > 1.5 * self.period_ms
+        vb = self.velocity_bias
         rec = {
-            "tick": tick,
-            "time_boot_ms": ms,
-            "t_mission_s": t_m,
-            "segment": j,
-            "tau": tau,
-            "x": x.tolist(),
-            "w": w.tolist(),
+            "tick": self.tick,
+            "time_boot_ms": s.ms,
+            "t_mission_s": s.t_m,
+            "segment": s.j,
+            "tau": s.tau,
+            "x": s.x.tolist(),
+            "w": s.w.tolist(),
             "error": err.tolist(),
             "error_norm_m": float(np.linalg.norm(err)),
             "position_error_m": float(np.linalg.norm(err[:3])),
-            "u": u.tolist(),
-            "u_unclipped": u_raw.tolist(),
-            "q_wxyz_ned_frd": q.tolist(),
-            "thrust": thrust,
+            "u": s.u.tolist(),
+            "u_unclipped": s.u_raw.tolist(),
+            "q_wxyz_ned_frd": s.q.tolist(),
+            "thrust": s.thrust,
             "latency_ms": latency_ms,
             "period_ms": float(period),
             "deadline_miss": bool(miss),
             "telemetry_gap": bool(gap),
-            "telemetry_age_ms": age_s * 1e3,
-            "attitude_age_ms": att_age_s * 1e3,
-            "phase": phase,
-            "d_hat_m_s2": d_hat.tolist(),
-            "estimator_frozen": bool(frozen),
-            "setpoints": opts.setpoints,
-            "velocity_bias_m_s": (
-                velocity_bias.bias.tolist() if velocity_bias is not None else [0.0, 0.0, 0.0]
-            ),
+            "telemetry_age_ms": s.age_s * 1e3,
+            "attitude_age_ms": s.att_age_s * 1e3,
+            "phase": s.phase,
+            "d_hat_m_s2": self.d_hat.tolist(),
+            "estimator_frozen": bool(s.frozen),
+            "setpoints": self.opts.setpoints,
+            "velocity_bias_m_s": vb.bias.tolist() if vb is not None else [0.0, 0.0, 0.0],
         }
         flight.log.tick(rec)
-        flight.log.pose(x)
+        flight.log.pose(s.x)
         flight.watchdog.feed()
         if flying:
             append_tick(flight.cols, rec)
             flight.last_tick = rec
-            flight.d_hat = d_hat
-        last_ms = ms
-        tick += 1
-        if sent - last_gc > GC_PERIOD_S:  # the young generation only, in the slack after a send
+            flight.d_hat = self.d_hat
+        self.last_ms = s.ms
+        self.tick += 1
+        if s.sent - self.last_gc > GC_PERIOD_S:  # the young generation only, in the slack after a send
             gc.collect(0)
-            last_gc = time.monotonic()
-        if regulator_takeoff:
+            self.last_gc = time.monotonic()
+        return rec
+
+    def judge(self, s: Sample, rec: dict) -> str | None:
+        """The take-off hover's steadiness, the guards, the phases: why the flight ends, or None."""
+        flight, phases = self.flight, self.phases
+        if self.regulator_takeoff:
             phases.steady(
-                ms,
-                airborne
+                s.ms,
+                self.airborne
                 and rec["position_error_m"] < min(STEADY_M, flight.mission.permissible_error_m)
-                and float(np.linalg.norm(x[[1, 3, 5]])) < STEADY_M_S,
+                and float(np.linalg.norm(s.x[[1, 3, 5]])) < STEADY_M_S,
             )
-        fault = guard(flight, x, d_hat, phases.phase, airborne)
+        fault = guard(flight, s.x, self.d_hat, phases.phase, self.airborne)
         if fault is not None:
-            flight.ground_failsafe(fault, t_m)
+            flight.ground_failsafe(fault, s.t_m)
             return "aborted"
-        reason = phases.step(ms, now, t_m, rec["position_error_m"], airborne)
+        reason = phases.step(s.ms, s.now, s.t_m, rec["position_error_m"], self.airborne)
         if reason == "tracking error":
             flight.ground_failsafe(
-                f"tracking error {rec['position_error_m']:.2f} m beyond the limit {opts.max_error_m:g} m", t_m
+                f"tracking error {rec['position_error_m']:.2f} m beyond the limit {self.opts.max_error_m:g} m",
+                s.t_m,
             )
-            return reason
+        return reason
+
+    def progress(self, s: Sample, rec: dict) -> None:
+        """One line a second on stderr (in place on a terminal)."""
+        if self.opts.quiet or s.now - self.last_progress < 1.0:
+            return
+        self.last_progress = s.now
+        n_seg = self.flight.mission.n_segments
+        rate = self.flight.recent_rate_hz()
+        line = (
+            f"fly: {s.phase:9s} seg {min(s.j + 1, n_seg)}/{n_seg} t={s.t_m:7.2f} s |e|={rec['position_error_m']:.4f} m"
+            + (f" rate {rate:5.1f} Hz" if rate == rate else "")
+        )
+        if sys.stderr.isatty():
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        else:
+            print(line, file=sys.stderr, flush=True)
+
+
+def _loop(flight) -> str:
+    """Tick after tick through the stages of :class:`Loop` until one says why the flight ends."""
+    lp = Loop(flight)
+    s = Sample()
+    flight.watchdog.arm()  # from now on the GCS heartbeat says the loop is ticking
+    while True:
+        stop = lp.wait(s)
+        if stop is not None:
+            return stop
+        if s.ms is None:
+            continue
+        lp.measure(s)
+        lp.estimate(s)
+        lp.control(s)
+        lp.actuate(s)
+        rec = lp.record(s)
+        reason = lp.judge(s, rec)
         if reason is not None:
             return reason
-        if not opts.quiet and now - last_progress >= 1.0:
-            last_progress = now
-            n_seg = flight.mission.n_segments
-            rate = flight.recent_rate_hz()
-            line = (
-                f"fly: {phase:9s} seg {min(j + 1, n_seg)}/{n_seg} t={t_m:7.2f} s |e|={rec['position_error_m']:.4f} m"
-                + (f" rate {rate:5.1f} Hz" if rate == rate else "")
-            )
-            if sys.stderr.isatty():
-                print("\r" + line, end="", file=sys.stderr, flush=True)
-            else:
-                print(line, file=sys.stderr, flush=True)
+        lp.progress(s, rec)

@@ -281,6 +281,7 @@ class Flight:
     # ------------------------------------------------------------------ steps
     def connect_and_check(self) -> bool:
         """Heartbeat, profile, telemetry, start state, check; False when the check refuses."""
+        # long: the flight's set-up steps in the order they must happen, each with its own failure message
         link = self.link
         self.say(f"fly: waiting for a vehicle heartbeat on {self.opts.connect or 'the built-in vehicle'} ...")
         hb = self._wait_heartbeat()

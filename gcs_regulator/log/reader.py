@@ -120,6 +120,7 @@ def read_messages(
     message-index records skipped, while every other record is parsed by mcap's own record
     classes.  (mcap's ``StreamReader`` parses ~160 000 messages/s here; this ~5× more.)
     """
+    # long: one streaming pass over the MCAP records with the recovery of a file cut short
     st = status if status is not None else ReadStatus(path, 0)
     fh = open_log(path)  # a missing file or a folder: one LogError naming it
     st.size_bytes = os.fstat(fh.fileno()).st_size

@@ -118,6 +118,7 @@ def _iter(path, st, decode_topics):
 # ---------------------------------------------------------------------------- summary
 def analyse(log: FlightLog) -> dict:
     """The replay summary as a dict (rendered by :func:`gcs_regulator.report.format_replay`)."""
+    # long: the replay summary's sections in order: channels, metrics, per-segment verdict, flags
     out: dict = {
         "log": log.status.path,
         "complete": log.status.complete,
