@@ -307,3 +307,42 @@ def sweep_figures(records: list, out_dir: str, title: str) -> list[str]:
         top.tick_params(labelsize=7)
     fig.suptitle(f"sweep of {title}: {ok.sum()}/{ok.size} succeeded", fontsize=10)
     return [_save(fig, os.path.join(out_dir, "sweep_sensitivity.png"))]
+
+
+def campaign_figure(summary: dict, out_dir: str) -> list[str]:
+    """A campaign at a glance: each flight's largest waypoint error against its ε_s (the verdict
+    held: green, not: red), and the regulator-to-autopilot RMS ratios."""
+    import os
+
+    plt = _plt()
+    rows = [r for r in summary["flights"] if r["completed"] and r["max_waypoint_error_m"] is not None]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for r in rows:
+        colour = "tab:green" if r["agrees"] else ("tab:red" if r["agrees"] is False else "tab:grey")
+        a.scatter(
+            r["permissible_error_m"],
+            r["max_waypoint_error_m"],
+            c=colour,
+            marker="o" if r["setpoints"] == "attitude" else "x",
+        )
+    lim = (
+        max([r["permissible_error_m"] for r in rows] + [r["max_waypoint_error_m"] for r in rows] + [0.01])
+        * 1.1
+    )
+    a.plot([0, lim], [0, lim], "k--", lw=0.8)
+    a.set(
+        xlabel="eps_s (m)",
+        ylabel="largest waypoint error (m)",
+        title="each flight (o regulator, x autopilot)",
+    )
+    ratios = summary.get("rms_ratios") or []
+    if ratios:
+        b.hist(ratios, bins=min(20, max(3, len(ratios))), color="tab:blue")
+        b.axvline(1.0, color="k", lw=0.8)
+    b.set(xlabel="regulator RMS / autopilot RMS", ylabel="missions", title="side by side")
+    fig.tight_layout()
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, "campaign.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]

@@ -232,6 +232,8 @@ def test_unsafe_failsafe_is_refused_before_arming_and_flown_when_accepted(tmp_pa
         assert veh.counters["armed"] == 0
     err = capsys.readouterr().err
     assert rc == 1 and "NAV_DLL_ACT = 0" in err and "--accept-unsafe-failsafe" in err
+    plain = tmp_path / "plain.toml"  # a vehicle file: no unidentified PX4's floors assumed
+    plain.write_text("[vehicle]\nmass_kg = 1.0\n")
     with vehicle_for_fly(speed=4.0, autopilot="px4") as (url, veh):
         rc = main(
             [
@@ -239,6 +241,8 @@ def test_unsafe_failsafe_is_refused_before_arming_and_flown_when_accepted(tmp_pa
                 HOP,
                 "--connect",
                 url,
+                "--vehicle",
+                str(plain),
                 "--json",
                 "--quiet",
                 "--accept-unsafe-failsafe",

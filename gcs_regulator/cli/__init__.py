@@ -11,9 +11,9 @@ import sys
 
 from ..errors import GcsRegulatorError
 from ..validate import join_negative_values
-from . import check, design, fly, identify, mission, plan, replay, reproduce, sim, sweep
+from . import campaign, check, design, fly, identify, mission, plan, replay, reproduce, sim, sweep
 
-SUBCOMMANDS = (design, check, sim, fly, mission, replay, identify, plan, sweep, reproduce)
+SUBCOMMANDS = (design, check, sim, fly, mission, replay, identify, plan, sweep, campaign, reproduce)
 #: each subcommand's exit codes, shown in its --help
 EXIT_CODES = {
     "design": "0 printed, 2 bad input",
@@ -25,6 +25,7 @@ EXIT_CODES = {
     "plan": "0 a feasible timing was written, 1 none exists, 2 bad input",
     "sweep": "0 done (whatever the success rate), 2 bad input (spec keys or values, flags)",
     "reproduce": "0 written, 2 bad input",
+    "campaign": "0 flown (whatever the agreement; failed flights are rows), 2 bad input",
     "mission": "0 done, 2 bad input, 3 link failed (the vehicle keeps its previous mission)",
 }
 

@@ -107,6 +107,7 @@ class Guards:
         self.warnings: list[str] = []
         self._warned_box = False
         self._last_t: float | None = None
+        self.climbed = False  # the vehicle has been above the fence's floor
 
     def check(self, latest: dict, p_m, d_hat_m_s2, phase: str, airborne: bool) -> str | None:
         now = self.clock()
@@ -123,7 +124,10 @@ class Guards:
             if now - self.estimator_bad_since >= ESTIMATOR_PERSIST_S:
                 return why
         if self.fence is not None and airborne:
-            breach = self.fence.breach(p_m, phase in ("mission", "hover"))
+            # the floor once the vehicle has risen above it: a ground start in the stack's own
+            # position control (--setpoints position) climbs to it after the mission clock starts
+            self.climbed = self.climbed or float(p_m[2]) >= self.fence.floor_m
+            breach = self.fence.breach(p_m, phase in ("mission", "hover") and self.climbed)
             if breach is not None:
                 return breach
         if phase in ("mission", "hover") and np.any(self.box > 0):
