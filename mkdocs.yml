@@ -27,6 +27,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - The verdict: verdict.md
+  - Campaigns: campaign.md
   - Commands:
       - In depth: commands.md
       - CLI reference: cli.md

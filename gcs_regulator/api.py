@@ -38,11 +38,11 @@ def load_mission(path: str, vehicle=None, speed_m_s: float | None = None):
     Mission
     """
     from .mission_file import load_mission as _load, load_vehicle_file
-    from .qgc_plan import DEFAULT_SPEED_M_S, load_plan
+    from .qgc_plan import DEFAULT_SPEED_M_S, is_plan_path, load_plan
 
     if isinstance(vehicle, str):
         vehicle = load_vehicle_file(vehicle)
-    if path.lower().endswith(".plan"):
+    if is_plan_path(path):
         return load_plan(path, vehicle, speed_m_s or DEFAULT_SPEED_M_S, False)
     return _load(path, vehicle)
 

@@ -10,6 +10,7 @@ import os
 import numpy as np
 import pytest
 
+from conftest import ROOT
 from gcs_regulator.cli import main
 from gcs_regulator.geodesy import geodetic_to_nwu, nwu_to_geodetic
 from gcs_regulator.qgc_plan import load_plan
@@ -293,3 +294,56 @@ def test_toml_waypoints_as_coordinates_are_the_plans_positions(tmp_path, capsys)
     path.write_text("\n".join(lines).replace("home_lat_lon_alt", "# no home") + "\n")
     assert main(["check", str(path)]) == 2
     assert "home_lat_lon_alt" in capsys.readouterr().err
+
+
+def test_waypoint_files_round_trip_with_pymavlink(tmp_path):
+    """QGC WPL 110 (.waypoints), the format MAVProxy's `wp save` / `wp load` (pymavlink's
+    MAVWPLoader) and Mission Planner use: a plan written as one reads back to the same mission
+    (within the format's 1e-8°), pymavlink's loader reads ours item for item, and a file
+    pymavlink writes (%f: 1e-6°, comment lines) reads as the same mission within 0.12 m."""
+    from pymavlink import mavutil, mavwp
+
+    from gcs_regulator.qgc_plan import load_plan, write_plan
+
+    box = str(ROOT / "missions" / "cmac_box.plan")
+    m = load_plan(box)
+    ours = tmp_path / "box.waypoints"
+    write_plan(m, str(ours))
+    back = load_plan(str(ours))
+    assert np.allclose(back.waypoints_m, m.waypoints_m, atol=2e-3) and np.allclose(
+        back.times_s, m.times_s, atol=1e-3
+    )
+    loader = mavwp.MAVWPLoader()
+    n = loader.load(str(ours))
+    assert n == loader.count() == 1 + sum(1 for _ in open(ours)) - 2  # home + the items
+    theirs = tmp_path / "mavproxy.txt"
+    w = mavwp.MAVWPLoader()
+    for k in range(loader.count()):
+        p = loader.wp(k)
+        w.add(mavutil.mavlink.MAVLink_mission_item_message(
+            0, 0, k, p.frame, p.command, 1 if k == 0 else 0, p.autocontinue,
+            p.param1, p.param2, p.param3, p.param4, p.x, p.y, p.z))  # fmt: skip
+    w.wpoints[1].comment = "written by pymavlink's MAVWPLoader.save, as MAVProxy's wp save"
+    w.save(str(theirs))
+    assert open(theirs).readline().strip() == "QGC WPL 110"
+    again = load_plan(str(theirs))
+    assert np.allclose(again.waypoints_m, m.waypoints_m, atol=0.12) and np.allclose(
+        again.times_s, m.times_s, atol=0.05
+    )
+
+
+def test_bad_waypoint_files_are_one_line(tmp_path):
+    from gcs_regulator.errors import InputError
+    from gcs_regulator.qgc_plan import load_plan
+
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text(
+        "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.3\t149.1\t584\t1\n1\t0\t3\t16\tx\t0\t0\t0\t-35.3\t149.1\t5\t1\n"
+    )
+    with pytest.raises(InputError, match="line 3: not numbers"):
+        load_plan(str(bad))
+    bad.write_text(
+        "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.3\t149.1\t584\t1\n1\t0\t3\t16\t0\t0\t0\t0\t95.0\t149.1\t5\t1\n"
+    )
+    with pytest.raises(InputError, match="latitude"):
+        load_plan(str(bad))

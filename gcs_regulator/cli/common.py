@@ -170,7 +170,9 @@ def load_mission_args(args):
         raise InputError(
             "name the mission: a mission TOML file or a QGroundControl .plan (or --from-vehicle --connect URL)"
         )
-    if args.mission.lower().endswith(".plan"):
+    from ..qgc_plan import is_plan_path
+
+    if is_plan_path(args.mission):
         return load_plan(
             args.mission,
             base,
@@ -232,7 +234,9 @@ def mission_from_vehicle(args, base, speed):
 
 def add_mission_args(p: argparse.ArgumentParser, start_help: str) -> None:
     """The mission file, ``--vehicle`` and ``--start`` of the commands that analyse a mission."""
-    p.add_argument("mission", nargs="?", help="mission TOML file or QGroundControl .plan")
+    p.add_argument(
+        "mission", nargs="?", help="mission TOML file, QGroundControl .plan, or QGC WPL 110 file (.waypoints)"
+    )
     add_vehicle_arg(p)
     add_plan_args(p)
     p.add_argument("--start", help=start_help)

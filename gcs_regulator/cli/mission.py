@@ -59,7 +59,7 @@ def connect_vehicle(url: str, signing_key_path: str | None, timeout_s: float = 1
 
 def run(args) -> int:
     from ..link import missions
-    from ..qgc_plan import load_plan, plan_from_items, read_plan, simple_items
+    from ..qgc_plan import load_plan, plan_from_items, read_plan, simple_items, waypoints_text
     from ..report import json_text
 
     check_url(args.connect, "--connect")
@@ -68,8 +68,12 @@ def run(args) -> int:
     if args.action == "upload":
         if not args.file:
             raise InputError("mission upload: name the .plan file to upload")
-        if not args.file.lower().endswith(".plan"):
-            raise InputError(f"{args.file}: mission upload takes a QGroundControl .plan")
+        from ..qgc_plan import is_plan_path
+
+        if not is_plan_path(args.file):
+            raise InputError(
+                f"{args.file}: mission upload takes a QGroundControl .plan or a QGC WPL 110 .waypoints file"
+            )
         load_plan(args.file)  # what `check` validates, with its messages: nothing is uploaded that it refuses
         doc = read_plan(args.file)
         items = simple_items(doc, args.file)
@@ -93,9 +97,13 @@ def run(args) -> int:
             got = missions.download(link, timeout_s=args.timeout, say=say)
             home_lla, _ = missions.home(link, timeout_s=args.timeout)
             flown = got[1:] if missions.home_item_first(link) and got else got
+            doc = plan_from_items(flown, home_lla)
             with open(args.output, "w") as fh:
-                json.dump(plan_from_items(flown, home_lla), fh, indent=4)
-                fh.write("\n")
+                if args.output.lower().endswith((".waypoints", ".txt")):
+                    fh.write(waypoints_text(doc))  # MAVProxy's and Mission Planner's format
+                else:
+                    json.dump(doc, fh, indent=4)
+                    fh.write("\n")
             out = {
                 "action": "download",
                 "output": args.output,

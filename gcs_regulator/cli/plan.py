@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "-o",
         "--output",
-        metavar="OUT.toml|OUT.plan",
+        metavar="OUT.toml|OUT.plan|OUT.waypoints",
         help="write the retimed mission: a mission file, or (for a .plan mission) a QGroundControl plan keeping every item",
     )
     add_design_args(p, defaults=False)
@@ -37,7 +37,7 @@ def run(args) -> int:
     from ..retime import retime
 
     mission = load_mission_args(args)
-    as_plan = bool(args.output) and args.output.lower().endswith(".plan")
+    as_plan = bool(args.output) and args.output.lower().endswith((".plan", ".waypoints"))
     if args.output:
         check_output_file(args.output, "--output")  # before the seconds of work, not after
     if as_plan and (mission.geo is None or mission.geo.kind != "qgc-plan"):

@@ -522,6 +522,14 @@ class Flight:
         return 1.0
 
     def arm(self) -> None:
+        hb = self.link.heartbeat
+        if hb is not None and hb.custom_mode in getattr(self.profile, "not_armable_modes", ()):
+            self.say(
+                f"fly: the vehicle is in {self.profile.mode_name(hb)}, which does not arm: switching mode first"
+            )
+            self.link.command_ok(
+                mavlink.MAV_CMD_DO_SET_MODE, *self.profile.armable_mode, what="the mode to arm in"
+            )
         self.link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arming")
         pos = self.link.latest.get("LOCAL_POSITION_NED")
         self.armed_ms = pos.time_boot_ms if pos is not None else None

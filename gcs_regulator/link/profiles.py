@@ -212,6 +212,10 @@ class ArduCopter(Profile):
         0,
     )  # BRAKE: LOITER with no pilot throttle descends at full rate (it hit the ground at 2.3 m/s)
     safe_modes = {"land": ("LAND", (1, 9, 0)), "rtl": ("RTL", (1, 6, 0)), "hold": ("BRAKE", (1, 17, 0))}
+    #: a landed vehicle left in these modes refuses to arm ("Arm: LAND mode not armable"):
+    #: STABILIZE first (DO_SET_MODE params), as after the previous flight's hand-over
+    not_armable_modes = (9, 6, 17, 21)
+    armable_mode = (1, 0, 0)
     pre_stream_s = 0.2
 
     def failsafe_settings(self, policy: str) -> list[failsafes.Setting]:
