@@ -1,7 +1,7 @@
 """One fault on a real SITL, measured from a second link (docs/safety.md's table).
 
-Run inside a loopback-only namespace beside the SITL (``../shared/sitl/run-isolated.sh`` or
-``run-isolated-px4.sh``, which set ``SITL_URL``)::
+Run inside a loopback-only network namespace (``unshare -n``) beside the SITL, with ``SITL_URL``
+naming the SITL's first link::
 
     python tests/sitl_faults.py --stack ardupilot --fault sigkill --out result.json -- \\
         missions/square.toml --vehicle missions/vehicles/arducopter_sitl.toml

@@ -176,7 +176,7 @@ def _fly_px4_in_namespace(
     binary: str, fly_args: list[str], tmp_path: Path, name: str, timeout_s: float = 300.0
 ) -> dict:
     """One flight against a fresh PX4 SIH (airframe 10040) in a loopback-only namespace: the
-    steps of ../shared/sitl/run-isolated-px4.sh (rootfs, ready for take-off, offboard link)."""
+    steps a PX4 SITL start needs (rootfs, ready for take-off, offboard link)."""
     build = Path(binary).resolve().parents[1]
     root = tmp_path / f"{name}-rootfs"
     root.mkdir()
@@ -278,3 +278,37 @@ def test_sigkill_on_a_real_px4_lands_it_by_its_own_failsafe(tmp_path):
     assert r["time_to_safe_mode_s"] is not None and r["time_to_safe_mode_s"] < 5.0, r
     assert r["drift_m"] < 2.0 and r["final"]["armed"] is False, r
     assert r["max_descent_below_1m_m_s"] < 1.0, r
+
+
+def _campaign_in_namespace(stack: str, binary: str, tmp_path: Path) -> dict:
+    """``campaign --random 1`` with the real stack, in a loopback-only namespace (the campaign
+    starts and stops its SITL instance itself)."""
+    out = tmp_path / "r.json"
+    cmd = " ".join(
+        shlex.quote(a)
+        for a in [sys.executable, "-m", "gcs_regulator.cli", "campaign", "--random", "1", "--seed", "11",
+                  "--sitl", f"{stack}:{binary}", "--out", str(out), "--json"]
+    )  # fmt: skip
+    p = subprocess.run(
+        ["unshare", "-n", "bash", "-c", f"ip link set lo up; cd {shlex.quote(str(ROOT))}; {cmd}"],
+        timeout=900,
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout)
+
+
+@pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary")
+def test_campaign_flies_a_random_mission_on_a_real_arducopter(tmp_path):
+    s = _campaign_in_namespace("ardupilot", SITL, tmp_path)
+    (row,) = s["flights"]
+    assert row["completed"], row["reason"]
+    assert row["verdict"] in ("FEASIBLE", "INFEASIBLE") and row["agrees"] is not None
+
+
+@pytest.mark.skipif(not PX4, reason="set PX4_SITL to a PX4 SITL binary")
+def test_campaign_flies_a_random_mission_on_a_real_px4(tmp_path):
+    s = _campaign_in_namespace("px4", PX4, tmp_path)
+    (row,) = s["flights"]
+    assert row["completed"], row["reason"]

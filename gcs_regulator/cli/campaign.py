@@ -76,9 +76,9 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _plan(args) -> tuple[list[dict], dict]:
-    """(jobs, the lanes' configuration), everything validated before any SITL starts."""
-    from ..campaign import DEFAULT_BOX_M, draw_mission
+def _validated(args) -> tuple:
+    """(stack, binary, setpoint modes, box, wind) from the flags, one clear line for a bad one."""
+    from ..campaign import DEFAULT_BOX_M
     from ..sitl import STACKS
 
     stack, _, binary = args.sitl.partition(":")
@@ -123,6 +123,14 @@ def _plan(args) -> tuple[list[dict], dict]:
         from ..sweep import check_scheduler
 
         check_scheduler(args.scheduler)
+    return stack, binary, modes, box, wind
+
+
+def _plan(args) -> tuple[list[dict], dict]:
+    """(jobs, the lanes' configuration), everything validated before any SITL starts."""
+    from ..campaign import draw_mission
+
+    stack, binary, modes, box, wind = _validated(args)
     out_dir = os.path.dirname(os.path.abspath(args.out))
     logs = os.path.abspath(
         args.logs or os.path.join(out_dir, os.path.splitext(os.path.basename(args.out))[0] + "_logs")
