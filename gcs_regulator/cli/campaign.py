@@ -277,8 +277,11 @@ def run_lane(lane: int, jobs: list[dict], cfg: dict) -> list[dict]:
 
 
 def run_lanes(jobs: list[dict], cfg: dict, k: int, scheduler: str | None) -> tuple[list[dict], str, int]:
-    """Every job, lane i taking jobs i, i + k, …; on threads or on Dask.  (rows, engine, workers)."""
-    lanes = [jobs[i::k] for i in range(k)]
+    """Every job, lane i taking missions i, i + k, … (both setpoints of a mission on one lane,
+    one after the other); on threads or on Dask.  (rows, engine, workers)."""
+    names = list(dict.fromkeys(j["mission"] for j in jobs))
+    lane_of = {name: n % k for n, name in enumerate(names)}
+    lanes = [[j for j in jobs if lane_of[j["mission"]] == i] for i in range(k)]
     if scheduler is None or scheduler.startswith("local:"):
         from concurrent.futures import ThreadPoolExecutor
 
