@@ -35,25 +35,22 @@ class RandomMission:
     times_s: np.ndarray  # (N+1,)
     permissible_error_m: float
 
-    def toml(self) -> str:
-        """The mission file (NWU metres from home, C2 open)."""
-        lines = [
-            f"# a random mission of `gcs-regulator campaign` ({self.name})",
-            "[mission]",
-            f'name = "{self.name}"',
-            'frame = "nwu"',
-            "closed = false",
-            'continuity = "c2"',
-            f"permissible_error_m = {self.permissible_error_m!r}",
-        ]
-        for p, t in zip(self.waypoints_m, self.times_s):
-            lines += [
-                "",
-                "[[waypoints]]",
-                f"position_m = [{float(p[0])!r}, {float(p[1])!r}, {float(p[2])!r}]",
-                f"time_s = {float(t)!r}",
-            ]
-        return "\n".join(lines) + "\n"
+    def as_dict(self) -> dict:
+        """The mission file's tables (NWU metres from home, C2 open): what
+        :func:`gcs_regulator.mission_file.mission_from_dict` reads."""
+        return {
+            "mission": {
+                "name": self.name,
+                "frame": "nwu",
+                "closed": False,
+                "continuity": "c2",
+                "permissible_error_m": self.permissible_error_m,
+            },
+            "waypoints": [
+                {"position_m": [float(v) for v in p], "time_s": float(t)}
+                for p, t in zip(self.waypoints_m, self.times_s)
+            ],
+        }
 
 
 def draw_mission(seed: int, index: int, box_m=DEFAULT_BOX_M) -> RandomMission:

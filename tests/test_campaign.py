@@ -15,12 +15,10 @@ from gcs_regulator.mission_file import mission_from_dict
 
 
 def test_random_missions_are_a_function_of_the_seed_and_the_index():
-    import tomllib
-
     a, b, c = draw_mission(7, 3), draw_mission(7, 3), draw_mission(7, 4)
     assert np.array_equal(a.waypoints_m, b.waypoints_m) and a.permissible_error_m == b.permissible_error_m
     assert not np.array_equal(a.waypoints_m[1:], c.waypoints_m[1:])
-    m = mission_from_dict(tomllib.loads(a.toml()), source="random")
+    m = mission_from_dict(a.as_dict(), source="random")
     assert m.n_segments == len(a.times_s) - 1 and np.all(np.diff(m.times_s) >= 4.0)
     assert np.all(m.waypoints_m[:, 2] >= 1.5) and 0.02 <= m.permissible_error_m <= 0.1
 

@@ -129,6 +129,7 @@ def _validated(args) -> tuple:
 def _plan(args) -> tuple[list[dict], dict]:
     """(jobs, the lanes' configuration), everything validated before any SITL starts."""
     from ..campaign import draw_mission
+    from ..mission_file import mission_from_dict, mission_to_toml
 
     stack, binary, modes, box, wind = _validated(args)
     out_dir = os.path.dirname(os.path.abspath(args.out))
@@ -142,7 +143,12 @@ def _plan(args) -> tuple[list[dict], dict]:
             rm = draw_mission(args.seed, i, box)
             path = os.path.join(logs, f"{rm.name}.toml")
             with open(path, "w") as fh:
-                fh.write(rm.toml())
+                fh.write(
+                    mission_to_toml(
+                        mission_from_dict(rm.as_dict(), rm.name),
+                        [f"a random mission of campaign --seed {args.seed}"],
+                    )
+                )
             missions.append((rm.name, path, rm.permissible_error_m, i))
     else:
         from ..mission_file import load_mission

@@ -11,7 +11,6 @@ import threading
 from ..errors import LinkError
 from ..mission_file import mission_to_toml
 from ..report import format_check
-from ..retime import lead_in
 from .loop import vehicle_state
 
 #: a reported attitude gain this far from the design's is warned about
@@ -28,15 +27,7 @@ def begin_mission(flight, ms: int) -> bool | None:
         box: dict = {}
 
         def work() -> None:
-            box["result"] = flight.gate_check(
-                lead_in(
-                    flight.mission,
-                    flight.design,
-                    x0,
-                    disturbance_model=flight.dm or False,
-                    rate_hz=flight.opts.rate_hz,
-                )
-            )
+            box["result"] = flight.checked_lead_in(x0)
 
         th = threading.Thread(target=work, name="lead-in check", daemon=True)
         flight.takeoff_plan = (x0, th, box)

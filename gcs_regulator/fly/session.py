@@ -353,15 +353,7 @@ class Flight:
                 f"fly: on the ground: take-off to {hover[4]:.2f} m ({self.takeoff.duration_s:.1f} s climb after the stack's spool-up), "
                 "then a lead-in to the first waypoint"
             )
-            _, lead_s, self.check = self.gate_check(
-                lead_in(
-                    self.mission,
-                    self.design,
-                    hover,
-                    disturbance_model=self.dm or False,
-                    rate_hz=self.opts.rate_hz,
-                )
-            )
+            _, lead_s, self.check = self.checked_lead_in(hover)
             # the check in the air may ask the nonlinear simulation: compile its kernel now, on
             # the ground (seconds on a cold cache, holding the interpreter), not mid-flight
             simulate(self.takeoff, self.design, x0, dt=0.01, n_segments=1)
@@ -440,6 +432,15 @@ class Flight:
         box = {"lo_m": json.dumps(fence.lo_m), "hi_m": json.dumps(fence.hi_m), "floor_m": repr(fence.floor_m)}
         self.log.metadata("fence", box)
         return fence
+
+    def checked_lead_in(self, x0):
+        """(mission with a lead-in from ``x0``, its duration s, its check): the lead-in that the
+        loop as flown at the flight's rate certifies, the limits confirmed (:meth:`gate_check`)."""
+        return self.gate_check(
+            lead_in(
+                self.mission, self.design, x0, disturbance_model=self.dm or False, rate_hz=self.opts.rate_hz
+            )
+        )
 
     def gate_check(self, planned):
         """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear
