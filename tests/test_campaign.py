@@ -72,6 +72,30 @@ def test_rows_and_summary():
     assert rows[3]["reason"].startswith("SITL start failed")
 
 
+@pytest.mark.network
+def test_campaign_engines_fly_the_same_mission_to_the_same_verdict(tmp_path, capsys):
+    """The machinery on both engines, one flight each (the built-in vehicle standing in for a
+    SITL on its instance's port): local lanes and a Dask cluster on 127.0.0.1 give the same rows
+    but for the flights' own numbers."""
+    from dask.distributed import LocalCluster
+
+    from gcs_regulator.cli import main
+
+    base = ["campaign", "--random", "1", "--seed", "5", "--sitl", "builtin", "--speedup", "4", "--json"]
+    assert main(base + ["--out", str(tmp_path / "local.json")]) == 0
+    local = json.loads(capsys.readouterr().out)
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, host="127.0.0.1", dashboard_address=None
+    ) as c:
+        assert main(base + ["--out", str(tmp_path / "dask.csv"), "--scheduler", c.scheduler_address]) == 0
+    dask = json.loads(capsys.readouterr().out)
+    assert (local["engine"], dask["engine"]) == ("local", "dask")
+    (a,), (b,) = local["flights"], dask["flights"]
+    assert a["completed"] and b["completed"], (a["reason"], b["reason"])
+    assert (a["mission"], a["verdict"], a["agrees"]) == (b["mission"], b["verdict"], b["agrees"])
+    assert json.loads((tmp_path / "local.json").read_text())[0]["mission"] == "random-5-0"
+
+
 @pytest.mark.slow
 @pytest.mark.network
 def test_campaign_on_the_builtin_vehicle_local_and_dask(tmp_path, capsys):

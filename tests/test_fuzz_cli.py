@@ -66,7 +66,10 @@ NASTY = st.one_of(
 #: flight or a long computation when the value happens to be valid (fly waits 0.05 s for a
 #: heartbeat on a loopback port nobody serves)
 TARGETS = [
-    (["check", HOP, "--json"], ["--start", "--disturbance", "--gust", "--vehicle", "--poles"]),
+    (
+        ["check", HOP, "--json"],
+        ["--start", "--disturbance", "--gust", "--vehicle", "--poles", "--rate", "--noise-sigma"],
+    ),
     (["plan", HOP, "--json", "-o", "{tmp}/p.toml"], ["--margin", "--start", "--vehicle"]),
     (
         ["fly", HOP, "--json", "--connect", "udpin:127.0.0.1:9", "--heartbeat-timeout", "0.05"],
