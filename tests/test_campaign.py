@@ -85,7 +85,12 @@ def test_campaign_engines_fly_the_same_mission_to_the_same_verdict(tmp_path, cap
     assert main(base + ["--out", str(tmp_path / "local.json")]) == 0
     local = json.loads(capsys.readouterr().out)
     with LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=False, host="127.0.0.1", dashboard_address=None
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address=None,
     ) as c:
         assert main(base + ["--out", str(tmp_path / "dask.csv"), "--scheduler", c.scheduler_address]) == 0
     dask = json.loads(capsys.readouterr().out)
@@ -118,7 +123,12 @@ def test_campaign_on_the_builtin_vehicle_local_and_dask(tmp_path, capsys):
     with open(tmp_path / "local.csv") as fh:
         assert [r["mission"] for r in csv.DictReader(fh)] == ["random-3-0", "random-3-0"]
     with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=False, host="127.0.0.1", dashboard_address=None
+        n_workers=2,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address=None,
     ) as c:
         assert main(base + ["--out", str(tmp_path / "dask.json"), "--scheduler", c.scheduler_address]) == 0
     dask = json.loads(capsys.readouterr().out)
