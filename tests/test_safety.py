@@ -139,14 +139,17 @@ def _fly_subprocess(args, kill_after_line=None, sig=None, timeout=240, repeat=1)
                     time.sleep(0.05)
                 sent = True
 
+    # stderr is read by the thread alone (communicate() would read it too, and the line the
+    # signal waits for could go to it); stdout, the small JSON summary, once the process ends
     th = threading.Thread(target=read_err, daemon=True)
     th.start()
     try:
-        out, _ = proc.communicate(timeout=timeout)
+        proc.wait(timeout=timeout)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait(5)
+    out = proc.stdout.read()
     th.join(5)
     return proc.returncode, out, "".join(err_lines)
 
@@ -165,6 +168,7 @@ def test_a_signal_mid_mission_hands_the_vehicle_over_to_land(tmp_path, sig):
         kill_after_line="mission   seg 2",
         sig=sig,
     )
+    assert out.strip(), (rc, err[-3000:])
     s = json.loads(out)
     assert rc == 3 and s["reason"] == f"interrupted ({sig.name})", err[-2000:]
     assert s["exit_action"]["mode"] == "LAND" and s["exit_action"]["confirmed"] is True
