@@ -142,6 +142,8 @@ def _sim_process(port, *args):
 
 
 def _fly_from_vehicle(port, tmp_path, name, *extra):
+    plain = tmp_path / "plain.toml"  # a vehicle file: no unidentified stack's floors assumed
+    plain.write_text("[vehicle]\nmass_kg = 1.0\n")
     out = subprocess.run(
         [
             sys.executable,
@@ -157,6 +159,8 @@ def _fly_from_vehicle(port, tmp_path, name, *extra):
             "2",
             "--log",
             str(tmp_path / f"{name}.mcap"),
+            "--vehicle",
+            str(plain),
             *extra,
         ],
         capture_output=True,

@@ -265,6 +265,8 @@ def test_sigkill_leaves_the_vehicle_to_the_failsafes_fly_set(tmp_path, autopilot
     """fly killed with SIGKILL mid-mission: nothing of fly runs any more; the stack's own
     failsafes, set by --set-params before arming, land the vehicle (ArduPilot: FS_GCS_ENABLE 5
     after FS_GCS_TIMEOUT; PX4: COM_OBL_RC_ACT 4 after COM_OF_LOSS_T) and it disarms on the ground."""
+    plain = tmp_path / "plain.toml"  # a vehicle file: no unidentified stack's floors assumed
+    plain.write_text("[vehicle]\nmass_kg = 1.0\n")
     with vehicle_for_fly(speed=2.0, autopilot=autopilot) as (url, veh):
         rc, out, err = _fly_subprocess(
             [
@@ -273,6 +275,8 @@ def test_sigkill_leaves_the_vehicle_to_the_failsafes_fly_set(tmp_path, autopilot
                 url,
                 "--autopilot",
                 autopilot,
+                "--vehicle",
+                str(plain),
                 "--set-params",
                 "--log",
                 str(tmp_path / "f.mcap"),
