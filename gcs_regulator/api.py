@@ -167,18 +167,15 @@ def identify_vehicle(log_path: str, mass_kg: float = 1.0) -> dict:
         included when the log gives them), ``identification`` (the fit, with intervals),
         ``floors`` (:class:`~gcs_regulator.floors.Floors` or None).
     """
-    from .cli.identify import floors_of
-    from .identify import identify as _identify
+    from .identify import flight_floors, identify as _identify
     from .replay.sources import load_flight_data
 
     data = load_flight_data(log_path)
     r = _identify(data)
     fields = r.vehicle_fields(mass_kg)
-    fl = floors_of(data, r)
+    fl = flight_floors(data, r)
     if fl is not None:
-        fields.update(position_noise_m=fl.position_noise_m, velocity_noise_m_s=fl.velocity_noise_m_s)
-        if fl.gust_m_s2 is not None:
-            fields["gust_m_s2"] = fl.gust_m_s2
+        fields.update(fl.vehicle_fields())
     return {"vehicle": fields, "identification": r, "floors": fl}
 
 

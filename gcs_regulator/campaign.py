@@ -10,7 +10,6 @@ loaded machine, their sensor noise).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,7 +163,3 @@ def summarise(rows: list[dict], elapsed_s: float, engine: str, workers: int) -> 
         "engine": engine,
         "workers": workers,
     }
-
-
-def finite_or_none(v):
-    return v if not isinstance(v, float) or math.isfinite(v) else None

@@ -389,7 +389,6 @@ def _as_flown(
     """The loop as flown (:mod:`gcs_regulator.flown`): its dwell times and what it was computed
     for, or (None, None) without a rate."""
     eps_s = mission.permissible_error_m
-    robust_bound = guide_s
     veh = mission.vehicle
     gust = gust_of(mission, gust_m_s2)
     noise = tuple(veh.position_noise_m) + tuple(veh.velocity_noise_m_s)
@@ -411,7 +410,7 @@ def _as_flown(
                 f"(spectral radius {loop.spectral_radius:.4f}): fly it faster"
             )
         sampled = sampled_dwell_times(
-            loop, design, exo, x_start, eps_s, box, gust, noise, noise_sigma, guide_s=robust_bound
+            loop, design, exo, x_start, eps_s, box, gust, noise, noise_sigma, guide_s=guide_s
         )
         flown_info = {
             "loop_rate_hz": float(rate_hz),

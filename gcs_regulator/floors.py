@@ -51,6 +51,16 @@ class Floors:
     #: of constant disturbances ([design] disturbance_m_s2) must hold it
     constant_m_s2: tuple[float, float, float] | None = None
 
+    def vehicle_fields(self) -> dict:
+        """The vehicle file's keys these floors set (:class:`gcs_regulator.vehicle.Vehicle`'s fields)."""
+        out = {
+            "position_noise_m": list(self.position_noise_m),
+            "velocity_noise_m_s": list(self.velocity_noise_m_s),
+        }
+        if self.gust_m_s2 is not None:
+            out["gust_m_s2"] = list(self.gust_m_s2)
+        return out
+
 
 def _window(n_samples: int, hz: float, seconds: float) -> int:
     w = max(5, int(round(seconds * hz)) | 1)

@@ -362,6 +362,26 @@ def acceleration_residual(
     return u.t_s, acc - model
 
 
+def flight_floors(data: FlightData, r: Identification | None):
+    """The estimate's floors and the gust bound of ``data`` (:mod:`gcs_regulator.floors`), the
+    identified model ``r`` giving the unexplained acceleration where the log has no d̂; None
+    when the log has no positions."""
+    from .floors import estimate_floors
+
+    if data.position_m is None:
+        return None
+    return estimate_floors(
+        data.t_s,
+        data.position_m,
+        data.velocity_m_s,
+        data.truth_position_m,
+        data.truth_velocity_m_s,
+        data.d_hat_m_s2,
+        data.observer_bandwidth_rad_s,
+        residual=acceleration_residual(data, r) if data.d_hat_m_s2 is None and r is not None else None,
+    )
+
+
 def loop_delay(axes: dict) -> float:
     """The roll/pitch loop's delay (s): from the measurement a setpoint answered (its stamp) to
     its effect — in this project's log the whole loop the predictor needs (docs/theory.md §7c)."""

@@ -35,7 +35,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     # long: the identification's text report, line by line
     import numpy as np
-    from ..identify import axis_grid, identify, simulate_axis
+    from ..identify import axis_grid, flight_floors, identify, simulate_axis
     from ..replay.sources import load_flight_data
     from ..report import json_text
     from ..vehicle import Vehicle
@@ -56,17 +56,14 @@ def run(args) -> int:
         r = identify(data)
     except InputError as exc:
         # a mission's log may not excite the attitude loop; its floors are still in it
-        fl = floors_of(data, None)
+        fl = flight_floors(data, None)
         if fl is None or (fl.gust_m_s2 is None and data.truth_position_m is None):
             raise
         return floors_only(args, fl, str(exc))
     fields = r.vehicle_fields(mass)
-    fl = floors_of(data, r)
+    fl = flight_floors(data, r)
     if fl is not None:
-        fields["position_noise_m"] = list(fl.position_noise_m)
-        fields["velocity_noise_m_s"] = list(fl.velocity_noise_m_s)
-        if fl.gust_m_s2 is not None:
-            fields["gust_m_s2"] = list(fl.gust_m_s2)
+        fields.update(fl.vehicle_fields())
     Vehicle().replace(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
     )  # valid (or one clear line)
@@ -141,26 +138,6 @@ def run(args) -> int:
     return 0
 
 
-def floors_of(data, r):
-    """The estimate's floors and the gust bound of ``data`` (gcs_regulator.floors), the
-    identified model ``r`` giving the unexplained acceleration where the log has no d̂."""
-    from ..floors import estimate_floors
-    from ..identify import acceleration_residual
-
-    if data.position_m is None:
-        return None
-    return estimate_floors(
-        data.t_s,
-        data.position_m,
-        data.velocity_m_s,
-        data.truth_position_m,
-        data.truth_velocity_m_s,
-        data.d_hat_m_s2,
-        data.observer_bandwidth_rad_s,
-        residual=acceleration_residual(data, r) if data.d_hat_m_s2 is None and r is not None else None,
-    )
-
-
 def floors_line(fl) -> str:
     mm = lambda v: ", ".join(f"{1e3 * x:.1f}" for x in v)  # noqa: E731
     line = (
@@ -207,12 +184,7 @@ def floors_only(args, fl, why: str) -> int:
     """``identify`` of a log that does not excite the attitude loop: its floors alone."""
     from ..report import json_text
 
-    fields = {
-        "position_noise_m": list(fl.position_noise_m),
-        "velocity_noise_m_s": list(fl.velocity_noise_m_s),
-    }
-    if fl.gust_m_s2 is not None:
-        fields["gust_m_s2"] = list(fl.gust_m_s2)
+    fields = fl.vehicle_fields()
     note = f"the attitude loop, thrust and drag not identified ({why.removeprefix('identify: ')}): the floors only"
     if args.out:
         with open(args.out, "w") as fh:

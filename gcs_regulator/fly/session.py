@@ -524,7 +524,7 @@ class Flight:
 
     def arm(self) -> None:
         hb = self.link.heartbeat
-        if hb is not None and hb.custom_mode in getattr(self.profile, "not_armable_modes", ()):
+        if hb is not None and hb.custom_mode in self.profile.not_armable_modes:
             self.say(
                 f"fly: the vehicle is in {self.profile.mode_name(hb)}, which does not arm: switching mode first"
             )

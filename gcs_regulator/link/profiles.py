@@ -24,6 +24,9 @@ class Profile:
     safe_modes = {"land": ("LAND", (1, 3, 0)), "rtl": ("RTL", (1, 4, 0)), "hold": ("HOLD", (1, 2, 0))}
     pre_stream_s = 0.2
     position_timeout_s = 10.0  # wall seconds to wait for LOCAL_POSITION_NED
+    #: modes a landed vehicle refuses to arm in, and the DO_SET_MODE params of one it arms in
+    not_armable_modes: tuple = ()
+    armable_mode: tuple | None = None
 
     def __init__(self) -> None:
         self.hover_thrust = None
