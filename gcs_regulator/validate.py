@@ -145,20 +145,65 @@ def join_negative_values(argv: list[str]) -> list[str]:
 
 #: the network schemes pymavlink's mavlink_connection takes (mavutil.py)
 NETWORK_SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
+#: a serial device's rate when neither the address nor ``--baud`` names one (ArduPilot's and
+#: PX4's telemetry ports' default)
+DEFAULT_BAUD = 57600
+
+
+def is_serial_path(url: str) -> bool:
+    """A plain serial device path (``/dev/ttyACM0``, ``COM3``), not a scheme:address string."""
+    return url.startswith(("/", ".")) or re.fullmatch(r"COM\d+", url) is not None
+
+
+def serial_url(url: str, baud: int | None) -> str:
+    """``--connect DEVICE --baud N`` → ``serial:DEVICE:N`` (a network address, or a ``serial:``
+    one that names its rate, is returned as it is; ``--baud`` with a network address is refused)."""
+    if url.startswith("serial:"):
+        if baud is not None and not re.search(r":\d+$", url[len("serial:") :]):
+            return f"{url}:{baud}"
+        return url
+    if is_serial_path(url):
+        return f"serial:{url}:{baud if baud is not None else DEFAULT_BAUD}"
+    if baud is not None:
+        raise InputError(f"--baud {baud}: {url!r} is not a serial device (a network link has no baud rate)")
+    return url
+
+
+def parse_serial(url: str, name: str = "connection") -> tuple[str, int] | None:
+    """``serial:DEVICE[:BAUD]`` or a plain device path → (device, baud); None for a network link.
+    The device must exist and the baud rate be a whole number in 50..20 000 000."""
+    if url.startswith("serial:"):
+        rest = url[len("serial:") :]
+        device, baud = rest, str(DEFAULT_BAUD)
+        m = re.fullmatch(r"(.+):(\w+)", rest)
+        if m and not re.fullmatch(r"COM\d+", rest) and not os.path.exists(rest):
+            device, baud = m.group(1), m.group(2)
+    elif is_serial_path(url):
+        device, baud = url, str(DEFAULT_BAUD)
+    else:
+        return None
+    if not baud.isdigit() or not 50 <= int(baud) <= 20_000_000:
+        raise InputError(f"{name}: baud rate {baud!r} in {url!r} is not a whole number in 50..20000000")
+    if not device or (not os.path.exists(device) and not re.fullmatch(r"COM\d+", device)):
+        raise InputError(f"{name}: serial device {device!r} in {url!r} does not exist")
+    return device, int(baud)
 
 
 def check_url(url: str, name: str) -> None:
-    """A network connection string (``udpin:H:P``, ``udpout:H:P``, ``udp:``, ``tcp:``, ``tcpin:``):
-    its port must be a number in 0..65535 (serial devices and files pass unchecked)."""
+    """A connection string: a network one (``udpin:H:P``, ``udpout:H:P``, ``udp:``, ``tcp:``,
+    ``tcpin:``) must have a port in 0..65535 and a host that resolves; a serial one
+    (``serial:/dev/ttyACM0:921600``, or the device path) must name a device that exists and a
+    whole baud rate."""
     kind, _, rest = url.partition(":")
-    if kind not in NETWORK_SCHEMES:
-        if "://" in url or (rest and not (url.startswith(("/", ".", "COM")) or os.path.exists(url))):
-            raise InputError(
-                f"{name}: {url!r} is not a connection pymavlink opens: use one of "
-                + ", ".join(f"{k}:HOST:PORT" for k in NETWORK_SCHEMES)
-                + ", or a serial device path (/dev/ttyACM0)"
-            )
+    if kind == "serial" or is_serial_path(url):
+        parse_serial(url, name)
         return
+    if kind not in NETWORK_SCHEMES:
+        raise InputError(
+            f"{name}: {url!r} is not a connection pymavlink opens: use one of "
+            + ", ".join(f"{k}:HOST:PORT" for k in NETWORK_SCHEMES)
+            + ", serial:DEVICE:BAUD or a serial device path (/dev/ttyACM0)"
+        )
     host, sep, port = rest.rpartition(":")
     if not sep or not host:
         raise InputError(f"{name}: expected {kind}:HOST:PORT, got {url!r}")

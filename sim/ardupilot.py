@@ -77,6 +77,8 @@ class ArduCopter(Personality):
             ),  # 0 off; 5: LAND (the one action the face has)
             "FS_GCS_TIMEOUT": time_param(5.0),
             "FS_OPTIONS": Param(16.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=1023),
+            # the ground station the GCS failsafe watches (GCS_MAVLink GCS.cpp; SYSID_MYGCS before 4.7)
+            "MAV_GCS_SYSID": Param(255.0, type=mavlink.MAV_PARAM_TYPE_INT16, lo=1, hi=255),
             "FENCE_ENABLE": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT8, lo=0, hi=1),
             "FENCE_TYPE": Param(7.0, type=mavlink.MAV_PARAM_TYPE_INT8, lo=0, hi=15),
             "FENCE_RADIUS": Param(300.0, lo=30.0, hi=10000.0),
@@ -94,6 +96,10 @@ class ArduCopter(Personality):
     def gcs_loss(self):
         fs = int(self.params["FS_GCS_ENABLE"].value)
         return (self.params["FS_GCS_TIMEOUT"].value, self.FS_GCS_MODES.get(fs, "RTL")) if fs else None
+
+    def watches_gcs(self, sysid: int) -> bool:
+        """As GCS_MAVLINK::handle_heartbeat: only MAV_GCS_SYSID's heartbeat counts."""
+        return sysid == int(self.params["MAV_GCS_SYSID"].value)
 
     def gcs_loss_mode(self, mode: str, core) -> str | None:
         """As Copter::failsafe_gcs_on_event: landing continues, pilot modes continue with

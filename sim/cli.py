@@ -20,7 +20,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--connect", metavar="URL", help="send to a ground station, e.g. udpout:127.0.0.1:14550 (the default)"
     )
-    g.add_argument("--listen", metavar="URL", help="bind and answer whoever speaks, e.g. udpin:0.0.0.0:14560")
+    g.add_argument(
+        "--listen",
+        metavar="URL",
+        help="bind and answer whoever speaks, e.g. udpin:0.0.0.0:14560, or a serial port: serial:/dev/pts/3:57600",
+    )
     p.add_argument("--speed", type=float, default=1.0, help="times faster than real time (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the noise and fault injection")
     p.add_argument(
@@ -129,9 +133,10 @@ def config_from_args(args):
     from .config import SimConfig
 
     url = args.connect or args.listen or "udpout:127.0.0.1:14550"
-    if not url.startswith(("udpin:", "udpout:", "udp:")):
+    if not url.startswith(("udpin:", "udpout:", "udp:", "serial:")):
         raise InputError(
-            f"--connect/--listen: the built-in vehicle speaks UDP (udpin:H:P or udpout:H:P), got {url!r}"
+            "--connect/--listen: the built-in vehicle speaks UDP (udpin:H:P or udpout:H:P) or a serial "
+            f"port (serial:DEVICE:BAUD, e.g. a pty behind `python -m sim.radio`), got {url!r}"
         )
     check_url(url, "--connect/--listen")
     if not (args.speed > 0):

@@ -147,6 +147,10 @@ class Personality:
         """The mode the GCS-loss failsafe goes to from where the vehicle is (None: it stays)."""
         return mode
 
+    def watches_gcs(self, sysid: int) -> bool:
+        """Whether a GCS heartbeat from system ``sysid`` keeps the GCS-loss failsafe quiet (any)."""
+        return True
+
     def offboard_loss_mode(self) -> str:
         """The mode an offboard setpoint loss goes to (the builtin face: its hold)."""
         return self.failsafe_mode

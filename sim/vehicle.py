@@ -352,7 +352,7 @@ class SimVehicle:
 
     # ------------------------------------------------------------------ receiving
     def on_HEARTBEAT(self, msg) -> None:
-        if msg.type == mavlink.MAV_TYPE_GCS:
+        if msg.type == mavlink.MAV_TYPE_GCS and self.personality.watches_gcs(msg.get_srcSystem()):
             self.last_gcs_heartbeat_t = self.t
             self.last_gcs_heartbeat_wall = time.monotonic()
             self.gcs_lost = False

@@ -12,7 +12,7 @@ import sys
 
 from ..errors import InputError, LinkError, LinkTimeout
 from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
-from ..validate import check_output_file, check_url, join_negative_values
+from ..validate import check_output_file, check_url, join_negative_values, serial_url
 from .common import (
     add_disturbance_args,
     add_from_vehicle_args,
@@ -40,7 +40,28 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--connect",
         metavar="URL",
-        help="pymavlink connection string, e.g. udpin:0.0.0.0:14550 (SITL sends there)",
+        help="pymavlink connection string, e.g. udpin:0.0.0.0:14550 (SITL sends there), "
+        "tcp:127.0.0.1:5760, serial:/dev/ttyACM0:921600 or a serial device path (with --baud)",
+    )
+    p.add_argument(
+        "--baud",
+        type=int,
+        metavar="BAUD",
+        help="a serial device's rate when --connect is its path (default 57600); sets the link budget",
+    )
+    p.add_argument(
+        "--link-bps",
+        type=float,
+        metavar="BPS",
+        help="the link's capacity in bit/s, shared by both directions (a telemetry radio's air rate "
+        "after its error correction, a router's uplink): the loop rate is chosen to fit it",
+    )
+    p.add_argument(
+        "--sysid",
+        type=int,
+        default=255,
+        help="this ground station's MAVLink system id (default 255); fly refuses to arm when another "
+        "station with the same id is heard",
     )
     p.add_argument(
         "--sim", action="store_true", help="start the built-in vehicle on a free loopback port and fly it"
@@ -210,7 +231,14 @@ def run(args) -> int:
             "fly: --sim starts its own vehicle on a free loopback port; --connect names another one: give one of them"
         )
     if args.connect:
+        args.connect = serial_url(args.connect, args.baud)
         check_url(args.connect, "--connect")
+    elif args.baud is not None:
+        raise InputError("--baud: names the rate of the serial device of --connect; --sim has none")
+    if args.link_bps is not None and not (args.link_bps > 0 and math.isfinite(args.link_bps)):
+        raise InputError(f"--link-bps: must be > 0 bit/s, got {args.link_bps:g}")
+    if not 1 <= args.sysid <= 255:
+        raise InputError(f"--sysid: must be a MAVLink system id in 1..255, got {args.sysid}")
     if not (1.0 <= args.rate <= 1000.0):
         raise InputError(f"--rate: must be within 1..1000 Hz, got {args.rate:g}")
     for flag, value, ok, want in (
@@ -271,6 +299,8 @@ def run(args) -> int:
         live=parse_address(args.live) if args.live else None,
         max_home_distance_m=args.max_home_distance,
         loop_delay_ms=args.loop_delay_ms,
+        link_bps=args.link_bps,
+        sysid=args.sysid,
     )
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:

@@ -38,7 +38,7 @@ from .guards import Fence, Guards, default_abort_error_m
 from .handover import Interrupted, Watchdog, hand_over, signals_raise
 from .loop import run_loop, started_on_ground, vehicle_state
 from .phases import PhaseLimits
-from . import airborne
+from . import airborne, linkplan
 from .summary import FlightSummary
 from .whereabouts import landed_state, place_geodetic
 from .simproc import child_failure, start_sim, stop_process
@@ -90,6 +90,9 @@ class FlyOptions:
     #: the vehicle file flown with (--vehicle); None: nothing identified, so the check assumes the
     #: stack's unidentified floors and gusts (vehicle.UNIDENTIFIED)
     vehicle_file: str | None = None
+    #: --link-bps: a capacity both directions share (a radio's air rate); None: the link's own
+    link_bps: float | None = None
+    sysid: int = 255  # this ground station's MAVLink system id
 
 
 #: the vehicle's health reports the guards read (fly.guards), requested at HEALTH_RATE_HZ
@@ -150,6 +153,7 @@ class Flight:
         )
         self.events: list[str] = []
         self.check = None
+        self.budget = None  # link.budget.Budget: the loop rate the link carries (linkplan.plan)
         self.watchdog = Watchdog()  # the GCS heartbeat goes out while the loop ticks (handover)
         self.failsafe: dict | None = None  # the stack's failsafe parameters as flown
         self.exit_action: dict | None = None  # the safe mode handed over to on the way out
@@ -188,7 +192,9 @@ class Flight:
         except OSError as exc:
             raise InputError(f"--log {path}: cannot write it ({exc.strerror})") from None
         url = "udpin:127.0.0.1:0" if self.opts.sim else self.opts.connect
-        self.link = GroundLink(url, signing_key=self.opts.signing_key, on_message=self.log.mavlink)
+        self.link = GroundLink(
+            url, source_system=self.opts.sysid, signing_key=self.opts.signing_key, on_message=self.log.mavlink
+        )
         self.link.alive = self.watchdog.alive
         self.link.start_heartbeat()  # 2 Hz from connect to close, whatever the flight is doing
         if self.opts.sim:
@@ -296,6 +302,8 @@ class Flight:
             "connected",
             f"vehicle system {link.target_system}/{link.target_component}, autopilot {hb.autopilot}, profile {self.profile.name}",
         )
+        if not linkplan.plan(self):
+            return False
         self.profile.prepare(link, self.mission.vehicle, self.opts.set_params, self.say)
         if self.opts.vehicle_file is None and not self.opts.identify and not self.opts.sim:  # (a real stack)
             assumed = self.mission.assuming_unidentified(self.profile.name)
@@ -354,34 +362,36 @@ class Flight:
                 "then a lead-in to the first waypoint"
             )
             _, lead_s, self.check = self.checked_lead_in(hover)
+
+            def report_at(rate_hz: float):
+                return self.checked_lead_in(hover, rate_hz)[2]
+
             # the check in the air may ask the nonlinear simulation: compile its kernel now, on
             # the ground (seconds on a cold cache, holding the interpreter), not mid-flight
             simulate(self.takeoff, self.design, x0, dt=0.01, n_segments=1)
             self.say(f"fly: pre-flight check from the predicted hover with a {lead_s:.2f} s lead-in:")
             attachment = "check_preflight.json"
         else:
-            self.check = self.gate_check(
-                (
-                    self.mission,
-                    None,
-                    run_check(
-                        self.mission,
-                        self.design,
-                        x0,
-                        disturbance_model=self.dm or False,
-                        rate_hz=self.opts.rate_hz,
-                    ),
+
+            def report_at(rate_hz: float):
+                rep = run_check(
+                    self.mission, self.design, x0, disturbance_model=self.dm or False, rate_hz=rate_hz
                 )
-            )[2]
+                return self.gate_check((self.mission, None, rep), rate_hz)[2]
+
+            self.check = report_at(self.opts.rate_hz)
             attachment = "check.json"
         if not self.opts.quiet:
             print(format_check(self.check), file=sys.stderr)
         self.log.attachment(attachment, "application/json", json.dumps(self.check.to_json()).encode())
         if not self.check.feasible:
             if not self.opts.force:
+                at_rate = linkplan.refusal_at_rate(self, lambda r: report_at(r).feasible)
                 self.event(
                     "refused",
-                    "the pre-flight check says this mission is infeasible from here; not arming (use --force to fly anyway)",
+                    f"the pre-flight check says this mission is infeasible from here at {self.opts.rate_hz:g} Hz"
+                    + (f" ({at_rate})" if at_rate else "")
+                    + "; not arming (use --force to fly anyway)",
                 )
                 return False
             self.event("forced", "infeasible mission flown because of --force")
@@ -433,21 +443,22 @@ class Flight:
         self.log.metadata("fence", box)
         return fence
 
-    def checked_lead_in(self, x0):
+    def checked_lead_in(self, x0, rate_hz: float | None = None):
         """(mission with a lead-in from ``x0``, its duration s, its check): the lead-in that the
-        loop as flown at the flight's rate certifies, the limits confirmed (:meth:`gate_check`)."""
+        loop as flown at the flight's rate (or ``rate_hz``) certifies, the limits confirmed
+        (:meth:`gate_check`)."""
+        rate_hz = rate_hz or self.opts.rate_hz
         return self.gate_check(
-            lead_in(
-                self.mission, self.design, x0, disturbance_model=self.dm or False, rate_hz=self.opts.rate_hz
-            )
+            lead_in(self.mission, self.design, x0, disturbance_model=self.dm or False, rate_hz=rate_hz),
+            rate_hz,
         )
 
-    def gate_check(self, planned):
+    def gate_check(self, planned, rate_hz: float | None = None):
         """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear
         simulation with the limits (fly clips the setpoints it sends)."""
         m, lead_s, rep = planned
         if not rep.feasible and not rep.within_limits and all(s.timing_ok for s in rep.segments):
-            rep = confirm_nonlinear(rep, self.opts.rate_hz)
+            rep = confirm_nonlinear(rep, rate_hz or self.opts.rate_hz)
         return m, lead_s, rep
 
     def phase_limits(self) -> PhaseLimits:
@@ -613,6 +624,19 @@ class Flight:
             aborted=self.aborted,
             heartbeats_withheld=self.link.heartbeats_withheld if self.link else 0,
             disturbance_outside_box_s=self.guards.outside_box_s if self.guards else 0.0,
+            **self._link_fields(),
+        )
+
+    def _link_fields(self) -> dict:
+        b = self.budget
+        return dict(
+            link_capacity_bps=b.capacity_bps if b else None,
+            link_needed_bps=round(b.needed_bps, 1) if b else None,
+            loop_rate_planned_hz=b.planned_hz if b else None,
+            link=b.link.what if b else None,
+            sysid=self.opts.sysid,
+            stray_replies=self.link.stray_replies if self.link else 0,
+            sysid_clash=self.link.sysid_clash if self.link else None,
         )
 
     def close(self, summary: FlightSummary | None = None) -> None:
@@ -647,7 +671,7 @@ def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
             failure = None
             try:
                 f.open()
-                if not f.connect_and_check():
+                if not f.connect_and_check() or not linkplan.alone(f):
                     summary = f.summary(f.refusal, refused=True)
                     return summary
                 f.arm()

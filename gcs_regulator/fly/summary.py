@@ -61,6 +61,18 @@ class FlightSummary:
     #: wall seconds the disturbance estimate spent outside the certified box (constant box +
     #: gusts) in the mission and hover: the verdict was not for such a disturbance
     disturbance_outside_box_s: float = 0.0
+    #: the link budget (link.budget): what the link carries (bit/s on its binding constraint;
+    #: None: not limited), what the loop needs at the rate planned, and that rate (Hz);
+    #: ``loop_rate_hz`` stays the rate measured
+    link_capacity_bps: float | None = None
+    link_needed_bps: float | None = None
+    loop_rate_planned_hz: float | None = None
+    link: str | None = None
+    sysid: int = 255
+    #: the vehicle's replies addressed to another station, or answering nothing we asked: ignored
+    stray_replies: int = 0
+    #: what showed another ground station with our system id (None: none heard)
+    sysid_clash: str | None = None
 
     def to_json(self) -> dict:
         d = asdict(self)

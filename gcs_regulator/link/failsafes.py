@@ -79,8 +79,20 @@ def ardupilot_fs_options(read: int) -> int:
     return int(read) & ~ARDUPILOT_FS_OPTIONS_CLEAR
 
 
-def ardupilot_unsafe(values: dict[str, float]) -> str | None:
-    """Why ArduCopter's failsafes (as read) would leave it flying with no ground station, or None."""
+#: ArduCopter's "my ground station" system id: the GCS failsafe watches heartbeats from it only
+#: (MAV_GCS_SYSID from 4.7, SYSID_MYGCS before)
+ARDUPILOT_GCS_SYSID_PARAMS = ("MAV_GCS_SYSID", "SYSID_MYGCS")
+
+
+def ardupilot_unsafe(values: dict[str, float], sysid: int = 255) -> str | None:
+    """Why ArduCopter's failsafes (as read) would leave it flying with no ground station, or None
+    (``sysid``: the ground station's own system id)."""
+    for name in ARDUPILOT_GCS_SYSID_PARAMS:
+        if name in values and int(values[name]) != sysid:
+            return (
+                f"{name} = {int(values[name])}: the GCS failsafe watches that station's heartbeat, not "
+                f"fly's (system {sysid}), and never fires when fly stops"
+            )
     fs = int(values.get("FS_GCS_ENABLE", 0))
     if fs == 0:
         return "FS_GCS_ENABLE = 0: with no ground station ArduCopter stays armed in GUIDED and drifts"
@@ -93,7 +105,7 @@ def ardupilot_unsafe(values: dict[str, float]) -> str | None:
     return None
 
 
-def px4_unsafe(values: dict[str, float]) -> str | None:
+def px4_unsafe(values: dict[str, float], sysid: int = 255) -> str | None:
     """Why PX4's failsafes (as read) would leave it flying with no ground station, or None."""
     if float(values.get("COM_OF_LOSS_T", 1.0)) <= 0:
         return f"COM_OF_LOSS_T = {values['COM_OF_LOSS_T']:g}: offboard loss is never detected"

@@ -52,6 +52,8 @@ class GroundLink:
         on_message: Callable | None = None,
     ) -> None:
         self.url = url
+        self.source_system = source_system
+        self.source_component = source_component
         self.conn = connect(url, source_system, source_component)
         self.peer_lock = PeerLock(self.conn)  # udpin: locked onto the vehicle at its first heartbeat
         if signing_key is not None:
@@ -84,6 +86,15 @@ class GroundLink:
         #: has completed a tick recently, fly.handover.Watchdog); heartbeats held back are counted
         self.alive: Callable[[], bool] = lambda: True
         self.heartbeats_withheld = 0
+        #: replies of the vehicle addressed to another station (matched on target system and
+        #: component), or to our ids for a request we never made, ignored and counted
+        self.stray_replies = 0
+        #: what showed that another station uses our system id (None: nothing yet)
+        self.sysid_clash: str | None = None
+        #: the commands sent and not yet acked, and whether a mission transfer of ours is running
+        self._commands_open: set[int] = set()
+        self._commands_sent: set[int] = set()
+        self.mission_transfer = False
 
     # -- low level ---------------------------------------------------------------------
     def fileno_socket(self):
@@ -137,7 +148,14 @@ class GroundLink:
                 self.counts["BAD_DATA"] = self.counts.get("BAD_DATA", 0) + 1
                 continue
             self.peer_lock.heard(msg._from_addr)
+            if kind == "HEARTBEAT" and msg.get_srcSystem() == self.source_system:
+                self._clash(
+                    f"a HEARTBEAT from {msg.get_srcSystem()}/{msg.get_srcComponent()} (type {msg.type})"
+                )
             if self.target_system and msg.get_srcSystem() != self.target_system:
+                continue
+            if not self._for_us(msg):
+                self.stray_replies += 1
                 continue
             now = time.monotonic()
             self.counts[kind] = self.counts.get(kind, 0) + 1
@@ -149,6 +167,7 @@ class GroundLink:
                 self.heartbeat = msg
             elif kind == "COMMAND_ACK":
                 self._acks.append(msg)
+                self._commands_open.discard(msg.command)
             elif kind == "PARAM_VALUE":
                 pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
                 pid = pid.rstrip("\x00")
@@ -160,6 +179,51 @@ class GroundLink:
                 self.on_message("in", msg)
             got.append(msg)
         return got
+
+    #: the vehicle's replies that name the station they answer
+    ADDRESSED = (
+        "COMMAND_ACK",
+        "MISSION_COUNT",
+        "MISSION_ITEM_INT",
+        "MISSION_ITEM",
+        "MISSION_REQUEST_INT",
+        "MISSION_REQUEST",
+        "MISSION_ACK",
+        "PARAM_EXT_VALUE",
+    )
+    #: of those, the ones that answer a mission transfer
+    MISSION_REPLIES = (
+        "MISSION_COUNT",
+        "MISSION_ITEM_INT",
+        "MISSION_ITEM",
+        "MISSION_REQUEST_INT",
+        "MISSION_REQUEST",
+        "MISSION_ACK",
+    )
+
+    def _for_us(self, msg) -> bool:
+        """Whether a reply is ours: one addressed to another system or component is not (a
+        target of 0 is a broadcast, or a stack that does not fill it in); one addressed to our
+        ids that answers nothing we asked shows another station with our ids (:attr:`sysid_clash`)."""
+        kind = msg.get_type()
+        if kind not in self.ADDRESSED:
+            return True
+        ts, tc = getattr(msg, "target_system", 0), getattr(msg, "target_component", 0)
+        if (ts and ts != self.source_system) or (tc and tc != self.source_component):
+            return False
+        if kind == "COMMAND_ACK" and msg.command not in self._commands_open:
+            if ts == self.source_system and msg.command not in self._commands_sent:
+                self._clash(f"a COMMAND_ACK to {ts}/{tc} for command {msg.command}, never sent from here")
+            return False
+        if kind in self.MISSION_REPLIES and not self.mission_transfer:
+            if ts == self.source_system:
+                self._clash(f"a {kind} to {ts}/{tc} while no mission transfer of ours ran")
+            return False
+        return True
+
+    def _clash(self, what: str) -> None:
+        if self.sysid_clash is None:
+            self.sysid_clash = what
 
     def _statustext(self, msg) -> None:
         """Collect a STATUSTEXT; chunks (MAVLink 2 ``id`` ≠ 0, ``chunk_seq``) are joined until one is shorter than 50."""
@@ -233,6 +297,8 @@ class GroundLink:
     def send_command(self, command: int, *params: float, confirmation: int = 0) -> None:
         """COMMAND_LONG without waiting: the caller collects the ack with :meth:`take_ack`."""
         p = list(params) + [0.0] * (7 - len(params))
+        self._commands_open.add(command)
+        self._commands_sent.add(command)
         self.send(
             self.conn.mav.command_long_encode(
                 self.target_system, self.target_component, command, confirmation, *p
@@ -268,17 +334,25 @@ class GroundLink:
         missing = [k for k in kinds if self.counts.get(k, 0) <= start[k]]
         raise LinkTimeout(f"telemetry {', '.join(missing)} did not arrive within {timeout:g} s")
 
-    def _param_exchange(self, name: str, request, timeout: float, what: str) -> float:
+    def _param_exchange(
+        self, name: str, request, timeout: float, what: str, want: float | None = None
+    ) -> float:
         """Send ``request`` with back-off (:func:`resend_times`) until a PARAM_VALUE for ``name``
-        comes back or ``timeout`` s have passed (a lossy link: 30 % loss still arms)."""
+        comes back or ``timeout`` s have passed (a lossy link: 30 % loss still arms).  With
+        ``want`` (a set), a value other than it is taken only at the deadline: another station's
+        parameter download can bring the old value in flight before the vehicle applied ours."""
         self._params.pop(name, None)
         for wait in resend_times(timeout):
             self.send(request)
             until = time.monotonic() + wait
             while time.monotonic() < until:
                 self.poll(0.02)
-                if name in self._params:
+                if name in self._params and (
+                    want is None or abs(self._params[name] - want) <= 1e-6 * max(1.0, abs(want))
+                ):
                     return self._params[name]
+        if name in self._params:
+            return self._params[name]
         raise LinkTimeout(f"parameter {name} {what} within {timeout:g} s")
 
     def param_get(self, name: str, timeout: float = 8.0) -> float:
@@ -296,7 +370,7 @@ class GroundLink:
             param_to_wire(value, kind, self.param_bytewise),
             kind,
         )
-        return self._param_exchange(name, req, timeout, "not confirmed")
+        return self._param_exchange(name, req, timeout, "not confirmed", want=value)
 
     def close(self) -> None:
         self._heartbeat_stop.set()

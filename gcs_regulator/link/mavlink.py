@@ -22,7 +22,8 @@ if mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # pragma: no cover - imported elsewh
 
 
 def connect(url: str, source_system: int, source_component: int):
-    """Open a pymavlink connection (``udpin:H:P``, ``udpout:H:P``, ``tcp:H:P``, serial).
+    """Open a pymavlink connection (``udpin:H:P``, ``udpout:H:P``, ``tcp:H:P``,
+    ``serial:DEVICE:BAUD`` or a device path, read by pyserial).
 
     Auto-switching to MAVLink 1 on a first MAVLink-1 byte is disabled: signing needs v2.
     """
@@ -30,15 +31,21 @@ def connect(url: str, source_system: int, source_component: int):
     import io
 
     from ..errors import InputError, LinkError
-    from ..validate import check_url
+    from ..validate import check_url, parse_serial
 
     check_url(url, "connection")
+    serial = parse_serial(url)
+    device, baud = serial if serial is not None else (url, 115200)
     try:
         with contextlib.redirect_stdout(
             io.StringIO()
         ):  # pymavlink prints its retries ("Connection refused sleeping") there
             conn = mavutil.mavlink_connection(
-                url, source_system=source_system, source_component=source_component, autoreconnect=False
+                device,
+                baud=baud,
+                source_system=source_system,
+                source_component=source_component,
+                autoreconnect=False,
             )
     except (ValueError, OverflowError) as exc:
         raise InputError(f"connection {url!r}: {exc}") from None

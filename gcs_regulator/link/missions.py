@@ -10,6 +10,7 @@ where it stopped.  The vehicle stores an upload only when it is complete.
 
 from __future__ import annotations
 
+import functools
 import time
 
 from ..errors import LinkError, LinkTimeout
@@ -24,6 +25,22 @@ RESULT_NAMES = {
     for k, v in vars(mavlink).items()
     if k.startswith("MAV_MISSION_") and isinstance(v, int) and not k.startswith("MAV_MISSION_TYPE")
 }
+
+
+def _transfer(fn):
+    """Mark the link as in a mission transfer of ours while ``fn`` runs: the vehicle's mission
+    replies are taken as ours only then (link.gcs.GroundLink._for_us)."""
+
+    @functools.wraps(fn)
+    def run(link, *args, **kwargs):
+        was = getattr(link, "mission_transfer", False)
+        link.mission_transfer = True
+        try:
+            return fn(link, *args, **kwargs)
+        finally:
+            link.mission_transfer = was
+
+    return run
 
 
 def _wait(link, match, timeout_s: float):
@@ -55,6 +72,7 @@ def item_from_message(msg) -> PlanItem:
     )
 
 
+@_transfer
 def download(link, mission_type: int = MISSION, timeout_s: float = 30.0, say=None) -> list[PlanItem]:
     """The vehicle's stored mission items, in order."""
     ts, tc = link.target_system, link.target_component
@@ -101,6 +119,7 @@ def download(link, mission_type: int = MISSION, timeout_s: float = 30.0, say=Non
     return items
 
 
+@_transfer
 def upload(
     link, items: list[PlanItem], mission_type: int = MISSION, timeout_s: float = 30.0, say=None
 ) -> None:

@@ -84,7 +84,7 @@ class Profile:
             failsafes.Setting("GCS_ACTION", failsafes.BUILTIN_GCS_ACTION[policy], f"GCS lost: {policy}"),
         ]
 
-    def failsafe_unsafe(self, values: dict[str, float]) -> str | None:
+    def failsafe_unsafe(self, values: dict[str, float], sysid: int = 255) -> str | None:
         if float(values.get("GCS_TIMEOUT", 0.0)) <= 0:
             return "GCS_TIMEOUT = 0: with no ground station the built-in vehicle holds until it is stopped"
         return None
@@ -99,7 +99,7 @@ class Profile:
         they would leave it flying with no ground station (None when safe)."""
         values = self.apply_settings(link, self.failsafe_settings(policy), set_params, say)
         self.extra_failsafes(link, set_params, values, say)
-        return {"parameters": values, "unsafe": self.failsafe_unsafe(values)}
+        return {"parameters": values, "unsafe": self.failsafe_unsafe(values, link.source_system)}
 
     def apply_settings(self, link, settings, set_params: bool, say) -> dict[str, float]:
         """Read each setting's parameter (its type too: PX4 takes a PARAM_SET of that type only);
@@ -172,8 +172,8 @@ class PX4(Profile):
     def failsafe_settings(self, policy: str) -> list[failsafes.Setting]:
         return failsafes.px4_settings(policy)
 
-    def failsafe_unsafe(self, values: dict[str, float]) -> str | None:
-        return failsafes.px4_unsafe(values)
+    def failsafe_unsafe(self, values: dict[str, float], sysid: int = 255) -> str | None:
+        return failsafes.px4_unsafe(values, sysid)
 
     def fence_settings(self, policy: str, radius_m: float, ceiling_m: float) -> list[failsafes.Setting]:
         return failsafes.px4_fence(policy, radius_m, ceiling_m)
@@ -224,8 +224,8 @@ class ArduCopter(Profile):
     def failsafe_settings(self, policy: str) -> list[failsafes.Setting]:
         return failsafes.ardupilot_settings(policy)
 
-    def failsafe_unsafe(self, values: dict[str, float]) -> str | None:
-        return failsafes.ardupilot_unsafe(values)
+    def failsafe_unsafe(self, values: dict[str, float], sysid: int = 255) -> str | None:
+        return failsafes.ardupilot_unsafe(values, sysid)
 
     def fence_settings(self, policy: str, radius_m: float, ceiling_m: float) -> list[failsafes.Setting]:
         return failsafes.ardupilot_fence(policy, radius_m, ceiling_m)
@@ -240,6 +240,23 @@ class ArduCopter(Profile):
                 raise LinkError(f"ardupilot refused FS_OPTIONS = {want} (still {got})")
             say(f"ardupilot: set FS_OPTIONS {read} -> {got} (a GCS loss is acted on in BRAKE and LOITER too)")
             values["FS_OPTIONS"] = got
+        self.gcs_sysid(link, set_params, values, say)
+
+    def gcs_sysid(self, link, set_params: bool, values: dict, say) -> None:
+        """The ground station whose heartbeat the GCS failsafe watches: fly's system id."""
+        for i, name in enumerate(failsafes.ARDUPILOT_GCS_SYSID_PARAMS):
+            try:
+                read = int(link.param_get(name, timeout=2.0 if i == 0 else 5.0))
+            except LinkTimeout:
+                continue
+            values[name] = read
+            if set_params and read != link.source_system:
+                got = int(link.param_set(name, link.source_system, timeout=5.0))
+                if got != link.source_system:
+                    raise LinkError(f"ardupilot refused {name} = {link.source_system} (still {got})")
+                say(f"ardupilot: set {name} {read} -> {got} (the GCS failsafe watches fly's heartbeat)")
+                values[name] = got
+            return
 
     ARMING_DELAY_S = 2.0
     MODES = {
