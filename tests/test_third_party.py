@@ -4,14 +4,18 @@ MAVSDK-Python 4.x ships its C library in the wheel; MAVProxy is installed with
 ``pip install --no-deps mavproxy`` plus pexpect and pyserial (``.ci/run`` does both).
 """
 
+import os
 import socket
 import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from sim.vehicle import SimConfig, SimVehicle
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 pytestmark = pytest.mark.network
 
@@ -197,3 +201,47 @@ def test_mavsdk_offboard_attitude_after_one_setpoint_and_takeoff_altitude(autopi
         v.stop()
         th.join(5)
         m.destroy()
+
+
+@pytest.mark.slow
+def test_mavproxy_wp_save_of_our_waypoints_file_reads_back_as_the_same_mission(tmp_path):
+    """A `.waypoints` file of ours loaded into the built-in vehicle by MAVProxy's ``wp load``
+    and saved back by its ``wp save`` (MAVProxy's own writer, after a mission download) reads
+    as the same mission: the waypoints within MAVProxy's 1e-6° (0.12 m), the same timing."""
+    pexpect = pytest.importorskip("pexpect")
+    pytest.importorskip("MAVProxy")
+    from gcs_regulator.qgc_plan import load_plan, write_plan
+
+    m = load_plan(os.path.join(ROOT, "missions", "cmac_box.plan"))
+    ours, theirs = tmp_path / "ours.waypoints", tmp_path / "theirs.waypoints"
+    write_plan(m, str(ours))
+    port = _free_udp_port()
+    v, th = _vehicle(port)
+    child = pexpect.spawn(
+        sys.executable,
+        [
+            "-m",
+            "MAVProxy.mavproxy",
+            f"--master=udpin:127.0.0.1:{port}",
+            "--nowait",
+            f"--state-basedir={tmp_path}",
+        ],
+        encoding="utf-8",
+        timeout=30,
+    )
+    try:
+        child.expect("online system 1", timeout=30)
+        child.sendline(f"wp load {ours}")
+        child.expect(r"Sent all (\d+) waypoints", timeout=30)
+        assert int(child.match.group(1)) == 1 + sum(1 for _ in open(ours)) - 2
+        child.sendline(f"wp save {theirs}")
+        child.expect(r"Saved (\d+) waypoints", timeout=30)
+        assert open(theirs).readline().strip() == "QGC WPL 110"
+        again = load_plan(str(theirs))
+        np.testing.assert_allclose(again.waypoints_m, m.waypoints_m, atol=0.12)
+        np.testing.assert_allclose(again.times_s, m.times_s, atol=0.05)
+    finally:
+        child.sendline("exit")
+        child.close(force=True)
+        v.stop()
+        th.join(5)

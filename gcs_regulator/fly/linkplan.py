@@ -64,7 +64,7 @@ def refusal_at_rate(flight, check_at) -> str | None:
     need = rate_needed(check_at, b.planned_hz, b.requested_hz)
     if need is None:
         return f"not certified at any rate up to {b.requested_hz:g} Hz either"
-    return f"certified at {need:g} Hz; the link carries {b.planned_hz:g} Hz ({b.describe()})"
+    return f"certified at {need:g} Hz, but the link carries {b.planned_hz:g} Hz"
 
 
 def alone(flight) -> bool:

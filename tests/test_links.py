@@ -1,0 +1,244 @@
+"""Links: serial addresses, the link budget against hand-counted message sizes, the radio
+emulator's schedule, replies matched to their station, and a flight over a throttled pty."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from gcs_regulator.errors import InputError
+from gcs_regulator.fly import stop_process
+from gcs_regulator.fly.linkplan import link_of, rate_needed
+from gcs_regulator.link import budget as lb
+from gcs_regulator.link.gcs import GroundLink
+from gcs_regulator.link.mavlink import connect, local_port, mavlink
+from gcs_regulator.validate import check_url, parse_serial, serial_url
+from sim.radio import Channel, Gilbert, Profile
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# payload bytes counted by hand from the MAVLink common.xml field types (uint32 4, float 4,
+# uint16 2, uint8 1, int32 4, uint64 8), base fields and extensions
+PAYLOAD = {
+    "LOCAL_POSITION_NED": 4 + 6 * 4,  # time_boot_ms, x y z vx vy vz
+    "ATTITUDE": 4 + 6 * 4,  # time_boot_ms, roll pitch yaw and their rates
+    "SET_ATTITUDE_TARGET": 4 + 4 * 4 + 3 * 4 + 4 + 3,  # time, q[4], body rates, thrust, 3 uint8
+    "HEARTBEAT": 4 + 5,  # custom_mode, type autopilot base_mode system_status mavlink_version
+    "EXTENDED_SYS_STATE": 2,  # vtol_state, landed_state
+    "EKF_STATUS_REPORT": 5 * 4 + 2 + 4,  # 5 variances, flags (uint16), ext airspd_variance
+    "ESTIMATOR_STATUS": 8 + 8 * 4 + 2,  # time_usec, 8 floats, flags
+    "GPS_RAW_INT": 8 + 3 * 4 + 4 * 2 + 2 + 4 + 4 * 4 + 2,  # time, lat lon alt, eph epv vel cog, fix sats, ext
+}
+
+
+def test_frame_sizes_are_the_hand_counted_payloads_plus_mavlink2_framing():
+    for name, payload in PAYLOAD.items():
+        assert lb.frame_bytes(name) == payload + 12, name
+        assert lb.frame_bytes(name, signed=True) == payload + 12 + 13, name
+
+
+def test_traffic_at_50_hz_is_the_hand_sum():
+    t = lb.traffic(50.0, health=False)
+    # down: 50 × (40 + 40) + 1 Hz heartbeat 21 + 2 Hz landed state 14; up: 50 × 51 + 2 Hz heartbeat 21
+    assert t.down_bytes_s == pytest.approx(50 * 80 + 21 + 2 * 14)
+    assert t.up_bytes_s == pytest.approx(50 * 51 + 2 * 21)
+    h = lb.traffic(50.0, health=True)
+    assert h.down_bytes_s - t.down_bytes_s == pytest.approx(5 * (38 + 54 + 64))
+
+
+def test_a_57600_baud_radio_carries_25_hz_on_a_real_stack_and_50_without_health_streams():
+    link = lb.serial_link("/dev/ttyUSB0", 57600)
+    # 50 Hz: (4000 + 49 + 780) B/s × 10 bits = 48 290 > 0.75 × 57 600 = 43 200
+    b = lb.plan_rate(link, 50.0, health=True)
+    assert b.planned_hz == 25.0
+    assert b.needed_bps == pytest.approx((25 * 80 + 21 + 28 + 780) * 10)
+    assert b.as_dict()["loop_rate_planned_hz"] == 25.0 and b.as_dict()["link_capacity_bps"] == 57600
+    assert lb.plan_rate(link, 50.0, health=False).planned_hz == 50.0
+    assert lb.plan_rate(lb.serial_link("/dev/ttyUSB0", 921600), 50.0).planned_hz == 50.0
+    none = lb.plan_rate(lb.serial_link("/dev/ttyUSB0", 9600), 50.0)
+    assert none.planned_hz is None and "even 10 Hz" in none.describe()
+
+
+def test_a_shared_air_link_counts_both_directions_and_usb_ignores_the_baud():
+    shared = lb.with_shared(lb.Link(), 32000.0)
+    b = lb.plan_rate(shared, 50.0, health=True)
+    t = lb.traffic(b.planned_hz, health=True)
+    assert b.needed_bps == pytest.approx((t.down_bytes_s + t.up_bytes_s) * 8)
+    assert b.needed_bps <= 0.75 * 32000
+    faster = lb.traffic(
+        lb.candidate_rates(50.0)[lb.candidate_rates(50.0).index(b.planned_hz) - 1], health=True
+    )
+    assert (faster.down_bytes_s + faster.up_bytes_s) * 8 > 0.75 * 32000
+    assert not lb.serial_link("/dev/ttyACM0", 57600).limited
+    assert lb.plan_rate(lb.Link(), 50.0).capacity_bps is None
+
+
+def test_signing_adds_13_bytes_per_message():
+    plain, signed = lb.traffic(25.0, health=False), lb.traffic(25.0, health=False, signed=True)
+    n_down = 25 * 2 + 1 + 2
+    assert signed.down_bytes_s - plain.down_bytes_s == pytest.approx(13 * n_down)
+
+
+def test_rate_needed_is_the_lowest_certified_rate_above_the_planned_one():
+    assert rate_needed(lambda r: r >= 25.0, 10.0, 50.0) == 25.0
+    assert rate_needed(lambda r: r >= 50.0, 20.0, 50.0) == 50.0
+    assert rate_needed(lambda r: False, 10.0, 50.0) is None
+
+
+def test_serial_addresses_parse_and_bad_ones_name_what_is_wrong(tmp_path):
+    dev = tmp_path / "ttyS9"
+    dev.write_text("")
+    assert parse_serial(f"serial:{dev}:921600") == (str(dev), 921600)
+    assert parse_serial(f"serial:{dev}") == (str(dev), 57600)
+    assert parse_serial(str(dev)) == (str(dev), 57600)
+    assert serial_url(str(dev), 115200) == f"serial:{dev}:115200"
+    assert parse_serial("udpin:127.0.0.1:14550") is None
+    assert link_of(f"serial:{dev}:57600", None).duplex_bps == 57600
+    with pytest.raises(InputError, match="does not exist"):
+        check_url("serial:/dev/no-such-tty:57600", "--connect")
+    with pytest.raises(InputError, match="baud rate 'fast'"):
+        check_url(f"serial:{dev}:fast", "--connect")
+    with pytest.raises(InputError, match="not a serial device"):
+        serial_url("udpin:127.0.0.1:14550", 57600)
+
+
+@pytest.mark.parametrize(
+    "args, what",
+    [
+        (["--connect", "serial:/dev/no-such-tty:57600"], "/dev/no-such-tty"),
+        (["--connect", "udpin:127.0.0.1:14550", "--baud", "57600"], "--baud 57600"),
+        (["--connect", "udpin:127.0.0.1:14550", "--sysid", "0"], "--sysid"),
+        (["--connect", "udpin:127.0.0.1:14550", "--link-bps", "-5"], "--link-bps"),
+    ],
+)
+def test_fly_refuses_bad_link_flags_with_one_line_and_exit_2(args, what, tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gcs_regulator.cli",
+            "fly",
+            "missions/short_hop.toml",
+            *args,
+            "--log",
+            str(tmp_path / "x.mcap"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and what in lines[0], r.stderr
+
+
+def test_the_radio_schedule_holds_rate_latency_and_its_buffer():
+    p = Profile(57600, latency_ms=40.0, buffer_s=0.1)
+    ch = Channel(p, Gilbert(0.0, 0.02, np.random.default_rng(0)), [0.0])
+    ch.send(bytes(576), 0.0)  # 0.1 s of bytes at 5 760 B/s
+    assert ch.next_s() == pytest.approx(0.1 + 0.04)
+    assert ch.due(0.139) == b"" and len(ch.due(0.141)) == 576
+    ch.send(bytes(576), 0.0)  # the transmitter is busy until 0.2 s: 0.1 s queued, within the buffer
+    ch.send(bytes(10), 0.05)  # would wait 0.15 s > 0.1 s: dropped
+    assert ch.stats["dropped_overflow"] == 10
+
+
+def test_the_gilbert_channel_loses_its_share_in_bursts():
+    g = Gilbert(0.02, 0.02, np.random.default_rng(1))
+    t = np.arange(0, 2000.0, 0.001)
+    lost = np.array([g.lost(x) for x in t])
+    assert lost.mean() == pytest.approx(0.02, rel=0.15)
+    starts = np.flatnonzero(np.diff(lost.astype(int)) == 1)
+    assert lost.sum() / len(starts) * 0.001 == pytest.approx(0.02, rel=0.2)  # mean burst ≈ 20 ms
+
+
+def _vehicle_and_link():
+    link = GroundLink("udpin:127.0.0.1:0")
+    veh = connect(f"udpout:127.0.0.1:{local_port(link.conn)}", 1, 1)
+    veh.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0)
+    link.wait_heartbeat(5.0)
+    return link, veh
+
+
+def _poll(link, seconds=0.3):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        link.poll(0.02)
+
+
+def test_replies_to_another_station_are_ignored_and_an_unasked_one_to_us_is_a_clash():
+    link, veh = _vehicle_and_link()
+    try:
+        cmd = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+        link.send_command(cmd, 32, 20000)
+        veh.mav.command_ack_send(cmd, mavlink.MAV_RESULT_DENIED, 0, 0, 254, 190)  # to another station
+        veh.mav.command_ack_send(cmd, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 255, 190)  # ours
+        _poll(link)
+        a = link.take_ack(cmd)
+        assert a is not None and a.result == mavlink.MAV_RESULT_ACCEPTED and link.take_ack(cmd) is None
+        assert link.stray_replies == 1 and link.sysid_clash is None
+        veh.mav.mission_count_send(255, 190, 3, mavlink.MAV_MISSION_TYPE_MISSION)  # no download of ours
+        _poll(link)
+        assert link.stray_replies == 2 and "MISSION_COUNT" in link.sysid_clash
+    finally:
+        link.close()
+        veh.close()
+
+
+def test_a_heartbeat_from_another_station_with_our_system_id_is_a_clash():
+    link, veh = _vehicle_and_link()
+    try:
+        other = connect(f"udpout:127.0.0.1:{local_port(link.conn)}", 255, 190)
+        other.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        veh.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0)
+        _poll(link)
+        # on a udpin link only the vehicle's datagrams are heard: the other station reaches us
+        # through the vehicle's routing, as a message from system 255 on the vehicle's address
+        assert link.sysid_clash is None
+        veh.mav.srcSystem, veh.mav.srcComponent = 255, 190
+        veh.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        _poll(link)
+        assert link.sysid_clash is not None and "HEARTBEAT from 255/190" in link.sysid_clash
+        other.close()
+    finally:
+        link.close()
+        veh.close()
+
+
+def _start(args, **kw):
+    return subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_the_built_in_vehicle_behind_a_38400_baud_radio_is_flown_at_25_hz(tmp_path):
+    radio = _start([sys.executable, "-m", "sim.radio", "--profile", "sik", "--baud", "38400"])
+    procs = [radio]
+    try:
+        line = radio.stdout.readline()
+        a, b = re.search(r"A (\S+)\s+B (\S+)", line).groups()
+        procs.append(_start([sys.executable, "-m", "sim", "--listen", f"serial:{a}:38400", "--quiet"]))
+        r = subprocess.run(
+            [
+                sys.executable, "-m", "gcs_regulator.cli", "fly", "missions/short_hop.toml",
+                "--connect", f"serial:{b}:38400", "--set-params", "--land", "--json",
+                "--log", str(tmp_path / "hop.mcap"),
+            ],
+            cwd=ROOT, capture_output=True, text=True, timeout=150,
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr[-3000:]
+        s = json.loads(r.stdout)
+        assert s["completed"] and s["loop_rate_planned_hz"] == 25.0
+        assert s["link_capacity_bps"] == 38400 and s["link_needed_bps"] <= 0.75 * 38400
+        assert 22.0 <= s["loop_rate_hz"] <= 26.0
+        assert max(s["waypoint_errors_m"]) <= 0.02
+        assert "flying at 25 Hz" in r.stderr
+    finally:
+        for p in procs:
+            stop_process(p)
