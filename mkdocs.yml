@@ -36,6 +36,7 @@ nav:
       - Worked example: api.md
       - Reference: reference/api.md
   - Safety: safety.md
+  - Links: links.md
   - Autopilots: autopilots.md
   - Theory: theory.md
   - Measurements: measurements.md

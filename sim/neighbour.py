@@ -19,7 +19,9 @@ import time
 from gcs_regulator.link.mavlink import connect, mavlink
 
 
-def run(url: str, sysid: int, compid: int, every_s: float, duration_s: float, say=print) -> collections.Counter:
+def run(
+    url: str, sysid: int, compid: int, every_s: float, duration_s: float, say=print
+) -> collections.Counter:
     conn = connect(url, sysid, compid)
     got: collections.Counter = collections.Counter()
     target = None
@@ -37,7 +39,17 @@ def run(url: str, sysid: int, compid: int, every_s: float, duration_s: float, sa
                 conn.mav.param_request_list_send(ts, tc)
                 conn.mav.mission_request_list_send(ts, tc, mavlink.MAV_MISSION_TYPE_MISSION)
                 conn.mav.command_long_send(
-                    ts, tc, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0
+                    ts,
+                    tc,
+                    mavlink.MAV_CMD_REQUEST_MESSAGE,
+                    0,
+                    mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
                 )
                 got["rounds"] += 1
                 next_round = now + every_s
@@ -51,14 +63,20 @@ def run(url: str, sysid: int, compid: int, every_s: float, duration_s: float, sa
             elif kind == "MISSION_COUNT" and getattr(msg, "target_system", sysid) == sysid and target:
                 items_left = list(range(msg.count))
                 if not items_left:
-                    conn.mav.mission_ack_send(*target, mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION)
+                    conn.mav.mission_ack_send(
+                        *target, mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION
+                    )
             if kind in ("MISSION_COUNT", "MISSION_ITEM_INT") and items_left and target:
                 if kind == "MISSION_ITEM_INT" and msg.seq in items_left:
                     items_left.remove(msg.seq)
                 if items_left:
-                    conn.mav.mission_request_int_send(*target, items_left[0], mavlink.MAV_MISSION_TYPE_MISSION)
+                    conn.mav.mission_request_int_send(
+                        *target, items_left[0], mavlink.MAV_MISSION_TYPE_MISSION
+                    )
                 else:
-                    conn.mav.mission_ack_send(*target, mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION)
+                    conn.mav.mission_ack_send(
+                        *target, mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION
+                    )
                     got["missions_downloaded"] += 1
     except KeyboardInterrupt:
         pass
@@ -80,7 +98,14 @@ def main(argv: list[str] | None = None) -> int:
     import signal
 
     signal.signal(signal.SIGTERM, signal.default_int_handler)
-    run(args.url, args.sysid, args.compid, args.every, args.duration, say=lambda s: print(s, file=sys.stderr, flush=True))
+    run(
+        args.url,
+        args.sysid,
+        args.compid,
+        args.every,
+        args.duration,
+        say=lambda s: print(s, file=sys.stderr, flush=True),
+    )
     return 0
 
 

@@ -242,3 +242,35 @@ def test_the_built_in_vehicle_behind_a_38400_baud_radio_is_flown_at_25_hz(tmp_pa
     finally:
         for p in procs:
             stop_process(p)
+
+
+class _CountingLink:
+    """The counters a StreamKeeper reads and the commands it sends."""
+
+    def __init__(self):
+        self.counts, self.sent = {}, []
+
+    def send_command(self, command, *params):
+        self.sent.append((command, *params))
+
+
+def test_a_stream_reset_by_another_station_is_asked_again_at_the_loop_rate():
+    from gcs_regulator.link.streams import StreamKeeper
+
+    link, seen = _CountingLink(), []
+    k = StreamKeeper(link, ("LOCAL_POSITION_NED", "ATTITUDE"), 50.0, on_reassert=seen.append)
+    t0 = k._t0
+    link.counts = {"LOCAL_POSITION_NED": 25, "ATTITUDE": 25}  # 50 Hz over 0.5 s: kept
+    assert k.check(t0 + 0.5) == [] and link.sent == []
+    link.counts = {"LOCAL_POSITION_NED": 27, "ATTITUDE": 50}  # 4 Hz (MAVProxy's request) and 50 Hz
+    assert k.check(t0 + 1.0) == ["LOCAL_POSITION_NED"]
+    assert link.sent == [
+        (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20000.0)
+    ]
+    assert k.reasserts == 1 and seen[0][0][0] == "LOCAL_POSITION_NED" and seen[0][0][1] == pytest.approx(4.0)
+    assert k.check(t0 + 1.2) == []  # within a window: not measured yet
+
+
+def test_the_docs_table_of_link_rates_is_the_budgets_own():
+    text = open(os.path.join(ROOT, "docs", "links.md")).read()
+    assert lb.example_table() in text, "docs/links.md is stale: paste `python -m gcs_regulator.link.budget`"

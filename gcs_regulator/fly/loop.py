@@ -22,6 +22,7 @@ from .. import frames
 from ..disturbance import DisturbanceObserver, VelocityBiasEstimator, control, model_acceleration
 from ..known_drag import known_drag
 from ..link.mavlink import mavlink
+from ..link.streams import StreamKeeper
 from ..metrics import append_tick
 from ..identify import excitation
 from ..model import lift_factor, tilt_angle
@@ -232,6 +233,21 @@ class Loop:
         self.last_gc = self.last_progress = time.monotonic()
         self.last_ms = None
         self.tick = 0
+        # another station's stream request (MAVProxy: every 15 s) resets the loop's rates: asked again
+        flight.stream_keeper = self.keeper = StreamKeeper(
+            link,
+            ("LOCAL_POSITION_NED", "ATTITUDE"),
+            opts.rate_hz * flight.speed,
+            on_reassert=self._slow_streams,
+        )
+
+    def _slow_streams(self, slow) -> None:
+        got = ", ".join(f"{n} at {hz:.1f} Hz" for n, hz in slow)
+        self.flight.event(
+            "link",
+            f"telemetry slowed ({got}, asked {self.opts.rate_hz:g} Hz; another station's stream request?): "
+            f"asked again (time {self.keeper.reasserts})",
+        )
 
     # ---- the stages
     def wait(self, s: Sample) -> str | None:
@@ -242,6 +258,7 @@ class Loop:
         if flight.signals is not None and flight.signals.interrupted:
             return f"interrupted ({flight.signals.interrupted})"
         link.poll(0.05)  # (it sends the ground station's 2 Hz HEARTBEAT, between ticks)
+        self.keeper.check()
         s.pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
         pos = link.latest.get("LOCAL_POSITION_NED")
         s.now = time.monotonic()

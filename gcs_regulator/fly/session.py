@@ -154,6 +154,7 @@ class Flight:
         self.events: list[str] = []
         self.check = None
         self.budget = None  # link.budget.Budget: the loop rate the link carries (linkplan.plan)
+        self.stream_keeper = None  # link.streams.StreamKeeper while the loop runs
         self.watchdog = Watchdog()  # the GCS heartbeat goes out while the loop ticks (handover)
         self.failsafe: dict | None = None  # the stack's failsafe parameters as flown
         self.exit_action: dict | None = None  # the safe mode handed over to on the way out
@@ -636,6 +637,7 @@ class Flight:
             link=b.link.what if b else None,
             sysid=self.opts.sysid,
             stray_replies=self.link.stray_replies if self.link else 0,
+            stream_reasserts=self.stream_keeper.reasserts if self.stream_keeper else 0,
             sysid_clash=self.link.sysid_clash if self.link else None,
         )
 

@@ -71,6 +71,8 @@ class FlightSummary:
     sysid: int = 255
     #: the vehicle's replies addressed to another station, or answering nothing we asked: ignored
     stray_replies: int = 0
+    #: times the loop's telemetry streams were asked again after slowing (another station reset them)
+    stream_reasserts: int = 0
     #: what showed another ground station with our system id (None: none heard)
     sysid_clash: str | None = None
 

@@ -173,3 +173,35 @@ def plan_rate(
         r = None
     needed, capacity = load(link, t)
     return Budget(link, requested_hz, r, needed, capacity, t.down_bytes_s, t.up_bytes_s)
+
+
+#: common links, for docs/links.md's table (``python -m gcs_regulator.link.budget`` prints it)
+EXAMPLES = (
+    ("USB to the flight controller (`/dev/ttyACM0`)", serial_link("/dev/ttyACM0", 115200)),
+    ("companion computer's UART, 921 600 baud", serial_link("/dev/ttyS1", 921600)),
+    ("UART, 115 200 baud", serial_link("/dev/ttyS1", 115200)),
+    ("a SiK radio's UART, 57 600 baud", serial_link("/dev/ttyUSB0", 57600)),
+    ("a SiK air link, 64 kbit/s (`--link-bps 64000`)", with_shared(Link(), 64000)),
+    ("the same with its error correction on (`--link-bps 32000`)", with_shared(Link(), 32000)),
+    ("UDP or TCP (a router, a SITL)", Link()),
+)
+
+
+def example_table() -> str:
+    """docs/links.md's table: the rate each of :data:`EXAMPLES` carries, on a real stack (the
+    guards' health streams) and on the built-in vehicle."""
+    lines = [
+        "| link | capacity (bit/s) | real stack: loop rate | needs (bit/s) | built-in vehicle: loop rate |",
+        "|---|---|---|---|---|",
+    ]
+    for name, link in EXAMPLES:
+        real, plain = plan_rate(link, 50.0, health=True), plan_rate(link, 50.0, health=False)
+        cap = "not limited" if real.capacity_bps is None else f"{real.capacity_bps:.0f}"
+        lines.append(
+            f"| {name} | {cap} | {real.planned_hz:g} Hz | {real.needed_bps:.0f} | {plain.planned_hz:g} Hz |"
+        )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(example_table())

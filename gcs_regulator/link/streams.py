@@ -1,0 +1,54 @@
+"""The loop's telemetry rates, kept: another ground station on the same vehicle channel resets them.
+
+A router's other clients ask the vehicle for its streams by REQUEST_DATA_STREAM: MAVProxy
+asks every stream at 4 Hz at its start and again every 15 s (``set_stream_rates``), and on
+ArduPilot that request replaces the interval ``fly`` set with SET_MESSAGE_INTERVAL — the
+loop's position and attitude then arrive at 4 Hz.  :class:`StreamKeeper` measures each
+stream's rate over a short window and, when one falls below :data:`SLOW_SHARE` of the rate
+asked, asks again (without waiting for the ack: the loop does not stop for it).
+"""
+
+from __future__ import annotations
+
+import time
+
+from .mavlink import mavlink
+
+#: a stream arriving slower than this share of its rate is asked again
+SLOW_SHARE = 0.6
+#: the window the rate is measured over (wall s); also the least time between two requests
+WINDOW_S = 0.5
+
+
+class StreamKeeper:
+    """Watch ``names`` (message types) on ``link`` at ``rate_hz`` (wall Hz) and re-request them."""
+
+    def __init__(self, link, names: tuple[str, ...], rate_hz: float, on_reassert=None) -> None:
+        self.link, self.names, self.rate_hz = link, names, rate_hz
+        self.on_reassert = on_reassert
+        self.reasserts = 0
+        self._t0 = time.monotonic()
+        self._counts0 = {n: link.counts.get(n, 0) for n in names}
+
+    def check(self, now: float | None = None) -> list[str]:
+        """Once a window has passed: the streams found slow (and asked again), else []."""
+        now = time.monotonic() if now is None else now
+        span = now - self._t0
+        if span < WINDOW_S:
+            return []
+        slow = []
+        for n in self.names:
+            got = (self.link.counts.get(n, 0) - self._counts0[n]) / span
+            if got < SLOW_SHARE * self.rate_hz:
+                slow.append((n, got))
+                self.link.send_command(
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    getattr(mavlink, f"MAVLINK_MSG_ID_{n}"),
+                    1e6 / self.rate_hz,
+                )
+        if slow:
+            self.reasserts += 1
+            if self.on_reassert is not None:
+                self.on_reassert(slow)
+        self._t0, self._counts0 = now, {n: self.link.counts.get(n, 0) for n in self.names}
+        return [n for n, _ in slow]
