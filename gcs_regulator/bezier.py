@@ -11,7 +11,8 @@ the construction points:
   segment 1, P2_N = P0_1 − (T_N/T_1)(P1_1 − P0_1); an open path's last second point is the
   end waypoint (zero end velocity) unless given.
 * ``c2`` — the C2 cubic spline through the waypoints at their times (periodic when closed,
-  clamped with zero end velocities when open), from scipy, converted to Bézier form:
+  clamped with zero end velocities when open; the knot velocities from the spline's linear
+  system, :func:`spline_velocities`), converted to Bézier form:
   P1 = P0 + T/3 B′(t_j), P2 = P3 − T/3 B′(t_{j+1}).
 """
 
@@ -111,17 +112,40 @@ def c1_control_points(waypoints_m, times_s, closed: bool, given: list[dict]) -> 
     return out
 
 
-def c2_control_points(waypoints_m, times_s, closed: bool) -> list[np.ndarray]:
-    """Construction points of the C2 cubic spline through the waypoints (scipy CubicSpline)."""
-    from scipy.interpolate import CubicSpline
+def spline_velocities(P: np.ndarray, t: np.ndarray, closed: bool) -> np.ndarray:
+    """The knot velocities of the C2 cubic spline through ``P`` at times ``t`` (rows: knots).
 
+    Second-derivative continuity at a knot i between spans h_{i−1} and h_i reads
+    h_i v_{i−1} + 2 (h_{i−1} + h_i) v_i + h_{i−1} v_{i+1}
+    = 3 [h_i (P_i − P_{i−1}) / h_{i−1} + h_{i−1} (P_{i+1} − P_i) / h_i];
+    clamped (open): v_0 = v_n = 0; periodic (closed, P_n = P_0): the rows wrap and v_n = v_0.
+    The same spline as scipy's ``CubicSpline`` with ``bc_type`` clamped / periodic (a test
+    compares them); solved here by one small dense solve, which keeps ``check`` from importing
+    scipy.interpolate (≈ 0.2 s of start-up)."""
+    n = len(P) - 1
+    h = np.diff(t)
+    m = n if closed else n + 1  # unknowns: v_0..v_{n-1} (periodic) or v_0..v_n
+    A = np.zeros((m, m))
+    rhs = np.zeros((m, P.shape[1]))
+    if not closed:
+        A[0, 0] = A[n, n] = 1.0  # clamped: zero end velocities
+    for i in range(0 if closed else 1, n):
+        ip, inx = (i - 1) % n, (i + 1) % n if closed else i + 1
+        hp, hi = h[(i - 1) % n], h[i]
+        A[i, ip] += hi
+        A[i, i] += 2.0 * (hp + hi)
+        A[i, inx] += hp
+        p_prev = P[(i - 1) % n] if closed else P[i - 1]
+        rhs[i] = 3.0 * (hi * (P[i] - p_prev) / hp + hp * (P[i + 1] - P[i]) / hi)
+    v = np.linalg.solve(A, rhs)
+    return np.vstack([v, v[:1]]) if closed else v
+
+
+def c2_control_points(waypoints_m, times_s, closed: bool) -> list[np.ndarray]:
+    """Construction points of the C2 cubic spline through the waypoints."""
     P = np.asarray(waypoints_m, float)
     t = np.asarray(times_s, float)
-    if closed:
-        cs = CubicSpline(t, P, bc_type="periodic", axis=0)
-    else:
-        cs = CubicSpline(t, P, bc_type="clamped", axis=0)
-    v = cs(t, 1)
+    v = spline_velocities(P, t, closed)
     out = []
     for j in range(len(P) - 1):
         T = t[j + 1] - t[j]

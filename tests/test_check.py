@@ -334,3 +334,21 @@ def test_limits_are_verdicts_unless_the_nonlinear_simulation_tracks(tmp_path, ca
         if tracks
         else "leave the vehicle's limits and the nonlinear simulation does not track" in out
     )
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_the_c2_spline_velocities_are_scipys_cubic_spline(closed):
+    """bezier.spline_velocities solves the spline's own linear system; scipy's CubicSpline
+    (clamped / periodic) is the independent computation."""
+    from scipy.interpolate import CubicSpline
+
+    from gcs_regulator.bezier import spline_velocities
+
+    rng = np.random.default_rng(7)
+    for n in (2, 3, 6, 11):
+        t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.4, 4.0, n))])
+        P = rng.normal(size=(n + 1, 3)) * 5.0
+        if closed:
+            P[-1] = P[0]
+        ref = CubicSpline(t, P, bc_type="periodic" if closed else "clamped", axis=0)(t, 1)
+        np.testing.assert_allclose(spline_velocities(P, t, closed), ref, atol=1e-12 * max(1.0, abs(ref).max()))

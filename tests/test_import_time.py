@@ -21,6 +21,8 @@ FORBIDDEN_FOR_CHECK = (
     "matplotlib",
     "pymavlink",
     "scipy.signal",
+    "scipy.interpolate",  # (with scipy.optimize: ≈ 0.2 s; bezier solves the spline's system itself)
+    "scipy.optimize",
 )
 
 

@@ -4,7 +4,10 @@ missions/short_hop.toml` ≤ 0.6 s wall, on an unloaded 2-core machine).  Measur
     python tests/benchmarks/bench_start.py [--runs 10]
 
 prints the median and the minimum wall time of each command over the runs (a fresh
-interpreter each time, as a user's shell starts it).
+interpreter each time, as a user's shell starts it).  Measured on the project's 2-core VM,
+unloaded, 10 runs: ``--help`` median 0.098 s (min 0.080); ``check short_hop`` median 0.394 s
+(min 0.364); ``check paper_example`` median 1.219 s (min 1.090: its limits are confirmed by
+the nonlinear simulation).
 """
 
 from __future__ import annotations
