@@ -29,7 +29,16 @@ nav:
   - The verdict: verdict.md
   - Campaigns: campaign.md
   - Commands:
-      - In depth: commands.md
+      - Overview: commands.md
+      - check: commands/check.md
+      - fly: commands/fly.md
+      - sim: commands/sim.md
+      - replay: commands/replay.md
+      - plan: commands/plan.md
+      - identify: commands/identify.md
+      - sweep: commands/sweep.md
+      - mission: commands/mission.md
+      - live: commands/live.md
       - CLI reference: cli.md
       - Mission file: mission-file.md
   - Python API:

@@ -351,4 +351,6 @@ def test_the_c2_spline_velocities_are_scipys_cubic_spline(closed):
         if closed:
             P[-1] = P[0]
         ref = CubicSpline(t, P, bc_type="periodic" if closed else "clamped", axis=0)(t, 1)
-        np.testing.assert_allclose(spline_velocities(P, t, closed), ref, atol=1e-12 * max(1.0, abs(ref).max()))
+        np.testing.assert_allclose(
+            spline_velocities(P, t, closed), ref, atol=1e-12 * max(1.0, abs(ref).max())
+        )

@@ -312,3 +312,42 @@ def test_campaign_flies_a_random_mission_on_a_real_px4(tmp_path):
     s = _campaign_in_namespace("px4", PX4, tmp_path)
     (row,) = s["flights"]
     assert row["completed"], row["reason"]
+
+
+@pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (build-arducopter.sh)")
+def test_short_hop_over_a_sik_like_radio_on_a_real_arducopter_flies_at_25_hz(tmp_path):
+    """ArduCopter's SERIAL1 on one pty of ``sim.radio --profile sik`` (57 600 baud, 40 ms, 2 %
+    burst loss), fly on the other: the budget picks 25 Hz, the check runs at it, the hop at
+    ε_s = 40 mm completes within it.  SERIAL0's TCP port is held open (ArduCopter waits for it)."""
+    import re
+
+    from gcs_regulator.fly import stop_process
+
+    mission = tmp_path / "hop.toml"
+    text = (ROOT / "missions" / "short_hop.toml").read_text()
+    mission.write_text(text.replace("permissible_error_m = 0.02", "permissible_error_m = 0.04"))
+    radio = subprocess.Popen(
+        [sys.executable, "-m", "sim.radio", "--profile", "sik"], cwd=ROOT, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        a, b = re.search(r"A (\S+)\s+B (\S+)", radio.stdout.readline()).groups()
+        start, ready = _arducopter(SITL)
+        fly = _cli(
+            "fly", str(mission), "--connect", f"serial:{b}:57600", "--autopilot", "ardupilot", "--set-params",
+            "--vehicle", str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"), "--land", "--json", "--quiet",
+        )  # fmt: skip
+        _in_namespace(
+            start.replace(" -w ", f" -w --serial1=uart:{a}:57600 "),
+            ready,
+            f"exec 3<>/dev/tcp/127.0.0.1/5760; cat <&3 >/dev/null & {fly} > fly.json 2> fly.err; RC=$?; kill %1; (exit $RC)",
+            tmp_path,
+            400.0,
+        )
+        out = (tmp_path / "fly.json").read_text()
+        assert out, (tmp_path / "fly.err").read_text()[-2000:]
+        s = json.loads(out)
+    finally:
+        stop_process(radio)
+    assert s["loop_rate_planned_hz"] == 25.0 and s["link_capacity_bps"] == 57600
+    assert s["completed"], s["reason"]
+    assert max(s["waypoint_errors_m"]) <= 0.04

@@ -27,7 +27,7 @@ def markdown() -> str:
         "# CLI reference",
         "",
         "Generated from the parser by `python -m gcs_regulator.cli.reference > docs/cli.md` "
-        "(a test fails when this page is stale). The commands in depth: [commands.md](commands.md).",
+        "(a test fails when this page is stale). Each command in depth: [commands.md](commands.md).",
         "",
         "```",
         parser.format_help().rstrip(),

@@ -28,6 +28,7 @@ from ..link.gcs import GroundLink
 from ..link.mavlink import local_port, mavlink
 from ..log import schemas
 from ..log.live import start_live
+from ..log.provenance import provenance
 from ..log.writer import FlightLogWriter
 from ..metrics import TickArrays, flight_metrics, new_columns
 from ..mission_file import mission_to_toml
@@ -233,6 +234,7 @@ class Flight:
 
     def _log_static(self) -> None:
         d = self.design
+        self.log.metadata("run", provenance())
         self.log.metadata(
             "mission",
             {

@@ -1,0 +1,55 @@
+"""Where a result came from: the command, the time, the code (a git commit) and the version.
+
+Written into every flight log (``run`` metadata) so that a table built from logs
+(docs/measurements.md) names, in each row, what was run, when, and by which code.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import subprocess
+import sys
+import time
+
+
+def commit() -> str:
+    """The git commit of the checkout this package runs from, ``+dirty`` when its tracked files
+    differ from it; ``unknown`` outside a git checkout (an installed wheel)."""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    try:
+        head = subprocess.run(
+            ["git", "-C", root, "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        if head.returncode != 0:
+            return "unknown"
+        dirty = subprocess.run(
+            ["git", "-C", root, "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return head.stdout.strip() + ("+dirty" if dirty else "")
+
+
+def version() -> str:
+    from importlib.metadata import PackageNotFoundError, version as v
+
+    try:
+        return v("gcs_regulator")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def provenance(argv: list[str] | None = None) -> dict[str, str]:
+    """``command`` (as typed: ``gcs-regulator`` and its arguments), ``started_utc``, ``commit``,
+    ``version``."""
+    args = sys.argv[1:] if argv is None else argv
+    return {
+        "command": "gcs-regulator " + shlex.join(args),
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "commit": commit(),
+        "version": version(),
+    }
