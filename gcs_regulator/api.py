@@ -206,9 +206,8 @@ def sweep_mission(
     SweepResult
         ``summary()``: the success probability with its Wilson interval.
     """
-    from .cli.sweep import sweep_job
     from .robustness import SweepSpec
-    from .sweep import run_sweep
+    from .sweep import run_sweep, sweep_job
 
     sp = SweepSpec.from_dict(spec or {})
     kwargs = {} if scheduler is None else {"scheduler": scheduler}

@@ -20,6 +20,7 @@ from .disturbance import DisturbanceModel, box_vertices, disturbance_model, erro
 from .errors import DesignError, InputError
 from .dwell import Modes, dwell_times, max_initial_error, paper_dwell_time
 from .exosystem import flow
+from .flown import LoopAsFlown, as_flown
 from .mission import Mission
 from .bezier import Segment
 
@@ -99,6 +100,10 @@ class SegmentCheck:
         return self.dwell_time_bound_s <= self.available_s
 
 
+def _listed(v):
+    return list(v) if isinstance(v, tuple) else v
+
+
 @dataclass(frozen=True)
 class CheckReport:
     mission: Mission = field(repr=False)
@@ -116,7 +121,7 @@ class CheckReport:
     #: ({"tracked", "waypoint_errors_m", "peak_tilt_rad", "diverged"}); None when not run
     nonlinear: dict | None = None
     #: the loop as flown: its rate and delay, the gust box, the noise floor (None: not computed)
-    flown: dict | None = None
+    flown: LoopAsFlown | None = None
 
     @property
     def min_permissible_error_m(self) -> float:
@@ -193,14 +198,14 @@ class CheckReport:
             },
             "disturbance_m_s2": [float(v) for v in self.disturbance_m_s2],
             "min_clearance_m": self.mission.min_clearance_m,
-            "loop_delay_s": self.flown["loop_delay_s"] if self.flown else self.mission.vehicle.loop_delay_s,
-            "loop_rate_hz": self.flown["loop_rate_hz"] if self.flown else None,
-            "gust_m_s2": self.flown["gust_m_s2"] if self.flown else None,
-            "position_noise_m": self.flown["position_noise_m"] if self.flown else None,
-            "velocity_noise_m_s": self.flown["velocity_noise_m_s"] if self.flown else None,
-            "gust_peak_m": self.flown["gust_peak_m"] if self.flown else None,
-            "noise_floor_m": self.flown["noise_floor_m"] if self.flown else None,
-            "noise_model": self.flown["noise_model"] if self.flown else None,
+            "loop_delay_s": self.flown.loop_delay_s if self.flown else self.mission.vehicle.loop_delay_s,
+            "loop_rate_hz": _listed(self.flown.loop_rate_hz) if self.flown else None,
+            "gust_m_s2": _listed(self.flown.gust_m_s2) if self.flown else None,
+            "position_noise_m": _listed(self.flown.position_noise_m) if self.flown else None,
+            "velocity_noise_m_s": _listed(self.flown.velocity_noise_m_s) if self.flown else None,
+            "gust_peak_m": _listed(self.flown.gust_peak_m) if self.flown else None,
+            "noise_floor_m": _listed(self.flown.noise_floor_m) if self.flown else None,
+            "noise_model": _listed(self.flown.noise_model) if self.flown else None,
             "min_permissible_error_m": finite_or_none(self.min_permissible_error_m),
             "verdict_basis": "sampled" if self.flown else "continuous",
             "vehicle_identified": self.mission.unidentified_autopilot is None,
@@ -209,13 +214,6 @@ class CheckReport:
             "within_limits": self.within_limits,
             "nonlinear": self.nonlinear,
         }
-
-
-def gust_of(mission: Mission, override=None) -> tuple[float, float, float]:
-    """The gust bounds a verdict is for (m/s²): ``override``, else the mission's
-    ``[design] gust_m_s2``, else its vehicle's."""
-    g = override if override is not None else mission.design.gust_m_s2
-    return tuple(float(v) for v in (g if g is not None else mission.vehicle.gust_m_s2))
 
 
 def finite_or_none(v: float) -> float | None:
@@ -383,49 +381,6 @@ def _predicted(mission: Mission, design: Design, modes: Modes, x, segments, exo,
     return out, eps_list, tg, eg, xg
 
 
-def _as_flown(
-    mission: Mission, design: Design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, guide_s
-):
-    """The loop as flown (:mod:`gcs_regulator.flown`): its dwell times and what it was computed
-    for, or (None, None) without a rate."""
-    eps_s = mission.permissible_error_m
-    veh = mission.vehicle
-    gust = gust_of(mission, gust_m_s2)
-    noise = tuple(veh.position_noise_m) + tuple(veh.velocity_noise_m_s)
-    sampled = None
-    flown_info = None
-    if rate_hz is not None:
-        from .flown import sampled_dwell_times, sampled_loop
-
-        loop = sampled_loop(
-            design,
-            dm,
-            rate_hz,
-            veh.loop_delay_s,
-            mission.design.velocity_bias_bandwidth_rad_s if dm else None,
-        )
-        if loop.spectral_radius >= 1.0:
-            raise InputError(
-                f"{mission.source}: the loop as flown at {rate_hz:g} Hz with a {veh.loop_delay_s * 1e3:g} ms delay is unstable "
-                f"(spectral radius {loop.spectral_radius:.4f}): fly it faster"
-            )
-        sampled = sampled_dwell_times(
-            loop, design, exo, x_start, eps_s, box, gust, noise, noise_sigma, guide_s=guide_s
-        )
-        flown_info = {
-            "loop_rate_hz": float(rate_hz),
-            "loop_delay_s": loop.delay_s,
-            "gust_m_s2": list(gust),
-            "position_noise_m": list(veh.position_noise_m),
-            "velocity_noise_m_s": list(veh.velocity_noise_m_s),
-            "gust_peak_m": sampled.gust_peak_m,
-            "noise_floor_m": sampled.noise_floor_m,
-            "noise_model": sampled.noise_model,
-            "spectral_radius": loop.spectral_radius,
-        }
-    return sampled, flown_info
-
-
 def _segment_warnings(
     mission: Mission, j: int, seg, o: dict, res, robust, box, sampled, flown_info, rate_hz
 ) -> list:
@@ -460,7 +415,7 @@ def _segment_warnings(
             )
         elif sampled.robust_s[j] > seg.duration_s:
             warn.append(
-                f"the loop as flown ({rate_hz:g} Hz, {flown_info['loop_delay_s'] * 1e3:g} ms delay"
+                f"the loop as flown ({rate_hz:g} Hz, {flown_info.loop_delay_s * 1e3:g} ms delay"
                 + (", gusts and noise floor" if floor > 0 else "")
                 + f") settles in {sampled.robust_s[j]:.2f} s > {seg.duration_s:.2f} s available; "
                 f"smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
@@ -534,7 +489,7 @@ def run_check(
     else:
         robust, robust_bound = res.exact_s, res.bound_s
     paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
-    sampled, flown_info = _as_flown(
+    sampled, flown_info = as_flown(
         mission, design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, robust_bound
     )
     checks = []

@@ -28,6 +28,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .design import Design
+from .errors import InputError
 from .disturbance import DisturbanceModel, box_vertices, disturbance_input
 from .exosystem import flow
 
@@ -455,3 +456,64 @@ def _last_above(err: np.ndarray, ts: np.ndarray, t0: float, h: float, eps_s: flo
     """One period after the last sample at or above ε_s, from ``t0`` (0 when none is)."""
     above = np.nonzero(err >= eps_s)[0]
     return 0.0 if len(above) == 0 else float(ts[above[-1]] + h - t0)
+
+
+@dataclass(frozen=True)
+class LoopAsFlown:
+    """What the loop as flown (:mod:`gcs_regulator.flown`) was computed for, and its floors."""
+
+    loop_rate_hz: float
+    loop_delay_s: float
+    gust_m_s2: tuple[float, float, float]
+    position_noise_m: tuple[float, float, float]
+    velocity_noise_m_s: tuple[float, float, float]
+    gust_peak_m: float  # the worst-case error the gusts alone cause (L1 of the loop's kernel)
+    noise_floor_m: float  # the estimate's noise floor (k sigma, or the bounded worst case)
+    noise_model: str
+    spectral_radius: float  # of the period map (< 1: the sampled, delayed loop is stable)
+
+
+def gust_of(mission, override=None) -> tuple[float, float, float]:
+    """The gust bounds a verdict is for (m/s²): ``override``, else the mission's
+    ``[design] gust_m_s2``, else its vehicle's."""
+    g = override if override is not None else mission.design.gust_m_s2
+    return tuple(float(v) for v in (g if g is not None else mission.vehicle.gust_m_s2))
+
+
+def as_flown(mission, design: Design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, guide_s):
+    """The loop as flown (:mod:`gcs_regulator.flown`): its dwell times and what it was computed
+    for, or (None, None) without a rate."""
+    eps_s = mission.permissible_error_m
+    veh = mission.vehicle
+    gust = gust_of(mission, gust_m_s2)
+    noise = tuple(veh.position_noise_m) + tuple(veh.velocity_noise_m_s)
+    sampled = None
+    flown_info = None
+    if rate_hz is not None:
+        loop = sampled_loop(
+            design,
+            dm,
+            rate_hz,
+            veh.loop_delay_s,
+            mission.design.velocity_bias_bandwidth_rad_s if dm else None,
+        )
+        if loop.spectral_radius >= 1.0:
+            raise InputError(
+                f"{mission.source}: the loop as flown at {rate_hz:g} Hz with a {veh.loop_delay_s * 1e3:g} ms delay is unstable "
+                f"(spectral radius {loop.spectral_radius:.4f}): fly it faster"
+            )
+        sampled = sampled_dwell_times(
+            loop, design, exo, x_start, eps_s, box, gust, noise, noise_sigma, guide_s=guide_s
+        )
+        flown_info = LoopAsFlown(
+            loop_rate_hz=float(rate_hz),
+            loop_delay_s=loop.delay_s,
+            gust_m_s2=tuple(float(v) for v in gust),
+            position_noise_m=tuple(veh.position_noise_m),
+            velocity_noise_m_s=tuple(veh.velocity_noise_m_s),
+            gust_peak_m=sampled.gust_peak_m,
+            noise_floor_m=sampled.noise_floor_m,
+            noise_model=sampled.noise_model,
+            spectral_radius=loop.spectral_radius,
+        )
+    return sampled, flown_info

@@ -36,6 +36,7 @@ from .geodesy import check_lat_lon, geodetic_position, geodetic_to_nwu, horizont
 from .validate import DEFAULT_MAX_RANGE_M
 from .mission import GeoReference, Mission
 from .vehicle import Vehicle
+from .waypoints_file import WPL_HEADER, format_waypoints, has_header, read_waypoints
 
 CMD_WAYPOINT, CMD_RTL, CMD_LAND, CMD_TAKEOFF, CMD_CHANGE_SPEED = 16, 20, 21, 22, 178
 CMD_NAMES = {
@@ -72,7 +73,6 @@ class PlanItem:
 
 
 #: the first line of the text mission files MAVProxy (`wp save`) and Mission Planner write
-WPL_HEADER = "QGC WPL 110"
 #: the extensions a plan (JSON or WPL text) may have wherever a mission file is accepted
 PLAN_EXTENSIONS = (".plan", ".waypoints", ".txt")
 
@@ -82,107 +82,16 @@ def is_plan_path(path: str) -> bool:
     low = path.lower()
     if low.endswith((".plan", ".waypoints")):
         return True
-    if low.endswith(".txt"):
-        try:
-            with open(path, "rb") as fh:
-                return fh.read(len(WPL_HEADER)).decode("ascii", "replace") == WPL_HEADER
-        except OSError:
-            return False
-    return False
-
-
-def read_waypoints(path: str, text: str) -> dict:
-    """A ``QGC WPL 110`` file as a plan document: line 0 is home (its lat, lon, alt AMSL), each
-    later line an item ``seq current frame command p1 p2 p3 p4 lat lon alt autocontinue`` (tab or
-    space separated), so that every later step is the ``.plan`` path's, validation included."""
-    lines = [
-        ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")
-    ]  # (comments: mavwp)
-    if not lines or lines[0].strip() != WPL_HEADER:
-        raise InputError(f"{path}: not a waypoint file (its first line must be {WPL_HEADER!r})")
-    rows = []
-    for n, ln in enumerate(lines[1:], start=2):
-        f = ln.split()
-        if len(f) != 12:
-            raise InputError(
-                f"{path}: line {n}: expected 12 fields (seq current frame command p1..p4 lat lon alt autocontinue), got {len(f)}"
-            )
-        try:
-            ints = [int(f[k]) for k in (0, 1, 2, 3, 11)]
-            vals = [float(v) for v in f[4:11]]
-        except ValueError:
-            raise InputError(f"{path}: line {n}: not numbers: {ln.strip()!r}") from None
-        rows.append((ints, vals))
-    if not rows:
-        raise InputError(f"{path}: no home line (line 2)")
-    (_, _, _, _, _), hv = rows[0]
-    home = [hv[4], hv[5], hv[6]]
-    items = []
-    for (seq, _cur, frame, cmd, auto), v in rows[1:]:
-        items.append(
-            {"type": "SimpleItem", "command": cmd, "frame": frame, "autoContinue": bool(auto), "doJumpId": seq,
-             "params": [v[0], v[1], v[2], v[3], v[4], v[5], v[6]]}
-        )  # fmt: skip
-    if not items:
-        raise InputError(f"{path}: no mission items after home")
-    return {
-        "fileType": "Plan",
-        "groundStation": "QGC WPL 110",
-        "version": 1,
-        "mission": {
-            "version": 2,
-            "firmwareType": 0,
-            "vehicleType": 2,
-            "plannedHomePosition": home,
-            "items": items,
-        },
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
-        "rallyPoints": {"points": [], "version": 2},
-    }
+    return low.endswith(".txt") and has_header(path)
 
 
 def waypoints_text(doc: dict) -> str:
-    """A plan document as a ``QGC WPL 110`` file (as MAVProxy's `wp save` writes one)."""
-    home = doc["mission"]["plannedHomePosition"]
-    out = [
-        WPL_HEADER,
-        "\t".join(
-            [
-                "0",
-                "1",
-                "0",
-                "16",
-                "0",
-                "0",
-                "0",
-                "0",
-                f"{home[0]:.8f}",
-                f"{home[1]:.8f}",
-                f"{home[2]:.6f}",
-                "1",
-            ]
-        ),
-    ]
-    seq = 1
+    """A plan document as a ``QGC WPL 110`` file.  A waypoint file has no cruise or hover speed:
+    the plan's speed goes in as its first item (DO_CHANGE_SPEED)."""
     items = list(doc["mission"]["items"])
-    # a waypoint file has no cruise or hover speed: the plan's speed goes in as its first item
     if not (items and items[0].get("command") == CMD_CHANGE_SPEED):
         items.insert(0, speed_item(plan_speed(doc, "the plan", None), 0))
-    for it in items:
-        if not (isinstance(it, dict) and it.get("type") == "SimpleItem"):
-            raise InputError(
-                "a waypoint file holds simple items only: this plan has a complex item (write a .plan)"
-            )
-        p = [0.0 if v is None else float(v) for v in it["params"]]
-        out.append(
-            "\t".join(
-                [str(seq), "0", str(int(it.get("frame", 3))), str(int(it["command"]))]
-                + [f"{x:.8f}" for x in p[:4]]
-                + [f"{p[4]:.8f}", f"{p[5]:.8f}", f"{p[6]:.6f}", "1" if it.get("autoContinue", True) else "0"]
-            )
-        )
-        seq += 1
-    return "\n".join(out) + "\n"
+    return format_waypoints(doc["mission"]["plannedHomePosition"], items)
 
 
 def read_plan(path: str) -> dict:

@@ -199,3 +199,14 @@ def write_results(path: str, records: list) -> None:
             w.writerows(rows)
     else:
         raise InputError(f"--out: {path}: the results are written as .csv or .parquet")
+
+
+def sweep_job(mission, spec, plain: bool, seed: int) -> tuple:
+    """The job every engine runs: the mission in the vehicle's frame, the flight design, the
+    disturbance model (None with ``plain``: the paper's regulator), the spec and the seed."""
+    from .design import flight_design
+    from .disturbance import disturbance_model
+
+    d = flight_design(mission.vehicle, mission.design.gain, mission.design.poles)
+    dm = None if plain else disturbance_model(d, mission.design.estimator_bandwidth_rad_s)
+    return (mission.in_vehicle_frame(), d, dm, spec, seed)

@@ -86,7 +86,7 @@ def test_sampled_robust_dwell_time_is_the_simulated_loops_last_crossing(hop):
     m, d, dm = hop
     rep = run_check(m, d, rate_hz=RATE_HZ)
     seg = rep.segments[0]
-    assert rep.flown["loop_delay_s"] == pytest.approx(DELAY_S)
+    assert rep.flown.loop_delay_s == pytest.approx(DELAY_S)
     eps = m.permissible_error_m
     last = 0.0
     for v in box_vertices(m.design.disturbance_m_s2):
@@ -180,8 +180,8 @@ def test_noise_floor_refuses_below_the_minimum(hop):
     rep = run_check(noisy, flight_design(v))
     assert not rep.feasible
     mp = rep.min_permissible_error_m
-    assert rep.flown["noise_floor_m"] > m.permissible_error_m
-    assert mp >= rep.flown["noise_floor_m"]
+    assert rep.flown.noise_floor_m > m.permissible_error_m
+    assert mp >= rep.flown.noise_floor_m
     ok = noisy.__class__(**{**noisy.__dict__, "permissible_error_m": mp * 1.001})
     assert run_check(ok, flight_design(v)).feasible
 

@@ -89,8 +89,8 @@ def run(args) -> int:
     if args.sweep is not None:
         if not 1 <= args.sweep <= 1_000_000:
             raise InputError(f"--sweep: must be within 1..1000000, got {args.sweep}")
-        from ..sweep import run_sweep
-        from .sweep import load_spec, sweep_job
+        from ..sweep import run_sweep, sweep_job
+        from .sweep import load_spec
 
         swept = run_sweep(
             sweep_job(mission, load_spec(None), args.no_disturbance_model, 0), args.sweep

@@ -54,18 +54,9 @@ def load_spec(path: str | None) -> SweepSpec:
     return SweepSpec.from_dict(read_toml(path) if path else {}, path or "default spec")
 
 
-def sweep_job(mission, spec: SweepSpec, plain: bool, seed: int) -> tuple:
-    from ..disturbance import disturbance_model
-    from ..design import flight_design
-
-    d = flight_design(mission.vehicle, mission.design.gain, mission.design.poles)
-    dm = None if plain else disturbance_model(d, mission.design.estimator_bandwidth_rad_s)
-    return (mission.in_vehicle_frame(), d, dm, spec, seed)
-
-
 def run(args) -> int:
     from ..report import format_sweep, json_text
-    from ..sweep import run_sweep, write_results
+    from ..sweep import run_sweep, sweep_job, write_results
 
     mission = load_mission_args(args)
     if not 1 <= args.samples <= 10_000_000:

@@ -13,11 +13,12 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
 
-from ..check import gust_of, finite_or_none, run_check
+from ..check import finite_or_none
+from ..flown import gust_of
 from ..design import flight_design
 from ..disturbance import disturbance_model
 from ..errors import InputError, LinkError, LinkTimeout
@@ -32,68 +33,15 @@ from ..log.provenance import provenance
 from ..log.writer import FlightLogWriter
 from ..metrics import TickArrays, flight_metrics, new_columns
 from ..mission_file import mission_to_toml
-from ..report import format_check, format_plan, plan_comments
-from ..simulate import simulate
-from ..retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
 from .guards import Fence, Guards, default_abort_error_m
+from .options import FlyOptions
 from .handover import Interrupted, Watchdog, hand_over, signals_raise
-from .loop import run_loop, started_on_ground, vehicle_state
+from .loop import run_loop, vehicle_state
 from .phases import PhaseLimits
-from . import airborne, linkplan
+from . import airborne, gate, linkplan
 from .summary import FlightSummary
 from .whereabouts import landed_state, place_geodetic
 from .simproc import child_failure, start_sim, stop_process
-
-
-@dataclass
-class FlyOptions:
-    """How to fly (the flags of ``gcs-regulator fly``); times in s of vehicle time unless named."""
-
-    connect: str | None = None
-    sim: bool = False
-    autopilot: str | None = None
-    rate_hz: float = 50.0
-    log_path: str | None = None
-    force: bool = False
-    land: bool = False
-    signing_key: bytes | None = None
-    signing_key_path: str | None = None
-    set_params: bool = False
-    hover_s: float = 5.0
-    telemetry_timeout_s: float = 0.3
-    max_error_m: float | None = None  # --abort-error-m; None: the larger of 1 m and 20 ε_s
-    on_loss: str = (
-        "land"  # the safe mode every way out ends in, and the stack's own failsafes (docs/safety.md)
-    )
-    accept_unsafe_failsafe: bool = False  # fly a stack whose failsafes would leave it flying with no GCS
-    fence_margin_m: float = 3.0  # the fence box: the mission's bounding box grown by this much
-    sim_speed: float = 1.0
-    sim_loss: float = 0.0
-    sim_delay_ms: float = 0.0
-    sim_extra: tuple = ()
-    heartbeat_timeout_s: float = 15.0
-    quiet: bool = False
-    plan: bool = False
-    lead_in: bool = False
-    disturbance_model: bool = True  # u = u0 − K x + L w + L_d d̂ with the online estimate (docs/theory.md §7)
-    setpoints: str = "attitude"  # "attitude": the regulator; "position": the autopilot's own position control fed p, v, a (the baseline)
-    identify: bool = False  # fly the identification manoeuvre (identify.excitation) in hover at the first waypoint instead of the mission
-    sim_start: str = "ground"  # with --sim: "ground" (at home, as a real flight) or "air" (the mission's start state: reproduction runs)
-    live: tuple[str, int] | None = (
-        None  # (host, port): serve the flight live to Foxglove (log.live); port 0 = a free one
-    )
-    max_home_distance_m: float = (
-        100.0  # a geodetic mission whose home is farther from the vehicle's is refused
-    )
-    loop_delay_ms: float | None = (
-        None  # the loop delay predicted over (predictor); None: the vehicle's loop_delay_s
-    )
-    #: the vehicle file flown with (--vehicle); None: nothing identified, so the check assumes the
-    #: stack's unidentified floors and gusts (vehicle.UNIDENTIFIED)
-    vehicle_file: str | None = None
-    #: --link-bps: a capacity both directions share (a radio's air rate); None: the link's own
-    link_bps: float | None = None
-    sysid: int = 255  # this ground station's MAVLink system id
 
 
 #: the vehicle's health reports the guards read (fly.guards), requested at HEALTH_RATE_HZ
@@ -352,53 +300,7 @@ class Flight:
         self.say(
             f"fly: start state x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} (NWU m), yaw {math.degrees(x0[10]):.1f} deg; vehicle clock {self.speed:.2f}x wall"
         )
-        if self.opts.plan and not self._replan(x0):
-            return False
-        if started_on_ground(x0, self.start_landed_state) and self.opts.setpoints == "attitude":
-            # the regulator takes off: a vertical climb, then a lead-in from the hover it reaches;
-            # checked now from the predicted hover, and again from the measured one before the mission
-            self.takeoff = takeoff_mission(self.mission, x0)
-            self.exo = self.takeoff.exosystem()
-            hover = hover_state(self.takeoff)
-            self.say(
-                f"fly: on the ground: take-off to {hover[4]:.2f} m ({self.takeoff.duration_s:.1f} s climb after the stack's spool-up), "
-                "then a lead-in to the first waypoint"
-            )
-            _, lead_s, self.check = self.checked_lead_in(hover)
-
-            def report_at(rate_hz: float):
-                return self.checked_lead_in(hover, rate_hz)[2]
-
-            # the check in the air may ask the nonlinear simulation: compile its kernel now, on
-            # the ground (seconds on a cold cache, holding the interpreter), not mid-flight
-            simulate(self.takeoff, self.design, x0, dt=0.01, n_segments=1)
-            self.say(f"fly: pre-flight check from the predicted hover with a {lead_s:.2f} s lead-in:")
-            attachment = "check_preflight.json"
-        else:
-
-            def report_at(rate_hz: float):
-                rep = run_check(
-                    self.mission, self.design, x0, disturbance_model=self.dm or False, rate_hz=rate_hz
-                )
-                return self.gate_check((self.mission, None, rep), rate_hz)[2]
-
-            self.check = report_at(self.opts.rate_hz)
-            attachment = "check.json"
-        if not self.opts.quiet:
-            print(format_check(self.check), file=sys.stderr)
-        self.log.attachment(attachment, "application/json", json.dumps(self.check.to_json()).encode())
-        if not self.check.feasible:
-            if not self.opts.force:
-                at_rate = linkplan.refusal_at_rate(self, lambda r: report_at(r).feasible)
-                self.event(
-                    "refused",
-                    f"the pre-flight check says this mission is infeasible from here at {self.opts.rate_hz:g} Hz"
-                    + (f" ({at_rate})" if at_rate else "")
-                    + "; not arming (use --force to fly anyway)",
-                )
-                return False
-            self.event("forced", "infeasible mission flown because of --force")
-        return True
+        return gate.preflight(self, x0)
 
     def _failsafes(self) -> bool:
         """The stack's own failsafes for ``--on-loss`` (set with ``--set-params`` or on the
@@ -447,22 +349,8 @@ class Flight:
         return fence
 
     def checked_lead_in(self, x0, rate_hz: float | None = None):
-        """(mission with a lead-in from ``x0``, its duration s, its check): the lead-in that the
-        loop as flown at the flight's rate (or ``rate_hz``) certifies, the limits confirmed
-        (:meth:`gate_check`)."""
-        rate_hz = rate_hz or self.opts.rate_hz
-        return self.gate_check(
-            lead_in(self.mission, self.design, x0, disturbance_model=self.dm or False, rate_hz=rate_hz),
-            rate_hz,
-        )
-
-    def gate_check(self, planned, rate_hz: float | None = None):
-        """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear
-        simulation with the limits (fly clips the setpoints it sends)."""
-        m, lead_s, rep = planned
-        if not rep.feasible and not rep.within_limits and all(s.timing_ok for s in rep.segments):
-            rep = confirm_nonlinear(rep, rate_hz or self.opts.rate_hz)
-        return m, lead_s, rep
+        """See :func:`.gate.checked_lead_in`."""
+        return gate.checked_lead_in(self, x0, rate_hz)
 
     def phase_limits(self) -> PhaseLimits:
         """The phases' limits for the exosystem flown now (the mission's: its end and first dwell)."""
@@ -499,29 +387,6 @@ class Flight:
                         f"no vehicle heartbeat on {self.opts.connect or 'the built-in vehicle'} within "
                         f"{self.opts.heartbeat_timeout_s:g} s (--heartbeat-timeout)"
                     ) from None
-
-    def _replan(self, x0) -> bool:
-        """``--plan``: retime the mission from the live start state and fly the result."""
-        self.say("fly: planning the fastest feasible timing from the live start state ...")
-        r = retime(self.mission, self.design, x0, lead_in=self.opts.lead_in, rate_hz=self.opts.rate_hz)
-        if not self.opts.quiet:
-            print(format_plan(r, self.mission.source), file=sys.stderr)
-        if not r.feasible:
-            self.event("refused", f"no feasible timing from here: {r.reason}")
-            return False
-        src = self.mission.source
-        self.mission = dataclasses.replace(r.mission, start_state=x0, source=src)
-        self.exo = self.mission.exosystem()
-        self.log.attachment(
-            "plan.toml",
-            "application/toml",
-            mission_to_toml(self.mission, plan_comments(r, src, 0.10)).encode(),
-        )
-        self.log.attachment(
-            "mission_model_frame.toml", "application/toml", mission_to_toml(self.mission).encode()
-        )
-        self.event("planned", f"flying the retimed mission: {r.total_old_s:.2f} s -> {r.total_new_s:.2f} s")
-        return True
 
     def _measure_speed(self) -> float:
         """The vehicle clock's rate against the wall clock (1 for a real vehicle)."""

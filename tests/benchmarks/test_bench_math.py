@@ -75,7 +75,7 @@ def test_bench_check_paper_as_flown(benchmark):
     m = m.__class__(**{**m.__dict__, "vehicle": v, "permissible_error_m": 0.05})
     d = design(make_plant("attitude", v))
     r = benchmark(lambda: run_check(m, d, X01))
-    assert r.flown["gust_peak_m"] > 0 and r.flown["noise_floor_m"] > 0
+    assert r.flown.gust_peak_m > 0 and r.flown.noise_floor_m > 0
     assert np.isfinite(r.segments[0].dwell_time_robust_sampled_s)
 
 
