@@ -48,6 +48,8 @@ nav:
   - Links: links.md
   - Autopilots: autopilots.md
   - Theory: theory.md
-  - Measurements: measurements.md
+  - Measurements:
+      - Measured: measurements.md
+      - Flights, from their logs: measurements/flights.md
   - Reproduction: reproduction/report.md
   - Layout: layout.md

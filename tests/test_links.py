@@ -239,6 +239,11 @@ def test_the_built_in_vehicle_behind_a_38400_baud_radio_is_flown_at_25_hz(tmp_pa
         assert 22.0 <= s["loop_rate_hz"] <= 26.0
         assert max(s["waypoint_errors_m"]) <= 0.02
         assert "flying at 25 Hz" in r.stderr
+        from gcs_regulator import replay
+
+        md = replay.load(str(tmp_path / "hop.mcap")).status.metadata
+        assert md["run"]["command"].startswith("gcs-regulator fly missions/short_hop.toml --connect serial:")
+        assert md["link"]["loop_rate_planned_hz"] == "25.0"
     finally:
         for p in procs:
             stop_process(p)

@@ -423,3 +423,31 @@ def test_replay_json_is_one_object_with_the_reanalysis_and_numbers(hop_flight, c
     assert main(["replay", path, "--reanalyse", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)  # one object: json.loads refuses trailing text
     assert r["reanalysis"]["segments"] and isinstance(r["vehicle"]["mass_kg"], float)
+
+
+def test_a_table_row_is_the_flights_own_summary_and_its_run(hop_flight, tmp_path):
+    """replay.table: one row per log, from the log's summary and its ``run`` metadata."""
+    from gcs_regulator.replay.table import main as table_main, render
+
+    s, path = hop_flight
+    rows = tmp_path / "rows.json"
+    assert table_main(["rows", path, "--into", str(rows), "--group", "Built-in", "--title", "hop"]) == 0
+    (r,) = json.loads(rows.read_text())
+    assert r["waypoint_errors_m"] == pytest.approx(s.waypoint_errors_m)
+    assert r["rms_error_after_dwell_m"] == pytest.approx(s.rms_error_after_dwell_m)
+    assert r["command"].startswith("from Python: ")  # fly() called in-process, not the CLI
+    assert r["commit"] and r["started_utc"].endswith("Z")
+    assert r["mission"] == "short-hop" and r["eps_s_m"] == 0.02 and r["completed"]
+    page = render([r])
+    assert "## Built-in" in page and f"commit `{r['commit']}`" in page
+
+
+def test_the_flights_page_is_its_rows_rendered():
+    from gcs_regulator.replay.table import render
+
+    rows = json.loads((ROOT / "docs" / "measurements" / "flights.json").read_text())
+    page = (ROOT / "docs" / "measurements" / "flights.md").read_text()
+    assert page == render(rows), (
+        "docs/measurements/flights.md is stale: python -m gcs_regulator.replay.table render "
+        "docs/measurements/flights.json > docs/measurements/flights.md"
+    )

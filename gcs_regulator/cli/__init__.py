@@ -75,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.startswith("--") and a.partition("=")[2] == "--":
             parser.error(f"{a.partition('=')[0]}: expected a value, got '--'")
     args = parser.parse_args(join_negative_values(argv))
+    args.argv = argv  # the command line as given (a flight log records it)
     try:
         return int(args.func(args))
     except GcsRegulatorError as exc:

@@ -213,6 +213,7 @@ def run(args) -> int:
     # long: one validation per flag, then FlyOptions field by field
     from ..fly import FlyOptions, fly
     from ..link.mavlink import load_signing_key
+    from ..log.provenance import cli_command
     from ..report import format_flight, json_text
 
     if args.from_vehicle and args.sim:
@@ -301,6 +302,7 @@ def run(args) -> int:
         loop_delay_ms=args.loop_delay_ms,
         link_bps=args.link_bps,
         sysid=args.sysid,
+        command=cli_command(args.argv) if getattr(args, "argv", None) else None,
     )
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:

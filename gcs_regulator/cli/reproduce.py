@@ -22,6 +22,12 @@ def add_parser(sub) -> None:
         "--mission", default=str(PAPER_MISSION), help="mission file (default: the paper's example)"
     )
     p.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1 ms)")
+    p.add_argument(
+        "--docs",
+        action="store_true",
+        help="regenerate the documentation's figures (docs/reproduction, docs/flight) and stamp them "
+        "with the code that made them (docs/figures.stamp.json; a test fails when they are older)",
+    )
     p.set_defaults(func=run)
 
 
@@ -30,6 +36,10 @@ def run(args) -> int:
     from ..reproduce import write_report
 
     t0 = time.monotonic()
+    if args.docs:
+        from .docs_figures import regenerate
+
+        return regenerate(lambda s: print(s, file=sys.stderr))
     if not (math.isfinite(args.dt) and 1e-5 <= args.dt <= 0.05):
         raise InputError(f"--dt: the RK4 step must be within [1e-05, 0.05] s, got {args.dt:g}")
     if args.out:

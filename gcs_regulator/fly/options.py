@@ -54,3 +54,5 @@ class FlyOptions:
     #: --link-bps: a capacity both directions share (a radio's air rate); None: the link's own
     link_bps: float | None = None
     sysid: int = 255  # this ground station's MAVLink system id
+    #: the command that flew it, for the log's ``run`` metadata (None: called from Python)
+    command: str | None = None

@@ -182,7 +182,7 @@ class Flight:
 
     def _log_static(self) -> None:
         d = self.design
-        self.log.metadata("run", provenance())
+        self.log.metadata("run", provenance(self.opts.command))
         self.log.metadata(
             "mission",
             {

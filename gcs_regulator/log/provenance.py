@@ -43,12 +43,16 @@ def version() -> str:
         return "unknown"
 
 
-def provenance(argv: list[str] | None = None) -> dict[str, str]:
-    """``command`` (as typed: ``gcs-regulator`` and its arguments), ``started_utc``, ``commit``,
-    ``version``."""
-    args = sys.argv[1:] if argv is None else argv
+def cli_command(argv: list[str]) -> str:
+    """The command as a user types it: ``gcs-regulator`` and its arguments."""
+    return "gcs-regulator " + shlex.join(argv)
+
+
+def provenance(command: str | None = None) -> dict[str, str]:
+    """``command`` (the CLI's, :func:`cli_command`; None: called from Python, named by the
+    interpreter's own command line), ``started_utc``, ``commit``, ``version``."""
     return {
-        "command": "gcs-regulator " + shlex.join(args),
+        "command": command or f"from Python: {shlex.join([os.path.basename(sys.argv[0]), *sys.argv[1:]])}",
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "commit": commit(),
         "version": version(),
