@@ -279,3 +279,19 @@ def test_a_stream_reset_by_another_station_is_asked_again_at_the_loop_rate():
 def test_the_docs_table_of_link_rates_is_the_budgets_own():
     text = open(os.path.join(ROOT, "docs", "links.md")).read()
     assert lb.example_table() in text, "docs/links.md is stale: paste `python -m gcs_regulator.link.budget`"
+
+
+def test_a_late_position_asks_for_the_streams_at_once_and_not_more_than_every_quarter_second():
+    from gcs_regulator.link.streams import StreamKeeper
+
+    link = _CountingLink()
+    k = StreamKeeper(link, ("LOCAL_POSITION_NED", "ATTITUDE"), 50.0)
+    t0 = k._t0
+    assert k.check(t0 + 0.01, position_age_s=0.02) == [] and link.sent == []  # one period: on time
+    link.counts = {"LOCAL_POSITION_NED": 1, "ATTITUDE": 1}
+    k.check(t0 + 0.1, position_age_s=0.07)  # 3.5 periods: late, both asked again
+    assert len(link.sent) == 2 and k.late_requests == 1
+    k.check(t0 + 0.2, position_age_s=0.17)  # still late, within 0.25 s of the last request
+    assert len(link.sent) == 2
+    k.check(t0 + 0.36, position_age_s=0.33)
+    assert len(link.sent) == 4 and k.late_requests == 2

@@ -258,10 +258,10 @@ class Loop:
         if flight.signals is not None and flight.signals.interrupted:
             return f"interrupted ({flight.signals.interrupted})"
         link.poll(0.05)  # (it sends the ground station's 2 Hz HEARTBEAT, between ticks)
-        self.keeper.check()
         s.pos_wall = link.latest_wall.get("LOCAL_POSITION_NED", 0.0)
         pos = link.latest.get("LOCAL_POSITION_NED")
         s.now = time.monotonic()
+        self.keeper.check(s.now, s.now - s.pos_wall)
         s.age_s = (s.now - s.pos_wall) * flight.speed
         phases.drop_late_acks()
         if (

@@ -504,7 +504,9 @@ class Flight:
             link=b.link.what if b else None,
             sysid=self.opts.sysid,
             stray_replies=self.link.stray_replies if self.link else 0,
-            stream_reasserts=self.stream_keeper.reasserts if self.stream_keeper else 0,
+            stream_reasserts=(self.stream_keeper.reasserts + self.stream_keeper.late_requests)
+            if self.stream_keeper
+            else 0,
             sysid_clash=self.link.sysid_clash if self.link else None,
         )
 

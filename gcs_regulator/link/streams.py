@@ -3,9 +3,10 @@
 A router's other clients ask the vehicle for its streams by REQUEST_DATA_STREAM: MAVProxy
 asks every stream at 4 Hz at its start and again every 15 s (``set_stream_rates``), and on
 ArduPilot that request replaces the interval ``fly`` set with SET_MESSAGE_INTERVAL — the
-loop's position and attitude then arrive at 4 Hz.  :class:`StreamKeeper` measures each
-stream's rate over a short window and, when one falls below :data:`SLOW_SHARE` of the rate
-asked, asks again (without waiting for the ack: the loop does not stop for it).
+loop's position and attitude then arrive at 4 Hz, a 0.25 s gap the telemetry guard would
+end the flight for.  :class:`StreamKeeper` asks again (without waiting for the ack: the loop
+does not stop for it) as soon as the position is :data:`LATE_PERIODS` periods old, and when a
+stream's rate over a short window falls below :data:`SLOW_SHARE` of the rate asked.
 """
 
 from __future__ import annotations
@@ -16,8 +17,12 @@ from .mavlink import mavlink
 
 #: a stream arriving slower than this share of its rate is asked again
 SLOW_SHARE = 0.6
-#: the window the rate is measured over (wall s); also the least time between two requests
+#: the window the rate is measured over (wall s)
 WINDOW_S = 0.5
+#: a position this many loop periods old is late: the streams are asked again at once
+LATE_PERIODS = 3.0
+#: the least time between two requests for a late position (wall s)
+LATE_REQUEST_GAP_S = 0.25
 
 
 class StreamKeeper:
@@ -29,10 +34,29 @@ class StreamKeeper:
         self.reasserts = 0
         self._t0 = time.monotonic()
         self._counts0 = {n: link.counts.get(n, 0) for n in names}
+        self._last_late_request = -1e9
+        self.late_requests = 0
 
-    def check(self, now: float | None = None) -> list[str]:
-        """Once a window has passed: the streams found slow (and asked again), else []."""
+    def _request(self, names) -> None:
+        for n in names:
+            self.link.send_command(
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                getattr(mavlink, f"MAVLINK_MSG_ID_{n}"),
+                1e6 / self.rate_hz,
+            )
+
+    def check(self, now: float | None = None, position_age_s: float | None = None) -> list[str]:
+        """The streams asked again now: all of them when the position is late
+        (``position_age_s``, wall s), else, once a window has passed, the ones found slow."""
         now = time.monotonic() if now is None else now
+        if (
+            position_age_s is not None
+            and position_age_s > LATE_PERIODS / self.rate_hz
+            and now - self._last_late_request >= LATE_REQUEST_GAP_S
+        ):
+            self._last_late_request = now
+            self.late_requests += 1
+            self._request(self.names)
         span = now - self._t0
         if span < WINDOW_S:
             return []
@@ -41,12 +65,8 @@ class StreamKeeper:
             got = (self.link.counts.get(n, 0) - self._counts0[n]) / span
             if got < SLOW_SHARE * self.rate_hz:
                 slow.append((n, got))
-                self.link.send_command(
-                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                    getattr(mavlink, f"MAVLINK_MSG_ID_{n}"),
-                    1e6 / self.rate_hz,
-                )
         if slow:
+            self._request([n for n, _ in slow])
             self.reasserts += 1
             if self.on_reassert is not None:
                 self.on_reassert(slow)
