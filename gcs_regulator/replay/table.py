@@ -23,7 +23,7 @@ import time
 KEYS = (
     "group", "title", "log", "command", "started_utc", "commit", "stack", "mission", "eps_s_m",
     "completed", "reason", "waypoint_errors_m", "max_error_after_dwell_m", "rms_error_after_dwell_m",
-    "loop_rate_planned_hz", "loop_rate_hz", "link", "check_feasible", "agrees",
+    "loop_rate_planned_hz", "loop_rate_hz", "link", "setpoints", "check_feasible", "agrees",
 )  # fmt: skip
 
 
@@ -36,6 +36,9 @@ def row(path: str, group: str, title: str, command: str | None = None, commit: s
     md = log.status.metadata
     run = md.get("run", {})
     s = a.get("fly_summary") or {}
+    command = run.get("command") or command or "unknown"
+    # the log's own folder (where this machine kept it) is left out: the row names the log
+    command = command.replace(os.path.dirname(os.path.abspath(path)) + os.sep, "")
     started = run.get("started_utc") or time.strftime(
         "%Y-%m-%dT%H:%M:%SZ", time.gmtime(min(log.first_ns.values(), default=0) / 1e9)
     )
@@ -43,7 +46,7 @@ def row(path: str, group: str, title: str, command: str | None = None, commit: s
         "group": group,
         "title": title,
         "log": os.path.basename(path),
-        "command": run.get("command") or command or "unknown",
+        "command": command,
         "started_utc": started,
         "commit": run.get("commit") or commit or "unknown",
         "stack": s.get("autopilot"),
@@ -57,6 +60,7 @@ def row(path: str, group: str, title: str, command: str | None = None, commit: s
         "loop_rate_planned_hz": s.get("loop_rate_planned_hz"),
         "loop_rate_hz": s.get("loop_rate_hz"),
         "link": s.get("link"),
+        "setpoints": s.get("setpoints", "attitude"),
         "check_feasible": s.get("check_feasible"),
         "agrees": a.get("agrees"),
     }
@@ -94,6 +98,10 @@ def render(rows: list[dict]) -> str:
             after = f"{_mm(r['max_error_after_dwell_m'])} / {_mm(r['rms_error_after_dwell_m'])}"
             res = "completed" if r["completed"] else (r["reason"] or "—")
             agrees = {True: "yes", False: "no", None: "—"}[r["agrees"]]
+            if r.get("setpoints") == "position":
+                agrees = "— (the verdict is the regulator's)"
+            elif not r["completed"]:
+                agrees = "— (not completed)"
             out.append(
                 f"| {r['title']} | {r['stack']} | {r['mission']}, {1000 * r['eps_s_m']:g} | {planned} / {flown} | "
                 f"{wps} | {after} | {res} | {agrees} |"
