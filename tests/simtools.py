@@ -87,3 +87,21 @@ def arm_offboard(link, q=(1, 0, 0, 0), thrust=0.0):
     link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
     stream_attitude(link, 0.05, q, thrust)
     link.command_ok(mavlink.MAV_CMD_DO_SET_MODE, 1, 1, 0, what="offboard")
+
+
+def spawn_mavproxy(port: int, state_dir):
+    """MAVProxy (pexpect) listening for a vehicle on udpin:127.0.0.1:PORT, its state in ``state_dir``."""
+    import pexpect
+
+    return pexpect.spawn(
+        sys.executable,
+        [
+            "-m",
+            "MAVProxy.mavproxy",
+            f"--master=udpin:127.0.0.1:{port}",
+            "--nowait",
+            f"--state-basedir={state_dir}",
+        ],
+        encoding="utf-8",
+        timeout=30,
+    )

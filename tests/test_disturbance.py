@@ -174,6 +174,7 @@ def _fly_mismatched(mission_path: str, path: str, hover_error: float):
     return m, s
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 @pytest.mark.network
 def test_mismatched_vehicle_tracks_with_the_internal_model(tmp_path):
     """The built-in vehicle with its hover-thrust parameter 6 % off and a steady wind: every

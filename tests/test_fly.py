@@ -67,6 +67,7 @@ def paper_flight(tmp_path_factory):
     return mission, s, path
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_paper_mission_from_x01_at_speed_4(paper_flight):
     mission, s, path = paper_flight
     ticks = _assert_tracks(s, path, mission)
@@ -84,6 +85,7 @@ def test_paper_mission_from_x01_at_speed_4(paper_flight):
     assert s.clipped_ticks > 0
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_flight_log_is_complete_mcap(paper_flight):
     from mcap.reader import make_reader
 

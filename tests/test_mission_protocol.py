@@ -21,7 +21,7 @@ from gcs_regulator.errors import LinkTimeout
 from gcs_regulator.fly import stop_process
 from gcs_regulator.link import missions
 from gcs_regulator.qgc_plan import read_plan, simple_items
-from simtools import vehicle_in_thread
+from simtools import spawn_mavproxy, vehicle_in_thread
 from sim.vehicle import SimConfig, SimVehicle
 
 PLAN = os.path.join(os.path.dirname(__file__), "..", "missions", "cmac_box.plan")
@@ -183,7 +183,7 @@ def _download(port):
 
 @pytest.mark.slow
 def test_mavproxy_wp_load_then_fly_from_vehicle(tmp_path):
-    pexpect = pytest.importorskip("pexpect")
+    pytest.importorskip("pexpect")
     pytest.importorskip("MAVProxy")
     items = _items()
     home = read_plan(PLAN)["mission"]["plannedHomePosition"]
@@ -200,18 +200,7 @@ def test_mavproxy_wp_load_then_fly_from_vehicle(tmp_path):
     path.write_text("\n".join(wpl) + "\n")
     port = _free_udp_port()
     proc = _sim_process(port, "--autopilot", "ardupilot", "--speed", "2")
-    child = pexpect.spawn(
-        sys.executable,
-        [
-            "-m",
-            "MAVProxy.mavproxy",
-            f"--master=udpin:127.0.0.1:{port}",
-            "--nowait",
-            f"--state-basedir={tmp_path}",
-        ],
-        encoding="utf-8",
-        timeout=30,
-    )
+    child = spawn_mavproxy(port, tmp_path)
     try:
         child.expect("online system 1", timeout=30)
         child.sendline(f"wp load {path}")

@@ -4,6 +4,8 @@ parameter's own type — measured: a REAL32 set of PX4 v1.16's COM_OBL_RC_ACT is
 
 import struct
 
+import pytest
+
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -27,6 +29,7 @@ def test_floats_and_casts_pass_unchanged(v):
     assert param_from_wire(5.0, mavlink.MAV_PARAM_TYPE_INT32, bytewise=False) == 5.0
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_px4_face_sets_integers_bytewise_and_refuses_the_wrong_type():
     with vehicle_in_thread(autopilot="px4") as (link, veh):
         link.param_bytewise = True

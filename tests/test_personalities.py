@@ -1,6 +1,5 @@
 """The built-in vehicle's ArduPilot and PX4 faces, and ``fly`` against both."""
 
-import sys
 import threading
 import time
 
@@ -15,7 +14,7 @@ from gcs_regulator.log.reader import read_messages
 from gcs_regulator.mission_file import load_mission
 from gcs_regulator.vehicle import Vehicle
 from sim.personality import FACE_HOVER_THRUST
-from simtools import stream_attitude, vehicle_in_thread
+from simtools import spawn_mavproxy, stream_attitude, vehicle_in_thread
 
 pytestmark = pytest.mark.network
 HOP = str(ROOT / "missions" / "short_hop.toml")
@@ -63,6 +62,7 @@ def _assert_flown_from_the_ground(s, path, mission, autopilot):
     assert s.max_error_after_dwell_m < 0.05 and max(s.waypoint_errors_m) < 0.05
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_short_hop_flown_with_each_profile_autodetected(autopilot, tmp_path):
     path = str(tmp_path / f"{autopilot}.mcap")
@@ -257,7 +257,7 @@ def test_setpoint_stream_stops_vehicle_failsafe_in_log(autopilot, expect, tmp_pa
 
 
 def test_mavproxy_shows_ardupilot_modes_switches_and_arms(tmp_path):
-    pexpect = pytest.importorskip("pexpect")
+    pytest.importorskip("pexpect")
     pytest.importorskip("MAVProxy")
     import socket
 
@@ -270,18 +270,7 @@ def test_mavproxy_shows_ardupilot_modes_switches_and_arms(tmp_path):
     veh = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{port}", autopilot="ardupilot", speed=5.0))
     th = threading.Thread(target=veh.run, daemon=True)
     th.start()
-    child = pexpect.spawn(
-        sys.executable,
-        [
-            "-m",
-            "MAVProxy.mavproxy",
-            f"--master=udpin:127.0.0.1:{port}",
-            "--nowait",
-            f"--state-basedir={tmp_path}",
-        ],
-        encoding="utf-8",
-        timeout=30,
-    )
+    child = spawn_mavproxy(port, tmp_path)
     try:
         child.expect("STABILIZE>", timeout=30)
         while veh.t < 10.5:  # the EKF origin (GUIDED needs it)

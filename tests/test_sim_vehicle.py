@@ -230,6 +230,7 @@ def test_hover_holds_altitude_and_the_test_can_tell():
         assert z0 - link.latest["LOCAL_POSITION_NED"].z > 0.05
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_parameters_listed_and_set():
     with vehicle_in_thread() as (link, veh):
         link.send(link.conn.mav.param_request_list_encode(1, 1))

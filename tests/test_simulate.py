@@ -96,6 +96,7 @@ def test_monte_carlo_equals_single_runs(paper_mission, default_designs):
     assert mc.tracked.all()
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_reproduce_cli(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path), "--dt", "0.002"]) == 0
     text = (tmp_path / "report.md").read_text()

@@ -6,12 +6,13 @@ MAVSDK-Python 4.x ships its C library in the wheel; MAVProxy is installed with
 
 import os
 import socket
-import sys
 import threading
 import time
 
 import numpy as np
 import pytest
+
+from simtools import spawn_mavproxy
 
 from sim.vehicle import SimConfig, SimVehicle
 
@@ -71,22 +72,11 @@ def test_mavsdk_connects_reads_telemetry_and_arms():
 
 @pytest.mark.slow
 def test_mavproxy_connects_sees_params_and_arms(tmp_path):
-    pexpect = pytest.importorskip("pexpect")
+    pytest.importorskip("pexpect")
     pytest.importorskip("MAVProxy")
     port = _free_udp_port()
     v, th = _vehicle(port)
-    child = pexpect.spawn(
-        sys.executable,
-        [
-            "-m",
-            "MAVProxy.mavproxy",
-            f"--master=udpin:127.0.0.1:{port}",
-            "--nowait",
-            f"--state-basedir={tmp_path}",
-        ],
-        encoding="utf-8",
-        timeout=30,
-    )
+    child = spawn_mavproxy(port, tmp_path)
     try:
         child.expect("online system 1", timeout=30)
         child.expect(r"Received (\d+) parameters", timeout=30)
@@ -208,7 +198,7 @@ def test_mavproxy_wp_save_of_our_waypoints_file_reads_back_as_the_same_mission(t
     """A `.waypoints` file of ours loaded into the built-in vehicle by MAVProxy's ``wp load``
     and saved back by its ``wp save`` (MAVProxy's own writer, after a mission download) reads
     as the same mission: the waypoints within MAVProxy's 1e-6° (0.12 m), the same timing."""
-    pexpect = pytest.importorskip("pexpect")
+    pytest.importorskip("pexpect")
     pytest.importorskip("MAVProxy")
     from gcs_regulator.qgc_plan import load_plan, write_plan
 
@@ -217,18 +207,7 @@ def test_mavproxy_wp_save_of_our_waypoints_file_reads_back_as_the_same_mission(t
     write_plan(m, str(ours))
     port = _free_udp_port()
     v, th = _vehicle(port)
-    child = pexpect.spawn(
-        sys.executable,
-        [
-            "-m",
-            "MAVProxy.mavproxy",
-            f"--master=udpin:127.0.0.1:{port}",
-            "--nowait",
-            f"--state-basedir={tmp_path}",
-        ],
-        encoding="utf-8",
-        timeout=30,
-    )
+    child = spawn_mavproxy(port, tmp_path)
     try:
         child.expect("online system 1", timeout=30)
         child.sendline(f"wp load {ours}")

@@ -180,18 +180,7 @@ class GroundLink:
             got.append(msg)
         return got
 
-    #: the vehicle's replies that name the station they answer
-    ADDRESSED = (
-        "COMMAND_ACK",
-        "MISSION_COUNT",
-        "MISSION_ITEM_INT",
-        "MISSION_ITEM",
-        "MISSION_REQUEST_INT",
-        "MISSION_REQUEST",
-        "MISSION_ACK",
-        "PARAM_EXT_VALUE",
-    )
-    #: of those, the ones that answer a mission transfer
+    #: the vehicle's replies that answer a mission transfer (and name the station they answer)
     MISSION_REPLIES = (
         "MISSION_COUNT",
         "MISSION_ITEM_INT",
@@ -200,6 +189,8 @@ class GroundLink:
         "MISSION_REQUEST",
         "MISSION_ACK",
     )
+    #: every reply that names the station it answers
+    ADDRESSED = ("COMMAND_ACK", "PARAM_EXT_VALUE", *MISSION_REPLIES)
 
     def _for_us(self, msg) -> bool:
         """Whether a reply is ours: one addressed to another system or component is not (a
