@@ -37,6 +37,7 @@ def regenerate(say=print) -> int:
     """docs/reproduction, docs/flight and the stamp; the exit code of the first step that failed."""
     from ..log.provenance import commit
 
+    made_by = commit()  # before the steps rewrite the tracked figures
     cli = [sys.executable, "-m", "gcs_regulator.cli"]
     log = ROOT / "flights" / "docs_flight.mcap"
     os.makedirs(log.parent, exist_ok=True)
@@ -75,7 +76,7 @@ def regenerate(say=print) -> int:
             return r.returncode
         if out is not None:
             out.write_text(r.stdout)
-    stamp = {"commit": commit(), "sources_sha256": sources_digest(), "sources": list(SOURCES)}
+    stamp = {"commit": made_by, "sources_sha256": sources_digest(), "sources": list(SOURCES)}
     STAMP.write_text(json.dumps(stamp, indent=1) + "\n")
     say(f"reproduce --docs: stamped {STAMP.relative_to(ROOT)} (commit {stamp['commit']})")
     return 0
