@@ -50,8 +50,6 @@ def regenerate(say=print) -> int:
                 "fly",
                 "missions/paper_example.toml",
                 "--sim",
-                "--sim-speed",
-                "4",
                 "--log",
                 str(log.relative_to(ROOT)),
                 "--quiet",
