@@ -15,6 +15,7 @@ import math
 import os
 import tempfile
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -22,7 +23,9 @@ from conftest import ROOT
 from gcs_regulator.cli import main
 
 HOP = str(ROOT / "missions" / "short_hop.toml")
-FLAG_CASES = 1600
+#: nasty flag values per run: the default run draws a quarter of the slow run's 1 600
+FLAG_CASES = 400
+FLAG_CASES_SLOW = 1600
 MISSION_CASES = 400
 CODES = {0, 1, 2, 3}
 
@@ -151,9 +154,7 @@ def _no_pass_beside_nonfinite(doc) -> None:
                 assert not (isinstance(v, float) and not math.isfinite(v)), (k, v)
 
 
-@settings(max_examples=FLAG_CASES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(target=st.sampled_from(TARGETS), data=st.data())
-def test_every_subcommand_survives_nasty_flag_values(target, data):
+def _nasty_flag(target, data) -> None:
     base, flags = target
     flag = data.draw(st.sampled_from(flags))
     value = data.draw(NASTY)
@@ -162,6 +163,19 @@ def test_every_subcommand_survives_nasty_flag_values(target, data):
     argv = [a.format(tmp=_tmp.name) for a in base] + [f"{flag}={value}"]
     rc, out, err = _run(argv)
     _assert_sane(argv, rc, out, err)
+
+
+@settings(max_examples=FLAG_CASES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(target=st.sampled_from(TARGETS), data=st.data())
+def test_every_subcommand_survives_nasty_flag_values(target, data):
+    _nasty_flag(target, data)
+
+
+@pytest.mark.slow
+@settings(max_examples=FLAG_CASES_SLOW, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(target=st.sampled_from(TARGETS), data=st.data())
+def test_every_subcommand_survives_many_more_nasty_flag_values(target, data):
+    _nasty_flag(target, data)
 
 
 NUMBER = st.one_of(
