@@ -23,9 +23,6 @@ WINDOW_S = 0.5
 LATE_PERIODS = 3.0
 #: the least time between two requests for a late position (wall s)
 LATE_REQUEST_GAP_S = 0.25
-#: and never later than this (wall s): at a fast simulated clock three periods are a few ms of
-#: wall time, within a loaded machine's scheduling jitter
-LATE_WALL_FLOOR_S = 0.05
 
 
 class StreamKeeper:
@@ -54,7 +51,7 @@ class StreamKeeper:
         now = time.monotonic() if now is None else now
         if (
             position_age_s is not None
-            and position_age_s > max(LATE_PERIODS / self.rate_hz, LATE_WALL_FLOOR_S)
+            and position_age_s > LATE_PERIODS / self.rate_hz
             and now - self._last_late_request >= LATE_REQUEST_GAP_S
         ):
             self._last_late_request = now
