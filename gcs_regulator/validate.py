@@ -150,9 +150,14 @@ NETWORK_SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
 DEFAULT_BAUD = 57600
 
 
+def _is_com_port(name: str) -> bool:
+    """A Windows serial port name (``COM3``): a device that no path names."""
+    return re.fullmatch(r"COM\d+", name) is not None
+
+
 def is_serial_path(url: str) -> bool:
     """A plain serial device path (``/dev/ttyACM0``, ``COM3``), not a scheme:address string."""
-    return url.startswith(("/", ".")) or re.fullmatch(r"COM\d+", url) is not None
+    return url.startswith(("/", ".")) or _is_com_port(url)
 
 
 def serial_url(url: str, baud: int | None) -> str:
@@ -176,7 +181,7 @@ def parse_serial(url: str, name: str = "connection") -> tuple[str, int] | None:
         rest = url[len("serial:") :]
         device, baud = rest, str(DEFAULT_BAUD)
         m = re.fullmatch(r"(.+):(\w+)", rest)
-        if m and not re.fullmatch(r"COM\d+", rest) and not os.path.exists(rest):
+        if m and not _is_com_port(rest) and not os.path.exists(rest):
             device, baud = m.group(1), m.group(2)
     elif is_serial_path(url):
         device, baud = url, str(DEFAULT_BAUD)
@@ -184,20 +189,19 @@ def parse_serial(url: str, name: str = "connection") -> tuple[str, int] | None:
         return None
     if not baud.isdigit() or not 50 <= int(baud) <= 20_000_000:
         raise InputError(f"{name}: baud rate {baud!r} in {url!r} is not a whole number in 50..20000000")
-    if not device or (not os.path.exists(device) and not re.fullmatch(r"COM\d+", device)):
+    if not device or (not os.path.exists(device) and not _is_com_port(device)):
         raise InputError(f"{name}: serial device {device!r} in {url!r} does not exist")
     return device, int(baud)
 
 
-def check_url(url: str, name: str) -> None:
+def check_url(url: str, name: str) -> tuple[str, int] | None:
     """A connection string: a network one (``udpin:H:P``, ``udpout:H:P``, ``udp:``, ``tcp:``,
     ``tcpin:``) must have a port in 0..65535 and a host that resolves; a serial one
     (``serial:/dev/ttyACM0:921600``, or the device path) must name a device that exists and a
-    whole baud rate."""
+    whole baud rate.  Returns a serial link's (device, baud), None for a network one."""
     kind, _, rest = url.partition(":")
     if kind == "serial" or is_serial_path(url):
-        parse_serial(url, name)
-        return
+        return parse_serial(url, name)
     if kind not in NETWORK_SCHEMES:
         raise InputError(
             f"{name}: {url!r} is not a connection pymavlink opens: use one of "
@@ -217,3 +221,4 @@ def check_url(url: str, name: str) -> None:
         )
     except (socket.gaierror, UnicodeError) as exc:
         raise InputError(f"{name}: cannot resolve host {host!r} in {url!r} ({exc})") from None
+    return None

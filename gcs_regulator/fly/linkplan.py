@@ -58,7 +58,7 @@ def rate_needed(check_at, planned_hz: float, requested_hz: float) -> float | Non
 def refusal_at_rate(flight, check_at) -> str | None:
     """When the check refused at a rate the link forced below the one asked: which rate it
     needs, for the refusal's line (None when the link did not lower the rate)."""
-    b = getattr(flight, "budget", None)
+    b = flight.budget
     if b is None or b.planned_hz is None or b.planned_hz >= b.requested_hz:
         return None
     need = rate_needed(check_at, b.planned_hz, b.requested_hz)

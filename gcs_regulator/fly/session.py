@@ -24,6 +24,7 @@ from ..disturbance import disturbance_model
 from ..errors import InputError, LinkError, LinkTimeout
 from ..identify import IDENT_BOX_M, identification_mission
 from ..link import profiles
+from ..link.budget import HEALTH_DOWN_HZ
 from ..link.failsafes import fence_box
 from ..link.gcs import GroundLink
 from ..link.mavlink import local_port, mavlink
@@ -44,13 +45,9 @@ from .whereabouts import landed_state, place_geodetic
 from .simproc import child_failure, start_sim, stop_process
 
 
-#: the vehicle's health reports the guards read (fly.guards), requested at HEALTH_RATE_HZ
-HEALTH_STREAMS = (
-    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
-    mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS,
-    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
-)
-HEALTH_RATE_HZ = 5.0
+#: the vehicle's health reports the guards read (fly.guards): (message id, Hz), the streams and
+#: rates the link budget counts (link.budget.HEALTH_DOWN_HZ, their one owner)
+HEALTH_STREAMS = tuple((getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), hz) for name, hz in HEALTH_DOWN_HZ)
 
 
 def default_log_path(mission_name: str) -> str:
@@ -276,9 +273,9 @@ class Flight:
             link.set_message_interval(mid, self.opts.rate_hz)
         # what the estimator guard reads, faster than the stacks' defaults (the built-in vehicle's
         # generic face streams them at 1 Hz of its own time already; a stack without one says no)
-        for mid in HEALTH_STREAMS if self.profile.name != "builtin" else ():
+        for mid, hz in HEALTH_STREAMS if self.profile.name != "builtin" else ():
             try:
-                link.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / HEALTH_RATE_HZ, timeout=1.0)
+                link.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz, timeout=1.0)
             except LinkTimeout:
                 pass
         link.wait_for(("ATTITUDE",), timeout=10.0)

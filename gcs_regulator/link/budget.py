@@ -33,7 +33,8 @@ SERIAL_BITS_PER_BYTE = 10
 USABLE_SHARE = 0.75
 #: the fixed streams (message, Hz) down: the vehicle's heartbeat, its landed state (fly asks 2 Hz)
 FIXED_DOWN_HZ = (("HEARTBEAT", 1.0), ("EXTENDED_SYS_STATE", 2.0))
-#: the health streams the guards read on a real stack (fly.session HEALTH_STREAMS, 5 Hz)
+#: the health streams the guards read on a real stack, and the rates fly asks them at (Hz; this
+#: table is their one owner: fly.session requests them from it)
 HEALTH_DOWN_HZ = (("EKF_STATUS_REPORT", 5.0), ("ESTIMATOR_STATUS", 5.0), ("GPS_RAW_INT", 5.0))
 #: the ground station's heartbeat (link.gcs: 2 Hz)
 FIXED_UP_HZ = (("HEARTBEAT", 2.0),)
@@ -83,7 +84,6 @@ def with_shared(link: Link, shared_bps: float | None) -> Link:
 class Traffic:
     """Bytes per second down (vehicle → ground) and up at one loop rate."""
 
-    rate_hz: float
     down_bytes_s: float
     up_bytes_s: float
 
@@ -96,7 +96,7 @@ def traffic(
     down += sum(hz * frame_bytes(n, signed) for n, hz in FIXED_DOWN_HZ + (HEALTH_DOWN_HZ if health else ()))
     up = rate_hz * frame_bytes(TICK_UP[setpoints], signed)
     up += sum(hz * frame_bytes(n, signed) for n, hz in FIXED_UP_HZ)
-    return Traffic(rate_hz, down, up)
+    return Traffic(down, up)
 
 
 def load(link: Link, t: Traffic) -> tuple[float, float | None]:

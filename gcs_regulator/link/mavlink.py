@@ -31,10 +31,9 @@ def connect(url: str, source_system: int, source_component: int):
     import io
 
     from ..errors import InputError, LinkError
-    from ..validate import check_url, parse_serial
+    from ..validate import check_url
 
-    check_url(url, "connection")
-    serial = parse_serial(url)
+    serial = check_url(url, "connection")
     device, baud = serial if serial is not None else (url, 115200)
     try:
         with contextlib.redirect_stdout(
