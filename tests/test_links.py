@@ -295,3 +295,19 @@ def test_a_late_position_asks_for_the_streams_at_once_and_not_more_than_every_qu
     assert len(link.sent) == 2
     k.check(t0 + 0.36, position_age_s=0.33)
     assert len(link.sent) == 4 and k.late_requests == 2
+
+
+def test_a_fast_simulated_clock_is_watched_in_wall_time_and_asked_in_vehicle_time():
+    from gcs_regulator.link.streams import StreamKeeper
+
+    link = _CountingLink()
+    k = StreamKeeper(link, ("LOCAL_POSITION_NED",), 50.0, speed=4.0)  # 200 wall Hz
+    t0 = k._t0
+    k.check(t0 + 0.01, position_age_s=0.012)  # 2.4 wall periods: on time
+    assert link.sent == []
+    link.counts = {"LOCAL_POSITION_NED": 50}  # 100 wall Hz over 0.5 s: half the rate, slow
+    assert k.check(t0 + 0.5) == ["LOCAL_POSITION_NED"]
+    # the interval asked is the vehicle's own 50 Hz, not the wall rate
+    assert link.sent == [
+        (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20000.0)
+    ]

@@ -237,7 +237,8 @@ class Loop:
         flight.stream_keeper = self.keeper = StreamKeeper(
             link,
             ("LOCAL_POSITION_NED", "ATTITUDE"),
-            opts.rate_hz * flight.speed,
+            opts.rate_hz,
+            speed=flight.speed,
             on_reassert=self._slow_streams,
         )
 

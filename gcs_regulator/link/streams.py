@@ -26,10 +26,18 @@ LATE_REQUEST_GAP_S = 0.25
 
 
 class StreamKeeper:
-    """Watch ``names`` (message types) on ``link`` at ``rate_hz`` (wall Hz) and re-request them."""
+    """Watch ``names`` (message types) on ``link`` at ``rate_hz`` and re-request them.
 
-    def __init__(self, link, names: tuple[str, ...], rate_hz: float, on_reassert=None) -> None:
+    ``rate_hz`` is in vehicle time (what SET_MESSAGE_INTERVAL asks); ``speed`` is the vehicle
+    clock's rate against the wall clock (a simulated vehicle may run faster), so the streams are
+    watched at ``rate_hz * speed`` wall Hz.
+    """
+
+    def __init__(
+        self, link, names: tuple[str, ...], rate_hz: float, speed: float = 1.0, on_reassert=None
+    ) -> None:
         self.link, self.names, self.rate_hz = link, names, rate_hz
+        self.wall_rate_hz = rate_hz * speed
         self.on_reassert = on_reassert
         self.reasserts = 0
         self._t0 = time.monotonic()
@@ -51,7 +59,7 @@ class StreamKeeper:
         now = time.monotonic() if now is None else now
         if (
             position_age_s is not None
-            and position_age_s > LATE_PERIODS / self.rate_hz
+            and position_age_s > LATE_PERIODS / self.wall_rate_hz
             and now - self._last_late_request >= LATE_REQUEST_GAP_S
         ):
             self._last_late_request = now
@@ -63,7 +71,7 @@ class StreamKeeper:
         slow = []
         for n in self.names:
             got = (self.link.counts.get(n, 0) - self._counts0[n]) / span
-            if got < SLOW_SHARE * self.rate_hz:
+            if got < SLOW_SHARE * self.wall_rate_hz:
                 slow.append((n, got))
         if slow:
             self._request([n for n, _ in slow])
