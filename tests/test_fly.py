@@ -169,6 +169,7 @@ def _sim_process(port, *args):
     )
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
     port = _free_port()
     mission = load_mission(str(ROOT / "missions" / "survey_open.toml"))
@@ -323,6 +324,7 @@ def test_fly_plan_flies_the_retimed_mission(tmp_path):
     assert any(e["kind"] == "planned" for e in log.events)
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_fly_land_lands_and_disarms(tmp_path):
     path = str(tmp_path / "land.mcap")
     s = fly(

@@ -23,8 +23,8 @@ from conftest import ROOT
 from gcs_regulator.cli import main
 
 HOP = str(ROOT / "missions" / "short_hop.toml")
-#: nasty flag values per run: the default run draws a quarter of the slow run's 1 600
-FLAG_CASES = 400
+#: nasty flag values per run: the default run draws an eighth of the slow run's 1 600
+FLAG_CASES = 200
 FLAG_CASES_SLOW = 1600
 MISSION_CASES = 400
 CODES = {0, 1, 2, 3}

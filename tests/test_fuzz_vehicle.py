@@ -134,7 +134,15 @@ def _assert_sane(veh: SimVehicle) -> None:
     )
 
 
-@pytest.mark.parametrize("autopilot", ["builtin", "ardupilot", "px4"])
+#: the ArduPilot face (the richest) in the default run; the other two in the slow pass
+@pytest.mark.parametrize(
+    "autopilot",
+    [
+        pytest.param("builtin", marks=pytest.mark.slow),
+        "ardupilot",
+        pytest.param("px4", marks=pytest.mark.slow),
+    ],
+)
 @settings(
     max_examples=300,
     deadline=None,

@@ -48,6 +48,7 @@ def ident_flight(tmp_path_factory):
     return s, path, d
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 @pytest.mark.network
 def test_identify_recovers_the_vehicle_it_flew(ident_flight, capsys):
     s, path, d = ident_flight
@@ -74,6 +75,7 @@ def test_identify_recovers_the_vehicle_it_flew(ident_flight, capsys):
     ]
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 @pytest.mark.network
 def test_a_flight_without_excitation_is_refused(ident_flight, tmp_path, capsys):
     """A hover-and-hop log excites no roll: one line, exit 2; so does a truncated or foreign file."""
@@ -292,6 +294,7 @@ def test_the_dataflash_reader_sees_what_the_telemetry_saw():
     assert rms(on_mcap_times(b.velocity_m_s) - m.velocity_m_s[common]) < 0.02
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_one_arducopter_flight_identified_from_both_logs_agrees(capsys):
     """Issue evidence: the MCAP and the `.BIN` of one identification flight on a real ArduCopter
     give the same vehicle — every gain and the horizontal drag within 10 %, the hover thrust

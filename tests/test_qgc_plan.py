@@ -170,6 +170,7 @@ def test_a_plan_checks_like_the_equivalent_local_mission(tmp_path, capsys):
     assert set(b) <= set(a)
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_plan_output_round_trips_the_items_and_the_new_timing(tmp_path, capsys):
     doc = qgc_plan(POINTS, speed=2.0)
     doc["mission"]["items"][2]["params"][0] = 3.0  # a 3 s hold at the second waypoint

@@ -30,6 +30,7 @@ def _passes_everything(m, d, start):
     return rep
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_paper_mission_retimed_from_x01(tmp_path, capsys):
     out = tmp_path / "plan.toml"
     assert main(["plan", PAPER_MISSION, "-o", str(out), "--json"]) == 0
@@ -78,6 +79,7 @@ def test_infeasible_verdict_not_a_hang(capsys):
     assert "INFEASIBLE" in out and "tilt" in out
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 100_000))
 def test_property_random_missions(seed):
@@ -110,6 +112,7 @@ def test_property_random_missions(seed):
     ).feasible
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_lead_in_with_the_papers_gain(capsys):
     """With the paper's K the first dwell is 8.85 s from x01; the lead-in brings it below 1 s."""
     d = design(make_plant("rotor"), "paper")

@@ -111,6 +111,7 @@ def test_bench_monte_carlo_1000(benchmark):
     assert r.tracked.mean() > 0.9
 
 
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_bench_plan_paper(benchmark):
     """``plan`` on the paper mission from x01, nonlinear verification included (target < 2 s)."""
     from gcs_regulator.retime import retime
