@@ -16,12 +16,19 @@ LAND_SPEED_M_S = 0.7
 
 
 def hold_setpoint(
-    x: np.ndarray, target_pos_m: np.ndarray, yaw_rad: float, vehicle, climb_rate_m_s: float | None = None
+    x: np.ndarray,
+    target_pos_m: np.ndarray,
+    yaw_rad: float,
+    vehicle,
+    climb_rate_m_s: float | None = None,
+    blind: bool = False,
 ) -> np.ndarray:
     """Level, brake and hold ``target_pos_m`` (NWU); with ``climb_rate_m_s`` the vertical
-    channel follows that climb rate instead of the target altitude (landing)."""
-    ax = KP_POS * (target_pos_m[0] - x[0]) - KD_POS * x[1]
-    ay = KP_POS * (target_pos_m[1] - x[2]) - KD_POS * x[3]
+    channel follows that climb rate instead of the target altitude (landing).  ``blind``: the
+    stack has lost its horizontal position — it only levels (the real stacks' land without a
+    position: the vehicle coasts with the speed it had)."""
+    ax = 0.0 if blind else KP_POS * (target_pos_m[0] - x[0]) - KD_POS * x[1]
+    ay = 0.0 if blind else KP_POS * (target_pos_m[1] - x[2]) - KD_POS * x[3]
     if climb_rate_m_s is None:
         az = KP_Z * (target_pos_m[2] - x[4]) - KD_Z * x[5]
     else:

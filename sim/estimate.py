@@ -17,6 +17,11 @@ import math
 
 import numpy as np
 
+#: after a lost position (a GPS loss, a failed estimator) the reported horizontal velocity decays
+#: to rest with this time constant (s) and the position follows it: an EKF without an absolute
+#: position fuses a fake one (PX4 EKF2's fake-position fusion, ArduPilot EKF3's constant
+#: position mode), so it soon reports the vehicle at rest while it coasts on
+FAKE_FUSION_TAU_S = 0.5
 #: correlation time (s) of the velocity bias's wander: its power lies below ≈ 0.5 Hz
 WANDER_CORRELATION_S = 2.0
 #: the wander's grid (ms of vehicle time): a report carries the value of the last grid time
@@ -40,6 +45,22 @@ class EstimateErrors:
         self._grid_ms = 0  # the wander's value is the one at this vehicle time
         a = math.exp(-WANDER_STEP_MS / 1000.0 / WANDER_CORRELATION_S)
         self._decay, self._innovation = a, self.wander_std * math.sqrt(1.0 - a * a)
+        #: the horizontal estimate after a lost position: (vehicle ms of the loss, last report's
+        #: ms, its north-west position (m)); None while the position is good
+        self._lost: list | None = None
+
+    def lose_position(self, time_boot_ms: int, x: np.ndarray) -> None:
+        """From ``time_boot_ms`` on the horizontal estimate dead-reckons (:data:`FAKE_FUSION_TAU_S`)."""
+        if self._lost is None:
+            self._lost = [int(time_boot_ms), int(time_boot_ms), np.array([x[0], x[2]], float)]
+
+    def _dead_reckoned(self, x: np.ndarray, time_boot_ms: int) -> None:
+        t_lost, t_last, p = self._lost
+        decay = math.exp(-max(time_boot_ms - t_lost, 0) / 1000.0 / FAKE_FUSION_TAU_S)
+        v = np.array([x[1], x[3]]) * decay
+        p = p + v * max(time_boot_ms - t_last, 0) / 1000.0
+        self._lost[1], self._lost[2] = max(time_boot_ms, t_last), p
+        x[0], x[2], x[1], x[3] = p[0], p[1], v[0], v[1]
 
     def velocity_bias(self, time_boot_ms: int) -> np.ndarray:
         """The velocity bias (m/s) at ``time_boot_ms``: the wander at the last grid time."""
@@ -52,6 +73,8 @@ class EstimateErrors:
     def reported(self, x: np.ndarray, time_boot_ms: int) -> np.ndarray:
         """The state ``x`` (12,) as the estimator reports it at ``time_boot_ms``."""
         x = np.array(x, float)
+        if self._lost is not None:
+            self._dead_reckoned(x, time_boot_ms)
         if self.config.position_noise_m > 0:
             x[_POS] += self.rng.normal(scale=self.config.position_noise_m, size=3)
         if self.config.attitude_noise_rad > 0:

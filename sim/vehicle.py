@@ -86,6 +86,7 @@ class SimVehicle:
         self.gps_ok = True
         self.estimator_ok = True
         self.fault_t: float | None = None  # vehicle time of the first fault
+        self.lost_position_at: np.ndarray | None = None  # the true state when it happened
         self._faults_fired: set = set()
         self._wind_base = self.physics.wind.copy()
         self.turbulence = (
@@ -271,7 +272,12 @@ class SimVehicle:
             self.attitude_on = 1.0
             climb = -autopilot.LAND_SPEED_M_S if beh == "land" else None
             return autopilot.hold_setpoint(
-                self.x, self.hold_pos, self.hold_yaw, self.vehicle, climb_rate_m_s=climb
+                self.x,
+                self.hold_pos,
+                self.hold_yaw,
+                self.vehicle,
+                climb_rate_m_s=climb,
+                blind=self.lost_position_at is not None,
             )
         return np.array([0.0, 0.0, 0.0, float(self.x[10])])  # manual: motors idle
 
@@ -293,6 +299,9 @@ class SimVehicle:
             if self.t >= t and (kind, t) not in self._faults_fired:
                 self._faults_fired.add((kind, t))
                 self.fault_t = self.t if self.fault_t is None else self.fault_t
+                if self.lost_position_at is None:  # the truth where the position was lost (tests' drift)
+                    self.lost_position_at = self.x.copy()
+                self.wire.estimate.lose_position(self.time_boot_ms, self.x)
                 if kind == "gps":
                     self.gps_ok = False
                     self.statustext("GPS 1: lost fix", mavlink.MAV_SEVERITY_CRITICAL)

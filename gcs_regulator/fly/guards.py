@@ -99,6 +99,8 @@ class Guards:
         self.clock = clock
         self.estimator_seen_good = False
         self.estimator_bad_since: float | None = None
+        #: the estimator fault this check returned (a lost position: fly.brake stops the vehicle first)
+        self.estimator_fault: str | None = None
         self.outside_box_since: float | None = None
         self.saturated_since: float | None = None
         #: wall seconds d̂ spent outside the certified box during the mission
@@ -122,6 +124,7 @@ class Guards:
                 self.estimator_bad_since if self.estimator_bad_since is not None else now
             )
             if now - self.estimator_bad_since >= ESTIMATOR_PERSIST_S:
+                self.estimator_fault = why
                 return why
         if self.fence is not None and airborne:
             # the floor once the vehicle has risen above it: a ground start in the stack's own

@@ -27,6 +27,8 @@ from ..metrics import append_tick
 from ..identify import excitation
 from ..model import lift_factor, tilt_angle
 from ..predictor import LoopPredictor
+from .brake import Brake, TickHistory
+from .guards import estimator_fault
 from .phases import Phases
 
 #: the young generation is collected by hand this often (s of wall time), after a send
@@ -168,7 +170,7 @@ class Sample:
 
     __slots__ = (
         "ms", "pos_wall", "now", "age_s", "x", "att_age_s", "phase", "t_m", "w", "j", "tau", "tilt", "frozen",
-        "x_c", "w_c", "u_raw", "u", "q", "thrust", "sent",
+        "x_c", "w_c", "u_raw", "u", "q", "thrust", "body_n", "sent",
     )  # fmt: skip
 
 
@@ -233,6 +235,9 @@ class Loop:
         self.last_gc = self.last_progress = time.monotonic()
         self.last_ms = None
         self.tick = 0
+        # a lost position ends the flight after a brake on the model's dead reckoning (fly.brake)
+        self.history = TickHistory(opts.rate_hz, flight.speed)
+        self.brake: Brake | None = None
         # another station's stream request (MAVProxy: every 15 s) resets the loop's rates: asked again
         flight.stream_keeper = self.keeper = StreamKeeper(
             link,
@@ -296,6 +301,11 @@ class Loop:
         s.w = exo(tt)[0]
         s.j = int(exo.segment_index(tt)[0])
         s.tau = float(exo.timer(tt)[0])
+        if self.brake is not None:  # the position is lost: p, v reckoned (and brought to rest)
+            s.x = self.brake.state(s.ms / 1000.0, s.x)
+            if self.brake.stopping:
+                s.w = self.brake.reference(s.x, s.w)
+                s.phase = "brake"
 
     def estimate(self, s: Sample) -> None:
         """The disturbance estimate d̂ — held (no windup) before offboard, while still on the
@@ -305,7 +315,11 @@ class Loop:
             self.airborne = abs(x[4] - self.z_start) > LIFTOFF_M or abs(x[5]) > LIFTOFF_M_S
         s.tilt = float(tilt_angle(x))
         s.frozen = (
-            not self.phases.offboard or not self.airborne or self.was_saturated or s.tilt > LINEAR_TILT_RAD
+            self.brake is not None
+            or not self.phases.offboard
+            or not self.airborne
+            or self.was_saturated
+            or s.tilt > LINEAR_TILT_RAD
         )
         if self.observer is not None:
             self.d_hat = self.observer.update(s.ms / 1000.0, x, frozen=s.frozen)
@@ -317,7 +331,11 @@ class Loop:
         if self.predictor is not None and self.airborne:
             acc = self.d_hat if self.drag is None else self.d_hat + self.drag.acceleration(x)
             s.x_c = self.predictor.predict(s.ms / 1000.0, x, acc)
-            s.w_c = self.flight.exo(np.array([self.phases.mission_time(s.ms + self.delay_ms)]))[0]
+            s.w_c = (
+                s.w
+                if self.brake is not None and self.brake.stopping  # (the brake's reference is at rest)
+                else self.flight.exo(np.array([self.phases.mission_time(s.ms + self.delay_ms)]))[0]
+            )
         else:
             s.x_c, s.w_c = x, s.w
         u_raw = control(d, self.flight.dm, s.x_c, s.w_c, self.d_hat)
@@ -347,7 +365,10 @@ class Loop:
         # the input as it will act, in the design's terms — the vertical force the body thrust
         # within the vehicle's range gives, the tilt clipped — for both the observer and the
         # predictor (the observer is frozen at a limit regardless)
-        acting = np.array([min(max(body_n, 0.0), veh.max_thrust_n) / lift, s.u[1], s.u[2], s.u[3]])
+        s.body_n = min(max(body_n, 0.0), veh.max_thrust_n)
+        acting = np.array([s.body_n / lift, s.u[1], s.u[2], s.u[3]])
+        if self.brake is not None:
+            self.brake.sent(s.body_n)
         if self.observer is not None:
             self.observer.applied(s.ms / 1000.0, s.x, acting)
         if self.predictor is not None:
@@ -437,6 +458,8 @@ class Loop:
         }
         flight.log.tick(rec)
         flight.log.pose(s.x)
+        if self.brake is None and not self.position_mode:
+            self.history.add(s.now, s.ms / 1000.0, s.x, s.body_n)
         flight.watchdog.feed()
         if flying:
             append_tick(flight.cols, rec)
@@ -459,7 +482,23 @@ class Loop:
                 and rec["position_error_m"] < min(STEADY_M, flight.mission.permissible_error_m)
                 and float(np.linalg.norm(s.x[[1, 3, 5]])) < STEADY_M_S,
             )
+        if self.brake is not None and self.brake.stopping:
+            over = self.brake.done(s.ms / 1000.0)
+            if over is None:
+                return None
+            flight.ground_failsafe(f"{self.brake.why}; {over}", s.t_m)
+            return "aborted"
         fault = guard(flight, s.x, self.d_hat, phases.phase, self.airborne)
+        self._reckon(s)
+        if fault is not None and self.brake is not None and fault == flight.guards.estimator_fault:
+            self.brake.stop(fault, s.ms / 1000.0, s.x)
+            flight.event(
+                "brake",
+                f"{fault}: braking from {self.brake.start_speed_m_s:.2f} m/s on the model's dead reckoning "
+                "before the hand-over (docs/safety.md)",
+                s.t_m,
+            )
+            return None
         if fault is not None:
             flight.ground_failsafe(fault, s.t_m)
             return "aborted"
@@ -470,6 +509,30 @@ class Loop:
                 s.t_m,
             )
         return reason
+
+    def _reckon(self, s: Sample) -> None:
+        """The estimator guard's view of the position: a fault seen (not yet persisting) starts
+        the dead reckoning (fly.brake) while the regulator flies; a fault that cleared ends it."""
+        g = self.flight.guards
+        bad = g is not None and g.estimator_bad_since is not None
+        if self.brake is not None and not bad:
+            self.brake = None
+            self.flight.event("estimate", "the estimator's fault cleared: its position is flown again", s.t_m)
+        elif (
+            self.brake is None
+            and bad
+            and not self.position_mode
+            and self.airborne
+            and s.phase in ("mission", "hover")
+            and self.history.ticks
+        ):
+            self.brake = Brake(self.p_design, self.history, g.estimator_bad_since, self.d_hat)
+            self.flight.event(
+                "estimate",
+                f"{estimator_fault(self.link.latest)}: its horizontal position is no longer flown; dead-reckoned "
+                f"from {self.brake.trusted_age_s:.2f} s ago on the model (docs/safety.md)",
+                s.t_m,
+            )
 
     def progress(self, s: Sample, rec: dict) -> None:
         """One line a second on stderr (in place on a terminal)."""
