@@ -343,7 +343,7 @@ def test_fly_land_lands_and_disarms(tmp_path):
 def test_the_attitude_age_is_the_stamps_difference_wrapped_and_bounded():
     """time_boot_ms is a uint32 ms clock: the age across its wrap is the short way round; a
     stream more than two periods behind is carried no further than ATTITUDE_ALIGN_MAX_S."""
-    from gcs_regulator.fly.loop import ATTITUDE_ALIGN_MAX_S, attitude_age_s
+    from gcs_regulator.fly.state import ATTITUDE_ALIGN_MAX_S, attitude_age_s
 
     assert attitude_age_s(71914, 71896) == pytest.approx(0.018)
     assert attitude_age_s(71914, 71916) == pytest.approx(-0.002)
@@ -358,7 +358,7 @@ def test_the_attitude_age_is_the_stamps_difference_wrapped_and_bounded():
 def test_a_ground_start_follows_the_stacks_landed_state():
     """PX4's estimate put a landed vehicle at z = +0.34 m at boot and -0.71 m after a flight:
     the stack's EXTENDED_SYS_STATE says it is on the ground, and that decides within 1 m."""
-    from gcs_regulator.fly.loop import started_on_ground
+    from gcs_regulator.fly.state import started_on_ground
     from gcs_regulator.link.mavlink import mavlink
 
     low = np.zeros(12)

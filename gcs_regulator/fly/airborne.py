@@ -11,7 +11,7 @@ import threading
 from ..errors import LinkError
 from ..mission_file import mission_to_toml
 from ..report import format_check
-from .loop import vehicle_state
+from .state import vehicle_state
 
 #: a reported attitude gain this far from the design's is warned about
 GAIN_MISMATCH = 0.20

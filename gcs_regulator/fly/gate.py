@@ -16,7 +16,7 @@ from ..report import format_check, format_plan, plan_comments
 from ..retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
 from ..simulate import simulate
 from . import linkplan
-from .loop import started_on_ground
+from .state import started_on_ground
 
 
 def preflight(flight, x0) -> bool:

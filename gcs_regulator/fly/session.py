@@ -37,7 +37,8 @@ from ..mission_file import mission_to_toml
 from .guards import Fence, Guards, default_abort_error_m
 from .options import FlyOptions
 from .handover import Interrupted, Watchdog, hand_over, signals_raise
-from .loop import run_loop, vehicle_state
+from .loop import run_loop
+from .state import vehicle_state
 from .phases import PhaseLimits
 from . import airborne, gate, linkplan
 from .summary import FlightSummary
