@@ -15,13 +15,18 @@ import time
 
 def commit() -> str:
     """The git commit of the checkout this package runs from, ``+dirty`` when its tracked files
-    differ from it; ``unknown`` outside a git checkout (an installed wheel)."""
+    differ from it; ``unknown`` outside a git checkout of its own (an installed wheel, also one
+    installed inside another project's repository)."""
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     try:
         head = subprocess.run(
-            ["git", "-C", root, "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True, timeout=5
+            ["git", "-C", root, "rev-parse", "--show-toplevel", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
         )
-        if head.returncode != 0:
+        lines = head.stdout.split()
+        if head.returncode != 0 or len(lines) != 2 or os.path.realpath(lines[0]) != os.path.realpath(root):
             return "unknown"
         dirty = subprocess.run(
             ["git", "-C", root, "status", "--porcelain", "--untracked-files=no"],
@@ -31,7 +36,7 @@ def commit() -> str:
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    return head.stdout.strip() + ("+dirty" if dirty else "")
+    return lines[1] + ("+dirty" if dirty else "")
 
 
 def version() -> str:
