@@ -65,6 +65,7 @@ class PX4(Personality):
             "COM_SPOOLUP_TIME": time_param(1.0),
             "NAV_DLL_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32),  # 0 off, 1 hold, 3 land
             "COM_DL_LOSS_T": Param(10.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=5, hi=300),
+            "EKF2_NOAID_TOUT": Param(5e6, type=mavlink.MAV_PARAM_TYPE_INT32, lo=5e5, hi=1e7),
             "MIS_TAKEOFF_ALT": Param(2.5, lo=0.0, hi=1000.0),  # NAV_TAKEOFF without an altitude (MAVSDK's)
             "COM_OBL_RC_ACT": Param(0.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=7),
             "GF_ACTION": Param(2.0, type=mavlink.MAV_PARAM_TYPE_INT32, lo=0, hi=5),

@@ -47,6 +47,7 @@ def test_policies_map_to_the_stacks_values():
     assert ap["FS_GCS_ENABLE"] == 1 and ap["FS_GCS_TIMEOUT"] == 3.0 and ap["GUID_TIMEOUT"] == 1.0
     px = {s.name: s.value for s in failsafes.px4_settings("hold")}
     assert px["COM_OBL_RC_ACT"] == 5 and px["NAV_DLL_ACT"] == 3  # hold, then land on the link loss
+    assert px["EKF2_NOAID_TOUT"] == 1e6  # a lost GPS: the position invalid after 1 s, PX4 lands level
 
 
 def test_fence_box_and_floor():
@@ -222,7 +223,7 @@ def test_a_lost_fix_or_a_failed_estimator_aborts_to_land(tmp_path, autopilot, fa
     s = json.loads(out)
     assert rc == 3, err[-3000:]
     why = "GPS fix lost" if fault == "gps-at" else "estimator degraded"
-    assert s["aborted"] is not None and why in s["aborted"], (s["aborted"], s["reason"])
+    assert s["aborted"] is not None and why in s["aborted"], (s["aborted"], s["reason"], err[-2500:])
     assert s["exit_action"]["mode"] == mode and s["exit_action"]["confirmed"] is True
 
 

@@ -23,6 +23,12 @@ GUIDED_TIMEOUT_S = 1.0
 OFFBOARD_LOSS_S = 1.0
 #: PX4 COM_DL_LOSS_T: no GCS heartbeat this long and NAV_DLL_ACT acts (PX4's minimum is 5 s)
 PX4_DATALINK_LOSS_S = 5.0
+#: PX4 EKF2_NOAID_TOUT (µs): dead reckoning with nothing constraining the velocity this long and
+#: EKF2 declares the horizontal position invalid (default 5 s; minimum 0.5 s).  After a lost GPS
+#: PX4's AUTO.LAND flies its position controller on the drifting estimate until then — on SIH
+#: v1.16 it tilted the vehicle up to 10° chasing it, 4.5–5.5 m of drift in the truth; with 1 s
+#: the land descends level at once (1.4 m; docs/safety.md)
+PX4_NO_AIDING_TIMEOUT_US = 1_000_000
 
 #: ArduCopter FS_GCS_ENABLE: 1 RTL, 5 Land, 7 Brake or Land (0: disabled, the default)
 ARDUPILOT_FS_GCS = {"land": 5, "rtl": 1, "hold": 7}
@@ -71,6 +77,11 @@ def px4_settings(policy: str) -> list[Setting]:
         Setting("COM_OBL_RC_ACT", PX4_OFFBOARD_LOSS_ACT[policy], f"offboard lost: {policy}"),
         Setting("NAV_DLL_ACT", PX4_DATALINK_LOSS_ACT[policy], "GCS heartbeat lost: land/return"),
         Setting("COM_DL_LOSS_T", PX4_DATALINK_LOSS_S, "s without a GCS heartbeat"),
+        Setting(
+            "EKF2_NOAID_TOUT",
+            PX4_NO_AIDING_TIMEOUT_US,
+            "us of unaided dead reckoning: a lost GPS lands level",
+        ),
     ]
 
 
