@@ -14,7 +14,10 @@ SIM_GPS_USED 0 — v1.16's MAV_CMD_INJECT_FAILURE reaches only the Gazebo bridge
 (ArduPilot SIM_WIND_SPD 15 with SIM_WIND_T 1).  It then watches for ``--watch`` s and writes:
 the time from the fault to the first HEARTBEAT in a safe mode, the horizontal drift from the
 position at the fault to where the vehicle ends, the largest descent speed below 1 m, and the
-final state.  ``python tests/sitl_faults.py --table RESULT.json...`` prints docs/safety.md's table.
+final state.  ``python tests/sitl_faults.py --truth RESULT.json SITL_LOG`` adds a lost GPS's drift
+in the simulator's truth (the estimate then dead-reckons) from the SITL's own log (an ArduCopter
+``.BIN``, a PX4 ``.ulg``); ``python tests/sitl_faults.py --table RESULT.json...`` prints
+docs/safety.md's table.
 """
 
 from __future__ import annotations
@@ -116,6 +119,57 @@ def inject(w: Watcher, stack: str, fault: str, fly: subprocess.Popen) -> None:
         raise SystemExit(f"unknown fault {fault}")
 
 
+def truth_drift(log_path: str) -> dict:
+    """A lost GPS in the simulator's truth: the horizontal drift from the fault (the SIM_GPS1_ENABLE
+    / SIM_GPS_USED change in the SITL's own log) to the disarm, and the speed at the first
+    hand-over to a land.  An ArduCopter .BIN (its SIM records) or a PX4 SIH .ulg
+    (vehicle_local_position_groundtruth)."""
+    import numpy as np
+
+    if log_path.lower().endswith(".ulg"):
+        from pyulog import ULog
+
+        u = ULog(log_path)
+        gt = u.get_dataset("vehicle_local_position_groundtruth").data
+        t, p = gt["timestamp"] / 1e6, np.column_stack([gt["x"], gt["y"]])
+        t0 = [c for c in u.changed_parameters if c[1] == "SIM_GPS_USED"][-1][0] / 1e6
+        vs = u.get_dataset("vehicle_status").data
+        after = vs["timestamp"] / 1e6 > t0
+        disarm = vs["timestamp"][after & (vs["arming_state"] == 1)]
+        te = disarm[0] / 1e6 if disarm.size else t[-1]
+        land = vs["timestamp"][after & np.isin(vs["nav_state"], (12, 18))]  # DESCEND, AUTO_LAND
+        tl = land[0] / 1e6 if land.size else None
+    else:
+        from gcs_regulator.replay.truth import read_sitl_truth
+
+        t, p3 = read_sitl_truth(log_path)
+        p = p3[:, :2]
+        m = mavutil.mavlink_connection(log_path)
+        t0 = tl = te = None
+        while (r := m.recv_match(type=["PARM", "MODE", "EV"])) is not None:
+            d = r.to_dict()
+            if r.get_type() == "PARM" and d["Name"] == "SIM_GPS1_ENABLE" and d["Value"] == 0 and t0 is None:
+                t0 = d["TimeUS"] / 1e6
+            elif r.get_type() == "MODE" and t0 is not None and tl is None and d["Mode"] == 9:  # LAND
+                tl = d["TimeUS"] / 1e6
+            elif r.get_type() == "EV" and t0 is not None and te is None and d["Id"] == 11:  # DISARMED
+                te = d["TimeUS"] / 1e6
+        te = te or float(t[-1])
+
+    def at(tt):
+        return np.array([np.interp(tt, t, p[:, k]) for k in range(2)])
+
+    def speed(tt):
+        return float(np.linalg.norm(at(tt + 0.1) - at(tt - 0.1)) / 0.2)
+
+    return {
+        "truth_drift_m": round(float(np.linalg.norm(at(te) - at(t0))), 3),
+        "truth_speed_at_fault_m_s": round(speed(t0), 3),
+        "truth_speed_at_land_m_s": None if tl is None else round(speed(tl), 3),
+        "truth_log": os.path.basename(log_path),
+    }
+
+
 def table(paths: list[str]) -> str:
     """The markdown table of docs/safety.md from result files of this script."""
     rows = [
@@ -130,8 +184,11 @@ def table(paths: list[str]) -> str:
         hit = r.get("hit_ground_m_s") or r.get("max_descent_below_1m_m_s")
         final = "disarmed" if not r["final"]["armed"] else f"armed in {r['final']['mode']}"
         safe = next((m for t, m, _ in r["modes"] if t == r["time_to_safe_mode_s"]), None)
+        drift = f"{r['drift_m']:.2f}"
+        if r.get("truth_drift_m") is not None:  # the estimate dead-reckoned: the truth is what counts
+            drift = f"**{r['truth_drift_m']:.2f}** in the truth (estimate: {r['drift_m']:.2f})"
         rows.append(
-            f"| {r['stack']} | {r['fault']} | {how} | {safe} | {r['time_to_safe_mode_s']} | {r['drift_m']:.2f} | "
+            f"| {r['stack']} | {r['fault']} | {how} | {safe} | {r['time_to_safe_mode_s']} | {drift} | "
             f"{hit if hit is None else f'{hit:.2f}'} | {final} |"
         )
     return "\n".join(rows)
@@ -141,6 +198,14 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "--table":
         print(table(argv[1:]))
+        return 0
+    if argv and argv[0] == "--truth":  # --truth RESULT.json SITL_LOG: the truth's drift into the result
+        with open(argv[1]) as fh:
+            res = json.load(fh)
+        res.update(truth_drift(argv[2]))
+        with open(argv[1], "w") as fh:
+            json.dump(res, fh, indent=1)
+        print(json.dumps({k: v for k, v in res.items() if k.startswith("truth")}))
         return 0
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--stack", choices=("ardupilot", "px4"), required=True)
