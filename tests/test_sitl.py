@@ -213,10 +213,11 @@ def test_short_hop_on_a_real_px4_sih_beats_px4s_own_position_control(tmp_path):
     velocity is not its position's rate: docs/autopilots.md): RMS 0.072–0.086 m, waypoints
     0.04–0.11 m, against PX4's own 0.40–0.50 m (at 0.5 rad/s: 0.29 m)."""
     hop, veh = str(ROOT / "missions" / "short_hop.toml"), str(ROOT / "missions" / "vehicles" / "px4_sih.toml")
-    s = _fly_px4_in_namespace(PX4, [hop, "--vehicle", veh, "--land"], tmp_path, "regulator")
+    # --force: the verdict refuses short_hop's 2 cm on SIH (its estimate's floor); this is about tracking
+    s = _fly_px4_in_namespace(PX4, [hop, "--vehicle", veh, "--land", "--force"], tmp_path, "regulator")
     assert s["completed"] and s["started_on_ground"], s
     base = _fly_px4_in_namespace(
-        PX4, [hop, "--vehicle", veh, "--land", "--setpoints", "position"], tmp_path, "baseline"
+        PX4, [hop, "--vehicle", veh, "--land", "--setpoints", "position", "--force"], tmp_path, "baseline"
     )
     assert base["completed"], base
     assert s["rms_error_after_dwell_m"] < 0.15, s["rms_error_after_dwell_m"]
@@ -230,13 +231,14 @@ def _fault_in_namespace(
     start_ready: tuple[str, str], stack: str, fault: str, vehicle: str, tmp_path: Path
 ) -> dict:
     """tests/sitl_faults.py beside a fresh SITL: the square from the ground, the fault at its
-    second segment, the vehicle watched on the stack's second link."""
+    second segment, the vehicle watched on the stack's second link.  ``--force``: the verdict
+    refuses the square's 2 cm on these vehicles (their floors); these tests are about safety."""
     script = str(ROOT / "tests" / "sitl_faults.py")
     url = "tcp:127.0.0.1:5760" if stack == "ardupilot" else "udpin:127.0.0.1:14540"
     run = (
         f"cd {shlex.quote(str(ROOT))}; SITL_URL={url} {shlex.quote(sys.executable)} {shlex.quote(script)} "
         f"--stack {stack} --fault {fault} --out {shlex.quote(str(tmp_path / 'fault.json'))} -- "
-        f"missions/square.toml --vehicle {shlex.quote(vehicle)} > {shlex.quote(str(tmp_path / 'fault.out'))} 2>&1"
+        f"missions/square.toml --vehicle {shlex.quote(vehicle)} --force > {shlex.quote(str(tmp_path / 'fault.out'))} 2>&1"
     )
     proc = _in_namespace(*start_ready, run, tmp_path, 600.0)
     out = tmp_path / "fault.json"
@@ -278,6 +280,33 @@ def test_sigkill_on_a_real_px4_lands_it_by_its_own_failsafe(tmp_path):
     assert r["time_to_safe_mode_s"] is not None and r["time_to_safe_mode_s"] < 5.0, r
     assert r["drift_m"] < 2.0 and r["final"]["armed"] is False, r
     assert r["max_descent_below_1m_m_s"] < 1.0, r
+
+
+@pytest.mark.skipif(not SITL or not PX4, reason="set ARDUCOPTER_SITL and PX4_SITL to the SITL binaries")
+@pytest.mark.parametrize("stack", ["ardupilot", "px4"])
+def test_a_lost_gps_mid_square_is_braked_and_lands_within_2_m_in_the_truth(tmp_path, stack):
+    """The GPS lost mid-square: fly brakes on the dead reckoning and hands over to LAND within
+    5 s; in the simulator's truth (the SITL's own log) the landing drifts less than 2 m and was
+    handed over below 0.3 m/s, and it touches down softly."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from sitl_faults import truth_drift
+
+    if stack == "ardupilot":
+        r = _fault_in_namespace(
+            _arducopter(SITL), stack, "gps", "missions/vehicles/arducopter_sitl.toml", tmp_path
+        )
+        logs = sorted((tmp_path / "logs").glob("*.BIN"))
+    else:
+        r = _fault_in_namespace(
+            _px4_start_ready(PX4, tmp_path), stack, "gps", "missions/vehicles/px4_sih.toml", tmp_path
+        )
+        logs = sorted((tmp_path / "px4-rootfs" / "log").glob("*/*.ulg"))
+    assert r["time_to_safe_mode_s"] is not None and r["time_to_safe_mode_s"] < 5.0, r
+    assert "braked" in (r["fly_summary"] or {}).get("aborted", ""), r["fly_stderr_tail"]
+    assert logs, list(tmp_path.iterdir())
+    t = truth_drift(str(logs[-1]))
+    assert t["truth_drift_m"] < 2.0 and t["truth_speed_at_land_m_s"] < 0.3, t
+    assert (r["hit_ground_m_s"] or r["max_descent_below_1m_m_s"]) < 1.0, r
 
 
 def _campaign_in_namespace(stack: str, binary: str, tmp_path: Path) -> dict:
