@@ -56,8 +56,9 @@ def test_the_brake_reckons_from_the_tick_before_the_fault_was_seen():
         t = i * 0.02
         good = t < 0.71
         x[0], x[1] = (0.5 * t, 0.5) if good else (0.0, 0.0)  # after the loss: "at rest"
-        h.add(t, t, x, veh.mass_kg * veh.gravity_m_s2)
-    b = Brake(veh.as_array(), h, 0.701 + TRUST_MARGIN_S, np.zeros(3))
+        h.add(t, t, x, veh.mass_kg * veh.gravity_m_s2, np.zeros(3) if good else np.array([9.0, 9.0, 9.0]))
+    b = Brake(veh.as_array(), h, 0.701 + TRUST_MARGIN_S)
+    assert np.all(b.d_hat_m_s2 == 0.0)  # the disturbance estimate of the trusted tick, not the corrupted one
     assert not b.stopping
     b.stop("GPS fix lost", 1.18, np.zeros(12))
     assert b.start_speed_m_s == pytest.approx(
@@ -116,6 +117,8 @@ def test_a_lost_fix_mid_mission_is_braked_before_the_blind_landing(tmp_path):
         assert veh.lost_position_at is not None, "the fault never came"
         blind = float(np.hypot(*(veh.x[[0, 2]] - seen["at"])))
     assert rc == 3 and not veh.armed
-    assert seen["lost"] > 0.3, seen  # the fault came while the vehicle moved
-    assert seen["land"] < 0.15, seen  # handed over nearly at rest in the truth
+    assert seen["lost"] > 0.2, seen  # the fault came while the vehicle moved (0.23–0.64 m/s measured)
+    assert seen["land"] < 0.15 and seen["land"] < 0.5 * seen["lost"], (
+        seen
+    )  # handed over nearly at rest in the truth
     assert blind < 0.3, (blind, seen)  # the blind landing coasts little

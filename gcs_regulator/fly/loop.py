@@ -397,7 +397,7 @@ class Loop:
         flight.log.tick(rec)
         flight.log.pose(s.x)
         if self.brake is None and not self.position_mode:
-            self.history.add(s.now, s.ms / 1000.0, s.x, s.body_n)
+            self.history.add(s.now, s.ms / 1000.0, s.x, s.body_n, self.d_hat)
         flight.watchdog.feed()
         if flying:
             append_tick(flight.cols, rec)
@@ -421,7 +421,7 @@ class Loop:
                 and float(np.linalg.norm(s.x[[1, 3, 5]])) < STEADY_M_S,
             )
         if self.brake is not None and self.brake.stopping:
-            over = self.brake.done(s.ms / 1000.0)
+            over = self.brake.done(s.ms / 1000.0, float(np.hypot(s.u[1], s.u[2])))
             if over is None:
                 return None
             flight.ground_failsafe(f"{self.brake.why}; {over}", s.t_m)
@@ -464,7 +464,10 @@ class Loop:
             and s.phase in ("mission", "hover")
             and self.history.ticks
         ):
-            self.brake = Brake(self.p_design, self.history, g.estimator_bad_since, self.d_hat)
+            self.brake = Brake(self.p_design, self.history, g.estimator_bad_since)
+            self.d_hat = self.brake.d_hat_m_s2.copy()  # (held from here: the estimate stage is frozen)
+            if self.observer is not None:
+                self.observer.d_hat = self.d_hat.copy()
             self.flight.event(
                 "estimate",
                 f"{estimator_fault(self.link.latest)}: its horizontal position is no longer flown; dead-reckoned "
