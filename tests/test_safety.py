@@ -202,9 +202,10 @@ def test_a_second_signal_does_not_cut_the_hand_over_short(tmp_path):
     ],
 )
 def test_a_lost_fix_or_a_failed_estimator_aborts_to_land(tmp_path, autopilot, fault, mode, speed):
-    """The fault at vehicle time 24 s (mid-mission after the take-off): the guard fires within
-    ESTIMATOR_PERSIST_S (wall), before the stack's own estimator failsafe (1 s of vehicle time on
-    the ArduPilot and PX4 faces, none on the builtin one), and the vehicle lands."""
+    """The fault at vehicle time 24 s (mid-mission after the take-off): the guard sees it and the
+    loop brakes on the dead reckoning (fly.brake), then the vehicle lands — handed over by fly
+    after the brake, or, on the ArduPilot and PX4 faces, by the stack's own estimator failsafe
+    (1 s of vehicle time: sooner than the real stacks', which let the brake finish) during it."""
     rc, out, err = _fly_subprocess(
         [
             HOP,
@@ -223,7 +224,12 @@ def test_a_lost_fix_or_a_failed_estimator_aborts_to_land(tmp_path, autopilot, fa
     s = json.loads(out)
     assert rc == 3, err[-3000:]
     why = "GPS fix lost" if fault == "gps-at" else "estimator degraded"
-    assert s["aborted"] is not None and why in s["aborted"], (s["aborted"], s["reason"], err[-2500:])
+    assert f"{why} (" in err and "dead-reckoned" in err, err[-2500:]  # the guard saw it: reckoning, brake
+    own = (
+        autopilot != "builtin"
+        and s["aborted"] == f"the vehicle left offboard (mode {mode}: its own failsafe?)"
+    )
+    assert s["aborted"] is not None and (why in s["aborted"] or own), (s["aborted"], s["reason"], err[-2500:])
     assert s["exit_action"]["mode"] == mode and s["exit_action"]["confirmed"] is True
 
 
