@@ -135,6 +135,8 @@ class FlightData:
     truth_velocity_m_s: np.ndarray | None = None
     d_hat_m_s2: np.ndarray | None = None
     observer_bandwidth_rad_s: tuple = (2.0, 2.0, 2.0)
+    #: on a uniform grid (:func:`uniform`): the points that carry a sample, the rest filled in
+    measured: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -193,9 +195,12 @@ class Identification:
 
 
 def uniform(data: FlightData, hz: float = GRID_HZ, resample: bool = False) -> tuple[FlightData, float]:
-    """The signals on a uniform time grid and its rate (Hz): as they are when they were sampled
-    uniformly already (this project's ticks: resampling would smear the setpoint's timing),
-    else resampled at ``hz`` — measured signals interpolated, setpoints held (yaw unwrapped)."""
+    """The signals on a uniform time grid and its rate (Hz).  This project's ticks stay on the
+    vehicle's own sample grid (resampling would smear the setpoint's timing): a sample the link
+    lost or the loop skipped is a grid point filled in — measured signals interpolated, the
+    setpoint held, as the vehicle held it — and ``measured`` says which points carry a sample.
+    Anything else (an onboard log, or ticks off any grid) is resampled at ``hz``: measured
+    signals interpolated, setpoints held (yaw unwrapped)."""
     t = np.asarray(data.t_s, float)
     order = np.argsort(t, kind="stable")
     t = t[order]
@@ -205,11 +210,17 @@ def uniform(data: FlightData, hz: float = GRID_HZ, resample: bool = False) -> tu
         raise InputError(
             f"identify: {t.size} samples over {t[-1] - t[0] if t.size else 0:.1f} s: too short a log to identify from"
         )
-    dt = np.diff(t)
-    h = float(np.median(dt))
-    if not resample and np.mean(np.abs(dt - h) < 0.05 * h) > 0.95:  # uniform but for a few lost samples
+    h = float(np.median(np.diff(t)))
+    slot = np.round((t - t[0]) / h).astype(int)
+    on_grid = np.abs(t - t[0] - slot * h) < 0.05 * h
+    measured = None
+    if not resample and np.mean(on_grid) > 0.95 and np.all(np.diff(slot) > 0):
+        # the vehicle's grid: every sample in its slot, the lost ones filled in
         hz = 1.0 / h
-        grid = t
+        grid = t[0] + np.arange(slot[-1] + 1) * h
+        measured = np.zeros(grid.size, bool)
+        measured[slot] = True
+        t = grid[slot]  # a sample's jitter (< 5 % of a period) is not the loop's
     else:
         grid = np.arange(t[0], t[-1], 1.0 / hz)
 
@@ -217,7 +228,7 @@ def uniform(data: FlightData, hz: float = GRID_HZ, resample: bool = False) -> tu
         a = np.asarray(a, float)[order][keep]
         a = a.reshape(len(t), -1)
         out = np.empty((grid.size, a.shape[1]))
-        idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
+        idx = np.clip(np.searchsorted(t, grid + 1e-9 * h, side="right") - 1, 0, len(t) - 1)
         for k in range(a.shape[1]):
             col = np.unwrap(a[:, k]) if k in unwrap_cols else a[:, k]
             out[:, k] = col[idx] if hold else np.interp(grid, t, col)
@@ -232,6 +243,7 @@ def uniform(data: FlightData, hz: float = GRID_HZ, resample: bool = False) -> tu
         res(data.thrust_norm, hold=True)[:, 0],
         res(data.velocity_m_s),
         data.source,
+        measured=measured,
     ), hz
 
 
@@ -403,7 +415,7 @@ def identify(data: FlightData, yaw: bool = True) -> Identification:
                 hz,
                 wrap=(k == 2),
                 name=name,
-                t_s=u.t_s,
+                measured=u.measured,
             )
         except InputError as exc:
             if name != "yaw":

@@ -102,7 +102,9 @@ def free_run(
     return _run(_zoh(ka, kr, 1.0 / hz, frac), old, new, angle0, rate0)
 
 
-def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "axis", t_s=None) -> AxisFit:
+def fit_axis(
+    angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "axis", t_s=None, measured=None
+) -> AxisFit:
     """The inner loop ω̇ = k_r (k_a (θ_sp(t − τ) − θ) − ω) of one axis.
 
     First the one-step (equation-error) fit of its exact discretisation at the period h,
@@ -113,15 +115,23 @@ def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "
     and 42 from the vehicle's own.  So it is only the start of the output-error fit: (k_a, k_r,
     τ) minimising the free runs' angle and rate errors (:func:`free_run`, windows of
     :data:`OE_WINDOW_S` from the measured state, rate weighted by :data:`OE_RATE_WEIGHT_S`) —
-    consistent whatever the sampling (the two logs then agree within 6 %).  Steps whose length
-    (``t_s``) is not the period (a lost sample) start a new window.  Intervals: 95 % from the
-    residuals' variance and the Jacobian; the variance accounted for is of the rate."""
+    consistent whatever the sampling (the two logs then agree within 6 %).  Lost samples: either
+    a grid with the ones the log lacks filled in and ``measured`` marking the rest — the free runs
+    go on through a gap with the setpoint held, as the vehicle held it, and only measured points
+    count — or the samples as they are, where a step whose length (``t_s``) is not the period
+    starts a new window.  Intervals: 95 % from the residuals' variance and the Jacobian; the
+    variance accounted for is of the rate."""
     from scipy.optimize import least_squares
 
     h = 1.0 / hz
-    step_ok = np.ones(len(rate) - 1, bool) if t_s is None else np.abs(np.diff(t_s) - h) < 0.05 * h
-    err_std = float(np.std(angle_sp - angle))
-    if err_std < MIN_ERROR_STD_RAD or float(np.std(rate)) < MIN_RATE_STD_RAD_S:
+    if measured is not None:
+        measured = np.asarray(measured, bool)
+        step_ok = measured[:-1] & measured[1:]
+    else:
+        step_ok = np.ones(len(rate) - 1, bool) if t_s is None else np.abs(np.diff(t_s) - h) < 0.05 * h
+    seen = np.ones(len(rate), bool) if measured is None else measured
+    err_std = float(np.std((np.asarray(angle_sp, float) - angle)[seen]))
+    if err_std < MIN_ERROR_STD_RAD or float(np.std(np.asarray(rate, float)[seen])) < MIN_RATE_STD_RAD_S:
         raise InputError(
             f"identify: not enough excitation on {name} (attitude error std {math.degrees(err_std):.2f} deg, "
             f"rate std {math.degrees(float(np.std(rate))):.2f} deg/s): fly `fly --identify` for a log with doublets"
@@ -136,9 +146,13 @@ def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "
     if wrap:  # the setpoint within ±π of the angle: the loop turns the short way
         sp = angle + (sp - angle + np.pi) % (2 * np.pi) - np.pi
     win = max(int(round(OE_WINDOW_S * hz)), 10)
-    breaks = np.flatnonzero(~step_ok) + 1
-    starts = sorted(set(range(0, len(rate), win)) | set(breaks.tolist()))
-    spans = [(a, b) for a, b in zip(starts, starts[1:] + [len(rate)]) if b - a >= 5]
+    if measured is None:
+        breaks = np.flatnonzero(~step_ok) + 1
+        starts = sorted(set(range(0, len(rate), win)) | set(breaks.tolist()))
+    else:  # a window starts from a measured state
+        pts = np.flatnonzero(seen)
+        starts = sorted({int(pts[np.searchsorted(pts, a)]) for a in range(0, int(pts[-1]) + 1, win)})
+    spans = [(a, b) for a, b in zip(starts, starts[1:] + [len(rate)]) if int(seen[a:b].sum()) >= 5]
 
     def runs(p):
         old, new, frac = _held(sp, p[2], hz)
@@ -148,7 +162,9 @@ def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "
     def residuals(p):
         return np.concatenate(
             [
-                np.concatenate([r[:, 0] - angle[a:b], OE_RATE_WEIGHT_S * (r[:, 1] - rate[a:b])])
+                np.concatenate(
+                    [(r[:, 0] - angle[a:b])[seen[a:b]], OE_RATE_WEIGHT_S * (r[:, 1] - rate[a:b])[seen[a:b]]]
+                )
                 for r, (a, b) in zip(runs(p), spans)
             ]
         )
@@ -165,9 +181,9 @@ def fit_axis(angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "
     dof = max(len(r) - 3, 1)
     cov = float(r @ r) / dof * np.linalg.pinv(sol.jac.T @ sol.jac)
     hw = 1.96 * np.sqrt(np.maximum(np.diag(cov), 0.0))
-    rate_err = np.concatenate([r[:, 1] - rate[a:b] for r, (a, b) in zip(runs(sol.x), spans)])
-    measured = np.concatenate([rate[a:b] for a, b in spans])
-    vaf = 1.0 - float(np.var(rate_err)) / max(float(np.var(measured)), 1e-300)
+    rate_err = np.concatenate([(r[:, 1] - rate[a:b])[seen[a:b]] for r, (a, b) in zip(runs(sol.x), spans)])
+    rates = np.concatenate([rate[a:b][seen[a:b]] for a, b in spans])
+    vaf = 1.0 - float(np.var(rate_err)) / max(float(np.var(rates)), 1e-300)
     return AxisFit(ka, kr, tau, float(hw[0]), float(hw[1]), vaf, float(hw[2]))
 
 

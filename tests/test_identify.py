@@ -4,6 +4,7 @@ a log, against the values the built-in vehicle was given (an independent truth).
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -37,7 +38,10 @@ def ident_flight(tmp_path_factory):
         load_mission(HOP),
         FlyOptions(
             sim=True,
-            sim_speed=4.0,
+            # speed 2: at 4 the loop has 5 ms of wall time a tick, and on a loaded 2-core machine
+            # it lost a quarter of them to the simulator's own stalls (the setpoints then reach
+            # the vehicle with a jitter no delay models: the rate gains came out 5 % off)
+            sim_speed=2.0,
             log_path=path,
             quiet=True,
             hover_s=1.0,
@@ -60,7 +64,7 @@ def test_identify_recovers_the_vehicle_it_flew(ident_flight, capsys):
     assert r["source"] == "mcap"
     for k, truth in TRUE.items():
         # the drag from the manoeuvre's horizontal sweep (the doublets alone left it 0.30 or 0.56;
-        # with the sweep measured 0.316 behind a 15 ms link at speed 2, 0.334 here at speed 4)
+        # with the sweep measured 0.316 behind a 15 ms link at speed 2, 0.30–0.33 here)
         assert r["vehicle"][k] == pytest.approx(truth, rel=0.15 if k.startswith("drag") else 0.05), k
         assert r["intervals"][k] >= 0
     # the hover thrust that truly balances the weight, not the 6 % wrong parameter (0.424)
@@ -109,6 +113,54 @@ def test_fit_axis_against_a_simulated_loop():
     w = np.gradient(th, 1.0 / hz)  # a rate the fit did not produce
     fit = fit_axis(th, w, sp, hz)
     assert fit.attitude_p_1_s == pytest.approx(ka, rel=0.05) and fit.rate_p_1_s == pytest.approx(kr, rel=0.15)
+
+
+def _underdamped_loop(ka, kr, tau, sp, hz):
+    """θ̈ = k_r (k_a (θ_sp(t − τ) − θ) − θ̇) in closed form (its roots complex: k_r < 4 k_a), the
+    setpoint held per sample and delayed by τ: (angle, rate) at every sample."""
+    h = 1.0 / hz
+    sigma, wd = -kr / 2.0, math.sqrt(kr * ka - kr**2 / 4.0)
+    cuts = np.unique(np.concatenate([np.arange(len(sp)) * h, np.arange(len(sp)) * h + tau]))
+    th, w, out = 0.0, 0.0, np.empty((len(sp), 2))
+    out[0] = th, w
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        s = sp[max(int(math.floor((0.5 * (a + b) - tau) / h)), 0)]
+        e0, dt = th - s, b - a
+        c2 = (w - sigma * e0) / wd
+        g, cs, sn = math.exp(sigma * dt), math.cos(wd * dt), math.sin(wd * dt)
+        th = s + g * (e0 * cs + c2 * sn)
+        w = g * ((sigma * e0 + wd * c2) * cs + (sigma * c2 - wd * e0) * sn)
+        k = int(round(b / h))
+        if abs(b - k * h) < 1e-9 and k < len(sp):
+            out[k] = th, w
+    return out
+
+
+def test_fit_axis_is_exact_through_lost_samples():
+    """A quarter of the samples lost (the link, or a loop too late for them): the loop answered
+    only the ones it saw, so the vehicle held each setpoint through the gaps.  The free runs go
+    on through them and only measured points count: the gains and delay come back exactly
+    (the gaps interpolated as if measured gave 0.5 % and 3 % off)."""
+    from gcs_regulator.identify import uniform
+
+    hz, ka, kr, tau, n = 50.0, 4.5, 12.0, 0.03, 1500
+    rng = np.random.default_rng(3)
+    kept = rng.random(n) > 0.25
+    kept[:3] = True
+    raw = np.repeat(rng.normal(scale=0.08, size=n // 15 + 1), 15)[:n]
+    sp = raw.copy()
+    for k in range(1, n):  # a new setpoint only on a sample the loop saw
+        sp[k] = raw[k] if kept[k] else sp[k - 1]
+    truth = _underdamped_loop(ka, kr, tau, sp, hz)
+    z = np.zeros(n)
+    three = lambda a: np.column_stack([a, z, z])[kept]  # noqa: E731
+    data = FlightData(
+        np.arange(n)[kept] / hz, three(truth[:, 0]), three(truth[:, 1]), three(sp), z[kept] + 0.4, three(z)
+    )
+    u, grid_hz = uniform(data)
+    assert grid_hz == pytest.approx(hz) and u.measured.sum() == kept.sum() and len(u.t_s) == n
+    fit = fit_axis(u.euler_rad[:, 0], u.rates_rad_s[:, 0], u.euler_sp_rad[:, 0], grid_hz, measured=u.measured)
+    assert (fit.attitude_p_1_s, fit.rate_p_1_s, fit.delay_s) == pytest.approx((ka, kr, tau), rel=1e-6)
 
 
 def test_hover_thrust_and_drag_from_synthetic_flight():

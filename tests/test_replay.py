@@ -263,7 +263,9 @@ def test_ground_station_heartbeat_at_2_hz(hop_flight):
     in_loop = [t for t, _ in beats if ticks[0] <= t <= ticks[-1]]
     assert len(in_loop) >= int(2 * span_s) - 1
     gaps = np.diff(np.array(in_loop)) / 1e9
-    assert np.all(gaps > 0.45)  # not more often than about twice a second
+    # not more often than about twice a second: the log stamps a beat when it is written, and on a
+    # loaded machine one written 60 ms late is followed by one on time
+    assert np.median(gaps) == pytest.approx(0.5, abs=0.02) and np.all(gaps > 0.3)
     every = np.array([t for t, _ in beats])
     out = [t for topic, t, _ in read_messages(path, decode=False, topics={"/mavlink/raw/out"})]
     arm = next(
