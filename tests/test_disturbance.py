@@ -202,7 +202,7 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
     the square flown with the velocity-bias estimate at its default 5 rad/s misses its waypoints
     by well under half what the former 0.5 rad/s left, on average over the five (measured 0.9
     mm against 3.3–3.4 mm; the worst one, a single draw of the wander, 1.0–1.6 mm against
-    3.0–6.4 mm over eight pairs of flights), both agree with the check."""
+    3.0–6.4 mm over eight pairs of flights), and agrees with the check."""
     import dataclasses
 
     from gcs_regulator import replay
@@ -223,7 +223,7 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
             flown,
             FlyOptions(
                 sim=True,
-                sim_speed=4.0,
+                sim_speed=2.0,  # at 4 a loaded machine's stalls, not the bias, set the error
                 autopilot="ardupilot",
                 set_params=True,
                 log_path=path,
@@ -235,7 +235,9 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
         assert s.completed
         worst[bandwidth], mean[bandwidth] = max(s.waypoint_errors_m), float(np.mean(s.waypoint_errors_m))
         r = replay.analyse(replay.load(path))
-        assert r["flags"] == [], bandwidth
+        # at the default the flight agrees with the check; at 0.5 rad/s the bias it leaves can
+        # make a waypoint's arrival later than the verdict's (1.88 s against 1.72 s, once)
+        assert r["flags"] == [] if bandwidth == 5.0 else all("arrival" in f for f in r["flags"]), r["flags"]
         # replay tells what the estimate removed: the bias the vehicle was given, and its wander
         vb = r["velocity_bias"]
         assert vb["bandwidth_rad_s"] == bandwidth
