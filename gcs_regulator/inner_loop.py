@@ -102,6 +102,29 @@ def free_run(
     return _run(_zoh(ka, kr, 1.0 / hz, frac), old, new, angle0, rate0)
 
 
+def _steps(n: int, h: float, t_s, measured):
+    """Which steps join two measured samples one period apart, and which samples were measured."""
+    if measured is not None:
+        seen = np.asarray(measured, bool)
+        return seen[:-1] & seen[1:], seen
+    step_ok = np.ones(n - 1, bool) if t_s is None else np.abs(np.diff(t_s) - h) < 0.05 * h
+    return step_ok, np.ones(n, bool)
+
+
+def _spans(step_ok, seen, hz: float, gridded: bool) -> list[tuple[int, int]]:
+    """The output-error fit's windows of :data:`OE_WINDOW_S`: on a filled-in grid each starts
+    from a measured state; on the samples as they are, a step that is not one period starts one."""
+    win = max(int(round(OE_WINDOW_S * hz)), 10)
+    n = len(seen)
+    if gridded:
+        pts = np.flatnonzero(seen)
+        starts = sorted({int(pts[np.searchsorted(pts, a)]) for a in range(0, int(pts[-1]) + 1, win)})
+    else:
+        breaks = np.flatnonzero(~step_ok) + 1
+        starts = sorted(set(range(0, n, win)) | set(breaks.tolist()))
+    return [(a, b) for a, b in zip(starts, starts[1:] + [n]) if int(seen[a:b].sum()) >= 5]
+
+
 def fit_axis(
     angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "axis", t_s=None, measured=None
 ) -> AxisFit:
@@ -124,12 +147,7 @@ def fit_axis(
     from scipy.optimize import least_squares
 
     h = 1.0 / hz
-    if measured is not None:
-        measured = np.asarray(measured, bool)
-        step_ok = measured[:-1] & measured[1:]
-    else:
-        step_ok = np.ones(len(rate) - 1, bool) if t_s is None else np.abs(np.diff(t_s) - h) < 0.05 * h
-    seen = np.ones(len(rate), bool) if measured is None else measured
+    step_ok, seen = _steps(len(rate), h, t_s, measured)
     err_std = float(np.std((np.asarray(angle_sp, float) - angle)[seen]))
     if err_std < MIN_ERROR_STD_RAD or float(np.std(np.asarray(rate, float)[seen])) < MIN_RATE_STD_RAD_S:
         raise InputError(
@@ -145,14 +163,7 @@ def fit_axis(
     sp = np.asarray(angle_sp, float)
     if wrap:  # the setpoint within ±π of the angle: the loop turns the short way
         sp = angle + (sp - angle + np.pi) % (2 * np.pi) - np.pi
-    win = max(int(round(OE_WINDOW_S * hz)), 10)
-    if measured is None:
-        breaks = np.flatnonzero(~step_ok) + 1
-        starts = sorted(set(range(0, len(rate), win)) | set(breaks.tolist()))
-    else:  # a window starts from a measured state
-        pts = np.flatnonzero(seen)
-        starts = sorted({int(pts[np.searchsorted(pts, a)]) for a in range(0, int(pts[-1]) + 1, win)})
-    spans = [(a, b) for a, b in zip(starts, starts[1:] + [len(rate)]) if int(seen[a:b].sum()) >= 5]
+    spans = _spans(step_ok, seen, hz, measured is not None)
 
     def runs(p):
         old, new, frac = _held(sp, p[2], hz)
