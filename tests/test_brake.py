@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -91,11 +92,15 @@ def test_a_lost_fix_mid_mission_is_braked_before_the_blind_landing(tmp_path):
     seen = {}
     plain = tmp_path / "plain.toml"  # a vehicle file: no unidentified PX4's floors assumed
     plain.write_text("[vehicle]\nmass_kg = 1.0\n")
-    with vehicle_for_fly(speed=4.0, autopilot="builtin", faults=(("gps", 24.0),)) as (url, veh):
+    with vehicle_for_fly(speed=4.0, autopilot="builtin") as (url, veh):
         stop = threading.Event()
 
         def watch():
             while not stop.is_set():
+                # the fault once the vehicle moves: mid-mission whatever the set-up took
+                if "injected" not in seen and veh.armed and float(np.hypot(veh.x[1], veh.x[3])) > 0.3:
+                    seen["injected"] = veh.t
+                    veh.config = dataclasses.replace(veh.config, faults=(("gps", 0.0),))
                 if veh.lost_position_at is not None and "lost" not in seen:
                     seen["lost"] = float(np.hypot(veh.x[1], veh.x[3]))
                 if veh.mode == "LAND" and "land" not in seen:
@@ -117,7 +122,7 @@ def test_a_lost_fix_mid_mission_is_braked_before_the_blind_landing(tmp_path):
         assert veh.lost_position_at is not None, "the fault never came"
         blind = float(np.hypot(*(veh.x[[0, 2]] - seen["at"])))
     assert rc == 3 and not veh.armed
-    assert seen["lost"] > 0.2, seen  # the fault came while the vehicle moved (0.23–0.64 m/s measured)
+    assert seen["lost"] > 0.2, seen  # the fault came while the vehicle moved
     assert seen["land"] < 0.15 and seen["land"] < 0.5 * seen["lost"], (
         seen
     )  # handed over nearly at rest in the truth
