@@ -204,6 +204,8 @@ class CheckReport:
             "position_noise_m": _listed(self.flown.position_noise_m) if self.flown else None,
             "velocity_noise_m_s": _listed(self.flown.velocity_noise_m_s) if self.flown else None,
             "gust_peak_m": _listed(self.flown.gust_peak_m) if self.flown else None,
+            "drift_m_s3": _listed(self.flown.drift_m_s3) if self.flown else None,
+            "drift_peak_m": _listed(self.flown.drift_peak_m) if self.flown else None,
             "noise_floor_m": _listed(self.flown.noise_floor_m) if self.flown else None,
             "noise_model": _listed(self.flown.noise_model) if self.flown else None,
             "min_permissible_error_m": finite_or_none(self.min_permissible_error_m),
@@ -407,16 +409,16 @@ def _segment_warnings(
             "(the regulator has no internal model of it)"
         )
     if sampled is not None:
-        floor = sampled.gust_peak_m + sampled.noise_floor_m
+        floor = sampled.gust_peak_m + sampled.drift_peak_m + sampled.noise_floor_m
         if floor >= eps_s:
             warn.append(
-                f"the gusts and the estimate's noise alone keep the error at {floor:.4f} m >= eps_s {eps_s:g} m: "
+                f"the gusts, the drift and the estimate's noise alone keep the error at {floor:.4f} m >= eps_s {eps_s:g} m: "
                 f"it never settles; smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
             )
         elif sampled.robust_s[j] > seg.duration_s:
             warn.append(
                 f"the loop as flown ({rate_hz:g} Hz, {flown_info.loop_delay_s * 1e3:g} ms delay"
-                + (", gusts and noise floor" if floor > 0 else "")
+                + (", gusts, drift and noise floor" if floor > 0 else "")
                 + f") settles in {sampled.robust_s[j]:.2f} s > {seg.duration_s:.2f} s available; "
                 f"smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
             )
@@ -434,6 +436,7 @@ def run_check(
     rate_hz: float | None = DEFAULT_RATE_HZ,
     gust_m_s2=None,
     noise_sigma: float | None = DEFAULT_NOISE_SIGMA,
+    drift_m_s3=None,
 ) -> CheckReport:
     """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame).
 
@@ -445,6 +448,7 @@ def run_check(
 
     ``rate_hz``: the loop as flown (:mod:`gcs_regulator.flown`) at that rate, with the vehicle's
     loop delay, gusts (``gust_m_s2``, default the mission's ``[design] gust_m_s2`` or the
+    vehicle's), the drift of the disturbance's slow course (``drift_m_s3``, default the
     vehicle's) and its estimate noise (k σ with ``noise_sigma`` = k, None: the bounded worst
     case) — the verdict uses its robust dwell times; None: the continuous loop only.
     """
@@ -490,7 +494,7 @@ def run_check(
         robust, robust_bound = res.exact_s, res.bound_s
     paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
     sampled, flown_info = as_flown(
-        mission, design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, robust_bound
+        mission, design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, robust_bound, drift_m_s3
     )
     checks = []
     for j, o in enumerate(out):

@@ -276,12 +276,20 @@ def _with_reference(z: np.ndarray, w_ahead: np.ndarray) -> np.ndarray:
 class Kernels:
     """The worst-case peaks of the measured error per output axis (x, y, z, ψ) in the loop's
     steady state: ``gust_m`` from gusts |δ_i(t)| ≤ g_i, ``noise_bounded_m`` from per-sample
-    estimate noise |ν_i| ≤ n_i, and ``noise_std_m`` the stationary standard deviation of the
-    error norm for white noise of σ_i = n_i (the square root of its covariance's trace)."""
+    estimate noise |ν_i| ≤ n_i, ``noise_std_m`` the stationary standard deviation of the
+    error norm for white noise of σ_i = n_i (the square root of its covariance's trace), and
+    ``drift_m`` from a disturbance drifting at |δ_i′(t)| ≤ r_i (∞ where the loop does not
+    reject a constant)."""
 
     gust_m: np.ndarray  # (p,)
     noise_bounded_m: np.ndarray  # (p,)
     noise_std_m: float
+    drift_m: np.ndarray | None = None  # (p,); None: zeros
+
+    @property
+    def drift_norm_m(self) -> float:
+        """The norm of the drift's per-axis peaks (a bound on its Euclidean peak)."""
+        return 0.0 if self.drift_m is None else float(np.linalg.norm(self.drift_m))
 
     @property
     def gust_norm_m(self) -> float:
@@ -289,8 +297,8 @@ class Kernels:
         return float(np.linalg.norm(self.gust_m))
 
 
-def kernels(loop: SampledLoop, gust_m_s2, noise) -> Kernels:
-    """The gust and noise kernels' L1 sums and the noise's stationary covariance.
+def kernels(loop: SampledLoop, gust_m_s2, noise, drift_m_s3=(0.0, 0.0, 0.0)) -> Kernels:
+    """The gust, drift and noise kernels' L1 sums and the noise's stationary covariance.
 
     The gust's effect on e_k is Σ_{ℓ ≥ 0} Σ_s C_z F^ℓ G_s δ_{k−1−ℓ, s}; its sup over
     |δ_i| ≤ g_i along output axis a is Σ_i g_i Σ_{ℓ,s} |(C_z F^ℓ G_s)_{a i}|, reached by the
@@ -299,6 +307,13 @@ def kernels(loop: SampledLoop, gust_m_s2, noise) -> Kernels:
     the per-axis peaks bounds the Euclidean peak (within √p of it).  The noise the same way,
     ``noise`` = (n_x, n_y, n_z, n_vx, n_vy, n_vz), plus its direct term C ν_k.  The stochastic
     form solves P = F P Fᵀ + G_ν Σ G_νᵀ (Σ = diag n²) and gives sqrt(tr(C_z P C_zᵀ + C Σ Cᵀ)).
+
+    The drift: with the gust kernel h_n in order of age n (n = ℓ·substeps + substeps − 1 − s)
+    and δ_n = δ_far + Σ_{m ≥ n} Δ_m (Δ_m the change over one part, |Δ_m,i| ≤ r_i h/substeps),
+    e = δ_far Σ_n h_n + Σ_m Δ_m S_m with S_m = Σ_{n ≤ m} h_n; a loop that rejects constants has
+    Σ_n h_n = 0, so the sup along axis a is (h/substeps) Σ_i r_i Σ_m |S_m,ai|, reached by the
+    drift whose changes are r sign(S_m) — exact per axis like the gust's; a loop that does not
+    reject them (no internal model) holds no drift (∞).
     """
     g = np.asarray(gust_m_s2, float)
     nv = np.asarray(noise, float)
@@ -320,20 +335,36 @@ def kernels(loop: SampledLoop, gust_m_s2, noise) -> Kernels:
     Y = np.vstack(rows)  # (chunk p, nz)
     F_chunk = np.linalg.matrix_power(F, chunk)
     acc_g, acc_n = np.zeros(p), np.abs(loop.C_nu) @ nv
+    r = np.asarray(drift_m_s3, float)
+    acc_d, carry, s_max, acc_u = np.zeros(p), np.zeros((p, 3)), 0.0, 0.0
+    ss, part = loop.substeps, loop.period_s / loop.substeps
     for _ in range(KERNEL_MAX_PERIODS // chunk):
-        a = np.abs(Y @ G) * wts  # (chunk p, ng + 6)
+        YG = Y @ G
+        a = np.abs(YG) * wts  # (chunk p, ng + 6)
         dg = a[:, :ng].sum(axis=1).reshape(chunk, p).sum(axis=0)
         dn = a[:, ng:].sum(axis=1).reshape(chunk, p).sum(axis=0)
-        acc_g, acc_n = acc_g + dg, acc_n + dn
-        if np.all(dg <= KERNEL_TOL * np.maximum(acc_g, 1e-300)) and np.all(
-            dn <= KERNEL_TOL * np.maximum(acc_n, 1e-300)
-        ):
-            break
+        du = float(np.abs(YG[:, :ng]).sum())  # the gust kernel unweighted: has it died out?
+        acc_g, acc_n, acc_u = acc_g + dg, acc_n + dn, acc_u + du
+        dd = np.zeros(p)
+        if np.any(r > 0):  # the step response S_m, in order of age: newest part first
+            hn = YG[:, :ng].reshape(chunk, p, ss, 3)[:, :, ::-1, :].transpose(0, 2, 1, 3).reshape(-1, p, 3)
+            S = carry + np.cumsum(hn, axis=0)
+            carry, s_max = S[-1], max(s_max, float(np.abs(S).max()))
+            dd = (np.abs(S) * r).sum(axis=(0, 2)) * part
+            acc_d = acc_d + dd
+        tol = KERNEL_TOL
+        if np.all(dg <= tol * acc_g) and np.all(dn <= tol * acc_n) and du <= tol * acc_u:
+            held = (np.abs(carry) > 1e-6 * s_max) & (r > 0)  # a constant the loop does not reject
+            if held.any():
+                acc_d = np.where(held.any(axis=1), np.inf, acc_d)  # it holds no drift
+                break
+            if np.all(dd <= tol * acc_d):
+                break
         Y = Y @ F_chunk
     Sig = np.diag(nv**2)
     Pz = sla.solve_discrete_lyapunov(F, Gn @ Sig @ Gn.T)
     cov_e = C_z @ Pz @ C_z.T + loop.C_nu @ Sig @ loop.C_nu.T
-    return Kernels(acc_g, acc_n, float(np.sqrt(max(np.trace(cov_e), 0.0))))
+    return Kernels(acc_g, acc_n, float(np.sqrt(max(np.trace(cov_e), 0.0))), acc_d)
 
 
 @dataclass(frozen=True)
@@ -348,6 +379,7 @@ class SampledDwell:
     noise_floor_m: float  # the estimate noise's, as the verdict counts it
     noise_model: str  # "stochastic (k sigma)" or "worst case"
     steady_error_m: np.ndarray  # the nominal error the loop settles to along each segment's cubic
+    drift_peak_m: float = 0.0  # the drift's worst-case error (norm of the per-axis peaks)
 
 
 #: a segment is followed this much longer than the continuous bound says it settles (factor, s)
@@ -367,6 +399,7 @@ def sampled_dwell_times(
     noise=(0.0,) * 6,
     noise_sigma: float | None = 3.0,
     guide_s=None,
+    drift_m_s3=(0.0, 0.0, 0.0),
 ) -> SampledDwell:
     """The dwell times of the loop as flown, from ``x_start`` through the hybrid exosystem ``exo``.
 
@@ -376,8 +409,8 @@ def sampled_dwell_times(
     1.5 + 2 s, up to twice twice as long while it has not settled (∞ then).  Unlike the
     continuous loop's, the sampled loop's steady error along a cubic is not zero: it grows with
     the cubic's derivatives, which is why the continuation is followed only this far.  The error at sample k over the box is
-    max over its vertices of ‖e_nom,k + E_k d̄‖ (affine in d̄: exact), plus the gust's and the
-    noise's worst cases (a bound: the triangle inequality); the dwell time is the last sample at
+    max over its vertices of ‖e_nom,k + E_k d̄‖ (affine in d̄: exact), plus the gust's, the
+    drift's and the noise's worst cases (a bound: the triangle inequality); the dwell time is the last sample at
     or above ε_s plus one period (the error is below ε_s at every sample after it).
     ``noise_sigma`` k: the floor is k σ of the stochastic form; None: the bounded worst case.
     """
@@ -409,14 +442,15 @@ def sampled_dwell_times(
             Z[k : k_end + 1] = _propagate(P, _with_reference(Z[k], w_ahead), k_end - k)[:, :nz]
             k = k_end
     verts = box_vertices(box_m_s2)
-    if any(np.asarray(gust_m_s2, float) > 0) or any(np.asarray(noise, float) > 0):
-        kern = kernels(loop, gust_m_s2, noise)
+    if any(np.concatenate([np.ravel(gust_m_s2), np.ravel(noise), np.ravel(drift_m_s3)]) > 0):
+        kern = kernels(loop, gust_m_s2, noise, drift_m_s3)
     else:
         kern = Kernels(np.zeros(design.plant.C.shape[0]), np.zeros(design.plant.C.shape[0]), 0.0)
     floor = (
         float(noise_sigma * kern.noise_std_m) if noise_sigma else float(np.linalg.norm(kern.noise_bounded_m))
     )
-    gust = kern.gust_norm_m
+    drift = kern.drift_norm_m
+    gust = kern.gust_norm_m + drift  # the time-varying disturbance's two parts
     nominal, robust, min_eps, steady = (np.zeros(n_seg) for _ in range(4))
     guide = np.zeros(n_seg) if guide_s is None else np.asarray(guide_s, float)
     for j in range(n_seg):
@@ -449,7 +483,7 @@ def sampled_dwell_times(
         min_eps[j] = float(np.max(worst[tail])) if tail.any() else float(worst[-1])
         steady[j] = float(nrm[-1])
     noise_model = f"stochastic ({noise_sigma:g} sigma)" if noise_sigma else "worst case (bounded noise)"
-    return SampledDwell(nominal, robust, min_eps, gust, floor, noise_model, steady)
+    return SampledDwell(nominal, robust, min_eps, gust - drift, floor, noise_model, steady, drift)
 
 
 def _last_above(err: np.ndarray, ts: np.ndarray, t0: float, h: float, eps_s: float) -> float:
@@ -471,6 +505,13 @@ class LoopAsFlown:
     noise_floor_m: float  # the estimate's noise floor (k sigma, or the bounded worst case)
     noise_model: str
     spectral_radius: float  # of the period map (< 1: the sampled, delayed loop is stable)
+    drift_m_s3: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    drift_peak_m: float = 0.0  # the worst-case error the drift alone causes
+
+    @property
+    def disturbance_peak_m(self) -> float:
+        """The time-varying disturbance's worst-case error: the gusts' plus the drift's."""
+        return self.gust_peak_m + self.drift_peak_m
 
 
 def gust_of(mission, override=None) -> tuple[float, float, float]:
@@ -480,12 +521,20 @@ def gust_of(mission, override=None) -> tuple[float, float, float]:
     return tuple(float(v) for v in (g if g is not None else mission.vehicle.gust_m_s2))
 
 
-def as_flown(mission, design: Design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, guide_s):
+def drift_of(mission, override=None) -> tuple[float, float, float]:
+    """The drift bounds a verdict is for (m/s³): ``override``, else the vehicle's."""
+    return tuple(float(v) for v in (override if override is not None else mission.vehicle.drift_m_s3))
+
+
+def as_flown(
+    mission, design: Design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, guide_s, drift_m_s3=None
+):
     """The loop as flown (:mod:`gcs_regulator.flown`): its dwell times and what it was computed
     for, or (None, None) without a rate."""
     eps_s = mission.permissible_error_m
     veh = mission.vehicle
     gust = gust_of(mission, gust_m_s2)
+    drift = drift_of(mission, drift_m_s3)
     noise = tuple(veh.position_noise_m) + tuple(veh.velocity_noise_m_s)
     sampled = None
     flown_info = None
@@ -503,7 +552,17 @@ def as_flown(mission, design: Design, dm, exo, x_start, box, gust_m_s2, rate_hz,
                 f"(spectral radius {loop.spectral_radius:.4f}): fly it faster"
             )
         sampled = sampled_dwell_times(
-            loop, design, exo, x_start, eps_s, box, gust, noise, noise_sigma, guide_s=guide_s
+            loop,
+            design,
+            exo,
+            x_start,
+            eps_s,
+            box,
+            gust,
+            noise,
+            noise_sigma,
+            guide_s=guide_s,
+            drift_m_s3=drift,
         )
         flown_info = LoopAsFlown(
             loop_rate_hz=float(rate_hz),
@@ -515,5 +574,7 @@ def as_flown(mission, design: Design, dm, exo, x_start, box, gust_m_s2, rate_hz,
             noise_floor_m=sampled.noise_floor_m,
             noise_model=sampled.noise_model,
             spectral_radius=loop.spectral_radius,
+            drift_m_s3=drift,
+            drift_peak_m=sampled.drift_peak_m,
         )
     return sampled, flown_info

@@ -106,7 +106,13 @@ def format_check(report) -> str:
         gust = ", ".join(f"{v:g}" for v in fl.gust_m_s2)
         rows.append(
             f"loop as flown: {fl.loop_rate_hz:g} Hz, delay {fl.loop_delay_s * 1e3:.1f} ms predicted over (docs/theory.md §7f); "
-            f"gusts ±[{gust}] m/s² → worst-case error {fl.gust_peak_m:.4f} m; estimate noise floor {fl.noise_floor_m:.4f} m, "
+            f"gusts ±[{gust}] m/s² → worst-case error {fl.gust_peak_m:.4f} m; "
+            + (
+                f"drift ±[{', '.join(f'{v:g}' for v in fl.drift_m_s3)}] m/s³ → {fl.drift_peak_m:.4f} m; "
+                if any(fl.drift_m_s3)
+                else ""
+            )
+            + f"estimate noise floor {fl.noise_floor_m:.4f} m, "
             f"{fl.noise_model}"
         )
         mp = report.min_permissible_error_m

@@ -212,7 +212,7 @@ def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=
     while True:
         m = lead_in_mission(mission, x0, lead_s, durations)
         rep = run_check(m, design, x0, disturbance_model=disturbance_model, rate_hz=rate_hz)
-        floor = rep.flown.gust_peak_m + rep.flown.noise_floor_m if rep.flown else 0.0
+        floor = rep.flown.disturbance_peak_m + rep.flown.noise_floor_m if rep.flown else 0.0
         # no lead-in helps when the gusts and the estimate's noise alone reach ε_s
         if rep.feasible or lead_s >= LEAD_IN_MAX_S or floor >= m.permissible_error_m:
             return m, lead_s, rep

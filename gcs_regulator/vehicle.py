@@ -18,7 +18,7 @@ from .errors import InputError
 
 DRAG_FIELDS = ("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m", "drag_quadratic_n_s2_m2")
 #: per-axis (x, y, z) bounds the check carries, not physics: no kernel reads them
-VECTOR_FIELDS = ("position_noise_m", "velocity_noise_m_s", "gust_m_s2")
+VECTOR_FIELDS = ("position_noise_m", "velocity_noise_m_s", "gust_m_s2", "drift_m_s3")
 #: fields for which 0 is a meaningful value (the paper's model)
 ZERO_ALLOWED = DRAG_FIELDS + ("loop_delay_s",)
 
@@ -77,6 +77,9 @@ class Vehicle:
     #: bounds on the gusts |d_i(t) − d̄_i| (m/s², x y z): the time-varying part of the disturbance
     #: acceleration the check holds the verdict against (docs/theory.md §7f)
     gust_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: bounds on the rate of the disturbance's slow course |d̄_i′(t)| (m/s³, x y z): the drift the
+    #: loop follows, which costs the error only through its rate (docs/theory.md §7f)
+    drift_m_s3: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name in VECTOR_FIELDS:
@@ -145,20 +148,24 @@ class Vehicle:
 
 
 #: what the check assumes of a stack's vehicle that nothing identified (no vehicle file): the
-#: estimate's noise and the gusts `identify` measured on that stack's SITL in calm air from flights
-#: flown *without* a vehicle file (short_hop and the square, the default model's mismatch in
-#: manoeuvres included: a larger gust than the identified vehicle's), and at least the shipped
-#: vehicle file's (docs/verdict.md).  A real vehicle in real air is worse: identify it.
+#: estimate's noise, the gusts and the drift `identify` measured on that stack's SITL in calm air
+#: from flights flown *without* a vehicle file (short_hop and the square, the larger of the two;
+#: the default model's mismatch in manoeuvres included: more than the identified vehicle's), and
+#: at least the shipped vehicle file's (docs/verdict.md).  A real vehicle in real air is worse:
+#: identify it.  (PX4's noise and gusts are from flights of that kind identified with the gusts
+#: counted about their median, which holds the drift too; its drift is the shipped file's.)
 UNIDENTIFIED = {
     "ardupilot": {
-        "position_noise_m": (0.0008, 0.0009, 0.0008),
-        "velocity_noise_m_s": (0.0014, 0.0013, 0.0074),
-        "gust_m_s2": (0.19, 0.16, 0.03),
+        "position_noise_m": (0.0008, 0.0009, 0.0009),
+        "velocity_noise_m_s": (0.0019, 0.0020, 0.0075),
+        "gust_m_s2": (0.063, 0.098, 0.014),
+        "drift_m_s3": (0.077, 0.026, 0.0085),
     },
     "px4": {
         "position_noise_m": (0.0023, 0.0032, 0.0038),
         "velocity_noise_m_s": (0.0141, 0.0285, 0.028),
         "gust_m_s2": (0.50, 1.08, 0.98),
+        "drift_m_s3": (0.080, 0.095, 0.070),
     },
 }
 

@@ -37,24 +37,40 @@ def test_truth_deviation_is_reported_beside():
     assert np.allclose(f.position_noise_m, 0.001, rtol=0.15)  # the slow drift is not the verdict's noise
 
 
+def _observed(d, lam=2.0):
+    """d through the observer's first-order low-pass, sampled exactly."""
+    d = np.broadcast_to(np.asarray(d, float)[:, None], (len(d), 3))
+    dh = np.zeros_like(d)
+    for k in range(1, len(d)):
+        dh[k] = dh[k - 1] + (1 - np.exp(-lam / HZ)) * (d[k - 1] - dh[k - 1])
+    return dh
+
+
 def test_gust_from_the_observer_corrected_for_its_bandwidth():
     """d̂ is d through the observer's first-order low-pass (Λ = 2 rad/s): a ±0.2 m/s² gust
     switching every 3 s shows in d̂ at about 0.2·(1 − e^{−6}); corrected, its excursion is 0.2."""
     t, course, rate, p, v = _flight()
-    lam = 2.0
     d = 0.2 * np.sign(np.sin(2 * np.pi * t / 6.0)) + 0.1  # a constant part, and the gust
-    dh = np.zeros((t.size, 3))
-    for k in range(1, t.size):
-        dh[k] = dh[k - 1] + (1 - np.exp(-lam / HZ)) * (d[k - 1] - dh[k - 1])
-    f = estimate_floors(t, p, v, d_hat_m_s2=dh, bandwidth_rad_s=(lam,) * 3)
+    f = estimate_floors(t, p, v, d_hat_m_s2=_observed(d), bandwidth_rad_s=(2.0,) * 3)
     assert np.allclose(f.gust_m_s2, 0.2, rtol=0.2)
+    assert np.allclose(f.constant_m_s2, 0.1, atol=0.01)
     # without the correction the low-passed estimate alone would understate a faster gust
-    fast = 0.2 * np.sign(np.sin(2 * np.pi * t / 1.0))
-    dh2 = np.zeros((t.size, 3))
-    for k in range(1, t.size):
-        dh2[k] = dh2[k - 1] + (1 - np.exp(-lam / HZ)) * (fast[k - 1] - dh2[k - 1])
-    f2 = estimate_floors(t, p, v, d_hat_m_s2=dh2, bandwidth_rad_s=(lam,) * 3)
-    assert float(np.max(np.abs(dh2))) < 0.75 * 0.2 < f2.gust_m_s2[0]
+    fast = 0.2 * np.sin(2 * np.pi * t / 2.5)
+    dh2 = _observed(fast)
+    f2 = estimate_floors(t, p, v, d_hat_m_s2=dh2, bandwidth_rad_s=(2.0,) * 3)
+    assert float(np.max(np.abs(dh2))) < 0.75 * 0.2 < f2.gust_m_s2[0] < 1.1 * 0.2
+
+
+def test_a_slow_course_is_drift_not_gust():
+    """A disturbance that wanders by ±0.05 m/s² over a minute (rate ≤ 0.0052 m/s³) is drift: its
+    rate is measured, and it is no gust; counted as one it would have been 0.05."""
+    t, course, rate, p, v = _flight()
+    d = 0.1 + 0.05 * np.sin(2 * np.pi * t / 60.0)
+    f = estimate_floors(t, p, v, d_hat_m_s2=_observed(d), bandwidth_rad_s=(2.0,) * 3)
+    assert np.allclose(f.drift_m_s3, 0.05 * 2 * np.pi / 60.0, rtol=0.2)
+    assert max(f.gust_m_s2) < 0.01
+    assert np.allclose(f.course_peak_m_s2, 0.15, rtol=0.05)  # what the box must hold
+    assert f.vehicle_fields()["drift_m_s3"] == list(f.drift_m_s3)
 
 
 def test_too_short_a_flight_gives_none():

@@ -151,6 +151,43 @@ def test_gust_bound_is_reached_by_the_bang_bang_gust(hop):
     assert abs(total) <= kern.gust_m[0] * (1 + 1e-9)
 
 
+def test_drift_bound_is_reached_by_the_bang_bang_drift(hop):
+    """A disturbance drifting at ±r, its changes r sign(S_m) from the step response's signs,
+    flown in the independent simulation: the x error reaches the drift's worst case within 1 %
+    (the loop rejects a constant, so only the rate counts); the plain regulator holds no drift."""
+    m, d, dm = hop
+    loop = flown.sampled_loop(d, dm, RATE_HZ, DELAY_S, m.design.velocity_bias_bandwidth_rad_s)
+    r = np.array([0.05, 0.04, 0.03])
+    kern = flown.kernels(loop, np.zeros(3), np.zeros(6), r)
+    K = 400
+    k0 = loop.dbar_start
+    F, Cz = loop.F_loop, loop.C_z[:, :k0]
+    h_age = np.zeros((K * SUBSTEPS, 3))  # the x row of the gust kernel, by age (newest part first)
+    R = [loop.gust[s][:k0] for s in range(SUBSTEPS)]
+    for ell in range(K):
+        for s in range(SUBSTEPS):
+            h_age[ell * SUBSTEPS + SUBSTEPS - 1 - s] = Cz[0] @ R[s]
+            R[s] = F @ R[s]
+    steps = r * (1.0 / RATE_HZ / SUBSTEPS) * np.sign(np.cumsum(h_age, axis=0))
+    delta_age = np.cumsum(steps[::-1], axis=0)[
+        ::-1
+    ]  # δ at age n: the changes since, from 0 before the flight
+    x0 = np.array(m.start_or_first_waypoint(), float)
+    hold = m.__class__(**{**m.__dict__, "times_s": np.array([0.0, 100.0, 200.0])})
+
+    def drift(k, s):
+        return delta_age[(K - 1 - k) * SUBSTEPS + SUBSTEPS - 1 - s] if k < K else 0 * r
+
+    total = (
+        fly_linear(hold, d, dm, x0, K / RATE_HZ, gust=drift)[1][K, 0]
+        - fly_linear(hold, d, dm, x0, K / RATE_HZ)[1][K, 0]
+    )
+    assert abs(total) == pytest.approx(kern.drift_m[0], rel=0.01)
+    assert abs(total) <= kern.drift_m[0] * (1 + 1e-9)
+    plain = flown.sampled_loop(d, None, RATE_HZ, DELAY_S, None)
+    assert np.all(np.isinf(flown.kernels(plain, np.zeros(3), np.zeros(6), r).drift_m[:3]))
+
+
 def test_stochastic_floor_against_monte_carlo(hop):
     """2000 runs of white estimate noise through the period map: the RMS error norm matches
     the stationary covariance's σ (Lyapunov) within the Monte-Carlo's spread."""

@@ -232,7 +232,7 @@ def _fault_in_namespace(
 ) -> dict:
     """tests/sitl_faults.py beside a fresh SITL: the square from the ground, the fault at its
     second segment, the vehicle watched on the stack's second link.  ``--force``: the verdict
-    refuses the square's 2 cm on these vehicles (their floors); these tests are about safety."""
+    may refuse the square's 2 cm (PX4 SIH's floors); these tests are about safety."""
     script = str(ROOT / "tests" / "sitl_faults.py")
     url = "tcp:127.0.0.1:5760" if stack == "ardupilot" else "udpin:127.0.0.1:14540"
     run = (

@@ -93,6 +93,12 @@ def add_flown_args(p: argparse.ArgumentParser) -> None:
         "(default: the mission's [design] gust_m_s2, else the vehicle's gust_m_s2, else 0)",
     )
     p.add_argument(
+        "--drift",
+        metavar="RX,RY,RZ",
+        help="bounds on the rate of the disturbance's slow course |d_i'(t)| (m/s^3, model frame) the verdict "
+        "must hold for (default: the vehicle's drift_m_s3, else 0)",
+    )
+    p.add_argument(
         "--noise-sigma",
         type=float,
         default=3.0,
@@ -120,9 +126,15 @@ def flown_kwargs(args) -> dict:
         gust = parse_floats(args.gust, "--gust", (3,))
         if any(v < 0 for v in gust):
             raise InputError(f"--gust: bounds must be >= 0, got {args.gust!r}")
+    drift = None
+    if getattr(args, "drift", None):
+        drift = parse_floats(args.drift, "--drift", (3,))
+        if any(v < 0 for v in drift):
+            raise InputError(f"--drift: bounds must be >= 0, got {args.drift!r}")
     return {
         "rate_hz": args.rate,
         "gust_m_s2": gust,
+        "drift_m_s3": drift,
         "noise_sigma": None if args.noise_worst_case else args.noise_sigma,
     }
 

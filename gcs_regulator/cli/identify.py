@@ -144,7 +144,8 @@ def floors_line(fl) -> str:
         f"  estimate noise (its wander about its smooth course, x y z): position [{mm(fl.position_noise_m)}] mm, "
         f"velocity [{mm(fl.velocity_noise_m_s)}] mm/s; "
         + (
-            f"gusts ({fl.method}) [{mm(fl.gust_m_s2)}] mm/s²"
+            f"gusts ({fl.method}, about its slow course) [{mm(fl.gust_m_s2)}] mm/s², "
+            f"the course's drift [{mm(fl.drift_m_s3)}] mm/s³"
             if fl.gust_m_s2 is not None
             else "no gust bound (identify this project's MCAP, or a log that excites the thrust, for it)"
         )
@@ -153,10 +154,11 @@ def floors_line(fl) -> str:
         from ..disturbance import DEFAULT_BOX_M_S2
 
         box = ", ".join(
-            f"{max(abs(x) * 1.2 + 0.05, b):.2f}" for x, b in zip(fl.constant_m_s2, DEFAULT_BOX_M_S2)
+            f"{max(abs(x) * 1.2 + 0.05, b):.2f}" for x, b in zip(fl.course_peak_m_s2, DEFAULT_BOX_M_S2)
         )
         line += (
-            f"\n  the disturbance's constant part (x y z): [{mm(fl.constant_m_s2)}] mm/s² — a mission's box must hold it, "
+            f"\n  the disturbance's constant part (x y z): [{mm(fl.constant_m_s2)}] mm/s², its slow course up to "
+            f"[{mm(fl.course_peak_m_s2)}] mm/s² — a mission's box must hold it, "
             f"e.g. [design] disturbance_m_s2 = [{box}]"
         )
     if fl.truth_position_std_m is not None:
@@ -177,6 +179,8 @@ def floors_json(fl) -> dict:
         "truth_position_std_m": list(fl.truth_position_std_m) if fl.truth_position_std_m else None,
         "truth_velocity_std_m_s": list(fl.truth_velocity_std_m_s) if fl.truth_velocity_std_m_s else None,
         "constant_m_s2": list(fl.constant_m_s2) if fl.constant_m_s2 else None,
+        "drift_m_s3": list(fl.drift_m_s3) if fl.drift_m_s3 else None,
+        "course_peak_m_s2": list(fl.course_peak_m_s2) if fl.course_peak_m_s2 else None,
     }
 
 

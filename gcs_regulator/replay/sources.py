@@ -87,11 +87,13 @@ def from_mcap(path: str) -> FlightData:
     for _ in read_messages(path, st, decode=False, topics=set()):
         pass
     bw = st.metadata.get("design", {}).get("estimator_bandwidth_rad_s")
-    # d̂ where the observer ran (mission and hover, not frozen): the gusts' evidence; NaN elsewhere
+    # d̂ where the observer ran over the mission (not frozen): the gusts' evidence, from the
+    # manoeuvres the verdict is for (the hover's stop after a mission that ends moving is harder
+    # than any of them: on the ArduCopter SITL, calm, its 0.8 m/s² doubled the y excursion); NaN elsewhere
     d_hat = np.array(
         [
             (r.get("d_hat_m_s2") or [np.nan] * 3)
-            if r.get("phase") in ("mission", "hover") and not r.get("estimator_frozen")
+            if r.get("phase") == "mission" and not r.get("estimator_frozen")
             else [np.nan] * 3
             for r in rows
         ],

@@ -64,18 +64,19 @@ def test_bench_check_paper_robust(benchmark):
 
 def test_bench_check_paper_as_flown(benchmark):
     """The verdict's whole check: continuous and sampled (50 Hz, 30 ms delay predicted over),
-    robust over the box, gusts and the estimate's noise floor."""
+    robust over the box, gusts, drift and the estimate's noise floor."""
     m = load_mission(PAPER_MISSION)
     v = m.vehicle.replace(
         loop_delay_s=0.03,
         gust_m_s2=(0.01, 0.01, 0.01),
+        drift_m_s3=(0.005, 0.005, 0.005),
         position_noise_m=(0.001, 0.001, 0.001),
         velocity_noise_m_s=(0.005, 0.005, 0.005),
     )
     m = m.__class__(**{**m.__dict__, "vehicle": v, "permissible_error_m": 0.05})
     d = design(make_plant("attitude", v))
     r = benchmark(lambda: run_check(m, d, X01))
-    assert r.flown.gust_peak_m > 0 and r.flown.noise_floor_m > 0
+    assert r.flown.gust_peak_m > 0 and r.flown.noise_floor_m > 0 and r.flown.drift_peak_m > 0
     assert np.isfinite(r.segments[0].dwell_time_robust_sampled_s)
 
 
