@@ -294,7 +294,10 @@ def test_a_design_from_the_identified_file_flies_the_paper_mission_as_the_check_
     # the dynamics identified; the floors of an identification manoeuvre are its doublets' own
     # mismatch (a gust bound far above the paper's 1 cm): this test is about the dynamics
     v = v.replace(
-        gust_m_s2=(0.0, 0.0, 0.0), position_noise_m=(0.0, 0.0, 0.0), velocity_noise_m_s=(0.0, 0.0, 0.0)
+        gust_m_s2=(0.0, 0.0, 0.0),
+        drift_m_s3=(0.0, 0.0, 0.0),
+        position_noise_m=(0.0, 0.0, 0.0),
+        velocity_noise_m_s=(0.0, 0.0, 0.0),
     )
     mission = load_mission(PAPER, vehicle=v)
     s = fly(

@@ -101,6 +101,8 @@ class Guards:
         self.estimator_bad_since: float | None = None
         #: the estimator fault this check returned (a lost position: fly.brake stops the vehicle first)
         self.estimator_fault: str | None = None
+        #: the estimator fault seen at the last check, persisting or not (None: a good estimate)
+        self.estimator_seen: str | None = None
         self.outside_box_since: float | None = None
         self.saturated_since: float | None = None
         #: wall seconds d̂ spent outside the certified box during the mission
@@ -119,7 +121,9 @@ class Guards:
         if why is None:
             self.estimator_seen_good = True
             self.estimator_bad_since = None
+            self.estimator_seen = None
         elif self.estimator_seen_good:
+            self.estimator_seen = why
             self.estimator_bad_since = (
                 self.estimator_bad_since if self.estimator_bad_since is not None else now
             )

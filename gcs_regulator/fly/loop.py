@@ -28,7 +28,6 @@ from ..identify import excitation
 from ..model import lift_factor, tilt_angle
 from ..predictor import LoopPredictor
 from .brake import Brake, TickHistory
-from .guards import estimator_fault
 from .phases import Phases
 from .state import measured_state, started_on_ground
 
@@ -470,7 +469,7 @@ class Loop:
                 self.observer.d_hat = self.d_hat.copy()
             self.flight.event(
                 "estimate",
-                f"{estimator_fault(self.link.latest)}: its horizontal position is no longer flown; dead-reckoned "
+                f"{g.estimator_seen}: its horizontal position is no longer flown; dead-reckoned "
                 f"from {self.brake.trusted_age_s:.2f} s ago on the model (docs/safety.md)",
                 s.t_m,
             )
