@@ -129,6 +129,7 @@ def test_a_plan_uploaded_to_a_real_arducopter_and_flown_from_it(tmp_path):
         f"l = GroundLink({url!r}); l.wait_heartbeat(30); l.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 5); "
         "l.wait_for(('LOCAL_POSITION_NED',), timeout=120); l.close()"
     )
+    # --force: the verdict holds the box at 2 m/s to 2.1 cm, the plan asks 2; this is about the transfer
     commands = f"""{shlex.quote(sys.executable)} -c {shlex.quote(ready)} 2> ready.err
 {_cli("mission", "upload", plan, "--connect", url, "--json")} > up.json 2> up.err
 {_cli("mission", "download", "--connect", url, "-o", "down.plan", "--json")} > down.json 2> down.err
@@ -143,6 +144,7 @@ def test_a_plan_uploaded_to_a_real_arducopter_and_flown_from_it(tmp_path):
             "--autopilot",
             "ardupilot",
             "--set-params",
+            "--force",
             "--json",
             "--quiet",
             "--vehicle",
