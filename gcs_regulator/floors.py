@@ -53,8 +53,8 @@ class Floors:
     #: σ of the estimate less the simulator's truth (None: the log has no truth)
     truth_position_std_m: tuple[float, float, float] | None = None
     truth_velocity_std_m_s: tuple[float, float, float] | None = None
-    #: the disturbance's constant part (the median the gusts are measured about, m/s²): the box
-    #: of constant disturbances ([design] disturbance_m_s2) must hold it
+    #: the disturbance's constant part (its slow course's median, m/s²): the box of constant
+    #: disturbances ([design] disturbance_m_s2) must hold it with the course (course_peak_m_s2)
     constant_m_s2: tuple[float, float, float] | None = None
     #: the slow course's rate bound (m/s³; None with the gusts)
     drift_m_s3: tuple[float, float, float] | None = None

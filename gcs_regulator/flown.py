@@ -201,8 +201,8 @@ def sampled_dwell_times(
     floor = (
         float(noise_sigma * kern.noise_std_m) if noise_sigma else float(np.linalg.norm(kern.noise_bounded_m))
     )
-    drift = kern.drift_norm_m
-    gust = kern.gust_norm_m + drift  # the time-varying disturbance's two parts
+    gust, drift = kern.gust_norm_m, kern.drift_norm_m
+    varying = gust + drift + floor  # what the time-varying disturbance and the noise add at every sample
     nominal, robust, min_eps, steady = (np.zeros(n_seg) for _ in range(4))
     guide = np.zeros(n_seg) if guide_s is None else np.asarray(guide_s, float)
     for j in range(n_seg):
@@ -223,9 +223,9 @@ def sampled_dwell_times(
             Y = loop.C_z @ Zs  # (K, p, 4)
             e_nom = Y[:, :, 0] - ws @ Q.T
             ev = e_nom[:, :, None] + Y[:, :, 1:] @ verts.T  # (K, p, vertices)
-            worst = np.sqrt(np.max(np.sum(ev * ev, axis=1), axis=1)) + gust + floor
+            worst = np.sqrt(np.max(np.sum(ev * ev, axis=1), axis=1)) + varying
             settled = worst[-1] < eps_s
-            if settled or gust + floor >= eps_s:
+            if settled or varying >= eps_s:
                 break
             H = 2 * H
         nrm = np.linalg.norm(e_nom, axis=1)
@@ -235,7 +235,7 @@ def sampled_dwell_times(
         min_eps[j] = float(np.max(worst[tail])) if tail.any() else float(worst[-1])
         steady[j] = float(nrm[-1])
     noise_model = f"stochastic ({noise_sigma:g} sigma)" if noise_sigma else "worst case (bounded noise)"
-    return SampledDwell(nominal, robust, min_eps, gust - drift, floor, noise_model, steady, drift)
+    return SampledDwell(nominal, robust, min_eps, gust, floor, noise_model, steady, drift)
 
 
 def _last_above(err: np.ndarray, ts: np.ndarray, t0: float, h: float, eps_s: float) -> float:

@@ -102,31 +102,23 @@ def free_run(
     return _run(_zoh(ka, kr, 1.0 / hz, frac), old, new, angle0, rate0)
 
 
-def _steps(n: int, h: float, t_s, measured):
-    """Which steps join two measured samples one period apart, and which samples were measured."""
-    if measured is not None:
-        seen = np.asarray(measured, bool)
-        return seen[:-1] & seen[1:], seen
-    step_ok = np.ones(n - 1, bool) if t_s is None else np.abs(np.diff(t_s) - h) < 0.05 * h
-    return step_ok, np.ones(n, bool)
+def _steps(n: int, measured):
+    """Which steps join two measured samples, and which samples were measured."""
+    seen = np.ones(n, bool) if measured is None else np.asarray(measured, bool)
+    return seen[:-1] & seen[1:], seen
 
 
-def _spans(step_ok, seen, hz: float, gridded: bool) -> list[tuple[int, int]]:
-    """The output-error fit's windows of :data:`OE_WINDOW_S`: on a filled-in grid each starts
-    from a measured state; on the samples as they are, a step that is not one period starts one."""
+def _spans(seen, hz: float) -> list[tuple[int, int]]:
+    """The output-error fit's windows of :data:`OE_WINDOW_S`, each starting from a measured state."""
     win = max(int(round(OE_WINDOW_S * hz)), 10)
     n = len(seen)
-    if gridded:
-        pts = np.flatnonzero(seen)
-        starts = sorted({int(pts[np.searchsorted(pts, a)]) for a in range(0, int(pts[-1]) + 1, win)})
-    else:
-        breaks = np.flatnonzero(~step_ok) + 1
-        starts = sorted(set(range(0, n, win)) | set(breaks.tolist()))
+    pts = np.flatnonzero(seen)
+    starts = sorted({int(pts[np.searchsorted(pts, a)]) for a in range(0, int(pts[-1]) + 1, win)})
     return [(a, b) for a, b in zip(starts, starts[1:] + [n]) if int(seen[a:b].sum()) >= 5]
 
 
 def fit_axis(
-    angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "axis", t_s=None, measured=None
+    angle, rate, angle_sp, hz: float, wrap: bool = False, name: str = "axis", measured=None
 ) -> AxisFit:
     """The inner loop ω̇ = k_r (k_a (θ_sp(t − τ) − θ) − ω) of one axis.
 
@@ -138,16 +130,15 @@ def fit_axis(
     and 42 from the vehicle's own.  So it is only the start of the output-error fit: (k_a, k_r,
     τ) minimising the free runs' angle and rate errors (:func:`free_run`, windows of
     :data:`OE_WINDOW_S` from the measured state, rate weighted by :data:`OE_RATE_WEIGHT_S`) —
-    consistent whatever the sampling (the two logs then agree within 6 %).  Lost samples: either
-    a grid with the ones the log lacks filled in and ``measured`` marking the rest — the free runs
-    go on through a gap with the setpoint held, as the vehicle held it, and only measured points
-    count — or the samples as they are, where a step whose length (``t_s``) is not the period
-    starts a new window.  Intervals: 95 % from the residuals' variance and the Jacobian; the
+    consistent whatever the sampling (the two logs then agree within 6 %).  Lost samples: a grid
+    with the ones the log lacks filled in and ``measured`` marking the rest (None: all measured) —
+    the free runs go on through a gap with the setpoint held, as the vehicle held it, and only
+    measured points count.  Intervals: 95 % from the residuals' variance and the Jacobian; the
     variance accounted for is of the rate."""
     from scipy.optimize import least_squares
 
     h = 1.0 / hz
-    step_ok, seen = _steps(len(rate), h, t_s, measured)
+    step_ok, seen = _steps(len(rate), measured)
     err_std = float(np.std((np.asarray(angle_sp, float) - angle)[seen]))
     if err_std < MIN_ERROR_STD_RAD or float(np.std(np.asarray(rate, float)[seen])) < MIN_RATE_STD_RAD_S:
         raise InputError(
@@ -163,7 +154,7 @@ def fit_axis(
     sp = np.asarray(angle_sp, float)
     if wrap:  # the setpoint within ±π of the angle: the loop turns the short way
         sp = angle + (sp - angle + np.pi) % (2 * np.pi) - np.pi
-    spans = _spans(step_ok, seen, hz, measured is not None)
+    spans = _spans(seen, hz)
 
     def runs(p):
         old, new, frac = _held(sp, p[2], hz)

@@ -121,20 +121,19 @@ def flown_kwargs(args) -> dict:
         raise InputError(f"--rate: must be within 1..1000 Hz, got {args.rate:g}")
     if not (0.0 < args.noise_sigma <= 10.0):
         raise InputError(f"--noise-sigma: must be within (0, 10], got {args.noise_sigma:g}")
-    gust = None
-    if args.gust:
-        gust = parse_floats(args.gust, "--gust", (3,))
-        if any(v < 0 for v in gust):
-            raise InputError(f"--gust: bounds must be >= 0, got {args.gust!r}")
-    drift = None
-    if getattr(args, "drift", None):
-        drift = parse_floats(args.drift, "--drift", (3,))
-        if any(v < 0 for v in drift):
-            raise InputError(f"--drift: bounds must be >= 0, got {args.drift!r}")
+
+    def bounds(text, flag: str):
+        if not text:
+            return None
+        v = parse_floats(text, flag, (3,))
+        if any(x < 0 for x in v):
+            raise InputError(f"{flag}: bounds must be >= 0, got {text!r}")
+        return v
+
     return {
         "rate_hz": args.rate,
-        "gust_m_s2": gust,
-        "drift_m_s3": drift,
+        "gust_m_s2": bounds(args.gust, "--gust"),
+        "drift_m_s3": bounds(getattr(args, "drift", None), "--drift"),
         "noise_sigma": None if args.noise_worst_case else args.noise_sigma,
     }
 
