@@ -48,8 +48,6 @@ nav:
   - Links: links.md
   - Autopilots: autopilots.md
   - Theory: theory.md
-  - Measurements:
-      - Measured: measurements.md
-      - Flights, from their logs: measurements/flights.md
+  - Measurements: measurements.md
   - Reproduction: reproduction/report.md
   - Layout: layout.md

@@ -38,6 +38,8 @@ class DeadReckoner:
         self.t_s = float(t_s)
         self.d = np.asarray(d_hat_m_s2, float)
         self._out = np.zeros(12)
+        #: the horizontal acceleration (m/s², x and y) at the last state reckoned
+        self.acceleration_m_s2 = np.zeros(2)
 
     def _rate(self, x: np.ndarray, thrust_n: float) -> np.ndarray:
         f = rigid_body(x, thrust_n, 0.0, 0.0, 0.0, 0.0, self.params, self._out)
@@ -65,6 +67,7 @@ class DeadReckoner:
                 y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             x[idx] = y
             self.t_s = float(t_s)
+            self.acceleration_m_s2 = self._rate(x, thrust_n)[[1, 3]]
         else:
             x[list(HORIZONTAL)] = self.x[list(HORIZONTAL)]
         self.x = x

@@ -22,6 +22,18 @@ def ned_to_nwu(v) -> np.ndarray:
 
 nwu_to_ned = ned_to_nwu
 
+#: GPS_RAW_INT's "unknown" for vel and cog
+GPS_UNKNOWN = 65535
+
+
+def gps_ground_velocity_nwu(vel_cm_s: int, cog_cdeg: int) -> np.ndarray | None:
+    """GPS_RAW_INT's ground speed (cm/s) and course over ground (cdeg from north, clockwise)
+    → the horizontal velocity (north, west) in m/s of the model frame; None when unknown."""
+    if vel_cm_s == GPS_UNKNOWN or cog_cdeg == GPS_UNKNOWN:
+        return None
+    speed, cog = vel_cm_s / 100.0, math.radians(cog_cdeg / 100.0)
+    return np.array([speed * math.cos(cog), -speed * math.sin(cog)])
+
 
 def frd_euler_to_flu(roll, pitch, yaw) -> tuple[float, float, float]:
     """MAVLink (NED/FRD) roll, pitch, yaw → model (NWU/FLU) φ, θ, ψ (rad); also for rates."""

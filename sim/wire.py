@@ -177,7 +177,7 @@ class Wire:
         m = self.mav
         if msg_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return m.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed_state)
-        x = self.estimate.reported(x, time_boot_ms)
+        truth, x = x, self.estimate.reported(x, time_boot_ms)
         pos, vel, eul, rates = frames.mavlink_from_state(x)
         if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
             return m.attitude_encode(time_boot_ms, *eul, *rates)
@@ -212,6 +212,9 @@ class Wire:
         ):
             if not position_ok:
                 return None
+            # a receiver's velocity is its own (Doppler): the truth's, not the estimate's
+            if msg_id == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
+                vel = frames.mavlink_from_state(truth)[1]
             return self._geodetic(msg_id, pos, vel, eul, time_boot_ms)
         raise ValueError(f"message id {msg_id} is not a telemetry stream")
 

@@ -91,3 +91,15 @@ def test_an_older_attitude_is_carried_to_the_position_time_along_its_rates():
     assert_allclose(x[keep], x0[keep], atol=0)
     back = frames.state_from_mavlink(pos, vel, eul, rates, attitude_age_s=-0.018)
     assert_allclose(back[[6, 8, 10]] + x[[6, 8, 10]], 2 * x0[[6, 8, 10]], atol=1e-15)
+
+
+def test_a_gps_course_over_ground_is_north_west_in_the_model_frame():
+    """1 m/s due east (cog 90°) is (0, −1) north-west; 2 m/s at 225° (south-west) is
+    (−√2, +√2); an unknown speed or course is no velocity."""
+    from gcs_regulator.frames import GPS_UNKNOWN, gps_ground_velocity_nwu
+
+    assert np.allclose(gps_ground_velocity_nwu(100, 9000), [0.0, -1.0], atol=1e-12)
+    assert np.allclose(gps_ground_velocity_nwu(200, 22500), [-math.sqrt(2), math.sqrt(2)], atol=1e-12)
+    assert (
+        gps_ground_velocity_nwu(GPS_UNKNOWN, 0) is None and gps_ground_velocity_nwu(100, GPS_UNKNOWN) is None
+    )

@@ -448,8 +448,8 @@ def test_the_flights_page_is_its_rows_rendered():
     from gcs_regulator.replay.table import render
 
     rows = json.loads((ROOT / "docs" / "measurements" / "flights.json").read_text())
-    page = (ROOT / "docs" / "measurements" / "flights.md").read_text()
+    page = (ROOT / "docs" / "measurements.md").read_text()
     assert page == render(rows), (
-        "docs/measurements/flights.md is stale: python -m gcs_regulator.replay.table render "
-        "docs/measurements/flights.json > docs/measurements/flights.md"
+        "docs/measurements.md is stale: python -m gcs_regulator.replay.table render "
+        "docs/measurements/flights.json > docs/measurements.md"
     )

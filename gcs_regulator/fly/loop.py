@@ -27,7 +27,7 @@ from ..metrics import append_tick
 from ..identify import excitation
 from ..model import lift_factor, tilt_angle
 from ..predictor import LoopPredictor
-from .brake import Brake, TickHistory
+from .brake import Brake, TickHistory, gps_velocity
 from .phases import Phases
 from .state import measured_state, started_on_ground
 
@@ -169,12 +169,15 @@ class Loop:
         self.was_saturated = False
         self.airborne = False  # latched once the vehicle has left the height it started at
         self.z_start = float(flight.start_state[4])
+        #: the ground the vehicle took off from (the brake's descent ends above it; None: started in the air)
+        self.ground_z_m = self.z_start if self.phases.on_ground else None
         self.last_gc = self.last_progress = time.monotonic()
         self.last_ms = None
         self.tick = 0
         # a lost position ends the flight after a brake on the model's dead reckoning (fly.brake)
         self.history = TickHistory(opts.rate_hz, flight.speed)
         self.brake: Brake | None = None
+        self.last_gps = None  # the GPS_RAW_INT of the last tick (its receiver velocity starts the reckoning)
         # another station's stream request (MAVProxy: every 15 s) resets the loop's rates: asked again
         flight.stream_keeper = self.keeper = StreamKeeper(
             link,
@@ -241,7 +244,7 @@ class Loop:
         if self.brake is not None:  # the position is lost: p, v reckoned (and brought to rest)
             s.x = self.brake.state(s.ms / 1000.0, s.x)
             if self.brake.stopping:
-                s.w = self.brake.reference(s.x, s.w)
+                s.w = self.brake.reference(s.x, s.w, s.ms / 1000.0)
                 s.phase = "brake"
 
     def estimate(self, s: Sample) -> None:
@@ -269,8 +272,8 @@ class Loop:
             acc = self.d_hat if self.drag is None else self.d_hat + self.drag.acceleration(x)
             s.x_c = self.predictor.predict(s.ms / 1000.0, x, acc)
             s.w_c = (
-                s.w
-                if self.brake is not None and self.brake.stopping  # (the brake's reference is at rest)
+                self.brake.reference(s.x_c, s.w, (s.ms + self.delay_ms) / 1000.0)
+                if self.brake is not None and self.brake.stopping
                 else self.flight.exo(np.array([self.phases.mission_time(s.ms + self.delay_ms)]))[0]
             )
         else:
@@ -396,7 +399,11 @@ class Loop:
         flight.log.tick(rec)
         flight.log.pose(s.x)
         if self.brake is None and not self.position_mode:
-            self.history.add(s.now, s.ms / 1000.0, s.x, s.body_n, self.d_hat)
+            gps = self.link.latest.get("GPS_RAW_INT")
+            fresh, self.last_gps = gps is not self.last_gps, gps  # a fix that came since the last tick
+            self.history.add(
+                s.now, s.ms / 1000.0, s.x, s.body_n, self.d_hat, gps_velocity(gps) if fresh else None
+            )
         flight.watchdog.feed()
         if flying:
             append_tick(flight.cols, rec)
@@ -419,8 +426,9 @@ class Loop:
                 and rec["position_error_m"] < min(STEADY_M, flight.mission.permissible_error_m)
                 and float(np.linalg.norm(s.x[[1, 3, 5]])) < STEADY_M_S,
             )
-        if self.brake is not None and self.brake.stopping:
-            over = self.brake.done(s.ms / 1000.0, float(np.hypot(s.u[1], s.u[2])))
+        # the fault persisted: the vehicle brought to rest, then handed over
+        if self.brake is not None and self.brake.why is not None:
+            over = self.brake.done(s.ms / 1000.0, float(s.x[4]))
             if over is None:
                 return None
             flight.ground_failsafe(f"{self.brake.why}; {over}", s.t_m)
@@ -431,8 +439,8 @@ class Loop:
             self.brake.stop(fault, s.ms / 1000.0, s.x)
             flight.event(
                 "brake",
-                f"{fault}: braking from {self.brake.start_speed_m_s:.2f} m/s on the model's dead reckoning "
-                "before the hand-over (docs/safety.md)",
+                f"{fault}: persisted; the vehicle handed over once the brake (from "
+                f"{self.brake.start_speed_m_s:.2f} m/s) has it at rest (docs/safety.md)",
                 s.t_m,
             )
             return None
@@ -463,14 +471,17 @@ class Loop:
             and s.phase in ("mission", "hover")
             and self.history.ticks
         ):
-            self.brake = Brake(self.p_design, self.history, g.estimator_bad_since)
+            self.brake = Brake(self.p_design, self.history, g.estimator_bad_since, self.ground_z_m)
             self.d_hat = self.brake.d_hat_m_s2.copy()  # (held from here: the estimate stage is frozen)
             if self.observer is not None:
                 self.observer.d_hat = self.d_hat.copy()
+            self.brake.begin(s.ms / 1000.0, s.x)
             self.flight.event(
                 "estimate",
                 f"{g.estimator_seen}: its horizontal position is no longer flown; dead-reckoned "
-                f"from {self.brake.trusted_age_s:.2f} s ago on the model (docs/safety.md)",
+                f"from {self.brake.trusted_age_s:.2f} s ago on the model"
+                + (", from the GPS receiver's velocity" if self.brake.from_gps else "")
+                + f"; braking from {self.brake.start_speed_m_s:.2f} m/s (docs/safety.md)",
                 s.t_m,
             )
 
