@@ -265,6 +265,7 @@ class Flight:
                     f"`gcs-regulator identify LOG -o vehicles/{name}_{self.profile.name}.toml`, and fly with --vehicle"
                 )
         if self.mission.geo is not None:
+            self._wait_for_position()  # (a stack has its home once its EKF has an origin)
             self.mission = place_geodetic(self.mission, link, self.opts.max_home_distance_m, self.event)
             self.exo = self.mission.exosystem()
         if not self._failsafes():
@@ -280,11 +281,7 @@ class Flight:
             except LinkTimeout:
                 pass
         link.wait_for(("ATTITUDE",), timeout=10.0)
-        if "LOCAL_POSITION_NED" not in link.latest:
-            self.say(
-                f"fly: waiting for a position (LOCAL_POSITION_NED; the {self.profile.name} EKF needs an origin) ..."
-            )
-        link.wait_for(("LOCAL_POSITION_NED",), timeout=self.profile.position_timeout_s)
+        self._wait_for_position()
         self.speed = self._measure_speed()
         x0 = vehicle_state(link)
         self.start_state = x0
@@ -385,6 +382,14 @@ class Flight:
                         f"no vehicle heartbeat on {self.opts.connect or 'the built-in vehicle'} within "
                         f"{self.opts.heartbeat_timeout_s:g} s (--heartbeat-timeout)"
                     ) from None
+
+    def _wait_for_position(self) -> None:
+        if "LOCAL_POSITION_NED" not in self.link.latest:
+            self.link.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, self.opts.rate_hz)
+            self.say(
+                f"fly: waiting for a position (LOCAL_POSITION_NED; the {self.profile.name} EKF needs an origin) ..."
+            )
+        self.link.wait_for(("LOCAL_POSITION_NED",), timeout=self.profile.position_timeout_s)
 
     def _measure_speed(self) -> float:
         """The vehicle clock's rate against the wall clock (1 for a real vehicle)."""
