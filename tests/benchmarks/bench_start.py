@@ -4,13 +4,13 @@ missions/short_hop.toml` ≤ 0.6 s wall, on an unloaded 2-core machine).  Measur
     python tests/benchmarks/bench_start.py [--runs 10]
 
 prints the median and the minimum wall time of each command over the runs (a fresh
-interpreter each time, as a user's shell starts it: with the bytecode cache, after one
-uncounted run that writes it — a shell with PYTHONDONTWRITEBYTECODE=1, as this VM's sets,
-compiles the package from source at every start, about 80 ms of ``check``; ``--no-cache``
-measures that).  Measured on the project's 2-core VM,
-unloaded, 10 runs: ``--help`` median 0.107 s (min 0.082); ``check short_hop`` median 0.508 s
-(min 0.467); ``check paper_example`` median 2.00 s (min 1.59: its limits are confirmed by the
-nonlinear simulation).  With ``--no-cache`` (5 runs): ``check short_hop`` median 0.652 s.
+interpreter each time, as a user's shell starts it: with the package's bytecode cache, which
+one uncounted run writes — a shell with PYTHONDONTWRITEBYTECODE=1, as this VM's sets, never
+writes it and compiles the package from source at every start, about 80 ms of ``check``).  Measured on the project's 2-core VM,
+unloaded, 10 runs: ``--help`` median 0.071 s (min 0.070); ``check short_hop`` median 0.407 s
+(min 0.386); ``check paper_example`` median 1.248 s (min 1.136: its limits are confirmed by the
+nonlinear simulation).  Without the package's bytecode cache (its ``.pyc`` removed, the shell's
+PYTHONDONTWRITEBYTECODE=1 kept), ``check short_hop`` took 0.54 s in 4 of 5 runs (0.68 in one).
 Of ``check``'s start, importing scipy.linalg is about 0.28 s, 0.17 s of it SciPy 1.17's
 array-API layer loading every lazy NumPy submodule (numpy.f2py, numpy.testing, numpy.ma, ...)
 by ``hasattr`` over ``dir(numpy)``.
@@ -36,13 +36,9 @@ COMMANDS = {
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=10)
-    p.add_argument("--no-cache", action="store_true", help="as PYTHONDONTWRITEBYTECODE=1 starts it")
     args = p.parse_args(argv)
     env = dict(os.environ)
-    if args.no_cache:
-        env["PYTHONDONTWRITEBYTECODE"] = "1"
-    else:
-        env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     for name, cmd in COMMANDS.items():
         walls = []
         for i in range(args.runs + 1):  # the first writes the bytecode cache (with it) and is not counted
