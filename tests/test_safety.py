@@ -390,3 +390,43 @@ def test_on_loss_hold_holds_then_lands_and_rtl_returns(tmp_path):
         and s["exit_action"]["confirmed"]
         and s["exit_action"]["policy"] == "rtl"
     )
+
+
+class _ArmingLink:
+    """A link whose vehicle answers the first arms with ``answers`` (then ACCEPTED)."""
+
+    def __init__(self, answers):
+        self.answers, self.asked, self.polled = list(answers), 0, 0.0
+        self.heartbeat, self.latest = None, {}
+        self.statustexts = ["Preflight Fail: ekf2 missing data"]
+
+    def command(self, command, *params, timeout=3.0):
+        self.asked += 1
+        return self.answers.pop(0) if self.answers else mavlink.MAV_RESULT_ACCEPTED
+
+    def last_statustext(self):
+        return self.statustexts[-1]
+
+    def poll(self, s):
+        self.polled += s
+
+
+def test_an_arm_temporarily_rejected_is_asked_again_and_any_other_refusal_ends_it():
+    """PX4 right after boot answers an arm with TEMPORARILY_REJECTED while its preflight checks
+    run (measured on a fresh SIH): fly asks again once a second, saying so once, and arms when
+    the vehicle accepts; a DENIED is the vehicle's answer and ends it at once, naming it."""
+    from types import SimpleNamespace
+
+    from gcs_regulator.errors import LinkError
+    from gcs_regulator.fly.session import Flight
+
+    said, events = [], []
+    rej = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    f = SimpleNamespace(link=_ArmingLink([rej, rej, rej]), say=said.append, event=lambda *a: events.append(a))
+    Flight.arm(f)
+    assert f.link.asked == 4 and f.link.polled == 3.0 and events[-1][0] == "armed"
+    assert len(said) == 1 and "temporarily rejected" in said[0] and "ekf2 missing data" in said[0]
+    f = SimpleNamespace(link=_ArmingLink([rej, mavlink.MAV_RESULT_DENIED]), say=said.append, event=None)
+    with pytest.raises(LinkError, match="arming refused: DENIED"):
+        Flight.arm(f)
+    assert f.link.asked == 2

@@ -26,7 +26,7 @@ from ..identify import IDENT_BOX_M, identification_mission
 from ..link import profiles
 from ..link.budget import HEALTH_DOWN_HZ
 from ..link.failsafes import fence_box
-from ..link.gcs import GroundLink
+from ..link.gcs import RESULT_NAMES, GroundLink
 from ..link.mavlink import local_port, mavlink
 from ..log import schemas
 from ..log.live import start_live
@@ -48,6 +48,9 @@ from .simproc import child_failure, start_sim, stop_process
 
 #: the vehicle's health reports the guards read (fly.guards): (message id, Hz), the streams and
 #: rates the link budget counts (link.budget.HEALTH_DOWN_HZ, their one owner)
+#: a stack not yet ready (PX4 right after boot: its preflight checks) answers an arm with
+#: TEMPORARILY_REJECTED: asked again once a second for this long (wall s) before giving up
+ARM_RETRY_S = 20.0
 HEALTH_STREAMS = tuple((getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), hz) for name, hz in HEALTH_DOWN_HZ)
 
 
@@ -413,7 +416,17 @@ class Flight:
             self.link.command_ok(
                 mavlink.MAV_CMD_DO_SET_MODE, *self.profile.armable_mode, what="the mode to arm in"
             )
-        self.link.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arming")
+        deadline, told = time.monotonic() + ARM_RETRY_S, False
+        while (res := self.link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout=3.0)) != (
+            mavlink.MAV_RESULT_ACCEPTED
+        ):
+            says = f" (vehicle says: {self.link.last_statustext()})" if self.link.statustexts else ""
+            if res != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or time.monotonic() > deadline:
+                raise LinkError(f"arming refused: {RESULT_NAMES.get(res, res)}{says}")
+            if not told:
+                self.say(f"fly: arming temporarily rejected{says}; asking again for up to {ARM_RETRY_S:g} s")
+                told = True
+            self.link.poll(1.0)
         pos = self.link.latest.get("LOCAL_POSITION_NED")
         self.armed_ms = pos.time_boot_ms if pos is not None else None
         self.event("armed", "vehicle armed")
