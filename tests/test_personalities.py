@@ -245,7 +245,10 @@ def test_setpoint_stream_stops_vehicle_failsafe_in_log(autopilot, expect, tmp_pa
         log_path=path,
         quiet=True,
         set_params=True,
-        max_error_m=0.5,
+        # the tracking guard only as a backstop: the vehicle holds the last attitude setpoint for
+        # COM_OF_LOSS_T (1 s) and shows its mode change in the next 1 Hz HEARTBEAT, by when it
+        # has drifted up to half a metre (0.5 m was reached first in one run under load)
+        max_error_m=1.5,
         sim_extra=("--autopilot", autopilot, "--cut-uplink-at", "16"),
     )
     s = fly(load_mission(HOP), opts)
