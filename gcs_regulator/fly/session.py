@@ -46,11 +46,11 @@ from .whereabouts import landed_state, place_geodetic
 from .simproc import child_failure, start_sim, stop_process
 
 
-#: the vehicle's health reports the guards read (fly.guards): (message id, Hz), the streams and
-#: rates the link budget counts (link.budget.HEALTH_DOWN_HZ, their one owner)
 #: a stack not yet ready (PX4 right after boot: its preflight checks) answers an arm with
 #: TEMPORARILY_REJECTED: asked again once a second for this long (wall s) before giving up
 ARM_RETRY_S = 20.0
+#: the vehicle's health reports the guards read (fly.guards): (message id, Hz), the streams and
+#: rates the link budget counts (link.budget.HEALTH_DOWN_HZ, their one owner)
 HEALTH_STREAMS = tuple((getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), hz) for name, hz in HEALTH_DOWN_HZ)
 
 

@@ -20,7 +20,7 @@ from .mavlink import mavlink
 RETRY_S = 0.5
 TRIES = 8
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
-RESULT_NAMES = {
+MISSION_RESULT_NAMES = {
     v: k
     for k, v in vars(mavlink).items()
     if k.startswith("MAV_MISSION_") and isinstance(v, int) and not k.startswith("MAV_MISSION_TYPE")
@@ -160,7 +160,7 @@ def upload(
             if m.type != mavlink.MAV_MISSION_ACCEPTED:
                 why = link.last_statustext()
                 raise LinkError(
-                    f"mission upload refused by the vehicle: {RESULT_NAMES.get(m.type, m.type)}"
+                    f"mission upload refused by the vehicle: {MISSION_RESULT_NAMES.get(m.type, m.type)}"
                     + (f" ({why})" if why else "")
                 )
             continue  # an old acknowledgement
