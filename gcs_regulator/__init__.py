@@ -26,7 +26,7 @@ __all__ = [
 
 def __getattr__(name: str):
     if name == "Vehicle":
-        from .vehicle import Vehicle
+        from .theory.vehicle import Vehicle
 
         return Vehicle
     if name in __all__:

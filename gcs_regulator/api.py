@@ -1,7 +1,7 @@
 """The Python API: what a researcher needs in a notebook, in the CLI's own terms.
 
 Every function here is what a subcommand does, without the printing (named ``*_mission``
-and so on: ``gcs_regulator.check`` is the module the check lives in)::
+and so on: ``gcs_regulator.verdict.check`` is the module the check lives in)::
 
     import gcs_regulator as gr
 
@@ -12,8 +12,8 @@ and so on: ``gcs_regulator.check`` is the module the check lives in)::
     sim = gr.simulate_mission(mission, design)
     print(sim.waypoint_errors())
 
-The objects are the package's own frozen dataclasses (:class:`~gcs_regulator.mission.Mission`,
-:class:`~gcs_regulator.design.Design`, :class:`~gcs_regulator.check.CheckReport`, …); their
+The objects are the package's own frozen dataclasses (:class:`~gcs_regulator.mission.core.Mission`,
+:class:`~gcs_regulator.theory.design.Design`, :class:`~gcs_regulator.verdict.check.CheckReport`, …); their
 fields carry their units in their names.  ``docs/api.md`` has a worked example that runs as a test.
 """
 
@@ -28,7 +28,7 @@ def load_mission(path: str, vehicle=None, speed_m_s: float | None = None):
     path : str
         The file.  A ``.plan`` is placed in metres about its home (pymap3d).
     vehicle : Vehicle or str, optional
-        The vehicle (a :class:`~gcs_regulator.vehicle.Vehicle` or a vehicle TOML file) the
+        The vehicle (a :class:`~gcs_regulator.theory.vehicle.Vehicle` or a vehicle TOML file) the
         mission's own ``[vehicle]`` keys go over; default the paper's quadrotor.
     speed_m_s : float, optional
         A ``.plan``'s segments are timed at this speed (default its hover speed, else 5 m/s).
@@ -37,8 +37,8 @@ def load_mission(path: str, vehicle=None, speed_m_s: float | None = None):
     -------
     Mission
     """
-    from .mission_file import load_mission as _load, load_vehicle_file
-    from .qgc_plan import DEFAULT_SPEED_M_S, is_plan_path, load_plan
+    from .mission.toml_file import load_mission as _load, load_vehicle_file
+    from .mission.qgc_plan import DEFAULT_SPEED_M_S, is_plan_path, load_plan
 
     if isinstance(vehicle, str):
         vehicle = load_vehicle_file(vehicle)
@@ -54,7 +54,7 @@ def load_vehicle(path: str):
     -------
     Vehicle
     """
-    from .mission_file import load_vehicle_file
+    from .mission.toml_file import load_vehicle_file
 
     return load_vehicle_file(path)
 
@@ -77,8 +77,8 @@ def design_for(mission, plant: str | None = None, gain: str | None = None, poles
     -------
     Design
     """
-    from .design import design
-    from .plants import make_plant
+    from .theory.design import design
+    from .theory.plants import make_plant
 
     ch = mission.design
     return design(make_plant(plant or ch.plant, mission.vehicle), gain or ch.gain, poles=poles or ch.poles)
@@ -95,7 +95,7 @@ def check_mission(mission, design=None, start_state=None, **options):
     start_state : array of 12 floats, optional
         The vehicle's state in the model frame (NWU); default the mission's start state.
     **options
-        :func:`gcs_regulator.check.run_check`'s keywords: ``rate_hz`` (the loop as flown, 50 Hz;
+        :func:`gcs_regulator.verdict.check.run_check`'s keywords: ``rate_hz`` (the loop as flown, 50 Hz;
         None for the continuous loop only), ``disturbance_m_s2``, ``gust_m_s2``,
         ``noise_sigma``, ``disturbance_model``.
 
@@ -105,7 +105,7 @@ def check_mission(mission, design=None, start_state=None, **options):
         ``feasible``, ``segments`` (per-segment dwell times), ``min_permissible_error_m``,
         ``to_json()`` (the ``check --json`` object).
     """
-    from .check import run_check
+    from .verdict.check import run_check
 
     return run_check(mission, design or design_for(mission), start_state, **options)
 
@@ -113,7 +113,7 @@ def check_mission(mission, design=None, start_state=None, **options):
 def confirm_nonlinear(report, rate_hz: float = 50.0):
     """The report with the nonlinear simulation of its mission with the vehicle's limits
     (what ``check`` runs where the linear prediction leaves them)."""
-    from .retime import confirm_nonlinear as _confirm
+    from .verdict.retime import confirm_nonlinear as _confirm
 
     return _confirm(report, rate_hz)
 
@@ -127,7 +127,7 @@ def simulate_mission(mission, design=None, start_state=None, **options):
     design : Design, optional
     start_state : array of 12 floats, optional
     **options
-        :func:`gcs_regulator.simulate.simulate`'s keywords: ``dt``, ``control_rate_hz``
+        :func:`gcs_regulator.verdict.simulate.simulate`'s keywords: ``dt``, ``control_rate_hz``
         (sample-and-hold as ``fly``), ``delay_s``, ``wind_force_n``, ``disturbance_model``, …
 
     Returns
@@ -137,7 +137,7 @@ def simulate_mission(mission, design=None, start_state=None, **options):
     """
     import numpy as np
 
-    from .simulate import simulate as _simulate
+    from .verdict.simulate import simulate as _simulate
 
     x0 = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
     return _simulate(mission, design or design_for(mission), x0, **options)
@@ -152,7 +152,7 @@ def plan_mission(mission, design=None, start_state=None, **options):
     PlanResult
         ``feasible``, ``mission`` (retimed), ``durations_new_s``, ``total_new_s``, ``reason``.
     """
-    from .retime import retime
+    from .verdict.retime import retime
 
     return retime(mission, design or design_for(mission), start_state, **options)
 
@@ -163,11 +163,11 @@ def identify_vehicle(log_path: str, mass_kg: float = 1.0) -> dict:
     Returns
     -------
     dict
-        ``vehicle`` (the fitted fields of :class:`~gcs_regulator.vehicle.Vehicle`, floors
+        ``vehicle`` (the fitted fields of :class:`~gcs_regulator.theory.vehicle.Vehicle`, floors
         included when the log gives them), ``identification`` (the fit, with intervals),
-        ``floors`` (:class:`~gcs_regulator.floors.Floors` or None).
+        ``floors`` (:class:`~gcs_regulator.identify.floors.Floors` or None).
     """
-    from .identify import flight_floors, identify as _identify
+    from .identify.fit import flight_floors, identify as _identify
     from .replay.sources import load_flight_data
 
     data = load_flight_data(log_path)
@@ -206,8 +206,8 @@ def sweep_mission(
     SweepResult
         ``summary()``: the success probability with its Wilson interval.
     """
-    from .robustness import SweepSpec
-    from .sweep import run_sweep, sweep_job
+    from .verdict.robustness import SweepSpec
+    from .scale.sweep import run_sweep, sweep_job
 
     sp = SweepSpec.from_dict(spec or {})
     kwargs = {} if scheduler is None else {"scheduler": scheduler}

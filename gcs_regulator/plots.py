@@ -275,7 +275,7 @@ def sweep_figures(records: list, out_dir: str, title: str) -> list[str]:
     waypoint error of every sample against it."""
     import os
 
-    from .robustness import PARAMETERS
+    from .verdict.robustness import PARAMETERS
 
     plt = _plt()
     os.makedirs(out_dir, exist_ok=True)

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from gcs_regulator.link.mavlink import mavlink
-from gcs_regulator.model import tilt_angle
+from gcs_regulator.theory.model import tilt_angle
 
 from . import autopilot
 from .personality import Param, Personality, fraction_param, physics_param_table, time_param

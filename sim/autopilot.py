@@ -1,7 +1,7 @@
 """The built-in vehicle's own outer loops: position hold and landing (pure functions).
 
 They produce attitude-plant setpoints ``[thrust_n, roll_sp, pitch_sp, yaw_sp]`` (FLU) that
-the onboard attitude loop of :mod:`gcs_regulator.model` then follows.
+the onboard attitude loop of :mod:`gcs_regulator.theory.model` then follows.
 """
 
 from __future__ import annotations

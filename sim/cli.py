@@ -127,8 +127,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def config_from_args(args):
     # long: one validation per flag, then SimConfig field by field
     from gcs_regulator.link.mavlink import load_signing_key
-    from gcs_regulator.mission_file import load_vehicle_file
-    from gcs_regulator.vehicle import Vehicle
+    from gcs_regulator.mission.toml_file import load_vehicle_file
+    from gcs_regulator.theory.vehicle import Vehicle
 
     from .config import SimConfig
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.theory.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

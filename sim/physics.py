@@ -1,5 +1,5 @@
 """The built-in vehicle's physics in vehicle time: the nonlinear model (compiled fixed-step
-RK4, :mod:`gcs_regulator.kernels`), its attitude loop and rotor limits, the ground and a
+RK4, :mod:`gcs_regulator.theory.kernels`), its attitude loop and rotor limits, the ground and a
 launch pad, constant wind.  No I/O and no clock: it advances when told to.
 """
 
@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 
-from gcs_regulator.kernels import compiled
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.theory.kernels import compiled
+from gcs_regulator.theory.vehicle import Vehicle
 
 PAD_RADIUS_M = 0.5
 #: at most this many RK4 steps per kernel call (keeps telemetry on its due times)

@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from gcs_regulator import frames
+from gcs_regulator.theory import frames
 from gcs_regulator.link.mavlink import mavlink
 
 from . import autopilot

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from gcs_regulator import frames
+from gcs_regulator.theory import frames
 from gcs_regulator.link.mavlink import PeerLock, connect, mavlink, param_to_wire
 
 from .estimate import EstimateErrors

@@ -10,15 +10,15 @@ X01 = np.array([9, 0, 7, 0, -1, 0, 0, 0, 0, 0, 1, 0], dtype=float)
 
 @pytest.fixture(scope="session")
 def paper_mission():
-    from gcs_regulator.mission_file import load_mission
+    from gcs_regulator.mission.toml_file import load_mission
 
     return load_mission(PAPER_MISSION)
 
 
 @pytest.fixture(scope="session")
 def paper_design():
-    from gcs_regulator.design import design
-    from gcs_regulator.plants import rotor_plant
+    from gcs_regulator.theory.design import design
+    from gcs_regulator.theory.plants import rotor_plant
 
     return design(rotor_plant(), "paper")
 

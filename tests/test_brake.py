@@ -1,5 +1,5 @@
 """The brake before a blind hand-over (fly.brake) on the model's dead reckoning
-(gcs_regulator.dead_reckoning), and the built-in vehicle's lost position (sim.estimate)."""
+(gcs_regulator.fly.dead_reckoning), and the built-in vehicle's lost position (sim.estimate)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import time
 import numpy as np
 import pytest
 
-from gcs_regulator.dead_reckoning import DeadReckoner
+from gcs_regulator.fly.dead_reckoning import DeadReckoner
 from gcs_regulator.fly.brake import Brake, TickHistory
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.theory.vehicle import Vehicle
 from sim.config import SimConfig
 from sim.estimate import FAKE_FUSION_TAU_S, EstimateErrors
 

@@ -1,4 +1,4 @@
-"""The campaign machinery (gcs_regulator.campaign, cli/campaign): random missions from a seed,
+"""The campaign machinery (gcs_regulator.scale.campaign, cli/campaign): random missions from a seed,
 rows and summary, and whole campaigns against the built-in vehicle standing in for a SITL, on
 local lanes and on a Dask cluster."""
 
@@ -10,8 +10,8 @@ import json
 import numpy as np
 import pytest
 
-from gcs_regulator.campaign import draw_mission, flight_row, summarise
-from gcs_regulator.mission_file import mission_from_dict
+from gcs_regulator.scale.campaign import draw_mission, flight_row, summarise
+from gcs_regulator.mission.toml_file import mission_from_dict
 
 
 def test_random_missions_are_a_function_of_the_seed_and_the_index():
@@ -27,7 +27,7 @@ def test_rows_and_summary():
     """Agreement is scored on the regulator's flights (a FEASIBLE verdict holds when replay
     agrees; an INFEASIBLE one when the forced flight missed), the RMS ratio per mission flown
     both ways, the Wilson interval against robustness.wilson95's."""
-    from gcs_regulator.robustness import wilson95
+    from gcs_regulator.verdict.robustness import wilson95
 
     ok = {
         "completed": True,

@@ -8,13 +8,13 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
 from conftest import PAPER_MISSION, X01
-from gcs_regulator.check import run_check
+from gcs_regulator.verdict.check import run_check
 from gcs_regulator.cli import main
-from gcs_regulator.design import design
-from gcs_regulator.dwell import Modes, dwell_times, paper_dwell_time
-from gcs_regulator.mission_file import mission_from_dict
-from gcs_regulator.bezier import build_segments
-from gcs_regulator.plants import attitude_plant
+from gcs_regulator.theory.design import design
+from gcs_regulator.theory.dwell import Modes, dwell_times, paper_dwell_time
+from gcs_regulator.mission.toml_file import mission_from_dict
+from gcs_regulator.theory.bezier import build_segments
+from gcs_regulator.theory.plants import attitude_plant
 
 F = lambda a, b: a / b  # noqa: E731
 
@@ -234,7 +234,7 @@ def test_good_mission_passes(tmp_path, capsys):
 def test_ned_frame_converts(tmp_path):
     f = tmp_path / "m.toml"
     f.write_text(GOOD.replace('name = "t"', 'name = "t"\nframe = "ned"'))
-    from gcs_regulator.mission_file import load_mission
+    from gcs_regulator.mission.toml_file import load_mission
 
     m = load_mission(str(f))
     assert_allclose(m.waypoints_m[0], [0, 0, -1])
@@ -242,7 +242,7 @@ def test_ned_frame_converts(tmp_path):
 
 def test_other_missions_load():
     from conftest import ROOT
-    from gcs_regulator.mission_file import load_mission
+    from gcs_regulator.mission.toml_file import load_mission
 
     for p in (ROOT / "missions").glob("*.toml"):
         load_mission(str(p))
@@ -342,7 +342,7 @@ def test_the_c2_spline_velocities_are_scipys_cubic_spline(closed):
     (clamped / periodic) is the independent computation."""
     from scipy.interpolate import CubicSpline
 
-    from gcs_regulator.bezier import spline_velocities
+    from gcs_regulator.theory.bezier import spline_velocities
 
     rng = np.random.default_rng(7)
     for n in (2, 3, 6, 11):

@@ -6,11 +6,11 @@ from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 
 from gcs_regulator.cli import main
-from gcs_regulator.design import design, paper_gain, solve_francis
+from gcs_regulator.theory.design import design, paper_gain, solve_francis
 from gcs_regulator.errors import DesignError
-from gcs_regulator.exosystem import chain_exosystem
-from gcs_regulator.plants import attitude_plant, make_plant, rotor_plant
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.theory.exosystem import chain_exosystem
+from gcs_regulator.theory.plants import attitude_plant, make_plant, rotor_plant
+from gcs_regulator.theory.vehicle import Vehicle
 
 
 def test_paper_pi_gamma_corrected(paper_design):
@@ -94,7 +94,7 @@ def test_non_hurwitz_gain_refused():
 def test_lqr_equals_python_control():
     import control
 
-    from gcs_regulator.design import DEFAULT_LQR
+    from gcs_regulator.theory.design import DEFAULT_LQR
 
     for name in ("rotor", "attitude"):
         p = make_plant(name)

@@ -12,9 +12,9 @@ import scipy.linalg as sla
 from numpy.testing import assert_allclose
 
 from conftest import X01
-from gcs_regulator.check import run_check
-from gcs_regulator.design import design
-from gcs_regulator.disturbance import (
+from gcs_regulator.verdict.check import run_check
+from gcs_regulator.theory.design import design
+from gcs_regulator.theory.disturbance import (
     DEFAULT_VELOCITY_BIAS_BANDWIDTH_RAD_S,
     DisturbanceObserver,
     VelocityBiasEstimator,
@@ -25,11 +25,11 @@ from gcs_regulator.disturbance import (
     error_system,
     model_acceleration,
 )
-from gcs_regulator.dwell import Modes, dwell_times
+from gcs_regulator.theory.dwell import Modes, dwell_times
 from gcs_regulator.errors import InputError
-from gcs_regulator.mission_file import mission_from_dict, mission_to_toml
-from gcs_regulator.plants import make_plant
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.mission.toml_file import mission_from_dict, mission_to_toml
+from gcs_regulator.theory.plants import make_plant
+from gcs_regulator.theory.vehicle import Vehicle
 
 OTHER = Vehicle(mass_kg=1.7, inertia_xx_kg_m2=0.02, inertia_zz_kg_m2=0.03, arm_length_m=0.3)
 
@@ -157,7 +157,7 @@ def test_plain_regulator_robust_dwell_is_infinite_when_its_steady_error_reaches_
 
 def _fly_mismatched(mission_path: str, path: str, hover_error: float):
     from gcs_regulator.fly import FlyOptions, fly
-    from gcs_regulator.mission_file import load_mission
+    from gcs_regulator.mission.toml_file import load_mission
 
     m = load_mission(mission_path)
     s = fly(
@@ -207,7 +207,7 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
 
     from gcs_regulator import replay
     from gcs_regulator.fly import FlyOptions, fly
-    from gcs_regulator.mission_file import load_mission
+    from gcs_regulator.mission.toml_file import load_mission
 
     from conftest import ROOT
 
@@ -254,7 +254,7 @@ def test_plain_regulator_misses_on_the_same_vehicle(tmp_path):
     """The paper's regulator (--no-disturbance-model) on the same mismatched vehicle is refused
     by the robust check, and flown with --force it settles off the path by far more than eps_s."""
     from gcs_regulator.fly import FlyOptions, fly
-    from gcs_regulator.mission_file import load_mission
+    from gcs_regulator.mission.toml_file import load_mission
 
     from conftest import ROOT
 

@@ -12,9 +12,9 @@ import pytest
 import scipy.linalg as sla
 from scipy.optimize import brentq
 
-from gcs_regulator.design import design
-from gcs_regulator.dwell import Modes, dwell_times
-from gcs_regulator.plants import make_plant
+from gcs_regulator.theory.design import design
+from gcs_regulator.theory.dwell import Modes, dwell_times
+from gcs_regulator.theory.plants import make_plant
 
 EPS_S = 0.01
 HORIZON_S = 40.0

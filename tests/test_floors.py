@@ -1,4 +1,4 @@
-"""The verdict's floors measured from a flight (gcs_regulator.floors), against synthetic flights
+"""The verdict's floors measured from a flight (gcs_regulator.identify.floors), against synthetic flights
 whose noise and gusts are known."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs_regulator.floors import estimate_floors
+from gcs_regulator.identify.floors import estimate_floors
 
 HZ = 50.0
 

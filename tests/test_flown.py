@@ -1,4 +1,4 @@
-"""The loop as flown (gcs_regulator.flown) against an independent simulation of fly's loop.
+"""The loop as flown (gcs_regulator.verdict.flown) against an independent simulation of fly's loop.
 
 The independent simulation runs fly's own estimators and predictor (VelocityBiasEstimator,
 DisturbanceObserver, LoopPredictor, disturbance.control) sample by sample on the design's
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from gcs_regulator import flown
-from gcs_regulator.check import _disturbance_model, run_check
-from gcs_regulator.design import flight_design
-from gcs_regulator.disturbance import (
+from gcs_regulator.verdict import flown
+from gcs_regulator.verdict.check import _disturbance_model, run_check
+from gcs_regulator.theory.design import flight_design
+from gcs_regulator.theory.disturbance import (
     DisturbanceObserver,
     VelocityBiasEstimator,
     box_vertices,
@@ -22,9 +22,9 @@ from gcs_regulator.disturbance import (
     disturbance_input,
     model_acceleration,
 )
-from gcs_regulator.dwell import Modes
-from gcs_regulator.mission_file import load_mission
-from gcs_regulator.predictor import LoopPredictor
+from gcs_regulator.theory.dwell import Modes
+from gcs_regulator.mission.toml_file import load_mission
+from gcs_regulator.verdict.predictor import LoopPredictor
 
 RATE_HZ, DELAY_S, SUBSTEPS = 50.0, 0.03, 10
 
@@ -252,8 +252,8 @@ def test_modal_bound_is_basis_free():
 def test_unidentified_defaults_are_the_shipped_sitl_floors(stack, file):
     """An unidentified stack's vehicle is assumed to have its SITL's floors as flown without a
     vehicle file: never below the shipped vehicle file's, identified on the same SITL."""
-    from gcs_regulator.mission_file import load_vehicle_file
-    from gcs_regulator.vehicle import UNIDENTIFIED, Vehicle
+    from gcs_regulator.mission.toml_file import load_vehicle_file
+    from gcs_regulator.theory.vehicle import UNIDENTIFIED, Vehicle
 
     shipped = load_vehicle_file(f"missions/vehicles/{file}.toml")
     for key, value in UNIDENTIFIED[stack].items():

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 
 from conftest import PAPER_MISSION, ROOT
-from gcs_regulator.design import design
+from gcs_regulator.theory.design import design
 from gcs_regulator.fly import FlyOptions, fly, stop_process
 from gcs_regulator.log.reader import ReadStatus, read_messages
-from gcs_regulator.mission_file import load_mission
-from gcs_regulator.plants import make_plant
-from gcs_regulator.simulate import simulate
+from gcs_regulator.mission.toml_file import load_mission
+from gcs_regulator.theory.plants import make_plant
+from gcs_regulator.verdict.simulate import simulate
 
 pytestmark = pytest.mark.network
 
@@ -76,7 +76,7 @@ def test_paper_mission_from_x01_at_speed_4(paper_flight):
     rms = _compare_with_simulation(ticks, mission, 50.0)
     assert rms < 0.02, rms
     # nothing beyond the tilt limit is sent: the first ticks of this start ask for 66° and are clipped
-    from gcs_regulator.frames import quaternion_to_euler
+    from gcs_regulator.theory.frames import quaternion_to_euler
 
     limit = mission.vehicle.tilt_limit_rad
     sent = np.array([quaternion_to_euler(t["q_wxyz_ned_frd"])[:2] for t in ticks])

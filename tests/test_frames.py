@@ -13,7 +13,7 @@ from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 from scipy.spatial.transform import Rotation
 
-from gcs_regulator import frames
+from gcs_regulator.theory import frames
 
 T = np.diag([1.0, -1.0, -1.0])
 angle = st.floats(-math.pi + 1e-3, math.pi - 1e-3)
@@ -96,7 +96,7 @@ def test_an_older_attitude_is_carried_to_the_position_time_along_its_rates():
 def test_a_gps_course_over_ground_is_north_west_in_the_model_frame():
     """1 m/s due east (cog 90°) is (0, −1) north-west; 2 m/s at 225° (south-west) is
     (−√2, +√2); an unknown speed or course is no velocity."""
-    from gcs_regulator.frames import GPS_UNKNOWN, gps_ground_velocity_nwu
+    from gcs_regulator.theory.frames import GPS_UNKNOWN, gps_ground_velocity_nwu
 
     assert np.allclose(gps_ground_velocity_nwu(100, 9000), [0.0, -1.0], atol=1e-12)
     assert np.allclose(gps_ground_velocity_nwu(200, 22500), [-math.sqrt(2), math.sqrt(2)], atol=1e-12)

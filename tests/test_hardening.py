@@ -340,7 +340,7 @@ def _fly_with_flood(tmp_path, flood: bool):
     import threading
 
     from gcs_regulator.fly import FlyOptions, fly
-    from gcs_regulator.mission_file import load_mission
+    from gcs_regulator.mission.toml_file import load_mission
 
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
@@ -438,7 +438,7 @@ def test_telemetry_limit_holds_at_speed_8_on_a_loaded_machine(tmp_path):
     never shorter than 0.25 s of wall time: with every core kept busy by other processes the
     flight still completes instead of aborting on a scheduling hiccup."""
     from gcs_regulator.fly import FlyOptions, fly, stop_process
-    from gcs_regulator.mission_file import load_mission
+    from gcs_regulator.mission.toml_file import load_mission
 
     burners = [
         subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<40: pass"])

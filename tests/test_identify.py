@@ -12,8 +12,8 @@ import pytest
 from conftest import ROOT
 from gcs_regulator.cli import main
 from gcs_regulator.fly import FlyOptions, fly
-from gcs_regulator.identify import FlightData, fit_axis, identify, simulate_axis
-from gcs_regulator.mission_file import load_mission, load_vehicle_file
+from gcs_regulator.identify.fit import FlightData, fit_axis, identify, simulate_axis
+from gcs_regulator.mission.toml_file import load_mission, load_vehicle_file
 from sim.personality import FACE_HOVER_THRUST
 
 HOP = str(ROOT / "missions" / "short_hop.toml")
@@ -107,7 +107,7 @@ def test_fit_axis_against_a_simulated_loop():
     hz, ka, kr = 50.0, 4.0, 10.0
     rng = np.random.default_rng(1)
     sp = np.repeat(rng.normal(scale=0.08, size=200), 10)
-    from gcs_regulator.identify import AxisFit
+    from gcs_regulator.identify.fit import AxisFit
 
     th = simulate_axis(AxisFit(ka, kr, 0.0, 0, 0, 1), sp, 0.0, 0.0, hz)
     w = np.gradient(th, 1.0 / hz)  # a rate the fit did not produce
@@ -141,7 +141,7 @@ def test_fit_axis_is_exact_through_lost_samples():
     only the ones it saw, so the vehicle held each setpoint through the gaps.  The free runs go
     on through them and only measured points count: the gains and delay come back exactly
     (the gaps interpolated as if measured gave 0.5 % and 3 % off)."""
-    from gcs_regulator.identify import uniform
+    from gcs_regulator.identify.fit import uniform
 
     hz, ka, kr, tau, n = 50.0, 4.5, 12.0, 0.03, 1500
     rng = np.random.default_rng(3)
@@ -166,7 +166,7 @@ def test_fit_axis_is_exact_through_lost_samples():
 def test_hover_thrust_and_drag_from_synthetic_flight():
     """A synthetic flight with a known inner loop, hover thrust (0.37) and drag (0.4 1/s),
     integrated independently of the fit: the translational fit gives them back."""
-    from gcs_regulator.identify import AxisFit
+    from gcs_regulator.identify.fit import AxisFit
 
     hz = 50.0
     t = np.arange(0, 40, 1 / hz)
@@ -410,7 +410,7 @@ def test_the_thrust_slope_of_a_synthetic_affine_vehicle():
     """A vertical flight whose thrust answers T_n affinely about hover with an incremental gain
     0.8 of the proportional one (integrated here, independently of the fit): identify gives
     back the hover thrust and the slope ratio; a proportional one gives 1."""
-    from gcs_regulator.identify import fit_translational
+    from gcs_regulator.identify.fit import fit_translational
 
     hz, h = 50.0, 0.37
     t = np.arange(0, 40, 1 / hz)

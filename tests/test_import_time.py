@@ -12,8 +12,8 @@ from conftest import ROOT
 
 FORBIDDEN_FOR_CHECK = (
     "gcs_regulator.fly",
-    "gcs_regulator.identify",
-    "gcs_regulator.sweep",
+    "gcs_regulator.identify.fit",
+    "gcs_regulator.scale.sweep",
     "gcs_regulator.link",
     "sim.vehicle",
     "dask",

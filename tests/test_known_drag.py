@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gcs_regulator.design import design
-from gcs_regulator.disturbance import DisturbanceObserver, disturbance_model, model_acceleration
-from gcs_regulator.known_drag import known_drag
-from gcs_regulator.mission_file import mission_from_dict
-from gcs_regulator.model import attitude_rhs
-from gcs_regulator.plants import make_plant
-from gcs_regulator.simulate import simulate
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.theory.design import design
+from gcs_regulator.theory.disturbance import DisturbanceObserver, disturbance_model, model_acceleration
+from gcs_regulator.theory.known_drag import known_drag
+from gcs_regulator.mission.toml_file import mission_from_dict
+from gcs_regulator.theory.model import attitude_rhs
+from gcs_regulator.theory.plants import make_plant
+from gcs_regulator.verdict.simulate import simulate
+from gcs_regulator.theory.vehicle import Vehicle
 
 #: a real ArduCopter SITL frame's drag on the model's 1 kg: momentum drag at hover 0.241, and
 #: 0.5 ρ areaCd / m = 0.5 × 1.156 / EK3_DRAG_BCOEF 17.2 = 0.0336 (SIM_Frame.cpp, CMAC)
@@ -194,7 +194,7 @@ def test_identify_gives_back_the_quadratic_drag_of_a_fast_flight():
     speed) leaves the quadratic drag out.  Measured: 0.03353 ± 0.0003, 0.2411 / 0.2411; slow (peak
     0.67 m/s) the linear drag absorbs it, 0.259 / 0.257 — as a real ArduCopter's identification
     manoeuvre gave 0.277 / 0.263 and its cmac box flights 0.029–0.030 with 0.248–0.251."""
-    from gcs_regulator.identify import FlightData, fit_translational
+    from gcs_regulator.identify.fit import FlightData, fit_translational
 
     def fitted(scale: float):
         m = _box(SITL_FRAME)
@@ -273,7 +273,7 @@ def test_identify_of_a_missions_log_leaves_yaw_out_and_says_so():
     back the vehicle's roll/pitch loop (6 / 16 1/s, no delay), its drags and the quadratic one,
     and no yaw gains — with a note, where it used to refuse the whole log.  Measured: 6.00002 /
     16.00008, 0.2411, 0.03353."""
-    from gcs_regulator.identify import FlightData, identify
+    from gcs_regulator.identify.fit import FlightData, identify
 
     m = _box(SITL_FRAME)
     d = design(make_plant("attitude", SITL_FRAME))

@@ -21,17 +21,17 @@ def _lint(cwd: Path) -> subprocess.CompletedProcess:
 def test_layers_contract_is_kept():
     r = _lint(ROOT)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "3 kept, 0 broken" in r.stdout
+    assert "7 kept, 0 broken" in r.stdout
 
 
 def test_planted_upward_import_breaks_the_contract(tmp_path):
     for name in ("gcs_regulator", "sim"):
         shutil.copytree(ROOT / name, tmp_path / name, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
-    dwell = tmp_path / "gcs_regulator" / "dwell.py"
+    dwell = tmp_path / "gcs_regulator" / "theory" / "dwell.py"
     dwell.write_text(
-        dwell.read_text() + "\nfrom .report import format_check  # planted: math importing a rendering\n"
+        dwell.read_text() + "\nfrom ..report import format_check  # planted: math importing a rendering\n"
     )
     r = _lint(tmp_path)
     assert r.returncode != 0
-    assert "gcs_regulator.dwell -> gcs_regulator.report" in r.stdout
+    assert "gcs_regulator.theory.dwell -> gcs_regulator.report" in r.stdout

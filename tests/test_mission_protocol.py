@@ -20,7 +20,7 @@ from gcs_regulator.cli import main
 from gcs_regulator.errors import LinkTimeout
 from gcs_regulator.fly import stop_process
 from gcs_regulator.link import missions
-from gcs_regulator.qgc_plan import read_plan, simple_items
+from gcs_regulator.mission.qgc_plan import read_plan, simple_items
 from simtools import spawn_mavproxy, vehicle_in_thread
 from sim.vehicle import SimConfig, SimVehicle
 

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gcs_regulator import model
+from gcs_regulator.theory import model
 from gcs_regulator.errors import InputError
-from gcs_regulator.plants import attitude_plant, rotor_plant
-from gcs_regulator.vehicle import Vehicle, vehicle_from_table
+from gcs_regulator.theory.plants import attitude_plant, rotor_plant
+from gcs_regulator.theory.vehicle import Vehicle, vehicle_from_table
 
 
 def test_hover_trim_is_computed():
@@ -134,7 +134,7 @@ def test_vehicle_table_errors_name_the_key(table, msg):
 def test_linear_drag_enters_the_velocity_rows(plant):
     """ẍ = … − (k/m) ẋ per axis: A(2,2), A(4,4), A(6,6) = −k_i/m, nothing else changes;
     k = 0 (the default) is the paper's model."""
-    from gcs_regulator.plants import make_plant
+    from gcs_regulator.theory.plants import make_plant
 
     v = Vehicle(mass_kg=1.7, drag_x_n_s_m=0.5, drag_y_n_s_m=1.0, drag_z_n_s_m=2.0)
     A = make_plant(plant, v).A

@@ -11,8 +11,8 @@ from gcs_regulator.errors import LinkError
 from gcs_regulator.fly import FlyOptions, fly
 from gcs_regulator.link.mavlink import mavlink
 from gcs_regulator.log.reader import read_messages
-from gcs_regulator.mission_file import load_mission
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.mission.toml_file import load_mission
+from gcs_regulator.theory.vehicle import Vehicle
 from sim.personality import FACE_HOVER_THRUST
 from simtools import spawn_mavproxy, stream_attitude, vehicle_in_thread
 
@@ -29,7 +29,7 @@ def _assert_flown_from_the_ground(s, path, mission, autopilot):
     """Take-off as phases (spool-up → take-off → mission → hover), no motion before the face's
     motors run, no ground contact after take-off, nothing beyond the tilt limit sent, and the
     error after the first dwell below 5 cm."""
-    from gcs_regulator.frames import quaternion_to_euler
+    from gcs_regulator.theory.frames import quaternion_to_euler
 
     assert s.completed, s.reason
     assert s.started_on_ground and s.takeoff_s is not None and s.lead_in_s is not None

@@ -1,4 +1,4 @@
-"""Loop-delay compensation (gcs_regulator.predictor, docs/theory.md §7c) against independent
+"""Loop-delay compensation (gcs_regulator.verdict.predictor, docs/theory.md §7c) against independent
 computations: an ODE solver for the prediction, and the delay-free sampled loop for the claim
 that the delayed loop with the predictor is the delay-free one shifted by τ."""
 
@@ -9,17 +9,17 @@ import pytest
 import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
-from gcs_regulator.design import flight_design
-from gcs_regulator.disturbance import (
+from gcs_regulator.theory.design import flight_design
+from gcs_regulator.theory.disturbance import (
     DisturbanceObserver,
     disturbance_input,
     disturbance_model,
     model_acceleration,
 )
 from gcs_regulator.errors import InputError
-from gcs_regulator.mission_file import load_mission
-from gcs_regulator.predictor import LoopPredictor
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.mission.toml_file import load_mission
+from gcs_regulator.verdict.predictor import LoopPredictor
+from gcs_regulator.theory.vehicle import Vehicle
 
 from conftest import ROOT
 

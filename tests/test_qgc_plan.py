@@ -12,8 +12,8 @@ import pytest
 
 from conftest import ROOT
 from gcs_regulator.cli import main
-from gcs_regulator.geodesy import geodetic_to_nwu, nwu_to_geodetic
-from gcs_regulator.qgc_plan import load_plan
+from gcs_regulator.mission.geodesy import geodetic_to_nwu, nwu_to_geodetic
+from gcs_regulator.mission.qgc_plan import load_plan
 
 # WGS84, for the tests' own geodetic -> ENU (closed form: geodetic -> ECEF, then the ENU rotation)
 A_M = 6378137.0
@@ -304,7 +304,7 @@ def test_waypoint_files_round_trip_with_pymavlink(tmp_path):
     pymavlink writes (%f: 1e-6°, comment lines) reads as the same mission within 0.12 m."""
     from pymavlink import mavutil, mavwp
 
-    from gcs_regulator.qgc_plan import load_plan, write_plan
+    from gcs_regulator.mission.qgc_plan import load_plan, write_plan
 
     box = str(ROOT / "missions" / "cmac_box.plan")
     m = load_plan(box)
@@ -335,7 +335,7 @@ def test_waypoint_files_round_trip_with_pymavlink(tmp_path):
 
 def test_bad_waypoint_files_are_one_line(tmp_path):
     from gcs_regulator.errors import InputError
-    from gcs_regulator.qgc_plan import load_plan
+    from gcs_regulator.mission.qgc_plan import load_plan
 
     bad = tmp_path / "bad.waypoints"
     bad.write_text(

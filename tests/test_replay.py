@@ -12,7 +12,7 @@ from gcs_regulator import replay
 from gcs_regulator.cli import main
 from gcs_regulator.fly import FlyOptions, fly
 from gcs_regulator.log.reader import ReadStatus, read_messages
-from gcs_regulator.mission_file import load_mission
+from gcs_regulator.mission.toml_file import load_mission
 
 pytestmark = pytest.mark.network
 HOP = str(ROOT / "missions" / "short_hop.toml")
@@ -366,7 +366,7 @@ def test_replay_truth_measures_the_flight_against_the_simulators_truth(hop_fligh
     records is one line, exit 2."""
     import pymap3d
 
-    from gcs_regulator.geodesy import nwu_to_geodetic
+    from gcs_regulator.mission.geodesy import nwu_to_geodetic
 
     s, path = hop_flight
     ticks = [m for _, _, m in read_messages(path, topics={"/regulator/tick"}) if m["phase"] == "mission"]

@@ -5,13 +5,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from conftest import PAPER_MISSION, ROOT, X01
-from gcs_regulator.check import run_check
+from gcs_regulator.verdict.check import run_check
 from gcs_regulator.cli import main
-from gcs_regulator.design import design
-from gcs_regulator.mission_file import load_mission, mission_from_dict
-from gcs_regulator.plants import make_plant
-from gcs_regulator.retime import confirm_nonlinear, retime, with_durations
-from gcs_regulator.simulate import simulate
+from gcs_regulator.theory.design import design
+from gcs_regulator.mission.toml_file import load_mission, mission_from_dict
+from gcs_regulator.theory.plants import make_plant
+from gcs_regulator.verdict.retime import confirm_nonlinear, retime, with_durations
+from gcs_regulator.verdict.simulate import simulate
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ from gcs_regulator.fly.guards import Fence, Guards, default_abort_error_m, estim
 from gcs_regulator.fly.handover import Watchdog
 from gcs_regulator.link import failsafes
 from gcs_regulator.link.mavlink import mavlink
-from gcs_regulator.mission_file import load_mission
+from gcs_regulator.mission.toml_file import load_mission
 
 from simtools import vehicle_for_fly
 

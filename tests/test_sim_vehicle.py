@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from gcs_regulator.frames import euler_to_quaternion
+from gcs_regulator.theory.frames import euler_to_quaternion
 from gcs_regulator.link.gcs import GroundLink
 from gcs_regulator.link.mavlink import mavlink
 from sim.personality import FACE_HOVER_THRUST

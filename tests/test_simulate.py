@@ -3,12 +3,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from conftest import X01
-from gcs_regulator.check import run_check
+from gcs_regulator.verdict.check import run_check
 from gcs_regulator.cli import main
-from gcs_regulator.design import design
-from gcs_regulator.dwell import Modes
-from gcs_regulator.plants import make_plant
-from gcs_regulator.simulate import monte_carlo, simulate
+from gcs_regulator.theory.design import design
+from gcs_regulator.theory.dwell import Modes
+from gcs_regulator.theory.plants import make_plant
+from gcs_regulator.verdict.simulate import monte_carlo, simulate
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +118,7 @@ def test_diverged_watches_the_whole_state(paper_mission, paper_design):
     as diverged, and the run stops at the first state component beyond the limit."""
     import dataclasses
 
-    from gcs_regulator.kernels import DIVERGED_ABS
+    from gcs_regulator.theory.kernels import DIVERGED_ABS
 
     K = paper_design.K.copy()
     K[:, 10:] *= -1.0
@@ -134,7 +134,7 @@ def test_table1_verdict_is_the_tracking_outcome(paper_mission, paper_design):
     """A short actuator clip is reported beside the verdict, not as a failure: every row whose
     nonlinear error is below eps_s at the end of segment 1 (no tumble) is 'tracked' and
     has a nonlinear arrival time; the clip duration is the count of clipped samples × dt."""
-    from gcs_regulator.reproduce import table1
+    from gcs_regulator.scale.reproduce import table1
 
     eps = paper_mission.permissible_error_m
     rows = table1(paper_mission, paper_design, dt=1e-3)
@@ -152,7 +152,7 @@ def test_the_nonlinear_height_follows_the_linear_design_exactly():
     """The attitude plant's thrust lifted by 1/(cos φ cos θ) (docs/theory.md §7e): on a 15 m box
     flown at up to 2.7 m/s (9° of tilt) the nonlinear vehicle's height is the linear model's to
     1e-9 m (the LQR's thrust row sees only z, ż), where the tilt's loss of lift left 18 mm."""
-    from gcs_regulator.mission_file import mission_from_dict
+    from gcs_regulator.mission.toml_file import mission_from_dict
 
     box = {
         "mission": {

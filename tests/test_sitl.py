@@ -120,7 +120,7 @@ def test_a_plan_uploaded_to_a_real_arducopter_and_flown_from_it(tmp_path):
     """`mission upload` of a QGroundControl plan to the real ArduCopter (its home item 0
     added), `mission download` back, `fly --from-vehicle`: completed from the ground, landed
     (the plan ends with RTL), every waypoint within 5 cm."""
-    from gcs_regulator.qgc_plan import read_plan, simple_items
+    from gcs_regulator.mission.qgc_plan import read_plan, simple_items
 
     plan = str(ROOT / "missions" / "cmac_box.plan")
     url = ARDUCOPTER_URL

@@ -10,10 +10,10 @@ import pytest
 from conftest import ROOT
 from gcs_regulator.cli import main
 from gcs_regulator.cli.sweep import load_spec
-from gcs_regulator.sweep import sweep_job
-from gcs_regulator.mission_file import load_mission
-from gcs_regulator.robustness import run_sample, wilson95
-from gcs_regulator.sweep import run_sweep
+from gcs_regulator.scale.sweep import sweep_job
+from gcs_regulator.mission.toml_file import load_mission
+from gcs_regulator.verdict.robustness import run_sample, wilson95
+from gcs_regulator.scale.sweep import run_sweep
 
 HOP = str(ROOT / "missions" / "short_hop.toml")
 

@@ -6,8 +6,8 @@ import numpy as np
 from numpy.testing import assert_allclose
 
 from conftest import X01
-from gcs_regulator.plants import rotor_plant
-from gcs_regulator.vehicle import Vehicle
+from gcs_regulator.theory.plants import rotor_plant
+from gcs_regulator.theory.vehicle import Vehicle
 
 
 def test_output_matrix_selects_x_y_z_psi():

@@ -200,7 +200,7 @@ def test_mavproxy_wp_save_of_our_waypoints_file_reads_back_as_the_same_mission(t
     as the same mission: the waypoints within MAVProxy's 1e-6° (0.12 m), the same timing."""
     pytest.importorskip("pexpect")
     pytest.importorskip("MAVProxy")
-    from gcs_regulator.qgc_plan import load_plan, write_plan
+    from gcs_regulator.mission.qgc_plan import load_plan, write_plan
 
     m = load_plan(os.path.join(ROOT, "missions", "cmac_box.plan"))
     ours, theirs = tmp_path / "ours.waypoints", tmp_path / "theirs.waypoints"

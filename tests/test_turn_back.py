@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from gcs_regulator.exosystem import TURN_BACK_ACCEL_M_S2
-from gcs_regulator.mission_file import load_mission
+from gcs_regulator.theory.exosystem import TURN_BACK_ACCEL_M_S2
+from gcs_regulator.mission.toml_file import load_mission
 
 AXES = [0, 1, 2, 4, 5, 6, 8, 9, 10]  # x, y, z: position, velocity, acceleration in w
 
@@ -39,7 +39,7 @@ def test_the_turn_back_is_c2_and_ends_at_rest_on_the_final_waypoint(name):
 
 
 def test_a_mission_that_ends_at_rest_has_none():
-    from gcs_regulator.bezier import Segment, exosystem_for
+    from gcs_regulator.theory.bezier import Segment, exosystem_for
 
     p = np.array([1.0, 2.0, 3.0])
     # P2 = P3: it arrives at rest but still accelerating (6(P1 − 2P2 + P3)/T² ≠ 0): a turn-back

@@ -78,8 +78,8 @@ def add_parser(sub) -> None:
 
 def _validated(args) -> tuple:
     """(stack, binary, setpoint modes, box, wind) from the flags, one clear line for a bad one."""
-    from ..campaign import DEFAULT_BOX_M
-    from ..sitl import STACKS
+    from ..scale.campaign import DEFAULT_BOX_M
+    from ..scale.sitl import STACKS
 
     stack, _, binary = args.sitl.partition(":")
     if stack not in STACKS:
@@ -116,11 +116,11 @@ def _validated(args) -> tuple:
         if any(v < 0 for v in wind) or wind[0] > 30:
             raise InputError(f"--wind: SPEED within 0..30 m/s and TURB >= 0, got {args.wind!r}")
     if args.vehicle:
-        from ..mission_file import load_vehicle_file
+        from ..mission.toml_file import load_vehicle_file
 
         load_vehicle_file(args.vehicle)  # one clear line now, not per flight
     if args.scheduler:
-        from ..sweep import check_scheduler
+        from ..scale.sweep import check_scheduler
 
         check_scheduler(args.scheduler)
     return stack, binary, modes, box, wind
@@ -128,8 +128,8 @@ def _validated(args) -> tuple:
 
 def _plan(args) -> tuple[list[dict], dict]:
     """(jobs, the lanes' configuration), everything validated before any SITL starts."""
-    from ..campaign import draw_mission
-    from ..mission_file import mission_from_dict, mission_to_toml
+    from ..scale.campaign import draw_mission
+    from ..mission.toml_file import mission_from_dict, mission_to_toml
 
     stack, binary, modes, box, wind = _validated(args)
     out_dir = os.path.dirname(os.path.abspath(args.out))
@@ -151,7 +151,7 @@ def _plan(args) -> tuple[list[dict], dict]:
                 )
             missions.append((rm.name, path, rm.permissible_error_m, i))
     else:
-        from ..mission_file import load_mission
+        from ..mission.toml_file import load_mission
 
         for i, m in enumerate(args.missions):
             mm = load_mission(m)  # validated now
@@ -219,9 +219,9 @@ def fly_one(job: dict, inst, cfg: dict) -> tuple[dict | None, dict | None, str]:
 
 def run_lane(lane: int, jobs: list[dict], cfg: dict) -> list[dict]:
     """Lane ``lane``'s flights on its own SITL instance, in order; one row each."""
-    from ..campaign import flight_row
+    from ..scale.campaign import flight_row
     from ..errors import LinkError
-    from .. import sitl
+    from ..scale import sitl
 
     rows, inst, params = [], None, None
     for job in jobs:
@@ -310,7 +310,7 @@ def run_lanes(jobs: list[dict], cfg: dict, k: int, scheduler: str | None) -> tup
 
 
 def run(args) -> int:
-    from ..campaign import summarise
+    from ..scale.campaign import summarise
     from ..report import json_text
 
     check_output_file(args.out, "--out")
@@ -357,7 +357,7 @@ def write_rows(rows: list[dict], path: str) -> None:
         return
     import csv
 
-    from ..campaign import COLUMNS
+    from ..scale.campaign import COLUMNS
 
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(COLUMNS))

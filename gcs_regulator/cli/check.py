@@ -58,9 +58,9 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..check import run_check
+    from ..verdict.check import run_check
     from ..report import format_check, json_text
-    from ..retime import confirm_nonlinear
+    from ..verdict.retime import confirm_nonlinear
 
     if args.plot:
         check_output_file(args.plot, "--plot")  # before the work, not after
@@ -89,7 +89,7 @@ def run(args) -> int:
     if args.sweep is not None:
         if not 1 <= args.sweep <= 1_000_000:
             raise InputError(f"--sweep: must be within 1..1000000, got {args.sweep}")
-        from ..sweep import run_sweep, sweep_job
+        from ..scale.sweep import run_sweep, sweep_job
         from .sweep import load_spec
 
         swept = run_sweep(

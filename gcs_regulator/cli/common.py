@@ -16,7 +16,7 @@ def parse_start(text: str):
     """``--start x,y,z[,yaw]`` (model frame) or all 12 states."""
     import numpy as np
 
-    from ..mission import start_state_from
+    from ..mission.core import start_state_from
 
     v = parse_floats(text, "--start", (3, 4, 12))
     if len(v) == 12:
@@ -46,8 +46,8 @@ def poles_arg(args):
 
 
 def build_design(plant_name: str, gain: str, poles, vehicle):
-    from ..design import design
-    from ..plants import make_plant
+    from ..theory.design import design
+    from ..theory.plants import make_plant
 
     return design(make_plant(plant_name, vehicle), gain, poles=poles)
 
@@ -168,8 +168,8 @@ def load_mission_args(args):
     ``--vehicle`` (when given)."""
     import math
 
-    from ..mission_file import load_mission, load_vehicle_file
-    from ..qgc_plan import load_plan
+    from ..mission.toml_file import load_mission, load_vehicle_file
+    from ..mission.qgc_plan import load_plan
 
     base = load_vehicle_file(args.vehicle) if getattr(args, "vehicle", None) else None
     speed = getattr(args, "speed", None)
@@ -181,7 +181,7 @@ def load_mission_args(args):
         raise InputError(
             "name the mission: a mission TOML file or a QGroundControl .plan (or --from-vehicle --connect URL)"
         )
-    from ..qgc_plan import is_plan_path
+    from ..mission.qgc_plan import is_plan_path
 
     if is_plan_path(args.mission):
         return load_plan(
@@ -215,7 +215,7 @@ def add_from_vehicle_args(p: argparse.ArgumentParser, connect: bool) -> None:
 
 def mission_from_vehicle(args, base, speed):
     """``--from-vehicle``: download the vehicle's mission (one short connection) as a mission about its home."""
-    from .. import qgc_plan
+    from ..mission import qgc_plan
     from ..errors import LinkError, LinkTimeout
     from ..link import missions
     from .mission import connect_vehicle

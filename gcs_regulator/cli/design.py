@@ -15,10 +15,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..disturbance import disturbance_model
-    from ..mission_file import load_vehicle_file
+    from ..theory.disturbance import disturbance_model
+    from ..mission.toml_file import load_vehicle_file
     from ..report import format_design, json_text
-    from ..vehicle import Vehicle
+    from ..theory.vehicle import Vehicle
 
     vehicle = load_vehicle_file(args.vehicle) if args.vehicle else Vehicle()
     d = build_design(args.plant, args.gain, poles_arg(args), vehicle)

@@ -20,7 +20,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 STAMP = ROOT / "docs" / "figures.stamp.json"
 #: what the figures are made by: the math, the simulation, the flight and its analysis, the plots
-SOURCES = ("gcs_regulator/*.py", "gcs_regulator/fly/*.py", "gcs_regulator/replay/*.py", "gcs_regulator/log/*.py",
+SOURCES = ("gcs_regulator/*.py", "gcs_regulator/theory/*.py", "gcs_regulator/verdict/*.py",
+           "gcs_regulator/mission/*.py", "gcs_regulator/identify/*.py", "gcs_regulator/scale/*.py",
+           "gcs_regulator/fly/*.py", "gcs_regulator/replay/*.py", "gcs_regulator/log/*.py",
            "gcs_regulator/link/*.py", "sim/*.py", "missions/paper_example.toml")  # fmt: skip
 
 

@@ -35,10 +35,10 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     # long: the identification's text report, line by line
     import numpy as np
-    from ..identify import axis_grid, flight_floors, identify, simulate_axis
+    from ..identify.fit import axis_grid, flight_floors, identify, simulate_axis
     from ..replay.sources import load_flight_data
     from ..report import json_text
-    from ..vehicle import Vehicle
+    from ..theory.vehicle import Vehicle
 
     from ..errors import InputError
 
@@ -151,7 +151,7 @@ def floors_line(fl) -> str:
         )
     )
     if fl.constant_m_s2 is not None:
-        from ..disturbance import DEFAULT_BOX_M_S2
+        from ..theory.disturbance import DEFAULT_BOX_M_S2
 
         box = ", ".join(
             f"{max(abs(x) * 1.2 + 0.05, b):.2f}" for x, b in zip(fl.course_peak_m_s2, DEFAULT_BOX_M_S2)

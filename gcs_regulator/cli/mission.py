@@ -59,7 +59,7 @@ def connect_vehicle(url: str, signing_key_path: str | None, timeout_s: float = 1
 
 def run(args) -> int:
     from ..link import missions
-    from ..qgc_plan import load_plan, plan_from_items, read_plan, simple_items, waypoints_text
+    from ..mission.qgc_plan import load_plan, plan_from_items, read_plan, simple_items, waypoints_text
     from ..report import json_text
 
     check_url(args.connect, "--connect")
@@ -68,7 +68,7 @@ def run(args) -> int:
     if args.action == "upload":
         if not args.file:
             raise InputError("mission upload: name the .plan file to upload")
-        from ..qgc_plan import is_plan_path
+        from ..mission.qgc_plan import is_plan_path
 
         if not is_plan_path(args.file):
             raise InputError(

@@ -31,10 +31,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..mission_file import mission_to_toml
-    from ..qgc_plan import write_plan
+    from ..mission.toml_file import mission_to_toml
+    from ..mission.qgc_plan import write_plan
     from ..report import format_plan, json_text, plan_comments
-    from ..retime import retime
+    from ..verdict.retime import retime
 
     mission = load_mission_args(args)
     as_plan = bool(args.output) and args.output.lower().endswith((".plan", ".waypoints"))

@@ -32,8 +32,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..mission_file import load_mission
-    from ..reproduce import write_report
+    from ..mission.toml_file import load_mission
+    from ..scale.reproduce import write_report
 
     t0 = time.monotonic()
     if args.docs:

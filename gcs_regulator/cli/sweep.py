@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from ..robustness import SweepSpec
+    from ..verdict.robustness import SweepSpec
 
 import sys
 import time
@@ -48,15 +48,15 @@ def add_parser(sub) -> None:
 
 
 def load_spec(path: str | None) -> SweepSpec:
-    from ..mission_file import read_toml
-    from ..robustness import SweepSpec
+    from ..mission.toml_file import read_toml
+    from ..verdict.robustness import SweepSpec
 
     return SweepSpec.from_dict(read_toml(path) if path else {}, path or "default spec")
 
 
 def run(args) -> int:
     from ..report import format_sweep, json_text
-    from ..sweep import run_sweep, sweep_job, write_results
+    from ..scale.sweep import run_sweep, sweep_job, write_results
 
     mission = load_mission_args(args)
     if not 1 <= args.samples <= 10_000_000:
@@ -72,7 +72,7 @@ def run(args) -> int:
     if args.plot:
         check_output_dir(args.plot, "--plot")
     if args.scheduler:
-        from ..sweep import check_scheduler
+        from ..scale.sweep import check_scheduler
 
         check_scheduler(args.scheduler)  # before the progress bar starts
     spec = load_spec(args.spec)

@@ -9,7 +9,7 @@ import sys
 import threading
 
 from ..errors import LinkError
-from ..mission_file import mission_to_toml
+from ..mission.toml_file import mission_to_toml
 from ..report import format_check
 from .state import vehicle_state
 

@@ -1,7 +1,7 @@
 """The brake before a blind hand-over: a lost GPS fix (or an estimator that lost its horizontal
 position) ends the flight, but the stack can only land *blind* then — level, with no horizontal
 control — and the vehicle coasts with the speed it had.  So before handing over, the loop
-stops the vehicle on the model's dead reckoning (:mod:`gcs_regulator.dead_reckoning`):
+stops the vehicle on the model's dead reckoning (:mod:`gcs_regulator.fly.dead_reckoning`):
 
 1. as soon as the guard first sees the fault, the loop stops trusting the estimate's
    horizontal p, v: they are reckoned from the tick :data:`TRUST_MARGIN_S` before (the health
@@ -36,8 +36,8 @@ from collections import deque
 
 import numpy as np
 
-from .. import frames
-from ..dead_reckoning import DeadReckoner
+from ..theory import frames
+from .dead_reckoning import DeadReckoner
 from .guards import GOOD_FIX
 
 #: the estimate is trusted up to this long (wall s) before the guard first saw the fault

@@ -10,11 +10,11 @@ import dataclasses
 import json
 import sys
 
-from ..check import run_check
-from ..mission_file import mission_to_toml
+from ..verdict.check import run_check
+from ..mission.toml_file import mission_to_toml
 from ..report import format_check, format_plan, plan_comments
-from ..retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
-from ..simulate import simulate
+from ..verdict.retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
+from ..verdict.simulate import simulate
 from . import linkplan
 from .state import started_on_ground
 

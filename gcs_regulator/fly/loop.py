@@ -1,11 +1,11 @@
 """The regulator loop: one tick per fresh LOCAL_POSITION_NED — drain, estimate, control, send, log.
 
-Each tick: the state x in the model frame (:mod:`gcs_regulator.frames`), the exosystem's
-w(t) in closed form, the disturbance estimate d̂ (:class:`~gcs_regulator.disturbance.DisturbanceObserver`,
+Each tick: the state x in the model frame (:mod:`gcs_regulator.theory.frames`), the exosystem's
+w(t) in closed form, the disturbance estimate d̂ (:class:`~gcs_regulator.theory.disturbance.DisturbanceObserver`,
 held while not flying or at an input limit), u = u0 − K x + L w + L_d d̂ (eq. (16)–(18) with
 L = Γ + K Π; docs/theory.md §7), the attitude setpoint and thrust in the stack's meaning,
 one SET_ATTITUDE_TARGET out.  With a loop delay τ the regulator answers the state predicted
-at t + τ (:class:`~gcs_regulator.predictor.LoopPredictor`) with w(t + τ) — when its setpoint
+at t + τ (:class:`~gcs_regulator.verdict.predictor.LoopPredictor`) with w(t + τ) — when its setpoint
 acts (docs/theory.md §7c); the log keeps the measured x and the error at t.  Nothing re-sends a
 stale setpoint.  The phases (:mod:`.phases`) decide when the mission clock runs and ends.
 """
@@ -18,15 +18,15 @@ import time
 
 import numpy as np
 
-from .. import frames
-from ..disturbance import DisturbanceObserver, VelocityBiasEstimator, control, model_acceleration
-from ..known_drag import known_drag
+from ..theory import frames
+from ..theory.disturbance import DisturbanceObserver, VelocityBiasEstimator, control, model_acceleration
+from ..theory.known_drag import known_drag
 from ..link.mavlink import mavlink
 from ..link.streams import StreamKeeper
-from ..metrics import append_tick
-from ..identify import excitation
-from ..model import lift_factor, tilt_angle
-from ..predictor import LoopPredictor
+from ..verdict.metrics import append_tick
+from ..identify.fit import excitation
+from ..theory.model import lift_factor, tilt_angle
+from ..verdict.predictor import LoopPredictor
 from .brake import Brake, TickHistory, gps_velocity
 from .phases import Phases
 from .state import measured_state, started_on_ground

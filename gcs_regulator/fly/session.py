@@ -17,12 +17,12 @@ from dataclasses import asdict
 
 import numpy as np
 
-from ..check import finite_or_none
-from ..flown import gust_of
-from ..design import flight_design
-from ..disturbance import disturbance_model
+from ..verdict.check import finite_or_none
+from ..verdict.flown import gust_of
+from ..theory.design import flight_design
+from ..theory.disturbance import disturbance_model
 from ..errors import InputError, LinkError, LinkTimeout
-from ..identify import IDENT_BOX_M, identification_mission
+from ..identify.fit import IDENT_BOX_M, identification_mission
 from ..link import profiles
 from ..link.budget import HEALTH_DOWN_HZ
 from ..link.failsafes import fence_box
@@ -32,8 +32,8 @@ from ..log import schemas
 from ..log.live import start_live
 from ..log.provenance import provenance
 from ..log.writer import FlightLogWriter
-from ..metrics import TickArrays, flight_metrics, new_columns
-from ..mission_file import mission_to_toml
+from ..verdict.metrics import TickArrays, flight_metrics, new_columns
+from ..mission.toml_file import mission_to_toml
 from .guards import Fence, Guards, default_abort_error_m
 from .options import FlyOptions
 from .handover import Interrupted, Watchdog, hand_over, signals_raise

@@ -1,14 +1,14 @@
 """The vehicle's state as its telemetry gives it: the 12-state x in the model frame from the
-freshest LOCAL_POSITION_NED and ATTITUDE (:mod:`gcs_regulator.frames`), and whether it stands
+freshest LOCAL_POSITION_NED and ATTITUDE (:mod:`gcs_regulator.theory.frames`), and whether it stands
 on the ground."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .. import frames
+from ..theory import frames
 from ..link.mavlink import mavlink
-from ..model import tilt_angle
+from ..theory.model import tilt_angle
 
 #: the farthest an ATTITUDE is carried toward its position's time (s; two periods of the 50 Hz
 #: streams: a phase and a lost message)

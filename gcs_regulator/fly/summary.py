@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass, field
 @dataclass
 class FlightSummary:
     """What ``fly`` prints at the end (``--json``: these keys); the metrics are
-    :class:`~gcs_regulator.metrics.FlightMetrics`, shared with ``replay``."""
+    :class:`~gcs_regulator.verdict.metrics.FlightMetrics`, shared with ``replay``."""
 
     completed: bool
     reason: str

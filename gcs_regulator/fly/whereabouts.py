@@ -6,7 +6,7 @@ from __future__ import annotations
 from ..errors import LinkTimeout
 from ..link import missions
 from ..link.mavlink import mavlink
-from ..qgc_plan import with_home
+from ..mission.qgc_plan import with_home
 
 
 def landed_state(link) -> int | None:

@@ -14,7 +14,7 @@ import functools
 import time
 
 from ..errors import LinkError, LinkTimeout
-from ..qgc_plan import CMD_WAYPOINT, FRAME_AMSL, PlanItem, classify, mission_from_items
+from ..mission.qgc_plan import CMD_WAYPOINT, FRAME_AMSL, PlanItem, classify, mission_from_items
 from .mavlink import mavlink
 
 RETRY_S = 0.5
@@ -216,7 +216,7 @@ def home_item_first(link) -> bool:
 def vehicle_mission(
     link, speed_m_s: float, skip_unsupported: bool = False, vehicle=None, say=None, warn=None
 ):
-    """The vehicle's stored mission as a :class:`~gcs_regulator.mission.Mission` about its home
+    """The vehicle's stored mission as a :class:`~gcs_regulator.mission.core.Mission` about its home
     (``fly --from-vehicle``, ``check --from-vehicle``)."""
     items = download(link, say=say)
     if home_item_first(link) and items:

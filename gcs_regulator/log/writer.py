@@ -196,7 +196,7 @@ class FlightLogWriter:
             self._write(topic, schema, rec, t)
         elif kind == "pose":
             _, x, t = item
-            from ..frames import euler_to_quaternion
+            from ..theory.frames import euler_to_quaternion
 
             q = euler_to_quaternion(float(x[6]), float(x[8]), float(x[10]))
             rec = {

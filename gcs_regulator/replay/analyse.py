@@ -13,14 +13,14 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..check import finite_or_none, run_check
-from ..design import design
+from ..verdict.check import finite_or_none, run_check
+from ..theory.design import design
 from ..errors import LogError
 from ..log.reader import ReadStatus, loads, read_messages
-from ..metrics import COLUMNS, TickArrays, flight_metrics, last_above
-from ..mission_file import mission_from_dict
-from ..plants import make_plant
-from ..simulate import simulate
+from ..verdict.metrics import COLUMNS, TickArrays, flight_metrics, last_above
+from ..mission.toml_file import mission_from_dict
+from ..theory.plants import make_plant
+from ..verdict.simulate import simulate
 
 DECODED = {"/regulator/tick", "/events", "/flight/summary"}
 

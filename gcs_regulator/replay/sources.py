@@ -1,4 +1,4 @@
-"""Flight data for :mod:`gcs_regulator.identify` from the logs pilots have: this project's MCAP
+"""Flight data for :mod:`gcs_regulator.identify.fit` from the logs pilots have: this project's MCAP
 flight log, an ArduPilot dataflash log (``.BIN``, pymavlink's DFReader) or a PX4 ULog
 (``pyulog``).  Every source is converted to the model frame (NWU / FLU) by :mod:`..frames`.
 """
@@ -14,10 +14,10 @@ import os
 
 import numpy as np
 
-from .. import frames
-from ..disturbance import VelocityBiasEstimator
+from ..theory import frames
+from ..theory.disturbance import VelocityBiasEstimator
 from ..errors import InputError
-from ..identify import FlightData
+from ..identify.fit import FlightData
 from ..log.reader import MAGIC, ReadStatus, read_messages
 
 #: the first bytes of a dataflash log (HEAD1 0xA3, HEAD2 0x95, FMT 128) and of a ULog
@@ -52,7 +52,7 @@ ONBOARD_VELOCITY_BIAS_BANDWIDTH_RAD_S = 0.5
 
 def _slow_bias_removed(t_s, pos_nwu, vel_nwu) -> np.ndarray:
     """The velocities with their slow bias removed by the velocity-bias estimate
-    (:class:`~gcs_regulator.disturbance.VelocityBiasEstimator`) at
+    (:class:`~gcs_regulator.theory.disturbance.VelocityBiasEstimator`) at
     :data:`ONBOARD_VELOCITY_BIAS_BANDWIDTH_RAD_S`.  PX4 SIH's estimated velocity is 1.5× its
     position's rate in manoeuvres (docs/autopilots.md): raw, the drag came out 0.70 for its
     SIH_KDV of 1.0; so corrected, 1.03."""
@@ -207,7 +207,7 @@ def from_dataflash(path: str) -> FlightData:
 def _dataflash_truth(log, t: np.ndarray) -> np.ndarray | None:
     """A SITL's simulated position (SIM: Lat, Lng, Alt) about the EKF origin (ORGN type 0) at
     times ``t``, NWU; None for a real vehicle's log."""
-    from ..geodesy import geodetic_to_nwu
+    from ..mission.geodesy import geodetic_to_nwu
 
     ts, geo = dataflash_series(log, "SIM", ("Lat", "Lng", "Alt"))
     _, orgn = dataflash_series(log, "ORGN", ("Lat", "Lng", "Alt"), instance=("Type", 0))

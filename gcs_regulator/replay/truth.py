@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from ..geodesy import geodetic_to_nwu
-from ..metrics import waypoint_indices
+from ..mission.geodesy import geodetic_to_nwu
+from ..verdict.metrics import waypoint_indices
 from .sources import dataflash_series, open_dataflash
 
 #: ORGN.Type of the EKF origin (1 is the AHRS home)

@@ -26,7 +26,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from gcs_regulator.fly import FlyOptions, fly  # noqa: E402
 from gcs_regulator.log.reader import read_messages  # noqa: E402
-from gcs_regulator.mission_file import load_mission  # noqa: E402
+from gcs_regulator.mission.toml_file import load_mission  # noqa: E402
 
 
 def main() -> int:

@@ -26,12 +26,12 @@ sys.path.insert(0, ROOT)
 
 
 def generate(path: str, n_ticks: int) -> int:
-    from gcs_regulator.check import run_check
-    from gcs_regulator.design import design
+    from gcs_regulator.verdict.check import run_check
+    from gcs_regulator.theory.design import design
     from gcs_regulator.link.mavlink import mavlink
     from gcs_regulator.log.writer import FlightLogWriter
-    from gcs_regulator.mission_file import load_mission, mission_to_toml
-    from gcs_regulator.plants import make_plant
+    from gcs_regulator.mission.toml_file import load_mission, mission_to_toml
+    from gcs_regulator.theory.plants import make_plant
 
     mission = load_mission(os.path.join(ROOT, "missions", "paper_example.toml"))
     d = design(make_plant("attitude"))

@@ -14,9 +14,9 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 from gcs_regulator.cli.sweep import load_spec  # noqa: E402
-from gcs_regulator.sweep import sweep_job  # noqa: E402
-from gcs_regulator.mission_file import load_mission  # noqa: E402
-from gcs_regulator.sweep import run_sweep  # noqa: E402
+from gcs_regulator.scale.sweep import sweep_job  # noqa: E402
+from gcs_regulator.mission.toml_file import load_mission  # noqa: E402
+from gcs_regulator.scale.sweep import run_sweep  # noqa: E402
 
 PAPER = os.path.join(os.path.dirname(__file__), "..", "..", "missions", "paper_example.toml")
 

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from conftest import PAPER_MISSION, X01
-from gcs_regulator.check import run_check
-from gcs_regulator.design import design
-from gcs_regulator.dwell import Modes, dwell_times
-from gcs_regulator.mission_file import load_mission
-from gcs_regulator.plants import make_plant, rotor_plant
-from gcs_regulator.simulate import monte_carlo, simulate
+from gcs_regulator.verdict.check import run_check
+from gcs_regulator.theory.design import design
+from gcs_regulator.theory.dwell import Modes, dwell_times
+from gcs_regulator.mission.toml_file import load_mission
+from gcs_regulator.theory.plants import make_plant, rotor_plant
+from gcs_regulator.verdict.simulate import monte_carlo, simulate
 
 
 def test_bench_full_design_rotor(benchmark):
@@ -25,7 +25,7 @@ def test_bench_full_design_rotor(benchmark):
 
 
 def test_bench_full_design_with_disturbance_model(benchmark):
-    from gcs_regulator.disturbance import disturbance_model
+    from gcs_regulator.theory.disturbance import disturbance_model
 
     def both():
         d = design(make_plant("attitude"), "lqr")
@@ -36,8 +36,8 @@ def test_bench_full_design_with_disturbance_model(benchmark):
 
 
 def test_bench_francis_only(benchmark):
-    from gcs_regulator.design import solve_francis
-    from gcs_regulator.exosystem import chain_exosystem
+    from gcs_regulator.theory.design import solve_francis
+    from gcs_regulator.theory.exosystem import chain_exosystem
 
     p = rotor_plant()
     S, Q = chain_exosystem()
@@ -115,7 +115,7 @@ def test_bench_monte_carlo_1000(benchmark):
 @pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 def test_bench_plan_paper(benchmark):
     """``plan`` on the paper mission from x01, nonlinear verification included (target < 2 s)."""
-    from gcs_regulator.retime import retime
+    from gcs_regulator.verdict.retime import retime
 
     m = load_mission(PAPER_MISSION)
     d = design(make_plant("attitude"))

@@ -1,0 +1,165 @@
+"""What limits the verdict from below, measured from a flight: the state estimate's noise and the
+gusts (docs/theory.md §7f).  Pure: arrays in, per-axis bounds out; ``identify`` writes them to
+the vehicle file as ``position_noise_m``, ``velocity_noise_m_s``, ``gust_m_s2`` and ``drift_m_s3``.
+
+* **The noise the verdict counts**: the estimate's wander about its own smooth course — the
+  residual of a Savitzky–Golay fit over :data:`SMOOTH_S` — the part no vehicle follows.  The
+  check bounds the error ``fly`` logs and ``replay`` judges, the estimate's; its slow drift the
+  vehicle follows, and that error cannot see it.  (On the real ArduCopter SITL, calm: 0.2–0.6 mm
+  and 1.2–7.4 mm/s; as white noise of the truth's 8 mm the floor alone was 4 cm, while the
+  logged waypoint errors were 1–5 mm.)
+* **Against truth** (a SITL's own: ArduPilot's SIM records, PX4's
+  ``vehicle_local_position_groundtruth``), reported beside: σ of the estimate less the truth,
+  its mean removed — how far the flown path is from the logged one, which no verdict on the
+  logged error covers.
+* **Gusts and drift** from the disturbance estimate d̂ of this project's log, over the mission
+  (the verdict's own manoeuvres): d̂ is d low-passed by the observer (d̂′ = Λ (d − d̂)), so
+  d ≈ d̂ + d̂′/Λ, taken over :data:`SMOOTH_S` — the band the noise leaves (faster, d is the
+  velocity's wander, which the noise floor counts already).  d is split in three
+  (docs/theory.md §7f): its constant part (the median), its slow course (a fit over
+  :data:`SLOW_S`), bounded in *rate* — the drift, ``drift_m_s3``, the :data:`GUST_PERCENTILE` th
+  percentile of |course′| — and the rest about the course, bounded in *amplitude* — the gust,
+  ``gust_m_s2``, the same percentile of |d − course|.  The loop rejects a constant, so a slow
+  course costs the error only through its rate; counted as a gust, the ArduCopter SITL's calm
+  estimate drifting by 0.03 m/s² over a square made a 2 cm mission look infeasible.  An onboard
+  log (.BIN, .ulg) has no d̂: there d is the acceleration the identified model does not explain
+  (:func:`gcs_regulator.identify.fit.acceleration_residual`), split the same way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+#: the window of the smooth course the wander is measured about (s)
+SMOOTH_S = 1.0
+#: the window of the disturbance's slow course (s): what changes slower is drift, bounded in rate
+SLOW_S = 10.0
+#: the gust bound is this percentile of the excursions (a few outliers of a log are not gusts)
+GUST_PERCENTILE = 99.5
+#: fewer samples than this give no estimate
+MIN_SAMPLES = 50
+
+
+@dataclass(frozen=True)
+class Floors:
+    position_noise_m: tuple[float, float, float]
+    velocity_noise_m_s: tuple[float, float, float]
+    gust_m_s2: tuple[float, float, float] | None  # None: the log has no disturbance estimate
+    method: str  # how the gusts were found
+    samples: int
+    #: σ of the estimate less the simulator's truth (None: the log has no truth)
+    truth_position_std_m: tuple[float, float, float] | None = None
+    truth_velocity_std_m_s: tuple[float, float, float] | None = None
+    #: the disturbance's constant part (its slow course's median, m/s²): the box of constant
+    #: disturbances ([design] disturbance_m_s2) must hold it with the course (course_peak_m_s2)
+    constant_m_s2: tuple[float, float, float] | None = None
+    #: the slow course's rate bound (m/s³; None with the gusts)
+    drift_m_s3: tuple[float, float, float] | None = None
+    #: the largest |slow course| (m/s²): what the box of constant disturbances must hold
+    course_peak_m_s2: tuple[float, float, float] | None = None
+
+    def vehicle_fields(self) -> dict:
+        """The vehicle file's keys these floors set (:class:`gcs_regulator.theory.vehicle.Vehicle`'s fields)."""
+        out = {
+            "position_noise_m": list(self.position_noise_m),
+            "velocity_noise_m_s": list(self.velocity_noise_m_s),
+        }
+        if self.gust_m_s2 is not None:
+            out["gust_m_s2"] = list(self.gust_m_s2)
+        if self.drift_m_s3 is not None:
+            out["drift_m_s3"] = list(self.drift_m_s3)
+        return out
+
+
+def _window(n_samples: int, hz: float, seconds: float) -> int:
+    w = max(5, int(round(seconds * hz)) | 1)
+    return min(w, n_samples - 1 if n_samples % 2 == 0 else n_samples)
+
+
+def _rate(t_s: np.ndarray) -> float:
+    return 1.0 / float(np.median(np.diff(t_s)))
+
+
+def estimate_floors(
+    t_s,
+    position_m,
+    velocity_m_s,
+    truth_position_m=None,
+    truth_velocity_m_s=None,
+    d_hat_m_s2=None,
+    bandwidth_rad_s=(2.0, 2.0, 2.0),
+    residual=None,
+) -> Floors | None:
+    """The floors of one flight's airborne samples (model frame, rows per sample); None when
+    there are too few."""
+    t = np.asarray(t_s, float)
+    if t.size < MIN_SAMPLES:
+        return None
+    p, v = np.asarray(position_m, float), np.asarray(velocity_m_s, float)
+    hz = _rate(t)
+    w = _window(t.size, hz, SMOOTH_S)
+    pos = (p - savgol_filter(p, w, 3, axis=0)).std(axis=0)
+    vel = (v - savgol_filter(v, w, 3, axis=0)).std(axis=0)
+    tp = tv = None
+    if truth_position_m is not None:
+        tp = tuple(float(x) for x in (p - np.asarray(truth_position_m, float)).std(axis=0))
+        if truth_velocity_m_s is not None:
+            vt = np.asarray(truth_velocity_m_s, float)
+        else:  # the truth's velocity as its position's rate
+            vt = savgol_filter(np.asarray(truth_position_m, float), w, 3, deriv=1, delta=1.0 / hz, axis=0)
+        tv = tuple(float(x) for x in (v - vt).std(axis=0))
+    method = "none"
+    split = None
+    dh = None if d_hat_m_s2 is None else np.asarray(d_hat_m_s2, float)
+    if dh is not None:  # the longest run of samples where the observer ran (NaN elsewhere)
+        ok = np.all(np.isfinite(dh), axis=1)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
+        runs = list(zip(edges[::2], edges[1::2]))
+        lo, hi = max(runs, key=lambda r: r[1] - r[0]) if runs else (0, 0)
+        dh = dh[lo:hi] if hi - lo >= MIN_SAMPLES else None
+    if dh is not None:
+        w = _window(len(dh), hz, SMOOTH_S)
+        rate = savgol_filter(dh, w, 2, deriv=1, delta=1.0 / hz, axis=0)
+        split = _split(savgol_filter(dh, w, 2, axis=0) + rate / np.asarray(bandwidth_rad_s, float), hz)
+        method = "the disturbance estimate's excursions"
+    elif residual is not None and len(residual[0]) >= MIN_SAMPLES:
+        tr, res = residual
+        rh = _rate(np.asarray(tr, float))
+        split = _split(savgol_filter(np.asarray(res, float), _window(len(tr), rh, SMOOTH_S), 2, axis=0), rh)
+        method = "the unexplained acceleration's excursions"
+    gust, drift, const, peak = split if split is not None else (None,) * 4
+    return Floors(
+        tuple(float(x) for x in pos),
+        tuple(float(x) for x in vel),
+        gust,
+        method,
+        int(t.size),
+        tp,
+        tv,
+        const,
+        drift,
+        peak,
+    )
+
+
+def _split(d: np.ndarray, hz: float):
+    """(gust, drift, constant, course peak) of d (rows per sample at ``hz``): the slow course a
+    quadratic fit over :data:`SLOW_S` (Savitzky–Golay), the gust the :data:`GUST_PERCENTILE` th
+    percentile of |d − course|, the drift that of |course′|, the constant the course's median."""
+    w = _window(len(d), hz, SLOW_S)
+    course = savgol_filter(d, w, 2, axis=0)
+    slope = savgol_filter(d, w, 2, deriv=1, delta=1.0 / hz, axis=0)
+
+    def pct(x):
+        return tuple(float(v) for v in np.percentile(np.abs(x), GUST_PERCENTILE, axis=0))
+
+    const = np.median(course, axis=0)
+    return (
+        pct(d - course),
+        pct(slope),
+        tuple(float(v) for v in const),
+        tuple(float(v) for v in np.abs(course).max(axis=0)),
+    )

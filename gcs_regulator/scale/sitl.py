@@ -1,0 +1,163 @@
+"""Start and stop autopilot SITL instances for a campaign: ArduCopter (``-I i``, its first
+link on TCP 5760 + 10 i), PX4 SIH (instance i, its offboard link on UDP 14540 + i), or the
+built-in vehicle standing in for a SITL (``sim``, for tests).  Each instance gets a fresh
+folder (fresh parameters, its logs) and is stopped by its process id.
+
+The SITL binaries open their sockets on every interface: run a campaign inside a
+loopback-only network namespace (``unshare -n``) on any machine with a network.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+from ..errors import InputError, LinkError
+
+STACKS = ("ardupilot", "px4", "builtin")
+#: how long a SITL may take to be ready (s of wall time)
+START_TIMEOUT_S = 90.0
+
+
+@dataclass
+class Instance:
+    """A running SITL: where ``fly`` connects, its folder, its process."""
+
+    stack: str
+    index: int
+    url: str
+    folder: str
+    proc: subprocess.Popen = field(repr=False)
+    autopilot: str = "ardupilot"  # fly's --autopilot for it
+
+    def stop(self) -> None:
+        """Stop the process (and its group) by its id: SIGTERM, then SIGKILL after 5 s."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                return
+            try:
+                self.proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5.0)
+
+    def logs(self, ext: str) -> list[str]:
+        """The flight logs the SITL wrote (``.BIN``, ``.ulg``), oldest first."""
+        out = []
+        for root, _, files in os.walk(self.folder):
+            out += [os.path.join(root, f) for f in files if f.lower().endswith(ext)]
+        return sorted(out, key=os.path.getmtime)
+
+
+def _wait_tcp(port: int, proc, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if proc.poll() is not None:
+            raise LinkError(f"the SITL exited with code {proc.returncode} before its port {port} opened")
+        with socket.socket() as s:
+            s.settimeout(0.5)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.2)
+    raise LinkError(f"the SITL's port {port} did not open in {timeout_s:g} s")
+
+
+def _wait_text(path: str, text: str, proc, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if proc.poll() is not None:
+            raise LinkError(f"the SITL exited with code {proc.returncode} before it said {text!r}")
+        try:
+            with open(path, errors="replace") as fh:
+                if text in fh.read():
+                    return
+        except FileNotFoundError:
+            pass
+        time.sleep(0.3)
+    raise LinkError(f"the SITL did not say {text!r} in {timeout_s:g} s (its console: {path})")
+
+
+def start(
+    stack: str, binary: str | None, index: int, *, speedup: float = 1.0, params: dict | None = None
+) -> Instance:
+    """A fresh SITL instance ``index`` of ``stack``; ``params`` are extra parameters at boot
+    (ArduPilot: a defaults file; PX4: set once it is ready)."""
+    folder = tempfile.mkdtemp(prefix=f"campaign-{stack}-{index}-")
+    log = open(os.path.join(folder, "console.log"), "w")
+    params = params or {}
+    if stack == "ardupilot":
+        binary = os.path.abspath(binary)
+        parm = os.path.join(
+            os.path.dirname(binary), "..", "..", "..", "Tools", "autotest", "default_params", "copter.parm"
+        )
+        defaults = [os.path.normpath(parm)]
+        if params:
+            extra = os.path.join(folder, "extra.parm")
+            with open(extra, "w") as fh:
+                fh.writelines(f"{k} {v}\n" for k, v in params.items())
+            defaults.append(extra)
+        cmd = [
+            binary,
+            "--model",
+            "+",
+            "--speedup",
+            f"{speedup:g}",
+            "--defaults",
+            ",".join(defaults),
+            f"-I{index}",
+            "-w",
+        ]
+        proc = subprocess.Popen(cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        inst = Instance(stack, index, f"tcp:127.0.0.1:{5760 + 10 * index}", folder, proc, "ardupilot")
+        try:
+            _wait_tcp(5760 + 10 * index, proc, START_TIMEOUT_S)
+        except LinkError:
+            inst.stop()
+            raise
+        return inst
+    if stack == "px4":
+        binary = os.path.abspath(binary)
+        build = os.path.dirname(os.path.dirname(binary))
+        rootfs = os.path.join(folder, "rootfs")
+        os.makedirs(rootfs)
+        env = dict(
+            os.environ, PX4_SYS_AUTOSTART="10040", PX4_SIMULATOR="sihsim", PX4_SIM_MODEL="sihsim_quadx"
+        )
+        cmd = [binary, "-i", str(index), "-d", "-w", rootfs, os.path.join(build, "etc")]
+        proc = subprocess.Popen(
+            cmd, cwd=rootfs, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
+        )
+        inst = Instance(stack, index, f"udpin:127.0.0.1:{14540 + index}", folder, proc, "px4")
+        try:
+            _wait_text(os.path.join(folder, "console.log"), "Ready for takeoff", proc, START_TIMEOUT_S)
+            for k, v in params.items():
+                subprocess.run(
+                    [os.path.join(build, "bin", "px4-param"), "--instance", str(index), "set", k, str(v)],
+                    cwd=rootfs, capture_output=True, timeout=10, check=False,
+                )  # fmt: skip
+        except LinkError:
+            inst.stop()
+            raise
+        return inst
+    if stack == "builtin":  # the stand-in: the built-in vehicle, on its instance's port
+        port = 24550 + 10 * index
+        cmd = [
+            sys.executable, "-m", "gcs_regulator.cli", "sim", "--listen", f"udpin:127.0.0.1:{port}",
+            "--autopilot", "builtin", "--speed", f"{speedup:g}", "--quiet",
+        ]  # fmt: skip
+        proc = subprocess.Popen(cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        time.sleep(0.5)
+        if proc.poll() is not None:
+            raise LinkError(
+                f"the built-in vehicle exited with code {proc.returncode} (see {folder}/console.log)"
+            )
+        return Instance(stack, index, f"udpout:127.0.0.1:{port}", folder, proc, "builtin")
+    raise InputError(f"--sitl: unknown stack {stack!r} (known: {', '.join(STACKS)})")

@@ -1,0 +1,570 @@
+"""The pre-flight check (sections 3.2–3.4): per-jump dwell times from the start state.
+
+For jump j (segment j starting at t_j) the state error just after the jump is
+ε0_j = x(t_j) − Π w0_j (eq. (36)); x(t_1) is the start state and x(t_j), j ≥ 2, is where
+the *linear* closed loop is at t_j, propagated exactly by the matrix exponential of the
+augmented system [[A − BK, BL], [0, S]] (eq. (14)).  Within the segment
+ε(t) = C e^{(A−BK)(t−t_j)} ε0_j (eq. (35)); :mod:`gcs_regulator.theory.dwell` turns that into the
+paper / bound / exact dwell times.  Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..theory.design import Design
+from ..theory.disturbance import (
+    DisturbanceModel,
+    box_vertices,
+    disturbance_model,
+    error_system,
+    steady_offset,
+)
+from ..errors import DesignError, InputError
+from ..theory.dwell import Modes, dwell_times, max_initial_error, paper_dwell_time
+from ..theory.exosystem import flow
+from .flown import LoopAsFlown, as_flown
+from ..mission.core import Mission
+from ..theory.bezier import Segment
+
+
+@dataclass(frozen=True)
+class SegmentCheck:
+    index: int
+    t_start_s: float
+    t_end_s: float
+    control_points_m: np.ndarray
+    w0: np.ndarray
+    initial_error_norm: float  # ‖C ε0‖ (m)
+    initial_state_error_norm: float  # ‖ε0‖
+    dwell_time_paper_s: float  # eq. (37), α of the design
+    dwell_time_paper_alpha1_s: float  # eq. (37), α = 1 (the paper's Table 1)
+    dwell_time_bound_s: float
+    dwell_time_exact_s: float
+    dwell_time_robust_s: float  # the largest exact dwell time over the disturbance box's vertices
+    dwell_time_robust_bound_s: float  # the largest modal bound over the vertices: rigorous for the whole box
+    available_s: float
+    peak_error_m: float
+    peak_tilt_rad: float
+    peak_input: float  # max rotor speed (rad/s, rotor plant) or thrust (N, attitude plant)
+    min_input: float
+    warnings: tuple[str, ...]
+    min_height_m: float = float(
+        "inf"
+    )  # the planned path's lowest height above the ground (exact, Bézier minimum)
+    min_height_t_s: float = 0.0
+    min_height_flown_m: float = float(
+        "inf"
+    )  # the predicted flown path's (linear closed loop from the start state)
+    min_height_flown_t_s: float = 0.0
+    min_clearance_m: float = 0.0
+    #: the predicted response beyond the vehicle's limits (tilt, thrust or rotor speeds): there
+    #: the linear prediction no longer holds, so the segment is INFEASIBLE by the linear check
+    limit_violations: tuple[str, ...] = ()
+    #: the loop as flown (:mod:`gcs_regulator.verdict.flown`): sampled at the loop rate, delayed,
+    #: nominal and over the box with the gusts and the estimate's noise floor; NaN when not computed
+    dwell_time_sampled_s: float = float("nan")
+    dwell_time_robust_sampled_s: float = float("nan")
+    #: the smallest ε_s the loop as flown holds from the segment's end on (m)
+    min_permissible_error_m: float = float("nan")
+
+    @property
+    def verdict_dwell_s(self) -> float:
+        """The dwell time the verdict uses: the loop as flown's robust one where computed."""
+        return (
+            self.dwell_time_robust_s
+            if np.isnan(self.dwell_time_robust_sampled_s)
+            else self.dwell_time_robust_sampled_s
+        )
+
+    @property
+    def clear_of_ground(self) -> bool:
+        return min(self.min_height_m, self.min_height_flown_m) >= self.min_clearance_m
+
+    @property
+    def within_limits(self) -> bool:
+        return not self.limit_violations
+
+    @property
+    def timing_ok(self) -> bool:
+        """The verdict's dwell time (the loop as flown's robust one, with gusts and the noise
+        floor; the continuous robust one where that is not computed) fits the segment, clear of
+        the ground."""
+        return self.verdict_dwell_s <= self.available_s and self.clear_of_ground
+
+    @property
+    def feasible(self) -> bool:
+        """The linear verdict: the timing holds, neither the planned nor the predicted path
+        comes nearer the ground than the clearance, and the prediction stays within the limits."""
+        return self.timing_ok and self.within_limits
+
+    @property
+    def bound_feasible(self) -> bool:
+        return self.dwell_time_bound_s <= self.available_s
+
+
+def _listed(v):
+    return list(v) if isinstance(v, tuple) else v
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    mission: Mission = field(repr=False)
+    design: Design = field(repr=False)
+    start_state: np.ndarray
+    segments: tuple[SegmentCheck, ...]
+    max_initial_error_paper_m: float
+    max_initial_error_exact_m: float
+    disturbance_m_s2: tuple  # the box the robust dwell times hold for
+    disturbance_model: bool  # whether the regulator has the internal model of constant disturbances
+    t_grid_s: np.ndarray = field(repr=False)  # dense predicted response, for plots
+    error_grid_m: np.ndarray = field(repr=False)
+    x_grid: np.ndarray = field(repr=False)
+    #: ``check --nonlinear``: the nonlinear simulation with the limits applied
+    #: ({"tracked", "waypoint_errors_m", "peak_tilt_rad", "diverged"}); None when not run
+    nonlinear: dict | None = None
+    #: the loop as flown: its rate and delay, the gust box, the noise floor (None: not computed)
+    flown: LoopAsFlown | None = None
+
+    @property
+    def min_permissible_error_m(self) -> float:
+        """The smallest ε_s the loop as flown holds at every waypoint in the time it has (m)."""
+        v = [s.min_permissible_error_m for s in self.segments]
+        return float(max(v)) if v and not np.isnan(v).any() else float("nan")
+
+    @property
+    def within_limits(self) -> bool:
+        return all(s.within_limits for s in self.segments)
+
+    @property
+    def feasible(self) -> bool:
+        """Every segment's timing and clearance hold, and its prediction stays within the
+        limits — or, where it leaves them, the nonlinear simulation with the limits tracks."""
+        if not all(s.timing_ok for s in self.segments):
+            return False
+        return self.within_limits or bool(self.nonlinear and self.nonlinear["tracked"])
+
+    @property
+    def alpha(self) -> float:
+        return self.design.alpha
+
+    def to_json(self) -> dict:
+        """The ``check --json`` object (keys fixed by the check issue)."""
+        return {
+            "mission": self.mission.name,
+            "source": self.mission.geo.kind if self.mission.geo is not None else "toml",
+            "feasible": self.feasible,
+            "alpha": self.alpha,
+            "design": {"plant": self.design.plant.name, "gain": self.design.gain},
+            "permissible_error_m": self.mission.permissible_error_m,
+            "start_state": [float(v) for v in self.start_state],
+            "segments": [
+                {
+                    "index": s.index,
+                    "t_start_s": s.t_start_s,
+                    "t_end_s": s.t_end_s,
+                    "control_points_m": s.control_points_m.tolist(),
+                    "w0": s.w0.tolist(),
+                    "initial_error_norm": s.initial_error_norm,
+                    "initial_state_error_norm": s.initial_state_error_norm,
+                    "dwell_time_paper_s": s.dwell_time_paper_s,
+                    "dwell_time_paper_alpha1_s": s.dwell_time_paper_alpha1_s,
+                    "dwell_time_bound_s": s.dwell_time_bound_s,
+                    "dwell_time_exact_s": s.dwell_time_exact_s,
+                    "dwell_time_robust_s": finite_or_none(s.dwell_time_robust_s),
+                    "dwell_time_robust_bound_s": finite_or_none(s.dwell_time_robust_bound_s),
+                    "available_s": s.available_s,
+                    "feasible": s.feasible,
+                    "bound_feasible": s.bound_feasible,
+                    "peak_error_m": s.peak_error_m,
+                    "peak_tilt_rad": s.peak_tilt_rad,
+                    "peak_input": s.peak_input,
+                    "warnings": list(s.warnings),
+                    "min_height_m": s.min_height_m,
+                    "min_height_flown_m": s.min_height_flown_m,
+                    "within_limits": s.within_limits,
+                    "limit_violations": list(s.limit_violations),
+                    "dwell_time_sampled_s": finite_or_none(s.dwell_time_sampled_s),
+                    "dwell_time_robust_sampled_s": finite_or_none(s.dwell_time_robust_sampled_s),
+                    "min_permissible_error_m": finite_or_none(s.min_permissible_error_m),
+                    **(
+                        {"lat_lon_alt": list(self.mission.lat_lon_alt(s.index))}
+                        if self.mission.geo is not None
+                        else {}
+                    ),
+                }
+                for s in self.segments
+            ],
+            "max_initial_error_m": {
+                "paper": finite_or_none(self.max_initial_error_paper_m),
+                "exact": finite_or_none(self.max_initial_error_exact_m),
+            },
+            "disturbance_m_s2": [float(v) for v in self.disturbance_m_s2],
+            "min_clearance_m": self.mission.min_clearance_m,
+            "loop_delay_s": self.flown.loop_delay_s if self.flown else self.mission.vehicle.loop_delay_s,
+            "loop_rate_hz": _listed(self.flown.loop_rate_hz) if self.flown else None,
+            "gust_m_s2": _listed(self.flown.gust_m_s2) if self.flown else None,
+            "position_noise_m": _listed(self.flown.position_noise_m) if self.flown else None,
+            "velocity_noise_m_s": _listed(self.flown.velocity_noise_m_s) if self.flown else None,
+            "gust_peak_m": _listed(self.flown.gust_peak_m) if self.flown else None,
+            "drift_m_s3": _listed(self.flown.drift_m_s3) if self.flown else None,
+            "drift_peak_m": _listed(self.flown.drift_peak_m) if self.flown else None,
+            "noise_floor_m": _listed(self.flown.noise_floor_m) if self.flown else None,
+            "noise_model": _listed(self.flown.noise_model) if self.flown else None,
+            "min_permissible_error_m": finite_or_none(self.min_permissible_error_m),
+            "verdict_basis": "sampled" if self.flown else "continuous",
+            "vehicle_identified": self.mission.unidentified_autopilot is None,
+            "unidentified_autopilot": self.mission.unidentified_autopilot,
+            "disturbance_model": self.disturbance_model,
+            "within_limits": self.within_limits,
+            "nonlinear": self.nonlinear,
+        }
+
+
+def finite_or_none(v: float) -> float | None:
+    """JSON has no infinity: a dwell time that never ends (or an unbounded error) is null."""
+    return float(v) if np.isfinite(v) else None
+
+
+def augmented_matrix(design: Design) -> np.ndarray:
+    """[[A − BK, BL], [0, S]] (eq. (14)), acting on [x; w]."""
+    n, r = design.A1.shape[0], design.S.shape[0]
+    top = np.hstack([design.A1, design.plant.B @ design.L])
+    bottom = np.hstack([np.zeros((r, n)), design.S])
+    return np.vstack([top, bottom])
+
+
+def propagate_linear(design: Design, x0: np.ndarray, w0: np.ndarray, duration_s: float) -> np.ndarray:
+    """State of the linear closed loop after ``duration_s`` within one segment (exact, expm)."""
+    z = sla.expm(augmented_matrix(design) * duration_s) @ np.concatenate([x0, w0])
+    return z[: x0.shape[0]]
+
+
+def linear_response(
+    design: Design, modes: Modes, eps0: np.ndarray, w0: np.ndarray, dt: np.ndarray
+) -> np.ndarray:
+    """x(t_j + dt) = e^{A1 dt} ε0 + Π e^{S dt} w0 (eq. (33)), shape (T, n)."""
+    c = modes.W @ eps0
+    e = np.exp(np.multiply.outer(dt, modes.lam)) * c  # (T, n)
+    return (e @ modes.V.T).real + flow(np.broadcast_to(w0, (dt.size, w0.size)), dt) @ design.Pi.T
+
+
+def input_limits_warnings(
+    design: Design, x: np.ndarray, w: np.ndarray
+) -> tuple[float, float, float, list[str]]:
+    """Peak tilt, peak/min input along a predicted response, and its violations of the limits."""
+    from ..theory.model import tilt_angle
+
+    v = design.plant.vehicle
+    u = design.control(x, w)
+    tilt = float(np.max(tilt_angle(x.T))) if len(x) else 0.0
+    warn = []
+    if tilt > v.tilt_limit_rad:
+        warn.append(
+            f"peak tilt {np.degrees(tilt):.1f} deg exceeds the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (linear region left)"
+        )
+    if design.plant.name == "rotor":
+        hi, lo = float(np.max(u)), float(np.min(u))
+        if hi > v.rotor_limit_rad_s:
+            warn.append(f"rotor speed {hi:.0f} rad/s exceeds the limit {v.rotor_limit_rad_s:.0f} rad/s")
+        if lo < 0:
+            warn.append(f"rotor speed command {lo:.0f} rad/s is negative")
+    else:
+        hi, lo = float(np.max(u[:, 0])), float(np.min(u[:, 0]))
+        if hi > v.max_thrust_n:
+            warn.append(f"thrust {hi:.1f} N exceeds the maximum {v.max_thrust_n:.1f} N")
+        if lo < 0:
+            warn.append(f"thrust command {lo:.1f} N is negative")
+        sp_tilt = float(np.max(np.hypot(u[:, 1], u[:, 2])))
+        if sp_tilt > v.tilt_limit_rad:
+            warn.append(
+                f"attitude setpoint {np.degrees(sp_tilt):.1f} deg beyond the tilt limit {np.degrees(v.tilt_limit_rad):.0f} deg (fly clips it)"
+            )
+    return tilt, hi, lo, warn
+
+
+#: the loop rate the check analyses by default: ``fly``'s (Hz)
+DEFAULT_RATE_HZ = 50.0
+#: the noise floor is this many σ of the stochastic form by default
+DEFAULT_NOISE_SIGMA = 3.0
+#: a start this far below the ground's height (m) still counts as standing on it
+GROUND_TOLERANCE_M = 0.05
+
+
+def robust_dwell_times(
+    design: Design,
+    dm: DisturbanceModel | None,
+    eps0s: list,
+    durations_s: list,
+    box_m_s2,
+    eps_s: float,
+    delay_s: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The robust dwell time of every segment: the largest exact dwell time over the box's vertices,
+    and the largest modal bound over them (the bound is convex in d too: rigorous for the box).
+
+    The error is affine in d and its norm convex, so the supremum over the box is attained at
+    a vertex for every t (docs/theory.md §7): the result is exact, not a bound.  ``eps0s``
+    are the nominal (d = 0) state errors after each jump (the jump of Π w between segments
+    does not depend on d, so only the d-part is propagated).  With the internal model the
+    augmented error ξ = [x̃; d̃] starts at [ε0; 0] + [−Π_d; I] d and decays; without it x̃
+    carries a steady offset −C A1⁻¹ E d (∞ when that alone reaches ε_s).
+    """
+    verts = box_vertices(box_m_s2)
+    Aa, Ca, Ma = error_system(design, dm, delay_s)
+    modes = Modes.of(Aa, Ca)
+    out = np.zeros(len(eps0s))
+    bound = np.zeros(len(eps0s))
+    if dm is not None:
+        M = Ma  # ξ(0) = ξ_nominal + M d
+        for j, eps0 in enumerate(eps0s):
+            xi = np.concatenate([eps0, np.zeros(3)])
+            r = dwell_times(modes, Ca, xi + verts @ M.T, eps_s)
+            out[j], bound[j] = float(np.max(r.exact_s)), float(np.max(r.bound_s))
+            M = sla.expm(Aa * durations_s[j]) @ M
+        return out, bound
+    # the plain regulator: x̃(t) = e^{A1 t}(x̃0 + A1⁻¹ E d) − A1⁻¹ E d
+    E = Ma
+    A1inv_E = np.linalg.solve(design.A1, E)
+    offset = steady_offset(design, verts)
+    N = np.zeros_like(E)  # x̃0 = ε0 + N d
+    for j, eps0 in enumerate(eps0s):
+        rows = eps0 + verts @ (N + A1inv_E).T
+        r = dwell_times(modes, Ca, rows, eps_s, offset=offset)
+        out[j], bound[j] = float(np.max(r.exact_s)), float(np.max(r.bound_s))
+        N = sla.expm(design.A1 * durations_s[j]) @ (N + A1inv_E) - A1inv_E
+    return out, bound
+
+
+def _predicted(mission: Mission, design: Design, modes: Modes, x, segments, exo, grid_step_s: float):
+    """Segment by segment from ``x``: the state error after each jump (eq. (36)), the linear
+    response over the segment (eq. (33)) on a grid, its limits and its lowest point, and the
+    state at the next jump (exact, expm).  Returns (per-segment dicts, ε0 list, grids)."""
+    C = design.plant.C
+    ground = mission.ground_z_m  # home's height in the mission frame
+    out, eps_list = [], []
+    tg, eg, xg = [], [], []
+    for j, seg in enumerate(segments):
+        w0 = exo.w0[j]
+        eps0 = x - design.Pi @ w0
+        eps_list.append(eps0)
+        T = seg.duration_s
+        dt = np.linspace(0.0, T, max(int(np.ceil(T / grid_step_s)), 1) + 1)
+        xs = linear_response(design, modes, eps0, w0, dt)
+        ws = flow(np.broadcast_to(w0, (dt.size, w0.size)), dt)  # within the segment, before the next jump
+        tilt, hi, lo, violations = input_limits_warnings(design, xs, ws)
+        tg.append(seg.t_start_s + dt)
+        eg.append(np.linalg.norm((xs @ C.T) - ws @ design.Q.T, axis=1))
+        xg.append(xs)
+        t_low, z_low = seg.lowest_point()
+        if j == len(segments) - 1 and exo.back_s > 0:  # the turn-back to the final waypoint after it
+            tb = seg.t_end_s + np.linspace(0.0, exo.back_s, 401)
+            zb = exo(tb)[:, 8]
+            if zb.min() < z_low:
+                t_low, z_low = float(tb[np.argmin(zb)]), float(zb.min())
+        heights = xs[:, 4] - ground
+        if j == 0 and heights[0] >= -GROUND_TOLERANCE_M:
+            # a start on (or just above) the ground climbs out first: the clearance holds from
+            # the moment the predicted path has risen to it (a start below the ground is refused)
+            above = np.nonzero(heights >= mission.min_clearance_m)[0]
+            if len(above):
+                heights = np.where(np.arange(len(heights)) >= above[0], heights, np.inf)
+        k_low = int(np.argmin(heights))
+        out.append(
+            dict(
+                seg=seg,
+                w0=w0,
+                tilt=tilt,
+                hi=hi,
+                lo=lo,
+                violations=violations,
+                low=(z_low - ground, t_low),
+                low_flown=(float(heights[k_low]), seg.t_start_s + float(dt[k_low])),
+            )
+        )
+        x = propagate_linear(design, x, w0, T)
+    return out, eps_list, tg, eg, xg
+
+
+def _segment_warnings(
+    mission: Mission, j: int, seg, o: dict, res, robust, box, sampled, flown_info, rate_hz
+) -> list:
+    """What the check says of segment ``j`` beyond its numbers: the bound against the exact time,
+    the clearance, the box, the loop as flown and the smallest ε_s it holds."""
+    eps_s = mission.permissible_error_m
+    warn = []
+    if res.bound_s[j] > seg.duration_s >= res.exact_s[j]:
+        warn.append("feasible by the exact response, but the rigorous bound exceeds the segment time")
+    clear = mission.min_clearance_m
+    for what, (h, t) in (("planned path", o["low"]), ("predicted flown path", o["low_flown"])):
+        if h < clear:
+            warn.append(
+                f"the {what} comes to {h:.2f} m above the ground at t = {t:.1f} s "
+                + (f"({-h:.2f} m below it)" if h < 0 else f"(clearance {clear:g} m)")
+                + ("; set [mission] origin_m to raise the mission" if mission.origin_m is None else "")
+            )
+    if robust[j] > seg.duration_s >= res.exact_s[j]:
+        warn.append(
+            f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² can keep the error above eps_s "
+            f"for {robust[j]:.2f} s"
+            if np.isfinite(robust[j])
+            else f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² keeps the error above eps_s for ever "
+            "(the regulator has no internal model of it)"
+        )
+    if sampled is not None:
+        floor = sampled.gust_peak_m + sampled.drift_peak_m + sampled.noise_floor_m
+        if floor >= eps_s:
+            warn.append(
+                f"the gusts, the drift and the estimate's noise alone keep the error at {floor:.4f} m >= eps_s {eps_s:g} m: "
+                f"it never settles; smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
+            )
+        elif sampled.robust_s[j] > seg.duration_s:
+            warn.append(
+                f"the loop as flown ({rate_hz:g} Hz, {flown_info.loop_delay_s * 1e3:g} ms delay"
+                + (", gusts, drift and noise floor" if floor > 0 else "")
+                + f") settles in {sampled.robust_s[j]:.2f} s > {seg.duration_s:.2f} s available; "
+                f"smallest eps_s this vehicle can hold here: {sampled.min_permissible_error_m[j]:.4f} m"
+            )
+    return warn
+
+
+def run_check(
+    mission: Mission,
+    design: Design,
+    start_state=None,
+    grid_step_s: float = 0.02,
+    *,
+    disturbance_m_s2=None,
+    disturbance_model: DisturbanceModel | None | bool = True,
+    rate_hz: float | None = DEFAULT_RATE_HZ,
+    gust_m_s2=None,
+    noise_sigma: float | None = DEFAULT_NOISE_SIGMA,
+    drift_m_s3=None,
+) -> CheckReport:
+    """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame).
+
+    ``disturbance_m_s2`` is the box of constant disturbance accelerations the verdict must hold
+    for (default: the mission's ``[design] disturbance_m_s2``; zeros: the nominal check).
+    ``disturbance_model``: True (the default) builds the internal model with the mission's
+    estimator bandwidth, a :class:`DisturbanceModel` is used as given, False/None analyses the
+    paper's plain regulator u = u0 − K x + L w.
+
+    ``rate_hz``: the loop as flown (:mod:`gcs_regulator.verdict.flown`) at that rate, with the vehicle's
+    loop delay, gusts (``gust_m_s2``, default the mission's ``[design] gust_m_s2`` or the
+    vehicle's), the drift of the disturbance's slow course (``drift_m_s3``, default the
+    vehicle's) and its estimate noise (k σ with ``noise_sigma`` = k, None: the bounded worst
+    case) — the verdict uses its robust dwell times; None: the continuous loop only.
+    """
+    # long: the check's steps in order (prediction, dwell times, the box, the loop as flown, the report), each a call; what is left is their wiring
+    x = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
+    eps_s = mission.permissible_error_m
+    segments: list[Segment] = mission.segments()
+    exo = mission.exosystem(segments)
+    modes = Modes.of(design.A1, design.plant.C)
+    C = design.plant.C
+    x_start = x.copy()
+    out, eps_list, tg, eg, xg = _predicted(mission, design, modes, x, segments, exo, grid_step_s)
+    res = dwell_times(modes, C, np.array(eps_list), eps_s, alpha_paper=design.alpha)
+    bad = [
+        j + 1
+        for j in range(len(segments))
+        if not (np.all(np.isfinite(eps_list[j])) and np.isfinite(res.output_error_norm[j]))
+        or np.isnan(res.exact_s[j])
+    ]
+    if bad:  # never a nan in a table or a PASS: the input is what is wrong
+        raise InputError(
+            f"{mission.source}: segment {bad[0]}: the check cannot be computed (a value is not finite: "
+            "a waypoint, time or start state out of any physical range?)"
+        )
+    box = tuple(
+        float(v) for v in (mission.design.disturbance_m_s2 if disturbance_m_s2 is None else disturbance_m_s2)
+    )
+    if disturbance_model is True:
+        dm = _disturbance_model(design, mission.design.estimator_bandwidth_rad_s)
+    else:
+        dm = disturbance_model or None
+    if any(box):
+        robust, robust_bound = robust_dwell_times(
+            design,
+            dm,
+            eps_list,
+            [seg.duration_s for seg in segments],
+            box,
+            eps_s,
+            mission.vehicle.loop_delay_s,
+        )
+    else:
+        robust, robust_bound = res.exact_s, res.bound_s
+    paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
+    sampled, flown_info = as_flown(
+        mission, design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, robust_bound, drift_m_s3
+    )
+    checks = []
+    for j, o in enumerate(out):
+        seg = o["seg"]
+        warn = _segment_warnings(mission, j, seg, o, res, robust, box, sampled, flown_info, rate_hz)
+        checks.append(
+            SegmentCheck(
+                index=seg.index,
+                t_start_s=seg.t_start_s,
+                t_end_s=seg.t_end_s,
+                control_points_m=seg.control_points_m,
+                w0=o["w0"],
+                initial_error_norm=float(res.output_error_norm[j]),
+                initial_state_error_norm=float(res.state_error_norm[j]),
+                dwell_time_paper_s=float(res.paper_s[j]),
+                dwell_time_paper_alpha1_s=float(paper1[j]),
+                dwell_time_bound_s=float(res.bound_s[j]),
+                dwell_time_exact_s=float(res.exact_s[j]),
+                dwell_time_robust_s=float(robust[j]),
+                dwell_time_robust_bound_s=float(robust_bound[j]),
+                available_s=seg.duration_s,
+                peak_error_m=float(res.peak_error_m[j]),
+                peak_tilt_rad=o["tilt"],
+                peak_input=o["hi"],
+                min_input=o["lo"],
+                warnings=tuple(warn),
+                min_height_m=o["low"][0],
+                min_height_t_s=o["low"][1],
+                min_height_flown_m=o["low_flown"][0],
+                min_height_flown_t_s=o["low_flown"][1],
+                min_clearance_m=mission.min_clearance_m,
+                limit_violations=tuple(o["violations"]),
+                dwell_time_sampled_s=float(sampled.nominal_s[j]) if sampled else float("nan"),
+                dwell_time_robust_sampled_s=float(sampled.robust_s[j]) if sampled else float("nan"),
+                min_permissible_error_m=float(sampled.min_permissible_error_m[j])
+                if sampled
+                else float("nan"),
+            )
+        )
+    first = eps_list[0]
+    mp, me = (
+        max_initial_error(modes, C, first, eps_s, segments[0].duration_s, design.alpha)
+        if np.linalg.norm(C @ first) > 0
+        else (float("inf"), float("inf"))
+    )
+    return CheckReport(
+        mission,
+        design,
+        x_start,
+        tuple(checks),
+        mp,
+        me,
+        box,
+        dm is not None,
+        np.concatenate(tg),
+        np.concatenate(eg),
+        np.concatenate(xg),
+        flown=flown_info,
+    )
+
+
+def _disturbance_model(design: Design, bandwidth_rad_s) -> DisturbanceModel | None:
+    """The internal model, or None where the design has a transmission zero at 0 (no steady state against d)."""
+    try:
+        return disturbance_model(design, bandwidth_rad_s)
+    except DesignError:
+        return None
