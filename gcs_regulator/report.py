@@ -300,7 +300,7 @@ def _safety_lines(s) -> list[str]:
 
 # ---------------------------------------------------------------- replay
 def format_replay(r: dict) -> str:
-    """The replay summary (the dict of :func:`gcs_regulator.replay.analyse.analyse`)."""
+    """The replay summary (the dict of :func:`gcs_regulator.replay.analysis.analyse`)."""
     lines = [
         f"log {r['log']}: {'complete' if r['complete'] else 'RECOVERED (cut short)'}, {r['duration_s']:.1f} s, {sum(c['messages'] for c in r['channels'].values())} messages"
     ]
@@ -374,7 +374,7 @@ def format_replay(r: dict) -> str:
 
 
 def format_reanalysis(r: dict) -> str:
-    """The re-analysis of a flight with another design (:func:`gcs_regulator.replay.analyse.reanalyse`)."""
+    """The re-analysis of a flight with another design (:func:`gcs_regulator.replay.analysis.reanalyse`)."""
     chk = r["check"]
     lines = [
         f"re-analysis with design {r['design']['plant']}/{r['design']['gain']} (alpha {r['design']['alpha']:.4f}) from the flight's start state:",

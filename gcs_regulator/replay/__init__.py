@@ -1,8 +1,8 @@
 """``gcs-regulator replay``: flight logs back into answers (summary, re-analysis, export, re-streaming)."""
 
-from .analyse import FlightLog, analyse, load, reanalyse
+from .analysis import FlightLog, analyse, load, reanalyse
 from .export import export_csv, export_tlog, raw_vehicle_packets
-from .stream import stream
+from .streaming import stream
 
 __all__ = [
     "FlightLog",
