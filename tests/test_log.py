@@ -9,7 +9,7 @@ import pytest
 
 from conftest import ROOT
 from gcs_regulator.cli import main
-from gcs_regulator.fly import session
+from gcs_regulator.fly import opening
 from gcs_regulator.log.reader import ReadStatus, read_messages
 from gcs_regulator.log.writer import FlightLogWriter
 
@@ -82,7 +82,7 @@ class _FailingWriter(FlightLogWriter):
 def test_a_log_disk_filling_mid_flight_hands_the_vehicle_over(tmp_path, capsys, monkeypatch):
     """The flight log stops being written (the disk is full): nothing more is recorded, so the
     flight ends in the --on-loss mode (docs/safety.md), the summary and exit code say why."""
-    monkeypatch.setattr(session, "FlightLogWriter", _FailingWriter)
+    monkeypatch.setattr(opening, "FlightLogWriter", _FailingWriter)
     path = str(tmp_path / "full.mcap")
     code = main(["fly", HOP, "--sim", "--sim-speed", "4", "--hover", "1", "--log", path, "--quiet", "--json"])
     cap = capsys.readouterr()

@@ -41,3 +41,19 @@ def test_no_long_function_without_a_reason():
     assert not unexplained, "split these, or say why in a '# long:' comment at their top:\n" + "\n".join(
         unexplained
     )
+
+
+def test_the_flight_reads_as_a_short_script_of_its_phases():
+    """fly/session.py orders the phases; each phase's detail lives with its concept (opening,
+    connect, protections, gate, handover, summary), so it stays short and so do its functions."""
+    import ast
+
+    path = ROOT / "gcs_regulator" / "fly" / "session.py"
+    text = path.read_text()
+    assert len(text.splitlines()) <= 250
+    long = [
+        f"{n.name} ({n.end_lineno - n.lineno + 1} lines)"
+        for n in ast.walk(ast.parse(text))
+        if isinstance(n, ast.FunctionDef) and n.end_lineno - n.lineno + 1 > 60
+    ]
+    assert not long, long

@@ -209,3 +209,31 @@ def _hold_then_land(flight, signals) -> dict | None:
     rec = command_mode(link, profile, *profile.safe_modes["land"], flight.watchdog.feed)
     flight.event("land", f"hold over: {rec['mode']} {'confirmed' if rec['confirmed'] else 'NOT confirmed'}")
     return rec
+
+
+def end_flight(f, reason: str, signals=None) -> None:
+    """Hand the vehicle over (nothing when it is not armed): at a completed mission to LAND
+    with ``--land``, ``land_at_end`` or ``--on-loss land`` (then wait for the touch-down), else
+    to the policy's mode."""
+    land = reason == "completed" and (f.opts.land or f.mission.land_at_end)
+    f.exit_action = hand_over(f, reason, signals, policy="land" if land else None)
+    if (
+        reason == "completed"
+        and f.exit_action is not None
+        and f.exit_action.get("confirmed")
+        and f.exit_action.get("policy") == "land"
+    ):
+        wait_disarmed(f)
+
+
+def wait_disarmed(f, timeout_s: float = 60.0) -> None:
+    """Wait (the heartbeat kept going) until the vehicle disarms after a landing."""
+    deadline = time.monotonic() + timeout_s / max(f.speed, 0.1)
+    while time.monotonic() < deadline:
+        f.watchdog.feed()
+        f.link.poll(0.1)
+        hb = f.link.heartbeat
+        if hb is not None and not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+            f.event("disarmed", "landed and disarmed")
+            return
+    f.event("land", f"not disarmed within {timeout_s:g} s of landing")

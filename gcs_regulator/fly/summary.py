@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
+from ..verdict.check import finite_or_none
+from ..verdict.metrics import TickArrays, flight_metrics
+
 
 @dataclass
 class FlightSummary:
@@ -82,3 +85,59 @@ class FlightSummary:
             if isinstance(v, float) and not math.isfinite(v):
                 d[k] = None
         return d
+
+
+def flight_summary(f, reason: str, refused: bool = False) -> FlightSummary:
+    tau1 = f.check.segments[0].dwell_time_exact_s if f.check else 0.0
+    m = flight_metrics(
+        TickArrays.from_columns(f.cols),
+        f.exo.t_jumps_s,
+        tau1,
+        f.mission.permissible_error_m,
+        f.opts.rate_hz,
+    )
+    return FlightSummary(
+        completed=reason == "completed",
+        reason=reason,
+        **asdict(m),
+        log=f.log.path if f.log else "",
+        autopilot=f.profile.name if f.profile else "?",
+        check_feasible=bool(f.check.feasible) if f.check else False,
+        dwell_exact_s=[s.dwell_time_exact_s for s in f.check.segments] if f.check else [],
+        refused=refused,
+        dwell_robust_s=[finite_or_none(s.verdict_dwell_s) for s in f.check.segments] if f.check else [],
+        setpoints=f.opts.setpoints,
+        clipped_ticks=f.clipped_ticks,
+        disturbance_model=f.dm is not None and f.opts.setpoints == "attitude",
+        d_hat_final_m_s2=[float(v) for v in f.d_hat],
+        started_on_ground=bool(f.phases.on_ground) if f.phases else False,
+        takeoff_s=f.phases.takeoff_s if f.phases else None,
+        lead_in_s=f.lead_in_s,
+        loop_delay_s=f.loop_delay_s,
+        live_url=f.live.url if f.live else None,
+        live_error=f.log.live_error if f.log else None,
+        foreign_datagrams=f.link.peer_lock.foreign_datagrams if f.link else 0,
+        foreign_peers=f.link.peer_lock.foreign_peers if f.link else 0,
+        failsafe=f.failsafe,
+        exit_action=f.exit_action,
+        aborted=f.aborted,
+        heartbeats_withheld=f.link.heartbeats_withheld if f.link else 0,
+        disturbance_outside_box_s=f.guards.outside_box_s if f.guards else 0.0,
+        **_link_fields(f),
+    )
+
+
+def _link_fields(f) -> dict:
+    b = f.budget
+    return dict(
+        link_capacity_bps=b.capacity_bps if b else None,
+        link_needed_bps=round(b.needed_bps, 1) if b else None,
+        loop_rate_planned_hz=b.planned_hz if b else None,
+        link=b.link.what if b else None,
+        sysid=f.opts.sysid,
+        stray_replies=f.link.stray_replies if f.link else 0,
+        stream_reasserts=(f.stream_keeper.reasserts + f.stream_keeper.late_requests)
+        if f.stream_keeper
+        else 0,
+        sysid_clash=f.link.sysid_clash if f.link else None,
+    )
