@@ -348,6 +348,9 @@ def format_replay(r: dict) -> str:
             f"{'seg':>4} {'arrival':>8} {'exact':>8} {'bound':>8} {'robust':>8} {'verdict':>8} {'max err':>9} {'rms err':>9} {'wp err':>9}"
         )
         for s in r["segments"]:
+            if not s.get("reached", True):
+                lines.append(f"{s['index']:>4} {'never reached':>13}")
+                continue
             lines.append(
                 f"{s['index']:>4} {s['arrival_s']:>8.3f} {s['predicted_exact_s']:>8.3f} {_num(s['predicted_bound_s'], '8.3f', '-'):>8} "
                 f"{_num(s.get('predicted_robust_s'), '8.3f', 'never'):>8} {_num(s.get('predicted_s'), '8.3f', 'never'):>8} {s['max_error_m']:>9.4f} "

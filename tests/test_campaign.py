@@ -1,16 +1,16 @@
-"""The campaign machinery (gcs_regulator.scale.campaign, cli/campaign): random missions from a seed,
-rows and summary, and whole campaigns against the built-in vehicle standing in for a SITL, on
-local lanes and on a Dask cluster."""
+"""The campaign machinery (gcs_regulator.scale: campaign, flights, engine; cli/campaign): random
+missions from a seed, the verdict scored from the flights' numbers, rows appended as flights end,
+and whole campaigns against the built-in vehicle standing in for a SITL — on a LocalCluster and
+on a scheduler with worker processes of their own, one of them killed mid-campaign."""
 
 from __future__ import annotations
 
-import csv
 import json
 
 import numpy as np
 import pytest
 
-from gcs_regulator.scale.campaign import draw_mission, flight_row, summarise
+from gcs_regulator.scale.campaign import draw_mission, flight_row, judge, summarise
 from gcs_regulator.mission.toml_file import mission_from_dict
 
 
@@ -23,115 +23,253 @@ def test_random_missions_are_a_function_of_the_seed_and_the_index():
     assert np.all(m.waypoints_m[:, 2] >= 1.5) and 0.02 <= m.permissible_error_m <= 0.1
 
 
-def test_rows_and_summary():
-    """Agreement is scored on the regulator's flights (a FEASIBLE verdict holds when replay
-    agrees; an INFEASIBLE one when the forced flight missed), the RMS ratio per mission flown
-    both ways, the Wilson interval against robustness.wilson95's."""
+def _seg(j, arrival, predicted, duration=6.0, wp=0.01, reached=True):
+    return {"index": j, "reached": reached, "arrival_s": arrival, "predicted_s": predicted,
+            "duration_s": duration, "waypoint_error_m": wp, "period_s": 0.02, "prediction_error_s": None}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "verdict, completed, segments, score",
+    [
+        ("FEASIBLE", True, [_seg(1, 2.0, 3.0), _seg(2, 0.0, 0.5)], "agrees"),
+        ("FEASIBLE", True, [_seg(1, 2.0, 3.0), _seg(2, 0.0, 0.5, wp=0.06)], "missed eps_s"),
+        ("FEASIBLE", True, [_seg(1, 3.05, 3.0)], "late"),  # past the verdict's time + one period
+        ("FEASIBLE", True, [_seg(1, 3.01, 3.0)], "agrees"),  # within one loop period of it
+        ("FEASIBLE", True, [_seg(1, 2.0, None)], "late"),  # the verdict said: never settles
+        # aborted at a fine waypoint error: the verdict promised the whole mission
+        ("FEASIBLE", False, [_seg(1, 2.0, 3.0), _seg(2, None, 0.5, wp=None, reached=False)], "not completed"),
+        ("FEASIBLE", False, [], "not completed"),
+        ("INFEASIBLE", True, [_seg(1, 2.0, 3.0, wp=0.07)], "agrees"),  # judged from the numbers
+        ("INFEASIBLE", True, [_seg(1, 6.5, 9.0, duration=6.0)], "agrees"),  # never settled in its 6 s
+        ("INFEASIBLE", True, [_seg(1, 2.0, 3.0)], "pessimistic"),
+        (
+            "INFEASIBLE",
+            False,
+            [_seg(1, 2.0, 3.0), _seg(2, None, 1.0, wp=None, reached=False)],
+            "not judged: stopped early",
+        ),
+        (None, False, [], "not judged: no verdict"),
+    ],
+)
+def test_the_verdict_is_scored_from_the_flights_numbers(verdict, completed, segments, score):
+    assert judge(verdict, completed, segments, 0.05, "attitude") == score
+    assert judge(verdict, completed, segments, 0.05, "position") == "not judged: position setpoints"
+
+
+def test_rows_and_summary_count_every_outcome():
+    """A row per flight with its score, its provenance and wind; the summary counts flown,
+    completed, each score, and the agreement over the judged flights only (Wilson 95 % as
+    robustness.wilson95 computes it); the RMS ratio per mission flown both ways."""
     from gcs_regulator.verdict.robustness import wilson95
 
-    ok = {
-        "completed": True,
-        "check_feasible": True,
-        "waypoint_errors_m": [0.01],
-        "rms_error_after_dwell_m": 0.005,
+    cfg = {
+        "stack": "builtin",
+        "version": "0.1.0",
+        "commit": "abc",
+        "vehicle_sha256": "v",
+        "sitl_sha256": None,
     }
-    pos = {**ok, "rms_error_after_dwell_m": 0.02}
-    bad = {**ok, "check_feasible": False}
+    ok = {"completed": True, "check_feasible": True, "waypoint_errors_m": [0.01], "rms_error_after_dwell_m": 0.005,
+          "dwell_exact_s": [1.0], "loop_rate_planned_hz": 50.0, "loop_delay_s": 0.03}  # fmt: skip
+    aborted = {**ok, "completed": False, "reason": "aborted: tracking error 0.5 m"}
+    good = {"segments": [_seg(1, 1.0, 2.0)], "min_permissible_error_m": 0.02}
+    cut = {"segments": [_seg(1, 1.0, 2.0), _seg(2, None, 1.0, wp=None, reached=False)]}
+
+    def job(m, mode="attitude", **kw):
+        return {
+            "mission": m,
+            "eps": 0.05,
+            "setpoints": mode,
+            "params": kw,
+            "seed": 3,
+        }  # noqa: E731
+
     rows = [
+        flight_row(job("m1"), cfg, ok, good, "", 1.0),
+        flight_row(job("m1", "position"), cfg, {**ok, "rms_error_after_dwell_m": 0.02}, good, "", 1.0),
+        flight_row(job("m2", SIM_WIND_SPD=2.0), cfg, aborted, cut, "", 1.0),
+        flight_row(job("m3"), cfg, None, None, "SITL start failed: x", 1.0),
         flight_row(
-            "m1", "builtin", "attitude", 0.05, ok, {"agrees": True, "segments": [], "flags": []}, "", "a", 1.0
-        ),
-        flight_row(
-            "m1",
-            "builtin",
-            "position",
-            0.05,
-            pos,
-            {"agrees": False, "segments": [], "flags": []},
+            job("m4"),
+            cfg,
+            {**ok, "check_feasible": False},
+            {"segments": [_seg(1, 1.0, 2.0, wp=0.09)]},
             "",
-            "b",
             1.0,
         ),
-        flight_row(
-            "m2",
-            "builtin",
-            "attitude",
-            0.05,
-            bad,
-            {"agrees": True, "segments": [], "flags": []},
-            "",
-            "c",
-            1.0,
-        ),
-        flight_row("m3", "builtin", "attitude", 0.05, None, None, "SITL start failed: x", "", 1.0),
     ]
-    assert [r["agrees"] for r in rows] == [True, None, False, None]
+    assert [r["score"] for r in rows] == ["agrees", "not judged: position setpoints", "not completed",
+                                          "not judged: no verdict", "agrees"]  # fmt: skip
+    assert [r["agrees"] for r in rows] == [True, None, False, None, True]
+    assert rows[2]["unreached_segments"] == [2] and rows[2]["wind"] == {"SIM_WIND_SPD": 2.0}
+    assert rows[0]["min_permissible_error_m"] == 0.02 and rows[0]["loop_delay_s"] == 0.03
+    assert (rows[0]["commit"], rows[0]["vehicle_sha256"], rows[0]["seed"]) == ("abc", "v", 3)
+    assert rows[3]["reason"] == "SITL start failed: x" and rows[3]["verdict"] is None
     s = summarise(rows, 60.0, "local", 2)
-    assert s["agreed"] == 1 and s["judged"] == 2 and s["wilson95"] == list(wilson95(1, 2))
-    assert s["rms_ratio_median"] == pytest.approx(0.25) and s["flights_per_min"] == pytest.approx(4.0)
-    assert rows[3]["reason"].startswith("SITL start failed")
+    assert (s["flown"], s["completed"], s["judged"], s["agreed"]) == (5, 3, 3, 2)
+    assert s["scores"] == {"agrees": 2, "not completed": 1, "not judged: no verdict": 1,
+                           "not judged: position setpoints": 1}  # fmt: skip
+    assert s["wilson95"] == list(wilson95(2, 3))
+    assert s["rms_ratio_median"] == pytest.approx(0.25) and s["flights_per_min"] == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize("ext", [".jsonl", ".csv", ".parquet"])
+def test_rows_file_appends_each_row_and_reads_them_back(tmp_path, ext):
+    from gcs_regulator.scale.engine import RowsFile
+
+    cfg = {"stack": "builtin"}
+    f = RowsFile(str(tmp_path / f"rows{ext}"))
+    a = flight_row(
+        {"mission": "a", "eps": 0.05, "setpoints": "attitude", "params": {}}, cfg, None, None, "x", 1.5
+    )
+    b = {**a, "mission": "b", "waypoint_errors_m": [0.01, 0.02], "agrees": True, "completed": True}
+    f.append(a)
+    assert [r["mission"] for r in f.read()] == ["a"]  # on disk before the next flight ends
+    f.append(b)
+    back = sorted(f.read(), key=lambda r: r["mission"])
+    assert [r["mission"] for r in back] == ["a", "b"]
+    assert back[1]["waypoint_errors_m"] == [0.01, 0.02] and back[1]["agrees"] is True
+    assert back[0]["seconds"] == 1.5 and back[0]["verdict"] is None
+
+
+def test_instance_numbers_are_claimed_machine_wide_and_kept_by_the_sitl(tmp_path, monkeypatch):
+    """Two slots never share an instance number; a child that inherited the lock keeps the
+    number after its parent let go (a SITL orphaned by a killed worker)."""
+    import subprocess
+    import sys
+
+    from gcs_regulator.scale import flights
+
+    monkeypatch.setattr(flights, "LOCK_DIR", str(tmp_path))
+    a, b = flights.InstanceLock(5), flights.InstanceLock(5)
+    assert (a.index, b.index) == (5, 6)
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"], pass_fds=(a.fd,))
+    try:
+        a.release()
+        c = flights.InstanceLock(5)
+        assert c.index == 7  # 5 is still held by the child
+        c.release()
+    finally:
+        child.kill()
+        child.wait()
+    d = flights.InstanceLock(5)
+    assert d.index == 5
+    for lock in (b, d):
+        lock.release()
+
+
+def test_the_built_in_vehicles_wind_is_the_sitls_wind_as_a_drag_force():
+    """SIM_WIND_SPD 3 m/s from the east (90°): the air moves west, +y in NWU; the force is
+    c v² with c ArduPilot's SITL drag per kg times the vehicle's mass."""
+    from gcs_regulator.scale.sitl import ARDUPILOT_SITL_DRAG_PER_KG, builtin_wind_args
+    from gcs_regulator.theory.vehicle import Vehicle
+
+    args = builtin_wind_args({"SIM_WIND_SPD": 3.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 1.0})
+    fx, fy, fz = (float(v) for v in args[1].split(","))
+    c = ARDUPILOT_SITL_DRAG_PER_KG * Vehicle().mass_kg
+    assert fx == pytest.approx(0.0, abs=1e-9) and fy == pytest.approx(c * 9.0, rel=1e-5) and fz == 0.0
+    assert args[2] == "--turbulence" and float(args[3].split(",")[0]) == pytest.approx(c, rel=1e-5)
+    north = builtin_wind_args({"SIM_WIND_SPD": 2.0, "SIM_WIND_DIR": 0.0})  # from the north: pushes south
+    assert float(north[1].split(",")[0]) == pytest.approx(-c * 4.0, rel=1e-5)
+    assert builtin_wind_args({}) == []
 
 
 @pytest.mark.network
-def test_campaign_engines_fly_the_same_mission_to_the_same_verdict(tmp_path, capsys):
-    """The machinery on both engines, one flight each (the built-in vehicle standing in for a
-    SITL on its instance's port): local lanes and a Dask cluster on 127.0.0.1 give the same rows
-    but for the flights' own numbers."""
-    from dask.distributed import LocalCluster
-
+def test_a_local_campaign_flies_each_mission_as_a_task_and_resume_flies_only_the_missing(tmp_path, capsys):
+    """local:2 — four random missions on the built-in vehicle, two one-slot workers; every row
+    lands in the JSON Lines file as its flight ends; with one row removed, --resume flies only
+    that mission."""
     from gcs_regulator.cli import main
 
-    base = ["campaign", "--random", "1", "--seed", "5", "--sitl", "builtin", "--speedup", "4", "--json"]
-    assert main(base + ["--out", str(tmp_path / "local.json")]) == 0
-    local = json.loads(capsys.readouterr().out)
-    with LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=False,
-        protocol="tcp",
-        host="127.0.0.1",
-        dashboard_address=None,
-    ) as c:
-        assert main(base + ["--out", str(tmp_path / "dask.csv"), "--scheduler", c.scheduler_address]) == 0
-    dask = json.loads(capsys.readouterr().out)
-    assert (local["engine"], dask["engine"]) == ("local", "dask")
-    (a,), (b,) = local["flights"], dask["flights"]
-    assert a["completed"] and b["completed"], (a["reason"], b["reason"])
-    assert (a["mission"], a["verdict"], a["agrees"]) == (b["mission"], b["verdict"], b["agrees"])
-    assert json.loads((tmp_path / "local.json").read_text())[0]["mission"] == "random-5-0"
+    out = tmp_path / "rows.jsonl"
+    base = ["campaign", "--random", "4", "--seed", "5", "--sitl", "builtin", "--speedup", "4", "--json",
+            "--scheduler", "local:2", "--out", str(out)]  # fmt: skip
+    assert main(base) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert (s["engine"], s["workers"], s["flown"], s["flown_now"]) == ("local", 2, 4, 4)
+    assert sorted(r["mission"] for r in s["flights"]) == [f"random-5-{i}" for i in range(4)]
+    assert all(r["completed"] and r["verdict"] for r in s["flights"]), [r["reason"] for r in s["flights"]]
+    assert {r["worker_instance"] for r in s["flights"]} <= set(range(64))
+    assert all((tmp_path / "rows_logs" / f"{r['mission']}_attitude.mcap").exists() for r in s["flights"])
+    lines = out.read_text().splitlines()
+    out.write_text("\n".join(line for line in lines if '"random-5-2"' not in line) + "\n")
+    assert main(base + ["--resume"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["flown_now"] == 1 and again["flown"] == 4
+    assert sorted(json.loads(x)["mission"] for x in out.read_text().splitlines()) == [
+        f"random-5-{i}" for i in range(4)
+    ]
+    # an --out with rows, no --resume: refused, nothing lost
+    assert main(base) == 2 and len(out.read_text().splitlines()) == 4
 
 
-@pytest.mark.slow
+def _start(cmd, cwd):
+    """``dask CMD`` (the console script beside this interpreter) in its own folder and session."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cmd = [str(Path(sys.executable).parent / cmd[0]), *cmd[1:]]
+    return subprocess.Popen(
+        cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True
+    )
+
+
 @pytest.mark.network
-def test_campaign_on_the_builtin_vehicle_local_and_dask(tmp_path, capsys):
-    """One random mission both ways on two lanes, then the same on a Dask cluster on 127.0.0.1:
-    the same missions, verdicts and agreement (the flights themselves differ by the machine's
-    timing)."""
-    from dask.distributed import LocalCluster
+def test_a_worker_killed_mid_campaign_costs_one_flight_flown_again_elsewhere(tmp_path, capsys):
+    """A scheduler and two ``dask worker --resources SITL=1`` processes, each in its own folder
+    (shared-nothing: the tasks carry their missions); one worker is SIGKILLed once the first
+    row is in: every mission still has its row."""
+    import os
+    import signal
+    import threading
+    import time
 
     from gcs_regulator.cli import main
+    from gcs_regulator.fly import stop_process
 
-    base = ["campaign", "--random", "1", "--seed", "3", "--sitl", "builtin", "--instances", "2", "--speedup", "4",
-            "--setpoints", "attitude,position", "--json"]  # fmt: skip
-    assert main(base + ["--out", str(tmp_path / "local.csv"), "--plot", str(tmp_path / "plots")]) == 0
-    local = json.loads(capsys.readouterr().out)
-    assert local["engine"] == "local" and local["workers"] == 2 and len(local["flights"]) == 2
-    assert all(r["completed"] for r in local["flights"]), local["flights"]
-    assert local["flights"][0]["setpoints"] == "attitude" and local["flights"][0]["agrees"] is True
-    assert local["rms_ratio_median"] < 1.0  # the regulator beats the stand-in's own position control
-    assert (tmp_path / "plots" / "campaign.png").stat().st_size > 10_000
-    with open(tmp_path / "local.csv") as fh:
-        assert [r["mission"] for r in csv.DictReader(fh)] == ["random-3-0", "random-3-0"]
-    with LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=False,
-        protocol="tcp",
-        host="127.0.0.1",
-        dashboard_address=None,
-    ) as c:
-        assert main(base + ["--out", str(tmp_path / "dask.json"), "--scheduler", c.scheduler_address]) == 0
-    dask = json.loads(capsys.readouterr().out)
-    assert dask["engine"] == "dask" and dask["workers"] == 2
-    key = lambda s: [(r["mission"], r["setpoints"], r["verdict"], r["agrees"]) for r in s["flights"]]  # noqa: E731
-    assert key(dask) == key(local)
+    sched_file = tmp_path / "scheduler.json"
+    procs = [_start(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                     "--scheduler-file", str(sched_file)], tmp_path)]  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(sched_file.read_text())["address"]
+        for n in range(2):
+            d = tmp_path / f"worker{n}"
+            d.mkdir()
+            procs.append(_start(["dask", "worker", address, "--host", "127.0.0.1", "--nthreads", "1",
+                                 "--no-dashboard", "--resources", "SITL=1", "--local-directory", str(d)], d))  # fmt: skip
+        from dask.distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        out = tmp_path / "rows.jsonl"
+        killed = []
+
+        def kill_one_after_first_row():
+            end = time.monotonic() + 300
+            while time.monotonic() < end and not killed:
+                if out.exists() and out.read_text().strip():
+                    os.killpg(procs[1].pid, signal.SIGKILL)
+                    killed.append(time.monotonic())
+                time.sleep(0.2)
+
+        t = threading.Thread(target=kill_one_after_first_row, daemon=True)
+        t.start()
+        code = main(["campaign", "--random", "4", "--seed", "8", "--sitl", "builtin", "--speedup", "4", "--json",
+                     "--scheduler", address, "--out", str(out)])  # fmt: skip
+        t.join(5)
+        s = json.loads(capsys.readouterr().out)
+        assert code == 0 and killed, "the worker was not killed mid-campaign"
+        assert s["engine"] == "dask" and s["workers"] == 2
+        assert sorted(r["mission"] for r in s["flights"]) == [f"random-8-{i}" for i in range(4)]
+        assert sum(r["completed"] for r in s["flights"]) >= 3, [r["reason"] for r in s["flights"]]
+    finally:
+        for p in procs:
+            try:
+                os.killpg(p.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            stop_process(p)

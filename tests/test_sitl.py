@@ -318,11 +318,11 @@ def test_a_lost_gps_mid_square_is_braked_and_lands_within_2_m_in_the_truth(tmp_p
 def _campaign_in_namespace(stack: str, binary: str, tmp_path: Path) -> dict:
     """``campaign --random 1`` with the real stack, in a loopback-only namespace (the campaign
     starts and stops its SITL instance itself)."""
-    out = tmp_path / "r.json"
+    out = tmp_path / "r.jsonl"
     cmd = " ".join(
         shlex.quote(a)
         for a in [sys.executable, "-m", "gcs_regulator.cli", "campaign", "--random", "1", "--seed", "11",
-                  "--sitl", f"{stack}:{binary}", "--out", str(out), "--json"]
+                  "--sitl", f"{stack}:{binary}", "--out", str(out), "--json", "--quiet"]
     )  # fmt: skip
     p = subprocess.run(
         ["unshare", "-n", "bash", "-c", f"ip link set lo up; cd {shlex.quote(str(ROOT))}; {cmd}"],

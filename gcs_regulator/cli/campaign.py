@@ -1,28 +1,24 @@
 """``gcs-regulator campaign``: many flights on real SITLs (or the built-in vehicle standing in),
 each from the ground, judged as ``replay`` judges one, the check scored against them.
 
-Flights run in lanes: lane i owns SITL instance i (distinct ports) and flies its share of the
-flights one after the other, reusing its booted instance where the stack allows a re-arm
-(ArduCopter, the built-in vehicle; PX4 SIH gets a fresh one per flight).  Lanes run on local
-threads (``--scheduler local:K``, the default with ``--instances K``) or as tasks on a Dask
-cluster (``tcp://HOST:PORT``).  A failed SITL start or a crashed flight is a row with its
-reason, never a lost campaign.
+Every flight is one Dask task needing one SITL slot (:mod:`gcs_regulator.scale.engine`): on a
+LocalCluster of ``--instances K`` one-slot workers (``--scheduler local:K``, the default) or on
+a running scheduler's workers (``tcp://HOST:PORT``).  A task carries its mission's and vehicle
+file's contents and brings back its row and its log (:mod:`gcs_regulator.scale.flights`); each
+row is appended to ``--out`` as its flight ends, ``--resume`` flies only the missions not
+there yet.  A failed SITL start, a crashed flight or a lost worker is a row with its reason,
+never a lost campaign.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import subprocess
 import sys
 import time
 
 from ..errors import InputError
 from ..validate import check_output_dir, check_output_file, parse_floats
-
-#: fly's own limit on one flight (s of wall time), beyond which it is a failed row
-FLIGHT_TIMEOUT_S = 900.0
 
 
 def add_parser(sub) -> None:
@@ -52,7 +48,19 @@ def add_parser(sub) -> None:
         "--speedup", type=float, default=1.0, help="SITL speed-up where the stack supports it (default 1)"
     )
     p.add_argument(
-        "--scheduler", metavar="local:K|tcp://HOST:PORT", help="where the lanes run (default local:K)"
+        "--scheduler",
+        metavar="local:K|tcp://HOST:PORT",
+        help="where the flights run: a LocalCluster of K one-slot workers (default local:INSTANCES) or a "
+        'scheduler whose workers declare their slots (dask worker ... --resources "SITL=K")',
+    )
+    p.add_argument(
+        "--resume", action="store_true", help="fly only the missions that have no row in --out yet"
+    )
+    p.add_argument(
+        "--eps-relative",
+        metavar="LO,HI",
+        help="with --random: each mission's eps_s drawn as LO..HI times its own stated minimum (check's, "
+        "with --vehicle), so that both sides of the verdict are flown",
     )
     p.add_argument(
         "--wind",
@@ -68,11 +76,15 @@ def add_parser(sub) -> None:
         help="attitude: the regulator; position: the autopilot's own position control; both: side by side",
     )
     p.add_argument(
-        "--out", required=True, metavar="RESULTS.csv|.parquet|.json", help="the rows, one per flight"
+        "--out",
+        required=True,
+        metavar="RESULTS.jsonl|.csv|.parquet",
+        help="the rows, one per flight, appended as each ends (.parquet: a folder of parts)",
     )
     p.add_argument("--logs", metavar="DIR", help="keep the flight logs here (default: beside --out)")
     p.add_argument("--plot", metavar="DIR", help="draw the agreement and the RMS ratios into DIR")
     p.add_argument("--json", action="store_true", help="the summary as one JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
@@ -123,211 +135,160 @@ def _validated(args) -> tuple:
         from ..scale.sweep import check_scheduler
 
         check_scheduler(args.scheduler)
-    return stack, binary, modes, box, wind
+    rel = None
+    if args.eps_relative:
+        if not args.random:
+            raise InputError("--eps-relative: only with --random (a mission file states its own eps_s)")
+        rel = parse_floats(args.eps_relative, "--eps-relative", (2,))
+        if not 0 < rel[0] <= rel[1] <= 100:
+            raise InputError(f"--eps-relative: 0 < LO <= HI <= 100, got {args.eps_relative!r}")
+    return stack, binary, modes, box, wind, rel
 
 
 def _plan(args) -> tuple[list[dict], dict]:
-    """(jobs, the lanes' configuration), everything validated before any SITL starts."""
-    from ..scale.campaign import draw_mission
-    from ..mission.toml_file import mission_from_dict, mission_to_toml
-
-    stack, binary, modes, box, wind = _validated(args)
-    out_dir = os.path.dirname(os.path.abspath(args.out))
-    logs = os.path.abspath(
-        args.logs or os.path.join(out_dir, os.path.splitext(os.path.basename(args.out))[0] + "_logs")
-    )
-    os.makedirs(logs, exist_ok=True)
-    missions = []
-    if args.random:
-        for i in range(args.random):
-            rm = draw_mission(args.seed, i, box)
-            path = os.path.join(logs, f"{rm.name}.toml")
-            with open(path, "w") as fh:
-                fh.write(
-                    mission_to_toml(
-                        mission_from_dict(rm.as_dict(), rm.name),
-                        [f"a random mission of campaign --seed {args.seed}"],
-                    )
-                )
-            missions.append((rm.name, path, rm.permissible_error_m, i))
-    else:
-        from ..mission.toml_file import load_mission
-
-        for i, m in enumerate(args.missions):
-            mm = load_mission(m)  # validated now
-            missions.append(
-                (os.path.splitext(os.path.basename(m))[0], os.path.abspath(m), mm.permissible_error_m, i)
-            )
+    """(jobs, what every flight shares), everything validated before any SITL starts."""
+    stack, binary, modes, box, wind, rel = _validated(args)
+    vehicle_toml = open(args.vehicle).read() if args.vehicle else None
     jobs = []
-    import numpy as np
-
-    for name, path, eps, i in missions:
-        params = {}
-        if wind is not None and stack in ("ardupilot", "builtin"):
-            rng = np.random.default_rng([int(args.seed), int(i), 0x57])
-            spd = float(np.round(rng.uniform(0.0, wind[0]), 2))
-            params = {
-                "SIM_WIND_SPD": spd,
-                "SIM_WIND_DIR": float(np.round(rng.uniform(0, 360), 1)),
-                "SIM_WIND_T_ALT": 1,
-            }
-            if len(wind) > 1:
-                params["SIM_WIND_TURB"] = wind[1]
+    for name, text, eps, i in _missions(args, box, rel):
+        params = _wind_params(args.seed, i, wind) if wind is not None else {}
         for mode in modes:
-            jobs.append({"mission": name, "path": path, "eps": eps, "setpoints": mode, "params": params,
-                         "log": os.path.join(logs, f"{name}_{mode}.mcap")})  # fmt: skip
+            jobs.append({"mission": name, "mission_toml": text, "eps": eps, "setpoints": mode,
+                         "params": params, "seed": args.seed if args.random else None})  # fmt: skip
+    from ..log.provenance import commit, version
+    from ..scale.flights import sha256_file
+
     cfg = {
         "stack": stack,
-        "binary": binary or None,
+        "binary": os.path.abspath(binary) if binary else None,
         "speedup": args.speedup,
         "instance_base": args.instance_base,
-        "vehicle": os.path.abspath(args.vehicle) if args.vehicle else None,
-        # PX4 SIH refuses a second arming after a landing; the built-in vehicle answers its first peer only
+        "vehicle_toml": vehicle_toml,
+        # PX4 SIH refuses a second arming after a landing, the built-in vehicle answers its
+        # first peer only: a fresh instance per flight on both
         "reuse": stack == "ardupilot",
+        "version": version(),
+        "commit": commit(),
+        "vehicle_sha256": sha256_file(args.vehicle),
+        "sitl_sha256": sha256_file(binary) if binary else None,
     }
     return jobs, cfg
 
 
-def fly_one(job: dict, inst, cfg: dict) -> tuple[dict | None, dict | None, str]:
-    """One flight on a running instance: ``fly --json`` as a subprocess, then replay's analysis."""
-    cmd = [
-        sys.executable, "-m", "gcs_regulator.cli", "fly", job["path"], "--connect", inst.url,
-        "--autopilot", inst.autopilot, "--set-params", "--force", "--quiet", "--json",
-        "--log", job["log"], "--setpoints", job["setpoints"],
-    ]  # fmt: skip
-    if cfg["vehicle"]:
-        cmd += ["--vehicle", cfg["vehicle"]]
-    try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=FLIGHT_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        return None, None, f"fly did not finish in {FLIGHT_TIMEOUT_S:g} s"
-    try:
-        fl = json.loads(p.stdout)
-    except json.JSONDecodeError:
-        last = (p.stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]
-        return None, None, f"fly failed: {last}"
-    rp = None
-    if os.path.exists(job["log"]):
-        from .. import replay
+def _missions(args, box, rel) -> list[tuple[str, str, float, int]]:
+    """(name, the mission file's text, eps_s, index) of every mission to fly."""
+    from ..mission.toml_file import load_mission, mission_from_dict, mission_to_toml
+    from ..scale.campaign import draw_mission
 
-        try:
-            rp = replay.analyse(replay.load(job["log"]))
-        except Exception as exc:  # a log too broken to read is a row's reason, not a lost campaign
-            return fl, None, f"the log could not be analysed: {exc}"
-    return fl, rp, ""
+    out = []
+    if not args.random:
+        for i, m in enumerate(args.missions):
+            mm = load_mission(m)  # validated now
+            with open(m) as fh:
+                out.append((os.path.splitext(os.path.basename(m))[0], fh.read(), mm.permissible_error_m, i))
+        return out
+    for i in range(args.random):
+        rm = draw_mission(args.seed, i, box)
+        mission = mission_from_dict(rm.as_dict(), rm.name)
+        if rel is not None:
+            mission, rm = _eps_about_minimum(mission, rm, args, rel, i)
+        text = mission_to_toml(mission, [f"a random mission of campaign --seed {args.seed}"])
+        out.append((rm.name, text, rm.permissible_error_m, i))
+    return out
 
 
-def run_lane(lane: int, jobs: list[dict], cfg: dict) -> list[dict]:
-    """Lane ``lane``'s flights on its own SITL instance, in order; one row each."""
-    from ..scale.campaign import flight_row
-    from ..errors import LinkError
-    from ..scale import sitl
+def _eps_about_minimum(mission, rm, args, rel, i):
+    """The mission with ε_s drawn as LO..HI times its own stated minimum (``check``'s, with
+    the campaign's vehicle file), from the generator of (seed, index, 0xE5)."""
+    import dataclasses
 
-    rows, inst, params = [], None, None
-    for job in jobs:
-        t0 = time.monotonic()
-        fl = rp = None
-        why = ""
-        try:
-            if inst is not None and (
-                not cfg["reuse"] or job["params"] != params or inst.proc.poll() is not None
-            ):
-                inst.stop()
-                inst = None
-            if inst is None:
-                inst = sitl.start(
-                    cfg["stack"],
-                    cfg["binary"],
-                    cfg["instance_base"] + lane,
-                    speedup=cfg["speedup"],
-                    params=job["params"],
-                )
-                params = job["params"]
-            fl, rp, why = fly_one(job, inst, cfg)
-            if (
-                not (fl and fl.get("completed")) and inst is not None
-            ):  # a fresh instance after a failed flight
-                inst.stop()
-                inst = None
-        except (LinkError, OSError) as exc:
-            why = f"SITL start failed: {exc}"
-            if inst is not None:
-                inst.stop()
-                inst = None
-        rows.append(
-            flight_row(
-                job["mission"],
-                cfg["stack"],
-                job["setpoints"],
-                job["eps"],
-                fl,
-                rp,
-                why,
-                job["log"],
-                time.monotonic() - t0,
-            )
-        )
-        print(
-            f"campaign: lane {lane}: {job['mission']} ({job['setpoints']}): "
-            + (
-                f"completed, agrees {rows[-1]['agrees']}"
-                if rows[-1]["completed"]
-                else f"not completed ({rows[-1]['reason']})"
-            ),
-            file=sys.stderr,
-            flush=True,
-        )
-    if inst is not None:
-        inst.stop()
-    return rows
+    import numpy as np
+
+    from ..mission.toml_file import load_vehicle_file
+    from ..theory.design import design
+    from ..theory.plants import make_plant
+    from ..verdict.check import run_check
+
+    if args.vehicle:
+        mission = dataclasses.replace(mission, vehicle=load_vehicle_file(args.vehicle))
+    ch = mission.design
+    d = design(make_plant(ch.plant, mission.vehicle), ch.gain, poles=ch.poles)
+    minimum = float(run_check(mission, d, mission.start_or_first_waypoint()).min_permissible_error_m)
+    if not (math.isfinite(minimum) and minimum > 0):
+        return mission, rm
+    f = np.random.default_rng([int(args.seed), int(i), 0xE5]).uniform(*rel)
+    eps = float(np.round(minimum * f, 4))
+    return dataclasses.replace(mission, permissible_error_m=eps), dataclasses.replace(
+        rm, permissible_error_m=eps
+    )
 
 
-def run_lanes(jobs: list[dict], cfg: dict, k: int, scheduler: str | None) -> tuple[list[dict], str, int]:
-    """Every job, lane i taking missions i, i + k, … (both setpoints of a mission on one lane,
-    one after the other); on threads or on Dask.  (rows, engine, workers)."""
-    names = list(dict.fromkeys(j["mission"] for j in jobs))
-    lane_of = {name: n % k for n, name in enumerate(names)}
-    lanes = [[j for j in jobs if lane_of[j["mission"]] == i] for i in range(k)]
-    if scheduler is None or scheduler.startswith("local:"):
-        from concurrent.futures import ThreadPoolExecutor
+def _wind_params(seed: int, i: int, wind) -> dict:
+    """Flight ``i``'s wind: 0..SPEED m/s from a random direction (ArduPilot's SIM_WIND_*; the
+    built-in vehicle flies the same as forces), with turbulence TURB when given."""
+    import numpy as np
 
-        with ThreadPoolExecutor(max_workers=k) as pool:
-            parts = list(pool.map(lambda i: run_lane(i, lanes[i], cfg), range(k)))
-        return [r for part in parts for r in part], "local", k
-    from dask.distributed import Client
-
-    try:
-        client = Client(scheduler, timeout="10s")
-    except OSError as exc:
-        raise InputError(f"--scheduler: cannot reach {scheduler}: {exc}") from None
-    try:
-        workers = len(client.scheduler_info()["workers"]) or 1
-        futs = [client.submit(run_lane, i, lanes[i], cfg, pure=False) for i in range(k)]
-        parts = client.gather(futs)
-    finally:
-        client.close()
-    return [r for part in parts for r in part], "dask", workers
+    rng = np.random.default_rng([int(seed), int(i), 0x57])
+    params = {
+        "SIM_WIND_SPD": float(np.round(rng.uniform(0.0, wind[0]), 2)),
+        "SIM_WIND_DIR": float(np.round(rng.uniform(0, 360), 1)),
+        "SIM_WIND_T_ALT": 1,
+    }
+    if len(wind) > 1:
+        params["SIM_WIND_TURB"] = wind[1]
+    return params
 
 
 def run(args) -> int:
-    from ..scale.campaign import summarise
     from ..report import json_text
+    from ..scale import engine
+    from ..scale.campaign import summarise
 
-    check_output_file(args.out, "--out")
-    if not args.out.lower().endswith((".csv", ".parquet", ".json")):
-        raise InputError(f"--out: a .csv, .parquet or .json file, got {args.out!r}")
+    out = engine.RowsFile(args.out)
+    if out.kind == ".parquet":
+        check_output_dir(args.out, "--out")
+    else:
+        check_output_file(args.out, "--out")
     if args.plot:
         check_output_dir(args.plot, "--plot")
     jobs, cfg = _plan(args)
-    k = min(args.instances, len(jobs))
+    have = out.read()
+    if have and not args.resume:
+        raise InputError(
+            f"--out {args.out}: already holds {len(have)} rows (--resume flies the rest; or another file)"
+        )
+    done = {(r["mission"], r["setpoints"]) for r in have}
+    todo = [j for j in jobs if (j["mission"], j["setpoints"]) not in done]
+    logs = _logs_dir(args)
+    k = max(1, min(args.instances, len(todo)))
     if not args.json:
-        print(f"campaign: {len(jobs)} flights on {k} {cfg['stack']} instance(s)", file=sys.stderr, flush=True)
+        skipped = f", {len(jobs) - len(todo)} already in {args.out}" if have else ""
+        print(
+            f"campaign: {len(todo)} flights on {k} {cfg['stack']} slot(s){skipped}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def on_result(res):
+        if res.get("log_bytes"):
+            path = os.path.join(logs, res["log_name"])
+            with open(path, "wb") as fh:
+                fh.write(res["log_bytes"])
+            res["row"]["log"] = path
+        out.append(res["row"])
+
     t0 = time.monotonic()
-    rows, engine, workers = run_lanes(jobs, cfg, k, args.scheduler)
+    engine_name, slots = ("local", k)
+    if todo:
+        engine_name, slots = engine.run(
+            todo, cfg, args.scheduler, k, on_result, progress=not (args.quiet or args.json)
+        )
+    elapsed = time.monotonic() - t0
     order = {(j["mission"], j["setpoints"]): n for n, j in enumerate(jobs)}
-    rows.sort(key=lambda r: order[(r["mission"], r["setpoints"])])
-    summary = summarise(rows, time.monotonic() - t0, engine, workers)
-    write_rows(rows, args.out)
+    rows = sorted(out.read(), key=lambda r: order.get((r["mission"], r["setpoints"]), len(order)))
+    summary = summarise(rows, elapsed, engine_name, slots)
+    summary["flown_now"] = len(todo)
+    summary["flights_per_min"] = len(todo) / (elapsed / 60.0) if todo and elapsed > 0 else None
     if args.plot:
         from ..plots import campaign_figure
 
@@ -339,43 +300,27 @@ def run(args) -> int:
     return 0
 
 
-def write_rows(rows: list[dict], path: str) -> None:
-    """The rows as CSV (lists as JSON), Parquet (pandas) or JSON."""
-    if path.lower().endswith(".json"):
-        with open(path, "w") as fh:
-            json.dump(rows, fh, indent=1)
-        return
-    flat = [{k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in r.items()} for r in rows]
-    if path.lower().endswith(".parquet"):
-        try:
-            import pandas as pd
-        except ImportError:
-            raise InputError(
-                "--out: a .parquet file needs pandas and pyarrow (pip install pandas pyarrow)"
-            ) from None
-        pd.DataFrame(flat).to_parquet(path)
-        return
-    import csv
-
-    from ..scale.campaign import COLUMNS
-
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(COLUMNS))
-        w.writeheader()
-        w.writerows(flat)
+def _logs_dir(args) -> str:
+    out_dir = os.path.dirname(os.path.abspath(args.out))
+    stem = os.path.splitext(os.path.basename(args.out.rstrip("/")))[0]
+    logs = os.path.abspath(args.logs or os.path.join(out_dir, stem + "_logs"))
+    os.makedirs(logs, exist_ok=True)
+    return logs
 
 
 def format_summary(s: dict, out: str) -> str:
     lines = [
-        f"{'mission':24s} {'setpoints':9s} {'verdict':10s} {'done':5s} {'agrees':6s} {'max wp err':>10s} {'rms':>8s}  reason"
+        f"{'mission':24s} {'setpoints':9s} {'verdict':10s} {'done':5s} {'score':12s} {'max wp err':>10s} {'rms':>8s}  reason"
     ]
     for r in s["flights"]:
         mw = r["max_waypoint_error_m"]
         rms = r["rms_error_after_dwell_m"]
         lines.append(
-            f"{r['mission']:24s} {r['setpoints']:9s} {str(r['verdict']):10s} {str(r['completed']):5s} {str(r['agrees']):6s} "
+            f"{r['mission']:24s} {r['setpoints']:9s} {str(r['verdict']):10s} {str(r['completed']):5s} {r['score'][:12]:12s} "
             f"{(f'{mw:.4f}' if mw is not None else '-'):>10s} {(f'{rms:.4f}' if rms is not None else '-'):>8s}  {r['reason']}"
         )
+    counts = ", ".join(f"{n} {k}" for k, n in s["scores"].items())
+    lines.append(f"{s['flown']} flights, {s['completed']} completed; scored: {counts or 'none'}")
     if s["agreement_rate"] is not None:
         lo, hi = s["wilson95"]
         lines.append(
@@ -385,8 +330,9 @@ def format_summary(s: dict, out: str) -> str:
         lines.append(
             f"regulator / autopilot RMS after the first dwell: median {s['rms_ratio_median']:.3f} over {len(s['rms_ratios'])} missions"
         )
+    rate = f"{s['flights_per_min']:.2f} flights/min" if s["flights_per_min"] else "none flown now"
     lines.append(
-        f"{len(s['flights'])} flights in {s['elapsed_s'] / 60:.1f} min ({s['flights_per_min']:.2f} flights/min, {s['engine']}, "
-        f"{s['workers']} workers); rows: {out}"
+        f"{s['flown_now']} flights flown now in {s['elapsed_s'] / 60:.1f} min ({rate}, {s['engine']}, "
+        f"{s['workers']} SITL slots); rows: {out}"
     )
     return "\n".join(lines)

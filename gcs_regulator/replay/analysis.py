@@ -116,6 +116,26 @@ def _iter(path, st, decode_topics):
 
 
 # ---------------------------------------------------------------------------- summary
+def _unreached(j, tj, dwell, bound, robust, robust_bound, verdict, period_s) -> dict:
+    """Segment ``j``'s row when the flight never flew it: the predictions, no measurements."""
+    return {
+        "index": j + 1,
+        "reached": False,
+        "duration_s": float(tj[j + 1] - tj[j]),
+        "period_s": period_s,
+        "arrival_s": None,
+        "predicted_exact_s": dwell[j],
+        "predicted_bound_s": bound[j],
+        "predicted_robust_s": finite_or_none(robust[j]),
+        "predicted_robust_bound_s": finite_or_none(robust_bound[j]),
+        "predicted_s": finite_or_none(verdict[j]),
+        "prediction_error_s": None,
+        "max_error_m": None,
+        "rms_error_m": None,
+        "waypoint_error_m": None,
+    }
+
+
 def analyse(log: FlightLog) -> dict:
     """The replay summary as a dict (rendered by :func:`gcs_regulator.report.format_replay`)."""
     # long: the replay summary's sections in order: channels, metrics, per-segment verdict, flags
@@ -175,13 +195,18 @@ def analyse(log: FlightLog) -> dict:
     t, pe = a.t_mission_s[a.mission], a.position_error_m[a.mission]
     for j in range(mission.n_segments):
         sel = (t >= tj[j]) & (t < tj[j + 1])
-        if not np.any(sel):
+        if not np.any(sel):  # the flight ended before this segment: never reached, never agrees
+            segs.append(_unreached(j, tj, dwell, bound, robust, robust_bound, verdict, period_s))
+            flags.append(f"segment {j + 1} (waypoint {j + 2}): never reached, the flight ended before it")
             continue
         ee = pe[sel]
         last = last_above(t, pe, eps, tj[j], tj[j + 1])
         arrival = 0.0 if last is None else last - tj[j]
         seg = {
             "index": j + 1,
+            "reached": True,
+            "duration_s": float(tj[j + 1] - tj[j]),
+            "period_s": period_s,
             "arrival_s": arrival,
             "predicted_exact_s": dwell[j],
             "predicted_bound_s": bound[j],
@@ -214,6 +239,7 @@ def analyse(log: FlightLog) -> dict:
             "the verdict was not for this disturbance"
         )
     out["agrees"] = not flags
+    out["min_permissible_error_m"] = check.get("min_permissible_error_m") if check else None
     out["velocity_bias"] = _velocity_bias(log.velocity_bias, design.get("velocity_bias_bandwidth_rad_s"))
     age = np.asarray(log.attitude_age, float)
     out["attitude_age_ms"] = (

@@ -80,62 +80,127 @@ COLUMNS = (
     "verdict",
     "completed",
     "agrees",
+    "score",
     "waypoint_errors_m",
     "rms_error_after_dwell_m",
     "max_waypoint_error_m",
     "permissible_error_m",
+    "min_permissible_error_m",
     "prediction_error_s",
+    "unreached_segments",
     "reason",
+    "wind",
+    "seed",
+    "check_rate_hz",
+    "loop_delay_s",
+    "version",
+    "commit",
+    "vehicle_sha256",
+    "sitl_sha256",
     "log",
     "seconds",
 )
 
+#: a score: the verdict held, or how it did not, or why the flight is not judged
+SCORES = (
+    "agrees",
+    "missed eps_s",  # FEASIBLE, a waypoint outside ε_s
+    "late",  # FEASIBLE, a segment arriving after the verdict's time
+    "not completed",  # FEASIBLE, the flight aborted, crashed or lost its link
+    "pessimistic",  # INFEASIBLE, the flight met every ε_s
+    "not judged: no verdict",  # fly ended before its check
+    "not judged: stopped early",  # INFEASIBLE, ended before a miss could show
+    "not judged: position setpoints",  # the autopilot's own control: no verdict on it
+)
+
+
+def judge(verdict: str | None, completed: bool, segments: list[dict], eps_m: float, setpoints: str) -> str:
+    """The verdict scored against one flight, from its numbers only (a :data:`SCORES` entry).
+
+    ``segments``: replay's per-segment rows (``reached``, ``arrival_s``, ``predicted_s``,
+    ``duration_s``, ``waypoint_error_m``, ``period_s``).  A FEASIBLE verdict holds only when the
+    flight completed, every waypoint was reached within ε_s and every segment arrived by the
+    verdict's time (one loop period of slack: arrivals are measured on the loop's samples); an
+    INFEASIBLE one holds when a reached waypoint was outside ε_s or a reached segment never
+    settled within its own duration."""
+    if setpoints != "attitude":
+        return "not judged: position setpoints"
+    if verdict is None:
+        return "not judged: no verdict"
+    reached = [s for s in segments if s.get("reached", True)]
+    missed = any(s.get("waypoint_error_m") is not None and s["waypoint_error_m"] > eps_m for s in reached)
+    unsettled = any(s["arrival_s"] > s["duration_s"] for s in reached if s.get("duration_s") is not None)
+    late = any(
+        s.get("predicted_s") is None or s["arrival_s"] > s["predicted_s"] + s.get("period_s", 0.0) + 1e-9
+        for s in reached
+    )
+    whole = completed and bool(segments) and len(reached) == len(segments)
+    if verdict == "FEASIBLE":
+        if missed:
+            return "missed eps_s"
+        if late:
+            return "late"
+        if not whole:
+            return "not completed"
+        return "agrees"
+    if missed or unsettled:
+        return "agrees"
+    return "pessimistic" if whole else "not judged: stopped early"
+
+
+def agrees_of(score: str) -> bool | None:
+    """True, False, or None (not judged) for a score."""
+    return None if score.startswith("not judged") else score == "agrees"
+
 
 def flight_row(
-    mission: str,
-    stack: str,
-    setpoints: str,
-    eps_m: float,
-    fly: dict | None,
-    replay: dict | None,
-    reason: str,
-    log: str,
-    seconds: float,
+    job: dict, cfg: dict, fly: dict | None, replay: dict | None, reason: str, seconds: float
 ) -> dict:
     """One flight's row from ``fly --json``'s summary and ``replay``'s analysis (either None
-    when the flight did not happen or its log could not be read: ``reason`` says why)."""
+    when the flight did not happen or its log could not be read: ``reason`` says why), with
+    what it was flown by and with (version, commit, the vehicle file's and SITL's SHA-256, the
+    wind drawn, the seed)."""
     wp = list(fly.get("waypoint_errors_m") or []) if fly else []
     completed = bool(fly and fly.get("completed"))
-    verdict = None if not fly else ("FEASIBLE" if fly.get("check_feasible") else "INFEASIBLE")
-    agrees = None
-    pe = None
-    if replay is not None and setpoints == "attitude" and completed:
-        pe = [s.get("prediction_error_s") for s in replay.get("segments", [])]
-        if verdict == "FEASIBLE":  # it holds when the flight arrived in time and within eps_s
-            agrees = bool(replay.get("agrees"))
-        else:  # an INFEASIBLE verdict holds when the flight (forced) did miss
-            missed = any("never settled" in f or "exceeds eps_s" in f for f in replay.get("flags", []))
-            agrees = missed or any(e >= eps_m for e in wp)
+    feasible = fly.get("check_feasible") if fly else None
+    refused_early = fly is not None and not fly.get("dwell_exact_s")  # fly ended before its check
+    verdict = None if fly is None or refused_early else ("FEASIBLE" if feasible else "INFEASIBLE")
+    segs = (replay or {}).get("segments", [])
+    score = judge(verdict, completed, segs, job["eps"], job["setpoints"])
+    if verdict is not None and replay is None and job["setpoints"] == "attitude":
+        score = "not completed" if verdict == "FEASIBLE" else "not judged: stopped early"
     return {
-        "mission": mission,
-        "stack": stack,
-        "setpoints": setpoints,
+        "mission": job["mission"],
+        "stack": cfg["stack"],
+        "setpoints": job["setpoints"],
         "verdict": verdict,
         "completed": completed,
-        "agrees": agrees,
+        "agrees": agrees_of(score),
+        "score": score,
         "waypoint_errors_m": wp,
         "rms_error_after_dwell_m": fly.get("rms_error_after_dwell_m") if fly else None,
         "max_waypoint_error_m": max(wp) if wp else None,
-        "permissible_error_m": eps_m,
-        "prediction_error_s": pe,
+        "permissible_error_m": job["eps"],
+        "min_permissible_error_m": (replay or {}).get("min_permissible_error_m"),
+        "prediction_error_s": [s.get("prediction_error_s") for s in segs] if segs else None,
+        "unreached_segments": [s["index"] for s in segs if not s.get("reached", True)],
         "reason": reason or (fly.get("reason") if fly and not completed else ""),
-        "log": log,
+        "wind": job.get("params") or None,
+        "seed": job.get("seed"),
+        "check_rate_hz": fly.get("loop_rate_planned_hz") if fly else None,
+        "loop_delay_s": fly.get("loop_delay_s") if fly else None,
+        "version": cfg.get("version"),
+        "commit": cfg.get("commit"),
+        "vehicle_sha256": cfg.get("vehicle_sha256"),
+        "sitl_sha256": cfg.get("sitl_sha256"),
+        "log": job.get("log_name", ""),
         "seconds": seconds,
     }
 
 
 def summarise(rows: list[dict], elapsed_s: float, engine: str, workers: int) -> dict:
-    """The campaign's summary: how often the verdict held (Wilson 95 %), the regulator-to-autopilot
+    """The campaign's summary: every count (flown, completed, agreeing, disagreeing by kind,
+    not judged by reason), how often the verdict held (Wilson 95 %), the regulator-to-autopilot
     RMS ratios of the missions flown both ways, flights per minute."""
     judged = [r for r in rows if r["agrees"] is not None]
     k = sum(1 for r in judged if r["agrees"])
@@ -150,8 +215,12 @@ def summarise(rows: list[dict], elapsed_s: float, engine: str, workers: int) -> 
         for v in by_mission.values()
         if {"attitude", "position"} <= set(v) and v["position"] > 0
     ]
+    counts = {s: sum(1 for r in rows if r.get("score") == s) for s in SCORES}
     return {
         "flights": rows,
+        "flown": len(rows),
+        "completed": sum(1 for r in rows if r["completed"]),
+        "scores": {s: n for s, n in counts.items() if n},
         "agreement_rate": (k / len(judged)) if judged else None,
         "agreed": k,
         "judged": len(judged),

@@ -86,10 +86,18 @@ def _wait_text(path: str, text: str, proc, timeout_s: float) -> None:
 
 
 def start(
-    stack: str, binary: str | None, index: int, *, speedup: float = 1.0, params: dict | None = None
+    stack: str,
+    binary: str | None,
+    index: int,
+    *,
+    speedup: float = 1.0,
+    params: dict | None = None,
+    **popen,
 ) -> Instance:
     """A fresh SITL instance ``index`` of ``stack``; ``params`` are extra parameters at boot
-    (ArduPilot: a defaults file; PX4: set once it is ready)."""
+    (ArduPilot: a defaults file; PX4: set once it is ready, a refusal raising :class:`LinkError`;
+    the built-in vehicle: ``SIM_WIND_*`` flown as its wind and turbulence).  ``popen``: more
+    keywords for the process (``pass_fds``, ``preexec_fn``)."""
     folder = tempfile.mkdtemp(prefix=f"campaign-{stack}-{index}-")
     log = open(os.path.join(folder, "console.log"), "w")
     params = params or {}
@@ -115,7 +123,9 @@ def start(
             f"-I{index}",
             "-w",
         ]
-        proc = subprocess.Popen(cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(
+            cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, **popen
+        )
         inst = Instance(stack, index, f"tcp:127.0.0.1:{5760 + 10 * index}", folder, proc, "ardupilot")
         try:
             _wait_tcp(5760 + 10 * index, proc, START_TIMEOUT_S)
@@ -133,16 +143,20 @@ def start(
         )
         cmd = [binary, "-i", str(index), "-d", "-w", rootfs, os.path.join(build, "etc")]
         proc = subprocess.Popen(
-            cmd, cwd=rootfs, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
+            cmd, cwd=rootfs, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True, **popen
         )
         inst = Instance(stack, index, f"udpin:127.0.0.1:{14540 + index}", folder, proc, "px4")
         try:
             _wait_text(os.path.join(folder, "console.log"), "Ready for takeoff", proc, START_TIMEOUT_S)
             for k, v in params.items():
-                subprocess.run(
+                r = subprocess.run(
                     [os.path.join(build, "bin", "px4-param"), "--instance", str(index), "set", k, str(v)],
-                    cwd=rootfs, capture_output=True, timeout=10, check=False,
+                    cwd=rootfs, capture_output=True, text=True, timeout=10, check=False,
                 )  # fmt: skip
+                if r.returncode != 0:
+                    raise LinkError(
+                        f"PX4 refused the parameter {k} = {v}: {(r.stderr or r.stdout).strip()[-200:]}"
+                    )
         except LinkError:
             inst.stop()
             raise
@@ -151,9 +165,11 @@ def start(
         port = 24550 + 10 * index
         cmd = [
             sys.executable, "-m", "gcs_regulator.cli", "sim", "--listen", f"udpin:127.0.0.1:{port}",
-            "--autopilot", "builtin", "--speed", f"{speedup:g}", "--quiet",
+            "--autopilot", "builtin", "--speed", f"{speedup:g}", "--quiet", *builtin_wind_args(params),
         ]  # fmt: skip
-        proc = subprocess.Popen(cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(
+            cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, **popen
+        )
         time.sleep(0.5)
         if proc.poll() is not None:
             raise LinkError(
@@ -161,3 +177,35 @@ def start(
             )
         return Instance(stack, index, f"udpout:127.0.0.1:{port}", folder, proc, "builtin")
     raise InputError(f"--sitl: unknown stack {stack!r} (known: {', '.join(STACKS)})")
+
+
+def builtin_wind_args(params: dict) -> list[str]:
+    """ArduPilot's ``SIM_WIND_SPD`` (m/s), ``SIM_WIND_DIR`` (degrees, where it blows from,
+    clockwise from north) and ``SIM_WIND_TURB`` (m/s) as the built-in vehicle's ``--wind`` and
+    ``--turbulence`` forces (N, model frame NWU): the paper vehicle's quadratic drag on the air
+    speed, F = c v |v|, with c the quadratic drag ArduPilot's SITL frame flies
+    (:data:`ARDUPILOT_SITL_DRAG_PER_KG`) on the built-in vehicle's mass: the same wind pushes
+    both alike."""
+    import math
+
+    from ..theory.vehicle import Vehicle
+
+    spd = float(params.get("SIM_WIND_SPD", 0.0))
+    turb = float(params.get("SIM_WIND_TURB", 0.0))
+    if spd <= 0.0 and turb <= 0.0:
+        return []
+    c = ARDUPILOT_SITL_DRAG_PER_KG * Vehicle().mass_kg
+    frm = math.radians(float(params.get("SIM_WIND_DIR", 0.0)))
+    # blowing from `frm` (clockwise from north): the air moves towards frm + 180°; NWU y is west
+    vn, ve = -spd * math.cos(frm), -spd * math.sin(frm)
+    fx, fy = c * vn * abs(vn), -c * ve * abs(ve)
+    out = ["--wind", f"{fx:.6g},{fy:.6g},0"]
+    if turb > 0.0:
+        ft = c * turb * turb
+        out += ["--turbulence", f"{ft:.6g},{ft:.6g},{ft / 2:.6g}"]
+    return out
+
+
+#: ArduPilot's SITL quadrotor's quadratic drag per unit mass, 0.5 ρ / EK3_DRAG_BCOEF at CMAC
+#: (N per (m/s)² per kg; see Vehicle.drag_quadratic_n_s2_m2)
+ARDUPILOT_SITL_DRAG_PER_KG = 0.0336
