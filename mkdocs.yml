@@ -12,6 +12,8 @@ markdown_extensions:
       permalink: true
   - admonition
   - pymdownx.superfences
+hooks:
+  - docs/hooks/rst_roles.py
 plugins:
   - search
   - mkdocstrings:
