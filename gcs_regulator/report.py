@@ -145,7 +145,8 @@ def format_check(report) -> str:
             else ""
         )
         rows.append(
-            f"verdict: FEASIBLE — every segment reaches eps_s within its time, at least {report.mission.min_clearance_m:g} m above the ground{how}"
+            f"verdict: FEASIBLE for {report.vehicle_named} — every segment reaches eps_s within its time, "
+            f"at least {report.mission.min_clearance_m:g} m above the ground{how}"
         )
     else:
         why = []
@@ -169,7 +170,7 @@ def format_check(report) -> str:
                     else " (check --nonlinear simulates them with the limits)"
                 )
             )
-        rows.append("verdict: INFEASIBLE — " + "; ".join(why))
+        rows.append(f"verdict: INFEASIBLE for {report.vehicle_named} — " + "; ".join(why))
     return "\n".join(rows)
 
 

@@ -1,4 +1,6 @@
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -7,7 +9,7 @@ from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
-from conftest import PAPER_MISSION, X01
+from conftest import PAPER_MISSION, ROOT, X01
 from gcs_regulator.verdict.check import run_check
 from gcs_regulator.cli import main
 from gcs_regulator.theory.design import design
@@ -354,3 +356,35 @@ def test_the_c2_spline_velocities_are_scipys_cubic_spline(closed):
         np.testing.assert_allclose(
             spline_velocities(P, t, closed), ref, atol=1e-12 * max(1.0, abs(ref).max())
         )
+
+
+def test_the_stated_minimum_does_not_depend_on_the_eps_s_asked():
+    """The minimum ε_s and the settle test come from the segment's own samples (its cubic's
+    continuation past the waypoint is never flown): over a scan of the ε_s asked the stated
+    minimum is one number, and the check certifies exactly the ε_s above it."""
+    import dataclasses
+
+    import gcs_regulator as gr
+
+    v = gr.load_vehicle(str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"))
+    m = gr.load_mission(str(ROOT / "missions" / "short_hop.toml"), vehicle=v)
+    asked = np.linspace(0.008, 0.05, 15)
+    reports = [gr.check_mission(dataclasses.replace(m, permissible_error_m=float(e))) for e in asked]
+    minima = {round(r.min_permissible_error_m, 12) for r in reports}
+    assert len(minima) == 1
+    (minimum,) = minima
+    assert [r.feasible for r in reports] == [bool(e > minimum) for e in asked]
+
+
+def test_the_verdict_names_the_vehicle_it_is_for():
+    def last_line(*extra):
+        p = subprocess.run(
+            [sys.executable, "-m", "gcs_regulator.cli", "check", str(ROOT / "missions" / "short_hop.toml"), *extra],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        return p.stdout.strip().splitlines()[-1]
+
+    assert "for the noise-free built-in vehicle" in last_line() and "--vehicle FILE" in last_line()
+    vf = str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml")
+    assert f"for the vehicle of {vf}" in last_line("--vehicle", vf)
+    assert "for an unidentified px4 vehicle" in last_line("--autopilot", "px4")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 
 from ..errors import InputError
 from ..validate import check_output_file
@@ -83,6 +85,8 @@ def run(args) -> int:
         disturbance_model=not args.no_disturbance_model,
         **flown_kwargs(args),
     )
+    if args.vehicle:
+        report = dataclasses.replace(report, vehicle_source=args.vehicle)
     if args.nonlinear or (not report.within_limits and not args.linear_only):
         report = confirm_nonlinear(report, rate_hz=args.rate)
     swept = None

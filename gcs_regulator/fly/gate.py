@@ -87,6 +87,8 @@ def gate_check(flight, planned, rate_hz: float | None = None):
     """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear
     simulation with the limits (fly clips the setpoints it sends)."""
     m, lead_s, rep = planned
+    if flight.opts.vehicle_file:
+        rep = dataclasses.replace(rep, vehicle_source=flight.opts.vehicle_file)
     if not rep.feasible and not rep.within_limits and all(s.timing_ok for s in rep.segments):
         rep = confirm_nonlinear(rep, rate_hz or flight.opts.rate_hz)
     return m, lead_s, rep

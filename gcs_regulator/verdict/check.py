@@ -29,6 +29,7 @@ from ..theory.exosystem import flow
 from .flown import LoopAsFlown, as_flown
 from ..mission.core import Mission
 from ..theory.bezier import Segment
+from ..theory.vehicle import VECTOR_FIELDS
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,25 @@ class CheckReport:
     nonlinear: dict | None = None
     #: the loop as flown: its rate and delay, the gust box, the noise floor (None: not computed)
     flown: LoopAsFlown | None = None
+    #: the vehicle file the check is for (None: none given, the mission's own vehicle)
+    vehicle_source: str | None = None
+
+    @property
+    def vehicle_named(self) -> str:
+        """Which vehicle the verdict is for, in words: the vehicle file's, an unidentified
+        stack's assumed one, or the noise-free built-in vehicle."""
+        if self.vehicle_source:
+            return f"the vehicle of {self.vehicle_source}"
+        ua = self.mission.unidentified_autopilot
+        if ua:
+            return f"an unidentified {ua} vehicle (its SITL's calm-air floors assumed)"
+        v = self.mission.vehicle
+        if not any(any(getattr(v, name)) for name in VECTOR_FIELDS):
+            return (
+                "the noise-free built-in vehicle (no estimate noise, gusts or drift; "
+                "--vehicle FILE from identify, or --autopilot ardupilot|px4, for a real one)"
+            )
+        return "the mission's own [vehicle] (its floors as written)"
 
     @property
     def min_permissible_error_m(self) -> float:
@@ -216,6 +236,8 @@ class CheckReport:
             "noise_model": _listed(self.flown.noise_model) if self.flown else None,
             "min_permissible_error_m": finite_or_none(self.min_permissible_error_m),
             "verdict_basis": "sampled" if self.flown else "continuous",
+            "vehicle": self.vehicle_named,
+            "vehicle_source": self.vehicle_source,
             "vehicle_identified": self.mission.unidentified_autopilot is None,
             "unidentified_autopilot": self.mission.unidentified_autopilot,
             "disturbance_model": self.disturbance_model,

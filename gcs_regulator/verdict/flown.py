@@ -122,7 +122,8 @@ def kernels(loop: SampledLoop, gust_m_s2, noise, drift_m_s3=(0.0, 0.0, 0.0)) -> 
 @dataclass(frozen=True)
 class SampledDwell:
     """Per segment: the dwell times of the loop as flown (s from the segment's start, ∞ when it
-    never settles), and the smallest ε_s it can hold within the segment's time (m)."""
+    never settles), and the smallest ε_s it can hold within the segment's time (m): the worst
+    case at the segment's last sample, whatever ε_s is asked."""
 
     nominal_s: np.ndarray
     robust_s: np.ndarray
@@ -229,13 +230,25 @@ def sampled_dwell_times(
                 break
             H = 2 * H
         nrm = np.linalg.norm(e_nom, axis=1)
-        nominal[j] = _last_above(nrm, ts, tj, h, eps_s)
-        robust[j] = _last_above(worst, ts, tj, h, eps_s) if settled else np.inf
-        tail = ts > tj + T - h + 1e-12
-        min_eps[j] = float(np.max(worst[tail])) if tail.any() else float(worst[-1])
+        inside = ts < tj1 - 1e-12  # the samples the vehicle flies of this segment
+        last_in = int(np.count_nonzero(inside)) - 1
+        # the settle test and the minimum from the segment's own samples: its continuation past
+        # the waypoint, which is never flown, only extends a dwell time that is longer than it
+        nominal[j] = _in_segment(nrm, ts, tj, h, eps_s, last_in)
+        robust[j] = _in_segment(worst, ts, tj, h, eps_s, last_in, settled)
+        min_eps[j] = float(worst[last_in]) if last_in >= 0 else float(worst[0])
         steady[j] = float(nrm[-1])
     noise_model = f"stochastic ({noise_sigma:g} sigma)" if noise_sigma else "worst case (bounded noise)"
     return SampledDwell(nominal, robust, min_eps, gust, floor, noise_model, steady, drift)
+
+
+def _in_segment(err, ts, t0: float, h: float, eps_s: float, last_in: int, settled: bool = True) -> float:
+    """The dwell time from the segment's own samples (up to ``last_in``) when it settles within
+    them; else from its continuation past the waypoint (longer than the segment: it misses), ∞
+    when that never settled either."""
+    if last_in >= 0 and err[last_in] < eps_s:
+        return _last_above(err[: last_in + 1], ts[: last_in + 1], t0, h, eps_s)
+    return _last_above(err, ts, t0, h, eps_s) if settled else np.inf
 
 
 def _last_above(err: np.ndarray, ts: np.ndarray, t0: float, h: float, eps_s: float) -> float:
