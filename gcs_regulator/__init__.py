@@ -25,6 +25,10 @@ __all__ = [
 
 
 def __getattr__(name: str):
+    if name == "__version__":
+        from .log.provenance import version
+
+        return version()
     if name == "Vehicle":
         from .theory.vehicle import Vehicle
 

@@ -81,6 +81,20 @@ def check_output_file(path: str, name: str) -> None:
         raise InputError(f"{name}: {shown}: {exc.strerror}") from None
     if not os.access(folder, os.W_OK | os.X_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
         raise InputError(f"{name}: cannot write {path} (permission denied)")
+    _try_writing(path, name)
+
+
+def _try_writing(path: str, name: str) -> None:
+    """Open the file for writing as the command will (created, then removed, when it is not
+    there yet): what ``os.access`` cannot tell — root, a read-only or a virtual file system."""
+    existed = os.path.exists(path)
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | (0 if existed else os.O_CREAT | os.O_EXCL), 0o644)
+        os.close(fd)
+        if not existed:
+            os.unlink(path)
+    except OSError as exc:
+        raise InputError(f"{name}: cannot write {path} ({exc.strerror or exc})") from None
 
 
 def check_output_dir(path: str, name: str) -> None:
@@ -95,6 +109,14 @@ def check_output_dir(path: str, name: str) -> None:
         probe = os.path.dirname(probe)
     if not os.path.isdir(probe) or not os.access(probe, os.W_OK | os.X_OK):
         raise InputError(f"{name}: cannot write into {path} (permission denied at {probe})")
+    import tempfile
+
+    try:  # a file made and removed where the folder (or its first missing part) will be
+        fd, made = tempfile.mkstemp(prefix=".gcs-regulator-probe-", dir=probe)
+        os.close(fd)
+        os.unlink(made)
+    except OSError as exc:
+        raise InputError(f"{name}: cannot write into {path} ({exc.strerror or exc} at {probe})") from None
 
 
 #: the physical range of every number a mission, plan or flag gives: name → (low, high, unit)
@@ -194,11 +216,63 @@ def parse_serial(url: str, name: str = "connection") -> tuple[str, int] | None:
     return device, int(baud)
 
 
+#: MAVSDK's connection URLs (``scheme://``) and what pymavlink calls the same link
+MAVSDK_FORMS = "udp://[HOST][:PORT], udpin://HOST:PORT, udpout://HOST:PORT, tcp://HOST:PORT, tcpin://HOST:PORT, serial:///DEVICE[:BAUD]"
+#: MAVSDK's defaults: a udp:// server on 14540 on every interface, a serial port at 57 600 baud
+MAVSDK_UDP_PORT, MAVSDK_BAUD = 14540, 57600
+
+
+def pymavlink_url(url: str) -> str:
+    """A MAVSDK-style URL as pymavlink spells the same link (anything else unchanged):
+    ``udp://[HOST][:PORT]`` and ``udpin://`` listen (udpin:, MAVSDK's default 0.0.0.0:14540),
+    ``udpout://`` sends, ``tcp://`` and ``tcpout://`` connect (tcp:), ``tcpin://`` listens,
+    ``serial:///DEV[:BAUD]`` (57 600 baud by default)."""
+    scheme, sep, rest = url.partition("://")
+    if not sep:
+        return url
+    if scheme == "serial":
+        dev, colon, baud = rest.rpartition(":")
+        if not colon or not baud.isdigit():
+            dev, baud = rest, str(MAVSDK_BAUD)
+        return f"serial:{dev}:{baud}"
+    kind = {
+        "udp": "udpin",
+        "udpin": "udpin",
+        "udpout": "udpout",
+        "tcp": "tcp",
+        "tcpout": "tcp",
+        "tcpin": "tcpin",
+    }
+    if scheme not in kind:
+        raise InputError(
+            f"{url!r} is not a connection pymavlink opens: use one of "
+            + ", ".join(f"{k}:HOST:PORT" for k in NETWORK_SCHEMES)
+            + f", serial:DEVICE:BAUD, or MAVSDK's {MAVSDK_FORMS}"
+        )
+    if rest.startswith("["):  # [IPv6]:PORT
+        host, _, port = rest[1:].partition("]")
+        host, port = f"[{host}]", port.lstrip(":")
+    elif ":" in rest:
+        host, _, port = rest.rpartition(":")
+    else:
+        host, port = rest, ""
+    if scheme == "udp":
+        host = host or "0.0.0.0"
+        port = port or str(MAVSDK_UDP_PORT)
+    if not host or not port:
+        raise InputError(f"{url!r}: expected {scheme}://HOST:PORT; MAVSDK forms that work: {MAVSDK_FORMS}")
+    return f"{kind[scheme]}:{host}:{port}"
+
+
 def check_url(url: str, name: str) -> tuple[str, int] | None:
     """A connection string: a network one (``udpin:H:P``, ``udpout:H:P``, ``udp:``, ``tcp:``,
     ``tcpin:``) must have a port in 0..65535 and a host that resolves; a serial one
     (``serial:/dev/ttyACM0:921600``, or the device path) must name a device that exists and a
     whole baud rate.  Returns a serial link's (device, baud), None for a network one."""
+    try:
+        url = pymavlink_url(url)
+    except InputError as exc:
+        raise InputError(f"{name}: {exc}") from None
     kind, _, rest = url.partition(":")
     if kind == "serial" or is_serial_path(url):
         return parse_serial(url, name)
@@ -206,7 +280,8 @@ def check_url(url: str, name: str) -> tuple[str, int] | None:
         raise InputError(
             f"{name}: {url!r} is not a connection pymavlink opens: use one of "
             + ", ".join(f"{k}:HOST:PORT" for k in NETWORK_SCHEMES)
-            + ", serial:DEVICE:BAUD or a serial device path (/dev/ttyACM0)"
+            + ", serial:DEVICE:BAUD or a serial device path (/dev/ttyACM0); or MAVSDK's "
+            + MAVSDK_FORMS
         )
     host, sep, port = rest.rpartition(":")
     if not sep or not host:

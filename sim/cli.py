@@ -8,7 +8,7 @@ import signal
 import sys
 
 from gcs_regulator.errors import GcsRegulatorError, InputError
-from gcs_regulator.validate import check_url, join_negative_values, parse_floats
+from gcs_regulator.validate import check_url, join_negative_values, parse_floats, pymavlink_url
 
 # the vehicle itself (physics, wire, the stack's faces) is imported when it runs: every
 # `gcs-regulator` command builds this parser
@@ -132,7 +132,7 @@ def config_from_args(args):
 
     from .config import SimConfig
 
-    url = args.connect or args.listen or "udpout:127.0.0.1:14550"
+    url = pymavlink_url(args.connect or args.listen or "udpout:127.0.0.1:14550")
     if not url.startswith(("udpin:", "udpout:", "udp:", "serial:")):
         raise InputError(
             "--connect/--listen: the built-in vehicle speaks UDP (udpin:H:P or udpout:H:P) or a serial "

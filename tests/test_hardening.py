@@ -488,3 +488,39 @@ def test_garbage_before_the_vehicle_is_heard_earns_no_reply():
     finally:
         junk.close()
         link.close()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["check", "missions/short_hop.toml", "--plot", "/sys/kernel/x.png"],
+        ["plan", "missions/short_hop.toml", "-o", "/sys/kernel/x.toml"],
+        ["reproduce", "--out", "/sys/kernel/r"],
+        ["sweep", "missions/short_hop.toml", "--out", "/sys/kernel/s.csv"],
+    ],
+)
+def test_an_output_path_that_cannot_be_written_is_one_line_and_exit_2_before_the_work(args):
+    """/sys/kernel refuses new files even to root (where os.access says yes): the path is
+    tried before the work, so the refusal is one line naming the flag, never a traceback."""
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "gcs_regulator.cli", *args], cwd=ROOT, capture_output=True,
+                       text=True, timeout=120)  # fmt: skip
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot write" in lines[0] and "/sys/kernel" in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_version_is_the_installed_packages():
+    import subprocess
+    import sys
+    from importlib.metadata import version
+
+    import gcs_regulator
+
+    p = subprocess.run([sys.executable, "-m", "gcs_regulator.cli", "--version"], capture_output=True, text=True,
+                       timeout=60)  # fmt: skip
+    assert p.returncode == 0 and p.stdout.strip() == f"gcs-regulator {version('gcs_regulator')}"
+    assert gcs_regulator.__version__ == version("gcs_regulator")

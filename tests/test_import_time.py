@@ -24,6 +24,9 @@ FORBIDDEN_FOR_CHECK = (
     "scipy.interpolate",  # (with scipy.optimize: ≈ 0.2 s; bezier solves the spline's system itself)
     "scipy.optimize",
 )
+#: what check may import of those: fly's options (the flags' defaults: a dataclass, its package's
+#: names imported on first use)
+ALLOWED_FOR_CHECK = ("gcs_regulator.fly", "gcs_regulator.fly.options")
 
 
 def _modules_after(code: str) -> list[str]:
@@ -44,5 +47,9 @@ def test_check_imports_neither_fly_nor_identify_nor_the_engines():
         "import contextlib, io\nfrom gcs_regulator.cli import main\n"
         "with contextlib.redirect_stdout(io.StringIO()):\n    main(['check', 'missions/short_hop.toml', '--json'])"
     )
-    bad = [m for m in mods if any(m == f or m.startswith(f + ".") for f in FORBIDDEN_FOR_CHECK)]
+    bad = [
+        m
+        for m in mods
+        if any(m == f or m.startswith(f + ".") for f in FORBIDDEN_FOR_CHECK) and m not in ALLOWED_FOR_CHECK
+    ]
     assert not bad, bad

@@ -58,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Output linear regulation with a hybrid Bezier exosystem, over MAVLink.",
         epilog="every subcommand: exit code 2 on bad input (one line on stderr naming what is wrong)",
     )
+    from ..log.provenance import version
+
+    parser.add_argument("--version", action="version", version=f"gcs-regulator {version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     for cmd in SUBCOMMANDS:
         cmd.add_parser(sub)

@@ -10,6 +10,7 @@ import math
 import shlex
 import sys
 
+from ..fly.options import DEFAULT_SYSID
 from ..errors import InputError, LinkError, LinkTimeout
 from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from ..validate import check_output_file, check_url, join_negative_values, serial_url
@@ -59,9 +60,9 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--sysid",
         type=int,
-        default=255,
-        help="this ground station's MAVLink system id (default 255); fly refuses to arm when another "
-        "station with the same id is heard",
+        default=DEFAULT_SYSID,
+        help=f"this ground station's MAVLink system id (default {DEFAULT_SYSID}: not QGroundControl's, MAVProxy's "
+        "or Mission Planner's 255); fly refuses to arm when another station with the same id is heard",
     )
     p.add_argument(
         "--sim", action="store_true", help="start the built-in vehicle on a free loopback port and fly it"

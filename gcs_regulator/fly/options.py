@@ -5,6 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
+#: fly's own MAVLink system id by default: not 255, which QGroundControl, MAVProxy and Mission
+#: Planner all use, so that fly beside any of them is a second station, not a clash (with
+#: --set-params, ArduCopter's MAV_GCS_SYSID is set to it; PX4 accepts any)
+DEFAULT_SYSID = 250
+
+
 @dataclass
 class FlyOptions:
     """How to fly (the flags of ``gcs-regulator fly``); times in s of vehicle time unless named."""
@@ -53,6 +59,6 @@ class FlyOptions:
     vehicle_file: str | None = None
     #: --link-bps: a capacity both directions share (a radio's air rate); None: the link's own
     link_bps: float | None = None
-    sysid: int = 255  # this ground station's MAVLink system id
+    sysid: int = DEFAULT_SYSID  # this ground station's MAVLink system id
     #: the command that flew it, for the log's ``run`` metadata (None: called from Python)
     command: str | None = None

@@ -31,9 +31,10 @@ def connect(url: str, source_system: int, source_component: int):
     import io
 
     from ..errors import InputError, LinkError
-    from ..validate import check_url
+    from ..validate import check_url, pymavlink_url
 
     serial = check_url(url, "connection")
+    url = pymavlink_url(url)  # a MAVSDK-style URL, as pymavlink spells it
     device, baud = serial if serial is not None else (url, 115200)
     try:
         with contextlib.redirect_stdout(
