@@ -66,57 +66,96 @@ NASTY = st.one_of(
 )
 
 #: (subcommand and fixed arguments, the flags whose values are fuzzed): nothing here starts a
-#: flight or a long computation when the value happens to be valid (fly waits 0.05 s for a
-#: heartbeat on a loopback port nobody serves)
-TARGETS = [
+#: flight or a long computation when the value happens to be valid — the fixed arguments end
+#: each case in a refusal after the fuzzed flag is validated (fly waits 0.05 s for a heartbeat
+#: on a loopback port nobody serves; campaign refuses its local:0 scheduler; sweep and
+#: reproduce refuse their output, sim its duration)
+BASES = {
+    "design": ["design", "--json"],
+    "check": ["check", HOP, "--json"],
+    "plan": ["plan", HOP, "--json", "-o", "{tmp}/p.toml"],
+    "fly": ["fly", HOP, "--json", "--connect", "udpin:127.0.0.1:9", "--heartbeat-timeout", "0.05"],
+    "sweep": ["sweep", HOP, "--json", "--quiet", "--out", "{tmp}/x.txt"],
+    "reproduce": ["reproduce", "--out", "{tmp}/a-file", "--mission", "{tmp}/none.toml"],
+    "sim": ["sim", "--quiet", "--duration=-1"],
+    "replay": ["replay", "{tmp}/none.mcap", "--json"],
+    "mission": [
+        "mission",
+        "upload",
+        "{tmp}/none.plan",
+        "--connect",
+        "udpin:127.0.0.1:9",
+        "--timeout",
+        "0.05",
+    ],
+    "identify": ["identify", "{tmp}/none.mcap", "--json"],
+    "campaign": [
+        "campaign",
+        "--random",
+        "1",
+        "--sitl",
+        "builtin",
+        "--scheduler",
+        "local:0",
+        "--json",
+        "--out",
+        "{tmp}/r.jsonl",
+    ],  # fmt: skip
+}
+#: flags not fuzzed, and why (every other flag that takes a value is)
+NOT_FUZZED = {
     (
-        ["check", HOP, "--json"],
-        ["--start", "--disturbance", "--gust", "--vehicle", "--poles", "--rate", "--noise-sigma"],
-    ),
-    (["plan", HOP, "--json", "-o", "{tmp}/p.toml"], ["--margin", "--start", "--vehicle"]),
+        "sim",
+        "--duration",
+    ): "the fixed --duration=-1 is what ends every sim case; a valid one would run the vehicle",
+    ("check", "--sweep"): "a valid N runs N nonlinear simulations",
     (
-        ["fly", HOP, "--json", "--connect", "udpin:127.0.0.1:9", "--heartbeat-timeout", "0.05"],
-        [
-            "--rate",
-            "--hover",
-            "--telemetry-timeout",
-            "--abort-error-m",
-            "--fence-margin-m",
-            "--loop-delay-ms",
-            "--on-loss",
-            "--log",
-            "--connect",
-            "--vehicle",
-        ],
-    ),
-    # (the fixed arguments end each of these in a refusal after the fuzzed flag is validated: no
-    # sweep, reproduction or vehicle actually runs)
-    (
-        ["sweep", HOP, "--json", "--quiet", "--out", "{tmp}/x.txt"],
-        ["--seed", "--samples", "--workers", "--spec"],
-    ),
-    (["reproduce", "--out", "{tmp}/a-file"], ["--dt"]),
-    (
-        ["sim", "--quiet", "--duration=-1"],
-        [
-            "--speed",
-            "--loss",
-            "--delay-ms",
-            "--hover-param-error",
-            "--start",
-            "--wind",
-            "--seed",
-            "--wind-gust",
-            "--home",
-            "--gcs-timeout",
-        ],
-    ),
-    (["replay", "{tmp}/none.mcap", "--json"], ["--speed", "--stream", "--plot", "--export"]),
-    (
-        ["mission", "upload", "{tmp}/none.plan", "--connect", "udpin:127.0.0.1:9", "--timeout", "0.05"],
-        ["--timeout", "--connect"],
-    ),
-]
+        "check",
+        "--connect",
+    ): "a valid URL waits for a vehicle's heartbeat (connect's own timeouts are tested in test_links)",
+}
+
+
+def _valued_flags(sub: str) -> list[str]:
+    import argparse
+
+    from gcs_regulator.cli import build_parser
+
+    parser = build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return [
+        a.option_strings[-1]
+        for a in action.choices[sub]._actions
+        if a.option_strings and a.nargs != 0 and (sub, a.option_strings[-1]) not in NOT_FUZZED
+    ]
+
+
+TARGETS = [(base, _valued_flags(sub)) for sub, base in BASES.items()]
+#: switches drawn on top of a case (none of them starts work the bases refuse)
+SWITCHES = {
+    "check": ["--noise-worst-case", "--no-disturbance-model", "--linear-only"],
+    "fly": ["--set-params", "--force", "--land", "--no-disturbance-model", "--quiet"],
+    "plan": ["--lead-in"],
+    "campaign": ["--resume", "--quiet"],
+    "replay": ["--reanalyse"],
+}
+
+
+def test_the_fuzz_covers_every_subcommand_and_every_flag():
+    import argparse
+
+    from gcs_regulator.cli import build_parser
+
+    action = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(BASES) == set(action.choices)
+    assert {"--drift", "--gust", "--noise-sigma"} <= set(_valued_flags("check"))
+    assert all(flags for _, flags in TARGETS)
+    from gcs_regulator.cli import build_parser as bp
+
+    sub = next(a for a in bp()._actions if isinstance(a, argparse._SubParsersAction))
+    for name, switches in SWITCHES.items():
+        known = {s for a in sub.choices[name]._actions for s in a.option_strings}
+        assert set(switches) <= known, (name, set(switches) - known)
 
 
 _tmp = tempfile.TemporaryDirectory(prefix="gcsr-fuzz-")
@@ -139,11 +178,17 @@ def _assert_sane(argv, rc, out, err) -> None:
     assert rc in CODES, (argv, rc, err[-500:])
     assert "Traceback" not in err, (argv, err[-2000:])
     if "--json" in argv and out.strip():
-        doc = json.loads(out)  # only JSON on stdout, and valid JSON (no NaN / Infinity)
+        doc = json.loads(
+            out, parse_constant=_no_constant
+        )  # only JSON on stdout, valid JSON (no NaN / Infinity)
         _no_pass_beside_nonfinite(doc)
     for line in out.splitlines():
         if "PASS" in line or "FEASIBLE" in line:
             assert "nan" not in line.lower().split() and "inf" not in line.lower().split(), (argv, line)
+
+
+def _no_constant(name: str):
+    raise AssertionError(f"{name} in --json output: not JSON")
 
 
 def _no_pass_beside_nonfinite(doc) -> None:
@@ -160,7 +205,10 @@ def _nasty_flag(target, data) -> None:
     value = data.draw(NASTY)
     if value.startswith("/"):  # a path flag's value stays inside the fuzz's folder
         value = "." + value
-    argv = [a.format(tmp=_tmp.name) for a in base] + [f"{flag}={value}"]
+    switches = data.draw(
+        st.lists(st.sampled_from(SWITCHES.get(base[0], ["--json"])), max_size=2, unique=True)
+    )
+    argv = [a.format(tmp=_tmp.name) for a in base] + switches + [f"{flag}={value}"]
     rc, out, err = _run(argv)
     _assert_sane(argv, rc, out, err)
 
