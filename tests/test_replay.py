@@ -453,3 +453,33 @@ def test_the_flights_page_is_its_rows_rendered():
         "docs/measurements.md is stale: python -m gcs_regulator.replay.table render "
         "docs/measurements/flights.json > docs/measurements.md"
     )
+
+
+def test_last_is_the_newest_log_in_flights(tmp_path):
+    """``replay --last`` and ``identify --last`` take the newest ``flights/*.mcap``; with no log
+    and no --last, or --last and no flights, one line and exit 2."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    src = ROOT / "tests" / "data" / "arducopter_sitl_identify.mcap"
+    (tmp_path / "flights").mkdir()
+    old, new = tmp_path / "flights" / "a.mcap", tmp_path / "flights" / "b.mcap"
+    shutil.copy(src, old)
+    shutil.copy(src, new)
+    os.utime(old, (1_000_000_000, 1_000_000_000))
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "gcs_regulator.cli", *args], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=300)  # fmt: skip
+
+    for cmd in ("replay", "identify"):  # (the trimmed identification log: identify reads it, replay names it)
+        r = run(cmd, "--last")
+        said = r.stdout + r.stderr
+        assert "flights/b.mcap" in said and "a.mcap" not in said, said[-500:]
+    r = run("replay")
+    assert r.returncode == 2 and "--last" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    shutil.rmtree(tmp_path / "flights")
+    r = run("identify", "--last")
+    assert r.returncode == 2 and "no .mcap flight log" in r.stderr

@@ -251,3 +251,32 @@ def add_mission_args(p: argparse.ArgumentParser, start_help: str) -> None:
     add_vehicle_arg(p)
     add_plan_args(p)
     p.add_argument("--start", help=start_help)
+
+
+#: where fly keeps its logs by default (fly.opening.default_log_path), relative to the working folder
+FLIGHTS_DIR = "flights"
+
+
+def add_log_argument(p, help_text: str) -> None:
+    """A log file, or ``--last`` for the newest flight log in ``flights/``."""
+    p.add_argument("log", nargs="?", help=help_text + " (or --last)")
+    p.add_argument(
+        "--last", action="store_true", help=f"the newest .mcap in {FLIGHTS_DIR}/ (fly's default place)"
+    )
+
+
+def log_path(args) -> str:
+    """The log ``args`` name: the positional one, or with ``--last`` the newest ``flights/*.mcap``."""
+    import glob
+    import os
+
+    from ..errors import InputError
+
+    if bool(args.log) == bool(args.last):
+        raise InputError("give a log file or --last (one of them)")
+    if args.log:
+        return args.log
+    logs = glob.glob(os.path.join(FLIGHTS_DIR, "*.mcap"))
+    if not logs:
+        raise InputError(f"--last: no .mcap flight log in {os.path.abspath(FLIGHTS_DIR)}")
+    return max(logs, key=os.path.getmtime)

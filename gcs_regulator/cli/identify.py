@@ -10,6 +10,7 @@ import os
 
 
 from ..validate import check_output_dir, check_output_file
+from .common import add_log_argument, log_path
 
 AXES = ("roll", "pitch", "yaw")
 
@@ -19,9 +20,9 @@ def add_parser(sub) -> None:
         "identify",
         help="fit the vehicle's attitude loop, hover thrust and drag from a flight log; write a [vehicle] file",
     )
-    p.add_argument(
-        "log",
-        help="this project's MCAP flight log (best: of a `fly --identify` flight), an ArduPilot .BIN or a PX4 .ulg",
+    add_log_argument(
+        p,
+        "this project's MCAP flight log (best: of a `fly --identify` flight), an ArduPilot .BIN or a PX4 .ulg",
     )
     p.add_argument("-o", "--out", metavar="VEHICLE.toml", help="write the fitted [vehicle] table there")
     p.add_argument(
@@ -42,6 +43,7 @@ def run(args) -> int:
 
     from ..errors import InputError
 
+    args.log = log_path(args)
     if args.out:
         check_output_file(args.out, "--out")
     if args.plot:

@@ -9,12 +9,12 @@ from dataclasses import asdict
 from ..errors import InputError, LogError
 from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from ..validate import check_output_dir, check_output_file, check_url
-from .common import add_design_args, poles_arg
+from .common import add_design_args, add_log_argument, log_path, poles_arg
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("replay", help="summarise, plot, re-analyse, export or re-stream an MCAP flight log")
-    p.add_argument("log", help="MCAP file")
+    add_log_argument(p, "MCAP file")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
     p.add_argument(
         "--reanalyse",
@@ -79,6 +79,7 @@ def run(args) -> int:
     from ..replay.truth import read_sitl_truth, truth_errors
     from ..report import format_reanalysis, format_replay, json_text
 
+    args.log = log_path(args)
     if args.speed <= 0:
         raise InputError(f"--speed: must be > 0, got {args.speed:g}")
     if args.export and args.export[0] not in ("csv", "tlog"):

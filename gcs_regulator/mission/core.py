@@ -83,6 +83,11 @@ class Mission:
     #: None: the vehicle is as its file (or the mission) states it
     unidentified_autopilot: str | None = None
 
+    def replace(self, **changes) -> "Mission":
+        """This mission with some fields changed (``dataclasses.replace``), e.g.
+        ``mission.replace(permissible_error_m=0.03)``."""
+        return dataclasses.replace(self, **changes)
+
     def assuming_unidentified(self, autopilot: str | None) -> "Mission":
         """The mission with an unidentified ``autopilot`` vehicle's floors and gusts where its
         vehicle states none (:func:`gcs_regulator.theory.vehicle.unidentified`); itself otherwise."""
