@@ -268,21 +268,21 @@ def test_paper_mission_flies_into_the_ground_without_its_origin(tmp_path, capsys
     assert "origin_m = [0, 0, 7]" in text
     bare = tmp_path / "paper_bare.toml"
     bare.write_text(text.replace("origin_m = [0, 0, 7]\n", ""))
-    assert main(["check", str(bare), "--json"]) == 1
+    assert main(["check", str(bare), "--at-first-waypoint", "--json"]) == 1
     r = json.loads(capsys.readouterr().out)
     s3 = r["segments"][2]
     assert s3["min_height_m"] == pytest.approx(-5.19, abs=0.01) and not s3["feasible"]
-    assert main(["check", str(bare)]) == 1
+    assert main(["check", str(bare), "--at-first-waypoint"]) == 1
     out = capsys.readouterr().out
     assert "segment 3 comes to -5.19 m above the ground at t = 61.4 s (5.19 m below it)" in out
     # from its in-air start 5.8 m off the path the first segment commands 66° (beyond the tilt
     # limit): FEASIBLE only by the nonlinear simulation with the limits, which the check runs
     # itself where the linear prediction leaves them (--linear-only: INFEASIBLE)
-    assert main(["check", PAPER_MISSION, "--json", "--linear-only"]) == 1
+    assert main(["check", PAPER_MISSION, "--at-first-waypoint", "--json", "--linear-only"]) == 1
     r = json.loads(capsys.readouterr().out)
     assert not r["within_limits"] and all(s["min_height_m"] >= 1.0 for s in r["segments"])
     assert r["nonlinear"] is None
-    assert main(["check", PAPER_MISSION, "--json"]) == 0
+    assert main(["check", PAPER_MISSION, "--at-first-waypoint", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert not r["within_limits"] and r["nonlinear"]["tracked"] and r["feasible"]
     assert r["min_clearance_m"] == 1.0
@@ -388,3 +388,36 @@ def test_the_verdict_names_the_vehicle_it_is_for():
     vf = str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml")
     assert f"for the vehicle of {vf}" in last_line("--vehicle", vf)
     assert "for an unidentified px4 vehicle" in last_line("--autopilot", "px4")
+
+
+@pytest.mark.slow
+@pytest.mark.network
+@pytest.mark.parametrize("name", ["short_hop", "square", "paper_example"])
+@pytest.mark.parametrize("vehicle", [None, "missions/vehicles/arducopter_sitl.toml"])
+def test_check_asks_what_flys_gate_asks(tmp_path, name, vehicle):
+    """From the ground at home (where fly --sim's vehicle stands), stand-alone ``check`` and
+    fly's gate (its check_preflight.json, from the predicted hover) give the same verdict, the
+    same lead-in and the same dwell times and minima, built-in vehicle with and without a file."""
+    from gcs_regulator import replay
+
+    mission = str(ROOT / "missions" / f"{name}.toml")
+    extra = ["--vehicle", str(ROOT / vehicle)] if vehicle else []
+    p = subprocess.run([sys.executable, "-m", "gcs_regulator.cli", "check", mission, "--start", "0,0,0", "--json",
+                        *extra], capture_output=True, text=True, timeout=300)  # fmt: skip
+    mine = json.loads(p.stdout)
+    log = tmp_path / "f.mcap"
+    subprocess.run([sys.executable, "-m", "gcs_regulator.cli", "fly", mission, "--sim", "--sim-speed", "4", "--quiet",
+                    "--log", str(log), *extra], capture_output=True, text=True, timeout=600)  # fmt: skip
+    gate = json.loads(replay.load(str(log)).status.attachments["check_preflight.json"])
+    assert mine["feasible"] == gate["feasible"] and mine["question"] == "from the ground"
+    assert len(mine["segments"]) == len(gate["segments"])
+    for a, b in zip(mine["segments"], gate["segments"]):
+        assert a["available_s"] == pytest.approx(b["available_s"], abs=1e-6)  # the same lead-in
+        for key in ("dwell_time_robust_sampled_s", "min_permissible_error_m"):
+            if a[key] is None or b[key] is None:
+                assert a[key] == b[key], key
+            else:
+                assert a[key] == pytest.approx(b[key], rel=1e-3, abs=1e-4), key
+    assert mine["min_permissible_error_m"] == pytest.approx(
+        gate["min_permissible_error_m"], rel=1e-3, abs=1e-4
+    )

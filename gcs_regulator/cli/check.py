@@ -38,6 +38,12 @@ def add_parser(sub) -> None:
         "estimate noise and gusts (docs/verdict.md) and says so",
     )
     p.add_argument(
+        "--at-first-waypoint",
+        action="store_true",
+        help="check the mission from its own start (its start state, else its first waypoint) instead of fly's question: "
+        "from the ground under the first waypoint, through the take-off and the lead-in from its hover",
+    )
+    p.add_argument(
         "--nonlinear",
         action="store_true",
         help="run the nonlinear simulation with the limits applied (sample-and-hold at the loop rate, as fly) even where "
@@ -62,7 +68,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from ..verdict.check import run_check
     from ..report import format_check, json_text
-    from ..verdict.retime import confirm_nonlinear
+    from ..verdict.retime import confirm_nonlinear, from_ground, ground_under_first_waypoint
 
     if args.plot:
         check_output_file(args.plot, "--plot")  # before the work, not after
@@ -77,14 +83,26 @@ def run(args) -> int:
             raise InputError(f"--disturbance: bounds must be >= 0, got {args.disturbance!r}")
     if args.nonlinear and args.linear_only:
         raise InputError("--nonlinear and --linear-only: choose one")
-    report = run_check(
-        mission,
-        mission_design(mission, args),
-        start,
-        disturbance_m_s2=box,
-        disturbance_model=not args.no_disturbance_model,
-        **flown_kwargs(args),
-    )
+    d = mission_design(mission, args)
+    kw = dict(disturbance_m_s2=box, disturbance_model=not args.no_disturbance_model, **flown_kwargs(args))
+    question = None
+    if start is not None and args.at_first_waypoint:
+        raise InputError("--start and --at-first-waypoint: choose one")
+    if not args.at_first_waypoint and (start is None or on_the_ground(mission, start)):
+        # fly's question before arming a vehicle on the ground (its gate calls the same function)
+        ground = ground_under_first_waypoint(mission) if start is None else start
+        rate = kw.pop("rate_hz") or 50.0
+        dm = kw.pop("disturbance_model")
+        takeoff, hover, _, lead_s, report = from_ground(
+            mission, d, ground, disturbance_model=dm, rate_hz=rate, **kw
+        )
+        question = (
+            f"from the ground at ({ground[0]:.2f}, {ground[2]:.2f}, {ground[4]:.2f}) m (NWU), as fly asks before arming: "
+            f"take-off to {hover[4]:.2f} m in {takeoff.duration_s:.1f} s, then a {lead_s:.2f} s lead-in to the first "
+            "waypoint (segment 1 below); --at-first-waypoint checks the mission from its first waypoint"
+        )
+    else:
+        report = run_check(mission, d, start, **kw)
     if args.vehicle:
         report = dataclasses.replace(report, vehicle_source=args.vehicle)
     if args.nonlinear or (not report.within_limits and not args.linear_only):
@@ -105,10 +123,17 @@ def run(args) -> int:
         check_figure(report, args.plot)
     if args.json:
         out = report.to_json()
+        out["question"] = (
+            "from the ground"
+            if question
+            else ("from the start given" if start is not None else "at the first waypoint")
+        )
         if swept is not None:
             out["sweep"] = swept
         print(json_text(out))
     else:
+        if question:
+            print(question)
         print(format_check(report))
         if swept is not None:
             lo, hi = swept["wilson95"]
@@ -119,3 +144,14 @@ def run(args) -> int:
         if args.plot:
             print(f"plot: {args.plot}")
     return 0 if report.feasible else 1
+
+
+def on_the_ground(mission, start) -> bool:
+    """A ``--start`` at rest on the ground — within 0.2 m of home's height, as fly tells a ground
+    start (``fly.state.started_on_ground``), or of the mission's own ground: checked through the
+    take-off."""
+    import numpy as np
+
+    x = np.asarray(start, float)
+    z = float(x[4])
+    return min(abs(z), abs(z - mission.ground_z_m)) < 0.2 and float(np.linalg.norm(x[[1, 3, 5]])) < 0.1

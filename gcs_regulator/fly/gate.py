@@ -13,7 +13,7 @@ import sys
 from ..verdict.check import run_check
 from ..mission.toml_file import mission_to_toml
 from ..report import format_check, format_plan, plan_comments
-from ..verdict.retime import confirm_nonlinear, hover_state, lead_in, retime, takeoff_mission
+from ..verdict.retime import confirm_limits, from_ground, from_hover, retime
 from ..verdict.simulate import simulate
 from . import linkplan
 from .state import started_on_ground
@@ -27,14 +27,20 @@ def preflight(flight, x0) -> bool:
     if started_on_ground(x0, flight.start_landed_state) and flight.opts.setpoints == "attitude":
         # the regulator takes off: a vertical climb, then a lead-in from the hover it reaches;
         # checked now from the predicted hover, and again from the measured one before the mission
-        flight.takeoff = takeoff_mission(flight.mission, x0)
+        # (the question check asks by default: verdict.retime.from_ground)
+        flight.takeoff, hover, _, lead_s, rep = from_ground(
+            flight.mission,
+            flight.design,
+            x0,
+            disturbance_model=flight.dm or False,
+            rate_hz=flight.opts.rate_hz,
+        )
+        flight.check = _named(flight, rep)
         flight.exo = flight.takeoff.exosystem()
-        hover = hover_state(flight.takeoff)
         flight.say(
             f"fly: on the ground: take-off to {hover[4]:.2f} m ({flight.takeoff.duration_s:.1f} s climb after the stack's spool-up), "
             "then a lead-in to the first waypoint"
         )
-        _, lead_s, flight.check = checked_lead_in(flight, hover)
 
         def report_at(rate_hz: float):
             return checked_lead_in(flight, hover, rate_hz)[2]
@@ -76,22 +82,24 @@ def checked_lead_in(flight, x0, rate_hz: float | None = None):
     loop as flown at the flight's rate (or ``rate_hz``) certifies, the limits confirmed
     (:meth:`gate_check`)."""
     rate_hz = rate_hz or flight.opts.rate_hz
-    return gate_check(
-        flight,
-        lead_in(flight.mission, flight.design, x0, disturbance_model=flight.dm or False, rate_hz=rate_hz),
-        rate_hz,
+    m, lead_s, rep = from_hover(
+        flight.mission, flight.design, x0, disturbance_model=flight.dm or False, rate_hz=rate_hz
     )
+    return m, lead_s, _named(flight, rep)
 
 
 def gate_check(flight, planned, rate_hz: float | None = None):
     """(mission, lead-in s, report): where only the limits fail, confirmed by the nonlinear
     simulation with the limits (fly clips the setpoints it sends)."""
     m, lead_s, rep = planned
-    if flight.opts.vehicle_file:
-        rep = dataclasses.replace(rep, vehicle_source=flight.opts.vehicle_file)
-    if not rep.feasible and not rep.within_limits and all(s.timing_ok for s in rep.segments):
-        rep = confirm_nonlinear(rep, rate_hz or flight.opts.rate_hz)
-    return m, lead_s, rep
+    return m, lead_s, _named(flight, confirm_limits(rep, rate_hz or flight.opts.rate_hz))
+
+
+def _named(flight, rep):
+    """The report naming the vehicle file the flight flies with."""
+    return (
+        dataclasses.replace(rep, vehicle_source=flight.opts.vehicle_file) if flight.opts.vehicle_file else rep
+    )
 
 
 def replan(flight, x0) -> bool:

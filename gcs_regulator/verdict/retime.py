@@ -196,12 +196,16 @@ LEAD_IN_MIN_S = 2.0
 LEAD_IN_MAX_S = 60.0
 
 
-def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=True, rate_hz: float = 50.0):
+def lead_in(
+    mission: Mission, design: Design, start_state, *, disturbance_model=True, rate_hz: float = 50.0, **check
+):
     """The shortest lead-in (from a geometric ladder) that makes ``mission`` — its own segment
     durations kept — feasible from ``start_state``: a C1 Bézier segment from the start
     position and velocity to the first waypoint, entering it with the first segment's velocity
     (:func:`lead_in_mission`).  Returns (mission with the lead-in, lead-in duration s, its
-    check report); the report of the longest try when none passes (``feasible`` False)."""
+    check report); the report of the longest try when none passes (``feasible`` False).
+    ``check``: more of :func:`~gcs_regulator.verdict.check.run_check`'s keywords (the box, the
+    gusts, the drift, the noise's sigma)."""
     x0 = np.asarray(start_state, float)
     first = mission.segments()[0].control_points_m[0]
     dist = float(np.linalg.norm(first - x0[[0, 2, 4]]))
@@ -211,12 +215,61 @@ def lead_in(mission: Mission, design: Design, start_state, *, disturbance_model=
     lead_s = max(LEAD_IN_MIN_S, dist / LEAD_IN_SPEED_M_S)
     while True:
         m = lead_in_mission(mission, x0, lead_s, durations)
-        rep = run_check(m, design, x0, disturbance_model=disturbance_model, rate_hz=rate_hz)
+        rep = run_check(m, design, x0, disturbance_model=disturbance_model, rate_hz=rate_hz, **check)
         floor = rep.flown.disturbance_peak_m + rep.flown.noise_floor_m if rep.flown else 0.0
         # no lead-in helps when the gusts and the estimate's noise alone reach ε_s
         if rep.feasible or lead_s >= LEAD_IN_MAX_S or floor >= m.permissible_error_m:
             return m, lead_s, rep
         lead_s = min(lead_s * 1.5, LEAD_IN_MAX_S)
+
+
+def confirm_limits(report, rate_hz: float):
+    """The report, confirmed by the nonlinear simulation with the limits where only the limits
+    fail (``fly`` clips the setpoints it sends)."""
+    if not report.feasible and not report.within_limits and all(s.timing_ok for s in report.segments):
+        return confirm_nonlinear(report, rate_hz)
+    return report
+
+
+def from_hover(
+    mission: Mission, design: Design, hover, *, disturbance_model=True, rate_hz: float = 50.0, **check
+):
+    """From a hover: (mission with the shortest lead-in the loop as flown certifies, its
+    duration s, the report with the limits confirmed) — :func:`lead_in`, then
+    :func:`confirm_limits`."""
+    m, lead_s, rep = lead_in(
+        mission, design, hover, disturbance_model=disturbance_model, rate_hz=rate_hz, **check
+    )
+    return m, lead_s, confirm_limits(rep, rate_hz)
+
+
+def from_ground(
+    mission: Mission, design: Design, ground_state, *, disturbance_model=True, rate_hz: float = 50.0, **check
+):
+    """The question ``fly``'s gate asks before arming a vehicle standing on the ground, and the
+    one ``check`` asks by default: the regulator's take-off climb from ``ground_state``
+    (:func:`takeoff_mission`), then from its predicted hover the lead-in to the first waypoint
+    and the mission (:func:`from_hover`).  Returns (take-off mission, hover state, mission with
+    its lead-in, lead-in s, report)."""
+    takeoff = takeoff_mission(mission, ground_state)
+    hover = hover_state(takeoff)
+    m, lead_s, rep = from_hover(
+        mission, design, hover, disturbance_model=disturbance_model, rate_hz=rate_hz, **check
+    )
+    return takeoff, hover, m, lead_s, rep
+
+
+def ground_under_first_waypoint(mission: Mission) -> np.ndarray:
+    """Where a vehicle flying ``mission`` stands before take-off by default: at rest on the
+    mission's ground under its first waypoint, facing its start yaw (model frame, 12 states)."""
+    x = np.zeros(12)
+    first = mission.waypoints_m[0]
+    x[0], x[2], x[4] = first[0], first[1], mission.ground_z_m
+    if mission.start_state is not None:
+        x[10] = mission.start_state[10]
+    elif mission.start_yaw_rad is not None:
+        x[10] = mission.start_yaw_rad
+    return x
 
 
 class _Oracle:
