@@ -198,8 +198,9 @@ def _missions(args, box, rel) -> list[tuple[str, str, float, int]]:
 
 
 def _eps_about_minimum(mission, rm, args, rel, i):
-    """The mission with ε_s drawn as LO..HI times its own stated minimum (``check``'s, with
-    the campaign's vehicle file), from the generator of (seed, index, 0xE5)."""
+    """The mission with ε_s drawn as LO..HI times its own stated minimum — what ``check`` and
+    fly's gate state from the ground under the first waypoint, with the campaign's vehicle file
+    — from the generator of (seed, index, 0xE5)."""
     import dataclasses
 
     import numpy as np
@@ -207,13 +208,14 @@ def _eps_about_minimum(mission, rm, args, rel, i):
     from ..mission.toml_file import load_vehicle_file
     from ..theory.design import design
     from ..theory.plants import make_plant
-    from ..verdict.check import run_check
+    from ..verdict.retime import from_ground, ground_under_first_waypoint
 
     if args.vehicle:
         mission = dataclasses.replace(mission, vehicle=load_vehicle_file(args.vehicle))
     ch = mission.design
     d = design(make_plant(ch.plant, mission.vehicle), ch.gain, poles=ch.poles)
-    minimum = float(run_check(mission, d, mission.start_or_first_waypoint()).min_permissible_error_m)
+    *_, report = from_ground(mission, d, ground_under_first_waypoint(mission))
+    minimum = float(report.min_permissible_error_m)
     if not (math.isfinite(minimum) and minimum > 0):
         return mission, rm
     f = np.random.default_rng([int(args.seed), int(i), 0xE5]).uniform(*rel)
