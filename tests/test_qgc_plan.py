@@ -149,9 +149,9 @@ def test_a_plan_checks_like_the_equivalent_local_mission(tmp_path, capsys):
     plan.write_text(json.dumps(qgc_plan(POINTS), indent=4))
     local = tmp_path / "local.toml"
     local.write_text(_equivalent_toml(POINTS, 3.0))
-    main(["check", str(plan), "--json"])
+    main(["check", str(plan), "--json", "--at-first-waypoint"])
     a = json.loads(capsys.readouterr().out)
-    main(["check", str(local), "--json"])
+    main(["check", str(local), "--json", "--at-first-waypoint"])
     b = json.loads(capsys.readouterr().out)
     assert a["source"] == "qgc-plan" and b["source"] == "toml"
     assert len(a["segments"]) == len(b["segments"]) == 5
@@ -284,7 +284,7 @@ def test_toml_waypoints_as_coordinates_are_the_plans_positions(tmp_path, capsys)
         ]
     path = tmp_path / "geo.toml"
     path.write_text("\n".join(lines) + "\n")
-    assert main(["check", str(path), "--json"]) in (0, 1)
+    assert main(["check", str(path), "--json", "--at-first-waypoint"]) in (0, 1)
     out = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(
         np.array([s["control_points_m"][-1] for s in out["segments"]]), m.waypoints_m[1:5], atol=1e-9

@@ -66,11 +66,12 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..verdict.check import run_check
     from ..report import format_check, json_text
-    from ..verdict.retime import confirm_nonlinear, from_ground, ground_under_first_waypoint
+    from ..verdict.retime import confirm_nonlinear
 
     if args.plot:
+        if not args.plot.lower().endswith((".png", ".svg", ".pdf")):
+            raise InputError(f"--plot: a .png, .svg or .pdf file, got {args.plot!r}")
         check_output_file(args.plot, "--plot")  # before the work, not after
     mission = load_mission_args(args)
     if not args.vehicle:
@@ -85,24 +86,7 @@ def run(args) -> int:
         raise InputError("--nonlinear and --linear-only: choose one")
     d = mission_design(mission, args)
     kw = dict(disturbance_m_s2=box, disturbance_model=not args.no_disturbance_model, **flown_kwargs(args))
-    question = None
-    if start is not None and args.at_first_waypoint:
-        raise InputError("--start and --at-first-waypoint: choose one")
-    if not args.at_first_waypoint and (start is None or on_the_ground(mission, start)):
-        # fly's question before arming a vehicle on the ground (its gate calls the same function)
-        ground = ground_under_first_waypoint(mission) if start is None else start
-        rate = kw.pop("rate_hz") or 50.0
-        dm = kw.pop("disturbance_model")
-        takeoff, hover, _, lead_s, report = from_ground(
-            mission, d, ground, disturbance_model=dm, rate_hz=rate, **kw
-        )
-        question = (
-            f"from the ground at ({ground[0]:.2f}, {ground[2]:.2f}, {ground[4]:.2f}) m (NWU), as fly asks before arming: "
-            f"take-off to {hover[4]:.2f} m in {takeoff.duration_s:.1f} s, then a {lead_s:.2f} s lead-in to the first "
-            "waypoint (segment 1 below); --at-first-waypoint checks the mission from its first waypoint"
-        )
-    else:
-        report = run_check(mission, d, start, **kw)
+    report, question = _the_question(args, mission, d, start, kw)
     if args.vehicle:
         report = dataclasses.replace(report, vehicle_source=args.vehicle)
     if args.nonlinear or (not report.within_limits and not args.linear_only):
@@ -155,3 +139,27 @@ def on_the_ground(mission, start) -> bool:
     x = np.asarray(start, float)
     z = float(x[4])
     return min(abs(z), abs(z - mission.ground_z_m)) < 0.2 and float(np.linalg.norm(x[[1, 3, 5]])) < 0.1
+
+
+def _the_question(args, mission, d, start, kw) -> tuple:
+    """(report, the question in words or None): fly's question from the ground by default (its
+    gate calls the same function), else the mission from its own start or the start given."""
+    from ..verdict.check import run_check
+    from ..verdict.retime import from_ground, ground_under_first_waypoint
+
+    if start is not None and args.at_first_waypoint:
+        raise InputError("--start and --at-first-waypoint: choose one")
+    if args.at_first_waypoint or not (start is None or on_the_ground(mission, start)):
+        return run_check(mission, d, start, **kw), None
+    ground = ground_under_first_waypoint(mission) if start is None else start
+    rate = kw.pop("rate_hz") or 50.0
+    dm = kw.pop("disturbance_model")
+    takeoff, hover, _, lead_s, report = from_ground(
+        mission, d, ground, disturbance_model=dm, rate_hz=rate, **kw
+    )
+    question = (
+        f"from the ground at ({ground[0]:.2f}, {ground[2]:.2f}, {ground[4]:.2f}) m (NWU), as fly asks before arming: "
+        f"take-off to {hover[4]:.2f} m in {takeoff.duration_s:.1f} s, then a {lead_s:.2f} s lead-in to the first "
+        "waypoint (segment 1 below); --at-first-waypoint checks the mission from its first waypoint"
+    )
+    return report, question

@@ -98,85 +98,92 @@ def start(
     (ArduPilot: a defaults file; PX4: set once it is ready, a refusal raising :class:`LinkError`;
     the built-in vehicle: ``SIM_WIND_*`` flown as its wind and turbulence).  ``popen``: more
     keywords for the process (``pass_fds``, ``preexec_fn``)."""
+    if stack not in STACKS:
+        raise InputError(f"--sitl: unknown stack {stack!r} (known: {', '.join(STACKS)})")
     folder = tempfile.mkdtemp(prefix=f"campaign-{stack}-{index}-")
     log = open(os.path.join(folder, "console.log"), "w")
-    params = params or {}
-    if stack == "ardupilot":
-        binary = os.path.abspath(binary)
-        parm = os.path.join(
-            os.path.dirname(binary), "..", "..", "..", "Tools", "autotest", "default_params", "copter.parm"
-        )
-        defaults = [os.path.normpath(parm)]
-        if params:
-            extra = os.path.join(folder, "extra.parm")
-            with open(extra, "w") as fh:
-                fh.writelines(f"{k} {v}\n" for k, v in params.items())
-            defaults.append(extra)
-        cmd = [
-            binary,
-            "--model",
-            "+",
-            "--speedup",
-            f"{speedup:g}",
-            "--defaults",
-            ",".join(defaults),
-            f"-I{index}",
-            "-w",
-        ]
-        proc = subprocess.Popen(
-            cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, **popen
-        )
-        inst = Instance(stack, index, f"tcp:127.0.0.1:{5760 + 10 * index}", folder, proc, "ardupilot")
-        try:
-            _wait_tcp(5760 + 10 * index, proc, START_TIMEOUT_S)
-        except LinkError:
-            inst.stop()
-            raise
-        return inst
-    if stack == "px4":
-        binary = os.path.abspath(binary)
-        build = os.path.dirname(os.path.dirname(binary))
-        rootfs = os.path.join(folder, "rootfs")
-        os.makedirs(rootfs)
-        env = dict(
-            os.environ, PX4_SYS_AUTOSTART="10040", PX4_SIMULATOR="sihsim", PX4_SIM_MODEL="sihsim_quadx"
-        )
-        cmd = [binary, "-i", str(index), "-d", "-w", rootfs, os.path.join(build, "etc")]
-        proc = subprocess.Popen(
-            cmd, cwd=rootfs, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True, **popen
-        )
-        inst = Instance(stack, index, f"udpin:127.0.0.1:{14540 + index}", folder, proc, "px4")
-        try:
-            _wait_text(os.path.join(folder, "console.log"), "Ready for takeoff", proc, START_TIMEOUT_S)
-            for k, v in params.items():
-                r = subprocess.run(
-                    [os.path.join(build, "bin", "px4-param"), "--instance", str(index), "set", k, str(v)],
-                    cwd=rootfs, capture_output=True, text=True, timeout=10, check=False,
-                )  # fmt: skip
-                if r.returncode != 0:
-                    raise LinkError(
-                        f"PX4 refused the parameter {k} = {v}: {(r.stderr or r.stdout).strip()[-200:]}"
-                    )
-        except LinkError:
-            inst.stop()
-            raise
-        return inst
-    if stack == "builtin":  # the stand-in: the built-in vehicle, on its instance's port
-        port = 24550 + 10 * index
-        cmd = [
-            sys.executable, "-m", "gcs_regulator.cli", "sim", "--listen", f"udpin:127.0.0.1:{port}",
-            "--autopilot", "builtin", "--speed", f"{speedup:g}", "--quiet", *builtin_wind_args(params),
-        ]  # fmt: skip
-        proc = subprocess.Popen(
-            cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, **popen
-        )
-        time.sleep(0.5)
-        if proc.poll() is not None:
-            raise LinkError(
-                f"the built-in vehicle exited with code {proc.returncode} (see {folder}/console.log)"
-            )
-        return Instance(stack, index, f"udpout:127.0.0.1:{port}", folder, proc, "builtin")
-    raise InputError(f"--sitl: unknown stack {stack!r} (known: {', '.join(STACKS)})")
+    starter = {"ardupilot": _start_ardupilot, "px4": _start_px4, "builtin": _start_builtin}[stack]
+    return starter(binary, index, folder, log, speedup, params or {}, popen)
+
+
+def _start_ardupilot(binary, index, folder, log, speedup, params, popen) -> Instance:
+    """ArduCopter ``-I index``, the copter defaults and ``params`` as one more defaults file."""
+    binary = os.path.abspath(binary)
+    parm = os.path.join(
+        os.path.dirname(binary), "..", "..", "..", "Tools", "autotest", "default_params", "copter.parm"
+    )
+    defaults = [os.path.normpath(parm)]
+    if params:
+        extra = os.path.join(folder, "extra.parm")
+        with open(extra, "w") as fh:
+            fh.writelines(f"{k} {v}\n" for k, v in params.items())
+        defaults.append(extra)
+    cmd = [
+        binary,
+        "--model",
+        "+",
+        "--speedup",
+        f"{speedup:g}",
+        "--defaults",
+        ",".join(defaults),
+        f"-I{index}",
+        "-w",
+    ]
+    proc = subprocess.Popen(
+        cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, **popen
+    )
+    inst = Instance("ardupilot", index, f"tcp:127.0.0.1:{5760 + 10 * index}", folder, proc, "ardupilot")
+    try:
+        _wait_tcp(5760 + 10 * index, proc, START_TIMEOUT_S)
+    except LinkError:
+        inst.stop()
+        raise
+    return inst
+
+
+def _start_px4(binary, index, folder, log, speedup, params, popen) -> Instance:
+    """PX4 SIH instance ``index`` in its own rootfs; ``params`` set once it is ready."""
+    binary = os.path.abspath(binary)
+    build = os.path.dirname(os.path.dirname(binary))
+    rootfs = os.path.join(folder, "rootfs")
+    os.makedirs(rootfs)
+    env = dict(os.environ, PX4_SYS_AUTOSTART="10040", PX4_SIMULATOR="sihsim", PX4_SIM_MODEL="sihsim_quadx")
+    cmd = [binary, "-i", str(index), "-d", "-w", rootfs, os.path.join(build, "etc")]
+    proc = subprocess.Popen(
+        cmd, cwd=rootfs, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True, **popen
+    )
+    inst = Instance("px4", index, f"udpin:127.0.0.1:{14540 + index}", folder, proc, "px4")
+    try:
+        _wait_text(os.path.join(folder, "console.log"), "Ready for takeoff", proc, START_TIMEOUT_S)
+        for k, v in params.items():
+            r = subprocess.run(
+                [os.path.join(build, "bin", "px4-param"), "--instance", str(index), "set", k, str(v)],
+                cwd=rootfs, capture_output=True, text=True, timeout=10, check=False,
+            )  # fmt: skip
+            if r.returncode != 0:
+                raise LinkError(
+                    f"PX4 refused the parameter {k} = {v}: {(r.stderr or r.stdout).strip()[-200:]}"
+                )
+    except LinkError:
+        inst.stop()
+        raise
+    return inst
+
+
+def _start_builtin(binary, index, folder, log, speedup, params, popen) -> Instance:
+    """The stand-in: the built-in vehicle on its instance's port, flying ``params``' wind."""
+    port = 24550 + 10 * index
+    cmd = [
+        sys.executable, "-m", "gcs_regulator.cli", "sim", "--listen", f"udpin:127.0.0.1:{port}",
+        "--autopilot", "builtin", "--speed", f"{speedup:g}", "--quiet", *builtin_wind_args(params),
+    ]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, **popen
+    )
+    time.sleep(0.5)
+    if proc.poll() is not None:
+        raise LinkError(f"the built-in vehicle exited with code {proc.returncode} (see {folder}/console.log)")
+    return Instance("builtin", index, f"udpout:127.0.0.1:{port}", folder, proc, "builtin")
 
 
 def builtin_wind_args(params: dict) -> list[str]:
