@@ -88,6 +88,7 @@ def _section(entry: dict, summary: dict) -> list[str]:
             f"| the verdict held | **{summary['agreed']} / {summary['judged']}** "
             f"(Wilson 95 % [{lo_hi[0]:.2f}, {lo_hi[1]:.2f}]) |"
         )
+    out += _verdict_rows(rows)
     errs = [r["max_waypoint_error_m"] for r in rows if r.get("max_waypoint_error_m") is not None]
     eps = [r["permissible_error_m"] for r in rows]
     if errs:
@@ -102,6 +103,35 @@ def _section(entry: dict, summary: dict) -> list[str]:
     ]
     if (FOLDER / f"{Path(entry['summary']).stem}.png").exists():
         out += ["", f"![{entry['title']}](campaign/{Path(entry['summary']).stem}.png)"]
+    return out
+
+
+def _verdict_rows(rows: list[dict]) -> list[str]:
+    """How the verdict did against the flights' numbers: FEASIBLE flights that met ε_s at every
+    waypoint, INFEASIBLE ones that missed, and how far the stated minimum is above the largest
+    waypoint error flown."""
+    import numpy as np
+
+    from ..verdict.robustness import wilson95
+
+    flown = [r for r in rows if r["setpoints"] == "attitude" and r["completed"] and r["waypoint_errors_m"]]
+    out = []
+    for verdict, want, words in (("FEASIBLE", True, "met ε_s at every waypoint"), ("INFEASIBLE", False, "missed ε_s")):
+        group = [r for r in flown if r["verdict"] == verdict]
+        if group:
+            k = sum((max(r["waypoint_errors_m"]) <= r["permissible_error_m"]) == want for r in group)
+            lo, hi = wilson95(k, len(group))
+            out.append(f"| {verdict} flights that {words} | {k} / {len(group)} (Wilson 95 % [{lo:.2f}, {hi:.2f}]) |")
+    ratio = [
+        r["min_permissible_error_m"] / max(r["waypoint_errors_m"])
+        for r in flown
+        if r.get("min_permissible_error_m") and max(r["waypoint_errors_m"]) > 0
+    ]
+    if ratio:
+        out.append(
+            f"| stated minimum ε_s ÷ largest waypoint error flown | median {np.median(ratio):.2f} "
+            f"({min(ratio):.2f} – {max(ratio):.2f}) |"
+        )
     return out
 
 

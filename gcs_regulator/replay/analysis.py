@@ -116,24 +116,31 @@ def _iter(path, st, decode_topics):
 
 
 # ---------------------------------------------------------------------------- summary
-def _unreached(j, tj, dwell, bound, robust, robust_bound, verdict, period_s) -> dict:
-    """Segment ``j``'s row when the flight never flew it: the predictions, no measurements."""
-    return {
+def _segment_row(j, tj, predicted, period_s, flown: dict | None) -> dict:
+    """Segment ``j``'s row: its predictions (``predicted``: the dwell, bound, robust, robust
+    bound and verdict times of every segment) and what the flight measured in it — ``flown``
+    (arrival, errors), or None when the flight never reached it."""
+    dwell, bound, robust, robust_bound, verdict = (v[j] for v in predicted)
+    row = {
         "index": j + 1,
-        "reached": False,
+        "reached": flown is not None,
         "duration_s": float(tj[j + 1] - tj[j]),
         "period_s": period_s,
         "arrival_s": None,
-        "predicted_exact_s": dwell[j],
-        "predicted_bound_s": bound[j],
-        "predicted_robust_s": finite_or_none(robust[j]),
-        "predicted_robust_bound_s": finite_or_none(robust_bound[j]),
-        "predicted_s": finite_or_none(verdict[j]),
+        "predicted_exact_s": dwell,
+        "predicted_bound_s": bound,
+        "predicted_robust_s": finite_or_none(robust),
+        "predicted_robust_bound_s": finite_or_none(robust_bound),
+        "predicted_s": finite_or_none(verdict),  # the verdict's time
         "prediction_error_s": None,
         "max_error_m": None,
         "rms_error_m": None,
         "waypoint_error_m": None,
     }
+    if flown is not None:
+        row.update(flown)
+        row["prediction_error_s"] = flown["arrival_s"] - verdict if math.isfinite(verdict) else None
+    return row
 
 
 def analyse(log: FlightLog) -> dict:
@@ -192,32 +199,24 @@ def analyse(log: FlightLog) -> dict:
     period_s = 1.0 / (nominal or rate)
     eps = mission.permissible_error_m
     segs, flags = [], []
+    predicted = (dwell, bound, robust, robust_bound, verdict)
     t, pe = a.t_mission_s[a.mission], a.position_error_m[a.mission]
     for j in range(mission.n_segments):
         sel = (t >= tj[j]) & (t < tj[j + 1])
         if not np.any(sel):  # the flight ended before this segment: never reached, never agrees
-            segs.append(_unreached(j, tj, dwell, bound, robust, robust_bound, verdict, period_s))
+            segs.append(_segment_row(j, tj, predicted, period_s, None))
             flags.append(f"segment {j + 1} (waypoint {j + 2}): never reached, the flight ended before it")
             continue
         ee = pe[sel]
         last = last_above(t, pe, eps, tj[j], tj[j + 1])
         arrival = 0.0 if last is None else last - tj[j]
-        seg = {
-            "index": j + 1,
-            "reached": True,
-            "duration_s": float(tj[j + 1] - tj[j]),
-            "period_s": period_s,
+        flown = {
             "arrival_s": arrival,
-            "predicted_exact_s": dwell[j],
-            "predicted_bound_s": bound[j],
-            "predicted_robust_s": finite_or_none(robust[j]),
-            "predicted_robust_bound_s": finite_or_none(robust_bound[j]),
-            "predicted_s": finite_or_none(verdict[j]),  # the verdict's time
-            "prediction_error_s": arrival - verdict[j] if math.isfinite(verdict[j]) else None,
             "max_error_m": float(np.max(ee)),
             "rms_error_m": float(np.sqrt(np.mean(ee**2))),
             "waypoint_error_m": m.waypoint_errors_m[j] if j < len(m.waypoint_errors_m) else None,
         }
+        seg = _segment_row(j, tj, predicted, period_s, flown)
         segs.append(seg)
         if arrival > verdict[j] + period_s + 1e-9:
             flags.append(
