@@ -389,3 +389,19 @@ def test_a_ground_start_follows_the_stacks_landed_state():
     pad = np.zeros(12)
     pad[4] = 7.0  # the built-in vehicle's pad for an air start: the mission starts from there, no take-off
     assert not started_on_ground(pad, mavlink.MAV_LANDED_STATE_ON_GROUND)
+
+
+def test_a_flight_that_never_heard_its_vehicle_leaves_no_log(tmp_path):
+    """No heartbeat on the link: nothing of a vehicle to keep, so no file in flights/ (a --log
+    the user names is kept, as it was asked for)."""
+    import subprocess
+    import sys
+
+    hop = str(ROOT / "missions" / "short_hop.toml")
+    base = [sys.executable, "-m", "gcs_regulator.cli", "fly", hop, "--connect", "udpin:127.0.0.1:9",
+            "--heartbeat-timeout", "0.1", "--quiet"]  # fmt: skip
+    p = subprocess.run(base, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert p.returncode != 0 and "no vehicle heartbeat" in p.stderr
+    assert list((tmp_path / "flights").glob("*.mcap")) == []
+    p = subprocess.run(base + ["--log", "named.mcap"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert (tmp_path / "named.mcap").exists()

@@ -7,6 +7,7 @@ and gate (:mod:`.connect`, :mod:`.gate`), arm, the loop (:mod:`.loop`, phases in
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 
 import numpy as np
@@ -160,12 +161,21 @@ class Flight:
                 self.log.close()
                 if summary is not None:
                     summary.log_error = self.log.log_error
+                self._drop_log_of_nothing(summary)
         finally:
             if self.link is not None:
                 self.link.close()
             if self.live is not None:
                 self.live.close()
             stop_process(self.proc)
+
+    def _drop_log_of_nothing(self, summary: FlightSummary | None) -> None:
+        """A log in fly's default place of a flight whose vehicle never answered holds nothing
+        of a vehicle: removed (a ``--log`` the user named is kept)."""
+        if self.profile is None and self.opts.log_path is None and os.path.exists(self.log.path):
+            os.unlink(self.log.path)
+            if summary is not None:
+                summary.log = ""
 
 
 def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
