@@ -403,5 +403,7 @@ def test_a_flight_that_never_heard_its_vehicle_leaves_no_log(tmp_path):
     p = subprocess.run(base, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert p.returncode != 0 and "no vehicle heartbeat" in p.stderr
     assert list((tmp_path / "flights").glob("*.mcap")) == []
-    p = subprocess.run(base + ["--log", "named.mcap"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        base + ["--log", "named.mcap"], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
     assert (tmp_path / "named.mcap").exists()

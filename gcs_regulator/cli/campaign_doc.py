@@ -116,12 +116,17 @@ def _verdict_rows(rows: list[dict]) -> list[str]:
 
     flown = [r for r in rows if r["setpoints"] == "attitude" and r["completed"] and r["waypoint_errors_m"]]
     out = []
-    for verdict, want, words in (("FEASIBLE", True, "met ε_s at every waypoint"), ("INFEASIBLE", False, "missed ε_s")):
+    for verdict, want, words in (
+        ("FEASIBLE", True, "met ε_s at every waypoint"),
+        ("INFEASIBLE", False, "missed ε_s"),
+    ):
         group = [r for r in flown if r["verdict"] == verdict]
         if group:
             k = sum((max(r["waypoint_errors_m"]) <= r["permissible_error_m"]) == want for r in group)
             lo, hi = wilson95(k, len(group))
-            out.append(f"| {verdict} flights that {words} | {k} / {len(group)} (Wilson 95 % [{lo:.2f}, {hi:.2f}]) |")
+            out.append(
+                f"| {verdict} flights that {words} | {k} / {len(group)} (Wilson 95 % [{lo:.2f}, {hi:.2f}]) |"
+            )
     ratio = [
         r["min_permissible_error_m"] / max(r["waypoint_errors_m"])
         for r in flown
