@@ -283,15 +283,14 @@ def test_eps_relative_draws_each_eps_about_the_missions_own_stated_minimum():
     from conftest import ROOT
     from gcs_regulator.cli.campaign import _eps_about_minimum
     from gcs_regulator.mission.toml_file import load_vehicle_file
-    from gcs_regulator.theory.design import design
-    from gcs_regulator.theory.plants import make_plant
+    from gcs_regulator.theory.design import flight_design
     from gcs_regulator.verdict.retime import from_ground, ground_under_first_waypoint
 
     vf = str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml")
     args = argparse.Namespace(seed=40, vehicle=vf)
     rm = draw_mission(40, 1)
     m = mission_from_dict(rm.as_dict(), rm.name).replace(vehicle=load_vehicle_file(vf))
-    d = design(make_plant(m.design.plant, m.vehicle), m.design.gain, poles=m.design.poles)
+    d = flight_design(m.vehicle, m.design.gain, m.design.poles)
     minimum = from_ground(m, d, ground_under_first_waypoint(m))[-1].min_permissible_error_m
     m2, rm2 = _eps_about_minimum(mission_from_dict(rm.as_dict(), rm.name), rm, args, (0.5, 2.0), 1)
     assert 0.5 * minimum - 1e-4 <= rm2.permissible_error_m <= 2.0 * minimum + 1e-4

@@ -206,14 +206,13 @@ def _eps_about_minimum(mission, rm, args, rel, i):
     import numpy as np
 
     from ..mission.toml_file import load_vehicle_file
-    from ..theory.design import design
-    from ..theory.plants import make_plant
+    from ..theory.design import flight_design
     from ..verdict.retime import from_ground, ground_under_first_waypoint
 
     if args.vehicle:
         mission = dataclasses.replace(mission, vehicle=load_vehicle_file(args.vehicle))
-    ch = mission.design
-    d = design(make_plant(ch.plant, mission.vehicle), ch.gain, poles=ch.poles)
+    # the design fly's gate checks (fly.session.Flight): the attitude plant, the mission's gain
+    d = flight_design(mission.vehicle, mission.design.gain, mission.design.poles)
     *_, report = from_ground(mission, d, ground_under_first_waypoint(mission))
     minimum = float(report.min_permissible_error_m)
     if not (math.isfinite(minimum) and minimum > 0):

@@ -16,9 +16,10 @@ import tempfile
 PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
+def die_with_parent(sig: int = signal.SIGTERM) -> None:  # pragma: no cover - runs in the child before exec
+    """In a child before exec: ``sig`` when the thread that started it ends (Linux)."""
     try:
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(sig))
     except (OSError, AttributeError):
         pass  # not Linux: the vehicle then outlives a killed parent
 
@@ -66,7 +67,7 @@ def start_sim(
         cmd += ["--signing-key", signing_key_path]
     err = tempfile.TemporaryFile()
     proc = subprocess.Popen(
-        cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, preexec_fn=_die_with_parent
+        cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, preexec_fn=die_with_parent
     )
     proc.stderr_file = err
     return proc

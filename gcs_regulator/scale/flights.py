@@ -15,7 +15,6 @@ started it (``PR_SET_PDEATHSIG``).
 
 from __future__ import annotations
 
-import ctypes
 import fcntl
 import hashlib
 import json
@@ -28,6 +27,7 @@ import threading
 import time
 
 from ..errors import LinkError
+from ..fly.simproc import die_with_parent as _die_with_parent
 from . import sitl
 from .campaign import flight_row
 
@@ -42,10 +42,7 @@ LOCK_DIR = os.path.join(tempfile.gettempdir(), "gcs-regulator-instances")
 
 def die_with_parent() -> None:
     """In a child before exec: SIGKILL when the thread that started it ends (Linux)."""
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # not Linux: the stop by process id is all there is
-        pass
+    _die_with_parent(signal.SIGKILL)
 
 
 class InstanceLock:
