@@ -13,6 +13,7 @@ import io
 import json
 import math
 import os
+import signal
 import tempfile
 
 import pytest
@@ -158,20 +159,72 @@ def test_the_fuzz_covers_every_subcommand_and_every_flag():
         assert set(switches) <= known, (name, set(switches) - known)
 
 
+@pytest.mark.parametrize(("target", "value"), [(("fly", "--heartbeat-timeout"), "1e308")])
+def test_a_valid_long_wait_is_obeyed_and_ended_by_the_case_budget(target, value):
+    """The budget ends a case that waits as told; it is not a hang, so the fuzz may draw such values."""
+    global CASE_BUDGET_S
+    base = BASES[target[0]]
+    kept, CASE_BUDGET_S = CASE_BUDGET_S, 1.0
+    try:
+        argv = [a.format(tmp=_tmp.name) for a in base] + [f"{target[1]}={value}"]
+        rc, _, _ = _run(argv)
+    finally:
+        CASE_BUDGET_S = kept
+    assert rc is None
+    assert _waits_as_told(target[0], target[1], value)
+    assert not _waits_as_told(target[0], target[1], "nan")
+    assert not _waits_as_told("check", "--drift", value)
+
+
+#: the flags that tell a command how long to wait for a vehicle: a valid large value is obeyed
+#: (the case waits as told, and the budget below ends it); anything else that outlasts the
+#: budget is a hang and fails the case
+WAITS = {("fly", "--heartbeat-timeout")}
+#: wall seconds one case may take before it is stopped (the slowest refusal takes ~1 s)
+CASE_BUDGET_S = 20.0
+
+
+class _OverBudget(BaseException):
+    """Raised into a case that outlasted ``CASE_BUDGET_S`` (a BaseException: no ``except Exception``
+    in the command under test swallows it)."""
+
+
+def _stop_case(signum, frame):
+    raise _OverBudget
+
+
 _tmp = tempfile.TemporaryDirectory(prefix="gcsr-fuzz-")
 open(os.path.join(_tmp.name, "a-file"), "w").close()
 
 
-def _run(argv: list[str]) -> tuple[int, str, str]:
+def _run(argv: list[str]) -> tuple[int | None, str, str]:
+    """Run one case; its exit code, or None when it outlasted ``CASE_BUDGET_S``."""
     out, err = io.StringIO(), io.StringIO()
     # in the fuzz's own folder: a value that happens to be a valid relative path (a log, a report
     # folder) is written there, never into the checkout
-    with contextlib.chdir(_tmp.name), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main(argv)
-        except SystemExit as exc:  # argparse's own refusal: one line, exit 2
-            rc = exc.code
+    previous = signal.signal(signal.SIGALRM, _stop_case)
+    signal.setitimer(signal.ITIMER_REAL, CASE_BUDGET_S)
+    try:
+        with contextlib.chdir(_tmp.name), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                rc = main(argv)
+            except SystemExit as exc:  # argparse's own refusal: one line, exit 2
+                rc = exc.code
+            except _OverBudget:
+                rc = None
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
     return rc, out.getvalue(), err.getvalue()
+
+
+def _waits_as_told(sub: str, flag: str, value: str) -> bool:
+    """True when ``flag=value`` is a valid wait of at least the case budget, which the command obeys."""
+    try:
+        wait_s = float(value)
+    except ValueError:
+        return False
+    return (sub, flag) in WAITS and math.isfinite(wait_s) and wait_s >= CASE_BUDGET_S
 
 
 def _assert_sane(argv, rc, out, err) -> None:
@@ -210,6 +263,9 @@ def _nasty_flag(target, data) -> None:
     )
     argv = [a.format(tmp=_tmp.name) for a in base] + switches + [f"{flag}={value}"]
     rc, out, err = _run(argv)
+    if rc is None:
+        assert _waits_as_told(base[0], flag, value), (argv, "outlasted the case budget", err[-500:])
+        return
     _assert_sane(argv, rc, out, err)
 
 
@@ -292,4 +348,5 @@ def test_check_survives_generated_missions(doc):
         fh.write(_toml(doc))
     argv = ["check", path, "--json"]
     rc, out, err = _run(argv)
+    assert rc is not None, (argv, "outlasted the case budget", open(path).read())
     _assert_sane(argv, rc, out, err)
