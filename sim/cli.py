@@ -25,7 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="URL",
         help="bind and answer whoever speaks, e.g. udpin:0.0.0.0:14560, or a serial port: serial:/dev/pts/3:57600",
     )
-    p.add_argument("--speed", type=float, default=1.0, help="times faster than real time (default 1)")
+    p.add_argument(
+        "--time-factor", type=float, default=1.0, metavar="X", help="times faster than real time (default 1)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the noise and fault injection")
     p.add_argument(
         "--start",
@@ -139,8 +141,8 @@ def config_from_args(args):
             f"port (serial:DEVICE:BAUD, e.g. a pty behind `python -m sim.radio`), got {url!r}"
         )
     check_url(url, "--connect/--listen")
-    if not (args.speed > 0):
-        raise InputError(f"--speed: must be > 0, got {args.speed}")
+    if not (args.time_factor > 0):
+        raise InputError(f"--time-factor: must be > 0, got {args.time_factor}")
     if not (0.0 <= args.loss < 1.0):
         raise InputError(f"--loss: must be in [0, 1), got {args.loss}")
     if not (args.delay_ms >= 0):
@@ -196,7 +198,7 @@ def config_from_args(args):
         turbulence_n=turbulence,
         velocity_noise_m_s=args.velocity_noise,
         url=url,
-        speed=args.speed,
+        speed=args.time_factor,
         seed=args.seed,
         start_nwu=tuple(start + [0.0] * (4 - len(start))),
         ground_z_m=args.ground_z,

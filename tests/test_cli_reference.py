@@ -9,3 +9,26 @@ def test_cli_reference_is_current():
     assert (ROOT / "docs" / "cli.md").read_text() == markdown(), (
         "docs/cli.md is stale: python -m gcs_regulator.cli.reference > docs/cli.md"
     )
+
+
+def _flags_by_subcommand():
+    import argparse
+
+    from gcs_regulator.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for name, parser in sub.choices.items():
+        for action in parser._actions:
+            for flag in action.option_strings:
+                yield name, flag, action
+
+
+def test_speed_is_a_speed_in_every_subcommand_and_a_time_factor_is_never_called_so():
+    speeds = [(name, a) for name, flag, a in _flags_by_subcommand() if flag == "--speed"]
+    assert speeds, "no subcommand has --speed"
+    for name, action in speeds:
+        assert "m/s" in ((action.help or "") + (action.metavar or "")).lower(), (name, action.help)
+    for name, flag, action in _flags_by_subcommand():
+        words = (action.help or "").lower()
+        if "faster than" in words or "speed factor" in words:
+            assert flag in ("--time-factor", "--sim-speed"), (name, flag, action.help)

@@ -199,7 +199,7 @@ def test_mavproxy_wp_load_then_fly_from_vehicle(tmp_path):
     path = tmp_path / "box.txt"
     path.write_text("\n".join(wpl) + "\n")
     port = _free_udp_port()
-    proc = _sim_process(port, "--autopilot", "ardupilot", "--speed", "2")
+    proc = _sim_process(port, "--autopilot", "ardupilot", "--time-factor", "2")
     child = spawn_mavproxy(port, tmp_path)
     try:
         child.expect("online system 1", timeout=30)
@@ -224,7 +224,7 @@ def test_mavsdk_mission_raw_upload_then_fly_from_vehicle(tmp_path):
 
     items = _items()
     port = _free_udp_port()
-    proc = _sim_process(port, "--speed", "2")
+    proc = _sim_process(port, "--time-factor", "2")
     m = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
     try:
         assert m.add_any_connection(f"udpin://127.0.0.1:{port}") == mavsdk.ConnectionResult.SUCCESS

@@ -257,7 +257,7 @@ def test_timesync_reply():
 
 
 def test_subprocess_vehicle_speaks():
-    with vehicle_process("--speed", "2") as (link, proc):
+    with vehicle_process("--time-factor", "2") as (link, proc):
         hb = link.wait_heartbeat(10.0)
         assert hb.type == mavlink.MAV_TYPE_QUADROTOR
         assert link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED

@@ -32,10 +32,16 @@ def add_parser(sub) -> None:
         nargs="?",
         const=f"{DEFAULT_HOST}:{DEFAULT_PORT}",
         metavar="HOST:PORT",
-        help=f"serve the log to Foxglove (WebSocket, default {DEFAULT_HOST}:{DEFAULT_PORT}): it plays, at --speed, once a "
+        help=f"serve the log to Foxglove (WebSocket, default {DEFAULT_HOST}:{DEFAULT_PORT}): it plays, at --time-factor, once a "
         "client subscribes; play, pause and seek from Foxglove's playback bar",
     )
-    p.add_argument("--speed", type=float, default=1.0, help="with --stream or --live: replay speed factor")
+    p.add_argument(
+        "--time-factor",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="with --stream or --live: times faster than the flight was recorded (default 1)",
+    )
     p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
     p.add_argument(
         "--repair",
@@ -80,8 +86,8 @@ def run(args) -> int:
     from ..report import format_reanalysis, format_replay, json_text
 
     args.log = log_path(args)
-    if args.speed <= 0:
-        raise InputError(f"--speed: must be > 0, got {args.speed:g}")
+    if not (args.time_factor > 0):
+        raise InputError(f"--time-factor: must be > 0, got {args.time_factor:g}")
     if args.export and args.export[0] not in ("csv", "tlog"):
         raise InputError(f"--export: unknown format {args.export[0]!r} (csv or tlog)")
     poles = poles_arg(args)
@@ -100,7 +106,7 @@ def run(args) -> int:
     if live is not None:  # any complete MCAP, ours or not (foxglove-sdk is loaded only for this)
         from ..replay.live import serve
 
-        serve(args.log, *live, speed=args.speed, say=lambda s: print(s, file=sys.stderr, flush=True))
+        serve(args.log, *live, speed=args.time_factor, say=lambda s: print(s, file=sys.stderr, flush=True))
         return 0
     log = replay.load(args.log, keep_ticks=bool(args.plot or args.reanalyse or args.truth))
     warn = log.status.warning()
@@ -153,5 +159,5 @@ def run(args) -> int:
         else:
             say(f"tlog: {replay.export_tlog(args.log, out)}")
     if args.stream:
-        replay.stream(args.log, args.stream, args.speed, say=lambda s: print(s, file=sys.stderr))
+        replay.stream(args.log, args.stream, args.time_factor, say=lambda s: print(s, file=sys.stderr))
     return 0

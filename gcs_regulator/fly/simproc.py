@@ -53,7 +53,7 @@ def start_sim(
         "sim",
         "--connect",
         f"udpout:127.0.0.1:{port}",
-        f"--speed={speed!r}",
+        f"--time-factor={speed!r}",
         f"--loss={loss!r}",
         f"--delay-ms={delay_ms!r}",
         "--quiet",

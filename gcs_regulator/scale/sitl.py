@@ -175,7 +175,7 @@ def _start_builtin(binary, index, folder, log, speedup, params, popen) -> Instan
     port = 24550 + 10 * index
     cmd = [
         sys.executable, "-m", "gcs_regulator.cli", "sim", "--listen", f"udpin:127.0.0.1:{port}",
-        "--autopilot", "builtin", "--speed", f"{speedup:g}", "--quiet", *builtin_wind_args(params),
+        "--autopilot", "builtin", "--time-factor", f"{speedup:g}", "--quiet", *builtin_wind_args(params),
     ]  # fmt: skip
     proc = subprocess.Popen(
         cmd, cwd=folder, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, **popen
