@@ -374,6 +374,8 @@ def format_replay(r: dict) -> str:
             lines.append("the flight agrees with the check")
     elif not r.get("ours"):
         lines.append("(not a gcs_regulator flight log: generic summary only)")
+    elif r.get("note"):
+        lines.append(f"({r['note']})")
     return "\n".join(lines)
 
 

@@ -123,7 +123,88 @@ def test_export_csv(hop_flight, tmp_path):
     files = replay.export_csv(path, str(tmp_path))
     tick_csv = [f for f in files if f.endswith("regulator__tick.csv")][0]
     rows = list(csv.DictReader(open(tick_csv)))
-    assert len(rows) > s.ticks and "x_0" in rows[0] and "error_norm_m" in rows[0]
+    assert len(rows) > s.ticks and "error_norm_m" in rows[0]
+    assert not any(k.split(".")[-1].isdigit() for k in rows[0]), "the tick's arrays have named entries"
+    ticks = [m for _, _, m in read_messages(path, topics={"/regulator/tick"})]
+    assert len(rows) == len(ticks)
+    for row, tick in zip(rows[::97], ticks[::97]):  # the named columns hold the record's entries
+        assert float(row["x.vz_m_s"]) == pytest.approx(tick["x"][5])
+        assert float(row["w.ref_yaw_d1_rad_s"]) == pytest.approx(tick["w"][13])
+        assert float(row["u.thrust_n"]) == pytest.approx(tick["u"][0])
+        assert float(row["d_hat_m_s2.z"]) == pytest.approx(tick["d_hat_m_s2"][2])
+
+
+def test_export_keeps_every_field_and_parquet_types_them(tmp_path):
+    """A field only later records have is a column (none is dropped), in CSV and in Parquet;
+    Parquet's columns are typed (an int column that also holds floats is float)."""
+    import csv
+
+    import pyarrow.parquet as pq
+
+    from mcap.writer import Writer
+
+    p = tmp_path / "fields.mcap"
+    with open(p, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="other")
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        cid = w.register_channel("/other/topic", "json", sid)
+        recs = [{"a": 1}, {"a": 2.5, "late": "yes"}, {"a": 3, "nested": {"b": True}, "v": [1, 2]}]
+        for i, rec in enumerate(recs):
+            w.add_message(cid, log_time=i * 1000, publish_time=i * 1000, data=json.dumps(rec).encode())
+        w.finish()
+    assert main(["replay", str(p), "--export", "csv", str(tmp_path / "csv")]) == 0
+    assert main(["replay", str(p), "--export", "parquet", str(tmp_path / "pq")]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "csv" / "other__topic.csv")))
+    assert set(rows[0]) == {"log_time_ns", "a", "late", "nested.b", "v.0", "v.1"}
+    assert [r["late"] for r in rows] == ["", "yes", ""]
+    table = pq.read_table(tmp_path / "pq" / "other__topic.parquet")
+    assert table.schema.field("a").type == "double" and table.schema.field("nested.b").type == "bool"
+    assert table.column("a").to_pylist() == [1.0, 2.5, 3.0]
+    assert table.column("late").to_pylist() == [None, "yes", None]
+
+
+def test_parquet_export_holds_what_the_log_holds(hop_flight, tmp_path):
+    import pyarrow.parquet as pq
+
+    _, path = hop_flight
+    files = replay.export_parquet(path, str(tmp_path))
+    counts = Counter(t for t, _, _ in read_messages(path, decode=False))
+    assert len(files) == len(counts)
+    tick = pq.read_table(tmp_path / "regulator__tick.parquet")
+    assert tick.num_rows == counts["/regulator/tick"]
+    ticks = [m for _, _, m in read_messages(path, topics={"/regulator/tick"})]
+    assert tick.column("x.z_m").to_pylist() == pytest.approx([m["x"][4] for m in ticks])
+    assert tick.column("phase").to_pylist() == [m["phase"] for m in ticks]
+
+
+def test_replay_of_a_tlog_counts_what_it_holds_and_refuses_mcap_only_actions(hop_flight, tmp_path, capsys):
+    """An exported tlog read back (pymavlink's reader): messages per sender as the log counted
+    them, the vehicle's system, its arming, the path's top near the mission's."""
+    s, path = hop_flight
+    tlog = tmp_path / "hop.tlog"
+    assert main(["replay", path, "--export", "tlog", str(tlog)]) == 0
+    capsys.readouterr()
+    assert main(["replay", str(tlog), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["format"] == "tlog" and r["vehicle_system"] == 1
+    got = Counter()
+    for name, c in r["channels"].items():
+        got[name.split(" from ")[0]] += c["messages"]
+    want = Counter(
+        t.split("/")[-1]
+        for t, _, _ in read_messages(path, decode=False)
+        if t.startswith(("/mavlink/in/", "/mavlink/out/"))
+    )
+    assert got == want
+    assert any(m["armed"] for m in r["modes"]) and r["armed_s"] > 5.0
+    ticks = [m for _, _, m in read_messages(path, topics={"/regulator/tick"})]
+    assert r["path"]["max_m"][2] == pytest.approx(max(m["x"][4] for m in ticks), abs=0.05)
+    assert main(["replay", str(tlog)]) == 0
+    assert "vehicle: system 1" in capsys.readouterr().out
+    assert main(["replay", str(tlog), "--plot", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--plot" in err and "MCAP" in err
 
 
 def test_stream_delivers_in_order_with_timing(hop_flight):

@@ -224,3 +224,64 @@ def test_mavproxy_wp_save_of_our_waypoints_file_reads_back_as_the_same_mission(t
         child.close(force=True)
         v.stop()
         th.join(5)
+
+
+@pytest.mark.slow
+def test_a_tlog_mavproxy_recorded_around_a_flight_is_read_by_replay_and_identify(tmp_path, capsys):
+    """`fly --identify` through MAVProxy (its tlog records both directions): `replay` of that
+    tlog counts the flight's setpoints and sees the vehicle armed; `identify` of it gives the
+    inner loop the project's own log of the same flight gives (within 5 %)."""
+    import json
+    import sys
+
+    import pexpect
+
+    pytest.importorskip("MAVProxy")
+    from gcs_regulator.cli import main
+
+    to_mavproxy, to_fly = _free_udp_port(), _free_udp_port()
+    v, th = _vehicle(to_mavproxy)
+    child = pexpect.spawn(
+        sys.executable,
+        ["-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{to_mavproxy}", f"--out=udpout:127.0.0.1:{to_fly}",
+         "--nowait", "--streamrate=-1", f"--state-basedir={tmp_path}", "--logfile=flight.tlog"],
+        encoding="utf-8",
+        timeout=30,
+    )  # fmt: skip
+    mcap = tmp_path / "flight.mcap"
+    try:
+        child.expect("online system 1", timeout=30)
+        hop = os.path.join(ROOT, "missions", "short_hop.toml")
+        argv = [
+            "fly",
+            hop,
+            "--connect",
+            f"udpin:127.0.0.1:{to_fly}",
+            "--identify",
+            "--hover",
+            "1",
+            "--set-params",
+        ]
+        assert main([*argv, "--log", str(mcap), "--quiet", "--json"]) == 0, capsys.readouterr().out
+        capsys.readouterr()
+    finally:
+        child.sendline("exit")
+        child.expect([pexpect.EOF, pexpect.TIMEOUT], timeout=10)  # its log written out as it exits
+        child.close(force=True)
+        v.stop()
+        th.join(5)
+    tlog = next(tmp_path.rglob("flight.tlog"))
+    assert main(["replay", str(tlog), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    sent = sum(
+        c["messages"] for k, c in r["channels"].items() if k.startswith("SET_ATTITUDE_TARGET from 250/")
+    )
+    assert sent > 1000 and r["vehicle_system"] == 1 and r["armed_s"] > 20.0
+    fits = {}
+    for path in (tlog, mcap):
+        assert main(["identify", str(path), "--json"]) == 0
+        fits[path.suffix] = json.loads(capsys.readouterr().out)
+    assert fits[".tlog"]["source"] == "tlog"
+    for k in ("attitude_p_roll_pitch_1_s", "rate_p_roll_pitch_1_s", "attitude_p_yaw_1_s", "rate_p_yaw_1_s"):
+        assert fits[".tlog"]["vehicle"][k] == pytest.approx(fits[".mcap"]["vehicle"][k], rel=0.05), k
+    assert fits[".tlog"]["hover_thrust"] == pytest.approx(fits[".mcap"]["hover_thrust"], rel=0.01)

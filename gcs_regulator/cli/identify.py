@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
     )
     add_log_argument(
         p,
-        "this project's MCAP flight log (best: of a `fly --identify` flight), an ArduPilot .BIN or a PX4 .ulg",
+        "this project's MCAP flight log (best: of a `fly --identify` flight), an ArduPilot .BIN, a PX4 .ulg or a MAVLink .tlog",
     )
     p.add_argument("-o", "--out", metavar="VEHICLE.toml", help="write the fitted [vehicle] table there")
     p.add_argument(

@@ -13,8 +13,11 @@ from .common import add_design_args, add_log_argument, log_path, poles_arg
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("replay", help="summarise, plot, re-analyse, export or re-stream an MCAP flight log")
-    add_log_argument(p, "MCAP file")
+    p = sub.add_parser(
+        "replay",
+        help="summarise, plot, re-analyse, export or re-stream an MCAP flight log (or summarise a .tlog)",
+    )
+    add_log_argument(p, "MCAP flight log, or a MAVLink .tlog")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
     p.add_argument(
         "--reanalyse",
@@ -42,7 +45,12 @@ def add_parser(sub) -> None:
         metavar="X",
         help="with --stream or --live: times faster than the flight was recorded (default 1)",
     )
-    p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR or tlog DIR")
+    p.add_argument(
+        "--export",
+        nargs=2,
+        metavar=("FORMAT", "OUT"),
+        help="csv DIR or parquet DIR (one file per channel, named columns), or tlog DIR|FILE.tlog (both directions' packets)",
+    )
     p.add_argument(
         "--repair",
         metavar="OUT",
@@ -78,6 +86,23 @@ def _repair(args) -> int:
     return 0
 
 
+def _tlog(args) -> int:
+    """A ground station's telemetry log: its summary (the MCAP-only actions refused by name)."""
+    from ..replay.tlog import format_summary, read_tlog, summary
+    from ..report import json_text
+
+    asked = [f for f, on in (("--plot", args.plot), ("--reanalyse", args.reanalyse), ("--truth", args.truth),
+                             ("--export", args.export), ("--stream", args.stream), ("--live", args.live),
+                             ("--repair", args.repair)) if on]  # fmt: skip
+    if asked:
+        raise InputError(
+            f"{args.log}: {asked[0]} needs an MCAP flight log; a .tlog gives its summary (and identify reads it)"
+        )
+    r = summary(read_tlog(args.log))
+    print(json_text(r) if args.json else format_summary(r))
+    return 0
+
+
 def run(args) -> int:
     # long: one branch per replay action (repair, export, stream, live, truth, plots)
     from .. import replay
@@ -85,11 +110,13 @@ def run(args) -> int:
     from ..replay.truth import read_sitl_truth, truth_errors
     from ..report import format_reanalysis, format_replay, json_text
 
+    from ..replay.tlog import is_tlog
+
     args.log = log_path(args)
     if not (args.time_factor > 0):
         raise InputError(f"--time-factor: must be > 0, got {args.time_factor:g}")
-    if args.export and args.export[0] not in ("csv", "tlog"):
-        raise InputError(f"--export: unknown format {args.export[0]!r} (csv or tlog)")
+    if args.export and args.export[0] not in ("csv", "parquet", "tlog"):
+        raise InputError(f"--export: unknown format {args.export[0]!r} (csv, parquet or tlog)")
     poles = poles_arg(args)
     live = parse_address(args.live) if args.live else None
     if args.stream:
@@ -98,9 +125,8 @@ def run(args) -> int:
         check_output_dir(args.plot, "--plot")
     if args.export:
         out = args.export[1]
-        (check_output_dir if args.export[0] == "csv" or os.path.isdir(out) else check_output_file)(
-            out, "--export"
-        )
+        to_file = args.export[0] == "tlog" and out.lower().endswith(".tlog")
+        (check_output_file if to_file else check_output_dir)(out, "--export")
     if args.repair:
         return _repair(args)
     if live is not None:  # any complete MCAP, ours or not (foxglove-sdk is loaded only for this)
@@ -108,6 +134,15 @@ def run(args) -> int:
 
         serve(args.log, *live, speed=args.time_factor, say=lambda s: print(s, file=sys.stderr, flush=True))
         return 0
+    if is_tlog(args.log):
+        return _tlog(args)
+    if args.export:  # first: any MCAP exports, whether or not it is a flight log the summary reads
+        kind, out = args.export
+        if kind in ("csv", "parquet"):
+            files = (replay.export_csv if kind == "csv" else replay.export_parquet)(args.log, out)
+            print(f"{kind}: {len(files)} files in {out}", file=sys.stderr)
+        else:
+            print(f"tlog: {replay.export_tlog(args.log, out)}", file=sys.stderr)
     log = replay.load(args.log, keep_ticks=bool(args.plot or args.reanalyse or args.truth))
     warn = log.status.warning()
     if warn:
@@ -151,13 +186,6 @@ def run(args) -> int:
             raise InputError(f"{args.log}: --plot needs a gcs_regulator flight log")
         files = replay_figures(log.mission(), log.ticks, args.plot, log.mission().permissible_error_m, re)
         say(f"plots: {', '.join(files)}")
-    if args.export:
-        kind, out = args.export
-        if kind == "csv":
-            files = replay.export_csv(args.log, out)
-            say(f"csv: {len(files)} files in {out}")
-        else:
-            say(f"tlog: {replay.export_tlog(args.log, out)}")
     if args.stream:
         replay.stream(args.log, args.stream, args.time_factor, say=lambda s: print(s, file=sys.stderr))
     return 0

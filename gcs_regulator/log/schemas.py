@@ -177,3 +177,31 @@ def _default(o):
     if isinstance(o, (np.floating, np.integer, np.bool_)):
         return o.item()
     raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def _exosystem_names() -> tuple[str, ...]:
+    """w's 16 entries: per axis x, y, z, ψ the cubic's value and first three derivatives (the
+    paper's eq. (22), ordered as in Q)."""
+    return tuple(
+        f"ref_{axis}{suffix}_{unit}{power}"
+        for axis, unit in (("x", "m"), ("y", "m"), ("z", "m"), ("yaw", "rad"))
+        for suffix, power in (("", ""), ("_d1", "_s"), ("_d2", "_s2"), ("_d3", "_s3"))
+    )
+
+
+_STATE = ("x_m", "vx_m_s", "y_m", "vy_m_s", "z_m", "vz_m_s", "roll_rad", "roll_rate_rad_s",
+          "pitch_rad", "pitch_rate_rad_s", "yaw_rad", "yaw_rate_rad_s")  # fmt: skip
+_ATTITUDE_INPUT = ("thrust_n", "roll_sp_rad", "pitch_sp_rad", "yaw_sp_rad")
+_NWU = ("x", "y", "z")
+#: the names of the tick record's array fields' entries (model frame NWU/FLU), as exports
+#: name their columns ``field.entry`` (the tick's u is the attitude plant's input)
+TICK_COMPONENTS = {
+    "x": _STATE,
+    "w": _exosystem_names(),
+    "error": ("x_m", "y_m", "z_m", "yaw_rad"),
+    "u": _ATTITUDE_INPUT,
+    "u_unclipped": _ATTITUDE_INPUT,
+    "q_wxyz_ned_frd": ("w", "x", "y", "z"),
+    "d_hat_m_s2": _NWU,
+    "velocity_bias_m_s": _NWU,
+}

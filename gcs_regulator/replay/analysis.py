@@ -150,19 +150,19 @@ def analyse(log: FlightLog) -> dict:
         "log": log.status.path,
         "complete": log.status.complete,
         "duration_s": log.duration_s,
+        # every channel's rate over the flight's whole span (a burst of 7 PARAM_VALUEs is 0.1 Hz
+        # of a 64 s flight, not the 2 kHz of its own few milliseconds)
         "channels": {
-            t: {
-                "messages": n,
-                "rate_hz": (n - 1) / ((log.last_ns[t] - log.first_ns[t]) / 1e9)
-                if n > 1 and log.last_ns[t] > log.first_ns[t]
-                else 0.0,
-            }
+            t: {"messages": n, "rate_hz": n / log.duration_s if log.duration_s > 0 else 0.0}
             for t, n in sorted(log.counts.items())
         },
         "metadata": log.status.metadata,
         "ours": log.ours,
     }
     if not log.ours or not log.has_ticks:
+        return out
+    if not any(n in log.status.attachments for n in ("mission_model_frame.toml", "mission.toml")):
+        out["note"] = "no mission attachment (a log trimmed to its channels?): no per-segment summary"
         return out
     mission = log.mission()
     check = log.check_report()

@@ -1,6 +1,6 @@
 """Flight data for :mod:`gcs_regulator.identify.fit` from the logs pilots have: this project's MCAP
-flight log, an ArduPilot dataflash log (``.BIN``, pymavlink's DFReader) or a PX4 ULog
-(``pyulog``).  Every source is converted to the model frame (NWU / FLU) by :mod:`..frames`.
+flight log, an ArduPilot dataflash log (``.BIN``, pymavlink's DFReader), a PX4 ULog
+(``pyulog``) or a ground station's telemetry log (``.tlog``, :mod:`.tlog`).  Every source is converted to the model frame (NWU / FLU) by :mod:`..frames`.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from ..theory.disturbance import VelocityBiasEstimator
 from ..errors import InputError
 from ..identify.fit import FlightData
 from ..log.reader import MAGIC, ReadStatus, read_messages
+from .tlog import flight_data, is_tlog, read_tlog
 
 #: the first bytes of a dataflash log (HEAD1 0xA3, HEAD2 0x95, FMT 128) and of a ULog
 DATAFLASH_MAGIC = b"\xa3\x95\x80"
@@ -40,7 +41,11 @@ def load_flight_data(path: str) -> FlightData:
         return from_dataflash(path)
     if head.startswith(ULOG_MAGIC[:4]):
         return from_ulog(path)
-    raise InputError(f"{path}: neither an MCAP flight log, an ArduPilot dataflash log (.BIN) nor a PX4 ULog")
+    if is_tlog(path):
+        return flight_data(read_tlog(path))
+    raise InputError(
+        f"{path}: neither an MCAP flight log, an ArduPilot dataflash log (.BIN), a PX4 ULog nor a MAVLink telemetry log (.tlog)"
+    )
 
 
 #: bandwidth (rad/s) of the bias removed from an onboard log's velocity before identification:
