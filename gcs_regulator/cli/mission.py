@@ -1,4 +1,5 @@
-"""``gcs-regulator mission upload|download``: move a mission between a file and a vehicle (MAVLink mission protocol).
+"""``gcs-regulator mission upload|download|convert``: move a mission between a file and a vehicle
+(MAVLink mission protocol), or from one file format to another (``.toml``, ``.plan``, ``.waypoints``).
 
 Exit codes: 0 done, 2 bad input, 3 the link failed (no heartbeat, the exchange timed out or
 was refused; the vehicle keeps the mission it had).
@@ -12,6 +13,8 @@ if TYPE_CHECKING:
     from ..link.gcs import GroundLink
 
 import json
+import math
+import os
 import sys
 
 from ..errors import InputError, LinkError, LinkTimeout
@@ -21,12 +24,29 @@ from ..validate import check_output_file, check_url
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "mission",
-        help="upload a QGroundControl .plan to a vehicle, or download the vehicle's mission as a .plan",
+        help="upload a QGroundControl .plan to a vehicle, download the vehicle's mission as a .plan, "
+        "or convert a mission among .toml, .plan and .waypoints",
     )
-    p.add_argument("action", choices=("upload", "download"))
-    p.add_argument("file", nargs="?", help="upload: the .plan to store on the vehicle")
+    p.add_argument("action", choices=("upload", "download", "convert"))
     p.add_argument(
-        "--connect", metavar="URL", required=True, help="pymavlink connection string of the vehicle"
+        "file", nargs="?", help="upload: the .plan to store on the vehicle; convert: the mission to read"
+    )
+    p.add_argument(
+        "target", nargs="?", help="convert: the file to write (.toml, .plan, or .waypoints / .txt)"
+    )
+    p.add_argument(
+        "--connect", metavar="URL", help="upload, download: pymavlink connection string of the vehicle"
+    )
+    p.add_argument(
+        "--home",
+        metavar="LAT,LON,ALT",
+        help="convert a .toml to a .plan / .waypoints: where on the earth the mission's home is (deg, deg, m AMSL)",
+    )
+    p.add_argument(
+        "--speed",
+        type=float,
+        metavar="M/S",
+        help="convert a .plan: time its segments at this speed (default: the plan's hoverSpeed, else cruiseSpeed, else 5 m/s)",
     )
     p.add_argument(
         "-o", "--output", metavar="FILE.plan", help="download: where to write the vehicle's mission"
@@ -57,11 +77,40 @@ def connect_vehicle(url: str, signing_key_path: str | None, timeout_s: float = 1
     return link
 
 
+def _convert(args) -> int:
+    from ..mission.convert import convert, parse_home
+    from ..report import json_text
+
+    if not (args.file and args.target):
+        raise InputError(
+            "mission convert: name the mission to read and the file to write: mission convert IN OUT"
+        )
+    if args.speed is not None and not (args.speed > 0 and math.isfinite(args.speed)):
+        raise InputError(f"--speed: must be > 0 m/s, got {args.speed:g}")
+    check_output_file(args.target, "mission convert")
+    out = convert(args.file, args.target, parse_home(args.home), args.speed)
+    if args.json:
+        print(json_text(out))
+    else:
+        print(
+            f"mission convert: {out['input']} -> {out['output']}: {out['waypoints']} waypoints, {out['segments']} segments, {out['duration_s']:g} s"
+        )
+        for what in out["not_carried"]:
+            print(f"  not in {os.path.basename(out['output'])}: {what}", file=sys.stderr)
+    return 0
+
+
 def run(args) -> int:
     from ..link import missions
     from ..mission.qgc_plan import load_plan, plan_from_items, read_plan, simple_items, waypoints_text
     from ..report import json_text
 
+    if args.action == "convert":
+        return _convert(args)
+    if not args.connect:
+        raise InputError(
+            f"mission {args.action}: --connect URL: the vehicle to {args.action} {'to' if args.action == 'upload' else 'from'}"
+        )
     check_url(args.connect, "--connect")
     if not (args.timeout > 0):
         raise InputError(f"--timeout: must be > 0 s, got {args.timeout:g}")
