@@ -20,6 +20,9 @@ __all__ = [
     "identify_vehicle",
     "read_log",
     "sweep_mission",
+    "example_mission",
+    "example_names",
+    "fly_mission",
     "Vehicle",
 ]
 

@@ -1,21 +1,58 @@
-"""The Python API's worked example (docs/api.md) runs: every ``python`` block, in order."""
+"""The Python API's worked example (docs/api.md) runs: every ``python`` block, in order — in
+the checkout, and from the installed wheel in an empty folder (the shipped missions are package
+data); every public function has an explicit signature."""
 
 from __future__ import annotations
 
+import inspect
+import os
 import re
+import subprocess
+import sys
+
+import pytest
 
 from conftest import ROOT
 
 
-def test_docs_api_example_runs(monkeypatch, capsys):
-    monkeypatch.chdir(ROOT)
-    text = (ROOT / "docs" / "api.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
-    assert len(blocks) >= 3
+def _blocks() -> list[str]:
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "api.md").read_text(), re.S)
+    assert len(blocks) >= 5
+    return blocks
+
+
+@pytest.mark.network
+def test_docs_api_example_runs(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
     scope: dict = {}
-    for block in blocks:
+    for block in _blocks():
         exec(compile(block, "docs/api.md", "exec"), scope)
     assert "smallest eps_s" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+@pytest.mark.network
+def test_the_notebook_runs_from_the_installed_wheel_in_an_empty_folder(tmp_path):
+    """Built as a user installs it: the wheel unpacked into its own folder (nothing of the
+    checkout on the path), the page's code run from an empty one."""
+    wheels, site, work = tmp_path / "wheels", tmp_path / "site", tmp_path / "work"
+    work.mkdir()
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run([*pip, "wheel", "--no-deps", "-w", str(wheels), str(ROOT)], check=True, timeout=600)
+    wheel = next(wheels.glob("gcs_regulator-*.whl"))
+    subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(wheel)], check=True, timeout=600)
+    script = work / "notebook.py"
+    script.write_text(
+        "import gcs_regulator, sys\n"
+        f"assert gcs_regulator.__file__.startswith({str(site)!r}), gcs_regulator.__file__\n"
+        + "\n".join(_blocks())
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"PYTHONPATH": str(site)}
+    r = subprocess.run(
+        [sys.executable, str(script)], cwd=work, env=env, capture_output=True, text=True, timeout=600
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "smallest eps_s" in r.stdout
 
 
 def test_import_is_light_and_exports_the_api():
@@ -23,3 +60,33 @@ def test_import_is_light_and_exports_the_api():
 
     assert set(gr.__all__) <= set(dir(gr))
     assert callable(gr.check_mission) and gr.Vehicle().mass_kg == 1.0
+
+
+def test_every_public_function_has_explicit_keywords_and_a_numpydoc_docstring():
+    import gcs_regulator as gr
+
+    for name in gr.__all__:
+        f = getattr(gr, name)
+        if inspect.isclass(f):
+            continue
+        kinds = {p.kind for p in inspect.signature(f).parameters.values()}
+        assert inspect.Parameter.VAR_KEYWORD not in kinds, f"{name} hides its keywords behind **"
+        assert f.__doc__ and "Returns\n    -------" in f.__doc__, name
+    with pytest.raises(TypeError, match="check_mission.*ratehz"):
+        gr.check_mission(gr.example_mission("short_hop"), ratehz=50.0)
+
+
+def test_the_shipped_examples_are_the_repositorys_missions():
+    import gcs_regulator as gr
+
+    names = {p.stem for p in (ROOT / "missions").iterdir() if p.suffix in (".toml", ".plan")}
+    assert set(gr.example_names()) == names
+    assert set(gr.example_names("vehicles")) == {
+        p.stem for p in (ROOT / "missions" / "vehicles").glob("*.toml")
+    }
+    m = gr.example_mission("cmac_box")  # a .plan timed by its hoverSpeed, as the CLI times it
+    from gcs_regulator.mission.qgc_plan import load_plan
+
+    assert m.times_s[-1] == pytest.approx(load_plan(str(ROOT / "missions" / "cmac_box.plan")).times_s[-1])
+    with pytest.raises(Exception, match="short_hop"):
+        gr.example_mission("no-such-mission")
