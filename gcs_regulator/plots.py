@@ -14,8 +14,9 @@ def _plt():
     return plt
 
 
-def path_axes(ax, segments, flown=None, planned_label="planned path"):
-    """Draw the Bézier path (Fig. 3 style) with waypoints and construction points on a 3-D axis."""
+def path_axes(ax, segments, flown=None, planned_label="planned path", flown_label="flown"):
+    """Draw the Bézier path (Fig. 3 style) with waypoints and construction points on a 3-D axis,
+    at equal scale on the three axes (a cube about the path and ``flown``)."""
     for seg in segments:
         t = np.linspace(seg.t_start_s, seg.t_end_s, 100)
         p = seg.position(t)
@@ -44,21 +45,49 @@ def path_axes(ax, segments, flown=None, planned_label="planned path"):
     )
     for i, p in enumerate(wp[:-1] if np.allclose(wp[0], wp[-1]) else wp, start=1):
         ax.text(p[0], p[1], p[2], f" P{i}", fontsize=8)
+    drawn = [seg.position(np.linspace(seg.t_start_s, seg.t_end_s, 100)) for seg in segments] + [wp]
     if flown is not None:
-        ax.plot(flown[:, 0], flown[:, 1], flown[:, 2], color="tab:orange", lw=1.0, label="flown")
+        ax.plot(flown[:, 0], flown[:, 1], flown[:, 2], color="tab:orange", lw=1.0, label=flown_label)
+        drawn.append(np.asarray(flown, float))
+    equal_scale_3d(ax, np.vstack(drawn))
     ax.set_xlabel("x north (m)")
     ax.set_ylabel("y west (m)")
     ax.set_zlabel("z up (m)")
     ax.legend(fontsize=7, loc="upper left")
 
 
-def tracking_figure(t, x, w, jump_times, title: str, label: str):
-    """Per-axis tracking (the paper's Fig. 4-6): x, y, z against the exosystem output Qw."""
+def equal_scale_3d(ax, points) -> None:
+    """Limits of a 3-D axis: a cube about ``points`` (N, 3), so a metre is a metre on every axis."""
+    p = np.asarray(points, float)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    centre, half = (lo + hi) / 2.0, max(float(np.max(hi - lo)) / 2.0, 0.5)
+    ax.set_xlim3d(centre[0] - half, centre[0] + half)
+    ax.set_ylim3d(centre[1] - half, centre[1] + half)
+    ax.set_zlim3d(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+
+
+def span_at_least(ax, values, min_span: float) -> None:
+    """The y limits of ``ax``: the values' range, widened about its middle to at least
+    ``min_span`` (so a flight within 1e-15 m of a constant reference draws flat, not noise)."""
+    v = np.concatenate([np.ravel(np.asarray(a, float)) for a in values])
+    v = v[np.isfinite(v)]
+    lo, hi = float(v.min()), float(v.max())
+    half = max((hi - lo) / 2.0, min_span / 2.0) * 1.05
+    mid = (lo + hi) / 2.0
+    ax.set_ylim(mid - half, mid + half)
+
+
+def tracking_figure(t, x, w, jump_times, title: str, label: str, min_span_m: float = 0.1):
+    """Per-axis tracking (the paper's Fig. 4-6): x, y, z against the exosystem output Qw, each
+    axis spanning at least ``min_span_m`` (say 10 ε_s) or its data."""
     plt = _plt()
     fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for ax, (i, wi, name) in zip(axs, [(0, 0, "x north"), (2, 4, "y west"), (4, 8, "z up")]):
         ax.plot(t, w[:, wi], "k--", lw=1, label="exosystem Qw")
         ax.plot(t, x[:, i], lw=1, label=label)
+        span_at_least(ax, [w[:, wi], x[:, i]], min_span_m)
         for tt in jump_times:
             ax.axvline(tt, color="gray", lw=0.5)
         ax.set_ylabel(f"{name} (m)")
@@ -108,32 +137,47 @@ def _save(fig, path: str) -> str:
 
 
 def check_figure(report, path: str) -> None:
-    """``check --plot``: the 3-D path and the predicted error norm per segment with ε_s."""
+    """``check --plot``: :func:`check_fig`, saved."""
+    _save(check_fig(report), path)
+
+
+def check_fig(report):
+    """The 3-D path with the linear prediction, and the predicted error norm per segment with
+    ε_s and the verdict's dwell time of each segment marked."""
     plt = _plt()
     fig = plt.figure(figsize=(12, 5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     segs = report.mission.segments()
-    path_axes(ax, segs, flown=report.x_grid[:, [0, 2, 4]], planned_label="planned path")
-    ax.lines[-1].set_label("predicted (linear)")
+    path_axes(
+        ax,
+        segs,
+        flown=report.x_grid[:, [0, 2, 4]],
+        planned_label="planned path",
+        flown_label="predicted (linear)",
+    )
     ax.set_title(f"{report.mission.name}: path")
     ax2 = fig.add_subplot(1, 2, 2)
-    ax2.semilogy(report.t_grid_s, np.maximum(report.error_grid_m, 1e-9), lw=1, label="predicted ||e(t)||")
+    ax2.semilogy(
+        report.t_grid_s, np.maximum(report.error_grid_m, 1e-9), lw=1, label="predicted ||e(t)|| (linear)"
+    )
     eps = report.mission.permissible_error_m
     ax2.axhline(eps, color="tab:red", ls="--", lw=1, label=f"eps_s = {eps:g} m")
+    marked = False
     for s in report.segments:
         ax2.axvline(s.t_start_s, color="gray", lw=0.5)
-        ax2.axvline(s.t_start_s + s.dwell_time_exact_s, color="tab:green", lw=0.8, ls=":")
-        ax2.text(s.t_start_s, eps * 3, f" j={s.index}\n {'PASS' if s.feasible else 'FAIL'}", fontsize=7)
+        if np.isfinite(s.verdict_dwell_s):
+            ax2.axvline(
+                s.t_start_s + s.verdict_dwell_s, color="tab:green", lw=0.8, ls=":",
+                label=None if marked else "the verdict's dwell time",
+            )  # fmt: skip
+            marked = True
+        ax2.text(s.t_start_s, eps * 3, f" j={s.index}", fontsize=7)
     ax2.set_xlabel("t (s)")
     ax2.set_ylabel("output error norm (m)")
-    ax2.set_title(
-        f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.3f}; green: exact dwell"
-    )
+    ax2.set_title(f"design {report.design.plant.name}/{report.design.gain}, alpha = {report.alpha:.3f}")
     ax2.legend(fontsize=8)
     ax2.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def reproduction_figures(mission, report, lin, non, prefix: str) -> None:
@@ -195,7 +239,7 @@ def replay_figures(mission, ticks, out_dir: str, eps_s: float, reanalysis=None) 
 
     files.append(
         _save(
-            tracking_figure(t, x, w, tj, "per-axis tracking (as the paper's Fig. 4-6)", "flown"),
+            tracking_figure(t, x, w, tj, "per-axis tracking (as the paper's Fig. 4-6)", "flown", 10 * eps_s),
             os.path.join(out_dir, "tracking.png"),
         )
     )

@@ -54,6 +54,13 @@ def format_design(d, dm=None) -> str:
 
 
 # ---------------------------------------------------------------- check
+def segment_passes(segment, report) -> bool:
+    """A segment's share of the report's verdict (the check table's column): its time and
+    clearance hold, and its prediction stays within the limits or the nonlinear simulation tracks."""
+    tracks = bool(report.nonlinear and report.nonlinear["tracked"])
+    return segment.timing_ok and (segment.within_limits or tracks)
+
+
 def format_check(report) -> str:
     """The pre-flight check as a table, one row per segment, and the verdict."""
     # long: the check's table and its notes, line by line
@@ -71,14 +78,19 @@ def format_check(report) -> str:
         f"{'seg':>3} {'t_j':>7} {'|C e0|':>9} {'|e0|':>9} {'tau paper':>9} {'bound':>8} {'exact':>8} {'robust':>8} {'flown':>8} "
         f"{'avail':>7} {'min eps':>8} {'peak err':>9} {'tilt':>6}  verdict"
     )
-    rows += [hdr, "-" * len(hdr)]
+    units = (
+        f"{'':>3} {'s':>7} {'m':>9} {'-':>9} {'s':>9} {'s':>8} {'s':>8} {'s':>8} {'s':>8} "
+        f"{'s':>7} {'m':>8} {'m':>9} {'deg':>6}"
+    )
+    rows += [hdr, units, "-" * len(hdr)]
     for s in report.segments:
+        passes = segment_passes(s, report)
         rows.append(
             f"{s.index:>3} {s.t_start_s:>7.2f} {s.initial_error_norm:>9.4g} {s.initial_state_error_norm:>9.4g} {s.dwell_time_paper_s:>9.4f} "
             f"{s.dwell_time_bound_s:>8.3f} {s.dwell_time_exact_s:>8.3f} {_num(s.dwell_time_robust_s, '8.3f', 'never'):>8} "
             f"{_num(s.dwell_time_robust_sampled_s, '8.3f', 'never'):>8} {s.available_s:>7.2f} {_num(s.min_permissible_error_m, '8.4f', '-'):>8} "
             f"{s.peak_error_m:>9.4g} {math.degrees(s.peak_tilt_rad):>5.1f}°  "
-            f"{'PASS' if s.feasible else 'FAIL'}{'' if s.bound_feasible else ' (bound exceeds)'}"
+            f"{'PASS' if passes else 'FAIL'}"
         )
         rows += [f"      limit: {w}" for w in s.limit_violations]
         rows += [f"      warning: {w}" for w in s.warnings]
@@ -93,13 +105,15 @@ def format_check(report) -> str:
         )
     fl = report.flown
     rows.append(
+        "t_j: the segment's start; |C e0|, |e0|: the output and state error there; "
         "tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s; "
         "robust: the exact time for the worst constant disturbance in the box (continuous loop); "
         + (
-            "flown: the same for the loop as flown, sampled and delayed, with the gusts and the noise floor (the verdict); "
-            "min eps: the smallest eps_s it holds in the time the segment has"
+            "flown: the same for the loop as flown, sampled and delayed, with the gusts and the noise floor (the time the verdict uses); "
+            "avail: the segment's time; min eps: the smallest eps_s it holds in that time; "
+            "verdict: flown <= avail, clear of the ground, within the limits (or the nonlinear simulation tracks)"
             if fl
-            else "(the verdict)"
+            else "(the time the verdict uses); avail: the segment's time"
         )
     )
     if fl:
@@ -225,52 +239,83 @@ def plan_comments(r, source: str, margin: float) -> list[str]:
 
 # ---------------------------------------------------------------- fly
 def format_flight(s) -> str:
-    """The summary ``fly`` prints at the end of a flight (a :class:`~gcs_regulator.fly.session.FlightSummary`)."""
-    wp = ", ".join(f"{e:.4f}" for e in s.waypoint_errors_m)
-    predicted = _num(s.dwell_exact_s[0] if s.dwell_exact_s else None, ".2f", "none")
-    robust = _num(s.dwell_robust_s[0] if s.dwell_robust_s else None, ".2f", "never")
-    lines = [
-        f"flight: {'COMPLETED' if s.completed else 'NOT COMPLETED'} ({s.reason}); autopilot profile {s.autopilot}",
-        f"  waypoint position errors (m): [{wp}]",
-        f"  after the first dwell time: max {_num(s.max_error_after_dwell_m, '.4f')} m, RMS {_num(s.rms_error_after_dwell_m, '.4f')} m; "
-        f"arrival at eps_s {_num(s.arrival_s, '.2f')} s (check predicted {predicted} s; the verdict, as flown over its box, gusts and noise floor: {robust} s)",
-        f"  loop {_num(s.loop_rate_hz, '.1f')} Hz (vehicle time), {s.ticks} ticks, {s.deadline_misses} deadline misses, {s.telemetry_gaps} telemetry gaps, "
-        f"latency p50 {_num(s.latency_p50_ms, '.2f')} ms p99 {_num(s.latency_p99_ms, '.2f')} ms, jitter {_num(s.jitter_ms, '.2f')} ms",
-        f"  log: {s.log}",
-    ]
-    if s.started_on_ground:
-        lines.insert(
-            2,
-            f"  from the ground: take-off {_num(s.takeoff_s, '.2f', 'not reached')} s (arming to a steady hover), "
-            f"lead-in {_num(s.lead_in_s, '.2f', 'none')} s",
+    """The summary ``fly`` prints at the end of a flight (a :class:`~gcs_regulator.fly.session.FlightSummary`):
+    what happened, and of what did not, one line saying why."""
+    head = "flight: COMPLETED" if s.completed else f"flight: NOT COMPLETED ({s.reason})"
+    lines = [f"{head}; autopilot profile {s.autopilot}"]
+    if s.started_on_ground and s.takeoff_s is not None:
+        lead = f", then a {s.lead_in_s:.2f} s lead-in to the first waypoint" if s.lead_in_s else ""
+        lines.append(f"  from the ground: {s.takeoff_s:.2f} s from arming to a steady hover{lead}")
+    if s.waypoint_errors_m:
+        wp = ", ".join(f"{e:.4f}" for e in s.waypoint_errors_m)
+        lines.append(f"  waypoint position errors (m): [{wp}]")
+    if s.max_error_after_dwell_m is not None and math.isfinite(s.max_error_after_dwell_m):
+        robust = _num(s.dwell_robust_s[0] if s.dwell_robust_s else None, ".2f", "never")
+        lines.append(
+            f"  from segment 1's dwell time to the end: max error {s.max_error_after_dwell_m:.4f} m, RMS {s.rms_error_after_dwell_m:.4f} m; "
+            + (
+                f"segment 1 within eps_s after {s.arrival_s:.2f} s"
+                if s.arrival_s is not None and math.isfinite(s.arrival_s)
+                else "segment 1 never within eps_s"
+            )
+            + f" (the verdict's time: {robust} s)"
         )
+    if s.ticks:
+        lines.append(
+            f"  loop {_num(s.loop_rate_hz, '.1f', '-')} Hz (vehicle time), {s.ticks} ticks, {s.deadline_misses} deadline misses, "
+            f"{s.telemetry_gaps} telemetry gaps, latency p50 {_num(s.latency_p50_ms, '.2f', '-')} ms p99 {_num(s.latency_p99_ms, '.2f', '-')} ms, "
+            f"jitter {_num(s.jitter_ms, '.2f', '-')} ms"
+        )
+        why = _deadline_misses_why(s)
+        if why:
+            lines.append(f"  {why}")
+    elif not s.completed:
+        lines.append("  no control tick ran: no tracking or loop figures")
     if s.clipped_ticks:
-        lines.insert(
-            -1, f"  {s.clipped_ticks} ticks with a setpoint clipped to the tilt limit or the thrust range"
+        lines.append(
+            f"  {s.clipped_ticks} ticks with a setpoint clipped to the tilt limit or the thrust range"
         )
     if s.foreign_datagrams:
-        lines.insert(
-            -1,
-            f"  {s.foreign_datagrams} datagrams from {s.foreign_peers} other addresses ignored (the link is locked onto the vehicle)",
+        lines.append(
+            f"  {s.foreign_datagrams} datagrams from {s.foreign_peers} other addresses ignored (the link is locked onto the vehicle)"
         )
-    if s.disturbance_model and s.d_hat_final_m_s2:
-        lines.insert(
-            -1,
-            f"  disturbance estimate at the end: [{', '.join(f'{v:+.3f}' for v in s.d_hat_final_m_s2)}] m/s² (NWU; internal model on)",
-        )
-    elif s.setpoints == "position":
-        lines.insert(
-            -1,
-            "  setpoints: position (the autopilot's own position controller fed the exosystem's p, v, a: the baseline)",
+    if s.setpoints == "position":
+        lines.append(
+            "  setpoints: position (the autopilot's own position controller fed the exosystem's p, v, a: the baseline)"
         )
     elif not s.disturbance_model:
-        lines.insert(
-            -1, "  plain regulator (--no-disturbance-model): no internal model of constant disturbances"
+        lines.append("  plain regulator (--no-disturbance-model): no internal model of constant disturbances")
+    elif s.d_hat_final_m_s2 and s.ticks:
+        lines.append(
+            f"  disturbance estimate at the end: [{', '.join(f'{v:+.3f}' for v in s.d_hat_final_m_s2)}] m/s² (NWU; internal model on)"
         )
-    lines[-1:-1] = _safety_lines(s)
+    lines += _safety_lines(s)
+    if s.log:
+        lines.append(f"  log: {s.log}")
     if s.log_error:
         lines.append(f"  LOG INCOMPLETE: {s.log_error}")
     return "\n".join(lines)
+
+
+def _deadline_misses_why(s) -> str:
+    """Why the loop missed its deadlines, when it did: the machine (each tick's wall time against
+    the loop's latency) or the link's gaps."""
+    if not s.deadline_misses or not s.loop_rate_hz:
+        return ""
+    clock = getattr(s, "vehicle_clock_x", 1.0) or 1.0
+    wall_ms = 1000.0 / (s.loop_rate_planned_hz or s.loop_rate_hz) / clock
+    p99 = s.latency_p99_ms if s.latency_p99_ms is not None else 0.0
+    if p99 >= 0.5 * wall_ms or clock > 1.5:
+        return (
+            f"deadline misses: a tick has {wall_ms:.1f} ms of wall time at a vehicle clock {clock:.2g}× wall and the loop's "
+            f"latency reached {p99:.1f} ms (p99): this machine is the cause (its load"
+            + (", or a --sim-speed faster than it keeps up with" if clock > 1.5 else "")
+            + ")"
+        )
+    return (
+        f"deadline misses: the loop's latency stayed below {p99:.1f} ms (p99) of a {wall_ms:.1f} ms tick: the samples "
+        f"came late ({s.telemetry_gaps} telemetry gaps) — the link or the vehicle, not this machine"
+    )
 
 
 def _safety_lines(s) -> list[str]:
@@ -287,8 +332,12 @@ def _safety_lines(s) -> list[str]:
         out.append(f"  aborted by a guard: {s.aborted}")
     ex = getattr(s, "exit_action", None)
     if ex:
-        state = "confirmed" if ex.get("confirmed") else "NOT CONFIRMED"
-        out.append(f"  handed over to {ex.get('mode')} ({state}: {ex.get('how')})")
+        how = ex.get("how") or ""
+        if ex.get("confirmed"):
+            state = how if how.startswith("confirmed") else "confirmed" + (f": {how}" if how else "")
+        else:
+            state = "NOT CONFIRMED" + (f": {how}" if how else "")
+        out.append(f"  handed over to {ex.get('mode')} ({state})")
     if getattr(s, "disturbance_outside_box_s", 0.0) > 0:
         out.append(
             f"  the disturbance estimate was outside the certified box for {s.disturbance_outside_box_s:.1f} s: "
@@ -313,7 +362,12 @@ def format_replay(r: dict) -> str:
             else f"mission {r['mission']}"
         )
         if r.get("vehicle"):
-            lines.append("vehicle " + ", ".join(f"{k} {v}" for k, v in r["vehicle"].items()))
+            lines.append(
+                "vehicle "
+                + ", ".join(
+                    f"{k} {v:.6g}" if isinstance(v, float) else f"{k} {v}" for k, v in r["vehicle"].items()
+                )
+            )
     lines.append("channels:")
     lines += [f"  {t:45s} {c['messages']:8d}  {c['rate_hz']:8.1f} Hz" for t, c in r["channels"].items()]
     m = r.get("metrics")
@@ -323,8 +377,8 @@ def format_replay(r: dict) -> str:
             f"latency p50 {_num(m['latency_p50_ms'], '.2f')} ms p99 {_num(m['latency_p99_ms'], '.2f')} ms, jitter {_num(m['jitter_ms'], '.2f')} ms"
         )
         lines.append(
-            f"tracking: waypoint errors [{', '.join(f'{e:.4f}' for e in m['waypoint_errors_m'])}] m; after the first dwell time "
-            f"max {_num(m['max_error_after_dwell_m'], '.4f')} m, RMS {_num(m['rms_error_after_dwell_m'], '.4f')} m"
+            f"tracking: waypoint errors [{', '.join(f'{e:.4f}' for e in m['waypoint_errors_m'])}] m; from segment 1's dwell time "
+            f"to the end max {_num(m['max_error_after_dwell_m'], '.4f', '-')} m, RMS {_num(m['rms_error_after_dwell_m'], '.4f', '-')} m"
         )
         vb = r.get("velocity_bias")
         if vb:
@@ -371,7 +425,10 @@ def format_replay(r: dict) -> str:
             lines.append("arrival − the verdict's time per segment: " + ", ".join(pe))
         lines += [f"DISAGREES WITH THE CHECK: {f}" for f in r["flags"]]
         if not r["flags"]:
-            lines.append("the flight agrees with the check")
+            lines.append(
+                "the flight agrees with the check: every segment was reached and within eps_s by the verdict's time plus one loop "
+                "period, every waypoint within eps_s, the disturbance estimate inside the certified box"
+            )
     elif not r.get("ours"):
         lines.append("(not a gcs_regulator flight log: generic summary only)")
     elif r.get("note"):

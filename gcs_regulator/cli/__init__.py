@@ -12,6 +12,7 @@ import sys
 from ..errors import GcsRegulatorError
 from ..validate import join_negative_values
 from . import campaign, check, design, fly, identify, mission, plan, replay, reproduce, sim, sweep
+from .common import busy
 
 SUBCOMMANDS = (design, check, sim, fly, mission, replay, identify, plan, sweep, campaign, reproduce)
 #: each subcommand's exit codes, shown in its --help
@@ -71,6 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: the subcommands whose work has no progress of its own and can run over ~2 s: an elapsed-time
+#: line on a terminal while they run (sweep and campaign count their samples and flights; fly,
+#: sim and mission say each step)
+SHOWS_ELAPSED = ("check", "plan", "reproduce", "identify", "replay", "design")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -80,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(join_negative_values(argv))
     args.argv = argv  # the command line as given (a flight log records it)
     try:
-        return int(args.func(args))
+        with busy(args.command if args.command in SHOWS_ELAPSED else None):
+            return int(args.func(args))
     except GcsRegulatorError as exc:
         print(f"gcs-regulator {args.command}: error: {exc}", file=sys.stderr)
         return 2

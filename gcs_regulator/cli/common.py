@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+import threading
 
 from ..errors import InputError
 from ..validate import check_url, parse_floats
@@ -280,3 +282,31 @@ def log_path(args) -> str:
     if not logs:
         raise InputError(f"--last: no .mcap flight log in {os.path.abspath(FLIGHTS_DIR)}")
     return max(logs, key=os.path.getmtime)
+
+
+@contextlib.contextmanager
+def busy(what: str | None, stream=None):
+    """While the block runs, a line on a terminal saying ``what`` is running and for how long
+    (tqdm, refreshed twice a second, cleared at the end); nothing when ``what`` is None or the
+    stream is not a terminal (a pipe, a log, a test)."""
+    stream = sys.stderr if stream is None else stream
+    if what is None or not getattr(stream, "isatty", lambda: False)():
+        yield
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(desc=f"gcs-regulator {what}", bar_format="{desc}: {elapsed}", file=stream, leave=False)
+    stop = threading.Event()
+
+    def tick() -> None:
+        while not stop.wait(0.5):
+            bar.refresh()
+
+    th = threading.Thread(target=tick, name="progress", daemon=True)
+    th.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        th.join()
+        bar.close()

@@ -10,7 +10,7 @@ import threading
 
 from ..errors import LinkError
 from ..mission.toml_file import mission_to_toml
-from ..report import format_check
+from ..report import format_check, segment_passes
 from .state import vehicle_state
 
 #: a reported attitude gain this far from the design's is warned about
@@ -45,7 +45,18 @@ def begin_mission(flight, ms: int) -> bool | None:
         f"check from here: {'FEASIBLE' if rep.feasible else 'INFEASIBLE'}",
     )
     if not flight.opts.quiet:
-        print(format_check(rep), file=sys.stderr)
+        before = flight.check
+        same = before is not None and [segment_passes(s, before) for s in before.segments] == [
+            segment_passes(s, rep) for s in rep.segments
+        ]
+        if same:  # the table shown before arming holds: its verdicts, from the measured hover
+            print(
+                f"fly: the check from the measured hover gives every segment the verdict shown before arming; smallest eps_s "
+                f"{rep.min_permissible_error_m:.4f} m (was {before.min_permissible_error_m:.4f} m); its table is the log's check.json",
+                file=sys.stderr,
+            )
+        else:
+            print(format_check(rep), file=sys.stderr)
     flight.log.attachment("check.json", "application/json", json.dumps(rep.to_json()).encode())
     if not rep.feasible and not flight.opts.force:
         flight.event("refused", "the check from the hover says the mission is infeasible; handing over")

@@ -78,6 +78,8 @@ class FlightSummary:
     stream_reasserts: int = 0
     #: what showed another ground station with our system id (None: none heard)
     sysid_clash: str | None = None
+    #: the vehicle clock's rate against the wall clock (1 on a real vehicle; a simulator's time factor)
+    vehicle_clock_x: float = 1.0
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -123,6 +125,7 @@ def flight_summary(f, reason: str, refused: bool = False) -> FlightSummary:
         aborted=f.aborted,
         heartbeats_withheld=f.link.heartbeats_withheld if f.link else 0,
         disturbance_outside_box_s=f.guards.outside_box_s if f.guards else 0.0,
+        vehicle_clock_x=float(getattr(f, "speed", 1.0) or 1.0),
         **_link_fields(f),
     )
 

@@ -33,22 +33,33 @@ COMMANDS = {
 }
 
 
+#: the floor a check cannot go under: a fresh interpreter importing what every check needs
+BASELINE = [sys.executable, "-c", "import numpy, scipy.linalg"]
+
+
+def _walls(cmd, runs: int, env) -> list[float]:
+    walls = []
+    for i in range(runs + 1):  # the first writes the bytecode cache (with it) and is not counted
+        t0 = time.perf_counter()
+        subprocess.run(cmd, cwd=ROOT, capture_output=True, env=env)
+        if i > 0:
+            walls.append(time.perf_counter() - t0)
+    return walls
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=10)
     args = p.parse_args(argv)
     env = dict(os.environ)
     env.pop("PYTHONDONTWRITEBYTECODE", None)
+    base = statistics.median(_walls(BASELINE, args.runs, env))
+    print(f"{'import numpy, scipy.linalg':26s} median {base:.3f} s over {args.runs} runs (the floor)")
     for name, cmd in COMMANDS.items():
-        walls = []
-        for i in range(args.runs + 1):  # the first writes the bytecode cache (with it) and is not counted
-            t0 = time.perf_counter()
-            run = [sys.executable, "-m", "gcs_regulator.cli", *cmd]
-            subprocess.run(run, cwd=ROOT, capture_output=True, env=env)
-            if i > 0:
-                walls.append(time.perf_counter() - t0)
+        walls = _walls([sys.executable, "-m", "gcs_regulator.cli", *cmd], args.runs, env)
+        med = statistics.median(walls)
         print(
-            f"{name:22s} median {statistics.median(walls):.3f} s, min {min(walls):.3f} s over {args.runs} runs"
+            f"{name:26s} median {med:.3f} s, min {min(walls):.3f} s over {args.runs} runs; {med / base:.2f}x the floor"
         )
     return 0
 
