@@ -56,7 +56,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="builtin",
         help="which stack's face to show",
     )
-    p.add_argument("--wind", default="0,0,0", help="constant wind force x,y,z in N (model frame)")
+    p.add_argument(
+        "--wind-force", default="0,0,0", metavar="FX,FY,FZ", help="a constant wind force on the vehicle, N (model frame NWU)"
+    )
     p.add_argument(
         "--hover-param-error",
         type=float,
@@ -156,7 +158,7 @@ def config_from_args(args):
     if args.gcs_timeout is not None and not (args.gcs_timeout > 0):
         raise InputError(f"--gcs-timeout: must be > 0 s, got {args.gcs_timeout:g}")
     start = parse_floats(args.start, "--start", (3, 4))
-    wind = parse_floats(args.wind, "--wind", (3,))
+    wind = parse_floats(args.wind_force, "--wind-force", (3,))
     velocity_bias = parse_floats(args.velocity_bias, "--velocity-bias", (3,))
     if not (math.isfinite(args.velocity_wander) and args.velocity_wander >= 0):
         raise InputError(f"--velocity-wander: must be a finite std >= 0 m/s, got {args.velocity_wander:g}")

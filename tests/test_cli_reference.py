@@ -32,3 +32,9 @@ def test_speed_is_a_speed_in_every_subcommand_and_a_time_factor_is_never_called_
         words = (action.help or "").lower()
         if "faster than" in words or "speed factor" in words:
             assert flag in ("--time-factor", "--sim-speed"), (name, flag, action.help)
+
+
+def test_a_wind_is_a_speed_and_a_force_says_so():
+    winds = {(name, flag): a for name, flag, a in _flags_by_subcommand() if flag.startswith("--wind")}
+    assert {n for n, f in winds if f == "--wind"} == {"campaign"}  # m/s, as ArduPilot's SIM_WIND_SPD
+    assert "N" in winds[("sim", "--wind-force")].help

@@ -168,7 +168,7 @@ def _fly_mismatched(mission_path: str, path: str, hover_error: float):
             log_path=path,
             quiet=True,
             hover_s=2.0,
-            sim_extra=("--hover-param-error", repr(hover_error), "--wind", "0.3,-0.2,0"),
+            sim_extra=("--hover-param-error", repr(hover_error), "--wind-force", "0.3,-0.2,0"),
         ),
     )
     return m, s
@@ -265,7 +265,7 @@ def test_plain_regulator_misses_on_the_same_vehicle(tmp_path):
         quiet=True,
         hover_s=2.0,
         disturbance_model=False,
-        sim_extra=("--hover-param-error", "0.06", "--wind", "0.3,-0.2,0"),
+        sim_extra=("--hover-param-error", "0.06", "--wind-force", "0.3,-0.2,0"),
     )
     refused = fly(m, FlyOptions(log_path=str(tmp_path / "r.mcap"), **opts))
     assert refused.refused and not refused.completed

@@ -34,7 +34,7 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
         (["plan", HOP, "-o", "no/such/folder/p.toml"], "no/such/folder"),
         (["fly", HOP, "--sim", "--sim-loss", "2"], "--sim-loss"),
         (["fly", HOP, "--sim", "--sim-speed", "-1"], "--sim-speed"),
-        (["fly", HOP, "--sim", "--sim-args", "--wind abc"], "--wind"),
+        (["fly", HOP, "--sim", "--sim-args", "--wind-force abc"], "--wind-force"),
         (["fly", HOP, "--sim", "--telemetry-timeout", "-1"], "--telemetry-timeout"),
         (["fly", HOP, "--sim", "--max-error", "0"], "--max-error"),
         (["fly", HOP, "--sim", "--hover", "-5"], "--hover"),

@@ -168,7 +168,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--sim-args",
         default="",
-        help='with --sim: extra arguments for the built-in vehicle, e.g. "--wind 0.5,0,0"',
+        help='with --sim: extra arguments for the built-in vehicle, e.g. "--wind-force 0.5,0,0"',
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress output")

@@ -206,7 +206,7 @@ def builtin_wind_args(params: dict) -> list[str]:
     # blowing from `frm` (clockwise from north): the air moves towards frm + 180°; NWU y is west
     vn, ve = -spd * math.cos(frm), -spd * math.sin(frm)
     fx, fy = c * vn * abs(vn), -c * ve * abs(ve)
-    out = ["--wind", f"{fx:.6g},{fy:.6g},0"]
+    out = ["--wind-force", f"{fx:.6g},{fy:.6g},0"]
     if turb > 0.0:
         ft = c * turb * turb
         out += ["--turbulence", f"{ft:.6g},{ft:.6g},{ft / 2:.6g}"]
