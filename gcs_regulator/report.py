@@ -351,6 +351,7 @@ def _safety_lines(s) -> list[str]:
 # ---------------------------------------------------------------- replay
 def format_replay(r: dict) -> str:
     """The replay summary (the dict of :func:`gcs_regulator.replay.analysis.analyse`)."""
+    # long: the replay summary's sections line by line: channels, loop, tracking, the segments, the verdict judged
     lines = [
         f"log {r['log']}: {'complete' if r['complete'] else 'RECOVERED (cut short)'}, {r['duration_s']:.1f} s, {sum(c['messages'] for c in r['channels'].values())} messages"
     ]

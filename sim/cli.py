@@ -57,7 +57,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="which stack's face to show",
     )
     p.add_argument(
-        "--wind-force", default="0,0,0", metavar="FX,FY,FZ", help="a constant wind force on the vehicle, N (model frame NWU)"
+        "--wind-force",
+        default="0,0,0",
+        metavar="FX,FY,FZ",
+        help="a constant wind force on the vehicle, N (model frame NWU)",
     )
     p.add_argument(
         "--hover-param-error",

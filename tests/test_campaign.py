@@ -174,6 +174,7 @@ def test_the_built_in_vehicles_wind_is_the_sitls_wind_as_a_drag_force():
     assert builtin_wind_args({}) == []
 
 
+@pytest.mark.slow  # about a minute each: the default run stays near 4 minutes
 @pytest.mark.network
 def test_a_local_campaign_flies_each_mission_as_a_task_and_resume_flies_only_the_missing(tmp_path, capsys):
     """local:2 — four random missions on the built-in vehicle, two one-slot workers; every row
@@ -215,6 +216,7 @@ def _start(cmd, cwd):
     )
 
 
+@pytest.mark.slow  # about a minute each: the default run stays near 4 minutes
 @pytest.mark.network
 def test_a_worker_killed_mid_campaign_costs_one_flight_flown_again_elsewhere(tmp_path, capsys):
     """A scheduler and two ``dask worker --resources SITL=1`` processes, each in its own folder
