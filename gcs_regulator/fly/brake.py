@@ -100,7 +100,10 @@ class Brake:
         if not ticks:
             raise ValueError("no ticks to reckon from")
         cut = bad_since_wall_s - TRUST_MARGIN_S
-        i0 = max((i for i, tk in enumerate(ticks) if tk[0] <= cut), default=0)
+        i0 = max((i for i, tk in enumerate(ticks) if tk[0] <= cut), default=None)
+        #: a tick older than the trust margin was kept (False: reckoned from the oldest, untrusted)
+        self.trusted = i0 is not None
+        i0 = 0 if i0 is None else i0
         # the last fix at or before the trusted tick, if recent: its receiver velocity is the truth's
         fix = max((i for i in range(i0 + 1) if ticks[i][5] is not None), default=None)
         self.from_gps = fix is not None and ticks[i0][1] - ticks[fix][1] <= GPS_MAX_AGE_S

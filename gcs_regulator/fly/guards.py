@@ -4,7 +4,9 @@ Each guard reads one tick (the state in the model frame, the phase, the error, d
 vehicle's own reports the link keeps (EKF_STATUS_REPORT, ESTIMATOR_STATUS, GPS_RAW_INT), and
 names the fault it sees; :class:`Guards` runs them in order.  A report that never came is no
 fault (the built-in vehicle's builtin face has no EKF_STATUS_REPORT): a guard on a report fires
-only once that report has been good.  Times are wall seconds (the persistence a fault needs).
+only once that report has been good, each report on its own; one that was good and falls
+silent is a fault after :data:`HEALTH_STALE_S` (its last word is no longer today's).  Times are
+wall seconds (the persistence a fault needs).
 """
 
 from __future__ import annotations
@@ -33,6 +35,12 @@ NEEDED_FLAGS = mavlink.ESTIMATOR_ATTITUDE | mavlink.ESTIMATOR_VELOCITY_HORIZ | m
 BAD_FLAGS = mavlink.ESTIMATOR_GPS_GLITCH | mavlink.ESTIMATOR_ACCEL_ERROR
 #: a 3D fix or better (GPS_FIX_TYPE)
 GOOD_FIX = mavlink.GPS_FIX_TYPE_3D_FIX
+#: the vehicle's health reports the estimator guard reads, each with its own age
+HEALTH_REPORTS = ("GPS_RAW_INT", "EKF_STATUS_REPORT", "ESTIMATOR_STATUS")
+#: a health report that has been good and then falls silent this long (wall s) is a fault: the
+#: guard would judge its last report forever (its stream asked again after a second,
+#: :data:`gcs_regulator.link.streams.HEALTH_SILENT_S`, has not come back)
+HEALTH_STALE_S = 3.0
 
 
 def default_abort_error_m(permissible_error_m: float) -> float:
@@ -71,22 +79,31 @@ class Fence:
         return None
 
 
+def report_fault(kind: str, m) -> str | None:
+    """What one health report (``kind``: one of :data:`HEALTH_REPORTS`) says is wrong with the
+    vehicle's position estimate, or None."""
+    if kind == "GPS_RAW_INT":
+        if m.fix_type < GOOD_FIX:
+            return f"GPS fix lost (GPS_RAW_INT fix_type {m.fix_type}, satellites {m.satellites_visible})"
+        return None
+    missing = NEEDED_FLAGS & ~int(m.flags)
+    if missing or int(m.flags) & BAD_FLAGS:
+        return f"estimator degraded ({kind} flags 0x{int(m.flags):x})"
+    if kind == "EKF_STATUS_REPORT":
+        worst = max(m.velocity_variance, m.pos_horiz_variance, m.compass_variance)
+        if worst > EKF_VARIANCE_LIMIT:
+            return f"estimator degraded (EKF_STATUS_REPORT variance {worst:.2f} > {EKF_VARIANCE_LIMIT:g})"
+    return None
+
+
 def estimator_fault(latest: dict) -> str | None:
     """What the vehicle's own reports say is wrong with its position estimate, or None."""
-    gps = latest.get("GPS_RAW_INT")
-    if gps is not None and gps.fix_type < GOOD_FIX:
-        return f"GPS fix lost (GPS_RAW_INT fix_type {gps.fix_type}, satellites {gps.satellites_visible})"
-    for kind in ("EKF_STATUS_REPORT", "ESTIMATOR_STATUS"):
+    for kind in HEALTH_REPORTS:
         m = latest.get(kind)
-        if m is None:
-            continue
-        missing = NEEDED_FLAGS & ~int(m.flags)
-        if missing or int(m.flags) & BAD_FLAGS:
-            return f"estimator degraded ({kind} flags 0x{int(m.flags):x})"
-        if kind == "EKF_STATUS_REPORT":
-            worst = max(m.velocity_variance, m.pos_horiz_variance, m.compass_variance)
-            if worst > EKF_VARIANCE_LIMIT:
-                return f"estimator degraded (EKF_STATUS_REPORT variance {worst:.2f} > {EKF_VARIANCE_LIMIT:g})"
+        if m is not None:
+            why = report_fault(kind, m)
+            if why is not None:
+                return why
     return None
 
 
@@ -97,7 +114,8 @@ class Guards:
         self.fence = fence
         self.box = np.asarray(box_m_s2, float)
         self.clock = clock
-        self.estimator_seen_good = False
+        #: the health reports seen good at least once (a guard on a report fires only after)
+        self.good_once: set[str] = set()
         self.estimator_bad_since: float | None = None
         #: the estimator fault this check returned (a lost position: fly.brake stops the vehicle first)
         self.estimator_fault: str | None = None
@@ -113,16 +131,30 @@ class Guards:
         self._last_t: float | None = None
         self.climbed = False  # the vehicle has been above the fence's floor
 
-    def check(self, latest: dict, p_m, d_hat_m_s2, phase: str, airborne: bool) -> str | None:
+    def check(
+        self, latest: dict, p_m, d_hat_m_s2, phase: str, airborne: bool, ages_s: dict | None = None
+    ) -> str | None:
+        """The fault that ends the flight, or None; ``ages_s``: each report's age (wall s)."""
         now = self.clock()
         dt = 0.0 if self._last_t is None else now - self._last_t
         self._last_t = now
-        why = estimator_fault(latest)
+        stale = self._stale(ages_s or {})
+        if stale is not None:
+            return stale
+        why = None
+        for kind in HEALTH_REPORTS:
+            m = latest.get(kind)
+            if m is None:
+                continue
+            bad = report_fault(kind, m)
+            if bad is None:
+                self.good_once.add(kind)
+            elif kind in self.good_once and why is None:
+                why = bad
         if why is None:
-            self.estimator_seen_good = True
             self.estimator_bad_since = None
             self.estimator_seen = None
-        elif self.estimator_seen_good:
+        else:
             self.estimator_seen = why
             self.estimator_bad_since = (
                 self.estimator_bad_since if self.estimator_bad_since is not None else now
@@ -137,8 +169,19 @@ class Guards:
             breach = self.fence.breach(p_m, phase in ("mission", "hover") and self.climbed)
             if breach is not None:
                 return breach
-        if phase in ("mission", "hover") and np.any(self.box > 0):
+        if phase in ("mission", "hover") and np.any(self.box > 0):  # (a zero axis: the design refuses it)
             return self._disturbance(np.asarray(d_hat_m_s2, float), now, dt)
+        return None
+
+    def _stale(self, ages_s: dict) -> str | None:
+        """A health report that was good and has fallen silent for :data:`HEALTH_STALE_S`."""
+        for kind in HEALTH_REPORTS:
+            age = ages_s.get(kind)
+            if kind in self.good_once and age is not None and age >= HEALTH_STALE_S:
+                return (
+                    f"the vehicle's {kind} silent for {age:.1f} s (its stream stopped, asked again after 1 s: "
+                    "another station's stream rates?): its estimate can no longer be judged"
+                )
         return None
 
     def _disturbance(self, d, now: float, dt: float) -> str | None:

@@ -22,12 +22,14 @@ from ..theory import frames
 from ..theory.disturbance import DisturbanceObserver, VelocityBiasEstimator, control, model_acceleration
 from ..theory.known_drag import known_drag
 from ..link.mavlink import mavlink
+from ..link.budget import HEALTH_DOWN_HZ
 from ..link.streams import StreamKeeper
 from ..verdict.metrics import append_tick
 from ..identify.fit import excitation
 from ..theory.model import lift_factor, tilt_angle
 from ..verdict.predictor import LoopPredictor
 from .brake import Brake, TickHistory, gps_velocity
+from .guards import HEALTH_REPORTS, HEALTH_STALE_S
 from .phases import Phases
 from .state import measured_state, started_on_ground
 
@@ -88,6 +90,8 @@ STALE_WALL_FLOOR_S = 0.25
 #: has converged by then, so the lead-in starts clean
 STEADY_M = 0.05
 STEADY_M_S = 0.1
+#: the phases the telemetry guard watches: from the spool-up on, every phase the regulator flies
+AIRBORNE_PHASES = ("spool-up", "takeoff", "mission", "hover")
 
 
 def guard(flight, x, d_hat, phase: str, airborne: bool) -> str | None:
@@ -96,7 +100,9 @@ def guard(flight, x, d_hat, phase: str, airborne: bool) -> str | None:
         return f"the flight log failed: {flight.log.log_error}"
     if flight.guards is None or phase in ("prestream", "switching"):
         return None
-    fault = flight.guards.check(flight.link.latest, (x[0], x[2], x[4]), d_hat, phase, airborne)
+    link, now = flight.link, time.monotonic()
+    ages = {k: now - link.latest_wall[k] for k in HEALTH_REPORTS if k in link.latest_wall}
+    fault = flight.guards.check(link.latest, (x[0], x[2], x[4]), d_hat, phase, airborne, ages)
     while flight.guards.warnings:
         flight.event("warning", flight.guards.warnings.pop(0))
     return fault
@@ -185,6 +191,9 @@ class Loop:
             opts.rate_hz,
             speed=flight.speed,
             on_reassert=self._slow_streams,
+            # the estimator guard's reports too (the built-in vehicle's plain face streams its own)
+            health=HEALTH_DOWN_HZ if prof.name != "builtin" else (),
+            on_silent=self._silent_health,
         )
 
     def _slow_streams(self, slow) -> None:
@@ -193,6 +202,13 @@ class Loop:
             "link",
             f"telemetry slowed ({got}, asked {self.opts.rate_hz:g} Hz; another station's stream request?): "
             f"asked again (time {self.keeper.reasserts})",
+        )
+
+    def _silent_health(self, name: str, silent_s: float) -> None:
+        self.flight.event(
+            "link",
+            f"{name} silent for {silent_s:.1f} s (another station's stream request?): asked again; "
+            f"silent for {HEALTH_STALE_S:g} s it ends the flight",
         )
 
     # ---- the stages
@@ -211,7 +227,7 @@ class Loop:
         s.age_s = (s.now - s.pos_wall) * flight.speed
         phases.drop_late_acks()
         if (
-            phases.phase == "mission"
+            phases.phase in AIRBORNE_PHASES
             and s.age_s > self.opts.telemetry_timeout_s
             and s.now - s.pos_wall > STALE_WALL_FLOOR_S
         ):
@@ -426,8 +442,14 @@ class Loop:
                 and rec["position_error_m"] < min(STEADY_M, flight.mission.permissible_error_m)
                 and float(np.linalg.norm(s.x[[1, 3, 5]])) < STEADY_M_S,
             )
-        # the fault persisted: the vehicle brought to rest, then handed over
+        # the fault persisted: the vehicle brought to rest, then handed over — the guards that
+        # do not read the lost estimate still run (the log, the fence, the tracking error
+        # relative to the brake's own reference)
         if self.brake is not None and self.brake.why is not None:
+            other = self._braking_fault(s, rec)
+            if other is not None:
+                flight.ground_failsafe(f"{self.brake.why}; while braking: {other}", s.t_m)
+                return "aborted"
             over = self.brake.done(s.ms / 1000.0, float(s.x[4]))
             if over is None:
                 return None
@@ -455,6 +477,21 @@ class Loop:
             )
         return reason
 
+    def _braking_fault(self, s: Sample, rec: dict) -> str | None:
+        """What ends a brake before it is over: the flight log failing, the fence box left (on
+        the reckoned position), or a tracking error beyond the limit from the brake's reference."""
+        flight = self.flight
+        if flight.log.log_error:
+            return f"the flight log failed: {flight.log.log_error}"
+        fence = flight.guards.fence if flight.guards is not None else None
+        breach = fence.breach((s.x[0], s.x[2], s.x[4]), False) if fence is not None else None
+        if breach is not None:
+            return breach
+        limit = self.opts.max_error_m
+        if limit is not None and rec["position_error_m"] > limit:
+            return f"tracking error {rec['position_error_m']:.2f} m from the brake's reference, beyond the limit {limit:g} m"
+        return None
+
     def _reckon(self, s: Sample) -> None:
         """The estimator guard's view of the position: a fault seen (not yet persisting) starts
         the dead reckoning (fly.brake) while the regulator flies; a fault that cleared ends it."""
@@ -472,6 +509,13 @@ class Loop:
             and self.history.ticks
         ):
             self.brake = Brake(self.p_design, self.history, g.estimator_bad_since, self.ground_z_m)
+            if not self.brake.trusted:
+                self.flight.event(
+                    "warning",
+                    f"no tick is older than the brake's trust margin: dead-reckoned from the oldest kept "
+                    f"({self.brake.trusted_age_s:.2f} s ago), which the fault may already have corrupted",
+                    s.t_m,
+                )
             self.d_hat = self.brake.d_hat_m_s2.copy()  # (held from here: the estimate stage is frozen)
             if self.observer is not None:
                 self.observer.d_hat = self.d_hat.copy()

@@ -23,6 +23,10 @@ WINDOW_S = 0.5
 LATE_PERIODS = 3.0
 #: the least time between two requests for a late position (wall s)
 LATE_REQUEST_GAP_S = 0.25
+#: a health report (the estimator guard's) silent this long (wall s) is asked again, at most
+#: once per this long; the guard ends the flight when it stays silent
+#: (:data:`gcs_regulator.fly.guards.HEALTH_STALE_S`)
+HEALTH_SILENT_S = 1.0
 
 
 class StreamKeeper:
@@ -34,9 +38,22 @@ class StreamKeeper:
     """
 
     def __init__(
-        self, link, names: tuple[str, ...], rate_hz: float, speed: float = 1.0, on_reassert=None
+        self,
+        link,
+        names: tuple[str, ...],
+        rate_hz: float,
+        speed: float = 1.0,
+        on_reassert=None,
+        health: tuple[tuple[str, float], ...] = (),
+        on_silent=None,
     ) -> None:
         self.link, self.names, self.rate_hz = link, names, rate_hz
+        #: the health reports kept too, (name, Hz of vehicle time): each asked again when it has
+        #: been heard and then falls silent for HEALTH_SILENT_S (a stack that never sends one is not asked)
+        self.health = tuple(health)
+        self._health_asked: dict[str, float] = {}
+        self.health_requests = 0
+        self.on_silent = on_silent  # called with (name, silent for s) when one is asked again
         self.wall_rate_hz = rate_hz * speed
         self.on_reassert = on_reassert
         self.reasserts = 0
@@ -53,10 +70,27 @@ class StreamKeeper:
                 1e6 / self.rate_hz,
             )
 
+    def _health(self, now: float) -> None:
+        heard = getattr(self.link, "latest_wall", {})
+        for name, hz in self.health:
+            last = heard.get(name)
+            if last is None or now - last < HEALTH_SILENT_S:
+                continue
+            if now - self._health_asked.get(name, -1e9) >= HEALTH_SILENT_S:
+                self._health_asked[name] = now
+                self.health_requests += 1
+                self.link.send_command(
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), 1e6 / hz
+                )
+                if self.on_silent is not None:
+                    self.on_silent(name, now - last)
+
     def check(self, now: float | None = None, position_age_s: float | None = None) -> list[str]:
         """The streams asked again now: all of them when the position is late
-        (``position_age_s``, wall s), else, once a window has passed, the ones found slow."""
+        (``position_age_s``, wall s), else, once a window has passed, the ones found slow; a
+        silent health report whenever it has been silent for :data:`HEALTH_SILENT_S`."""
         now = time.monotonic() if now is None else now
+        self._health(now)
         if (
             position_age_s is not None
             and position_age_s > LATE_PERIODS / self.wall_rate_hz

@@ -258,6 +258,13 @@ def mission_from_dict(data: dict, source: str = "<memory>", vehicle: Vehicle | N
         box = tuple(finite_vector(d["disturbance_m_s2"], 3, f"{source}: [design] disturbance_m_s2"))
         if any(v < 0 for v in box):
             raise InputError(f"{source}: [design] disturbance_m_s2: bounds must be >= 0, got {list(box)}")
+        if any(v == 0 for v in box) and any(v > 0 for v in box):
+            # fly's disturbance guard holds d̂ to this box: on a zero axis the estimate's own
+            # noise would end every flight
+            raise InputError(
+                f"{source}: [design] disturbance_m_s2: a zero axis beside others ({list(box)}): give every axis at least "
+                "the estimate's noise (identify's figure, e.g. 0.05 m/s²), or all three 0 for the nominal check"
+            )
     bandwidth = DEFAULT_BANDWIDTH_RAD_S
     if "estimator_bandwidth_rad_s" in d:
         bandwidth = tuple(
