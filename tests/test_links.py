@@ -311,3 +311,30 @@ def test_a_fast_simulated_clock_is_watched_in_wall_time_and_asked_in_vehicle_tim
     assert link.sent == [
         (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20000.0)
     ]
+
+
+def test_a_request_gets_the_tries_its_links_loss_needs():
+    """An independent count: with each direction losing p, a try gets through with (1 − p)²; the
+    tries given make all failing at most 1e-4 likely, one fewer would not."""
+    from gcs_regulator.link.gcs import GIVE_UP_PROBABILITY, loss_scaled_timeout, resend_times, tries_needed
+
+    for p in (0.0, 0.05, 0.1, 0.3, 0.5):
+        n = tries_needed(p)
+        fail = 1.0 - (1.0 - p) ** 2
+        assert fail**n <= GIVE_UP_PROBABILITY
+        assert n == 1 or fail ** (n - 1) > GIVE_UP_PROBABILITY
+        t = loss_scaled_timeout(3.0, p)
+        assert t >= 3.0 and len(resend_times(t)) >= n
+    assert loss_scaled_timeout(3.0, 0.0) == 3.0
+
+
+@pytest.mark.slow
+@pytest.mark.network
+def test_a_30_percent_lossy_link_arms_and_flies_at_twice_real_time(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "gcs_regulator.cli", "fly", "missions/short_hop.toml", "--sim", "--sim-speed", "2",
+         "--sim-loss", "0.3", "--hover", "1", "--json", "--log", str(tmp_path / "lossy.mcap")],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert json.loads(r.stdout)["completed"]

@@ -40,6 +40,32 @@ def resend_times(timeout_s: float) -> list[float]:
     return out or [timeout_s]
 
 
+#: a request gets enough tries that, at the link's measured loss, it fails by loss alone with at
+#: most this probability (each try a round trip: the request and its answer both get through)
+GIVE_UP_PROBABILITY = 1e-4
+#: the vehicle's packets counted before its loss is trusted
+LOSS_SAMPLE = 50
+
+
+def tries_needed(loss: float) -> int:
+    """Tries a request needs so that all fail with probability :data:`GIVE_UP_PROBABILITY` when
+    each direction loses the share ``loss`` of its packets: n = ⌈ln P / ln(1 − (1 − loss)²)⌉."""
+    through = (1.0 - min(max(loss, 0.0), 0.95)) ** 2
+    if through >= 1.0:
+        return 1
+    return max(1, math.ceil(math.log(GIVE_UP_PROBABILITY) / math.log(1.0 - through)))
+
+
+def loss_scaled_timeout(timeout_s: float, loss: float) -> float:
+    """``timeout_s``, or longer: as long as :func:`resend_times`' schedule takes to give a request
+    :func:`tries_needed` tries at ``loss``."""
+    tries, total, wait = tries_needed(loss), 0.0, FIRST_RESEND_S
+    for _ in range(tries):
+        total += wait
+        wait = min(2 * wait, 1.0)
+    return max(timeout_s, total)
+
+
 class GroundLink:
     """A ground station's view of one vehicle (system/component learned from its heartbeat)."""
 
@@ -255,6 +281,7 @@ class GroundLink:
         until ``timeout`` s have passed; returns the MAV_RESULT."""
         p = list(params) + [0.0] * (7 - len(params))
         self._acks = [a for a in self._acks if a.command != command]
+        asked, timeout = timeout, loss_scaled_timeout(timeout, self.measured_loss())
         deadline = time.monotonic() + timeout
         for attempt, wait in enumerate(resend_times(timeout)):
             self.send_command(command, *p, confirmation=min(attempt, 255))
@@ -264,7 +291,22 @@ class GroundLink:
                 a = self.take_ack(command)
                 if a is not None:
                     return int(a.result)
-        raise LinkTimeout(f"no COMMAND_ACK for command {command} within {timeout:g} s")
+        raise LinkTimeout(
+            f"no COMMAND_ACK for command {command} within {timeout:g} s{self._loss_note(asked, timeout)}"
+        )
+
+    def measured_loss(self) -> float:
+        """The share of the vehicle's packets lost on the way (pymavlink counts the sequence
+        numbers' gaps); 0 until :data:`LOSS_SAMPLE` have come."""
+        lost, got = int(getattr(self.conn, "mav_loss", 0) or 0), int(getattr(self.conn, "mav_count", 0) or 0)
+        return lost / (lost + got) if lost + got >= LOSS_SAMPLE else 0.0
+
+    def _loss_note(self, asked: float, given: float) -> str:
+        if given <= asked:
+            return ""
+        return (
+            f" (given {given:.1f} s for the {100 * self.measured_loss():.0f} % of the vehicle's packets lost)"
+        )
 
     def gcs_heartbeat(self) -> None:
         """The ground station's own HEARTBEAT (type GCS, autopilot INVALID): MAVLink expects
@@ -333,6 +375,7 @@ class GroundLink:
         ``want`` (a set), a value other than it is taken only at the deadline: another station's
         parameter download can bring the old value in flight before the vehicle applied ours."""
         self._params.pop(name, None)
+        asked, timeout = timeout, loss_scaled_timeout(timeout, self.measured_loss())
         for wait in resend_times(timeout):
             self.send(request)
             until = time.monotonic() + wait
@@ -344,7 +387,7 @@ class GroundLink:
                     return self._params[name]
         if name in self._params:
             return self._params[name]
-        raise LinkTimeout(f"parameter {name} {what} within {timeout:g} s")
+        raise LinkTimeout(f"parameter {name} {what} within {timeout:g} s{self._loss_note(asked, timeout)}")
 
     def param_get(self, name: str, timeout: float = 8.0) -> float:
         req = self.conn.mav.param_request_read_encode(
