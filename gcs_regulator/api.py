@@ -19,6 +19,9 @@ fields carry their units in their names.  ``docs/api.md`` has a worked example t
 
 from __future__ import annotations
 
+from .verdict.check import CheckReport as _CheckReport
+from .verdict.simulate import SimResult as _SimResult
+
 
 def load_mission(path: str, vehicle=None, speed_m_s: float | None = None):
     """Read a mission: a mission TOML file or a QGroundControl ``.plan``.
@@ -132,17 +135,19 @@ def check_mission(
     """
     from .verdict.check import run_check
 
-    return run_check(
-        mission,
-        design or design_for(mission),
-        start_state,
-        grid_step_s,
-        rate_hz=rate_hz,
-        disturbance_m_s2=disturbance_m_s2,
-        disturbance_model=disturbance_model,
-        gust_m_s2=gust_m_s2,
-        drift_m_s3=drift_m_s3,
-        noise_sigma=noise_sigma,
+    return _notebook(
+        run_check(
+            mission,
+            design or design_for(mission),
+            start_state,
+            grid_step_s,
+            rate_hz=rate_hz,
+            disturbance_m_s2=disturbance_m_s2,
+            disturbance_model=disturbance_model,
+            gust_m_s2=gust_m_s2,
+            drift_m_s3=drift_m_s3,
+            noise_sigma=noise_sigma,
+        )
     )
 
 
@@ -164,7 +169,7 @@ def confirm_nonlinear(report, rate_hz: float = 50.0):
     """
     from .verdict.retime import confirm_nonlinear as _confirm
 
-    return _confirm(report, rate_hz)
+    return _notebook(_confirm(report, rate_hz))
 
 
 def simulate_mission(
@@ -229,20 +234,22 @@ def simulate_mission(
     if delay_s is None:
         delay_s = float(mission.vehicle.loop_delay_s) if control_rate_hz else 0.0
     dm = _dm(d, mission.design.estimator_bandwidth_rad_s) if disturbance_model and control_rate_hz else None
-    return _simulate(
-        mission,
-        d,
-        x0,
-        model=model,
-        dt=dt,
-        hold_s=hold_s,
-        control_rate_hz=control_rate_hz,
-        delay_s=delay_s,
-        vehicle=vehicle,
-        wind_force_n=wind_force_n,
-        disturbance_model=dm,
-        position_noise_m=position_noise_m,
-        noise_seed=noise_seed,
+    return _notebook(
+        _simulate(
+            mission,
+            d,
+            x0,
+            model=model,
+            dt=dt,
+            hold_s=hold_s,
+            control_rate_hz=control_rate_hz,
+            delay_s=delay_s,
+            vehicle=vehicle,
+            wind_force_n=wind_force_n,
+            disturbance_model=dm,
+            position_noise_m=position_noise_m,
+            noise_seed=noise_seed,
+        )
     )
 
 
@@ -497,3 +504,104 @@ def sweep_mission(
     sp = SweepSpec.from_dict(spec or {})
     kwargs = {} if scheduler is None else {"scheduler": scheduler}
     return run_sweep(sweep_job(mission, sp, False, seed), samples, **kwargs)
+
+
+# ------------------------------------------------------------------ a notebook's views
+def _pandas():
+    try:
+        import pandas
+    except ImportError:  # pragma: no cover - pandas comes with the [notebook] extra
+        raise ImportError("to_frame() needs pandas: pip install 'gcs_regulator[notebook]'") from None
+    return pandas
+
+
+def _notebook(result):
+    """``result`` (a CheckReport or a SimResult) as the API's subclass of its type, which adds
+    ``to_frame()``, ``plot()`` and a short ``repr`` / ``_repr_html_`` (the fields are the same)."""
+    from dataclasses import fields
+
+    cls = CheckReport if isinstance(result, _CheckReport) else SimResult
+    if isinstance(result, cls):
+        return result
+    return cls(**{f.name: getattr(result, f.name) for f in fields(result)})
+
+
+class CheckReport(_CheckReport):
+    """The check's report (:class:`gcs_regulator.verdict.check.CheckReport`) with a notebook's
+    views: :meth:`to_frame` (one row per segment), :meth:`plot` (``check --plot``'s figure)
+    and a one-line ``repr``."""
+
+    def to_frame(self):
+        """One row per segment: its start and time, the dwell times (the verdict's is
+        ``verdict_dwell_s``), the smallest ε_s it holds, its peaks and its verdict."""
+        import math
+
+        from .report import segment_passes
+
+        return (
+            _pandas()
+            .DataFrame(
+                [
+                    {
+                        "segment": sg.index,
+                        "t_start_s": sg.t_start_s,
+                        "available_s": sg.available_s,
+                        "dwell_time_exact_s": sg.dwell_time_exact_s,
+                        "dwell_time_robust_s": sg.dwell_time_robust_s,
+                        "verdict_dwell_s": sg.verdict_dwell_s,
+                        "min_permissible_error_m": sg.min_permissible_error_m,
+                        "peak_error_m": sg.peak_error_m,
+                        "peak_tilt_deg": math.degrees(sg.peak_tilt_rad),
+                        "passes": segment_passes(sg, self),
+                    }
+                    for sg in self.segments
+                ]
+            )
+            .set_index("segment")
+        )
+
+    def plot(self):
+        """The 3-D path with the linear prediction and the error norm with ε_s and each
+        segment's verdict time (a matplotlib Figure)."""
+        from .plots import check_fig
+
+        return check_fig(self)
+
+    def __repr__(self) -> str:
+        verdict = "FEASIBLE" if self.feasible else "INFEASIBLE"
+        return (
+            f"CheckReport({self.mission.name!r}: {verdict}, {len(self.segments)} segments, "
+            f"eps_s {self.mission.permissible_error_m:g} m, smallest {self.min_permissible_error_m:.4g} m)"
+        )
+
+    def _repr_html_(self) -> str:
+        return f"<p>{repr(self)}</p>" + self.to_frame().to_html(float_format=lambda v: f"{v:.4g}")
+
+
+class SimResult(_SimResult):
+    """A simulation (:class:`gcs_regulator.verdict.simulate.SimResult`) with a notebook's
+    views: :meth:`to_frame` (one row per recorded step), :meth:`plot` and a one-line ``repr``."""
+
+    def to_frame(self):
+        """One row per recorded step: t_s, the segment, the state (NWU/FLU, named with units),
+        the output error and its norm."""
+        from .log.schemas import TICK_COMPONENTS
+
+        cols = {"t_s": self.t_s, "segment": self.segment}
+        cols |= {name: self.x[:, k] for k, name in enumerate(TICK_COMPONENTS["x"])}
+        cols |= {f"error_{name}": self.error[:, k] for k, name in enumerate(TICK_COMPONENTS["error"])}
+        cols["position_error_m"] = self.position_error_norm
+        return _pandas().DataFrame(cols).set_index("t_s")
+
+    def plot(self):
+        """Per-axis tracking against the exosystem's reference (as the paper's Fig. 4–6)."""
+        from .plots import tracking_figure
+
+        return tracking_figure(self.t_s, self.x, self.w, self.jump_times_s, "simulated", "simulated")
+
+    def __repr__(self) -> str:
+        wp = ", ".join(f"{e:.4g}" for e in self.waypoint_errors())
+        return f"SimResult({self.model}, {self.t_s.size} steps to {self.t_s[-1]:.1f} s, waypoint errors [{wp}] m)"
+
+    def _repr_html_(self) -> str:
+        return f"<p>{repr(self)}</p>"

@@ -90,3 +90,31 @@ def test_the_shipped_examples_are_the_repositorys_missions():
     assert m.times_s[-1] == pytest.approx(load_plan(str(ROOT / "missions" / "cmac_box.plan")).times_s[-1])
     with pytest.raises(Exception, match="short_hop"):
         gr.example_mission("no-such-mission")
+
+
+def test_a_report_and_a_simulation_have_a_table_a_figure_and_a_short_repr():
+    import math
+
+    import gcs_regulator as gr
+    from gcs_regulator.report import segment_passes
+
+    m = gr.example_mission("square")
+    r = gr.check_mission(m)
+    t = r.to_frame()
+    assert list(t.index) == [s.index for s in r.segments]
+    for s in r.segments:  # the table holds the report's own numbers
+        row = t.loc[s.index]
+        assert row["available_s"] == s.available_s and row["passes"] == segment_passes(s, r)
+        assert (math.isnan(row["verdict_dwell_s"]) and math.isnan(s.verdict_dwell_s)) or row[
+            "verdict_dwell_s"
+        ] == s.verdict_dwell_s
+    assert len(repr(r)) < 200 and ("FEASIBLE" in repr(r)) and "<table" in r._repr_html_()
+    assert len(r.plot().axes) == 2
+    sim = gr.simulate_mission(gr.example_mission("short_hop"))
+    f = sim.to_frame()
+    assert len(f) == sim.t_s.size and f["z_m"].to_numpy() == pytest.approx(sim.x[:, 4])
+    assert f["position_error_m"].to_numpy() == pytest.approx(sim.position_error_norm)
+    assert len(repr(sim)) < 200 and len(sim.plot().axes) == 3
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
