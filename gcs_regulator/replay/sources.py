@@ -19,7 +19,7 @@ from ..theory.disturbance import VelocityBiasEstimator
 from ..errors import InputError
 from ..identify.fit import FlightData
 from ..log.reader import MAGIC, ReadStatus, read_messages
-from .tlog import flight_data, is_tlog, read_tlog
+from .tlog import is_tlog, read_tlog
 
 #: the first bytes of a dataflash log (HEAD1 0xA3, HEAD2 0x95, FMT 128) and of a ULog
 DATAFLASH_MAGIC = b"\xa3\x95\x80"
@@ -42,7 +42,7 @@ def load_flight_data(path: str) -> FlightData:
     if head.startswith(ULOG_MAGIC[:4]):
         return from_ulog(path)
     if is_tlog(path):
-        return flight_data(read_tlog(path))
+        return from_tlog(path)
     raise InputError(
         f"{path}: neither an MCAP flight log, an ArduPilot dataflash log (.BIN), a PX4 ULog nor a MAVLink telemetry log (.tlog)"
     )
@@ -292,4 +292,53 @@ def from_ulog(path: str) -> FlightData:
         position_m=position[sel],
         truth_position_m=tp,
         truth_velocity_m_s=tv,
+    )
+
+
+def from_tlog(path: str) -> FlightData:
+    """The :class:`gcs_regulator.identify.fit.FlightData` of a tlog, in the vehicle's time
+    (ATTITUDE's time_boot_ms, whatever the simulator's time factor): the attitude and body rates
+    (FRD → FLU), the setpoint sent (SET_ATTITUDE_TARGET, else the vehicle's ATTITUDE_TARGET) and
+    its thrust, carried from the recording's clock to the vehicle's along ATTITUDE's (time
+    stamp, time_boot_ms) pairs, and LOCAL_POSITION_NED's velocity and position (NED → NWU);
+    only the samples above :data:`AIRBORNE_M` of the start height."""
+    log = read_tlog(path)
+    sp = log.setpoint_sent or log.setpoint_target
+    for name, rows in (
+        ("ATTITUDE", log.attitude),
+        ("LOCAL_POSITION_NED", log.position),
+        ("SET_ATTITUDE_TARGET or ATTITUDE_TARGET", sp),
+    ):
+        if len(rows) < 50:
+            raise InputError(
+                f"{log.path}: {len(rows)} {name} messages: a tlog of a flight flown with attitude setpoints is needed"
+            )
+    att, pos, sp = np.array(log.attitude), np.array(log.position), np.array(sp)
+    t = att[:, 1]  # the vehicle's own clock
+    t_sp = np.interp(sp[:, 0], att[:, 0], t)  # each setpoint when it was recorded, on that clock
+
+    def at(times, values):
+        return np.column_stack([np.interp(t, times, values[:, k]) for k in range(values.shape[1])])
+
+    eul = np.column_stack(frames.frd_euler_to_flu(att[:, 2], att[:, 3], np.unwrap(att[:, 4])))
+    rates = np.column_stack(frames.frd_euler_to_flu(att[:, 5], att[:, 6], att[:, 7]))
+    e_sp = np.array([frames.quaternion_to_euler(q) for q in sp[:, 1:5]])
+    e_sp[:, 2] = np.unwrap(e_sp[:, 2])
+    e_sp = at(t_sp, e_sp)
+    eul_sp = np.column_stack(frames.frd_euler_to_flu(e_sp[:, 0], e_sp[:, 1], e_sp[:, 2]))
+    thrust = np.interp(t, t_sp, sp[:, 5])
+    position = frames.ned_to_nwu(at(pos[:, 1], pos[:, 2:5]))
+    velocity = frames.ned_to_nwu(at(pos[:, 1], pos[:, 5:8]))
+    sel = _airborne(position[:, 2])
+    if sel.sum() < 100:
+        raise InputError(f"{log.path}: only {int(sel.sum())} airborne samples in the tlog")
+    return FlightData(
+        t[sel],
+        eul[sel],
+        rates[sel],
+        eul_sp[sel],
+        thrust[sel],
+        velocity[sel],
+        "tlog",
+        position_m=position[sel],
     )

@@ -3,9 +3,9 @@
 with pymavlink's own reader (``mavutil.mavlogfile``).
 
 :func:`read_tlog` gathers one pass: the message counts per sender, the vehicle's modes and
-arming from its HEARTBEATs, its STATUSTEXTs, and the series :func:`flight_data` gives
-:mod:`gcs_regulator.identify` (ATTITUDE, LOCAL_POSITION_NED, and the attitude setpoints a ground
-station sent — SET_ATTITUDE_TARGET — else the vehicle's ATTITUDE_TARGET).  :func:`summary` is
+arming from its HEARTBEATs, its STATUSTEXTs, and the series identify fits
+(:func:`gcs_regulator.replay.sources.from_tlog`: ATTITUDE, LOCAL_POSITION_NED, and the attitude
+setpoints a ground station sent — SET_ATTITUDE_TARGET — else the vehicle's ATTITUDE_TARGET).  :func:`summary` is
 replay's account of it.  Times are the recording's (wall s from the first packet).
 """
 
@@ -28,8 +28,6 @@ _STX = (0xFE, 0xFD)
 _MAV_TYPE_GCS = 6
 _MAV_AUTOPILOT_INVALID = 8
 _MAV_MODE_FLAG_SAFETY_ARMED = 128
-#: samples more than this far above the height the vehicle started at count as flown (m)
-AIRBORNE_M = 0.3
 
 
 def is_tlog(path: str) -> bool:
@@ -182,56 +180,6 @@ def summary(log: Tlog) -> dict:
             "max_speed_m_s": float(np.linalg.norm(v, axis=1).max()),
         }
     return out
-
-
-def flight_data(log: Tlog):
-    """The :class:`gcs_regulator.identify.fit.FlightData` of a tlog, in the vehicle's time
-    (ATTITUDE's time_boot_ms, whatever the simulator's time factor): the attitude and body rates
-    (FRD → FLU), the setpoint sent (SET_ATTITUDE_TARGET, else the vehicle's ATTITUDE_TARGET) and
-    its thrust, carried from the recording's clock to the vehicle's along ATTITUDE's (time
-    stamp, time_boot_ms) pairs, and LOCAL_POSITION_NED's velocity and position (NED → NWU);
-    only the samples above :data:`AIRBORNE_M` of the start height."""
-    from ..identify.fit import FlightData
-
-    sp = log.setpoint_sent or log.setpoint_target
-    for name, rows in (
-        ("ATTITUDE", log.attitude),
-        ("LOCAL_POSITION_NED", log.position),
-        ("SET_ATTITUDE_TARGET or ATTITUDE_TARGET", sp),
-    ):
-        if len(rows) < 50:
-            raise InputError(
-                f"{log.path}: {len(rows)} {name} messages: a tlog of a flight flown with attitude setpoints is needed"
-            )
-    att, pos, sp = np.array(log.attitude), np.array(log.position), np.array(sp)
-    t = att[:, 1]  # the vehicle's own clock
-    t_sp = np.interp(sp[:, 0], att[:, 0], t)  # each setpoint when it was recorded, on that clock
-
-    def at(times, values):
-        return np.column_stack([np.interp(t, times, values[:, k]) for k in range(values.shape[1])])
-
-    eul = np.column_stack(frames.frd_euler_to_flu(att[:, 2], att[:, 3], np.unwrap(att[:, 4])))
-    rates = np.column_stack(frames.frd_euler_to_flu(att[:, 5], att[:, 6], att[:, 7]))
-    e_sp = np.array([frames.quaternion_to_euler(q) for q in sp[:, 1:5]])
-    e_sp[:, 2] = np.unwrap(e_sp[:, 2])
-    e_sp = at(t_sp, e_sp)
-    eul_sp = np.column_stack(frames.frd_euler_to_flu(e_sp[:, 0], e_sp[:, 1], e_sp[:, 2]))
-    thrust = np.interp(t, t_sp, sp[:, 5])
-    position = frames.ned_to_nwu(at(pos[:, 1], pos[:, 2:5]))
-    velocity = frames.ned_to_nwu(at(pos[:, 1], pos[:, 5:8]))
-    sel = position[:, 2] > position[0, 2] + AIRBORNE_M
-    if sel.sum() < 100:
-        raise InputError(f"{log.path}: only {int(sel.sum())} airborne samples in the tlog")
-    return FlightData(
-        t[sel],
-        eul[sel],
-        rates[sel],
-        eul_sp[sel],
-        thrust[sel],
-        velocity[sel],
-        "tlog",
-        position_m=position[sel],
-    )
 
 
 def format_summary(r: dict) -> str:
