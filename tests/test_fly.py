@@ -173,7 +173,7 @@ def _sim_process(port, *args):
 def test_telemetry_cut_mid_flight_holds_and_logs_why(tmp_path):
     port = _free_port()
     mission = load_mission(str(ROOT / "missions" / "survey_open.toml"))
-    proc = _sim_process(port, "--speed", "4", "--start", "0,0,8,0", "--ground-z", "0")
+    proc = _sim_process(port, "--time-factor", "4", "--start", "0,0,8,0", "--ground-z", "0")
     path = str(tmp_path / "cut.mcap")
     result = {}
 
