@@ -46,6 +46,7 @@ def path_axes(ax, segments, flown=None, planned_label="planned path", flown_labe
     for i, p in enumerate(wp[:-1] if np.allclose(wp[0], wp[-1]) else wp, start=1):
         ax.text(p[0], p[1], p[2], f" P{i}", fontsize=8)
     drawn = [seg.position(np.linspace(seg.t_start_s, seg.t_end_s, 100)) for seg in segments] + [wp]
+    drawn += [seg.control_points_m for seg in segments]  # the construction lines too, inside the cube
     if flown is not None:
         ax.plot(flown[:, 0], flown[:, 1], flown[:, 2], color="tab:orange", lw=1.0, label=flown_label)
         drawn.append(np.asarray(flown, float))
