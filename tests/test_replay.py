@@ -141,18 +141,10 @@ def test_export_keeps_every_field_and_parquet_types_them(tmp_path):
 
     import pyarrow.parquet as pq
 
-    from mcap.writer import Writer
-
-    p = tmp_path / "fields.mcap"
-    with open(p, "wb") as fh:
-        w = Writer(fh)
-        w.start(profile="", library="other")
-        sid = w.register_schema("x", "jsonschema", b"{}")
-        cid = w.register_channel("/other/topic", "json", sid)
-        recs = [{"a": 1}, {"a": 2.5, "late": "yes"}, {"a": 3, "nested": {"b": True}, "v": [1, 2]}]
-        for i, rec in enumerate(recs):
-            w.add_message(cid, log_time=i * 1000, publish_time=i * 1000, data=json.dumps(rec).encode())
-        w.finish()
+    p = _foreign_log(
+        tmp_path / "fields.mcap",
+        [{"a": 1}, {"a": 2.5, "late": "yes"}, {"a": 3, "nested": {"b": True}, "v": [1, 2]}],
+    )
     assert main(["replay", str(p), "--export", "csv", str(tmp_path / "csv")]) == 0
     assert main(["replay", str(p), "--export", "parquet", str(tmp_path / "pq")]) == 0
     rows = list(csv.DictReader(open(tmp_path / "csv" / "other__topic.csv")))
@@ -282,18 +274,23 @@ def test_garbage_files_exit_2(tmp_path, capsys, content):
     assert "not an MCAP" in err or "empty" in err or "no readable" in err
 
 
-def test_foreign_mcap_generic_summary(tmp_path, capsys):
+def _foreign_log(p, records):
+    """An MCAP of another library's: JSON ``records`` on one channel, /other/topic."""
     from mcap.writer import Writer
 
-    p = tmp_path / "foreign.mcap"
     with open(p, "wb") as fh:
         w = Writer(fh)
         w.start(profile="", library="other")
         sid = w.register_schema("x", "jsonschema", b"{}")
         cid = w.register_channel("/other/topic", "json", sid)
-        for i in range(10):
-            w.add_message(cid, log_time=i * 1000, publish_time=i * 1000, data=json.dumps({"v": i}).encode())
+        for i, rec in enumerate(records):
+            w.add_message(cid, log_time=i * 1000, publish_time=i * 1000, data=json.dumps(rec).encode())
         w.finish()
+    return p
+
+
+def test_foreign_mcap_generic_summary(tmp_path, capsys):
+    p = _foreign_log(tmp_path / "foreign.mcap", [{"v": i} for i in range(10)])
     assert main(["replay", str(p)]) == 0
     out = capsys.readouterr().out
     assert "/other/topic" in out and "generic summary" in out
