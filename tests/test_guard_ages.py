@@ -167,3 +167,24 @@ def test_a_health_stream_turned_off_mid_flight_comes_back_or_ends_the_flight(stu
         assert s["exit_action"]["mode"] == "LAND" and s["exit_action"]["confirmed"]
     else:
         assert rc == 0 and s["completed"], s["reason"]
+
+
+def test_a_slow_report_is_stale_only_after_several_of_its_own_intervals():
+    """A 1 Hz report (the built-in plain face's) that misses two in a row over a lossy radio is
+    not stale at 3 s; four of its intervals silent, it is."""
+    g, now = _guards()
+    latest = {"ESTIMATOR_STATUS": GOOD_EKF}
+    for k in range(200):  # 10 s of 20 Hz ticks, a report every second: ages 0 … 0.95 s
+        now[0] = k * 0.05
+        assert (
+            g.check(latest, (0, 0, 2), (0, 0, 0), "mission", True, {"ESTIMATOR_STATUS": (k % 20) * 0.05})
+            is None
+        )
+    t0 = now[0]
+    for age in (1.0, 2.0, 3.05, 3.9):  # two (and a bit) missed: not yet
+        now[0] = t0 + age
+        assert g.check(latest, (0, 0, 2), (0, 0, 0), "mission", True, {"ESTIMATOR_STATUS": age}) is None
+    now[0] = t0 + 4.1
+    assert "ESTIMATOR_STATUS silent" in g.check(
+        latest, (0, 0, 2), (0, 0, 0), "mission", True, {"ESTIMATOR_STATUS": 4.1}
+    )

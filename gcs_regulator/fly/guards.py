@@ -41,6 +41,9 @@ HEALTH_REPORTS = ("GPS_RAW_INT", "EKF_STATUS_REPORT", "ESTIMATOR_STATUS")
 #: guard would judge its last report forever (its stream asked again after a second,
 #: :data:`gcs_regulator.link.streams.HEALTH_SILENT_S`, has not come back)
 HEALTH_STALE_S = 3.0
+#: ... and at least this many of its own usual intervals (a 1 Hz report over a lossy radio
+#: misses one or two in a row now and then; the built-in vehicle's plain face streams at 1 Hz)
+HEALTH_STALE_INTERVALS = 4.0
 
 
 def default_abort_error_m(permissible_error_m: float) -> float:
@@ -116,6 +119,9 @@ class Guards:
         self.clock = clock
         #: the health reports seen good at least once (a guard on a report fires only after)
         self.good_once: set[str] = set()
+        #: per report: its age at the last check and its usual interval (a running mean, wall s)
+        self._age: dict[str, float] = {}
+        self._interval: dict[str, float] = {}
         self.estimator_bad_since: float | None = None
         #: the estimator fault this check returned (a lost position: fly.brake stops the vehicle first)
         self.estimator_fault: str | None = None
@@ -138,7 +144,7 @@ class Guards:
         now = self.clock()
         dt = 0.0 if self._last_t is None else now - self._last_t
         self._last_t = now
-        stale = self._stale(ages_s or {})
+        stale = self._stale(ages_s or {}, dt)
         if stale is not None:
             return stale
         why = None
@@ -173,11 +179,21 @@ class Guards:
             return self._disturbance(np.asarray(d_hat_m_s2, float), now, dt)
         return None
 
-    def _stale(self, ages_s: dict) -> str | None:
-        """A health report that was good and has fallen silent for :data:`HEALTH_STALE_S`."""
+    def _stale(self, ages_s: dict, dt: float) -> str | None:
+        """A health report that was good and has fallen silent for :data:`HEALTH_STALE_S`, and
+        for :data:`HEALTH_STALE_INTERVALS` of its usual interval."""
         for kind in HEALTH_REPORTS:
             age = ages_s.get(kind)
-            if kind in self.good_once and age is not None and age >= HEALTH_STALE_S:
+            if age is None:
+                continue
+            before = self._age.get(kind)
+            if before is not None and age < before:  # a fresh one came, this long after the last
+                gap = before + dt - age
+                mean = self._interval.get(kind)
+                self._interval[kind] = gap if mean is None else 0.9 * mean + 0.1 * gap
+            self._age[kind] = age
+            limit = max(HEALTH_STALE_S, HEALTH_STALE_INTERVALS * self._interval.get(kind, 0.0))
+            if kind in self.good_once and age >= limit:
                 return (
                     f"the vehicle's {kind} silent for {age:.1f} s (its stream stopped, asked again after 1 s: "
                     "another station's stream rates?): its estimate can no longer be judged"
