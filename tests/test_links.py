@@ -217,6 +217,10 @@ def _start(args, **kw):
     return subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
+# Known unsteady, cause not found: of 14 runs on the project's VM, 2 ended with the vehicle's own
+# offboard-loss failsafe (its 0.5 s setpoint timeout: HOLD) and 1 with "telemetry lost" over the
+# emulated radio; flown again once when it fails, and a second failure fails the run
+@pytest.mark.flaky(reruns=1)
 def test_the_built_in_vehicle_behind_a_38400_baud_radio_is_flown_at_25_hz(tmp_path):
     radio = _start([sys.executable, "-m", "sim.radio", "--profile", "sik", "--baud", "38400"])
     procs = [radio]
