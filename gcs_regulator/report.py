@@ -302,7 +302,7 @@ def _deadline_misses_why(s) -> str:
     the loop's latency) or the link's gaps."""
     if not s.deadline_misses or not s.loop_rate_hz:
         return ""
-    clock = getattr(s, "vehicle_clock_x", 1.0) or 1.0
+    clock = s.vehicle_clock_x
     wall_ms = 1000.0 / (s.loop_rate_planned_hz or s.loop_rate_hz) / clock
     p99 = s.latency_p99_ms if s.latency_p99_ms is not None else 0.0
     if p99 >= 0.5 * wall_ms or clock > 1.5:

@@ -175,7 +175,9 @@ class Guards:
             breach = self.fence.breach(p_m, phase in ("mission", "hover") and self.climbed)
             if breach is not None:
                 return breach
-        if phase in ("mission", "hover") and np.any(self.box > 0):  # (a zero axis: the design refuses it)
+        if phase in ("mission", "hover") and np.any(
+            self.box > 0
+        ):  # (a zero axis beside others: the mission file is refused)
             return self._disturbance(np.asarray(d_hat_m_s2, float), now, dt)
         return None
 

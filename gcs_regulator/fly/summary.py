@@ -125,7 +125,7 @@ def flight_summary(f, reason: str, refused: bool = False) -> FlightSummary:
         aborted=f.aborted,
         heartbeats_withheld=f.link.heartbeats_withheld if f.link else 0,
         disturbance_outside_box_s=f.guards.outside_box_s if f.guards else 0.0,
-        vehicle_clock_x=float(getattr(f, "speed", 1.0) or 1.0),
+        vehicle_clock_x=float(f.speed),
         **_link_fields(f),
     )
 

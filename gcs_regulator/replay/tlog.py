@@ -94,13 +94,13 @@ def read_tlog(path: str) -> Tlog:
                 m = mlog.recv_msg()
                 if m is None:
                     break
-                _take(out, m)
+                _take(out, m, mavutil.mode_string_v10)
         finally:
             mlog.close()
     return out
 
 
-def _take(out: Tlog, m) -> None:
+def _take(out: Tlog, m, mode_name) -> None:
     kind = m.get_type()
     if kind == "BAD_DATA":
         out.bad_bytes += len(m.get_msgbuf() or b"")
@@ -117,9 +117,7 @@ def _take(out: Tlog, m) -> None:
         if out.vehicle_system is None and m.type != _MAV_TYPE_GCS and m.autopilot != _MAV_AUTOPILOT_INVALID:
             out.vehicle_system = sysid
         if sysid == out.vehicle_system:
-            from ..link.mavlink import mavutil
-
-            state = (mavutil.mode_string_v10(m), bool(m.base_mode & _MAV_MODE_FLAG_SAFETY_ARMED))
+            state = (mode_name(m), bool(m.base_mode & _MAV_MODE_FLAG_SAFETY_ARMED))
             if not out.modes or out.modes[-1][1:] != state:
                 out.modes.append((t, *state))
         return
