@@ -68,6 +68,18 @@ def add_parser(sub) -> None:
         help="ArduPilot: per flight a wind of 0..SPEED m/s from a random direction with turbulence TURB "
         "(SIM_WIND_SPD, SIM_WIND_DIR, SIM_WIND_TURB, SIM_WIND_T_ALT 1); PX4 SIH has none",
     )
+    p.add_argument(
+        "--fault",
+        metavar="KIND[@SEGMENT]",
+        help="inject one fault a flight once segment SEGMENT (default 2) runs: sigkill, sigint, sigstop "
+        "(fly killed, interrupted, frozen), link-cut (fly's link cut), gps-loss, wind (beyond authority, "
+        "ArduPilot); rows: time to the safe mode, drift in the truth, touch-down, final state (docs/safety.md)",
+    )
+    p.add_argument(
+        "--station",
+        action="store_true",
+        help="with --fault: a QGroundControl-like station (system 255) heartbeating beside fly throughout",
+    )
     p.add_argument("--vehicle", metavar="FILE", help="the vehicle file every flight flies with")
     p.add_argument(
         "--setpoints",
@@ -142,12 +154,37 @@ def _validated(args) -> tuple:
         rel = parse_floats(args.eps_relative, "--eps-relative", (2,))
         if not 0 < rel[0] <= rel[1] <= 100:
             raise InputError(f"--eps-relative: 0 < LO <= HI <= 100, got {args.eps_relative!r}")
-    return stack, binary, modes, box, wind, rel
+    return stack, binary, modes, box, wind, rel, _fault(args, stack, modes, wind)
+
+
+def _fault(args, stack: str, modes: list[str], wind) -> dict | None:
+    """``--fault`` and ``--station`` as the flights' fault, or None; one clear line for a bad one."""
+    from ..scale.faults import UNSUPPORTED, parse_fault
+
+    if args.fault is None:
+        if args.station:
+            raise InputError("--station: only with --fault (the station stands beside a fault flight)")
+        return None
+    try:
+        kind, segment = parse_fault(args.fault)
+    except ValueError as exc:
+        raise InputError(f"--fault: {exc}") from None
+    if stack == "builtin":
+        raise InputError("--fault: needs a real SITL (ardupilot:BIN or px4:BIN), watched on its second link")
+    if kind in UNSUPPORTED.get(stack, ()):
+        raise InputError(f"--fault: {stack} cannot inject {kind}")
+    if modes != ["attitude"]:
+        raise InputError("--fault: flies the regulator only (--setpoints attitude)")
+    if wind is not None:
+        raise InputError("--fault: flies in calm air (the wind fault brings its own)")
+    if args.plot:
+        raise InputError("--plot: not drawn for a fault campaign (docs/safety.md tabulates its rows)")
+    return {"kind": kind, "segment": segment, "station": bool(args.station)}
 
 
 def _plan(args) -> tuple[list[dict], dict]:
     """(jobs, what every flight shares), everything validated before any SITL starts."""
-    stack, binary, modes, box, wind, rel = _validated(args)
+    stack, binary, modes, box, wind, rel, fault = _validated(args)
     vehicle_toml = open(args.vehicle).read() if args.vehicle else None
     jobs = []
     for name, text, eps, i in _missions(args, box, rel):
@@ -158,7 +195,10 @@ def _plan(args) -> tuple[list[dict], dict]:
     from ..log.provenance import commit, version
     from ..scale.flights import sha256_file
 
+    if fault is not None:
+        _check_segment(jobs, fault["segment"])
     cfg = {
+        "fault": fault,
         "stack": stack,
         "binary": os.path.abspath(binary) if binary else None,
         "speedup": args.speedup,
@@ -166,13 +206,25 @@ def _plan(args) -> tuple[list[dict], dict]:
         "vehicle_toml": vehicle_toml,
         # PX4 SIH refuses a second arming after a landing, the built-in vehicle answers its
         # first peer only: a fresh instance per flight on both
-        "reuse": stack == "ardupilot",
+        "reuse": stack == "ardupilot" and fault is None,
         "version": version(),
         "commit": commit(),
         "vehicle_sha256": sha256_file(args.vehicle),
         "sitl_sha256": sha256_file(binary) if binary else None,
     }
     return jobs, cfg
+
+
+def _check_segment(jobs: list[dict], segment: int) -> None:
+    """Every mission has the fault's segment."""
+    import tomllib
+
+    from ..mission.toml_file import mission_from_dict
+
+    for j in jobs:
+        n = mission_from_dict(tomllib.loads(j["mission_toml"]), j["mission"]).n_segments
+        if segment > n:
+            raise InputError(f"--fault: {j['mission']} has {n} segments, no segment {segment}")
 
 
 def _missions(args, box, rel) -> list[tuple[str, str, float, int]]:
@@ -243,9 +295,10 @@ def _wind_params(seed: int, i: int, wind) -> dict:
 def run(args) -> int:
     from ..report import json_text
     from ..scale import engine
+    from ..scale import faults
     from ..scale.campaign import summarise
 
-    out = engine.RowsFile(args.out)
+    out = engine.RowsFile(args.out, faults.COLUMNS if args.fault else engine.COLUMNS)
     if out.kind == ".parquet":
         check_output_dir(args.out, "--out")
     else:
@@ -287,7 +340,7 @@ def run(args) -> int:
     elapsed = time.monotonic() - t0
     order = {(j["mission"], j["setpoints"]): n for n, j in enumerate(jobs)}
     rows = sorted(out.read(), key=lambda r: order.get((r["mission"], r["setpoints"]), len(order)))
-    summary = summarise(rows, elapsed, engine_name, slots)
+    summary = (faults.summarise if cfg["fault"] else summarise)(rows, elapsed, engine_name, slots)
     summary["flown_now"] = len(todo)
     summary["flights_per_min"] = len(todo) / (elapsed / 60.0) if todo and elapsed > 0 else None
     if args.plot:
@@ -297,7 +350,7 @@ def run(args) -> int:
     if args.json:
         print(json_text(summary))
     else:
-        print(format_summary(summary, args.out))
+        print((format_fault_summary if cfg["fault"] else format_summary)(summary, args.out))
     return 0
 
 
@@ -335,5 +388,46 @@ def format_summary(s: dict, out: str) -> str:
     lines.append(
         f"{s['flown_now']} flights flown now in {s['elapsed_s'] / 60:.1f} min ({rate}, {s['engine']}, "
         f"{s['workers']} SITL slots); rows: {out}"
+    )
+    return "\n".join(lines)
+
+
+def format_fault_summary(s: dict, out: str) -> str:
+    """A fault campaign's rows and, per stack and fault, the worst and median of each figure."""
+    lines = [
+        f"{'mission':20s} {'fault':9s} {'safe mode':12s} {'after s':>7s} {'drift m':>7s} {'touch m/s':>9s}  final       limits"
+    ]
+    for r in s["flights"]:
+        t, d, v = r["time_to_safe_mode_s"], r["drift_truth_m"], r["touchdown_m_s"]
+        final = "disarmed" if r["final_armed"] is False else f"armed {r['final_mode']}"
+        lines.append(
+            f"{r['mission']:20s} {r['fault']:9s} {str(r['safe_mode']):12s} {('-' if t is None else f'{t:.2f}'):>7s} "
+            f"{('-' if d is None else f'{d:.2f}'):>7s} {('-' if v is None else f'{v:.2f}'):>9s}  {final:11s} "
+            + (
+                "kept"
+                if r["within_limits"]
+                else "; ".join(r["outside"]) + (f" ({r['reason']})" if r["reason"] else "")
+            )
+        )
+    lim = s["limits"]
+    for g in s["groups"]:
+
+        def w(key, unit):
+            v = g[key]
+            return "-" if v is None else f"median {v['median']:.2f} / worst {v['worst']:.2f} {unit}"
+
+        beside = " beside a station" if g["station"] else ""
+        lines.append(
+            f"{g['stack']} {g['fault']}{beside}: {g['within_limits']}/{g['flights']} within the limits; "
+            f"safe mode {w('time_to_safe_mode_s', 's')}; drift {w('drift_truth_m', 'm')}; "
+            f"touch-down {w('touchdown_m_s', 'm/s')}; disarmed {g['disarmed']}/{g['flights']}"
+        )
+    lines.append(
+        f"limits: safe mode within {lim['safe_mode_s']:g} s, drift in the truth < {lim['drift_m']:g} m "
+        f"(wind excepted), touch-down < {lim['touchdown_m_s']:g} m/s, disarmed at the end"
+    )
+    rate = f"{s['flights_per_min']:.2f} flights/min" if s.get("flights_per_min") else "none flown now"
+    lines.append(
+        f"{s['flown']} flights in {s['elapsed_s'] / 60:.1f} min ({rate}, {s['workers']} SITL slots); rows: {out}"
     )
     return "\n".join(lines)

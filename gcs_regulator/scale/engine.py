@@ -32,8 +32,8 @@ class RowsFile:
     cell text as in the CSV; pyarrow reads the folder as one table).  Each write is flushed to disk before the next
     flight is taken."""
 
-    def __init__(self, path: str) -> None:
-        self.path = path
+    def __init__(self, path: str, columns: tuple = COLUMNS) -> None:
+        self.path, self.columns = path, columns
         self.kind = next((k for k in FORMATS if path.lower().endswith(k)), None)
         if self.kind is None:
             raise InputError(
@@ -65,7 +65,9 @@ class RowsFile:
         elif self.kind == ".csv":
             new = not os.path.exists(self.path) or os.path.getsize(self.path) == 0
             with open(self.path, "a", newline="") as fh:
-                w = csv.DictWriter(fh, fieldnames=list(COLUMNS) + ["worker_instance"], extrasaction="raise")
+                w = csv.DictWriter(
+                    fh, fieldnames=list(self.columns) + ["worker_instance"], extrasaction="raise"
+                )
                 if new:
                     w.writeheader()
                 w.writerow(flat)
@@ -164,10 +166,12 @@ def run(
             except Exception as exc:  # the task could not run at all (its workers kept dying)
                 res = {"row": _lost_row(by_key[fut.key], cfg, exc), "log_bytes": None, "log_name": ""}
             on_result(res)
-            agreed += bool(res["row"].get("agrees"))
+            row = res["row"]
+            agreed += bool(row.get("agrees") if "agrees" in row else row.get("within_limits"))
             if bar is not None:
                 per_min = (bar.n + 1) / max((time.monotonic() - t0) / 60.0, 1e-9)
-                bar.set_postfix_str(f"agreeing {agreed}, {per_min:.1f}/min")
+                word = "within limits" if cfg.get("fault") else "agreeing"
+                bar.set_postfix_str(f"{word} {agreed}, {per_min:.1f}/min")
                 bar.update(1)
     finally:
         if bar is not None:
@@ -180,7 +184,10 @@ def run(
 
 def _lost_row(job: dict, cfg: dict, exc: Exception) -> dict:
     from .campaign import flight_row
+    from .flights import fault_row
 
+    if cfg.get("fault"):
+        return fault_row(job, cfg, {}, f"the task was lost: {type(exc).__name__}: {exc}", 0.0)
     return flight_row(job, cfg, None, None, f"the task was lost: {type(exc).__name__}: {exc}", 0.0)
 
 

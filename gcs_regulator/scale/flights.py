@@ -194,20 +194,26 @@ def sha256_file(path: str | None) -> str | None:
     return h.hexdigest()
 
 
-def fly_command(job: dict, inst, mission_path: str, vehicle_path: str | None, log_path: str) -> list[str]:
-    """``fly --json`` for one job on a running instance."""
+def fly_command(
+    job: dict, inst, mission_path: str, vehicle_path: str | None, log_path: str, fault: bool = False
+) -> list[str]:
+    """``fly --json`` for one job on a running instance (for a fault flight without
+    ``--connect``, which goes through the fault's relay, and with its progress lines, which
+    tell the segment flown)."""
     cmd = [
-        sys.executable, "-m", "gcs_regulator.cli", "fly", mission_path, "--connect", inst.url,
-        "--autopilot", inst.autopilot, "--set-params", "--force", "--quiet", "--json",
+        sys.executable, "-m", "gcs_regulator.cli", "fly", mission_path,
+        "--autopilot", inst.autopilot, "--set-params", "--force", "--json",
         "--log", log_path, "--setpoints", job["setpoints"],
     ]  # fmt: skip
+    if not fault:
+        cmd += ["--connect", inst.url, "--quiet"]
     if vehicle_path:
         cmd += ["--vehicle", vehicle_path]
     return cmd
 
 
-def _fly(job: dict, cfg: dict, slot: Slot, folder: str) -> tuple[dict | None, dict | None, str, str]:
-    """(fly's summary, replay's analysis, why not, the log's path) of one flight in ``folder``."""
+def _write_inputs(job: dict, cfg: dict, folder: str) -> tuple[str, str | None, str]:
+    """(mission path, vehicle path or None, log path) of a job's files written into ``folder``."""
     mission_path = os.path.join(folder, f"{job['mission']}.toml")
     with open(mission_path, "w") as fh:
         fh.write(job["mission_toml"])
@@ -216,7 +222,16 @@ def _fly(job: dict, cfg: dict, slot: Slot, folder: str) -> tuple[dict | None, di
         vehicle_path = os.path.join(folder, "vehicle.toml")
         with open(vehicle_path, "w") as fh:
             fh.write(cfg["vehicle_toml"])
-    log_path = os.path.join(folder, f"{job['mission']}_{job['setpoints']}.mcap")
+    return mission_path, vehicle_path, os.path.join(folder, log_name(job))
+
+
+def log_name(job: dict) -> str:
+    return f"{job['mission']}_{job['setpoints']}.mcap"
+
+
+def _fly(job: dict, cfg: dict, slot: Slot, folder: str) -> tuple[dict | None, dict | None, str, str]:
+    """(fly's summary, replay's analysis, why not, the log's path) of one flight in ``folder``."""
+    mission_path, vehicle_path, log_path = _write_inputs(job, cfg, folder)
     inst = slot.instance(cfg, job["params"])
     try:
         p = subprocess.run(
@@ -246,12 +261,14 @@ def _fly(job: dict, cfg: dict, slot: Slot, folder: str) -> tuple[dict | None, di
 def fly_task(job: dict, cfg: dict) -> dict:
     """One flight, wherever it runs: ``{"row": …, "log_bytes": bytes or None, "log_name": …}``.
     Any failure — a SITL that does not start, fly failing, a bug — is the row's reason."""
+    if cfg.get("fault"):
+        return fault_task(job, cfg)
     t0 = time.monotonic()
     slots = pool(cfg.get("instance_base", 0))
     slot = slots.take()
     fl = rp = None
     why, log_bytes = "", None
-    name = f"{job['mission']}_{job['setpoints']}.mcap"
+    name = log_name(job)
     try:
         with tempfile.TemporaryDirectory(prefix="campaign-flight-") as folder:
             try:
@@ -270,3 +287,62 @@ def fly_task(job: dict, cfg: dict) -> dict:
     row = flight_row(job, cfg, fl, rp, why, time.monotonic() - t0)
     row["worker_instance"] = slot.lock.index
     return {"row": row, "log_bytes": log_bytes, "log_name": name}
+
+
+def fault_task(job: dict, cfg: dict) -> dict:
+    """One fault flight on a fresh SITL (:mod:`.faultflight`): its row (:data:`.faults.COLUMNS`)
+    and its log.  Any failure is the row's reason."""
+    from . import faultflight
+
+    t0 = time.monotonic()
+    slots = pool(cfg.get("instance_base", 0))
+    slot = slots.take()
+    row: dict = {}
+    why, log_bytes, name = "", None, log_name(job)
+    try:
+        with tempfile.TemporaryDirectory(prefix="campaign-fault-") as folder:
+            mission_path, vehicle_path, log_path = _write_inputs(job, cfg, folder)
+            inst = slot.instance(cfg, job["params"])
+            binary = resolve_binary(cfg["stack"], cfg.get("binary"))
+            cmd = fly_command(job, inst, mission_path, vehicle_path, log_path, fault=True)
+            row = faultflight.fly_with_fault(cmd, inst, binary, cfg["fault"], cfg["speedup"], die_with_parent)
+            if os.path.exists(log_path):
+                with open(log_path, "rb") as fh:
+                    log_bytes = fh.read()
+    except Exception as exc:  # every exception is this flight's row, never a lost campaign
+        why = f"{type(exc).__name__}: {exc}"
+    finally:
+        slot.stop()  # a fault leaves the SITL in no state to fly again
+        slots.give_back(slot)
+    row = fault_row(job, cfg, row, why, time.monotonic() - t0)
+    row["worker_instance"] = slot.lock.index
+    return {"row": row, "log_bytes": log_bytes, "log_name": name}
+
+
+def fault_row(job: dict, cfg: dict, measured: dict, why: str, seconds: float) -> dict:
+    """A fault flight's row: what was flown and with what, the measurements, the limits kept."""
+    from . import faults
+
+    fixed = ("mission", "stack", "setpoints", "fault", "segment", "station")
+    row = {
+        "mission": job["mission"],
+        "stack": cfg["stack"],
+        "setpoints": job["setpoints"],
+        "fault": cfg["fault"]["kind"],
+        "segment": cfg["fault"]["segment"],
+        "station": bool(cfg["fault"].get("station")),
+        **{k: None for k in faults.COLUMNS if k not in fixed},
+        "fired": False,
+        **measured,
+        "seed": job.get("seed"),
+        "version": cfg.get("version"),
+        "commit": cfg.get("commit"),
+        "vehicle_sha256": cfg.get("vehicle_sha256"),
+        "sitl_sha256": cfg.get("sitl_sha256"),
+        "log": log_name(job),
+        "seconds": seconds,
+    }
+    row["reason"] = why or row.get("reason") or ""
+    row["outside"] = faults.outside_limits(row)
+    row["within_limits"] = not row["outside"]
+    return row
