@@ -1,10 +1,14 @@
 """A second ground station beside ``fly``, as QGroundControl behaves on a shared vehicle.
 
-Every second a GCS HEARTBEAT; at its start and then every ``--every`` s a parameter list
-request, a mission download (MISSION_REQUEST_LIST → MISSION_REQUEST_INT per item →
-MISSION_ACK) and a MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION — the traffic whose replies
-``fly`` must not take for its own.  Used to rehearse a flight through a router (MAVProxy
-``--out`` to two ports) and by the opt-in SITL tests.
+Every second a GCS HEARTBEAT.  When it first hears the vehicle, what QGroundControl does as it
+connects: the stream rates of its ArduPilot plugin (``APMFirmwarePlugin::initializeStreamRates``:
+REQUEST_DATA_STREAM for seven groups at its default rates, SET_MESSAGE_INTERVAL of HOME_POSITION
+and EXTENDED_SYS_STATE at 1 Hz; PX4 ignores the first), a parameter list request, a mission
+download (MISSION_REQUEST_LIST → MISSION_REQUEST_INT per item → MISSION_ACK) and a
+MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION — the traffic whose replies ``fly`` must not take
+for its own.  With ``--every S`` it does all of it again every S s (a harsher station than
+QGroundControl, which downloads once).  Used to rehearse a flight through a router (MAVProxy
+``--out`` to two ports).
 
     python -m sim.neighbour udp:127.0.0.1:14551 --sysid 254 --duration 120
 """
@@ -17,6 +21,17 @@ import sys
 import time
 
 from gcs_regulator.link.mavlink import connect, mavlink
+
+#: QGroundControl's default ArduPilot stream rates (Hz; APMMavlinkStreamRateSettings)
+QGC_STREAM_RATES_HZ = (
+    (mavlink.MAV_DATA_STREAM_RAW_SENSORS, 2),
+    (mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, 2),
+    (mavlink.MAV_DATA_STREAM_RC_CHANNELS, 2),
+    (mavlink.MAV_DATA_STREAM_POSITION, 3),
+    (mavlink.MAV_DATA_STREAM_EXTRA1, 10),
+    (mavlink.MAV_DATA_STREAM_EXTRA2, 10),
+    (mavlink.MAV_DATA_STREAM_EXTRA3, 3),
+)
 
 
 def run(
@@ -36,6 +51,15 @@ def run(
                 got["heartbeats_sent"] += 1
             if target is not None and now >= next_round:
                 ts, tc = target
+                for stream, hz in QGC_STREAM_RATES_HZ:
+                    conn.mav.request_data_stream_send(ts, tc, stream, hz, 1)
+                for msg_id in (
+                    mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+                    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                ):
+                    conn.mav.command_long_send(
+                        ts, tc, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6, 0, 0, 0, 0, 0
+                    )
                 conn.mav.param_request_list_send(ts, tc)
                 conn.mav.mission_request_list_send(ts, tc, mavlink.MAV_MISSION_TYPE_MISSION)
                 conn.mav.command_long_send(
@@ -52,7 +76,7 @@ def run(
                     0,
                 )
                 got["rounds"] += 1
-                next_round = now + every_s
+                next_round = now + every_s if every_s > 0 else float("inf")
             msg = conn.recv_match(blocking=True, timeout=0.05)
             if msg is None:
                 continue
@@ -92,7 +116,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("url", help="where the vehicle (or the router's second output) is")
     p.add_argument("--sysid", type=int, default=255, help="this station's system id (QGroundControl: 255)")
     p.add_argument("--compid", type=int, default=190, help="its component id (QGroundControl: 190)")
-    p.add_argument("--every", type=float, default=7.0, help="s between rounds of requests")
+    p.add_argument(
+        "--every",
+        type=float,
+        default=0.0,
+        help="s between rounds of requests (default 0: one round as it connects, as QGroundControl)",
+    )
     p.add_argument("--duration", type=float, default=120.0)
     args = p.parse_args(argv)
     import signal

@@ -6,7 +6,10 @@ Each end is a new pty pair; a program opens the slave path it is given (ArduCopt
 as a link would carry them:
 
 - **rate**: a byte leaves ``1/bytes_per_s`` after the one before it (per direction on a serial
-  wire; one schedule for both directions with ``shared``, as a radio's air link);
+  wire; one schedule for both directions with ``shared``);
+- **an air link**: with ``air_bps`` each byte also waits for the air, one schedule of 8 bits a
+  byte at ``air_bps`` shared by both directions — a SiK radio's time slots, which give the air to
+  one side at a time (the slots' switching overhead is not modelled);
 - **latency**: every byte arrives that much after it left;
 - **burst loss**: a two-state (Gilbert) channel in transmission time — bursts of mean length
   ``burst_ms`` in which every byte is lost, spaced so that ``loss`` of the time is lost;
@@ -42,16 +45,17 @@ class Profile:
     burst_ms: float = 20.0
     shared: bool = False
     buffer_s: float = 0.5
+    air_bps: float | None = None
 
     @property
     def bytes_per_s(self) -> float:
         return self.baud / 10.0
 
 
-#: the links of the issue: a SiK telemetry radio on its 57 600 baud UART, and a companion
-#: computer's UART at 921 600 baud
+#: the links: a SiK telemetry radio on its 57 600 baud UART with its default air rate (AIR_SPEED
+#: 64 kbit/s, time-slotted between the two radios), and a companion computer's UART at 921 600 baud
 PROFILES = {
-    "sik": Profile(57600, latency_ms=40.0, loss=0.02, burst_ms=20.0),
+    "sik": Profile(57600, latency_ms=40.0, loss=0.02, burst_ms=20.0, air_bps=64000.0),
     "companion": Profile(921600, latency_ms=1.0),
 }
 
@@ -81,10 +85,13 @@ class Gilbert:
 class Channel:
     """One direction's bytes in flight; several channels may share one transmitter schedule."""
 
-    def __init__(self, profile: Profile, channel: Gilbert, clock: list[float]) -> None:
+    def __init__(
+        self, profile: Profile, channel: Gilbert, clock: list[float], air: list[float] | None = None
+    ) -> None:
         self.profile = profile
         self.gilbert = channel
         self.clock = clock  # [the time the transmitter is free], shared when the air link is
+        self.air = air  # [the time the air is free], one for both directions (Profile.air_bps)
         self.queue: collections.deque = collections.deque()  # (arrival time, bytes)
         self.stats = collections.Counter()
 
@@ -97,16 +104,23 @@ class Channel:
             self.stats["dropped_overflow"] += len(data)
             return
         kept = bytearray()
+        per_air = 8.0 / p.air_bps if p.air_bps else 0.0
+        last = start
         for i, b in enumerate(data):
             t = start + i * per
+            if self.air is not None:  # and its turn on the air, after every byte either side sent
+                t = max(t, self.air[0])
+                self.air[0] = t + per_air
+            last = t + per
             if self.gilbert.lost(t):
                 self.stats["dropped_loss"] += 1
             else:
                 kept.append(b)
         self.clock[0] = start + len(data) * per
+        arrival = max(self.clock[0], last)
         self.stats["sent"] += len(data)
         if kept:
-            self.queue.append((self.clock[0] + p.latency_ms / 1e3, bytes(kept)))
+            self.queue.append((arrival + p.latency_ms / 1e3, bytes(kept)))
 
     def due(self, now: float) -> bytes:
         """The bytes that have arrived by ``now``."""
@@ -135,9 +149,13 @@ def run(profile: Profile, seed: int = 0, duration_s: float | None = None, say=pr
     (ma, pa), (mb, pb) = open_pty(), open_pty()
     air = [0.0]
     clocks = (air, air) if profile.shared else ([0.0], [0.0])
-    a_to_b = Channel(profile, Gilbert(profile.loss, profile.burst_ms / 1e3, rng), clocks[0])
-    b_to_a = Channel(profile, Gilbert(profile.loss, profile.burst_ms / 1e3, rng), clocks[1])
-    say(f"radio: A {pa}  B {pb}  ({profile.baud} baud, {profile.latency_ms:g} ms, loss {profile.loss:g})")
+    slots = [0.0] if profile.air_bps else None
+    a_to_b = Channel(profile, Gilbert(profile.loss, profile.burst_ms / 1e3, rng), clocks[0], slots)
+    b_to_a = Channel(profile, Gilbert(profile.loss, profile.burst_ms / 1e3, rng), clocks[1], slots)
+    on_air = f", air {profile.air_bps:g} bit/s shared" if profile.air_bps else ""
+    say(
+        f"radio: A {pa}  B {pb}  ({profile.baud} baud{on_air}, {profile.latency_ms:g} ms, loss {profile.loss:g})"
+    )
     pending = {ma: b"", mb: b""}  # bytes a master could not take yet
     end = math.inf if duration_s is None else time.monotonic() + duration_s
     try:
@@ -183,7 +201,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--latency-ms", type=float)
     p.add_argument("--loss", type=float, help="fraction of the time lost, in bursts")
     p.add_argument("--burst-ms", type=float)
-    p.add_argument("--shared", action="store_true", help="one schedule for both directions (an air link)")
+    p.add_argument("--shared", action="store_true", help="one UART schedule for both directions")
+    p.add_argument(
+        "--air-bps",
+        type=float,
+        help="the air rate both directions share in time slots (the sik profile: 64000; 0: none)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, help="stop after this many s")
     args = p.parse_args(argv)
@@ -194,8 +217,11 @@ def main(argv: list[str] | None = None) -> int:
         "loss": args.loss,
         "burst_ms": args.burst_ms,
         "shared": args.shared or None,
+        "air_bps": args.air_bps,
     }
     prof = Profile(**{**base.__dict__, **{k: v for k, v in fields.items() if v is not None}})
+    if prof.air_bps is not None and prof.air_bps <= 0:
+        prof = Profile(**{**prof.__dict__, "air_bps": None})
     if prof.baud <= 0 or not 0 <= prof.loss < 1 or prof.latency_ms < 0 or prof.burst_ms <= 0:
         print(f"radio: bad profile {prof}", file=sys.stderr)
         return 2

@@ -46,9 +46,9 @@ def test_frame_sizes_are_the_hand_counted_payloads_plus_mavlink2_framing():
 
 def test_traffic_at_50_hz_is_the_hand_sum():
     t = lb.traffic(50.0, health=False)
-    # down: 50 × (40 + 40) + 1 Hz heartbeat 21 + 2 Hz landed state 14; up: 50 × 51 + 2 Hz heartbeat 21
+    # down: 50 × (40 + 40) + 1 Hz heartbeat 21 + 2 Hz landed state 14; up: 50 × 51 + 10 Hz heartbeat 21
     assert t.down_bytes_s == pytest.approx(50 * 80 + 21 + 2 * 14)
-    assert t.up_bytes_s == pytest.approx(50 * 51 + 2 * 21)
+    assert t.up_bytes_s == pytest.approx(50 * 51 + 10 * 21)
     h = lb.traffic(50.0, health=True)
     assert h.down_bytes_s - t.down_bytes_s == pytest.approx(5 * (38 + 54 + 64))
 
@@ -151,6 +151,24 @@ def test_the_radio_schedule_holds_rate_latency_and_its_buffer():
     assert ch.stats["dropped_overflow"] == 10
 
 
+def test_a_sik_air_link_is_shared_by_both_directions():
+    """Each direction has its UART (57 600 baud: 800 bytes in 0.139 s); on the 64 kbit/s air
+    both take turns (1 600 bytes need 0.2 s of air), so the second direction's bytes arrive after
+    all that air time, not after their UART's."""
+    p = Profile(57600, latency_ms=0.0, buffer_s=1.0, air_bps=64000.0)
+    rng = np.random.default_rng(0)
+    air = [0.0]
+    a_to_b = Channel(p, Gilbert(0.0, 0.02, rng), [0.0], air)
+    b_to_a = Channel(p, Gilbert(0.0, 0.02, rng), [0.0], air)
+    a_to_b.send(bytes(800), 0.0)
+    b_to_a.send(bytes(800), 0.0)
+    assert a_to_b.next_s() == pytest.approx(800 / 5760.0, rel=1e-6)  # UART-bound alone
+    assert b_to_a.next_s() >= 1600 * 8 / 64000.0
+    alone = Channel(Profile(57600, latency_ms=0.0, buffer_s=1.0), Gilbert(0.0, 0.02, rng), [0.0])
+    alone.send(bytes(800), 0.0)
+    assert alone.next_s() == pytest.approx(800 / 5760.0, rel=1e-6)
+
+
 def test_the_gilbert_channel_loses_its_share_in_bursts():
     g = Gilbert(0.02, 0.02, np.random.default_rng(1))
     t = np.arange(0, 2000.0, 0.001)
@@ -231,7 +249,7 @@ def test_the_built_in_vehicle_behind_a_38400_baud_radio_is_flown_at_25_hz(tmp_pa
         r = subprocess.run(
             [
                 sys.executable, "-m", "gcs_regulator.cli", "fly", "missions/short_hop.toml",
-                "--connect", f"serial:{b}:38400", "--set-params", "--land", "--json",
+                "--connect", f"serial:{b}:38400", "--link-bps", "64000", "--set-params", "--land", "--json",
                 "--log", str(tmp_path / "hop.mcap"),
             ],
             cwd=ROOT, capture_output=True, text=True, timeout=150,

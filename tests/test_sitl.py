@@ -229,90 +229,48 @@ def test_short_hop_on_a_real_px4_sih_beats_px4s_own_position_control(tmp_path):
     )
 
 
-def _fault_in_namespace(
-    start_ready: tuple[str, str], stack: str, fault: str, vehicle: str, tmp_path: Path
-) -> dict:
-    """tests/sitl_faults.py beside a fresh SITL: the square from the ground, the fault at its
-    second segment, the vehicle watched on the stack's second link.  ``--force``: the verdict
-    may refuse the square's 2 cm (PX4 SIH's floors); these tests are about safety."""
-    script = str(ROOT / "tests" / "sitl_faults.py")
-    url = "tcp:127.0.0.1:5760" if stack == "ardupilot" else "udpin:127.0.0.1:14540"
-    run = (
-        f"cd {shlex.quote(str(ROOT))}; SITL_URL={url} {shlex.quote(sys.executable)} {shlex.quote(script)} "
-        f"--stack {stack} --fault {fault} --out {shlex.quote(str(tmp_path / 'fault.json'))} -- "
-        f"missions/square.toml --vehicle {shlex.quote(vehicle)} --force > {shlex.quote(str(tmp_path / 'fault.out'))} 2>&1"
+def _fault_campaign(stack: str, binary: str, fault: str, tmp_path: Path) -> dict:
+    """``campaign missions/square.toml --fault FAULT`` on a fresh SITL in a loopback-only
+    namespace: the square from the ground, the fault at its second segment, the vehicle watched
+    on the stack's second link; the flight's row."""
+    vehicle = {"ardupilot": "missions/vehicles/arducopter_sitl.toml", "px4": "missions/vehicles/px4_sih.toml"}
+    out = tmp_path / "rows.jsonl"
+    cmd = " ".join(
+        shlex.quote(a)
+        for a in [sys.executable, "-m", "gcs_regulator.cli", "campaign", "missions/square.toml",
+                  "--sitl", f"{stack}:{binary}", "--vehicle", vehicle[stack], *fault.split(),
+                  "--out", str(out), "--json", "--quiet"]
+    )  # fmt: skip
+    p = subprocess.run(
+        ["unshare", "-n", "bash", "-c", f"ip link set lo up; cd {shlex.quote(str(ROOT))}; {cmd}"],
+        timeout=900,
+        capture_output=True,
+        text=True,
     )
-    proc = _in_namespace(*start_ready, run, tmp_path, 600.0)
-    out = tmp_path / "fault.json"
-    assert out.exists(), (tmp_path / "fault.out").read_text()[-3000:] + proc.stderr[-2000:]
-    return json.loads(out.read_text())
+    assert p.returncode == 0, p.stderr[-2000:]
+    (row,) = json.loads(p.stdout)["flights"]
+    return row
 
 
-def _px4_start_ready(binary: str, tmp_path: Path) -> tuple[str, str]:
-    build = Path(binary).resolve().parents[1]
-    root = tmp_path / "px4-rootfs"
-    root.mkdir()
-    start = (
-        f"(cd {shlex.quote(str(root))}; PX4_SYS_AUTOSTART=10040 PX4_SIMULATOR=sihsim PX4_SIM_MODEL=sihsim_quadx "
-        f"exec {shlex.quote(str(Path(binary).resolve()))} -d -w . {shlex.quote(str(build / 'etc'))} > console.log 2>&1)"
-    )
-    ready = f'for i in $(seq 120); do grep -q "Ready for takeoff" {shlex.quote(str(root / "console.log"))} && break; sleep 0.5; done'
-    return start, ready
-
-
-@pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary (build-arducopter.sh)")
-def test_sigkill_on_a_real_arducopter_lands_it_by_its_own_failsafe(tmp_path):
-    """fly killed with SIGKILL mid-square: ArduCopter's GCS failsafe, set by --set-params
-    (FS_GCS_ENABLE 5, FS_GCS_TIMEOUT 3 s), lands it within 5 s with < 2 m of drift, softly."""
-    r = _fault_in_namespace(
-        _arducopter(SITL), "ardupilot", "sigkill", "missions/vehicles/arducopter_sitl.toml", tmp_path
-    )
-    assert r["time_to_safe_mode_s"] is not None and r["time_to_safe_mode_s"] < 5.0, r
-    assert r["drift_m"] < 2.0 and r["final"] == {"mode": "LAND", "armed": False}, r
-    assert r["hit_ground_m_s"] is not None and r["hit_ground_m_s"] < 1.0, r
-
-
-@pytest.mark.skipif(not PX4, reason="set PX4_SITL to a PX4 SITL binary (build-px4.sh)")
-def test_sigkill_on_a_real_px4_lands_it_by_its_own_failsafe(tmp_path):
-    """fly killed with SIGKILL mid-square: PX4's offboard-loss failsafe, set by --set-params
-    (COM_OF_LOSS_T 1 s, COM_OBL_RC_ACT 4), lands it within 5 s with < 2 m of drift, softly."""
-    r = _fault_in_namespace(
-        _px4_start_ready(PX4, tmp_path), "px4", "sigkill", "missions/vehicles/px4_sih.toml", tmp_path
-    )
-    assert r["time_to_safe_mode_s"] is not None and r["time_to_safe_mode_s"] < 5.0, r
-    assert r["drift_m"] < 2.0 and r["final"]["armed"] is False, r
-    assert r["max_descent_below_1m_m_s"] < 1.0, r
-
-
-@pytest.mark.skipif(not SITL or not PX4, reason="set ARDUCOPTER_SITL and PX4_SITL to the SITL binaries")
-@pytest.mark.parametrize("stack", ["ardupilot", "px4"])
-def test_a_lost_gps_mid_square_is_braked_and_lands_within_2_m_in_the_truth(tmp_path, stack):
-    """The GPS lost mid-square: fly brakes on the dead reckoning and hands over to LAND within
-    5 s; in the simulator's truth (the SITL's own log) the landing drifts less than 2 m and was
-    handed over near rest, and it touches down softly."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    from sitl_faults import truth_drift
-
-    if stack == "ardupilot":
-        r = _fault_in_namespace(
-            _arducopter(SITL), stack, "gps", "missions/vehicles/arducopter_sitl.toml", tmp_path
-        )
-        logs = sorted((tmp_path / "logs").glob("*.BIN"))
-    else:
-        r = _fault_in_namespace(
-            _px4_start_ready(PX4, tmp_path), stack, "gps", "missions/vehicles/px4_sih.toml", tmp_path
-        )
-        logs = sorted((tmp_path / "px4-rootfs" / "log").glob("*/*.ulg"))
-    assert r["time_to_safe_mode_s"] is not None and r["time_to_safe_mode_s"] < 5.0, r
-    assert "braked" in (r["fly_summary"] or {}).get("aborted", ""), r["fly_stderr_tail"]
-    assert logs, list(tmp_path.iterdir())
-    t = truth_drift(str(logs[-1]))
-    # handed over near rest in the truth: ArduCopter at 0.00-0.03 m/s; PX4 SIH at 0.04-0.43 m/s
-    # over seven flights, its disturbance estimate (what the reckoning holds) swinging by
-    # ±0.2 m/s² with its estimate's inconsistencies over the 1.5 s reckoned
-    slow = 0.3 if stack == "ardupilot" else 0.5
-    assert t["truth_drift_m"] < 2.0 and t["truth_speed_at_land_m_s"] < slow, t
-    assert (r["hit_ground_m_s"] or r["max_descent_below_1m_m_s"]) < 1.0, r
+@pytest.mark.parametrize(
+    "stack, fault",
+    [
+        ("ardupilot", "--fault sigkill --station"),
+        ("px4", "--fault sigkill --station"),
+        ("ardupilot", "--fault gps-loss"),
+        ("px4", "--fault gps-loss"),
+    ],
+)
+def test_a_fault_on_a_real_stack_ends_in_its_safe_mode_within_the_limits(tmp_path, stack, fault):
+    """fly killed beside a QGroundControl-like station (system 255 heartbeating): the stack's own
+    failsafe, set by --set-params, lands it; the GPS lost: fly brakes on its dead reckoning and
+    hands over.  Each within 5 s of the fault, < 2 m of drift in the simulator's truth, a
+    landing's touch-down, disarmed at the end."""
+    binary = {"ardupilot": SITL, "px4": PX4}[stack]
+    if not binary:
+        pytest.skip(f"set {'ARDUCOPTER_SITL' if stack == 'ardupilot' else 'PX4_SITL'} to the SITL binary")
+    row = _fault_campaign(stack, binary, fault, tmp_path)
+    assert row["fired"] and row["within_limits"], row
 
 
 def _campaign_in_namespace(stack: str, binary: str, tmp_path: Path) -> dict:

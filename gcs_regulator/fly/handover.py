@@ -24,8 +24,8 @@ from ..errors import LinkError, LinkTimeout
 from ..link.mavlink import mavlink
 
 #: no completed control tick for this long (wall s) and the ground station's HEARTBEAT stops;
-#: with the stacks' GCS-loss timeout set by fly (3 s) the vehicle is in its failsafe mode at most
-#: LIVENESS_S + 0.5 s (the heartbeat period) + 3 s after the loop stopped
+#: with the stacks' GCS-loss timeout set by fly (link.failsafes: 1 s) the vehicle is in its
+#: failsafe mode at most LIVENESS_S + the heartbeat period + that timeout after the loop stopped
 LIVENESS_S = 1.0
 #: the mode change must show in a HEARTBEAT within this long (wall s)
 CONFIRM_TIMEOUT_S = 5.0

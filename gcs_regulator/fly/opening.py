@@ -1,4 +1,4 @@
-"""Opening a flight: the log (and the live view), the link with its 2 Hz heartbeat, the built-in
+"""Opening a flight: the log (and the live view), the link with its heartbeat, the built-in
 vehicle with ``--sim``, and what the log records before anything flies (the run, the mission,
 the design, the vehicle, the planned path)."""
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from . import failsafes
 from .mavlink import mavlink
 
 #: the loop rates a flight steps down through when the link cannot carry the one asked for (Hz)
@@ -36,8 +37,8 @@ FIXED_DOWN_HZ = (("HEARTBEAT", 1.0), ("EXTENDED_SYS_STATE", 2.0))
 #: the health streams the guards read on a real stack, and the rates fly asks them at (Hz; this
 #: table is their one owner: fly.session requests them from it)
 HEALTH_DOWN_HZ = (("EKF_STATUS_REPORT", 5.0), ("ESTIMATOR_STATUS", 5.0), ("GPS_RAW_INT", 5.0))
-#: the ground station's heartbeat (link.gcs: 2 Hz)
-FIXED_UP_HZ = (("HEARTBEAT", 2.0),)
+#: the ground station's heartbeat (link.gcs, at link.failsafes' rate)
+FIXED_UP_HZ = (("HEARTBEAT", failsafes.GCS_HEARTBEAT_HZ),)
 #: per loop tick
 TICK_DOWN = ("LOCAL_POSITION_NED", "ATTITUDE")
 TICK_UP = {"attitude": "SET_ATTITUDE_TARGET", "position": "SET_POSITION_TARGET_LOCAL_NED"}

@@ -14,13 +14,19 @@ from dataclasses import dataclass
 
 POLICIES = ("land", "rtl", "hold")
 
-#: the ground station's HEARTBEAT period is 1 s (link.gcs): a GCS-loss timeout of 3 s lets two
-#: heartbeats be lost on a real link before the stack acts
-GCS_LOSS_TIMEOUT_S = 3.0
+#: the ground station's HEARTBEAT rate while fly runs (Hz; link.gcs, the link budget counts it)
+GCS_HEARTBEAT_HZ = 10.0
+#: ArduCopter FS_GCS_TIMEOUT (its parameter table documents 2–120 s; events.cpp takes any value):
+#: fly killed or frozen, the vehicle flies level in GUIDED without braking until this has passed
+#: (measured in the fault campaigns: 1.8–5.9 m of drift with 3 s at the missions' speeds), so it is
+#: as short as the heartbeat allows — 1 s is ten heartbeats, which a link losing 30 % of its
+#: packets loses all in a row about once in 170 000
+GCS_LOSS_TIMEOUT_S = 1.0
 #: ArduCopter GUID_TIMEOUT: an attitude target this old and GUIDED levels and holds its climb rate
 GUIDED_TIMEOUT_S = 1.0
-#: PX4 COM_OF_LOSS_T: offboard setpoints this old and PX4 leaves OFFBOARD (its default)
-OFFBOARD_LOSS_S = 1.0
+#: PX4 COM_OF_LOSS_T: offboard setpoints this old and PX4 leaves OFFBOARD (its default 1 s): 0.5 s is
+#: 25 setpoints of the 50 Hz loop (12 at 25 Hz), the drift until PX4 brakes halved
+OFFBOARD_LOSS_S = 0.5
 #: PX4 COM_DL_LOSS_T: no GCS heartbeat this long and NAV_DLL_ACT acts (PX4's minimum is 5 s)
 PX4_DATALINK_LOSS_S = 5.0
 #: PX4 EKF2_NOAID_TOUT (µs): dead reckoning with nothing constraining the velocity this long and

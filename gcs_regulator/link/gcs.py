@@ -15,6 +15,7 @@ import time
 from typing import Callable
 
 from ..errors import LinkError, LinkTimeout
+from . import failsafes
 from .mavlink import PeerLock, connect, mavlink, param_from_wire, param_to_wire
 
 RESULT_NAMES = {
@@ -100,10 +101,9 @@ class GroundLink:
         self.param_bytewise = False
         self.sent = 0
         #: the ground station's HEARTBEAT goes out this often (wall s), connect to close: from every
-        #: poll, and from a background thread (:meth:`start_heartbeat`) while the caller computes
-        #: 2 Hz (MAVLink asks at least 1 Hz): with the GCS-loss timeout fly sets (3 s) a link losing
-        #: 30 % of its packets loses six in a row about once in 1 400 heartbeats, not once a minute
-        self.heartbeat_period_s = 0.5
+        #: poll, and from a background thread (:meth:`start_heartbeat`) while the caller computes;
+        #: its rate and the GCS-loss timeout fly sets are one owner's (link.failsafes)
+        self.heartbeat_period_s = 1.0 / failsafes.GCS_HEARTBEAT_HZ
         self._last_gcs_heartbeat = -math.inf
         self._send_lock = threading.Lock()  # the loop and the heartbeat thread share one pymavlink sender
         self._heartbeat_stop = threading.Event()
@@ -127,7 +127,7 @@ class GroundLink:
         return getattr(self.conn, "port", None)
 
     def start_heartbeat(self) -> None:
-        """Send the ground station's 2 Hz HEARTBEAT from a daemon thread until :meth:`close`, so
+        """Send the ground station's HEARTBEAT (:data:`~.failsafes.GCS_HEARTBEAT_HZ`) from a daemon thread until :meth:`close`, so
         that a long computation (a check, a compile) never leaves a gap the stacks' GCS-loss
         failsafes would see."""
         if self._heartbeat_thread is not None:
