@@ -50,6 +50,20 @@ class ArduCopter(Personality):
     takeoff_mode = "GUIDED"  # GUIDED's take-off: a position target straight above
     keeps_mode_when_disarmed = True  # after LAND it stays in LAND, disarmed
     streams_share_phase = True  # GCS_MAVLINK::set_ap_message_interval: a bucket per interval
+    #: GCS_MAVLINK::handle_request_data_stream: the group's rate for every message in it, as
+    #: ArduCopter's GCS_Mavlink.cpp groups them (the messages this face streams)
+    data_stream_groups = {
+        mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (
+            mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+        ),
+        mavlink.MAV_DATA_STREAM_POSITION: (
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        ),
+        mavlink.MAV_DATA_STREAM_EXTRA1: (mavlink.MAVLINK_MSG_ID_ATTITUDE,),
+        mavlink.MAV_DATA_STREAM_EXTRA3: (mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,),
+    }
     _GUIDED_FLAG_MODES = {"GUIDED", "LOITER", "POSHOLD", "BRAKE"}
 
     def __init__(self, vehicle, hover_param_error: float = 0.0) -> None:

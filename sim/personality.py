@@ -92,6 +92,9 @@ class Personality:
     takeoff_mode = "HOLD"
     #: disarming (a landing's end) leaves the mode as it is (ArduCopter stays in LAND) or returns to boot_mode
     keeps_mode_when_disarmed = False
+    #: REQUEST_DATA_STREAM's groups (MAV_DATA_STREAM → the messages whose rate it sets); empty: the
+    #: request is ignored (PX4's MAVLink module has no handler for it)
+    data_stream_groups: dict = {}
     #: MAV_CMD_SET_MESSAGE_INTERVAL puts a stream with another's interval on that one's schedule
     #: (ArduPilot's deferred-message buckets: one phase per interval) instead of starting it anew
     streams_share_phase = False

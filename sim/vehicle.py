@@ -393,6 +393,28 @@ class SimVehicle:
             return
         h(msg)
 
+    def on_REQUEST_DATA_STREAM(self, msg) -> None:
+        """Another station's stream-group request: every message of the group that the face
+        streams gets the rate asked (0 or stop: off), as ArduPilot does; a face without groups
+        ignores it (PX4)."""
+        if msg.target_system not in (0, self.system_id):
+            self.counters["not_for_us"] += 1
+            return
+        groups = self.personality.data_stream_groups
+        if msg.req_stream_id == mavlink.MAV_DATA_STREAM_ALL:
+            ids = [m for g in groups.values() for m in g]
+        else:
+            ids = list(groups.get(msg.req_stream_id, ()))
+        if not ids:
+            self.counters["ignored"] += 1
+            return
+        rate = float(msg.req_message_rate) if msg.start_stop else 0.0
+        for mid in ids:
+            self.wire.set_interval(
+                mid, 1e6 / rate if rate > 0 else -1.0, self.t, self.personality.streams_share_phase
+            )
+        self.counters["data_stream_requests"] += 1
+
     def ack(self, msg, result: int) -> None:
         self.counters[f"ack_{result}"] += 1
         self.send(

@@ -105,3 +105,54 @@ def spawn_mavproxy(port: int, state_dir):
         encoding="utf-8",
         timeout=30,
     )
+
+
+class Router(threading.Thread):
+    """A MAVLink router on loopback, as MAVProxy ``--out udp:…`` is: the vehicle sends to its
+    first port (the udpin URL ``vehicle_url`` it is given), every datagram from the vehicle goes
+    to each output port, and what each output's client sends goes to the vehicle."""
+
+    def __init__(self, outputs: int = 2) -> None:
+        import socket
+
+        super().__init__(daemon=True)
+        self.vehicle_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.vehicle_sock.bind(("127.0.0.1", 0))
+        self.vehicle_url = f"udpout:127.0.0.1:{self.vehicle_sock.getsockname()[1]}"
+        self.outs = []
+        for _ in range(outputs):
+            probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            probe.bind(("127.0.0.1", 0))
+            port = probe.getsockname()[1]
+            probe.close()
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            self.outs.append((s, ("127.0.0.1", port)))
+        #: the udpin URLs the clients listen on
+        self.client_urls = [f"udpin:127.0.0.1:{addr[1]}" for _, addr in self.outs]
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        import select
+
+        vehicle = None
+        socks = [self.vehicle_sock] + [s for s, _ in self.outs]
+        while not self.stop.is_set():
+            ready, _, _ = select.select(socks, [], [], 0.1)
+            for s in ready:
+                try:
+                    data, addr = s.recvfrom(65536)
+                except OSError:
+                    continue
+                if s is self.vehicle_sock:
+                    vehicle = addr
+                    for out, dest in self.outs:
+                        out.sendto(data, dest)
+                elif vehicle is not None:
+                    self.vehicle_sock.sendto(data, vehicle)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.join(2.0)
+        for s in [self.vehicle_sock] + [s for s, _ in self.outs]:
+            s.close()

@@ -46,9 +46,9 @@ def test_frame_sizes_are_the_hand_counted_payloads_plus_mavlink2_framing():
 
 def test_traffic_at_50_hz_is_the_hand_sum():
     t = lb.traffic(50.0, health=False)
-    # down: 50 × (40 + 40) + 1 Hz heartbeat 21 + 2 Hz landed state 14; up: 50 × 51 + 10 Hz heartbeat 21
+    # down: 50 × (40 + 40) + 1 Hz heartbeat 21 + 2 Hz landed state 14; up: 50 × 51 + 20 Hz heartbeat 21
     assert t.down_bytes_s == pytest.approx(50 * 80 + 21 + 2 * 14)
-    assert t.up_bytes_s == pytest.approx(50 * 51 + 10 * 21)
+    assert t.up_bytes_s == pytest.approx(50 * 51 + 20 * 21)
     h = lb.traffic(50.0, health=True)
     assert h.down_bytes_s - t.down_bytes_s == pytest.approx(5 * (38 + 54 + 64))
 
@@ -360,3 +360,55 @@ def test_a_30_percent_lossy_link_arms_and_flies_at_twice_real_time(tmp_path):
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
     assert json.loads(r.stdout)["completed"]
+
+
+def test_a_qgroundcontrol_like_station_resets_the_streams_and_fly_asks_them_back(tmp_path):
+    """The built-in ArduPilot face behind a router (as MAVProxy's two outputs), sim.neighbour on
+    the second output connecting as QGroundControl does and doing it again every 3 s: each
+    time its REQUEST_DATA_STREAMs set ATTITUDE to 10 Hz and LOCAL_POSITION_NED to 3 Hz, as
+    ArduPilot's handler does; fly's stream keeper asks them back at the loop's rate and the hop
+    completes within ε_s."""
+    import threading
+
+    from gcs_regulator.fly import FlyOptions, fly
+    from gcs_regulator.mission.toml_file import load_mission
+    from sim import neighbour
+    from sim.vehicle import SimConfig, SimVehicle
+    from simtools import Router
+
+    router = Router(2)
+    router.start()
+    veh = SimVehicle(SimConfig(url=router.vehicle_url, autopilot="ardupilot", speed=2.0))
+    vt = threading.Thread(target=veh.run, daemon=True)
+    vt.start()
+    got = {}
+    nb = threading.Thread(
+        target=lambda: got.update(
+            neighbour.run(router.client_urls[1], 254, 190, 3.0, 60.0, say=lambda s: None)
+        ),
+        daemon=True,
+    )
+    nb.start()
+    plain = tmp_path / "plain.toml"  # a vehicle file: no unidentified stack's floors assumed
+    plain.write_text("[vehicle]\nmass_kg = 1.0\n")
+    try:
+        opts = FlyOptions(
+            connect=router.client_urls[0],
+            autopilot="ardupilot",
+            vehicle_file=str(plain),
+            set_params=True,
+            quiet=True,
+            log_path=str(tmp_path / "beside.mcap"),
+        )
+        s = fly(load_mission(os.path.join(ROOT, "missions", "short_hop.toml")), opts)
+    finally:
+        veh.stop()
+        vt.join(5.0)
+        router.close()
+    assert veh.counters["data_stream_requests"] >= 7, dict(veh.counters)
+    assert s.completed, s.reason
+    assert s.stream_reasserts >= 1, s.stream_reasserts
+    assert (
+        max(s.waypoint_errors_m)
+        <= load_mission(os.path.join(ROOT, "missions", "short_hop.toml")).permissible_error_m
+    )

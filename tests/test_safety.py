@@ -44,7 +44,7 @@ def test_unsafe_failsafes_name_the_parameter_and_its_value():
 
 def test_policies_map_to_the_stacks_values():
     ap = {s.name: s.value for s in failsafes.ardupilot_settings("rtl")}
-    assert ap["FS_GCS_ENABLE"] == 1 and ap["FS_GCS_TIMEOUT"] == 1.0 and ap["GUID_TIMEOUT"] == 1.0
+    assert ap["FS_GCS_ENABLE"] == 1 and ap["FS_GCS_TIMEOUT"] == 0.5 and ap["GUID_TIMEOUT"] == 1.0
     px = {s.name: s.value for s in failsafes.px4_settings("hold")}
     assert px["COM_OBL_RC_ACT"] == 5 and px["NAV_DLL_ACT"] == 3  # hold, then land on the link loss
     assert px["EKF2_NOAID_TOUT"] == 1e6  # a lost GPS: the position invalid after 1 s, PX4 lands level
@@ -174,7 +174,7 @@ def test_a_signal_mid_mission_hands_the_vehicle_over_to_land(tmp_path, sig):
     assert rc == 3 and s["reason"] == f"interrupted ({sig.name})", err[-2000:]
     assert s["exit_action"]["mode"] == "LAND" and s["exit_action"]["confirmed"] is True
     assert s["exit_action"]["how"] == "confirmed by HEARTBEAT"
-    assert s["failsafe"]["policy"] == "land" and s["failsafe"]["parameters"]["GCS_TIMEOUT"] == 1.0
+    assert s["failsafe"]["policy"] == "land" and s["failsafe"]["parameters"]["GCS_TIMEOUT"] == 0.5
     assert "Traceback" not in err
 
 
@@ -297,7 +297,7 @@ def test_sigkill_leaves_the_vehicle_to_the_failsafes_fly_set(tmp_path, autopilot
             time.sleep(0.05)
         to_safe_s = time.monotonic() - killed
         assert veh.mode == mode, (veh.mode, err[-2000:])
-        # ArduPilot: FS_GCS_TIMEOUT 1 s (vehicle time; the face's 2.5 s wall floor) after the last
+        # ArduPilot: FS_GCS_TIMEOUT 0.5 s (vehicle time; the face's 2.5 s wall floor) after the last
         # heartbeat; PX4: COM_OF_LOSS_T 0.5 s after the last setpoint
         assert to_safe_s < 3.5
         while veh.armed and time.monotonic() - killed < 40.0:
@@ -322,7 +322,7 @@ def test_a_hung_loop_stops_the_heartbeat_and_the_vehicle_lands(tmp_path):
         opts = FlyOptions(connect=url, set_params=True, quiet=True, log_path=str(tmp_path / "h.mcap"))
         s = fly(load_mission(HOP), opts, say)
     assert stalled and s.heartbeats_withheld >= 2
-    # the setpoint loss (SP_TIMEOUT 0.5 s) held it first; the GCS loss (1 s) then landed it
+    # the setpoint loss (SP_TIMEOUT 0.5 s) held it first; the GCS loss (0.5 s) then landed it
     # (landed and disarmed within the stall: the builtin face is back in MANUAL, nothing to hand over)
     assert seen["gcs_failsafes"] == 1 and seen["mode"] in ("LAND", "MANUAL"), seen
     assert s.reason == "vehicle left offboard" and "left offboard" in s.aborted

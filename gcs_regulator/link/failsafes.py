@@ -15,13 +15,14 @@ from dataclasses import dataclass
 POLICIES = ("land", "rtl", "hold")
 
 #: the ground station's HEARTBEAT rate while fly runs (Hz; link.gcs, the link budget counts it)
-GCS_HEARTBEAT_HZ = 10.0
+GCS_HEARTBEAT_HZ = 20.0
 #: ArduCopter FS_GCS_TIMEOUT (its parameter table documents 2–120 s; events.cpp takes any value):
-#: fly killed or frozen, the vehicle flies level in GUIDED without braking until this has passed
-#: (measured in the fault campaigns: 1.8–5.9 m of drift with 3 s at the missions' speeds), so it is
-#: as short as the heartbeat allows — 1 s is ten heartbeats, which a link losing 30 % of its
-#: packets loses all in a row about once in 170 000
-GCS_LOSS_TIMEOUT_S = 1.0
+#: fly killed or frozen, the vehicle flies on in GUIDED without braking until this has passed
+#: (the fault campaigns measured 1.8–5.9 m of drift with 3 s at the missions' speeds, up to 3.2 m
+#: with 1 s), so it is as short as the heartbeat allows — 0.5 s is ten heartbeats, which a link
+#: losing 30 % of its packets loses all in a row about once in 170 000; an uplink silent that
+#: long has left the loop without setpoints anyway
+GCS_LOSS_TIMEOUT_S = 0.5
 #: ArduCopter GUID_TIMEOUT: an attitude target this old and GUIDED levels and holds its climb rate
 GUIDED_TIMEOUT_S = 1.0
 #: PX4 COM_OF_LOSS_T: offboard setpoints this old and PX4 leaves OFFBOARD (its default 1 s): 0.5 s is
