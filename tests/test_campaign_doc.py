@@ -1,6 +1,7 @@
 """docs/campaign.md is generated from the campaigns kept in docs/campaign/, and every row there
-was flown by code no older than the verdict it scores, from a clean tree, with the vehicle file
-it names as it is now."""
+scores the verdict the code gives now (its campaign's verdict fingerprint is today's; the gate
+and the scoring no older than the rows), flown from a clean tree, with the vehicle file it names
+as it is now."""
 
 from __future__ import annotations
 
@@ -14,10 +15,9 @@ import pytest
 from conftest import ROOT
 from gcs_regulator.cli.campaign_doc import FOLDER, MANIFEST, markdown
 
-#: what a campaign's verdicts are made by: a row flown before the last change here is stale
-VERDICT_CODE = (
-    "gcs_regulator/verdict",
-    "gcs_regulator/theory",
+#: how a flight's verdict is asked and scored: a row flown before the last change here is stale
+#: (the verdict's own answers are held by the fingerprint: tests/verdict_fingerprint.py)
+GATE_AND_SCORING = (
     "gcs_regulator/fly/gate.py",
     "gcs_regulator/scale/campaign.py",
 )
@@ -55,14 +55,27 @@ def test_every_row_names_a_clean_commit_and_the_vehicle_file_as_it_is():
             )
 
 
-def test_no_row_is_older_than_the_verdict_code_it_scores():
+def test_every_campaign_scores_the_verdict_the_code_gives_now():
+    """Each campaign's fingerprint (``python tests/verdict_fingerprint.py`` run at its rows'
+    commit) is the code's today: the check answers every reference question as it did then."""
+    from verdict_fingerprint import fingerprint
+
+    now = fingerprint()
+    for entry in json.loads(MANIFEST.read_text()):
+        assert entry.get("verdict_fingerprint") == now, (
+            f"{entry['summary']}: flown with a verdict that answers otherwise today "
+            f"({entry.get('verdict_fingerprint')} != {now}): fly the campaign again"
+        )
+
+
+def test_no_row_is_older_than_the_gate_and_the_scoring():
     if shutil.which("git") is None or _git("rev-parse", "HEAD").returncode != 0:
         pytest.skip("not a git checkout")
-    last = _git("log", "-1", "--format=%H", "--", *VERDICT_CODE).stdout.strip()
+    last = _git("log", "-1", "--format=%H", "--", *GATE_AND_SCORING).stdout.strip()
     for commit in {row["commit"] for _, row in _rows()}:
         r = _git("merge-base", "--is-ancestor", last, commit)
         if r.returncode == 128:
             pytest.skip(f"commit {commit} is not in this clone (a shallow one)")
         assert r.returncode == 0, (
-            f"rows flown at {commit}, before the verdict's code last changed ({last[:12]}): fly the campaign again"
+            f"rows flown at {commit}, before the gate or the scoring last changed ({last[:12]}): fly the campaign again"
         )
