@@ -237,6 +237,15 @@ def plan_comments(r, source: str, margin: float) -> list[str]:
     return c
 
 
+def _after_each_dwell(per_segment: list, largest) -> str:
+    """What each segment's dwell time promised, as flown: the largest error from its verdict
+    time to its waypoint, per segment ("" when none was measured)."""
+    if largest is None:
+        return ""
+    cells = ", ".join("-" if v is None else f"{v:.4f}" for v in per_segment)
+    return f"from each segment's verdict time to its waypoint: max error {largest:.4f} m (per segment [{cells}] m)"
+
+
 # ---------------------------------------------------------------- fly
 def format_flight(s) -> str:
     """The summary ``fly`` prints at the end of a flight (a :class:`~gcs_regulator.fly.session.FlightSummary`):
@@ -260,6 +269,9 @@ def format_flight(s) -> str:
             )
             + f" (the verdict's time: {robust} s)"
         )
+    each = _after_each_dwell(s.error_after_each_dwell_m, s.max_error_after_each_dwell_m)
+    if each:
+        lines.append(f"  {each}")
     if s.ticks:
         lines.append(
             f"  loop {_num(s.loop_rate_hz, '.1f', '-')} Hz (vehicle time), {s.ticks} ticks, {s.deadline_misses} deadline misses, "
@@ -381,6 +393,11 @@ def format_replay(r: dict) -> str:
             f"tracking: waypoint errors [{', '.join(f'{e:.4f}' for e in m['waypoint_errors_m'])}] m; from segment 1's dwell time "
             f"to the end max {_num(m['max_error_after_dwell_m'], '.4f', '-')} m, RMS {_num(m['rms_error_after_dwell_m'], '.4f', '-')} m"
         )
+        each = _after_each_dwell(
+            m.get("error_after_each_dwell_m") or [], m.get("max_error_after_each_dwell_m")
+        )
+        if each:
+            lines.append(f"tracking: {each}")
         vb = r.get("velocity_bias")
         if vb:
             below = f", removed below {vb['bandwidth_rad_s']:g} rad/s" if vb.get("bandwidth_rad_s") else ""

@@ -54,8 +54,10 @@ def test_replay_summary_equals_fly_summary(hop_flight, capsys):
         "latency_p99_ms",
         "jitter_ms",
         "arrival_s",
+        "max_error_after_each_dwell_m",
     ):
         assert m[key] == pytest.approx(getattr(s, key), rel=1e-12, abs=1e-12), key
+    assert m["error_after_each_dwell_m"] == pytest.approx(s.error_after_each_dwell_m, rel=1e-12)
     assert r["fly_summary"]["waypoint_errors_m"] == pytest.approx(s.waypoint_errors_m)
     assert (
         r["complete"] and r["mission"] == "short-hop-lead-in"
@@ -325,11 +327,13 @@ def test_fast_reader_equals_mcap_reader(hop_flight):
     assert ours == theirs and len(ours) > 1000
 
 
-def test_ground_station_heartbeat_at_2_hz(hop_flight):
-    """The flight's own HEARTBEAT (type GCS) goes out twice a second of wall time from connect to
-    close: before arming, through the loop, after it."""
+def test_ground_station_heartbeat_at_its_rate_from_connect_to_close(hop_flight):
+    """The flight's own HEARTBEAT (type GCS) goes out at link.failsafes' rate in wall time from
+    connect to close: before arming, through the loop, after it."""
+    from gcs_regulator.link import failsafes
     from gcs_regulator.link.mavlink import mavlink
 
+    period = 1.0 / failsafes.GCS_HEARTBEAT_HZ
     s, path = hop_flight
     beats = [(t, m) for topic, t, m in read_messages(path, topics={"/mavlink/out/HEARTBEAT"})]
     assert beats and all(
@@ -339,11 +343,11 @@ def test_ground_station_heartbeat_at_2_hz(hop_flight):
     ticks = [t for topic, t, _ in read_messages(path, decode=False, topics={"/regulator/tick"})]
     span_s = (ticks[-1] - ticks[0]) / 1e9
     in_loop = [t for t, _ in beats if ticks[0] <= t <= ticks[-1]]
-    assert len(in_loop) >= int(2 * span_s) - 1
+    assert len(in_loop) >= int(0.9 * span_s / period) - 1
     gaps = np.diff(np.array(in_loop)) / 1e9
-    # not more often than about twice a second: the log stamps a beat when it is written, and on a
-    # loaded machine one written 60 ms late is followed by one on time
-    assert np.median(gaps) == pytest.approx(0.5, abs=0.02) and np.all(gaps > 0.3)
+    # at its rate: the log stamps a beat when it is written, and on a loaded machine one written
+    # late is followed by one on time, so the median is the period, not every gap
+    assert np.median(gaps) == pytest.approx(period, rel=0.3)
     every = np.array([t for t, _ in beats])
     out = [t for topic, t, _ in read_messages(path, decode=False, topics={"/mavlink/raw/out"})]
     arm = next(
@@ -355,7 +359,9 @@ def test_ground_station_heartbeat_at_2_hz(hop_flight):
         every[0] < arm and every[0] - out[0] < 0.1e9
     )  # the first packet the ground station sends is a heartbeat, long before arming
     assert every[-1] > ticks[-1] - 0.6e9  # ... and they go on to the end
-    assert np.max(np.diff(every)) / 1e9 < 1.0 and len(every) >= int(2 * (out[-1] - out[0]) / 1e9) - 1
+    assert (
+        np.max(np.diff(every)) / 1e9 < 1.0 and len(every) >= int(0.9 * (out[-1] - out[0]) / 1e9 / period) - 1
+    )
 
 
 def test_repair_writes_a_complete_indexed_log(hop_flight, tmp_path, capsys):

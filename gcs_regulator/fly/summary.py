@@ -32,6 +32,9 @@ class FlightSummary:
     check_feasible: bool
     dwell_exact_s: list = field(default_factory=list)
     dwell_robust_s: list = field(default_factory=list)  # the check's verdict times (null: never settles)
+    #: per segment, the largest error after its verdict time up to its waypoint (null: none measured)
+    error_after_each_dwell_m: list = field(default_factory=list)
+    max_error_after_each_dwell_m: float | None = None
     refused: bool = False
     log_error: str | None = None  # why the flight log is incomplete; None when whole
     disturbance_model: bool = True
@@ -97,6 +100,7 @@ def flight_summary(f, reason: str, refused: bool = False) -> FlightSummary:
         tau1,
         f.mission.permissible_error_m,
         f.opts.rate_hz,
+        [s.verdict_dwell_s for s in f.check.segments] if f.check else (),
     )
     return FlightSummary(
         completed=reason == "completed",

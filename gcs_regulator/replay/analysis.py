@@ -194,7 +194,7 @@ def analyse(log: FlightLog) -> dict:
     rate = float(log.summary.get("loop_rate_hz") or 50.0) if log.summary else 50.0
     nominal = _nominal_rate(a)
     tj = mission.times_s  # the jump times of the hybrid exosystem
-    m = flight_metrics(a, tj, dwell[0], mission.permissible_error_m, nominal or rate)
+    m = flight_metrics(a, tj, dwell[0], mission.permissible_error_m, nominal or rate, verdict)
     out["metrics"] = asdict(m)
     period_s = 1.0 / (nominal or rate)
     eps = mission.permissible_error_m

@@ -91,9 +91,26 @@ def waypoint_indices(t_mission_s: np.ndarray, t_jumps_s, rate_hz: float = 50.0) 
     ]
 
 
+def error_after_each_dwell(t: np.ndarray, err: np.ndarray, t_jumps_s, dwell_s) -> list:
+    """Per segment j, the largest error over [t_j + τ_j, t_{j+1}): what the dwell time τ_j
+    promises to keep within ε_s (docs/theory.md, the dwell time); None where no sample falls
+    there (the flight ended before, or τ_j is not finite or longer than the segment)."""
+    tj = np.asarray(t_jumps_s, float)
+    out = []
+    for j in range(len(tj) - 1):
+        tau = dwell_s[j] if j < len(dwell_s) else None
+        if tau is None or not np.isfinite(tau):
+            out.append(None)
+            continue
+        sel = (t >= tj[j] + tau) & (t < tj[j + 1])
+        out.append(float(np.max(err[sel])) if np.any(sel) else None)
+    return out
+
+
 @dataclass(frozen=True)
 class FlightMetrics:
     waypoint_errors_m: list
+    #: from segment 1's (exact, continuous) dwell time to the end: the whole mission after it
     max_error_after_dwell_m: float
     rms_error_after_dwell_m: float
     loop_rate_hz: float
@@ -104,13 +121,18 @@ class FlightMetrics:
     latency_p99_ms: float
     jitter_ms: float
     arrival_s: float  # last time in segment 1 the position error was >= eps_s
+    #: per segment, the largest error after the verdict's dwell time of that segment up to its
+    #: waypoint (:func:`error_after_each_dwell`), and the largest of them (None: none measured)
+    error_after_each_dwell_m: list = ()
+    max_error_after_each_dwell_m: float | None = None
 
 
 def flight_metrics(
-    a: TickArrays, t_jumps_s, first_dwell_s: float, eps_s: float, rate_hz: float
+    a: TickArrays, t_jumps_s, first_dwell_s: float, eps_s: float, rate_hz: float, verdict_dwell_s=()
 ) -> FlightMetrics:
     """Per-waypoint error (the tick nearest each waypoint time after the start), max/RMS
-    position error after the first (predicted exact) dwell time, loop rate, misses, latency."""
+    position error after the first (predicted exact) dwell time, the largest error after each
+    segment's verdict dwell time (``verdict_dwell_s``, one per segment), loop rate, misses, latency."""
     m = a.mission
     t, pe = a.t_mission_s[m], a.position_error_m[m]
     wp = [float(pe[i]) for i in waypoint_indices(t, t_jumps_s, rate_hz)]
@@ -133,4 +155,6 @@ def flight_metrics(
         latency_p99_ms=float(np.percentile(a.latency_ms, 99)) if n else float("nan"),
         jitter_ms=float(np.std(a.period_ms[1:])) if n > 1 else float("nan"),
         arrival_s=arrival,
+        error_after_each_dwell_m=(each := error_after_each_dwell(t, pe, t_jumps_s, list(verdict_dwell_s))),
+        max_error_after_each_dwell_m=max((v for v in each if v is not None), default=None),
     )
