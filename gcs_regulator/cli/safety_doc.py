@@ -25,8 +25,21 @@ END = "<!-- end of the generated fault campaigns -->"
 
 
 def rows(entry: dict) -> list[dict]:
-    with open(FOLDER / entry["rows"]) as fh:
+    """The campaign's kept rows; none when its rows file is not in the repository (not flown)."""
+    path = FOLDER / entry["rows"]
+    if not path.exists():
+        return []
+    with open(path) as fh:
         return [json.loads(line) for line in fh if line.strip()]
+
+
+def _not_flown(entry: dict) -> str:
+    """The table row of a campaign without rows, its stack, fault and station read off its command."""
+    words = entry["command"].split()
+    stack = words[words.index("--sitl") + 1].split(":")[0]
+    fault = words[words.index("--fault") + 1]
+    station = "yes" if "--station" in words else "no"
+    return f"| {stack} | {fault} | {station} | not flown | – | – | – | – | – |"
 
 
 def _mw(g: dict, key: str) -> str:
@@ -54,6 +67,9 @@ def block() -> str:
     outside, commits = [], set()
     for e in entries:
         rs = rows(e)
+        if not rs:
+            lines.append(_not_flown(e))
+            continue
         commits |= {r["commit"] for r in rs}
         for g in faults.summarise(rs, 1.0, "", 0)["groups"]:
             lines.append(
@@ -65,7 +81,8 @@ def block() -> str:
             if not r["within_limits"]:
                 why = "; ".join(r["outside"]) + (f" ({r['reason']})" if r.get("reason") else "")
                 outside.append(f"- {r['stack']} {r['fault']}, {r['mission']}: {why}")
-    lines += ["", f"Flown at commit {', '.join(sorted(c[:12] for c in commits))}."]
+    if commits:
+        lines += ["", f"Flown at commit {', '.join(sorted(c[:12] for c in commits))}."]
     if outside:
         lines += ["", "The flights outside a limit:", "", *outside]
     lines += ["", "The commands (inside a loopback-only network namespace, from the project root):", ""]
