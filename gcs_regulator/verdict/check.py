@@ -27,6 +27,7 @@ from ..errors import DesignError, InputError
 from ..theory.dwell import Modes, dwell_times, max_initial_error, paper_dwell_time
 from ..theory.exosystem import flow
 from .flown import LoopAsFlown, as_flown
+from .memo import by_identity
 from ..mission.core import Mission
 from ..theory.bezier import Segment
 from ..theory.vehicle import VECTOR_FIELDS
@@ -259,9 +260,28 @@ def augmented_matrix(design: Design) -> np.ndarray:
     return np.vstack([top, bottom])
 
 
+@by_identity
+def _transition(design: Design, duration_s: float) -> np.ndarray:
+    """e^{[[A − BK, BL], [0, S]] t} over one segment (eq. (14)): the same for every try of a lead-in."""
+    return sla.expm(augmented_matrix(design) * duration_s)
+
+
+@by_identity
+def _expm(A: np.ndarray, t: float) -> np.ndarray:
+    """e^{A t} of a matrix no one changes (a design's, or a memoised error system's)."""
+    return sla.expm(A * t)
+
+
+@by_identity
+def _error_system_modes(design: Design, dm: DisturbanceModel | None, delay_s: float):
+    """The error system (:func:`error_system`) and its modes, once per design and model."""
+    Aa, Ca, Ma = error_system(design, dm, delay_s)
+    return Aa, Ca, Ma, Modes.of(Aa, Ca)
+
+
 def propagate_linear(design: Design, x0: np.ndarray, w0: np.ndarray, duration_s: float) -> np.ndarray:
     """State of the linear closed loop after ``duration_s`` within one segment (exact, expm)."""
-    z = sla.expm(augmented_matrix(design) * duration_s) @ np.concatenate([x0, w0])
+    z = _transition(design, float(duration_s)) @ np.concatenate([x0, w0])
     return z[: x0.shape[0]]
 
 
@@ -336,8 +356,7 @@ def robust_dwell_times(
     carries a steady offset −C A1⁻¹ E d (∞ when that alone reaches ε_s).
     """
     verts = box_vertices(box_m_s2)
-    Aa, Ca, Ma = error_system(design, dm, delay_s)
-    modes = Modes.of(Aa, Ca)
+    Aa, Ca, Ma, modes = _error_system_modes(design, dm, float(delay_s))
     out = np.zeros(len(eps0s))
     bound = np.zeros(len(eps0s))
     if dm is not None:
@@ -346,7 +365,7 @@ def robust_dwell_times(
             xi = np.concatenate([eps0, np.zeros(3)])
             r = dwell_times(modes, Ca, xi + verts @ M.T, eps_s)
             out[j], bound[j] = float(np.max(r.exact_s)), float(np.max(r.bound_s))
-            M = sla.expm(Aa * durations_s[j]) @ M
+            M = _expm(Aa, float(durations_s[j])) @ M
         return out, bound
     # the plain regulator: x̃(t) = e^{A1 t}(x̃0 + A1⁻¹ E d) − A1⁻¹ E d
     E = Ma
@@ -357,7 +376,7 @@ def robust_dwell_times(
         rows = eps0 + verts @ (N + A1inv_E).T
         r = dwell_times(modes, Ca, rows, eps_s, offset=offset)
         out[j], bound[j] = float(np.max(r.exact_s)), float(np.max(r.bound_s))
-        N = sla.expm(design.A1 * durations_s[j]) @ (N + A1inv_E) - A1inv_E
+        N = _expm(design.A1, float(durations_s[j])) @ (N + A1inv_E) - A1inv_E
     return out, bound
 
 
@@ -485,7 +504,7 @@ def run_check(
     eps_s = mission.permissible_error_m
     segments: list[Segment] = mission.segments()
     exo = mission.exosystem(segments)
-    modes = Modes.of(design.A1, design.plant.C)
+    modes = _modes(design)
     C = design.plant.C
     x_start = x.copy()
     out, eps_list, tg, eg, xg = _predicted(mission, design, modes, x, segments, exo, grid_step_s)
@@ -584,6 +603,13 @@ def run_check(
     )
 
 
+@by_identity
+def _modes(design: Design) -> Modes:
+    """The modes of A − BK seen through C, once per design."""
+    return Modes.of(design.A1, design.plant.C)
+
+
+@by_identity
 def _disturbance_model(design: Design, bandwidth_rad_s) -> DisturbanceModel | None:
     """The internal model, or None where the design has a transmission zero at 0 (no steady state against d)."""
     try:

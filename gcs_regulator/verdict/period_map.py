@@ -30,6 +30,7 @@ import scipy.linalg as sla
 
 from ..theory.design import Design
 from ..theory.disturbance import DisturbanceModel, disturbance_input
+from .memo import by_identity
 
 _POS = np.array([0, 2, 4])
 _VEL = np.array([1, 3, 5])
@@ -97,6 +98,7 @@ class SampledLoop:
         return float(np.max(np.abs(np.linalg.eigvals(self.F_loop))))
 
 
+@by_identity
 def sampled_loop(
     design: Design,
     dm: DisturbanceModel | None,
@@ -232,6 +234,7 @@ def sampled_loop(
 BLOCK = 50
 
 
+@by_identity
 def exo_powers(loop: SampledLoop, S: np.ndarray, block: int = BLOCK) -> np.ndarray:
     """F̄, F̄², …, F̄^block of the loop augmented with the exosystem it looks ahead at:
     z̄ = [z; w(t_k + τ)], z̄_{k+1} = [[F, G_ω L], [0, e^{S h}]] z̄_k — within a segment the
