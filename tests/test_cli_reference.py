@@ -1,6 +1,10 @@
 """docs/cli.md is the parser's own help: regenerate it with
 ``python -m gcs_regulator.cli.reference > docs/cli.md`` when a flag changes."""
 
+import argparse
+import subprocess
+import sys
+
 from conftest import ROOT
 from gcs_regulator.cli.reference import markdown
 
@@ -38,3 +42,24 @@ def test_a_wind_is_a_speed_and_a_force_says_so():
     winds = {(name, flag): a for name, flag, a in _flags_by_subcommand() if flag.startswith("--wind")}
     assert {n for n, f in winds if f == "--wind"} == {"campaign"}  # m/s, as ArduPilot's SIM_WIND_SPD
     assert "N" in winds[("sim", "--wind-force")].help
+
+
+def test_a_subcommand_parsed_alone_is_the_same_parser_as_among_all():
+    from gcs_regulator.cli import EXIT_CODES, build_parser
+
+    full = build_parser()
+    subs = next(a for a in full._actions if isinstance(a, argparse._SubParsersAction)).choices
+    for name in EXIT_CODES:
+        alone = build_parser(name)
+        only = next(a for a in alone._actions if isinstance(a, argparse._SubParsersAction)).choices
+        assert list(only) == [name]
+        assert only[name].format_help() == subs[name].format_help()
+
+
+def test_version_names_the_installed_distribution():
+    from importlib.metadata import version
+
+    out = subprocess.run(
+        [sys.executable, "-m", "gcs_regulator.cli", "--version"], capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0 and out.stdout.strip() == f"gcs-regulator {version('gcs_regulator')}"

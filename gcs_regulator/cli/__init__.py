@@ -53,18 +53,33 @@ class Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
+class VersionAction(argparse.Action):
+    """``--version``: the installed distribution's version, looked up only when asked
+    (importlib.metadata is a tenth of ``check``'s own start-up)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from ..log.provenance import version
+
+        print(f"gcs-regulator {version()}")
+        parser.exit()
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The CLI's parser; ``only`` a subcommand's name: that subcommand's parser alone (what
+    parsing its own command line needs), else every subcommand's."""
     parser = Parser(
         prog="gcs-regulator",
         description="Output linear regulation with a hybrid Bezier exosystem, over MAVLink.",
         epilog="every subcommand: exit code 2 on bad input (one line on stderr naming what is wrong)",
     )
-    from ..log.provenance import version
-
-    parser.add_argument("--version", action="version", version=f"gcs-regulator {version()}")
+    parser.add_argument("--version", action=VersionAction, help="show the version and exit")
     sub = parser.add_subparsers(dest="command", required=True)
     for cmd in SUBCOMMANDS:
-        cmd.add_parser(sub)
+        if only is None or cmd.__name__.rpartition(".")[2] == only:
+            cmd.add_parser(sub)
     for name, p in sub.choices.items():
         p.epilog = (
             (p.epilog + "; ") if p.epilog and "exit codes" not in p.epilog else ""
@@ -79,8 +94,8 @@ SHOWS_ELAPSED = ("check", "plan", "reproduce", "identify", "replay", "design")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv and argv[0] in EXIT_CODES else None)
     for a in argv:  # argparse strips a value "--" and hands the flag an empty list (bpo-14364)
         if a.startswith("--") and a.partition("=")[2] == "--":
             parser.error(f"{a.partition('=')[0]}: expected a value, got '--'")
