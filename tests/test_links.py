@@ -412,3 +412,29 @@ def test_a_qgroundcontrol_like_station_resets_the_streams_and_fly_asks_them_back
         max(s.waypoint_errors_m)
         <= load_mission(os.path.join(ROOT, "missions", "short_hop.toml")).permissible_error_m
     )
+
+
+def test_a_tcp_link_whose_vehicle_end_closes_is_a_link_error_and_prints_nothing(capfd):
+    import socket
+
+    from gcs_regulator.errors import LinkError
+    from gcs_regulator.link.gcs import GroundLink
+
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    server.settimeout(10)
+    try:
+        link = GroundLink(f"tcp:127.0.0.1:{server.getsockname()[1]}", 250, 190)
+        peer, _ = server.accept()
+        peer.close()  # the vehicle's end goes (a relay killed, a SITL stopped)
+        with pytest.raises(LinkError, match="closed the TCP connection"):
+            for _ in range(100):  # bounded: the close arrives within a few polls
+                link.poll(0.02)
+        with pytest.raises(LinkError):
+            link.poll(0.0)  # and every read after it
+        link.gcs_heartbeat()  # a write after it is dropped, not an error
+        link.conn.close()
+    finally:
+        server.close()
+    assert capfd.readouterr().out == ""  # nothing of pymavlink's on stdout (fly --json's)

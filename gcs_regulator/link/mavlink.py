@@ -53,7 +53,51 @@ def connect(url: str, source_system: int, source_component: int):
         raise LinkError(f"connection {url!r}: {exc.strerror or exc}") from None
     conn.first_byte = False
     conn.mav.robust_parsing = True
+    if isinstance(conn, mavutil.mavtcp):
+        _end_on_close(conn, url)
     return conn
+
+
+def _end_on_close(conn, url: str) -> None:
+    """A TCP link whose peer has gone is a :class:`~gcs_regulator.errors.LinkError` on the next read.
+
+    Without autoreconnect pymavlink's ``mavtcp`` prints "EOF on TCP socket" to stdout (into
+    ``--json`` output) and reads nothing again at every poll, for ever: a link cut between
+    ``fly`` and the vehicle would never end the flight.  Here the peer's close or reset closes
+    the socket, every read after it raises, and writes after it are dropped (the heartbeat
+    thread keeps running without the link)."""
+    from ..errors import LinkError
+
+    why: list[str] = []
+
+    def closed(reason: str):
+        def handler() -> None:
+            why.append(reason)
+            if conn.port is not None:
+                conn.port.close()
+                conn.port = None
+
+        return handler
+
+    conn.handle_eof = closed("the vehicle's end closed the TCP connection")
+    conn.handle_disconnect = closed("the TCP connection was reset")
+    conn.reconnect = lambda: None
+    close = conn.close
+    conn.close = lambda: close() if conn.port is not None else None
+    read = conn.recv
+
+    def recv(n=None):
+        if conn.port is None:
+            raise LinkError(f"connection {url!r}: {why[0] if why else 'closed'}")
+        try:
+            data = read(n)
+        except OSError as exc:
+            raise LinkError(f"connection {url!r}: {exc.strerror or exc}") from None
+        if conn.port is None:
+            raise LinkError(f"connection {url!r}: {why[0]}")
+        return data
+
+    conn.recv = recv
 
 
 class PeerLock:
