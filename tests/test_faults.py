@@ -200,3 +200,11 @@ def test_a_fault_row_has_every_column_even_when_the_flight_never_happened():
     assert set(row) == set(faults.COLUMNS)
     assert row["within_limits"] is False and row["outside"] == ["the fault never fired"]
     json.dumps(row, allow_nan=False)
+
+
+def test_the_watcher_listens_to_each_instances_own_system_id():
+    from gcs_regulator.scale.sitl import Instance
+
+    # PX4's SITL rcS: param set MAV_SYS_ID $((px4_instance+1)); ArduCopter -I i keeps SYSID_THISMAV 1
+    assert [Instance("px4", i, "", "", None).system_id for i in range(3)] == [1, 2, 3]
+    assert [Instance("ardupilot", i, "", "", None).system_id for i in range(3)] == [1, 1, 1]

@@ -46,9 +46,9 @@ class Watcher(threading.Thread):
     """The second link: modes, the estimate, the truth and the simulator's reports, each on the
     vehicle's clock (the newest ``time_boot_ms`` heard)."""
 
-    def __init__(self, stack: str, index: int, station: bool) -> None:
+    def __init__(self, stack: str, index: int, station: bool, system_id: int = 1) -> None:
         super().__init__(daemon=True)
-        self.stack, self.station = stack, station
+        self.stack, self.station, self.system_id = stack, station, system_id
         self.profile = PROFILES[stack]()
         self.conn = connect(watch_url(stack, index), WATCH_SYSID, 191)
         self.watched = {"modes": [], "truth": [], "position": [], "hits": [], "texts": []}
@@ -74,7 +74,7 @@ class Watcher(threading.Thread):
             except (OSError, ConnectionError):
                 time.sleep(0.1)
                 continue
-            if m is not None and m.get_srcSystem() == 1 and m.get_srcComponent() == 1:
+            if m is not None and m.get_srcSystem() == self.system_id and m.get_srcComponent() == 1:
                 self._take(m)
 
     def _ask(self) -> None:
@@ -85,8 +85,9 @@ class Watcher(threading.Thread):
                 (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20),
                 (mavlink.MAVLINK_MSG_ID_SIMSTATE, 20),
             ):
+                interval = (msg_id, 1e6 / hz, 0, 0, 0, 0, 0)
                 self.conn.mav.command_long_send(
-                    1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / hz, 0, 0, 0, 0, 0
+                    self.system_id, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, *interval
                 )
 
     def _take(self, m) -> None:
@@ -129,7 +130,7 @@ class Watcher(threading.Thread):
         kind = mavlink.MAV_PARAM_TYPE_INT32 if integer else mavlink.MAV_PARAM_TYPE_REAL32
         wire = param_to_wire(value, kind, bytewise=self.stack == "px4")
         with self.lock:
-            self.conn.mav.param_set_send(1, 1, name.encode(), wire, kind)
+            self.conn.mav.param_set_send(self.system_id, 1, name.encode(), wire, kind)
 
     def close(self) -> None:
         self.stop.set()
@@ -249,7 +250,7 @@ def fly_with_fault(cmd: list[str], inst, binary: str, fault: dict, speedup: floa
     (``kind``, ``segment``, ``station``); the row's measurements and fly's outcome."""
     kind, segment = fault["kind"], int(fault["segment"])
     prepare_watch_link(inst.stack, binary, inst.index, inst.folder)
-    watcher = Watcher(inst.stack, inst.index, bool(fault.get("station")))
+    watcher = Watcher(inst.stack, inst.index, bool(fault.get("station")), inst.system_id)
     watcher.start()
     relay = Relay(inst.url) if kind == "link-cut" else None
     if relay is not None:
@@ -272,7 +273,9 @@ def fly_with_fault(cmd: list[str], inst, binary: str, fault: dict, speedup: floa
 
     reader = threading.Thread(target=read_err, daemon=True)
     reader.start()
-    out = ""
+    chunks: list[str] = []  # fly's stdout (its --json summary), read from the start: never a full pipe
+    out_reader = threading.Thread(target=lambda: chunks.append(fly.stdout.read()), daemon=True)
+    out_reader.start()
     try:
         end = time.monotonic() + REACH_TIMEOUT_S
         while not fired.is_set() and fly.poll() is None and time.monotonic() < end:
@@ -283,10 +286,12 @@ def fly_with_fault(cmd: list[str], inst, binary: str, fault: dict, speedup: floa
         if kind == "sigstop" and fly.poll() is None:
             os.kill(fly.pid, signal.SIGKILL)
         try:
-            out, _ = fly.communicate(timeout=60)
+            fly.wait(timeout=60)
         except subprocess.TimeoutExpired:
             fly.kill()
-            out, _ = fly.communicate()
+            fly.wait()
+        out_reader.join(10.0)
+        reader.join(10.0)
         watcher.close()
         if relay is not None:
             relay.close()
@@ -296,6 +301,7 @@ def fly_with_fault(cmd: list[str], inst, binary: str, fault: dict, speedup: floa
     row = faults.measure(watched, inst.stack, fault_t[0], safe)
     import json
 
+    out = "".join(chunks)
     try:
         summary = json.loads(out) if out.strip().startswith("{") else None
     except json.JSONDecodeError:

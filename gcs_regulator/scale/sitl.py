@@ -36,6 +36,12 @@ class Instance:
     proc: subprocess.Popen = field(repr=False)
     autopilot: str = "ardupilot"  # fly's --autopilot for it
 
+    @property
+    def system_id(self) -> int:
+        """The vehicle's MAVLink system id: PX4's SITL sets ``MAV_SYS_ID`` to instance + 1
+        (its rcS); ArduCopter's ``-I i`` and the built-in vehicle keep 1."""
+        return self.index + 1 if self.stack == "px4" else 1
+
     def stop(self) -> None:
         """Stop the process (and its group) by its id: SIGTERM, then SIGKILL after 5 s."""
         if self.proc.poll() is None:
