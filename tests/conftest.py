@@ -36,3 +36,26 @@ def _hypothesis_profiles():
 
 
 _hypothesis_profiles()
+
+
+def stale_commits(code: tuple, commits: set) -> tuple[str, list[str]]:
+    """(the last commit that changed any file of ``code``, those of ``commits`` that do not
+    descend from it): rows flown by code older than its last change.  Skips outside a git
+    checkout, or where a commit is not in this clone (a shallow one)."""
+    import shutil
+    import subprocess
+
+    def git(*args):
+        return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, timeout=60)
+
+    if shutil.which("git") is None or git("rev-parse", "HEAD").returncode != 0:
+        pytest.skip("not a git checkout")
+    last = git("log", "-1", "--format=%H", "--", *code).stdout.strip()
+    stale = []
+    for commit in sorted(commits):
+        r = git("merge-base", "--is-ancestor", last, commit)
+        if r.returncode == 128:
+            pytest.skip(f"commit {commit} is not in this clone (a shallow one)")
+        if r.returncode != 0:
+            stale.append(commit)
+    return last, stale

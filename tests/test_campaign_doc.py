@@ -7,12 +7,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
-import subprocess
 
-import pytest
 
-from conftest import ROOT
+from conftest import ROOT, stale_commits
 from gcs_regulator.cli.campaign_doc import FOLDER, MANIFEST, markdown
 
 #: how a flight's verdict is asked and scored: a row flown before the last change here is stale
@@ -21,10 +18,6 @@ GATE_AND_SCORING = (
     "gcs_regulator/fly/gate.py",
     "gcs_regulator/scale/campaign.py",
 )
-
-
-def _git(*args) -> subprocess.CompletedProcess:
-    return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, timeout=60)
 
 
 def test_the_campaigns_page_is_current():
@@ -69,13 +62,7 @@ def test_every_campaign_scores_the_verdict_the_code_gives_now():
 
 
 def test_no_row_is_older_than_the_gate_and_the_scoring():
-    if shutil.which("git") is None or _git("rev-parse", "HEAD").returncode != 0:
-        pytest.skip("not a git checkout")
-    last = _git("log", "-1", "--format=%H", "--", *GATE_AND_SCORING).stdout.strip()
-    for commit in {row["commit"] for _, row in _rows()}:
-        r = _git("merge-base", "--is-ancestor", last, commit)
-        if r.returncode == 128:
-            pytest.skip(f"commit {commit} is not in this clone (a shallow one)")
-        assert r.returncode == 0, (
-            f"rows flown at {commit}, before the gate or the scoring last changed ({last[:12]}): fly the campaign again"
-        )
+    last, stale = stale_commits(GATE_AND_SCORING, {row["commit"] for _, row in _rows()})
+    assert not stale, (
+        f"rows flown at {stale}, before the gate or the scoring last changed ({last[:12]}): fly the campaign again"
+    )

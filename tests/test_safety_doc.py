@@ -6,12 +6,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
-import subprocess
 
-import pytest
 
-from conftest import ROOT
+from conftest import ROOT, stale_commits
 from gcs_regulator.cli.safety_doc import MANIFEST, PAGE, block, page_with_block, rows
 from gcs_regulator.scale import faults
 
@@ -22,10 +19,6 @@ SAFETY_CODE = (
     "gcs_regulator/link/failsafes.py",
     "gcs_regulator/fly/handover.py",
 )
-
-
-def _git(*args) -> subprocess.CompletedProcess:
-    return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, timeout=60)
 
 
 def _all_rows():
@@ -63,11 +56,5 @@ def test_every_fault_row_names_a_clean_commit_and_a_shipped_vehicle_file():
 
 
 def test_no_fault_row_is_older_than_the_code_that_handles_faults():
-    if shutil.which("git") is None or _git("rev-parse", "HEAD").returncode != 0:
-        pytest.skip("not a git checkout")
-    last = _git("log", "-1", "--format=%H", "--", *SAFETY_CODE).stdout.strip()
-    for commit in {row["commit"] for _, row in _all_rows()}:
-        r = _git("merge-base", "--is-ancestor", last, commit)
-        if r.returncode == 128:
-            pytest.skip(f"commit {commit} is not in this clone (a shallow one)")
-        assert r.returncode == 0, f"fault rows flown at {commit}, before {last[:12]}: fly them again"
+    last, stale = stale_commits(SAFETY_CODE, {row["commit"] for _, row in _all_rows()})
+    assert not stale, f"fault rows flown at {stale}, before {last[:12]}: fly them again"

@@ -234,13 +234,35 @@ def _fault_campaign(stack: str, binary: str, fault: str, tmp_path: Path) -> dict
     namespace: the square from the ground, the fault at its second segment, the vehicle watched
     on the stack's second link; the flight's row."""
     vehicle = {"ardupilot": "missions/vehicles/arducopter_sitl.toml", "px4": "missions/vehicles/px4_sih.toml"}
-    out = tmp_path / "rows.jsonl"
+    args = [
+        "missions/square.toml",
+        "--sitl",
+        f"{stack}:{binary}",
+        "--vehicle",
+        vehicle[stack],
+        *fault.split(),
+    ]
+    (row,) = _campaign_json(args, tmp_path / "rows.jsonl")["flights"]
+    return row
+
+
+def _campaign_json(args: list[str], out: Path) -> dict:
+    """``campaign ARGS --out OUT --json`` in a loopback-only namespace (the campaign starts and
+    stops its SITL instances itself); its JSON summary."""
     cmd = " ".join(
         shlex.quote(a)
-        for a in [sys.executable, "-m", "gcs_regulator.cli", "campaign", "missions/square.toml",
-                  "--sitl", f"{stack}:{binary}", "--vehicle", vehicle[stack], *fault.split(),
-                  "--out", str(out), "--json", "--quiet"]
-    )  # fmt: skip
+        for a in [
+            sys.executable,
+            "-m",
+            "gcs_regulator.cli",
+            "campaign",
+            *args,
+            "--out",
+            str(out),
+            "--json",
+            "--quiet",
+        ]
+    )
     p = subprocess.run(
         ["unshare", "-n", "bash", "-c", f"ip link set lo up; cd {shlex.quote(str(ROOT))}; {cmd}"],
         timeout=900,
@@ -248,8 +270,7 @@ def _fault_campaign(stack: str, binary: str, fault: str, tmp_path: Path) -> dict
         text=True,
     )
     assert p.returncode == 0, p.stderr[-2000:]
-    (row,) = json.loads(p.stdout)["flights"]
-    return row
+    return json.loads(p.stdout)
 
 
 @pytest.mark.parametrize(
@@ -274,22 +295,10 @@ def test_a_fault_on_a_real_stack_ends_in_its_safe_mode_within_the_limits(tmp_pat
 
 
 def _campaign_in_namespace(stack: str, binary: str, tmp_path: Path) -> dict:
-    """``campaign --random 1`` with the real stack, in a loopback-only namespace (the campaign
-    starts and stops its SITL instance itself)."""
-    out = tmp_path / "r.jsonl"
-    cmd = " ".join(
-        shlex.quote(a)
-        for a in [sys.executable, "-m", "gcs_regulator.cli", "campaign", "--random", "1", "--seed", "11",
-                  "--sitl", f"{stack}:{binary}", "--out", str(out), "--json", "--quiet"]
-    )  # fmt: skip
-    p = subprocess.run(
-        ["unshare", "-n", "bash", "-c", f"ip link set lo up; cd {shlex.quote(str(ROOT))}; {cmd}"],
-        timeout=900,
-        capture_output=True,
-        text=True,
+    """``campaign --random 1`` with the real stack, in a loopback-only namespace."""
+    return _campaign_json(
+        ["--random", "1", "--seed", "11", "--sitl", f"{stack}:{binary}"], tmp_path / "r.jsonl"
     )
-    assert p.returncode == 0, p.stderr[-2000:]
-    return json.loads(p.stdout)
 
 
 @pytest.mark.skipif(not SITL, reason="set ARDUCOPTER_SITL to an ArduCopter SITL binary")
