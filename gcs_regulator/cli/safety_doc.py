@@ -80,7 +80,8 @@ def block() -> str:
         for r in rs:
             if not r["within_limits"]:
                 why = "; ".join(r["outside"]) + (f" ({r['reason']})" if r.get("reason") else "")
-                outside.append(f"- {r['stack']} {r['fault']}, {r['mission']}: {why}")
+                beside = " beside a station" if r["station"] else ""
+                outside.append(f"- {r['stack']} {r['fault']}{beside}, {r['mission']}: {why}")
     if commits:
         lines += ["", f"Flown at commit {', '.join(sorted(c[:12] for c in commits))}."]
     if outside:
