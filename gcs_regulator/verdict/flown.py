@@ -16,6 +16,7 @@ from ..theory.design import Design
 from ..theory.disturbance import box_vertices
 from ..errors import InputError
 from ..theory.exosystem import flow
+from .memo import by_identity
 from .period_map import SampledLoop, exo_powers, propagate, sampled_loop, with_reference
 
 #: the kernels' tails are summed until they fall below this fraction of their sum
@@ -49,6 +50,7 @@ class Kernels:
         return float(np.linalg.norm(self.gust_m))
 
 
+@by_identity
 def kernels(loop: SampledLoop, gust_m_s2, noise, drift_m_s3=(0.0, 0.0, 0.0)) -> Kernels:
     """The gust, drift and noise kernels' L1 sums and the noise's stationary covariance.
 
