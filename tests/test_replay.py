@@ -567,3 +567,9 @@ def test_last_is_the_newest_log_in_flights(tmp_path):
     shutil.rmtree(tmp_path / "flights")
     r = run("identify", "--last")
     assert r.returncode == 2 and "no .mcap flight log" in r.stderr
+
+
+def test_every_measurement_row_names_a_clean_commit():
+    rows = json.loads((ROOT / "docs" / "measurements" / "flights.json").read_text())
+    dirty = [r["title"] for r in rows if "+dirty" in r["commit"] or r["commit"] == "unknown"]
+    assert not dirty, f"flown from a dirty tree or an unknown commit: {dirty} (fly them again)"

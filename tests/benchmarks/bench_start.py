@@ -7,9 +7,10 @@ prints the median and the minimum wall time of each command over the runs (a fre
 interpreter each time, as a user's shell starts it: with the package's bytecode cache, which
 one uncounted run writes — a shell with PYTHONDONTWRITEBYTECODE=1, as this VM's sets, never
 writes it and compiles the package from source at every start, about 80 ms of ``check``).  Measured on the project's 2-core VM,
-unloaded, 10 runs: ``--help`` median 0.071 s (min 0.070); ``check short_hop`` median 0.407 s
-(min 0.386); ``check paper_example`` median 1.248 s (min 1.136: its limits are confirmed by the
-nonlinear simulation).  Without the package's bytecode cache (its ``.pyc`` removed, the shell's
+unloaded, 9 runs: the floor (``import numpy, scipy.linalg``) median 0.195 s; ``--help`` median
+0.045 s; ``check short_hop`` median 0.308 s (1.58x the floor: the issue's target of 1.3x is not
+met); ``check paper_example`` median 0.522 s (its limits are confirmed by the nonlinear
+simulation).  Without the package's bytecode cache (its ``.pyc`` removed, the shell's
 PYTHONDONTWRITEBYTECODE=1 kept), ``check short_hop`` took 0.54 s in 4 of 5 runs (0.68 in one).
 Of ``check``'s start, importing scipy.linalg is about 0.28 s, 0.17 s of it SciPy 1.17's
 array-API layer loading every lazy NumPy submodule (numpy.f2py, numpy.testing, numpy.ma, ...)
