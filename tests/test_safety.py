@@ -430,3 +430,21 @@ def test_an_arm_temporarily_rejected_is_asked_again_and_any_other_refusal_ends_i
     with pytest.raises(LinkError, match="arming refused: DENIED"):
         Flight.arm(f)
     assert f.link.asked == 2
+
+
+def test_a_health_report_silent_as_long_as_the_links_loss_explains_is_not_a_fault():
+    import numpy as np
+
+    from gcs_regulator.fly.guards import HEALTH_STALE_INTERVALS, Guards, stale_intervals
+    from gcs_regulator.link.gcs import GIVE_UP_PROBABILITY
+
+    # independent: the fewest losses in a row whose chance at 30 % loss is at most P
+    n = next(k for k in range(1, 100) if 0.3**k <= GIVE_UP_PROBABILITY)
+    assert stale_intervals(0.3) == n and stale_intervals(0.0) == HEALTH_STALE_INTERVALS
+    for loss, faulted in ((0.0, True), (0.3, False)):
+        g = Guards(None, (0.5, 0.5, 0.5))
+        g.good_once.add("ESTIMATOR_STATUS")
+        for age in np.arange(0.0, 2.0, 0.02):  # a 2 Hz report, heard every 0.5 s
+            g._stale({"ESTIMATOR_STATUS": age % 0.5}, 0.02, loss)
+        # then silent 3.5 s: past HEALTH_STALE_S, within what 30 % loss explains at 2 Hz
+        assert (g._stale({"ESTIMATOR_STATUS": 3.5}, 0.02, loss) is not None) is faulted, loss

@@ -11,11 +11,13 @@ wall seconds (the persistence a fault needs).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..link.gcs import GIVE_UP_PROBABILITY
 from ..link.mavlink import mavlink
 
 #: a degraded estimator or a lost GPS fix must persist this long (wall s) before the abort
@@ -44,6 +46,16 @@ HEALTH_STALE_S = 3.0
 #: ... and at least this many of its own usual intervals (a 1 Hz report over a lossy radio
 #: misses one or two in a row now and then; the built-in vehicle's plain face streams at 1 Hz)
 HEALTH_STALE_INTERVALS = 4.0
+
+
+def stale_intervals(loss: float) -> float:
+    """How many of a report's usual intervals it may stay silent before it is a fault:
+    :data:`HEALTH_STALE_INTERVALS`, or, on a link losing the share ``loss`` of the vehicle's
+    packets, as many as are lost in a row by chance with at most
+    :data:`~gcs_regulator.link.gcs.GIVE_UP_PROBABILITY`: n = ⌈ln P / ln loss⌉."""
+    if loss <= 0.0:
+        return HEALTH_STALE_INTERVALS
+    return max(HEALTH_STALE_INTERVALS, math.ceil(math.log(GIVE_UP_PROBABILITY) / math.log(min(loss, 0.95))))
 
 
 def default_abort_error_m(permissible_error_m: float) -> float:
@@ -138,13 +150,22 @@ class Guards:
         self.climbed = False  # the vehicle has been above the fence's floor
 
     def check(
-        self, latest: dict, p_m, d_hat_m_s2, phase: str, airborne: bool, ages_s: dict | None = None
+        self,
+        latest: dict,
+        p_m,
+        d_hat_m_s2,
+        phase: str,
+        airborne: bool,
+        ages_s: dict | None = None,
+        loss: float = 0.0,
     ) -> str | None:
-        """The fault that ends the flight, or None; ``ages_s``: each report's age (wall s)."""
+        """The fault that ends the flight, or None; ``ages_s``: each report's age (wall s);
+        ``loss``: the share of the vehicle's packets the link loses (a silence it explains is
+        not a fault)."""
         now = self.clock()
         dt = 0.0 if self._last_t is None else now - self._last_t
         self._last_t = now
-        stale = self._stale(ages_s or {}, dt)
+        stale = self._stale(ages_s or {}, dt, loss)
         if stale is not None:
             return stale
         why = None
@@ -181,9 +202,9 @@ class Guards:
             return self._disturbance(np.asarray(d_hat_m_s2, float), now, dt)
         return None
 
-    def _stale(self, ages_s: dict, dt: float) -> str | None:
+    def _stale(self, ages_s: dict, dt: float, loss: float = 0.0) -> str | None:
         """A health report that was good and has fallen silent for :data:`HEALTH_STALE_S`, and
-        for :data:`HEALTH_STALE_INTERVALS` of its usual interval."""
+        for :func:`stale_intervals` of its usual interval."""
         for kind in HEALTH_REPORTS:
             age = ages_s.get(kind)
             if age is None:
@@ -194,7 +215,7 @@ class Guards:
                 mean = self._interval.get(kind)
                 self._interval[kind] = gap if mean is None else 0.9 * mean + 0.1 * gap
             self._age[kind] = age
-            limit = max(HEALTH_STALE_S, HEALTH_STALE_INTERVALS * self._interval.get(kind, 0.0))
+            limit = max(HEALTH_STALE_S, stale_intervals(loss) * self._interval.get(kind, 0.0))
             if kind in self.good_once and age >= limit:
                 return (
                     f"the vehicle's {kind} silent for {age:.1f} s (its stream stopped, asked again after 1 s: "

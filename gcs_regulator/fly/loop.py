@@ -102,7 +102,9 @@ def guard(flight, x, d_hat, phase: str, airborne: bool) -> str | None:
         return None
     link, now = flight.link, time.monotonic()
     ages = {k: now - link.latest_wall[k] for k in HEALTH_REPORTS if k in link.latest_wall}
-    fault = flight.guards.check(link.latest, (x[0], x[2], x[4]), d_hat, phase, airborne, ages)
+    fault = flight.guards.check(
+        link.latest, (x[0], x[2], x[4]), d_hat, phase, airborne, ages, loss=link.measured_loss()
+    )
     while flight.guards.warnings:
         flight.event("warning", flight.guards.warnings.pop(0))
     return fault
