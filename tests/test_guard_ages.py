@@ -74,6 +74,10 @@ def test_a_report_never_good_is_no_fault_and_each_report_is_good_on_its_own():
 class _Link:
     def __init__(self):
         self.counts, self.sent, self.latest_wall = {}, [], {}
+        self.loss = 0.0
+
+    def measured_loss(self):
+        return self.loss
 
     def send_command(self, command, *params):
         self.sent.append((command, *params))

@@ -276,6 +276,10 @@ class _CountingLink:
 
     def __init__(self):
         self.counts, self.sent = {}, []
+        self.loss = 0.0
+
+    def measured_loss(self):
+        return self.loss
 
     def send_command(self, command, *params):
         self.sent.append((command, *params))
@@ -438,3 +442,62 @@ def test_a_tcp_link_whose_vehicle_end_closes_is_a_link_error_and_prints_nothing(
     finally:
         server.close()
     assert capfd.readouterr().out == ""  # nothing of pymavlink's on stdout (fly --json's)
+
+
+def test_a_stream_thinned_by_the_links_own_loss_is_not_asked_again_and_rates_are_told_in_vehicle_hz():
+    """At 30 % loss a 50 Hz stream on a clock twice real time arrives at 70 wall Hz: slower than
+    0.6 of the 100 asked would be were nothing lost, but it is what gets through (0.6 × 70 = 42);
+    MAVProxy's 4 Hz is still slow, and is told as 4 Hz of vehicle time, not 8 of the wall's."""
+    from gcs_regulator.link.streams import StreamKeeper
+
+    link, seen = _CountingLink(), []
+    link.loss = 0.3
+    k = StreamKeeper(link, ("ATTITUDE",), 50.0, speed=2.0, on_reassert=seen.append)
+    t0 = k._t0
+    link.counts = {"ATTITUDE": 27}  # 54 wall Hz over 0.5 s
+    assert k.check(t0 + 0.5) == [] and link.sent == []
+    link.counts = {"ATTITUDE": 31}  # 8 wall Hz
+    assert k.check(t0 + 1.0) == ["ATTITUDE"] and seen[0][0][1] == pytest.approx(4.0)
+
+
+class _ModeLink(_CountingLink):
+    """A vehicle that never acks the mode switch."""
+
+    def send_command(self, command, *params, confirmation=0):
+        self.sent.append((command, *params))
+
+    def take_ack(self, command):
+        return None
+
+
+def _switch_until_given_up(loss: float) -> tuple[float, int]:
+    from gcs_regulator.errors import LinkTimeout
+    from gcs_regulator.fly.phases import PhaseLimits, Phases
+    from gcs_regulator.link.profiles import PX4
+
+    link = _ModeLink()
+    link.loss = loss
+    ph = Phases(
+        link,
+        PX4(),
+        PhaseLimits(t_end_s=10.0, hover_s=1.0, first_dwell_s=1.0, max_error_m=1.0),
+        lambda *a: None,
+    )
+    ms = 0
+    for tick in range(100_000):
+        wall, ms = tick * 0.02, ms + 20
+        try:
+            ph.step(ms, wall, ph.mission_time(ms), 0.0)
+        except LinkTimeout:
+            return wall - ph.mode_first_wall, ph.tries
+    raise AssertionError("the mode switch was never given up")
+
+
+def test_the_offboard_switch_gets_the_tries_its_links_loss_needs_before_it_is_given_up():
+    """Each try is a round trip: at loss p it fails with 1 − (1 − p)²; the switch is given up
+    only when all its tries failing is at most 1e-4 likely (30 %: 0.51¹⁴ = 8e-5, 0.51¹³ = 1.6e-4)."""
+    s0, tries0 = _switch_until_given_up(0.0)
+    assert 3.0 < s0 < 3.6 and tries0 == 6
+    s30, tries30 = _switch_until_given_up(0.3)
+    assert tries30 == 14 and 0.51**14 <= 1e-4 < 0.51**13
+    assert s30 == pytest.approx(14 * 0.52, abs=0.1)

@@ -11,13 +11,12 @@ wall seconds (the persistence a fault needs).
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..link.gcs import GIVE_UP_PROBABILITY
+from ..link.gcs import tries_for
 from ..link.mavlink import mavlink
 
 #: a degraded estimator or a lost GPS fix must persist this long (wall s) before the abort
@@ -52,10 +51,10 @@ def stale_intervals(loss: float) -> float:
     """How many of a report's usual intervals it may stay silent before it is a fault:
     :data:`HEALTH_STALE_INTERVALS`, or, on a link losing the share ``loss`` of the vehicle's
     packets, as many as are lost in a row by chance with at most
-    :data:`~gcs_regulator.link.gcs.GIVE_UP_PROBABILITY`: n = ⌈ln P / ln loss⌉."""
+    :data:`~gcs_regulator.link.gcs.GIVE_UP_PROBABILITY` (:func:`~gcs_regulator.link.gcs.tries_for`)."""
     if loss <= 0.0:
         return HEALTH_STALE_INTERVALS
-    return max(HEALTH_STALE_INTERVALS, math.ceil(math.log(GIVE_UP_PROBABILITY) / math.log(min(loss, 0.95))))
+    return max(HEALTH_STALE_INTERVALS, tries_for(min(loss, 0.95)))
 
 
 def default_abort_error_m(permissible_error_m: float) -> float:

@@ -29,10 +29,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..errors import LinkError, LinkTimeout
-from ..link.gcs import RESULT_NAMES
+from ..link.gcs import RESULT_NAMES, tries_needed
 from ..link.mavlink import mavlink
 
+#: the offboard mode switch is sent again this often until its COMMAND_ACK comes (wall s) ...
 MODE_RETRY_S = 0.5
+#: ... and given up after this long, once it has had the tries the link's measured loss needs
+#: (:func:`~gcs_regulator.link.gcs.tries_needed`: a 30 % lossy link needs 14, 7 s of them)
 MODE_TIMEOUT_S = 3.0
 
 
@@ -246,11 +249,15 @@ class Phases:
                 0.0,
             )
             return
-        if wall - self.mode_first_wall > MODE_TIMEOUT_S:
+        retry_due = self.mode_sent_wall is None or wall - self.mode_sent_wall > MODE_RETRY_S
+        loss = link.measured_loss()
+        if retry_due and wall - self.mode_first_wall > MODE_TIMEOUT_S and self.tries >= tries_needed(loss):
+            lost = f", {100 * loss:.0f} % of the vehicle's packets lost" if loss > 0 else ""
             raise LinkTimeout(
-                f"no COMMAND_ACK for the offboard mode switch within {MODE_TIMEOUT_S:g} s ({self.tries} tries)"
+                f"no COMMAND_ACK for the offboard mode switch within {wall - self.mode_first_wall:.1f} s "
+                f"({self.tries} tries{lost})"
             )
-        if self.mode_sent_wall is None or wall - self.mode_sent_wall > MODE_RETRY_S:
+        if retry_due:
             # (re)send the mode switch while streaming; a lost command or ack is retried
             p1, p2, p3 = self.profile.offboard
             link.send_command(mavlink.MAV_CMD_DO_SET_MODE, p1, p2, p3, confirmation=self.tries)

@@ -48,13 +48,19 @@ GIVE_UP_PROBABILITY = 1e-4
 LOSS_SAMPLE = 50
 
 
+def tries_for(p_fail: float) -> int:
+    """The fewest independent tries, each failing with probability ``p_fail``, that all fail with
+    at most :data:`GIVE_UP_PROBABILITY`: n = ⌈ln P / ln p_fail⌉ (1 when a try cannot fail)."""
+    p_fail = min(p_fail, 0.9975)
+    if p_fail <= 0.0:
+        return 1
+    return max(1, math.ceil(math.log(GIVE_UP_PROBABILITY) / math.log(p_fail)))
+
+
 def tries_needed(loss: float) -> int:
     """Tries a request needs so that all fail with probability :data:`GIVE_UP_PROBABILITY` when
-    each direction loses the share ``loss`` of its packets: n = ⌈ln P / ln(1 − (1 − loss)²)⌉."""
-    through = (1.0 - min(max(loss, 0.0), 0.95)) ** 2
-    if through >= 1.0:
-        return 1
-    return max(1, math.ceil(math.log(GIVE_UP_PROBABILITY) / math.log(1.0 - through)))
+    each direction loses the share ``loss`` of its packets: :func:`tries_for` of 1 − (1 − loss)²."""
+    return tries_for(1.0 - (1.0 - min(max(loss, 0.0), 0.95)) ** 2)
 
 
 def loss_scaled_timeout(timeout_s: float, loss: float) -> float:

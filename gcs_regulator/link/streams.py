@@ -6,7 +6,8 @@ ArduPilot that request replaces the interval ``fly`` set with SET_MESSAGE_INTERV
 loop's position and attitude then arrive at 4 Hz, a 0.25 s gap the telemetry guard would
 end the flight for.  :class:`StreamKeeper` asks again (without waiting for the ack: the loop
 does not stop for it) as soon as the position is :data:`LATE_PERIODS` periods old, and when a
-stream's rate over a short window falls below :data:`SLOW_SHARE` of the rate asked.
+stream's rate over a short window falls below :data:`SLOW_SHARE` of the rate that gets through
+(the rate asked, less the share of the vehicle's packets the link is measured to lose).
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ class StreamKeeper:
         self._health_asked: dict[str, float] = {}
         self.health_requests = 0
         self.on_silent = on_silent  # called with (name, silent for s) when one is asked again
+        self.speed = speed
         self.wall_rate_hz = rate_hz * speed
         self.on_reassert = on_reassert
         self.reasserts = 0
@@ -87,7 +89,8 @@ class StreamKeeper:
 
     def check(self, now: float | None = None, position_age_s: float | None = None) -> list[str]:
         """The streams asked again now: all of them when the position is late
-        (``position_age_s``, wall s), else, once a window has passed, the ones found slow; a
+        (``position_age_s``, wall s), else, once a window has passed, the ones found slow
+        (``on_reassert`` gets their rates in vehicle-time Hz, comparable with the rate asked); a
         silent health report whenever it has been silent for :data:`HEALTH_SILENT_S`."""
         now = time.monotonic() if now is None else now
         self._health(now)
@@ -103,10 +106,11 @@ class StreamKeeper:
         if span < WINDOW_S:
             return []
         slow = []
+        through_hz = self.wall_rate_hz * (1.0 - self.link.measured_loss())
         for n in self.names:
             got = (self.link.counts.get(n, 0) - self._counts0[n]) / span
-            if got < SLOW_SHARE * self.wall_rate_hz:
-                slow.append((n, got))
+            if got < SLOW_SHARE * through_hz:
+                slow.append((n, got / self.speed))
         if slow:
             self._request([n for n, _ in slow])
             self.reasserts += 1
