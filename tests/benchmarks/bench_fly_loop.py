@@ -27,6 +27,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from gcs_regulator.fly import FlyOptions, fly  # noqa: E402
 from gcs_regulator.log.reader import read_messages  # noqa: E402
 from gcs_regulator.mission.toml_file import load_mission  # noqa: E402
+from results import keep  # noqa: E402
 
 
 def main() -> int:
@@ -117,6 +118,8 @@ def main() -> int:
         "live_ticks_received": received.get("/regulator/tick", 0),
     }
     print(json.dumps(out, indent=1))
+    if not a.live:
+        keep(f"fly_loop_{a.rate:g}hz", out)
     return 0
 
 

@@ -23,6 +23,7 @@ import numpy as np
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..")
 sys.path.insert(0, ROOT)
+from results import keep  # noqa: E402
 
 
 def generate(path: str, n_ticks: int) -> int:
@@ -127,6 +128,7 @@ def main() -> int:
         check=True,
     )
     print(out.stdout.strip())
+    keep("replay", {"ticks_generated": a.ticks, **json.loads(out.stdout)})
     return 0
 
 

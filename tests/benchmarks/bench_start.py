@@ -26,6 +26,8 @@ import subprocess
 import sys
 import time
 
+from results import keep
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 COMMANDS = {
     "--help": ["--help"],
@@ -56,12 +58,15 @@ def main(argv=None) -> int:
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     base = statistics.median(_walls(BASELINE, args.runs, env))
     print(f"{'import numpy, scipy.linalg':26s} median {base:.3f} s over {args.runs} runs (the floor)")
+    figures = {"runs": args.runs, "floor_median_s": base, "commands": {}}
     for name, cmd in COMMANDS.items():
         walls = _walls([sys.executable, "-m", "gcs_regulator.cli", *cmd], args.runs, env)
         med = statistics.median(walls)
         print(
             f"{name:26s} median {med:.3f} s, min {min(walls):.3f} s over {args.runs} runs; {med / base:.2f}x the floor"
         )
+        figures["commands"][name] = {"median_s": med, "min_s": min(walls), "times_the_floor": med / base}
+    keep("start", figures)
     return 0
 
 

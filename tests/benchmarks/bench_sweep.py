@@ -17,6 +17,7 @@ from gcs_regulator.cli.sweep import load_spec  # noqa: E402
 from gcs_regulator.scale.sweep import sweep_job  # noqa: E402
 from gcs_regulator.mission.toml_file import load_mission  # noqa: E402
 from gcs_regulator.scale.sweep import run_sweep  # noqa: E402
+from results import keep  # noqa: E402
 
 PAPER = os.path.join(os.path.dirname(__file__), "..", "..", "missions", "paper_example.toml")
 
@@ -52,6 +53,15 @@ def main() -> None:
             timed(f"dask LocalCluster {k} worker(s), warm", scheduler=cluster.scheduler_address)
     r1, r2 = rates["dask LocalCluster 1 worker(s), warm"], rates["dask LocalCluster 2 worker(s), warm"]
     print(f"scaling efficiency 1 -> 2 workers: {r2 / (2 * r1):.0%}")
+    keep(
+        "sweep",
+        {
+            "samples": n,
+            "samples_per_s": rates,
+            "missions_per_min_local": 60 * rates["local (threads, all cores)"],
+            "scaling_1_to_2_workers": r2 / (2 * r1),
+        },
+    )
 
 
 if __name__ == "__main__":
