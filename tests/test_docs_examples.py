@@ -16,6 +16,7 @@ from conftest import ROOT
 PAGES = sorted((ROOT / "docs" / "commands").glob("*.md")) + [
     ROOT / "README.md",
     ROOT / "docs" / "getting-started.md",
+    ROOT / "docs" / "verdict.md",
 ]
 
 
