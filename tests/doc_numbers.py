@@ -18,8 +18,9 @@ A number in prose, in a table or in a pasted output block is *traced* when it is
 
 What is inside a generated block (``<!-- generated ... -->`` … ``<!-- end ... -->``), a whole
 generated page, a ``console`` block a test runs, or a block of commands, code or a mission file
-is not scanned: its own test keeps it true.  ``python tests/doc_numbers.py`` lists what is not
-traced, page by page.
+is not scanned: its own test keeps it true.  A trace matches a value, not its meaning: a
+hand-typed figure that happens to equal a default passes, so a page names its sources for the
+figures it quotes.  ``python tests/doc_numbers.py`` lists what is not traced, page by page.
 """
 
 from __future__ import annotations
