@@ -89,6 +89,20 @@ def generate(path: str, n_ticks: int) -> int:
     return n_ticks * 8
 
 
+def peak_rss_mb() -> float:
+    """This process's own peak resident memory (MiB): Linux's VmHWM, which starts anew at exec —
+    ``ru_maxrss`` is kept across exec, so a measuring child of the generating process would
+    report the generator's peak."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def measure(path: str) -> dict:
     t = time.perf_counter()
     from gcs_regulator import replay
@@ -101,7 +115,7 @@ def measure(path: str) -> dict:
         "messages": n,
         "seconds": el,
         "messages_per_s": n / el,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "peak_rss_mb": peak_rss_mb(),
         "file_mb": os.path.getsize(path) / 2**20,
         "ticks": report["metrics"]["ticks"],
     }
