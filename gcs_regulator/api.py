@@ -13,13 +13,13 @@ and so on: ``gcs_regulator.verdict.check`` is the module the check lives in)::
     print(sim.waypoint_errors())
 
 The objects are the package's own frozen dataclasses (:class:`~gcs_regulator.mission.core.Mission`,
-:class:`~gcs_regulator.theory.design.Design`, :class:`~gcs_regulator.verdict.check.CheckReport`, …); their
+:class:`~gcs_regulator.theory.design.Design`, :class:`~gcs_regulator.verdict.check_report.CheckReport`, …); their
 fields carry their units in their names.  ``docs/api.md`` has a worked example that runs as a test.
 """
 
 from __future__ import annotations
 
-from .verdict.check import CheckReport as _CheckReport
+from .verdict.check_report import CheckReport as _CheckReport
 from .verdict.simulate import SimResult as _SimResult
 
 
@@ -527,7 +527,7 @@ def _notebook(result):
 
 
 class CheckReport(_CheckReport):
-    """The check's report (:class:`gcs_regulator.verdict.check.CheckReport`) with a notebook's
+    """The check's report (:class:`gcs_regulator.verdict.check_report.CheckReport`) with a notebook's
     views: :meth:`to_frame` (one row per segment), :meth:`plot` (``check --plot``'s figure)
     and a one-line ``repr``."""
 

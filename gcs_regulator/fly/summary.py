@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
-from ..verdict.check import finite_or_none
+from ..verdict.check_report import finite_or_none
 from ..verdict.metrics import TickArrays, flight_metrics
 
 

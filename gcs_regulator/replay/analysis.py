@@ -13,7 +13,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..verdict.check import finite_or_none, run_check
+from ..verdict.check import run_check
+from ..verdict.check_report import finite_or_none
 from ..theory.design import design
 from ..errors import LogError
 from ..log.reader import ReadStatus, loads, read_messages

@@ -1,4 +1,6 @@
-"""The verdict built on the theory: the pre-flight check (:mod:`.check`), the sampled loop as
+"""The verdict built on the theory: the pre-flight check (:mod:`.check`, what it answers in
+:mod:`.check_report`, the continuous linear loop it predicts with in :mod:`.linear_loop`), the
+identity memo its tries share (:mod:`.memo`), the sampled loop as
 flown and its worst cases (:mod:`.flown`, :mod:`.period_map`, :mod:`.predictor`), the
 closed-loop simulation (:mod:`.simulate`), the flight metrics it is judged by
 (:mod:`.metrics`), robustness sweeps' samples (:mod:`.robustness`) and retiming

@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .check import finite_or_none, run_check
+from .check import run_check
+from .check_report import finite_or_none
 from ..theory.design import Design
 from ..mission.core import Mission
 from .simulate import simulate
