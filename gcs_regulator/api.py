@@ -377,41 +377,19 @@ def example_mission(name: str = "paper_example", vehicle=None):
     -------
     Mission
     """
+    from .mission.examples import example_names, example_path
+
     if isinstance(vehicle, str) and vehicle in example_names("vehicles"):
-        vehicle = str(_example_path("vehicles", vehicle))
-    return load_mission(str(_example_path("missions", name)), vehicle)
+        vehicle = str(example_path("vehicles", vehicle))
+    return load_mission(str(example_path("missions", name)), vehicle)
 
 
 def example_names(kind: str = "missions") -> list[str]:
-    """The names of the shipped missions or vehicle files.
+    """The names of the shipped missions (``kind="missions"``) or vehicle files (``"vehicles"``)
+    that :func:`example_mission` takes."""
+    from .mission.examples import example_names as names
 
-    Parameters
-    ----------
-    kind : {"missions", "vehicles"}, optional
-
-    Returns
-    -------
-    list of str
-        Names :func:`example_mission` takes.
-    """
-    root = _examples() / ("vehicles" if kind == "vehicles" else "")
-    return sorted(p.name.rsplit(".", 1)[0] for p in root.iterdir() if p.name.endswith((".toml", ".plan")))
-
-
-def _examples():
-    from importlib.resources import files
-
-    return files("gcs_regulator") / "data" / "missions"
-
-
-def _example_path(kind: str, name: str):
-    from .errors import InputError
-
-    root = _examples() / ("vehicles" if kind == "vehicles" else "")
-    for ext in (".toml", ".plan"):
-        if (root / f"{name}{ext}").is_file():
-            return root / f"{name}{ext}"
-    raise InputError(f"no shipped {kind[:-1]} named {name!r}: one of {', '.join(example_names(kind))}")
+    return names(kind)
 
 
 def fly_mission(
