@@ -385,8 +385,17 @@ def example_mission(name: str = "paper_example", vehicle=None):
 
 
 def example_names(kind: str = "missions") -> list[str]:
-    """The names of the shipped missions (``kind="missions"``) or vehicle files (``"vehicles"``)
-    that :func:`example_mission` takes."""
+    """The names of the shipped missions or vehicle files.
+
+    Parameters
+    ----------
+    kind : {"missions", "vehicles"}, optional
+
+    Returns
+    -------
+    list of str
+        Names :func:`example_mission` takes.
+    """
     from .mission.examples import example_names as names
 
     return names(kind)
