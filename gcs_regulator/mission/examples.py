@@ -9,17 +9,7 @@ from ..errors import InputError
 
 
 def example_names(kind: str = "missions") -> list[str]:
-    """The names of the shipped missions or vehicle files.
-
-    Parameters
-    ----------
-    kind : {"missions", "vehicles"}, optional
-
-    Returns
-    -------
-    list of str
-        Names :func:`gcs_regulator.example_mission` takes.
-    """
+    """The shipped files of ``kind`` ("missions", or "vehicles"), by name without extension."""
     root = shipped() / ("vehicles" if kind == "vehicles" else "")
     return sorted(p.name.rsplit(".", 1)[0] for p in root.iterdir() if p.name.endswith((".toml", ".plan")))
 
