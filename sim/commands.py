@@ -7,7 +7,6 @@ Answers to requests (AUTOPILOT_VERSION, a stream sample, PROTOCOL_VERSION) are q
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -115,7 +114,8 @@ def take_off(core, height_m: float) -> None:
 
 def gcs_loss_timer(core) -> None:
     """The GCS-loss failsafe: armed, and no GCS HEARTBEAT for the stack's timeout (counted
-    from arming when none came yet) → its failsafe mode, once per loss."""
+    from arming when none came yet), nor for its wall-time floor up to the vehicle's last read of
+    its link → its failsafe mode, once per loss."""
     fs = core.personality.gcs_loss()
     if fs is None or not core.armed or core.gcs_lost:
         return
@@ -123,7 +123,9 @@ def gcs_loss_timer(core) -> None:
     since = max(
         core.last_gcs_heartbeat_t if core.last_gcs_heartbeat_t is not None else -math.inf, core.armed_t
     )
-    wall_gap = time.monotonic() - core.last_gcs_heartbeat_wall
+    # the silence heard: up to the last read of the link (a descheduled vehicle steps its clock
+    # before it reads the heartbeats that waited in its socket meanwhile)
+    wall_gap = core.last_receive_wall - core.last_gcs_heartbeat_wall
     wall_floor = max(min(GCS_LOSS_WALL_FLOOR_S, timeout), timeout / core.config.speed)
     if core.t - since > timeout and wall_gap > wall_floor:
         core.gcs_lost = True

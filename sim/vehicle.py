@@ -79,6 +79,9 @@ class SimVehicle:
         self.last_gcs_heartbeat_t: float | None = None  # vehicle time of the last GCS HEARTBEAT
         self.gcs_lost = False
         self.last_gcs_heartbeat_wall = -math.inf
+        #: wall time the vehicle last read its link: a silence counts only up to it (after the
+        #: process was descheduled, what waits in the socket was sent, just not read yet)
+        self.last_receive_wall = time.monotonic()
         if config.gcs_timeout_s:
             self.personality.enable_gcs_failsafe(config.gcs_timeout_s)
         self.after_ack = None  # what a command sends after its COMMAND_ACK
@@ -343,7 +346,7 @@ class SimVehicle:
             beh == "offboard"
             and not self.setpoint_lost
             and self.t - self.last_target_t > self.personality.setpoint_timeout_s()
-            and time.monotonic() - self.last_target_wall > SETPOINT_LOSS_WALL_FLOOR_S
+            and self.last_receive_wall - self.last_target_wall > SETPOINT_LOSS_WALL_FLOOR_S
         ):
             self.counters["failsafe"] += 1
             self.setpoint_lost = True
@@ -541,6 +544,7 @@ class SimVehicle:
 
     # ------------------------------------------------------------------ main loop
     def _receive(self) -> None:
+        self.last_receive_wall = time.monotonic()
         for msg in self.wire.receive(self.t):
             self.handle(msg)
 

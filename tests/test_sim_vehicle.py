@@ -300,3 +300,52 @@ def test_listen_mode_answers_whoever_speaks():
         link.close()
     finally:
         stop_process(proc)
+
+
+def _descheduled(send_heartbeats: bool) -> bool:
+    """A built-in vehicle on the ground with the GCS-loss failsafe (0.5 s), armed, that is not
+    scheduled for 0.7 s of wall time while the station goes on heartbeating (or not): whether it
+    is still armed after it steps its clock over the gap and reads its link."""
+    import time
+
+    from gcs_regulator.link.gcs import GroundLink
+    from gcs_regulator.link.mavlink import local_port
+    from sim.config import SimConfig
+    from sim.vehicle import SimVehicle
+
+    link = GroundLink("udpin:127.0.0.1:0")
+    veh = SimVehicle(SimConfig(url=f"udpout:127.0.0.1:{local_port(link.conn)}", gcs_timeout_s=0.5))
+    try:
+        veh.step_to(0.1)
+        veh.wire.flush()
+        link.wait_heartbeat(5.0)
+        veh.arm(True, 255)
+        for _ in range(3):  # heard: the station is there
+            link.gcs_heartbeat()
+            time.sleep(0.02)
+            veh._receive()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.7:  # the vehicle's process is not scheduled
+            if send_heartbeats:
+                link.gcs_heartbeat()
+            time.sleep(0.05)
+        veh.step_to(veh.t + 0.7)  # its loop: the clock first ...
+        veh._receive()  # ... then the link
+        veh.step_to(veh.t + 0.02)
+        return veh.armed
+    finally:
+        veh.wire.close()
+        link.close()
+
+
+def test_a_descheduled_vehicle_does_not_take_the_heartbeats_waiting_in_its_socket_for_a_gcs_loss():
+    """The silence counts up to the vehicle's last read of its link: after a scheduling gap the
+    heartbeats sent meanwhile are read before any is missed (on a loaded machine the old count
+    disarmed the vehicle on its pad before fly's offboard switch)."""
+    assert _descheduled(send_heartbeats=True)
+
+
+def test_a_station_that_is_silent_while_the_vehicle_listens_is_lost():
+    """The control: no heartbeat while the vehicle reads its link → the GCS-loss failsafe, which
+    on the ground disarms."""
+    assert not _descheduled(send_heartbeats=False)
