@@ -35,6 +35,7 @@ HOP = str(ROOT / "missions" / "short_hop.toml")
         (["fly", HOP, "--sim", "--sim-loss", "2"], "--sim-loss"),
         (["fly", HOP, "--sim", "--sim-speed", "-1"], "--sim-speed"),
         (["fly", HOP, "--sim", "--sim-args", "--wind-force abc"], "--wind-force"),
+        (["fly", HOP, "--sim", "--sim-args", '"'], "No closing quotation"),
         (["fly", HOP, "--sim", "--telemetry-timeout", "-1"], "--telemetry-timeout"),
         (["fly", HOP, "--sim", "--max-error", "0"], "--max-error"),
         (["fly", HOP, "--sim", "--hover", "-5"], "--hover"),
@@ -463,6 +464,46 @@ def test_telemetry_limit_holds_at_speed_8_on_a_loaded_machine(tmp_path):
         for b in burners:
             stop_process(b)
     assert s.completed, s.reason
+
+
+@pytest.mark.network
+def test_the_full_garbage_pass_comes_before_arming(tmp_path, monkeypatch):
+    """A full collection holds the interpreter (a large heap's pass takes a good part of a
+    second): run after arming it silenced the GCS heartbeat thread long enough for the built-in
+    vehicle's GCS-loss failsafe (0.5 s; 4 s of vehicle time at --sim-speed 8) to disarm it on its
+    pad, late in the slow test run. It runs before the vehicle is armed, and only once."""
+    import gc
+
+    from gcs_regulator.fly import FlyOptions, connect, fly, loop
+    from gcs_regulator.mission.toml_file import load_mission
+
+    seen = []
+    real_arm, real_collect = connect.arm, gc.collect
+
+    def arm(flight):
+        seen.append("arm")
+        return real_arm(flight)
+
+    def collect(*generation):
+        if not generation:
+            seen.append("full pass")
+        return real_collect(*generation)
+
+    monkeypatch.setattr(connect, "arm", arm)
+    monkeypatch.setattr(loop.gc, "collect", collect)
+    s = fly(
+        load_mission(HOP),
+        FlyOptions(
+            sim=True,
+            sim_speed=8.0,
+            sim_start="air",
+            log_path=str(tmp_path / "gc.mcap"),
+            quiet=True,
+            hover_s=0.5,
+        ),
+    )
+    assert s.completed, s.reason
+    assert seen[: seen.index("arm") + 1] == ["full pass", "arm"] and seen.count("full pass") == 1, seen
 
 
 def test_garbage_before_the_vehicle_is_heard_earns_no_reply():

@@ -191,6 +191,14 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def split_sim_args(text: str) -> list[str]:
+    """``--sim-args`` as the shell would split it; an unclosed quote is bad input."""
+    try:
+        return shlex.split(text or "")
+    except ValueError as exc:  # shlex: "No closing quotation", "No escaped character"
+        raise InputError(f"--sim-args {text!r}: {exc}") from None
+
+
 def check_sim_args(extra: list[str]) -> None:
     """``--sim-args``: parsed and validated by the built-in vehicle's own parser before anything starts."""
     import argparse
@@ -266,8 +274,9 @@ def run(args) -> int:
     ):
         if not (ok and math.isfinite(value)):
             raise InputError(f"{flag}: must be {want}, got {value:g}")
-    if args.sim_args:
-        check_sim_args(shlex.split(args.sim_args))
+    sim_extra = split_sim_args(args.sim_args)
+    if sim_extra:
+        check_sim_args(sim_extra)
     opts = FlyOptions(
         connect=args.connect,
         sim=args.sim,
@@ -292,7 +301,7 @@ def run(args) -> int:
         quiet=args.quiet,
         plan=args.plan,
         lead_in=args.lead_in,
-        sim_extra=tuple(shlex.split(args.sim_args)),
+        sim_extra=tuple(sim_extra),
         disturbance_model=not args.no_disturbance_model,
         setpoints=args.setpoints,
         sim_start=args.sim_start,

@@ -15,6 +15,7 @@ from __future__ import annotations
 import gc
 import sys
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -59,16 +60,27 @@ def clip_tilt(u, tilt_limit_rad: float) -> tuple[np.ndarray, bool]:
     return out, True
 
 
-def run_loop(flight) -> str:
-    """Run the regulator until the mission and the hover are done; returns the end reason.
-
-    The garbage collector is kept out of the ticks: start-up objects are frozen, automatic
-    collection is off, and the young generation is collected by hand right after a
-    setpoint went out (a full pass mid-flight measured 25–45 ms).
-    """
+@contextmanager
+def garbage_held():
+    """The garbage collector kept out of a flight: one full pass on entry — before arming, while
+    no failsafe counts the ground station's heartbeat: a pass over a large heap (a notebook's, a
+    test session's) takes a good part of a second and holds the interpreter the heartbeat thread
+    needs, and after arming that silence is a GCS loss to the stack — then the survivors frozen
+    and automatic collection off until the flight ends; the loop collects the young generation
+    by hand right after a setpoint went out (a full pass mid-flight measured 25–45 ms)."""
     gc.collect()
     gc.freeze()
     gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+        gc.unfreeze()
+
+
+def run_loop(flight) -> str:
+    """Run the regulator until the mission and the hover are done; returns the end reason (inside
+    :func:`garbage_held`)."""
     signals = flight.signals
     if signals is not None:
         signals.raise_ok = False  # a signal sets a flag the loop reads (fly.handover)
@@ -77,8 +89,6 @@ def run_loop(flight) -> str:
     finally:
         if signals is not None:
             signals.raise_ok = True
-        gc.enable()
-        gc.unfreeze()
 
 
 #: the telemetry-loss limit is vehicle time (``--telemetry-timeout``), but never shorter than this

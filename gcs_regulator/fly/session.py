@@ -21,7 +21,7 @@ from ..verdict.metrics import new_columns
 from . import airborne, connect, gate, linkplan, opening
 from .guards import Guards, default_abort_error_m
 from .handover import Interrupted, Watchdog, end_flight, signals_raise
-from .loop import run_loop
+from .loop import garbage_held, run_loop
 from .options import FlyOptions
 from .phases import PhaseLimits
 from .simproc import stop_process
@@ -194,8 +194,9 @@ def fly(mission, opts: FlyOptions, say=None) -> FlightSummary:
                 if not f.connect_and_check() or not linkplan.alone(f):
                     summary = f.summary(f.refusal, refused=True)
                     return summary
-                f.arm()
-                reason = run_loop(f)
+                with garbage_held():  # its full pass before arming
+                    f.arm()
+                    reason = run_loop(f)
             except Interrupted as exc:
                 reason = f"interrupted ({exc.signame})"
             except KeyboardInterrupt:
