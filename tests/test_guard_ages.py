@@ -143,6 +143,7 @@ def _stop_stream_mid_mission(veh, msg_id, done, stubborn):
         veh.wire.set_interval = lambda mid, *a, **k: False if mid == msg_id else original(mid, *a, **k)
 
 
+@pytest.mark.slow
 @pytest.mark.network
 @pytest.mark.parametrize("stubborn", [False, True])
 def test_a_health_stream_turned_off_mid_flight_comes_back_or_ends_the_flight(stubborn, tmp_path, capsys):

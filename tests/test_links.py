@@ -238,6 +238,7 @@ def _start(args, **kw):
 # Known unsteady, cause not found: of 14 runs on the project's VM, 2 ended with the vehicle's own
 # offboard-loss failsafe (its 0.5 s setpoint timeout: HOLD) and 1 with "telemetry lost" over the
 # emulated radio; flown again once when it fails, and a second failure fails the run
+@pytest.mark.slow
 @pytest.mark.flaky(reruns=1)
 def test_the_built_in_vehicle_behind_a_38400_baud_radio_is_flown_at_25_hz(tmp_path):
     radio = _start([sys.executable, "-m", "sim.radio", "--profile", "sik", "--baud", "38400"])
@@ -366,6 +367,7 @@ def test_a_30_percent_lossy_link_arms_and_flies_at_twice_real_time(tmp_path):
     assert json.loads(r.stdout)["completed"]
 
 
+@pytest.mark.slow
 def test_a_qgroundcontrol_like_station_resets_the_streams_and_fly_asks_them_back(tmp_path):
     """The built-in ArduPilot face behind a router (as MAVProxy's two outputs), sim.neighbour on
     the second output connecting as QGroundControl does and doing it again every 3 s: each

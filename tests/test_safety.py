@@ -305,6 +305,7 @@ def test_sigkill_leaves_the_vehicle_to_the_failsafes_fly_set(tmp_path, autopilot
         assert not veh.armed and veh.on_ground()
 
 
+@pytest.mark.slow
 def test_a_hung_loop_stops_the_heartbeat_and_the_vehicle_lands(tmp_path):
     """The control loop stalls for 6 s (here: inside its own event printer) — the GCS heartbeat
     stops after LIVENESS_S, the built-in vehicle's GCS failsafe (GCS_ACTION land, set by fly)
