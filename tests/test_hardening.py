@@ -435,31 +435,31 @@ def test_a_garbage_flood_from_1000_ports_reaches_nobody(tmp_path, capsys):
     assert max(flooded.waypoint_errors_m) < 0.05
 
 
+def _fly_hop_at_speed_8(log_path, hover_s: float):
+    """short_hop on the built-in vehicle from the air at --sim-speed 8, flown in this process."""
+    from gcs_regulator.fly import FlyOptions, fly
+    from gcs_regulator.mission.toml_file import load_mission
+
+    opts = FlyOptions(
+        sim=True, sim_speed=8.0, sim_start="air", log_path=str(log_path), quiet=True, hover_s=hover_s
+    )
+    return fly(load_mission(HOP), opts)
+
+
 @pytest.mark.slow
 @pytest.mark.network
 def test_telemetry_limit_holds_at_speed_8_on_a_loaded_machine(tmp_path):
     """``--telemetry-timeout 0.3`` is vehicle time — 37 ms of wall time at --sim-speed 8 — but
     never shorter than 0.25 s of wall time: with every core kept busy by other processes the
     flight still completes instead of aborting on a scheduling hiccup."""
-    from gcs_regulator.fly import FlyOptions, fly, stop_process
-    from gcs_regulator.mission.toml_file import load_mission
+    from gcs_regulator.fly import stop_process
 
     burners = [
         subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<40: pass"])
         for _ in range(os.cpu_count() or 2)
     ]
     try:
-        s = fly(
-            load_mission(HOP),
-            FlyOptions(
-                sim=True,
-                sim_speed=8.0,
-                sim_start="air",
-                log_path=str(tmp_path / "fast.mcap"),
-                quiet=True,
-                hover_s=1.0,
-            ),
-        )
+        s = _fly_hop_at_speed_8(tmp_path / "fast.mcap", hover_s=1.0)
     finally:
         for b in burners:
             stop_process(b)
@@ -474,8 +474,7 @@ def test_the_full_garbage_pass_comes_before_arming(tmp_path, monkeypatch):
     pad, late in the slow test run. It runs before the vehicle is armed, and only once."""
     import gc
 
-    from gcs_regulator.fly import FlyOptions, connect, fly, loop
-    from gcs_regulator.mission.toml_file import load_mission
+    from gcs_regulator.fly import connect, loop
 
     seen = []
     real_arm, real_collect = connect.arm, gc.collect
@@ -491,17 +490,7 @@ def test_the_full_garbage_pass_comes_before_arming(tmp_path, monkeypatch):
 
     monkeypatch.setattr(connect, "arm", arm)
     monkeypatch.setattr(loop.gc, "collect", collect)
-    s = fly(
-        load_mission(HOP),
-        FlyOptions(
-            sim=True,
-            sim_speed=8.0,
-            sim_start="air",
-            log_path=str(tmp_path / "gc.mcap"),
-            quiet=True,
-            hover_s=0.5,
-        ),
-    )
+    s = _fly_hop_at_speed_8(tmp_path / "gc.mcap", hover_s=0.5)
     assert s.completed, s.reason
     assert seen[: seen.index("arm") + 1] == ["full pass", "arm"] and seen.count("full pass") == 1, seen
 
