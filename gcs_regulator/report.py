@@ -61,6 +61,17 @@ def segment_passes(segment, report) -> bool:
     return segment.timing_ok and (segment.within_limits or tracks)
 
 
+def _triple(v) -> str:
+    return ", ".join(f"{x:g}" for x in v)
+
+
+def _probable_dwell(s) -> str:
+    """The probable dwell time's cell: '-' not computed, 'late' when the segment's last sample is not below eps_s."""
+    if s.dwell_time_probable_s != s.dwell_time_probable_s:
+        return "-"
+    return f"{s.dwell_time_probable_s:8.3f}" if math.isfinite(s.dwell_time_probable_s) else "late"
+
+
 def format_check(report) -> str:
     """The pre-flight check as a table, one row per segment, and the verdict."""
     # long: the check's table and its notes, line by line
@@ -76,11 +87,11 @@ def format_check(report) -> str:
     ]
     hdr = (
         f"{'seg':>3} {'t_j':>7} {'|C e0|':>9} {'|e0|':>9} {'tau paper':>9} {'bound':>8} {'exact':>8} {'robust':>8} {'flown':>8} "
-        f"{'avail':>7} {'min eps':>8} {'peak err':>9} {'tilt':>6}  verdict"
+        f"{'probable':>8} {'p meet':>7} {'avail':>7} {'min eps':>8} {'peak err':>9} {'tilt':>6}  verdict"
     )
     units = (
         f"{'':>3} {'s':>7} {'m':>9} {'-':>9} {'s':>9} {'s':>8} {'s':>8} {'s':>8} {'s':>8} "
-        f"{'s':>7} {'m':>8} {'m':>9} {'deg':>6}"
+        f"{'s':>8} {'-':>7} {'s':>7} {'m':>8} {'m':>9} {'deg':>6}"
     )
     rows += [hdr, units, "-" * len(hdr)]
     for s in report.segments:
@@ -88,7 +99,8 @@ def format_check(report) -> str:
         rows.append(
             f"{s.index:>3} {s.t_start_s:>7.2f} {s.initial_error_norm:>9.4g} {s.initial_state_error_norm:>9.4g} {s.dwell_time_paper_s:>9.4f} "
             f"{s.dwell_time_bound_s:>8.3f} {s.dwell_time_exact_s:>8.3f} {_num(s.dwell_time_robust_s, '8.3f', 'never'):>8} "
-            f"{_num(s.dwell_time_robust_sampled_s, '8.3f', 'never'):>8} {s.available_s:>7.2f} {_num(s.min_permissible_error_m, '8.4f', '-'):>8} "
+            f"{_num(s.dwell_time_robust_sampled_s, '8.3f', 'never'):>8} {_probable_dwell(s):>8} {_num(s.p_meet, '7.4f', '-'):>7} "
+            f"{s.available_s:>7.2f} {_num(s.min_permissible_error_m, '8.4f', '-'):>8} "
             f"{s.peak_error_m:>9.4g} {math.degrees(s.peak_tilt_rad):>5.1f}°  "
             f"{'PASS' if passes else 'FAIL'}"
         )
@@ -109,9 +121,11 @@ def format_check(report) -> str:
         "tau paper: eq. (37), a heuristic (its norm bound fails for non-normal A-BK); bound: rigorous modal bound; exact: last time ||e|| >= eps_s; "
         "robust: the exact time for the worst constant disturbance in the box (continuous loop); "
         + (
-            "flown: the same for the loop as flown, sampled and delayed, with the gusts and the noise floor (the time the verdict uses); "
-            "avail: the segment's time; min eps: the smallest eps_s it holds in that time; "
-            "verdict: flown <= avail, clear of the ground, within the limits (or the nonlinear simulation tracks)"
+            "flown: the same for the loop as flown, sampled and delayed, with the worst gusts, drift and noise floor (the worst case); "
+            "probable: one period after the last sample whose error is at or above eps_s at the confidence asked, and p meet the "
+            "probability the segment's last sample before its waypoint is within eps_s (the probable answer); "
+            f"avail: the segment's time; min eps: the smallest eps_s it holds in that time ({report.verdict_basis}); "
+            "verdict: the basis's time <= avail, clear of the ground, within the limits (or the nonlinear simulation tracks)"
             if fl
             else "(the time the verdict uses); avail: the segment's time"
         )
@@ -129,9 +143,28 @@ def format_check(report) -> str:
             + f"estimate noise floor {fl.noise_floor_m:.4f} m, "
             f"{fl.noise_model}"
         )
-        mp = report.min_permissible_error_m
+        if report.confidence is not None:
+            v = report.mission.vehicle
+            rows.append(
+                f"probable answer at {report.confidence:g} (docs/theory.md §7h): every waypoint within eps_s with p = {report.p_meet:.4f}; "
+                f"gusts σ [{_triple(v.gust_sigma_m_s2)}] m/s², τ [{_triple(v.gust_correlation_s)}] s; slow course σ "
+                f"[{_triple(v.course_sigma_m_s2)}] m/s², τ [{_triple(v.course_correlation_s)}] s; white estimate noise; "
+                f"the fluctuation alone {report.probable_floor_m:.4f} m at {report.confidence:g}"
+            )
+        if fl.settled_s:
+            rows.append(
+                f"start: a hover the disturbance estimate has converged in for {fl.settled_s:g} s (fly's take-off survey), "
+                "so the box of constant disturbances is what it leaves, not the whole box"
+            )
+        mp, wc = report.min_permissible_error_m, report.worst_case_min_permissible_error_m
         if mp == mp:
-            rows.append(f"smallest eps_s this vehicle can hold on this mission: {mp:.4f} m")
+            rows.append(
+                f"smallest eps_s this vehicle can hold on this mission: {mp:.4f} m ({report.verdict_basis}"
+                + (f"; worst case {wc:.4f} m" if report.probable and wc == wc else "")
+                + ")"
+            )
+        if report.basis_note:
+            rows.append(f"the verdict is the worst case: {report.basis_note}")
     ua = report.mission.unidentified_autopilot
     if ua:
         rows.append(
@@ -140,6 +173,7 @@ def format_check(report) -> str:
             "`gcs-regulator identify LOG -o vehicle.toml` — and check with --vehicle vehicle.toml"
         )
     late = [s.index for s in report.segments if s.verdict_dwell_s > s.available_s]
+    jointly = report.probable and not late and not report.p_meet >= report.confidence
     low = [s for s in report.segments if not s.clear_of_ground]
     beyond = [s.index for s in report.segments if not s.within_limits]
     nl = report.nonlinear
@@ -150,7 +184,8 @@ def format_check(report) -> str:
             f"peak tilt {math.degrees(nl['peak_tilt_rad']):.1f}°" + (", diverged" if nl["diverged"] else "")
         )
     limits_ok = not beyond or bool(nl and nl["tracked"])
-    if not late and not low and limits_ok:
+    basis = f"{report.verdict_basis}" + (f": p = {report.p_meet:.4f}" if report.probable else "")
+    if not late and not jointly and not low and limits_ok:
         how = (
             " (beyond the linear limits in segment(s) "
             + ", ".join(map(str, beyond))
@@ -159,7 +194,7 @@ def format_check(report) -> str:
             else ""
         )
         rows.append(
-            f"verdict: FEASIBLE for {report.vehicle_named} — every segment reaches eps_s within its time, "
+            f"verdict: FEASIBLE ({basis}) for {report.vehicle_named} — every segment reaches eps_s within its time, "
             f"at least {report.mission.min_clearance_m:g} m above the ground{how}"
         )
     else:
@@ -169,6 +204,11 @@ def format_check(report) -> str:
             mp = report.min_permissible_error_m
             if mp == mp:
                 why.append(f"smallest eps_s this vehicle can hold here: {mp:.4g} m")
+        if jointly:
+            why.append(
+                f"every segment alone reaches eps_s at {report.confidence:g}, but all of them together only with p = {report.p_meet:.4f}; "
+                f"smallest eps_s at {report.confidence:g}: {report.min_permissible_error_m:.4g} m"
+            )
         for s in low:
             h, t = min((s.min_height_m, s.min_height_t_s), (s.min_height_flown_m, s.min_height_flown_t_s))
             why.append(
@@ -184,7 +224,7 @@ def format_check(report) -> str:
                     else " (check --nonlinear simulates them with the limits)"
                 )
             )
-        rows.append(f"verdict: INFEASIBLE for {report.vehicle_named} — " + "; ".join(why))
+        rows.append(f"verdict: INFEASIBLE ({basis}) for {report.vehicle_named} — " + "; ".join(why))
     return "\n".join(rows)
 
 

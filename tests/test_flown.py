@@ -39,9 +39,12 @@ def hop():
     return m, d, dm
 
 
-def fly_linear(m, d, dm, x0, t_end_s, dbar=np.zeros(3), gust=None, rate_hz=RATE_HZ, delay_s=DELAY_S):
-    """fly's loop on the linear plant: the measured error C x − Q w(t) at every sample.
-    ``gust(k, s)`` (3,) the gust over part s of period k."""
+def fly_linear(
+    m, d, dm, x0, t_end_s, dbar=np.zeros(3), gust=None, rate_hz=RATE_HZ, delay_s=DELAY_S, noise=None
+):
+    """fly's loop on the linear plant: the measured error C x^m − Q w(t) at every sample.
+    ``gust(k, s)`` (3,) the gust over part s of period k; ``noise(k)`` (6,) the estimate's noise
+    at sample k (position x y z, velocity x y z), added to what the loop measures."""
     A, B, C, Q = d.plant.A, d.plant.B, d.plant.C, d.Q
     n, mm = B.shape
     E = disturbance_input(n)
@@ -60,7 +63,12 @@ def fly_linear(m, d, dm, x0, t_end_s, dbar=np.zeros(3), gust=None, rate_hz=RATE_
     errors = []
     for k in range(int(round(t_end_s * rate_hz)) + 1):
         t = k * h
-        xc = vb.correct(t, x)
+        xm = x.copy()
+        if noise is not None:
+            nu = noise(k)
+            xm[[0, 2, 4]] += nu[:3]
+            xm[[1, 3, 5]] += nu[3:]
+        xc = vb.correct(t, xm)
         dh = obs.update(t, xc)
         if pred is not None:
             xp, wp = pred.predict(t, xc, dh), exo(np.array([t + delay_s]))[0]
@@ -71,7 +79,7 @@ def fly_linear(m, d, dm, x0, t_end_s, dbar=np.zeros(3), gust=None, rate_hz=RATE_
         if pred is not None:
             pred.applied(t, u)
         sent.append((t + delay_s, u - d.plant.u_trim))
-        errors.append(C @ x - Q @ exo(np.array([t]))[0])
+        errors.append(C @ xm - Q @ exo(np.array([t]))[0])
         for s in range(SUBSTEPS):
             ts = t + s * ds + 1e-9
             v = next((uv for ta, uv in reversed(sent) if ta <= ts), np.zeros(mm))
@@ -214,13 +222,13 @@ def test_noise_floor_refuses_below_the_minimum(hop):
     m, d, dm = hop
     v = m.vehicle.replace(position_noise_m=(0.004, 0.004, 0.006), velocity_noise_m_s=(0.01, 0.01, 0.01))
     noisy = m.__class__(**{**m.__dict__, "vehicle": v})
-    rep = run_check(noisy, flight_design(v))
+    rep = run_check(noisy, flight_design(v), gate="worst-case")
     assert not rep.feasible
     mp = rep.min_permissible_error_m
     assert rep.flown.noise_floor_m > m.permissible_error_m
     assert mp >= rep.flown.noise_floor_m
     ok = noisy.__class__(**{**noisy.__dict__, "permissible_error_m": mp * 1.001})
-    assert run_check(ok, flight_design(v)).feasible
+    assert run_check(ok, flight_design(v), gate="worst-case").feasible
 
 
 def test_modal_bound_is_basis_free():

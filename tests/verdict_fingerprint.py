@@ -5,7 +5,7 @@ the same answers (tests/test_campaign_doc.py).
     python tests/verdict_fingerprint.py            # the fingerprint of the checkout it runs in
     PYTHONPATH=OTHER python tests/verdict_fingerprint.py   # of another checkout's package
 
-The answers: verdict, lead-in, every segment's dwell times (continuous exact, robust and bound;
+The answers: verdict, its basis (the probable answer's p_meet, the worst case's minimum), lead-in, every segment's dwell times (continuous exact, robust and bound;
 the loop as flown's nominal and robust), its smallest ε_s, the floors — rounded to six
 significant digits (a change that moves a number in the seventh is not a change of verdict) —
 for the shipped missions with no vehicle file and with each shipped one, and for random
@@ -49,6 +49,16 @@ def _answer(mission) -> dict:
         "lead_in_s": _r(lead_s),
         "min_permissible_error_m": _r(rep.min_permissible_error_m),
         "floors": None if fl is None else [_r(fl.gust_peak_m), _r(fl.noise_floor_m)],
+        # the probable answer (where the checkout has one): its basis, p_meet and minimum
+        **(
+            {
+                "basis": rep.verdict_basis,
+                "p_meet": _r(rep.p_meet),
+                "worst_case_min": _r(rep.worst_case_min_permissible_error_m),
+            }
+            if hasattr(rep, "p_meet")
+            else {}
+        ),
         "segments": [
             [
                 _r(s.dwell_time_exact_s),

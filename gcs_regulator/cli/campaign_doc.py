@@ -92,6 +92,7 @@ def _section(entry: dict, summary: dict) -> list[str]:
             f"(Wilson 95 % [{lo_hi[0]:.2f}, {lo_hi[1]:.2f}]) |"
         )
     out += _verdict_rows(rows)
+    out += _reliability_rows(rows)
     errs = [r["max_waypoint_error_m"] for r in rows if r.get("max_waypoint_error_m") is not None]
     eps = [r["permissible_error_m"] for r in rows]
     if errs:
@@ -140,6 +141,52 @@ def _verdict_rows(rows: list[dict]) -> list[str]:
             f"| stated minimum ε_s ÷ largest waypoint error flown | median {np.median(ratio):.2f} "
             f"({min(ratio):.2f} – {max(ratio):.2f}) |"
         )
+    return out
+
+
+#: the predicted p_meet's bins of the reliability table
+P_BINS = (0.0, 0.5, 0.8, 0.95, 0.99, 1.0 + 1e-12)
+
+
+def _reliability_rows(rows: list[dict]) -> list[str]:
+    """The probable answer against the flights: FEASIBLE flights on the probable basis that met
+    ε_s, worst-case-certified flights that did not, and the predicted p_meet in bins against the
+    fraction observed meeting ε_s (counts and Wilson 95 %)."""
+    from ..verdict.robustness import wilson95
+
+    judged = [r for r in rows if r.get("met_eps") is not None and r.get("p_meet") is not None]
+    if not judged:
+        return []
+    out = []
+    prob = [
+        r
+        for r in judged
+        if str(r.get("verdict_basis") or "").startswith("probable") and r["verdict"] == "FEASIBLE"
+    ]
+    if prob:
+        k = sum(bool(r["met_eps"]) for r in prob)
+        lo, hi = wilson95(k, len(prob))
+        out.append(
+            f"| FEASIBLE at {prob[0]['verdict_basis']}, met ε_s (every waypoint, every segment settled in its time) "
+            f"| **{k} / {len(prob)}** (Wilson 95 % [{lo:.2f}, {hi:.2f}]) |"
+        )
+    wc = [r for r in rows if r.get("worst_case_verdict") == "FEASIBLE" and r.get("met_eps") is not None]
+    if wc:
+        k = sum(not r["met_eps"] for r in wc)
+        out.append(f"| certified by the worst case, missed ε_s | {k} / {len(wc)} |")
+    cells = []
+    for lo_p, hi_p in zip(P_BINS[:-1], P_BINS[1:]):
+        group = [r for r in judged if lo_p <= r["p_meet"] < hi_p]
+        if not group:
+            continue
+        k = sum(bool(r["met_eps"]) for r in group)
+        lo, hi = wilson95(k, len(group))
+        mean_p = sum(r["p_meet"] for r in group) / len(group)
+        top = "1" if hi_p > 1 else f"{hi_p:g}"
+        cells.append(
+            f"[{lo_p:g}, {top}): {len(group)} flights, predicted {mean_p:.2f}, met {k / len(group):.2f} [{lo:.2f}, {hi:.2f}]"
+        )
+    out.append("| reliability: p_meet predicted, fraction met (Wilson 95 %) | " + "; ".join(cells) + " |")
     return out
 
 

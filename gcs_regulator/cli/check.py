@@ -155,11 +155,11 @@ def _the_question(args, mission, d, start, kw) -> tuple:
     rate = kw.pop("rate_hz") or 50.0
     dm = kw.pop("disturbance_model")
     takeoff, hover, _, lead_s, report = from_ground(
-        mission, d, ground, disturbance_model=dm, rate_hz=rate, **kw
+        mission, d, ground, disturbance_model=dm, rate_hz=rate, settled_s=args.survey_s or None, **kw
     )
     question = (
         f"from the ground at ({ground[0]:.2f}, {ground[2]:.2f}, {ground[4]:.2f}) m (NWU), as fly asks before arming: "
-        f"take-off to {hover[4]:.2f} m in {takeoff.duration_s:.1f} s, then a {lead_s:.2f} s lead-in to the first "
+        f"take-off to {hover[4]:.2f} m in {takeoff.duration_s:.1f} s, a {args.survey_s:g} s survey hover, then a {lead_s:.2f} s lead-in to the first "
         "waypoint (segment 1 below); --at-first-waypoint checks the mission from its first waypoint"
     )
     return report, question

@@ -113,6 +113,30 @@ def add_flown_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="take the vehicle's noise values as per-sample bounds and the floor as their worst case instead",
     )
+    from ..verdict.question import DEFAULT_CONFIDENCE, GATES, SURVEY_S
+
+    p.add_argument(
+        "--gate",
+        choices=GATES,
+        default="probable",
+        help="the answer the verdict is: the probable one at --confidence (where the vehicle states its gusts as "
+        "processes; else the worst case, said so) or the worst case (default probable; both are in --json)",
+    )
+    p.add_argument(
+        "--confidence",
+        type=float,
+        default=DEFAULT_CONFIDENCE,
+        metavar="P",
+        help="the probable answer's confidence (default %(default)g)",
+    )
+    p.add_argument(
+        "--survey-s",
+        type=float,
+        default=SURVEY_S,
+        metavar="S",
+        help="from the ground: the take-off's hover before the mission, in which the disturbance estimate converges "
+        "(fly's --survey-s; default %(default)g)",
+    )
 
 
 def flown_kwargs(args) -> dict:
@@ -132,8 +156,14 @@ def flown_kwargs(args) -> dict:
             raise InputError(f"{flag}: bounds must be >= 0, got {text!r}")
         return v
 
+    if not (0.5 <= args.confidence < 1.0):
+        raise InputError(f"--confidence: must be within [0.5, 1), got {args.confidence:g}")
+    if not (args.survey_s >= 0 and args.survey_s < 600):
+        raise InputError(f"--survey-s: must be within [0, 600) s, got {args.survey_s:g}")
     return {
         "rate_hz": args.rate,
+        "gate": args.gate,
+        "confidence": args.confidence,
         "gust_m_s2": bounds(args.gust, "--gust"),
         "drift_m_s3": bounds(getattr(args, "drift", None), "--drift"),
         "noise_sigma": None if args.noise_worst_case else args.noise_sigma,

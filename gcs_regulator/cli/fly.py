@@ -27,6 +27,8 @@ EXIT_LOG_INCOMPLETE = 4
 
 def add_parser(sub) -> None:
     # long: one add_argument per flag of fly, in --help order
+    from ..verdict.question import DEFAULT_CONFIDENCE, GATES, SURVEY_S
+
     p = sub.add_parser(
         "fly",
         help="fly a mission over MAVLink under the regulator, logging everything to MCAP",
@@ -94,6 +96,28 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--hover", type=float, default=5.0, help="seconds to hover at the final waypoint (default 5)"
+    )
+    p.add_argument(
+        "--survey-s",
+        type=float,
+        default=SURVEY_S,
+        metavar="S",
+        help=f"seconds the take-off's hover lasts before the mission, at least {SURVEY_S:g}: the disturbance estimate "
+        "converges in it, which the verdict counts on (default %(default)g)",
+    )
+    p.add_argument(
+        "--gate",
+        choices=GATES,
+        default="probable",
+        help="the answer the pre-flight check judges by: the probable one at --confidence (where the vehicle file "
+        "states its gusts as processes; else the worst case, said so) or the worst case (default probable)",
+    )
+    p.add_argument(
+        "--confidence",
+        type=float,
+        default=DEFAULT_CONFIDENCE,
+        metavar="P",
+        help="the probable answer's confidence (default %(default)g)",
     )
     p.add_argument(
         "--heartbeat-timeout",
@@ -220,6 +244,7 @@ def check_sim_args(extra: list[str]) -> None:
 
 def run(args) -> int:
     # long: one validation per flag, then FlyOptions field by field
+    from ..verdict.question import SURVEY_S
     from ..fly import FlyOptions, fly
     from ..link.mavlink import load_signing_key
     from ..log.provenance import cli_command
@@ -261,6 +286,8 @@ def run(args) -> int:
         ),
         ("--fence-margin-m", args.fence_margin_m, args.fence_margin_m >= 0, ">= 0 m"),
         ("--hover", args.hover, args.hover >= 0, ">= 0 s"),
+        ("--survey-s", args.survey_s, args.survey_s >= SURVEY_S, f">= {SURVEY_S:g} s"),
+        ("--confidence", args.confidence, 0.5 <= args.confidence < 1, "within [0.5, 1)"),
         ("--heartbeat-timeout", args.heartbeat_timeout, args.heartbeat_timeout > 0, "> 0 s"),
         ("--sim-speed", args.sim_speed, 0 < args.sim_speed <= 50, "within (0, 50]"),
         ("--sim-loss", args.sim_loss, 0 <= args.sim_loss < 1, "within [0, 1)"),
@@ -290,6 +317,9 @@ def run(args) -> int:
         signing_key_path=args.signing_key,
         set_params=args.set_params,
         hover_s=args.hover,
+        survey_s=args.survey_s,
+        gate=args.gate,
+        confidence=args.confidence,
         telemetry_timeout_s=args.telemetry_timeout,
         max_error_m=args.max_error,
         on_loss=args.on_loss,

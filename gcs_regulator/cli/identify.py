@@ -163,6 +163,14 @@ def floors_line(fl) -> str:
             f"[{mm(fl.course_peak_m_s2)}] mm/s² — a mission's box must hold it, "
             f"e.g. [design] disturbance_m_s2 = [{box}]"
         )
+    gp, cp = fl.gust_process, fl.course_process
+    if gp is not None:
+        g3 = lambda v: ", ".join(f"{x:.3g}" for x in v)  # noqa: E731
+        line += (
+            f"\n  as processes (Gauss–Markov, the probable answer's): gusts σ [{mm(gp.sigma_m_s2)}] mm/s², "
+            f"τ [{g3(gp.correlation_s)}] s; slow course σ [{mm(cp.sigma_m_s2)}] mm/s², τ [{g3(cp.correlation_s)}] s; "
+            f"misfit of the autocovariance [{', '.join(f'{x:.0%}' for x in gp.misfit)}]"
+        )
     if fl.truth_position_std_m is not None:
         line += (
             f"\n  the estimate less the simulator's truth (std): position [{mm(fl.truth_position_std_m)}] mm, "
@@ -183,6 +191,16 @@ def floors_json(fl) -> dict:
         "constant_m_s2": list(fl.constant_m_s2) if fl.constant_m_s2 else None,
         "drift_m_s3": list(fl.drift_m_s3) if fl.drift_m_s3 else None,
         "course_peak_m_s2": list(fl.course_peak_m_s2) if fl.course_peak_m_s2 else None,
+        **{
+            f"{name}_process": None
+            if proc is None
+            else {
+                "sigma_m_s2": list(proc.sigma_m_s2),
+                "correlation_s": list(proc.correlation_s),
+                "autocovariance_misfit": list(proc.misfit),
+            }
+            for name, proc in (("gust", fl.gust_process), ("course", fl.course_process))
+        },
     }
 
 

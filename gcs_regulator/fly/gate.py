@@ -29,11 +29,7 @@ def preflight(flight, x0) -> bool:
         # checked now from the predicted hover, and again from the measured one before the mission
         # (the question check asks by default: verdict.retime.from_ground)
         flight.takeoff, hover, _, lead_s, rep = from_ground(
-            flight.mission,
-            flight.design,
-            x0,
-            disturbance_model=flight.dm or False,
-            rate_hz=flight.opts.rate_hz,
+            flight.mission, flight.design, x0, disturbance_model=flight.dm or False, **_question(flight)
         )
         flight.check = _named(flight, rep)
         flight.exo = flight.takeoff.exosystem()
@@ -54,7 +50,11 @@ def preflight(flight, x0) -> bool:
 
         def report_at(rate_hz: float):
             rep = run_check(
-                flight.mission, flight.design, x0, disturbance_model=flight.dm or False, rate_hz=rate_hz
+                flight.mission,
+                flight.design,
+                x0,
+                disturbance_model=flight.dm or False,
+                **_question(flight, rate_hz, settled_s=None),
             )
             return gate_check(flight, (flight.mission, None, rep), rate_hz)[2]
 
@@ -81,11 +81,23 @@ def checked_lead_in(flight, x0, rate_hz: float | None = None):
     """(mission with a lead-in from ``x0``, its duration s, its check): the lead-in that the
     loop as flown at the flight's rate (or ``rate_hz``) certifies, the limits confirmed
     (:meth:`gate_check`)."""
-    rate_hz = rate_hz or flight.opts.rate_hz
     m, lead_s, rep = from_hover(
-        flight.mission, flight.design, x0, disturbance_model=flight.dm or False, rate_hz=rate_hz
+        flight.mission, flight.design, x0, disturbance_model=flight.dm or False, **_question(flight, rate_hz)
     )
     return m, lead_s, _named(flight, rep)
+
+
+def _question(flight, rate_hz: float | None = None, **override) -> dict:
+    """The check's keywords for this flight: its rate, its gate and confidence, and the survey
+    hover the estimate converges in before the mission (``settled_s``)."""
+    o = flight.opts
+    return {
+        "rate_hz": rate_hz or o.rate_hz,
+        "gate": o.gate,
+        "confidence": o.confidence,
+        "settled_s": o.survey_s,
+        **override,
+    }
 
 
 def gate_check(flight, planned, rate_hz: float | None = None):

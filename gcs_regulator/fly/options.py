@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..verdict.question import DEFAULT_CONFIDENCE, SURVEY_S
+
 
 #: fly's own MAVLink system id by default: not 255, which QGroundControl, MAVProxy and Mission
 #: Planner all use, so that fly beside any of them is a second station, not a clash (with
@@ -26,6 +28,12 @@ class FlyOptions:
     signing_key_path: str | None = None
     set_params: bool = False
     hover_s: float = 5.0
+    #: the take-off's hover before the mission (s after the climb): the disturbance estimate
+    #: converges in it, which the verdict counts on (verdict.question.SURVEY_S)
+    survey_s: float = SURVEY_S
+    #: the answer the pre-flight gate judges by: "probable" (at ``confidence``) or "worst-case"
+    gate: str = "probable"
+    confidence: float = DEFAULT_CONFIDENCE
     telemetry_timeout_s: float = 0.3
     max_error_m: float | None = None  # --abort-error-m; None: the larger of 1 m and 20 ε_s
     on_loss: str = (

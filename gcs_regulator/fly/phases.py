@@ -10,8 +10,9 @@
   - the regulator's own (attitude setpoints): it tracks a vertical climb (``retime.takeoff_mission``)
     whose clock starts once the stack's spool-up is over (ArduCopter: 2 s arming delay +
     MOT_SPOOL_TIME; PX4: COM_SPOOLUP_TIME) — until then the target is where the vehicle
-    stands, so nothing winds up on the ground.  At the top, once the hover is steady (or
-    ``settle_timeout_s`` after the climb's end), ``on_hover(ms)`` measures the start state in
+    stands, so nothing winds up on the ground.  At the top it hovers for the survey
+    (``survey_s``: the disturbance estimate converges, as the verdict assumes); then, once the
+    hover is steady (or ``settle_timeout_s`` later), ``on_hover(ms)`` measures the start state in
     the air, builds the lead-in to the mission's first waypoint and checks it: accepted → the
     mission clock starts; refused → the flight ends "refused in the air".
   - the stack's own (position setpoints, ArduCopter): MAV_CMD_NAV_TAKEOFF; the mission clock
@@ -50,6 +51,9 @@ class PhaseLimits:
     takeoff_timeout_s: float = 15.0  # vehicle time from the switch to lift-off (the stack's take-off)
     takeoff_climb_s: float = 0.0  # the regulator's take-off: duration of the climb (s)
     settle_timeout_s: float = 10.0  # ... and how long after it the hover may take to steady
+    #: the hover after the climb lasts at least this long (s): the survey the verdict counts on
+    #: (the disturbance estimate converges in it; fly --survey-s)
+    survey_s: float = 0.0
 
 
 class Phases:
@@ -172,13 +176,15 @@ class Phases:
             )
         if t_m < lim.takeoff_climb_s:
             return None
+        if t_m < lim.takeoff_climb_s + lim.survey_s:
+            return None  # the survey: the disturbance estimate converges in the hover
         settled = self.steady_since_ms is not None and ms - self.steady_since_ms >= 1000
-        if not settled and t_m < lim.takeoff_climb_s + lim.settle_timeout_s:
+        if not settled and t_m < lim.takeoff_climb_s + lim.survey_s + lim.settle_timeout_s:
             return None
         if not settled and self.takeoff_s is None:
             self.event(
                 "takeoff",
-                f"hover not steady {lim.settle_timeout_s:g} s after the climb; starting from where the vehicle is",
+                f"hover not steady {lim.survey_s + lim.settle_timeout_s:g} s after the climb; starting from where the vehicle is",
                 t_m,
             )
         if self.takeoff_s is None:

@@ -132,6 +132,7 @@ class Flight:
             tau1,
             self.opts.max_error_m,
             takeoff_climb_s=climb,
+            survey_s=self.opts.survey_s if self.takeoff is not None else 0.0,
         )
 
     def begin_mission(self, ms: int) -> bool | None:

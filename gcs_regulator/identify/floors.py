@@ -60,6 +60,11 @@ class Floors:
     drift_m_s3: tuple[float, float, float] | None = None
     #: the largest |slow course| (m/s²): what the box of constant disturbances must hold
     course_peak_m_s2: tuple[float, float, float] | None = None
+    #: the same split as stochastic processes (the probable answer's): a first-order
+    #: Gauss–Markov process per axis fitted to the gusts and to the course about its constant
+    #: (:func:`fit_gauss_markov`), with how far the fitted autocovariance is from the measured one
+    gust_process: "Processes | None" = None
+    course_process: "Processes | None" = None
 
     def vehicle_fields(self) -> dict:
         """The vehicle file's keys these floors set (:class:`gcs_regulator.theory.vehicle.Vehicle`'s fields)."""
@@ -71,7 +76,79 @@ class Floors:
             out["gust_m_s2"] = list(self.gust_m_s2)
         if self.drift_m_s3 is not None:
             out["drift_m_s3"] = list(self.drift_m_s3)
+        for name, proc in (("gust", self.gust_process), ("course", self.course_process)):
+            if proc is not None:
+                out[f"{name}_sigma_m_s2"] = list(proc.sigma_m_s2)
+                out[f"{name}_correlation_s"] = list(proc.correlation_s)
         return out
+
+
+@dataclass(frozen=True)
+class Processes:
+    """A first-order Gauss–Markov process per axis (x, y, z): σ, correlation time, and the fit's
+    misfit — the RMS of (measured − fitted) autocovariance over the lags fitted, relative to the
+    measured variance (0: the model is the identified spectrum)."""
+
+    sigma_m_s2: tuple[float, float, float]
+    correlation_s: tuple[float, float, float]
+    misfit: tuple[float, float, float]
+
+
+#: correlation times the two processes' fit may find (s): the gusts' and the slow course's
+FAST_TAU_S = np.geomspace(0.05, 5.0, 28)
+SLOW_TAU_S = np.geomspace(1.0, 120.0, 28)
+
+
+def _impulse(hz: float, window_s: float) -> np.ndarray:
+    """The impulse response of the Savitzky–Golay smoothing (order 2) over ``window_s``: what
+    the observer's inversion (or the residual's smoothing) leaves of d."""
+    w = _window(10**9, hz, window_s)
+    imp = np.zeros(2 * w + 1)
+    imp[w] = 1.0
+    h = savgol_filter(imp, w, 2, mode="constant")
+    keep = np.nonzero(np.abs(h) > 1e-12 * np.abs(h).max())[0]
+    return h[keep[0] : keep[-1] + 1]
+
+
+def fit_processes(x: np.ndarray, hz: float, impulse: np.ndarray, max_lag_s: float):
+    """Two first-order Gauss–Markov processes (E d(t) d(t+s) = σ² e^{−|s|/τ}), a fast one (the
+    gusts) and a slow one (the course), whose sum seen through ``impulse`` has the
+    autocovariance of ``x`` (its mean removed) over lags up to ``max_lag_s``: least squares with
+    σ² ≥ 0 in closed form for every pair of correlation times (τ_slow > 2 τ_fast) of
+    :data:`FAST_TAU_S` × :data:`SLOW_TAU_S`.  Returns ((σ, τ) fast, (σ, τ) slow, misfit: the
+    RMS of the autocovariance's residual over its lag-0 value)."""
+    x = np.asarray(x, float) - float(np.mean(x))
+    n = len(x)
+    L = max(min(int(max_lag_s * hz), n // 3), 2)
+    f = np.fft.rfft(x, 2 * n)
+    acov = np.fft.irfft(f * np.conj(f))[: L + 1] / n  # the biased estimate
+    if acov[0] <= 0:
+        return (0.0, float(FAST_TAU_S[0])), (0.0, float(SLOW_TAU_S[0])), 0.0
+    g = np.correlate(impulse, impulse, mode="full")  # the filter's autocorrelation, lags −M..M
+    M = (len(g) - 1) // 2
+    lags = np.abs(np.arange(L + 1)[:, None] + np.arange(-M, M + 1)[None, :])
+
+    def base(tau):
+        return (np.exp(-lags / (hz * tau)) * g[None, :]).sum(axis=1)
+
+    fast = [base(t) for t in FAST_TAU_S]
+    slow = [base(t) for t in SLOW_TAU_S]
+    best = None
+    for i, tf in enumerate(FAST_TAU_S):
+        for j, ts in enumerate(SLOW_TAU_S):
+            if ts <= 2 * tf:
+                continue
+            A = np.stack([fast[i], slow[j]], axis=1)
+            c, *_ = np.linalg.lstsq(A, acov, rcond=None)
+            if np.any(c < 0):  # one process alone: the better of the two with σ² ≥ 0
+                one = [(k, max(float(acov @ A[:, k] / (A[:, k] @ A[:, k])), 0.0)) for k in (0, 1)]
+                c = np.zeros(2)
+                k, v = min(one, key=lambda kv: float(np.sum((acov - kv[1] * A[:, kv[0]]) ** 2)))
+                c[k] = v
+            res = float(np.sqrt(np.mean((acov - A @ c) ** 2)) / acov[0])
+            if best is None or res < best[2]:
+                best = ((float(np.sqrt(c[0])), float(tf)), (float(np.sqrt(c[1])), float(ts)), res)
+    return best
 
 
 def _window(n_samples: int, hz: float, seconds: float) -> int:
@@ -130,7 +207,7 @@ def estimate_floors(
         rh = _rate(np.asarray(tr, float))
         split = _split(savgol_filter(np.asarray(res, float), _window(len(tr), rh, SMOOTH_S), 2, axis=0), rh)
         method = "the unexplained acceleration's excursions"
-    gust, drift, const, peak = split if split is not None else (None,) * 4
+    gust, drift, const, peak, procs = split if split is not None else (None,) * 5
     return Floors(
         tuple(float(x) for x in pos),
         tuple(float(x) for x in vel),
@@ -142,6 +219,7 @@ def estimate_floors(
         const,
         drift,
         peak,
+        *(procs if procs is not None else (None, None)),
     )
 
 
@@ -157,9 +235,18 @@ def _split(d: np.ndarray, hz: float):
         return tuple(float(v) for v in np.percentile(np.abs(x), GUST_PERCENTILE, axis=0))
 
     const = np.median(course, axis=0)
+    imp = _impulse(hz, SMOOTH_S)
+    fits = [fit_processes(d[:, i], hz, imp, 3 * SLOW_S) for i in range(3)]
+    procs = tuple(
+        Processes(
+            tuple(f[which][0] for f in fits), tuple(f[which][1] for f in fits), tuple(f[2] for f in fits)
+        )
+        for which in (0, 1)
+    )
     return (
         pct(d - course),
         pct(slope),
         tuple(float(v) for v in const),
         tuple(float(v) for v in np.abs(course).max(axis=0)),
+        procs,
     )

@@ -181,10 +181,15 @@ def analyse(log: FlightLog) -> dict:
         if check
         else bound
     )
-    # the verdict's own time: the loop as flown's robust dwell time where the check computed it
+    # the verdict's own time: the probable answer's on that basis, else the loop as flown's
+    # robust dwell time where the check computed it
     verdict = (
         [
-            _or_inf(s["dwell_time_robust_sampled_s"]) if "dwell_time_robust_sampled_s" in s else r
+            _or_inf(s["dwell_time_probable_s"])
+            if str(s.get("verdict_basis", "")).startswith("probable")
+            else _or_inf(s["dwell_time_robust_sampled_s"])
+            if "dwell_time_robust_sampled_s" in s
+            else r
             for s, r in zip(check["segments"], robust)
         ]
         if check
@@ -240,6 +245,8 @@ def analyse(log: FlightLog) -> dict:
         )
     out["agrees"] = not flags
     out["min_permissible_error_m"] = check.get("min_permissible_error_m") if check else None
+    for key in ("worst_case_min_permissible_error_m", "p_meet", "verdict_basis", "worst_case_verdict"):
+        out[key] = check.get(key) if check else None
     out["velocity_bias"] = _velocity_bias(log.velocity_bias, design.get("velocity_bias_bandwidth_rad_s"))
     age = np.asarray(log.attitude_age, float)
     out["attitude_age_ms"] = (

@@ -86,6 +86,11 @@ COLUMNS = (
     "max_waypoint_error_m",
     "permissible_error_m",
     "min_permissible_error_m",
+    "verdict_basis",
+    "p_meet",
+    "met_eps",
+    "worst_case_verdict",
+    "worst_case_min_permissible_error_m",
     "prediction_error_s",
     "unreached_segments",
     "reason",
@@ -114,15 +119,33 @@ SCORES = (
 )
 
 
-def judge(verdict: str | None, completed: bool, segments: list[dict], eps_m: float, setpoints: str) -> str:
+def met_eps(segments: list[dict], eps_m: float) -> bool | None:
+    """What the probable answer gives the probability of, as flown: every waypoint within ε_s
+    and every segment settled within its own duration; None when a segment was never reached."""
+    if not segments or not all(s.get("reached", True) for s in segments):
+        return None
+    missed = any(s.get("waypoint_error_m") is not None and s["waypoint_error_m"] > eps_m for s in segments)
+    unsettled = any(s["arrival_s"] > s["duration_s"] for s in segments if s.get("duration_s") is not None)
+    return not (missed or unsettled)
+
+
+def judge(
+    verdict: str | None,
+    completed: bool,
+    segments: list[dict],
+    eps_m: float,
+    setpoints: str,
+    basis: str | None = None,
+) -> str:
     """The verdict scored against one flight, from its numbers only (a :data:`SCORES` entry).
 
     ``segments``: replay's per-segment rows (``reached``, ``arrival_s``, ``predicted_s``,
     ``duration_s``, ``waypoint_error_m``, ``period_s``).  A FEASIBLE verdict holds only when the
     flight completed, every waypoint was reached within ε_s and every segment arrived by the
-    verdict's time (one loop period of slack: arrivals are measured on the loop's samples); an
-    INFEASIBLE one holds when a reached waypoint was outside ε_s or a reached segment never
-    settled within its own duration."""
+    verdict's time (one loop period of slack: arrivals are measured on the loop's samples) — on
+    the probable basis (``basis`` "probable P") by its own duration, which is what its
+    probability is of; an INFEASIBLE one holds when a reached waypoint was outside ε_s or a
+    reached segment never settled within its own duration."""
     if setpoints != "attitude":
         return "not judged: position setpoints"
     if verdict is None:
@@ -130,8 +153,13 @@ def judge(verdict: str | None, completed: bool, segments: list[dict], eps_m: flo
     reached = [s for s in segments if s.get("reached", True)]
     missed = any(s.get("waypoint_error_m") is not None and s["waypoint_error_m"] > eps_m for s in reached)
     unsettled = any(s["arrival_s"] > s["duration_s"] for s in reached if s.get("duration_s") is not None)
+    probable = str(basis or "").startswith("probable")
     late = any(
-        s.get("predicted_s") is None or s["arrival_s"] > s["predicted_s"] + s.get("period_s", 0.0) + 1e-9
+        (s.get("duration_s") is not None and s["arrival_s"] > s["duration_s"])
+        if probable
+        else (
+            s.get("predicted_s") is None or s["arrival_s"] > s["predicted_s"] + s.get("period_s", 0.0) + 1e-9
+        )
         for s in reached
     )
     whole = completed and bool(segments) and len(reached) == len(segments)
@@ -166,7 +194,8 @@ def flight_row(
     refused_early = fly is not None and not fly.get("dwell_exact_s")  # fly ended before its check
     verdict = None if fly is None or refused_early else ("FEASIBLE" if feasible else "INFEASIBLE")
     segs = (replay or {}).get("segments", [])
-    score = judge(verdict, completed, segs, job["eps"], job["setpoints"])
+    rp = replay or {}
+    score = judge(verdict, completed, segs, job["eps"], job["setpoints"], rp.get("verdict_basis"))
     if verdict is not None and replay is None and job["setpoints"] == "attitude":
         score = "not completed" if verdict == "FEASIBLE" else "not judged: stopped early"
     return {
@@ -181,7 +210,12 @@ def flight_row(
         "rms_error_after_dwell_m": fly.get("rms_error_after_dwell_m") if fly else None,
         "max_waypoint_error_m": max(wp) if wp else None,
         "permissible_error_m": job["eps"],
-        "min_permissible_error_m": (replay or {}).get("min_permissible_error_m"),
+        "min_permissible_error_m": rp.get("min_permissible_error_m"),
+        "verdict_basis": rp.get("verdict_basis"),
+        "p_meet": rp.get("p_meet"),
+        "met_eps": met_eps(segs, job["eps"]) if segs and job["setpoints"] == "attitude" else None,
+        "worst_case_verdict": rp.get("worst_case_verdict"),
+        "worst_case_min_permissible_error_m": rp.get("worst_case_min_permissible_error_m"),
         "prediction_error_s": [s.get("prediction_error_s") for s in segs] if segs else None,
         "unreached_segments": [s["index"] for s in segs if not s.get("reached", True)],
         "reason": reason or (fly.get("reason") if fly and not completed else ""),

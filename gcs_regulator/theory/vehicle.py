@@ -18,7 +18,19 @@ from ..errors import InputError
 
 DRAG_FIELDS = ("drag_x_n_s_m", "drag_y_n_s_m", "drag_z_n_s_m", "drag_quadratic_n_s2_m2")
 #: per-axis (x, y, z) bounds the check carries, not physics: no kernel reads them
-VECTOR_FIELDS = ("position_noise_m", "velocity_noise_m_s", "gust_m_s2", "drift_m_s3")
+VECTOR_FIELDS = (
+    "position_noise_m",
+    "velocity_noise_m_s",
+    "gust_m_s2",
+    "drift_m_s3",
+    "gust_sigma_m_s2",
+    "gust_correlation_s",
+    "course_sigma_m_s2",
+    "course_correlation_s",
+)
+#: the stochastic model of the disturbance's variation (the probable answer's), in pairs
+#: (σ, correlation time) per process
+STOCHASTIC_PAIRS = (("gust_sigma_m_s2", "gust_correlation_s"), ("course_sigma_m_s2", "course_correlation_s"))
 #: fields for which 0 is a meaningful value (the paper's model)
 ZERO_ALLOWED = DRAG_FIELDS + ("loop_delay_s",)
 
@@ -80,6 +92,15 @@ class Vehicle:
     #: bounds on the rate of the disturbance's slow course |d̄_i′(t)| (m/s³, x y z): the drift the
     #: loop follows, which costs the error only through its rate (docs/theory.md §7f)
     drift_m_s3: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: the same variation as stochastic processes, for the probable answer (docs/theory.md §7h):
+    #: the gusts (d's excursions about its slow course) and the slow course about its constant
+    #: part, each a first-order Gauss–Markov process per axis — its σ (m/s²) and correlation
+    #: time (s); ``identify`` fits them to the log's disturbance.  All zero: no stochastic model
+    #: stated (the check then judges a vehicle with gust or drift bounds by its worst case)
+    gust_sigma_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gust_correlation_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    course_sigma_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    course_correlation_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name in VECTOR_FIELDS:
@@ -95,6 +116,12 @@ class Vehicle:
             if not ok:
                 raise InputError(f"vehicle.{name}: must be 3 finite numbers >= 0 (x, y, z), got {v!r}")
             object.__setattr__(self, name, tuple(float(x) for x in v))
+        for sigma, corr in STOCHASTIC_PAIRS:
+            for axis, s, t in zip("xyz", getattr(self, sigma), getattr(self, corr)):
+                if s > 0 and t <= 0:
+                    raise InputError(
+                        f"vehicle.{corr}: a process with {sigma} {s:g} on {axis} needs a correlation time > 0, got {t!r}"
+                    )
         for f in fields(self):
             if f.name in VECTOR_FIELDS:
                 continue
@@ -119,6 +146,13 @@ class Vehicle:
                 "vehicle: the rotors cannot lift the vehicle "
                 f"(max thrust {self.max_thrust_n:.3g} N <= weight {self.weight_n:.3g} N)"
             )
+
+    @property
+    def states_stochastic_model(self) -> bool:
+        """Whether the vehicle states its disturbance's variation as processes (σ and correlation
+        time) wherever it bounds it: what the probable answer needs (no gusts, no drift: nothing to state)."""
+        gust = any(self.gust_m_s2) or any(self.drift_m_s3)
+        return not gust or any(self.gust_sigma_m_s2) or any(self.course_sigma_m_s2)
 
     @property
     def weight_n(self) -> float:

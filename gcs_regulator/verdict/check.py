@@ -27,6 +27,7 @@ from .check_report import CheckReport, SegmentCheck
 from .flown import as_flown
 from .linear_loop import expm, linear_response, propagate_linear
 from .memo import by_identity
+from .question import DEFAULT_CONFIDENCE, GATES
 from ..mission.core import Mission
 from ..theory.bezier import Segment
 
@@ -88,6 +89,7 @@ def robust_dwell_times(
     box_m_s2,
     eps_s: float,
     delay_s: float = 0.0,
+    settled_s: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The robust dwell time of every segment: the largest exact dwell time over the box's vertices,
     and the largest modal bound over them (the bound is convex in d too: rigorous for the box).
@@ -97,14 +99,15 @@ def robust_dwell_times(
     are the nominal (d = 0) state errors after each jump (the jump of Π w between segments
     does not depend on d, so only the d-part is propagated).  With the internal model the
     augmented error ξ = [x̃; d̃] starts at [ε0; 0] + [−Π_d; I] d and decays; without it x̃
-    carries a steady offset −C A1⁻¹ E d (∞ when that alone reaches ε_s).
+    carries a steady offset −C A1⁻¹ E d (∞ when that alone reaches ε_s).  ``settled_s``: the
+    start is a hover the loop has flown that long under d (the d-part propagated over it).
     """
     verts = box_vertices(box_m_s2)
     Aa, Ca, Ma, modes = _error_system_modes(design, dm, float(delay_s))
     out = np.zeros(len(eps0s))
     bound = np.zeros(len(eps0s))
     if dm is not None:
-        M = Ma  # ξ(0) = ξ_nominal + M d
+        M = Ma if not settled_s else expm(Aa, float(settled_s)) @ Ma  # ξ(0) = ξ_nominal + M d
         for j, eps0 in enumerate(eps0s):
             xi = np.concatenate([eps0, np.zeros(3)])
             r = dwell_times(modes, Ca, xi + verts @ M.T, eps_s)
@@ -116,6 +119,8 @@ def robust_dwell_times(
     A1inv_E = np.linalg.solve(design.A1, E)
     offset = steady_offset(design, verts)
     N = np.zeros_like(E)  # x̃0 = ε0 + N d
+    if settled_s:
+        N = expm(design.A1, float(settled_s)) @ A1inv_E - A1inv_E
     for j, eps0 in enumerate(eps0s):
         rows = eps0 + verts @ (N + A1inv_E).T
         r = dwell_times(modes, Ca, rows, eps_s, offset=offset)
@@ -175,7 +180,7 @@ def _predicted(mission: Mission, design: Design, modes: Modes, x, segments, exo,
 
 
 def _segment_warnings(
-    mission: Mission, j: int, seg, o: dict, res, robust, box, sampled, flown_info, rate_hz
+    mission: Mission, j: int, seg, o: dict, res, robust, box, sampled, flown_info, rate_hz, probable=None
 ) -> list:
     """What the check says of segment ``j`` beyond its numbers: the bound against the exact time,
     the clearance, the box, the loop as flown and the smallest ε_s it holds."""
@@ -199,7 +204,13 @@ def _segment_warnings(
             else f"feasible without disturbances, but a constant disturbance within ±{list(box)} m/s² keeps the error above eps_s for ever "
             "(the regulator has no internal model of it)"
         )
-    if sampled is not None:
+    if probable is not None:
+        if not probable.dwell_s[j] <= seg.duration_s:
+            warn.append(
+                f"the loop as flown is within eps_s at the segment's end with p = {probable.p_meet[j]:.4f} only "
+                f"(< {probable.confidence:g}); smallest eps_s at {probable.confidence:g} here: {probable.min_permissible_error_m[j]:.4f} m"
+            )
+    elif sampled is not None:
         floor = sampled.gust_peak_m + sampled.drift_peak_m + sampled.noise_floor_m
         if floor >= eps_s:
             warn.append(
@@ -228,6 +239,9 @@ def run_check(
     gust_m_s2=None,
     noise_sigma: float | None = DEFAULT_NOISE_SIGMA,
     drift_m_s3=None,
+    settled_s: float | None = None,
+    confidence: float | None = DEFAULT_CONFIDENCE,
+    gate: str = "probable",
 ) -> CheckReport:
     """Dwell-time check of every jump of ``mission`` from ``start_state`` (model frame).
 
@@ -242,6 +256,13 @@ def run_check(
     vehicle's), the drift of the disturbance's slow course (``drift_m_s3``, default the
     vehicle's) and its estimate noise (k σ with ``noise_sigma`` = k, None: the bounded worst
     case) — the verdict uses its robust dwell times; None: the continuous loop only.
+
+    ``settled_s``: the start is a hover in which the disturbance estimate has converged for that
+    long (the question ``fly``'s gate asks: what that hover leaves of d̄ unknown, not the whole
+    box); None: d̂ starts at 0.  ``confidence`` P: the probable answer
+    (:mod:`gcs_regulator.verdict.probable`) at P, where the vehicle states a stochastic model
+    of its variation (None: not computed).  ``gate`` ``"probable"`` (the verdict is the probable
+    answer where there is one) or ``"worst-case"``.
     """
     # long: the check's steps in order (prediction, dwell times, the box, the loop as flown, the report), each a call; what is left is their wiring
     x = np.asarray(mission.start_or_first_waypoint() if start_state is None else start_state, float)
@@ -280,17 +301,45 @@ def run_check(
             box,
             eps_s,
             mission.vehicle.loop_delay_s,
+            settled_s,
         )
     else:
         robust, robust_bound = res.exact_s, res.bound_s
     paper1 = paper_dwell_time(res.output_error_norm, eps_s, 1.0)
-    sampled, flown_info = as_flown(
-        mission, design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, robust_bound, drift_m_s3
+    if gate not in GATES:
+        raise InputError(f"gate {gate!r}: must be one of {', '.join(GATES)}")
+    sampled, flown_info, probable = as_flown(
+        mission,
+        design,
+        dm,
+        exo,
+        x_start,
+        box,
+        gust_m_s2,
+        rate_hz,
+        noise_sigma,
+        robust_bound,
+        drift_m_s3,
+        settled_s,
+        confidence,
     )
+    basis, note = _basis(mission, gate, confidence, sampled, probable, gust_m_s2, drift_m_s3)
     checks = []
     for j, o in enumerate(out):
         seg = o["seg"]
-        warn = _segment_warnings(mission, j, seg, o, res, robust, box, sampled, flown_info, rate_hz)
+        warn = _segment_warnings(
+            mission,
+            j,
+            seg,
+            o,
+            res,
+            robust,
+            box,
+            sampled,
+            flown_info,
+            rate_hz,
+            probable if basis.startswith("probable") else None,
+        )
         checks.append(
             SegmentCheck(
                 index=seg.index,
@@ -320,9 +369,15 @@ def run_check(
                 limit_violations=tuple(o["violations"]),
                 dwell_time_sampled_s=float(sampled.nominal_s[j]) if sampled else float("nan"),
                 dwell_time_robust_sampled_s=float(sampled.robust_s[j]) if sampled else float("nan"),
-                min_permissible_error_m=float(sampled.min_permissible_error_m[j])
+                worst_case_min_permissible_error_m=float(sampled.min_permissible_error_m[j])
                 if sampled
                 else float("nan"),
+                p_meet=float(probable.p_meet[j]) if probable else float("nan"),
+                dwell_time_probable_s=float(probable.dwell_s[j]) if probable else float("nan"),
+                probable_min_permissible_error_m=float(probable.min_permissible_error_m[j])
+                if probable
+                else float("nan"),
+                verdict_basis=basis,
             )
         )
     first = eps_list[0]
@@ -344,7 +399,30 @@ def run_check(
         np.concatenate(eg),
         np.concatenate(xg),
         flown=flown_info,
+        p_meet=probable.p_meet_all if probable else float("nan"),
+        probable_min_permissible_error_m=probable.min_permissible_error_all_m if probable else float("nan"),
+        confidence=probable.confidence if probable else None,
+        probable_floor_m=probable.floor_m if probable else float("nan"),
+        basis_note=note,
     )
+
+
+def _basis(mission, gate, confidence, sampled, probable, gust_m_s2, drift_m_s3) -> tuple[str, str | None]:
+    """(the verdict's basis, why it is the worst case although the probable answer was asked)."""
+    if probable is not None and gate == "probable":
+        return f"probable {probable.confidence:g}", None
+    if sampled is None:
+        return "continuous", None
+    if gate != "probable" or confidence is None:
+        return "worst case", None
+    if gust_m_s2 is not None or drift_m_s3 is not None or mission.design.gust_m_s2 is not None:
+        why = "the gusts or the drift are given as bounds (--gust, --drift, [design] gust_m_s2), not as processes"
+    else:
+        why = (
+            "the vehicle bounds its gusts and drift but states no stochastic model of them "
+            "(gust_sigma_m_s2, gust_correlation_s, course_sigma_m_s2, course_correlation_s: identify writes them)"
+        )
+    return "worst case", why
 
 
 @by_identity

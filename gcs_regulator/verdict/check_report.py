@@ -51,17 +51,52 @@ class SegmentCheck:
     #: nominal and over the box with the gusts and the estimate's noise floor; NaN when not computed
     dwell_time_sampled_s: float = float("nan")
     dwell_time_robust_sampled_s: float = float("nan")
-    #: the smallest ε_s the loop as flown holds from the segment's end on (m)
-    min_permissible_error_m: float = float("nan")
+    #: the smallest ε_s the loop as flown holds at the segment's end in the worst case (m)
+    worst_case_min_permissible_error_m: float = float("nan")
+    #: the probable answer (:mod:`gcs_regulator.verdict.probable`): the probability the segment's
+    #: last sample before its waypoint is within ε_s, its dwell time and smallest ε_s at the
+    #: confidence asked; NaN when not computed
+    p_meet: float = float("nan")
+    dwell_time_probable_s: float = float("nan")
+    probable_min_permissible_error_m: float = float("nan")
+    #: "probable P" or "worst case": which answer the verdict is
+    verdict_basis: str = "worst case"
+
+    @property
+    def probable(self) -> bool:
+        return self.verdict_basis.startswith("probable")
+
+    @property
+    def min_permissible_error_m(self) -> float:
+        """The smallest ε_s the segment holds by the verdict's basis (m)."""
+        return (
+            self.probable_min_permissible_error_m
+            if self.probable
+            else self.worst_case_min_permissible_error_m
+        )
 
     @property
     def verdict_dwell_s(self) -> float:
-        """The dwell time the verdict uses: the loop as flown's robust one where computed."""
+        """The dwell time the verdict uses: the probable one on that basis, else the loop as
+        flown's robust one where computed."""
+        if self.probable:
+            return self.dwell_time_probable_s
         return (
             self.dwell_time_robust_s
             if np.isnan(self.dwell_time_robust_sampled_s)
             else self.dwell_time_robust_sampled_s
         )
+
+    @property
+    def worst_case_timing_ok(self) -> bool:
+        """The worst case's dwell time (the loop as flown's robust one where computed) fits the
+        segment, clear of the ground — whatever the verdict's basis."""
+        t = (
+            self.dwell_time_robust_s
+            if np.isnan(self.dwell_time_robust_sampled_s)
+            else self.dwell_time_robust_sampled_s
+        )
+        return t <= self.available_s and self.clear_of_ground
 
     @property
     def clear_of_ground(self) -> bool:
@@ -113,6 +148,14 @@ class CheckReport:
     flown: LoopAsFlown | None = None
     #: the vehicle file the check is for (None: none given, the mission's own vehicle)
     vehicle_source: str | None = None
+    #: the probable answer for all segments jointly (NaN: not computed) and its confidence
+    p_meet: float = float("nan")
+    probable_min_permissible_error_m: float = float("nan")
+    confidence: float | None = None
+    #: the probable answer's floor: the confidence-quantile of the error's fluctuation alone (m)
+    probable_floor_m: float = float("nan")
+    #: why the verdict is the worst case although the probable answer was asked (None: it was not)
+    basis_note: str | None = None
 
     @property
     def vehicle_named(self) -> str:
@@ -132,10 +175,39 @@ class CheckReport:
         return "the mission's own [vehicle] (its floors as written)"
 
     @property
-    def min_permissible_error_m(self) -> float:
-        """The smallest ε_s the loop as flown holds at every waypoint in the time it has (m)."""
-        v = [s.min_permissible_error_m for s in self.segments]
+    def verdict_basis(self) -> str:
+        """``"probable P"`` or ``"worst case"`` (``"continuous"`` without the loop as flown)."""
+        if self.flown is None:
+            return "continuous"
+        return self.segments[0].verdict_basis if self.segments else "worst case"
+
+    @property
+    def probable(self) -> bool:
+        return self.verdict_basis.startswith("probable")
+
+    @property
+    def floor_m(self) -> float:
+        """What the verdict's basis says no timing gets the error below (m): the probable
+        answer's fluctuation at its confidence, or the worst case's gusts, drift and noise floor."""
+        if self.probable:
+            return self.probable_floor_m
+        return self.flown.disturbance_peak_m + self.flown.noise_floor_m if self.flown else 0.0
+
+    @property
+    def worst_case_min_permissible_error_m(self) -> float:
+        """The smallest ε_s the loop as flown holds at every waypoint in the time it has, in the worst case (m)."""
+        v = [s.worst_case_min_permissible_error_m for s in self.segments]
         return float(max(v)) if v and not np.isnan(v).any() else float("nan")
+
+    @property
+    def min_permissible_error_m(self) -> float:
+        """The smallest ε_s the verdict's basis holds at every waypoint (m): at the confidence
+        asked, jointly over the segments, or the worst case."""
+        return (
+            self.probable_min_permissible_error_m
+            if self.probable
+            else self.worst_case_min_permissible_error_m
+        )
 
     @property
     def within_limits(self) -> bool:
@@ -147,6 +219,16 @@ class CheckReport:
         limits — or, where it leaves them, the nonlinear simulation with the limits tracks."""
         if not all(s.timing_ok for s in self.segments):
             return False
+        if self.probable and not self.p_meet >= self.confidence:
+            return False  # every segment on its own, but not all of them together at the confidence
+        return self.within_limits or bool(self.nonlinear and self.nonlinear["tracked"])
+
+    @property
+    def worst_case_feasible(self) -> bool:
+        """The verdict the worst case gives, whatever the basis: every segment's worst-case
+        timing and clearance hold, and the limits (or the nonlinear simulation)."""
+        if not all(s.worst_case_timing_ok for s in self.segments):
+            return False
         return self.within_limits or bool(self.nonlinear and self.nonlinear["tracked"])
 
     @property
@@ -155,6 +237,7 @@ class CheckReport:
 
     def to_json(self) -> dict:
         """The ``check --json`` object (keys fixed by the check issue)."""
+        # long: the check --json object, key by key (its keys are a contract)
         return {
             "mission": self.mission.name,
             "source": self.mission.geo.kind if self.mission.geo is not None else "toml",
@@ -192,6 +275,13 @@ class CheckReport:
                     "dwell_time_sampled_s": finite_or_none(s.dwell_time_sampled_s),
                     "dwell_time_robust_sampled_s": finite_or_none(s.dwell_time_robust_sampled_s),
                     "min_permissible_error_m": finite_or_none(s.min_permissible_error_m),
+                    "worst_case_min_permissible_error_m": finite_or_none(
+                        s.worst_case_min_permissible_error_m
+                    ),
+                    "p_meet": finite_or_none(s.p_meet),
+                    "dwell_time_probable_s": finite_or_none(s.dwell_time_probable_s),
+                    "verdict": "FEASIBLE" if s.feasible else "INFEASIBLE",
+                    "verdict_basis": s.verdict_basis,
                     **(
                         {"lat_lon_alt": list(self.mission.lat_lon_alt(s.index))}
                         if self.mission.geo is not None
@@ -217,7 +307,14 @@ class CheckReport:
             "noise_floor_m": _listed(self.flown.noise_floor_m) if self.flown else None,
             "noise_model": _listed(self.flown.noise_model) if self.flown else None,
             "min_permissible_error_m": finite_or_none(self.min_permissible_error_m),
-            "verdict_basis": "sampled" if self.flown else "continuous",
+            "worst_case_min_permissible_error_m": finite_or_none(self.worst_case_min_permissible_error_m),
+            "p_meet": finite_or_none(self.p_meet),
+            "confidence": self.confidence,
+            "verdict": "FEASIBLE" if self.feasible else "INFEASIBLE",
+            "verdict_basis": self.verdict_basis,
+            "verdict_basis_note": self.basis_note,
+            "worst_case_verdict": "FEASIBLE" if self.worst_case_feasible else "INFEASIBLE",
+            "settled_s": self.flown.settled_s if self.flown else None,
             "vehicle": self.vehicle_named,
             "vehicle_source": self.vehicle_source,
             "vehicle_identified": self.mission.unidentified_autopilot is None,

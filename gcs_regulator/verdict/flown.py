@@ -155,6 +155,8 @@ def sampled_dwell_times(
     noise_sigma: float | None = 3.0,
     guide_s=None,
     drift_m_s3=(0.0, 0.0, 0.0),
+    settled_s: float | None = None,
+    flight=None,
 ) -> SampledDwell:
     """The dwell times of the loop as flown, from ``x_start`` through the hybrid exosystem ``exo``.
 
@@ -168,34 +170,17 @@ def sampled_dwell_times(
     drift's and the noise's worst cases (a bound: the triangle inequality); the dwell time is the last sample at
     or above ε_s plus one period (the error is below ε_s at every sample after it).
     ``noise_sigma`` k: the floor is k σ of the stochastic form; None: the bounded worst case.
+    ``settled_s``: the start is a hover the observer has had this long to converge in
+    (:func:`hybrid_flight`); None: d̂ starts at 0 with the whole box unknown.  ``flight``: that
+    hybrid flight when it is at hand.
     """
-    # long: the hybrid flight, then per segment its continuation and the verdict's numbers: one pass
+    # long: per segment its continuation and the verdict's numbers: one pass
     h, tau = loop.period_s, loop.delay_s
     jumps = np.asarray(exo.t_jumps_s, float)
     n_seg = len(jumps) - 1
-    nz, n = loop.n_z, loop.n_x
-    db = loop.dbar_start
+    nz = loop.n_z
     Q = design.Q
-    z0 = np.zeros((nz, 4))
-    z0[:n, 0] = x_start
-    z0[n : 2 * n, 0] = x_start
-    z0[db : db + 3, 1:] = np.eye(3)
-    P = exo_powers(loop, design.S)
-    # the hybrid flight up to the sample that first sees the last waypoint: the first tick (no
-    # estimator update yet), then a piece per segment the look-ahead w(t_k + τ) is in
-    K_main = max(int(np.ceil((jumps[-1] - tau) / h - 1e-9)), 1)
-    Z = np.empty((K_main + 1, nz, 4))
-    Z[0] = z0
-    zeta = np.vstack([z0, np.zeros((6, 4)), np.zeros((loop.L.shape[0], 4))])
-    zeta[nz + 6 :, 0] = loop.L @ exo(np.array([tau]))[0]
-    Z[1] = loop.T_first @ zeta
-    k = 1
-    for j in range(n_seg):
-        k_end = min(max(int(np.ceil((jumps[j + 1] - tau) / h - 1e-9)), k), K_main)
-        if k_end > k:
-            w_ahead = flow(exo.w0[j], k * h + tau - jumps[j])
-            Z[k : k_end + 1] = propagate(P, with_reference(Z[k], w_ahead), k_end - k)[:, :nz]
-            k = k_end
+    Z, K_main, P = flight if flight is not None else hybrid_flight(loop, design, exo, x_start, settled_s)
     verts = box_vertices(box_m_s2)
     if any(np.concatenate([np.ravel(gust_m_s2), np.ravel(noise), np.ravel(drift_m_s3)]) > 0):
         kern = kernels(loop, gust_m_s2, noise, drift_m_s3)
@@ -244,6 +229,81 @@ def sampled_dwell_times(
     return SampledDwell(nominal, robust, min_eps, gust, floor, noise_model, steady, drift)
 
 
+def start_columns(loop: SampledLoop, x_start, settled_s: float | None = None) -> np.ndarray:
+    """The loop's state at the mission's start, (nz, 4): column 0 the reference's part (the
+    vehicle at ``x_start``, the estimators and the inputs in the pipeline at rest), columns
+    1–3 the response to a unit constant disturbance d̄ along x, y, z.
+
+    ``settled_s`` None: the disturbance estimate starts at 0, the whole of d̄ unknown (the
+    mission's own start).  A number: the start is a hover in which the loop has flown that
+    long with d̄ acting — the d̄ columns are the period map's own hover propagated over it
+    (exact on the linear loop: the observer's estimation error and the lean into the wind it
+    leaves; docs/theory.md §7h), so after a hover of a few observer time constants d̄ no longer
+    moves the error at all."""
+    n, nz, db = loop.n_x, loop.n_z, loop.dbar_start
+    z0 = np.zeros((nz, 4))
+    z0[:n, 0] = x_start
+    z0[n : 2 * n, 0] = x_start
+    z0[db : db + 3, 1:] = np.eye(3)
+    if settled_s:
+        periods = max(int(round(float(settled_s) / loop.period_s)), 1)
+        z0[:, 1:] = np.linalg.matrix_power(loop.F, periods) @ z0[:, 1:]
+    return z0
+
+
+def hybrid_flight(loop: SampledLoop, design: Design, exo, x_start, settled_s: float | None = None):
+    """The loop as flown through the hybrid exosystem ``exo`` from ``x_start``, up to the sample
+    that first sees the last waypoint: (Z (K + 1, nz, 4), K, the exosystem-augmented powers).
+
+    The first tick updates neither estimator (``fly``'s need a previous sample) unless the start
+    is a settled hover; then a piece per segment the look-ahead w(t_k + τ) is in.  Z's columns
+    are :func:`start_columns`'."""
+    h, tau = loop.period_s, loop.delay_s
+    jumps = np.asarray(exo.t_jumps_s, float)
+    nz = loop.n_z
+    z0 = start_columns(loop, x_start, settled_s)
+    P = exo_powers(loop, design.S)
+    K_main = max(int(np.ceil((jumps[-1] - tau) / h - 1e-9)), 1)
+    Z = np.empty((K_main + 1, nz, 4))
+    Z[0] = z0
+    zeta = np.vstack([z0, np.zeros((6, 4)), np.zeros((loop.L.shape[0], 4))])
+    zeta[nz + 6 :, 0] = loop.L @ exo(np.array([tau]))[0]
+    Z[1] = (loop.T if settled_s else loop.T_first) @ zeta
+    k = 1
+    for j in range(len(jumps) - 1):
+        k_end = min(max(int(np.ceil((jumps[j + 1] - tau) / h - 1e-9)), k), K_main)
+        if k_end > k:
+            w_ahead = flow(exo.w0[j], k * h + tau - jumps[j])
+            Z[k : k_end + 1] = propagate(P, with_reference(Z[k], w_ahead), k_end - k)[:, :nz]
+            k = k_end
+    return Z, K_main, P
+
+
+def segment_samples(loop: SampledLoop, design: Design, exo, Z: np.ndarray, P: np.ndarray) -> list:
+    """Per segment, the samples the vehicle flies of it (t_j ≤ t_k < t_{j+1}) as flown — the
+    hybrid flight's states, the look-ahead on the next segment where ``fly``'s is — each judged
+    against its own segment's reference: (times from t_j (K,), nominal errors (K, p), the unit
+    constants' responses (K, p, 3), the first sample's index, the period).  The last segment's
+    samples past the hybrid flight's end follow its cubic (at most the delay's worth)."""
+    h = loop.period_s
+    jumps = np.asarray(exo.t_jumps_s, float)
+    K_main = len(Z) - 1
+    k_stop = int(np.ceil(jumps[-1] / h - 1e-9))  # the first sample at or after the last waypoint
+    if k_stop > K_main:
+        w_ahead = flow(exo.w0[-1], K_main * h + loop.delay_s - jumps[-2])
+        tail = propagate(P, with_reference(Z[K_main], w_ahead), k_stop - K_main)[1:, : loop.n_z]
+        Z = np.concatenate([Z, tail])
+    out = []
+    for j in range(len(jumps) - 1):
+        k0 = int(np.ceil(jumps[j] / h - 1e-9))
+        k1 = max(int(np.ceil(jumps[j + 1] / h - 1e-9)), k0 + 1)
+        ts = np.arange(k0, k1) * h
+        ws = flow(np.broadcast_to(exo.w0[j], (len(ts), exo.w0[j].size)), ts - jumps[j])
+        Y = loop.C_z @ Z[k0:k1]
+        out.append((ts - jumps[j], Y[:, :, 0] - ws @ design.Q.T, Y[:, :, 1:], k0, h))
+    return out
+
+
 def _in_segment(err, ts, t0: float, h: float, eps_s: float, last_in: int, settled: bool = True) -> float:
     """The dwell time from the segment's own samples (up to ``last_in``) when it settles within
     them; else from its continuation past the waypoint (longer than the segment: it misses), ∞
@@ -274,6 +334,8 @@ class LoopAsFlown:
     spectral_radius: float  # of the period map (< 1: the sampled, delayed loop is stable)
     drift_m_s3: tuple[float, float, float] = (0.0, 0.0, 0.0)
     drift_peak_m: float = 0.0  # the worst-case error the drift alone causes
+    #: the start is a hover the observer has converged in for this long (s); None: d̂ starts at 0
+    settled_s: float | None = None
 
     @property
     def disturbance_peak_m(self) -> float:
@@ -294,54 +356,78 @@ def drift_of(mission, override=None) -> tuple[float, float, float]:
 
 
 def as_flown(
-    mission, design: Design, dm, exo, x_start, box, gust_m_s2, rate_hz, noise_sigma, guide_s, drift_m_s3=None
+    mission,
+    design: Design,
+    dm,
+    exo,
+    x_start,
+    box,
+    gust_m_s2,
+    rate_hz,
+    noise_sigma,
+    guide_s,
+    drift_m_s3=None,
+    settled_s: float | None = None,
+    confidence: float | None = None,
 ):
-    """The loop as flown (:mod:`gcs_regulator.verdict.flown`): its dwell times and what it was computed
-    for, or (None, None) without a rate."""
+    """The loop as flown (:mod:`gcs_regulator.verdict.flown`): its worst-case dwell times, what it
+    was computed for, and its probable answer at ``confidence`` (None: not asked, or the vehicle
+    states no stochastic model of the variation it bounds) — or (None, None, None) without a rate."""
+    from .probable import StochasticInputs, augmented, probable_answer
+
     eps_s = mission.permissible_error_m
     veh = mission.vehicle
     gust = gust_of(mission, gust_m_s2)
     drift = drift_of(mission, drift_m_s3)
     noise = tuple(veh.position_noise_m) + tuple(veh.velocity_noise_m_s)
-    sampled = None
-    flown_info = None
-    if rate_hz is not None:
-        loop = sampled_loop(
-            design,
-            dm,
-            rate_hz,
-            veh.loop_delay_s,
-            mission.design.velocity_bias_bandwidth_rad_s if dm else None,
+    if rate_hz is None:
+        return None, None, None
+    loop = sampled_loop(
+        design,
+        dm,
+        rate_hz,
+        veh.loop_delay_s,
+        mission.design.velocity_bias_bandwidth_rad_s if dm else None,
+    )
+    if loop.spectral_radius >= 1.0:
+        raise InputError(
+            f"{mission.source}: the loop as flown at {rate_hz:g} Hz with a {veh.loop_delay_s * 1e3:g} ms delay is unstable "
+            f"(spectral radius {loop.spectral_radius:.4f}): fly it faster"
         )
-        if loop.spectral_radius >= 1.0:
-            raise InputError(
-                f"{mission.source}: the loop as flown at {rate_hz:g} Hz with a {veh.loop_delay_s * 1e3:g} ms delay is unstable "
-                f"(spectral radius {loop.spectral_radius:.4f}): fly it faster"
-            )
-        sampled = sampled_dwell_times(
-            loop,
-            design,
-            exo,
-            x_start,
-            eps_s,
-            box,
-            gust,
-            noise,
-            noise_sigma,
-            guide_s=guide_s,
-            drift_m_s3=drift,
-        )
-        flown_info = LoopAsFlown(
-            loop_rate_hz=float(rate_hz),
-            loop_delay_s=loop.delay_s,
-            gust_m_s2=tuple(float(v) for v in gust),
-            position_noise_m=tuple(veh.position_noise_m),
-            velocity_noise_m_s=tuple(veh.velocity_noise_m_s),
-            gust_peak_m=sampled.gust_peak_m,
-            noise_floor_m=sampled.noise_floor_m,
-            noise_model=sampled.noise_model,
-            spectral_radius=loop.spectral_radius,
-            drift_m_s3=drift,
-            drift_peak_m=sampled.drift_peak_m,
-        )
-    return sampled, flown_info
+    flight = hybrid_flight(loop, design, exo, x_start, settled_s)
+    sampled = sampled_dwell_times(
+        loop,
+        design,
+        exo,
+        x_start,
+        eps_s,
+        box,
+        gust,
+        noise,
+        noise_sigma,
+        guide_s=guide_s,
+        drift_m_s3=drift,
+        settled_s=settled_s,
+        flight=flight,
+    )
+    probable = None
+    overridden = gust_m_s2 is not None or drift_m_s3 is not None or mission.design.gust_m_s2 is not None
+    if confidence is not None and veh.states_stochastic_model and not overridden:
+        aug = augmented(loop, StochasticInputs.of_vehicle(veh))
+        samples = segment_samples(loop, design, exo, flight[0], flight[2])
+        probable = probable_answer(aug, samples, eps_s, box, confidence)
+    flown_info = LoopAsFlown(
+        loop_rate_hz=float(rate_hz),
+        loop_delay_s=loop.delay_s,
+        gust_m_s2=tuple(float(v) for v in gust),
+        position_noise_m=tuple(veh.position_noise_m),
+        velocity_noise_m_s=tuple(veh.velocity_noise_m_s),
+        gust_peak_m=sampled.gust_peak_m,
+        noise_floor_m=sampled.noise_floor_m,
+        noise_model=sampled.noise_model,
+        spectral_radius=loop.spectral_radius,
+        drift_m_s3=drift,
+        drift_peak_m=sampled.drift_peak_m,
+        settled_s=settled_s,
+    )
+    return sampled, flown_info, probable

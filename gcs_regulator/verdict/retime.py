@@ -28,6 +28,7 @@ from .check import run_check
 from .check_report import finite_or_none
 from ..theory.design import Design
 from ..mission.core import Mission
+from .question import SURVEY_S
 from .simulate import simulate
 
 MIN_SEGMENT_S = 0.5
@@ -217,9 +218,8 @@ def lead_in(
     while True:
         m = lead_in_mission(mission, x0, lead_s, durations)
         rep = run_check(m, design, x0, disturbance_model=disturbance_model, rate_hz=rate_hz, **check)
-        floor = rep.flown.disturbance_peak_m + rep.flown.noise_floor_m if rep.flown else 0.0
         # no lead-in helps when the gusts and the estimate's noise alone reach ε_s
-        if rep.feasible or lead_s >= LEAD_IN_MAX_S or floor >= m.permissible_error_m:
+        if rep.feasible or lead_s >= LEAD_IN_MAX_S or rep.floor_m >= m.permissible_error_m:
             return m, lead_s, rep
         lead_s = min(lead_s * 1.5, LEAD_IN_MAX_S)
 
@@ -233,13 +233,26 @@ def confirm_limits(report, rate_hz: float):
 
 
 def from_hover(
-    mission: Mission, design: Design, hover, *, disturbance_model=True, rate_hz: float = 50.0, **check
+    mission: Mission,
+    design: Design,
+    hover,
+    *,
+    disturbance_model=True,
+    rate_hz: float = 50.0,
+    settled_s: float | None = SURVEY_S,
+    **check,
 ):
-    """From a hover: (mission with the shortest lead-in the loop as flown certifies, its
-    duration s, the report with the limits confirmed) — :func:`lead_in`, then
-    :func:`confirm_limits`."""
+    """From a hover the disturbance estimate has converged in for ``settled_s``: (mission with
+    the shortest lead-in the loop as flown certifies, its duration s, the report with the limits
+    confirmed) — :func:`lead_in`, then :func:`confirm_limits`."""
     m, lead_s, rep = lead_in(
-        mission, design, hover, disturbance_model=disturbance_model, rate_hz=rate_hz, **check
+        mission,
+        design,
+        hover,
+        disturbance_model=disturbance_model,
+        rate_hz=rate_hz,
+        settled_s=settled_s,
+        **check,
     )
     return m, lead_s, confirm_limits(rep, rate_hz)
 
