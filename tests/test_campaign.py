@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from gcs_regulator.scale.campaign import draw_mission, flight_row, judge, summarise
+from gcs_regulator.scale.campaign import draw_mission, flight_row, judge, met_eps, summarise
 from gcs_regulator.mission.toml_file import mission_from_dict
 
 
@@ -54,6 +54,23 @@ def _seg(j, arrival, predicted, duration=6.0, wp=0.01, reached=True):
 def test_the_verdict_is_scored_from_the_flights_numbers(verdict, completed, segments, score):
     assert judge(verdict, completed, segments, 0.05, "attitude") == score
     assert judge(verdict, completed, segments, 0.05, "position") == "not judged: position setpoints"
+
+
+@pytest.mark.parametrize(
+    "segments, score, met",
+    [
+        ([_seg(1, 3.05, 3.0)], "agrees", True),  # after the probable dwell time, within its own 6 s
+        ([_seg(1, 6.5, 3.0, duration=6.0)], "late", False),  # not settled in its own time
+        ([_seg(1, 2.0, 3.0, wp=0.06)], "missed eps_s", False),
+        ([_seg(1, 2.0, 3.0), _seg(2, None, 1.0, wp=None, reached=False)], "not completed", None),
+    ],
+)
+def test_the_probable_verdict_is_scored_by_what_its_probability_is_of(segments, score, met):
+    """On the probable basis a FEASIBLE verdict promises every waypoint within ε_s and every
+    segment settled in its own time (p_meet's event), not its per-sample dwell time."""
+    completed = all(s["reached"] for s in segments)
+    assert judge("FEASIBLE", completed, segments, 0.05, "attitude", "probable 0.95") == score
+    assert met_eps(segments, 0.05) is met
 
 
 def test_rows_and_summary_count_every_outcome():

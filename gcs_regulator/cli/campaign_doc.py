@@ -47,12 +47,18 @@ statistic, not an anecdote.
   mid-campaign costs the flight it was flying, which Dask runs again elsewhere; any failure in a
   flight is that flight's row, with its reason.
 - **Honest scoring, from the numbers.** A FEASIBLE verdict holds only when the flight completed,
-  every waypoint was reached within ε_s and every segment arrived by the verdict's time (plus
-  one loop period); an aborted or crashed FEASIBLE flight is a disagreement (`not completed`).
-  An INFEASIBLE verdict holds when a reached waypoint was outside ε_s or a reached segment never
-  settled in its own time; one whose flight met every ε_s is `pessimistic`. Flights with no
-  verdict, flights of the autopilot's own position control, and INFEASIBLE flights that ended
-  before a miss could show are counted as not judged, by reason.
+  every waypoint was reached within ε_s and every segment arrived in time — by the verdict's
+  dwell time plus one loop period on the worst case's basis, by its own duration on the
+  probable basis (that is what `p_meet` is the probability of); an aborted or crashed FEASIBLE
+  flight is a disagreement (`not completed`). An INFEASIBLE verdict holds when a reached
+  waypoint was outside ε_s or a reached segment never settled in its own time; one whose flight
+  met every ε_s is `pessimistic`. Flights with no verdict, flights of the autopilot's own
+  position control, and INFEASIBLE flights that ended before a miss could show are counted as
+  not judged, by reason.
+- **Calibrated.** Each row keeps the probable answer's `p_meet`, the basis of its verdict, the
+  worst case's verdict and minimum, and whether the flight met ε_s (every waypoint, every
+  segment settled in its time): the reliability row sets the predicted `p_meet` in bins against
+  the fraction of flights that met ε_s.
 - **Traceable rows.** Each row carries the version and commit, the SHA-256 of the vehicle file
   and of the SITL binary, the loop rate and delay the check was for, the wind drawn and the seed.
 - **Isolation.** The SITL binaries open sockets on every interface: run a campaign inside a

@@ -15,28 +15,18 @@ import numpy as np
 from ..theory.design import Design
 from ..theory.disturbance import (
     DisturbanceModel,
-    box_vertices,
     disturbance_model,
-    error_system,
-    steady_offset,
 )
 from ..errors import DesignError, InputError
 from ..theory.dwell import Modes, dwell_times, max_initial_error, paper_dwell_time
 from ..theory.exosystem import flow
 from .check_report import CheckReport, SegmentCheck
 from .flown import as_flown
-from .linear_loop import expm, linear_response, propagate_linear
+from .linear_loop import linear_response, propagate_linear, robust_dwell_times
 from .memo import by_identity
 from .question import DEFAULT_CONFIDENCE, GATES
 from ..mission.core import Mission
 from ..theory.bezier import Segment
-
-
-@by_identity
-def _error_system_modes(design: Design, dm: DisturbanceModel | None, delay_s: float):
-    """The error system (:func:`error_system`) and its modes, once per design and model."""
-    Aa, Ca, Ma = error_system(design, dm, delay_s)
-    return Aa, Ca, Ma, Modes.of(Aa, Ca)
 
 
 def input_limits_warnings(
@@ -79,54 +69,6 @@ DEFAULT_RATE_HZ = 50.0
 DEFAULT_NOISE_SIGMA = 3.0
 #: a start this far below the ground's height (m) still counts as standing on it
 GROUND_TOLERANCE_M = 0.05
-
-
-def robust_dwell_times(
-    design: Design,
-    dm: DisturbanceModel | None,
-    eps0s: list,
-    durations_s: list,
-    box_m_s2,
-    eps_s: float,
-    delay_s: float = 0.0,
-    settled_s: float | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The robust dwell time of every segment: the largest exact dwell time over the box's vertices,
-    and the largest modal bound over them (the bound is convex in d too: rigorous for the box).
-
-    The error is affine in d and its norm convex, so the supremum over the box is attained at
-    a vertex for every t (docs/theory.md §7): the result is exact, not a bound.  ``eps0s``
-    are the nominal (d = 0) state errors after each jump (the jump of Π w between segments
-    does not depend on d, so only the d-part is propagated).  With the internal model the
-    augmented error ξ = [x̃; d̃] starts at [ε0; 0] + [−Π_d; I] d and decays; without it x̃
-    carries a steady offset −C A1⁻¹ E d (∞ when that alone reaches ε_s).  ``settled_s``: the
-    start is a hover the loop has flown that long under d (the d-part propagated over it).
-    """
-    verts = box_vertices(box_m_s2)
-    Aa, Ca, Ma, modes = _error_system_modes(design, dm, float(delay_s))
-    out = np.zeros(len(eps0s))
-    bound = np.zeros(len(eps0s))
-    if dm is not None:
-        M = Ma if not settled_s else expm(Aa, float(settled_s)) @ Ma  # ξ(0) = ξ_nominal + M d
-        for j, eps0 in enumerate(eps0s):
-            xi = np.concatenate([eps0, np.zeros(3)])
-            r = dwell_times(modes, Ca, xi + verts @ M.T, eps_s)
-            out[j], bound[j] = float(np.max(r.exact_s)), float(np.max(r.bound_s))
-            M = expm(Aa, float(durations_s[j])) @ M
-        return out, bound
-    # the plain regulator: x̃(t) = e^{A1 t}(x̃0 + A1⁻¹ E d) − A1⁻¹ E d
-    E = Ma
-    A1inv_E = np.linalg.solve(design.A1, E)
-    offset = steady_offset(design, verts)
-    N = np.zeros_like(E)  # x̃0 = ε0 + N d
-    if settled_s:
-        N = expm(design.A1, float(settled_s)) @ A1inv_E - A1inv_E
-    for j, eps0 in enumerate(eps0s):
-        rows = eps0 + verts @ (N + A1inv_E).T
-        r = dwell_times(modes, Ca, rows, eps_s, offset=offset)
-        out[j], bound[j] = float(np.max(r.exact_s)), float(np.max(r.bound_s))
-        N = expm(design.A1, float(durations_s[j])) @ (N + A1inv_E) - A1inv_E
-    return out, bound
 
 
 def _predicted(mission: Mission, design: Design, modes: Modes, x, segments, exo, grid_step_s: float):
