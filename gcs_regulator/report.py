@@ -151,6 +151,11 @@ def format_check(report) -> str:
                 f"[{_triple(v.course_sigma_m_s2)}] m/s², τ [{_triple(v.course_correlation_s)}] s; white estimate noise; "
                 f"the fluctuation alone {report.probable_floor_m:.4f} m at {report.confidence:g}"
             )
+        if fl.kernels_truncated:
+            rows.append(
+                "warning: the gust, drift and noise worst cases are partial sums: the loop as flown forgets too slowly for "
+                "their period limit (a loop this slow is not one to fly)"
+            )
         if fl.settled_s:
             rows.append(
                 f"start: a hover the disturbance estimate has converged in for {fl.settled_s:g} s (fly's take-off survey), "

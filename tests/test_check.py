@@ -421,3 +421,21 @@ def test_check_asks_what_flys_gate_asks(tmp_path, name, vehicle):
     assert mine["min_permissible_error_m"] == pytest.approx(
         gate["min_permissible_error_m"], rel=1e-3, abs=1e-4
     )
+
+
+def test_the_largest_admissible_initial_error_is_a_true_maximum():
+    """At the stated largest initial error along the start's direction, the exact error from
+    the segment's end on peaks at ε_s — on a grid 50 times finer than the check's — and a hair
+    more initial error exceeds it: the maximum is refined, not the best of a coarse grid."""
+    from gcs_regulator.theory.dwell import max_initial_error
+
+    d = design(attitude_plant())
+    modes = Modes.of(d.A1, d.plant.C)
+    direction = np.array(X01, float)
+    eps, T = 0.01, 0.05  # its peak after T is inside the check's grid, not at T
+    _, s = max_initial_error(modes, d.plant.C, direction, eps, T, d.alpha)
+    u = direction / np.linalg.norm(d.plant.C @ direction)
+    t = np.linspace(T, T + 4.0, 400_001)
+    peak = float(np.max(modes.error(t, u))) * s
+    assert peak <= eps * (1 + 1e-9)
+    assert peak == pytest.approx(eps, rel=1e-6)

@@ -275,3 +275,24 @@ def test_unidentified_defaults_are_the_shipped_sitl_floors(stack, file):
     v = Vehicle().replace(gust_m_s2=(0.01, 0.01, 0.01))
     own = m.__class__(**{**m.__dict__, "vehicle": v}).assuming_unidentified(stack)
     assert own.vehicle.gust_m_s2 == (0.01, 0.01, 0.01)
+
+
+def test_kernel_sums_that_stop_at_their_period_limit_say_so(hop, monkeypatch):
+    """Summed to a limit the tail has not died out by, the worst cases are partial: the kernels,
+    the check's JSON and its text say so (never a silent partial sum)."""
+    from gcs_regulator.report import format_check
+
+    m, d, dm = hop
+    v = m.vehicle.replace(gust_m_s2=(0.1, 0.1, 0.1))
+    gusty = m.__class__(**{**m.__dict__, "vehicle": v})
+    full = run_check(gusty, flight_design(v), gate="worst-case")
+    assert not full.flown.kernels_truncated
+    monkeypatch.setattr(flown, "KERNEL_MAX_PERIODS", 64)
+    flown.kernels.cache_clear()
+    try:
+        cut = run_check(gusty, flight_design(v), gate="worst-case")
+    finally:
+        flown.kernels.cache_clear()
+    assert cut.flown.kernels_truncated and cut.to_json()["kernels_truncated"] is True
+    assert "partial sums" in format_check(cut)
+    assert cut.flown.gust_peak_m < full.flown.gust_peak_m

@@ -284,5 +284,29 @@ def max_initial_error(
         + 1.0
     )
     grid = np.linspace(available_s, t_far, 4000)
-    sup = float(np.max(modes.error(grid, d)))
+    sup = _sup_on(lambda t: modes.error(t, d), grid)
     return paper, (eps_s / sup if sup > 0 else float("inf"))
+
+
+def _sup_on(f, grid: np.ndarray, iterations: int = 80) -> float:
+    """sup of a smooth ``f`` over [grid[0], grid[-1]]: its grid's local maxima refined by golden
+    section within their neighbouring grid points (all at once), and the ends — a true maximum,
+    not the best grid point (which understates it, and so overstates the admissible error)."""
+    v = np.asarray(f(grid), float)
+    best = float(max(v[0], v[-1]))
+    i = np.nonzero((v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]))[0] + 1
+    if i.size == 0:
+        return max(best, float(v.max()))
+    lo, hi = grid[i - 1].astype(float), grid[i + 1].astype(float)
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b = hi - g * (hi - lo), lo + g * (hi - lo)
+    fa, fb = f(a), f(b)
+    for _ in range(iterations):
+        left = fa >= fb  # the maximum is in [lo, b]
+        hi = np.where(left, b, hi)
+        lo = np.where(left, lo, a)
+        a_new = np.where(left, hi - g * (hi - lo), b)
+        b_new = np.where(left, a, lo + g * (hi - lo))
+        a, b = a_new, b_new
+        fa, fb = f(a), f(b)
+    return max(best, float(np.max(np.maximum(fa, fb))), float(v.max()))

@@ -315,6 +315,7 @@ class CheckReport:
             "verdict_basis_note": self.basis_note,
             "worst_case_verdict": "FEASIBLE" if self.worst_case_feasible else "INFEASIBLE",
             "settled_s": self.flown.settled_s if self.flown else None,
+            "kernels_truncated": self.flown.kernels_truncated if self.flown else None,
             "vehicle": self.vehicle_named,
             "vehicle_source": self.vehicle_source,
             "vehicle_identified": self.mission.unidentified_autopilot is None,

@@ -39,6 +39,9 @@ class Kernels:
     noise_bounded_m: np.ndarray  # (p,)
     noise_std_m: float
     drift_m: np.ndarray | None = None  # (p,); None: zeros
+    #: the sums reached :data:`KERNEL_MAX_PERIODS` before their tails fell below :data:`KERNEL_TOL`:
+    #: partial sums (the loop forgets too slowly), which the check says
+    truncated: bool = False
 
     @property
     def drift_norm_m(self) -> float:
@@ -92,6 +95,7 @@ def kernels(loop: SampledLoop, gust_m_s2, noise, drift_m_s3=(0.0, 0.0, 0.0)) -> 
     acc_g, acc_n = np.zeros(p), np.abs(loop.C_nu) @ nv
     r = np.asarray(drift_m_s3, float)
     acc_d, carry, s_max, acc_u = np.zeros(p), np.zeros((p, 3)), 0.0, 0.0
+    truncated = False
     ss, part = loop.substeps, loop.period_s / loop.substeps
     for _ in range(KERNEL_MAX_PERIODS // chunk):
         YG = Y @ G
@@ -116,10 +120,12 @@ def kernels(loop: SampledLoop, gust_m_s2, noise, drift_m_s3=(0.0, 0.0, 0.0)) -> 
             if np.all(dd <= tol * acc_d):
                 break
         Y = Y @ F_chunk
+    else:
+        truncated = True
     Sig = np.diag(nv**2)
     Pz = sla.solve_discrete_lyapunov(F, Gn @ Sig @ Gn.T)
     cov_e = C_z @ Pz @ C_z.T + loop.C_nu @ Sig @ loop.C_nu.T
-    return Kernels(acc_g, acc_n, float(np.sqrt(max(np.trace(cov_e), 0.0))), acc_d)
+    return Kernels(acc_g, acc_n, float(np.sqrt(max(np.trace(cov_e), 0.0))), acc_d, truncated)
 
 
 @dataclass(frozen=True)
@@ -136,6 +142,7 @@ class SampledDwell:
     noise_model: str  # "stochastic (k sigma)" or "worst case"
     steady_error_m: np.ndarray  # the nominal error the loop settles to along each segment's cubic
     drift_peak_m: float = 0.0  # the drift's worst-case error (norm of the per-axis peaks)
+    kernels_truncated: bool = False  # the worst cases are partial sums (:attr:`Kernels.truncated`)
 
 
 #: a segment is followed this much longer than the continuous bound says it settles (factor, s)
@@ -227,7 +234,7 @@ def sampled_dwell_times(
         min_eps[j] = float(worst[last_in]) if last_in >= 0 else float(worst[0])
         steady[j] = float(nrm[-1])
     noise_model = f"stochastic ({noise_sigma:g} sigma)" if noise_sigma else "worst case (bounded noise)"
-    return SampledDwell(nominal, robust, min_eps, gust, floor, noise_model, steady, drift)
+    return SampledDwell(nominal, robust, min_eps, gust, floor, noise_model, steady, drift, kern.truncated)
 
 
 def _in_segment(err, ts, t0: float, h: float, eps_s: float, last_in: int, settled: bool = True) -> float:
@@ -260,6 +267,8 @@ class LoopAsFlown:
     spectral_radius: float  # of the period map (< 1: the sampled, delayed loop is stable)
     drift_m_s3: tuple[float, float, float] = (0.0, 0.0, 0.0)
     drift_peak_m: float = 0.0  # the worst-case error the drift alone causes
+    #: the gust, drift and noise sums stopped at their period limit: partial, not the worst case
+    kernels_truncated: bool = False
     #: the start is a hover the observer has converged in for this long (s); None: d̂ starts at 0
     settled_s: float | None = None
 
@@ -354,6 +363,7 @@ def as_flown(
         spectral_radius=loop.spectral_radius,
         drift_m_s3=drift,
         drift_peak_m=sampled.drift_peak_m,
+        kernels_truncated=sampled.kernels_truncated,
         settled_s=settled_s,
     )
     return sampled, flown_info, probable
