@@ -354,14 +354,47 @@ def sweep_figures(records: list, out_dir: str, title: str) -> list[str]:
     return [_save(fig, os.path.join(out_dir, "sweep_sensitivity.png"))]
 
 
+#: the predicted p_meet's bins of a campaign's reliability table and figure
+P_MEET_BINS = (0.0, 0.5, 0.8, 0.95, 0.99, 1.0 + 1e-12)
+
+
+def reliability(rows: list[dict]) -> list[dict]:
+    """The probable answer against the flights, per bin of predicted ``p_meet``
+    (:data:`P_MEET_BINS`): flights, mean predicted, fraction that met ε_s and its Wilson 95 %."""
+    from .verdict.robustness import wilson95
+
+    judged = [r for r in rows if r.get("met_eps") is not None and r.get("p_meet") is not None]
+    out = []
+    for lo_p, hi_p in zip(P_MEET_BINS[:-1], P_MEET_BINS[1:]):
+        group = [r for r in judged if lo_p <= r["p_meet"] < hi_p]
+        if group:
+            k = sum(bool(r["met_eps"]) for r in group)
+            out.append(
+                {
+                    "bin": (lo_p, min(hi_p, 1.0)),
+                    "flights": len(group),
+                    "predicted": sum(r["p_meet"] for r in group) / len(group),
+                    "met": k / len(group),
+                    "wilson95": wilson95(k, len(group)),
+                }
+            )
+    return out
+
+
 def campaign_figure(summary: dict, out_dir: str) -> list[str]:
     """A campaign at a glance: each flight's largest waypoint error against its ε_s (the verdict
-    held: green, not: red), and the regulator-to-autopilot RMS ratios."""
+    held: green, not: red); where the rows carry the probable answer, its reliability (predicted
+    p_meet per bin against the fraction of flights that met ε_s, with Wilson 95 % bars); where
+    missions were flown both ways, the regulator-to-autopilot RMS ratios."""
     import os
 
     plt = _plt()
     rows = [r for r in summary["flights"] if r["completed"] and r["max_waypoint_error_m"] is not None]
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    bins = reliability(summary["flights"])
+    ratios = summary.get("rms_ratios") or []
+    panels = 1 + bool(bins) + bool(ratios or not bins)
+    fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4.2))
+    a = axes[0]
     for r in rows:
         colour = "tab:green" if r["agrees"] else ("tab:red" if r["agrees"] is False else "tab:grey")
         a.scatter(
@@ -380,11 +413,32 @@ def campaign_figure(summary: dict, out_dir: str) -> list[str]:
         ylabel="largest waypoint error (m)",
         title="each flight (o regulator, x autopilot)",
     )
-    ratios = summary.get("rms_ratios") or []
-    if ratios:
-        b.hist(ratios, bins=min(20, max(3, len(ratios))), color="tab:blue")
-        b.axvline(1.0, color="k", lw=0.8)
-    b.set(xlabel="regulator RMS / autopilot RMS", ylabel="missions", title="side by side")
+    k = 1
+    if bins:
+        b = axes[k]
+        k += 1
+        x = [g["predicted"] for g in bins]
+        y = [g["met"] for g in bins]
+        err = [[g["met"] - g["wilson95"][0] for g in bins], [g["wilson95"][1] - g["met"] for g in bins]]
+        b.errorbar(x, y, yerr=err, fmt="o", color="tab:blue", capsize=3)
+        for g in bins:
+            b.annotate(
+                str(g["flights"]), (g["predicted"], g["met"]), textcoords="offset points", xytext=(6, -4)
+            )
+        b.plot([0, 1], [0, 1], "k--", lw=0.8)
+        b.set(
+            xlim=(0, 1.02),
+            ylim=(0, 1.05),
+            xlabel="predicted p_meet (bin mean)",
+            ylabel="fraction of flights that met eps_s",
+            title="reliability (flights per bin, Wilson 95 %)",
+        )
+    if k < panels:
+        c = axes[k]
+        if ratios:
+            c.hist(ratios, bins=min(20, max(3, len(ratios))), color="tab:blue")
+            c.axvline(1.0, color="k", lw=0.8)
+        c.set(xlabel="regulator RMS / autopilot RMS", ylabel="missions", title="side by side")
     fig.tight_layout()
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, "campaign.png")

@@ -150,14 +150,11 @@ def _verdict_rows(rows: list[dict]) -> list[str]:
     return out
 
 
-#: the predicted p_meet's bins of the reliability table
-P_BINS = (0.0, 0.5, 0.8, 0.95, 0.99, 1.0 + 1e-12)
-
-
 def _reliability_rows(rows: list[dict]) -> list[str]:
     """The probable answer against the flights: FEASIBLE flights on the probable basis that met
     ε_s, worst-case-certified flights that did not, and the predicted p_meet in bins against the
-    fraction observed meeting ε_s (counts and Wilson 95 %)."""
+    fraction observed meeting ε_s (counts and Wilson 95 %: :func:`gcs_regulator.plots.reliability`)."""
+    from ..plots import reliability
     from ..verdict.robustness import wilson95
 
     judged = [r for r in rows if r.get("met_eps") is not None and r.get("p_meet") is not None]
@@ -180,18 +177,11 @@ def _reliability_rows(rows: list[dict]) -> list[str]:
     if wc:
         k = sum(not r["met_eps"] for r in wc)
         out.append(f"| certified by the worst case, missed ε_s | {k} / {len(wc)} |")
-    cells = []
-    for lo_p, hi_p in zip(P_BINS[:-1], P_BINS[1:]):
-        group = [r for r in judged if lo_p <= r["p_meet"] < hi_p]
-        if not group:
-            continue
-        k = sum(bool(r["met_eps"]) for r in group)
-        lo, hi = wilson95(k, len(group))
-        mean_p = sum(r["p_meet"] for r in group) / len(group)
-        top = "1" if hi_p > 1 else f"{hi_p:g}"
-        cells.append(
-            f"[{lo_p:g}, {top}): {len(group)} flights, predicted {mean_p:.2f}, met {k / len(group):.2f} [{lo:.2f}, {hi:.2f}]"
-        )
+    cells = [
+        f"[{g['bin'][0]:g}, {g['bin'][1]:g}{']' if g['bin'][1] >= 1 else ')'}: {g['flights']} flights, "
+        f"predicted {g['predicted']:.2f}, met {g['met']:.2f} [{g['wilson95'][0]:.2f}, {g['wilson95'][1]:.2f}]"
+        for g in reliability(rows)
+    ]
     out.append("| reliability: p_meet predicted, fraction met (Wilson 95 %) | " + "; ".join(cells) + " |")
     return out
 
