@@ -164,6 +164,15 @@ class ProbableAnswer:
     method: str
 
 
+@by_identity
+def _standard_draws(draws: int, dims: int, seed: int):
+    """The joint Monte Carlo's standard normals (draws, dims) and uniforms on [−1, 1] (draws, 3):
+    the same numbers for every check with that many segments (the generator's stream)."""
+    rng = np.random.default_rng(seed)
+    normal = rng.standard_normal((draws, dims))
+    return normal, rng.uniform(-1.0, 1.0, (draws, 3))
+
+
 def joint_samples(aug: Augmented, key_samples, means, E_dbar, box_m_s2, draws: int = DRAWS, seed: int = SEED):
     """Draws of the measured errors at ``key_samples`` (sorted sample indices), (draws, n, p):
     means (n, p) + E_dbar (n, p, 3) d̄ + ξ, ξ from their exact joint Gaussian, d̄ uniform in the box."""
@@ -186,16 +195,18 @@ def joint_samples(aug: Augmented, key_samples, means, E_dbar, box_m_s2, draws: i
                 c = aug.C @ Fl @ aug.P @ aug.C.T + aug.C @ Fl1 @ aug.G_nu @ aug.noise_cov @ aug.C_nu.T
             cov[b * p : (b + 1) * p, a * p : (a + 1) * p] = c
             cov[a * p : (a + 1) * p, b * p : (b + 1) * p] = c.T
-    rng = np.random.default_rng(seed)
-    xi = rng.standard_normal((draws, n * p)) @ _sqrt_psd(cov).T
-    dbar = (rng.uniform(-1.0, 1.0, (draws, 3))) * np.asarray(box_m_s2, float)
+    normal, uniform = _standard_draws(draws, n * p, seed)
+    xi = normal @ _sqrt_psd(cov).T
+    dbar = uniform * np.asarray(box_m_s2, float)
     e = np.asarray(means, float)[None] + xi.reshape(draws, n, p)
     e = e + np.einsum("npi,di->dnp", np.asarray(E_dbar, float), dbar)
     return e
 
 
+@by_identity
 def _sample_draws(aug: Augmented, box_m_s2, draws: int = SAMPLE_DRAWS, seed: int = SEED):
-    """Common draws of one sample's fluctuation ξ (draws, p) and of d̄ (draws, 3)."""
+    """Common draws of one sample's fluctuation ξ (draws, p) and of d̄ (draws, 3), once per
+    augmented loop and box (every segment and every try of a lead-in draws the same)."""
     rng = np.random.default_rng(seed + 1)
     xi = rng.standard_normal((draws, aug.C.shape[0])) @ _sqrt_psd(aug.error_cov).T
     return xi, rng.uniform(-1.0, 1.0, (draws, 3)) * np.asarray(box_m_s2, float)
@@ -204,7 +215,7 @@ def _sample_draws(aug: Augmented, box_m_s2, draws: int = SAMPLE_DRAWS, seed: int
 def sample_quantiles(aug: Augmented, means, E_dbar, box_m_s2, confidence: float) -> np.ndarray:
     """The ``confidence``-quantile of ‖e_k‖ at each of the samples (K, p) given their means and
     constants' responses (each sample's marginal: ξ_k from the stationary covariance)."""
-    xi, dbar = _sample_draws(aug, box_m_s2)
+    xi, dbar = _sample_draws(aug, tuple(float(v) for v in box_m_s2))
     means = np.asarray(means, float)
     E = np.asarray(E_dbar, float)
     K, p = means.shape
@@ -226,7 +237,7 @@ def above_at_confidence(
     answer as :func:`sample_quantiles` ≥ ε_s with its draws, computed only where the triangle
     inequality leaves it open: ‖m_k‖ + q(‖ξ‖) + r_k < ε_s is surely below, ‖m_k‖ − max ‖ξ‖ − r_k
     ≥ ε_s surely above (r_k = ‖E_k‖_F ‖box‖ bounds the constant's part)."""
-    xi, _ = _sample_draws(aug, box_m_s2)
+    xi, _ = _sample_draws(aug, tuple(float(v) for v in box_m_s2))
     nx = np.linalg.norm(xi, axis=1)
     means = np.asarray(means, float)
     E = np.asarray(E_dbar, float)
