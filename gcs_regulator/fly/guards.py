@@ -204,6 +204,7 @@ class Guards:
     def _stale(self, ages_s: dict, dt: float, loss: float = 0.0) -> str | None:
         """A health report that was good and has fallen silent for :data:`HEALTH_STALE_S`, and
         for :func:`stale_intervals` of its usual interval."""
+        intervals = stale_intervals(loss)  # once per check, not per report
         for kind in HEALTH_REPORTS:
             age = ages_s.get(kind)
             if age is None:
@@ -214,7 +215,7 @@ class Guards:
                 mean = self._interval.get(kind)
                 self._interval[kind] = gap if mean is None else 0.9 * mean + 0.1 * gap
             self._age[kind] = age
-            limit = max(HEALTH_STALE_S, stale_intervals(loss) * self._interval.get(kind, 0.0))
+            limit = max(HEALTH_STALE_S, intervals * self._interval.get(kind, 0.0))
             if kind in self.good_once and age >= limit:
                 return (
                     f"the vehicle's {kind} silent for {age:.1f} s (its stream stopped, asked again after 1 s: "

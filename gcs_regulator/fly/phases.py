@@ -256,19 +256,20 @@ class Phases:
             )
             return
         retry_due = self.mode_sent_wall is None or wall - self.mode_sent_wall > MODE_RETRY_S
-        loss = link.measured_loss()
-        if retry_due and wall - self.mode_first_wall > MODE_TIMEOUT_S and self.tries >= tries_needed(loss):
+        if not retry_due:
+            return
+        loss = link.measured_loss()  # only when a retry is due: not on every tick of the switch
+        if wall - self.mode_first_wall > MODE_TIMEOUT_S and self.tries >= tries_needed(loss):
             lost = f", {100 * loss:.0f} % of the vehicle's packets lost" if loss > 0 else ""
             raise LinkTimeout(
                 f"no COMMAND_ACK for the offboard mode switch within {wall - self.mode_first_wall:.1f} s "
                 f"({self.tries} tries{lost})"
             )
-        if retry_due:
-            # (re)send the mode switch while streaming; a lost command or ack is retried
-            p1, p2, p3 = self.profile.offboard
-            link.send_command(mavlink.MAV_CMD_DO_SET_MODE, p1, p2, p3, confirmation=self.tries)
-            self.tries += 1
-            self.mode_sent_wall = wall
+        # (re)send the mode switch while streaming; a lost command or ack is retried
+        p1, p2, p3 = self.profile.offboard
+        link.send_command(mavlink.MAV_CMD_DO_SET_MODE, p1, p2, p3, confirmation=self.tries)
+        self.tries += 1
+        self.mode_sent_wall = wall
 
     def left_offboard(self, heartbeat) -> bool:
         """True when a heartbeat after the switch shows the vehicle out of its offboard mode."""
