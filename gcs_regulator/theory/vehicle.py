@@ -187,7 +187,8 @@ class Vehicle:
 #: the default model's mismatch in manoeuvres included: more than the identified vehicle's), and
 #: at least the shipped vehicle file's (docs/verdict.md).  A real vehicle in real air is worse:
 #: identify it.  (PX4's noise and gusts are from flights of that kind identified with the gusts
-#: counted about their median, which holds the drift too; its drift is the shipped file's.)
+#: counted about their median, which holds the drift too; its noise and drift are the shipped
+#: file's where that is larger.)
 UNIDENTIFIED = {
     "ardupilot": {
         "position_noise_m": (0.0008, 0.0009, 0.0009),
@@ -196,10 +197,10 @@ UNIDENTIFIED = {
         "drift_m_s3": (0.077, 0.026, 0.0085),
     },
     "px4": {
-        "position_noise_m": (0.0023, 0.0032, 0.0038),
-        "velocity_noise_m_s": (0.0141, 0.0285, 0.028),
+        "position_noise_m": (0.0037, 0.0046, 0.0048),
+        "velocity_noise_m_s": (0.0205, 0.0365, 0.0302),
         "gust_m_s2": (0.50, 1.08, 0.98),
-        "drift_m_s3": (0.080, 0.095, 0.070),
+        "drift_m_s3": (0.080, 0.147, 0.100),
     },
 }
 
