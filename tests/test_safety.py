@@ -449,3 +449,25 @@ def test_a_health_report_silent_as_long_as_the_links_loss_explains_is_not_a_faul
             g._stale({"ESTIMATOR_STATUS": age % 0.5}, 0.02, loss)
         # then silent 3.5 s: past HEALTH_STALE_S, within what 30 % loss explains at 2 Hz
         assert (g._stale({"ESTIMATOR_STATUS": 3.5}, 0.02, loss) is not None) is faulted, loss
+
+
+def test_an_arm_refused_for_a_gcs_failsafe_that_clears_by_itself_is_asked_again():
+    """ArduCopter refuses an arm with FAILED, "Arm: GCS failsafe on", when the previous flight's
+    station left and this one's heartbeats have not yet been seen (a campaign's reused SITL:
+    one or two of 60 flights): fly asks again as for a temporary rejection; another FAILED ends it."""
+    from types import SimpleNamespace
+
+    from gcs_regulator.errors import LinkError
+    from gcs_regulator.fly.session import Flight
+
+    failed = mavlink.MAV_RESULT_FAILED
+    link = _ArmingLink([failed, failed])
+    link.statustexts = ["Arm: GCS failsafe on"]
+    f = SimpleNamespace(link=link, say=lambda s: None, event=lambda *a: None)
+    Flight.arm(f)
+    assert link.asked == 3
+    link = _ArmingLink([failed])
+    link.statustexts = ["PreArm: Throttle below failsafe"]
+    f = SimpleNamespace(link=link, say=lambda s: None, event=None)
+    with pytest.raises(LinkError, match="arming refused: FAILED"):
+        Flight.arm(f)

@@ -25,6 +25,10 @@ from .whereabouts import landed_state, place_geodetic
 #: a stack not yet ready (PX4 right after boot: its preflight checks) answers an arm with
 #: TEMPORARILY_REJECTED: asked again once a second for this long (wall s) before giving up
 ARM_RETRY_S = 20.0
+#: ... and so is a refusal whose reason clears by itself once this station's heartbeats are
+#: seen: ArduCopter's "Arm: GCS failsafe on" right after the previous flight's station left
+#: (a campaign's reused SITL), which its GCS failsafe check clears within a second
+PASSING_REFUSALS = ("GCS failsafe on",)
 #: the vehicle's health reports the guards read (fly.guards): (message id, Hz), the streams and
 #: rates the link budget counts (link.budget.HEALTH_DOWN_HZ, their one owner)
 HEALTH_STREAMS = tuple((getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), hz) for name, hz in HEALTH_DOWN_HZ)
@@ -155,8 +159,10 @@ def arm(f) -> None:
     while (res := f.link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout=3.0)) != (
         mavlink.MAV_RESULT_ACCEPTED
     ):
-        says = f" (vehicle says: {f.link.last_statustext()})" if f.link.statustexts else ""
-        if res != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or time.monotonic() > deadline:
+        text = f.link.last_statustext() if f.link.statustexts else ""
+        says = f" (vehicle says: {text})" if text else ""
+        passing = res == mavlink.MAV_RESULT_FAILED and any(r in text for r in PASSING_REFUSALS)
+        if not (res == mavlink.MAV_RESULT_TEMPORARILY_REJECTED or passing) or time.monotonic() > deadline:
             raise LinkError(f"arming refused: {RESULT_NAMES.get(res, res)}{says}")
         if not told:
             f.say(f"fly: arming temporarily rejected{says}; asking again for up to {ARM_RETRY_S:g} s")
