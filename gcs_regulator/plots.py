@@ -419,7 +419,10 @@ def campaign_figure(summary: dict, out_dir: str) -> list[str]:
         k += 1
         x = [g["predicted"] for g in bins]
         y = [g["met"] for g in bins]
-        err = [[g["met"] - g["wilson95"][0] for g in bins], [g["wilson95"][1] - g["met"] for g in bins]]
+        err = [  # (the interval holds its point; clipped at 0 against rounding)
+            [max(g["met"] - g["wilson95"][0], 0.0) for g in bins],
+            [max(g["wilson95"][1] - g["met"], 0.0) for g in bins],
+        ]
         b.errorbar(x, y, yerr=err, fmt="o", color="tab:blue", capsize=3)
         for g in bins:
             b.annotate(

@@ -5,9 +5,11 @@ the same answers (tests/test_campaign_doc.py).
     python tests/verdict_fingerprint.py            # the fingerprint of the checkout it runs in
     PYTHONPATH=OTHER python tests/verdict_fingerprint.py   # of another checkout's package
 
-The answers: verdict, its basis (the probable answer's p_meet, the worst case's minimum), lead-in, every segment's dwell times (continuous exact, robust and bound;
-the loop as flown's nominal and robust), its smallest ε_s, the floors — rounded to six
-significant digits (a change that moves a number in the seventh is not a change of verdict) —
+The answers: verdict and its basis, lead-in, every segment's dwell times (continuous exact,
+robust and bound; the loop as flown's nominal and robust), its smallest ε_s (the worst case's:
+the probable answer's Monte-Carlo estimates enter through the verdict they decide), the floors —
+rounded to six significant digits (a change that moves a number in the seventh is not a change
+of verdict) —
 for the shipped missions with no vehicle file and with each shipped one, and for random
 missions of the campaigns' generator.  Only functions that every campaign's commit has are used.
 """
@@ -44,21 +46,18 @@ def _answer(mission) -> dict:
     d = flight_design(mission.vehicle, mission.design.gain, mission.design.poles)
     _, _, _, lead_s, rep = from_ground(mission, d, ground_under_first_waypoint(mission))
     fl = rep.flown
+    probable = hasattr(rep, "p_meet")  # a checkout with the probable answer
+    # the deterministic answers: with a probable answer, its Monte Carlo's estimates (p_meet, the
+    # minimum at the confidence) enter only through the verdict they decide — a change of the
+    # draws within the Monte Carlo's own error is not a change of verdict — and the worst case's
+    # minimum is held to the six digits of everything else
+    minimum = rep.worst_case_min_permissible_error_m if probable else rep.min_permissible_error_m
     return {
         "feasible": bool(rep.feasible),
         "lead_in_s": _r(lead_s),
-        "min_permissible_error_m": _r(rep.min_permissible_error_m),
+        "min_permissible_error_m": _r(minimum),
         "floors": None if fl is None else [_r(fl.gust_peak_m), _r(fl.noise_floor_m)],
-        # the probable answer (where the checkout has one): its basis, p_meet and minimum
-        **(
-            {
-                "basis": rep.verdict_basis,
-                "p_meet": _r(rep.p_meet),
-                "worst_case_min": _r(rep.worst_case_min_permissible_error_m),
-            }
-            if hasattr(rep, "p_meet")
-            else {}
-        ),
+        **({"basis": rep.verdict_basis} if probable else {}),
         "segments": [
             [
                 _r(s.dwell_time_exact_s),
@@ -66,7 +65,7 @@ def _answer(mission) -> dict:
                 _r(s.dwell_time_bound_s),
                 _r(s.dwell_time_sampled_s),
                 _r(s.dwell_time_robust_sampled_s),
-                _r(s.min_permissible_error_m),
+                _r(s.worst_case_min_permissible_error_m if probable else s.min_permissible_error_m),
             ]
             for s in rep.segments
         ],

@@ -141,9 +141,12 @@ def augmented(loop: SampledLoop, inputs: StochasticInputs) -> Augmented:
 
 
 def _sqrt_psd(S: np.ndarray) -> np.ndarray:
-    """A square root R with R Rᵀ = S of a covariance (eigendecomposition: S may be singular)."""
+    """The symmetric square root R = V √W Vᵀ (R Rᵀ = S) of a covariance that may be singular:
+    unique, so the draws ``R η`` are the same numbers whatever signs or basis of a repeated
+    eigenvalue the LAPACK build returns (V √W alone is not: the same check gave another Monte
+    Carlo, a minimum 1 % off, on another BLAS kernel)."""
     w, V = np.linalg.eigh(0.5 * (S + S.T))
-    return V * np.sqrt(np.clip(w, 0.0, None))
+    return (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
 
 
 @dataclass(frozen=True)
