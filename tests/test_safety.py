@@ -454,7 +454,7 @@ def test_a_health_report_silent_as_long_as_the_links_loss_explains_is_not_a_faul
 def test_an_arm_refused_for_a_gcs_failsafe_that_clears_by_itself_is_asked_again():
     """ArduCopter refuses an arm with FAILED, "Arm: GCS failsafe on", when the previous flight's
     station left and this one's heartbeats have not yet been seen (a campaign's reused SITL:
-    one or two of 60 flights): fly asks again as for a temporary rejection; another FAILED ends it."""
+    9 of 160 flights, one of them read after "GCS Failsafe Cleared"): fly asks again as for a temporary rejection; another FAILED ends it."""
     from types import SimpleNamespace
 
     from gcs_regulator.errors import LinkError
@@ -466,6 +466,10 @@ def test_an_arm_refused_for_a_gcs_failsafe_that_clears_by_itself_is_asked_again(
     f = SimpleNamespace(link=link, say=lambda s: None, event=lambda *a: None)
     Flight.arm(f)
     assert link.asked == 3
+    link = _ArmingLink([failed])
+    link.statustexts = ["GCS Failsafe Cleared"]
+    Flight.arm(SimpleNamespace(link=link, say=lambda s: None, event=lambda *a: None))
+    assert link.asked == 2
     link = _ArmingLink([failed])
     link.statustexts = ["PreArm: Throttle below failsafe"]
     f = SimpleNamespace(link=link, say=lambda s: None, event=None)

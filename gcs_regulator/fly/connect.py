@@ -27,8 +27,9 @@ from .whereabouts import landed_state, place_geodetic
 ARM_RETRY_S = 20.0
 #: ... and so is a refusal whose reason clears by itself once this station's heartbeats are
 #: seen: ArduCopter's "Arm: GCS failsafe on" right after the previous flight's station left
-#: (a campaign's reused SITL), which its GCS failsafe check clears within a second
-PASSING_REFUSALS = ("GCS failsafe on",)
+#: (a campaign's reused SITL: 9 of 160 flights), which its GCS failsafe check clears within a
+#: second ("GCS Failsafe Cleared" may be the last word by the time the refusal is read)
+PASSING_REFUSALS = ("gcs failsafe",)
 #: the vehicle's health reports the guards read (fly.guards): (message id, Hz), the streams and
 #: rates the link budget counts (link.budget.HEALTH_DOWN_HZ, their one owner)
 HEALTH_STREAMS = tuple((getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), hz) for name, hz in HEALTH_DOWN_HZ)
@@ -161,7 +162,7 @@ def arm(f) -> None:
     ):
         text = f.link.last_statustext() if f.link.statustexts else ""
         says = f" (vehicle says: {text})" if text else ""
-        passing = res == mavlink.MAV_RESULT_FAILED and any(r in text for r in PASSING_REFUSALS)
+        passing = res == mavlink.MAV_RESULT_FAILED and any(r in text.lower() for r in PASSING_REFUSALS)
         if not (res == mavlink.MAV_RESULT_TEMPORARILY_REJECTED or passing) or time.monotonic() > deadline:
             raise LinkError(f"arming refused: {RESULT_NAMES.get(res, res)}{says}")
         if not told:
