@@ -298,6 +298,8 @@ def test_a_design_from_the_identified_file_flies_the_paper_mission_as_the_check_
         drift_m_s3=(0.0, 0.0, 0.0),
         position_noise_m=(0.0, 0.0, 0.0),
         velocity_noise_m_s=(0.0, 0.0, 0.0),
+        gust_sigma_m_s2=(0.0, 0.0, 0.0),
+        course_sigma_m_s2=(0.0, 0.0, 0.0),
     )
     mission = load_mission(PAPER, vehicle=v)
     s = fly(

@@ -195,6 +195,7 @@ def analyse(log: FlightLog) -> dict:
         if check
         else robust
     )
+    probable = bool(check) and str(check.get("verdict_basis", "")).startswith("probable")
     design = log.status.metadata.get("design", {})
     a = log.tick_arrays()
     rate = float(log.summary.get("loop_rate_hz") or 50.0) if log.summary else 50.0
@@ -224,7 +225,9 @@ def analyse(log: FlightLog) -> dict:
         }
         seg = _segment_row(j, tj, predicted, period_s, flown)
         segs.append(seg)
-        if arrival > verdict[j] + period_s + 1e-9:
+        # the probable answer promises each segment settled in its own time (its dwell time is a
+        # per-sample quantile, not a promise): on that basis only the line below judges arrival
+        if not probable and arrival > verdict[j] + period_s + 1e-9:
             flags.append(
                 f"segment {j + 1}: arrival at eps_s after {arrival:.2f} s, later than the verdict's {verdict[j]:.2f} s "
                 f"(+ one period, {period_s * 1e3:.0f} ms)"
