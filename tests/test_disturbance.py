@@ -233,7 +233,10 @@ def test_a_wandering_velocity_bias_is_removed_at_the_default_bandwidth(tmp_path)
             ),
         )
         assert s.completed
-        worst[bandwidth], mean[bandwidth] = max(s.waypoint_errors_m), float(np.mean(s.waypoint_errors_m))
+        # the square's own waypoints: the first is the lead-in's end, whose error the lead-in the
+        # gate chose for eps_s sets (from the survey's settled hover it is short), not the bias
+        own = s.waypoint_errors_m[1:]
+        worst[bandwidth], mean[bandwidth] = max(own), float(np.mean(own))
         r = replay.analyse(replay.load(path))
         # at the default the flight agrees with the check; at 0.5 rad/s the bias it leaves can
         # make a waypoint's arrival later than the verdict's (1.88 s against 1.72 s, once)
