@@ -113,22 +113,9 @@ def add_flown_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="take the vehicle's noise values as per-sample bounds and the floor as their worst case instead",
     )
-    from ..verdict.question import DEFAULT_CONFIDENCE, GATES, SURVEY_S
+    from ..verdict.question import SURVEY_S
 
-    p.add_argument(
-        "--gate",
-        choices=GATES,
-        default="probable",
-        help="the answer the verdict is: the probable one at --confidence (where the vehicle states its gusts as "
-        "processes; else the worst case, said so) or the worst case (default probable; both are in --json)",
-    )
-    p.add_argument(
-        "--confidence",
-        type=float,
-        default=DEFAULT_CONFIDENCE,
-        metavar="P",
-        help="the probable answer's confidence (default %(default)g)",
-    )
+    add_gate_args(p, "the answer the verdict is", " (both are in --json)")
     p.add_argument(
         "--survey-s",
         type=float,
@@ -136,6 +123,26 @@ def add_flown_args(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="from the ground: the take-off's hover before the mission, in which the disturbance estimate converges "
         "(fly's --survey-s; default %(default)g)",
+    )
+
+
+def add_gate_args(p: argparse.ArgumentParser, what: str, more: str = "") -> None:
+    """``--gate`` and ``--confidence``: the answer a verdict is given by (check's and fly's)."""
+    from ..verdict.question import DEFAULT_CONFIDENCE, GATES
+
+    p.add_argument(
+        "--gate",
+        choices=GATES,
+        default="probable",
+        help=f"{what}: the probable one at --confidence (where the vehicle file states its gusts as processes; else "
+        f"the worst case, said so) or the worst case (default probable{more})",
+    )
+    p.add_argument(
+        "--confidence",
+        type=float,
+        default=DEFAULT_CONFIDENCE,
+        metavar="P",
+        help="the probable answer's confidence (default %(default)g)",
     )
 
 

@@ -16,6 +16,7 @@ from ..log.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from ..validate import check_output_file, check_url, join_negative_values, serial_url
 from .common import (
     add_disturbance_args,
+    add_gate_args,
     add_from_vehicle_args,
     add_plan_args,
     add_vehicle_arg,
@@ -27,7 +28,7 @@ EXIT_LOG_INCOMPLETE = 4
 
 def add_parser(sub) -> None:
     # long: one add_argument per flag of fly, in --help order
-    from ..verdict.question import DEFAULT_CONFIDENCE, GATES, SURVEY_S
+    from ..verdict.question import SURVEY_S
 
     p = sub.add_parser(
         "fly",
@@ -105,20 +106,7 @@ def add_parser(sub) -> None:
         help=f"seconds the take-off's hover lasts before the mission, at least {SURVEY_S:g}: the disturbance estimate "
         "converges in it, which the verdict counts on (default %(default)g)",
     )
-    p.add_argument(
-        "--gate",
-        choices=GATES,
-        default="probable",
-        help="the answer the pre-flight check judges by: the probable one at --confidence (where the vehicle file "
-        "states its gusts as processes; else the worst case, said so) or the worst case (default probable)",
-    )
-    p.add_argument(
-        "--confidence",
-        type=float,
-        default=DEFAULT_CONFIDENCE,
-        metavar="P",
-        help="the probable answer's confidence (default %(default)g)",
-    )
+    add_gate_args(p, "the answer the pre-flight check judges by")
     p.add_argument(
         "--heartbeat-timeout",
         type=float,

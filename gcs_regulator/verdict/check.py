@@ -21,7 +21,7 @@ from ..errors import DesignError, InputError
 from ..theory.dwell import Modes, dwell_times, max_initial_error, paper_dwell_time
 from ..theory.exosystem import flow
 from .check_report import CheckReport, SegmentCheck
-from .flown import as_flown
+from .flown import as_flown, bounds_given
 from .linear_loop import linear_response, propagate_linear, robust_dwell_times
 from .memo import by_identity
 from .question import DEFAULT_CONFIDENCE, GATES
@@ -260,10 +260,10 @@ def run_check(
         gust_m_s2,
         rate_hz,
         noise_sigma,
-        robust_bound,
-        drift_m_s3,
-        settled_s,
-        confidence,
+        guide_s=robust_bound,
+        drift_m_s3=drift_m_s3,
+        settled_s=settled_s,
+        confidence=confidence,
     )
     basis, note = _basis(mission, gate, confidence, sampled, probable, gust_m_s2, drift_m_s3)
     checks = []
@@ -357,7 +357,7 @@ def _basis(mission, gate, confidence, sampled, probable, gust_m_s2, drift_m_s3) 
         return "continuous", None
     if gate != "probable" or confidence is None:
         return "worst case", None
-    if gust_m_s2 is not None or drift_m_s3 is not None or mission.design.gust_m_s2 is not None:
+    if bounds_given(mission, gust_m_s2, drift_m_s3):
         why = "the gusts or the drift are given as bounds (--gust, --drift, [design] gust_m_s2), not as processes"
     else:
         why = (

@@ -79,8 +79,12 @@ class SegmentCheck:
     def verdict_dwell_s(self) -> float:
         """The dwell time the verdict uses: the probable one on that basis, else the loop as
         flown's robust one where computed."""
-        if self.probable:
-            return self.dwell_time_probable_s
+        return self.dwell_time_probable_s if self.probable else self.worst_case_dwell_s
+
+    @property
+    def worst_case_dwell_s(self) -> float:
+        """The worst case's dwell time: the loop as flown's robust one where computed, else the
+        continuous loop's."""
         return (
             self.dwell_time_robust_s
             if np.isnan(self.dwell_time_robust_sampled_s)
@@ -91,12 +95,7 @@ class SegmentCheck:
     def worst_case_timing_ok(self) -> bool:
         """The worst case's dwell time (the loop as flown's robust one where computed) fits the
         segment, clear of the ground — whatever the verdict's basis."""
-        t = (
-            self.dwell_time_robust_s
-            if np.isnan(self.dwell_time_robust_sampled_s)
-            else self.dwell_time_robust_sampled_s
-        )
-        return t <= self.available_s and self.clear_of_ground
+        return self.worst_case_dwell_s <= self.available_s and self.clear_of_ground
 
     @property
     def clear_of_ground(self) -> bool:

@@ -290,6 +290,12 @@ def drift_of(mission, override=None) -> tuple[float, float, float]:
     return tuple(float(v) for v in (override if override is not None else mission.vehicle.drift_m_s3))
 
 
+def bounds_given(mission, gust_m_s2=None, drift_m_s3=None) -> bool:
+    """Whether the gusts or the drift are given as bounds for this check (``--gust``, ``--drift``,
+    ``[design] gust_m_s2``) rather than taken from the vehicle: then its processes do not describe them."""
+    return gust_m_s2 is not None or drift_m_s3 is not None or mission.design.gust_m_s2 is not None
+
+
 def as_flown(
     mission,
     design: Design,
@@ -346,8 +352,11 @@ def as_flown(
         flight=flight,
     )
     probable = None
-    overridden = gust_m_s2 is not None or drift_m_s3 is not None or mission.design.gust_m_s2 is not None
-    if confidence is not None and veh.states_stochastic_model and not overridden:
+    if (
+        confidence is not None
+        and veh.states_stochastic_model
+        and not bounds_given(mission, gust_m_s2, drift_m_s3)
+    ):
         aug = augmented(loop, StochasticInputs.of_vehicle(veh))
         samples = segment_samples(loop, design, exo, flight[0], flight[2])
         probable = probable_answer(aug, samples, eps_s, box, confidence)
