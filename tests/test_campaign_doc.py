@@ -16,6 +16,8 @@ from gcs_regulator.cli.campaign_doc import FOLDER, MANIFEST, markdown
 #: (the verdict's own answers are held by the fingerprint: tests/verdict_fingerprint.py)
 GATE_AND_SCORING = (
     "gcs_regulator/fly/gate.py",
+    "gcs_regulator/fly/airborne.py",
+    "gcs_regulator/identify/air.py",
     "gcs_regulator/scale/campaign.py",
 )
 

@@ -104,7 +104,8 @@ def add_parser(sub) -> None:
         default=SURVEY_S,
         metavar="S",
         help=f"seconds the take-off's hover lasts before the mission, at least {SURVEY_S:g}: the disturbance estimate "
-        "converges in it, which the verdict counts on (default %(default)g)",
+        "converges in it, which the verdict counts on, and it measures today's air — the check from the hover "
+        "judges with the larger of the vehicle file's floors and today's (default %(default)g)",
     )
     add_gate_args(p, "the answer the pre-flight check judges by")
     p.add_argument(

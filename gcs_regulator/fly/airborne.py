@@ -1,15 +1,20 @@
-"""The flight's airborne start: the lead-in from the measured hover and its check, and the
-design's inner loop against what the vehicle reports — the steps of :class:`.session.Flight`
-between take-off and the mission clock."""
+"""The flight's airborne start: today's air measured in the survey hover, the lead-in from the
+measured hover and its check in that air, and the design's inner loop against what the vehicle
+reports — the steps of :class:`.session.Flight` between take-off and the mission clock."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import threading
 
+import numpy as np
+
 from ..errors import LinkError
+from ..identify.air import air_used, measure_air, spread_limit
 from ..mission.toml_file import mission_to_toml
+from ..verdict.question import SURVEY_S
 from ..report import format_check, segment_passes
 from .state import vehicle_state
 
@@ -24,6 +29,7 @@ def begin_mission(flight, ms: int) -> bool | None:
     stack's setpoint timeout).  None while it is computing; then True to fly it."""
     if flight.takeoff_plan is None:
         x0 = vehicle_state(flight.link)
+        measure_todays_air(flight)
         box: dict = {}
 
         def work() -> None:
@@ -39,6 +45,10 @@ def begin_mission(flight, ms: int) -> bool | None:
     if "result" not in box:
         raise LinkError("the check from the hover failed (see the traceback above)")
     m, lead_s, rep = box["result"]
+    if flight.air is not None:
+        rep = dataclasses.replace(
+            rep, floors_measured={**flight.air.to_json(), "floors_stated": flight.floors_stated}
+        )
     flight.event(
         "airborne",
         f"hovering at x={x0[0]:.2f} y={x0[2]:.2f} z={x0[4]:.2f} m; lead-in {lead_s:.2f} s to the first waypoint; "
@@ -67,6 +77,46 @@ def begin_mission(flight, ms: int) -> bool | None:
     flight.log.attachment("mission_model_frame.toml", "application/toml", mission_to_toml(m).encode())
     flight.phases.limits = flight.phase_limits()
     return True
+
+
+def measure_todays_air(flight) -> None:
+    """Today's air from the survey hover's ticks (:mod:`gcs_regulator.identify.air`): the
+    mission's vehicle judged with the larger of its file's floors and today's, the disturbance
+    guard's box centred on the constant found (a steady wind the internal model rejects is no
+    fault), and the in-flight spread of d̂ it compares with; an ``air`` event either way."""
+    if flight.dm is None or len(flight.survey) == 0:
+        flight.air_note = (
+            "no survey hover with the disturbance estimate running: the vehicle file's floors only"
+        )
+        flight.event("air", flight.air_note)
+        return
+    t, p, v, dh = (np.array(c) for c in zip(*flight.survey))
+    vehicle = flight.mission.vehicle
+    air = measure_air(t, p, v, dh, flight.dm.bandwidth_rad_s, vehicle)
+    if air is None:
+        flight.air_note = f"the survey hover gave {len(t)} samples: too few to measure the air (the vehicle file's floors only)"
+        flight.event("air", flight.air_note)
+        return
+    used = air_used(vehicle, air)
+    flight.air, flight.floors_stated = air, vehicle.floors()
+    flight.mission = dataclasses.replace(flight.mission, vehicle=used)
+    if flight.guards is not None:
+        flight.guards.todays_air(
+            air.constant_m_s2,
+            spread_limit(used, dh.std(axis=0), flight.dm.bandwidth_rad_s),
+            int(SURVEY_S * flight.opts.rate_hz),
+        )
+
+    def vec(xs, f="{:.3f}"):
+        return "(" + ", ".join("unstated" if not np.isfinite(x) else f.format(x) for x in xs) + ")"
+
+    flight.event(
+        "air",
+        f"today's air in the {air.seconds:.1f} s survey hover: disturbance {vec(air.constant_m_s2, '{:.2f}')} m/s^2 "
+        f"(the box's centre), its spread {vec(air.sigma_m_s2)} m/s^2 = {vec(air.level, '{:.2g}')} x the vehicle's "
+        f"stated; noise {vec(1e3 * np.array(air.position_noise_m), '{:.1f}')} mm; the verdict judges with the larger "
+        "of each floor",
+    )
 
 
 def compare_inner_loop(flight) -> None:

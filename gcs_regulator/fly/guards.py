@@ -12,6 +12,7 @@ wall seconds (the persistence a fault needs).
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,6 +148,21 @@ class Guards:
         self._warned_box = False
         self._last_t: float | None = None
         self.climbed = False  # the vehicle has been above the fence's floor
+        #: the constant disturbance the survey hover found: the certified box is about it
+        self.centre = np.zeros(3)
+        #: d̂'s spread over the last ``_air_window`` ticks above this (per axis) is today's air
+        #: worsened past the certified one (None: no survey measured the air)
+        self.air_limit: np.ndarray | None = None
+        self._air_window: deque = deque()
+        self._warned_air = False
+        self._air_ticks = 0
+
+    def todays_air(self, centre_m_s2, spread_limit_m_s2, window_ticks: int) -> None:
+        """The survey hover's air (fly.airborne): the box about the constant it found, and the
+        in-flight spread of d̂ that says the air has worsened past the certified one."""
+        self.centre = np.asarray(centre_m_s2, float)
+        self.air_limit = np.asarray(spread_limit_m_s2, float)
+        self._air_window = deque(maxlen=max(int(window_ticks), 10))
 
     def check(
         self,
@@ -198,8 +214,30 @@ class Guards:
         if phase in ("mission", "hover") and np.any(
             self.box > 0
         ):  # (a zero axis beside others: the mission file is refused)
-            return self._disturbance(np.asarray(d_hat_m_s2, float), now, dt)
+            d = np.asarray(d_hat_m_s2, float)
+            self._air(d)
+            return self._disturbance(d - self.centre, now, dt)
         return None
+
+    def _air(self, d) -> None:
+        """d̂'s spread over the window against today's certified air: a warning, once."""
+        if self.air_limit is None or self._warned_air:
+            return
+        w = self._air_window
+        w.append(d)
+        self._air_ticks += 1
+        if len(w) < w.maxlen or self._air_ticks % 10:  # judged every tenth tick
+            return
+        spread = np.std(np.array(w), axis=0)
+        if bool(np.any(spread > self.air_limit)):
+            self._warned_air = True
+            s, lim = spread, self.air_limit
+            self.warnings.append(
+                f"the disturbance estimate varies more than the air certified: its spread ({s[0]:.3f}, {s[1]:.3f}, "
+                f"{s[2]:.3f}) m/s^2 over the last {len(w)} ticks is past ({lim[0]:.3f}, {lim[1]:.3f}, {lim[2]:.3f}) m/s^2 "
+                "(the air worsened, or the manoeuvres excite a mismatch the vehicle file does not state): the check's "
+                "verdict does not cover this flight"
+            )
 
     def _stale(self, ages_s: dict, dt: float, loss: float = 0.0) -> str | None:
         """A health report that was good and has fallen silent for :data:`HEALTH_STALE_S`, and
@@ -226,7 +264,10 @@ class Guards:
     def _disturbance(self, d, now: float, dt: float) -> str | None:
         """d̂ against the certified box: outside it for DISTURBANCE_PERSIST_S a warning (once),
         outside DISTURBANCE_ABORT_FACTOR × the box for as long the fault that ends the flight."""
-        said = f"disturbance estimate ({d[0]:.2f}, {d[1]:.2f}, {d[2]:.2f}) m/s^2 outside"
+        c = self.centre
+        said = f"disturbance estimate ({d[0] + c[0]:.2f}, {d[1] + c[1]:.2f}, {d[2] + c[2]:.2f}) m/s^2 outside"
+        if np.any(c):
+            said += f" (about today's ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}) m/s^2)"
         b = self.box
         if bool(np.any(np.abs(d) > b)):
             self.outside_box_s += dt

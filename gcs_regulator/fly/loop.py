@@ -426,6 +426,9 @@ class Loop:
         }
         flight.log.tick(rec)
         flight.log.pose(s.x)
+        if s.phase == "takeoff" and not s.frozen and s.t_m >= self.phases.limits.takeoff_climb_s:
+            # the survey hover after the climb: today's air (fly.airborne, identify.air)
+            flight.survey.append((s.ms / 1000.0, s.x[[0, 2, 4]], s.x[[1, 3, 5]], self.d_hat.copy()))
         if self.brake is None and not self.position_mode:
             gps = self.link.latest.get("GPS_RAW_INT")
             fresh, self.last_gps = gps is not self.last_gps, gps  # a fix that came since the last tick

@@ -77,6 +77,11 @@ class Flight:
         self.armed_ms: int | None = None
         self.lead_in_s: float | None = None
         self.takeoff_plan = None  # (measured hover, worker thread, its result) while the lead-in is checked
+        #: the survey hover's ticks (vehicle s, position, velocity, d̂), and the air measured in it
+        self.survey: list = []
+        self.air = None  # identify.air.Air, or None: not measured (why: air_note)
+        self.air_note: str | None = None
+        self.floors_stated: dict | None = None  # the vehicle's own floors, before today's air
         # the loop delay predicted over (predictor.LoopPredictor; 0: none, always for position setpoints)
         delay = (
             opts.loop_delay_ms / 1000.0

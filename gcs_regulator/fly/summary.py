@@ -83,6 +83,11 @@ class FlightSummary:
     sysid_clash: str | None = None
     #: the vehicle clock's rate against the wall clock (1 on a real vehicle; a simulator's time factor)
     vehicle_clock_x: float = 1.0
+    #: today's air measured in the survey hover (identify.air.Air's keys; None: not measured,
+    #: why in ``floors_note``) and the floors the verdict from the hover judged with
+    floors_measured: dict | None = None
+    floors_used: dict | None = None
+    floors_note: str | None = None
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -130,6 +135,9 @@ def flight_summary(f, reason: str, refused: bool = False) -> FlightSummary:
         heartbeats_withheld=f.link.heartbeats_withheld if f.link else 0,
         disturbance_outside_box_s=f.guards.outside_box_s if f.guards else 0.0,
         vehicle_clock_x=float(f.speed),
+        floors_measured=f.air.to_json() if f.air is not None else None,
+        floors_used=f.mission.vehicle.floors(),
+        floors_note=f.air_note,
         **_link_fields(f),
     )
 

@@ -110,6 +110,17 @@ def _impulse(hz: float, window_s: float) -> np.ndarray:
     return h[keep[0] : keep[-1] + 1]
 
 
+def process_acov(sigma: float, tau_s: float, hz: float, lags: int, impulse: np.ndarray) -> np.ndarray:
+    """The autocovariance at lags 0..``lags`` (samples at ``hz``) of a first-order Gauss–Markov
+    process (E d(t) d(t+s) = σ² e^{−|s|/τ}) seen through ``impulse``."""
+    if sigma <= 0 or tau_s <= 0:
+        return np.zeros(lags + 1)
+    g = np.correlate(impulse, impulse, mode="full")  # the filter's autocorrelation, lags −M..M
+    M = (len(g) - 1) // 2
+    k = np.abs(np.arange(lags + 1)[:, None] + np.arange(-M, M + 1)[None, :])
+    return sigma**2 * (np.exp(-k / (hz * tau_s)) * g[None, :]).sum(axis=1)
+
+
 def fit_processes(x: np.ndarray, hz: float, impulse: np.ndarray, max_lag_s: float):
     """Two first-order Gauss–Markov processes (E d(t) d(t+s) = σ² e^{−|s|/τ}), a fast one (the
     gusts) and a slow one (the course), whose sum seen through ``impulse`` has the
@@ -124,15 +135,8 @@ def fit_processes(x: np.ndarray, hz: float, impulse: np.ndarray, max_lag_s: floa
     acov = np.fft.irfft(f * np.conj(f))[: L + 1] / n  # the biased estimate
     if acov[0] <= 0:
         return (0.0, float(FAST_TAU_S[0])), (0.0, float(SLOW_TAU_S[0])), 0.0
-    g = np.correlate(impulse, impulse, mode="full")  # the filter's autocorrelation, lags −M..M
-    M = (len(g) - 1) // 2
-    lags = np.abs(np.arange(L + 1)[:, None] + np.arange(-M, M + 1)[None, :])
-
-    def base(tau):
-        return (np.exp(-lags / (hz * tau)) * g[None, :]).sum(axis=1)
-
-    fast = [base(t) for t in FAST_TAU_S]
-    slow = [base(t) for t in SLOW_TAU_S]
+    fast = [process_acov(1.0, t, hz, L, impulse) for t in FAST_TAU_S]
+    slow = [process_acov(1.0, t, hz, L, impulse) for t in SLOW_TAU_S]
     best = None
     for i, tf in enumerate(FAST_TAU_S):
         for j, ts in enumerate(SLOW_TAU_S):
@@ -160,6 +164,13 @@ def _rate(t_s: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(t_s)))
 
 
+def wander(x: np.ndarray, hz: float) -> np.ndarray:
+    """Per column: σ of ``x`` about its own smooth course (a cubic Savitzky–Golay fit over
+    :data:`SMOOTH_S`) — the noise the verdict counts."""
+    w = _window(len(x), hz, SMOOTH_S)
+    return (x - savgol_filter(x, w, 3, axis=0)).std(axis=0)
+
+
 def estimate_floors(
     t_s,
     position_m,
@@ -178,8 +189,7 @@ def estimate_floors(
     p, v = np.asarray(position_m, float), np.asarray(velocity_m_s, float)
     hz = _rate(t)
     w = _window(t.size, hz, SMOOTH_S)
-    pos = (p - savgol_filter(p, w, 3, axis=0)).std(axis=0)
-    vel = (v - savgol_filter(v, w, 3, axis=0)).std(axis=0)
+    pos, vel = wander(p, hz), wander(v, hz)
     tp = tv = None
     if truth_position_m is not None:
         tp = tuple(float(x) for x in (p - np.asarray(truth_position_m, float)).std(axis=0))

@@ -92,6 +92,8 @@ COLUMNS = (
     "worst_case_verdict",
     "worst_case_min_permissible_error_m",
     "prediction_error_s",
+    "air_level",
+    "air_constant_m_s2",
     "unreached_segments",
     "reason",
     "wind",
@@ -217,6 +219,9 @@ def flight_row(
         "worst_case_verdict": rp.get("worst_case_verdict"),
         "worst_case_min_permissible_error_m": rp.get("worst_case_min_permissible_error_m"),
         "prediction_error_s": [s.get("prediction_error_s") for s in segs] if segs else None,
+        # today's air, measured in the survey hover (identify.air): k × the vehicle file's per axis
+        "air_level": ((fly or {}).get("floors_measured") or {}).get("level"),
+        "air_constant_m_s2": ((fly or {}).get("floors_measured") or {}).get("constant_m_s2"),
         "unreached_segments": [s["index"] for s in segs if not s.get("reached", True)],
         "reason": reason or (fly.get("reason") if fly and not completed else ""),
         "wind": job.get("params") or None,

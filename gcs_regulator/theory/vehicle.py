@@ -147,6 +147,11 @@ class Vehicle:
                 f"(max thrust {self.max_thrust_n:.3g} N <= weight {self.weight_n:.3g} N)"
             )
 
+    def floors(self) -> dict:
+        """The floors a verdict judges with (the :data:`VECTOR_FIELDS`), as lists: JSON's
+        ``floors_used``."""
+        return {name: [float(v) for v in getattr(self, name)] for name in VECTOR_FIELDS}
+
     @property
     def states_stochastic_model(self) -> bool:
         """Whether the vehicle states its disturbance's variation as processes (σ and correlation

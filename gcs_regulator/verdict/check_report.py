@@ -155,18 +155,35 @@ class CheckReport:
     probable_floor_m: float = float("nan")
     #: why the verdict is the worst case although the probable answer was asked (None: it was not)
     basis_note: str | None = None
+    #: today's air as measured in fly's survey hover (identify.air.Air.to_json(), with the
+    #: vehicle's own floors as ``floors_stated``; None: not measured — a check on the ground, or
+    #: a flight without a survey): the vehicle's floors are then the larger of its file's and today's
+    floors_measured: dict | None = None
 
     @property
     def vehicle_named(self) -> str:
         """Which vehicle the verdict is for, in words: the vehicle file's, an unidentified
-        stack's assumed one, or the noise-free built-in vehicle."""
+        stack's assumed one, or the noise-free built-in vehicle — in today's air when the
+        survey hover measured it."""
+        if self.floors_measured:
+            lv = ", ".join("unstated" if k is None else f"{k:.2g}" for k in self.floors_measured["level"])
+            return (
+                f"{self._vehicle_named()} in today's air (measured in a {self.floors_measured['seconds']:.1f} s "
+                f"hover: {lv} x the stated gusts in x, y, z; the larger of each floor used)"
+            )
+        return self._vehicle_named()
+
+    def _vehicle_named(self) -> str:
         if self.vehicle_source:
             return f"the vehicle of {self.vehicle_source}"
         ua = self.mission.unidentified_autopilot
         if ua:
             return f"an unidentified {ua} vehicle (its SITL's calm-air floors assumed)"
         v = self.mission.vehicle
-        if not any(any(getattr(v, name)) for name in VECTOR_FIELDS):
+        stated = (self.floors_measured or {}).get("floors_stated") or {
+            n: getattr(v, n) for n in VECTOR_FIELDS
+        }
+        if not any(any(stated[name]) for name in VECTOR_FIELDS):
             return (
                 "the noise-free built-in vehicle (no estimate noise, gusts or drift; "
                 "--vehicle FILE from identify, or --autopilot ardupilot|px4, for a real one)"
@@ -315,6 +332,8 @@ class CheckReport:
             "worst_case_verdict": "FEASIBLE" if self.worst_case_feasible else "INFEASIBLE",
             "settled_s": self.flown.settled_s if self.flown else None,
             "kernels_truncated": self.flown.kernels_truncated if self.flown else None,
+            "floors_measured": self.floors_measured,
+            "floors_used": self.mission.vehicle.floors(),
             "vehicle": self.vehicle_named,
             "vehicle_source": self.vehicle_source,
             "vehicle_identified": self.mission.unidentified_autopilot is None,
