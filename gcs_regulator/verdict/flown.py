@@ -229,7 +229,7 @@ def sampled_dwell_times(
         last_in = int(np.count_nonzero(inside)) - 1
         # the settle test and the minimum from the segment's own samples: its continuation past
         # the waypoint, which is never flown, only extends a dwell time that is longer than it
-        nominal[j] = _in_segment(nrm, ts, tj, h, eps_s, last_in)
+        nominal[j] = _in_segment(nrm, ts, tj, h, eps_s, last_in, bool(nrm[-1] < eps_s))  # ∞: never settles
         robust[j] = _in_segment(worst, ts, tj, h, eps_s, last_in, settled)
         min_eps[j] = float(worst[last_in]) if last_in >= 0 else float(worst[0])
         steady[j] = float(nrm[-1])
