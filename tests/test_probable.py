@@ -278,3 +278,21 @@ def test_a_vehicle_with_bounds_but_no_processes_is_judged_by_its_worst_case_and_
     assert "identify writes them" in rep.basis_note
     assert rep.to_json()["verdict_basis"] == "worst case"
     assert rep.to_json()["p_meet"] is None
+
+
+def test_the_counted_decision_is_the_quantiles_own_at_every_eps():
+    """above_at_confidence decides 'quantile ≥ ε_s' by counting draws below ε_s; against the
+    quantiles themselves, at ε_s all around them and exactly at them (the interpolation's ties)."""
+    from types import SimpleNamespace
+
+    from gcs_regulator.verdict.probable import _quantile_at_or_above, sample_quantiles
+
+    rng = np.random.default_rng(4)
+    a = rng.standard_normal((3, 3))
+    aug = SimpleNamespace(C=np.eye(3), error_cov=1e-4 * (a @ a.T + np.eye(3)))
+    means = 0.02 * rng.standard_normal((300, 3))
+    E = 0.01 * rng.standard_normal((300, 3, 3))
+    box = (0.2, 0.1, 0.3)
+    q = sample_quantiles(aug, means, E, box, 0.95)
+    for eps in list(np.quantile(q, np.linspace(0, 1, 9))) + list(q[:20]) + list(np.nextafter(q[:20], 0)):
+        np.testing.assert_array_equal(_quantile_at_or_above(aug, means, E, box, eps, 0.95), q >= eps)

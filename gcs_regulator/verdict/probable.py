@@ -215,21 +215,64 @@ def _sample_draws(aug: Augmented, box_m_s2, draws: int = SAMPLE_DRAWS, seed: int
     return xi, rng.uniform(-1.0, 1.0, (draws, 3)) * np.asarray(box_m_s2, float)
 
 
-def sample_quantiles(aug: Augmented, means, E_dbar, box_m_s2, confidence: float) -> np.ndarray:
-    """The ``confidence``-quantile of ‖e_k‖ at each of the samples (K, p) given their means and
-    constants' responses (each sample's marginal: ξ_k from the stationary covariance)."""
+def _sample_errors(aug: Augmented, means, E_dbar, box_m_s2, chunk: int = 128):
+    """Per chunk of samples (K, p): the draws of their errors, (chunk, draws, p), from the
+    common draws of :func:`_sample_draws` (each sample's marginal)."""
     xi, dbar = _sample_draws(aug, tuple(float(v) for v in box_m_s2))
     means = np.asarray(means, float)
     E = np.asarray(E_dbar, float)
     K, p = means.shape
-    out = np.empty(K)
-    chunk = 128
     for i in range(0, K, chunk):
         m, Ek = means[i : i + chunk], E[i : i + chunk]
         e = m[:, None, :] + xi[None]
         if np.any(dbar):
             e = e + (Ek.reshape(-1, 3) @ dbar.T).reshape(len(m), p, -1).transpose(0, 2, 1)
-        out[i : i + chunk] = np.quantile(np.linalg.norm(e, axis=2), confidence, axis=1)
+        yield i, e
+
+
+def sample_quantiles(aug: Augmented, means, E_dbar, box_m_s2, confidence: float) -> np.ndarray:
+    """The ``confidence``-quantile of ‖e_k‖ at each of the samples (K, p) given their means and
+    constants' responses (each sample's marginal: ξ_k from the stationary covariance)."""
+    out = np.empty(len(means))
+    for i, e in _sample_errors(aug, means, E_dbar, box_m_s2):
+        out[i : i + len(e)] = np.quantile(np.linalg.norm(e, axis=2), confidence, axis=1)
+    return out
+
+
+def _squared_norms(aug: Augmented, means, E_dbar, box_m_s2) -> np.ndarray:
+    """‖m_k + ξ_d + E_k d̄_d‖² for every sample k and common draw d, (K, draws), expanded into
+    products of small matrices — ‖m‖² + ‖ξ‖² + 2 m·ξ + 2 (E_kᵀ m)·d̄ + d̄ᵀ E_kᵀE_k d̄ + 2 ξ·E_k d̄ —
+    so that the (K, draws, p) array of the errors is never formed."""
+    xi, dbar = _sample_draws(aug, tuple(float(v) for v in box_m_s2))
+    m = np.asarray(means, float)
+    E = np.asarray(E_dbar, float)
+    K, p = m.shape
+    sq = np.einsum("kp,kp->k", m, m)[:, None] + np.einsum("dp,dp->d", xi, xi)[None] + 2.0 * (m @ xi.T)
+    if np.any(dbar):
+        dd = (dbar[:, :, None] * dbar[:, None, :]).reshape(len(dbar), 9)
+        xd = (xi[:, :, None] * dbar[:, None, :]).reshape(len(dbar), p * 3)
+        sq += 2.0 * (np.einsum("kpi,kp->ki", E, m) @ dbar.T)
+        sq += np.einsum("kpi,kpj->kij", E, E).reshape(K, 9) @ dd.T
+        sq += 2.0 * (E.reshape(K, p * 3) @ xd.T)
+    return sq
+
+
+def _quantile_at_or_above(aug: Augmented, means, E_dbar, box_m_s2, eps_s: float, confidence: float):
+    """:func:`sample_quantiles` ≥ ε_s without the quantiles: of N draws sorted, the quantile
+    (linear interpolation, numpy's default) lies between the ⌊(N−1)P⌋-th and the next, so the
+    count of draws below ε_s decides it — the quantile computed only where ε_s falls between
+    those two."""
+    sq = _squared_norms(aug, means, E_dbar, box_m_s2)
+    n = sq.shape[1]
+    k = int(np.floor((n - 1) * confidence))
+    below = np.count_nonzero(sq < eps_s * eps_s, axis=1)
+    out = below <= k  # its k-th smallest is at or above ε_s
+    tie = np.nonzero(below == k + 1)[0]  # ε_s between the k-th and the next: the interpolation decides
+    if len(tie):
+        out[tie] = (
+            sample_quantiles(aug, np.asarray(means)[tie], np.asarray(E_dbar)[tie], box_m_s2, confidence)
+            >= eps_s
+        )
     return out
 
 
@@ -251,7 +294,7 @@ def above_at_confidence(
     out = above.copy()
     open_ = ~(below | above)
     if open_.any():
-        out[open_] = sample_quantiles(aug, means[open_], E[open_], box_m_s2, confidence) >= eps_s
+        out[open_] = _quantile_at_or_above(aug, means[open_], E[open_], box_m_s2, eps_s, confidence)
     return out
 
 
