@@ -85,3 +85,24 @@ def test_gust_only_where_the_observer_ran(nan_until):
     dh[:nan_until] = np.nan
     f = estimate_floors(t, p, v, d_hat_m_s2=dh)
     assert np.allclose(f.gust_m_s2, 0.0, atol=1e-9)
+
+
+def test_the_noise_is_measured_on_the_quiet_runs_only():
+    from gcs_regulator.identify.fit import IDENT_DOUBLETS, IDENT_SETTLE_S, manoeuvre_quiet
+    from gcs_regulator.identify.floors import wander
+
+    hz = 50.0
+    t = np.arange(0, 40, 1 / hz)
+    quiet = manoeuvre_quiet(t)
+    for t0, half, _, _ in IDENT_DOUBLETS:  # every doublet and its settling is left out
+        assert not quiet[(t >= t0) & (t < t0 + 2 * half + IDENT_SETTLE_S)].any()
+    assert quiet[t < IDENT_DOUBLETS[0][0]].all() and quiet[t > 30].all()
+    rng = np.random.default_rng(2)
+    x = 1e-3 * rng.standard_normal((t.size, 3))
+    # a step (a doublet's transient) inside the loud part: it moves the whole-log wander, not the quiet one
+    loud = x.copy()
+    loud[(t > 12) & (t < 12.5)] += 0.05
+    np.testing.assert_allclose(wander(loud, hz, quiet), wander(x, hz, quiet))
+    assert np.all(wander(loud, hz) > 2 * wander(x, hz))
+    np.testing.assert_allclose(wander(x, hz, quiet), 1e-3, rtol=0.1)  # white noise: its σ (the cubic fit takes ~3 %)
+    np.testing.assert_array_equal(wander(x, hz, np.ones(t.size, bool)), wander(x, hz))

@@ -81,6 +81,31 @@ def test_identify_recovers_the_vehicle_it_flew(ident_flight, capsys):
 
 @pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
 @pytest.mark.network
+def test_the_built_in_vehicle_identified_keeps_the_mission_feasible(tmp_path, capsys):
+    """``fly --identify --sim`` → ``identify`` → ``--vehicle``: the floors of the noise-free
+    built-in vehicle, measured outside the take-off and the doublets, leave short_hop feasible
+    with a minimum ε_s within a quarter of its 20 mm (counted as gusts, the doublets' transients
+    made it 65 mm)."""
+    path = str(tmp_path / "ident.mcap")
+    s = fly(
+        load_mission(HOP),
+        FlyOptions(sim=True, sim_speed=2.0, log_path=path, quiet=True, hover_s=1.0, identify=True),
+    )
+    assert s.completed, s.reason
+    out = tmp_path / "fitted.toml"
+    assert main(["identify", path, "-o", str(out)]) == 0
+    capsys.readouterr()
+    mins = {}
+    for name, extra in (("identified", ["--vehicle", str(out)]), ("noise-free", [])):
+        assert main(["check", HOP, "--json", *extra]) == 0, name
+        c = json.loads(capsys.readouterr().out)
+        assert c["verdict"] == "FEASIBLE", (name, c["min_permissible_error_m"])
+        mins[name] = c["min_permissible_error_m"]
+    assert mins["identified"] < 0.25 * load_mission(HOP).permissible_error_m, mins
+
+
+@pytest.mark.slow  # (the default run stays near 4 minutes; .ci/run runs the slow ones too)
+@pytest.mark.network
 def test_a_flight_without_excitation_is_refused(ident_flight, tmp_path, capsys):
     """A hover-and-hop log excites no roll: one line, exit 2; so does a truncated or foreign file."""
     from gcs_regulator.log.reader import read_messages

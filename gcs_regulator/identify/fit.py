@@ -54,6 +54,11 @@ IDENT_PERMISSIBLE_ERROR_M = 0.05
 IDENT_SWEEP = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.0, 0.0))  # in units of IDENT_SWEEP_M
 IDENT_S = IDENT_DOUBLETS_S + IDENT_SWEEP_LEG_S * len(IDENT_SWEEP)
 IDENT_BOX_M = 1.0
+#: an identification flight's mission is named for the mission it hovers at, with this suffix
+IDENT_SUFFIX = "-identify"
+#: after a doublet the regulator's response settles in this long (s): the loop's slowest modes
+#: (α 1.27 1/s) leave e⁻²·⁵ of it; the noise and the gusts are measured outside
+IDENT_SETTLE_S = 2.0
 
 
 def excitation(t_s: float) -> np.ndarray:
@@ -65,6 +70,17 @@ def excitation(t_s: float) -> np.ndarray:
         elif t0 + half <= t_s < t0 + 2 * half:
             out[axis] -= amp
     return out
+
+
+def manoeuvre_quiet(t_mission_s) -> np.ndarray:
+    """Per mission time (s): outside every doublet of the identification manoeuvre and its
+    :data:`IDENT_SETTLE_S` — where the vehicle's wander is its noise and its disturbance the
+    air's, not the doublets' transients (the model's mismatch in a 4° step is no gust)."""
+    t = np.asarray(t_mission_s, float)
+    quiet = np.ones(t.shape, bool)
+    for t0, half, _axis, _amp in IDENT_DOUBLETS:
+        quiet &= ~((t >= t0) & (t < t0 + 2 * half + IDENT_SETTLE_S))
+    return quiet
 
 
 def identification_mission(mission: Mission) -> Mission:
@@ -81,7 +97,7 @@ def identification_mission(mission: Mission) -> Mission:
     )
     return dataclasses.replace(
         mission,
-        name=mission.name + "-identify",
+        name=mission.name + IDENT_SUFFIX,
         waypoints_m=np.vstack(points),
         times_s=np.array(times),
         closed=False,
@@ -137,6 +153,13 @@ class FlightData:
     observer_bandwidth_rad_s: tuple = (2.0, 2.0, 2.0)
     #: on a uniform grid (:func:`uniform`): the points that carry a sample, the rest filled in
     measured: np.ndarray | None = None
+    #: the samples the floors are measured on (None: all): an identification flight's outside
+    #: its doublets (:func:`manoeuvre_quiet`)
+    quiet: np.ndarray | None = None
+    #: the drag the flight's own model had (per kg: linear x, y, z 1/s, and quadratic 1/m): d̂
+    #: is the disturbance about it (None: the log says nothing of it)
+    flown_drag_per_kg: tuple | None = None
+    flown_drag_quadratic_per_kg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -388,10 +411,25 @@ def flight_floors(data: FlightData, r: Identification | None):
         data.velocity_m_s,
         data.truth_position_m,
         data.truth_velocity_m_s,
-        data.d_hat_m_s2,
+        about_identified_drag(data, r),
         data.observer_bandwidth_rad_s,
+        quiet=data.quiet,
         residual=acceleration_residual(data, r) if data.d_hat_m_s2 is None and r is not None else None,
     )
+
+
+def about_identified_drag(data: FlightData, r: Identification | None):
+    """The log's d̂ about the identified model rather than the one flown: d̂ + Δc v + Δq |v| v
+    per axis, Δ the identified drag less the flown model's (a drag the flight's model lacked is
+    in its d̂ as a disturbance that follows the velocity — on the identified vehicle it is not
+    one).  The log's d̂ as it is without an identification or the flown model's drag."""
+    d = data.d_hat_m_s2
+    if d is None or r is None or data.flown_drag_per_kg is None:
+        return d
+    v = np.asarray(data.velocity_m_s, float)
+    dc = np.asarray(r.drag_per_kg_1_s, float) - np.asarray(data.flown_drag_per_kg, float)
+    dq = float(r.drag_quadratic_per_kg or 0.0) - data.flown_drag_quadratic_per_kg
+    return np.asarray(d, float) + dc * v + dq * np.abs(v) * v
 
 
 def loop_delay(axes: dict) -> float:

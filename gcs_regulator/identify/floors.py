@@ -164,11 +164,25 @@ def _rate(t_s: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(t_s)))
 
 
-def wander(x: np.ndarray, hz: float) -> np.ndarray:
+def wander(x: np.ndarray, hz: float, quiet: np.ndarray | None = None) -> np.ndarray:
     """Per column: σ of ``x`` about its own smooth course (a cubic Savitzky–Golay fit over
-    :data:`SMOOTH_S`) — the noise the verdict counts."""
-    w = _window(len(x), hz, SMOOTH_S)
-    return (x - savgol_filter(x, w, 3, axis=0)).std(axis=0)
+    :data:`SMOOTH_S`) — the noise the verdict counts; with ``quiet``, over its runs of True
+    samples (each run fitted on its own; runs shorter than :data:`MIN_SAMPLES` left out)."""
+    if quiet is None:
+        w = _window(len(x), hz, SMOOTH_S)
+        return (x - savgol_filter(x, w, 3, axis=0)).std(axis=0)
+    parts = [x[lo:hi] for lo, hi in _runs(quiet) if hi - lo >= MIN_SAMPLES]
+    if not parts:
+        return wander(x, hz)
+    return np.concatenate(
+        [p - savgol_filter(p, _window(len(p), hz, SMOOTH_S), 3, axis=0) for p in parts]
+    ).std(axis=0)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The [start, end) index ranges of ``mask``'s runs of True."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask, int), [0]])))
+    return list(zip(edges[::2], edges[1::2]))
 
 
 def estimate_floors(
@@ -180,16 +194,19 @@ def estimate_floors(
     d_hat_m_s2=None,
     bandwidth_rad_s=(2.0, 2.0, 2.0),
     residual=None,
+    quiet=None,
 ) -> Floors | None:
     """The floors of one flight's airborne samples (model frame, rows per sample); None when
-    there are too few."""
+    there are too few.  ``quiet`` (a mask): the samples the noise and the gusts are measured
+    on — an identification flight's outside its doublets (d̂ elsewhere is left out as where the
+    observer did not run)."""
     t = np.asarray(t_s, float)
     if t.size < MIN_SAMPLES:
         return None
     p, v = np.asarray(position_m, float), np.asarray(velocity_m_s, float)
     hz = _rate(t)
     w = _window(t.size, hz, SMOOTH_S)
-    pos, vel = wander(p, hz), wander(v, hz)
+    pos, vel = wander(p, hz, quiet), wander(v, hz, quiet)
     tp = tv = None
     if truth_position_m is not None:
         tp = tuple(float(x) for x in (p - np.asarray(truth_position_m, float)).std(axis=0))
@@ -201,10 +218,10 @@ def estimate_floors(
     method = "none"
     split = None
     dh = None if d_hat_m_s2 is None else np.asarray(d_hat_m_s2, float)
+    if dh is not None and quiet is not None:
+        dh = np.where(np.asarray(quiet, bool)[:, None], dh, np.nan)
     if dh is not None:  # the longest run of samples where the observer ran (NaN elsewhere)
-        ok = np.all(np.isfinite(dh), axis=1)
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
-        runs = list(zip(edges[::2], edges[1::2]))
+        runs = _runs(np.all(np.isfinite(dh), axis=1))
         lo, hi = max(runs, key=lambda r: r[1] - r[0]) if runs else (0, 0)
         dh = dh[lo:hi] if hi - lo >= MIN_SAMPLES else None
     if dh is not None:

@@ -17,7 +17,7 @@ import numpy as np
 from ..theory import frames
 from ..theory.disturbance import VelocityBiasEstimator
 from ..errors import InputError
-from ..identify.fit import FlightData
+from ..identify.fit import IDENT_SUFFIX, FlightData, manoeuvre_quiet
 from ..log.reader import MAGIC, ReadStatus, read_messages
 from .tlog import is_tlog, read_tlog
 
@@ -119,7 +119,31 @@ def from_mcap(path: str) -> FlightData:
         position_m=x[sel][:, [0, 2, 4]],
         d_hat_m_s2=d_hat[sel] if any(r.get("d_hat_m_s2") is not None for r in rows) else None,
         observer_bandwidth_rad_s=tuple(json.loads(bw)) if bw else (2.0, 2.0, 2.0),
+        quiet=_quiet(rows, st.metadata)[sel],
+        **_flown_drag(st.metadata),
     )
+
+
+def _flown_drag(metadata: dict) -> dict:
+    """The drag per kg of the model the flight flew (its log's vehicle), as FlightData's fields."""
+    v = metadata.get("vehicle") or {}
+    try:
+        mass = float(v["mass_kg"])
+        lin = tuple(float(v[f"drag_{a}_n_s_m"]) / mass for a in "xyz")
+        quad = float(v.get("drag_quadratic_n_s2_m2", 0.0)) / mass
+    except (KeyError, ValueError, ZeroDivisionError):
+        return {}
+    return {"flown_drag_per_kg": lin, "flown_drag_quadratic_per_kg": quad}
+
+
+def _quiet(rows: list, metadata: dict) -> np.ndarray:
+    """The ticks the floors are measured on: all but an identification flight's take-off climb,
+    doublets and their settling (:func:`gcs_regulator.identify.fit.manoeuvre_quiet`)."""
+    if not str(metadata.get("mission", {}).get("name", "")).endswith(IDENT_SUFFIX):
+        return np.ones(len(rows), bool)
+    t = np.array([r.get("t_mission_s", 0.0) for r in rows], float)
+    phase = np.array([r.get("phase") for r in rows])
+    return (phase == "hover") | ((phase == "mission") & manoeuvre_quiet(t))
 
 
 def open_dataflash(path: str):
