@@ -113,6 +113,34 @@ def test_sampled_robust_dwell_time_is_the_simulated_loops_last_crossing(hop):
     assert seg.dwell_time_robust_sampled_s > seg.dwell_time_exact_s
 
 
+def test_every_segments_robust_dwell_time_is_the_simulated_loops_last_crossing_through_the_jumps(hop):
+    """The whole mission flown at every vertex of the box, through every jump: each segment's
+    last crossing of ε_s on its own samples is at most the check's sampled robust dwell time of
+    that segment and within one period of it (its start the flight's own state at the jump)."""
+    m, d, dm = hop
+    rep = run_check(m, d, rate_hz=RATE_HZ)
+    eps, h = m.permissible_error_m, 1.0 / RATE_HZ
+    last = np.zeros(len(rep.segments))
+    ends = rep.segments[-1].t_end_s
+    for v in box_vertices(m.design.disturbance_m_s2):
+        t, e = fly_linear(m, d, dm, rep.start_state, ends, dbar=v)
+        nrm = np.linalg.norm(e, axis=1)
+        for j, seg in enumerate(rep.segments):
+            own = np.nonzero((t >= seg.t_start_s - 1e-9) & (t < seg.t_end_s - 1e-9))[0]
+            above = own[nrm[own] >= eps]
+            if len(above):
+                last[j] = max(last[j], t[above[-1]] + h - seg.t_start_s)
+    judged = 0
+    for j, seg in enumerate(rep.segments):
+        robust = seg.dwell_time_robust_sampled_s
+        if not robust < seg.t_end_s - seg.t_start_s:
+            continue  # settles only on its continuation past the waypoint, which is never flown
+        judged += 1
+        assert last[j] <= robust + 1e-9, (j, last[j], robust)
+        assert robust - last[j] <= h + 1e-9, (j, last[j], robust)
+    assert judged >= 2  # later segments, after their jumps, not only the first
+
+
 def test_continuous_limit_of_the_sampled_loop(hop):
     """At 1 kHz without delay the loop as flown is the continuous loop: the same robust time."""
     m, d, dm = hop
