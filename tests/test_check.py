@@ -439,3 +439,38 @@ def test_the_largest_admissible_initial_error_is_a_true_maximum():
     peak = float(np.max(modes.error(t, u))) * s
     assert peak <= eps * (1 + 1e-9)
     assert peak == pytest.approx(eps, rel=1e-6)
+
+
+@pytest.mark.network
+def test_check_connect_starts_from_the_vehicles_own_state():
+    """``check --connect URL`` reads the vehicle's own state (the built-in vehicle standing at
+    (1, 2) on the ground) and asks from there what ``--start`` asks of the same state."""
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "sim", "--connect", f"udpout:127.0.0.1:{port}", "--quiet", "--start", "1,2,0"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        mission = str(ROOT / "missions" / "short_hop.toml")
+        run = [sys.executable, "-m", "gcs_regulator.cli", "check", mission, "--json"]
+        p = subprocess.run(
+            [*run, "--connect", f"udpin:127.0.0.1:{port}"], capture_output=True, text=True, timeout=120
+        )
+    finally:
+        sim.terminate()
+        sim.wait(10)
+    assert p.returncode == 0, p.stderr[-2000:]
+    measured = json.loads(p.stdout)
+    q = subprocess.run([*run, "--start", "1,2,0"], capture_output=True, text=True, timeout=120)
+    given = json.loads(q.stdout)
+    assert measured["question"] == given["question"] == "from the ground"
+    assert_allclose(measured["start_state"], given["start_state"], atol=2e-3)
+    assert measured["min_permissible_error_m"] == pytest.approx(given["min_permissible_error_m"], rel=1e-3)
+    assert [s["available_s"] for s in measured["segments"]] == pytest.approx(
+        [s["available_s"] for s in given["segments"]], abs=1e-3
+    )

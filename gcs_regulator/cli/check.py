@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 
-
 from ..errors import InputError
 from ..validate import check_output_file
 from ..validate import parse_floats
@@ -77,6 +76,13 @@ def run(args) -> int:
     if not args.vehicle:
         mission = mission.assuming_unidentified(args.autopilot)
     start = parse_start(args.start) if args.start else None
+    if getattr(args, "connect", None) and not args.from_vehicle:
+        if start is not None:
+            raise InputError(
+                "--start and --connect: choose one (--connect starts from the vehicle's own state)"
+            )
+        start = state_from_vehicle(args.connect, getattr(args, "signing_key", None))
+        mission = mission.in_vehicle_frame()  # as fly flies it: the vehicle's local frame
     box = None
     if args.disturbance:
         box = parse_floats(args.disturbance, "--disturbance", (3,))
@@ -128,6 +134,40 @@ def run(args) -> int:
         if args.plot:
             print(f"plot: {args.plot}")
     return 0 if report.feasible else 1
+
+
+#: how long ``check --connect`` waits for the vehicle's position and attitude (s)
+STATE_TIMEOUT_S = 10.0
+
+
+def state_from_vehicle(url: str, signing_key: str | None):
+    """``check --connect URL``: the vehicle's own state (model frame, the 12 states) from one
+    short connection — its LOCAL_POSITION_NED and ATTITUDE, asked for at 10 Hz — the start of
+    the question fly's gate asks of it (on the ground: from the ground; in the air: from there).
+    Today's air is not measured here: fly measures it in its survey hover."""
+    from ..errors import LinkError, LinkTimeout
+    from ..fly.state import vehicle_state
+    from ..link.mavlink import mavlink
+    from ..validate import check_url
+    from .mission import connect_vehicle
+
+    check_url(url, "--connect")
+    try:
+        link = connect_vehicle(url, signing_key)
+    except (LinkError, LinkTimeout) as exc:
+        raise LinkError(f"--connect: {exc}") from None
+    try:
+        for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
+            try:
+                link.set_message_interval(msg_id, 10.0)
+            except (LinkError, LinkTimeout):
+                pass  # a stack that refuses streams at its own rates: waited for below
+        link.wait_for(("LOCAL_POSITION_NED", "ATTITUDE"), STATE_TIMEOUT_S)
+        return vehicle_state(link)
+    except LinkTimeout as exc:
+        raise LinkTimeout(f"--connect {url}: {exc}") from None
+    finally:
+        link.close()
 
 
 def on_the_ground(mission, start) -> bool:

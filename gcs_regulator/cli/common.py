@@ -241,7 +241,11 @@ def add_from_vehicle_args(p: argparse.ArgumentParser, connect: bool) -> None:
     )
     if connect:
         p.add_argument(
-            "--connect", metavar="URL", help="with --from-vehicle: the vehicle's pymavlink connection string"
+            "--connect",
+            metavar="URL",
+            help="the vehicle's pymavlink connection string: with --from-vehicle the mission stored on it; "
+            "without, the check starts from the vehicle's own state (on the ground: from the ground; in the air: "
+            "from there), as fly's gate does",
         )
     p.add_argument(
         "--max-home-distance",
