@@ -6,7 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs_regulator.identify.floors import estimate_floors
+from gcs_regulator.identify.floors import SUP_MARGIN, estimate_floors
+
+#: the bounds identify writes are the largest seen × (1 + SUP_MARGIN): what was seen, undone
+SEEN = 1.0 + SUP_MARGIN
 
 HZ = 50.0
 
@@ -48,17 +51,19 @@ def _observed(d, lam=2.0):
 
 def test_gust_from_the_observer_corrected_for_its_bandwidth():
     """d̂ is d through the observer's first-order low-pass (Λ = 2 rad/s): a ±0.2 m/s² gust
-    switching every 3 s shows in d̂ at about 0.2·(1 − e^{−6}); corrected, its excursion is 0.2."""
+    switching every 3 s shows in d̂ at about 0.2·(1 − e^{−6}); corrected, its excursion is 0.2,
+    and the bound written is that excursion with the margin — above the gust, a bound."""
     t, course, rate, p, v = _flight()
     d = 0.2 * np.sign(np.sin(2 * np.pi * t / 6.0)) + 0.1  # a constant part, and the gust
     f = estimate_floors(t, p, v, d_hat_m_s2=_observed(d), bandwidth_rad_s=(2.0,) * 3)
-    assert np.allclose(f.gust_m_s2, 0.2, rtol=0.2)
+    assert np.allclose(np.array(f.gust_m_s2) / SEEN, 0.2, rtol=0.2)
+    assert min(f.gust_m_s2) >= 0.2
     assert np.allclose(f.constant_m_s2, 0.1, atol=0.01)
     # without the correction the low-passed estimate alone would understate a faster gust
     fast = 0.2 * np.sin(2 * np.pi * t / 2.5)
     dh2 = _observed(fast)
     f2 = estimate_floors(t, p, v, d_hat_m_s2=dh2, bandwidth_rad_s=(2.0,) * 3)
-    assert float(np.max(np.abs(dh2))) < 0.75 * 0.2 < f2.gust_m_s2[0] < 1.1 * 0.2
+    assert float(np.max(np.abs(dh2))) < 0.75 * 0.2 < f2.gust_m_s2[0] / SEEN < 1.1 * 0.2
 
 
 def test_a_slow_course_is_drift_not_gust():
@@ -67,7 +72,7 @@ def test_a_slow_course_is_drift_not_gust():
     t, course, rate, p, v = _flight()
     d = 0.1 + 0.05 * np.sin(2 * np.pi * t / 60.0)
     f = estimate_floors(t, p, v, d_hat_m_s2=_observed(d), bandwidth_rad_s=(2.0,) * 3)
-    assert np.allclose(f.drift_m_s3, 0.05 * 2 * np.pi / 60.0, rtol=0.2)
+    assert np.allclose(np.array(f.drift_m_s3) / SEEN, 0.05 * 2 * np.pi / 60.0, rtol=0.2)
     assert max(f.gust_m_s2) < 0.01
     assert np.allclose(f.course_peak_m_s2, 0.15, rtol=0.05)  # what the box must hold
     assert f.vehicle_fields()["drift_m_s3"] == list(f.drift_m_s3)
@@ -104,5 +109,7 @@ def test_the_noise_is_measured_on_the_quiet_runs_only():
     loud[(t > 12) & (t < 12.5)] += 0.05
     np.testing.assert_allclose(wander(loud, hz, quiet), wander(x, hz, quiet))
     assert np.all(wander(loud, hz) > 2 * wander(x, hz))
-    np.testing.assert_allclose(wander(x, hz, quiet), 1e-3, rtol=0.1)  # white noise: its σ (the cubic fit takes ~3 %)
+    np.testing.assert_allclose(
+        wander(x, hz, quiet), 1e-3, rtol=0.1
+    )  # white noise: its σ (the cubic fit takes ~3 %)
     np.testing.assert_array_equal(wander(x, hz, np.ones(t.size, bool)), wander(x, hz))

@@ -238,6 +238,8 @@ def floors_only(args, fl, why: str) -> int:
 
 
 def vehicle_toml(log: str, r, fields: dict, intervals: dict) -> str:
+    from ..identify.floors import SUP_MARGIN
+
     lines = [
         f"# identified by `gcs-regulator identify` from {os.path.basename(log)} ({r.source}, {r.samples} samples)",
         f"# hover thrust {r.hover_thrust:.4f} ± {r.hover_thrust_hw:.4f} (normalised): set the stack's hover-thrust parameter to it,",
@@ -246,8 +248,9 @@ def vehicle_toml(log: str, r, fields: dict, intervals: dict) -> str:
     ]
     for k, v in fields.items():
         if isinstance(v, list):
+            how = f", the log's largest × {1 + SUP_MARGIN:g}" if k in ("gust_m_s2", "drift_m_s3") else ""
             lines.append(
-                f"{k} = [{', '.join(f'{x:.4g}' for x in v)}]  # the verdict's floor (docs/theory.md §7f)"
+                f"{k} = [{', '.join(f'{x:.4g}' for x in v)}]  # the verdict's floor (docs/theory.md §7f{how})"
             )
             continue
         lines.append(f"{k} = {v:.6g}  # " + (f"± {intervals[k]:.3g}" if k in intervals else "no interval"))

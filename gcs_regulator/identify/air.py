@@ -8,7 +8,7 @@ samples give, per axis (x, y, z), with the pipeline ``identify`` measures a whol
 * the estimate's noise: the position's and velocity's wander about their own smooth course;
 * the disturbance d ≈ d̂ + d̂′/Λ (the observer inverted, over :data:`~.floors.SMOOTH_S`): its
   mean — the constant the internal model rejects, the box's centre — and its spread about that
-  mean, σ, with the :data:`~.floors.GUST_PERCENTILE` th percentile of |d − mean| beside it;
+  mean, σ, with the sup-bound of |d − mean| beside it (:func:`~.floors.sup_bound`);
 * what the vehicle file's processes (σ, correlation time of the gusts and of the slow course,
   :func:`expected_spread`) give for that same spread over a survey of the same length.
 
@@ -17,7 +17,7 @@ the slow course and the drift of the file are taken k times stronger (their corr
 kept: five seconds measure a level, not a spectrum); an axis where the file states no process
 gets a gust process of today's σ with the correlation time of the larger process a two-process
 fit of the survey finds.  The noise is the larger of the two; the gust bound the larger of the file's (scaled)
-and today's percentile.  Pure: arrays in, a vehicle out.
+and today's sup-bound.  Pure: arrays in, a vehicle out.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from ..theory.vehicle import Vehicle
-from .floors import GUST_PERCENTILE, SMOOTH_S, _impulse, _rate, _window, fit_processes, process_acov, wander
+from .floors import SMOOTH_S, _impulse, _rate, _window, fit_processes, process_acov, sup_bound, wander
 
 #: the survey's first second is left out: d̂ still converging from the climb (Λ 2 rad/s: e⁻²)
 TRIM_S = 1.0
@@ -57,7 +57,7 @@ class Air:
     sigma_m_s2: tuple[float, float, float]
     #: what the vehicle file's processes give for that spread over a survey this long (m/s²)
     expected_sigma_m_s2: tuple[float, float, float]
-    #: the GUST_PERCENTILE th percentile of |d − mean| (m/s²): today's gust bound
+    #: the sup-bound of |d − mean| (m/s², floors.sup_bound): today's gust bound
     gust_m_s2: tuple[float, float, float]
     #: one Gauss–Markov process fitted to the survey's d per axis: its correlation time (s)
     correlation_s: tuple[float, float, float]
@@ -142,7 +142,7 @@ def measure_air(t_s, position_m, velocity_m_s, d_hat_m_s2, bandwidth_rad_s, vehi
         constant_m_s2=_t3(dh.mean(axis=0)),
         sigma_m_s2=_t3(about.std(axis=0)),
         expected_sigma_m_s2=_t3(expected_spread(vehicle, hz, t.size)),
-        gust_m_s2=_t3(np.percentile(np.abs(about), GUST_PERCENTILE, axis=0)),
+        gust_m_s2=sup_bound(about, w // 2),
         correlation_s=tuple(
             _dominant_tau(fit_processes(d[:, i], hz, imp, 0.5 * (t[-1] - t[0]))) for i in range(3)
         ),

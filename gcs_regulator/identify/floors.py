@@ -17,9 +17,9 @@ the vehicle file as ``position_noise_m``, ``velocity_noise_m_s``, ``gust_m_s2`` 
   d ≈ d̂ + d̂′/Λ, taken over :data:`SMOOTH_S` — the band the noise leaves (faster, d is the
   velocity's wander, which the noise floor counts already).  d is split in three
   (docs/theory.md §7f): its constant part (the median), its slow course (a fit over
-  :data:`SLOW_S`), bounded in *rate* — the drift, ``drift_m_s3``, the :data:`GUST_PERCENTILE` th
-  percentile of |course′| — and the rest about the course, bounded in *amplitude* — the gust,
-  ``gust_m_s2``, the same percentile of |d − course|.  The loop rejects a constant, so a slow
+  :data:`SLOW_S`), bounded in *rate* — the drift, ``drift_m_s3``, the sup-bound of |course′|
+  (its largest value × (1 + :data:`SUP_MARGIN`)) — and the rest about the course, bounded in
+  *amplitude* — the gust, ``gust_m_s2``, the sup-bound of |d − course|.  The loop rejects a constant, so a slow
   course costs the error only through its rate; counted as a gust, the ArduCopter SITL's calm
   estimate drifting by 0.03 m/s² over a square made a 2 cm mission look infeasible.  An onboard
   log (.BIN, .ulg) has no d̂: there d is the acceleration the identified model does not explain
@@ -37,8 +37,9 @@ from scipy.signal import savgol_filter
 SMOOTH_S = 1.0
 #: the window of the disturbance's slow course (s): what changes slower is drift, bounded in rate
 SLOW_S = 10.0
-#: the gust bound is this percentile of the excursions (a few outliers of a log are not gusts)
-GUST_PERCENTILE = 99.5
+#: the gust and drift bounds are sup-bounds: the largest excursion (rate) over the log, this
+#: share above it — a log is one draw of the air, and what it did not show the bound must hold
+SUP_MARGIN = 0.25
 #: fewer samples than this give no estimate
 MIN_SAMPLES = 50
 
@@ -250,16 +251,25 @@ def estimate_floors(
     )
 
 
+def sup_bound(x: np.ndarray, edge: int = 0) -> tuple[float, float, float]:
+    """Per column: the largest |x| over the samples × (1 + :data:`SUP_MARGIN`), ``edge``
+    samples at each end left out where enough remain (a smoothing's edges extrapolate)."""
+    x = np.abs(np.asarray(x, float))
+    if edge > 0 and len(x) > 4 * edge:
+        x = x[edge:-edge]
+    return tuple(float(v) for v in (1.0 + SUP_MARGIN) * x.max(axis=0))
+
+
 def _split(d: np.ndarray, hz: float):
     """(gust, drift, constant, course peak) of d (rows per sample at ``hz``): the slow course a
-    quadratic fit over :data:`SLOW_S` (Savitzky–Golay), the gust the :data:`GUST_PERCENTILE` th
-    percentile of |d − course|, the drift that of |course′|, the constant the course's median."""
+    quadratic fit over :data:`SLOW_S` (Savitzky–Golay), the gust the sup-bound of |d − course|
+    (:func:`sup_bound`), the drift that of |course′|, the constant the course's median."""
     w = _window(len(d), hz, SLOW_S)
     course = savgol_filter(d, w, 2, axis=0)
     slope = savgol_filter(d, w, 2, deriv=1, delta=1.0 / hz, axis=0)
 
-    def pct(x):
-        return tuple(float(v) for v in np.percentile(np.abs(x), GUST_PERCENTILE, axis=0))
+    def pct(x):  # the slow course's half-window at each end is its fit's extrapolation
+        return sup_bound(x, w // 2)
 
     const = np.median(course, axis=0)
     imp = _impulse(hz, SMOOTH_S)
