@@ -462,3 +462,36 @@ def test_the_thrust_slope_of_a_synthetic_affine_vehicle():
         assert hover == pytest.approx(h, rel=0.01)
         assert s == pytest.approx(slope, rel=0.03) and s_hw > 0
         assert drag[2] == pytest.approx(0.2, rel=0.1)
+
+
+def test_floors_from_several_flights_are_the_largest_of_each(capsys):
+    """``identify LOG --floors-from OTHER``: the dynamics of LOG, every floor the largest of the
+    two flights' per axis (each measured about the identified model), a process's correlation
+    time the one of the flight whose σ it is."""
+    from gcs_regulator.identify.fit import flight_floors
+    from gcs_regulator.replay.sources import load_flight_data
+
+    mcap, dataflash = (
+        str(ROOT / "tests" / "data" / f"arducopter_sitl_identify.{e}") for e in ("mcap", "BIN")
+    )
+    assert main(["identify", mcap, "--floors-from", dataflash, "--json"]) == 0
+    both = json.loads(capsys.readouterr().out)
+    assert main(["identify", mcap, "--json"]) == 0
+    alone = json.loads(capsys.readouterr().out)
+    assert {k: v for k, v in both["vehicle"].items() if "drag" in k or "_p_" in k} == {
+        k: v for k, v in alone["vehicle"].items() if "drag" in k or "_p_" in k
+    }
+    a = load_flight_data(mcap)
+    r = identify(a)
+    each = [flight_floors(a, r), flight_floors(load_flight_data(dataflash), r)]
+    for key in ("position_noise_m", "velocity_noise_m_s", "gust_m_s2", "drift_m_s3"):
+        assert both["floors"][key] == pytest.approx(
+            np.max([getattr(f, key) for f in each], axis=0).tolist()
+        ), key
+    assert both["floors"]["samples"] == sum(f.samples for f in each)
+    procs = [f.gust_process for f in each if f.gust_process is not None]
+    for i in range(3):
+        best = max(procs, key=lambda p: p.sigma_m_s2[i])
+        assert both["vehicle"]["gust_sigma_m_s2"][i] == pytest.approx(best.sigma_m_s2[i])
+        assert both["vehicle"]["gust_correlation_s"][i] == pytest.approx(best.correlation_s[i])
+    assert main(["identify", mcap, "--floors-from", str(ROOT / "nope.mcap")]) == 2

@@ -28,6 +28,14 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--mass", type=float, metavar="KG", help="the mass the drag is scaled to (default: the model's, 1 kg)"
     )
+    p.add_argument(
+        "--floors-from",
+        metavar="LOG",
+        action="append",
+        default=[],
+        help="another flight's log whose floors count too (repeatable): each floor the largest of every log's, "
+        "per axis; the dynamics from the first log alone",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR", help="measured vs fitted attitude responses as PNGs in DIR")
     p.set_defaults(func=run)
@@ -51,9 +59,11 @@ def run(args) -> int:
     if args.mass is not None and not (args.mass > 0 and math.isfinite(args.mass)):
         raise InputError(f"--mass: must be > 0 kg, got {args.mass:g}")
     mass = args.mass or Vehicle().mass_kg
-    if not os.path.isfile(args.log):
-        raise InputError(f"{args.log}: no such file")
+    for log in (args.log, *args.floors_from):
+        if not os.path.isfile(log):
+            raise InputError(f"{log}: no such file")
     data = load_flight_data(args.log)
+    others = [load_flight_data(log) for log in args.floors_from]  # each read (or refused) before the fit
     try:
         r = identify(data)
     except InputError as exc:
@@ -61,9 +71,9 @@ def run(args) -> int:
         fl = flight_floors(data, None)
         if fl is None or (fl.gust_m_s2 is None and data.truth_position_m is None):
             raise
-        return floors_only(args, fl, str(exc))
+        return floors_only(args, _with_others(fl, others, None, args), str(exc))
     fields = r.vehicle_fields(mass)
-    fl = flight_floors(data, r)
+    fl = _with_others(flight_floors(data, r), others, r, args)
     if fl is not None:
         fields.update(fl.vehicle_fields())
     Vehicle().replace(
@@ -138,6 +148,21 @@ def run(args) -> int:
     if args.plot:
         print(f"plots: {', '.join(files)}")
     return 0
+
+
+def _with_others(fl, others, r, args):
+    """The floors of the first log and of every ``--floors-from`` log as one (the largest)."""
+    if not others:
+        return fl
+    from ..errors import InputError
+    from ..identify.fit import flight_floors
+    from ..identify.floors import largest_floors
+
+    every = [fl] + [flight_floors(d, r) for d in others]
+    for log, f in zip((args.log, *args.floors_from), every):
+        if f is None:
+            raise InputError(f"{log}: no airborne positions to measure the floors on")
+    return largest_floors(every)
 
 
 def floors_line(fl) -> str:

@@ -287,3 +287,42 @@ def _split(d: np.ndarray, hz: float):
         tuple(float(v) for v in np.abs(course).max(axis=0)),
         procs,
     )
+
+
+def largest_floors(floors: list[Floors]) -> Floors:
+    """The floors of several flights as one vehicle's: per axis the largest of each bound, noise
+    and σ (a process's correlation time the one of the flight whose σ it is), the samples summed —
+    the air the vehicle file then states is the worst any of those flights saw."""
+    if len(floors) == 1:
+        return floors[0]
+
+    def top(name):
+        vals = [getattr(f, name) for f in floors if getattr(f, name) is not None]
+        return tuple(float(v) for v in np.max(np.abs(np.array(vals, float)), axis=0)) if vals else None
+
+    def process(name):
+        procs = [getattr(f, name) for f in floors if getattr(f, name) is not None]
+        if not procs:
+            return None
+        pick = [max(procs, key=lambda p: p.sigma_m_s2[i]) for i in range(3)]
+        return Processes(
+            *(
+                tuple(getattr(pick[i], k)[i] for i in range(3))
+                for k in ("sigma_m_s2", "correlation_s", "misfit")
+            )
+        )
+
+    return Floors(
+        top("position_noise_m"),
+        top("velocity_noise_m_s"),
+        top("gust_m_s2"),
+        "; ".join(dict.fromkeys(f.method for f in floors)) + f" (the largest of {len(floors)} flights)",
+        int(sum(f.samples for f in floors)),
+        top("truth_position_std_m"),
+        top("truth_velocity_std_m_s"),
+        top("constant_m_s2"),
+        top("drift_m_s3"),
+        top("course_peak_m_s2"),
+        process("gust_process"),
+        process("course_process"),
+    )
