@@ -68,3 +68,23 @@ def test_no_row_is_older_than_the_gate_and_the_scoring():
     assert not stale, (
         f"rows flown at {stale}, before the gate or the scoring last changed ({last[:12]}): fly the campaign again"
     )
+
+
+def test_every_standalone_agreement_is_of_todays_verdict():
+    """A campaign's stand-alone check results (tests/standalone_check.py) were computed by the
+    verdict code of today (its fingerprint) for that campaign's rows."""
+    from gcs_regulator.cli.campaign_doc import standalone_file
+    from verdict_fingerprint import fingerprint
+
+    now = fingerprint()
+    for entry in json.loads(MANIFEST.read_text()):
+        path = standalone_file(entry)
+        if not path.exists():
+            continue
+        sa = json.loads(path.read_text())
+        assert sa["verdict_fingerprint"] == now, (
+            f"{path.name} is stale: python tests/standalone_check.py again"
+        )
+        flights = {r["mission"]: r for r in json.loads((FOLDER / entry["summary"]).read_text())["flights"]}
+        for r in sa["rows"]:
+            assert flights[r["mission"]]["met_eps"] == r["met_eps"], (path.name, r["mission"])

@@ -99,6 +99,8 @@ def _section(entry: dict, summary: dict) -> list[str]:
         )
     out += _verdict_rows(rows)
     out += _reliability_rows(rows)
+    out += _air_rows(rows)
+    out += _standalone_rows(entry)
     errs = [r["max_waypoint_error_m"] for r in rows if r.get("max_waypoint_error_m") is not None]
     eps = [r["permissible_error_m"] for r in rows]
     if errs:
@@ -150,6 +152,52 @@ def _verdict_rows(rows: list[dict]) -> list[str]:
     return out
 
 
+def standalone_file(entry: dict) -> Path:
+    """Where the stand-alone check's agreement with a campaign's flights is kept
+    (``python tests/standalone_check.py``)."""
+    return FOLDER / f"{Path(entry['summary']).stem}.standalone.json"
+
+
+def _standalone_rows(entry: dict) -> list[str]:
+    """The stand-alone ``check`` — from the ground, the vehicle file's floors — of each flight's
+    mission against the flight's outcome."""
+    path = standalone_file(entry)
+    if not path.exists():
+        return []
+    sa = json.loads(path.read_text())
+    lo, hi = sa["wilson95"]
+    return [
+        f"| stand-alone `check` of each mission (from the ground, the file's floors) agrees with the flight "
+        f"| **{sa['agreed']} / {sa['judged']}** (Wilson 95 % [{lo:.2f}, {hi:.2f}]); the same verdict as fly's "
+        f"gate from its measured hover: {sa['same_verdict_as_flown']} / {sa['judged']} "
+        f"([campaign/{path.name}](campaign/{path.name})) |"
+    ]
+
+
+def _air_rows(rows: list[dict]) -> list[str]:
+    """Today's air as the survey hovers measured it (identify.air): per axis the level k —
+    today's spread ÷ what the vehicle file's processes give — median and range, and the
+    constant found (the disturbance guard's centre)."""
+    import numpy as np
+
+    lv = [r["air_level"] for r in rows if r.get("air_level")]
+    if not lv:
+        return []
+    k = np.array([[np.nan if v is None else v for v in row] for row in lv], float)
+    c = np.array([r["air_constant_m_s2"] for r in rows if r.get("air_constant_m_s2")], float)
+
+    def axis(i):
+        col = k[:, i][np.isfinite(k[:, i])]
+        return f"{np.median(col):.2g} ({col.min():.2g} – {col.max():.2g})" if col.size else "unstated"
+
+    return [
+        f"| today's air in the survey hover: spread ÷ the vehicle file's, x; y; z (median, range; {len(lv)} flights) "
+        f"| {axis(0)}; {axis(1)}; {axis(2)} |",
+        f"| the constant it found, the guard's centre (largest magnitude, x y z) "
+        f"| {', '.join(f'{v:.2f}' for v in np.abs(c).max(axis=0))} m/s² |",
+    ]
+
+
 def _reliability_rows(rows: list[dict]) -> list[str]:
     """The probable answer against the flights: FEASIBLE flights on the probable basis that met
     ε_s, worst-case-certified flights that did not, and the predicted p_meet in bins against the
@@ -177,6 +225,8 @@ def _reliability_rows(rows: list[dict]) -> list[str]:
     if wc:
         k = sum(not r["met_eps"] for r in wc)
         out.append(f"| certified by the worst case, missed ε_s | {k} / {len(wc)} |")
+    else:
+        out.append(f"| certified by the worst case | none of the {len(judged)} flights |")
     cells = [
         f"[{g['bin'][0]:g}, {g['bin'][1]:g}{']' if g['bin'][1] >= 1 else ')'}: {g['flights']} flights, "
         f"predicted {g['predicted']:.2f}, met {g['met']:.2f} [{g['wilson95'][0]:.2f}, {g['wilson95'][1]:.2f}]"
