@@ -93,7 +93,7 @@ def test_gust_only_where_the_observer_ran(nan_until):
 
 
 def test_the_noise_is_measured_on_the_quiet_runs_only():
-    from gcs_regulator.identify.fit import IDENT_DOUBLETS, IDENT_SETTLE_S, manoeuvre_quiet
+    from gcs_regulator.identify.manoeuvre import IDENT_DOUBLETS, IDENT_SETTLE_S, manoeuvre_quiet
     from gcs_regulator.identify.floors import wander
 
     hz = 50.0

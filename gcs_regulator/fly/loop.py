@@ -26,7 +26,7 @@ from ..link.mavlink import mavlink
 from ..link.budget import HEALTH_DOWN_HZ
 from ..link.streams import StreamKeeper
 from ..verdict.metrics import append_tick
-from ..identify.fit import excitation
+from ..identify.manoeuvre import excitation
 from ..theory.model import lift_factor, tilt_angle
 from ..verdict.predictor import LoopPredictor
 from .brake import Brake, TickHistory, gps_velocity

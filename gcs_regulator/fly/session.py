@@ -13,7 +13,7 @@ import sys
 import numpy as np
 
 from ..errors import LinkError, LinkTimeout
-from ..identify.fit import IDENT_BOX_M, identification_mission
+from ..identify.manoeuvre import IDENT_BOX_M, identification_mission
 from ..log import schemas
 from ..theory.design import flight_design
 from ..theory.disturbance import disturbance_model

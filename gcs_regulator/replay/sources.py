@@ -17,7 +17,8 @@ import numpy as np
 from ..theory import frames
 from ..theory.disturbance import VelocityBiasEstimator
 from ..errors import InputError
-from ..identify.fit import IDENT_SUFFIX, FlightData, manoeuvre_quiet
+from ..identify.fit import FlightData
+from ..identify.manoeuvre import IDENT_SUFFIX, manoeuvre_quiet
 from ..log.reader import MAGIC, ReadStatus, read_messages
 from .tlog import is_tlog, read_tlog
 
@@ -138,7 +139,7 @@ def _flown_drag(metadata: dict) -> dict:
 
 def _quiet(rows: list, metadata: dict) -> np.ndarray:
     """The ticks the floors are measured on: all but an identification flight's take-off climb,
-    doublets and their settling (:func:`gcs_regulator.identify.fit.manoeuvre_quiet`)."""
+    doublets and their settling (:func:`gcs_regulator.identify.manoeuvre.manoeuvre_quiet`)."""
     if not str(metadata.get("mission", {}).get("name", "")).endswith(IDENT_SUFFIX):
         return np.ones(len(rows), bool)
     t = np.array([r.get("t_mission_s", 0.0) for r in rows], float)
