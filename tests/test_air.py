@@ -179,3 +179,48 @@ def test_the_in_flight_limit_is_twice_the_larger_spread_and_never_below_the_floo
     assert lim[0] == pytest.approx(WORSE_FACTOR * 0.1)
     assert lim[1] == pytest.approx(max(WORSE_FACTOR * s[1], SPREAD_FLOOR_M_S2))
     assert np.all(spread_limit(Vehicle(), (0.0, 0.0, 0.0), LAM) == SPREAD_FLOOR_M_S2)
+
+
+@pytest.mark.network
+def test_a_flight_in_worse_air_than_its_file_measures_it_and_hands_over_before_the_mission(tmp_path):
+    """The built-in vehicle in turbulence with the ArduCopter SITL's calm floors: the survey hover
+    measures the air several times the file's on every axis, the check from the hover judges with
+    the file's processes that many times stronger, refuses, and the vehicle is handed over (LAND)
+    before the mission; the same flight in calm air measures no more than the file states."""
+    import json
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+    from gcs_regulator.mission.toml_file import load_vehicle_file
+
+    # the built-in vehicle's own physics, with the floors of the ArduCopter SITL's calm file
+    sitl = load_vehicle_file(str(ROOT / "missions" / "vehicles" / "arducopter_sitl.toml"))
+    floors = sitl.floors()
+    vf = str(tmp_path / "floors.toml")
+    with open(vf, "w") as fh:
+        fh.write("[vehicle]\n" + "".join(f"{k} = {list(v)}\n" for k, v in floors.items()))
+    stated = load_vehicle_file(vf)
+
+    def flight(sim_args):
+        p = subprocess.run(
+            [sys.executable, "-m", "gcs_regulator.cli", "fly", str(ROOT / "missions" / "short_hop.toml"), "--sim",
+             "--sim-speed", "4", "--vehicle", vf, "--quiet", "--json", "--log", str(tmp_path / "f.mcap"),
+             f"--sim-args={sim_args}"],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        return json.loads(p.stdout)
+
+    rough = flight("--turbulence 0.2,0.2,0.2 --seed 3")
+    level = rough["floors_measured"]["level"]
+    assert min(level) > 2, level
+    assert rough["reason"] == "refused in the air" and not rough["completed"]
+    assert rough["exit_action"]["mode"] == "LAND" and rough["exit_action"]["confirmed"]
+    used = rough["floors_used"]
+    for i, k in enumerate(level):
+        assert used["gust_sigma_m_s2"][i] == pytest.approx(k * stated.gust_sigma_m_s2[i], rel=1e-6)
+        assert used["gust_correlation_s"][i] == stated.gust_correlation_s[i]
+    calm = flight("")
+    assert calm["completed"], calm["reason"]
+    assert max(calm["floors_measured"]["level"]) <= 1.0
+    assert calm["floors_used"]["gust_sigma_m_s2"] == pytest.approx(list(stated.gust_sigma_m_s2))

@@ -8,14 +8,16 @@ import dataclasses
 import json
 import sys
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import LinkError
-from ..identify.air import air_used, measure_air, spread_limit
+from ..identify.air import Air, air_used, measure_air, spread_limit
 from ..mission.toml_file import mission_to_toml
 from ..verdict.question import SURVEY_S
 from ..report import format_check, segment_passes
+from ..theory.vehicle import Vehicle
 from .state import vehicle_state
 
 #: a reported attitude gain this far from the design's is warned about
@@ -29,11 +31,13 @@ def begin_mission(flight, ms: int) -> bool | None:
     stack's setpoint timeout).  None while it is computing; then True to fly it."""
     if flight.takeoff_plan is None:
         x0 = vehicle_state(flight.link)
-        measure_todays_air(flight)
+        survey, mission = list(flight.survey), flight.mission
         box: dict = {}
 
         def work() -> None:
-            box["result"] = flight.checked_lead_in(x0)
+            box["air"] = air = todays_air(survey, mission.vehicle, flight.dm)
+            judged = mission if air.used is None else dataclasses.replace(mission, vehicle=air.used)
+            box["result"] = flight.checked_lead_in(x0, mission=judged)
 
         th = threading.Thread(target=work, name="lead-in check", daemon=True)
         flight.takeoff_plan = (x0, th, box)
@@ -45,7 +49,7 @@ def begin_mission(flight, ms: int) -> bool | None:
     if "result" not in box:
         raise LinkError("the check from the hover failed (see the traceback above)")
     m, lead_s, rep = box["result"]
-    if flight.air is not None:
+    if apply_air(flight, box["air"]) is not None:
         rep = dataclasses.replace(
             rep, floors_measured={**flight.air.to_json(), "floors_stated": flight.floors_stated}
         )
@@ -79,33 +83,48 @@ def begin_mission(flight, ms: int) -> bool | None:
     return True
 
 
-def measure_todays_air(flight) -> None:
+@dataclass(frozen=True)
+class TodaysAir:
+    """What the survey hover measured (:func:`todays_air`): the air, the vehicle the verdict then
+    judges with and the in-flight spread limit of d̂ (all None, with why, when nothing was)."""
+
+    air: Air | None
+    used: Vehicle | None = None
+    stated: dict | None = None
+    spread_limit_m_s2: np.ndarray | None = None
+    note: str | None = None
+
+
+def todays_air(survey: list, vehicle: Vehicle, dm) -> TodaysAir:
     """Today's air from the survey hover's ticks (:mod:`gcs_regulator.identify.air`): the
-    mission's vehicle judged with the larger of its file's floors and today's, the disturbance
-    guard's box centred on the constant found (a steady wind the internal model rejects is no
-    fault), and the in-flight spread of d̂ it compares with; an ``air`` event either way."""
-    if flight.dm is None or len(flight.survey) == 0:
-        flight.air_note = (
-            "no survey hover with the disturbance estimate running: the vehicle file's floors only"
+    vehicle judged with the larger of its file's floors and today's, and the in-flight spread of
+    d̂ past which the air has worsened (computed beside the loop, in the lead-in's worker)."""
+    if dm is None or len(survey) == 0:
+        return TodaysAir(
+            None, note="no survey hover with the disturbance estimate running: the vehicle file's floors only"
         )
-        flight.event("air", flight.air_note)
-        return
-    t, p, v, dh = (np.array(c) for c in zip(*flight.survey))
-    vehicle = flight.mission.vehicle
-    air = measure_air(t, p, v, dh, flight.dm.bandwidth_rad_s, vehicle)
+    t, p, v, dh = (np.array(c) for c in zip(*survey))
+    air = measure_air(t, p, v, dh, dm.bandwidth_rad_s, vehicle)
     if air is None:
-        flight.air_note = f"the survey hover gave {len(t)} samples: too few to measure the air (the vehicle file's floors only)"
-        flight.event("air", flight.air_note)
-        return
-    used = air_used(vehicle, air)
-    flight.air, flight.floors_stated = air, vehicle.floors()
-    flight.mission = dataclasses.replace(flight.mission, vehicle=used)
-    if flight.guards is not None:
-        flight.guards.todays_air(
-            air.constant_m_s2,
-            spread_limit(used, dh.std(axis=0), flight.dm.bandwidth_rad_s),
-            int(SURVEY_S * flight.opts.rate_hz),
+        return TodaysAir(
+            None,
+            note=f"the survey hover gave {len(t)} samples: too few to measure the air (the vehicle file's floors only)",
         )
+    used = air_used(vehicle, air)
+    return TodaysAir(air, used, vehicle.floors(), spread_limit(used, dh.std(axis=0), dm.bandwidth_rad_s))
+
+
+def apply_air(flight, ta: TodaysAir) -> Air | None:
+    """Today's air taken up by the flight (in the loop's thread): the disturbance guard's box
+    centred on the constant found (a steady wind the internal model rejects is no fault), its
+    in-flight spread limit, and an ``air`` event either way."""
+    flight.air, flight.floors_stated, flight.air_note = ta.air, ta.stated, ta.note
+    air = ta.air
+    if air is None:
+        flight.event("air", ta.note)
+        return None
+    if flight.guards is not None:
+        flight.guards.todays_air(air.constant_m_s2, ta.spread_limit_m_s2, int(SURVEY_S * flight.opts.rate_hz))
 
     def vec(xs, f="{:.3f}"):
         return "(" + ", ".join("unstated" if not np.isfinite(x) else f.format(x) for x in xs) + ")"
@@ -117,6 +136,7 @@ def measure_todays_air(flight) -> None:
         f"stated; noise {vec(1e3 * np.array(air.position_noise_m), '{:.1f}')} mm; the verdict judges with the larger "
         "of each floor",
     )
+    return air
 
 
 def compare_inner_loop(flight) -> None:

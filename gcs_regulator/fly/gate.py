@@ -77,12 +77,16 @@ def preflight(flight, x0) -> bool:
     return True
 
 
-def checked_lead_in(flight, x0, rate_hz: float | None = None):
+def checked_lead_in(flight, x0, rate_hz: float | None = None, mission=None):
     """(mission with a lead-in from ``x0``, its duration s, its check): the lead-in that the
     loop as flown at the flight's rate (or ``rate_hz``) certifies, the limits confirmed
-    (:meth:`gate_check`)."""
+    (:meth:`gate_check`); of ``mission`` (default the flight's: the survey's air judged in)."""
     m, lead_s, rep = from_hover(
-        flight.mission, flight.design, x0, disturbance_model=flight.dm or False, **_question(flight, rate_hz)
+        mission or flight.mission,
+        flight.design,
+        x0,
+        disturbance_model=flight.dm or False,
+        **_question(flight, rate_hz),
     )
     return m, lead_s, _named(flight, rep)
 

@@ -120,9 +120,9 @@ class Flight:
             )  # the progress line (\r-updated on a terminal) ends first
         self.say(f"fly: {text}")
 
-    def checked_lead_in(self, x0, rate_hz: float | None = None):
+    def checked_lead_in(self, x0, rate_hz: float | None = None, mission=None):
         """See :func:`.gate.checked_lead_in`."""
-        return gate.checked_lead_in(self, x0, rate_hz)
+        return gate.checked_lead_in(self, x0, rate_hz, mission)
 
     def phase_limits(self) -> PhaseLimits:
         """The phases' limits for the exosystem flown now (the mission's: its end and first dwell)."""

@@ -84,7 +84,7 @@ class FlightSummary:
     #: the vehicle clock's rate against the wall clock (1 on a real vehicle; a simulator's time factor)
     vehicle_clock_x: float = 1.0
     #: today's air measured in the survey hover (identify.air.Air's keys; None: not measured,
-    #: why in ``floors_note``) and the floors the verdict from the hover judged with
+    #: why in ``floors_note``) and the floors the flight's last check judged with
     floors_measured: dict | None = None
     floors_used: dict | None = None
     floors_note: str | None = None
@@ -136,7 +136,7 @@ def flight_summary(f, reason: str, refused: bool = False) -> FlightSummary:
         disturbance_outside_box_s=f.guards.outside_box_s if f.guards else 0.0,
         vehicle_clock_x=float(f.speed),
         floors_measured=f.air.to_json() if f.air is not None else None,
-        floors_used=f.mission.vehicle.floors(),
+        floors_used=(f.check.mission if f.check is not None else f.mission).vehicle.floors(),
         floors_note=f.air_note,
         **_link_fields(f),
     )
