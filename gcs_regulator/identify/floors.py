@@ -116,10 +116,20 @@ def process_acov(sigma: float, tau_s: float, hz: float, lags: int, impulse: np.n
     process (E d(t) d(t+s) = σ² e^{−|s|/τ}) seen through ``impulse``."""
     if sigma <= 0 or tau_s <= 0:
         return np.zeros(lags + 1)
+    return sigma**2 * _unit_acov(_lag_grid(impulse, lags), hz, tau_s)
+
+
+def _lag_grid(impulse: np.ndarray, lags: int) -> tuple[np.ndarray, np.ndarray]:
+    """(|lag + j| per lag 0..``lags`` and filter lag j, the filter's autocorrelation g_j): what
+    every correlation time's autocovariance through ``impulse`` shares."""
     g = np.correlate(impulse, impulse, mode="full")  # the filter's autocorrelation, lags −M..M
     M = (len(g) - 1) // 2
-    k = np.abs(np.arange(lags + 1)[:, None] + np.arange(-M, M + 1)[None, :])
-    return sigma**2 * (np.exp(-k / (hz * tau_s)) * g[None, :]).sum(axis=1)
+    return np.abs(np.arange(lags + 1)[:, None] + np.arange(-M, M + 1)[None, :]), g
+
+
+def _unit_acov(grid, hz: float, tau_s: float) -> np.ndarray:
+    k, g = grid
+    return (np.exp(-k / (hz * tau_s)) * g[None, :]).sum(axis=1)
 
 
 def fit_processes(x: np.ndarray, hz: float, impulse: np.ndarray, max_lag_s: float):
@@ -136,8 +146,9 @@ def fit_processes(x: np.ndarray, hz: float, impulse: np.ndarray, max_lag_s: floa
     acov = np.fft.irfft(f * np.conj(f))[: L + 1] / n  # the biased estimate
     if acov[0] <= 0:
         return (0.0, float(FAST_TAU_S[0])), (0.0, float(SLOW_TAU_S[0])), 0.0
-    fast = [process_acov(1.0, t, hz, L, impulse) for t in FAST_TAU_S]
-    slow = [process_acov(1.0, t, hz, L, impulse) for t in SLOW_TAU_S]
+    grid = _lag_grid(impulse, L)  # once for all the correlation times tried
+    fast = [_unit_acov(grid, hz, t) for t in FAST_TAU_S]
+    slow = [_unit_acov(grid, hz, t) for t in SLOW_TAU_S]
     best = None
     for i, tf in enumerate(FAST_TAU_S):
         for j, ts in enumerate(SLOW_TAU_S):
